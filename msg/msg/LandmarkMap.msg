@@ -1,0 +1,3 @@
+# A landmark feature map.
+std_msgs/Header header          # frame_id: the map frame
+Landmark[] landmarks

@@ -1,0 +1,16 @@
+//! map_scorer keeps a vehicle's landmark map honest.
+//!
+//! It implements, and goes beyond, Berrio, Ward, Worrall and Nebot, "Identifying robust
+//! landmarks in feature-based maps": per-landmark predictors accumulated from a localiser's
+//! matched landmarks, labels from how often each landmark is re-observed across drives, a
+//! cross-validated elastic-net score, and a density threshold that selects the robust ones.
+//!
+//! The crate is one pipeline with many doors (see ARCHITECTURE.md): a pure core fed with
+//! timestamped events, and thin adapters around it (the ROS 2 node, bag replay, the
+//! simulator, the CLI). This release carries the interfaces: [`msgs`], the generated ROS 2
+//! message types with their CDR codec and schemas.
+
+#![deny(missing_docs)]
+
+pub mod cli;
+pub mod msgs;

@@ -1,0 +1,13 @@
+//! The `map_scorer` command line: argument parsing and dispatch only (see `map_scorer::cli`).
+
+use std::process::ExitCode;
+
+fn main() -> ExitCode {
+    match map_scorer::cli::run(std::env::args_os()) {
+        Ok(code) => code,
+        Err(err) => {
+            eprintln!("map_scorer: error: {err:#}");
+            ExitCode::from(2)
+        }
+    }
+}
