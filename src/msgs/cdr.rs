@@ -182,7 +182,7 @@ macro_rules! put_number {
     )*};
 }
 
-impl<'a> ser::Serializer for &'a mut Writer {
+impl ser::Serializer for &mut Writer {
     type Ok = ();
     type Error = CdrError;
     type SerializeSeq = Self;

@@ -1,0 +1,112 @@
+//! Our codec against independent implementations, through case files (tests/python/README.md):
+//! - rosbags (pure Python): `tests/golden/rosbags_cases.json`, committed, regenerated and
+//!   compared by the test command; decoded values must match and our re-encoding must be
+//!   byte-identical;
+//! - rclpy (Fast CDR inside rmw_fastrtps, Jazzy and Kilted): `rclpy_<distro>_cases.json` in
+//!   `$MAP_SCORER_INTEROP_DIR`, made by the test command in the ROS venvs; values must match
+//!   and bytes must match up to Fast CDR's option bytes and end padding;
+//! - the reverse direction: this test writes `rust_cases.json` there for the Python side to
+//!   decode with rosbags and rclpy.
+//!
+//! Without `MAP_SCORER_INTEROP_DIR` the rclpy checks say they were skipped; the test command
+//! sets it together with `MAP_SCORER_REQUIRE_INTEROP=1`, which turns a missing file into a
+//! failure.
+
+mod common;
+
+use common::interop::{check_cases, read_cases, rust_cases, Bytes};
+use std::path::{Path, PathBuf};
+
+fn interop_dir() -> Option<PathBuf> {
+    std::env::var_os("MAP_SCORER_INTEROP_DIR").map(PathBuf::from)
+}
+
+fn required() -> bool {
+    std::env::var("MAP_SCORER_REQUIRE_INTEROP").as_deref() == Ok("1")
+}
+
+fn assert_cases(file: &Path, bytes: Bytes) {
+    let cases = read_cases(file);
+    let (count, failures, padding_only) = check_cases(&cases, bytes);
+    eprintln!(
+        "{}: {count} cases from {}, {} failures, {padding_only} differing only in padding",
+        file.display(),
+        cases.producer,
+        failures.len()
+    );
+    assert!(count > 0, "{}: no cases", file.display());
+    assert!(
+        failures.is_empty(),
+        "{} of {count} cases failed:\n{}",
+        failures.len(),
+        failures.join("\n")
+    );
+}
+
+#[test]
+fn rosbags_golden_cases_decode_and_reencode_byte_identically() {
+    let file = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/golden/rosbags_cases.json");
+    assert_cases(&file, Bytes::Identical);
+    // Every type is covered.
+    let cases = read_cases(&file);
+    for name in map_scorer::msgs::all_type_names() {
+        assert!(
+            cases.cases.iter().any(|c| c.type_name == name),
+            "no rosbags case for {name}"
+        );
+    }
+}
+
+fn rclpy_cases(distro: &str) {
+    let Some(dir) = interop_dir() else {
+        eprintln!("skipped: MAP_SCORER_INTEROP_DIR is not set (the README's test command sets it)");
+        return;
+    };
+    let file = dir.join(format!("rclpy_{distro}_cases.json"));
+    if !file.exists() {
+        assert!(!required(), "{} is missing", file.display());
+        eprintln!("skipped: {} does not exist", file.display());
+        return;
+    }
+    assert_cases(&file, Bytes::ModuloPadding);
+}
+
+#[test]
+fn rclpy_jazzy_cases_decode() {
+    rclpy_cases("jazzy");
+}
+
+#[test]
+fn rclpy_kilted_cases_decode() {
+    rclpy_cases("kilted");
+}
+
+#[test]
+fn write_rust_cases_for_the_python_side() {
+    let cases = rust_cases(6);
+    // Our own cases pass our own check (a sanity check of the case machinery itself).
+    let (count, failures, _) = check_cases(&cases, Bytes::Identical);
+    assert!(failures.is_empty() && count > 100, "{failures:?}");
+    if let Some(dir) = interop_dir() {
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("rust_cases.json");
+        std::fs::write(&path, serde_json::to_string(&cases).unwrap()).unwrap();
+        eprintln!("wrote {count} cases to {}", path.display());
+    }
+}
+
+#[test]
+fn the_case_check_catches_a_wrong_value_and_wrong_bytes() {
+    let mut cases = rust_cases(1);
+    let original = cases.cases[3].clone();
+    // A changed value.
+    cases.cases[3].value = serde_json::json!({"x": "0000000000000000"});
+    let (_, failures, _) = check_cases(&cases, Bytes::Identical);
+    assert_eq!(failures.len(), 1, "{failures:?}");
+    // Bytes with an extra padding byte: fine modulo padding, not byte-identical.
+    cases.cases[3] = original;
+    cases.cases[3].cdr.push_str("00");
+    let (_, strict, _) = check_cases(&cases, Bytes::Identical);
+    let (_, lenient, padding_only) = check_cases(&cases, Bytes::ModuloPadding);
+    assert_eq!((strict.len(), lenient.len(), padding_only), (1, 0, 1));
+}
