@@ -13,5 +13,6 @@
 #![deny(missing_docs)]
 
 pub mod cli;
+pub mod core;
 pub mod msgs;
 pub mod node;

@@ -1,0 +1,273 @@
+//! Bearing bins around a landmark: the discretised angles of the paper's Section III-A.
+//!
+//! The bearing of the vehicle seen from landmark n is theta = atan2(y_v - y_fn, x_v - x_fn),
+//! "calculated and rounded" to a bin of `bearing_bin_deg` (1 degree in the paper):
+//! bin = round(theta / w) mod B, so 359.6 and -0.2 degrees both fall in bin 0.
+//! Two structures hold bins: [`DetectedBins`], the paper's vector mR_fn of the largest range
+//! seen in each bin (only marked bins are stored), and [`BinSet`], a bitset for the bins the
+//! trajectory swept (the maximum possible spanned angle).
+
+use serde::{Deserialize, Serialize};
+
+/// The bin of bearing `theta` (radians) for `bins` bins around the circle.
+#[inline]
+pub fn bearing_bin(theta: f64, bins: usize) -> u16 {
+    let units = theta * (bins as f64 / std::f64::consts::TAU);
+    (units.round() as i64).rem_euclid(bins as i64) as u16
+}
+
+/// The bearing from a landmark at (xf, yf) to the vehicle at (xv, yv), radians.
+#[inline]
+pub fn bearing(xf: f64, yf: f64, xv: f64, yv: f64) -> f64 {
+    (yv - yf).atan2(xv - xf)
+}
+
+/// mR_fn: for each marked bearing bin, the largest landmark-vehicle distance seen from it.
+/// Sorted by bin; only marked bins are stored.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct DetectedBins(Vec<(u16, f32)>);
+
+impl DetectedBins {
+    /// Marks `bin`, keeping the larger of the stored and the new range.
+    #[inline]
+    pub fn record(&mut self, bin: u16, range: f32) {
+        match self.0.binary_search_by_key(&bin, |&(b, _)| b) {
+            Ok(i) => {
+                if range > self.0[i].1 {
+                    self.0[i].1 = range;
+                }
+            }
+            Err(i) => self.0.insert(i, (bin, range)),
+        }
+    }
+
+    /// Number of marked bins.
+    pub fn len(&self) -> usize {
+        self.0.len()
+    }
+
+    /// No bin marked.
+    pub fn is_empty(&self) -> bool {
+        self.0.is_empty()
+    }
+
+    /// (bin, max range) pairs in bin order.
+    pub fn iter(&self) -> impl Iterator<Item = (u16, f32)> + '_ {
+        self.0.iter().copied()
+    }
+
+    /// The union of two bin vectors, with the larger range where both marked a bin.
+    pub fn merge(&mut self, other: &DetectedBins) {
+        if other.0.is_empty() {
+            return;
+        }
+        let mut out = Vec::with_capacity(self.0.len() + other.0.len());
+        let (mut i, mut j) = (0, 0);
+        let (a, b) = (&self.0, &other.0);
+        while i < a.len() && j < b.len() {
+            match a[i].0.cmp(&b[j].0) {
+                std::cmp::Ordering::Less => {
+                    out.push(a[i]);
+                    i += 1;
+                }
+                std::cmp::Ordering::Greater => {
+                    out.push(b[j]);
+                    j += 1;
+                }
+                std::cmp::Ordering::Equal => {
+                    out.push((a[i].0, a[i].1.max(b[j].1)));
+                    i += 1;
+                    j += 1;
+                }
+            }
+        }
+        out.extend_from_slice(&a[i..]);
+        out.extend_from_slice(&b[j..]);
+        self.0 = out;
+    }
+
+    /// Ml_fn = mR_fn . A_r: the sum of the max ranges times the bin width in radians.
+    pub fn track_length(&self, bin_width_rad: f64) -> f64 {
+        self.0.iter().map(|&(_, r)| r as f64).sum::<f64>() * bin_width_rad
+    }
+
+    /// Ma_fn = 1/2 mR_fn^2 . A_r (the paper prints this equation under the name Ml).
+    pub fn detection_area(&self, bin_width_rad: f64) -> f64 {
+        0.5 * self
+            .0
+            .iter()
+            .map(|&(_, r)| (r as f64) * (r as f64))
+            .sum::<f64>()
+            * bin_width_rad
+    }
+
+    /// Heap bytes held.
+    pub fn heap_bytes(&self) -> usize {
+        self.0.capacity() * std::mem::size_of::<(u16, f32)>()
+    }
+}
+
+/// A set of bearing bins, as a bitset allocated on first use.
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct BinSet(Vec<u64>);
+
+impl BinSet {
+    #[inline]
+    fn ensure(&mut self, bins: usize) {
+        let words = bins.div_ceil(64);
+        if self.0.len() < words {
+            self.0.resize(words, 0);
+        }
+    }
+
+    /// Marks one bin.
+    #[inline]
+    pub fn mark(&mut self, bin: u16, bins: usize) {
+        self.ensure(bins);
+        self.0[bin as usize / 64] |= 1 << (bin % 64);
+    }
+
+    /// Whether a bin is marked.
+    pub fn contains(&self, bin: u16) -> bool {
+        self.0
+            .get(bin as usize / 64)
+            .is_some_and(|w| w & (1 << (bin % 64)) != 0)
+    }
+
+    /// Marks every bin the bearing passes through going from `from` to `to` (radians) the
+    /// shorter way round: the bins of round(from / w) to round(to / w).
+    pub fn mark_arc(&mut self, from: f64, to: f64, bins: usize) {
+        let scale = bins as f64 / std::f64::consts::TAU;
+        let start = from * scale;
+        let mut delta = (to - from) * scale;
+        // Wrap the difference into (-B/2, B/2]: the shorter arc.
+        let half = bins as f64 / 2.0;
+        delta -= (delta / bins as f64).round() * bins as f64;
+        if delta <= -half {
+            delta += bins as f64;
+        }
+        let first = start.round() as i64;
+        let last = (start + delta).round() as i64;
+        let step = if last >= first { 1 } else { -1 };
+        let mut k = first;
+        loop {
+            self.mark(k.rem_euclid(bins as i64) as u16, bins);
+            if k == last {
+                break;
+            }
+            k += step;
+        }
+    }
+
+    /// Number of marked bins.
+    pub fn count(&self) -> usize {
+        self.0.iter().map(|w| w.count_ones() as usize).sum()
+    }
+
+    /// Adds every bin of `other`.
+    pub fn union(&mut self, other: &BinSet) {
+        if self.0.len() < other.0.len() {
+            self.0.resize(other.0.len(), 0);
+        }
+        for (a, b) in self.0.iter_mut().zip(&other.0) {
+            *a |= b;
+        }
+    }
+
+    /// Heap bytes held.
+    pub fn heap_bytes(&self) -> usize {
+        self.0.capacity() * 8
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn deg(d: f64) -> f64 {
+        d.to_radians()
+    }
+
+    #[test]
+    fn rounding_wraps_at_zero_and_360() {
+        assert_eq!(bearing_bin(deg(359.6), 360), 0);
+        assert_eq!(bearing_bin(deg(-0.2), 360), 0);
+        assert_eq!(bearing_bin(deg(0.49), 360), 0);
+        assert_eq!(bearing_bin(deg(0.51), 360), 1);
+        assert_eq!(bearing_bin(deg(-1.0), 360), 359);
+        assert_eq!(bearing_bin(deg(180.0), 360), 180);
+        assert_eq!(bearing_bin(deg(-180.0), 360), 180);
+        // 5-degree bins: 72 of them.
+        assert_eq!(bearing_bin(deg(12.4), 72), 2);
+        assert_eq!(bearing_bin(deg(357.6), 72), 0);
+    }
+
+    #[test]
+    fn bearing_points_from_landmark_to_vehicle() {
+        assert!((bearing(0.0, 0.0, 10.0, 0.0) - 0.0).abs() < 1e-12);
+        assert!((bearing(0.0, 0.0, 0.0, 10.0) - deg(90.0)).abs() < 1e-12);
+        assert!((bearing(5.0, 5.0, 5.0, 0.0) - deg(-90.0)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_same_bin_from_two_ranges_keeps_the_larger() {
+        let mut b = DetectedBins::default();
+        b.record(10, 5.0);
+        b.record(10, 12.0);
+        b.record(10, 7.0);
+        b.record(3, 2.0);
+        assert_eq!(b.iter().collect::<Vec<_>>(), vec![(3, 2.0), (10, 12.0)]);
+        let w = deg(1.0);
+        assert!((b.track_length(w) - 14.0 * w).abs() < 1e-12);
+        assert!((b.detection_area(w) - 0.5 * (4.0 + 144.0) * w).abs() < 1e-12);
+    }
+
+    #[test]
+    fn merge_is_union_with_max() {
+        let mut a = DetectedBins::default();
+        a.record(1, 1.0);
+        a.record(5, 9.0);
+        let mut b = DetectedBins::default();
+        b.record(5, 10.0);
+        b.record(7, 3.0);
+        let mut ab = a.clone();
+        ab.merge(&b);
+        let mut ba = b.clone();
+        ba.merge(&a);
+        assert_eq!(ab, ba);
+        assert_eq!(
+            ab.iter().collect::<Vec<_>>(),
+            vec![(1, 1.0), (5, 10.0), (7, 3.0)]
+        );
+    }
+
+    #[test]
+    fn arcs_take_the_shorter_way_and_wrap() {
+        let mut s = BinSet::default();
+        s.mark_arc(deg(350.2), deg(10.4), 360);
+        // bins 350..359 and 0..10: 21 bins
+        assert_eq!(s.count(), 21);
+        assert!(s.contains(355) && s.contains(0) && s.contains(10) && !s.contains(11));
+        let mut r = BinSet::default();
+        r.mark_arc(deg(10.4), deg(350.2), 360); // the same arc, backwards
+        assert_eq!(r, s);
+        let mut one = BinSet::default();
+        one.mark_arc(deg(42.1), deg(42.3), 360);
+        assert_eq!(one.count(), 1);
+        let mut half = BinSet::default();
+        half.mark_arc(deg(0.0), deg(179.0), 360);
+        assert_eq!(half.count(), 180);
+    }
+
+    #[test]
+    fn union_counts_once() {
+        let mut a = BinSet::default();
+        a.mark(3, 360);
+        a.mark(300, 360);
+        let mut b = BinSet::default();
+        b.mark(3, 360);
+        a.union(&b);
+        assert_eq!(a.count(), 2);
+        assert!(BinSet::default().count() == 0);
+    }
+}

@@ -1,0 +1,329 @@
+//! [`Core`]: the deterministic state machine every adapter drives.
+
+use super::accumulator::{LandmarkAccumulator, LandmarkPredictors};
+use super::events::{seconds, Pose, PriorLandmark, Scan};
+use super::landmarks::{LandmarkInfo, LandmarkTable, MapUpdate};
+use super::params::{CoreParams, ParamError};
+use super::session::{
+    ActiveSession, DataQuality, Finished, SessionCounts, SessionId, SessionRecord, Timing,
+};
+use std::collections::{BTreeSet, VecDeque};
+
+/// What the core asks its adapter to do, in the order it happened.
+#[derive(Debug, Clone, PartialEq)]
+pub enum CoreOutput {
+    /// A session completed and was merged into the totals: persist it, then refit.
+    SessionCompleted(SessionRecord),
+    /// A session ended without being counted.
+    SessionDiscarded {
+        /// Its source.
+        source: String,
+        /// Why: no pose, or already completed (the same bag replayed).
+        reason: DiscardReason,
+        /// What it took in.
+        counts: SessionCounts,
+        /// Its data quality.
+        quality: DataQuality,
+    },
+}
+
+/// Why a session was not counted.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum DiscardReason {
+    /// No pose was committed.
+    NoPose,
+    /// A session with this id is already complete.
+    Duplicate(SessionId),
+}
+
+/// The scoring core: prior map, sessions, accumulators and labels. It does no I/O and reads
+/// no clock; every input carries its stamp.
+///
+/// Call order: [`Core::set_source`] before a drive's events; [`Core::handle_prior_map`],
+/// [`Core::handle_pose`] and [`Core::handle_scan`] in any interleaving; [`Core::end_session`]
+/// at the end of a drive (a pose gap over `session_gap_s` also ends one); then drain
+/// [`Core::poll_output`]. [`Core::predictors`] reads the current table at any time.
+///
+/// ```
+/// use map_scorer::core::{Core, CoreParams, Pose, PriorLandmark, LandmarkClass, Scan, Match};
+/// let mut core = Core::new(CoreParams::default()).unwrap();
+/// core.handle_prior_map(&[PriorLandmark { id: 7, class: LandmarkClass::Pole, position: [10.0, 0.0, 0.0] }]);
+/// core.set_source("example");
+/// for i in 0..50 {
+///     let stamp = i * 100_000_000; // 10 Hz
+///     core.handle_pose(Pose { stamp, x: i as f64 * 0.5, y: -5.0, yaw: 0.0, covariance: None });
+///     core.handle_scan(Scan { stamp, matches: vec![Match { landmark_id: 7, observed: [0.0; 3] }] });
+/// }
+/// core.end_session();
+/// let rows = core.predictors(false);
+/// assert_eq!(rows[0].detections, 50);
+/// assert_eq!(rows[0].empirical_probability, 1.0);
+/// ```
+#[derive(Debug)]
+pub struct Core {
+    params: CoreParams,
+    timing: Timing,
+    table: LandmarkTable,
+    totals: Vec<LandmarkAccumulator>,
+    completed: BTreeSet<SessionId>,
+    session_count: u32,
+    quality_total: DataQuality,
+    source: String,
+    session: Option<ActiveSession>,
+    outputs: VecDeque<CoreOutput>,
+}
+
+impl Core {
+    /// A core with no map and no history.
+    pub fn new(params: CoreParams) -> Result<Core, ParamError> {
+        params.validate()?;
+        let timing = Timing {
+            horizon: seconds(params.late_pose_wait_s),
+            tolerance: seconds(params.match_pose_tolerance_s),
+            observe_gap: seconds(params.observe_gap_s),
+            trail_spacing: params.trail_spacing_m,
+            radius: params.trajectory_radius_m,
+            bins: params.bin_count(),
+        };
+        Ok(Core {
+            params,
+            timing,
+            table: LandmarkTable::default(),
+            totals: Vec::new(),
+            completed: BTreeSet::new(),
+            session_count: 0,
+            quality_total: DataQuality::default(),
+            source: "unnamed".into(),
+            session: None,
+            outputs: VecDeque::new(),
+        })
+    }
+
+    /// A core restored from stored state: the landmark table and the completed sessions
+    /// (merged in any order: the result is the same). Returns the core and the number of
+    /// accumulator entries whose landmark id the table does not hold (skipped).
+    pub fn restore(
+        params: CoreParams,
+        landmarks: Vec<LandmarkInfo>,
+        sessions: &[SessionRecord],
+    ) -> Result<(Core, usize), ParamError> {
+        let mut core = Core::new(params)?;
+        core.table = LandmarkTable::restore(landmarks, core.neighbour_radius(), core.cell());
+        core.totals = vec![LandmarkAccumulator::default(); core.table.len()];
+        let mut skipped = 0;
+        for record in sessions {
+            skipped += core.merge_record(record);
+        }
+        Ok((core, skipped))
+    }
+
+    fn neighbour_radius(&self) -> f64 {
+        self.params.neighbour_radius_m
+    }
+
+    fn cell(&self) -> f64 {
+        self.params
+            .neighbour_radius_m
+            .max(self.params.trajectory_radius_m)
+    }
+
+    /// Adds a completed session to the totals; returns entries skipped for unknown ids.
+    fn merge_record(&mut self, record: &SessionRecord) -> usize {
+        if !self.completed.insert(record.id.clone()) {
+            return 0;
+        }
+        self.session_count += 1;
+        self.quality_total.add(&record.quality);
+        let mut skipped = 0;
+        for (id, acc) in &record.landmarks {
+            match self.table.index(*id) {
+                Some(i) => self.totals[i as usize].merge(acc),
+                None => skipped += 1,
+            }
+        }
+        skipped
+    }
+
+    /// The parameters in force.
+    pub fn params(&self) -> &CoreParams {
+        &self.params
+    }
+
+    /// Names the source of the events that follow (bag file name, node start): part of
+    /// the next session's identity.
+    pub fn set_source(&mut self, source: impl Into<String>) {
+        self.source = source.into();
+    }
+
+    /// A (new) prior map. Known ids keep their history; ids left out are kept, marked absent.
+    pub fn handle_prior_map(&mut self, map: &[PriorLandmark]) -> MapUpdate {
+        let update = self.table.apply(map, self.neighbour_radius(), self.cell());
+        self.totals
+            .resize(self.table.len(), LandmarkAccumulator::default());
+        if let Some(session) = &mut self.session {
+            session.grow(self.table.len());
+        }
+        update
+    }
+
+    /// A vehicle pose. Starts a session if none is running; a stamp gap over
+    /// `session_gap_s`, forwards or backwards, ends the running one and starts another.
+    pub fn handle_pose(&mut self, pose: Pose) {
+        if !(pose.x.is_finite() && pose.y.is_finite() && pose.yaw.is_finite()) {
+            let session = self.session_mut();
+            session.counts.poses_in += 1;
+            session.quality.non_finite += 1;
+            return;
+        }
+        let gap = seconds(self.params.session_gap_s);
+        if let Some(w) = self.session.as_ref().and_then(|s| s.watermark()) {
+            if pose.stamp > w + gap {
+                self.end_session();
+            } else if pose.stamp < w - gap {
+                self.session_mut().quality.time_jump_back += 1;
+                self.end_session();
+            }
+        }
+        let (table, timing) = (&self.table, &self.timing);
+        let session = self
+            .session
+            .get_or_insert_with(|| ActiveSession::new(self.source.clone(), table.len()));
+        session.handle_pose(pose, table, timing);
+    }
+
+    /// The matches of one scan. Matches holding NaN or infinity are dropped and counted.
+    pub fn handle_scan(&mut self, mut scan: Scan) {
+        let before = scan.matches.len();
+        scan.matches
+            .retain(|m| m.observed.iter().all(|v| v.is_finite()));
+        let dropped = (before - scan.matches.len()) as u64;
+        let session = self.session_mut();
+        session.quality.non_finite += dropped;
+        session.counts.matches_in += dropped;
+        let (table, timing) = (&self.table, &self.timing);
+        if let Some(session) = &mut self.session {
+            session.handle_scan(scan, table, timing);
+        }
+    }
+
+    fn session_mut(&mut self) -> &mut ActiveSession {
+        let count = self.table.len();
+        let source = &self.source;
+        self.session
+            .get_or_insert_with(|| ActiveSession::new(source.clone(), count))
+    }
+
+    /// Whether a session is running.
+    pub fn in_session(&self) -> bool {
+        self.session.is_some()
+    }
+
+    /// The running session's newest pose stamp.
+    pub fn session_watermark(&self) -> Option<i64> {
+        self.session.as_ref().and_then(|s| s.watermark())
+    }
+
+    /// Ends the running session: everything waiting is committed, and the session is merged
+    /// into the totals (or discarded when it had no pose or was already completed). The
+    /// outcome is queued for [`Core::poll_output`] and returned.
+    pub fn end_session(&mut self) -> Option<CoreOutput> {
+        let mut session = self.session.take()?;
+        session.flush(&self.table, &self.timing);
+        let output = match session.finish(&self.table) {
+            Finished::Record(record) => {
+                if self.completed.contains(&record.id) {
+                    CoreOutput::SessionDiscarded {
+                        source: record.id.source.clone(),
+                        reason: DiscardReason::Duplicate(record.id.clone()),
+                        counts: record.counts,
+                        quality: record.quality,
+                    }
+                } else {
+                    self.merge_record(&record);
+                    CoreOutput::SessionCompleted(record)
+                }
+            }
+            Finished::NoPose {
+                source,
+                counts,
+                quality,
+            } => CoreOutput::SessionDiscarded {
+                source,
+                reason: DiscardReason::NoPose,
+                counts,
+                quality,
+            },
+        };
+        self.outputs.push_back(output.clone());
+        Some(output)
+    }
+
+    /// The next thing the adapter must act on.
+    pub fn poll_output(&mut self) -> Option<CoreOutput> {
+        self.outputs.pop_front()
+    }
+
+    /// Completed sessions counted.
+    pub fn session_count(&self) -> u32 {
+        self.session_count
+    }
+
+    /// The ids of the completed sessions.
+    pub fn completed_sessions(&self) -> &BTreeSet<SessionId> {
+        &self.completed
+    }
+
+    /// Data-quality counters summed over completed sessions.
+    pub fn quality_total(&self) -> &DataQuality {
+        &self.quality_total
+    }
+
+    /// The running session's counters so far.
+    pub fn session_quality(&self) -> Option<(&SessionCounts, &DataQuality)> {
+        self.session.as_ref().map(|s| (&s.counts, &s.quality))
+    }
+
+    /// Every landmark known, by index.
+    pub fn landmarks(&self) -> &[LandmarkInfo] {
+        self.table.all()
+    }
+
+    /// The merged accumulators of the completed sessions, by landmark index.
+    pub fn totals(&self) -> &[LandmarkAccumulator] {
+        &self.totals
+    }
+
+    /// One predictor row per known landmark, from the completed sessions, plus the running
+    /// session's partial accumulators when `include_running` (labels count completed
+    /// sessions only).
+    pub fn predictors(&self, include_running: bool) -> Vec<LandmarkPredictors> {
+        let mut accs = self.totals.clone();
+        if include_running {
+            if let Some(session) = &self.session {
+                for (i, acc) in session.partial() {
+                    let mut partial = acc.clone();
+                    partial.sessions_observed = 0;
+                    partial.sessions_exposed = 0;
+                    accs[i].merge(&partial);
+                }
+            }
+        }
+        let cr = self.table.concentration();
+        self.table
+            .all()
+            .iter()
+            .zip(&accs)
+            .enumerate()
+            .map(|(i, (info, acc))| {
+                LandmarkPredictors::compute(
+                    info,
+                    acc,
+                    cr[i],
+                    self.params.bearing_bin_deg,
+                    self.session_count,
+                    self.params.label_mode,
+                )
+            })
+            .collect()
+    }
+}

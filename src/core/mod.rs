@@ -1,0 +1,27 @@
+//! The scoring core: a pure, deterministic state machine fed with timestamped events.
+//!
+//! No I/O, no clock, no tokio, no ros2-client: the live node, bag replay and the simulator
+//! all drive the same [`Core`], so the same messages give the same result through any door.
+//!
+//! - [`events`]: what goes in (prior map, poses, matched scans), with stamps in nanoseconds.
+//! - [`session`]: one drive: reordering by stamp, scan-to-pose association, the trail.
+//! - [`accumulator`]: per-landmark predictor accumulators (Berrio et al., Section III-A),
+//!   mergeable across sessions, and the predictor row with its label.
+//! - [`landmarks`]: the prior map, its history and the concentration ratio Cr_n.
+//! - [`bins`], [`spatial`]: bearing bins and the grid index behind the radius queries.
+
+pub mod accumulator;
+pub mod bins;
+pub mod engine;
+pub mod events;
+pub mod landmarks;
+pub mod params;
+pub mod session;
+pub mod spatial;
+
+pub use accumulator::{LandmarkAccumulator, LandmarkPredictors};
+pub use engine::{Core, CoreOutput, DiscardReason};
+pub use events::{LandmarkClass, Match, Pose, PriorLandmark, Scan, Stamp};
+pub use landmarks::{LandmarkInfo, MapUpdate};
+pub use params::{CoreParams, LabelMode, ParamError};
+pub use session::{DataQuality, SessionCounts, SessionId, SessionRecord};

@@ -1,0 +1,192 @@
+//! The core's parameters, by the names the node, replay and `config/map_scorer.yaml` share.
+
+use serde::{Deserialize, Serialize};
+use std::path::PathBuf;
+
+/// How the empirical-probability label is normalised.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum LabelMode {
+    /// Sessions observed / sessions in which the vehicle came within the trajectory radius.
+    #[default]
+    Exposed,
+    /// Sessions observed / all sessions: the paper's definition (identical when every
+    /// session drives the whole route).
+    All,
+}
+
+impl std::str::FromStr for LabelMode {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "exposed" => Ok(LabelMode::Exposed),
+            "all" => Ok(LabelMode::All),
+            other => Err(format!(
+                "label_mode must be 'exposed' or 'all', not '{other}'"
+            )),
+        }
+    }
+}
+
+/// Parameters of the scoring core (Berrio et al. defaults where the paper gives them).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct CoreParams {
+    /// Frame of the prior map and of the vehicle poses.
+    pub map_frame: String,
+    /// A pose may be used for a match when it lies within this many seconds of the match
+    /// stamp (both bracketing poses must, for interpolation).
+    pub match_pose_tolerance_s: f64,
+    /// Reorder horizon in stamp time: a match waits this long for its bracketing poses, and
+    /// a pose older than the newest pose by more than this is dropped as late.
+    pub late_pose_wait_s: f64,
+    /// Width of a bearing bin (the paper: 1 degree); must divide 360.
+    pub bearing_bin_deg: f64,
+    /// Radius of the concentration ratio's neighbourhood (the paper: 30 m).
+    pub neighbour_radius_m: f64,
+    /// Radius within which the trajectory counts for the possible spanned angle and for
+    /// exposure (the paper: 30 m).
+    pub trajectory_radius_m: f64,
+    /// Spacing of the decimated per-session trail.
+    pub trail_spacing_m: f64,
+    /// Detections further apart than this do not add driven distance (the baseline score).
+    pub observe_gap_s: f64,
+    /// How labels are normalised.
+    pub label_mode: LabelMode,
+    /// A pose-stamp gap longer than this ends a session.
+    pub session_gap_s: f64,
+    /// Where the state store lives (`--state` overrides it).
+    pub state_dir: Option<PathBuf>,
+}
+
+impl Default for CoreParams {
+    fn default() -> Self {
+        CoreParams {
+            map_frame: "map".into(),
+            match_pose_tolerance_s: 0.2,
+            late_pose_wait_s: 1.0,
+            bearing_bin_deg: 1.0,
+            neighbour_radius_m: 30.0,
+            trajectory_radius_m: 30.0,
+            trail_spacing_m: 0.25,
+            observe_gap_s: 2.0,
+            label_mode: LabelMode::Exposed,
+            session_gap_s: 60.0,
+            state_dir: None,
+        }
+    }
+}
+
+/// A parameter value that cannot work.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("parameter {name} = {value}: {reason}")]
+pub struct ParamError {
+    /// The parameter's name.
+    pub name: &'static str,
+    /// The value given.
+    pub value: String,
+    /// What is wrong with it.
+    pub reason: String,
+}
+
+impl CoreParams {
+    /// Checks every value; the first bad one is the error.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        let positive = |name: &'static str, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(ParamError {
+                    name,
+                    value: v.to_string(),
+                    reason: "must be a finite number above 0".into(),
+                })
+            }
+        };
+        let non_negative = |name: &'static str, v: f64| {
+            if v.is_finite() && v >= 0.0 {
+                Ok(())
+            } else {
+                Err(ParamError {
+                    name,
+                    value: v.to_string(),
+                    reason: "must be a finite number, 0 or more".into(),
+                })
+            }
+        };
+        non_negative("match_pose_tolerance_s", self.match_pose_tolerance_s)?;
+        non_negative("late_pose_wait_s", self.late_pose_wait_s)?;
+        positive("bearing_bin_deg", self.bearing_bin_deg)?;
+        positive("neighbour_radius_m", self.neighbour_radius_m)?;
+        positive("trajectory_radius_m", self.trajectory_radius_m)?;
+        positive("trail_spacing_m", self.trail_spacing_m)?;
+        non_negative("observe_gap_s", self.observe_gap_s)?;
+        positive("session_gap_s", self.session_gap_s)?;
+        let bins = 360.0 / self.bearing_bin_deg;
+        if self.bearing_bin_deg > 360.0 || (bins - bins.round()).abs() > 1e-9 {
+            return Err(ParamError {
+                name: "bearing_bin_deg",
+                value: self.bearing_bin_deg.to_string(),
+                reason: "must divide 360 degrees into a whole number of bins".into(),
+            });
+        }
+        if self.session_gap_s <= self.late_pose_wait_s {
+            return Err(ParamError {
+                name: "session_gap_s",
+                value: self.session_gap_s.to_string(),
+                reason: format!(
+                    "must exceed late_pose_wait_s ({}), or every late pose would end a session",
+                    self.late_pose_wait_s
+                ),
+            });
+        }
+        if self.map_frame.is_empty() {
+            return Err(ParamError {
+                name: "map_frame",
+                value: String::new(),
+                reason: "must not be empty".into(),
+            });
+        }
+        Ok(())
+    }
+
+    /// Number of bearing bins around a landmark.
+    pub fn bin_count(&self) -> usize {
+        (360.0 / self.bearing_bin_deg).round() as usize
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_the_papers_and_valid() {
+        let p = CoreParams::default();
+        p.validate().unwrap();
+        assert_eq!(p.bin_count(), 360);
+        assert_eq!(p.neighbour_radius_m, 30.0);
+    }
+
+    #[test]
+    fn bad_values_name_the_parameter() {
+        let p = CoreParams {
+            bearing_bin_deg: 7.0,
+            ..CoreParams::default()
+        };
+        assert_eq!(p.validate().unwrap_err().name, "bearing_bin_deg");
+        let p = CoreParams {
+            trajectory_radius_m: f64::NAN,
+            ..CoreParams::default()
+        };
+        let e = p.validate().unwrap_err();
+        assert_eq!(e.name, "trajectory_radius_m");
+        assert!(e.to_string().contains("NaN"), "{e}");
+        let p = CoreParams {
+            session_gap_s: 0.5,
+            ..CoreParams::default()
+        };
+        assert_eq!(p.validate().unwrap_err().name, "session_gap_s");
+        assert!("sometimes".parse::<LabelMode>().is_err());
+    }
+}

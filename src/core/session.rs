@@ -1,0 +1,488 @@
+//! One drive: reordering by stamp, matching scans to poses, the trail, and what the session
+//! saw of each landmark.
+//!
+//! Everything runs on message stamps. Poses and scans wait in stamp-ordered buffers until the
+//! newest pose stamp W has moved far enough past them that nothing arriving later may change
+//! them: a pose is committed once its stamp <= W - H (H = `late_pose_wait_s`), and a scan at
+//! stamp t once t + tol <= W - H (tol = `match_pose_tolerance_s`), when every pose that could
+//! bracket it is final. A pose arriving with a stamp below W - H is dropped as late. So the
+//! arrival order of messages inside the horizon never changes the result, and live and
+//! replayed data agree bit for bit.
+
+use super::accumulator::LandmarkAccumulator;
+use super::bins::{bearing, bearing_bin};
+use super::events::{Pose, Scan, Stamp};
+use super::landmarks::LandmarkTable;
+use serde::{Deserialize, Serialize};
+use std::collections::{BTreeMap, VecDeque};
+
+/// A session's identity: its source (bag file name, or the node's start) and the stamp of
+/// its first pose. The same bag replayed twice gives the same id, so it is counted once.
+#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+pub struct SessionId {
+    /// Where the data came from.
+    pub source: String,
+    /// Stamp of the first pose.
+    pub first_stamp: Stamp,
+}
+
+/// Data-quality counters of a session. Fields marked "dropped" lost the message (or match);
+/// the others are informational. None of these ever corrupts an accumulator.
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct DataQuality {
+    /// Dropped matches whose landmark id is not in the prior map.
+    pub unknown_id: u64,
+    /// Dropped poses or matches holding NaN or infinity.
+    pub non_finite: u64,
+    /// Poses or scans that arrived after a later-stamped one (accepted: within the horizon).
+    pub out_of_order: u64,
+    /// Dropped poses older than the reorder horizon behind the newest pose.
+    pub late_pose: u64,
+    /// Dropped scans older than the poses kept for matching (their matches count in no_pose).
+    pub late_scan: u64,
+    /// Dropped poses or scans repeating a stamp already seen.
+    pub duplicate_stamp: u64,
+    /// Pose stamps that jumped back by more than the session gap (a bag looped): the
+    /// session ended there and a new one began.
+    pub time_jump_back: u64,
+    /// Dropped matches with no pose within the tolerance of their stamp.
+    pub no_pose: u64,
+}
+
+impl DataQuality {
+    /// Adds another session's counters.
+    pub fn add(&mut self, other: &DataQuality) {
+        self.unknown_id += other.unknown_id;
+        self.non_finite += other.non_finite;
+        self.out_of_order += other.out_of_order;
+        self.late_pose += other.late_pose;
+        self.late_scan += other.late_scan;
+        self.duplicate_stamp += other.duplicate_stamp;
+        self.time_jump_back += other.time_jump_back;
+        self.no_pose += other.no_pose;
+    }
+
+    /// (reason, count) pairs, in a stable order.
+    pub fn reasons(&self) -> [(&'static str, u64); 8] {
+        [
+            ("unknown_id", self.unknown_id),
+            ("non_finite", self.non_finite),
+            ("out_of_order", self.out_of_order),
+            ("late_pose", self.late_pose),
+            ("late_scan", self.late_scan),
+            ("duplicate_stamp", self.duplicate_stamp),
+            ("time_jump_back", self.time_jump_back),
+            ("no_pose", self.no_pose),
+        ]
+    }
+}
+
+/// How much a session took in and used.
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct SessionCounts {
+    /// Poses received.
+    pub poses_in: u64,
+    /// Poses committed to the trajectory.
+    pub poses_used: u64,
+    /// Scans received.
+    pub scans_in: u64,
+    /// Matches received.
+    pub matches_in: u64,
+    /// Matches that updated an accumulator.
+    pub matches_used: u64,
+}
+
+/// A completed session, as the store keeps it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SessionRecord {
+    /// Identity.
+    pub id: SessionId,
+    /// Last committed pose stamp.
+    pub last_stamp: Stamp,
+    /// Path length driven, metres.
+    pub distance_m: f64,
+    /// Intake.
+    pub counts: SessionCounts,
+    /// Data quality.
+    pub quality: DataQuality,
+    /// The decimated trail, (x, y) every `trail_spacing_m`.
+    pub trail: Vec<[f64; 2]>,
+    /// What the session saw of each landmark it matched or came near: (id, accumulator).
+    pub landmarks: Vec<(u64, LandmarkAccumulator)>,
+}
+
+/// How a session ended.
+pub(crate) enum Finished {
+    Record(SessionRecord),
+    /// No pose was ever committed: nothing to count.
+    NoPose {
+        source: String,
+        counts: SessionCounts,
+        quality: DataQuality,
+    },
+}
+
+/// Parameters in the units the session works in.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Timing {
+    pub horizon: Stamp,
+    pub tolerance: Stamp,
+    pub observe_gap: Stamp,
+    pub trail_spacing: f64,
+    pub radius: f64,
+    pub bins: usize,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct CommittedPose {
+    stamp: Stamp,
+    x: f64,
+    y: f64,
+    yaw: f64,
+    /// Path length driven since the session's first pose.
+    s: f64,
+}
+
+#[derive(Debug, Clone, Default)]
+struct SessionLandmark {
+    acc: LandmarkAccumulator,
+    exposed: bool,
+    /// (stamp, path length) of the latest detection, for the driven-distance predictor.
+    last_detection: Option<(Stamp, f64)>,
+}
+
+/// The session in progress.
+#[derive(Debug)]
+pub(crate) struct ActiveSession {
+    source: String,
+    first_stamp: Option<Stamp>,
+    /// W: the newest pose stamp seen.
+    watermark: Option<Stamp>,
+    newest_scan: Option<Stamp>,
+    pending_poses: BTreeMap<Stamp, Pose>,
+    pending_scans: BTreeMap<Stamp, Scan>,
+    window: VecDeque<CommittedPose>,
+    last_committed: Option<CommittedPose>,
+    last_scan_done: Option<Stamp>,
+    trail: Vec<[f64; 2]>,
+    landmarks: Vec<SessionLandmark>,
+    pub counts: SessionCounts,
+    pub quality: DataQuality,
+}
+
+impl ActiveSession {
+    pub fn new(source: String, landmark_count: usize) -> Self {
+        ActiveSession {
+            source,
+            first_stamp: None,
+            watermark: None,
+            newest_scan: None,
+            pending_poses: BTreeMap::new(),
+            pending_scans: BTreeMap::new(),
+            window: VecDeque::new(),
+            last_committed: None,
+            last_scan_done: None,
+            trail: Vec::new(),
+            landmarks: vec![SessionLandmark::default(); landmark_count],
+            counts: SessionCounts::default(),
+            quality: DataQuality::default(),
+        }
+    }
+
+    /// The newest pose stamp seen.
+    pub fn watermark(&self) -> Option<Stamp> {
+        self.watermark
+    }
+
+    /// Follows a prior map that grew.
+    pub fn grow(&mut self, landmark_count: usize) {
+        if self.landmarks.len() < landmark_count {
+            self.landmarks
+                .resize(landmark_count, SessionLandmark::default());
+        }
+    }
+
+    /// Takes a pose the engine has already checked against the session gap.
+    pub fn handle_pose(&mut self, pose: Pose, table: &LandmarkTable, t: &Timing) {
+        self.counts.poses_in += 1;
+        if let Some(w) = self.watermark {
+            if pose.stamp < w - t.horizon {
+                self.quality.late_pose += 1;
+                return;
+            }
+            if pose.stamp < w {
+                self.quality.out_of_order += 1;
+            }
+        }
+        let committed_dup = self.last_committed.is_some_and(|c| pose.stamp <= c.stamp);
+        if committed_dup || self.pending_poses.contains_key(&pose.stamp) {
+            self.quality.duplicate_stamp += 1;
+            return;
+        }
+        self.pending_poses.insert(pose.stamp, pose);
+        self.watermark = Some(self.watermark.map_or(pose.stamp, |w| w.max(pose.stamp)));
+        self.advance(table, t);
+    }
+
+    /// Takes a scan (its non-finite matches already counted and removed by the engine).
+    pub fn handle_scan(&mut self, scan: Scan, table: &LandmarkTable, t: &Timing) {
+        self.counts.scans_in += 1;
+        self.counts.matches_in += scan.matches.len() as u64;
+        if let Some(w) = self.watermark {
+            // Older than the poses kept for matching: nothing can place it any more.
+            if scan.stamp < w - 2 * t.horizon - t.tolerance {
+                self.quality.late_scan += 1;
+                self.quality.no_pose += scan.matches.len() as u64;
+                return;
+            }
+        }
+        if self.newest_scan.is_some_and(|n| scan.stamp < n) {
+            self.quality.out_of_order += 1;
+        }
+        if self.pending_scans.contains_key(&scan.stamp) || self.last_scan_done == Some(scan.stamp) {
+            self.quality.duplicate_stamp += 1;
+            return;
+        }
+        self.newest_scan = Some(self.newest_scan.map_or(scan.stamp, |n| n.max(scan.stamp)));
+        self.pending_scans.insert(scan.stamp, scan);
+        self.advance(table, t);
+    }
+
+    /// Commits whatever the watermark has made final.
+    fn advance(&mut self, table: &LandmarkTable, t: &Timing) {
+        let Some(w) = self.watermark else { return };
+        let final_before = w - t.horizon;
+        while let Some(entry) = self.pending_poses.first_entry() {
+            if *entry.key() > final_before {
+                break;
+            }
+            let pose = entry.remove();
+            self.commit_pose(pose, table, t);
+        }
+        while let Some(entry) = self.pending_scans.first_entry() {
+            if *entry.key() + t.tolerance > final_before {
+                break;
+            }
+            let scan = entry.remove();
+            self.commit_scan(scan, table, t);
+        }
+        // Keep the poses a late scan could still need (see handle_scan).
+        let keep_from = w - 2 * t.horizon - 2 * t.tolerance;
+        while self.window.len() > 1 && self.window[1].stamp < keep_from {
+            self.window.pop_front();
+        }
+    }
+
+    /// Commits everything still waiting: the end of the session.
+    pub fn flush(&mut self, table: &LandmarkTable, t: &Timing) {
+        while let Some((_, pose)) = self.pending_poses.pop_first() {
+            self.commit_pose(pose, table, t);
+        }
+        while let Some((_, scan)) = self.pending_scans.pop_first() {
+            self.commit_scan(scan, table, t);
+        }
+        // The trail ends where the vehicle did.
+        if let Some(last) = self.last_committed {
+            let end = [last.x, last.y];
+            if let Some(&prev) = self.trail.last() {
+                if prev != end {
+                    self.sweep(prev, end, table, t);
+                    self.trail.push(end);
+                }
+            }
+        }
+    }
+
+    fn commit_pose(&mut self, pose: Pose, table: &LandmarkTable, t: &Timing) {
+        let s = self
+            .last_committed
+            .map_or(0.0, |l| l.s + (pose.x - l.x).hypot(pose.y - l.y));
+        let committed = CommittedPose {
+            stamp: pose.stamp,
+            x: pose.x,
+            y: pose.y,
+            yaw: pose.yaw,
+            s,
+        };
+        self.first_stamp.get_or_insert(pose.stamp);
+        self.window.push_back(committed);
+        self.last_committed = Some(committed);
+        self.counts.poses_used += 1;
+        let here = [pose.x, pose.y];
+        match self.trail.last() {
+            None => {
+                self.sweep(here, here, table, t);
+                self.trail.push(here);
+            }
+            Some(&prev) if (here[0] - prev[0]).hypot(here[1] - prev[1]) >= t.trail_spacing => {
+                self.sweep(prev, here, table, t);
+                self.trail.push(here);
+            }
+            _ => {}
+        }
+    }
+
+    /// The vehicle pose at `stamp`: a pose with exactly that stamp, or the interpolation of
+    /// the two bracketing poses when both lie within the tolerance (linear in position and
+    /// path length, the shorter arc in yaw).
+    fn pose_at(&self, stamp: Stamp, t: &Timing) -> Option<CommittedPose> {
+        let i = self.window.partition_point(|p| p.stamp < stamp);
+        if let Some(p) = self.window.get(i) {
+            if p.stamp == stamp {
+                return Some(*p);
+            }
+        }
+        let before = self.window.get(i.checked_sub(1)?)?;
+        let after = self.window.get(i)?;
+        if stamp - before.stamp > t.tolerance || after.stamp - stamp > t.tolerance {
+            return None;
+        }
+        let f = (stamp - before.stamp) as f64 / (after.stamp - before.stamp) as f64;
+        let lerp = |a: f64, b: f64| a + f * (b - a);
+        let dyaw = (after.yaw - before.yaw + std::f64::consts::PI)
+            .rem_euclid(std::f64::consts::TAU)
+            - std::f64::consts::PI;
+        Some(CommittedPose {
+            stamp,
+            x: lerp(before.x, after.x),
+            y: lerp(before.y, after.y),
+            yaw: before.yaw + f * dyaw,
+            s: lerp(before.s, after.s),
+        })
+    }
+
+    fn commit_scan(&mut self, scan: Scan, table: &LandmarkTable, t: &Timing) {
+        self.last_scan_done = Some(scan.stamp);
+        let Some(vehicle) = self.pose_at(scan.stamp, t) else {
+            self.quality.no_pose += scan.matches.len() as u64;
+            return;
+        };
+        let positions = table.all();
+        for m in &scan.matches {
+            let Some(n) = table.index(m.landmark_id) else {
+                self.quality.unknown_id += 1;
+                continue;
+            };
+            let f = positions[n as usize].position;
+            let lm = &mut self.landmarks[n as usize];
+            let acc = &mut lm.acc;
+            // n_F
+            acc.detections += 1;
+            // theta_fn, rounded to its bin; mR_fn keeps the largest r_theta_fn of the bin.
+            let theta = bearing(f[0], f[1], vehicle.x, vehicle.y);
+            let range = (vehicle.x - f[0]).hypot(vehicle.y - f[1]);
+            acc.detected
+                .record(bearing_bin(theta, t.bins), range as f32);
+            // Distance driven while observing: path between consecutive detections, gaps
+            // longer than observe_gap_s excluded.
+            match lm.last_detection {
+                Some((when, s)) if scan.stamp >= when => {
+                    if scan.stamp - when <= t.observe_gap {
+                        acc.distance_observed_um += ((vehicle.s - s).max(0.0) * 1e6).round() as u64;
+                    }
+                    lm.last_detection = Some((scan.stamp, vehicle.s));
+                }
+                Some(_) => {} // a late scan: older than the latest detection
+                None => lm.last_detection = Some((scan.stamp, vehicle.s)),
+            }
+            lm.exposed = true;
+            self.counts.matches_used += 1;
+        }
+    }
+
+    /// Marks the bins swept by the trail segment a -> b for every landmark it passes within
+    /// the trajectory radius of (theta s_max_fn), and marks those landmarks exposed. The
+    /// segment is clipped to the radius disk first, so only the part within reach counts.
+    fn sweep(&mut self, a: [f64; 2], b: [f64; 2], table: &LandmarkTable, t: &Timing) {
+        let r = t.radius;
+        let grid = table.grid();
+        let (x0, x1) = (a[0].min(b[0]) - r, a[0].max(b[0]) + r);
+        let (y0, y1) = (a[1].min(b[1]) - r, a[1].max(b[1]) + r);
+        let landmarks = &mut self.landmarks;
+        let bins = t.bins;
+        grid.candidates(x0, y0, x1, y1, |i| {
+            let f = grid.point(i);
+            let d = [b[0] - a[0], b[1] - a[1]];
+            let m = [a[0] - f[0], a[1] - f[1]];
+            let dd = d[0] * d[0] + d[1] * d[1];
+            let md = m[0] * d[0] + m[1] * d[1];
+            let mm = m[0] * m[0] + m[1] * m[1];
+            let (t0, t1) = if dd == 0.0 {
+                if mm > r * r {
+                    return;
+                }
+                (0.0, 0.0)
+            } else {
+                let disc = md * md - dd * (mm - r * r);
+                if disc < 0.0 {
+                    return;
+                }
+                let root = disc.sqrt();
+                let t0 = ((-md - root) / dd).max(0.0);
+                let t1 = ((-md + root) / dd).min(1.0);
+                if t0 > t1 {
+                    return;
+                }
+                (t0, t1)
+            };
+            let q0 = [a[0] + t0 * d[0], a[1] + t0 * d[1]];
+            let q1 = [a[0] + t1 * d[0], a[1] + t1 * d[1]];
+            let lm = &mut landmarks[i as usize];
+            lm.acc.possible.mark_arc(
+                bearing(f[0], f[1], q0[0], q0[1]),
+                bearing(f[0], f[1], q1[0], q1[1]),
+                bins,
+            );
+            lm.exposed = true;
+        });
+    }
+
+    /// The partial accumulators so far, by landmark index (for live scores).
+    pub fn partial(&self) -> impl Iterator<Item = (usize, &LandmarkAccumulator)> {
+        self.landmarks
+            .iter()
+            .enumerate()
+            .filter(|(_, l)| !l.acc.is_empty())
+            .map(|(i, l)| (i, &l.acc))
+    }
+
+    /// Closes the session (after [`ActiveSession::flush`]).
+    pub fn finish(self, table: &LandmarkTable) -> Finished {
+        let Some(first_stamp) = self.first_stamp else {
+            return Finished::NoPose {
+                source: self.source,
+                counts: self.counts,
+                quality: self.quality,
+            };
+        };
+        let last = self
+            .last_committed
+            .expect("a first pose implies a last one");
+        let infos = table.all();
+        let landmarks = self
+            .landmarks
+            .into_iter()
+            .enumerate()
+            .filter(|(_, l)| l.exposed || l.acc.detections > 0)
+            .map(|(i, mut l)| {
+                l.acc.sessions_observed = (l.acc.detections > 0) as u32;
+                l.acc.sessions_exposed = 1;
+                (infos[i].id, l.acc)
+            })
+            .collect();
+        Finished::Record(SessionRecord {
+            id: SessionId {
+                source: self.source,
+                first_stamp,
+            },
+            last_stamp: last.stamp,
+            distance_m: last.s,
+            counts: self.counts,
+            quality: self.quality,
+            trail: self.trail,
+            landmarks,
+        })
+    }
+}

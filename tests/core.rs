@@ -1,0 +1,507 @@
+//! The scoring core against hand-computed geometry, and its guarantees: order independence
+//! inside the reorder horizon, mergeable sessions, and bad input counted, never fatal.
+
+use map_scorer::core::*;
+use proptest::prelude::*;
+use std::f64::consts::PI;
+
+const MS: i64 = 1_000_000;
+const S: i64 = 1_000_000_000;
+
+fn pole(id: u64, x: f64, y: f64) -> PriorLandmark {
+    PriorLandmark {
+        id,
+        class: LandmarkClass::Pole,
+        position: [x, y, 0.0],
+    }
+}
+
+fn pose(stamp: i64, x: f64, y: f64) -> Pose {
+    Pose {
+        stamp,
+        x,
+        y,
+        yaw: 0.0,
+        covariance: None,
+    }
+}
+
+fn scan(stamp: i64, ids: &[u64]) -> Scan {
+    Scan {
+        stamp,
+        matches: ids
+            .iter()
+            .map(|&landmark_id| Match {
+                landmark_id,
+                observed: [1.0, 2.0, 0.0],
+            })
+            .collect(),
+    }
+}
+
+fn core_with(map: &[PriorLandmark]) -> Core {
+    let mut core = Core::new(CoreParams::default()).unwrap();
+    core.handle_prior_map(map);
+    core.set_source("test");
+    core
+}
+
+fn completed(core: &mut Core) -> SessionRecord {
+    core.end_session();
+    loop {
+        match core.poll_output() {
+            Some(CoreOutput::SessionCompleted(record)) => return record,
+            Some(_) => continue,
+            None => panic!("no session completed"),
+        }
+    }
+}
+
+fn row(core: &Core, id: u64) -> LandmarkPredictors {
+    *core.predictors(false).iter().find(|r| r.id == id).unwrap()
+}
+
+fn close(a: f64, b: f64) -> bool {
+    (a - b).abs() <= 1e-9 * (1.0 + a.abs().max(b.abs()))
+}
+
+#[test]
+fn a_circle_around_a_landmark_spans_every_bin() {
+    // Radius 10 m, one pose and one detection per degree, 0.1 s apart.
+    let mut core = core_with(&[pole(1, 0.0, 0.0)]);
+    for k in 0..360 {
+        let a = (k as f64).to_radians();
+        let t = k as i64 * 100 * MS;
+        core.handle_pose(pose(t, 10.0 * a.cos(), 10.0 * a.sin()));
+        core.handle_scan(scan(t, &[1]));
+    }
+    let record = completed(&mut core);
+    let r = row(&core, 1);
+    assert_eq!(r.detections, 360);
+    assert_eq!(r.spanned_angle_deg, 360.0);
+    // Ml = 360 bins * 10 m * (pi / 180) = 20 pi; Ma = 1/2 * 360 * 100 * (pi/180) = 100 pi.
+    assert!(close(r.track_length_m, 20.0 * PI), "{}", r.track_length_m);
+    assert!(
+        close(r.detection_area_m2, 100.0 * PI),
+        "{}",
+        r.detection_area_m2
+    );
+    assert_eq!(r.possible_spanned_angle_deg, 360.0);
+    // Driven while observing: the 359 chords of the 360-gon, 2 * 10 * sin(0.5 deg) each
+    // (each increment is kept in whole micrometres: 359 roundings of at most 0.5 um).
+    let chord = 20.0 * (0.5f64).to_radians().sin();
+    assert!(
+        (r.distance_observed_m - 359.0 * chord).abs() < 359.0 * 0.5e-6,
+        "{}",
+        r.distance_observed_m
+    );
+    assert_eq!((r.sessions_observed, r.sessions_exposed), (1, 1));
+    assert_eq!(r.empirical_probability, 1.0);
+    assert_eq!(
+        r.concentration_ratio, 1.0,
+        "no neighbour: the sparsest case"
+    );
+    assert_eq!(r.cr_x_detections, 360.0);
+    assert_eq!(record.counts.matches_used, 360);
+    assert_eq!(record.quality, DataQuality::default());
+}
+
+#[test]
+fn bearings_either_side_of_zero_share_bin_zero() {
+    // From the landmark at the origin the vehicle sits at 359.6 and then -0.2 degrees.
+    let mut core = core_with(&[pole(1, 0.0, 0.0)]);
+    for (k, deg) in [359.6f64, -0.2].iter().enumerate() {
+        let t = k as i64 * 100 * MS;
+        let a = deg.to_radians();
+        core.handle_pose(pose(t, 20.0 * a.cos(), 20.0 * a.sin()));
+        core.handle_scan(scan(t, &[1]));
+    }
+    completed(&mut core);
+    let r = row(&core, 1);
+    assert_eq!(r.detections, 2);
+    assert_eq!(r.spanned_angle_deg, 1.0);
+    assert!(close(r.track_length_m, 20.0 * PI / 180.0));
+}
+
+#[test]
+fn the_same_bin_from_two_ranges_keeps_the_larger_range() {
+    let mut core = core_with(&[pole(1, 0.0, 0.0)]);
+    core.handle_pose(pose(0, 5.0, 0.0));
+    core.handle_scan(scan(0, &[1]));
+    core.handle_pose(pose(S, 12.0, 0.0));
+    core.handle_scan(scan(S, &[1]));
+    completed(&mut core);
+    let r = row(&core, 1);
+    assert_eq!(r.spanned_angle_deg, 1.0);
+    assert!(close(r.track_length_m, 12.0 * PI / 180.0));
+    assert!(close(r.detection_area_m2, 0.5 * 144.0 * PI / 180.0));
+    // 7 m driven between detections 1 s apart.
+    assert!(close(r.distance_observed_m, 7.0));
+}
+
+#[test]
+fn a_straight_pass_sweeps_the_arc_within_the_radius_whatever_the_trail_spacing() {
+    // Landmark at the origin, vehicle along y = -10 from x = -100 to 100. Within 30 m while
+    // |x| <= sqrt(800): bearings from atan2(-10, -28.28) = -160.53 deg to -19.47 deg through
+    // -90, i.e. bins round(-160.53) = 199 ... round(-19.47) = 341: 143 bins.
+    for (spacing, step) in [(0.25, 0.1), (0.25, 1.0), (5.0, 0.5), (20.0, 2.0)] {
+        let params = CoreParams {
+            trail_spacing_m: spacing,
+            ..CoreParams::default()
+        };
+        let mut core = Core::new(params).unwrap();
+        core.handle_prior_map(&[pole(1, 0.0, 0.0), pole(2, 0.0, 500.0)]);
+        let n = (200.0 / step) as i64;
+        for k in 0..=n {
+            core.handle_pose(pose(k * 100 * MS, -100.0 + k as f64 * step, -10.0));
+        }
+        completed(&mut core);
+        let r = row(&core, 1);
+        assert_eq!(
+            r.possible_spanned_angle_deg, 143.0,
+            "spacing {spacing}, step {step}"
+        );
+        assert_eq!(r.detections, 0);
+        assert_eq!((r.sessions_observed, r.sessions_exposed), (0, 1));
+        assert_eq!(r.empirical_probability, 0.0, "exposed, never seen");
+        // Landmark 2 was never within 30 m: no label at all.
+        let far = row(&core, 2);
+        assert_eq!(far.sessions_exposed, 0);
+        assert!(far.empirical_probability.is_nan());
+        assert_eq!(far.possible_spanned_angle_deg, 0.0);
+    }
+}
+
+#[test]
+fn matches_take_the_pose_interpolated_at_their_stamp() {
+    // Poses at t=0 (x=0) and t=0.2 s (x=2); a scan at t=0.1 s sees the vehicle at x=1,
+    // right below the landmark at (1, 10): bearing -90 deg (bin 270), range 10.
+    let mut core = core_with(&[pole(1, 1.0, 10.0)]);
+    core.handle_pose(pose(0, 0.0, 0.0));
+    core.handle_pose(pose(200 * MS, 2.0, 0.0));
+    core.handle_scan(scan(100 * MS, &[1]));
+    let record = completed(&mut core);
+    let (_, acc) = record.landmarks.iter().find(|(id, _)| *id == 1).unwrap();
+    assert_eq!(acc.detected.iter().collect::<Vec<_>>(), vec![(270, 10.0)]);
+}
+
+#[test]
+fn a_match_with_no_pose_within_the_tolerance_is_dropped_and_counted() {
+    let mut core = core_with(&[pole(1, 0.0, 10.0)]);
+    core.handle_pose(pose(0, 0.0, 0.0));
+    core.handle_pose(pose(500 * MS, 5.0, 0.0));
+    core.handle_scan(scan(250 * MS, &[1, 1])); // both poses 0.25 s away > 0.2 s
+    core.handle_scan(scan(3 * S, &[1])); // after the last pose: never bracketed
+    core.handle_scan(scan(500 * MS, &[1])); // exactly on a pose: used as it is
+    let record = completed(&mut core);
+    assert_eq!(record.quality.no_pose, 3);
+    assert_eq!(record.counts.matches_used, 1);
+    assert_eq!(row(&core, 1).detections, 1);
+}
+
+#[test]
+fn bad_input_is_counted_and_never_corrupts_an_accumulator() {
+    let mut core = core_with(&[pole(1, 0.0, 10.0)]);
+    core.handle_pose(pose(0, 0.0, 0.0));
+    core.handle_pose(Pose {
+        yaw: f64::NAN,
+        ..pose(50 * MS, 0.5, 0.0)
+    });
+    core.handle_pose(pose(100 * MS, f64::INFINITY, 0.0));
+    core.handle_pose(pose(200 * MS, 2.0, 0.0));
+    core.handle_pose(pose(200 * MS, 9.0, 9.0)); // duplicate stamp: the first is kept
+    let mut bad = scan(100 * MS, &[1, 99]);
+    bad.matches.push(Match {
+        landmark_id: 1,
+        observed: [f64::NAN, 0.0, 0.0],
+    });
+    core.handle_scan(bad);
+    core.handle_scan(scan(200 * MS, &[]));
+    core.handle_scan(scan(200 * MS, &[1])); // duplicate scan stamp
+    let record = completed(&mut core);
+    let q = &record.quality;
+    assert_eq!(q.non_finite, 3, "{q:?}");
+    assert_eq!(q.unknown_id, 1, "{q:?}");
+    assert_eq!(q.duplicate_stamp, 2, "{q:?}");
+    assert_eq!(record.counts.poses_in, 5);
+    assert_eq!(record.counts.poses_used, 2);
+    let r = row(&core, 1);
+    assert_eq!(r.detections, 1);
+    assert!(r.track_length_m.is_finite() && r.distance_observed_m.is_finite());
+}
+
+#[test]
+fn a_pose_gap_splits_sessions_and_a_jump_back_is_counted() {
+    let mut core = core_with(&[pole(1, 0.0, 10.0)]);
+    for k in 0..10 {
+        core.handle_pose(pose(k * S, k as f64, 0.0));
+    }
+    // 100 s later: a new drive.
+    for k in 0..10 {
+        core.handle_pose(pose(110 * S + k * S, k as f64, 0.0));
+    }
+    // Time jumps back by more than the session gap: that session ends, another begins.
+    core.handle_pose(pose(40 * S, 0.0, 0.0));
+    core.handle_pose(pose(41 * S, 1.0, 0.0));
+    core.end_session();
+    let mut records = Vec::new();
+    while let Some(out) = core.poll_output() {
+        match out {
+            CoreOutput::SessionCompleted(r) => records.push(r),
+            CoreOutput::SessionDiscarded { reason, .. } => panic!("discarded: {reason:?}"),
+        }
+    }
+    assert_eq!(records.len(), 3);
+    assert_eq!(records[0].id.first_stamp, 0);
+    assert_eq!(records[1].id.first_stamp, 110 * S);
+    assert_eq!(
+        records[1].quality.time_jump_back, 1,
+        "counted by the session it ended"
+    );
+    assert_eq!(records[2].id.first_stamp, 40 * S);
+    assert_eq!(core.session_count(), 3);
+}
+
+#[test]
+fn a_looped_bag_is_the_same_session_and_counts_once() {
+    let mut core = core_with(&[pole(1, 0.0, 10.0)]);
+    for lap in 0..3 {
+        for k in 0..100 {
+            core.handle_pose(pose(k * S, k as f64, 0.0));
+        }
+        assert_eq!(core.session_count(), lap.min(1) as u32);
+    }
+    core.end_session();
+    let outputs: Vec<CoreOutput> = std::iter::from_fn(|| core.poll_output()).collect();
+    assert!(matches!(outputs[0], CoreOutput::SessionCompleted(_)));
+    for later in &outputs[1..] {
+        assert!(matches!(
+            later,
+            CoreOutput::SessionDiscarded {
+                reason: DiscardReason::Duplicate(_),
+                ..
+            }
+        ));
+    }
+    assert_eq!(outputs.len(), 3);
+    assert_eq!(core.session_count(), 1);
+    // The first lap's session saw the jump back that ended it; the second lap's jump was
+    // counted by the discarded duplicate, which adds nothing to the totals.
+    assert_eq!(core.quality_total().time_jump_back, 1);
+}
+
+#[test]
+fn replaying_the_same_session_counts_it_once() {
+    let drive = |core: &mut Core| {
+        core.set_source("bag_a.mcap");
+        for k in 0..20 {
+            core.handle_pose(pose(1000 * S + k * 100 * MS, k as f64, 0.0));
+            core.handle_scan(scan(1000 * S + k * 100 * MS, &[1]));
+        }
+        core.end_session()
+    };
+    let mut core = core_with(&[pole(1, 0.0, 10.0)]);
+    assert!(matches!(
+        drive(&mut core),
+        Some(CoreOutput::SessionCompleted(_))
+    ));
+    assert!(matches!(
+        drive(&mut core),
+        Some(CoreOutput::SessionDiscarded {
+            reason: DiscardReason::Duplicate(_),
+            ..
+        })
+    ));
+    assert_eq!(core.session_count(), 1);
+    assert_eq!(row(&core, 1).detections, 20);
+}
+
+#[test]
+fn a_session_without_a_pose_is_discarded() {
+    let mut core = core_with(&[pole(1, 0.0, 10.0)]);
+    core.handle_scan(scan(0, &[1]));
+    assert!(matches!(
+        core.end_session(),
+        Some(CoreOutput::SessionDiscarded {
+            reason: DiscardReason::NoPose,
+            ..
+        })
+    ));
+    assert_eq!(core.session_count(), 0);
+}
+
+#[test]
+fn labels_by_exposure_or_by_all_sessions() {
+    // Session 1 passes landmarks 1 and 2 and sees 1; session 2 passes only landmark 1
+    // and sees it.
+    let run = |mode: LabelMode| {
+        let params = CoreParams {
+            label_mode: mode,
+            ..CoreParams::default()
+        };
+        let mut core = Core::new(params).unwrap();
+        core.handle_prior_map(&[pole(1, 0.0, 10.0), pole(2, 200.0, 10.0)]);
+        core.set_source("one");
+        core.handle_scan(scan(0, &[1]));
+        for k in 0..=200 {
+            core.handle_pose(pose(k * 100 * MS, k as f64, 0.0));
+        }
+        core.end_session();
+        core.set_source("two");
+        core.handle_scan(scan(0, &[1]));
+        for k in 0..=20 {
+            core.handle_pose(pose(k * 100 * MS, k as f64, 0.0));
+        }
+        core.end_session();
+        (row(&core, 1), row(&core, 2))
+    };
+    let (a, b) = run(LabelMode::Exposed);
+    assert_eq!(
+        (a.empirical_probability, b.empirical_probability),
+        (1.0, 0.0)
+    );
+    let (a, b) = run(LabelMode::All);
+    assert_eq!(
+        (a.empirical_probability, b.empirical_probability),
+        (1.0, 0.0)
+    );
+    assert_eq!((b.sessions_observed, b.sessions_exposed), (0, 1));
+}
+
+/// A few drives through a small map, as event lists.
+fn drives() -> (Vec<PriorLandmark>, Vec<(String, Vec<Event>)>) {
+    let map: Vec<PriorLandmark> = (0..30)
+        .map(|i| pole(i, (i % 10) as f64 * 12.0, (i / 10) as f64 * 15.0 - 5.0))
+        .collect();
+    let mut out = Vec::new();
+    for d in 0..4u64 {
+        let mut events = Vec::new();
+        for k in 0..400i64 {
+            let t = k * 50 * MS;
+            let x = k as f64 * 0.3;
+            let y = (k as f64 * 0.05 + d as f64).sin() * 3.0;
+            events.push(Event::Pose(Pose {
+                stamp: t,
+                x,
+                y,
+                yaw: 0.1 * d as f64,
+                covariance: None,
+            }));
+            if k % 2 == 0 {
+                let ids: Vec<u64> = map
+                    .iter()
+                    .filter(|l| (l.position[0] - x).hypot(l.position[1] - y) < 15.0)
+                    .filter(|l| !(l.id + d + k as u64).is_multiple_of(3))
+                    .map(|l| l.id)
+                    .collect();
+                events.push(Event::Scan(scan(t + 7 * MS, &ids)));
+            }
+        }
+        out.push((format!("drive_{d}"), events));
+    }
+    (map, out)
+}
+
+#[derive(Clone, Debug)]
+enum Event {
+    Pose(Pose),
+    Scan(Scan),
+}
+
+fn feed(core: &mut Core, source: &str, events: &[Event]) -> SessionRecord {
+    core.set_source(source);
+    for e in events {
+        match e {
+            Event::Pose(p) => core.handle_pose(*p),
+            Event::Scan(s) => core.handle_scan(s.clone()),
+        }
+    }
+    completed(core)
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 32, ..ProptestConfig::default() })]
+
+    /// Messages shuffled within the reorder horizon give the same session, bit for bit.
+    #[test]
+    fn arrival_order_inside_the_horizon_does_not_matter(seed in any::<u64>()) {
+        let (map, drives) = drives();
+        let (source, events) = &drives[1];
+        let mut reference = Core::new(CoreParams::default()).unwrap();
+        reference.handle_prior_map(&map);
+        let expected = feed(&mut reference, source, events);
+
+        // Delay each message by a pseudo-random amount below the horizon (0.9 s), then
+        // deliver in the new order: what a DDS graph with two topics might do.
+        let mut state = seed | 1;
+        let mut keyed: Vec<(i64, usize, Event)> = events.iter().cloned().enumerate().map(|(i, e)| {
+            state ^= state << 13; state ^= state >> 7; state ^= state << 17;
+            let stamp = match &e { Event::Pose(p) => p.stamp, Event::Scan(s) => s.stamp };
+            (stamp + (state % 900) as i64 * MS, i, e)
+        }).collect();
+        keyed.sort_by_key(|(arrival, i, _)| (*arrival, *i));
+        let shuffled: Vec<Event> = keyed.into_iter().map(|(_, _, e)| e).collect();
+        let mut core = Core::new(CoreParams::default()).unwrap();
+        core.handle_prior_map(&map);
+        let got = feed(&mut core, source, &shuffled);
+        prop_assert_eq!(got.landmarks, expected.landmarks);
+        prop_assert_eq!(got.trail, expected.trail);
+        prop_assert_eq!(got.distance_m.to_bits(), expected.distance_m.to_bits());
+        prop_assert_eq!(got.counts.matches_used, expected.counts.matches_used);
+    }
+
+    /// Sessions fed in any order, or each through its own core and merged, give the same
+    /// totals.
+    #[test]
+    fn sessions_merge_in_any_order(order in Just((0..4usize).collect::<Vec<_>>()).prop_shuffle(),
+                                   split in 1..4usize) {
+        let (map, drives) = drives();
+        let mut in_order = Core::new(CoreParams::default()).unwrap();
+        in_order.handle_prior_map(&map);
+        let mut records = Vec::new();
+        for (source, events) in &drives {
+            records.push(feed(&mut in_order, source, events));
+        }
+        let mut shuffled = Core::new(CoreParams::default()).unwrap();
+        shuffled.handle_prior_map(&map);
+        for &i in &order {
+            feed(&mut shuffled, &drives[i].0, &drives[i].1);
+        }
+        prop_assert_eq!(shuffled.totals(), in_order.totals());
+
+        // Merged from parts: two stores' worth of sessions combined.
+        let landmarks = in_order.landmarks().to_vec();
+        let (a, b) = records.split_at(split);
+        let (part_a, _) = Core::restore(CoreParams::default(), landmarks.clone(), a).unwrap();
+        let (part_b, _) = Core::restore(CoreParams::default(), landmarks.clone(), b).unwrap();
+        let mut merged = part_a.totals().to_vec();
+        for (acc, other) in merged.iter_mut().zip(part_b.totals()) {
+            acc.merge(other);
+        }
+        prop_assert_eq!(&merged[..], in_order.totals());
+        let permuted: Vec<SessionRecord> = order.iter().map(|&i| records[i].clone()).collect();
+        let (restored, skipped) = Core::restore(CoreParams::default(), landmarks, &permuted).unwrap();
+        prop_assert_eq!(skipped, 0);
+        prop_assert_eq!(restored.predictors(false), in_order.predictors(false));
+    }
+}
+
+#[test]
+fn the_running_session_shows_in_live_predictors_but_not_in_labels() {
+    let mut core = core_with(&[pole(1, 0.0, 10.0)]);
+    for k in 0..40 {
+        core.handle_pose(pose(k * 100 * MS, k as f64 * 0.1, 0.0));
+        core.handle_scan(scan(k * 100 * MS, &[1]));
+    }
+    let live = core.predictors(true);
+    assert!(
+        live[0].detections > 0 && live[0].detections < 40,
+        "{}",
+        live[0].detections
+    );
+    assert!(
+        live[0].empirical_probability.is_nan(),
+        "no completed session yet"
+    );
+    assert_eq!(core.predictors(false)[0].detections, 0);
+}
