@@ -2,9 +2,11 @@
 //! - rosbags (pure Python): `tests/golden/rosbags_cases.json`, committed, regenerated and
 //!   compared by the test command; decoded values must match and our re-encoding must be
 //!   byte-identical;
-//! - rclpy (Fast CDR inside rmw_fastrtps, Jazzy and Kilted): `rclpy_<distro>_cases.json` in
-//!   `$MAP_SCORER_INTEROP_DIR`, made by the test command in the ROS venvs; values must match
-//!   and bytes must match up to Fast CDR's option bytes and end padding;
+//! - rclpy (Fast CDR inside rmw_fastrtps, Jazzy and Kilted), made by the test command in the
+//!   ROS venvs into `$MAP_SCORER_INTEROP_DIR`: `rclpy_<distro>_raw_cases.json` as rclpy
+//!   writes it (alignment padding is uninitialised memory there), whose values must match,
+//!   and `rclpy_<distro>_cases.json` with padding zeroed, whose bytes must match ours up to
+//!   the end rounding Fast CDR adds to fixed-size types;
 //! - the reverse direction: this test writes `rust_cases.json` there for the Python side to
 //!   decode with rosbags and rclpy.
 //!
@@ -57,28 +59,38 @@ fn rosbags_golden_cases_decode_and_reencode_byte_identically() {
     }
 }
 
-fn rclpy_cases(distro: &str) {
+fn rclpy_cases(distro: &str, variant: &str, bytes: Bytes) {
     let Some(dir) = interop_dir() else {
         eprintln!("skipped: MAP_SCORER_INTEROP_DIR is not set (the README's test command sets it)");
         return;
     };
-    let file = dir.join(format!("rclpy_{distro}_cases.json"));
+    let file = dir.join(format!("rclpy_{distro}{variant}_cases.json"));
     if !file.exists() {
         assert!(!required(), "{} is missing", file.display());
         eprintln!("skipped: {} does not exist", file.display());
         return;
     }
-    assert_cases(&file, Bytes::ModuloPadding);
+    assert_cases(&file, bytes);
 }
 
 #[test]
-fn rclpy_jazzy_cases_decode() {
-    rclpy_cases("jazzy");
+fn rclpy_jazzy_raw_bytes_decode() {
+    rclpy_cases("jazzy", "_raw", Bytes::ValuesOnly);
 }
 
 #[test]
-fn rclpy_kilted_cases_decode() {
-    rclpy_cases("kilted");
+fn rclpy_jazzy_bytes_match_ours_once_padding_is_zeroed() {
+    rclpy_cases("jazzy", "", Bytes::ModuloPadding);
+}
+
+#[test]
+fn rclpy_kilted_raw_bytes_decode() {
+    rclpy_cases("kilted", "_raw", Bytes::ValuesOnly);
+}
+
+#[test]
+fn rclpy_kilted_bytes_match_ours_once_padding_is_zeroed() {
+    rclpy_cases("kilted", "", Bytes::ModuloPadding);
 }
 
 #[test]

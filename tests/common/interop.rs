@@ -45,23 +45,18 @@ pub enum Bytes {
     /// Byte for byte (rosbags: the same conventions as ours).
     Identical,
     /// Equal after ignoring the two encapsulation option bytes and up to 3 trailing zero
-    /// padding bytes (Fast CDR may write both).
+    /// bytes (Fast CDR rounds a fixed-size payload up to a multiple of 4); for rclpy files
+    /// made with `--zero-padding`.
     ModuloPadding,
+    /// Values only: for rclpy's raw output, whose alignment padding is uninitialised memory.
+    ValuesOnly,
 }
 
-/// Strips what `Bytes::ModuloPadding` ignores.
-fn normalise(bytes: &[u8]) -> Vec<u8> {
-    let mut out = bytes.to_vec();
-    if out.len() >= 4 {
-        out[2] = 0;
-        out[3] = 0;
-    }
-    let mut trimmed = 0;
-    while trimmed < 3 && out.len() > 4 && out.last() == Some(&0) {
-        out.pop();
-        trimmed += 1;
-    }
-    out
+/// Whether `theirs` is `ours` plus at most 3 trailing bytes, option bytes aside: what
+/// `Bytes::ModuloPadding` accepts.
+fn equal_modulo_padding(ours: &[u8], theirs: &[u8]) -> bool {
+    let extra = theirs.len().wrapping_sub(ours.len());
+    extra <= 3 && ours.len() >= 4 && ours[..2] == theirs[..2] && ours[4..] == theirs[4..ours.len()]
 }
 
 /// Decodes every case, compares its canonical value and re-encodes it. Returns
@@ -99,8 +94,8 @@ pub fn check_cases(file: &CaseFile, bytes: Bytes) -> (usize, Vec<String>, usize)
                     continue;
                 }
                 let ours = decoded.to_cdr();
-                if ours != payload {
-                    let close = normalise(&ours) == normalise(&payload);
+                if self.bytes != Bytes::ValuesOnly && ours != payload {
+                    let close = equal_modulo_padding(&ours, &payload);
                     if self.bytes == Bytes::ModuloPadding && close {
                         self.padding_only += 1;
                     } else {
@@ -146,7 +141,9 @@ pub fn rust_cases(per_type: u64) -> CaseFile {
                 })
             };
             push("default".into(), T::default());
-            for seed in 0..self.1 {
+            // An empty message's placeholder member is always 0 in rclpy: nothing to vary.
+            let per_type = if T::FIELDS.is_empty() { 0 } else { self.1 };
+            for seed in 0..per_type {
                 push(format!("random_{seed}"), arbitrary::<T>(seed * 7919 + 1));
             }
         }

@@ -1,0 +1,70 @@
+#!/usr/bin/env bash
+# map_scorer's test command: installs everything the tests need from scratch (cached under
+# .cache/ for later runs), then runs every test. CI runs exactly this (.ci/run).
+#
+#   scripts/test.sh
+#
+# Steps: format and lint; Python venvs (rosbags; rclpy for Jazzy and Kilted with our msg/
+# package built into each); golden cases from rosbags and rclpy; the Rust tests, run inside a
+# private network namespace holding only loopback (DDS must never leave the machine); then the
+# Python side checks what Rust wrote. Everything is built before entering the namespace,
+# where there is no network.
+set -euo pipefail
+
+REPO=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+cd "$REPO"
+export MAP_SCORER_CACHE=${MAP_SCORER_CACHE:-$REPO/.cache}
+VENV=$MAP_SCORER_CACHE/venv
+INTEROP=$REPO/target/interop
+failures=()
+
+step() { printf '\n==> %s\n' "$*"; }
+run() { # run NAME CMD...: records a failure but carries on, so one run shows everything
+    local name=$1; shift
+    if ! "$@"; then failures+=("$name"); printf 'FAILED: %s\n' "$name"; fi
+}
+
+step "cargo fmt --check and clippy"
+run fmt cargo fmt --all -- --check
+run clippy cargo clippy --locked --all-targets -- -D warnings
+
+step "Python environments (tools, kilted, jazzy)"
+scripts/python-env.sh all
+
+step "Golden cases from rosbags and rclpy"
+rm -rf "$INTEROP" && mkdir -p "$INTEROP"
+"$VENV/tools/bin/python" tests/python/gen_rosbags_cases.py "$INTEROP/rosbags_cases.json"
+run golden-up-to-date cmp "$INTEROP/rosbags_cases.json" tests/golden/rosbags_cases.json
+for distro in jazzy kilted; do
+    # Raw bytes as rclpy writes them (Fast CDR leaves padding uninitialised), and the same
+    # with padding zeroed for a byte comparison.
+    RMW_IMPLEMENTATION=rmw_fastrtps_cpp "$VENV/$distro/bin/python" \
+        tests/python/gen_rclpy_cases.py "$distro" "$INTEROP/rclpy_${distro}_raw_cases.json"
+    RMW_IMPLEMENTATION=rmw_fastrtps_cpp "$VENV/$distro/bin/python" \
+        tests/python/gen_rclpy_cases.py "$distro" "$INTEROP/rclpy_${distro}_cases.json" --zero-padding
+done
+
+step "Build the Rust tests (outside the namespace: it has no network)"
+cargo build --locked --release --bin map_scorer
+cargo test --locked --no-run
+
+step "Rust tests, inside a private network namespace"
+run cargo-test scripts/netns-run "MAP_SCORER_INTEROP_DIR='$INTEROP' MAP_SCORER_REQUIRE_INTEROP=1 \
+    MAP_SCORER_REQUIRE_DDS=1 cargo test --locked --offline"
+
+step "Python side: rosbags and rclpy decode what Rust wrote"
+run rust-cases-rosbags "$VENV/tools/bin/python" tests/python/check_cases.py --with rosbags --bytes strict "$INTEROP/rust_cases.json"
+for distro in jazzy kilted; do
+    run "rust-cases-rclpy-$distro" env RMW_IMPLEMENTATION=rmw_fastrtps_cpp "$VENV/$distro/bin/python" \
+        tests/python/check_cases.py --with rclpy --bytes padding "$INTEROP/rust_cases.json"
+done
+
+step "Python tests (pytest)"
+run pytest env MAP_SCORER_VENV_JAZZY="$VENV/jazzy" MAP_SCORER_VENV_KILTED="$VENV/kilted" \
+    "$VENV/tools/bin/python" -m pytest -q tests/python
+
+if ((${#failures[@]})); then
+    printf '\ntest.sh: %d step(s) failed: %s\n' "${#failures[@]}" "${failures[*]}"
+    exit 1
+fi
+printf '\ntest.sh: all steps passed\n'
