@@ -35,6 +35,8 @@ step "Golden cases from rosbags and rclpy"
 rm -rf "$INTEROP" && mkdir -p "$INTEROP"
 "$VENV/tools/bin/python" tests/python/gen_rosbags_cases.py "$INTEROP/rosbags_cases.json"
 run golden-up-to-date cmp "$INTEROP/rosbags_cases.json" tests/golden/rosbags_cases.json
+"$VENV/tools/bin/python" tests/python/gen_rosbags_cases.py --big-endian "$INTEROP/rosbags_be_cases.json"
+run golden-be-up-to-date cmp "$INTEROP/rosbags_be_cases.json" tests/golden/rosbags_be_cases.json
 for distro in jazzy kilted; do
     # Raw bytes as rclpy writes them (Fast CDR leaves padding uninitialised), and the same
     # with padding zeroed for a byte comparison.

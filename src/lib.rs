@@ -14,5 +14,7 @@
 
 pub mod cli;
 pub mod core;
+pub mod mapfile;
 pub mod msgs;
 pub mod node;
+pub mod store;

@@ -59,6 +59,39 @@ fn rosbags_golden_cases_decode_and_reencode_byte_identically() {
     }
 }
 
+#[test]
+fn rosbags_big_endian_cases_decode_to_the_same_values() {
+    let golden = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/golden");
+    let be = read_cases(&golden.join("rosbags_be_cases.json"));
+    let le = read_cases(&golden.join("rosbags_cases.json"));
+    assert!(be.cases.iter().all(|c| c.cdr.starts_with("00000000")));
+    // Values must match; we always write little-endian, so re-encoding a big-endian case
+    // must give the little-endian golden bytes of the same value.
+    let (count, failures, _) = check_cases(&be, Bytes::ValuesOnly);
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+    let relabelled = common::interop::CaseFile {
+        producer: be.producer.clone(),
+        cases: be
+            .cases
+            .iter()
+            .zip(&le.cases)
+            .map(|(b, l)| {
+                assert_eq!((&b.type_name, &b.name), (&l.type_name, &l.name));
+                common::interop::Case {
+                    cdr: l.cdr.clone(),
+                    ..b.clone()
+                }
+            })
+            .collect(),
+    };
+    let (_, failures, _) = check_cases(&relabelled, Bytes::Identical);
+    assert!(
+        failures.is_empty() && count == le.cases.len(),
+        "{}",
+        failures.join("\n")
+    );
+}
+
 fn rclpy_cases(distro: &str, variant: &str, bytes: Bytes) {
     let Some(dir) = interop_dir() else {
         eprintln!("skipped: MAP_SCORER_INTEROP_DIR is not set (the README's test command sets it)");

@@ -3,6 +3,7 @@
 //! Parsing only checks what was typed; each subcommand module turns it into real work.
 
 mod interfaces;
+mod state;
 
 use anyhow::Result;
 use clap::{Parser, Subcommand};
@@ -21,6 +22,8 @@ struct Cli {
 enum Command {
     /// The ROS 2 message types map_scorer speaks: list, show schemas, decode payloads.
     Interfaces(interfaces::Args),
+    /// The state directory: inspect what it holds.
+    State(state::Args),
 }
 
 /// Runs the command line given by `args` (program name first).
@@ -32,5 +35,6 @@ where
     let cli = Cli::parse_from(args);
     match cli.command {
         Command::Interfaces(args) => interfaces::run(args),
+        Command::State(args) => state::run(args),
     }
 }

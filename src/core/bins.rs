@@ -9,11 +9,34 @@
 
 use serde::{Deserialize, Serialize};
 
+/// Rounds half away from zero, exactly as `f64::round`, without the libm call that
+/// `round` costs on baseline x86-64 (no SSE4.1): the truncation is one instruction and the
+/// fraction `x - trunc(x)` is exact. For |x| < 2^53.
+#[inline]
+pub fn round_half_away(x: f64) -> i64 {
+    let t = x as i64;
+    let frac = x - t as f64;
+    if frac >= 0.5 {
+        t + 1
+    } else if frac <= -0.5 {
+        t - 1
+    } else {
+        t
+    }
+}
+
+/// Euclidean distance of (dx, dy). `f64::hypot` guards against overflow that map-frame
+/// coordinates never reach, at several times the cost.
+#[inline]
+pub fn distance(dx: f64, dy: f64) -> f64 {
+    (dx * dx + dy * dy).sqrt()
+}
+
 /// The bin of bearing `theta` (radians) for `bins` bins around the circle.
 #[inline]
 pub fn bearing_bin(theta: f64, bins: usize) -> u16 {
     let units = theta * (bins as f64 / std::f64::consts::TAU);
-    (units.round() as i64).rem_euclid(bins as i64) as u16
+    round_half_away(units).rem_euclid(bins as i64) as u16
 }
 
 /// The bearing from a landmark at (xf, yf) to the vehicle at (xv, yv), radians.
@@ -83,6 +106,7 @@ impl DetectedBins {
         }
         out.extend_from_slice(&a[i..]);
         out.extend_from_slice(&b[j..]);
+        out.shrink_to_fit();
         self.0 = out;
     }
 
@@ -104,6 +128,35 @@ impl DetectedBins {
     /// Heap bytes held.
     pub fn heap_bytes(&self) -> usize {
         self.0.capacity() * std::mem::size_of::<(u16, f32)>()
+    }
+}
+
+/// The lower edges of the bins as unit vectors, so that "is this direction still in bin k"
+/// costs two cross products instead of an atan2.
+#[derive(Debug, Clone)]
+pub struct BinEdges(Vec<[f64; 2]>);
+
+impl BinEdges {
+    /// Edges of `bins` bins: bin k spans bearings [(k - 1/2) w, (k + 1/2) w).
+    pub fn new(bins: usize) -> Self {
+        let w = std::f64::consts::TAU / bins as f64;
+        BinEdges(
+            (0..bins)
+                .map(|k| {
+                    let a = (k as f64 - 0.5) * w;
+                    [a.cos(), a.sin()]
+                })
+                .collect(),
+        )
+    }
+
+    /// Whether direction (dx, dy) lies strictly inside bin `k` (not on an edge, where
+    /// rounding decides and the caller must compute the bearing).
+    #[inline]
+    pub fn strictly_inside(&self, k: u16, dx: f64, dy: f64) -> bool {
+        let lo = self.0[k as usize];
+        let hi = self.0[(k as usize + 1) % self.0.len()];
+        lo[0] * dy - lo[1] * dx > 0.0 && hi[0] * dy - hi[1] * dx < 0.0
     }
 }
 
@@ -142,12 +195,12 @@ impl BinSet {
         let mut delta = (to - from) * scale;
         // Wrap the difference into (-B/2, B/2]: the shorter arc.
         let half = bins as f64 / 2.0;
-        delta -= (delta / bins as f64).round() * bins as f64;
+        delta -= round_half_away(delta / bins as f64) as f64 * bins as f64;
         if delta <= -half {
             delta += bins as f64;
         }
-        let first = start.round() as i64;
-        let last = (start + delta).round() as i64;
+        let first = round_half_away(start);
+        let last = round_half_away(start + delta);
         let step = if last >= first { 1 } else { -1 };
         let mut k = first;
         loop {
@@ -156,6 +209,27 @@ impl BinSet {
                 break;
             }
             k += step;
+        }
+    }
+
+    /// Marks the bins from `from` to `to` inclusive, stepping the shorter way round.
+    pub fn mark_span(&mut self, from: u16, to: u16, bins: usize) {
+        self.ensure(bins);
+        let n = bins as i64;
+        let mut d = (to as i64 - from as i64).rem_euclid(n);
+        if d > n / 2 {
+            d -= n;
+        }
+        let step = d.signum();
+        let mut k = from as i64;
+        for _ in 0..=d.abs() {
+            self.0[k as usize / 64] |= 1 << (k % 64);
+            k += step;
+            if k == n {
+                k = 0;
+            } else if k < 0 {
+                k = n - 1;
+            }
         }
     }
 
@@ -186,6 +260,19 @@ mod tests {
 
     fn deg(d: f64) -> f64 {
         d.to_radians()
+    }
+
+    #[test]
+    fn fast_rounding_is_exactly_f64_round() {
+        let mut x = -1000.0f64;
+        while x < 1000.0 {
+            for v in [x, x + 0.5, x - 0.5, f64::from_bits((x + 0.5).to_bits() - 1)] {
+                assert_eq!(round_half_away(v), v.round() as i64, "{v}");
+            }
+            x += 0.123;
+        }
+        assert_eq!(round_half_away(-0.5), -1);
+        assert_eq!(round_half_away(0.49999999999999994), 0);
     }
 
     #[test]
@@ -257,6 +344,39 @@ mod tests {
         let mut half = BinSet::default();
         half.mark_arc(deg(0.0), deg(179.0), 360);
         assert_eq!(half.count(), 180);
+    }
+
+    #[test]
+    fn spans_and_edges_agree_with_bearing_bins() {
+        let edges = BinEdges::new(360);
+        let mut state = 11u64;
+        for _ in 0..20_000 {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            let theta = (state >> 11) as f64 / (1u64 << 53) as f64 * 2.0 * std::f64::consts::TAU
+                - std::f64::consts::TAU;
+            let (dx, dy) = (theta.cos() * 7.0, theta.sin() * 7.0);
+            let bin = bearing_bin(dy.atan2(dx), 360);
+            if edges.strictly_inside(bin, dx, dy) {
+                for other in [bin.wrapping_add(1) % 360, (bin + 359) % 360] {
+                    assert!(!edges.strictly_inside(other, dx, dy));
+                }
+            } else {
+                // Only right on an edge may the test decline.
+                let units = dy.atan2(dx).to_degrees();
+                assert!((units - units.floor() - 0.5).abs() < 1e-9, "{units}");
+            }
+        }
+        let mut a = BinSet::default();
+        a.mark_span(355, 3, 360);
+        let mut b = BinSet::default();
+        b.mark_arc(355f64.to_radians(), 3f64.to_radians(), 360);
+        assert_eq!(a, b);
+        assert_eq!(a.count(), 9);
+        let mut c = BinSet::default();
+        c.mark_span(3, 355, 360);
+        assert_eq!(c, a);
     }
 
     #[test]

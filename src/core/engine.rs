@@ -1,6 +1,7 @@
 //! [`Core`]: the deterministic state machine every adapter drives.
 
 use super::accumulator::{LandmarkAccumulator, LandmarkPredictors};
+use super::bins::BinEdges;
 use super::events::{seconds, Pose, PriorLandmark, Scan};
 use super::landmarks::{LandmarkInfo, LandmarkTable, MapUpdate};
 use super::params::{CoreParams, ParamError};
@@ -84,6 +85,7 @@ impl Core {
             trail_spacing: params.trail_spacing_m,
             radius: params.trajectory_radius_m,
             bins: params.bin_count(),
+            edges: BinEdges::new(params.bin_count()),
         };
         Ok(Core {
             params,

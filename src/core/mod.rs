@@ -21,7 +21,7 @@ pub mod spatial;
 
 pub use accumulator::{LandmarkAccumulator, LandmarkPredictors};
 pub use engine::{Core, CoreOutput, DiscardReason};
-pub use events::{LandmarkClass, Match, Pose, PriorLandmark, Scan, Stamp};
+pub use events::{LandmarkClass, Match, Pose, PriorLandmark, Scan, Stamp, NANOS_PER_SEC};
 pub use landmarks::{LandmarkInfo, MapUpdate};
 pub use params::{CoreParams, LabelMode, ParamError};
 pub use session::{DataQuality, SessionCounts, SessionId, SessionRecord};

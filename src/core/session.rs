@@ -10,7 +10,7 @@
 //! replayed data agree bit for bit.
 
 use super::accumulator::LandmarkAccumulator;
-use super::bins::{bearing, bearing_bin};
+use super::bins::{bearing, bearing_bin, distance, BinEdges};
 use super::events::{Pose, Scan, Stamp};
 use super::landmarks::LandmarkTable;
 use serde::{Deserialize, Serialize};
@@ -125,7 +125,7 @@ pub(crate) enum Finished {
 }
 
 /// Parameters in the units the session works in.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 pub(crate) struct Timing {
     pub horizon: Stamp,
     pub tolerance: Stamp,
@@ -133,6 +133,7 @@ pub(crate) struct Timing {
     pub trail_spacing: f64,
     pub radius: f64,
     pub bins: usize,
+    pub edges: BinEdges,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -151,6 +152,9 @@ struct SessionLandmark {
     exposed: bool,
     /// (stamp, path length) of the latest detection, for the driven-distance predictor.
     last_detection: Option<(Stamp, f64)>,
+    /// (trail index, bin) of the last trail point seen inside the radius: consecutive
+    /// segments share that end, so its bin is found once.
+    swept_to: Option<(u32, u16)>,
 }
 
 /// The session in progress.
@@ -298,7 +302,7 @@ impl ActiveSession {
     fn commit_pose(&mut self, pose: Pose, table: &LandmarkTable, t: &Timing) {
         let s = self
             .last_committed
-            .map_or(0.0, |l| l.s + (pose.x - l.x).hypot(pose.y - l.y));
+            .map_or(0.0, |l| l.s + distance(pose.x - l.x, pose.y - l.y));
         let committed = CommittedPose {
             stamp: pose.stamp,
             x: pose.x,
@@ -316,7 +320,7 @@ impl ActiveSession {
                 self.sweep(here, here, table, t);
                 self.trail.push(here);
             }
-            Some(&prev) if (here[0] - prev[0]).hypot(here[1] - prev[1]) >= t.trail_spacing => {
+            Some(&prev) if distance(here[0] - prev[0], here[1] - prev[1]) >= t.trail_spacing => {
                 self.sweep(prev, here, table, t);
                 self.trail.push(here);
             }
@@ -372,7 +376,7 @@ impl ActiveSession {
             acc.detections += 1;
             // theta_fn, rounded to its bin; mR_fn keeps the largest r_theta_fn of the bin.
             let theta = bearing(f[0], f[1], vehicle.x, vehicle.y);
-            let range = (vehicle.x - f[0]).hypot(vehicle.y - f[1]);
+            let range = distance(vehicle.x - f[0], vehicle.y - f[1]);
             acc.detected
                 .record(bearing_bin(theta, t.bins), range as f32);
             // Distance driven while observing: path between consecutive detections, gaps
@@ -397,11 +401,15 @@ impl ActiveSession {
     /// segment is clipped to the radius disk first, so only the part within reach counts.
     fn sweep(&mut self, a: [f64; 2], b: [f64; 2], table: &LandmarkTable, t: &Timing) {
         let r = t.radius;
+        // a is the last trail point (or the first one, for the single-point sweep), b the next.
+        let index_a = self.trail.len().saturating_sub(1) as u32;
+        let index_b = self.trail.len() as u32;
         let grid = table.grid();
         let (x0, x1) = (a[0].min(b[0]) - r, a[0].max(b[0]) + r);
         let (y0, y1) = (a[1].min(b[1]) - r, a[1].max(b[1]) + r);
         let landmarks = &mut self.landmarks;
         let bins = t.bins;
+        let edges = &t.edges;
         grid.candidates(x0, y0, x1, y1, |i| {
             let f = grid.point(i);
             let d = [b[0] - a[0], b[1] - a[1]];
@@ -427,14 +435,25 @@ impl ActiveSession {
                 }
                 (t0, t1)
             };
-            let q0 = [a[0] + t0 * d[0], a[1] + t0 * d[1]];
-            let q1 = [a[0] + t1 * d[0], a[1] + t1 * d[1]];
             let lm = &mut landmarks[i as usize];
-            lm.acc.possible.mark_arc(
-                bearing(f[0], f[1], q0[0], q0[1]),
-                bearing(f[0], f[1], q1[0], q1[1]),
-                bins,
-            );
+            // theta s_max_fn: the arc from the bearing at the segment's entry into the disk
+            // to the bearing at its exit; only bins matter, so a point still strictly inside
+            // the bin of the previous trail point needs no atan2.
+            let bin_of = |x: f64, y: f64, hint: Option<u16>| match hint {
+                Some(k) if edges.strictly_inside(k, x - f[0], y - f[1]) => k,
+                _ => bearing_bin(bearing(f[0], f[1], x, y), bins),
+            };
+            let from = match lm.swept_to {
+                Some((index, bin)) if t0 == 0.0 && index == index_a => bin,
+                _ => bin_of(a[0] + t0 * d[0], a[1] + t0 * d[1], None),
+            };
+            let to = if t1 == 0.0 {
+                from
+            } else {
+                bin_of(a[0] + t1 * d[0], a[1] + t1 * d[1], Some(from))
+            };
+            lm.swept_to = (t1 == 1.0 || dd == 0.0).then_some((index_b, to));
+            lm.acc.possible.mark_span(from, to, bins);
             lm.exposed = true;
         });
     }

@@ -74,7 +74,7 @@ impl GridIndex {
     pub fn within(&self, x: f64, y: f64, radius: f64, mut f: impl FnMut(u32, f64)) {
         self.candidates(x - radius, y - radius, x + radius, y + radius, |i| {
             let p = self.points[i as usize];
-            let d = (p[0] - x).hypot(p[1] - y);
+            let d = super::bins::distance(p[0] - x, p[1] - y);
             if d <= radius {
                 f(i, d);
             }

@@ -246,8 +246,9 @@ class RosbagsFactory:
     is an octet (0..255). The canonical value is the octet: 255 <-> rosbags' -1.
     """
 
-    def __init__(self, typestore: Any):
+    def __init__(self, typestore: Any, little_endian: bool = True):
         self.ts = typestore
+        self.little_endian = little_endian
         self._fields: dict[str, list] = {}
 
     def fields(self, type_name: str) -> list:
@@ -282,7 +283,7 @@ class RosbagsFactory:
         return np.array(values, dtype=_NP_DTYPES[prim])
 
     def serialize(self, msg: Any) -> bytes:
-        return bytes(self.ts.serialize_cdr(msg, msg.__msgtype__))
+        return bytes(self.ts.serialize_cdr(msg, msg.__msgtype__, little_endian=self.little_endian))
 
     def deserialize(self, data: bytes, type_name: str) -> Any:
         return self.ts.deserialize_cdr(data, type_name)

@@ -1,0 +1,94 @@
+//! Test support for the state store's crash tests: drives synthetic sessions through the real
+//! core and persists each as replay and the node do, printing `committed N` once a session is
+//! durable. The tests kill it at random instants and check what survives.
+//!
+//!     state_writer DIR SESSIONS LANDMARKS
+
+use map_scorer::core::{
+    Core, CoreOutput, CoreParams, LandmarkClass, Match, Pose, PriorLandmark, Scan,
+};
+use map_scorer::store::{InProgress, StateStore};
+use std::io::Write;
+
+fn main() -> anyhow::Result<()> {
+    let args: Vec<String> = std::env::args().collect();
+    anyhow::ensure!(
+        args.len() == 4,
+        "usage: state_writer DIR SESSIONS LANDMARKS"
+    );
+    let dir = &args[1];
+    let sessions: u64 = args[2].parse()?;
+    let landmark_count: u64 = args[3].parse()?;
+    let (store, report) = StateStore::open(dir)?;
+    if let Some(interrupted) = report.interrupted {
+        eprintln!(
+            "discarding the interrupted session from {}",
+            interrupted.source
+        );
+    }
+    // Landmarks on both sides of a 500 m road.
+    let map: Vec<PriorLandmark> = (0..landmark_count)
+        .map(|i| PriorLandmark {
+            id: i,
+            class: LandmarkClass::Pole,
+            position: [
+                (i as f64 * 500.0 / landmark_count as f64),
+                if i % 2 == 0 { 8.0 } else { -8.0 } + (i % 7) as f64,
+                0.0,
+            ],
+        })
+        .collect();
+    let (mut core, _) = Core::restore(
+        CoreParams::default(),
+        store.landmarks()?.unwrap_or_default(),
+        &store.sessions()?,
+    )?;
+    core.handle_prior_map(&map);
+    store.save_landmarks(core.landmarks())?;
+    let mut out = std::io::stdout().lock();
+    // Resume after whatever survived: the next session number is the count stored.
+    let first = core.session_count() as u64;
+    for s in first..first + sessions {
+        let source = "state_writer".to_string();
+        let start = s as i64 * 1_000_000_000_000;
+        store.mark_in_progress(&InProgress {
+            source: format!("{source}@{start}"),
+            note: format!("session {s}"),
+        })?;
+        core.set_source(source);
+        for k in 0..1000i64 {
+            let stamp = start + k * 50_000_000;
+            let x = k as f64 * 0.5;
+            core.handle_pose(Pose {
+                stamp,
+                x,
+                y: 0.0,
+                yaw: 0.0,
+                covariance: None,
+            });
+            if k % 2 == 0 {
+                let matches = map
+                    .iter()
+                    .filter(|l| {
+                        (l.position[0] - x).abs() < 20.0 && !(l.id + s + k as u64).is_multiple_of(5)
+                    })
+                    .map(|l| Match {
+                        landmark_id: l.id,
+                        observed: [0.0; 3],
+                    })
+                    .collect();
+                core.handle_scan(Scan { stamp, matches });
+            }
+        }
+        core.end_session();
+        while let Some(output) = core.poll_output() {
+            if let CoreOutput::SessionCompleted(record) = output {
+                store.save_session(&record)?;
+                writeln!(out, "committed {s}")?;
+                out.flush()?;
+            }
+        }
+        store.clear_in_progress()?;
+    }
+    Ok(())
+}

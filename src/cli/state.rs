@@ -1,0 +1,159 @@
+//! `map_scorer state inspect DIR`: a human summary of a state directory.
+
+use crate::core::{Core, CoreParams, LandmarkClass, NANOS_PER_SEC};
+use crate::store::StateStore;
+use anyhow::{Context, Result};
+use std::fmt::Write as _;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    #[command(subcommand)]
+    action: Action,
+}
+
+#[derive(Debug, clap::Subcommand)]
+enum Action {
+    /// Sessions, landmarks, data-quality drops and the model of a state directory.
+    Inspect {
+        /// The state directory.
+        dir: PathBuf,
+    },
+}
+
+pub fn run(args: Args) -> Result<ExitCode> {
+    match args.action {
+        Action::Inspect { dir } => {
+            print!("{}", inspect(&dir)?);
+            Ok(ExitCode::SUCCESS)
+        }
+    }
+}
+
+fn seconds(stamp: i64) -> f64 {
+    stamp as f64 / NANOS_PER_SEC as f64
+}
+
+/// The summary text (changes nothing in the directory).
+pub fn inspect(dir: &PathBuf) -> Result<String> {
+    let (store, report) = StateStore::open_read_only(dir)
+        .with_context(|| format!("opening state directory {}", dir.display()))?;
+    let landmarks = store.landmarks()?.unwrap_or_default();
+    let sessions = store.sessions()?;
+    let (core, skipped) = Core::restore(CoreParams::default(), landmarks.clone(), &sessions)?;
+    let mut out = String::new();
+    let w = &mut out;
+    writeln!(
+        w,
+        "state {} (format {})",
+        dir.display(),
+        crate::store::FORMAT_VERSION
+    )?;
+    if report.removed_partial_writes > 0 {
+        writeln!(
+            w,
+            "  {} partial write(s) of an interrupted writer (removed on the next write)",
+            report.removed_partial_writes
+        )?;
+    }
+    if let Some(interrupted) = &report.interrupted {
+        writeln!(
+            w,
+            "  session from {} was in progress when its writer stopped: it is discarded ({})",
+            interrupted.source, interrupted.note
+        )?;
+    }
+    let count = |class| landmarks.iter().filter(|l| l.class == class).count();
+    writeln!(
+        w,
+        "prior map: {} landmarks ({} in the latest map; {} poles, {} corners, {} unknown)",
+        landmarks.len(),
+        landmarks.iter().filter(|l| l.in_latest_map).count(),
+        count(LandmarkClass::Pole),
+        count(LandmarkClass::Corner),
+        count(LandmarkClass::Unknown),
+    )?;
+    writeln!(w, "sessions: {}", sessions.len())?;
+    if !sessions.is_empty() {
+        writeln!(
+            w,
+            "  {:<28} {:>16} {:>9} {:>9} {:>8} {:>7} {:>17} {:>7}",
+            "source",
+            "first stamp (s)",
+            "duration",
+            "distance",
+            "poses",
+            "scans",
+            "matches used/in",
+            "dropped"
+        )?;
+    }
+    for s in &sessions {
+        let q = &s.quality;
+        let dropped =
+            q.unknown_id + q.non_finite + q.late_pose + q.late_scan + q.duplicate_stamp + q.no_pose;
+        writeln!(
+            w,
+            "  {:<28} {:>16.3} {:>8.1}s {:>8.1}m {:>8} {:>7} {:>8}/{:<8} {:>7}",
+            s.id.source,
+            seconds(s.id.first_stamp),
+            seconds(s.last_stamp - s.id.first_stamp),
+            s.distance_m,
+            s.counts.poses_used,
+            s.counts.scans_in,
+            s.counts.matches_used,
+            s.counts.matches_in,
+            dropped
+        )?;
+    }
+    let reasons: Vec<String> = core
+        .quality_total()
+        .reasons()
+        .iter()
+        .filter(|(_, n)| *n > 0)
+        .map(|(r, n)| format!("{r}={n}"))
+        .collect();
+    writeln!(
+        w,
+        "data quality (all sessions): {}",
+        if reasons.is_empty() {
+            "clean".to_string()
+        } else {
+            reasons.join(" ")
+        }
+    )?;
+    let rows = core.predictors(false);
+    let exposed = rows.iter().filter(|r| r.sessions_exposed > 0).count();
+    let observed = rows.iter().filter(|r| r.sessions_observed > 0).count();
+    let bytes: usize = core.totals().iter().map(|a| a.bytes()).sum();
+    writeln!(
+        w,
+        "landmarks: {exposed} exposed in some session (labelled), {observed} observed, {} never exposed",
+        rows.len() - exposed
+    )?;
+    if !rows.is_empty() {
+        writeln!(
+            w,
+            "accumulators: {bytes} bytes in memory, {} per landmark",
+            bytes / rows.len()
+        )?;
+    }
+    if skipped > 0 {
+        writeln!(
+            w,
+            "  {skipped} session entries name landmarks missing from landmarks.json (ignored)"
+        )?;
+    }
+    match store.model::<serde_json::Value>()? {
+        None => writeln!(w, "model: none fitted yet")?,
+        Some(model) => {
+            let keys: Vec<String> = model
+                .as_object()
+                .map(|o| o.keys().cloned().collect())
+                .unwrap_or_default();
+            writeln!(w, "model: stored ({})", keys.join(", "))?;
+        }
+    }
+    Ok(out)
+}

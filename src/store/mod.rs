@@ -1,0 +1,487 @@
+//! The state directory: the prior map, every completed session, the latest model.
+//!
+//! Files, not a database: each completed session is one JSON file written to a temporary
+//! name, flushed to disk, renamed into place and the directory flushed (the POSIX
+//! write-then-rename idiom), so a reader sees a session whole or not at all, and a `kill -9`
+//! at any instant leaves either the old state or the new one. Nothing is ever rewritten in
+//! place: the totals are re-derived from the sessions on open (merging is exact, see
+//! `core::accumulator`). Why not SQLite: the store is append-mostly with one writer, its
+//! records are read whole, and plain files keep the state inspectable with `cat` and `jq`
+//! and copyable between machines, with no C dependency in the build.
+//!
+//! Layout (format version 1):
+//!
+//! ```text
+//! DIR/state.json              {"format": "map_scorer-state", "version": 1}
+//! DIR/landmarks.json          every landmark ever in a prior map (core::LandmarkInfo)
+//! DIR/sessions/<hash>.json    one core::SessionRecord per completed session
+//! DIR/model.json              the latest model and scores (written by the model stage)
+//! DIR/in_progress.json        the session running now, if any (see below)
+//! ```
+//!
+//! The session in progress is not persisted event by event: after a crash it is discarded,
+//! and [`OpenReport::interrupted`] names it so the adapter can say so. Completed sessions are
+//! durable the moment [`StateStore::save_session`] returns.
+
+use crate::core::{LandmarkInfo, SessionId, SessionRecord};
+use serde::{de::DeserializeOwned, Deserialize, Serialize};
+use std::fs::{self, File, OpenOptions};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
+
+/// The format this build writes and reads.
+pub const FORMAT_VERSION: u32 = 1;
+const FORMAT_NAME: &str = "map_scorer-state";
+const MARKER: &str = "state.json";
+const LANDMARKS: &str = "landmarks.json";
+const SESSIONS: &str = "sessions";
+const MODEL: &str = "model.json";
+const IN_PROGRESS: &str = "in_progress.json";
+const TEMP_PREFIX: &str = ".tmp.";
+
+/// Why the store could not do what was asked. Every variant names the path involved.
+#[derive(Debug, thiserror::Error)]
+pub enum StoreError {
+    /// The directory holds something that is not a map_scorer state.
+    #[error("{path} is not a map_scorer state directory ({reason}); refusing to write into it")]
+    Foreign {
+        /// The directory.
+        path: PathBuf,
+        /// What was found.
+        reason: String,
+    },
+    /// Written by a newer map_scorer.
+    #[error("{path} holds state format {found}, newer than this build reads ({FORMAT_VERSION}): upgrade map_scorer")]
+    Newer {
+        /// The marker file.
+        path: PathBuf,
+        /// The version found.
+        found: u32,
+    },
+    /// A file could not be read or written (disk full, read-only, permissions...).
+    #[error("{action} {path}: {source}")]
+    Io {
+        /// What was being done.
+        action: &'static str,
+        /// The file or directory.
+        path: PathBuf,
+        /// The OS error.
+        source: std::io::Error,
+    },
+    /// A file is not what this format says it should be (damaged outside map_scorer).
+    #[error("{path} is damaged: {reason} (move it away to open the rest of the state)")]
+    Corrupt {
+        /// The file.
+        path: PathBuf,
+        /// The parse error.
+        reason: String,
+    },
+}
+
+fn io<'a>(action: &'static str, path: &'a Path) -> impl FnOnce(std::io::Error) -> StoreError + 'a {
+    move |source| StoreError::Io {
+        action,
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+#[derive(Debug, Serialize, Deserialize)]
+struct Marker {
+    format: String,
+    version: u32,
+}
+
+/// The session that was running when the state was last written.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct InProgress {
+    /// Its source.
+    pub source: String,
+    /// Why it was marked (e.g. "node started at ...").
+    pub note: String,
+}
+
+/// What opening found.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct OpenReport {
+    /// The directory was created (or was empty) and initialised.
+    pub created: bool,
+    /// Temporary files of interrupted writes, removed.
+    pub removed_partial_writes: usize,
+    /// A session that was in progress when the writer stopped; it is discarded.
+    pub interrupted: Option<InProgress>,
+}
+
+/// An open state directory.
+#[derive(Debug)]
+pub struct StateStore {
+    dir: PathBuf,
+}
+
+static TEMP_COUNTER: AtomicU64 = AtomicU64::new(0);
+
+impl StateStore {
+    /// Opens (creating if need be) the state directory `dir` for writing: leftovers of
+    /// interrupted writes are removed, and an interrupted session is reported and forgotten.
+    pub fn open(dir: impl AsRef<Path>) -> Result<(StateStore, OpenReport), StoreError> {
+        Self::open_with(dir.as_ref(), true)
+    }
+
+    /// Opens an existing state directory without changing anything in it (for inspection);
+    /// the report counts what [`StateStore::open`] would clean up.
+    pub fn open_read_only(dir: impl AsRef<Path>) -> Result<(StateStore, OpenReport), StoreError> {
+        let dir = dir.as_ref();
+        if !dir.join(MARKER).exists() {
+            return Err(StoreError::Foreign {
+                path: dir.to_path_buf(),
+                reason: format!("no {MARKER} there"),
+            });
+        }
+        Self::open_with(dir, false)
+    }
+
+    fn open_with(dir: &Path, writable: bool) -> Result<(StateStore, OpenReport), StoreError> {
+        let dir = dir.to_path_buf();
+        let mut report = OpenReport::default();
+        if !dir.exists() {
+            fs::create_dir_all(&dir).map_err(io("creating", &dir))?;
+        }
+        let marker_path = dir.join(MARKER);
+        if marker_path.exists() {
+            let text = fs::read_to_string(&marker_path).map_err(io("reading", &marker_path))?;
+            let marker: Marker = serde_json::from_str(&text).map_err(|e| StoreError::Foreign {
+                path: dir.clone(),
+                reason: format!("{MARKER} is not ours: {e}"),
+            })?;
+            if marker.format != FORMAT_NAME {
+                return Err(StoreError::Foreign {
+                    path: dir,
+                    reason: format!("{MARKER} names format '{}'", marker.format),
+                });
+            }
+            if marker.version > FORMAT_VERSION {
+                return Err(StoreError::Newer {
+                    path: marker_path,
+                    found: marker.version,
+                });
+            }
+        } else {
+            let mut entries = fs::read_dir(&dir).map_err(io("listing", &dir))?;
+            if let Some(entry) = entries.next() {
+                let entry = entry.map_err(io("listing", &dir))?;
+                return Err(StoreError::Foreign {
+                    path: dir,
+                    reason: format!(
+                        "it holds {:?} but no {MARKER}",
+                        entry.file_name().to_string_lossy()
+                    ),
+                });
+            }
+            report.created = true;
+        }
+        let store = StateStore { dir };
+        if writable {
+            fs::create_dir_all(store.sessions_dir())
+                .map_err(io("creating", &store.sessions_dir()))?;
+            if report.created {
+                store.write_json(
+                    &store.dir.join(MARKER),
+                    &Marker {
+                        format: FORMAT_NAME.into(),
+                        version: FORMAT_VERSION,
+                    },
+                )?;
+            }
+        }
+        report.removed_partial_writes = store.partial_writes(writable)?;
+        report.interrupted = store.read_json::<InProgress>(&store.dir.join(IN_PROGRESS))?;
+        if writable && report.interrupted.is_some() {
+            store.clear_in_progress()?;
+        }
+        Ok((store, report))
+    }
+
+    /// The directory.
+    pub fn dir(&self) -> &Path {
+        &self.dir
+    }
+
+    fn sessions_dir(&self) -> PathBuf {
+        self.dir.join(SESSIONS)
+    }
+
+    /// Counts (and, if `remove`, deletes) the temporary files of interrupted writes.
+    fn partial_writes(&self, remove: bool) -> Result<usize, StoreError> {
+        let mut found = 0;
+        for dir in [self.dir.clone(), self.sessions_dir()] {
+            let Ok(entries) = fs::read_dir(&dir) else {
+                continue;
+            };
+            for entry in entries {
+                let entry = entry.map_err(io("listing", &dir))?;
+                if entry.file_name().to_string_lossy().starts_with(TEMP_PREFIX) {
+                    if remove {
+                        fs::remove_file(entry.path()).map_err(io("removing", &entry.path()))?;
+                    }
+                    found += 1;
+                }
+            }
+        }
+        Ok(found)
+    }
+
+    /// The file a session lives in: a stable hash of its identity.
+    pub fn session_path(&self, id: &SessionId) -> PathBuf {
+        // FNV-1a over the source and the stamp: stable across builds and platforms.
+        let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+        for b in id
+            .source
+            .as_bytes()
+            .iter()
+            .chain(&[0u8])
+            .chain(&id.first_stamp.to_le_bytes())
+        {
+            h ^= *b as u64;
+            h = h.wrapping_mul(0x100_0000_01b3);
+        }
+        self.sessions_dir().join(format!("{h:016x}.json"))
+    }
+
+    /// Whether a session with this identity is stored.
+    pub fn has_session(&self, id: &SessionId) -> bool {
+        self.session_path(id).exists()
+    }
+
+    /// Stores a completed session durably. Storing the same session again is a no-op.
+    pub fn save_session(&self, record: &SessionRecord) -> Result<PathBuf, StoreError> {
+        let path = self.session_path(&record.id);
+        if !path.exists() {
+            self.write_json(&path, record)?;
+        }
+        Ok(path)
+    }
+
+    /// Every stored session, ordered by first stamp then source.
+    pub fn sessions(&self) -> Result<Vec<SessionRecord>, StoreError> {
+        let dir = self.sessions_dir();
+        if !dir.exists() {
+            return Ok(Vec::new());
+        }
+        let mut paths: Vec<PathBuf> = fs::read_dir(&dir)
+            .map_err(io("listing", &dir))?
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| p.extension().is_some_and(|e| e == "json"))
+            .collect();
+        paths.sort();
+        let mut records = Vec::with_capacity(paths.len());
+        for path in paths {
+            // A file removed between listing and reading is simply no longer there.
+            if let Some(record) = self.read_json::<SessionRecord>(&path)? {
+                records.push(record);
+            }
+        }
+        records.sort_by(|a, b| {
+            a.id.first_stamp
+                .cmp(&b.id.first_stamp)
+                .then(a.id.source.cmp(&b.id.source))
+        });
+        Ok(records)
+    }
+
+    /// The landmark table, if a prior map was ever stored.
+    pub fn landmarks(&self) -> Result<Option<Vec<LandmarkInfo>>, StoreError> {
+        self.read_json(&self.dir.join(LANDMARKS))
+    }
+
+    /// Replaces the landmark table.
+    pub fn save_landmarks(&self, landmarks: &[LandmarkInfo]) -> Result<(), StoreError> {
+        self.write_json(&self.dir.join(LANDMARKS), &landmarks)
+    }
+
+    /// The latest model, as the model stage wrote it.
+    pub fn model<T: DeserializeOwned>(&self) -> Result<Option<T>, StoreError> {
+        self.read_json(&self.dir.join(MODEL))
+    }
+
+    /// Replaces the latest model.
+    pub fn save_model<T: Serialize>(&self, model: &T) -> Result<(), StoreError> {
+        self.write_json(&self.dir.join(MODEL), model)
+    }
+
+    /// Notes that a session is running (so a crash can be reported on the next open).
+    pub fn mark_in_progress(&self, marker: &InProgress) -> Result<(), StoreError> {
+        self.write_json(&self.dir.join(IN_PROGRESS), marker)
+    }
+
+    /// The running session ended (completed or discarded).
+    pub fn clear_in_progress(&self) -> Result<(), StoreError> {
+        let path = self.dir.join(IN_PROGRESS);
+        match fs::remove_file(&path) {
+            Ok(()) => sync_dir(&self.dir),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(()),
+            Err(e) => Err(io("removing", &path)(e)),
+        }
+    }
+
+    fn read_json<T: DeserializeOwned>(&self, path: &Path) -> Result<Option<T>, StoreError> {
+        let bytes = match fs::read(path) {
+            Ok(bytes) => bytes,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+            Err(e) => return Err(io("reading", path)(e)),
+        };
+        serde_json::from_slice(&bytes)
+            .map(Some)
+            .map_err(|e| StoreError::Corrupt {
+                path: path.to_path_buf(),
+                reason: e.to_string(),
+            })
+    }
+
+    /// Write-then-rename: the file at `path` is the old one or the new one, never a mix.
+    fn write_json<T: Serialize + ?Sized>(&self, path: &Path, value: &T) -> Result<(), StoreError> {
+        let dir = path.parent().expect("store paths have a parent");
+        let name = path
+            .file_name()
+            .expect("store paths have a name")
+            .to_string_lossy();
+        let temp = dir.join(format!(
+            "{TEMP_PREFIX}{name}.{}.{}",
+            std::process::id(),
+            TEMP_COUNTER.fetch_add(1, Ordering::Relaxed)
+        ));
+        let result = (|| {
+            let mut file = OpenOptions::new()
+                .write(true)
+                .create_new(true)
+                .open(&temp)
+                .map_err(io("creating", &temp))?;
+            let bytes = serde_json::to_vec(value).map_err(|e| StoreError::Io {
+                action: "encoding",
+                path: path.to_path_buf(),
+                source: std::io::Error::other(e),
+            })?;
+            file.write_all(&bytes).map_err(io("writing", &temp))?;
+            file.sync_all().map_err(io("flushing", &temp))?;
+            drop(file);
+            fs::rename(&temp, path).map_err(io("renaming into", path))?;
+            sync_dir(dir)
+        })();
+        if result.is_err() {
+            let _ = fs::remove_file(&temp);
+        }
+        result
+    }
+}
+
+fn sync_dir(dir: &Path) -> Result<(), StoreError> {
+    File::open(dir)
+        .and_then(|d| d.sync_all())
+        .map_err(io("flushing", dir))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::core::{DataQuality, SessionCounts};
+
+    fn record(source: &str, stamp: i64) -> SessionRecord {
+        SessionRecord {
+            id: SessionId {
+                source: source.into(),
+                first_stamp: stamp,
+            },
+            last_stamp: stamp + 10,
+            distance_m: 1.25,
+            counts: SessionCounts::default(),
+            quality: DataQuality::default(),
+            trail: vec![[0.1, 0.2], [1.0 / 3.0, 2.0]],
+            landmarks: vec![],
+        }
+    }
+
+    fn temp_dir(name: &str) -> PathBuf {
+        let dir =
+            std::env::temp_dir().join(format!("map_scorer_store_{name}_{}", std::process::id()));
+        let _ = fs::remove_dir_all(&dir);
+        dir
+    }
+
+    #[test]
+    fn sessions_round_trip_exactly_and_are_stored_once() {
+        let dir = temp_dir("roundtrip");
+        let (store, report) = StateStore::open(&dir).unwrap();
+        assert!(report.created);
+        let b = record("b.mcap", 5);
+        let a = record("a.mcap", 5);
+        let c = record("c.mcap", -3);
+        for r in [&b, &a, &c, &a] {
+            store.save_session(r).unwrap();
+        }
+        let (store, report) = StateStore::open(&dir).unwrap();
+        assert!(!report.created);
+        let loaded = store.sessions().unwrap();
+        assert_eq!(loaded, vec![c, a.clone(), b]);
+        assert_eq!(loaded[1].trail[1][0].to_bits(), (1.0f64 / 3.0).to_bits());
+        assert!(store.has_session(&a.id));
+        fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn foreign_newer_and_damaged_stores_are_clear_errors() {
+        let dir = temp_dir("foreign");
+        fs::create_dir_all(&dir).unwrap();
+        fs::write(dir.join("notes.txt"), "hello").unwrap();
+        let e = StateStore::open(&dir).unwrap_err();
+        assert!(matches!(e, StoreError::Foreign { .. }), "{e}");
+        assert!(e.to_string().contains("notes.txt"), "{e}");
+        fs::remove_file(dir.join("notes.txt")).unwrap();
+
+        let (store, _) = StateStore::open(&dir).unwrap();
+        fs::write(
+            dir.join(MARKER),
+            r#"{"format":"map_scorer-state","version":99}"#,
+        )
+        .unwrap();
+        let e = StateStore::open(&dir).unwrap_err();
+        assert!(
+            e.to_string().contains("newer") && e.to_string().contains("99"),
+            "{e}"
+        );
+        fs::write(
+            dir.join(MARKER),
+            r#"{"format":"map_scorer-state","version":1}"#,
+        )
+        .unwrap();
+
+        store.save_session(&record("x", 1)).unwrap();
+        let path = store.session_path(&record("x", 1).id);
+        fs::write(&path, "{ not json").unwrap();
+        let e = store.sessions().unwrap_err();
+        assert!(matches!(e, StoreError::Corrupt { .. }), "{e}");
+        assert!(e.to_string().contains(&path.display().to_string()), "{e}");
+        fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn partial_writes_and_an_interrupted_session_are_reported_on_open() {
+        let dir = temp_dir("partial");
+        let (store, _) = StateStore::open(&dir).unwrap();
+        fs::write(dir.join("sessions/.tmp.abc.json.1.2"), "{\"half").unwrap();
+        store
+            .mark_in_progress(&InProgress {
+                source: "node@123".into(),
+                note: "test".into(),
+            })
+            .unwrap();
+        let (_, report) = StateStore::open_read_only(&dir).unwrap();
+        assert_eq!(report.removed_partial_writes, 1, "counted, not removed");
+        assert!(report.interrupted.is_some());
+        let (_, report) = StateStore::open(&dir).unwrap();
+        assert_eq!(report.removed_partial_writes, 1);
+        assert_eq!(report.interrupted.unwrap().source, "node@123");
+        let (_, report) = StateStore::open(&dir).unwrap();
+        assert_eq!(report, OpenReport::default());
+        fs::remove_dir_all(&dir).unwrap();
+    }
+}
