@@ -47,7 +47,6 @@ for distro in jazzy kilted; do
 done
 
 step "Build the Rust tests (outside the namespace: it has no network)"
-cargo build --locked --release --bin map_scorer
 cargo test --locked --no-run
 
 step "Rust tests, inside a private network namespace"

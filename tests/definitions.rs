@@ -269,3 +269,31 @@ fn the_parser_names_the_line_of_a_bad_definition() {
     assert_eq!(spec.fields[1].ros_type(), "int32[<=4]");
     assert_eq!(spec.constants[0].value, "\"a#b\"");
 }
+
+#[test]
+fn the_parameter_file_documents_every_core_parameter_with_its_default() {
+    let text = std::fs::read_to_string(root().join("config/map_scorer.yaml")).unwrap();
+    let file: serde_json::Value = serde_yaml_ng::from_str(&text).unwrap();
+    let documented = file["map_scorer"]["ros__parameters"]
+        .as_object()
+        .expect("map_scorer: ros__parameters:")
+        .clone();
+    let defaults = serde_json::to_value(map_scorer::core::CoreParams::default()).unwrap();
+    let defaults = defaults.as_object().unwrap();
+    let mut missing: Vec<&String> = defaults
+        .keys()
+        .filter(|k| !documented.contains_key(*k))
+        .collect();
+    missing.sort();
+    assert!(
+        missing.is_empty(),
+        "parameters missing from config/map_scorer.yaml: {missing:?}"
+    );
+    for (name, value) in defaults {
+        if name == "state_dir" {
+            assert_eq!(documented[name], "", "state_dir has no default directory");
+            continue;
+        }
+        assert_eq!(&documented[name], value, "default of {name}");
+    }
+}

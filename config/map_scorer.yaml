@@ -1,0 +1,38 @@
+# map_scorer parameters, in the ROS 2 parameter-file format. The live node reads this file
+# with `--ros-args --params-file config/map_scorer.yaml`, and `map_scorer replay
+# --params-file` reads the same one, so live and replayed runs are configured alike.
+# Every value below is the default. The node's own parameters (topics, QoS, publishing) and
+# the score model's join this file with their issues.
+map_scorer:
+  ros__parameters:
+    # ---- scoring core (Berrio et al., Section III) ----
+    # Frame of the prior map and of the vehicle poses.
+    map_frame: map
+    # [s] A match uses the pose with its exact stamp, or interpolates the two poses that
+    # bracket it when both lie within this many seconds of the match stamp.
+    match_pose_tolerance_s: 0.2
+    # [s] Reorder horizon, in stamp time: a match waits this long for a later pose, then is
+    # dropped (counted as no_pose); a pose older than the newest by more than this is dropped
+    # (late_pose). Inside the horizon, arrival order never changes the result.
+    late_pose_wait_s: 1.0
+    # [deg] Width of a bearing bin around a landmark (the paper: 1 degree). Must divide 360.
+    bearing_bin_deg: 1.0
+    # [m] Radius of the concentration ratio's neighbourhood (the paper: 30 m).
+    neighbour_radius_m: 30.0
+    # [m] The trajectory within this radius counts for the possible spanned angle and makes
+    # the landmark exposed in that session (the paper: 30 m).
+    trajectory_radius_m: 30.0
+    # [m] Spacing of each session's decimated trail. The possible spanned angle sweeps the
+    # bearing between trail points, so it does not depend on this spacing on straight roads.
+    trail_spacing_m: 0.25
+    # [s] Consecutive detections further apart than this add no driven distance (the
+    # baseline score, distance driven while observing).
+    observe_gap_s: 2.0
+    # Label = sessions observed / sessions exposed ("exposed"), or / all sessions ("all",
+    # the paper's definition; identical when every session drives the whole route).
+    label_mode: exposed
+    # [s] A gap in pose stamps longer than this ends a session (one drive).
+    session_gap_s: 60.0
+    # Directory of the state store (sessions, prior map, model). "" = none given: the
+    # commands then require --state DIR, which overrides this in any case.
+    state_dir: ""
