@@ -15,6 +15,7 @@
 pub mod cli;
 pub mod core;
 pub mod mapfile;
+pub mod model;
 pub mod msgs;
 pub mod node;
 pub mod store;

@@ -3,6 +3,7 @@
 //! Parsing only checks what was typed; each subcommand module turns it into real work.
 
 mod interfaces;
+mod model;
 mod state;
 
 use anyhow::Result;
@@ -22,6 +23,8 @@ struct Cli {
 enum Command {
     /// The ROS 2 message types map_scorer speaks: list, show schemas, decode payloads.
     Interfaces(interfaces::Args),
+    /// The score model: fit it to a table.
+    Model(model::Args),
     /// The state directory: inspect what it holds.
     State(state::Args),
 }
@@ -35,6 +38,7 @@ where
     let cli = Cli::parse_from(args);
     match cli.command {
         Command::Interfaces(args) => interfaces::run(args),
+        Command::Model(args) => model::run(args),
         Command::State(args) => state::run(args),
     }
 }

@@ -1,0 +1,86 @@
+//! One full refit of the score model: 7 alphas x 100 lambdas x 10 folds on 10k and 100k
+//! landmarks x 7 predictors, and the density selection over the scores, timed separately.
+//! `cargo bench --bench model`. (scripts/bench_model.py compares with scikit-learn.)
+
+use map_scorer::model::select::{select, PruneMode};
+use map_scorer::model::{fit, FitMode, ModelParams, Predictor, Table};
+use std::time::Instant;
+
+fn table(n: usize) -> Table {
+    let mut state = 0x1234_5678_9ABC_DEF1u64;
+    let mut uniform = move || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        (state >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let mut values = Vec::with_capacity(n * 7);
+    let mut labels = Vec::with_capacity(n);
+    for _ in 0..n {
+        let q = uniform();
+        let noise = |u: f64| (u - 0.5) * 2.0;
+        let detections = (q * 200.0 + uniform() * 20.0).floor();
+        let spanned = q * 120.0 + noise(uniform()) * 15.0;
+        let track = spanned * 0.3 + noise(uniform()) * 4.0;
+        let area = track * 5.0 + noise(uniform()) * 30.0;
+        let possible = 150.0 + noise(uniform()) * 15.0;
+        let cr = 0.1 + 0.9 * uniform();
+        values.extend_from_slice(&[
+            detections,
+            spanned,
+            track,
+            area,
+            possible,
+            cr,
+            cr * detections,
+        ]);
+        labels.push((q + noise(uniform()) * 0.2).clamp(0.0, 1.0));
+    }
+    Table {
+        ids: Some((0..n as u64).collect()),
+        predictors: Predictor::ALL.to_vec(),
+        values,
+        labels,
+    }
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+fn main() {
+    let params = ModelParams {
+        predictors: Predictor::ALL.to_vec(),
+        ..ModelParams::default()
+    };
+    println!(
+        "model refit: 7 alphas x 100 lambdas x 10 folds (+ ridge and lasso paths), 7 predictors"
+    );
+    for n in [10_000, 100_000] {
+        let t = table(n);
+        let (mut fits, mut selects) = (Vec::new(), Vec::new());
+        let mut alpha = 0.0;
+        for _ in 0..7 {
+            let start = Instant::now();
+            let result = fit(&t, &params, &FitMode::CrossValidate { fold_ids: None }).unwrap();
+            fits.push(start.elapsed().as_secs_f64());
+            let start = Instant::now();
+            let selection = select(
+                &result.scores,
+                t.ids.as_ref().unwrap(),
+                PruneMode::Auto,
+                0.5,
+            )
+            .unwrap();
+            selects.push(start.elapsed().as_secs_f64());
+            alpha = result.model.unwrap().fit.alpha;
+            std::hint::black_box(selection);
+        }
+        println!(
+            "  {n:>7} landmarks: refit {:.1} ms (median of 7), density selection {:.1} ms; chose alpha {alpha}",
+            median(fits) * 1e3,
+            median(selects) * 1e3
+        );
+    }
+}

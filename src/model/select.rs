@@ -1,0 +1,186 @@
+//! Which landmarks to keep: the paper's density threshold, a drop fraction or a landmark
+//! budget, over the scores of any scorer (the model, or the baseline's distance driven while
+//! observing, so that pruning and evaluation can compare them).
+
+use super::density::{density_threshold, Density};
+use crate::core::LandmarkPredictors;
+
+/// How to prune (the PruneMap service's modes).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum PruneMode {
+    /// The paper's density threshold.
+    Auto,
+    /// Drop the floor(f N) lowest-scoring landmarks; f in [0, 1).
+    DropFraction(f64),
+    /// Keep the best min(K, N).
+    KeepCount(u64),
+}
+
+/// A prune request that cannot be met.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SelectError {
+    /// A drop fraction outside [0, 1).
+    #[error("drop_fraction must lie in [0, 1), got {0}")]
+    DropFraction(f64),
+    /// Scores and ids of different lengths.
+    #[error("{scores} scores for {ids} landmarks")]
+    Mismatch {
+        /// Scores given.
+        scores: usize,
+        /// Ids given.
+        ids: usize,
+    },
+}
+
+/// What to keep, and why.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Selection {
+    /// One flag per landmark, in input order.
+    pub kept: Vec<bool>,
+    /// The score threshold in force (Auto only; None when none applies).
+    pub threshold: Option<f64>,
+    /// The density the threshold came from.
+    pub density: Option<Density>,
+    /// A sentence for logs and service replies.
+    pub message: String,
+}
+
+/// Input order sorted best first: higher score first, ties to the lower id. NaN scores
+/// rank last.
+pub fn ranking(scores: &[f64], ids: &[u64]) -> Vec<usize> {
+    let mut order: Vec<usize> = (0..scores.len()).collect();
+    order.sort_by(|&a, &b| {
+        let (sa, sb) = (scores[a], scores[b]);
+        match (sa.is_nan(), sb.is_nan()) {
+            (true, false) => std::cmp::Ordering::Greater,
+            (false, true) => std::cmp::Ordering::Less,
+            _ => sb.total_cmp(&sa),
+        }
+        .then(ids[a].cmp(&ids[b]))
+    });
+    order
+}
+
+/// Applies `mode` to `scores` (one per landmark, with its id).
+pub fn select(
+    scores: &[f64],
+    ids: &[u64],
+    mode: PruneMode,
+    kde_std_factor: f64,
+) -> Result<Selection, SelectError> {
+    if scores.len() != ids.len() {
+        return Err(SelectError::Mismatch {
+            scores: scores.len(),
+            ids: ids.len(),
+        });
+    }
+    let n = scores.len();
+    let keep_best = |count: usize| {
+        let mut kept = vec![false; n];
+        for &i in ranking(scores, ids).iter().take(count) {
+            kept[i] = true;
+        }
+        kept
+    };
+    Ok(match mode {
+        PruneMode::Auto => {
+            let finite: Vec<f64> = scores.iter().copied().filter(|s| s.is_finite()).collect();
+            let rule = density_threshold(&finite, kde_std_factor);
+            let kept: Vec<bool> = match rule.threshold {
+                Some(t) => scores.iter().map(|&s| s > t).collect(),
+                None => vec![true; n],
+            };
+            let count = kept.iter().filter(|k| **k).count();
+            Selection {
+                message: format!("kept {count} of {n}: {}", rule.reason),
+                kept,
+                threshold: rule.threshold,
+                density: rule.density,
+            }
+        }
+        PruneMode::DropFraction(f) => {
+            if !(0.0..1.0).contains(&f) {
+                return Err(SelectError::DropFraction(f));
+            }
+            let drop = (f * n as f64).floor() as usize;
+            Selection {
+                kept: keep_best(n - drop),
+                threshold: None,
+                density: None,
+                message: format!("dropped the {drop} lowest-scoring of {n} (fraction {f})"),
+            }
+        }
+        PruneMode::KeepCount(k) => {
+            let keep = (k as usize).min(n);
+            Selection {
+                kept: keep_best(keep),
+                threshold: None,
+                density: None,
+                message: format!("kept the {keep} best-scoring of {n}"),
+            }
+        }
+    })
+}
+
+/// Where scores come from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Scorer {
+    /// The fitted score model.
+    Model,
+    /// The baseline (Dymczyk et al.): distance driven while observing.
+    DistanceObserved,
+}
+
+impl Scorer {
+    /// The baseline's scores of the core's rows (the model's come from [`super::fit`]).
+    pub fn baseline_scores(rows: &[LandmarkPredictors]) -> Vec<f64> {
+        rows.iter().map(|r| r.distance_observed_m).collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ties_go_to_the_lower_id_and_nan_ranks_last() {
+        let scores = [0.5, 0.9, 0.5, f64::NAN, 0.1];
+        let ids = [30, 10, 20, 5, 40];
+        assert_eq!(ranking(&scores, &ids), vec![1, 2, 0, 4, 3]);
+    }
+
+    #[test]
+    fn drop_fraction_and_keep_count() {
+        let scores: Vec<f64> = (0..10).map(|i| i as f64).collect();
+        let ids: Vec<u64> = (0..10).collect();
+        let s = select(&scores, &ids, PruneMode::DropFraction(0.35), 0.5).unwrap();
+        // floor(3.5) = 3 dropped: 0, 1, 2.
+        assert_eq!(s.kept.iter().filter(|k| **k).count(), 7);
+        assert!(!s.kept[2] && s.kept[3]);
+        let s = select(&scores, &ids, PruneMode::KeepCount(4), 0.5).unwrap();
+        assert_eq!(
+            s.kept,
+            [false, false, false, false, false, false, true, true, true, true]
+        );
+        let s = select(&scores, &ids, PruneMode::KeepCount(99), 0.5).unwrap();
+        assert!(s.kept.iter().all(|k| *k));
+        assert!(select(&scores, &ids, PruneMode::DropFraction(1.0), 0.5).is_err());
+        assert!(select(&scores, &ids, PruneMode::DropFraction(-0.1), 0.5).is_err());
+        assert!(select(&scores, &ids, PruneMode::DropFraction(f64::NAN), 0.5).is_err());
+        assert!(select(&scores, &ids, PruneMode::DropFraction(0.0), 0.5)
+            .unwrap()
+            .kept
+            .iter()
+            .all(|k| *k));
+    }
+
+    #[test]
+    fn auto_splits_two_clusters() {
+        let mut scores: Vec<f64> = (0..30).map(|i| 0.1 + (i % 5) as f64 * 0.01).collect();
+        scores.extend((0..70).map(|i| 0.9 + (i % 5) as f64 * 0.01));
+        let ids: Vec<u64> = (0..100).collect();
+        let s = select(&scores, &ids, PruneMode::Auto, 0.0).unwrap();
+        assert_eq!(s.kept.iter().filter(|k| **k).count(), 70, "{}", s.message);
+        assert!(s.threshold.is_some());
+    }
+}
