@@ -18,4 +18,5 @@ pub mod mapfile;
 pub mod model;
 pub mod msgs;
 pub mod node;
+pub mod pipeline;
 pub mod store;

@@ -1,0 +1,293 @@
+//! The pipeline every adapter drives: the core, the state store and the score model wired
+//! together, so that the node, bag replay and the simulator do the same thing at a session's
+//! end (persist the session, refit, score, select) and cannot drift apart.
+//!
+//! The core stays pure; this layer owns the I/O that follows from its outputs. Adapters
+//! translate messages into [`Pipeline::handle_pose`] and friends and publish what
+//! [`Pipeline::snapshot`] holds.
+
+use crate::core::{
+    Core, CoreOutput, CoreParams, DiscardReason, LandmarkPredictors, MapUpdate, Pose,
+    PriorLandmark, Scan, SessionRecord,
+};
+use crate::model::select::{select, PruneMode, Selection};
+use crate::model::{fit, FitMode, ModelFit, ModelParams, Table};
+use crate::store::{InProgress, OpenReport, StateStore, StoreError};
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// What can go wrong beyond bad input (which is counted, never an error).
+#[derive(Debug, thiserror::Error)]
+pub enum PipelineError {
+    /// The state store failed (disk full, read-only, damaged...).
+    #[error(transparent)]
+    Store(#[from] StoreError),
+    /// A core parameter is invalid.
+    #[error(transparent)]
+    Params(#[from] crate::core::ParamError),
+    /// A model parameter is invalid.
+    #[error(transparent)]
+    Model(#[from] crate::model::ModelParamError),
+}
+
+/// The model and scores in force, as stored in `model.json` and published.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ModelSummary {
+    /// Completed sessions the model was fitted on.
+    pub session_count: u32,
+    /// Predictors used (after leaving out constant ones).
+    pub predictor_names: Vec<String>,
+    /// Coefficients on the standardised predictors.
+    pub coefficients: Vec<f64>,
+    /// Intercept on the standardised predictors.
+    #[serde(with = "nan_as_null")]
+    pub intercept: f64,
+    /// L1 weight in force (NaN in the fallback).
+    #[serde(with = "nan_as_null")]
+    pub alpha: f64,
+    /// Penalty in force (NaN in the fallback).
+    #[serde(with = "nan_as_null")]
+    pub lambda: f64,
+    /// Training R^2 (NaN in the fallback).
+    #[serde(with = "nan_as_null")]
+    pub r_squared: f64,
+    /// The auto threshold (None: keep all).
+    pub threshold: Option<f64>,
+    /// How the selection was made.
+    pub selection: String,
+    /// Labelled landmarks fitted.
+    pub labelled: usize,
+    /// Dropped predictors, fallbacks.
+    pub warnings: Vec<String>,
+}
+
+/// The scored table in force.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Snapshot {
+    /// One row per known landmark.
+    pub rows: Vec<LandmarkPredictors>,
+    /// The score of each row.
+    pub scores: Vec<f64>,
+    /// The auto selection.
+    pub kept: Vec<bool>,
+    /// Model and selection summary.
+    pub summary: ModelSummary,
+}
+
+#[derive(Serialize, Deserialize)]
+struct StoredModel {
+    summary: ModelSummary,
+    /// (id, score, kept) per landmark.
+    scores: Vec<(u64, f64, bool)>,
+}
+
+/// Core + store + model.
+#[derive(Debug)]
+pub struct Pipeline {
+    core: Core,
+    store: StateStore,
+    model_params: ModelParams,
+    snapshot: Option<Snapshot>,
+    completed: Vec<SessionRecord>,
+    discarded: Vec<(String, DiscardReason)>,
+}
+
+impl Pipeline {
+    /// Opens the state at `dir` and restores the core from it.
+    pub fn open(
+        dir: impl AsRef<Path>,
+        core_params: CoreParams,
+        model_params: ModelParams,
+    ) -> Result<(Pipeline, OpenReport), PipelineError> {
+        model_params.validate()?;
+        let (store, report) = StateStore::open(dir)?;
+        let landmarks = store.landmarks()?.unwrap_or_default();
+        let sessions = store.sessions()?;
+        let (core, _skipped) = Core::restore(core_params, landmarks, &sessions)?;
+        let mut pipeline = Pipeline {
+            core,
+            store,
+            model_params,
+            snapshot: None,
+            completed: Vec::new(),
+            discarded: Vec::new(),
+        };
+        if pipeline.core.session_count() > 0 {
+            pipeline.refit()?;
+        }
+        Ok((pipeline, report))
+    }
+
+    /// The core (read-only).
+    pub fn core(&self) -> &Core {
+        &self.core
+    }
+
+    /// The store.
+    pub fn store(&self) -> &StateStore {
+        &self.store
+    }
+
+    /// Names the source of the next events and marks a session in progress.
+    pub fn begin_source(&mut self, source: &str) -> Result<(), PipelineError> {
+        self.core.set_source(source);
+        self.store.mark_in_progress(&InProgress {
+            source: source.to_string(),
+            note: "events were being taken".into(),
+        })?;
+        Ok(())
+    }
+
+    /// A (new) prior map; the landmark table is persisted when it changed.
+    pub fn handle_prior_map(&mut self, map: &[PriorLandmark]) -> Result<MapUpdate, PipelineError> {
+        let update = self.core.handle_prior_map(map);
+        if update.changed() || self.store.landmarks()?.is_none() {
+            self.store.save_landmarks(self.core.landmarks())?;
+        }
+        Ok(update)
+    }
+
+    /// A pose; a session it ends is persisted and refitted before this returns.
+    pub fn handle_pose(&mut self, pose: Pose) -> Result<(), PipelineError> {
+        self.core.handle_pose(pose);
+        self.drain()
+    }
+
+    /// A scan.
+    pub fn handle_scan(&mut self, scan: Scan) -> Result<(), PipelineError> {
+        self.core.handle_scan(scan);
+        self.drain()
+    }
+
+    /// Ends the running session: persist, refit, score.
+    pub fn end_session(&mut self) -> Result<(), PipelineError> {
+        self.core.end_session();
+        self.drain()?;
+        self.store.clear_in_progress()?;
+        Ok(())
+    }
+
+    /// Sessions completed (and persisted) since the last call.
+    pub fn take_completed(&mut self) -> Vec<SessionRecord> {
+        std::mem::take(&mut self.completed)
+    }
+
+    /// Sessions discarded since the last call: (source, why).
+    pub fn take_discarded(&mut self) -> Vec<(String, DiscardReason)> {
+        std::mem::take(&mut self.discarded)
+    }
+
+    fn drain(&mut self) -> Result<(), PipelineError> {
+        let mut refit = false;
+        while let Some(output) = self.core.poll_output() {
+            match output {
+                CoreOutput::SessionCompleted(record) => {
+                    self.store.save_session(&record)?;
+                    self.completed.push(record);
+                    refit = true;
+                }
+                CoreOutput::SessionDiscarded { source, reason, .. } => {
+                    self.discarded.push((source, reason));
+                }
+            }
+        }
+        if refit {
+            self.refit()?;
+        }
+        Ok(())
+    }
+
+    /// Refits the model on every completed session, scores every landmark, applies the
+    /// auto selection and stores the result.
+    pub fn refit(&mut self) -> Result<&Snapshot, PipelineError> {
+        let rows = self.core.predictors(false);
+        let snapshot = score(&rows, &self.model_params, self.core.session_count())?;
+        self.store.save_model(&StoredModel {
+            summary: snapshot.summary.clone(),
+            scores: rows
+                .iter()
+                .zip(&snapshot.scores)
+                .zip(&snapshot.kept)
+                .map(|((r, s), k)| (r.id, *s, *k))
+                .collect(),
+        })?;
+        self.snapshot = Some(snapshot);
+        Ok(self.snapshot.as_ref().expect("just set"))
+    }
+
+    /// The latest scored table (None before the first completed session).
+    pub fn snapshot(&self) -> Option<&Snapshot> {
+        self.snapshot.as_ref()
+    }
+
+    /// A selection by `mode` over the latest scores (a view: nothing is deleted).
+    pub fn prune(
+        &self,
+        mode: PruneMode,
+    ) -> Option<Result<Selection, crate::model::select::SelectError>> {
+        let snapshot = self.snapshot.as_ref()?;
+        let ids: Vec<u64> = snapshot.rows.iter().map(|r| r.id).collect();
+        Some(select(
+            &snapshot.scores,
+            &ids,
+            mode,
+            self.model_params.kde_std_factor,
+        ))
+    }
+}
+
+/// Fits, scores and selects: the session-end work, without I/O.
+pub fn score(
+    rows: &[LandmarkPredictors],
+    params: &ModelParams,
+    session_count: u32,
+) -> Result<Snapshot, PipelineError> {
+    let table = Table::from_core(rows, &params.predictors);
+    let result: ModelFit = fit(&table, params, &FitMode::CrossValidate { fold_ids: None })?;
+    let ids: Vec<u64> = rows.iter().map(|r| r.id).collect();
+    let selection = select(&result.scores, &ids, PruneMode::Auto, params.kde_std_factor)
+        .expect("one score per row");
+    let chosen = result.model.as_ref().map(|m| &m.fit);
+    let summary = ModelSummary {
+        session_count,
+        predictor_names: result
+            .predictors
+            .iter()
+            .map(|p| p.name().to_string())
+            .collect(),
+        coefficients: chosen.map_or(vec![0.0; result.predictors.len()], |f| {
+            f.coefficients.clone()
+        }),
+        intercept: chosen.map_or(f64::NAN, |f| f.intercept),
+        alpha: chosen.map_or(f64::NAN, |f| f.alpha),
+        lambda: chosen.map_or(f64::NAN, |f| f.lambda),
+        r_squared: result.r_squared,
+        threshold: selection.threshold,
+        selection: selection.message.clone(),
+        labelled: result.labelled,
+        warnings: result.warnings.clone(),
+    };
+    Ok(Snapshot {
+        rows: rows.to_vec(),
+        scores: result.scores,
+        kept: selection.kept,
+        summary,
+    })
+}
+
+/// JSON has no NaN: store it as null and read null back as NaN.
+mod nan_as_null {
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
+        if v.is_finite() {
+            s.serialize_f64(*v)
+        } else {
+            s.serialize_none()
+        }
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+        Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
+    }
+}

@@ -1,0 +1,144 @@
+//! The session-end work through the pipeline: persist, refit, score, select; and a restart
+//! that gives the same scores bit for bit.
+
+use map_scorer::core::{CoreParams, LandmarkClass, Match, Pose, PriorLandmark, Scan};
+use map_scorer::model::select::PruneMode;
+use map_scorer::model::ModelParams;
+use map_scorer::pipeline::Pipeline;
+
+fn world() -> Vec<PriorLandmark> {
+    (0..90u64)
+        .map(|i| PriorLandmark {
+            id: 1000 + i,
+            class: if i % 3 == 0 {
+                LandmarkClass::Corner
+            } else {
+                LandmarkClass::Pole
+            },
+            position: [
+                i as f64 * 6.0,
+                if i % 2 == 0 { 6.0 } else { -7.0 } + (i % 5) as f64,
+                0.0,
+            ],
+        })
+        .collect()
+}
+
+/// Landmarks 1000..1059 persist; 1060..1089 are transient: seen only in session 0.
+fn drive(pipeline: &mut Pipeline, session: u64) {
+    pipeline.begin_source(&format!("drive_{session}")).unwrap();
+    let map = world();
+    let start = session as i64 * 10_000_000_000_000;
+    for k in 0..1100i64 {
+        let stamp = start + k * 50_000_000;
+        let x = k as f64 * 0.5;
+        pipeline
+            .handle_pose(Pose {
+                stamp,
+                x,
+                y: 0.0,
+                yaw: 0.0,
+                covariance: None,
+            })
+            .unwrap();
+        if k % 2 == 0 {
+            let matches = map
+                .iter()
+                .filter(|l| (l.position[0] - x).abs() < 18.0)
+                .filter(|l| l.id < 1060 || session == 0)
+                .filter(|l| (l.id + k as u64 + session) % 4 != 0)
+                .map(|l| Match {
+                    landmark_id: l.id,
+                    observed: [0.0; 3],
+                })
+                .collect();
+            pipeline.handle_scan(Scan { stamp, matches }).unwrap();
+        }
+    }
+    pipeline.end_session().unwrap();
+}
+
+#[test]
+fn sessions_refit_score_select_and_survive_a_restart() {
+    let dir = std::env::temp_dir().join(format!("map_scorer_pipeline_{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let (mut pipeline, _) =
+        Pipeline::open(&dir, CoreParams::default(), ModelParams::default()).unwrap();
+    pipeline.handle_prior_map(&world()).unwrap();
+    for session in 0..6 {
+        drive(&mut pipeline, session);
+        assert_eq!(pipeline.take_completed().len(), 1);
+    }
+    let snapshot = pipeline.snapshot().unwrap().clone();
+    assert_eq!(snapshot.summary.session_count, 6);
+    assert!(snapshot.summary.r_squared > 0.5, "{:?}", snapshot.summary);
+    assert!(snapshot.scores.iter().all(|s| s.is_finite()));
+    let score_of =
+        |id: u64| snapshot.scores[snapshot.rows.iter().position(|r| r.id == id).unwrap()];
+    let persistent: f64 = (1005..1055).map(score_of).sum::<f64>() / 50.0;
+    let transient: f64 = (1062..1088).map(score_of).sum::<f64>() / 26.0;
+    assert!(
+        persistent > transient + 0.3,
+        "persistent {persistent}, transient {transient}"
+    );
+    // Every transient landmark is dropped by the auto selection, most persistent ones kept.
+    let kept = |id: u64| snapshot.kept[snapshot.rows.iter().position(|r| r.id == id).unwrap()];
+    assert!(
+        (1062..1088).all(|id| !kept(id)),
+        "{}",
+        snapshot.summary.selection
+    );
+    assert!(
+        (1005..1055).filter(|&id| kept(id)).count() >= 45,
+        "{}",
+        snapshot.summary.selection
+    );
+    // Prune modes are views over the same scores.
+    let budget = pipeline.prune(PruneMode::KeepCount(10)).unwrap().unwrap();
+    assert_eq!(budget.kept.iter().filter(|k| **k).count(), 10);
+    assert!(pipeline
+        .prune(PruneMode::DropFraction(1.5))
+        .unwrap()
+        .is_err());
+    drop(pipeline);
+
+    // A restart restores the same state and the same scores, bit for bit.
+    let (again, report) =
+        Pipeline::open(&dir, CoreParams::default(), ModelParams::default()).unwrap();
+    assert!(report.interrupted.is_none());
+    let restored = again.snapshot().unwrap();
+    assert_eq!(restored.rows, snapshot.rows);
+    assert_eq!(
+        restored
+            .scores
+            .iter()
+            .map(|s| s.to_bits())
+            .collect::<Vec<_>>(),
+        snapshot
+            .scores
+            .iter()
+            .map(|s| s.to_bits())
+            .collect::<Vec<_>>()
+    );
+    let stored: serde_json::Value = again.store().model().unwrap().unwrap();
+    assert_eq!(stored["summary"]["session_count"], 6);
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn a_first_session_too_small_to_fit_falls_back_and_stores_cleanly() {
+    let dir =
+        std::env::temp_dir().join(format!("map_scorer_pipeline_small_{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let (mut pipeline, _) =
+        Pipeline::open(&dir, CoreParams::default(), ModelParams::default()).unwrap();
+    pipeline.handle_prior_map(&world()[..5]).unwrap();
+    drive(&mut pipeline, 1);
+    let snapshot = pipeline.snapshot().unwrap();
+    assert!(snapshot.summary.alpha.is_nan(), "fallback: no model");
+    assert!(snapshot.scores.iter().all(|s| s.is_finite()));
+    drop(pipeline);
+    let (again, _) = Pipeline::open(&dir, CoreParams::default(), ModelParams::default()).unwrap();
+    assert!(again.snapshot().unwrap().summary.alpha.is_nan());
+    std::fs::remove_dir_all(&dir).ok();
+}
