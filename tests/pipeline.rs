@@ -46,7 +46,7 @@ fn drive(pipeline: &mut Pipeline, session: u64) {
                 .iter()
                 .filter(|l| (l.position[0] - x).abs() < 18.0)
                 .filter(|l| l.id < 1060 || session == 0)
-                .filter(|l| (l.id + k as u64 + session) % 4 != 0)
+                .filter(|l| !(l.id + k as u64 + session).is_multiple_of(4))
                 .map(|l| Match {
                     landmark_id: l.id,
                     observed: [0.0; 3],
