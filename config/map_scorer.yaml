@@ -1,8 +1,8 @@
 # map_scorer parameters, in the ROS 2 parameter-file format. The live node reads this file
 # with `--ros-args --params-file config/map_scorer.yaml`, and `map_scorer replay
 # --params-file` reads the same one, so live and replayed runs are configured alike.
-# Every value below is the default. The node's own parameters (topics, QoS, publishing) and
-# the score model's join this file with their issues.
+# Every value below is the default. The node's own parameters (topics, QoS, publishing) join
+# this file with the node.
 map_scorer:
   ros__parameters:
     # ---- scoring core (Berrio et al., Section III) ----
@@ -36,3 +36,19 @@ map_scorer:
     # Directory of the state store (sessions, prior map, model). "" = none given: the
     # commands then require --state DIR, which overrides this in any case.
     state_dir: ""
+
+    # ---- score model (Berrio et al., Section III-B; refitted at every session end) ----
+    # Predictors of the elastic net, any of: detections, spanned_angle, track_length,
+    # detection_area, possible_spanned_angle, concentration_ratio, cr_x_detections.
+    # Default: the paper's final model.
+    predictors: [spanned_angle, track_length, detection_area, cr_x_detections]
+    # Elastic-net L1 weights tried by cross-validation (glmnet's alpha; 1 = lasso).
+    alphas: [0.1, 0.5, 0.7, 0.9, 0.95, 0.99, 1.0]
+    # Cross-validation folds, and the seed of their assignment (the same folds for every alpha).
+    cv_folds: 10
+    cv_seed: 0
+    # Lambdas per path, from lambda_max down to lambda_min_ratio * lambda_max (log-spaced).
+    lambda_count: 100
+    lambda_min_ratio: 0.0001
+    # Auto selection keeps scores above (density minimum - kde_std_factor * std of scores).
+    kde_std_factor: 0.5
