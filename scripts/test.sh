@@ -62,6 +62,7 @@ done
 
 step "Python tests (pytest)"
 run pytest env MAP_SCORER_VENV_JAZZY="$VENV/jazzy" MAP_SCORER_VENV_KILTED="$VENV/kilted" \
+    MAP_SCORER_BIN="$REPO/target/debug/map_scorer" \
     "$VENV/tools/bin/python" -m pytest -q tests/python
 
 if ((${#failures[@]})); then

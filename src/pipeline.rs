@@ -10,7 +10,7 @@ use crate::core::{
     Core, CoreOutput, CoreParams, DiscardReason, LandmarkPredictors, MapUpdate, Pose,
     PriorLandmark, Scan, SessionRecord,
 };
-use crate::model::select::{select, PruneMode, Selection};
+use crate::model::select::{auto_selection, select, PruneMode, Selection};
 use crate::model::{fit, FitMode, ModelFit, ModelParams, Table};
 use crate::store::{InProgress, OpenReport, StateStore, StoreError};
 use serde::{Deserialize, Serialize};
@@ -245,8 +245,8 @@ pub fn score(
     let table = Table::from_core(rows, &params.predictors);
     let result: ModelFit = fit(&table, params, &FitMode::CrossValidate { fold_ids: None })?;
     let ids: Vec<u64> = rows.iter().map(|r| r.id).collect();
-    let selection = select(&result.scores, &ids, PruneMode::Auto, params.kde_std_factor)
-        .expect("one score per row");
+    let selection =
+        auto_selection(&result, &ids, params.kde_std_factor).expect("one score per row");
     let chosen = result.model.as_ref().map(|m| &m.fit);
     let summary = ModelSummary {
         session_count,

@@ -1,7 +1,7 @@
 //! `map_scorer model fit`: the score model from a table, for analysis and for comparing with
 //! other tools on identical folds.
 
-use crate::model::select::{select, PruneMode};
+use crate::model::select::auto_selection;
 use crate::model::{fit, FitMode, ModelFit, ModelParams, Predictor, Table};
 use anyhow::{bail, Context, Result};
 use serde_json::{json, Map, Value};
@@ -223,7 +223,7 @@ fn to_json(
         .ids
         .clone()
         .unwrap_or_else(|| (0..table.len() as u64).collect());
-    let selection = select(&result.scores, &ids, PruneMode::Auto, params.kde_std_factor)?;
+    let selection = auto_selection(result, &ids, params.kde_std_factor)?;
     let mut out = Map::new();
     let model = result.model.as_ref();
     out.insert(

@@ -122,6 +122,25 @@ pub fn select(
     })
 }
 
+/// The auto selection of a refit: the density threshold over its scores, except that a
+/// model that fell back (too few labels, no usable predictor) prunes nothing: without a
+/// fitted score, unlabelled landmarks would be judged on a placeholder.
+pub fn auto_selection(
+    fit: &super::ModelFit,
+    ids: &[u64],
+    kde_std_factor: f64,
+) -> Result<Selection, SelectError> {
+    if fit.model.is_none() {
+        return Ok(Selection {
+            kept: vec![true; fit.scores.len()],
+            threshold: None,
+            density: None,
+            message: "no fitted model (see the warnings): every landmark kept".into(),
+        });
+    }
+    select(&fit.scores, ids, PruneMode::Auto, kde_std_factor)
+}
+
 /// Where scores come from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Scorer {
