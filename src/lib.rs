@@ -12,11 +12,15 @@
 
 #![deny(missing_docs)]
 
+pub mod bag;
 pub mod cli;
+pub mod convert;
 pub mod core;
 pub mod mapfile;
 pub mod model;
 pub mod msgs;
 pub mod node;
+pub mod outputs;
+pub mod params;
 pub mod pipeline;
 pub mod store;

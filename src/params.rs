@@ -1,0 +1,405 @@
+//! Every parameter the tool takes, by name, from a ROS 2 parameter file (and, for the node,
+//! from `-p name:=value`): one registry, so the node and replay read `config/map_scorer.yaml`
+//! identically.
+//!
+//! The file format is ROS 2's: a top-level key per node (`map_scorer`, `/map_scorer`, or a
+//! namespaced `/ns/map_scorer`) or the wildcard `/**`, each holding `ros__parameters`; nested
+//! mappings flatten to dotted names. Under the node's own name an unknown parameter is an
+//! error; under `/**` (a file shared by many nodes) it is ignored with a warning. A value of
+//! the wrong type is an error naming the parameter and the type it needs. Where ROS would
+//! insist on `60.0`, an integer is accepted for a floating-point parameter.
+
+use crate::core::{CoreParams, LabelMode};
+use crate::model::{ModelParams, Predictor};
+use serde_yaml_ng::Value;
+use std::path::{Path, PathBuf};
+
+/// The message type carrying the vehicle pose.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PoseType {
+    /// geometry_msgs/msg/PoseWithCovarianceStamped (AMCL and most EKF localisers).
+    PoseWithCovarianceStamped,
+    /// geometry_msgs/msg/PoseStamped.
+    PoseStamped,
+    /// nav_msgs/msg/Odometry (robot_localization).
+    Odometry,
+}
+
+impl PoseType {
+    /// The ROS type name.
+    pub fn ros_name(self) -> &'static str {
+        match self {
+            PoseType::PoseWithCovarianceStamped => "geometry_msgs/msg/PoseWithCovarianceStamped",
+            PoseType::PoseStamped => "geometry_msgs/msg/PoseStamped",
+            PoseType::Odometry => "nav_msgs/msg/Odometry",
+        }
+    }
+
+    /// From a ROS type name (`pkg/msg/Type` or `pkg/Type`).
+    pub fn parse(name: &str) -> Option<PoseType> {
+        let name = name.replacen("/msg/", "/", 1);
+        [
+            PoseType::PoseWithCovarianceStamped,
+            PoseType::PoseStamped,
+            PoseType::Odometry,
+        ]
+        .into_iter()
+        .find(|t| t.ros_name().replacen("/msg/", "/", 1) == name)
+    }
+}
+
+/// Where the inputs come from.
+#[derive(Debug, Clone, PartialEq)]
+pub struct InputParams {
+    /// Vehicle pose topic.
+    pub pose_topic: String,
+    /// Its type.
+    pub pose_type: PoseType,
+    /// MatchedLandmarks topic.
+    pub matches_topic: String,
+    /// LandmarkMap topic of the prior map.
+    pub prior_map_topic: String,
+    /// Or a CSV file (`id,x,y,z,class`); empty = none.
+    pub prior_map_file: Option<PathBuf>,
+}
+
+impl Default for InputParams {
+    fn default() -> Self {
+        InputParams {
+            pose_topic: "/localisation/pose".into(),
+            pose_type: PoseType::PoseWithCovarianceStamped,
+            matches_topic: "/localisation/matched_landmarks".into(),
+            prior_map_topic: "/map/landmarks".into(),
+            prior_map_file: None,
+        }
+    }
+}
+
+/// All parameters.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Params {
+    /// The scoring core's.
+    pub core: CoreParams,
+    /// The score model's.
+    pub model: ModelParams,
+    /// The inputs'.
+    pub input: InputParams,
+}
+
+/// A parameter that cannot be taken.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ParamsError {
+    /// Not a parameter of map_scorer.
+    #[error("unknown parameter '{0}'")]
+    Unknown(String),
+    /// The value has the wrong type.
+    #[error("parameter '{name}' must be {expected}, got {found}")]
+    Type {
+        /// The parameter.
+        name: String,
+        /// What it needs.
+        expected: &'static str,
+        /// What was given.
+        found: String,
+    },
+    /// The value is of the right type but cannot work.
+    #[error("parameter '{name}': {reason}")]
+    Invalid {
+        /// The parameter.
+        name: String,
+        /// Why.
+        reason: String,
+    },
+    /// The file cannot be read or is not a ROS parameter file.
+    #[error("{path}: {reason}")]
+    File {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        reason: String,
+    },
+}
+
+fn show(v: &Value) -> String {
+    serde_yaml_ng::to_string(v)
+        .map(|s| s.trim().to_string())
+        .unwrap_or_else(|_| format!("{v:?}"))
+}
+
+fn as_f64(name: &str, v: &Value) -> Result<f64, ParamsError> {
+    v.as_f64().ok_or_else(|| ParamsError::Type {
+        name: name.into(),
+        expected: "a number",
+        found: show(v),
+    })
+}
+
+fn as_u64(name: &str, v: &Value) -> Result<u64, ParamsError> {
+    v.as_u64().ok_or_else(|| ParamsError::Type {
+        name: name.into(),
+        expected: "a non-negative integer",
+        found: show(v),
+    })
+}
+
+fn as_str<'a>(name: &str, v: &'a Value) -> Result<&'a str, ParamsError> {
+    v.as_str().ok_or_else(|| ParamsError::Type {
+        name: name.into(),
+        expected: "a string",
+        found: show(v),
+    })
+}
+
+fn as_list<'a>(
+    name: &str,
+    v: &'a Value,
+    expected: &'static str,
+) -> Result<&'a Vec<Value>, ParamsError> {
+    v.as_sequence().ok_or_else(|| ParamsError::Type {
+        name: name.into(),
+        expected,
+        found: show(v),
+    })
+}
+
+impl Params {
+    /// Sets one parameter from a YAML value.
+    pub fn set(&mut self, name: &str, v: &Value) -> Result<(), ParamsError> {
+        let c = &mut self.core;
+        let m = &mut self.model;
+        let i = &mut self.input;
+        match name {
+            "map_frame" => c.map_frame = as_str(name, v)?.to_string(),
+            "match_pose_tolerance_s" => c.match_pose_tolerance_s = as_f64(name, v)?,
+            "late_pose_wait_s" => c.late_pose_wait_s = as_f64(name, v)?,
+            "bearing_bin_deg" => c.bearing_bin_deg = as_f64(name, v)?,
+            "neighbour_radius_m" => c.neighbour_radius_m = as_f64(name, v)?,
+            "trajectory_radius_m" => c.trajectory_radius_m = as_f64(name, v)?,
+            "trail_spacing_m" => c.trail_spacing_m = as_f64(name, v)?,
+            "observe_gap_s" => c.observe_gap_s = as_f64(name, v)?,
+            "session_gap_s" => c.session_gap_s = as_f64(name, v)?,
+            "label_mode" => {
+                c.label_mode = as_str(name, v)?.parse::<LabelMode>().map_err(|reason| {
+                    ParamsError::Invalid {
+                        name: name.into(),
+                        reason,
+                    }
+                })?
+            }
+            "state_dir" => {
+                let s = as_str(name, v)?;
+                c.state_dir = (!s.is_empty()).then(|| PathBuf::from(s));
+            }
+            "predictors" => {
+                m.predictors = as_list(name, v, "a list of predictor names")?
+                    .iter()
+                    .map(|p| {
+                        let s = as_str(name, p)?;
+                        Predictor::parse(s).ok_or_else(|| ParamsError::Invalid {
+                            name: name.into(),
+                            reason: format!(
+                                "unknown predictor '{s}' (known: {})",
+                                Predictor::ALL.map(|p| p.name()).join(", ")
+                            ),
+                        })
+                    })
+                    .collect::<Result<_, _>>()?
+            }
+            "alphas" => {
+                m.alphas = as_list(name, v, "a list of numbers")?
+                    .iter()
+                    .map(|a| as_f64(name, a))
+                    .collect::<Result<_, _>>()?
+            }
+            "cv_folds" => m.cv_folds = as_u64(name, v)? as usize,
+            "cv_seed" => m.cv_seed = as_u64(name, v)?,
+            "lambda_count" => m.lambda_count = as_u64(name, v)? as usize,
+            "lambda_min_ratio" => m.lambda_min_ratio = as_f64(name, v)?,
+            "kde_std_factor" => m.kde_std_factor = as_f64(name, v)?,
+            "pose_topic" => i.pose_topic = as_str(name, v)?.to_string(),
+            "pose_type" => {
+                let s = as_str(name, v)?;
+                i.pose_type = PoseType::parse(s).ok_or_else(|| ParamsError::Invalid {
+                    name: name.into(),
+                    reason: format!(
+                        "'{s}' is not one of geometry_msgs/msg/PoseWithCovarianceStamped, \
+                         geometry_msgs/msg/PoseStamped, nav_msgs/msg/Odometry"
+                    ),
+                })?
+            }
+            "matches_topic" => i.matches_topic = as_str(name, v)?.to_string(),
+            "prior_map_topic" => i.prior_map_topic = as_str(name, v)?.to_string(),
+            "prior_map_file" => {
+                let s = as_str(name, v)?;
+                i.prior_map_file = (!s.is_empty()).then(|| PathBuf::from(s));
+            }
+            _ => return Err(ParamsError::Unknown(name.to_string())),
+        }
+        Ok(())
+    }
+
+    /// Checks the whole set (ranges, consistency).
+    pub fn validate(&self) -> Result<(), ParamsError> {
+        self.core.validate().map_err(|e| ParamsError::Invalid {
+            name: e.name.into(),
+            reason: format!("{} ({})", e.reason, e.value),
+        })?;
+        self.model.validate().map_err(|e| ParamsError::Invalid {
+            name: e.name.into(),
+            reason: e.reason,
+        })?;
+        Ok(())
+    }
+
+    /// Applies a ROS parameter file for node `node` (name, with or without namespace).
+    /// Returns the warnings (unknown parameters under `/**`).
+    pub fn apply_file(&mut self, path: &Path, node: &str) -> Result<Vec<String>, ParamsError> {
+        let file_error = |reason: String| ParamsError::File {
+            path: path.to_path_buf(),
+            reason,
+        };
+        let text = std::fs::read_to_string(path).map_err(|e| file_error(e.to_string()))?;
+        let doc: Value = serde_yaml_ng::from_str(&text).map_err(|e| file_error(e.to_string()))?;
+        let top = doc.as_mapping().ok_or_else(|| {
+            file_error(
+                "not a ROS parameter file (expected `node_name: ros__parameters: ...`)".into(),
+            )
+        })?;
+        let base = node.rsplit('/').next().unwrap_or(node);
+        let mut sections: Vec<(bool, &Value)> = Vec::new(); // (wildcard, ros__parameters)
+        for (key, section) in top {
+            let key = key.as_str().unwrap_or_default();
+            let wildcard = key == "/**";
+            let ours = key == base
+                || key == node
+                || key.trim_start_matches('/') == node.trim_start_matches('/');
+            if !(wildcard || ours) {
+                continue; // another node's parameters
+            }
+            let params = section
+                .get("ros__parameters")
+                .ok_or_else(|| file_error(format!("section '{key}' has no ros__parameters")))?;
+            sections.push((wildcard, params));
+        }
+        // The wildcard first, so the node's own section wins.
+        sections.sort_by_key(|(wildcard, _)| !wildcard);
+        let mut warnings = Vec::new();
+        for (wildcard, params) in sections {
+            let mut flat = Vec::new();
+            flatten("", params, &mut flat);
+            for (name, value) in flat {
+                match self.set(&name, value) {
+                    Err(ParamsError::Unknown(n)) if wildcard => warnings.push(format!(
+                        "{}: ignoring parameter '{n}' under /** (not one of map_scorer's)",
+                        path.display()
+                    )),
+                    Err(e) => return Err(file_error(e.to_string())),
+                    Ok(()) => {}
+                }
+            }
+        }
+        Ok(warnings)
+    }
+}
+
+fn flatten<'a>(prefix: &str, v: &'a Value, out: &mut Vec<(String, &'a Value)>) {
+    match v.as_mapping() {
+        Some(map) => {
+            for (k, child) in map {
+                let key = k.as_str().map(str::to_string).unwrap_or_else(|| show(k));
+                let name = if prefix.is_empty() {
+                    key
+                } else {
+                    format!("{prefix}.{key}")
+                };
+                flatten(&name, child, out);
+            }
+        }
+        None => out.push((prefix.to_string(), v)),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn write(name: &str, text: &str) -> PathBuf {
+        let path = std::env::temp_dir().join(format!(
+            "map_scorer_params_{name}_{}.yaml",
+            std::process::id()
+        ));
+        std::fs::write(&path, text).unwrap();
+        path
+    }
+
+    #[test]
+    fn the_shipped_file_gives_the_defaults() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("config/map_scorer.yaml");
+        let mut p = Params::default();
+        assert!(p.apply_file(&path, "map_scorer").unwrap().is_empty());
+        assert_eq!(p, Params::default());
+    }
+
+    #[test]
+    fn own_section_wins_over_the_wildcard_and_unknowns_are_told_apart() {
+        let path = write(
+            "sections",
+            "/**:\n  ros__parameters:\n    use_sim_time: true\n    session_gap_s: 30\n    pose_topic: /a\n\
+             map_scorer:\n  ros__parameters:\n    pose_topic: /b\n    pose_type: nav_msgs/Odometry\n    alphas: [1, 0.5]\n\
+             other_node:\n  ros__parameters:\n    whatever: 1\n",
+        );
+        let mut p = Params::default();
+        let warnings = p.apply_file(&path, "map_scorer").unwrap();
+        assert_eq!(warnings.len(), 1, "{warnings:?}");
+        assert!(warnings[0].contains("use_sim_time"));
+        assert_eq!(p.input.pose_topic, "/b");
+        assert_eq!(p.input.pose_type, PoseType::Odometry);
+        assert_eq!(p.core.session_gap_s, 30.0);
+        assert_eq!(p.model.alphas, vec![1.0, 0.5]);
+        let own = write(
+            "unknown",
+            "map_scorer:\n  ros__parameters:\n    sesion_gap_s: 3.0\n",
+        );
+        let e = Params::default()
+            .apply_file(&own, "map_scorer")
+            .unwrap_err();
+        assert!(
+            e.to_string().contains("unknown parameter 'sesion_gap_s'"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn ill_typed_values_name_the_parameter_and_the_type() {
+        let path = write(
+            "types",
+            "map_scorer:\n  ros__parameters:\n    session_gap_s: soon\n",
+        );
+        let e = Params::default()
+            .apply_file(&path, "/map_scorer")
+            .unwrap_err();
+        assert!(
+            e.to_string()
+                .contains("'session_gap_s' must be a number, got soon"),
+            "{e}"
+        );
+        let mut p = Params::default();
+        assert!(matches!(
+            p.set("pose_type", &Value::from("sensor_msgs/msg/Imu")),
+            Err(ParamsError::Invalid { .. })
+        ));
+        assert!(p
+            .set("predictors", &serde_yaml_ng::from_str("[height]").unwrap())
+            .is_err());
+        assert!(p.set("cv_folds", &Value::from(-3)).is_err());
+        let bad = write("notros", "- a\n- b\n");
+        assert!(Params::default().apply_file(&bad, "map_scorer").is_err());
+        let mut p = Params::default();
+        p.set("bearing_bin_deg", &Value::from(7.0)).unwrap();
+        assert!(p
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("bearing_bin_deg"));
+    }
+}
