@@ -23,4 +23,5 @@ pub mod node;
 pub mod outputs;
 pub mod params;
 pub mod pipeline;
+pub mod replay;
 pub mod store;

@@ -4,6 +4,7 @@
 
 mod interfaces;
 mod model;
+mod replay;
 mod state;
 
 use anyhow::Result;
@@ -25,6 +26,8 @@ enum Command {
     Interfaces(interfaces::Args),
     /// The score model: fit it to a table.
     Model(model::Args),
+    /// Score rosbag2 (MCAP) recordings offline, exactly as the live node would.
+    Replay(replay::Args),
     /// The state directory: inspect what it holds.
     State(state::Args),
 }
@@ -39,6 +42,7 @@ where
     match cli.command {
         Command::Interfaces(args) => interfaces::run(args),
         Command::Model(args) => model::run(args),
+        Command::Replay(args) => replay::run(args),
         Command::State(args) => state::run(args),
     }
 }
