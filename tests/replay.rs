@@ -246,6 +246,50 @@ fn bad_inputs_are_clear_errors() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
+#[test]
+fn a_replay_that_fails_half_way_keeps_what_it_persisted_and_a_rerun_resumes() {
+    let dir = temp("resume");
+    let good: Vec<PathBuf> = (0..2).map(|d| write_drive(&dir, d, None)).collect();
+    // The last bag (by start time) has a pose topic of the wrong type: the replay stops there.
+    let bad = dir.join("drive2");
+    let mut bag = BagWriter::create(&bad).unwrap();
+    let start = 1_700_000_000_000_000_000 + 2 * 86_400_000_000_000;
+    let pose = map_scorer::msgs::geometry_msgs::PoseStamped {
+        header: header(start, "map"),
+        ..Default::default()
+    };
+    bag.write(
+        "/localisation/pose",
+        RecordedQos::Reliable,
+        start as u64,
+        &pose,
+    )
+    .unwrap();
+    bag.finish().unwrap();
+    let state = dir.join("state");
+    let (ok, err) = replay(&state, &dir.join("out"), &[&good[0], &good[1], &bad], &[]);
+    assert!(!ok && err.contains("PoseStamped"), "{err}");
+    let (store, _) = map_scorer::store::StateStore::open(&state).unwrap();
+    assert_eq!(
+        store.sessions().unwrap().len(),
+        2,
+        "the two sessions before the failure are kept"
+    );
+    drop(store);
+    // The bag fixed (a real third drive), the rerun counts the first two once and adds the third.
+    std::fs::remove_dir_all(&bad).unwrap();
+    let fixed = write_drive(&dir, 2, None);
+    let out = dir.join("out2");
+    let (ok, err) = replay(&state, &out, &[&good[0], &good[1], &fixed], &[]);
+    assert!(ok, "{err}");
+    let s = summary(&out);
+    assert_eq!(
+        (s["sessions"].as_u64(), s["sessions_already_known"].as_u64()),
+        (Some(3), Some(2))
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}
+
 fn write_params(dir: &Path, line: &str) -> PathBuf {
     let path = dir.join("params.yaml");
     std::fs::write(
