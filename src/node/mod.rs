@@ -3,6 +3,7 @@
 //! For now it holds the glue between the generated message types and ros2-client; the live
 //! node itself (parameters, topics, services, diagnostics) lands with its own issue.
 
+pub mod args;
 mod ros_types;
 
 pub use ros_types::type_name;
