@@ -1,10 +1,33 @@
 # map_scorer parameters, in the ROS 2 parameter-file format. The live node reads this file
 # with `--ros-args --params-file config/map_scorer.yaml`, and `map_scorer replay
 # --params-file` reads the same one, so live and replayed runs are configured alike.
-# Every value below is the default. The node's own parameters (topics, QoS, publishing) join
-# this file with the node.
+# Every value below is the default.
 map_scorer:
   ros__parameters:
+    # ---- inputs (the node subscribes to these; replay reads them from bags) ----
+    # Vehicle pose in the map frame, and its type: geometry_msgs/msg/PoseWithCovarianceStamped
+    # (AMCL and most EKF localisers), geometry_msgs/msg/PoseStamped, or nav_msgs/msg/Odometry
+    # (robot_localization).
+    pose_topic: /localisation/pose
+    pose_type: geometry_msgs/msg/PoseWithCovarianceStamped
+    # map_scorer_msgs/msg/MatchedLandmarks, one per scan.
+    matches_topic: /localisation/matched_landmarks
+    # map_scorer_msgs/msg/LandmarkMap of the prior map (transient_local), or a CSV file
+    # (id,x,y,z,class) instead when prior_map_file is set.
+    prior_map_topic: /map/landmarks
+    prior_map_file: ""
+    # ---- the live node ----
+    # Input QoS: reliable, or best_effort for sensor-data localisers.
+    input_reliability: reliable
+    # Reader history depth of the inputs: deep, so that bursts (a bag played fast) arrive whole.
+    input_queue_depth: 1000
+    # [s] Republish ~/scored_map during a session with the current model's scores; 0 = only at
+    # session end.
+    publish_period_s: 0.0
+    # Text markers with id and score while the map has at most this many landmarks.
+    markers_text_max: 2000
+    # Take time from /clock (for `ros2 bag play --clock`).
+    use_sim_time: false
     # ---- scoring core (Berrio et al., Section III) ----
     # Frame of the prior map and of the vehicle poses.
     map_frame: map

@@ -35,48 +35,56 @@ pub struct PoseIn {
     pub frame_id: String,
 }
 
+/// A PoseWithCovarianceStamped as a core pose.
+pub fn pose_with_covariance(m: &PoseWithCovarianceStamped) -> PoseIn {
+    PoseIn {
+        pose: Pose {
+            stamp: stamp_from_ros(m.header.stamp.sec, m.header.stamp.nanosec),
+            x: m.pose.pose.position.x,
+            y: m.pose.pose.position.y,
+            yaw: yaw(&m.pose.pose.orientation),
+            covariance: Some(planar_covariance(&m.pose.covariance)),
+        },
+        frame_id: m.header.frame_id.clone(),
+    }
+}
+
+/// A PoseStamped as a core pose.
+pub fn pose_stamped(m: &PoseStamped) -> PoseIn {
+    PoseIn {
+        pose: Pose {
+            stamp: stamp_from_ros(m.header.stamp.sec, m.header.stamp.nanosec),
+            x: m.pose.position.x,
+            y: m.pose.position.y,
+            yaw: yaw(&m.pose.orientation),
+            covariance: None,
+        },
+        frame_id: m.header.frame_id.clone(),
+    }
+}
+
+/// An Odometry's pose as a core pose.
+pub fn odometry(m: &Odometry) -> PoseIn {
+    PoseIn {
+        pose: Pose {
+            stamp: stamp_from_ros(m.header.stamp.sec, m.header.stamp.nanosec),
+            x: m.pose.pose.position.x,
+            y: m.pose.pose.position.y,
+            yaw: yaw(&m.pose.pose.orientation),
+            covariance: Some(planar_covariance(&m.pose.covariance)),
+        },
+        frame_id: m.header.frame_id.clone(),
+    }
+}
+
 /// Decodes a pose payload of the configured type.
 pub fn decode_pose(pose_type: PoseType, payload: &[u8]) -> Result<PoseIn, CdrError> {
     Ok(match pose_type {
         PoseType::PoseWithCovarianceStamped => {
-            let m = PoseWithCovarianceStamped::from_cdr(payload)?;
-            PoseIn {
-                pose: Pose {
-                    stamp: stamp_from_ros(m.header.stamp.sec, m.header.stamp.nanosec),
-                    x: m.pose.pose.position.x,
-                    y: m.pose.pose.position.y,
-                    yaw: yaw(&m.pose.pose.orientation),
-                    covariance: Some(planar_covariance(&m.pose.covariance)),
-                },
-                frame_id: m.header.frame_id,
-            }
+            pose_with_covariance(&PoseWithCovarianceStamped::from_cdr(payload)?)
         }
-        PoseType::PoseStamped => {
-            let m = PoseStamped::from_cdr(payload)?;
-            PoseIn {
-                pose: Pose {
-                    stamp: stamp_from_ros(m.header.stamp.sec, m.header.stamp.nanosec),
-                    x: m.pose.position.x,
-                    y: m.pose.position.y,
-                    yaw: yaw(&m.pose.orientation),
-                    covariance: None,
-                },
-                frame_id: m.header.frame_id,
-            }
-        }
-        PoseType::Odometry => {
-            let m = Odometry::from_cdr(payload)?;
-            PoseIn {
-                pose: Pose {
-                    stamp: stamp_from_ros(m.header.stamp.sec, m.header.stamp.nanosec),
-                    x: m.pose.pose.position.x,
-                    y: m.pose.pose.position.y,
-                    yaw: yaw(&m.pose.pose.orientation),
-                    covariance: Some(planar_covariance(&m.pose.covariance)),
-                },
-                frame_id: m.header.frame_id,
-            }
-        }
+        PoseType::PoseStamped => pose_stamped(&PoseStamped::from_cdr(payload)?),
+        PoseType::Odometry => odometry(&Odometry::from_cdr(payload)?),
     })
 }
 

@@ -75,6 +75,33 @@ impl Default for InputParams {
     }
 }
 
+/// The live node's own parameters.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NodeParams {
+    /// Input QoS: reliable (default) or best_effort (sensor-data localisers).
+    pub input_reliable: bool,
+    /// Reader history depth of the input subscriptions.
+    pub input_queue_depth: usize,
+    /// Republish `~/scored_map` during a session every this many seconds (0: at session end only).
+    pub publish_period_s: f64,
+    /// Text markers (id and score) only while the map has at most this many landmarks.
+    pub markers_text_max: usize,
+    /// Take time from /clock (rosgraph_msgs/Clock) instead of the system clock.
+    pub use_sim_time: bool,
+}
+
+impl Default for NodeParams {
+    fn default() -> Self {
+        NodeParams {
+            input_reliable: true,
+            input_queue_depth: 1000,
+            publish_period_s: 0.0,
+            markers_text_max: 2000,
+            use_sim_time: false,
+        }
+    }
+}
+
 /// All parameters.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Params {
@@ -84,6 +111,8 @@ pub struct Params {
     pub model: ModelParams,
     /// The inputs'.
     pub input: InputParams,
+    /// The live node's.
+    pub node: NodeParams,
 }
 
 /// A parameter that cannot be taken.
@@ -233,6 +262,46 @@ impl Params {
                 let s = as_str(name, v)?;
                 i.prior_map_file = (!s.is_empty()).then(|| PathBuf::from(s));
             }
+            "input_reliability" => {
+                self.node.input_reliable = match as_str(name, v)? {
+                    "reliable" => true,
+                    "best_effort" => false,
+                    other => {
+                        return Err(ParamsError::Invalid {
+                            name: name.into(),
+                            reason: format!("'{other}' is not reliable or best_effort"),
+                        })
+                    }
+                }
+            }
+            "input_queue_depth" => {
+                let depth = as_u64(name, v)?;
+                if depth == 0 {
+                    return Err(ParamsError::Invalid {
+                        name: name.into(),
+                        reason: "must be at least 1".into(),
+                    });
+                }
+                self.node.input_queue_depth = depth as usize;
+            }
+            "publish_period_s" => {
+                let p = as_f64(name, v)?;
+                if !(p.is_finite() && p >= 0.0) {
+                    return Err(ParamsError::Invalid {
+                        name: name.into(),
+                        reason: format!("must be >= 0, got {p}"),
+                    });
+                }
+                self.node.publish_period_s = p;
+            }
+            "markers_text_max" => self.node.markers_text_max = as_u64(name, v)? as usize,
+            "use_sim_time" => {
+                self.node.use_sim_time = v.as_bool().ok_or_else(|| ParamsError::Type {
+                    name: name.into(),
+                    expected: "true or false",
+                    found: show(v),
+                })?
+            }
             _ => return Err(ParamsError::Unknown(name.to_string())),
         }
         Ok(())
@@ -249,6 +318,13 @@ impl Params {
             reason: e.reason,
         })?;
         Ok(())
+    }
+
+    /// Sets a parameter from a command-line value (`-p name:=value`), read as a YAML scalar
+    /// as ROS reads it.
+    pub fn set_from_text(&mut self, name: &str, text: &str) -> Result<(), ParamsError> {
+        let value: Value = serde_yaml_ng::from_str(text).unwrap_or_else(|_| Value::from(text));
+        self.set(name, &value)
     }
 
     /// Applies a ROS parameter file for node `node` (name, with or without namespace).
@@ -344,14 +420,15 @@ mod tests {
     fn own_section_wins_over_the_wildcard_and_unknowns_are_told_apart() {
         let path = write(
             "sections",
-            "/**:\n  ros__parameters:\n    use_sim_time: true\n    session_gap_s: 30\n    pose_topic: /a\n\
+            "/**:\n  ros__parameters:\n    use_sim_time: true\n    robot_radius: 0.3\n    session_gap_s: 30\n    pose_topic: /a\n\
              map_scorer:\n  ros__parameters:\n    pose_topic: /b\n    pose_type: nav_msgs/Odometry\n    alphas: [1, 0.5]\n\
              other_node:\n  ros__parameters:\n    whatever: 1\n",
         );
         let mut p = Params::default();
         let warnings = p.apply_file(&path, "map_scorer").unwrap();
         assert_eq!(warnings.len(), 1, "{warnings:?}");
-        assert!(warnings[0].contains("use_sim_time"));
+        assert!(warnings[0].contains("robot_radius"));
+        assert!(p.node.use_sim_time);
         assert_eq!(p.input.pose_topic, "/b");
         assert_eq!(p.input.pose_type, PoseType::Odometry);
         assert_eq!(p.core.session_gap_s, 30.0);

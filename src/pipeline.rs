@@ -81,9 +81,21 @@ struct StoredModel {
     scores: Vec<(u64, f64, bool)>,
 }
 
+/// Events held until the first prior map arrives (a latched map can reach a live node a few
+/// seconds after the first poses and scans); beyond this many they are let through, and
+/// their matches count as unknown ids.
+pub const MAX_WAITING_FOR_MAP: usize = 2_000_000;
+
+#[derive(Debug)]
+enum Held {
+    Pose(Pose),
+    Scan(Scan),
+}
+
 /// Core + store + model.
 #[derive(Debug)]
 pub struct Pipeline {
+    waiting_for_map: Vec<Held>,
     core: Core,
     store: StateStore,
     model_params: ModelParams,
@@ -105,6 +117,7 @@ impl Pipeline {
         let sessions = store.sessions()?;
         let (core, _skipped) = Core::restore(core_params, landmarks, &sessions)?;
         let mut pipeline = Pipeline {
+            waiting_for_map: Vec::new(),
             core,
             store,
             model_params,
@@ -138,29 +151,71 @@ impl Pipeline {
         Ok(())
     }
 
-    /// A (new) prior map; the landmark table is persisted when it changed.
+    /// A (new) prior map; the landmark table is persisted when it changed. Events held while
+    /// no map was known are fed now, in the order they came.
     pub fn handle_prior_map(&mut self, map: &[PriorLandmark]) -> Result<MapUpdate, PipelineError> {
         let update = self.core.handle_prior_map(map);
         if update.changed() || self.store.landmarks()?.is_none() {
             self.store.save_landmarks(self.core.landmarks())?;
         }
+        if !self.core.landmarks().is_empty() {
+            self.release_held()?;
+        }
         Ok(update)
+    }
+
+    /// Events waiting for the first prior map.
+    pub fn waiting_for_map(&self) -> usize {
+        self.waiting_for_map.len()
+    }
+
+    fn release_held(&mut self) -> Result<(), PipelineError> {
+        for held in std::mem::take(&mut self.waiting_for_map) {
+            match held {
+                Held::Pose(p) => self.core.handle_pose(p),
+                Held::Scan(s) => self.core.handle_scan(s),
+            }
+            self.drain()?;
+        }
+        Ok(())
+    }
+
+    /// Whether events must wait for a prior map.
+    fn hold(&mut self) -> Result<bool, PipelineError> {
+        if !self.core.landmarks().is_empty() {
+            return Ok(false);
+        }
+        if self.waiting_for_map.len() < MAX_WAITING_FOR_MAP {
+            return Ok(true);
+        }
+        self.release_held()?;
+        Ok(false)
     }
 
     /// A pose; a session it ends is persisted and refitted before this returns.
     pub fn handle_pose(&mut self, pose: Pose) -> Result<(), PipelineError> {
+        if self.hold()? {
+            self.waiting_for_map.push(Held::Pose(pose));
+            return Ok(());
+        }
         self.core.handle_pose(pose);
         self.drain()
     }
 
     /// A scan.
     pub fn handle_scan(&mut self, scan: Scan) -> Result<(), PipelineError> {
+        if self.hold()? {
+            self.waiting_for_map.push(Held::Scan(scan));
+            return Ok(());
+        }
         self.core.handle_scan(scan);
         self.drain()
     }
 
-    /// Ends the running session: persist, refit, score.
+    /// Ends the running session: persist, refit, score. Events still waiting for a prior
+    /// map go in first (their matches then count as unknown ids).
     pub fn end_session(&mut self) -> Result<(), PipelineError> {
+        self.release_held()?;
         self.core.end_session();
         self.drain()?;
         self.store.clear_in_progress()?;

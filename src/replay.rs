@@ -269,7 +269,9 @@ pub fn replay(bags: &[PathBuf], options: &ReplayOptions) -> Result<ReplayReport>
                     report.completed += completed.len();
                 }
                 if let Some(progress) = options.progress {
-                    if counts.read.is_multiple_of(4096) && last_progress.elapsed().as_millis() >= 200 {
+                    if counts.read.is_multiple_of(4096)
+                        && last_progress.elapsed().as_millis() >= 200
+                    {
                         last_progress = Instant::now();
                         progress(counts.read, expected, started.elapsed().as_secs_f64());
                     }

@@ -26,6 +26,14 @@ enum Command {
     Interfaces(interfaces::Args),
     /// The score model: fit it to a table.
     Model(model::Args),
+    /// Run the ROS 2 node beside the localiser: `map_scorer node --ros-args ...` (or just
+    /// `map_scorer --ros-args ...`, as launch_ros starts an executable).
+    Node {
+        /// `--ros-args` and what follows: -p name:=value, --params-file FILE, -r from:=to,
+        /// -r __ns:=/ns, -r __node:=name.
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        ros_args: Vec<String>,
+    },
     /// Score rosbag2 (MCAP) recordings offline, exactly as the live node would.
     Replay(replay::Args),
     /// The state directory: inspect what it holds.
@@ -38,10 +46,20 @@ where
     I: IntoIterator<Item = T>,
     T: Into<OsString> + Clone,
 {
+    let args: Vec<OsString> = args.into_iter().map(Into::into).collect();
+    // Started with only `--ros-args ...` (as launch_ros does): the node.
+    if args.get(1).is_some_and(|a| a == "--ros-args") {
+        let rest: Vec<String> = args[1..]
+            .iter()
+            .map(|a| a.to_string_lossy().into_owned())
+            .collect();
+        return crate::node::run::run(&rest);
+    }
     let cli = Cli::parse_from(args);
     match cli.command {
         Command::Interfaces(args) => interfaces::run(args),
         Command::Model(args) => model::run(args),
+        Command::Node { ros_args } => crate::node::run::run(&ros_args),
         Command::Replay(args) => replay::run(args),
         Command::State(args) => state::run(args),
     }

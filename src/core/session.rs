@@ -16,6 +16,13 @@ use super::landmarks::LandmarkTable;
 use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, VecDeque};
 
+/// How far (stamp time) behind the reorder horizon a scan may still arrive and be placed:
+/// poses are final there, so a late scan reads the same poses it would have read in order
+/// (only the driven-distance predictor can differ, for a scan older than the landmark's
+/// latest detection). Topics of a bag played fast over DDS drift apart by more than the
+/// horizon in stamp time; this keeps their scans.
+pub const LATE_SCAN_WINDOW: Stamp = 10 * 1_000_000_000;
+
 /// A session's identity: its source (bag file name, or the node's start) and the stamp of
 /// its first pose. The same bag replayed twice gives the same id, so it is counted once.
 #[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
@@ -39,7 +46,8 @@ pub struct DataQuality {
     pub out_of_order: u64,
     /// Dropped poses older than the reorder horizon behind the newest pose.
     pub late_pose: u64,
-    /// Dropped scans older than the poses kept for matching (their matches count in no_pose).
+    /// Dropped scans arriving more than LATE_SCAN_WINDOW behind the horizon (their matches
+    /// count in no_pose).
     pub late_scan: u64,
     /// Dropped poses or scans repeating a stamp already seen.
     pub duplicate_stamp: u64,
@@ -236,7 +244,7 @@ impl ActiveSession {
         self.counts.matches_in += scan.matches.len() as u64;
         if let Some(w) = self.watermark {
             // Older than the poses kept for matching: nothing can place it any more.
-            if scan.stamp < w - 2 * t.horizon - t.tolerance {
+            if scan.stamp < w - t.horizon - LATE_SCAN_WINDOW - t.tolerance {
                 self.quality.late_scan += 1;
                 self.quality.no_pose += scan.matches.len() as u64;
                 return;
@@ -273,7 +281,7 @@ impl ActiveSession {
             self.commit_scan(scan, table, t);
         }
         // Keep the poses a late scan could still need (see handle_scan).
-        let keep_from = w - 2 * t.horizon - 2 * t.tolerance;
+        let keep_from = w - t.horizon - LATE_SCAN_WINDOW - 2 * t.tolerance;
         while self.window.len() > 1 && self.window[1].stamp < keep_from {
             self.window.pop_front();
         }

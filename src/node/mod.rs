@@ -5,5 +5,6 @@
 
 pub mod args;
 mod ros_types;
+pub mod run;
 
 pub use ros_types::type_name;

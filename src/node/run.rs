@@ -1,0 +1,822 @@
+//! The live node: ros2-client on tokio for DDS, and one worker thread that owns the pipeline.
+//!
+//! Subscription tasks only decode and forward: every sample goes into the worker's queue the
+//! moment DDS delivers it, so messages keep being taken while the worker refits at a session
+//! end; a service call queues behind the refit and is answered when it completes. The worker
+//! is the only place that touches the pipeline, so the order it sees is the order of arrival,
+//! and the core's stamp ordering does the rest (live and replay agree).
+
+use super::args::{self, RosArgs};
+use super::type_name;
+use crate::convert;
+use crate::core::{events::NANOS_PER_SEC, PriorLandmark, Stamp};
+use crate::model::select::{PruneMode, Selection};
+use crate::msgs::diagnostic_msgs::{DiagnosticArray, DiagnosticStatus, KeyValue};
+use crate::msgs::geometry_msgs::{PoseStamped, PoseWithCovarianceStamped};
+use crate::msgs::map_scorer_msgs::{
+    LandmarkMap, MatchedLandmarks, PruneMapRequest, PruneMapResponse, ScoredMap,
+};
+use crate::msgs::nav_msgs::Odometry;
+use crate::msgs::rosgraph_msgs::Clock;
+use crate::msgs::std_srvs::{TriggerRequest, TriggerResponse};
+use crate::msgs::visualization_msgs::MarkerArray;
+use crate::outputs;
+use crate::params::{Params, PoseType};
+use crate::pipeline::Pipeline;
+use anyhow::{bail, Context as _, Result};
+use futures::StreamExt;
+use ros2_client::{
+    qos::{Durability, History, Reliability, WhenFull},
+    Context, ContextOptions, Name, Node, NodeName, NodeOptions, Publisher, QosProfile,
+    ServiceMapping, ServiceTypeName,
+};
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::mpsc;
+use std::time::{Duration, Instant, SystemTime};
+use tokio::sync::oneshot;
+
+/// What the worker is asked to do, in arrival order.
+enum Work {
+    Pose(crate::core::Pose),
+    Scan(crate::core::Scan),
+    Map(Vec<PriorLandmark>),
+    Clock(Stamp),
+    Undecodable(&'static str),
+    Prune(PruneMapRequest, oneshot::Sender<PruneMapResponse>),
+    EndSession(oneshot::Sender<TriggerResponse>),
+    Tick,
+    Shutdown(oneshot::Sender<()>),
+}
+
+/// Resolves a topic or service name as ROS does: `~/x` under the node, relative names under
+/// the namespace, then the remaps (matched against the name as written or as resolved).
+fn resolve(name: &str, namespace: &str, node: &str, remaps: &[(String, String)]) -> String {
+    let join = |a: &str, b: &str| {
+        if a.ends_with('/') {
+            format!("{a}{b}")
+        } else {
+            format!("{a}/{b}")
+        }
+    };
+    let absolute = |n: &str| -> String {
+        if let Some(rest) = n.strip_prefix("~/") {
+            join(&join(namespace, node), rest)
+        } else if n.starts_with('/') {
+            n.to_string()
+        } else {
+            join(namespace, n)
+        }
+    };
+    let resolved = absolute(name);
+    for (from, to) in remaps {
+        if from == name || absolute(from) == resolved {
+            return absolute(to);
+        }
+    }
+    resolved
+}
+
+fn ros_name(full: &str) -> Result<Name> {
+    Name::parse(full).map_err(|e| anyhow::anyhow!("bad ROS name '{full}': {e:?}"))
+}
+
+fn input_qos(params: &Params) -> QosProfile {
+    let reliability = if params.node.input_reliable {
+        Reliability::Reliable {
+            when_full: WhenFull::DEFAULT,
+        }
+    } else {
+        Reliability::BestEffort
+    };
+    QosProfile::subscription_default()
+        .reliability(reliability)
+        .durability(Durability::Volatile)
+        .history(History::KeepLast {
+            depth: params.node.input_queue_depth,
+        })
+}
+
+fn latched() -> QosProfile {
+    QosProfile::publisher_default()
+        .reliability_reliable(WhenFull::DEFAULT)
+        .durability(Durability::TransientLocal)
+        .history(History::KeepLast { depth: 1 })
+}
+
+fn reliable(depth: usize) -> QosProfile {
+    QosProfile::publisher_default()
+        .reliability_reliable(WhenFull::DEFAULT)
+        .durability(Durability::Volatile)
+        .history(History::KeepLast { depth })
+}
+
+/// Runs the node until SIGINT or SIGTERM. `argv` is everything after the program name.
+pub fn run(argv: &[String]) -> Result<ExitCode> {
+    let (ros, rest) = args::parse(argv)?;
+    if let Some(extra) = rest.iter().find(|a| *a != "node") {
+        bail!("unexpected argument '{extra}' (node options go after --ros-args)");
+    }
+    let node_name = ros.node_name.clone().unwrap_or_else(|| "map_scorer".into());
+    let namespace = ros.namespace.clone().unwrap_or_else(|| "/".into());
+    let fqn = resolve(&node_name, &namespace, &node_name, &[]);
+    let params = load_params(&ros, &fqn)?;
+    let state_dir = params
+        .core
+        .state_dir
+        .clone()
+        .unwrap_or_else(default_state_dir);
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()?;
+    runtime.block_on(serve(ros, params, node_name, namespace, state_dir))
+}
+
+fn default_state_dir() -> PathBuf {
+    let ros_home = std::env::var_os("ROS_HOME")
+        .map(PathBuf::from)
+        .or_else(|| std::env::var_os("HOME").map(|h| PathBuf::from(h).join(".ros")))
+        .unwrap_or_else(|| PathBuf::from("."));
+    ros_home.join("map_scorer")
+}
+
+fn load_params(ros: &RosArgs, fqn: &str) -> Result<Params> {
+    let mut params = Params::default();
+    for file in &ros.params_files {
+        for warning in params.apply_file(file, fqn)? {
+            tracing::warn!("{warning}");
+        }
+    }
+    for (name, value) in &ros.params {
+        params
+            .set_from_text(name, value)
+            .with_context(|| format!("-p {name}:={value}"))?;
+    }
+    params.validate()?;
+    Ok(params)
+}
+
+async fn serve(
+    ros: RosArgs,
+    params: Params,
+    node_name: String,
+    namespace: String,
+    state_dir: PathBuf,
+) -> Result<ExitCode> {
+    let domain = match std::env::var("ROS_DOMAIN_ID") {
+        Ok(v) if !v.is_empty() => v
+            .parse::<u16>()
+            .with_context(|| format!("ROS_DOMAIN_ID '{v}' is not a domain number"))?,
+        _ => 0,
+    };
+    let context = Context::with_options(ContextOptions::new().domain_id(domain))?;
+    let mut node = context.new_node(
+        NodeName::new(&namespace, &node_name)
+            .map_err(|e| anyhow::anyhow!("bad node name: {e:?}"))?,
+        NodeOptions::new().enable_rosout(true),
+    )?;
+    tokio::spawn(node.spinner()?.spin());
+    let r = |n: &str| resolve(n, &namespace, &node_name, &ros.remaps);
+
+    let (tx, rx) = mpsc::channel::<Work>();
+    let inputs = &params.input;
+
+    // Inputs.
+    let qos = input_qos(&params);
+    spawn_pose_subscription(
+        &mut node,
+        &r(&inputs.pose_topic),
+        inputs.pose_type,
+        qos.clone(),
+        tx.clone(),
+    )?;
+    {
+        let topic = node.create_topic(
+            &ros_name(&r(&inputs.matches_topic))?,
+            type_name::<MatchedLandmarks>(),
+            &qos,
+        )?;
+        let sub = node.create_subscription::<MatchedLandmarks>(&topic, Some(qos.clone()))?;
+        let tx = tx.clone();
+        tokio::spawn(async move {
+            let mut stream = Box::pin(sub.async_stream());
+            while let Some(item) = stream.next().await {
+                let work = match item {
+                    Ok((m, _)) => Work::Scan(convert::scan(&m)),
+                    Err(_) => Work::Undecodable("matches"),
+                };
+                if tx.send(work).is_err() {
+                    break;
+                }
+            }
+        });
+    }
+    if let Some(file) = &inputs.prior_map_file {
+        let text = std::fs::read_to_string(file)
+            .with_context(|| format!("reading prior map {}", file.display()))?;
+        let map = crate::mapfile::parse_prior_map_csv(&text)
+            .with_context(|| format!("prior map {}", file.display()))?;
+        tx.send(Work::Map(map)).ok();
+    } else {
+        let map_qos = latched();
+        let topic = node.create_topic(
+            &ros_name(&r(&inputs.prior_map_topic))?,
+            type_name::<LandmarkMap>(),
+            &map_qos,
+        )?;
+        let sub = node.create_subscription::<LandmarkMap>(&topic, Some(map_qos))?;
+        let tx = tx.clone();
+        tokio::spawn(async move {
+            let mut stream = Box::pin(sub.async_stream());
+            while let Some(item) = stream.next().await {
+                let work = match item {
+                    Ok((m, _)) => Work::Map(convert::prior_map(&m)),
+                    Err(_) => Work::Undecodable("prior_map"),
+                };
+                if tx.send(work).is_err() {
+                    break;
+                }
+            }
+        });
+    }
+    if params.node.use_sim_time {
+        // rosgraph_msgs/Clock ourselves: the spinner's /clock type name is wrong for Fast DDS.
+        let clock_qos = QosProfile::subscription_default()
+            .reliability(Reliability::BestEffort)
+            .history(History::KeepLast { depth: 1 });
+        let topic = node.create_topic(&ros_name("/clock")?, type_name::<Clock>(), &clock_qos)?;
+        let sub = node.create_subscription::<Clock>(&topic, Some(clock_qos))?;
+        let tx = tx.clone();
+        tokio::spawn(async move {
+            let mut stream = Box::pin(sub.async_stream());
+            while let Some(Ok((c, _))) = stream.next().await {
+                let t = crate::core::events::stamp_from_ros(c.clock.sec, c.clock.nanosec);
+                if tx.send(Work::Clock(t)).is_err() {
+                    break;
+                }
+            }
+        });
+    }
+
+    // Outputs.
+    let out = Outputs {
+        scored: {
+            let t = node.create_topic(
+                &ros_name(&r("~/scored_map"))?,
+                type_name::<ScoredMap>(),
+                &latched(),
+            )?;
+            node.create_publisher(&t, Some(latched()))?
+        },
+        pruned: {
+            let t = node.create_topic(
+                &ros_name(&r("~/pruned_map"))?,
+                type_name::<LandmarkMap>(),
+                &latched(),
+            )?;
+            node.create_publisher(&t, Some(latched()))?
+        },
+        markers: {
+            let t = node.create_topic(
+                &ros_name(&r("~/markers"))?,
+                type_name::<MarkerArray>(),
+                &latched(),
+            )?;
+            node.create_publisher(&t, Some(latched()))?
+        },
+        diagnostics: {
+            let t = node.create_topic(
+                &ros_name(&r("/diagnostics"))?,
+                type_name::<DiagnosticArray>(),
+                &reliable(10),
+            )?;
+            node.create_publisher(&t, Some(reliable(10)))?
+        },
+    };
+
+    // Services.
+    let service_qos = reliable(10);
+    let prune = node.create_server::<PruneMapRequest, PruneMapResponse>(
+        ServiceMapping::Enhanced,
+        &ros_name(&r("~/prune_map"))?,
+        &ServiceTypeName::new("map_scorer_msgs", "PruneMap"),
+        service_qos.clone(),
+        service_qos.clone(),
+    )?;
+    let end = node.create_server::<TriggerRequest, TriggerResponse>(
+        ServiceMapping::Enhanced,
+        &ros_name(&r("~/end_session"))?,
+        &ServiceTypeName::new("std_srvs", "Trigger"),
+        service_qos.clone(),
+        service_qos,
+    )?;
+    {
+        let tx = tx.clone();
+        tokio::spawn(async move {
+            let mut requests = Box::pin(prune.receive_request_stream());
+            while let Some(Ok((id, request))) = requests.next().await {
+                let (reply, answer) = oneshot::channel();
+                if tx.send(Work::Prune(request, reply)).is_err() {
+                    break;
+                }
+                if let Ok(response) = answer.await {
+                    let _ = prune.async_send_response(id, response).await;
+                }
+            }
+        });
+    }
+    {
+        let tx = tx.clone();
+        tokio::spawn(async move {
+            let mut requests = Box::pin(end.receive_request_stream());
+            while let Some(Ok((id, _))) = requests.next().await {
+                let (reply, answer) = oneshot::channel();
+                if tx.send(Work::EndSession(reply)).is_err() {
+                    break;
+                }
+                if let Ok(response) = answer.await {
+                    let _ = end.async_send_response(id, response).await;
+                }
+            }
+        });
+    }
+    {
+        let tx = tx.clone();
+        tokio::spawn(async move {
+            let mut interval = tokio::time::interval(Duration::from_secs(1));
+            loop {
+                interval.tick().await;
+                if tx.send(Work::Tick).is_err() {
+                    break;
+                }
+            }
+        });
+    }
+
+    // The worker.
+    let (pipeline, report) = Pipeline::open(&state_dir, params.core.clone(), params.model.clone())
+        .with_context(|| format!("opening state {}", state_dir.display()))?;
+    if let Some(interrupted) = report.interrupted {
+        tracing::warn!(
+            "the session from {} was in progress when the node last stopped: it is discarded",
+            interrupted.source
+        );
+    }
+    tracing::info!(
+        "map_scorer {} on domain {domain}: {} sessions in {}, {} landmarks",
+        resolve(&node_name, &namespace, &node_name, &[]),
+        pipeline.core().session_count(),
+        state_dir.display(),
+        pipeline.core().landmarks().len()
+    );
+    let started = SystemTime::now()
+        .duration_since(SystemTime::UNIX_EPOCH)
+        .map(|d| d.as_nanos() as i64)
+        .unwrap_or(0);
+    let worker_params = params.clone();
+    let worker = std::thread::Builder::new()
+        .name("map_scorer-pipeline".into())
+        .spawn(move || {
+            Worker::new(pipeline, worker_params, out, format!("node@{started}")).run(rx)
+        })?;
+
+    // Until SIGINT or SIGTERM: then end the session cleanly and exit 0.
+    let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())?;
+    tokio::select! {
+        _ = tokio::signal::ctrl_c() => {},
+        _ = term.recv() => {},
+    }
+    tracing::info!("shutting down: ending the session");
+    let (done, finished) = oneshot::channel();
+    tx.send(Work::Shutdown(done)).ok();
+    let _ = finished.await;
+    // Give the latched outputs a moment to reach their readers.
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    drop(tx);
+    match worker.join() {
+        Ok(Ok(())) => Ok(ExitCode::SUCCESS),
+        Ok(Err(e)) => Err(e),
+        Err(_) => bail!("the pipeline thread panicked"),
+    }
+}
+
+fn spawn_pose_subscription(
+    node: &mut Node,
+    topic_name: &str,
+    pose_type: PoseType,
+    qos: QosProfile,
+    tx: mpsc::Sender<Work>,
+) -> Result<()> {
+    macro_rules! subscribe {
+        ($ty:ty, $convert:expr) => {{
+            let topic = node.create_topic(&ros_name(topic_name)?, type_name::<$ty>(), &qos)?;
+            let sub = node.create_subscription::<$ty>(&topic, Some(qos.clone()))?;
+            tokio::spawn(async move {
+                let mut stream = Box::pin(sub.async_stream());
+                while let Some(item) = stream.next().await {
+                    let work = match item {
+                        Ok((m, _)) => Work::Pose($convert(&m)),
+                        Err(_) => Work::Undecodable("pose"),
+                    };
+                    if tx.send(work).is_err() {
+                        break;
+                    }
+                }
+            });
+        }};
+    }
+    // The same conversions replay uses.
+    match pose_type {
+        PoseType::PoseWithCovarianceStamped => {
+            subscribe!(
+                PoseWithCovarianceStamped,
+                |m: &PoseWithCovarianceStamped| convert::pose_with_covariance(m).pose
+            )
+        }
+        PoseType::PoseStamped => {
+            subscribe!(PoseStamped, |m: &PoseStamped| convert::pose_stamped(m).pose)
+        }
+        PoseType::Odometry => subscribe!(Odometry, |m: &Odometry| convert::odometry(m).pose),
+    }
+    Ok(())
+}
+
+struct Outputs {
+    scored: Publisher<ScoredMap>,
+    pruned: Publisher<LandmarkMap>,
+    markers: Publisher<MarkerArray>,
+    diagnostics: Publisher<DiagnosticArray>,
+}
+
+struct Worker {
+    pipeline: Pipeline,
+    params: Params,
+    out: Outputs,
+    source: String,
+    source_started: bool,
+    counts: [u64; 4], // poses, scans, maps, undecodable
+    last_pose_at: Option<(Instant, Option<Stamp>)>,
+    sim_now: Option<Stamp>,
+    last_refit: Option<Instant>,
+    last_live_publish: Instant,
+    sessions_started: u64,
+}
+
+impl Worker {
+    fn new(pipeline: Pipeline, params: Params, out: Outputs, source: String) -> Self {
+        Worker {
+            pipeline,
+            params,
+            out,
+            source,
+            source_started: false,
+            counts: [0; 4],
+            last_pose_at: None,
+            sim_now: None,
+            last_refit: None,
+            last_live_publish: Instant::now(),
+            sessions_started: 0,
+        }
+    }
+
+    fn now_stamp(&self) -> Stamp {
+        match (self.params.node.use_sim_time, self.sim_now) {
+            (true, Some(t)) => t,
+            _ => SystemTime::now()
+                .duration_since(SystemTime::UNIX_EPOCH)
+                .map(|d| d.as_nanos() as i64)
+                .unwrap_or(0),
+        }
+    }
+
+    fn run(mut self, rx: mpsc::Receiver<Work>) -> Result<()> {
+        // The latest scores are there for late joiners from the start.
+        if self.pipeline.snapshot().is_some() {
+            self.publish(None);
+        }
+        while let Ok(work) = rx.recv() {
+            match work {
+                Work::Pose(pose) => {
+                    self.counts[0] += 1;
+                    self.ensure_source()?;
+                    self.last_pose_at = Some((Instant::now(), Some(pose.stamp)));
+                    self.pipeline.handle_pose(pose)?;
+                    self.after_input()?;
+                }
+                Work::Scan(scan) => {
+                    self.counts[1] += 1;
+                    self.ensure_source()?;
+                    self.pipeline.handle_scan(scan)?;
+                    self.after_input()?;
+                }
+                Work::Map(map) => {
+                    self.counts[2] += 1;
+                    let update = self.pipeline.handle_prior_map(&map)?;
+                    tracing::info!("prior map: {}", update.summary());
+                }
+                Work::Clock(t) => self.sim_now = Some(t),
+                Work::Undecodable(what) => {
+                    self.counts[3] += 1;
+                    tracing::warn!("dropped an undecodable {what} message");
+                }
+                Work::Prune(request, reply) => {
+                    let response = self.prune(request);
+                    let _ = reply.send(response);
+                }
+                Work::EndSession(reply) => {
+                    let response = self.end_session()?;
+                    let _ = reply.send(response);
+                }
+                Work::Tick => {
+                    self.check_gap()?;
+                    self.publish_diagnostics();
+                }
+                Work::Shutdown(done) => {
+                    self.end_session()?;
+                    let _ = done.send(());
+                    break;
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn ensure_source(&mut self) -> Result<()> {
+        if !self.source_started {
+            // A session's source: the node's start time and a running number, so that
+            // restarts and successive drives are told apart.
+            let source = format!("{}#{}", self.source, self.sessions_started);
+            self.pipeline.begin_source(&source)?;
+            self.source_started = true;
+            self.sessions_started += 1;
+        }
+        Ok(())
+    }
+
+    fn after_input(&mut self) -> Result<()> {
+        if !self.pipeline.take_completed().is_empty() {
+            // A pose-stamp gap ended a session: publish its outcome.
+            self.last_refit = Some(Instant::now());
+            self.publish(None);
+        }
+        let period = self.params.node.publish_period_s;
+        if period > 0.0
+            && self.last_live_publish.elapsed().as_secs_f64() >= period
+            && self.pipeline.snapshot().is_some()
+        {
+            self.last_live_publish = Instant::now();
+            self.publish(None);
+        }
+        Ok(())
+    }
+
+    /// Ends the session when no pose has come for session_gap_s (node clock).
+    fn check_gap(&mut self) -> Result<()> {
+        let Some((at, stamp)) = self.last_pose_at else {
+            return Ok(());
+        };
+        let gap = self.params.core.session_gap_s;
+        let idle = if self.params.node.use_sim_time {
+            match (self.sim_now, stamp) {
+                (Some(now), Some(s)) => (now - s) as f64 / NANOS_PER_SEC as f64,
+                _ => at.elapsed().as_secs_f64(),
+            }
+        } else {
+            at.elapsed().as_secs_f64()
+        };
+        if idle > gap && self.pipeline.core().in_session() {
+            tracing::info!("no pose for {idle:.0} s: ending the session");
+            self.end_session()?;
+        }
+        Ok(())
+    }
+
+    fn end_session(&mut self) -> Result<TriggerResponse> {
+        let running = self.pipeline.core().in_session();
+        self.pipeline.end_session()?;
+        self.source_started = false;
+        self.last_pose_at = None;
+        let completed = self.pipeline.take_completed();
+        let discarded = self.pipeline.take_discarded();
+        if !completed.is_empty() {
+            self.last_refit = Some(Instant::now());
+            self.publish(None);
+        }
+        Ok(match (running, completed.last(), discarded.last()) {
+            (_, Some(record), _) => {
+                let kept = self
+                    .pipeline
+                    .snapshot()
+                    .map_or(0, |s| s.kept.iter().filter(|k| **k).count());
+                TriggerResponse {
+                    success: true,
+                    message: format!(
+                        "session {} completed ({} poses, {} matches used); {} sessions in all, {kept} landmarks kept",
+                        record.id.source,
+                        record.counts.poses_used,
+                        record.counts.matches_used,
+                        self.pipeline.core().session_count()
+                    ),
+                }
+            }
+            (_, None, Some((source, reason))) => TriggerResponse {
+                success: false,
+                message: format!("session {source} not counted: {reason:?}"),
+            },
+            (false, None, None) => TriggerResponse {
+                success: false,
+                message: "no session in progress".into(),
+            },
+            (true, None, None) => TriggerResponse {
+                success: false,
+                message: "the session ended without a result".into(),
+            },
+        })
+    }
+
+    fn prune(&mut self, request: PruneMapRequest) -> PruneMapResponse {
+        let fail = |message: String| PruneMapResponse {
+            success: false,
+            message,
+            map: ScoredMap::default(),
+        };
+        let mode = match request.mode {
+            PruneMapRequest::MODE_AUTO => PruneMode::Auto,
+            PruneMapRequest::MODE_DROP_FRACTION => {
+                if !(0.0..1.0).contains(&request.drop_fraction) {
+                    return fail(format!(
+                        "drop_fraction must lie in [0, 1), got {}",
+                        request.drop_fraction
+                    ));
+                }
+                PruneMode::DropFraction(request.drop_fraction)
+            }
+            PruneMapRequest::MODE_KEEP_COUNT => PruneMode::KeepCount(request.keep_count as u64),
+            other => {
+                return fail(format!(
+                    "unknown mode {other} (0 auto, 1 drop fraction, 2 keep count)"
+                ))
+            }
+        };
+        if request.refit || self.pipeline.snapshot().is_none() {
+            if let Err(e) = self.pipeline.refit() {
+                return fail(format!("refit failed: {e}"));
+            }
+            self.last_refit = Some(Instant::now());
+        }
+        match self.pipeline.prune(mode) {
+            Some(Ok(selection)) => {
+                let map = self.publish(Some(&selection));
+                PruneMapResponse {
+                    success: true,
+                    message: selection.message.clone(),
+                    map,
+                }
+            }
+            Some(Err(e)) => fail(e.to_string()),
+            None => fail("no scores yet".into()),
+        }
+    }
+
+    /// Publishes the scored map, the pruned map and the markers for `selection` (or the
+    /// auto selection of the latest refit); returns the scored map.
+    fn publish(&self, selection: Option<&Selection>) -> ScoredMap {
+        let Some(snapshot) = self.pipeline.snapshot() else {
+            return ScoredMap::default();
+        };
+        let (kept, threshold) = match selection {
+            Some(s) => (&s.kept, s.threshold),
+            None => (&snapshot.kept, snapshot.summary.threshold),
+        };
+        let stamp = self.now_stamp();
+        let frame = &self.params.core.map_frame;
+        let scored = outputs::scored_map(snapshot, kept, threshold, stamp, frame);
+        if let Err(e) = self.out.scored.publish(scored.clone()) {
+            tracing::warn!("publishing scored_map: {e:?}");
+        }
+        let _ = self
+            .out
+            .pruned
+            .publish(outputs::pruned_map(snapshot, kept, stamp, frame));
+        let _ = self.out.markers.publish(outputs::markers(
+            snapshot,
+            kept,
+            stamp,
+            frame,
+            self.params.node.markers_text_max,
+        ));
+        scored
+    }
+
+    fn publish_diagnostics(&self) {
+        let core = self.pipeline.core();
+        let mut values = vec![
+            KeyValue {
+                key: "session".into(),
+                value: if core.in_session() {
+                    "in progress"
+                } else {
+                    "idle"
+                }
+                .into(),
+            },
+            KeyValue {
+                key: "sessions_completed".into(),
+                value: core.session_count().to_string(),
+            },
+            KeyValue {
+                key: "landmarks".into(),
+                value: core.landmarks().len().to_string(),
+            },
+            KeyValue {
+                key: "poses_in".into(),
+                value: self.counts[0].to_string(),
+            },
+            KeyValue {
+                key: "scans_in".into(),
+                value: self.counts[1].to_string(),
+            },
+            KeyValue {
+                key: "prior_maps_in".into(),
+                value: self.counts[2].to_string(),
+            },
+            KeyValue {
+                key: "undecodable".into(),
+                value: self.counts[3].to_string(),
+            },
+            KeyValue {
+                key: "model_age_s".into(),
+                value: self.last_refit.map_or("none".into(), |t| {
+                    format!("{:.0}", t.elapsed().as_secs_f64())
+                }),
+            },
+        ];
+        let mut drops = core.quality_total().clone();
+        if let Some((_, q)) = core.session_quality() {
+            drops.add(q);
+        }
+        let mut dropped = 0;
+        for (reason, count) in drops.reasons() {
+            if reason != "out_of_order" && reason != "time_jump_back" {
+                dropped += count;
+            }
+            values.push(KeyValue {
+                key: format!("drops.{reason}"),
+                value: count.to_string(),
+            });
+        }
+        let status = DiagnosticStatus {
+            level: if dropped > 0 || self.counts[3] > 0 {
+                DiagnosticStatus::WARN
+            } else {
+                DiagnosticStatus::OK
+            },
+            name: "map_scorer: pipeline".into(),
+            message: format!(
+                "{} sessions; {dropped} messages dropped",
+                core.session_count()
+            ),
+            hardware_id: "map_scorer".into(),
+            values,
+        };
+        let stamp = self.now_stamp();
+        let _ = self.out.diagnostics.publish(DiagnosticArray {
+            header: crate::msgs::std_msgs::Header {
+                stamp: outputs::ros_time(stamp),
+                frame_id: String::new(),
+            },
+            status: vec![status],
+        });
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::resolve;
+
+    #[test]
+    fn names_resolve_as_ros_does() {
+        let remaps = vec![
+            ("/localisation/pose".to_string(), "/amcl_pose".to_string()),
+            ("scored".to_string(), "/x".to_string()),
+        ];
+        assert_eq!(
+            resolve("~/scored_map", "/", "map_scorer", &[]),
+            "/map_scorer/scored_map"
+        );
+        assert_eq!(
+            resolve("~/scored_map", "/robot1", "scorer", &[]),
+            "/robot1/scorer/scored_map"
+        );
+        assert_eq!(
+            resolve("relative", "/robot1", "scorer", &[]),
+            "/robot1/relative"
+        );
+        assert_eq!(
+            resolve("/localisation/pose", "/robot1", "scorer", &remaps),
+            "/amcl_pose"
+        );
+        assert_eq!(resolve("scored", "/", "n", &remaps), "/x");
+    }
+}
