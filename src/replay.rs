@@ -333,6 +333,20 @@ pub fn replay(bags: &[PathBuf], options: &ReplayOptions) -> Result<ReplayReport>
         ));
     }
     let t = Instant::now();
+    if report.completed == 0 {
+        // Nothing new (a rerun over known sessions): the bag still shows the state's scores,
+        // stamped at the end of the latest session.
+        if let Some(snapshot) = pipeline.snapshot() {
+            let last = pipeline
+                .store()
+                .sessions()?
+                .iter()
+                .map(|s| s.last_stamp)
+                .max()
+                .unwrap_or(1);
+            write_outputs(&mut writer, snapshot, last)?;
+        }
+    }
     writer.finish()?;
     write_tables(&pipeline, &options.out_dir, &report)?;
     session_end += t.elapsed().as_secs_f64();

@@ -1,7 +1,8 @@
 //! `map_scorer replay` end to end. Bags written here with our own writer test the command's
 //! logic (sessions, resume, outputs); the fixtures written by independent writers (rosbags and
-//! the `mcap` package: every storage variant, split, truncated, corrupt) are made by the test
-//! command into `$MAP_SCORER_INTEROP_DIR/bags` and replayed in `independent_fixtures`.
+//! the `mcap` package: every storage variant, split, truncated, corrupt) are replayed by
+//! tests/python/test_replay_fixtures.py, and our output bags decoded by rosbags in
+//! tests/python/test_replay_outputs.py.
 
 use map_scorer::bag::writer::{BagWriter, RecordedQos};
 use map_scorer::msgs::builtin_interfaces::Time;
@@ -298,43 +299,4 @@ fn write_params(dir: &Path, line: &str) -> PathBuf {
     )
     .unwrap();
     path
-}
-
-/// The fixtures of independent writers (tests/python/make_bags.py), when the test command
-/// made them.
-#[test]
-fn independent_fixtures() {
-    let Some(dir) = std::env::var_os("MAP_SCORER_INTEROP_DIR").map(PathBuf::from) else {
-        eprintln!("skipped: MAP_SCORER_INTEROP_DIR is not set (the README's test command sets it)");
-        return;
-    };
-    let bags = dir.join("bags");
-    if !bags.join("expected.json").exists() {
-        assert!(
-            std::env::var("MAP_SCORER_REQUIRE_INTEROP").as_deref() != Ok("1"),
-            "{} has no fixtures",
-            bags.display()
-        );
-        eprintln!("skipped: no fixtures in {}", bags.display());
-        return;
-    }
-    independent::check(&bags);
-}
-
-mod independent {
-    use super::*;
-
-    pub fn check(bags: &Path) {
-        let expected: Value =
-            serde_json::from_str(&std::fs::read_to_string(bags.join("expected.json")).unwrap())
-                .unwrap();
-        eprintln!(
-            "fixtures: {}",
-            serde_json::to_string(&expected)
-                .unwrap()
-                .chars()
-                .take(300)
-                .collect::<String>()
-        );
-    }
 }

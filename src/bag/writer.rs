@@ -176,7 +176,11 @@ impl BagWriter {
         yaml.push_str(&format!(
             "  duration:\n    nanoseconds: {duration}\n  starting_time:\n    nanoseconds_since_epoch: {start}\n  message_count: {total}\n"
         ));
-        yaml.push_str("  topics_with_message_count:\n");
+        yaml.push_str(if self.topics.is_empty() {
+            "  topics_with_message_count: []\n"
+        } else {
+            "  topics_with_message_count:\n"
+        });
         for t in &self.topics {
             yaml.push_str(&format!(
                 "    - topic_metadata:\n        name: {}\n        type: {}\n        serialization_format: cdr\n        \
