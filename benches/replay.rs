@@ -8,7 +8,9 @@
 
 use map_scorer::bag::writer::{BagWriter, RecordedQos};
 use map_scorer::msgs::builtin_interfaces::Time;
-use map_scorer::msgs::geometry_msgs::{Point, Pose, PoseWithCovariance, PoseWithCovarianceStamped, Quaternion};
+use map_scorer::msgs::geometry_msgs::{
+    Point, Pose, PoseWithCovariance, PoseWithCovarianceStamped, Quaternion,
+};
 use map_scorer::msgs::map_scorer_msgs::{Landmark, LandmarkMap, MatchedLandmark, MatchedLandmarks};
 use map_scorer::msgs::std_msgs::Header;
 use map_scorer::msgs::RosMessage;
@@ -23,7 +25,10 @@ const LANDMARKS: u64 = 3000;
 
 fn header(ns: i64, frame: &str) -> Header {
     Header {
-        stamp: Time { sec: (ns / 1_000_000_000) as i32, nanosec: (ns % 1_000_000_000) as u32 },
+        stamp: Time {
+            sec: (ns / 1_000_000_000) as i32,
+            nanosec: (ns % 1_000_000_000) as u32,
+        },
         frame_id: frame.into(),
     }
 }
@@ -33,7 +38,11 @@ fn make_bags(root: &Path) -> Vec<PathBuf> {
         .map(|i| Landmark {
             id: i,
             landmark_class: 1,
-            position: Point { x: (i / 2) as f64 * 2.0, y: if i % 2 == 0 { 8.0 } else { -8.0 }, z: 0.0 },
+            position: Point {
+                x: (i / 2) as f64 * 2.0,
+                y: if i % 2 == 0 { 8.0 } else { -8.0 },
+                z: 0.0,
+            },
         })
         .collect();
     (0..DRIVES)
@@ -45,7 +54,16 @@ fn make_bags(root: &Path) -> Vec<PathBuf> {
             let _ = std::fs::remove_dir_all(&path);
             let mut bag = BagWriter::create(&path).unwrap();
             let start = 1_700_000_000_000_000_000i64 + d * 86_400_000_000_000;
-            bag.write("/map/landmarks", RecordedQos::Latched, start as u64, &LandmarkMap { header: header(start, "map"), landmarks: landmarks.clone() }).unwrap();
+            bag.write(
+                "/map/landmarks",
+                RecordedQos::Latched,
+                start as u64,
+                &LandmarkMap {
+                    header: header(start, "map"),
+                    landmarks: landmarks.clone(),
+                },
+            )
+            .unwrap();
             for k in 0..POSES_PER_DRIVE {
                 let stamp = start + k * 20_000_000;
                 // Back and forth along the 3 km road at 2.5 m/s.
@@ -53,21 +71,38 @@ fn make_bags(root: &Path) -> Vec<PathBuf> {
                 let pose = PoseWithCovarianceStamped {
                     header: header(stamp, "map"),
                     pose: PoseWithCovariance {
-                        pose: Pose { position: Point { x, y: 0.0, z: 0.0 }, orientation: Quaternion::default() },
+                        pose: Pose {
+                            position: Point { x, y: 0.0, z: 0.0 },
+                            orientation: Quaternion::default(),
+                        },
                         covariance: [0.0; 36],
                     },
                 };
-                bag.write("/localisation/pose", RecordedQos::Reliable, stamp as u64, &pose).unwrap();
+                bag.write(
+                    "/localisation/pose",
+                    RecordedQos::Reliable,
+                    stamp as u64,
+                    &pose,
+                )
+                .unwrap();
                 if k % 2 == 0 {
-                    let first = ((x / 2.0) as u64 * 2).saturating_sub(10).min(LANDMARKS - 20);
+                    let first = ((x / 2.0) as u64 * 2)
+                        .saturating_sub(10)
+                        .min(LANDMARKS - 20);
                     let matches = (first..first + 20)
-                        .map(|id| MatchedLandmark { landmark_id: id, observed: Point::default() })
+                        .map(|id| MatchedLandmark {
+                            landmark_id: id,
+                            observed: Point::default(),
+                        })
                         .collect();
                     bag.write(
                         "/localisation/matched_landmarks",
                         RecordedQos::Reliable,
                         stamp as u64 + 1_000_000,
-                        &MatchedLandmarks { header: header(stamp, "base_link"), matches },
+                        &MatchedLandmarks {
+                            header: header(stamp, "base_link"),
+                            matches,
+                        },
                     )
                     .unwrap();
                 }
@@ -92,8 +127,12 @@ fn raw_read(bags: &[PathBuf]) -> (u64, f64) {
             for message in mcap::MessageStream::new(&map).unwrap() {
                 let message = message.unwrap();
                 let ok = match message.channel.topic.as_str() {
-                    "/localisation/pose" => PoseWithCovarianceStamped::from_cdr(&message.data).is_ok(),
-                    "/localisation/matched_landmarks" => MatchedLandmarks::from_cdr(&message.data).is_ok(),
+                    "/localisation/pose" => {
+                        PoseWithCovarianceStamped::from_cdr(&message.data).is_ok()
+                    }
+                    "/localisation/matched_landmarks" => {
+                        MatchedLandmarks::from_cdr(&message.data).is_ok()
+                    }
                     _ => LandmarkMap::from_cdr(&message.data).is_ok(),
                 };
                 assert!(ok);
@@ -109,7 +148,9 @@ fn main() {
         .skip(1)
         .find(|a| !a.starts_with('-'))
         .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("target/bench/replay_bags"));
+        .unwrap_or_else(|| {
+            PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("target/bench/replay_bags")
+        });
     std::fs::create_dir_all(&root).unwrap();
     let bags = make_bags(&root);
     let bytes: u64 = bags
@@ -132,13 +173,25 @@ fn main() {
             progress: None,
         };
         let report = replay(&bags, &options).unwrap();
-        if best.as_ref().is_none_or(|b| report.streaming_s < b.streaming_s) {
+        if best
+            .as_ref()
+            .is_none_or(|b| report.streaming_s < b.streaming_s)
+        {
             best = Some(report);
         }
     }
     let r = best.unwrap();
-    println!("replay benchmark: {} bags, {count} messages, {:.1} MB (zstd chunks); bags in {}", bags.len(), bytes as f64 / 1e6, root.display());
-    println!("  raw read + CDR decode (mcap crate): {:.3} s = {:.2} M msg/s", raw, count as f64 / raw / 1e6);
+    println!(
+        "replay benchmark: {} bags, {count} messages, {:.1} MB (zstd chunks); bags in {}",
+        bags.len(),
+        bytes as f64 / 1e6,
+        root.display()
+    );
+    println!(
+        "  raw read + CDR decode (mcap crate): {:.3} s = {:.2} M msg/s",
+        raw,
+        count as f64 / raw / 1e6
+    );
     println!(
         "  replay streaming part: {:.3} s = {:.2} M msg/s, {:.2} M matches/s ({:.2}x the raw read time)",
         r.streaming_s,
@@ -150,5 +203,9 @@ fn main() {
         "  replay session ends ({} sessions: persist, refit, score, write outputs): {:.3} s",
         r.completed, r.session_end_s
     );
-    println!("RAW_SECONDS={raw} MESSAGES={count} STREAMING_SECONDS={} BAGS={}", r.streaming_s, root.display());
+    println!(
+        "RAW_SECONDS={raw} MESSAGES={count} STREAMING_SECONDS={} BAGS={}",
+        r.streaming_s,
+        root.display()
+    );
 }

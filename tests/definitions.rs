@@ -280,7 +280,10 @@ fn the_parameter_file_documents_every_core_parameter_with_its_default() {
         .clone();
     let mut defaults = serde_json::to_value(map_scorer::core::CoreParams::default()).unwrap();
     let model = serde_json::to_value(map_scorer::model::ModelParams::default()).unwrap();
-    defaults.as_object_mut().unwrap().extend(model.as_object().unwrap().clone());
+    defaults
+        .as_object_mut()
+        .unwrap()
+        .extend(model.as_object().unwrap().clone());
     let defaults = defaults.as_object().unwrap();
     let mut missing: Vec<&String> = defaults
         .keys()
