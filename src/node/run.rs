@@ -40,7 +40,8 @@ use tokio::sync::oneshot;
 /// What the worker is asked to do, in arrival order.
 enum Work {
     Pose(crate::core::Pose),
-    Scan(crate::core::Scan),
+    /// With the instant the subscription task took it from DDS.
+    Scan(crate::core::Scan, Instant),
     Map(Vec<PriorLandmark>),
     Clock(Stamp),
     Undecodable(&'static str),
@@ -223,7 +224,7 @@ async fn serve(
             let mut stream = Box::pin(sub.async_stream());
             while let Some(item) = stream.next().await {
                 let work = match item {
-                    Ok((m, _)) => Work::Scan(convert::scan(&m)),
+                    Ok((m, _)) => Work::Scan(convert::scan(&m), Instant::now()),
                     Err(_) => Work::Undecodable("matches"),
                 };
                 if tx.send(work).is_err() {
@@ -546,6 +547,19 @@ struct Worker {
     last_refit: Option<Instant>,
     last_live_publish: Instant,
     sessions_started: u64,
+    latencies: std::collections::VecDeque<f64>,
+}
+
+/// Scans whose receipt-to-core latency the diagnostics summarise.
+const LATENCY_WINDOW: usize = 10_000;
+
+fn percentile(values: &std::collections::VecDeque<f64>, q: f64) -> Option<f64> {
+    if values.is_empty() {
+        return None;
+    }
+    let mut v: Vec<f64> = values.iter().copied().collect();
+    v.sort_by(f64::total_cmp);
+    Some(v[((v.len() - 1) as f64 * q).round() as usize])
 }
 
 impl Worker {
@@ -562,6 +576,7 @@ impl Worker {
             last_refit: None,
             last_live_publish: Instant::now(),
             sessions_started: 0,
+            latencies: std::collections::VecDeque::with_capacity(LATENCY_WINDOW),
         }
     }
 
@@ -589,10 +604,16 @@ impl Worker {
                     self.pipeline.handle_pose(pose)?;
                     self.after_input()?;
                 }
-                Work::Scan(scan) => {
+                Work::Scan(scan, taken) => {
                     self.counts[1] += 1;
                     self.ensure_source()?;
                     self.pipeline.handle_scan(scan)?;
+                    // Receipt to "taken by the core" (queueing and processing; the core then
+                    // holds the scan for the reorder horizon in stamp time).
+                    if self.latencies.len() == LATENCY_WINDOW {
+                        self.latencies.pop_front();
+                    }
+                    self.latencies.push_back(taken.elapsed().as_secs_f64());
                     self.after_input()?;
                 }
                 Work::Map(map) => {
@@ -837,6 +858,13 @@ impl Worker {
                 }),
             },
         ];
+        for (key, q) in [("scan_latency_p50_ms", 0.5), ("scan_latency_p99_ms", 0.99)] {
+            values.push(KeyValue {
+                key: key.into(),
+                value: percentile(&self.latencies, q)
+                    .map_or("none".into(), |s| format!("{:.3}", s * 1e3)),
+            });
+        }
         let mut drops = core.quality_total().clone();
         if let Some((_, q)) = core.session_quality() {
             drops.add(q);
