@@ -197,7 +197,14 @@ async fn serve(
             .map_err(|e| anyhow::anyhow!("bad node name: {e:?}"))?,
         options,
     )?;
-    tokio::spawn(node.spinner()?.spin());
+    // Every task is kept, so that shutdown can drop subscriptions and servers before the node
+    // and the node before the DDS participant: then the participant tells its peers it is
+    // gone, instead of lingering in their graph until its lease expires.
+    let mut tasks = tokio::task::JoinSet::new();
+    let spinner = node.spinner()?;
+    tasks.spawn(async move {
+        let _ = spinner.spin().await;
+    });
     let r = |n: &str| resolve(n, &namespace, &node_name, &ros.remaps);
 
     let (tx, rx) = mpsc::channel::<Work>();
@@ -207,6 +214,7 @@ async fn serve(
     let qos = input_qos(&params);
     spawn_pose_subscription(
         &mut node,
+        &mut tasks,
         &r(&inputs.pose_topic),
         inputs.pose_type,
         qos.clone(),
@@ -220,7 +228,7 @@ async fn serve(
         )?;
         let sub = node.create_subscription::<MatchedLandmarks>(&topic, Some(qos.clone()))?;
         let tx = tx.clone();
-        tokio::spawn(async move {
+        tasks.spawn(async move {
             let mut stream = Box::pin(sub.async_stream());
             while let Some(item) = stream.next().await {
                 let work = match item {
@@ -248,7 +256,7 @@ async fn serve(
         )?;
         let sub = node.create_subscription::<LandmarkMap>(&topic, Some(map_qos))?;
         let tx = tx.clone();
-        tokio::spawn(async move {
+        tasks.spawn(async move {
             let mut stream = Box::pin(sub.async_stream());
             while let Some(item) = stream.next().await {
                 let work = match item {
@@ -269,7 +277,7 @@ async fn serve(
         let topic = node.create_topic(&ros_name("/clock")?, type_name::<Clock>(), &clock_qos)?;
         let sub = node.create_subscription::<Clock>(&topic, Some(clock_qos))?;
         let tx = tx.clone();
-        tokio::spawn(async move {
+        tasks.spawn(async move {
             let mut stream = Box::pin(sub.async_stream());
             while let Some(Ok((c, _))) = stream.next().await {
                 let t = crate::core::events::stamp_from_ros(c.clock.sec, c.clock.nanosec);
@@ -334,7 +342,7 @@ async fn serve(
     )?;
     {
         let tx = tx.clone();
-        tokio::spawn(async move {
+        tasks.spawn(async move {
             let mut requests = Box::pin(prune.receive_request_stream());
             while let Some(Ok((id, request))) = requests.next().await {
                 let (reply, answer) = oneshot::channel();
@@ -349,7 +357,7 @@ async fn serve(
     }
     {
         let tx = tx.clone();
-        tokio::spawn(async move {
+        tasks.spawn(async move {
             let mut requests = Box::pin(end.receive_request_stream());
             while let Some(Ok((id, _))) = requests.next().await {
                 let (reply, answer) = oneshot::channel();
@@ -364,7 +372,7 @@ async fn serve(
     }
     {
         let tx = tx.clone();
-        tokio::spawn(async move {
+        tasks.spawn(async move {
             let mut interval = tokio::time::interval(Duration::from_secs(1));
             loop {
                 interval.tick().await;
@@ -415,11 +423,16 @@ async fn serve(
     // Give the latched outputs a moment to reach their readers.
     tokio::time::sleep(Duration::from_millis(300)).await;
     drop(tx);
-    match worker.join() {
+    let result = match worker.join() {
         Ok(Ok(())) => Ok(ExitCode::SUCCESS),
         Ok(Err(e)) => Err(e),
-        Err(_) => bail!("the pipeline thread panicked"),
-    }
+        Err(_) => Err(anyhow::anyhow!("the pipeline thread panicked")),
+    };
+    tasks.shutdown().await;
+    drop(node);
+    drop(context);
+    tokio::time::sleep(Duration::from_millis(100)).await;
+    result
 }
 
 /// The parameters in force, as ROS parameter values.
@@ -489,6 +502,7 @@ fn declared(params: &Params) -> Vec<(&'static str, ParameterValue)> {
 
 fn spawn_pose_subscription(
     node: &mut Node,
+    tasks: &mut tokio::task::JoinSet<()>,
     topic_name: &str,
     pose_type: PoseType,
     qos: QosProfile,
@@ -498,7 +512,7 @@ fn spawn_pose_subscription(
         ($ty:ty, $convert:expr) => {{
             let topic = node.create_topic(&ros_name(topic_name)?, type_name::<$ty>(), &qos)?;
             let sub = node.create_subscription::<$ty>(&topic, Some(qos.clone()))?;
-            tokio::spawn(async move {
+            tasks.spawn(async move {
                 let mut stream = Box::pin(sub.async_stream());
                 while let Some(item) = stream.next().await {
                     let work = match item {
