@@ -325,7 +325,8 @@ async fn serve(
     };
 
     // Services.
-    let service_qos = reliable(10);
+    // Deep, so that a burst of calls (100 at once, say) is queued, not dropped by the reader.
+    let service_qos = reliable(1000);
     let prune = node.create_server::<PruneMapRequest, PruneMapResponse>(
         ServiceMapping::Enhanced,
         &ros_name(&r("~/prune_map"))?,
