@@ -345,7 +345,9 @@ async fn serve(
         let tx = tx.clone();
         tasks.spawn(async move {
             let mut requests = Box::pin(prune.receive_request_stream());
-            while let Some(Ok((id, request))) = requests.next().await {
+            while let Some(item) = requests.next().await {
+                // A request that does not decode is skipped; the service stays up.
+                let Ok((id, request)) = item else { continue };
                 let (reply, answer) = oneshot::channel();
                 if tx.send(Work::Prune(request, reply)).is_err() {
                     break;
@@ -360,7 +362,8 @@ async fn serve(
         let tx = tx.clone();
         tasks.spawn(async move {
             let mut requests = Box::pin(end.receive_request_stream());
-            while let Some(Ok((id, _))) = requests.next().await {
+            while let Some(item) = requests.next().await {
+                let Ok((id, _)) = item else { continue };
                 let (reply, answer) = oneshot::channel();
                 if tx.send(Work::EndSession(reply)).is_err() {
                     break;
