@@ -4,9 +4,12 @@
 use crate::core::events::stamp_from_ros;
 use crate::core::{LandmarkClass, Match, Pose, PriorLandmark, Scan};
 use crate::msgs::cdr::CdrError;
-use crate::msgs::geometry_msgs::{PoseStamped, PoseWithCovarianceStamped, Quaternion};
+use crate::msgs::geometry_msgs::{
+    PoseStamped, PoseWithCovariance, PoseWithCovarianceStamped, Quaternion,
+};
 use crate::msgs::map_scorer_msgs::{LandmarkMap, MatchedLandmarks};
 use crate::msgs::nav_msgs::Odometry;
+use crate::msgs::std_msgs::Header;
 use crate::msgs::RosMessage;
 use crate::params::PoseType;
 
@@ -35,18 +38,23 @@ pub struct PoseIn {
     pub frame_id: String,
 }
 
-/// A PoseWithCovarianceStamped as a core pose.
-pub fn pose_with_covariance(m: &PoseWithCovarianceStamped) -> PoseIn {
+/// A header and a pose with covariance (what PoseWithCovarianceStamped and Odometry share).
+fn with_covariance(header: &Header, p: &PoseWithCovariance) -> PoseIn {
     PoseIn {
         pose: Pose {
-            stamp: stamp_from_ros(m.header.stamp.sec, m.header.stamp.nanosec),
-            x: m.pose.pose.position.x,
-            y: m.pose.pose.position.y,
-            yaw: yaw(&m.pose.pose.orientation),
-            covariance: Some(planar_covariance(&m.pose.covariance)),
+            stamp: stamp_from_ros(header.stamp.sec, header.stamp.nanosec),
+            x: p.pose.position.x,
+            y: p.pose.position.y,
+            yaw: yaw(&p.pose.orientation),
+            covariance: Some(planar_covariance(&p.covariance)),
         },
-        frame_id: m.header.frame_id.clone(),
+        frame_id: header.frame_id.clone(),
     }
+}
+
+/// A PoseWithCovarianceStamped as a core pose.
+pub fn pose_with_covariance(m: &PoseWithCovarianceStamped) -> PoseIn {
+    with_covariance(&m.header, &m.pose)
 }
 
 /// A PoseStamped as a core pose.
@@ -65,16 +73,7 @@ pub fn pose_stamped(m: &PoseStamped) -> PoseIn {
 
 /// An Odometry's pose as a core pose.
 pub fn odometry(m: &Odometry) -> PoseIn {
-    PoseIn {
-        pose: Pose {
-            stamp: stamp_from_ros(m.header.stamp.sec, m.header.stamp.nanosec),
-            x: m.pose.pose.position.x,
-            y: m.pose.pose.position.y,
-            yaw: yaw(&m.pose.pose.orientation),
-            covariance: Some(planar_covariance(&m.pose.covariance)),
-        },
-        frame_id: m.header.frame_id.clone(),
-    }
+    with_covariance(&m.header, &m.pose)
 }
 
 /// Decodes a pose payload of the configured type.
