@@ -150,7 +150,8 @@ pub fn replay(bags: &[PathBuf], options: &ReplayOptions) -> Result<ReplayReport>
     let mut session_end = 0.0f64;
     let mut last_progress = Instant::now();
     let frame = params.core.map_frame.clone();
-    let text_max = 2000;
+    // The markers replay writes are the node's: same parameter, same drawing.
+    let text_max = params.node.markers_text_max;
     let mut frame_warned: BTreeMap<String, String> = BTreeMap::new();
 
     // Writes the three outputs of one session end into the bag.
