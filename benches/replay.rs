@@ -61,6 +61,7 @@ fn make_bags(root: &Path) -> Vec<PathBuf> {
                 &LandmarkMap {
                     header: header(start, "map"),
                     landmarks: landmarks.clone(),
+                    ..Default::default()
                 },
             )
             .unwrap();

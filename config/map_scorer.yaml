@@ -26,6 +26,13 @@ map_scorer:
     publish_period_s: 0.0
     # Text markers with id and score while the map has at most this many landmarks.
     markers_text_max: 2000
+    # Largest output message, bytes (about). Bigger maps and marker sets go out in parts
+    # (ScoredMap/LandmarkMap part and parts fields; several MarkerArrays), so that a reader with
+    # default socket buffers (Fast DDS: ~208 KB) is never flooded. The prune_map reply carries
+    # the map only when it fits in one part.
+    output_part_bytes: 32768
+    # Pace published parts to at most this many bytes per second (0: unpaced), bytes/s.
+    output_rate_bytes_per_s: 8000000
     # Take time from /clock (for `ros2 bag play --clock`).
     use_sim_time: false
     # ---- scoring core (Berrio et al., Section III) ----

@@ -114,9 +114,121 @@ pub fn prior_map(m: &LandmarkMap) -> Vec<PriorLandmark> {
         .collect()
 }
 
+/// Reassembles prior maps published in parts (`part` of `parts`, one `header.stamp`). A
+/// whole map (`parts` 0 or 1) passes straight through; the parts of one stamp are held until
+/// all have come, in any order; a part of a newer stamp abandons an older incomplete map,
+/// and parts of a stamp older than the last completed map are ignored. What was abandoned or
+/// ignored is counted, never silently lost.
+#[derive(Debug, Default)]
+pub struct MapAssembler {
+    stamp: Option<crate::core::Stamp>,
+    parts: Vec<Option<Vec<PriorLandmark>>>,
+    completed: Option<crate::core::Stamp>,
+    /// Parts dropped: of an abandoned map, of a stale map, duplicated, or out of range.
+    pub dropped_parts: u64,
+}
+
+impl MapAssembler {
+    /// Takes one message; returns the whole map once it is complete.
+    pub fn push(&mut self, m: &LandmarkMap) -> Option<Vec<PriorLandmark>> {
+        let parts = m.parts.max(1) as usize;
+        if parts == 1 {
+            return Some(prior_map(m));
+        }
+        let stamp = crate::core::events::stamp_from_ros(m.header.stamp.sec, m.header.stamp.nanosec);
+        let part = m.part as usize;
+        if part >= parts || self.completed.is_some_and(|c| stamp <= c) {
+            self.dropped_parts += 1;
+            return None;
+        }
+        if self.stamp != Some(stamp) || self.parts.len() != parts {
+            if self.stamp.is_some_and(|s| s > stamp) {
+                // An older map's part arriving after a newer one started.
+                self.dropped_parts += 1;
+                return None;
+            }
+            self.dropped_parts += self.parts.iter().filter(|p| p.is_some()).count() as u64;
+            self.stamp = Some(stamp);
+            self.parts = vec![None; parts];
+        }
+        if self.parts[part].is_some() {
+            self.dropped_parts += 1;
+            return None;
+        }
+        self.parts[part] = Some(prior_map(m));
+        if self.parts.iter().all(Option::is_some) {
+            self.completed = self.stamp.take();
+            let whole = std::mem::take(&mut self.parts)
+                .into_iter()
+                .flatten()
+                .flatten()
+                .collect();
+            return Some(whole);
+        }
+        None
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn part(sec: i32, part: u32, parts: u32, ids: &[u64]) -> LandmarkMap {
+        LandmarkMap {
+            header: crate::msgs::std_msgs::Header {
+                stamp: crate::msgs::builtin_interfaces::Time { sec, nanosec: 0 },
+                frame_id: "map".into(),
+            },
+            landmarks: ids
+                .iter()
+                .map(|&id| crate::msgs::map_scorer_msgs::Landmark {
+                    id,
+                    ..Default::default()
+                })
+                .collect(),
+            part,
+            parts,
+        }
+    }
+
+    fn ids(map: Option<Vec<PriorLandmark>>) -> Option<Vec<u64>> {
+        map.map(|m| {
+            let mut ids: Vec<u64> = m.iter().map(|l| l.id).collect();
+            ids.sort_unstable();
+            ids
+        })
+    }
+
+    #[test]
+    fn whole_maps_pass_through_and_parts_assemble_in_any_order() {
+        let mut a = MapAssembler::default();
+        assert_eq!(ids(a.push(&part(1, 0, 0, &[5]))), Some(vec![5]));
+        assert_eq!(ids(a.push(&part(1, 0, 1, &[6]))), Some(vec![6]));
+        assert_eq!(a.push(&part(2, 2, 3, &[3])), None);
+        assert_eq!(a.push(&part(2, 0, 3, &[1])), None);
+        assert_eq!(ids(a.push(&part(2, 1, 3, &[2]))), Some(vec![1, 2, 3]));
+        assert_eq!(a.dropped_parts, 0);
+    }
+
+    #[test]
+    fn newer_maps_abandon_older_ones_and_stale_parts_are_counted() {
+        let mut a = MapAssembler::default();
+        assert_eq!(a.push(&part(2, 0, 2, &[1])), None);
+        // A newer map starts: the older incomplete one is abandoned (1 part counted).
+        assert_eq!(a.push(&part(3, 1, 2, &[20])), None);
+        assert_eq!(a.dropped_parts, 1);
+        // The older map's last part comes too late.
+        assert_eq!(a.push(&part(2, 1, 2, &[2])), None);
+        assert_eq!(a.dropped_parts, 2);
+        // Duplicates and out-of-range parts are counted.
+        assert_eq!(a.push(&part(3, 1, 2, &[20])), None);
+        assert_eq!(a.push(&part(3, 5, 2, &[9])), None);
+        assert_eq!(a.dropped_parts, 4);
+        assert_eq!(ids(a.push(&part(3, 0, 2, &[10]))), Some(vec![10, 20]));
+        // Once a map completed, parts of it or of older stamps are stale.
+        assert_eq!(a.push(&part(3, 0, 2, &[10])), None);
+        assert_eq!(a.dropped_parts, 5);
+    }
 
     #[test]
     fn yaw_of_a_rotation_about_z() {

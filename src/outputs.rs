@@ -76,6 +76,8 @@ pub fn scored_map(
         elastic_net_lambda: s.lambda,
         r_squared: s.r_squared,
         threshold: threshold.unwrap_or(f64::NAN),
+        part: 0,
+        parts: 1,
     }
 }
 
@@ -94,6 +96,8 @@ pub fn pruned_map(snapshot: &Snapshot, kept: &[bool], stamp: Stamp, frame: &str)
                 position: point(r.position),
             })
             .collect(),
+        part: 0,
+        parts: 1,
     }
 }
 
@@ -107,6 +111,23 @@ pub fn markers(
     frame: &str,
     text_max: usize,
 ) -> MarkerArray {
+    let order: Vec<usize> = (0..snapshot.rows.len()).collect();
+    MarkerArray {
+        markers: markers_in(snapshot, kept, stamp, frame, text_max, &order, usize::MAX),
+    }
+}
+
+/// The markers of [`markers`], rows taken in `order`, sphere lists of at most `list_max`
+/// points.
+fn markers_in(
+    snapshot: &Snapshot,
+    kept: &[bool],
+    stamp: Stamp,
+    frame: &str,
+    text_max: usize,
+    order: &[usize],
+    list_max: usize,
+) -> Vec<Marker> {
     let mut out = vec![Marker {
         header: header(stamp, frame),
         action: Marker::DELETEALL,
@@ -132,50 +153,48 @@ pub fn markers(
     let mut id = 0;
     for class in classes {
         for keep in [true, false] {
-            let points: Vec<Point> = snapshot
-                .rows
+            let points: Vec<Point> = order
                 .iter()
-                .zip(kept)
-                .filter(|(r, k)| r.class == class && **k == keep)
-                .map(|(r, _)| point(r.position))
+                .filter(|&&i| snapshot.rows[i].class == class && kept[i] == keep)
+                .map(|&i| point(snapshot.rows[i].position))
                 .collect();
-            if points.is_empty() {
-                continue;
-            }
-            out.push(Marker {
-                header: header(stamp, frame),
-                ns: format!(
-                    "{}_{}",
-                    if keep { "kept" } else { "discarded" },
-                    class.name()
-                ),
-                id,
-                r#type: Marker::SPHERE_LIST,
-                action: Marker::ADD,
-                pose: Pose {
-                    orientation: Quaternion {
-                        x: 0.0,
-                        y: 0.0,
-                        z: 0.0,
-                        w: 1.0,
+            for points in points.chunks(list_max.max(1)) {
+                out.push(Marker {
+                    header: header(stamp, frame),
+                    ns: format!(
+                        "{}_{}",
+                        if keep { "kept" } else { "discarded" },
+                        class.name()
+                    ),
+                    id,
+                    r#type: Marker::SPHERE_LIST,
+                    action: Marker::ADD,
+                    pose: Pose {
+                        orientation: Quaternion {
+                            x: 0.0,
+                            y: 0.0,
+                            z: 0.0,
+                            w: 1.0,
+                        },
+                        ..Default::default()
                     },
+                    scale: Vector3 {
+                        x: 0.6,
+                        y: 0.6,
+                        z: 0.6,
+                    },
+                    color: if keep { green.clone() } else { red.clone() },
+                    lifetime: Duration::default(),
+                    points: points.to_vec(),
                     ..Default::default()
-                },
-                scale: Vector3 {
-                    x: 0.6,
-                    y: 0.6,
-                    z: 0.6,
-                },
-                color: if keep { green.clone() } else { red.clone() },
-                lifetime: Duration::default(),
-                points,
-                ..Default::default()
-            });
-            id += 1;
+                });
+                id += 1;
+            }
         }
     }
     if snapshot.rows.len() <= text_max {
-        for (i, (r, score)) in snapshot.rows.iter().zip(&snapshot.scores).enumerate() {
+        for &i in order {
+            let (r, score) = (&snapshot.rows[i], snapshot.scores[i]);
             out.push(Marker {
                 header: header(stamp, frame),
                 ns: "labels".into(),
@@ -207,7 +226,151 @@ pub fn markers(
             });
         }
     }
-    MarkerArray { markers: out }
+    out
+}
+
+/// Side of the square tiles that parts are cut along, metres.
+pub const TILE_M: f64 = 50.0;
+/// Serialized CDR size of one `ScoredLandmark` (fixed: it holds no string or sequence).
+pub const SCORED_LANDMARK_BYTES: usize = 120;
+/// Serialized CDR size of one `Landmark`.
+pub const LANDMARK_BYTES: usize = 40;
+/// Room left in each part for the header, the model fields and the sequence lengths.
+const PART_OVERHEAD_BYTES: usize = 1024;
+
+/// Row indices in tile order: by square tile of [`TILE_M`] (row-major), then by id, so that
+/// consecutive rows, and therefore each part, cover a compact area.
+pub fn tile_order(snapshot: &Snapshot) -> Vec<usize> {
+    let tile = |v: f64| {
+        let t = (v / TILE_M).floor();
+        if t.is_finite() {
+            t as i64
+        } else {
+            i64::MAX
+        }
+    };
+    let mut order: Vec<usize> = (0..snapshot.rows.len()).collect();
+    order.sort_by_key(|&i| {
+        let r = &snapshot.rows[i];
+        (tile(r.position[1]), tile(r.position[0]), r.id)
+    });
+    order
+}
+
+/// Items of `item_bytes` each that fit in one part of `part_bytes`.
+fn per_part(part_bytes: usize, item_bytes: usize) -> usize {
+    (part_bytes.saturating_sub(PART_OVERHEAD_BYTES) / item_bytes).max(1)
+}
+
+/// The scored map cut into parts of at most about `part_bytes` bytes each, in tile order:
+/// every part carries the header and the model fields, `part` and `parts` tell the
+/// reassembly. An empty map is one part without landmarks.
+pub fn scored_map_parts(
+    snapshot: &Snapshot,
+    kept: &[bool],
+    threshold: Option<f64>,
+    stamp: Stamp,
+    frame: &str,
+    part_bytes: usize,
+) -> Vec<ScoredMap> {
+    let whole = scored_map(snapshot, kept, threshold, stamp, frame);
+    let order = tile_order(snapshot);
+    let chunk = per_part(part_bytes, SCORED_LANDMARK_BYTES);
+    let parts = order.len().div_ceil(chunk).max(1);
+    (0..parts)
+        .map(|p| ScoredMap {
+            landmarks: order
+                .iter()
+                .skip(p * chunk)
+                .take(chunk)
+                .map(|&i| whole.landmarks[i].clone())
+                .collect(),
+            part: p as u32,
+            parts: parts as u32,
+            ..ScoredMap {
+                landmarks: Vec::new(),
+                ..whole.clone()
+            }
+        })
+        .collect()
+}
+
+/// The pruned map (the kept landmarks) cut into parts like [`scored_map_parts`].
+pub fn pruned_map_parts(
+    snapshot: &Snapshot,
+    kept: &[bool],
+    stamp: Stamp,
+    frame: &str,
+    part_bytes: usize,
+) -> Vec<LandmarkMap> {
+    let order: Vec<usize> = tile_order(snapshot)
+        .into_iter()
+        .filter(|&i| kept[i])
+        .collect();
+    let chunk = per_part(part_bytes, LANDMARK_BYTES);
+    let parts = order.len().div_ceil(chunk).max(1);
+    (0..parts)
+        .map(|p| LandmarkMap {
+            header: header(stamp, frame),
+            landmarks: order
+                .iter()
+                .skip(p * chunk)
+                .take(chunk)
+                .map(|&i| {
+                    let r = &snapshot.rows[i];
+                    Landmark {
+                        id: r.id,
+                        landmark_class: r.class.code(),
+                        position: point(r.position),
+                    }
+                })
+                .collect(),
+            part: p as u32,
+            parts: parts as u32,
+        })
+        .collect()
+}
+
+/// About how many bytes a marker takes serialized.
+fn marker_bytes(m: &Marker) -> usize {
+    320 + m.ns.len() + m.text.len() + m.header.frame_id.len() + 24 * m.points.len()
+}
+
+/// The markers of [`markers`] spread over several arrays of at most about `part_bytes` bytes
+/// each (a sphere list longer than that is split into several, in tile order). The first
+/// array starts with the DELETEALL; RViz and Foxglove accumulate the rest by namespace and id.
+pub fn marker_parts(
+    snapshot: &Snapshot,
+    kept: &[bool],
+    stamp: Stamp,
+    frame: &str,
+    text_max: usize,
+    part_bytes: usize,
+) -> Vec<MarkerArray> {
+    let order = tile_order(snapshot);
+    let all = markers_in(
+        snapshot,
+        kept,
+        stamp,
+        frame,
+        text_max,
+        &order,
+        per_part(part_bytes, 24),
+    );
+    let mut arrays: Vec<MarkerArray> = Vec::new();
+    let mut size = 0;
+    for m in all {
+        let b = marker_bytes(&m);
+        match arrays.last_mut() {
+            Some(a) if size + b <= part_bytes => a.markers.push(m),
+            _ => {
+                arrays.push(MarkerArray { markers: vec![m] });
+                size = 0;
+            }
+        }
+        size += b;
+    }
+    arrays
 }
 
 /// The columns of `scored_map.csv`.
@@ -260,4 +423,167 @@ pub fn pruned_map_csv(snapshot: &Snapshot, kept: &[bool]) -> String {
         })
         .collect();
     crate::mapfile::write_prior_map_csv(&landmarks)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::core::{LandmarkClass, LandmarkPredictors};
+    use crate::msgs::RosMessage;
+    use crate::pipeline::ModelSummary;
+
+    /// `n` landmarks on a jittered grid 3 m apart, scores falling with the id.
+    fn snapshot(n: usize) -> Snapshot {
+        let side = (n as f64).sqrt().ceil() as usize;
+        let rows: Vec<LandmarkPredictors> = (0..n)
+            .map(|i| LandmarkPredictors {
+                id: (i as u64 * 7919) % 1_000_003,
+                class: if i % 3 == 0 {
+                    LandmarkClass::Corner
+                } else {
+                    LandmarkClass::Pole
+                },
+                position: [
+                    (i % side) as f64 * 3.0 + (i % 7) as f64 * 0.1,
+                    (i / side) as f64 * 3.0 - 400.0,
+                    0.5,
+                ],
+                in_latest_map: true,
+                detections: i as u64,
+                spanned_angle_deg: 10.0,
+                track_length_m: 1.0,
+                detection_area_m2: 2.0,
+                possible_spanned_angle_deg: 30.0,
+                concentration_ratio: 0.1,
+                cr_x_detections: 0.1 * i as f64,
+                distance_observed_m: 5.0,
+                sessions_observed: 1,
+                sessions_exposed: 2,
+                empirical_probability: 0.5,
+            })
+            .collect();
+        Snapshot {
+            scores: (0..n).map(|i| 1.0 - i as f64 / n as f64).collect(),
+            kept: (0..n).map(|i| i % 4 != 0).collect(),
+            summary: ModelSummary {
+                session_count: 3,
+                predictor_names: vec!["detections".into(), "spanned_angle".into()],
+                coefficients: vec![0.5, -0.25],
+                intercept: 0.6,
+                alpha: 0.5,
+                lambda: 0.01,
+                r_squared: 0.7,
+                threshold: Some(0.3),
+                selection: "test".into(),
+                labelled: n,
+                warnings: Vec::new(),
+            },
+            rows,
+        }
+    }
+
+    #[test]
+    fn fixed_sizes_are_what_cdr_writes() {
+        let one = |l: Vec<ScoredLandmark>| ScoredMap {
+            landmarks: l,
+            ..Default::default()
+        };
+        let with = one(vec![ScoredLandmark::default(); 3]).to_cdr().len();
+        let without = one(vec![ScoredLandmark::default(); 1]).to_cdr().len();
+        assert_eq!((with - without) / 2, SCORED_LANDMARK_BYTES);
+        let map = |n| LandmarkMap {
+            landmarks: vec![Landmark::default(); n],
+            ..Default::default()
+        };
+        assert_eq!(
+            (map(3).to_cdr().len() - map(1).to_cdr().len()) / 2,
+            LANDMARK_BYTES
+        );
+    }
+
+    #[test]
+    fn parts_are_bounded_and_reassemble_into_the_whole_map() {
+        for (n, part_bytes) in [
+            (0, 32768),
+            (1, 32768),
+            (200, 32768),
+            (10_000, 32768),
+            (5_000, 4096),
+        ] {
+            let s = snapshot(n);
+            let stamp = 1_700_000_000_123_456_789;
+            let whole = scored_map(&s, &s.kept, Some(0.3), stamp, "map");
+            let parts = scored_map_parts(&s, &s.kept, Some(0.3), stamp, "map", part_bytes);
+            assert!(!parts.is_empty());
+            let mut got = Vec::new();
+            for (k, p) in parts.iter().enumerate() {
+                assert!(p.to_cdr().len() <= part_bytes, "{n}: part {k} too big");
+                assert_eq!((p.part as usize, p.parts as usize), (k, parts.len()));
+                assert_eq!(p.header, whole.header);
+                assert_eq!(p.coefficients, whole.coefficients);
+                assert_eq!(p.session_count, whole.session_count);
+                got.extend(p.landmarks.iter().cloned());
+            }
+            let key = |l: &ScoredLandmark| l.id;
+            let mut want = whole.landmarks.clone();
+            want.sort_by_key(key);
+            got.sort_by_key(key);
+            assert_eq!(got, want, "{n} landmarks in {} parts", parts.len());
+            if n == 10_000 {
+                // 10k landmarks of 120 bytes in parts of 32 KiB.
+                assert_eq!(parts.len(), 10_000usize.div_ceil((32768 - 1024) / 120));
+            }
+
+            let pruned = pruned_map_parts(&s, &s.kept, stamp, "map", part_bytes);
+            let mut got: Vec<u64> = Vec::new();
+            for (k, p) in pruned.iter().enumerate() {
+                assert!(p.to_cdr().len() <= part_bytes);
+                assert_eq!((p.part as usize, p.parts as usize), (k, pruned.len()));
+                got.extend(p.landmarks.iter().map(|l| l.id));
+            }
+            got.sort_unstable();
+            let mut want: Vec<u64> = pruned_map(&s, &s.kept, stamp, "map")
+                .landmarks
+                .iter()
+                .map(|l| l.id)
+                .collect();
+            want.sort_unstable();
+            assert_eq!(got, want);
+
+            let arrays = marker_parts(&s, &s.kept, stamp, "map", 2000, part_bytes);
+            let whole_markers = markers(&s, &s.kept, stamp, "map", 2000);
+            assert_eq!(arrays[0].markers[0].action, Marker::DELETEALL);
+            let mut points = 0;
+            let mut texts = 0;
+            let mut seen = std::collections::BTreeSet::new();
+            for a in &arrays {
+                assert!(a.to_cdr().len() <= part_bytes.max(4096));
+                for m in &a.markers {
+                    points += m.points.len();
+                    texts += usize::from(m.r#type == Marker::TEXT_VIEW_FACING);
+                    if m.action == Marker::ADD {
+                        assert!(seen.insert((m.ns.clone(), m.id)), "marker ids repeat");
+                    }
+                }
+            }
+            let want_points: usize = whole_markers.markers.iter().map(|m| m.points.len()).sum();
+            assert_eq!(points, want_points);
+            assert_eq!(texts, if n <= 2000 { n } else { 0 });
+        }
+    }
+
+    #[test]
+    fn parts_cover_compact_areas() {
+        // 10k landmarks over ~300 m x 300 m in parts of 264: each part spans few tiles.
+        let s = snapshot(10_000);
+        let parts = scored_map_parts(&s, &s.kept, None, 0, "map", 32768);
+        for p in &parts {
+            let rows: std::collections::BTreeSet<i64> = p
+                .landmarks
+                .iter()
+                .map(|l| (l.position.y / TILE_M).floor() as i64)
+                .collect();
+            assert!(rows.len() <= 2, "a part spans {} tile rows", rows.len());
+        }
+    }
 }

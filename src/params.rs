@@ -86,6 +86,11 @@ pub struct NodeParams {
     pub publish_period_s: f64,
     /// Text markers (id and score) only while the map has at most this many landmarks.
     pub markers_text_max: usize,
+    /// Largest output message, in bytes (about): bigger maps and marker sets go out in parts,
+    /// so that a reader with default socket buffers is never flooded (Fast DDS: ~208 KB).
+    pub output_part_bytes: usize,
+    /// Pace published parts to at most this many bytes per second (0: unpaced).
+    pub output_rate_bytes_per_s: u64,
     /// Take time from /clock (rosgraph_msgs/Clock) instead of the system clock.
     pub use_sim_time: bool,
 }
@@ -97,6 +102,8 @@ impl Default for NodeParams {
             input_queue_depth: 1000,
             publish_period_s: 0.0,
             markers_text_max: 2000,
+            output_part_bytes: 32768,
+            output_rate_bytes_per_s: 8_000_000,
             use_sim_time: false,
         }
     }
@@ -295,6 +302,17 @@ impl Params {
                 self.node.publish_period_s = p;
             }
             "markers_text_max" => self.node.markers_text_max = as_u64(name, v)? as usize,
+            "output_part_bytes" => {
+                let bytes = as_u64(name, v)?;
+                if bytes < 1024 {
+                    return Err(ParamsError::Invalid {
+                        name: name.into(),
+                        reason: format!("must be at least 1024, got {bytes}"),
+                    });
+                }
+                self.node.output_part_bytes = bytes as usize;
+            }
+            "output_rate_bytes_per_s" => self.node.output_rate_bytes_per_s = as_u64(name, v)?,
             "use_sim_time" => {
                 self.node.use_sim_time = v.as_bool().ok_or_else(|| ParamsError::Type {
                     name: name.into(),

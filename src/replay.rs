@@ -58,6 +58,9 @@ pub struct MessageCounts {
     pub failed: u64,
     /// Messages of other topics, ignored.
     pub ignored: u64,
+    /// Parts of prior maps published in parts that could not be used (stale, duplicated,
+    /// or of a map abandoned for a newer one).
+    pub map_parts_dropped: u64,
 }
 
 /// What a replay did.
@@ -153,6 +156,8 @@ pub fn replay(bags: &[PathBuf], options: &ReplayOptions) -> Result<ReplayReport>
     // The markers replay writes are the node's: same parameter, same drawing.
     let text_max = params.node.markers_text_max;
     let mut frame_warned: BTreeMap<String, String> = BTreeMap::new();
+    // Prior maps published in parts are reassembled across files and bags, as the node does.
+    let mut assembler = convert::MapAssembler::default();
 
     // Writes the three outputs of one session end into the bag.
     let write_outputs = |writer: &mut BagWriter, snapshot: &Snapshot, stamp: i64| -> Result<()> {
@@ -237,11 +242,15 @@ pub fn replay(bags: &[PathBuf], options: &ReplayOptions) -> Result<ReplayReport>
                     }
                 } else {
                     match LandmarkMap::from_cdr(payload) {
-                        Ok(m) => Some(
-                            pipeline
-                                .handle_prior_map(&convert::prior_map(&m))
-                                .map(|_| ()),
-                        ),
+                        Ok(m) => {
+                            let dropped = assembler.dropped_parts;
+                            let whole = assembler.push(&m);
+                            counts.map_parts_dropped += assembler.dropped_parts - dropped;
+                            match whole {
+                                Some(map) => Some(pipeline.handle_prior_map(&map[..]).map(|_| ())),
+                                None => Some(Ok(())),
+                            }
+                        }
                         Err(_) => None,
                     }
                 };
@@ -466,6 +475,7 @@ fn write_tables(pipeline: &Pipeline, out: &Path, report: &ReplayReport) -> Resul
             "decoded": report.messages.decoded,
             "failed": report.messages.failed,
             "ignored": report.messages.ignored,
+            "map_parts_dropped": report.messages.map_parts_dropped,
         },
         "sessions_completed_now": report.completed,
         "sessions_already_known": report.duplicates,

@@ -71,10 +71,18 @@ fn fixed_array_has_no_length_prefix_and_sequences_do() {
     let map = map_scorer_msgs::LandmarkMap {
         header: header(0, 0, ""),
         landmarks: vec![map_scorer_msgs::Landmark::default(); 2],
+        part: 1,
+        parts: 3,
     };
     let bytes = map.to_cdr();
     // header: 4+4+4+1 = 13 -> count aligned at 16
     assert_eq!(&bytes[4 + 16..4 + 20], &2u32.to_le_bytes());
+    // part and parts close the message.
+    assert_eq!(
+        &bytes[bytes.len() - 8..bytes.len() - 4],
+        &1u32.to_le_bytes()
+    );
+    assert_eq!(&bytes[bytes.len() - 4..], &3u32.to_le_bytes());
     assert_eq!(map_scorer_msgs::LandmarkMap::from_cdr(&bytes).unwrap(), map);
 }
 

@@ -55,6 +55,7 @@ fn write_drive(dir: &Path, drive: i64, gap_at: Option<i64>) -> PathBuf {
     let map = LandmarkMap {
         header: header(start, "map"),
         landmarks: landmarks(),
+        ..Default::default()
     };
     bag.write("/map/landmarks", RecordedQos::Latched, start as u64, &map)
         .unwrap();

@@ -45,6 +45,9 @@ enum Work {
     Map(Vec<PriorLandmark>),
     Clock(Stamp),
     Undecodable(&'static str),
+    /// A part of a prior map published in parts that could not be used (stale, duplicated,
+    /// abandoned for a newer map).
+    MapPartDropped,
     Prune(PruneMapRequest, oneshot::Sender<PruneMapResponse>),
     EndSession(oneshot::Sender<TriggerResponse>),
     Tick,
@@ -99,12 +102,7 @@ fn input_qos(params: &Params) -> QosProfile {
         })
 }
 
-fn latched() -> QosProfile {
-    QosProfile::publisher_default()
-        .reliability_reliable(WhenFull::DEFAULT)
-        .durability(Durability::TransientLocal)
-        .history(History::KeepLast { depth: 1 })
-}
+use super::output::{latched, OutputSender, OutputTopics, Publication};
 
 fn reliable(depth: usize) -> QosProfile {
     QosProfile::publisher_default()
@@ -248,7 +246,8 @@ async fn serve(
             .with_context(|| format!("prior map {}", file.display()))?;
         tx.send(Work::Map(map)).ok();
     } else {
-        let map_qos = latched();
+        // Deep, so that every part of a map published in parts is kept.
+        let map_qos = latched(params.node.input_queue_depth);
         let topic = node.create_topic(
             &ros_name(&r(&inputs.prior_map_topic))?,
             type_name::<LandmarkMap>(),
@@ -257,10 +256,18 @@ async fn serve(
         let sub = node.create_subscription::<LandmarkMap>(&topic, Some(map_qos))?;
         let tx = tx.clone();
         tasks.spawn(async move {
+            let mut assembler = convert::MapAssembler::default();
             let mut stream = Box::pin(sub.async_stream());
             while let Some(item) = stream.next().await {
                 let work = match item {
-                    Ok((m, _)) => Work::Map(convert::prior_map(&m)),
+                    Ok((m, _)) => {
+                        let dropped = assembler.dropped_parts;
+                        match assembler.push(&m) {
+                            Some(map) => Work::Map(map),
+                            None if assembler.dropped_parts > dropped => Work::MapPartDropped,
+                            None => continue,
+                        }
+                    }
                     Err(_) => Work::Undecodable("prior_map"),
                 };
                 if tx.send(work).is_err() {
@@ -288,40 +295,32 @@ async fn serve(
         });
     }
 
-    // Outputs.
-    let out = Outputs {
-        scored: {
-            let t = node.create_topic(
-                &ros_name(&r("~/scored_map"))?,
-                type_name::<ScoredMap>(),
-                &latched(),
-            )?;
-            node.create_publisher(&t, Some(latched()))?
-        },
-        pruned: {
-            let t = node.create_topic(
-                &ros_name(&r("~/pruned_map"))?,
-                type_name::<LandmarkMap>(),
-                &latched(),
-            )?;
-            node.create_publisher(&t, Some(latched()))?
-        },
-        markers: {
-            let t = node.create_topic(
-                &ros_name(&r("~/markers"))?,
-                type_name::<MarkerArray>(),
-                &latched(),
-            )?;
-            node.create_publisher(&t, Some(latched()))?
-        },
-        diagnostics: {
-            let t = node.create_topic(
-                &ros_name(&r("/diagnostics"))?,
-                type_name::<DiagnosticArray>(),
-                &reliable(10),
-            )?;
-            node.create_publisher(&t, Some(reliable(10)))?
-        },
+    // Outputs. The latched ones get a fresh writer per publication (see output.rs).
+    let topics = OutputTopics {
+        scored: node.create_topic(
+            &ros_name(&r("~/scored_map"))?,
+            type_name::<ScoredMap>(),
+            &latched(1),
+        )?,
+        pruned: node.create_topic(
+            &ros_name(&r("~/pruned_map"))?,
+            type_name::<LandmarkMap>(),
+            &latched(1),
+        )?,
+        markers: node.create_topic(
+            &ros_name(&r("~/markers"))?,
+            type_name::<MarkerArray>(),
+            &latched(1),
+        )?,
+    };
+    let scored_topic_name = r("~/scored_map");
+    let diagnostics = {
+        let t = node.create_topic(
+            &ros_name(&r("/diagnostics"))?,
+            type_name::<DiagnosticArray>(),
+            &reliable(10),
+        )?;
+        node.create_publisher(&t, Some(reliable(10)))?
     };
 
     // Services.
@@ -407,6 +406,18 @@ async fn serve(
         .duration_since(SystemTime::UNIX_EPOCH)
         .map(|d| d.as_nanos() as i64)
         .unwrap_or(0);
+    // From here on only the output thread creates endpoints (a writer per publication).
+    let node = std::sync::Arc::new(std::sync::Mutex::new(node));
+    let (output, output_thread) = super::output::spawn(
+        std::sync::Arc::clone(&node),
+        topics,
+        params.node.output_rate_bytes_per_s,
+    )?;
+    let out = Outputs {
+        latched: output.clone(),
+        scored_topic: scored_topic_name,
+        diagnostics,
+    };
     let worker_params = params.clone();
     let worker = std::thread::Builder::new()
         .name("map_scorer-pipeline".into())
@@ -424,14 +435,23 @@ async fn serve(
     let (done, finished) = oneshot::channel();
     tx.send(Work::Shutdown(done)).ok();
     let _ = finished.await;
-    // Give the latched outputs a moment to reach their readers.
-    tokio::time::sleep(Duration::from_millis(300)).await;
+    // Give the latched outputs time to reach their readers: rustdds repairs a late or lossy
+    // reader at about 3 MB/s (one part per 10 ms round), so wait in proportion, up to 15 s.
+    let flushed = tokio::task::spawn_blocking(move || output.flush(Duration::from_secs(60)))
+        .await
+        .ok()
+        .flatten();
+    let bytes = flushed.map_or(0, |f| f.bytes);
+    let wait = Duration::from_millis(300) + Duration::from_secs_f64(bytes as f64 / 3e6);
+    tokio::time::sleep(wait.min(Duration::from_secs(15))).await;
     drop(tx);
     let result = match worker.join() {
         Ok(Ok(())) => Ok(ExitCode::SUCCESS),
         Ok(Err(e)) => Err(e),
         Err(_) => Err(anyhow::anyhow!("the pipeline thread panicked")),
     };
+    // The worker held the last sender: the output thread drops its writers and ends.
+    let _ = output_thread.join();
     tasks.shutdown().await;
     drop(node);
     drop(context);
@@ -500,6 +520,11 @@ fn declared(params: &Params) -> Vec<(&'static str, ParameterValue)> {
         ("input_queue_depth", Integer(n.input_queue_depth as i64)),
         ("publish_period_s", Double(n.publish_period_s)),
         ("markers_text_max", Integer(n.markers_text_max as i64)),
+        ("output_part_bytes", Integer(n.output_part_bytes as i64)),
+        (
+            "output_rate_bytes_per_s",
+            Integer(n.output_rate_bytes_per_s.min(i64::MAX as u64) as i64),
+        ),
         ("use_sim_time", Boolean(n.use_sim_time)),
     ]
 }
@@ -547,9 +572,9 @@ fn spawn_pose_subscription(
 }
 
 struct Outputs {
-    scored: Publisher<ScoredMap>,
-    pruned: Publisher<LandmarkMap>,
-    markers: Publisher<MarkerArray>,
+    latched: OutputSender,
+    /// Resolved name of `~/scored_map`, for prune_map replies that point to its parts.
+    scored_topic: String,
     diagnostics: Publisher<DiagnosticArray>,
 }
 
@@ -560,6 +585,7 @@ struct Worker {
     source: String,
     source_started: bool,
     counts: [u64; 4], // poses, scans, maps, undecodable
+    map_parts_dropped: u64,
     last_pose_at: Option<(Instant, Option<Stamp>)>,
     sim_now: Option<Stamp>,
     last_refit: Option<Instant>,
@@ -589,6 +615,7 @@ impl Worker {
             source,
             source_started: false,
             counts: [0; 4],
+            map_parts_dropped: 0,
             last_pose_at: None,
             sim_now: None,
             last_refit: None,
@@ -640,6 +667,10 @@ impl Worker {
                     tracing::info!("prior map: {}", update.summary());
                 }
                 Work::Clock(t) => self.sim_now = Some(t),
+                Work::MapPartDropped => {
+                    self.map_parts_dropped += 1;
+                    tracing::warn!("dropped a part of a prior map published in parts");
+                }
                 Work::Undecodable(what) => {
                     self.counts[3] += 1;
                     tracing::warn!("dropped an undecodable {what} message");
@@ -792,9 +823,22 @@ impl Worker {
         match self.pipeline.prune(mode) {
             Some(Ok(selection)) => {
                 let map = self.publish(Some(&selection));
+                let message = if map.parts > 1 {
+                    format!(
+                        "{}; the map ({} landmarks) is on {} in {} parts with header.stamp {}.{:09}",
+                        selection.message,
+                        selection.kept.len(),
+                        self.out.scored_topic,
+                        map.parts,
+                        map.header.stamp.sec,
+                        map.header.stamp.nanosec
+                    )
+                } else {
+                    selection.message.clone()
+                };
                 PruneMapResponse {
                     success: true,
-                    message: selection.message.clone(),
+                    message,
                     map,
                 }
             }
@@ -804,7 +848,9 @@ impl Worker {
     }
 
     /// Publishes the scored map, the pruned map and the markers for `selection` (or the
-    /// auto selection of the latest refit); returns the scored map.
+    /// auto selection of the latest refit), in parts; returns what a prune_map reply carries:
+    /// the scored map when it fits in one part, else its header and model fields with no
+    /// landmarks and `parts` telling how many parts went out on `~/scored_map`.
     fn publish(&self, selection: Option<&Selection>) -> ScoredMap {
         let Some(snapshot) = self.pipeline.snapshot() else {
             return ScoredMap::default();
@@ -815,22 +861,29 @@ impl Worker {
         };
         let stamp = self.now_stamp();
         let frame = &self.params.core.map_frame;
-        let scored = outputs::scored_map(snapshot, kept, threshold, stamp, frame);
-        if let Err(e) = self.out.scored.publish(scored.clone()) {
-            tracing::warn!("publishing scored_map: {e:?}");
-        }
-        let _ = self
-            .out
-            .pruned
-            .publish(outputs::pruned_map(snapshot, kept, stamp, frame));
-        let _ = self.out.markers.publish(outputs::markers(
-            snapshot,
-            kept,
-            stamp,
-            frame,
-            self.params.node.markers_text_max,
-        ));
-        scored
+        let part_bytes = self.params.node.output_part_bytes;
+        let scored = outputs::scored_map_parts(snapshot, kept, threshold, stamp, frame, part_bytes);
+        let reply = if scored.len() == 1 {
+            scored[0].clone()
+        } else {
+            ScoredMap {
+                landmarks: Vec::new(),
+                ..scored[0].clone()
+            }
+        };
+        self.out.latched.publish(Publication {
+            scored,
+            pruned: outputs::pruned_map_parts(snapshot, kept, stamp, frame, part_bytes),
+            markers: outputs::marker_parts(
+                snapshot,
+                kept,
+                stamp,
+                frame,
+                self.params.node.markers_text_max,
+                part_bytes,
+            ),
+        });
+        reply
     }
 
     fn publish_diagnostics(&self) {

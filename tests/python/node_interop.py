@@ -27,6 +27,7 @@ rosbag2 bags of a scenario file that a run dumped (used by the parity check).
 from __future__ import annotations
 
 import argparse
+import copy
 import csv
 import json
 import math
@@ -329,6 +330,37 @@ KNOWN_FAILURES = {
 }
 
 
+def stamp_of(m) -> tuple[int, int]:
+    """header.stamp of a map message, or of a MarkerArray's first marker."""
+    h = m.header if hasattr(m, "header") else (m.markers[0].header if m.markers else None)
+    return (h.stamp.sec, h.stamp.nanosec) if h is not None else (0, 0)
+
+
+def whole_map(samples: list):
+    """The newest complete map among ScoredMap/LandmarkMap parts, reassembled as the launch
+    notes tell consumers to: parts 0..parts-1 sharing one header.stamp (parts 0 means whole).
+    None when no stamp is complete."""
+    by_stamp: dict = {}
+    for m in samples:
+        by_stamp.setdefault(stamp_of(m), {})[m.part] = m
+    for st in sorted(by_stamp, reverse=True):
+        parts = by_stamp[st]
+        n = max(next(iter(parts.values())).parts, 1)
+        if sorted(parts) == list(range(n)):
+            first = copy.copy(parts[0])
+            first.landmarks = [l for k in range(n) for l in parts[k].landmarks]
+            return first
+    return None
+
+
+def whole_markers(samples: list) -> list:
+    """The markers of the newest stamp, in arrival order (the first array starts with DELETEALL)."""
+    if not samples:
+        return []
+    newest = max(stamp_of(a) for a in samples)
+    return [m for a in samples if stamp_of(a) == newest for m in a.markers]
+
+
 class Results:
     def __init__(self):
         self.passed = 0
@@ -454,6 +486,11 @@ class Interop:
         self.qos_latched = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
                                       reliability=ReliabilityPolicy.RELIABLE,
                                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        # The outputs come in parts (a map larger than output_part_bytes, markers with text):
+        # the reader keeps every part.
+        self.qos_latched_in = QoSProfile(depth=1000, history=HistoryPolicy.KEEP_LAST,
+                                         reliability=ReliabilityPolicy.RELIABLE,
+                                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
         self.qos_input = QoSProfile(depth=5000, history=HistoryPolicy.KEEP_LAST,
                                     reliability=ReliabilityPolicy.RELIABLE,
                                     durability=DurabilityPolicy.VOLATILE)
@@ -629,11 +666,11 @@ class Interop:
 
         self.latched = {"scored": [], "pruned": [], "markers": []}
         subs = [self.n.create_subscription(ScoredMap, "/map_scorer/scored_map",
-                                           lambda m: self.latched["scored"].append(m), self.qos_latched),
+                                           lambda m: self.latched["scored"].append(m), self.qos_latched_in),
                 self.n.create_subscription(LandmarkMap, "/map_scorer/pruned_map",
-                                           lambda m: self.latched["pruned"].append(m), self.qos_latched),
+                                           lambda m: self.latched["pruned"].append(m), self.qos_latched_in),
                 self.n.create_subscription(MarkerArray, "/map_scorer/markers",
-                                           lambda m: self.latched["markers"].append(m), self.qos_latched)]
+                                           lambda m: self.latched["markers"].append(m), self.qos_latched_in)]
         return subs
 
     def drop_subs(self, subs):
@@ -671,7 +708,7 @@ class Interop:
                       ("3 drives", self.phase_drives), ("4 late joiner", self.phase_latched),
                       ("5 prune_map", self.phase_prune), ("6 parity", self.phase_parity),
                       ("7 abuse", self.phase_abuse), ("8 sigint", self.phase_sigint),
-                      ("measure load", self.phase_load)]
+                      ("measure load", self.phase_load), ("measure large maps", self.phase_large)]
             for name, fn in phases:
                 if self.args.only and not any(name.startswith(o) for o in self.args.only.split(",")):
                     continue
@@ -818,23 +855,25 @@ class Interop:
         ok = self.spin_until(lambda: all(self.latched[k] for k in ("scored", "pruned", "markers")), 30.0)
         self.r.check("4 late joiner receives ~/scored_map, ~/pruned_map and ~/markers", ok,
                      f"received {[(k, len(v)) for k, v in self.latched.items()]}")
-        self.spin_for(3.0)   # anything more that comes (depth 1: nothing should)
+        self.spin_for(3.0)   # anything more that comes (older maps: nothing should)
 
         def desc(k, m):
-            st = f"{m.header.stamp.sec}.{m.header.stamp.nanosec:09d}" if k != "markers" else (
-                f"{m.markers[0].header.stamp.sec}.{m.markers[0].header.stamp.nanosec:09d}" if m.markers else "-")
             n = (sum(l.kept for l in m.landmarks) if k == "scored" else len(m.landmarks) if k == "pruned"
                  else sum(len(x.points) for x in m.markers if x.ns.startswith("kept_")))
+            st = "%d.%09d" % stamp_of(m)
+            part = f" part {m.part}/{m.parts}" if k != "markers" else ""
             extra = f" session_count {m.session_count}" if k == "scored" else ""
-            return f"stamp {st} kept {n}{extra}"
+            return f"stamp {st}{part} kept {n}{extra}"
         got = {k: [desc(k, m) for m in v] for k, v in self.latched.items()}
-        self.r.check("4 late joiner gets one sample per latched topic (depth 1: the latest only)",
-                     all(len(v) == 1 for v in self.latched.values()),
-                     "; ".join(f"{k}: {v}" for k, v in got.items()))
+        one_map = all(len({stamp_of(m) for m in v}) == 1 for v in self.latched.values()) and all(
+            len({m.part for m in self.latched[k]}) == len(self.latched[k]) for k in ("scored", "pruned"))
+        self.r.check("4 late joiner gets the latest map only, each part once (a fresh writer per publication)",
+                     one_map, "; ".join(f"{k}: {v}" for k, v in got.items()))
         if not self.latched["scored"]:
             return
-        stamp_of = lambda m: (m.header.stamp.sec, m.header.stamp.nanosec)
-        sm = max(self.latched["scored"], key=stamp_of)   # the latest, wherever it came
+        sm = whole_map(self.latched["scored"])
+        if not self.r.check("4 scored_map parts reassemble", sm is not None, f"{got['scored']}"):
+            return
         self.scored = sm
         ids = [l.id for l in sm.landmarks]
         want_ids = sorted(l["id"] for l in self.sc["landmarks"])
@@ -842,19 +881,22 @@ class Interop:
                      f"{len(ids)} landmarks, {len(set(ids))} distinct, want {len(want_ids)}")
         self.r.check("4 scored_map session_count 3", sm.session_count == 3, f"session_count {sm.session_count}")
         kept = sorted(l.id for l in sm.landmarks if l.kept)
-        if self.latched["pruned"]:
-            pr = sorted(l.id for l in max(self.latched["pruned"], key=stamp_of).landmarks)
+        pm = whole_map(self.latched["pruned"])
+        if pm is not None:
+            pr = sorted(l.id for l in pm.landmarks)
             self.r.check("4 pruned_map ids = scored landmarks with kept", pr == kept,
                          f"pruned {len(pr)}, kept {len(kept)}; only in pruned {sorted(set(pr) - set(kept))[:10]}, "
                          f"only kept {sorted(set(kept) - set(pr))[:10]}")
         if self.latched["markers"]:
-            mk = max(self.latched["markers"], key=lambda m: stamp_of(m.markers[0]) if m.markers else (0, 0)).markers
+            mk = whole_markers(self.latched["markers"])
             green = sum(len(m.points) for m in mk if m.ns.startswith("kept_"))
             red = sum(len(m.points) for m in mk if m.ns.startswith("discarded_"))
-            self.r.check("4 markers: DELETEALL first, kept/discarded sphere lists cover the map",
-                         bool(mk) and mk[0].action == 3 and green == len(kept) and red == len(ids) - len(kept),
-                         f"{len(mk)} markers, first action {mk[0].action if mk else None}, "
-                         f"{green} kept points, {red} discarded points")
+            texts = sum(1 for m in mk if m.type == 9)
+            self.r.check("4 markers: DELETEALL first, kept/discarded sphere lists cover the map, a label each",
+                         bool(mk) and mk[0].action == 3 and green == len(kept) and red == len(ids) - len(kept)
+                         and texts == len(ids),
+                         f"{len(mk)} markers in {len(self.latched['markers'])} arrays, first action "
+                         f"{mk[0].action if mk else None}, {green} kept points, {red} discarded points, {texts} labels")
         tr = set(self.sc["transient"])
         ts_ = [l.score for l in sm.landmarks if l.id in tr]
         ps_ = [l.score for l in sm.landmarks if l.id not in tr]
@@ -1214,6 +1256,91 @@ class Interop:
         self.r.check("8 state inspect: 6 sessions", m is not None and int(m.group(1)) == 6,
                      f"sessions {m.group(1) if m else None}")
 
+    # measurement: large maps reach rclpy (default Fast DDS settings) in parts
+    def phase_large(self):
+        from map_scorer_msgs.msg import ScoredMap
+        from map_scorer_msgs.srv import PruneMap
+
+        sizes = [int(x) for x in os.environ.get("MAP_SCORER_LARGE_SIZES", "10000,100000").split(",") if x]
+        for n in sizes:
+            if self.node_proc is not None:
+                self.stop_node("large: previous node")
+            if getattr(self, "pm", None) is not None:
+                self.n.destroy_publisher(self.pm)   # its latched map must not reach the new node
+                self.pm = None
+            state = self.work / f"state_large_{n}"
+            if state.exists():
+                import shutil
+
+                shutil.rmtree(state)
+            lms = grid_map(n, SEED + n)
+            drive = large_drive(lms, 6.0, 20, SEED + 9)
+            self.start_node(state)
+            if not hasattr(self, "pp"):
+                self.make_publishers()
+            if not hasattr(self, "prune_cli"):
+                self.make_clients()
+            ok = self.spin_until(lambda: (NODE, "/") in self.n.get_node_names_and_namespaces(), 30.0)
+            if not self.send_prior_map(lms, f"large {n}") or not ok:
+                continue
+            self.publish(self.ros_messages(drive), self.args.rate)
+            self.wait_acked()
+            self.wait_intake()
+            reply = self.end_session()
+            if not self.r.check(f"large {n}: end_session success", reply is not None and reply.success,
+                                f"{reply.message if reply else None!r}"):
+                continue
+            # A late joiner (default Fast DDS transport, reliable + transient_local, depth 1000).
+            got: list = []
+            t0 = time.monotonic()
+            sub = self.n.create_subscription(ScoredMap, "/map_scorer/scored_map", got.append, self.qos_latched_in)
+            whole = [None]
+
+            def complete():
+                whole[0] = whole_map(got)
+                return whole[0] is not None and len(whole[0].landmarks) == n
+            ok = self.spin_until(complete, 120.0, step=0.01)
+            took = time.monotonic() - t0
+            parts = whole[0].parts if whole[0] is not None else None
+            info(f"MEASURE large map to a late-joining rclpy subscriber ({self.args.distro}, default Fast DDS "
+                 f"settings): {n} landmarks in {parts} parts, whole after {took:.2f} s from create_subscription "
+                 f"({len(got)} samples taken)")
+            self.r.check(f"large {n}: a late joiner reassembles the whole scored map, every landmark once",
+                         ok and len({l.id for l in whole[0].landmarks}) == n,
+                         f"{len(got)} samples; took {took:.2f} s")
+            # prune_map: the reply (small: it points to the parts), then the new parts on the topic.
+            rtts, whole_after = [], []
+            for k in range(3):
+                before = len(got)
+                t = time.monotonic()
+                resp = self.prune(mode=PruneMap.Request.MODE_DROP_FRACTION, drop_fraction=0.1 + 0.1 * k)
+                rtt = time.monotonic() - t
+                if not self.r.check(f"large {n}: prune_map drop_fraction {0.1 + 0.1 * k:.1f} success",
+                                    resp is not None and resp.success,
+                                    f"{resp.message if resp else None!r}"):
+                    break
+                rtts.append(rtt)
+                want_stamp = (resp.map.header.stamp.sec, resp.map.header.stamp.nanosec)
+                want_kept = n - math.floor((0.1 + 0.1 * k) * n)
+
+                def new_map():
+                    m = whole_map(got[before:])
+                    return m is not None and stamp_of(m) == want_stamp and len(m.landmarks) == n
+                ok = self.spin_until(new_map, 120.0, step=0.01)
+                whole_after.append(time.monotonic() - t)
+                m = whole_map(got[before:])
+                kept = sum(1 for l in m.landmarks if l.kept) if m is not None else None
+                self.r.check(f"large {n}: prune_map reply points to the parts; the subscriber gets them whole with "
+                             f"{want_kept} kept", ok and len(resp.map.landmarks) == 0 and resp.map.parts > 1
+                             and kept == want_kept and "parts" in resp.message,
+                             f"reply {resp.message!r} parts {resp.map.parts}; kept {kept}")
+            if rtts:
+                info(f"MEASURE prune_map round trip from rclpy on {n} landmarks ({self.args.distro}): reply "
+                     f"median {statistics.median(rtts) * 1000:.1f} ms (of {[round(r * 1000, 1) for r in rtts]}); "
+                     f"whole new map at the subscriber after {[round(w, 2) for w in whole_after]} s")
+            self.n.destroy_subscription(sub)
+            self.stop_node(f"large {n}", timeout=30.0)
+
     # measurement: nominal load
     def phase_load(self):
         if self.node_proc is not None:
@@ -1253,6 +1380,35 @@ class Interop:
                      intake and reply is not None and reply.success and got == want,
                      f"want (poses, matches) {want}; reply {reply.message if reply else None!r}")
         self.stop_node("load")
+
+
+def grid_map(n: int, seed: int) -> list[dict]:
+    """n landmarks on a jittered 4 m grid around the road's start (the large-map phase)."""
+    rng = random.Random(seed)
+    side = math.ceil(math.sqrt(n))
+    return [{"id": 1_000_000 + i, "cls": CLASS_POLE if i % 3 else CLASS_CORNER,
+             "x": (i % side) * 4.0 + rng.uniform(-1, 1), "y": (i // side) * 4.0 - side * 2.0 + rng.uniform(-1, 1),
+             "z": 1.0} for i in range(n)]
+
+
+def large_drive(lms: list[dict], seconds: float, day: int, seed: int) -> dict:
+    """20 Hz poses along y = 0 from x = 20, 10 Hz scans matching 50 of the landmarks near."""
+    rng = random.Random(seed)
+    start = T0 + day * DAY
+    n_poses = int(seconds * 20)
+    near = [l for l in lms if abs(l["y"]) < 25.0 and 0.0 < l["x"] < 20.0 + SPEED * seconds + 25.0]
+    poses, scans = [], []
+    for k in range(n_poses):
+        poses.append([start + k * POSE_PERIOD, [20.0 + SPEED * k * POSE_PERIOD / NS, 0.0, 0.0], quat(0.0), [0.0] * 36])
+    last_pose = start + (n_poses - 1) * POSE_PERIOD
+    j = 0
+    while start + j * SCAN_PERIOD + SCAN_OFFSET < last_pose:
+        stamp = start + j * SCAN_PERIOD + SCAN_OFFSET
+        vx = 20.0 + SPEED * (stamp - start) / NS
+        seen = sorted(near, key=lambda l: (l["x"] - vx) ** 2 + l["y"] ** 2)[:50]
+        scans.append([stamp, [[l["id"], l["x"] - vx + rng.gauss(0, 0.05), l["y"], 1.0] for l in seen]])
+        j += 1
+    return {"poses": poses, "scans": scans}
 
 
 def main() -> int:
