@@ -478,6 +478,13 @@ mod tests {
                 labelled: n,
                 warnings: Vec::new(),
             },
+            fitted: crate::model::FittedScore {
+                predictors: Vec::new(),
+                mean: Vec::new(),
+                std: Vec::new(),
+                fit: None,
+                label_mean: 0.5,
+            },
             rows,
         }
     }

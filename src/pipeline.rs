@@ -72,6 +72,8 @@ pub struct Snapshot {
     pub kept: Vec<bool>,
     /// Model and selection summary.
     pub summary: ModelSummary,
+    /// The model, to score rows it was not fitted on (live republishing).
+    pub fitted: crate::model::FittedScore,
 }
 
 #[derive(Serialize, Deserialize)]
@@ -275,6 +277,27 @@ impl Pipeline {
         self.snapshot.as_ref()
     }
 
+    /// The table as it stands now: the running session's partial accumulators merged in,
+    /// scored by the model of the latest refit and selected by its threshold (score above
+    /// it). Labels still count completed sessions only. None before the first refit.
+    pub fn live_snapshot(&self) -> Option<Snapshot> {
+        let latest = self.snapshot.as_ref()?;
+        let rows = self.core.predictors(true);
+        let table = Table::from_core(&rows, &self.model_params.predictors);
+        let scores = latest.fitted.score(&table);
+        let kept = scores
+            .iter()
+            .map(|s| latest.summary.threshold.is_none_or(|t| *s > t))
+            .collect();
+        Some(Snapshot {
+            rows,
+            scores,
+            kept,
+            summary: latest.summary.clone(),
+            fitted: latest.fitted.clone(),
+        })
+    }
+
     /// A selection by `mode` over the latest scores (a view: nothing is deleted).
     pub fn prune(
         &self,
@@ -323,6 +346,7 @@ pub fn score(
         warnings: result.warnings.clone(),
     };
     Ok(Snapshot {
+        fitted: result.fitted_score(&table),
         rows: rows.to_vec(),
         scores: result.scores,
         kept: selection.kept,

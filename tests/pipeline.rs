@@ -142,3 +142,84 @@ fn a_first_session_too_small_to_fit_falls_back_and_stores_cleanly() {
     assert!(again.snapshot().unwrap().summary.alpha.is_nan());
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn live_scores_apply_the_model_in_force_to_the_running_session() {
+    let dir = std::env::temp_dir().join(format!("map_scorer_live_{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let (mut pipeline, _) =
+        Pipeline::open(&dir, CoreParams::default(), ModelParams::default()).unwrap();
+    pipeline.handle_prior_map(&world()).unwrap();
+    assert!(
+        pipeline.live_snapshot().is_none(),
+        "no model before a refit"
+    );
+    for session in 0..4 {
+        drive(&mut pipeline, session);
+    }
+    let snapshot = pipeline.snapshot().unwrap().clone();
+    // Between sessions the live table is the refit's, bit for bit.
+    let live = pipeline.live_snapshot().unwrap();
+    assert_eq!(live.rows, snapshot.rows);
+    let bits = |v: &[f64]| v.iter().map(|s| s.to_bits()).collect::<Vec<_>>();
+    assert_eq!(bits(&live.scores), bits(&snapshot.scores));
+    assert_eq!(live.kept, snapshot.kept);
+
+    // A drive (not ended) that sees only the transient landmarks: their predictors grow, the model
+    // (and its threshold) stay those of the last refit, labels count completed sessions only.
+    pipeline.begin_source("partial").unwrap();
+    let map = world();
+    let start = 9 * 10_000_000_000_000i64;
+    for k in 0..1100i64 {
+        let stamp = start + k * 50_000_000;
+        let x = k as f64 * 0.5;
+        pipeline
+            .handle_pose(Pose {
+                stamp,
+                x,
+                y: 0.0,
+                yaw: 0.0,
+                covariance: None,
+            })
+            .unwrap();
+        let matches = map
+            .iter()
+            .filter(|l| l.id >= 1060 && (l.position[0] - x).abs() < 18.0)
+            .map(|l| Match {
+                landmark_id: l.id,
+                observed: [0.0; 3],
+            })
+            .collect();
+        pipeline.handle_scan(Scan { stamp, matches }).unwrap();
+    }
+    let live = pipeline.live_snapshot().unwrap();
+    assert_eq!(live.summary, snapshot.summary);
+    let row = |s: &map_scorer::pipeline::Snapshot, id: u64| {
+        s.rows.iter().position(|r| r.id == id).unwrap()
+    };
+    let mut grew = 0;
+    for id in 1060..1090u64 {
+        let (a, b) = (
+            &snapshot.rows[row(&snapshot, id)],
+            &live.rows[row(&live, id)],
+        );
+        assert!(b.detections >= a.detections);
+        assert_eq!(
+            b.empirical_probability.to_bits(),
+            a.empirical_probability.to_bits()
+        );
+        grew += usize::from(b.detections > a.detections);
+    }
+    assert!(grew > 10, "{grew} transient landmarks seen again");
+    // The live scores are the refit model applied to the live rows, and the selection is
+    // its threshold.
+    let threshold = snapshot.summary.threshold;
+    for (s, k) in live.scores.iter().zip(&live.kept) {
+        assert_eq!(*k, threshold.is_none_or(|t| *s > t));
+    }
+    let changed = (1060..1090u64)
+        .filter(|&id| live.scores[row(&live, id)] != snapshot.scores[row(&snapshot, id)])
+        .count();
+    assert!(changed > 0, "the new detections move the scores");
+    std::fs::remove_dir_all(&dir).ok();
+}

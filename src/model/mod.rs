@@ -348,6 +348,76 @@ pub enum FitMode {
 
 const TOLERANCE: f64 = 1e-13;
 
+/// The fitted score as a function of new rows: what live republishing applies to the running
+/// session's partial accumulators, with the model of the latest refit (the same arithmetic,
+/// in the same order, as [`fit`]'s own scores).
+#[derive(Debug, Clone, PartialEq)]
+pub struct FittedScore {
+    /// The predictors the model uses, with their standardisation.
+    pub predictors: Vec<Predictor>,
+    /// Mean of each predictor over the labelled rows fitted.
+    pub mean: Vec<f64>,
+    /// Its standard deviation (1/N).
+    pub std: Vec<f64>,
+    /// None in the fallback: the label where known, the mean label elsewhere.
+    pub fit: Option<LinearScore>,
+    /// Mean label of the table the model was fitted on.
+    pub label_mean: f64,
+}
+
+impl FittedScore {
+    /// One score per row of `table`.
+    pub fn score(&self, table: &Table) -> Vec<f64> {
+        let columns: Vec<Option<usize>> = self
+            .predictors
+            .iter()
+            .map(|p| table.predictors.iter().position(|q| q == p))
+            .collect();
+        (0..table.len())
+            .map(|i| match &self.fit {
+                None if table.labels[i].is_finite() => table.labels[i],
+                None => self.label_mean,
+                Some(f) => {
+                    let row = table.row(i);
+                    f.intercept
+                        + columns
+                            .iter()
+                            .enumerate()
+                            .map(|(k, c)| {
+                                let z = c.map_or(0.0, |j| (row[j] - self.mean[k]) / self.std[k]);
+                                let z = if z.is_finite() { z } else { 0.0 };
+                                z * f.coefficients[k]
+                            })
+                            .sum::<f64>()
+                }
+            })
+            .collect()
+    }
+}
+
+impl ModelFit {
+    /// The score function of this fit; `table` is the one it was fitted on (for the mean label).
+    pub fn fitted_score(&self, table: &Table) -> FittedScore {
+        let labels: Vec<f64> = table
+            .labels
+            .iter()
+            .copied()
+            .filter(|y| y.is_finite())
+            .collect();
+        FittedScore {
+            predictors: self.predictors.clone(),
+            mean: self.mean.clone(),
+            std: self.std.clone(),
+            fit: self.model.as_ref().map(|m| m.fit.clone()),
+            label_mean: if labels.is_empty() {
+                0.0
+            } else {
+                labels.iter().sum::<f64>() / labels.len() as f64
+            },
+        }
+    }
+}
+
 /// Refits the model on the labelled rows of `table` and scores every row.
 pub fn fit(
     table: &Table,

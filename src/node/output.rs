@@ -43,9 +43,10 @@ enum Job {
     Flush(mpsc::Sender<Flushed>),
 }
 
-/// What a flush reports: bytes written since the previous flush (to size the wait for
-/// readers to fetch them).
+/// What a flush reports: the size of the latest publication, in bytes (what a reader that
+/// is still catching up has to fetch: sizes the wait at shutdown).
 pub struct Flushed {
+    /// Bytes of the latest publication.
     pub bytes: u64,
 }
 
@@ -114,7 +115,7 @@ pub fn spawn(
                 scored: Some((scored, 1)),
                 pruned: Some((pruned, 1)),
                 markers: Some((markers, 1)),
-                bytes_since_flush: 0,
+                latest_bytes: 0,
             }
             .run(rx)
         })?;
@@ -162,7 +163,7 @@ struct Writers {
     scored: Option<(Publisher<ScoredMap>, usize)>,
     pruned: Option<(Publisher<LandmarkMap>, usize)>,
     markers: Option<(Publisher<MarkerArray>, usize)>,
-    bytes_since_flush: u64,
+    latest_bytes: u64,
 }
 
 impl Writers {
@@ -180,13 +181,10 @@ impl Writers {
             if let Some(publication) = newest {
                 self.send(publication);
             }
-            if !flushes.is_empty() {
-                for reply in flushes {
-                    let _ = reply.send(Flushed {
-                        bytes: self.bytes_since_flush,
-                    });
-                }
-                self.bytes_since_flush = 0;
+            for reply in flushes {
+                let _ = reply.send(Flushed {
+                    bytes: self.latest_bytes,
+                });
             }
         }
         // Dropped in order: writers before the node that made them.
@@ -199,21 +197,21 @@ impl Writers {
         self.pacer.restart();
         let node = Arc::clone(&self.node);
         let Ok(mut node) = node.lock() else { return };
-        self.bytes_since_flush += replace_and_write(
+        self.latest_bytes = replace_and_write(
             &mut node,
             &self.topics.scored,
             &mut self.scored,
             publication.scored,
             &mut self.pacer,
         );
-        self.bytes_since_flush += replace_and_write(
+        self.latest_bytes += replace_and_write(
             &mut node,
             &self.topics.pruned,
             &mut self.pruned,
             publication.pruned,
             &mut self.pacer,
         );
-        self.bytes_since_flush += replace_and_write(
+        self.latest_bytes += replace_and_write(
             &mut node,
             &self.topics.markers,
             &mut self.markers,
@@ -232,6 +230,8 @@ fn replace_and_write<M: RosMessage + Serialize + Clone + 'static>(
     parts: Vec<M>,
     pacer: &mut Pacer,
 ) -> u64 {
+    // (ros2-client logs an error when asked about a writer no reader ever matched, and
+    // answers 0: right, if noisy.)
     let reuse = writer
         .as_ref()
         .is_some_and(|(p, depth)| *depth == parts.len() && p.get_subscription_count(node) > 0);

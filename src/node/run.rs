@@ -721,7 +721,10 @@ impl Worker {
             && self.pipeline.snapshot().is_some()
         {
             self.last_live_publish = Instant::now();
-            self.publish(None);
+            // The current model's scores of the accumulators as they stand.
+            if let Some(live) = self.pipeline.live_snapshot() {
+                self.publish_snapshot(&live, &live.kept, live.summary.threshold);
+            }
         }
         Ok(())
     }
@@ -859,6 +862,17 @@ impl Worker {
             Some(s) => (&s.kept, s.threshold),
             None => (&snapshot.kept, snapshot.summary.threshold),
         };
+        self.publish_snapshot(snapshot, kept, threshold)
+    }
+
+    /// Publishes `snapshot` with `kept` and `threshold`; returns what a prune_map reply
+    /// carries (see [`Worker::publish`]).
+    fn publish_snapshot(
+        &self,
+        snapshot: &crate::pipeline::Snapshot,
+        kept: &[bool],
+        threshold: Option<f64>,
+    ) -> ScoredMap {
         let stamp = self.now_stamp();
         let frame = &self.params.core.map_frame;
         let part_bytes = self.params.node.output_part_bytes;

@@ -275,7 +275,7 @@ def write_bags(scenario_file: Path, outdir: Path) -> int:
     prior = T["map_scorer_msgs/msg/LandmarkMap"](
         header=header(sc["map_stamp"], "map"),
         landmarks=[L(id=l["id"], landmark_class=l["cls"], position=point(l["x"], l["y"], l["z"]))
-                   for l in sc["landmarks"]])
+                   for l in sc["landmarks"]], part=0, parts=1)
     types = {TOPIC_MAP: "map_scorer_msgs/msg/LandmarkMap",
              TOPIC_POSE: "geometry_msgs/msg/PoseWithCovarianceStamped",
              TOPIC_MATCHES: "map_scorer_msgs/msg/MatchedLandmarks"}
@@ -319,9 +319,6 @@ def write_bags(scenario_file: Path, outdir: Path) -> int:
 # prints XFAIL instead of FAIL (and XPASS when it passes), so the suite stays a gate for
 # everything else while the defect is open. Remove an entry when its fix lands.
 KNOWN_FAILURES = {
-    "4 late joiner gets one sample per latched topic":
-        "rustdds keeps every unacknowledged sample of a transient-local writer with no matched "
-        "reader (up to 8192); ros2-client's QosProfile cannot set max_samples",
     "8 sigint: the exited node's subscriptions leave the graph":
         "rustdds does not announce the participant's end: peers drop its endpoints only when "
         "the lease expires (~45 s)",
@@ -708,7 +705,8 @@ class Interop:
                       ("3 drives", self.phase_drives), ("4 late joiner", self.phase_latched),
                       ("5 prune_map", self.phase_prune), ("6 parity", self.phase_parity),
                       ("7 abuse", self.phase_abuse), ("8 sigint", self.phase_sigint),
-                      ("measure load", self.phase_load), ("measure large maps", self.phase_large)]
+                      ("measure load", self.phase_load), ("measure large maps", self.phase_large),
+                      ("9 bag play", self.phase_bag_play)]
             for name, fn in phases:
                 if self.args.only and not any(name.startswith(o) for o in self.args.only.split(",")):
                     continue
@@ -1016,8 +1014,20 @@ class Interop:
                             f"{shlex.join(cmd)} ({time.monotonic() - t:.1f} s) " + (r.stdout + r.stderr)[-2000:]):
             return
         rows = {int(row["id"]): row for row in csv.DictReader(open(rout / "scored_map.csv"))}
-        node = {l.id: l for l in self.scored.landmarks}
-        self.r.check("6 parity: same landmark ids", sorted(rows) == sorted(node),
+        self.replay_rows = rows
+        self.compare_with_replay("6 parity", rows, self.scored)
+        try:
+            summ = json.loads((rout / "summary.json").read_text())
+        except Exception as e:
+            summ = {"error": str(e)}
+        sessions = summ.get("sessions")
+        self.r.check("6 parity: replay summary has 3 sessions", sessions == 3, f"summary sessions {sessions}")
+        info(f"replay summary keys: {sorted(summ)[:30]}")
+
+    def compare_with_replay(self, label: str, rows: dict, scored) -> None:
+        """The node's scored map against replay's scored_map.csv, landmark by landmark."""
+        node = {l.id: l for l in scored.landmarks}
+        self.r.check(f"{label}: same landmark ids", sorted(rows) == sorted(node),
                      f"replay {len(rows)}, node {len(node)}")
         floats = ["score", "spanned_angle_deg", "track_length_m", "detection_area_m2",
                   "possible_spanned_angle_deg", "concentration_ratio", "distance_observed_m",
@@ -1039,18 +1049,11 @@ class Interop:
                     diffs[k].append((i, float(row[k]), b))
             if (row["kept"] == "true") != l.kept:
                 diffs["kept"].append((i, row["kept"], l.kept))
-        self.r.check("6 parity: replay scores = node scores per id (1e-12 relative)", not diffs["score"],
+        self.r.check(f"{label}: replay scores = node scores per id (1e-12 relative)", not diffs["score"],
                      f"{len(diffs['score'])} differ, e.g. (id, replay, node) {diffs['score'][:5]}")
         pred_bad = {k: v for k, v in diffs.items() if k != "score" and v}
-        self.r.check("6 parity: predictors, labels, positions and kept equal", not pred_bad,
+        self.r.check(f"{label}: predictors, labels, positions and kept equal", not pred_bad,
                      "; ".join(f"{k}: {len(v)} differ, e.g. {v[:3]}" for k, v in pred_bad.items()))
-        try:
-            summ = json.loads((rout / "summary.json").read_text())
-        except Exception as e:
-            summ = {"error": str(e)}
-        sessions = summ.get("sessions")
-        self.r.check("6 parity: replay summary has 3 sessions", sessions == 3, f"summary sessions {sessions}")
-        info(f"replay summary keys: {sorted(summ)[:30]}")
 
     # 7
     def phase_abuse(self):
@@ -1116,9 +1119,12 @@ class Interop:
 
         deep = QoSProfile(depth=1000, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
                           durability=DurabilityPolicy.VOLATILE)
-        served = [0]
-        count_sub = self.n.create_subscription(LandmarkMap, "/map_scorer/pruned_map",
-                                               lambda m: served.__setitem__(0, served[0] + 1), deep)
+        served = [0, None]   # ~/pruned_map publications seen, the last one
+
+        def on_pruned(m):
+            served[0] += 1
+            served[1] = m
+        count_sub = self.n.create_subscription(LandmarkMap, "/map_scorer/pruned_map", on_pruned, deep)
         deep_cli = self.n.create_client(PruneMap, "/map_scorer/prune_map", qos_profile=deep)
         deep_cli.wait_for_service(timeout_sec=10.0)
         self.spin_for(1.0)
@@ -1134,7 +1140,7 @@ class Interop:
                 futs.append((req.keep_count, cli.call_async(req)))
             done = self.spin_until(lambda: all(f.done() for _, f in futs), timeout)
             took = time.monotonic() - t
-            self.spin_for(1.0)
+            self.spin_for(1.5)
             res = [(k, f.result() if f.done() else None) for k, f in futs]
             for _, f in futs:
                 if not f.done():
@@ -1143,6 +1149,7 @@ class Interop:
                     except Exception:
                         pass
             missing = [i for i, (_, r) in enumerate(res) if r is None]
+            self.burst_last = (futs[-1][0], served[1])
             return done, took, res, missing, served[0]
 
         for rnd in (1, 2):   # twice: a burst right after another one is the harder case
@@ -1153,15 +1160,20 @@ class Interop:
             self.r.check(f"7 abuse: burst {rnd}: 100 concurrent prune_map calls all answered with success",
                          done and ok_n == 100,
                          f"{ok_n}/100 success, {len(missing)} unanswered (request #s {missing[:40]}), "
-                         f"{took:.1f} s; the node served {n_served} (one ~/pruned_map each)")
+                         f"{took:.1f} s; {n_served} ~/pruned_map publications (coalesced)")
             self.r.check(f"7 abuse: burst {rnd}: each reply keeps min(keep_count, N)", right == ok_n,
                          f"{right}/{ok_n} right")
-            self.r.check(f"7 abuse: burst {rnd}: node served each of the 100 requests once", n_served == 100,
-                         f"{n_served} ~/pruned_map publications during the burst")
+            # Publications coalesce (only the newest waiting one is sent), so fewer than 100
+            # come; the last one must be the last request's selection.
+            k_last, last = self.burst_last
+            self.r.check(f"7 abuse: burst {rnd}: the ~/pruned_map left latched is the last request's selection",
+                         1 <= n_served <= 100 and last is not None and len(last.landmarks) == min(k_last, N),
+                         f"{n_served} publications during the burst; the last has "
+                         f"{len(last.landmarks) if last is not None else None} landmarks, want {min(k_last, N)}")
             self.r.check(f"7 abuse: burst {rnd}: node still up", self.node_alive(), f"rc {self.node_proc.poll()}")
         done, took, res, missing, n_served = burst(self.prune_cli, 20.0)
         info(f"the same burst with rclpy's default service QoS (KEEP_LAST 10): {100 - len(missing)}/100 answered "
-             f"within {took:.1f} s; the node served {n_served}")
+             f"within {took:.1f} s; {n_served} ~/pruned_map publications (coalesced)")
         self.n.destroy_subscription(count_sub)
         self.n.destroy_client(deep_cli)
         n0 = self.diag_count
@@ -1255,6 +1267,90 @@ class Interop:
         m = re.search(r"^sessions: (\d+)", r.stdout, re.MULTILINE)
         self.r.check("8 state inspect: 6 sessions", m is not None and int(m.group(1)) == 6,
                      f"sessions {m.group(1) if m else None}")
+
+    # 9: the parity bags played into a node by an rclpy bag player, with /clock and use_sim_time
+    def phase_bag_play(self):
+        from map_scorer_msgs.msg import LandmarkMap, MatchedLandmarks, ScoredMap
+        from geometry_msgs.msg import PoseWithCovarianceStamped
+        from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+        from rosgraph_msgs.msg import Clock
+        from rosbags.rosbag2 import Reader
+
+        rows = getattr(self, "replay_rows", None)
+        if rows is None:
+            self.r.check("9 bag play: needs phase 6's bags and replay", False)
+            return
+        if self.node_proc is not None:
+            self.stop_node("9 bag play: previous node")
+        if getattr(self, "pm", None) is not None:
+            self.n.destroy_publisher(self.pm)
+            self.pm = None
+        state = self.work / "state_bag_play"
+        if state.exists():
+            import shutil
+
+            shutil.rmtree(state)
+        self.start_node(state, ["-p", "use_sim_time:=true"])
+        if not hasattr(self, "pp"):
+            self.make_publishers()
+        if not hasattr(self, "end_cli"):
+            self.make_clients()
+        # What `ros2 bag play --clock` does: the recorded bytes, published as they are, with
+        # /clock (best effort, depth 1, as rclcpp's ClockQoS) carrying the bag's time.
+        clock = self.n.create_publisher(Clock, "/clock", QoSProfile(
+            depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.BEST_EFFORT))
+        pmap = self.n.create_publisher(LandmarkMap, TOPIC_MAP, self.qos_latched)
+        pubs = {TOPIC_POSE: self.pp, TOPIC_MATCHES: self.ps, TOPIC_MAP: pmap}
+        ok = self.spin_until(lambda: (NODE, "/") in self.n.get_node_names_and_namespaces(), 30.0)
+        ok = ok and self.wait_matched([self.pp, self.ps, pmap], 20.0)
+        self.spin_for(0.5)
+        bags = sorted((self.work / "bags").glob("drive*"))
+        t0, sent, last_clock = time.monotonic(), 0, None
+        for bag in bags:
+            with Reader(bag) as reader:
+                for conn, t, raw in reader.messages():
+                    pub = pubs.get(conn.topic)
+                    if pub is None:
+                        continue
+                    if last_clock is None or t - last_clock >= 25_000_000:
+                        c = Clock()
+                        c.clock.sec, c.clock.nanosec = t // NS, t % NS
+                        clock.publish(c)
+                        last_clock = t
+                    if sent % 20 == 0:
+                        delay = t0 + sent / self.args.rate - time.monotonic()
+                        if delay > 0:
+                            time.sleep(delay)
+                    pub.publish(bytes(raw))
+                    sent += 1
+                    if pub is self.pp:
+                        self.poses_sent += 1
+                    elif pub is self.ps:
+                        self.scans_sent += 1
+                    elif conn.topic == TOPIC_MAP:
+                        self.spin_for(0.3)   # the map before the drive, as a latched topic would be
+        info(f"9 bag play: {len(bags)} bags, {sent} messages in {time.monotonic() - t0:.1f} s with /clock")
+        acked = self.wait_acked()
+        intake = self.wait_intake()
+        reply = self.end_session()
+        self.r.check("9 bag play: every message taken, end_session success",
+                     ok and acked and intake and reply is not None and reply.success,
+                     f"matched {ok}, acked {acked}, intake {intake}; diagnostics {self.diag}; "
+                     f"reply {reply.message if reply else None!r}")
+        got: list = []
+        sub = self.n.create_subscription(ScoredMap, "/map_scorer/scored_map", got.append, self.qos_latched_in)
+        done = self.spin_until(lambda: (m := whole_map(got)) is not None and m.session_count == 3, 30.0)
+        sm = whole_map(got)
+        if self.r.check("9 bag play: the node's scored map has the bags' 3 sessions", done,
+                        f"session_count {sm.session_count if sm else None}"):
+            self.compare_with_replay("9 bag play", rows, sm)
+            st = sm.header.stamp.sec * NS + sm.header.stamp.nanosec
+            self.r.check("9 bag play: the map is stamped in bag time (use_sim_time)",
+                         T0 <= st <= (last_clock or 0) + NS, f"stamp {st}, last /clock {last_clock}")
+        self.n.destroy_subscription(sub)
+        for p in (clock, pmap):
+            self.n.destroy_publisher(p)
+        self.stop_node("9 bag play")
 
     # measurement: large maps reach rclpy (default Fast DDS settings) in parts
     def phase_large(self):
