@@ -273,24 +273,24 @@ pub fn scored_map_parts(
     frame: &str,
     part_bytes: usize,
 ) -> Vec<ScoredMap> {
-    let whole = scored_map(snapshot, kept, threshold, stamp, frame);
+    let mut whole = scored_map(snapshot, kept, threshold, stamp, frame);
+    let mut landmarks: Vec<Option<ScoredLandmark>> = std::mem::take(&mut whole.landmarks)
+        .into_iter()
+        .map(Some)
+        .collect();
     let order = tile_order(snapshot);
     let chunk = per_part(part_bytes, SCORED_LANDMARK_BYTES);
     let parts = order.len().div_ceil(chunk).max(1);
     (0..parts)
         .map(|p| ScoredMap {
-            landmarks: order
+            landmarks: order[(p * chunk).min(order.len())..((p + 1) * chunk).min(order.len())]
                 .iter()
-                .skip(p * chunk)
-                .take(chunk)
-                .map(|&i| whole.landmarks[i].clone())
+                .filter_map(|&i| landmarks[i].take())
                 .collect(),
             part: p as u32,
             parts: parts as u32,
-            ..ScoredMap {
-                landmarks: Vec::new(),
-                ..whole.clone()
-            }
+            // `whole` holds no landmarks any more: the header and model fields only.
+            ..whole.clone()
         })
         .collect()
 }
@@ -312,10 +312,8 @@ pub fn pruned_map_parts(
     (0..parts)
         .map(|p| LandmarkMap {
             header: header(stamp, frame),
-            landmarks: order
+            landmarks: order[(p * chunk).min(order.len())..((p + 1) * chunk).min(order.len())]
                 .iter()
-                .skip(p * chunk)
-                .take(chunk)
                 .map(|&i| {
                     let r = &snapshot.rows[i];
                     Landmark {

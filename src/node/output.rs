@@ -22,7 +22,7 @@ use crate::msgs::map_scorer_msgs::{LandmarkMap, ScoredMap};
 use crate::msgs::visualization_msgs::MarkerArray;
 use crate::msgs::RosMessage;
 use ros2_client::{
-    dds::rustdds::{Topic, TopicDescription},
+    dds::rustdds::Topic,
     qos::{Durability, History, WhenFull},
     Node, Publisher, QosProfile,
 };
@@ -60,11 +60,12 @@ pub fn latched(parts: usize) -> QosProfile {
         })
 }
 
-/// The three output topics, created once (topics may be reused by many writers).
+/// The three output topics, created once (topics may be reused by many writers), with their
+/// fully qualified ROS names.
 pub struct OutputTopics {
-    pub scored: Topic,
-    pub pruned: Topic,
-    pub markers: Topic,
+    pub scored: (Topic, String),
+    pub pruned: (Topic, String),
+    pub markers: (Topic, String),
 }
 
 /// Hands publications to the output thread.
@@ -99,9 +100,9 @@ pub fn spawn(
             .lock()
             .map_err(|_| std::io::Error::other("node lock poisoned"))?;
         let e = |e: ros2_client::CreateError| std::io::Error::other(format!("{e:?}"));
-        let scored = n.create_publisher::<ScoredMap>(&topics.scored, Some(latched(1)));
-        let pruned = n.create_publisher::<LandmarkMap>(&topics.pruned, Some(latched(1)));
-        let markers = n.create_publisher::<MarkerArray>(&topics.markers, Some(latched(1)));
+        let scored = n.create_publisher::<ScoredMap>(&topics.scored.0, Some(latched(1)));
+        let pruned = n.create_publisher::<LandmarkMap>(&topics.pruned.0, Some(latched(1)));
+        let markers = n.create_publisher::<MarkerArray>(&topics.markers.0, Some(latched(1)));
         (scored.map_err(e)?, pruned.map_err(e)?, markers.map_err(e)?)
     };
     let (tx, rx) = mpsc::channel();
@@ -225,22 +226,22 @@ impl Writers {
 /// unless the current one has readers and that depth); returns the bytes written.
 fn replace_and_write<M: RosMessage + Serialize + Clone + 'static>(
     node: &mut Node,
-    topic: &Topic,
+    topic: &(Topic, String),
     writer: &mut Option<(Publisher<M>, usize)>,
     parts: Vec<M>,
     pacer: &mut Pacer,
 ) -> u64 {
-    // (ros2-client logs an error when asked about a writer no reader ever matched, and
-    // answers 0: right, if noisy.)
+    // Readers discovered on the topic (ros2-client's per-writer count logs an error for a
+    // writer no reader has matched yet).
     let reuse = writer
         .as_ref()
-        .is_some_and(|(p, depth)| *depth == parts.len() && p.get_subscription_count(node) > 0);
+        .is_some_and(|(_, depth)| *depth == parts.len() && node.subscription_count(&topic.1) > 0);
     if !reuse {
         *writer = None;
-        match node.create_publisher::<M>(topic, Some(latched(parts.len()))) {
+        match node.create_publisher::<M>(&topic.0, Some(latched(parts.len()))) {
             Ok(p) => *writer = Some((p, parts.len())),
             Err(e) => {
-                tracing::error!("creating the publisher of {}: {e:?}", topic.name());
+                tracing::error!("creating the publisher of {}: {e:?}", topic.1);
                 return 0;
             }
         }
@@ -253,7 +254,7 @@ fn replace_and_write<M: RosMessage + Serialize + Clone + 'static>(
         let size = part.to_cdr().len() as u64;
         pacer.before_write(size);
         if let Err(e) = publisher.publish(part) {
-            tracing::warn!("publishing on {}: {e:?}", topic.name());
+            tracing::warn!("publishing on {}: {e:?}", topic.1);
         }
         bytes += size;
     }

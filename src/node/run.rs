@@ -296,22 +296,18 @@ async fn serve(
     }
 
     // Outputs. The latched ones get a fresh writer per publication (see output.rs).
+    let output_topic =
+        |name: &str, type_name| -> Result<(ros2_client::dds::rustdds::Topic, String)> {
+            let resolved = r(name);
+            Ok((
+                node.create_topic(&ros_name(&resolved)?, type_name, &latched(1))?,
+                resolved,
+            ))
+        };
     let topics = OutputTopics {
-        scored: node.create_topic(
-            &ros_name(&r("~/scored_map"))?,
-            type_name::<ScoredMap>(),
-            &latched(1),
-        )?,
-        pruned: node.create_topic(
-            &ros_name(&r("~/pruned_map"))?,
-            type_name::<LandmarkMap>(),
-            &latched(1),
-        )?,
-        markers: node.create_topic(
-            &ros_name(&r("~/markers"))?,
-            type_name::<MarkerArray>(),
-            &latched(1),
-        )?,
+        scored: output_topic("~/scored_map", type_name::<ScoredMap>())?,
+        pruned: output_topic("~/pruned_map", type_name::<LandmarkMap>())?,
+        markers: output_topic("~/markers", type_name::<MarkerArray>())?,
     };
     let scored_topic_name = r("~/scored_map");
     let diagnostics = {
