@@ -5,7 +5,7 @@ matches and at 10x that, on a 1,000-landmark map, published in real time by rclp
 
 Run inside a private network namespace with a ROS venv:
     scripts/netns-run 'RMW_IMPLEMENTATION=rmw_fastrtps_cpp .cache/venv/kilted/bin/python \
-        scripts/node_load.py target/release/map_scorer'
+        scripts/node_load.py target/release/map_scorer [RATES, default 10,100]'
 """
 import os, signal, subprocess, sys, tempfile, time
 
@@ -92,7 +92,10 @@ def phase(scans_per_s, seconds, t0):
 
 
 t = 1_700_000_000.0
-for rate in (10, 100):
+# One rate per run gives latency figures of that rate alone (the node's window holds the last
+# 10,000 scans): `node_load.py BIN 10`, then `node_load.py BIN 100`.
+rates = [int(r) for r in (sys.argv[2] if len(sys.argv) > 2 else "10,100").split(",")]
+for rate in rates:
     elapsed, cpu, values, t = phase(rate, 20.0, t)
     print(f"{rate:>4} scans/s x 200 matches ({rate * 200} matches/s): CPU {100 * cpu / elapsed:.1f}% of one core; "
           f"scan latency receipt->core p50 {values.get('scan_latency_p50_ms')} ms, p99 {values.get('scan_latency_p99_ms')} ms; "

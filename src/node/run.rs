@@ -586,6 +586,9 @@ struct Worker {
     sim_now: Option<Stamp>,
     last_refit: Option<Instant>,
     last_live_publish: Instant,
+    /// Stamp of the latest publication: each gets a later one, since consumers tell the parts
+    /// of one map from another's by header.stamp (a paused /clock would repeat it).
+    last_published: std::cell::Cell<Stamp>,
     sessions_started: u64,
     latencies: std::collections::VecDeque<f64>,
 }
@@ -616,6 +619,7 @@ impl Worker {
             sim_now: None,
             last_refit: None,
             last_live_publish: Instant::now(),
+            last_published: std::cell::Cell::new(Stamp::MIN),
             sessions_started: 0,
             latencies: std::collections::VecDeque::with_capacity(LATENCY_WINDOW),
         }
@@ -869,7 +873,10 @@ impl Worker {
         kept: &[bool],
         threshold: Option<f64>,
     ) -> ScoredMap {
-        let stamp = self.now_stamp();
+        let stamp = self
+            .now_stamp()
+            .max(self.last_published.get().saturating_add(1));
+        self.last_published.set(stamp);
         let frame = &self.params.core.map_frame;
         let part_bytes = self.params.node.output_part_bytes;
         let scored = outputs::scored_map_parts(snapshot, kept, threshold, stamp, frame, part_bytes);

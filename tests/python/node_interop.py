@@ -350,6 +350,19 @@ def whole_map(samples: list):
     return None
 
 
+def all_whole_maps(samples: list) -> list:
+    """Every complete map among the parts, oldest stamp first."""
+    by_stamp: dict = {}
+    for m in samples:
+        by_stamp.setdefault(stamp_of(m), []).append(m)
+    out = []
+    for st in sorted(by_stamp):
+        m = whole_map(by_stamp[st])
+        if m is not None:
+            out.append(m)
+    return out
+
+
 def whole_markers(samples: list) -> list:
     """The markers of the newest stamp, in arrival order (the first array starts with DELETEALL)."""
     if not samples:
@@ -425,11 +438,11 @@ class Interop:
 
     # ---------------------------------------------------------------- process
 
-    def start_node(self, state: Path, extra: list[str] | None = None) -> subprocess.Popen:
+    def start_node(self, state: Path, extra: list[str] | None = None, binary: str | None = None) -> subprocess.Popen:
         self.node_starts += 1
         log = self.work / f"node{self.node_starts}.log"
         self.node_log = log
-        cmd = [self.bin, "--ros-args", "-p", f"state_dir:={state}"] + (extra or [])
+        cmd = [binary or self.bin, "--ros-args", "-p", f"state_dir:={state}"] + (extra or [])
         env = dict(os.environ, ROS_DOMAIN_ID=str(self.domain))
         env.setdefault("RUST_LOG", "warn,map_scorer=info")
         info(f"starting node {self.node_starts}: {shlex.join(cmd)} (ROS_DOMAIN_ID={self.domain}, log {log})")
@@ -1290,7 +1303,9 @@ class Interop:
             import shutil
 
             shutil.rmtree(state)
-        self.start_node(state, ["-p", "use_sim_time:=true"])
+        # publish_period_s: the scored map is also republished during each session, with the
+        # model in force applied to the accumulators as they stand.
+        self.start_node(state, ["-p", "use_sim_time:=true", "-p", "publish_period_s:=0.2"])
         if not hasattr(self, "pp"):
             self.make_publishers()
         if not hasattr(self, "end_cli"):
@@ -1304,6 +1319,8 @@ class Interop:
         ok = self.spin_until(lambda: (NODE, "/") in self.n.get_node_names_and_namespaces(), 30.0)
         ok = ok and self.wait_matched([self.pp, self.ps, pmap], 20.0)
         self.spin_for(0.5)
+        live: list = []
+        live_sub = self.n.create_subscription(ScoredMap, "/map_scorer/scored_map", live.append, self.qos_latched_in)
         bags = sorted((self.work / "bags").glob("drive*"))
         t0, sent, last_clock = time.monotonic(), 0, None
         for bag in bags:
@@ -1323,6 +1340,8 @@ class Interop:
                             time.sleep(delay)
                     pub.publish(bytes(raw))
                     sent += 1
+                    if sent % 200 == 0:
+                        self.ex.spin_once(timeout_sec=0)
                     if pub is self.pp:
                         self.poses_sent += 1
                     elif pub is self.ps:
@@ -1348,6 +1367,20 @@ class Interop:
             self.r.check("9 bag play: the map is stamped in bag time (use_sim_time)",
                          T0 <= st <= (last_clock or 0) + NS, f"stamp {st}, last /clock {last_clock}")
         self.n.destroy_subscription(sub)
+        self.spin_for(1.0)
+        maps = all_whole_maps(live)
+        totals = [(m.session_count, sum(l.detections for l in m.landmarks)) for m in maps]
+        # session_count k -> total detections when session k ended (the first, smallest map of
+        # that count; the live ones during session k+1 come after it, with more detections)
+        ends: dict = {}
+        for sc_, tot in totals:
+            ends[sc_] = min(ends.get(sc_, tot), tot)
+        mid = [(sc_, tot) for sc_, tot in totals if sc_ in ends and sc_ + 1 in ends
+               and ends[sc_] < tot < ends[sc_ + 1]]
+        self.r.check("9 bag play: publish_period_s republishes ~/scored_map during a session, the running "
+                     "session's detections scored by the model in force", bool(mid),
+                     f"{len(maps)} whole maps (session_count, total detections): {totals[:30]}")
+        self.n.destroy_subscription(live_sub)
         for p in (clock, pmap):
             self.n.destroy_publisher(p)
         self.stop_node("9 bag play")
@@ -1357,7 +1390,11 @@ class Interop:
         from map_scorer_msgs.msg import ScoredMap
         from map_scorer_msgs.srv import PruneMap
 
-        sizes = [int(x) for x in os.environ.get("MAP_SCORER_LARGE_SIZES", "10000,100000").split(",") if x]
+        # 100k landmarks need an optimised binary (a debug build refits them for minutes).
+        binary = self.args.large_bin or self.bin
+        default = "10000,100000" if self.args.large_bin else "10000"
+        sizes = [int(x) for x in os.environ.get("MAP_SCORER_LARGE_SIZES", default).split(",") if x]
+        info(f"large maps: {sizes} landmarks with {binary}")
         for n in sizes:
             if self.node_proc is not None:
                 self.stop_node("large: previous node")
@@ -1371,7 +1408,7 @@ class Interop:
                 shutil.rmtree(state)
             lms = grid_map(n, SEED + n)
             drive = large_drive(lms, 6.0, 20, SEED + 9)
-            self.start_node(state)
+            self.start_node(state, binary=binary)
             if not hasattr(self, "pp"):
                 self.make_publishers()
             if not hasattr(self, "prune_cli"):
@@ -1510,6 +1547,9 @@ def large_drive(lms: list[dict], seconds: float, day: int, seed: int) -> dict:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--bin", default=os.environ.get("MAP_SCORER_BIN", str(REPO / "target/debug/map_scorer")))
+    ap.add_argument("--large-bin", default=os.environ.get("MAP_SCORER_LARGE_BIN"),
+                    help="an optimised map_scorer for the large-map phase (then 10k and 100k landmarks; "
+                         "else 10k with --bin)")
     ap.add_argument("--distro", choices=["jazzy", "kilted"], help="the ROS distro of this Python (reported)")
     ap.add_argument("--work", help="work directory (state, logs, bags)")
     ap.add_argument("--tools-python", default=os.environ.get(
