@@ -2,9 +2,12 @@
 //!
 //! Parsing only checks what was typed; each subcommand module turns it into real work.
 
+mod demo;
+mod eval;
 mod interfaces;
 mod model;
 mod replay;
+mod simulate;
 mod state;
 
 use anyhow::Result;
@@ -38,6 +41,12 @@ enum Command {
     Replay(replay::Args),
     /// The state directory: inspect what it holds.
     State(state::Args),
+    /// Simulate the built-in campus: weekly drives as rosbag2 bags, with ground truth.
+    Simulate(simulate::Args),
+    /// Localise held-out drives with an EKF on maps pruned at increasing drop rates.
+    Eval(eval::Args),
+    /// The whole method in one command: simulate, replay, fit, prune, evaluate, report.
+    Demo(demo::Args),
 }
 
 /// Runs the command line given by `args` (program name first).
@@ -62,5 +71,8 @@ where
         Command::Node { ros_args } => crate::node::run::run(&ros_args),
         Command::Replay(args) => replay::run(args),
         Command::State(args) => state::run(args),
+        Command::Simulate(args) => simulate::run(args),
+        Command::Eval(args) => eval::run(args),
+        Command::Demo(args) => demo::run(args),
     }
 }

@@ -1,0 +1,388 @@
+//! `map_scorer eval`: how far the map in a state directory can be pruned before an EKF
+//! localising the held-out drives breaks, for our score, the baseline and random orders.
+
+use super::simulate::{ODOM_TOPIC, TRUTH_TOPIC};
+use crate::bag::open_bag;
+use crate::bag::reader::{read_file, ReadError};
+use crate::convert;
+use crate::core::Core;
+use crate::eval::{parse_drop_rates, sweep, Drive, EvalMap, Event, ScorerKind, Sweep, SweepConfig};
+use crate::model::select::Scorer;
+use crate::msgs::geometry_msgs::PoseStamped;
+use crate::msgs::map_scorer_msgs::MatchedLandmarks;
+use crate::msgs::nav_msgs::Odometry;
+use crate::msgs::RosMessage;
+use crate::params::Params;
+use crate::pipeline::{score, Snapshot};
+use crate::plot::{self, colour, Series};
+use crate::store::StateStore;
+use anyhow::{bail, Context, Result};
+use serde_json::json;
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// The state directory of a replay (its sessions give the scores).
+    #[arg(long)]
+    state: PathBuf,
+    /// Output directory: eval.csv, eval.json, sigma_vs_drop_rate.png.
+    #[arg(long)]
+    out: PathBuf,
+    /// Held-out drives (rosbag2 directories or .mcap files) with odometry on /odom,
+    /// matches, and ground truth on /ground_truth/pose where available.
+    #[arg(long = "bag", required = true, num_args = 1..)]
+    bags: Vec<PathBuf>,
+    /// Drop rates: start:stop:step (stop included) or a list (0,0.2,0.5); each in [0, 1).
+    #[arg(long, default_value = "0:0.95:0.05")]
+    drop_rates: String,
+    /// Scorers to compare: any of score, baseline, random.
+    #[arg(long, default_value = "score,baseline,random")]
+    scorers: String,
+    /// Random orders averaged for the random scorer.
+    #[arg(long, default_value_t = 10)]
+    seeds: u32,
+    /// A drive fails when sigma_max exceeds this many metres...
+    #[arg(long, default_value_t = 1.0)]
+    sigma_fail: f64,
+    /// ... or its position error exceeds this many metres.
+    #[arg(long, default_value_t = 2.0)]
+    error_fail: f64,
+    /// ROS 2 parameter file (core and model parameters, the matches topic).
+    #[arg(long)]
+    params_file: Option<PathBuf>,
+}
+
+/// The sweep configuration from the command line's text.
+pub(crate) fn sweep_config(
+    drop_rates: &str,
+    scorers: &str,
+    seeds: u32,
+    sigma_fail: f64,
+    error_fail: f64,
+) -> Result<SweepConfig> {
+    let drop_rates =
+        parse_drop_rates(drop_rates).map_err(|e| anyhow::anyhow!("--drop-rates: {e}"))?;
+    let scorers = ScorerKind::parse_list(scorers).map_err(|e| anyhow::anyhow!("--scorers: {e}"))?;
+    if seeds == 0 && scorers.contains(&ScorerKind::Random) {
+        bail!("--seeds must be at least 1 for the random scorer");
+    }
+    if !(sigma_fail > 0.0 && error_fail > 0.0) {
+        bail!("--sigma-fail and --error-fail must be positive");
+    }
+    Ok(SweepConfig {
+        drop_rates,
+        scorers,
+        seeds,
+        sigma_fail_m: sigma_fail,
+        error_fail_m: error_fail,
+        ..SweepConfig::default()
+    })
+}
+
+pub fn run(args: Args) -> Result<ExitCode> {
+    let mut params = Params::default();
+    if let Some(file) = &args.params_file {
+        for warning in params.apply_file(file, "map_scorer")? {
+            eprintln!("map_scorer: warning: {warning}");
+        }
+    }
+    let config = sweep_config(
+        &args.drop_rates,
+        &args.scorers,
+        args.seeds,
+        args.sigma_fail,
+        args.error_fail,
+    )?;
+    let (map, _) = load_eval_map(&args.state, &params)?;
+    let drives = load_drives(&args.bags, &map, &params.input.matches_topic)?;
+    eprintln!(
+        "evaluating {} landmarks on {} drive(s): {} drop rates x {} scorer(s)",
+        map.ids.len(),
+        drives.len(),
+        config.drop_rates.len(),
+        config.scorers.len()
+    );
+    let result = sweep(&map, &drives, &config);
+    write_outputs(&args.out, &result, &config, &drives)?;
+    for (k, rate) in &result.failure_drop_rate {
+        println!("failure drop rate {:<8} {rate:.3}", k.name());
+    }
+    println!("outputs in {}", args.out.display());
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The state's landmarks with our scores (refitted on its sessions, as the pipeline does)
+/// and the baseline's.
+pub(crate) fn load_eval_map(state: &Path, params: &Params) -> Result<(EvalMap, Snapshot)> {
+    if !state.is_dir() {
+        bail!("{}: no such state directory", state.display());
+    }
+    let (store, _) = StateStore::open_read_only(state)
+        .with_context(|| format!("opening state directory {}", state.display()))?;
+    let landmarks = store.landmarks()?.unwrap_or_default();
+    let sessions = store.sessions()?;
+    if landmarks.is_empty() || sessions.is_empty() {
+        bail!(
+            "{}: the state holds no prior map or no completed session: replay the training drives into it first",
+            state.display()
+        );
+    }
+    let (core, _) = Core::restore(params.core.clone(), landmarks, &sessions)?;
+    let rows = core.predictors(false);
+    let snapshot = score(&rows, &params.model, core.session_count())?;
+    let map = EvalMap {
+        ids: rows.iter().map(|r| r.id).collect(),
+        positions: rows
+            .iter()
+            .map(|r| [r.position[0], r.position[1]])
+            .collect(),
+        score: snapshot.scores.clone(),
+        baseline: Scorer::baseline_scores(&rows),
+    };
+    Ok((map, snapshot))
+}
+
+/// Reads the held-out drives.
+pub(crate) fn load_drives(
+    bags: &[PathBuf],
+    map: &EvalMap,
+    matches_topic: &str,
+) -> Result<Vec<Drive>> {
+    let index: HashMap<u64, u32> = map
+        .ids
+        .iter()
+        .enumerate()
+        .map(|(i, id)| (*id, i as u32))
+        .collect();
+    bags.iter()
+        .map(|b| load_drive(b, &index, matches_topic))
+        .collect()
+}
+
+/// One held-out drive from a bag: odometry, matches with known ids, ground truth.
+pub(crate) fn load_drive(
+    path: &Path,
+    index: &HashMap<u64, u32>,
+    matches_topic: &str,
+) -> Result<Drive> {
+    let input = open_bag(path)?;
+    let mut raw: Vec<(i64, Event)> = Vec::new();
+    let mut initial_truth: Option<(i64, [f64; 3])> = None;
+    let mut initial_pose: Option<(i64, [f64; 3])> = None;
+    let pose_topic = super::simulate::POSE_TOPIC;
+    for file in &input.files {
+        let result = read_file(file, |channel, _, payload| {
+            let topic = channel.topic.as_str();
+            let bad = |what: &str| {
+                format!(
+                    "{}: a {what} message on {topic} does not decode",
+                    file.display()
+                )
+            };
+            if topic == ODOM_TOPIC {
+                let m = Odometry::from_cdr(payload).map_err(|_| bad("nav_msgs/Odometry"))?;
+                let t =
+                    crate::core::events::stamp_from_ros(m.header.stamp.sec, m.header.stamp.nanosec);
+                raw.push((
+                    t,
+                    Event::Odom {
+                        t: 0.0,
+                        v: m.twist.twist.linear.x,
+                        omega: m.twist.twist.angular.z,
+                    },
+                ));
+            } else if topic == TRUTH_TOPIC {
+                let m =
+                    PoseStamped::from_cdr(payload).map_err(|_| bad("geometry_msgs/PoseStamped"))?;
+                let p = convert::pose_stamped(&m).pose;
+                if initial_truth.is_none_or(|(t0, _)| p.stamp < t0) {
+                    initial_truth = Some((p.stamp, [p.x, p.y, p.yaw]));
+                }
+                raw.push((
+                    p.stamp,
+                    Event::Truth {
+                        t: 0.0,
+                        x: p.x,
+                        y: p.y,
+                    },
+                ));
+            } else if topic == pose_topic {
+                if let Ok(p) = convert::decode_pose(
+                    crate::params::PoseType::PoseWithCovarianceStamped,
+                    payload,
+                ) {
+                    let p = p.pose;
+                    if initial_pose.is_none_or(|(t0, _)| p.stamp < t0) {
+                        initial_pose = Some((p.stamp, [p.x, p.y, p.yaw]));
+                    }
+                }
+            } else if topic == matches_topic {
+                let m = MatchedLandmarks::from_cdr(payload).map_err(|_| bad("MatchedLandmarks"))?;
+                let scan = convert::scan(&m);
+                let obs = scan
+                    .matches
+                    .iter()
+                    .filter_map(|x| {
+                        let i = index.get(&x.landmark_id)?;
+                        let (ox, oy) = (x.observed[0], x.observed[1]);
+                        Some((*i, ox.hypot(oy), oy.atan2(ox)))
+                    })
+                    .collect();
+                raw.push((scan.stamp, Event::Scan { t: 0.0, obs }));
+            }
+            Ok(())
+        });
+        match result {
+            Ok(_) => {}
+            Err(ReadError::Rejected(message)) => bail!(message),
+            Err(e) => return Err(e.into()),
+        }
+    }
+    if !raw.iter().any(|(_, e)| matches!(e, Event::Odom { .. })) {
+        bail!(
+            "{}: no odometry on {ODOM_TOPIC}: the evaluation's EKF predicts with it",
+            path.display()
+        );
+    }
+    let Some((_, initial)) = initial_truth.or(initial_pose) else {
+        bail!(
+            "{}: neither {TRUTH_TOPIC} nor {pose_topic} gives a starting pose",
+            path.display()
+        );
+    };
+    raw.sort_by_key(|(t, _)| *t);
+    let t0 = raw[0].0;
+    let events = raw
+        .into_iter()
+        .map(|(t, mut e)| {
+            let secs = (t - t0) as f64 * 1e-9;
+            match &mut e {
+                Event::Odom { t, .. } | Event::Scan { t, .. } | Event::Truth { t, .. } => *t = secs,
+            }
+            e
+        })
+        .collect();
+    Ok(Drive {
+        name: input.name,
+        initial,
+        events,
+    })
+}
+
+/// eval.csv, eval.json and the sigma_max plot.
+pub(crate) fn write_outputs(
+    out: &Path,
+    result: &Sweep,
+    config: &SweepConfig,
+    drives: &[Drive],
+) -> Result<()> {
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let write = |name: &str, bytes: &[u8]| -> Result<()> {
+        let path = out.join(name);
+        std::fs::write(&path, bytes).with_context(|| format!("writing {}", path.display()))
+    };
+    let mut csv = String::from("scorer,drop_rate,bag,sigma_max_m,rmse_m,failed\n");
+    for r in &result.rows {
+        csv.push_str(&format!(
+            "{},{},{},{:.6},{:.6},{}\n",
+            r.scorer.name(),
+            r.drop_rate,
+            r.bag,
+            r.sigma_max_m,
+            r.rmse_m,
+            r.failed
+        ));
+    }
+    write("eval.csv", csv.as_bytes())?;
+    let finite = |v: f64| {
+        if v.is_finite() {
+            json!(v)
+        } else {
+            serde_json::Value::Null
+        }
+    };
+    let failure: serde_json::Map<String, serde_json::Value> = result
+        .failure_drop_rate
+        .iter()
+        .map(|(k, r)| (k.name().to_string(), json!(r)))
+        .collect();
+    let curves: serde_json::Map<String, serde_json::Value> = config
+        .scorers
+        .iter()
+        .map(|k| {
+            let values: Vec<serde_json::Value> = config
+                .drop_rates
+                .iter()
+                .map(|&r| finite(result.sigma_max(*k, r).unwrap_or(f64::NAN)))
+                .collect();
+            (k.name().to_string(), json!(values))
+        })
+        .collect();
+    let rows: Vec<serde_json::Value> = result
+        .rows
+        .iter()
+        .map(|r| {
+            json!({
+                "scorer": r.scorer.name(), "drop_rate": r.drop_rate, "bag": r.bag, "kept": r.kept,
+                "sigma_max_m": finite(r.sigma_max_m), "rmse_m": finite(r.rmse_m),
+                "max_error_m": finite(r.max_error_m), "failed": r.failed,
+            })
+        })
+        .collect();
+    let doc = json!({
+        "drop_rates": config.drop_rates,
+        "scorers": config.scorers.iter().map(|k| k.name()).collect::<Vec<_>>(),
+        "seeds": config.seeds,
+        "sigma_fail_m": config.sigma_fail_m,
+        "error_fail_m": config.error_fail_m,
+        "bags": drives.iter().map(|d| d.name.clone()).collect::<Vec<_>>(),
+        "failure_drop_rate": failure,
+        "random_failure_rates": result.random_failure_rates,
+        "sigma_max_m_by_drop_rate": curves,
+        "rows": rows,
+    });
+    write(
+        "eval.json",
+        (serde_json::to_string_pretty(&doc)? + "\n").as_bytes(),
+    )?;
+    write("sigma_vs_drop_rate.png", &sigma_plot(result, config))?;
+    Ok(())
+}
+
+/// sigma_max (the worst held-out drive) against drop rate, per scorer; clipped at three
+/// times the failure level so that the curves stay readable after a failure.
+pub(crate) fn sigma_plot(result: &Sweep, config: &SweepConfig) -> Vec<u8> {
+    let clip = 3.0 * config.sigma_fail_m;
+    let series: Vec<Series> = config
+        .scorers
+        .iter()
+        .map(|k| Series {
+            label: match k {
+                ScorerKind::Score => "our score".to_string(),
+                ScorerKind::Baseline => "baseline (distance observed)".to_string(),
+                ScorerKind::Random => format!("random (mean of {})", config.seeds),
+            },
+            colour: match k {
+                ScorerKind::Score => colour::GREEN,
+                ScorerKind::Baseline => colour::BLUE,
+                ScorerKind::Random => colour::ORANGE,
+            },
+            points: config
+                .drop_rates
+                .iter()
+                .map(|&r| (r, result.sigma_max(*k, r).unwrap_or(f64::NAN).min(clip)))
+                .collect(),
+            dashed: false,
+        })
+        .collect();
+    plot::line_chart(
+        "Localisation covariance versus feature drop rate",
+        "drop rate (fraction of the map dropped, lowest scores first)",
+        &format!("sigma_max (m, worst held-out drive, clipped at {clip} m)"),
+        &series,
+        &[],
+        &[(config.sigma_fail_m, colour::RED, "failure level".into())],
+    )
+}

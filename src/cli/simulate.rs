@@ -1,0 +1,268 @@
+//! `map_scorer simulate`: the built-in campus, one rosbag2 bag per weekly drive, written
+//! with our bag writer on the topics a localiser and its vehicle would publish, plus the
+//! ground truth of every prior-map landmark.
+
+use crate::bag::writer::{BagWriter, RecordedQos};
+use crate::core::NANOS_PER_SEC;
+use crate::eval::parallel_map;
+use crate::msgs::builtin_interfaces::Time;
+use crate::msgs::geometry_msgs::{
+    Point, Pose, PoseStamped, PoseWithCovariance, PoseWithCovarianceStamped, Quaternion, Twist,
+    TwistWithCovariance, Vector3,
+};
+use crate::msgs::map_scorer_msgs::{Landmark, LandmarkMap, MatchedLandmark, MatchedLandmarks};
+use crate::msgs::nav_msgs::Odometry;
+use crate::msgs::std_msgs::Header;
+use crate::sim::{SimConfig, Simulation, DEFAULT_SEED};
+use anyhow::{bail, Context, Result};
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+/// Topics of the simulated bags (the defaults of config/map_scorer.yaml for the first three).
+pub const POSE_TOPIC: &str = "/localisation/pose";
+/// MatchedLandmarks.
+pub const MATCHES_TOPIC: &str = "/localisation/matched_landmarks";
+/// The prior map (latched).
+pub const MAP_TOPIC: &str = "/map/landmarks";
+/// Wheel odometry with twist.
+pub const ODOM_TOPIC: &str = "/odom";
+/// Ground-truth pose.
+pub const TRUTH_TOPIC: &str = "/ground_truth/pose";
+
+/// Week 0 starts at this ROS time (14 Nov 2023); week k a week later each.
+const EPOCH_S: i64 = 1_700_000_000;
+
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Output directory: week_NN/ bags and ground_truth.csv (created; must not already hold
+    /// a simulation).
+    #[arg(long)]
+    out: PathBuf,
+    /// Seed of the world and the drives.
+    #[arg(long, default_value_t = DEFAULT_SEED)]
+    seed: u64,
+    /// Weekly drives, week 0 (the mapping drive) included.
+    #[arg(long, default_value_t = 26)]
+    weeks: u32,
+    /// The last this many weeks are held out for evaluation.
+    #[arg(long, default_value_t = 4)]
+    heldout: u32,
+    /// Drive the loop in the other direction in odd weeks.
+    #[arg(long)]
+    both_directions: bool,
+}
+
+pub fn run(args: Args) -> Result<ExitCode> {
+    let mut config = SimConfig::new(args.seed, args.weeks, args.heldout)?;
+    config.drive.both_directions = args.both_directions;
+    let sim = Simulation::new(config);
+    let written = write_simulation(&sim, &args.out, |week| {
+        eprint!("\r  simulated week {week:>2}   ");
+    })?;
+    eprintln!();
+    println!("{}", describe(&sim, &args.out, &written));
+    Ok(ExitCode::SUCCESS)
+}
+
+/// One line about what was written.
+pub(crate) fn describe(sim: &Simulation, out: &Path, written: &[PathBuf]) -> String {
+    let c = &sim.config;
+    let count = |k| sim.map.iter().filter(|m| m.kind == k).count();
+    format!(
+        "simulated {} weeks (seed {}) into {}: prior map {} landmarks ({} static, {} transient, {} removed in week {}); \
+         training weeks {}..={}, held-out weeks {}..={}; {} bags",
+        c.weeks,
+        c.seed,
+        out.display(),
+        sim.map.len(),
+        count(crate::sim::Kind::Static),
+        count(crate::sim::Kind::Transient),
+        count(crate::sim::Kind::Removed),
+        c.world.construction_week,
+        c.training_weeks().start,
+        c.training_weeks().end - 1,
+        c.heldout_weeks().start,
+        c.heldout_weeks().end - 1,
+        written.len()
+    )
+}
+
+/// The bag directory of `week`.
+pub fn week_dir(out: &Path, week: u32) -> PathBuf {
+    out.join(format!("week_{week:02}"))
+}
+
+/// Writes every week's bag and ground_truth.csv into `out`; `progress(week)` after each.
+pub(crate) fn write_simulation(
+    sim: &Simulation,
+    out: &Path,
+    progress: impl Fn(u32) + Sync,
+) -> Result<Vec<PathBuf>> {
+    if out.is_file() {
+        bail!("{} is a file, not a directory", out.display());
+    }
+    if week_dir(out, 0).exists() || out.join("ground_truth.csv").exists() {
+        bail!(
+            "{} already holds a simulation (week_00/ or ground_truth.csv): choose an empty directory",
+            out.display()
+        );
+    }
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let weeks: Vec<u32> = (0..sim.config.weeks).collect();
+    let results = parallel_map(&weeks, 2, |&week| -> Result<PathBuf> {
+        let dir = week_dir(out, week);
+        write_week(sim, week, &dir)?;
+        progress(week);
+        Ok(dir)
+    });
+    let written = results.into_iter().collect::<Result<Vec<_>>>()?;
+    let mut csv = String::from("id,kind,removed_week\n");
+    for m in &sim.map {
+        csv.push_str(&format!(
+            "{},{},{}\n",
+            m.id,
+            m.kind.name(),
+            m.removed_week.map_or(-1, |w| w as i64)
+        ));
+    }
+    let path = out.join("ground_truth.csv");
+    std::fs::write(&path, csv).with_context(|| format!("writing {}", path.display()))?;
+    Ok(written)
+}
+
+fn header(stamp: i64, frame: &str) -> Header {
+    Header {
+        stamp: Time {
+            sec: stamp.div_euclid(NANOS_PER_SEC) as i32,
+            nanosec: stamp.rem_euclid(NANOS_PER_SEC) as u32,
+        },
+        frame_id: frame.into(),
+    }
+}
+
+fn pose(x: f64, y: f64, yaw: f64) -> Pose {
+    Pose {
+        position: Point { x, y, z: 0.0 },
+        orientation: Quaternion {
+            x: 0.0,
+            y: 0.0,
+            z: (0.5 * yaw).sin(),
+            w: (0.5 * yaw).cos(),
+        },
+    }
+}
+
+/// A 6x6 covariance with the planar diagonal (x, y, yaw) given and the rest tiny.
+fn covariance(xy: f64, yaw: f64) -> [f64; 36] {
+    let mut c = [0.0; 36];
+    let diag = [xy, xy, 1e-6, 1e-6, 1e-6, yaw];
+    for (i, v) in diag.iter().enumerate() {
+        c[i * 6 + i] = *v;
+    }
+    c
+}
+
+/// The stamp (ns) of time `t` seconds into `week`'s drive (each drive starts at 10:00).
+pub fn stamp(week: u32, t: f64) -> i64 {
+    (EPOCH_S + week as i64 * 7 * 86_400 + 36_000) * NANOS_PER_SEC + (t * 1e9).round() as i64
+}
+
+fn write_week(sim: &Simulation, week: u32, dir: &Path) -> Result<()> {
+    let w = sim.week(week);
+    let log = &w.log;
+    let p = &sim.config.drive;
+    let mut bag = BagWriter::create(dir)?;
+    let t0 = stamp(week, 0.0);
+    let map = LandmarkMap {
+        header: header(t0, "map"),
+        landmarks: sim
+            .map
+            .iter()
+            .map(|m| Landmark {
+                id: m.id,
+                landmark_class: m.class.code(),
+                position: Point {
+                    x: m.position[0],
+                    y: m.position[1],
+                    z: 0.0,
+                },
+            })
+            .collect(),
+    };
+    bag.write(MAP_TOPIC, RecordedQos::Latched, t0 as u64, &map)?;
+    let (loc_xy, loc_yaw) = (p.localiser_sd.0.powi(2), p.localiser_sd.1.powi(2));
+    let mut scans = log.scans.iter().zip(&w.matches).peekable();
+    for i in 0..log.truth.len() {
+        let (truth, loc, odom) = (log.truth[i], log.localiser[i], log.odom[i]);
+        let t = stamp(week, truth.t);
+        bag.write(
+            POSE_TOPIC,
+            RecordedQos::Reliable,
+            t as u64,
+            &PoseWithCovarianceStamped {
+                header: header(t, "map"),
+                pose: PoseWithCovariance {
+                    pose: pose(loc.x, loc.y, loc.yaw),
+                    covariance: covariance(loc_xy, loc_yaw),
+                },
+            },
+        )?;
+        bag.write(
+            ODOM_TOPIC,
+            RecordedQos::Reliable,
+            t as u64,
+            &Odometry {
+                header: header(t, "odom"),
+                child_frame_id: "base_link".into(),
+                pose: PoseWithCovariance {
+                    pose: pose(odom.pose.x, odom.pose.y, odom.pose.yaw),
+                    covariance: covariance(0.0, 0.0),
+                },
+                twist: TwistWithCovariance {
+                    twist: Twist {
+                        linear: Vector3 {
+                            x: odom.v,
+                            y: 0.0,
+                            z: 0.0,
+                        },
+                        angular: Vector3 {
+                            x: 0.0,
+                            y: 0.0,
+                            z: odom.omega,
+                        },
+                    },
+                    covariance: covariance(p.odom_sd.0.powi(2), p.odom_sd.1.powi(2)),
+                },
+            },
+        )?;
+        bag.write(
+            TRUTH_TOPIC,
+            RecordedQos::Reliable,
+            t as u64,
+            &PoseStamped {
+                header: header(t, "map"),
+                pose: pose(truth.x, truth.y, truth.yaw),
+            },
+        )?;
+        while let Some((scan, matches)) = scans.next_if(|(s, _)| s.pose_index <= i) {
+            let ts = stamp(week, scan.t);
+            let msg = MatchedLandmarks {
+                header: header(ts, "base_link"),
+                matches: matches
+                    .iter()
+                    .map(|(k, d)| MatchedLandmark {
+                        landmark_id: sim.map[*k].id,
+                        observed: Point {
+                            x: d.range * d.bearing.cos(),
+                            y: d.range * d.bearing.sin(),
+                            z: 0.0,
+                        },
+                    })
+                    .collect(),
+            };
+            bag.write(MATCHES_TOPIC, RecordedQos::Reliable, ts as u64, &msg)?;
+        }
+    }
+    bag.finish()?;
+    Ok(())
+}

@@ -1,0 +1,268 @@
+//! The evaluation's localiser: an extended Kalman filter on the planar pose (x, y, yaw),
+//! predicted with wheel odometry (forward speed, yaw rate) and updated with range-bearing
+//! observations of known landmarks. The paper judges a pruned map by the largest position
+//! covariance such a filter reaches while driving with it (Berrio et al., Section IV,
+//! "Localisation covariance versus feature drop rate").
+
+/// Noise model of the filter.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EkfParams {
+    /// Speed noise density, m/sqrt(s): the along-track variance grows by q_v dt per step
+    /// (covers white noise and the odometry's scale error over a gap).
+    pub speed_noise: f64,
+    /// Yaw-rate noise density, rad/sqrt(s) (covers the gyro's bias over a gap).
+    pub yaw_rate_noise: f64,
+    /// Range noise of an observation, metres (detector plus mapping error).
+    pub range_sd: f64,
+    /// Bearing noise, radians.
+    pub bearing_sd: f64,
+    /// Initial standard deviations (x, y in metres, yaw in radians): small, as each drive
+    /// starts from a known pose, so that sigma_max measures the drive and not the start.
+    pub initial_sd: [f64; 3],
+    /// Observations with a squared Mahalanobis innovation above this are rejected
+    /// (13.8: the 99.9 % point of chi-square with 2 degrees of freedom).
+    pub gate_chi2: f64,
+}
+
+impl Default for EkfParams {
+    fn default() -> Self {
+        EkfParams {
+            speed_noise: 0.15,
+            yaw_rate_noise: 0.01,
+            range_sd: 0.1,
+            bearing_sd: 0.5f64.to_radians(),
+            initial_sd: [0.05, 0.05, 0.5f64.to_radians()],
+            gate_chi2: 13.8,
+        }
+    }
+}
+
+/// The filter state.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Ekf {
+    /// (x, y, yaw).
+    pub x: [f64; 3],
+    /// Covariance, row-major.
+    pub p: [[f64; 3]; 3],
+    params: EkfParams,
+}
+
+fn wrap(a: f64) -> f64 {
+    (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI
+}
+
+impl Ekf {
+    /// A filter at `pose` with the initial uncertainty.
+    pub fn new(pose: [f64; 3], params: EkfParams) -> Ekf {
+        let mut p = [[0.0; 3]; 3];
+        for (i, sd) in params.initial_sd.iter().enumerate() {
+            p[i][i] = sd * sd;
+        }
+        Ekf { x: pose, p, params }
+    }
+
+    /// Prediction over `dt` seconds with speed `v` and yaw rate `omega`:
+    /// x' = x + v dt cos(yaw), y' = y + v dt sin(yaw), yaw' = yaw + omega dt;
+    /// P' = F P F^T + G diag(q_v dt, q_w dt) G^T with F = d(x')/d(x), G = d(x')/d(v dt, omega dt).
+    pub fn predict(&mut self, v: f64, omega: f64, dt: f64) {
+        if dt <= 0.0 || !v.is_finite() || !omega.is_finite() {
+            return;
+        }
+        let (c, s) = (self.x[2].cos(), self.x[2].sin());
+        self.x[0] += v * dt * c;
+        self.x[1] += v * dt * s;
+        self.x[2] = wrap(self.x[2] + omega * dt);
+        let f = [
+            [1.0, 0.0, -v * dt * s],
+            [0.0, 1.0, v * dt * c],
+            [0.0, 0.0, 1.0],
+        ];
+        let mut fp = [[0.0; 3]; 3];
+        for i in 0..3 {
+            for j in 0..3 {
+                fp[i][j] = (0..3).map(|k| f[i][k] * self.p[k][j]).sum();
+            }
+        }
+        let mut p = [[0.0; 3]; 3];
+        for i in 0..3 {
+            for j in 0..3 {
+                p[i][j] = (0..3).map(|k| fp[i][k] * f[j][k]).sum();
+            }
+        }
+        // G = [[c, 0], [s, 0], [0, 1]] on (distance, turn) noise.
+        let qd = self.params.speed_noise.powi(2) * dt;
+        let qw = self.params.yaw_rate_noise.powi(2) * dt;
+        p[0][0] += c * c * qd;
+        p[0][1] += c * s * qd;
+        p[1][0] += c * s * qd;
+        p[1][1] += s * s * qd;
+        p[2][2] += qw;
+        self.p = p;
+    }
+
+    /// Update with a landmark at `landmark` observed at `range` and `bearing` (from the
+    /// heading, counter-clockwise). h(x) = (|l - p|, atan2(l_y - y, l_x - x) - yaw).
+    /// Returns false when the innovation fails the gate (nothing changes).
+    pub fn update(&mut self, landmark: [f64; 2], range: f64, bearing: f64) -> bool {
+        let (dx, dy) = (landmark[0] - self.x[0], landmark[1] - self.x[1]);
+        let q = dx * dx + dy * dy;
+        let r = q.sqrt();
+        if r < 1e-6 || !range.is_finite() || !bearing.is_finite() {
+            return false;
+        }
+        let innovation = [range - r, wrap(bearing - (dy.atan2(dx) - self.x[2]))];
+        let h = [[-dx / r, -dy / r, 0.0], [dy / q, -dx / q, -1.0]];
+        // S = H P H^T + R
+        let mut hp = [[0.0; 3]; 2];
+        for i in 0..2 {
+            for j in 0..3 {
+                hp[i][j] = (0..3).map(|k| h[i][k] * self.p[k][j]).sum();
+            }
+        }
+        let mut s = [[0.0; 2]; 2];
+        for i in 0..2 {
+            for j in 0..2 {
+                s[i][j] = (0..3).map(|k| hp[i][k] * h[j][k]).sum();
+            }
+        }
+        s[0][0] += self.params.range_sd.powi(2);
+        s[1][1] += self.params.bearing_sd.powi(2);
+        let det = s[0][0] * s[1][1] - s[0][1] * s[1][0];
+        if det <= 0.0 || !det.is_finite() {
+            return false;
+        }
+        let si = [
+            [s[1][1] / det, -s[0][1] / det],
+            [-s[1][0] / det, s[0][0] / det],
+        ];
+        let d2 = innovation[0] * (si[0][0] * innovation[0] + si[0][1] * innovation[1])
+            + innovation[1] * (si[1][0] * innovation[0] + si[1][1] * innovation[1]);
+        if d2 > self.params.gate_chi2 {
+            return false;
+        }
+        // K = P H^T S^-1 = (H P)^T S^-1
+        let mut k = [[0.0; 2]; 3];
+        for i in 0..3 {
+            for j in 0..2 {
+                k[i][j] = (0..2).map(|m| hp[m][i] * si[m][j]).sum();
+            }
+        }
+        for i in 0..3 {
+            self.x[i] += k[i][0] * innovation[0] + k[i][1] * innovation[1];
+        }
+        self.x[2] = wrap(self.x[2]);
+        // Joseph form, P = (I - K H) P (I - K H)^T + K R K^T, keeps P symmetric positive.
+        let mut a = [[0.0; 3]; 3];
+        for i in 0..3 {
+            for j in 0..3 {
+                a[i][j] = (i == j) as u8 as f64 - (0..2).map(|m| k[i][m] * h[m][j]).sum::<f64>();
+            }
+        }
+        let mut ap = [[0.0; 3]; 3];
+        for i in 0..3 {
+            for j in 0..3 {
+                ap[i][j] = (0..3).map(|m| a[i][m] * self.p[m][j]).sum();
+            }
+        }
+        let (rr, rb) = (self.params.range_sd.powi(2), self.params.bearing_sd.powi(2));
+        let mut p = [[0.0; 3]; 3];
+        for i in 0..3 {
+            for j in 0..3 {
+                p[i][j] = (0..3).map(|m| ap[i][m] * a[j][m]).sum::<f64>()
+                    + k[i][0] * rr * k[j][0]
+                    + k[i][1] * rb * k[j][1];
+            }
+        }
+        self.p = p;
+        true
+    }
+
+    /// sqrt of the largest eigenvalue of the 2x2 position covariance: the semi-major axis
+    /// of the 1-sigma position ellipse.
+    pub fn position_sigma(&self) -> f64 {
+        let (a, b, d) = (
+            self.p[0][0],
+            0.5 * (self.p[0][1] + self.p[1][0]),
+            self.p[1][1],
+        );
+        let mean = 0.5 * (a + d);
+        let spread = (0.25 * (a - d).powi(2) + b * b).sqrt();
+        (mean + spread).max(0.0).sqrt()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn covariance_grows_without_updates_and_shrinks_with_them() {
+        let mut ekf = Ekf::new([0.0, 0.0, 0.0], EkfParams::default());
+        let start = ekf.position_sigma();
+        let mut last = start;
+        for _ in 0..400 {
+            ekf.predict(5.0, 0.0, 0.05);
+            let s = ekf.position_sigma();
+            assert!(s >= last - 1e-12);
+            last = s;
+        }
+        assert!(last > 3.0 * start, "{last}");
+        // The state moved 100 m east.
+        assert!((ekf.x[0] - 100.0).abs() < 1e-9);
+        let landmarks = [[110.0, 5.0], [105.0, -8.0], [120.0, 0.0]];
+        for _ in 0..20 {
+            for l in landmarks {
+                let (dx, dy) = (l[0] - ekf.x[0], l[1] - ekf.x[1]);
+                assert!(ekf.update(l, dx.hypot(dy), dy.atan2(dx) - ekf.x[2]));
+            }
+        }
+        assert!(ekf.position_sigma() < 0.2, "{}", ekf.position_sigma());
+    }
+
+    #[test]
+    fn a_filter_with_landmarks_stays_consistent() {
+        // Drive a straight past poles every 10 m with noisy odometry and observations:
+        // the true error stays within 3 sigma nearly always (normalised error squared).
+        use crate::sim::rng::Rng;
+        let mut rng = Rng::new(11);
+        let params = EkfParams::default();
+        let truth_start = [0.0, 0.0, 0.0];
+        let mut ekf = Ekf::new(truth_start, params);
+        let poles: Vec<[f64; 2]> = (0..60)
+            .map(|i| [i as f64 * 10.0, if i % 2 == 0 { 6.0 } else { -6.0 }])
+            .collect();
+        let mut truth = truth_start;
+        let (dt, v) = (0.05, 5.0);
+        let mut outside = 0;
+        let steps = 2000;
+        for step in 0..steps {
+            truth[0] += v * dt;
+            ekf.predict(v + rng.gauss(0.05), rng.gauss(0.01), dt);
+            if step % 2 == 0 {
+                for p in &poles {
+                    let (dx, dy) = (p[0] - truth[0], p[1] - truth[1]);
+                    let r = dx.hypot(dy);
+                    if r < 30.0 {
+                        ekf.update(*p, r + rng.gauss(0.05), dy.atan2(dx) + rng.gauss(0.005));
+                    }
+                }
+            }
+            let e = [ekf.x[0] - truth[0], ekf.x[1] - truth[1]];
+            let (a, b, d) = (ekf.p[0][0], ekf.p[0][1], ekf.p[1][1]);
+            let det = a * d - b * b;
+            let nees = (d * e[0] * e[0] - 2.0 * b * e[0] * e[1] + a * e[1] * e[1]) / det;
+            if nees > 11.8 {
+                outside += 1; // outside the 99.7 % ellipse
+            }
+            assert!(ekf.position_sigma() < 0.3);
+        }
+        assert!(outside < steps / 50, "{outside}");
+    }
+
+    #[test]
+    fn the_gate_rejects_a_wild_observation() {
+        let mut ekf = Ekf::new([0.0, 0.0, 0.0], EkfParams::default());
+        assert!(!ekf.update([10.0, 0.0], 25.0, 0.0));
+        assert_eq!(ekf.x, [0.0, 0.0, 0.0]);
+    }
+}

@@ -1,0 +1,572 @@
+//! How far can a map be pruned before localisation breaks? The paper's evaluation
+//! (Berrio et al., Section IV, Fig. "Localisation covariance versus feature drop rate"):
+//! drop the lowest-scoring fraction of the map, localise held-out drives with an EKF that
+//! uses only the landmarks kept, and record the largest position uncertainty reached.
+//!
+//! Pure computation: held-out drives come in as [`Drive`]s (events in stamp order, landmark
+//! indices into the evaluation map); the CLI reads them from bags. Every scorer ranks the
+//! same map: our score, the baseline (distance driven while observing, Dymczyk et al., the
+//! paper's comparison) and random orders (averaged over seeds).
+
+pub mod ekf;
+
+use crate::model::select::{select, PruneMode};
+use crate::sim::rng::Rng;
+use ekf::{Ekf, EkfParams};
+use serde::Serialize;
+
+/// One event of a held-out drive.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Event {
+    /// Odometry: forward speed (m/s) and yaw rate (rad/s) at time t (seconds).
+    Odom {
+        /// Seconds.
+        t: f64,
+        /// m/s.
+        v: f64,
+        /// rad/s.
+        omega: f64,
+    },
+    /// The matched detections of one scan: (landmark index, range m, bearing rad).
+    Scan {
+        /// Seconds.
+        t: f64,
+        /// Observations.
+        obs: Vec<(u32, f64, f64)>,
+    },
+    /// The true position at time t.
+    Truth {
+        /// Seconds.
+        t: f64,
+        /// Metres.
+        x: f64,
+        /// Metres.
+        y: f64,
+    },
+}
+
+impl Event {
+    /// The event's time.
+    pub fn t(&self) -> f64 {
+        match self {
+            Event::Odom { t, .. } | Event::Scan { t, .. } | Event::Truth { t, .. } => *t,
+        }
+    }
+}
+
+/// A held-out drive, ready for the filter.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Drive {
+    /// Its name (the bag's).
+    pub name: String,
+    /// Where the filter starts: the first ground-truth pose (or the localiser's).
+    pub initial: [f64; 3],
+    /// Events in time order.
+    pub events: Vec<Event>,
+}
+
+/// What one filter run gave.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct DriveMetrics {
+    /// max over time of sqrt(largest eigenvalue of the 2x2 position covariance), metres.
+    pub sigma_max_m: f64,
+    /// Position RMSE against the ground truth (NaN without ground truth), metres.
+    pub rmse_m: f64,
+    /// Largest position error (NaN without ground truth), metres.
+    pub max_error_m: f64,
+    /// Observations used by the filter.
+    pub updates: u64,
+}
+
+/// Runs the filter over `drive` with the landmarks `kept` (indexed like `positions`).
+pub fn localise(
+    drive: &Drive,
+    positions: &[[f64; 2]],
+    kept: &[bool],
+    params: &EkfParams,
+) -> DriveMetrics {
+    let mut ekf = Ekf::new(drive.initial, *params);
+    let mut sigma_max = ekf.position_sigma();
+    let (mut se, mut count, mut max_error) = (0.0, 0usize, 0.0f64);
+    let mut updates = 0;
+    // The odometry in force since the last event (a zero-order hold).
+    let (mut last_t, mut v, mut omega) = (None::<f64>, 0.0, 0.0);
+    for event in &drive.events {
+        let t = event.t();
+        if let Some(t0) = last_t {
+            ekf.predict(v, omega, t - t0);
+        }
+        last_t = Some(last_t.map_or(t, |t0: f64| t0.max(t)));
+        match event {
+            Event::Odom {
+                v: vm, omega: wm, ..
+            } => {
+                v = *vm;
+                omega = *wm;
+            }
+            Event::Scan { obs, .. } => {
+                for &(i, range, bearing) in obs {
+                    let i = i as usize;
+                    if i < kept.len() && kept[i] && ekf.update(positions[i], range, bearing) {
+                        updates += 1;
+                    }
+                }
+            }
+            Event::Truth { x, y, .. } => {
+                let e = (ekf.x[0] - x).hypot(ekf.x[1] - y);
+                se += e * e;
+                count += 1;
+                max_error = max_error.max(e);
+            }
+        }
+        sigma_max = sigma_max.max(ekf.position_sigma());
+    }
+    let (rmse, max_error) = if count > 0 {
+        ((se / count as f64).sqrt(), max_error)
+    } else {
+        (f64::NAN, f64::NAN)
+    };
+    DriveMetrics {
+        sigma_max_m: sigma_max,
+        rmse_m: rmse,
+        max_error_m: max_error,
+        updates,
+    }
+}
+
+/// Which order to prune in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ScorerKind {
+    /// The fitted score model.
+    Score,
+    /// Distance driven while observing (Dymczyk et al.).
+    Baseline,
+    /// Uniformly random orders, one per seed.
+    Random,
+}
+
+impl ScorerKind {
+    /// `score`, `baseline`, `random`.
+    pub fn name(self) -> &'static str {
+        match self {
+            ScorerKind::Score => "score",
+            ScorerKind::Baseline => "baseline",
+            ScorerKind::Random => "random",
+        }
+    }
+
+    /// Parses a comma-separated list (`score,baseline,random`).
+    pub fn parse_list(text: &str) -> Result<Vec<ScorerKind>, String> {
+        let mut out = Vec::new();
+        for part in text.split(',').map(str::trim).filter(|p| !p.is_empty()) {
+            let k = match part {
+                "score" => ScorerKind::Score,
+                "baseline" => ScorerKind::Baseline,
+                "random" => ScorerKind::Random,
+                other => {
+                    return Err(format!(
+                        "unknown scorer '{other}' (expected score, baseline or random)"
+                    ))
+                }
+            };
+            if !out.contains(&k) {
+                out.push(k);
+            }
+        }
+        if out.is_empty() {
+            return Err("no scorer given".into());
+        }
+        Ok(out)
+    }
+}
+
+/// Parses drop rates: `start:stop:step` (stop included) or a comma-separated list; every
+/// rate in [0, 1). Returned sorted, without duplicates.
+pub fn parse_drop_rates(text: &str) -> Result<Vec<f64>, String> {
+    let number = |s: &str| -> Result<f64, String> {
+        s.trim()
+            .parse::<f64>()
+            .ok()
+            .filter(|v| v.is_finite())
+            .ok_or_else(|| format!("'{}' is not a number", s.trim()))
+    };
+    let mut rates = if text.contains(':') {
+        let parts: Vec<&str> = text.split(':').collect();
+        if parts.len() != 3 {
+            return Err(format!(
+                "'{text}': expected start:stop:step (e.g. 0:0.95:0.05) or a list (0,0.2,0.5)"
+            ));
+        }
+        let (a, b, step) = (number(parts[0])?, number(parts[1])?, number(parts[2])?);
+        if step <= 0.0 {
+            return Err(format!("'{text}': the step must be positive"));
+        }
+        if b < a {
+            return Err(format!("'{text}': stop is below start"));
+        }
+        let n = ((b - a) / step + 1e-9).floor() as usize;
+        if n > 10_000 {
+            return Err(format!("'{text}': more than 10000 rates"));
+        }
+        // Rounded to 1e-9 so that 0.1 * 3 reads as 0.3 in the tables.
+        (0..=n)
+            .map(|i| ((a + step * i as f64) * 1e9).round() / 1e9)
+            .collect::<Vec<f64>>()
+    } else {
+        text.split(',')
+            .filter(|p| !p.trim().is_empty())
+            .map(number)
+            .collect::<Result<Vec<f64>, String>>()?
+    };
+    if rates.is_empty() {
+        return Err("no drop rate given".into());
+    }
+    if let Some(bad) = rates.iter().find(|r| !(0.0..1.0).contains(*r)) {
+        return Err(format!("drop rate {bad} is outside [0, 1)"));
+    }
+    rates.sort_by(f64::total_cmp);
+    rates.dedup();
+    Ok(rates)
+}
+
+/// What to sweep.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SweepConfig {
+    /// Drop rates, ascending.
+    pub drop_rates: Vec<f64>,
+    /// Scorers.
+    pub scorers: Vec<ScorerKind>,
+    /// Random orders to average over.
+    pub seeds: u32,
+    /// A drive fails when sigma_max exceeds this, metres.
+    pub sigma_fail_m: f64,
+    /// ... or the position error exceeds this, metres.
+    pub error_fail_m: f64,
+    /// The filter.
+    pub ekf: EkfParams,
+    /// Worker threads.
+    pub threads: usize,
+}
+
+impl Default for SweepConfig {
+    fn default() -> Self {
+        SweepConfig {
+            drop_rates: (0..20).map(|i| i as f64 * 0.05).collect(),
+            scorers: vec![ScorerKind::Score, ScorerKind::Baseline, ScorerKind::Random],
+            seeds: 10,
+            sigma_fail_m: 1.0,
+            error_fail_m: 2.0,
+            ekf: EkfParams::default(),
+            threads: 2,
+        }
+    }
+}
+
+/// The evaluation map: every landmark with its position and the two scores.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EvalMap {
+    /// Landmark ids.
+    pub ids: Vec<u64>,
+    /// Map positions.
+    pub positions: Vec<[f64; 2]>,
+    /// Our score.
+    pub score: Vec<f64>,
+    /// The baseline's.
+    pub baseline: Vec<f64>,
+}
+
+/// One row of eval.csv.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Row {
+    /// The scorer.
+    pub scorer: ScorerKind,
+    /// The fraction of the map dropped.
+    pub drop_rate: f64,
+    /// The held-out drive.
+    pub bag: String,
+    /// Landmarks kept.
+    pub kept: usize,
+    /// sigma_max (the mean over the seeds for random).
+    pub sigma_max_m: f64,
+    /// RMSE (the mean over the seeds for random).
+    pub rmse_m: f64,
+    /// Largest position error (the mean over the seeds for random).
+    pub max_error_m: f64,
+    /// 1 when the drive failed, 0 when not; for random the fraction of seeds that failed.
+    pub failed: f64,
+}
+
+/// The result of a sweep.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Sweep {
+    /// Per scorer, drop rate and drive.
+    pub rows: Vec<Row>,
+    /// Per scorer: the first drop rate at which any drive fails (1.0 when none does up to
+    /// the largest rate tried); for random the mean over the seeds.
+    pub failure_drop_rate: Vec<(ScorerKind, f64)>,
+    /// Random's failure drop rate per seed.
+    pub random_failure_rates: Vec<f64>,
+}
+
+impl Sweep {
+    /// The failure drop rate of `scorer`, if swept.
+    pub fn failure(&self, scorer: ScorerKind) -> Option<f64> {
+        self.failure_drop_rate
+            .iter()
+            .find(|(k, _)| *k == scorer)
+            .map(|(_, r)| *r)
+    }
+
+    /// The largest sigma_max over the drives of `scorer` at `drop_rate`.
+    pub fn sigma_max(&self, scorer: ScorerKind, drop_rate: f64) -> Option<f64> {
+        self.rows
+            .iter()
+            .filter(|r| r.scorer == scorer && r.drop_rate == drop_rate)
+            .map(|r| r.sigma_max_m)
+            .reduce(f64::max)
+    }
+}
+
+/// Whether a run fails the localisation criteria.
+pub fn failed(m: &DriveMetrics, config: &SweepConfig) -> bool {
+    m.sigma_max_m > config.sigma_fail_m || m.max_error_m > config.error_fail_m
+}
+
+/// The kept set that drops the lowest-scoring `rate` of the map (select.rs's drop fraction).
+pub fn kept_for(scores: &[f64], ids: &[u64], rate: f64) -> Vec<bool> {
+    select(scores, ids, PruneMode::DropFraction(rate), 0.0)
+        .map(|s| s.kept)
+        .unwrap_or_else(|_| vec![true; scores.len()])
+}
+
+/// Random scores for seed `k` (a uniformly random order).
+pub fn random_scores(n: usize, seed: u32) -> Vec<f64> {
+    let mut rng = Rng::fork(0x8A2D_0000 + seed as u64, n as u64);
+    (0..n).map(|_| rng.uniform()).collect()
+}
+
+/// Runs every (scorer, seed, drop rate) over every drive, on `config.threads` threads.
+pub fn sweep(map: &EvalMap, drives: &[Drive], config: &SweepConfig) -> Sweep {
+    // Jobs: (scorer, seed) orders, each over every rate and drive.
+    let mut orders: Vec<(ScorerKind, u32, Vec<f64>)> = Vec::new();
+    for &k in &config.scorers {
+        match k {
+            ScorerKind::Score => orders.push((k, 0, map.score.clone())),
+            ScorerKind::Baseline => orders.push((k, 0, map.baseline.clone())),
+            ScorerKind::Random => {
+                for s in 0..config.seeds.max(1) {
+                    orders.push((k, s, random_scores(map.ids.len(), s)));
+                }
+            }
+        }
+    }
+    let jobs: Vec<(usize, usize)> = (0..orders.len())
+        .flat_map(|o| (0..config.drop_rates.len()).map(move |r| (o, r)))
+        .collect();
+    let run = |&(o, r): &(usize, usize)| -> (usize, Vec<DriveMetrics>) {
+        let kept = kept_for(&orders[o].2, &map.ids, config.drop_rates[r]);
+        let metrics = drives
+            .iter()
+            .map(|d| localise(d, &map.positions, &kept, &config.ekf))
+            .collect();
+        (kept.iter().filter(|k| **k).count(), metrics)
+    };
+    let results: Vec<(usize, Vec<DriveMetrics>)> = parallel_map(&jobs, config.threads, run);
+    let at = |o: usize, r: usize| &results[o * config.drop_rates.len() + r];
+
+    // Per order: the first failing rate.
+    let first_failure = |o: usize| -> f64 {
+        (0..config.drop_rates.len())
+            .find(|&r| at(o, r).1.iter().any(|m| failed(m, config)))
+            .map_or(1.0, |r| config.drop_rates[r])
+    };
+    let mut rows = Vec::new();
+    let mut failure_drop_rate = Vec::new();
+    let mut random_failure_rates = Vec::new();
+    for &k in &config.scorers {
+        let members: Vec<usize> = (0..orders.len()).filter(|&o| orders[o].0 == k).collect();
+        for (r, &rate) in config.drop_rates.iter().enumerate() {
+            for (d, drive) in drives.iter().enumerate() {
+                let n = members.len() as f64;
+                let mean = |f: &dyn Fn(&DriveMetrics) -> f64| {
+                    members.iter().map(|&o| f(&at(o, r).1[d])).sum::<f64>() / n
+                };
+                rows.push(Row {
+                    scorer: k,
+                    drop_rate: rate,
+                    bag: drive.name.clone(),
+                    kept: at(members[0], r).0,
+                    sigma_max_m: mean(&|m| m.sigma_max_m),
+                    rmse_m: mean(&|m| m.rmse_m),
+                    max_error_m: mean(&|m| m.max_error_m),
+                    failed: mean(&|m| failed(m, config) as u8 as f64),
+                });
+            }
+        }
+        let rates: Vec<f64> = members.iter().map(|&o| first_failure(o)).collect();
+        failure_drop_rate.push((k, rates.iter().sum::<f64>() / rates.len() as f64));
+        if k == ScorerKind::Random {
+            random_failure_rates = rates;
+        }
+    }
+    Sweep {
+        rows,
+        failure_drop_rate,
+        random_failure_rates,
+    }
+}
+
+/// `f` over `items` on up to `threads` scoped threads; results in item order.
+pub fn parallel_map<T: Sync, R: Send>(
+    items: &[T],
+    threads: usize,
+    f: impl Fn(&T) -> R + Sync,
+) -> Vec<R> {
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let threads = threads.clamp(1, items.len().max(1));
+    let mut parts: Vec<Vec<(usize, R)>> = std::thread::scope(|scope| {
+        let workers: Vec<_> = (0..threads)
+            .map(|_| {
+                scope.spawn(|| {
+                    let mut out = Vec::new();
+                    loop {
+                        let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                        if i >= items.len() {
+                            break out;
+                        }
+                        out.push((i, f(&items[i])));
+                    }
+                })
+            })
+            .collect();
+        workers
+            .into_iter()
+            .map(|w| w.join().expect("an evaluation worker panicked"))
+            .collect()
+    });
+    let mut all: Vec<(usize, R)> = parts.drain(..).flatten().collect();
+    all.sort_by_key(|(i, _)| *i);
+    all.into_iter().map(|(_, r)| r).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn drop_rates_parse_and_refuse_bad_input() {
+        let r = parse_drop_rates("0:0.95:0.05").unwrap();
+        assert_eq!(r.len(), 20);
+        assert_eq!(r[3], 0.15);
+        assert_eq!(r[19], 0.95);
+        assert_eq!(parse_drop_rates("0.5, 0.1,0.5").unwrap(), vec![0.1, 0.5]);
+        for bad in [
+            "",
+            "0:1",
+            "0:0.5:0",
+            "0.5:0.1:0.1",
+            "x",
+            "0,1.0",
+            "-0.1",
+            "0:1:0.5",
+        ] {
+            assert!(parse_drop_rates(bad).is_err(), "{bad}");
+        }
+        assert_eq!(
+            ScorerKind::parse_list("score,random").unwrap(),
+            vec![ScorerKind::Score, ScorerKind::Random]
+        );
+        assert!(ScorerKind::parse_list("score,best").is_err());
+    }
+
+    /// A straight road with poles every 10 m; a dense half and a sparse half.
+    fn road() -> (EvalMap, Drive) {
+        let mut positions = Vec::new();
+        for i in 0..30 {
+            positions.push([i as f64 * 5.0, if i % 2 == 0 { 5.0 } else { -5.0 }]);
+        }
+        for i in 0..5 {
+            positions.push([150.0 + i as f64 * 30.0, 5.0]);
+        }
+        let n = positions.len();
+        let mut events = Vec::new();
+        let (dt, v) = (0.05, 5.0);
+        for step in 0..1200 {
+            let t = step as f64 * dt;
+            let x = v * t;
+            events.push(Event::Odom { t, v, omega: 0.0 });
+            events.push(Event::Truth { t, x, y: 0.0 });
+            if step % 2 == 0 {
+                let obs = positions
+                    .iter()
+                    .enumerate()
+                    .filter_map(|(i, p)| {
+                        let (dx, dy) = (p[0] - x, p[1]);
+                        let r = dx.hypot(dy);
+                        (r < 30.0).then(|| (i as u32, r, dy.atan2(dx)))
+                    })
+                    .collect();
+                events.push(Event::Scan { t, obs });
+            }
+        }
+        // The score favours the sparse poles; the baseline is the reverse.
+        let score = (0..n)
+            .map(|i| if i >= 30 { 2.0 } else { i as f64 / 30.0 })
+            .collect();
+        let baseline = (0..n).map(|i| -(i as f64)).collect();
+        (
+            EvalMap {
+                ids: (0..n as u64).collect(),
+                positions,
+                score,
+                baseline,
+            },
+            Drive {
+                name: "road".into(),
+                initial: [0.0, 0.0, 0.0],
+                events,
+            },
+        )
+    }
+
+    #[test]
+    fn keeping_the_sparse_landmarks_survives_more_pruning() {
+        let (map, drive) = road();
+        let all = localise(
+            &drive,
+            &map.positions,
+            &vec![true; map.ids.len()],
+            &EkfParams::default(),
+        );
+        assert!(all.sigma_max_m < 0.3 && all.rmse_m < 0.1, "{all:?}");
+        let none = localise(
+            &drive,
+            &map.positions,
+            &vec![false; map.ids.len()],
+            &EkfParams::default(),
+        );
+        assert!(none.sigma_max_m > 1.0, "{none:?}");
+        let config = SweepConfig {
+            drop_rates: parse_drop_rates("0:0.9:0.1").unwrap(),
+            seeds: 3,
+            ..SweepConfig::default()
+        };
+        let sweep = sweep(&map, &[drive], &config);
+        let score = sweep.failure(ScorerKind::Score).unwrap();
+        let baseline = sweep.failure(ScorerKind::Baseline).unwrap();
+        assert!(score > baseline, "{score} vs {baseline}");
+        assert_eq!(sweep.rows.len(), 3 * 10);
+        assert_eq!(sweep.random_failure_rates.len(), 3);
+        // Thread count does not change the result.
+        let one = super::sweep(
+            &map,
+            &[road().1],
+            &SweepConfig {
+                threads: 1,
+                ..config
+            },
+        );
+        assert_eq!(one, sweep);
+    }
+}

@@ -1,0 +1,144 @@
+//! The built-in data set: a simulated campus driven once a week for half a year, like the
+//! paper's (Berrio et al., Section IV: a 500 m loop, a VLP-16 detecting poles and corners, a
+//! prior map from a single drive, weekly drives for six months, construction works).
+//!
+//! Pure and deterministic for a seed: [`world`] lays out the route and the objects,
+//! [`drive`] simulates one week's drive (truth, detector, odometry, the localiser's pose and
+//! its data association), [`rng`] is the seeded generator. Writing bags is the CLI's job
+//! (`map_scorer simulate`).
+
+pub mod drive;
+pub mod rng;
+pub mod world;
+
+pub use drive::{associate, DriveLog, DriveParams, MapLandmark};
+pub use world::{Kind, World, WorldParams};
+
+/// What to simulate.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SimConfig {
+    /// Seed of everything.
+    pub seed: u64,
+    /// Drives, one a week, from week 0 (the mapping drive).
+    pub weeks: u32,
+    /// The last this many weeks are held out for evaluation.
+    pub heldout: u32,
+    /// World layout.
+    pub world: WorldParams,
+    /// Vehicle and sensors.
+    pub drive: DriveParams,
+}
+
+/// The default seed (the demo's).
+pub const DEFAULT_SEED: u64 = 7;
+
+impl Default for SimConfig {
+    fn default() -> Self {
+        SimConfig {
+            seed: DEFAULT_SEED,
+            weeks: 26,
+            heldout: 4,
+            world: WorldParams::default(),
+            drive: DriveParams::default(),
+        }
+    }
+}
+
+/// A configuration that cannot be simulated.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{0}")]
+pub struct SimConfigError(pub String);
+
+impl SimConfig {
+    /// A config for `weeks` and `heldout`, with the construction week in the middle of the
+    /// training weeks.
+    pub fn new(seed: u64, weeks: u32, heldout: u32) -> Result<SimConfig, SimConfigError> {
+        let mut c = SimConfig {
+            seed,
+            weeks,
+            heldout,
+            ..SimConfig::default()
+        };
+        c.world.construction_week = (1 + c.training_weeks().len() as u32 / 2).max(1);
+        c.validate()?;
+        Ok(c)
+    }
+
+    /// Checks the week counts.
+    pub fn validate(&self) -> Result<(), SimConfigError> {
+        if self.weeks < 3 {
+            return Err(SimConfigError(format!(
+                "--weeks must be at least 3 (a mapping drive, training and held-out weeks), got {}",
+                self.weeks
+            )));
+        }
+        if self.heldout < 1 || self.heldout + 2 > self.weeks {
+            return Err(SimConfigError(format!(
+                "--heldout must lie in 1..={} for {} weeks (week 0 maps, at least one week trains), got {}",
+                self.weeks - 2,
+                self.weeks,
+                self.heldout
+            )));
+        }
+        Ok(())
+    }
+
+    /// Weeks 1 .. weeks - heldout: the training sessions.
+    pub fn training_weeks(&self) -> std::ops::Range<u32> {
+        1..self.weeks.saturating_sub(self.heldout)
+    }
+
+    /// The held-out weeks.
+    pub fn heldout_weeks(&self) -> std::ops::Range<u32> {
+        self.weeks.saturating_sub(self.heldout)..self.weeks
+    }
+}
+
+/// A simulated campus: the world, its mapping drive and the prior map built from it.
+#[derive(Debug, Clone)]
+pub struct Simulation {
+    /// The configuration.
+    pub config: SimConfig,
+    /// The world.
+    pub world: World,
+    /// The prior map (from week 0).
+    pub map: Vec<MapLandmark>,
+}
+
+/// One drive with the localiser's matches against the prior map.
+#[derive(Debug, Clone)]
+pub struct Week {
+    /// The drive.
+    pub log: DriveLog,
+    /// Per scan, the associations (landmark index into the map, detection).
+    pub matches: Vec<Vec<drive::Association>>,
+}
+
+impl Simulation {
+    /// Lays out the world and builds the prior map from the mapping drive.
+    pub fn new(config: SimConfig) -> Simulation {
+        let world = World::generate(config.seed, config.world.clone());
+        let mapping = drive::drive(&world, 0, config.seed, &config.drive);
+        let map = drive::prior_map(&world, &mapping, config.seed);
+        Simulation { config, world, map }
+    }
+
+    /// The drive of `week` and its matches.
+    pub fn week(&self, week: u32) -> Week {
+        let log = drive::drive(&self.world, week, self.config.seed, &self.config.drive);
+        let matches = log
+            .scans
+            .iter()
+            .map(|scan| {
+                associate(
+                    &self.map,
+                    &log.localiser[scan.pose_index],
+                    scan,
+                    self.config.drive.gate_m,
+                    self.config.drive.range_max,
+                )
+            })
+            .collect();
+        Week { log, matches }
+    }
+}
