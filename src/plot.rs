@@ -78,7 +78,8 @@ impl Canvas {
     }
 
     /// A line `width` pixels wide; `dash` > 0 draws dashes of that many pixels.
-    pub fn line(&mut self, x0: f64, y0: f64, x1: f64, y1: f64, c: Rgb, width: usize, dash: usize) {
+    pub fn line(&mut self, from: (f64, f64), to: (f64, f64), c: Rgb, width: usize, dash: usize) {
+        let ((x0, y0), (x1, y1)) = (from, to);
         if !(x0.is_finite() && y0.is_finite() && x1.is_finite() && y1.is_finite()) {
             return;
         }
@@ -221,8 +222,8 @@ impl Axes {
         let [l, t, r, b] = self.rect;
         for x in nice_ticks(self.x[0], self.x[1], 6) {
             let p = self.px(x);
-            c.line(p, t, p, b, [235, 235, 235], 1, 0);
-            c.line(p, b, p, b + 4.0, colour::BLACK, 1, 0);
+            c.line((p, t), (p, b), [235, 235, 235], 1, 0);
+            c.line((p, b), (p, b + 4.0), colour::BLACK, 1, 0);
             let s = tick_label(x);
             c.text(
                 p - Canvas::text_width(&s, 1) / 2.0,
@@ -234,8 +235,8 @@ impl Axes {
         }
         for y in nice_ticks(self.y[0], self.y[1], 5) {
             let p = self.py(y);
-            c.line(l, p, r, p, [235, 235, 235], 1, 0);
-            c.line(l - 4.0, p, l, p, colour::BLACK, 1, 0);
+            c.line((l, p), (r, p), [235, 235, 235], 1, 0);
+            c.line((l - 4.0, p), (l, p), colour::BLACK, 1, 0);
             let s = tick_label(y);
             c.text(
                 l - 7.0 - Canvas::text_width(&s, 1),
@@ -245,10 +246,10 @@ impl Axes {
                 1,
             );
         }
-        c.line(l, t, r, t, colour::BLACK, 1, 0);
-        c.line(l, b, r, b, colour::BLACK, 1, 0);
-        c.line(l, t, l, b, colour::BLACK, 1, 0);
-        c.line(r, t, r, b, colour::BLACK, 1, 0);
+        c.line((l, t), (r, t), colour::BLACK, 1, 0);
+        c.line((l, b), (r, b), colour::BLACK, 1, 0);
+        c.line((l, t), (l, b), colour::BLACK, 1, 0);
+        c.line((r, t), (r, b), colour::BLACK, 1, 0);
         let mid = 0.5 * (l + r);
         c.text(
             mid - Canvas::text_width(title, 2) / 2.0,
@@ -280,10 +281,8 @@ impl Axes {
             let ((x0, y0), (x1, y1)) = (w[0], w[1]);
             if [x0, y0, x1, y1].iter().all(|v| v.is_finite()) {
                 c.line(
-                    self.px(x0),
-                    self.py(y0),
-                    self.px(x1),
-                    self.py(y1),
+                    (self.px(x0), self.py(y0)),
+                    (self.px(x1), self.py(y1)),
                     col,
                     width,
                     dash,
@@ -296,7 +295,7 @@ impl Axes {
     pub fn vline(&self, c: &mut Canvas, x: f64, col: Rgb, dash: usize) {
         let p = self.px(x);
         if p >= self.rect[0] && p <= self.rect[2] {
-            c.line(p, self.rect[1], p, self.rect[3], col, 2, dash);
+            c.line((p, self.rect[1]), (p, self.rect[3]), col, 2, dash);
         }
     }
 
@@ -304,7 +303,7 @@ impl Axes {
     pub fn hline(&self, c: &mut Canvas, y: f64, col: Rgb, dash: usize) {
         let p = self.py(y);
         if p >= self.rect[1] && p <= self.rect[3] {
-            c.line(self.rect[0], p, self.rect[2], p, col, 2, dash);
+            c.line((self.rect[0], p), (self.rect[2], p), col, 2, dash);
         }
     }
 }
@@ -344,10 +343,8 @@ pub fn legend(c: &mut Canvas, axes: &Axes, entries: &[(&str, Rgb, bool)]) {
     for (i, (label, col, dashed)) in entries.iter().enumerate() {
         let y = y0 + 10.0 + 14.0 * i as f64;
         c.line(
-            x0 + 6.0,
-            y,
-            x0 + 26.0,
-            y,
+            (x0 + 6.0, y),
+            (x0 + 26.0, y),
             *col,
             2,
             if *dashed { 4 } else { 0 },
@@ -494,7 +491,7 @@ fn axes_draw_small(c: &mut Canvas, axes: &Axes, title: &str) {
     let [l, t, r, b] = axes.rect;
     for x in nice_ticks(axes.x[0], axes.x[1], 4) {
         let p = axes.px(x);
-        c.line(p, b, p, b + 3.0, colour::BLACK, 1, 0);
+        c.line((p, b), (p, b + 3.0), colour::BLACK, 1, 0);
         let s = tick_label(x);
         c.text(
             p - Canvas::text_width(&s, 1) / 2.0,
@@ -506,7 +503,7 @@ fn axes_draw_small(c: &mut Canvas, axes: &Axes, title: &str) {
     }
     for y in nice_ticks(axes.y[0], axes.y[1], 4) {
         let p = axes.py(y);
-        c.line(l - 3.0, p, l, p, colour::BLACK, 1, 0);
+        c.line((l - 3.0, p), (l, p), colour::BLACK, 1, 0);
         let s = tick_label(y);
         c.text(
             l - 6.0 - Canvas::text_width(&s, 1),
@@ -516,10 +513,10 @@ fn axes_draw_small(c: &mut Canvas, axes: &Axes, title: &str) {
             1,
         );
     }
-    c.line(l, t, r, t, colour::BLACK, 1, 0);
-    c.line(l, b, r, b, colour::BLACK, 1, 0);
-    c.line(l, t, l, b, colour::BLACK, 1, 0);
-    c.line(r, t, r, b, colour::BLACK, 1, 0);
+    c.line((l, t), (r, t), colour::BLACK, 1, 0);
+    c.line((l, b), (r, b), colour::BLACK, 1, 0);
+    c.line((l, t), (l, b), colour::BLACK, 1, 0);
+    c.line((r, t), (r, b), colour::BLACK, 1, 0);
     c.text(
         0.5 * (l + r) - Canvas::text_width(title, 1) / 2.0,
         t - 16.0,

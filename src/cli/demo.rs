@@ -340,11 +340,14 @@ fn measure(snapshot: &Snapshot, truth: &HashMap<u64, (Kind, Option<u32>)>) -> De
     }
 }
 
-/// Per removed landmark, per training week: (label, score, kept) after that week.
+/// (label, score, kept) of one landmark after one week.
+type WeekValue = (f64, f64, bool);
+
+/// Per removed landmark, per training week: its values after that week.
 struct History {
     weeks: Vec<u32>,
     construction_week: Option<u32>,
-    rows: Vec<(u64, Vec<(f64, f64, bool)>)>,
+    rows: Vec<(u64, Vec<WeekValue>)>,
 }
 
 fn removed_history(
@@ -362,8 +365,7 @@ fn removed_history(
         .map(|(id, _)| *id)
         .collect();
     ids.sort_unstable();
-    let mut rows: Vec<(u64, Vec<(f64, f64, bool)>)> =
-        ids.iter().map(|id| (*id, Vec::new())).collect();
+    let mut rows: Vec<(u64, Vec<WeekValue>)> = ids.iter().map(|id| (*id, Vec::new())).collect();
     let mut weeks = Vec::new();
     for k in 1..=sessions.len() {
         let (core, _) = Core::restore(params.core.clone(), landmarks.clone(), &sessions[..k])?;

@@ -51,6 +51,31 @@ fn wrap(a: f64) -> f64 {
     (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI
 }
 
+/// The matrix product A B.
+fn mul<const N: usize, const K: usize, const M: usize>(
+    a: &[[f64; K]; N],
+    b: &[[f64; M]; K],
+) -> [[f64; M]; N] {
+    let mut out = [[0.0; M]; N];
+    for (i, row) in out.iter_mut().enumerate() {
+        for (j, v) in row.iter_mut().enumerate() {
+            *v = (0..K).map(|k| a[i][k] * b[k][j]).sum();
+        }
+    }
+    out
+}
+
+/// The transpose.
+fn transpose<const N: usize, const M: usize>(a: &[[f64; M]; N]) -> [[f64; N]; M] {
+    let mut out = [[0.0; N]; M];
+    for (i, row) in a.iter().enumerate() {
+        for (j, v) in row.iter().enumerate() {
+            out[j][i] = *v;
+        }
+    }
+    out
+}
+
 impl Ekf {
     /// A filter at `pose` with the initial uncertainty.
     pub fn new(pose: [f64; 3], params: EkfParams) -> Ekf {
@@ -77,18 +102,7 @@ impl Ekf {
             [0.0, 1.0, v * dt * c],
             [0.0, 0.0, 1.0],
         ];
-        let mut fp = [[0.0; 3]; 3];
-        for i in 0..3 {
-            for j in 0..3 {
-                fp[i][j] = (0..3).map(|k| f[i][k] * self.p[k][j]).sum();
-            }
-        }
-        let mut p = [[0.0; 3]; 3];
-        for i in 0..3 {
-            for j in 0..3 {
-                p[i][j] = (0..3).map(|k| fp[i][k] * f[j][k]).sum();
-            }
-        }
+        let mut p = mul(&mul(&f, &self.p), &transpose(&f));
         // G = [[c, 0], [s, 0], [0, 1]] on (distance, turn) noise.
         let qd = self.params.speed_noise.powi(2) * dt;
         let qw = self.params.yaw_rate_noise.powi(2) * dt;
@@ -113,18 +127,8 @@ impl Ekf {
         let innovation = [range - r, wrap(bearing - (dy.atan2(dx) - self.x[2]))];
         let h = [[-dx / r, -dy / r, 0.0], [dy / q, -dx / q, -1.0]];
         // S = H P H^T + R
-        let mut hp = [[0.0; 3]; 2];
-        for i in 0..2 {
-            for j in 0..3 {
-                hp[i][j] = (0..3).map(|k| h[i][k] * self.p[k][j]).sum();
-            }
-        }
-        let mut s = [[0.0; 2]; 2];
-        for i in 0..2 {
-            for j in 0..2 {
-                s[i][j] = (0..3).map(|k| hp[i][k] * h[j][k]).sum();
-            }
-        }
+        let hp = mul(&h, &self.p);
+        let mut s = mul(&hp, &transpose(&h));
         s[0][0] += self.params.range_sd.powi(2);
         s[1][1] += self.params.bearing_sd.powi(2);
         let det = s[0][0] * s[1][1] - s[0][1] * s[1][0];
@@ -141,36 +145,28 @@ impl Ekf {
             return false;
         }
         // K = P H^T S^-1 = (H P)^T S^-1
-        let mut k = [[0.0; 2]; 3];
-        for i in 0..3 {
-            for j in 0..2 {
-                k[i][j] = (0..2).map(|m| hp[m][i] * si[m][j]).sum();
-            }
-        }
-        for i in 0..3 {
-            self.x[i] += k[i][0] * innovation[0] + k[i][1] * innovation[1];
+        let k = mul(&transpose(&hp), &si);
+        for (x, gain) in self.x.iter_mut().zip(&k) {
+            *x += gain[0] * innovation[0] + gain[1] * innovation[1];
         }
         self.x[2] = wrap(self.x[2]);
         // Joseph form, P = (I - K H) P (I - K H)^T + K R K^T, keeps P symmetric positive.
+        let kh = mul(&k, &h);
         let mut a = [[0.0; 3]; 3];
-        for i in 0..3 {
-            for j in 0..3 {
-                a[i][j] = (i == j) as u8 as f64 - (0..2).map(|m| k[i][m] * h[m][j]).sum::<f64>();
+        for (i, row) in a.iter_mut().enumerate() {
+            for (j, v) in row.iter_mut().enumerate() {
+                *v = (i == j) as u8 as f64 - kh[i][j];
             }
         }
-        let mut ap = [[0.0; 3]; 3];
-        for i in 0..3 {
-            for j in 0..3 {
-                ap[i][j] = (0..3).map(|m| a[i][m] * self.p[m][j]).sum();
-            }
-        }
-        let (rr, rb) = (self.params.range_sd.powi(2), self.params.bearing_sd.powi(2));
-        let mut p = [[0.0; 3]; 3];
-        for i in 0..3 {
-            for j in 0..3 {
-                p[i][j] = (0..3).map(|m| ap[i][m] * a[j][m]).sum::<f64>()
-                    + k[i][0] * rr * k[j][0]
-                    + k[i][1] * rb * k[j][1];
+        let r = [
+            [self.params.range_sd.powi(2), 0.0],
+            [0.0, self.params.bearing_sd.powi(2)],
+        ];
+        let mut p = mul(&mul(&a, &self.p), &transpose(&a));
+        let krk = mul(&mul(&k, &r), &transpose(&k));
+        for (row, extra) in p.iter_mut().zip(&krk) {
+            for (v, e) in row.iter_mut().zip(extra) {
+                *v += e;
             }
         }
         self.p = p;

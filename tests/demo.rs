@@ -1,0 +1,67 @@
+//! `map_scorer demo` on the default seed: the figures the issue asks it to show, measured in
+//! summary.json. Runs the built binary named by MAP_SCORER_BIN (e.g. the release build) when
+//! set, else the demo in-process.
+
+use serde_json::Value;
+use std::path::PathBuf;
+
+#[test]
+fn the_default_demo_meets_the_issues_thresholds() {
+    let out = std::env::temp_dir().join(format!("map_scorer_demo_{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    match std::env::var_os("MAP_SCORER_BIN") {
+        Some(bin) => {
+            let status = std::process::Command::new(PathBuf::from(bin))
+                .args(["demo", "--out"])
+                .arg(&out)
+                .status()
+                .unwrap();
+            assert!(status.success());
+        }
+        None => {
+            map_scorer::cli::run(["map_scorer", "demo", "--out", out.to_str().unwrap()]).unwrap();
+        }
+    }
+    let s: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let f = |k: &str| {
+        s[k].as_f64()
+            .unwrap_or_else(|| panic!("{k} missing in {s}"))
+    };
+    assert!(f("discard_precision") >= 0.9, "{s}");
+    assert!(f("discard_recall") >= 0.9, "{s}");
+    let removed = f("removed_recall");
+    assert!((0.0..=1.0).contains(&removed));
+    let (full, auto) = (f("sigma_max_full_m"), f("sigma_max_auto_m"));
+    assert!(full > 0.0 && (auto - full).abs() <= 0.1 * full, "{s}");
+    let rate = |k: &str| s["failure_drop_rate"][k].as_f64().unwrap();
+    assert!(rate("score") > rate("baseline"), "{s}");
+    assert!(rate("baseline") > rate("random"), "{s}");
+    let (kept, landmarks) = (f("kept"), f("landmarks"));
+    assert!(kept > 0.0 && kept < landmarks);
+    assert!(f("elapsed_s") > 0.0);
+    for png in [
+        "map.png",
+        "predictors.png",
+        "coefficients.png",
+        "scores.png",
+        "sigma_vs_drop_rate.png",
+    ] {
+        let bytes = std::fs::read(out.join(png)).unwrap();
+        assert_eq!(&bytes[1..4], b"PNG", "{png}");
+        assert!(bytes.len() > 5_000, "{png} looks empty");
+    }
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(report.contains("Removed landmarks, week by week"));
+    assert!(report.contains("removed recall"));
+    // The state holds the 21 training sessions; the evaluation the 4 held-out drives.
+    let sessions = std::fs::read_dir(out.join("state").join("sessions"))
+        .unwrap()
+        .count();
+    assert_eq!(sessions, 21);
+    let eval: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("eval/eval.json")).unwrap())
+            .unwrap();
+    assert_eq!(eval["bags"].as_array().unwrap().len(), 4);
+    let _ = std::fs::remove_dir_all(&out);
+}
