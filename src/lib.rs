@@ -7,7 +7,7 @@
 //!
 //! The crate is one pipeline with many doors (see ARCHITECTURE.md): a pure core fed with
 //! timestamped events, and thin adapters around it (the ROS 2 node, bag replay, the
-//! simulator, the CLI). This release carries the interfaces: [`msgs`], the generated ROS 2
+//! simulator, the CLI). See [`msgs`] for the generated ROS 2
 //! message types with their CDR codec and schemas.
 
 #![deny(missing_docs)]

@@ -282,5 +282,8 @@ fn simulated_bags_replay_with_the_defaults_and_evaluate() {
         h,
     ])
     .unwrap_err();
-    assert!(format!("{e:#}").contains("not a map_scorer state directory"), "{e:#}");
+    assert!(
+        format!("{e:#}").contains("not a map_scorer state directory"),
+        "{e:#}"
+    );
 }

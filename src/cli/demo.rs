@@ -672,6 +672,34 @@ fn report_md(
         history.rows.len(),
         s.removed_recall
     );
+    // How far labels and scores fell from the week before the construction to the last.
+    if let Some(cw) = history.construction_week {
+        if let Some(before) = history.weeks.iter().position(|w| *w + 1 == cw) {
+            let n = history.rows.len().max(1) as f64;
+            let mean = |i: usize, f: fn(&WeekValue) -> f64| {
+                history
+                    .rows
+                    .iter()
+                    .filter_map(|(_, v)| v.get(i).map(f))
+                    .sum::<f64>()
+                    / n
+            };
+            let last = history.weeks.len() - 1;
+            let _ = writeln!(
+                w,
+                "On average their label fell from {:.2} (week {}) to {:.2} (week {}), their score only from \
+                 {:.2} to {:.2}, against an auto threshold of {}: the score follows the label too slowly for \
+                 removals to be caught within the training weeks.\n",
+                mean(before, |x| x.0),
+                history.weeks[before],
+                mean(last, |x| x.0),
+                history.weeks[last],
+                mean(before, |x| x.1),
+                mean(last, |x| x.1),
+                snapshot.summary.threshold.map_or("none".into(), |t| format!("{t:.2}")),
+            );
+        }
+    }
     let _ = write!(w, "| id |");
     for wk in &history.weeks {
         let _ = write!(w, " w{wk} |");

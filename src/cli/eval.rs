@@ -113,8 +113,8 @@ pub fn run(args: Args) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-/// The state's landmarks with our scores (refitted on its sessions, as the pipeline does)
-/// and the baseline's.
+/// The state's landmarks with our scores (model.json's, else refitted on its sessions as the
+/// pipeline does) and the baseline's (distance driven while observing), and the refit.
 pub(crate) fn load_eval_map(state: &Path, params: &Params) -> Result<(EvalMap, Snapshot)> {
     if !state.is_dir() {
         bail!("{}: no such state directory", state.display());
@@ -132,13 +132,25 @@ pub(crate) fn load_eval_map(state: &Path, params: &Params) -> Result<(EvalMap, S
     let (core, _) = Core::restore(params.core.clone(), landmarks, &sessions)?;
     let rows = core.predictors(false);
     let snapshot = score(&rows, &params.model, core.session_count())?;
+    // The scores in force are the ones the pipeline stored in model.json (the state's own
+    // parameters made them); the refit above stands in only where it holds none.
+    let stored: HashMap<u64, f64> = store
+        .model::<serde_json::Value>()?
+        .and_then(|m| m.get("scores").cloned())
+        .and_then(|s| serde_json::from_value::<Vec<(u64, f64, bool)>>(s).ok())
+        .map(|v| v.into_iter().map(|(id, s, _)| (id, s)).collect())
+        .unwrap_or_default();
     let map = EvalMap {
         ids: rows.iter().map(|r| r.id).collect(),
         positions: rows
             .iter()
             .map(|r| [r.position[0], r.position[1]])
             .collect(),
-        score: snapshot.scores.clone(),
+        score: rows
+            .iter()
+            .zip(&snapshot.scores)
+            .map(|(r, s)| stored.get(&r.id).copied().unwrap_or(*s))
+            .collect(),
         baseline: Scorer::baseline_scores(&rows),
     };
     Ok((map, snapshot))
