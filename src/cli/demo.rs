@@ -183,7 +183,7 @@ pub fn run(args: Args) -> Result<ExitCode> {
             sweep_cfg.seeds
         ),
     );
-    let drives = load_drives(&heldout, &map, &params.input.matches_topic)?;
+    let drives = load_drives(&heldout, &map, &params.input)?;
     let result = sweep(&map, &drives, &sweep_cfg);
     write_outputs(&eval_dir, &result, &sweep_cfg, &drives)?;
     let worst = |kept: &[bool]| {

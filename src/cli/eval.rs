@@ -12,7 +12,7 @@ use crate::msgs::geometry_msgs::PoseStamped;
 use crate::msgs::map_scorer_msgs::MatchedLandmarks;
 use crate::msgs::nav_msgs::Odometry;
 use crate::msgs::RosMessage;
-use crate::params::Params;
+use crate::params::{InputParams, Params};
 use crate::pipeline::{score, Snapshot};
 use crate::plot::{self, colour, Series};
 use crate::store::StateStore;
@@ -96,7 +96,7 @@ pub fn run(args: Args) -> Result<ExitCode> {
         args.error_fail,
     )?;
     let (map, _) = load_eval_map(&args.state, &params)?;
-    let drives = load_drives(&args.bags, &map, &params.input.matches_topic)?;
+    let drives = load_drives(&args.bags, &map, &params.input)?;
     eprintln!(
         "evaluating {} landmarks on {} drive(s): {} drop rates x {} scorer(s)",
         map.ids.len(),
@@ -160,7 +160,7 @@ pub(crate) fn load_eval_map(state: &Path, params: &Params) -> Result<(EvalMap, S
 pub(crate) fn load_drives(
     bags: &[PathBuf],
     map: &EvalMap,
-    matches_topic: &str,
+    input: &InputParams,
 ) -> Result<Vec<Drive>> {
     let index: HashMap<u64, u32> = map
         .ids
@@ -168,22 +168,20 @@ pub(crate) fn load_drives(
         .enumerate()
         .map(|(i, id)| (*id, i as u32))
         .collect();
-    bags.iter()
-        .map(|b| load_drive(b, &index, matches_topic))
-        .collect()
+    bags.iter().map(|b| load_drive(b, &index, input)).collect()
 }
 
 /// One held-out drive from a bag: odometry, matches with known ids, ground truth.
 pub(crate) fn load_drive(
     path: &Path,
     index: &HashMap<u64, u32>,
-    matches_topic: &str,
+    topics: &InputParams,
 ) -> Result<Drive> {
     let input = open_bag(path)?;
     let mut raw: Vec<(i64, Event)> = Vec::new();
     let mut initial_truth: Option<(i64, [f64; 3])> = None;
     let mut initial_pose: Option<(i64, [f64; 3])> = None;
-    let pose_topic = super::simulate::POSE_TOPIC;
+    let (pose_topic, matches_topic) = (topics.pose_topic.as_str(), topics.matches_topic.as_str());
     for file in &input.files {
         let result = read_file(file, |channel, _, payload| {
             let topic = channel.topic.as_str();

@@ -565,6 +565,30 @@ mod tests {
     }
 
     #[test]
+    fn both_directions_drives_odd_weeks_the_other_way() {
+        let world = World::generate(2, WorldParams::default());
+        let params = DriveParams {
+            both_directions: true,
+            ..DriveParams::default()
+        };
+        // Heading relative to the route's direction at the nearest point, over the lap.
+        let mean_cos = |week: u32| {
+            let log = drive(&world, week, 2, &params);
+            let n = log.truth.len().min(400);
+            log.truth[..n]
+                .iter()
+                .map(|p| {
+                    let (s, _) = crate::sim::world::project(&world.route, [p.x, p.y]);
+                    (p.yaw - world.route.at(s).heading).cos()
+                })
+                .sum::<f64>()
+                / n as f64
+        };
+        assert!(mean_cos(2) > 0.95);
+        assert!(mean_cos(3) < -0.95);
+    }
+
+    #[test]
     fn a_car_hides_what_is_behind_it() {
         let seg: Segment = [[5.0, -1.0], [5.0, 1.0]];
         assert!(blocks([0.0, 0.0], [10.0, 0.0], &seg));
