@@ -11,7 +11,7 @@ use super::simulate::{describe, week_dir, write_simulation};
 use crate::core::{Core, LandmarkPredictors};
 use crate::eval::{localise, sweep, ScorerKind};
 use crate::model::density::density_threshold;
-use crate::model::{fit, FitMode, ModelFit, Predictor, Table};
+use crate::model::{fit, FitMode, ModelFit, Table};
 use crate::params::Params;
 use crate::pipeline::{score, Snapshot};
 use crate::plot::{self, colour, Panel, Series};
@@ -504,7 +504,6 @@ fn figures(
             ));
         }
     }
-    let _ = Predictor::ALL;
     // Predicted scores with their density and the threshold.
     let finite: Vec<f64> = snapshot
         .scores
