@@ -46,12 +46,15 @@ for distro in jazzy kilted; do
         tests/python/gen_rclpy_cases.py "$distro" "$INTEROP/rclpy_${distro}_cases.json" --zero-padding
 done
 
-step "Build the Rust tests (outside the namespace: it has no network)"
+step "Build the Rust tests and the release binary (outside the namespace: it has no network)"
 cargo test --locked --no-run
+# The release binary runs the default demo (tests/demo.rs) and the 100k-landmark node phase.
+cargo build --locked --release
+RELEASE_BIN=$REPO/target/release/map_scorer
 
 step "Rust tests, inside a private network namespace"
 run cargo-test scripts/netns-run "MAP_SCORER_INTEROP_DIR='$INTEROP' MAP_SCORER_REQUIRE_INTEROP=1 \
-    MAP_SCORER_REQUIRE_DDS=1 cargo test --locked --offline"
+    MAP_SCORER_REQUIRE_DDS=1 MAP_SCORER_BIN='$RELEASE_BIN' cargo test --locked --offline"
 
 step "Python side: rosbags and rclpy decode what Rust wrote"
 run rust-cases-rosbags "$VENV/tools/bin/python" tests/python/check_cases.py --with rosbags --bytes strict "$INTEROP/rust_cases.json"
@@ -62,7 +65,7 @@ done
 
 step "Python tests (pytest)"
 run pytest env MAP_SCORER_VENV_JAZZY="$VENV/jazzy" MAP_SCORER_VENV_KILTED="$VENV/kilted" \
-    MAP_SCORER_BIN="$REPO/target/debug/map_scorer" \
+    MAP_SCORER_BIN="$REPO/target/debug/map_scorer" MAP_SCORER_LARGE_BIN="$RELEASE_BIN" \
     "$VENV/tools/bin/python" -m pytest -q tests/python
 
 if ((${#failures[@]})); then

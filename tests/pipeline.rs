@@ -192,7 +192,9 @@ fn live_scores_apply_the_model_in_force_to_the_running_session() {
             .collect();
         pipeline.handle_scan(Scan { stamp, matches }).unwrap();
     }
+    let t = std::time::Instant::now();
     let live = pipeline.live_snapshot().unwrap();
+    eprintln!("live_snapshot took {:?}", t.elapsed());
     assert_eq!(live.summary, snapshot.summary);
     let row = |s: &map_scorer::pipeline::Snapshot, id: u64| {
         s.rows.iter().position(|r| r.id == id).unwrap()

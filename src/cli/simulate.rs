@@ -188,6 +188,8 @@ fn write_week(sim: &Simulation, week: u32, dir: &Path) -> Result<()> {
                 },
             })
             .collect(),
+        part: 0,
+        parts: 1,
     };
     bag.write(MAP_TOPIC, RecordedQos::Latched, t0 as u64, &map)?;
     let (loc_xy, loc_yaw) = (p.localiser_sd.0.powi(2), p.localiser_sd.1.powi(2));

@@ -38,9 +38,12 @@ use std::time::{Duration, Instant, SystemTime};
 use tokio::sync::oneshot;
 
 /// What the worker is asked to do, in arrival order.
+///
+/// Inputs carry the instant they were taken from DDS, the tick the instant it was due: the
+/// worker reasons about arrival times, never about when it got round to an item (a refit
+/// holds it up while input keeps queueing).
 enum Work {
-    Pose(crate::core::Pose),
-    /// With the instant the subscription task took it from DDS.
+    Pose(crate::core::Pose, Instant),
     Scan(crate::core::Scan, Instant),
     Map(Vec<PriorLandmark>),
     Clock(Stamp),
@@ -50,8 +53,25 @@ enum Work {
     MapPartDropped,
     Prune(PruneMapRequest, oneshot::Sender<PruneMapResponse>),
     EndSession(oneshot::Sender<TriggerResponse>),
-    Tick,
+    Tick(Instant),
     Shutdown(oneshot::Sender<()>),
+}
+
+impl Work {
+    fn kind(&self) -> &'static str {
+        match self {
+            Work::Pose(..) => "a pose",
+            Work::Scan(..) => "a scan",
+            Work::Map(_) => "a prior map",
+            Work::Clock(_) => "a clock tick",
+            Work::Undecodable(_) => "an undecodable message",
+            Work::MapPartDropped => "a prior-map part",
+            Work::Prune(..) => "prune_map",
+            Work::EndSession(_) => "end_session",
+            Work::Tick(_) => "the 1 Hz tick",
+            Work::Shutdown(_) => "shutdown",
+        }
+    }
 }
 
 /// Resolves a topic or service name as ROS does: `~/x` under the node, relative names under
@@ -375,7 +395,7 @@ async fn serve(
             let mut interval = tokio::time::interval(Duration::from_secs(1));
             loop {
                 interval.tick().await;
-                if tx.send(Work::Tick).is_err() {
+                if tx.send(Work::Tick(Instant::now())).is_err() {
                     break;
                 }
             }
@@ -541,7 +561,7 @@ fn spawn_pose_subscription(
                 let mut stream = Box::pin(sub.async_stream());
                 while let Some(item) = stream.next().await {
                     let work = match item {
-                        Ok((m, _)) => Work::Pose($convert(&m)),
+                        Ok((m, _)) => Work::Pose($convert(&m), Instant::now()),
                         Err(_) => Work::Undecodable("pose"),
                     };
                     if tx.send(work).is_err() {
@@ -585,7 +605,8 @@ struct Worker {
     last_pose_at: Option<(Instant, Option<Stamp>)>,
     sim_now: Option<Stamp>,
     last_refit: Option<Instant>,
-    last_live_publish: Instant,
+    /// Node-clock stamp of the latest live (publish_period_s) publication.
+    last_live_publish: Stamp,
     /// Stamp of the latest publication: each gets a later one, since consumers tell the parts
     /// of one map from another's by header.stamp (a paused /clock would repeat it).
     last_published: std::cell::Cell<Stamp>,
@@ -618,7 +639,7 @@ impl Worker {
             last_pose_at: None,
             sim_now: None,
             last_refit: None,
-            last_live_publish: Instant::now(),
+            last_live_publish: Stamp::MIN,
             last_published: std::cell::Cell::new(Stamp::MIN),
             sessions_started: 0,
             latencies: std::collections::VecDeque::with_capacity(LATENCY_WINDOW),
@@ -641,11 +662,32 @@ impl Worker {
             self.publish(None);
         }
         while let Ok(work) = rx.recv() {
+            let started = Instant::now();
+            let kind = work.kind();
+            let shutdown = matches!(work, Work::Shutdown(_));
+            self.handle(work)?;
+            // Input queues behind whatever the worker does: say when something held it up.
+            let took = started.elapsed();
+            if took > Duration::from_millis(250) {
+                tracing::warn!(
+                    "{kind} took {:.0} ms (input waits meanwhile)",
+                    took.as_secs_f64() * 1e3
+                );
+            }
+            if shutdown {
+                break;
+            }
+        }
+        Ok(())
+    }
+
+    fn handle(&mut self, work: Work) -> Result<()> {
+        {
             match work {
-                Work::Pose(pose) => {
+                Work::Pose(pose, taken) => {
                     self.counts[0] += 1;
                     self.ensure_source()?;
-                    self.last_pose_at = Some((Instant::now(), Some(pose.stamp)));
+                    self.last_pose_at = Some((taken, Some(pose.stamp)));
                     self.pipeline.handle_pose(pose)?;
                     self.after_input()?;
                 }
@@ -683,14 +725,13 @@ impl Worker {
                     let response = self.end_session()?;
                     let _ = reply.send(response);
                 }
-                Work::Tick => {
-                    self.check_gap()?;
+                Work::Tick(due) => {
+                    self.check_gap(due)?;
                     self.publish_diagnostics();
                 }
                 Work::Shutdown(done) => {
                     self.end_session()?;
                     let _ = done.send(());
-                    break;
                 }
             }
         }
@@ -715,12 +756,14 @@ impl Worker {
             self.last_refit = Some(Instant::now());
             self.publish(None);
         }
-        let period = self.params.node.publish_period_s;
-        if period > 0.0
-            && self.last_live_publish.elapsed().as_secs_f64() >= period
+        // Every publish_period_s of node clock (the simulated one with use_sim_time).
+        let period = (self.params.node.publish_period_s * NANOS_PER_SEC as f64) as Stamp;
+        let now = self.now_stamp();
+        if period > 0
+            && now.saturating_sub(self.last_live_publish) >= period
             && self.pipeline.snapshot().is_some()
         {
-            self.last_live_publish = Instant::now();
+            self.last_live_publish = now;
             // The current model's scores of the accumulators as they stand.
             if let Some(live) = self.pipeline.live_snapshot() {
                 self.publish_snapshot(&live, &live.kept, live.summary.threshold);
@@ -729,19 +772,26 @@ impl Worker {
         Ok(())
     }
 
-    /// Ends the session when no pose has come for session_gap_s (node clock).
-    fn check_gap(&mut self) -> Result<()> {
+    /// Ends the session when no pose has come for session_gap_s of node clock, as of the
+    /// tick's due time `due` (everything taken before it has been handled by now).
+    fn check_gap(&mut self, due: Instant) -> Result<()> {
         let Some((at, stamp)) = self.last_pose_at else {
             return Ok(());
         };
         let gap = self.params.core.session_gap_s;
+        let wall_idle = due.saturating_duration_since(at);
         let idle = if self.params.node.use_sim_time {
             match (self.sim_now, stamp) {
-                (Some(now), Some(s)) => (now - s) as f64 / NANOS_PER_SEC as f64,
-                _ => at.elapsed().as_secs_f64(),
+                // /clock comes on its own reader and can overtake poses still in DDS (a bag
+                // played fast): only a clock gap while poses have stopped coming counts.
+                (Some(now), Some(s)) if wall_idle >= Duration::from_secs(1) => {
+                    (now - s) as f64 / NANOS_PER_SEC as f64
+                }
+                (Some(_), Some(_)) => 0.0,
+                _ => wall_idle.as_secs_f64(),
             }
         } else {
-            at.elapsed().as_secs_f64()
+            wall_idle.as_secs_f64()
         };
         if idle > gap && self.pipeline.core().in_session() {
             tracing::info!("no pose for {idle:.0} s: ending the session");

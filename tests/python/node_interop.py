@@ -1305,19 +1305,25 @@ class Interop:
             shutil.rmtree(state)
         # publish_period_s: the scored map is also republished during each session, with the
         # model in force applied to the accumulators as they stand.
-        self.start_node(state, ["-p", "use_sim_time:=true", "-p", "publish_period_s:=0.2"])
-        if not hasattr(self, "pp"):
-            self.make_publishers()
+        # (publish_period_s counts node clock: here the bags' time, 100 s per drive.)
+        # The inputs are remapped to topics no earlier node read: the stopped node's readers
+        # linger in discovery for ~45 s (the known rustdds defect of phase 8), and a reliable
+        # Fast DDS writer still matched to them delays what reaches the new node.
+        play = {TOPIC_POSE: "/play/pose", TOPIC_MATCHES: "/play/matched_landmarks", TOPIC_MAP: "/play/landmarks"}
+        self.start_node(state, ["-p", "use_sim_time:=true", "-p", "publish_period_s:=5.0"]
+                        + [a for t, to in play.items() for a in ("-r", f"{t}:={to}")])
         if not hasattr(self, "end_cli"):
             self.make_clients()
         # What `ros2 bag play --clock` does: the recorded bytes, published as they are, with
         # /clock (best effort, depth 1, as rclcpp's ClockQoS) carrying the bag's time.
         clock = self.n.create_publisher(Clock, "/clock", QoSProfile(
             depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.BEST_EFFORT))
-        pmap = self.n.create_publisher(LandmarkMap, TOPIC_MAP, self.qos_latched)
-        pubs = {TOPIC_POSE: self.pp, TOPIC_MATCHES: self.ps, TOPIC_MAP: pmap}
+        pmap = self.n.create_publisher(LandmarkMap, play[TOPIC_MAP], self.qos_latched)
+        ppose = self.n.create_publisher(PoseWithCovarianceStamped, play[TOPIC_POSE], self.qos_input)
+        pscan = self.n.create_publisher(MatchedLandmarks, play[TOPIC_MATCHES], self.qos_input)
+        pubs = {TOPIC_POSE: ppose, TOPIC_MATCHES: pscan, TOPIC_MAP: pmap}
         ok = self.spin_until(lambda: (NODE, "/") in self.n.get_node_names_and_namespaces(), 30.0)
-        ok = ok and self.wait_matched([self.pp, self.ps, pmap], 20.0)
+        ok = ok and self.wait_matched([ppose, pscan, pmap], 20.0)
         self.spin_for(0.5)
         live: list = []
         live_sub = self.n.create_subscription(ScoredMap, "/map_scorer/scored_map", live.append, self.qos_latched_in)
@@ -1342,17 +1348,19 @@ class Interop:
                     sent += 1
                     if sent % 200 == 0:
                         self.ex.spin_once(timeout_sec=0)
-                    if pub is self.pp:
+                    if pub is ppose:
                         self.poses_sent += 1
-                    elif pub is self.ps:
+                    elif pub is pscan:
                         self.scans_sent += 1
                     elif conn.topic == TOPIC_MAP:
                         self.spin_for(0.3)   # the map before the drive, as a latched topic would be
         info(f"9 bag play: {len(bags)} bags, {sent} messages in {time.monotonic() - t0:.1f} s with /clock")
-        acked = self.wait_acked()
+        from rclpy.duration import Duration
+
+        acked = all(p.wait_for_all_acked(Duration(seconds=10.0)) for p in (ppose, pscan))
         intake = self.wait_intake()
         reply = self.end_session()
-        self.r.check("9 bag play: every message taken, end_session success",
+        self.r.check("9 bag play: every message acknowledged and taken, end_session success",
                      ok and acked and intake and reply is not None and reply.success,
                      f"matched {ok}, acked {acked}, intake {intake}; diagnostics {self.diag}; "
                      f"reply {reply.message if reply else None!r}")
@@ -1381,7 +1389,7 @@ class Interop:
                      "session's detections scored by the model in force", bool(mid),
                      f"{len(maps)} whole maps (session_count, total detections): {totals[:30]}")
         self.n.destroy_subscription(live_sub)
-        for p in (clock, pmap):
+        for p in (clock, pmap, ppose, pscan):
             self.n.destroy_publisher(p)
         self.stop_node("9 bag play")
 
