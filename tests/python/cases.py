@@ -63,7 +63,8 @@ class ValueGen:
         self.k = int(case.split("_")[1]) if case.startswith("random_") else N_RANDOM
         self.rng = random.Random(f"{SEED}/{type_name}/{case}")
         self.counter = 0
-        self.fcount = 0                   # floats made so far
+        self.fcount = 0                   # floats made so far (inside sequences)
+        self.fcount_top = 0               # floats made so far outside sequences
 
     def _tick(self) -> int:
         self.counter += 1
@@ -88,7 +89,7 @@ class ValueGen:
     def value(self, t: tuple, depth: int) -> Any:
         kind = t[0]
         if kind == "prim":
-            return self.prim(t[1])
+            return self.prim(t[1], depth)
         if kind == "string":
             return self.string(depth, t[1])
         if kind == "msg":
@@ -113,14 +114,14 @@ class ValueGen:
         return int(lit, 0)
 
     # ---- leaves
-    def prim(self, prim: str) -> Any:
+    def prim(self, prim: str, depth: int = 0) -> Any:
         if self.default:
             return False if prim == "bool" else canon_float(0.0) if prim.startswith("float") else 0
         c = self._tick()
         if prim == "bool":
             return (c + self.rng.randrange(2)) % 2 == 0
         if prim in ("float32", "float64"):
-            return canon_float(self.float(prim, c))
+            return canon_float(self.float(prim, c, depth))
         lo, hi = INT_RANGES[prim]
         sel = c % 6
         if sel == 0:
@@ -133,13 +134,18 @@ class ValueGen:
             return -1 if lo < 0 else 1
         return self.rng.randint(lo, hi)
 
-    def float(self, prim: str, c: int) -> float:
+    def float(self, prim: str, c: int, depth: int = 0) -> float:
         f32 = prim == "float32"
         if self.long:                     # plain finite values for the long cases
             x = self.rng.uniform(-500.0, 500.0)
             return _f32(x) if f32 else x
         specials = _F32_SPECIAL if f32 else _F64_SPECIAL
         if self.k < 4:                    # random_0..3: the special values in turn
+            # (counted apart outside sequences, so that a type's top-level floats meet every
+            # special value whatever its sequences hold)
+            if depth == 0:
+                self.fcount_top += 1
+                return specials[(self.k + self.fcount_top - 1) % len(specials)]
             self.fcount += 1
             return specials[(self.k + self.fcount - 1) % len(specials)]
         if c % 4 == 0:

@@ -201,6 +201,7 @@ def map_msg(ts, landmarks: list[Landmark], stamp: int):
     return ts.types[T_MAP](
         header=header(ts, stamp, MAP_FRAME),
         landmarks=[L(id=lm.id, landmark_class=lm.cls, position=point(ts, lm.x, lm.y, lm.z)) for lm in landmarks],
+        part=0, parts=1,
     )
 
 
