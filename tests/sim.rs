@@ -126,6 +126,21 @@ fn bad_simulate_arguments_are_refused_clearly() {
     ])
     .unwrap_err();
     assert!(format!("{e:#}").contains("--heldout"), "{e:#}");
+    // Huge counts: a clear error, no overflow (the heldout check once added 2 to it).
+    let e = run(&[
+        "simulate",
+        "--out",
+        out.to_str().unwrap(),
+        "--weeks",
+        "5",
+        "--heldout",
+        "4294967295",
+    ])
+    .unwrap_err();
+    assert!(format!("{e:#}").contains("--heldout"), "{e:#}");
+    let e = run(&["simulate", "--out", out.to_str().unwrap(), "--weeks", "4000000"]).unwrap_err();
+    assert!(format!("{e:#}").contains("--weeks must be at most"), "{e:#}");
+    assert!(!out.exists(), "nothing is written for a refused config");
     run(&[
         "simulate",
         "--out",

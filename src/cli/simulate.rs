@@ -107,6 +107,14 @@ pub(crate) fn write_simulation(
             out.display()
         );
     }
+    // Header stamps are 32-bit seconds: the last drive (a day at most) must fit.
+    let last = stamp(sim.config.weeks.saturating_sub(1), 86_400.0).div_euclid(NANOS_PER_SEC);
+    if last > i32::MAX as i64 {
+        bail!(
+            "{} weeks from the simulation's start run past the 32-bit ROS stamps of 2038: use fewer --weeks",
+            sim.config.weeks
+        );
+    }
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let weeks: Vec<u32> = (0..sim.config.weeks).collect();
     let results = parallel_map(&weeks, 2, |&week| -> Result<PathBuf> {

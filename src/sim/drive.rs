@@ -419,7 +419,9 @@ pub const MAP_MIN_DETECTIONS: usize = 3;
 
 /// The prior map as a SLAM run over the mapping drive would build it: every object detected
 /// at least [`MAP_MIN_DETECTIONS`] times, transients included, with 5 cm of mapping error.
-/// Ids are 1000, 1001, ... in object order.
+/// Ids are 1000 .. 1000 + n in a seeded random order, and the map is listed by id, so that
+/// neither an id nor a position in the map says anything about a landmark's kind (rankings
+/// break score ties by id).
 pub fn prior_map(world: &World, mapping: &DriveLog, seed: u64) -> Vec<MapLandmark> {
     let mut rng = Rng::fork(seed, 0x3A90_0001);
     let mut counts = vec![0usize; world.objects.len()];
@@ -437,7 +439,7 @@ pub fn prior_map(world: &World, mapping: &DriveLog, seed: u64) -> Vec<MapLandmar
             continue;
         }
         map.push(MapLandmark {
-            id: 1000 + map.len() as u64,
+            id: 0,
             object: o.index,
             class: o.class(),
             position: [o.position[0] + noise[0], o.position[1] + noise[1]],
@@ -445,6 +447,17 @@ pub fn prior_map(world: &World, mapping: &DriveLog, seed: u64) -> Vec<MapLandmar
             removed_week: o.removed_week,
         });
     }
+    // A Fisher-Yates shuffle of the ids, from its own stream.
+    let mut ids: Vec<u64> = (0..map.len() as u64).map(|i| 1000 + i).collect();
+    let mut shuffle = Rng::fork(seed, 0x3A90_0002);
+    for i in (1..ids.len()).rev() {
+        let j = (shuffle.next_u64() % (i as u64 + 1)) as usize;
+        ids.swap(i, j);
+    }
+    for (m, id) in map.iter_mut().zip(ids) {
+        m.id = id;
+    }
+    map.sort_by_key(|m| m.id);
     map
 }
 
@@ -530,6 +543,20 @@ mod tests {
             "{mapped} of {statics}"
         );
         assert!(map.iter().any(|m| m.kind == Kind::Transient));
+        // Ids are 1000.., listed in order, and not in kind order: the transients' ids are
+        // spread over the whole range (the statics' mean rank is near the middle).
+        assert!(map.iter().enumerate().all(|(i, m)| m.id == 1000 + i as u64));
+        let rank = |k: Kind| {
+            let r: Vec<f64> = map
+                .iter()
+                .enumerate()
+                .filter(|(_, m)| m.kind == k)
+                .map(|(i, _)| i as f64 / map.len() as f64)
+                .collect();
+            r.iter().sum::<f64>() / r.len() as f64
+        };
+        assert!((rank(Kind::Static) - 0.5).abs() < 0.1, "{}", rank(Kind::Static));
+        assert!((rank(Kind::Transient) - 0.5).abs() < 0.15, "{}", rank(Kind::Transient));
         // Detections are where the objects are.
         for scan in log.scans.iter().take(200) {
             let pose = log.truth[scan.pose_index];

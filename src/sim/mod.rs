@@ -31,13 +31,28 @@ pub struct SimConfig {
 
 /// The default seed (the demo's).
 pub const DEFAULT_SEED: u64 = 7;
+/// The default number of weekly drives (half a year, the demo's).
+pub const DEFAULT_WEEKS: u32 = 26;
+/// The default number of held-out weeks.
+pub const DEFAULT_HELDOUT: u32 = 4;
+/// The most weekly drives simulated: ten years. The bags stamp in 32-bit seconds from 2023
+/// (ROS time runs out in 2038, about 740 weeks on), and so much data is no demo anyway.
+pub const MAX_WEEKS: u32 = 520;
+
+/// The construction week for `weeks` drives with `heldout` held out: the middle of the
+/// training weeks (1 .. weeks - heldout), at least week 1. The one place it is decided:
+/// [`WorldParams::default`] and [`SimConfig::new`] both use it.
+pub fn construction_week(weeks: u32, heldout: u32) -> u32 {
+    let training = weeks.saturating_sub(heldout).saturating_sub(1);
+    (1 + training / 2).max(1)
+}
 
 impl Default for SimConfig {
     fn default() -> Self {
         SimConfig {
             seed: DEFAULT_SEED,
-            weeks: 26,
-            heldout: 4,
+            weeks: DEFAULT_WEEKS,
+            heldout: DEFAULT_HELDOUT,
             world: WorldParams::default(),
             drive: DriveParams::default(),
         }
@@ -59,12 +74,12 @@ impl SimConfig {
             heldout,
             ..SimConfig::default()
         };
-        c.world.construction_week = (1 + c.training_weeks().len() as u32 / 2).max(1);
         c.validate()?;
+        c.world.construction_week = construction_week(weeks, heldout);
         Ok(c)
     }
 
-    /// Checks the week counts.
+    /// Checks the week counts (never overflows, whatever they are).
     pub fn validate(&self) -> Result<(), SimConfigError> {
         if self.weeks < 3 {
             return Err(SimConfigError(format!(
@@ -72,7 +87,14 @@ impl SimConfig {
                 self.weeks
             )));
         }
-        if self.heldout < 1 || self.heldout + 2 > self.weeks {
+        if self.weeks > MAX_WEEKS {
+            return Err(SimConfigError(format!(
+                "--weeks must be at most {MAX_WEEKS} (ten years of weekly drives; the bags' \
+                 32-bit ROS stamps run out about 740 weeks after the simulation's start), got {}",
+                self.weeks
+            )));
+        }
+        if self.heldout < 1 || self.heldout.saturating_add(2) > self.weeks {
             return Err(SimConfigError(format!(
                 "--heldout must lie in 1..={} for {} weeks (week 0 maps, at least one week trains), got {}",
                 self.weeks - 2,
@@ -140,5 +162,33 @@ impl Simulation {
             })
             .collect();
         Week { log, matches }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bad_week_counts_are_refused_without_overflow() {
+        let e = SimConfig::new(1, 5, u32::MAX).unwrap_err();
+        assert!(e.0.contains("--heldout"), "{e}");
+        let e = SimConfig::new(1, u32::MAX, 4).unwrap_err();
+        assert!(e.0.contains("--weeks must be at most"), "{e}");
+        assert!(SimConfig::new(1, MAX_WEEKS, 4).is_ok());
+        assert!(SimConfig::new(1, 2, 1).is_err());
+    }
+
+    #[test]
+    fn the_construction_week_has_one_source() {
+        assert_eq!(
+            SimConfig::default().world.construction_week,
+            SimConfig::new(DEFAULT_SEED, DEFAULT_WEEKS, DEFAULT_HELDOUT)
+                .unwrap()
+                .world
+                .construction_week
+        );
+        assert_eq!(construction_week(26, 4), 11);
+        assert_eq!(construction_week(3, 1), 1);
     }
 }

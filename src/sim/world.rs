@@ -285,7 +285,10 @@ pub struct WorldParams {
 impl Default for WorldParams {
     fn default() -> Self {
         WorldParams {
-            construction_week: 13,
+            construction_week: super::construction_week(
+                super::DEFAULT_WEEKS,
+                super::DEFAULT_HELDOUT,
+            ),
             parking_occupancy: 0.55,
             parking_occupancy_later: 0.12,
             pedestrians: 24,
