@@ -54,6 +54,9 @@ pub struct Args {
     params_file: Option<PathBuf>,
 }
 
+/// The most random orders a sweep averages over (each is a full sweep of every drive).
+pub(crate) const MAX_SEEDS: u32 = 10_000;
+
 /// The sweep configuration from the command line's text.
 pub(crate) fn sweep_config(
     drop_rates: &str,
@@ -67,6 +70,9 @@ pub(crate) fn sweep_config(
     let scorers = ScorerKind::parse_list(scorers).map_err(|e| anyhow::anyhow!("--scorers: {e}"))?;
     if seeds == 0 && scorers.contains(&ScorerKind::Random) {
         bail!("--seeds must be at least 1 for the random scorer");
+    }
+    if seeds > MAX_SEEDS {
+        bail!("--seeds must be at most {MAX_SEEDS}, got {seeds}");
     }
     if !(sigma_fail > 0.0 && error_fail > 0.0) {
         bail!("--sigma-fail and --error-fail must be positive");
@@ -97,6 +103,9 @@ pub fn run(args: Args) -> Result<ExitCode> {
     )?;
     let (map, _) = load_eval_map(&args.state, &params)?;
     let drives = load_drives(&args.bags, &map, &params.input)?;
+    for warning in training_bag_warnings(&drives, &session_sources(&args.state)?) {
+        eprintln!("map_scorer: warning: {warning}");
+    }
     eprintln!(
         "evaluating {} landmarks on {} drive(s): {} drop rates x {} scorer(s)",
         map.ids.len(),
@@ -113,8 +122,53 @@ pub fn run(args: Args) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-/// The state's landmarks with our scores (model.json's, else refitted on its sessions as the
-/// pipeline does) and the baseline's (distance driven while observing), and the refit.
+/// The sources (bag names) of the state's completed sessions.
+pub(crate) fn session_sources(state: &Path) -> Result<Vec<String>> {
+    let (store, _) = StateStore::open_read_only(state)
+        .with_context(|| format!("opening state directory {}", state.display()))?;
+    Ok(store.sessions()?.into_iter().map(|s| s.id.source).collect())
+}
+
+/// A warning for each drive named like a session the state was trained on: evaluating on
+/// training data flatters every scorer.
+pub(crate) fn training_bag_warnings(drives: &[Drive], sources: &[String]) -> Vec<String> {
+    drives
+        .iter()
+        .filter(|d| sources.iter().any(|s| *s == d.name))
+        .map(|d| {
+            format!(
+                "--bag {} has the name of a session the state was trained on: the evaluation should use held-out drives",
+                d.name
+            )
+        })
+        .collect()
+}
+
+/// The scores and auto selection the pipeline stored in model.json, by id: `Ok(None)` when
+/// the state holds no model; a stored NaN score (written as null) reads as NaN.
+pub(crate) fn stored_scores(store: &StateStore) -> Result<Option<HashMap<u64, (f64, bool)>>> {
+    let Some(model) = store.model::<serde_json::Value>()? else {
+        return Ok(None);
+    };
+    let Some(scores) = model.get("scores") else {
+        bail!("model.json in the state holds no \"scores\"");
+    };
+    let rows: Vec<(u64, Option<f64>, bool)> = serde_json::from_value(scores.clone())
+        .context("model.json in the state: \"scores\" is not a list of [id, score or null, kept]")?;
+    Ok(Some(
+        rows.into_iter()
+            .map(|(id, s, kept)| (id, (s.unwrap_or(f64::NAN), kept)))
+            .collect(),
+    ))
+}
+
+/// The state's landmarks with our scores and the baseline's (distance driven while
+/// observing), and the snapshot they come from.
+///
+/// One source for the scores and the kept flags: those the pipeline stored in model.json
+/// (the state's own parameters made them), with its summary, when it holds one for every
+/// landmark; else a refit on the state's sessions, as the pipeline does (with a warning
+/// when a stored model exists but does not cover the map).
 pub(crate) fn load_eval_map(state: &Path, params: &Params) -> Result<(EvalMap, Snapshot)> {
     if !state.is_dir() {
         bail!("{}: no such state directory", state.display());
@@ -131,26 +185,40 @@ pub(crate) fn load_eval_map(state: &Path, params: &Params) -> Result<(EvalMap, S
     }
     let (core, _) = Core::restore(params.core.clone(), landmarks, &sessions)?;
     let rows = core.predictors(false);
-    let snapshot = score(&rows, &params.model, core.session_count())?;
-    // The scores in force are the ones the pipeline stored in model.json (the state's own
-    // parameters made them); the refit above stands in only where it holds none.
-    let stored: HashMap<u64, f64> = store
-        .model::<serde_json::Value>()?
-        .and_then(|m| m.get("scores").cloned())
-        .and_then(|s| serde_json::from_value::<Vec<(u64, f64, bool)>>(s).ok())
-        .map(|v| v.into_iter().map(|(id, s, _)| (id, s)).collect())
-        .unwrap_or_default();
+    let mut snapshot = score(&rows, &params.model, core.session_count())?;
+    match stored_scores(&store)? {
+        Some(stored) if rows.iter().all(|r| stored.contains_key(&r.id)) => {
+            for (i, r) in rows.iter().enumerate() {
+                let (s, kept) = stored[&r.id];
+                snapshot.scores[i] = s;
+                snapshot.kept[i] = kept;
+            }
+            if let Some(summary) = store
+                .model::<serde_json::Value>()?
+                .and_then(|m| m.get("summary").cloned())
+            {
+                snapshot.summary = serde_json::from_value(summary)
+                    .context("model.json in the state: \"summary\" does not read")?;
+            }
+        }
+        Some(stored) => {
+            let missing = rows.iter().filter(|r| !stored.contains_key(&r.id)).count();
+            eprintln!(
+                "map_scorer: warning: {}: model.json holds no score for {missing} of the {} landmarks: using a refit on the {} sessions for every score",
+                state.display(),
+                rows.len(),
+                sessions.len()
+            );
+        }
+        None => {}
+    }
     let map = EvalMap {
         ids: rows.iter().map(|r| r.id).collect(),
         positions: rows
             .iter()
             .map(|r| [r.position[0], r.position[1]])
             .collect(),
-        score: rows
-            .iter()
-            .zip(&snapshot.scores)
-            .map(|(r, s)| stored.get(&r.id).copied().unwrap_or(*s))
-            .collect(),
+        score: snapshot.scores.clone(),
         baseline: Scorer::baseline_scores(&rows),
     };
     Ok((map, snapshot))
@@ -274,11 +342,25 @@ pub(crate) fn load_drive(
             e
         })
         .collect();
-    Ok(Drive {
-        name: input.name,
-        initial,
-        events,
-    })
+    let drive = Drive::new(input.name, initial, events);
+    if drive.non_finite_odometry > 0 {
+        eprintln!(
+            "map_scorer: warning: {}: {} odometry message(s) on {ODOM_TOPIC} with a non-finite speed or yaw rate left out",
+            path.display(),
+            drive.non_finite_odometry
+        );
+    }
+    Ok(drive)
+}
+
+/// A CSV field: as is, or quoted (RFC 4180, quotes doubled) when it holds a comma, a quote
+/// or a line break.
+pub(crate) fn csv_field(text: &str) -> String {
+    if text.contains([',', '"', '\n', '\r']) {
+        format!("\"{}\"", text.replace('"', "\"\""))
+    } else {
+        text.to_string()
+    }
 }
 
 /// eval.csv, eval.json and the sigma_max plot.
@@ -299,7 +381,7 @@ pub(crate) fn write_outputs(
             "{},{},{},{:.6},{:.6},{}\n",
             r.scorer.name(),
             r.drop_rate,
-            r.bag,
+            csv_field(&r.bag),
             r.sigma_max_m,
             r.rmse_m,
             r.failed
@@ -348,6 +430,7 @@ pub(crate) fn write_outputs(
         "sigma_fail_m": config.sigma_fail_m,
         "error_fail_m": config.error_fail_m,
         "bags": drives.iter().map(|d| d.name.clone()).collect::<Vec<_>>(),
+        "non_finite_odometry": drives.iter().map(|d| d.non_finite_odometry).collect::<Vec<_>>(),
         "failure_drop_rate": failure,
         "random_failure_rates": result.random_failure_rates,
         "sigma_max_m_by_drop_rate": curves,
@@ -395,4 +478,33 @@ pub(crate) fn sigma_plot(result: &Sweep, config: &SweepConfig) -> Vec<u8> {
         &[],
         &[(config.sigma_fail_m, colour::RED, "failure level".into())],
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bag_names_are_quoted_in_csv_when_needed() {
+        assert_eq!(csv_field("week_05"), "week_05");
+        assert_eq!(csv_field("a,b"), "\"a,b\"");
+        assert_eq!(csv_field("say \"hi\""), "\"say \"\"hi\"\"\"");
+    }
+
+    #[test]
+    fn seeds_are_capped() {
+        let ok = sweep_config("0,0.5", "random", MAX_SEEDS, 1.0, 2.0);
+        assert!(ok.is_ok());
+        let e = sweep_config("0,0.5", "random", MAX_SEEDS + 1, 1.0, 2.0).unwrap_err();
+        assert!(e.to_string().contains("--seeds must be at most"), "{e}");
+    }
+
+    #[test]
+    fn a_training_bag_is_warned_about() {
+        let drive = |name: &str| Drive::new(name.into(), [0.0; 3], Vec::new());
+        let sources = vec!["week_01".to_string(), "week_02".to_string()];
+        let w = training_bag_warnings(&[drive("week_02"), drive("week_25")], &sources);
+        assert_eq!(w.len(), 1);
+        assert!(w[0].contains("week_02") && w[0].contains("trained on"), "{w:?}");
+    }
 }

@@ -173,9 +173,19 @@ impl Ekf {
         true
     }
 
+    /// Whether the state and the covariance are all finite numbers (a NaN odometry value or
+    /// starting pose poisons the filter for good).
+    pub fn is_finite(&self) -> bool {
+        self.x.iter().chain(self.p.iter().flatten()).all(|v| v.is_finite())
+    }
+
     /// sqrt of the largest eigenvalue of the 2x2 position covariance: the semi-major axis
-    /// of the 1-sigma position ellipse.
+    /// of the 1-sigma position ellipse; infinite when the covariance is not finite (never a
+    /// small number for a broken filter).
     pub fn position_sigma(&self) -> f64 {
+        if !self.p[..2].iter().all(|row| row[..2].iter().all(|v| v.is_finite())) {
+            return f64::INFINITY;
+        }
         let (a, b, d) = (
             self.p[0][0],
             0.5 * (self.p[0][1] + self.p[1][0]),
@@ -253,6 +263,15 @@ mod tests {
             assert!(ekf.position_sigma() < 0.3);
         }
         assert!(outside < steps / 50, "{outside}");
+    }
+
+    #[test]
+    fn a_broken_covariance_is_infinitely_uncertain() {
+        let mut ekf = Ekf::new([0.0, 0.0, 0.0], EkfParams::default());
+        assert!(ekf.is_finite());
+        ekf.p[0][0] = f64::NAN;
+        assert!(!ekf.is_finite());
+        assert_eq!(ekf.position_sigma(), f64::INFINITY);
     }
 
     #[test]

@@ -63,6 +63,29 @@ pub struct Drive {
     pub initial: [f64; 3],
     /// Events in time order.
     pub events: Vec<Event>,
+    /// Odometry messages left out because their speed or yaw rate was not finite.
+    pub non_finite_odometry: usize,
+}
+
+impl Drive {
+    /// A drive from events in time order, leaving out (and counting) odometry whose speed
+    /// or yaw rate is not a finite number: the filter holds the last good odometry instead.
+    pub fn new(name: String, initial: [f64; 3], events: Vec<Event>) -> Drive {
+        let before = events.len();
+        let events: Vec<Event> = events
+            .into_iter()
+            .filter(|e| match e {
+                Event::Odom { v, omega, .. } => v.is_finite() && omega.is_finite(),
+                _ => true,
+            })
+            .collect();
+        Drive {
+            name,
+            initial,
+            non_finite_odometry: before - events.len(),
+            events,
+        }
+    }
 }
 
 /// What one filter run gave.
@@ -79,6 +102,10 @@ pub struct DriveMetrics {
 }
 
 /// Runs the filter over `drive` with the landmarks `kept` (indexed like `positions`).
+///
+/// sigma_max is sampled right after every prediction (the peak, just before an update
+/// pulls it down) and after every event. A filter whose state or covariance stops being
+/// finite (a NaN starting pose, say) has failed: its sigma_max and errors are infinite.
 pub fn localise(
     drive: &Drive,
     positions: &[[f64; 2]],
@@ -86,23 +113,36 @@ pub fn localise(
     params: &EkfParams,
 ) -> DriveMetrics {
     let mut ekf = Ekf::new(drive.initial, *params);
+    let mut updates = 0;
+    let broken = |updates| DriveMetrics {
+        sigma_max_m: f64::INFINITY,
+        rmse_m: f64::INFINITY,
+        max_error_m: f64::INFINITY,
+        updates,
+    };
+    if !ekf.is_finite() {
+        return broken(updates);
+    }
     let mut sigma_max = ekf.position_sigma();
     let (mut se, mut count, mut max_error) = (0.0, 0usize, 0.0f64);
-    let mut updates = 0;
     // The odometry in force since the last event (a zero-order hold).
     let (mut last_t, mut v, mut omega) = (None::<f64>, 0.0, 0.0);
     for event in &drive.events {
         let t = event.t();
         if let Some(t0) = last_t {
             ekf.predict(v, omega, t - t0);
+            sigma_max = sigma_max.max(ekf.position_sigma());
         }
         last_t = Some(last_t.map_or(t, |t0: f64| t0.max(t)));
         match event {
             Event::Odom {
                 v: vm, omega: wm, ..
             } => {
-                v = *vm;
-                omega = *wm;
+                // Non-finite odometry keeps the last good values in force.
+                if vm.is_finite() && wm.is_finite() {
+                    v = *vm;
+                    omega = *wm;
+                }
             }
             Event::Scan { obs, .. } => {
                 for &(i, range, bearing) in obs {
@@ -112,12 +152,16 @@ pub fn localise(
                     }
                 }
             }
-            Event::Truth { x, y, .. } => {
+            Event::Truth { x, y, .. } if x.is_finite() && y.is_finite() => {
                 let e = (ekf.x[0] - x).hypot(ekf.x[1] - y);
                 se += e * e;
                 count += 1;
                 max_error = max_error.max(e);
             }
+            Event::Truth { .. } => {}
+        }
+        if !ekf.is_finite() {
+            return broken(updates);
         }
         sigma_max = sigma_max.max(ekf.position_sigma());
     }
@@ -522,12 +566,74 @@ mod tests {
                 score,
                 baseline,
             },
-            Drive {
-                name: "road".into(),
-                initial: [0.0, 0.0, 0.0],
-                events,
-            },
+            Drive::new("road".into(), [0.0, 0.0, 0.0], events),
         )
+    }
+
+    #[test]
+    fn non_finite_input_fails_the_drive_or_is_dropped() {
+        let (map, drive) = road();
+        let all = vec![true; map.ids.len()];
+        let params = EkfParams::default();
+        let good = localise(&drive, &map.positions, &all, &params);
+        // A NaN starting pose: a failed drive, never the initial 0.05 m.
+        let nan_start = Drive::new("nan".into(), [f64::NAN, 0.0, 0.0], drive.events.clone());
+        let m = localise(&nan_start, &map.positions, &all, &params);
+        assert_eq!(m.sigma_max_m, f64::INFINITY);
+        assert!(failed(&m, &SweepConfig::default()));
+        // Non-finite odometry is dropped and counted; the drive localises as before.
+        let mut events = drive.events.clone();
+        for (i, e) in events.iter_mut().enumerate() {
+            if let Event::Odom { v, omega, .. } = e {
+                if i % 50 == 0 {
+                    *v = f64::NAN;
+                } else if i % 50 == 3 {
+                    *omega = f64::INFINITY;
+                }
+            }
+        }
+        let bad = Drive::new("bad".into(), drive.initial, events.clone());
+        assert!(bad.non_finite_odometry > 10, "{}", bad.non_finite_odometry);
+        let m = localise(&bad, &map.positions, &all, &params);
+        assert!(m.sigma_max_m.is_finite() && m.sigma_max_m < 2.0 * good.sigma_max_m, "{m:?}");
+        // Even unfiltered, a NaN twist never freezes the covariance at its starting value.
+        let raw = Drive {
+            non_finite_odometry: 0,
+            events,
+            ..bad
+        };
+        let m = localise(&raw, &map.positions, &vec![false; map.ids.len()], &params);
+        assert!(m.sigma_max_m > 1.0, "{m:?}");
+    }
+
+    #[test]
+    fn sigma_max_includes_the_peak_before_an_update() {
+        // 1 s of prediction, then one scan that pulls the covariance down: the peak is the
+        // predicted one, not what is left after the update.
+        let positions = vec![[10.0, 5.0], [10.0, -5.0]];
+        let mut events = vec![Event::Odom {
+            t: 0.0,
+            v: 5.0,
+            omega: 0.0,
+        }];
+        let x = 5.0;
+        let obs = positions
+            .iter()
+            .enumerate()
+            .map(|(i, p): (usize, &[f64; 2])| {
+                let (dx, dy) = (p[0] - x, p[1]);
+                (i as u32, dx.hypot(dy), dy.atan2(dx))
+            })
+            .collect();
+        events.push(Event::Scan { t: 1.0, obs });
+        let drive = Drive::new("peak".into(), [0.0, 0.0, 0.0], events);
+        let params = EkfParams::default();
+        let m = localise(&drive, &positions, &[true, true], &params);
+        let mut ekf = Ekf::new([0.0, 0.0, 0.0], params);
+        ekf.predict(5.0, 0.0, 1.0);
+        let peak = ekf.position_sigma();
+        assert!(m.updates == 2, "{m:?}");
+        assert!((m.sigma_max_m - peak).abs() < 1e-12, "{} vs {peak}", m.sigma_max_m);
     }
 
     #[test]
