@@ -9,6 +9,11 @@ use std::path::PathBuf;
 fn the_default_demo_meets_the_issues_thresholds() {
     let out = std::env::temp_dir().join(format!("map_scorer_demo_{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&out);
+    // An earlier demo's directory (it holds the marker): its subfolders are replaced.
+    std::fs::create_dir_all(out.join("sim").join("week_99")).unwrap();
+    std::fs::write(out.join("sim").join("week_99").join("stale"), b"x").unwrap();
+    std::fs::write(out.join(".map_scorer_demo"), b"").unwrap();
+    let release = std::env::var_os("MAP_SCORER_BIN").is_some();
     match std::env::var_os("MAP_SCORER_BIN") {
         Some(bin) => {
             let status = std::process::Command::new(PathBuf::from(bin))
@@ -40,6 +45,19 @@ fn the_default_demo_meets_the_issues_thresholds() {
     let (kept, landmarks) = (f("kept"), f("landmarks"));
     assert!(kept > 0.0 && kept < landmarks);
     assert!(f("elapsed_s") > 0.0);
+    // The issue's two minutes hold for the release build (scripts/test.sh sets
+    // MAP_SCORER_BIN to it); an in-process debug-profile run is not timed.
+    if release {
+        assert!(f("elapsed_s") < 120.0, "{s}");
+    }
+    assert!(!out.join("sim").join("week_99").exists(), "stale sim/ kept");
+    assert!(out.join(".map_scorer_demo").is_file());
+    // The trivial rule is reported beside our figures.
+    let t = &s["trivial_rule"];
+    for k in ["discard_precision", "discard_recall", "removed_recall"] {
+        assert!(t[k].is_number(), "trivial_rule.{k} in {s}");
+    }
+    assert!(t["statics_discarded"].is_u64() && s["statics_discarded"].is_u64());
     for png in [
         "map.png",
         "predictors.png",
@@ -54,6 +72,9 @@ fn the_default_demo_meets_the_issues_thresholds() {
     let report = std::fs::read_to_string(out.join("report.md")).unwrap();
     assert!(report.contains("Removed landmarks, week by week"));
     assert!(report.contains("removed recall"));
+    assert!(report.contains("trivial rule"));
+    assert!(report.contains("- [x] elapsed_s < 120") || !release, "{report}");
+    assert!(report.contains("Limitation: the held-out drives' data association"));
     // The state holds the 21 training sessions; the evaluation the 4 held-out drives.
     let sessions = std::fs::read_dir(out.join("state").join("sessions"))
         .unwrap()
@@ -63,5 +84,30 @@ fn the_default_demo_meets_the_issues_thresholds() {
         serde_json::from_str(&std::fs::read_to_string(out.join("eval/eval.json")).unwrap())
             .unwrap();
     assert_eq!(eval["bags"].as_array().unwrap().len(), 4);
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn the_demo_refuses_a_directory_it_did_not_write() {
+    let out = std::env::temp_dir().join(format!("map_scorer_demo_refuse_{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    std::fs::create_dir_all(out.join("sim")).unwrap();
+    std::fs::write(out.join("sim").join("precious.txt"), b"keep me").unwrap();
+    std::fs::write(out.join("notes.txt"), b"mine").unwrap();
+    let e = map_scorer::cli::run(["map_scorer", "demo", "--out", out.to_str().unwrap()])
+        .unwrap_err();
+    let text = format!("{e:#}");
+    assert!(text.contains(".map_scorer_demo") && text.contains("not empty"), "{text}");
+    assert_eq!(std::fs::read(out.join("sim").join("precious.txt")).unwrap(), b"keep me");
+    assert!(!out.join(".map_scorer_demo").exists());
+    // A file given as --out is refused too.
+    let e = map_scorer::cli::run([
+        "map_scorer",
+        "demo",
+        "--out",
+        out.join("notes.txt").to_str().unwrap(),
+    ])
+    .unwrap_err();
+    assert!(format!("{e:#}").contains("not a directory"), "{e:#}");
     let _ = std::fs::remove_dir_all(&out);
 }

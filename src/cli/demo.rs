@@ -16,9 +16,9 @@ use crate::params::Params;
 use crate::pipeline::{score, Snapshot};
 use crate::plot::{self, colour, Panel, Series};
 use crate::replay::{replay, ReplayOptions, TimeSource};
-use crate::sim::{Kind, SimConfig, Simulation, DEFAULT_SEED};
+use crate::sim::{Kind, SimConfig, Simulation, DEFAULT_HELDOUT, DEFAULT_SEED, DEFAULT_WEEKS};
 use crate::store::StateStore;
-use anyhow::{Context, Result};
+use anyhow::{bail, Context, Result};
 use serde_json::json;
 use std::collections::HashMap;
 use std::fmt::Write as _;
@@ -28,7 +28,8 @@ use std::time::Instant;
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// Output directory (its sim/, state/, replay/ and eval/ are replaced).
+    /// Output directory: new, empty, or one an earlier demo wrote (it holds the marker file
+    /// .map_scorer_demo); its sim/, state/, replay/ and eval/ are replaced.
     #[arg(long, default_value = "demo_out")]
     out: PathBuf,
     /// Seed of the simulated campus.
@@ -53,6 +54,59 @@ pub struct DemoSummary {
     pub kept: usize,
     /// Landmarks in the map.
     pub landmarks: usize,
+    /// Static landmarks discarded at the auto threshold.
+    pub statics_discarded: usize,
+}
+
+/// How a kept/discarded split compares with the ground truth.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Split {
+    /// Landmarks discarded.
+    pub discarded: usize,
+    /// Of the discarded, the fraction truly transient or removed.
+    pub discard_precision: f64,
+    /// Of the truly transient, the fraction discarded.
+    pub discard_recall: f64,
+    /// Of the removed, the fraction discarded.
+    pub removed_recall: f64,
+    /// Static landmarks discarded.
+    pub statics_discarded: usize,
+}
+
+/// The marker file of a demo's output directory: only a directory holding it (or a new or
+/// empty one) has its subfolders replaced.
+pub const MARKER: &str = ".map_scorer_demo";
+
+/// Makes `out` ready for the demo: refuses a directory that is neither new, nor empty, nor
+/// marked as an earlier demo's; marks it; removes the subfolders the demo writes.
+pub fn prepare_out(out: &Path, subfolders: &[&Path]) -> Result<()> {
+    if out.exists() && !out.is_dir() {
+        bail!("--out {}: not a directory", out.display());
+    }
+    let empty = !out.exists()
+        || std::fs::read_dir(out)
+            .with_context(|| format!("reading {}", out.display()))?
+            .next()
+            .is_none();
+    let marker = out.join(MARKER);
+    if !empty && !marker.is_file() {
+        bail!(
+            "--out {}: the directory is not empty and no earlier demo wrote it (no {MARKER} in it); \
+             the demo replaces the sim/, state/, replay/ and eval/ of its output directory, so give it \
+             a new or empty directory, or one an earlier demo wrote",
+            out.display()
+        );
+    }
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    std::fs::write(
+        &marker,
+        "written by `map_scorer demo`: a later demo into this directory replaces its sim/, state/, replay/ and eval/\n",
+    )
+    .with_context(|| format!("writing {}", marker.display()))?;
+    for d in subfolders {
+        remove_if_present(d)?;
+    }
+    Ok(())
 }
 
 fn stage(started: &Instant, step: usize, text: &str) {
@@ -89,19 +143,16 @@ fn truth_of(sim: &Simulation) -> HashMap<u64, (Kind, Option<u32>)> {
 pub fn run(args: Args) -> Result<ExitCode> {
     let started = Instant::now();
     let out = &args.out;
-    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let (sim_dir, state_dir, replay_dir, eval_dir) = (
         out.join("sim"),
         out.join("state"),
         out.join("replay"),
         out.join("eval"),
     );
-    for d in [&sim_dir, &state_dir, &replay_dir, &eval_dir] {
-        remove_if_present(d)?;
-    }
+    prepare_out(out, &[&sim_dir, &state_dir, &replay_dir, &eval_dir])?;
 
     // 1. Simulate.
-    let config = SimConfig::new(args.seed, 26, 4)?;
+    let config = SimConfig::new(args.seed, DEFAULT_WEEKS, DEFAULT_HELDOUT)?;
     stage(
         &started,
         1,
@@ -161,6 +212,10 @@ pub fn run(args: Args) -> Result<ExitCode> {
     )?;
     let truth = truth_of(&sim);
     let summary_core = measure(&snapshot, &truth);
+    // The trivial rule the transient checks are measured against: discard every landmark
+    // not detected in any training week.
+    let trivial_kept: Vec<bool> = snapshot.rows.iter().map(|r| r.detections > 0).collect();
+    let trivial = split(&snapshot.rows, &trivial_kept, &truth);
 
     // 4. Week by week: how the removed landmarks' labels and scores evolve.
     stage(&started, 4, "scoring the removed landmarks week by week");
@@ -219,6 +274,7 @@ pub fn run(args: Args) -> Result<ExitCode> {
         failure(ScorerKind::Baseline),
         failure(ScorerKind::Random),
     );
+    let elapsed = started.elapsed().as_secs_f64();
     let checks = [
         ("discard_precision >= 0.9", summary.discard_precision >= 0.9),
         ("discard_recall >= 0.9", summary.discard_recall >= 0.9),
@@ -229,8 +285,8 @@ pub fn run(args: Args) -> Result<ExitCode> {
         ),
         ("failure drop rate: score > baseline", f_score > f_base),
         ("failure drop rate: baseline > random", f_base > f_random),
+        ("elapsed_s < 120", elapsed < 120.0),
     ];
-    let elapsed = started.elapsed().as_secs_f64();
     let counts = |k: Kind| sim.map.iter().filter(|m| m.kind == k).count();
     let json = json!({
         "discard_precision": summary.discard_precision,
@@ -244,6 +300,15 @@ pub fn run(args: Args) -> Result<ExitCode> {
         "random_failure_rates": result.random_failure_rates,
         "kept": summary.kept,
         "landmarks": summary.landmarks,
+        "statics_discarded": summary.statics_discarded,
+        "trivial_rule": {
+            "rule": "discard every landmark with no detection in the training weeks",
+            "discarded": trivial.discarded,
+            "discard_precision": trivial.discard_precision,
+            "discard_recall": trivial.discard_recall,
+            "removed_recall": trivial.removed_recall,
+            "statics_discarded": trivial.statics_discarded,
+        },
         "truth": {"static": counts(Kind::Static), "transient": counts(Kind::Transient), "removed": counts(Kind::Removed)},
         "threshold": snapshot.summary.threshold,
         "model": {
@@ -276,6 +341,7 @@ pub fn run(args: Args) -> Result<ExitCode> {
         &result,
         elapsed,
         (error_full, error_auto),
+        &trivial,
     );
     std::fs::write(out.join("report.md"), text)
         .with_context(|| format!("writing {}", out.join("report.md").display()))?;
@@ -296,6 +362,25 @@ pub fn run(args: Args) -> Result<ExitCode> {
 
 /// Precision and recall of the auto selection against the ground truth.
 fn measure(snapshot: &Snapshot, truth: &HashMap<u64, (Kind, Option<u32>)>) -> DemoSummary {
+    let s = split(&snapshot.rows, &snapshot.kept, truth);
+    DemoSummary {
+        discard_precision: s.discard_precision,
+        discard_recall: s.discard_recall,
+        removed_recall: s.removed_recall,
+        sigma_max_full_m: f64::NAN,
+        sigma_max_auto_m: f64::NAN,
+        kept: snapshot.kept.iter().filter(|k| **k).count(),
+        landmarks: snapshot.rows.len(),
+        statics_discarded: s.statics_discarded,
+    }
+}
+
+/// Precision and recall of the split `kept` (one flag per row) against the ground truth.
+fn split(
+    rows: &[LandmarkPredictors],
+    kept: &[bool],
+    truth: &HashMap<u64, (Kind, Option<u32>)>,
+) -> Split {
     let (
         mut discarded,
         mut discarded_bad,
@@ -304,7 +389,7 @@ fn measure(snapshot: &Snapshot, truth: &HashMap<u64, (Kind, Option<u32>)>) -> De
         mut removed,
         mut removed_hit,
     ) = (0usize, 0usize, 0usize, 0usize, 0usize, 0usize);
-    for (row, kept) in snapshot.rows.iter().zip(&snapshot.kept) {
+    for (row, kept) in rows.iter().zip(kept) {
         let kind = truth.get(&row.id).map_or(Kind::Static, |t| t.0);
         if !kept {
             discarded += 1;
@@ -329,14 +414,12 @@ fn measure(snapshot: &Snapshot, truth: &HashMap<u64, (Kind, Option<u32>)>) -> De
             a as f64 / b as f64
         }
     };
-    DemoSummary {
+    Split {
+        discarded,
         discard_precision: ratio(discarded_bad, discarded),
         discard_recall: ratio(transient_hit, transient),
         removed_recall: ratio(removed_hit, removed),
-        sigma_max_full_m: f64::NAN,
-        sigma_max_auto_m: f64::NAN,
-        kept: snapshot.kept.iter().filter(|k| **k).count(),
-        landmarks: snapshot.rows.len(),
+        statics_discarded: discarded - discarded_bad,
     }
 }
 
@@ -543,6 +626,7 @@ fn report_md(
     result: &crate::eval::Sweep,
     elapsed: f64,
     errors: (f64, f64),
+    trivial: &Split,
 ) -> String {
     let c = &sim.config;
     let count = |k: Kind| sim.map.iter().filter(|m| m.kind == k).count();
@@ -614,6 +698,10 @@ fn report_md(
             format!("{:.3}", s.removed_recall),
         ),
         (
+            "static landmarks discarded",
+            format!("{}", s.statics_discarded),
+        ),
+        (
             "sigma_max, full map (m)",
             format!("{:.3}", s.sigma_max_full_m),
         ),
@@ -649,53 +737,117 @@ fn report_md(
     }
     let _ = writeln!(w, "\nA drive fails when sigma_max exceeds 1.0 m or its position error exceeds 2.0 m; the failure drop \
                          rate is the first rate at which any held-out drive fails (1.0: none up to 0.95).\n");
+    let _ = writeln!(
+        w,
+        "Limitation: the held-out drives' data association is precomputed, by the simulated localiser against the \
+         full prior map with its near-perfect pose (5 cm), and the EKF updates from the matched detections of the \
+         landmarks the pruned map keeps. A drifting EKF therefore still gets correct matches: these figures measure \
+         how the covariance grows as the map thins, not association failures, and flatter heavily pruned maps.\n"
+    );
+    let _ = writeln!(w, "### Against a trivial rule\n");
+    let _ = writeln!(
+        w,
+        "How hard the transient checks are: the trivial rule \"discard every landmark with no detection in \
+         the training weeks\" beside the auto selection (returning cars and clutter give some transients a \
+         detection or two):\n"
+    );
+    let _ = writeln!(
+        w,
+        "| selection | discarded | discard precision | discard recall | removed recall | statics discarded |\n|---|---|---|---|---|---|"
+    );
+    for (name, d, p, r, rr, st) in [
+        (
+            "our score, auto threshold",
+            s.landmarks - s.kept,
+            s.discard_precision,
+            s.discard_recall,
+            s.removed_recall,
+            s.statics_discarded,
+        ),
+        (
+            "trivial rule (no training detection)",
+            trivial.discarded,
+            trivial.discard_precision,
+            trivial.discard_recall,
+            trivial.removed_recall,
+            trivial.statics_discarded,
+        ),
+    ] {
+        let _ = writeln!(w, "| {name} | {d} | {p:.3} | {r:.3} | {rr:.3} | {st} |");
+    }
+    let _ = writeln!(w);
     let _ = writeln!(w, "## The issue's checks\n");
     for (name, ok) in checks {
         let _ = writeln!(w, "- [{}] {name}", if *ok { "x" } else { " " });
     }
     let _ = writeln!(w, "\n## Removed landmarks, week by week\n");
-    let caught = history
+    let threshold = snapshot.summary.threshold;
+    let total = history.rows.len();
+    let finals: Vec<WeekValue> = history
         .rows
         .iter()
-        .filter(|(_, v)| v.last().is_some_and(|x| !x.2))
-        .count();
+        .filter_map(|(_, v)| v.last().copied())
+        .collect();
+    let caught = finals.iter().filter(|x| !x.2).count();
+    let below = threshold.map_or(0, |t| finals.iter().filter(|x| x.1 < t).count());
+    let final_mean = finals.iter().map(|x| x.1).sum::<f64>() / finals.len().max(1) as f64;
+    let threshold_text = threshold.map_or("none (keep all)".into(), |t| format!("{t:.2}"));
     let _ = writeln!(
         w,
-        "The predictors accumulate over every session and never fall, so a landmark removed in week {} keeps \
-         the spanned angle, track length and area it earned before; only its label (sessions observed / \
-         sessions exposed) falls, week after week. {} of {} removed landmarks are discarded after the last \
-         training week (removed recall {:.3}). Each cell is label / score, with * where the landmark is \
-         discarded at that week's auto threshold.\n",
+        "The predictors accumulate over every session, so a landmark removed in week {} keeps the spanned angle, \
+         track length and area it earned before; its label (sessions observed / sessions exposed) falls week \
+         after week. Each cell below is label / score, with * where the landmark is discarded at that week's \
+         auto threshold.\n",
         history.construction_week.map_or("-".into(), |w| w.to_string()),
-        caught,
-        history.rows.len(),
-        s.removed_recall
     );
+    let verdict = if total == 0 {
+        "There are no removed landmarks in the map.".to_string()
+    } else if caught == total {
+        format!(
+            "All {total} removed landmarks are discarded after the last training week (removed recall {:.3}): \
+             their final scores (mean {final_mean:.2}) lie below the auto threshold of {threshold_text}, so the \
+             score catches the construction within the training weeks.",
+            s.removed_recall
+        )
+    } else if caught == 0 {
+        format!(
+            "None of the {total} removed landmarks is discarded after the last training week (removed recall \
+             {:.3}): {below} of their final scores lie below the auto threshold of {threshold_text} (mean \
+             {final_mean:.2}), so within the training weeks the score does not catch the construction.",
+            s.removed_recall
+        )
+    } else {
+        format!(
+            "{caught} of {total} removed landmarks are discarded after the last training week (removed recall \
+             {:.3}); {below} of their final scores lie below the auto threshold of {threshold_text} (mean \
+             {final_mean:.2}), so the score catches the construction only in part within the training weeks.",
+            s.removed_recall
+        )
+    };
+    let _ = writeln!(w, "{verdict}\n");
     // How far labels and scores fell from the week before the construction to the last.
     if let Some(cw) = history.construction_week {
         if let Some(before) = history.weeks.iter().position(|w| *w + 1 == cw) {
-            let n = history.rows.len().max(1) as f64;
+            // The mean over the landmarks that have a value in week i.
             let mean = |i: usize, f: fn(&WeekValue) -> f64| {
-                history
+                let values: Vec<f64> = history
                     .rows
                     .iter()
                     .filter_map(|(_, v)| v.get(i).map(f))
-                    .sum::<f64>()
-                    / n
+                    .collect();
+                values.iter().sum::<f64>() / values.len().max(1) as f64
             };
             let last = history.weeks.len() - 1;
             let _ = writeln!(
                 w,
-                "On average their label fell from {:.2} (week {}) to {:.2} (week {}), their score only from \
-                 {:.2} to {:.2}, against an auto threshold of {}: the score follows the label too slowly for \
-                 removals to be caught within the training weeks.\n",
+                "On average their label went from {:.2} (week {}) to {:.2} (week {}) and their score from {:.2} to \
+                 {:.2}, against an auto threshold of {threshold_text}.\n",
                 mean(before, |x| x.0),
                 history.weeks[before],
                 mean(last, |x| x.0),
                 history.weeks[last],
                 mean(before, |x| x.1),
                 mean(last, |x| x.1),
-                snapshot.summary.threshold.map_or("none".into(), |t| format!("{t:.2}")),
             );
         }
     }

@@ -188,6 +188,19 @@ pub(crate) fn load_eval_map(state: &Path, params: &Params) -> Result<(EvalMap, S
     let mut snapshot = score(&rows, &params.model, core.session_count())?;
     match stored_scores(&store)? {
         Some(stored) if rows.iter().all(|r| stored.contains_key(&r.id)) => {
+            let differ = rows
+                .iter()
+                .zip(&snapshot.kept)
+                .filter(|(r, kept)| stored[&r.id].1 != **kept)
+                .count();
+            if differ > 0 {
+                eprintln!(
+                    "map_scorer: warning: {}: a refit on the {} sessions keeps {differ} landmark(s) differently from model.json; \
+                     using model.json's scores and selection (the state's own parameters made them)",
+                    state.display(),
+                    sessions.len()
+                );
+            }
             for (i, r) in rows.iter().enumerate() {
                 let (s, kept) = stored[&r.id];
                 snapshot.scores[i] = s;
