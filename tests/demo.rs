@@ -73,7 +73,10 @@ fn the_default_demo_meets_the_issues_thresholds() {
     assert!(report.contains("Removed landmarks, week by week"));
     assert!(report.contains("removed recall"));
     assert!(report.contains("trivial rule"));
-    assert!(report.contains("- [x] elapsed_s < 120") || !release, "{report}");
+    assert!(
+        report.contains("- [x] elapsed_s < 120") || !release,
+        "{report}"
+    );
     assert!(report.contains("Limitation: the held-out drives' data association"));
     // The state holds the 21 training sessions; the evaluation the 4 held-out drives.
     let sessions = std::fs::read_dir(out.join("state").join("sessions"))
@@ -94,11 +97,17 @@ fn the_demo_refuses_a_directory_it_did_not_write() {
     std::fs::create_dir_all(out.join("sim")).unwrap();
     std::fs::write(out.join("sim").join("precious.txt"), b"keep me").unwrap();
     std::fs::write(out.join("notes.txt"), b"mine").unwrap();
-    let e = map_scorer::cli::run(["map_scorer", "demo", "--out", out.to_str().unwrap()])
-        .unwrap_err();
+    let e =
+        map_scorer::cli::run(["map_scorer", "demo", "--out", out.to_str().unwrap()]).unwrap_err();
     let text = format!("{e:#}");
-    assert!(text.contains(".map_scorer_demo") && text.contains("not empty"), "{text}");
-    assert_eq!(std::fs::read(out.join("sim").join("precious.txt")).unwrap(), b"keep me");
+    assert!(
+        text.contains(".map_scorer_demo") && text.contains("not empty"),
+        "{text}"
+    );
+    assert_eq!(
+        std::fs::read(out.join("sim").join("precious.txt")).unwrap(),
+        b"keep me"
+    );
     assert!(!out.join(".map_scorer_demo").exists());
     // A file given as --out is refused too.
     let e = map_scorer::cli::run([

@@ -138,8 +138,18 @@ fn bad_simulate_arguments_are_refused_clearly() {
     ])
     .unwrap_err();
     assert!(format!("{e:#}").contains("--heldout"), "{e:#}");
-    let e = run(&["simulate", "--out", out.to_str().unwrap(), "--weeks", "4000000"]).unwrap_err();
-    assert!(format!("{e:#}").contains("--weeks must be at most"), "{e:#}");
+    let e = run(&[
+        "simulate",
+        "--out",
+        out.to_str().unwrap(),
+        "--weeks",
+        "4000000",
+    ])
+    .unwrap_err();
+    assert!(
+        format!("{e:#}").contains("--weeks must be at most"),
+        "{e:#}"
+    );
     assert!(!out.exists(), "nothing is written for a refused config");
     run(&[
         "simulate",
@@ -266,6 +276,7 @@ fn simulated_bags_replay_with_the_defaults_and_evaluate() {
     assert!(eval(&["--bag", h, "--drop-rates", "0:1.5"]).contains("--drop-rates"));
     assert!(eval(&["--bag", h, "--drop-rates", "0,1"]).contains("outside [0, 1)"));
     assert!(eval(&["--bag", h, "--scorers", "best"]).contains("unknown scorer"));
+    assert!(eval(&["--bag", h, "--seeds", "10001"]).contains("--seeds must be at most 10000"));
     let missing = base.join("nothing");
     assert!(eval(&["--bag", missing.to_str().unwrap()]).contains("no such file"));
     // A bag without odometry: the replay's output bag holds only maps.

@@ -134,7 +134,7 @@ pub(crate) fn session_sources(state: &Path) -> Result<Vec<String>> {
 pub(crate) fn training_bag_warnings(drives: &[Drive], sources: &[String]) -> Vec<String> {
     drives
         .iter()
-        .filter(|d| sources.iter().any(|s| *s == d.name))
+        .filter(|d| sources.contains(&d.name))
         .map(|d| {
             format!(
                 "--bag {} has the name of a session the state was trained on: the evaluation should use held-out drives",
@@ -153,8 +153,9 @@ pub(crate) fn stored_scores(store: &StateStore) -> Result<Option<HashMap<u64, (f
     let Some(scores) = model.get("scores") else {
         bail!("model.json in the state holds no \"scores\"");
     };
-    let rows: Vec<(u64, Option<f64>, bool)> = serde_json::from_value(scores.clone())
-        .context("model.json in the state: \"scores\" is not a list of [id, score or null, kept]")?;
+    let rows: Vec<(u64, Option<f64>, bool)> = serde_json::from_value(scores.clone()).context(
+        "model.json in the state: \"scores\" is not a list of [id, score or null, kept]",
+    )?;
     Ok(Some(
         rows.into_iter()
             .map(|(id, s, kept)| (id, (s.unwrap_or(f64::NAN), kept)))
@@ -518,6 +519,9 @@ mod tests {
         let sources = vec!["week_01".to_string(), "week_02".to_string()];
         let w = training_bag_warnings(&[drive("week_02"), drive("week_25")], &sources);
         assert_eq!(w.len(), 1);
-        assert!(w[0].contains("week_02") && w[0].contains("trained on"), "{w:?}");
+        assert!(
+            w[0].contains("week_02") && w[0].contains("trained on"),
+            "{w:?}"
+        );
     }
 }

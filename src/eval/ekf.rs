@@ -176,14 +176,20 @@ impl Ekf {
     /// Whether the state and the covariance are all finite numbers (a NaN odometry value or
     /// starting pose poisons the filter for good).
     pub fn is_finite(&self) -> bool {
-        self.x.iter().chain(self.p.iter().flatten()).all(|v| v.is_finite())
+        self.x
+            .iter()
+            .chain(self.p.iter().flatten())
+            .all(|v| v.is_finite())
     }
 
     /// sqrt of the largest eigenvalue of the 2x2 position covariance: the semi-major axis
     /// of the 1-sigma position ellipse; infinite when the covariance is not finite (never a
     /// small number for a broken filter).
     pub fn position_sigma(&self) -> f64 {
-        if !self.p[..2].iter().all(|row| row[..2].iter().all(|v| v.is_finite())) {
+        if !self.p[..2]
+            .iter()
+            .all(|row| row[..2].iter().all(|v| v.is_finite()))
+        {
             return f64::INFINITY;
         }
         let (a, b, d) = (

@@ -595,7 +595,10 @@ mod tests {
         let bad = Drive::new("bad".into(), drive.initial, events.clone());
         assert!(bad.non_finite_odometry > 10, "{}", bad.non_finite_odometry);
         let m = localise(&bad, &map.positions, &all, &params);
-        assert!(m.sigma_max_m.is_finite() && m.sigma_max_m < 2.0 * good.sigma_max_m, "{m:?}");
+        assert!(
+            m.sigma_max_m.is_finite() && m.sigma_max_m < 2.0 * good.sigma_max_m,
+            "{m:?}"
+        );
         // Even unfiltered, a NaN twist never freezes the covariance at its starting value.
         let raw = Drive {
             non_finite_odometry: 0,
@@ -633,7 +636,11 @@ mod tests {
         ekf.predict(5.0, 0.0, 1.0);
         let peak = ekf.position_sigma();
         assert!(m.updates == 2, "{m:?}");
-        assert!((m.sigma_max_m - peak).abs() < 1e-12, "{} vs {peak}", m.sigma_max_m);
+        assert!(
+            (m.sigma_max_m - peak).abs() < 1e-12,
+            "{} vs {peak}",
+            m.sigma_max_m
+        );
     }
 
     #[test]

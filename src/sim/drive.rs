@@ -555,8 +555,16 @@ mod tests {
                 .collect();
             r.iter().sum::<f64>() / r.len() as f64
         };
-        assert!((rank(Kind::Static) - 0.5).abs() < 0.1, "{}", rank(Kind::Static));
-        assert!((rank(Kind::Transient) - 0.5).abs() < 0.15, "{}", rank(Kind::Transient));
+        assert!(
+            (rank(Kind::Static) - 0.5).abs() < 0.1,
+            "{}",
+            rank(Kind::Static)
+        );
+        assert!(
+            (rank(Kind::Transient) - 0.5).abs() < 0.15,
+            "{}",
+            rank(Kind::Transient)
+        );
         // Detections are where the objects are.
         for scan in log.scans.iter().take(200) {
             let pose = log.truth[scan.pose_index];
