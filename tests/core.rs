@@ -262,6 +262,58 @@ fn a_pose_gap_splits_sessions_and_a_jump_back_is_counted() {
     assert_eq!(core.session_count(), 3);
 }
 
+/// Poses and scans come on different topics: at a gap, the next drive's first scans may
+/// overtake its first pose. They belong to the next session, as if they had come in order.
+#[test]
+fn scans_that_overtake_the_first_pose_after_a_gap_go_to_the_next_session() {
+    let map = [pole(1, 5.0, 5.0), pole(2, 6.0, -5.0)];
+    let drive = |core: &mut Core, t0: i64, scans_first: usize| {
+        let scans: Vec<Scan> = (0..20)
+            .map(|k| scan(t0 + k * S / 10 + S / 50, &[1, 2]))
+            .collect();
+        for s in scans.iter().take(scans_first) {
+            core.handle_scan(s.clone());
+        }
+        for (k, s) in scans.iter().enumerate() {
+            core.handle_pose(pose(t0 + k as i64 * S / 10, k as f64 * 0.1, 0.0));
+            if k >= scans_first {
+                core.handle_scan(s.clone());
+            }
+        }
+    };
+    let records = |core: &mut Core| {
+        core.end_session();
+        let mut out = Vec::new();
+        while let Some(o) = core.poll_output() {
+            if let CoreOutput::SessionCompleted(r) = o {
+                out.push(r);
+            }
+        }
+        out
+    };
+    let mut in_order = core_with(&map);
+    drive(&mut in_order, 0, 0);
+    drive(&mut in_order, 1000 * S, 0);
+    let want = records(&mut in_order);
+    let mut overtaken = core_with(&map);
+    drive(&mut overtaken, 0, 0);
+    // The second drive's first three scans arrive before its first pose.
+    drive(&mut overtaken, 1000 * S, 3);
+    let got = records(&mut overtaken);
+    assert_eq!(want.len(), 2);
+    assert_eq!(got, want);
+    // (only the scans after each drive's last pose find none, in order or not)
+    assert!(got[0].quality.no_pose <= 2 && got[1].quality.no_pose <= 2);
+    assert!(got[1].counts.matches_used >= 30, "{:?}", got[1].counts);
+    assert_eq!(got[1].counts.matches_used, want[1].counts.matches_used);
+    // Scans ahead of a session that never starts are the ending session's, counted.
+    let mut lone = core_with(&map);
+    drive(&mut lone, 0, 0);
+    lone.handle_scan(scan(5000 * S, &[1]));
+    let last = records(&mut lone);
+    assert_eq!(last[0].quality.no_pose, want[0].quality.no_pose + 1);
+}
+
 #[test]
 fn a_looped_bag_is_the_same_session_and_counts_once() {
     let mut core = core_with(&[pole(1, 0.0, 10.0)]);

@@ -71,8 +71,17 @@ pub struct Core {
     quality_total: DataQuality,
     source: String,
     session: Option<ActiveSession>,
+    /// Scans stamped more than `session_gap_s` past the running session's newest pose: they
+    /// belong to the drive after a gap, whose first pose has not come yet (poses and scans
+    /// come on different topics, so a scan can overtake the pose that starts its session).
+    /// Handed to the session the next pose starts, or to the running one once its poses
+    /// catch up; at an explicit end they go to the ending session (and count as no_pose).
+    ahead: Vec<Scan>,
     outputs: VecDeque<CoreOutput>,
 }
+
+/// Most scans held for the session after a gap; beyond, they go to the running session.
+const MAX_AHEAD_SCANS: usize = 100_000;
 
 impl Core {
     /// A core with no map and no history.
@@ -97,6 +106,7 @@ impl Core {
             quality_total: DataQuality::default(),
             source: "unnamed".into(),
             session: None,
+            ahead: Vec::new(),
             outputs: VecDeque::new(),
         })
     }
@@ -180,7 +190,10 @@ impl Core {
         let gap = seconds(self.params.session_gap_s);
         if let Some(w) = self.session.as_ref().and_then(|s| s.watermark()) {
             if pose.stamp > w + gap {
+                // The scans that came ahead of this pose are the next session's.
+                let ahead = std::mem::take(&mut self.ahead);
                 self.end_session();
+                self.ahead = ahead;
             } else if pose.stamp < w - gap {
                 self.session_mut().quality.time_jump_back += 1;
                 self.end_session();
@@ -191,6 +204,29 @@ impl Core {
             .session
             .get_or_insert_with(|| ActiveSession::new(self.source.clone(), table.len()));
         session.handle_pose(pose, table, timing);
+        self.release_ahead();
+    }
+
+    /// Hands the held scans that the running session's poses have caught up with to it, in
+    /// arrival order.
+    fn release_ahead(&mut self) {
+        if self.ahead.is_empty() {
+            return;
+        }
+        let gap = seconds(self.params.session_gap_s);
+        let Some(w) = self.session.as_ref().and_then(|s| s.watermark()) else {
+            return;
+        };
+        let (due, still): (Vec<Scan>, Vec<Scan>) = std::mem::take(&mut self.ahead)
+            .into_iter()
+            .partition(|s| s.stamp <= w + gap);
+        self.ahead = still;
+        let (table, timing) = (&self.table, &self.timing);
+        if let Some(session) = &mut self.session {
+            for scan in due {
+                session.handle_scan(scan, table, timing);
+            }
+        }
     }
 
     /// The matches of one scan. Matches holding NaN or infinity are dropped and counted.
@@ -199,9 +235,16 @@ impl Core {
         scan.matches
             .retain(|m| m.observed.iter().all(|v| v.is_finite()));
         let dropped = (before - scan.matches.len()) as u64;
+        let gap = seconds(self.params.session_gap_s);
         let session = self.session_mut();
         session.quality.non_finite += dropped;
         session.counts.matches_in += dropped;
+        if let Some(w) = session.watermark() {
+            if scan.stamp > w + gap && self.ahead.len() < MAX_AHEAD_SCANS {
+                self.ahead.push(scan);
+                return;
+            }
+        }
         let (table, timing) = (&self.table, &self.timing);
         if let Some(session) = &mut self.session {
             session.handle_scan(scan, table, timing);
@@ -230,6 +273,10 @@ impl Core {
     /// outcome is queued for [`Core::poll_output`] and returned.
     pub fn end_session(&mut self) -> Option<CoreOutput> {
         let mut session = self.session.take()?;
+        // Scans held for a session that never started are this one's (and find no pose).
+        for scan in std::mem::take(&mut self.ahead) {
+            session.handle_scan(scan, &self.table, &self.timing);
+        }
         session.flush(&self.table, &self.timing);
         let output = match session.finish(&self.table) {
             Finished::Record(record) => {

@@ -990,6 +990,10 @@ impl Worker {
                 value: self.counts[3].to_string(),
             },
             KeyValue {
+                key: "prior_map_parts_dropped".into(),
+                value: self.map_parts_dropped.to_string(),
+            },
+            KeyValue {
                 key: "model_age_s".into(),
                 value: self.last_refit.map_or("none".into(), |t| {
                     format!("{:.0}", t.elapsed().as_secs_f64())
