@@ -836,6 +836,68 @@ class Interop:
                             + (f" in {parts} parts)" if parts > 1 else ")"),
                             matched and got, f"matched {matched}; diagnostics {self.diag}")
 
+    # 2b: the ROS parameter services, from rclpy's side
+    def phase_parameters(self):
+        from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+        from rcl_interfaces.srv import DescribeParameters, GetParameters, GetParameterTypes, ListParameters, SetParameters
+
+        base = f"/{NODE}"
+        clients = {name: self.n.create_client(srv, f"{base}/{name}") for name, srv in (
+            ("list_parameters", ListParameters), ("get_parameters", GetParameters),
+            ("describe_parameters", DescribeParameters), ("get_parameter_types", GetParameterTypes),
+            ("set_parameters", SetParameters))}
+        up = all(c.wait_for_service(timeout_sec=10.0) for c in clients.values())
+        if not self.r.check("2b parameters: the node serves list/get/describe/get_types/set_parameters", up):
+            return
+        req = ListParameters.Request()
+        listed = self.call(clients["list_parameters"], req)
+        names = sorted(listed.result.names) if listed is not None else []
+        # every key under ros__parameters in config/map_scorer.yaml (4-space indented)
+        want = re.findall(r"^    ([a-z_][a-z0-9_]*):", (REPO / "config/map_scorer.yaml").read_text(), re.MULTILINE)
+        missing = [w for w in want if w not in names]
+        self.r.check("2b parameters: list_parameters names every parameter of config/map_scorer.yaml",
+                     listed is not None and len(want) >= 25 and not missing,
+                     f"{len(names)} listed, {len(want)} in the file; missing {missing}")
+        req = GetParameters.Request()
+        req.names = ["session_gap_s", "input_queue_depth", "pose_type", "use_sim_time", "input_reliability"]
+        got = self.call(clients["get_parameters"], req)
+        vals = [(v.type, v.double_value, v.integer_value, v.string_value, v.bool_value) for v in got.values] if got else []
+        ok = got is not None and len(vals) == 5 and vals[0][0] == ParameterType.PARAMETER_DOUBLE and vals[0][1] == 60.0 \
+            and vals[1][0] == ParameterType.PARAMETER_INTEGER and vals[1][2] == 1000 \
+            and vals[2][0] == ParameterType.PARAMETER_STRING and vals[2][3].endswith("PoseWithCovarianceStamped") \
+            and vals[3][0] == ParameterType.PARAMETER_BOOL and vals[3][4] is False \
+            and vals[4][3] == "reliable"
+        self.r.check("2b parameters: get_parameters gives the values in force, typed", ok, f"{vals}")
+        req = GetParameterTypes.Request()
+        req.names = ["session_gap_s", "markers_text_max", "map_frame", "use_sim_time"]
+        types = self.call(clients["get_parameter_types"], req)
+        self.r.check("2b parameters: get_parameter_types", types is not None and list(types.types) == [
+            ParameterType.PARAMETER_DOUBLE, ParameterType.PARAMETER_INTEGER, ParameterType.PARAMETER_STRING,
+            ParameterType.PARAMETER_BOOL], f"{list(types.types) if types else None}")
+        req = DescribeParameters.Request()
+        req.names = ["session_gap_s"]
+        desc = self.call(clients["describe_parameters"], req)
+        d = desc.descriptors[0] if desc is not None and desc.descriptors else None
+        self.r.check("2b parameters: describe_parameters names and types them", d is not None and d.name == "session_gap_s"
+                     and d.type == ParameterType.PARAMETER_DOUBLE, f"{d}")
+        req = SetParameters.Request()
+        p = Parameter()
+        p.name = "session_gap_s"
+        p.value = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=30.0)
+        req.parameters = [p]
+        res = self.call(clients["set_parameters"], req)
+        r0 = res.results[0] if res is not None and res.results else None
+        self.r.check("2b parameters: set_parameters is refused with the reason (read at start-up)",
+                     r0 is not None and not r0.successful and "restart" in r0.reason, f"{r0}")
+        req = GetParameters.Request()
+        req.names = ["session_gap_s"]
+        again = self.call(clients["get_parameters"], req)
+        self.r.check("2b parameters: the refused set changed nothing",
+                     again is not None and again.values and again.values[0].double_value == 60.0,
+                     f"{[v.double_value for v in again.values] if again else None}")
+        for c in clients.values():
+            self.n.destroy_client(c)
+
     # 3
     def phase_drives(self):
         self.make_publishers()
