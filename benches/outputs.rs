@@ -69,21 +69,25 @@ fn main() {
         let s = snapshot(n);
         let ids: Vec<u64> = s.rows.iter().map(|r| r.id).collect();
         let reps = if n > 50_000 { 5 } else { 20 };
-        let (mut t_select, mut t_scored, mut t_pruned, mut t_markers, mut t_cdr) =
-            (0.0, 0.0, 0.0, 0.0, 0.0);
+        let (mut t_select, mut t_order, mut t_scored, mut t_pruned, mut t_markers, mut t_cdr) =
+            (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
         let mut parts = (0, 0, 0);
         for _ in 0..reps {
             let t = Instant::now();
             let selection = select(&s.scores, &ids, PruneMode::DropFraction(0.3), 1.0).unwrap();
             t_select += t.elapsed().as_secs_f64();
             let t = Instant::now();
-            let scored = outputs::scored_map_parts(&s, &selection.kept, None, 0, "map", 32768);
+            let order = outputs::tile_order(&s);
+            t_order += t.elapsed().as_secs_f64();
+            let t = Instant::now();
+            let scored =
+                outputs::scored_map_parts(&s, &selection.kept, None, 0, "map", &order, 32768);
             t_scored += t.elapsed().as_secs_f64();
             let t = Instant::now();
-            let pruned = outputs::pruned_map_parts(&s, &selection.kept, 0, "map", 32768);
+            let pruned = outputs::pruned_map_parts(&s, &selection.kept, 0, "map", &order, 32768);
             t_pruned += t.elapsed().as_secs_f64();
             let t = Instant::now();
-            let markers = outputs::marker_parts(&s, &selection.kept, 0, "map", 2000, 32768);
+            let markers = outputs::marker_parts(&s, &selection.kept, 0, "map", 2000, &order, 32768);
             t_markers += t.elapsed().as_secs_f64();
             let t = Instant::now();
             let bytes: usize = scored.iter().map(|m| m.to_cdr().len()).sum::<usize>()
@@ -95,8 +99,9 @@ fn main() {
         }
         let ms = |t: f64| t / reps as f64 * 1e3;
         println!(
-            "{n} landmarks: select {:.1} ms, scored parts {:.1} ms ({} parts), pruned {:.1} ms ({}), markers {:.1} ms ({}), CDR of all {:.1} ms",
+            "{n} landmarks: select {:.1} ms, tile order {:.1} ms, scored parts {:.1} ms ({} parts), pruned {:.1} ms ({}), markers {:.1} ms ({}), CDR of all {:.1} ms",
             ms(t_select),
+            ms(t_order),
             ms(t_scored),
             parts.0,
             ms(t_pruned),

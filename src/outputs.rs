@@ -2,7 +2,7 @@
 //! and the `MarkerArray` (the node publishes them, replay writes them into its bag), and the
 //! CSV tables replay writes. One place, so that the node and replay show the same thing.
 
-use crate::core::{events::NANOS_PER_SEC, PriorLandmark, Stamp};
+use crate::core::{events::NANOS_PER_SEC, LandmarkPredictors, PriorLandmark, Stamp};
 use crate::msgs::builtin_interfaces::{Duration, Time};
 use crate::msgs::geometry_msgs::{Point, Pose, Quaternion, Vector3};
 use crate::msgs::map_scorer_msgs::{Landmark, LandmarkMap, ScoredLandmark, ScoredMap};
@@ -81,6 +81,14 @@ pub fn scored_map(
     }
 }
 
+fn landmark(r: &LandmarkPredictors) -> Landmark {
+    Landmark {
+        id: r.id,
+        landmark_class: r.class.code(),
+        position: point(r.position),
+    }
+}
+
 /// The kept landmarks as a prior map the localiser can load.
 pub fn pruned_map(snapshot: &Snapshot, kept: &[bool], stamp: Stamp, frame: &str) -> LandmarkMap {
     LandmarkMap {
@@ -90,11 +98,7 @@ pub fn pruned_map(snapshot: &Snapshot, kept: &[bool], stamp: Stamp, frame: &str)
             .iter()
             .zip(kept)
             .filter(|(_, k)| **k)
-            .map(|(r, _)| Landmark {
-                id: r.id,
-                landmark_class: r.class.code(),
-                position: point(r.position),
-            })
+            .map(|(r, _)| landmark(r))
             .collect(),
         part: 0,
         parts: 1,
@@ -262,15 +266,26 @@ fn per_part(part_bytes: usize, item_bytes: usize) -> usize {
     (part_bytes.saturating_sub(PART_OVERHEAD_BYTES) / item_bytes).max(1)
 }
 
-/// The scored map cut into parts of at most about `part_bytes` bytes each, in tile order:
-/// every part carries the header and the model fields, `part` and `parts` tell the
-/// reassembly. An empty map is one part without landmarks.
+/// `order` cut into runs of `chunk`: at least one run, empty for an empty map.
+fn runs(order: &[usize], chunk: usize) -> Vec<&[usize]> {
+    if order.is_empty() {
+        vec![order]
+    } else {
+        order.chunks(chunk).collect()
+    }
+}
+
+/// The scored map cut into parts of at most about `part_bytes` bytes each, in `order` (the
+/// rows in [`tile_order`], computed once for all the outputs of a publication): every part
+/// carries the header and the model fields, `part` and `parts` tell the reassembly. An
+/// empty map is one part without landmarks.
 pub fn scored_map_parts(
     snapshot: &Snapshot,
     kept: &[bool],
     threshold: Option<f64>,
     stamp: Stamp,
     frame: &str,
+    order: &[usize],
     part_bytes: usize,
 ) -> Vec<ScoredMap> {
     let mut whole = scored_map(snapshot, kept, threshold, stamp, frame);
@@ -278,15 +293,12 @@ pub fn scored_map_parts(
         .into_iter()
         .map(Some)
         .collect();
-    let order = tile_order(snapshot);
-    let chunk = per_part(part_bytes, SCORED_LANDMARK_BYTES);
-    let parts = order.len().div_ceil(chunk).max(1);
-    (0..parts)
-        .map(|p| ScoredMap {
-            landmarks: order[(p * chunk).min(order.len())..((p + 1) * chunk).min(order.len())]
-                .iter()
-                .filter_map(|&i| landmarks[i].take())
-                .collect(),
+    let runs = runs(order, per_part(part_bytes, SCORED_LANDMARK_BYTES));
+    let parts = runs.len();
+    runs.into_iter()
+        .enumerate()
+        .map(|(p, run)| ScoredMap {
+            landmarks: run.iter().filter_map(|&i| landmarks[i].take()).collect(),
             part: p as u32,
             parts: parts as u32,
             // `whole` holds no landmarks any more: the header and model fields only.
@@ -301,28 +313,17 @@ pub fn pruned_map_parts(
     kept: &[bool],
     stamp: Stamp,
     frame: &str,
+    order: &[usize],
     part_bytes: usize,
 ) -> Vec<LandmarkMap> {
-    let order: Vec<usize> = tile_order(snapshot)
-        .into_iter()
-        .filter(|&i| kept[i])
-        .collect();
-    let chunk = per_part(part_bytes, LANDMARK_BYTES);
-    let parts = order.len().div_ceil(chunk).max(1);
-    (0..parts)
-        .map(|p| LandmarkMap {
+    let order: Vec<usize> = order.iter().copied().filter(|&i| kept[i]).collect();
+    let runs = runs(&order, per_part(part_bytes, LANDMARK_BYTES));
+    let parts = runs.len();
+    runs.into_iter()
+        .enumerate()
+        .map(|(p, run)| LandmarkMap {
             header: header(stamp, frame),
-            landmarks: order[(p * chunk).min(order.len())..((p + 1) * chunk).min(order.len())]
-                .iter()
-                .map(|&i| {
-                    let r = &snapshot.rows[i];
-                    Landmark {
-                        id: r.id,
-                        landmark_class: r.class.code(),
-                        position: point(r.position),
-                    }
-                })
-                .collect(),
+            landmarks: run.iter().map(|&i| landmark(&snapshot.rows[i])).collect(),
             part: p as u32,
             parts: parts as u32,
         })
@@ -343,16 +344,16 @@ pub fn marker_parts(
     stamp: Stamp,
     frame: &str,
     text_max: usize,
+    order: &[usize],
     part_bytes: usize,
 ) -> Vec<MarkerArray> {
-    let order = tile_order(snapshot);
     let all = markers_in(
         snapshot,
         kept,
         stamp,
         frame,
         text_max,
-        &order,
+        order,
         per_part(part_bytes, 24),
     );
     let mut arrays: Vec<MarkerArray> = Vec::new();
@@ -518,7 +519,8 @@ mod tests {
             let s = snapshot(n);
             let stamp = 1_700_000_000_123_456_789;
             let whole = scored_map(&s, &s.kept, Some(0.3), stamp, "map");
-            let parts = scored_map_parts(&s, &s.kept, Some(0.3), stamp, "map", part_bytes);
+            let order = tile_order(&s);
+            let parts = scored_map_parts(&s, &s.kept, Some(0.3), stamp, "map", &order, part_bytes);
             assert!(!parts.is_empty());
             let mut got = Vec::new();
             for (k, p) in parts.iter().enumerate() {
@@ -539,7 +541,7 @@ mod tests {
                 assert_eq!(parts.len(), 10_000usize.div_ceil((32768 - 1024) / 120));
             }
 
-            let pruned = pruned_map_parts(&s, &s.kept, stamp, "map", part_bytes);
+            let pruned = pruned_map_parts(&s, &s.kept, stamp, "map", &order, part_bytes);
             let mut got: Vec<u64> = Vec::new();
             for (k, p) in pruned.iter().enumerate() {
                 assert!(p.to_cdr().len() <= part_bytes);
@@ -555,7 +557,7 @@ mod tests {
             want.sort_unstable();
             assert_eq!(got, want);
 
-            let arrays = marker_parts(&s, &s.kept, stamp, "map", 2000, part_bytes);
+            let arrays = marker_parts(&s, &s.kept, stamp, "map", 2000, &order, part_bytes);
             let whole_markers = markers(&s, &s.kept, stamp, "map", 2000);
             assert_eq!(arrays[0].markers[0].action, Marker::DELETEALL);
             let mut points = 0;
@@ -581,7 +583,7 @@ mod tests {
     fn parts_cover_compact_areas() {
         // 10k landmarks over ~300 m x 300 m in parts of 264: each part spans few tiles.
         let s = snapshot(10_000);
-        let parts = scored_map_parts(&s, &s.kept, None, 0, "map", 32768);
+        let parts = scored_map_parts(&s, &s.kept, None, 0, "map", &tile_order(&s), 32768);
         for p in &parts {
             let rows: std::collections::BTreeSet<i64> = p
                 .landmarks

@@ -682,57 +682,55 @@ impl Worker {
     }
 
     fn handle(&mut self, work: Work) -> Result<()> {
-        {
-            match work {
-                Work::Pose(pose, taken) => {
-                    self.counts[0] += 1;
-                    self.ensure_source()?;
-                    self.last_pose_at = Some((taken, Some(pose.stamp)));
-                    self.pipeline.handle_pose(pose)?;
-                    self.after_input()?;
+        match work {
+            Work::Pose(pose, taken) => {
+                self.counts[0] += 1;
+                self.ensure_source()?;
+                self.last_pose_at = Some((taken, Some(pose.stamp)));
+                self.pipeline.handle_pose(pose)?;
+                self.after_input()?;
+            }
+            Work::Scan(scan, taken) => {
+                self.counts[1] += 1;
+                self.ensure_source()?;
+                self.pipeline.handle_scan(scan)?;
+                // Receipt to "taken by the core" (queueing and processing; the core then
+                // holds the scan for the reorder horizon in stamp time).
+                if self.latencies.len() == LATENCY_WINDOW {
+                    self.latencies.pop_front();
                 }
-                Work::Scan(scan, taken) => {
-                    self.counts[1] += 1;
-                    self.ensure_source()?;
-                    self.pipeline.handle_scan(scan)?;
-                    // Receipt to "taken by the core" (queueing and processing; the core then
-                    // holds the scan for the reorder horizon in stamp time).
-                    if self.latencies.len() == LATENCY_WINDOW {
-                        self.latencies.pop_front();
-                    }
-                    self.latencies.push_back(taken.elapsed().as_secs_f64());
-                    self.after_input()?;
-                }
-                Work::Map(map) => {
-                    self.counts[2] += 1;
-                    let update = self.pipeline.handle_prior_map(&map)?;
-                    tracing::info!("prior map: {}", update.summary());
-                }
-                Work::Clock(t) => self.sim_now = Some(t),
-                Work::MapPartDropped => {
-                    self.map_parts_dropped += 1;
-                    tracing::warn!("dropped a part of a prior map published in parts");
-                }
-                Work::Undecodable(what) => {
-                    self.counts[3] += 1;
-                    tracing::warn!("dropped an undecodable {what} message");
-                }
-                Work::Prune(request, reply) => {
-                    let response = self.prune(request);
-                    let _ = reply.send(response);
-                }
-                Work::EndSession(reply) => {
-                    let response = self.end_session()?;
-                    let _ = reply.send(response);
-                }
-                Work::Tick(due) => {
-                    self.check_gap(due)?;
-                    self.publish_diagnostics();
-                }
-                Work::Shutdown(done) => {
-                    self.end_session()?;
-                    let _ = done.send(());
-                }
+                self.latencies.push_back(taken.elapsed().as_secs_f64());
+                self.after_input()?;
+            }
+            Work::Map(map) => {
+                self.counts[2] += 1;
+                let update = self.pipeline.handle_prior_map(&map)?;
+                tracing::info!("prior map: {}", update.summary());
+            }
+            Work::Clock(t) => self.sim_now = Some(t),
+            Work::MapPartDropped => {
+                self.map_parts_dropped += 1;
+                tracing::warn!("dropped a part of a prior map published in parts");
+            }
+            Work::Undecodable(what) => {
+                self.counts[3] += 1;
+                tracing::warn!("dropped an undecodable {what} message");
+            }
+            Work::Prune(request, reply) => {
+                let response = self.prune(request);
+                let _ = reply.send(response);
+            }
+            Work::EndSession(reply) => {
+                let response = self.end_session()?;
+                let _ = reply.send(response);
+            }
+            Work::Tick(due) => {
+                self.check_gap(due)?;
+                self.publish_diagnostics();
+            }
+            Work::Shutdown(done) => {
+                self.end_session()?;
+                let _ = done.send(());
             }
         }
         Ok(())
@@ -929,7 +927,10 @@ impl Worker {
         self.last_published.set(stamp);
         let frame = &self.params.core.map_frame;
         let part_bytes = self.params.node.output_part_bytes;
-        let scored = outputs::scored_map_parts(snapshot, kept, threshold, stamp, frame, part_bytes);
+        // One tile order for the three outputs.
+        let order = outputs::tile_order(snapshot);
+        let scored =
+            outputs::scored_map_parts(snapshot, kept, threshold, stamp, frame, &order, part_bytes);
         let reply = if scored.len() == 1 {
             scored[0].clone()
         } else {
@@ -940,13 +941,14 @@ impl Worker {
         };
         self.out.latched.publish(Publication {
             scored,
-            pruned: outputs::pruned_map_parts(snapshot, kept, stamp, frame, part_bytes),
+            pruned: outputs::pruned_map_parts(snapshot, kept, stamp, frame, &order, part_bytes),
             markers: outputs::marker_parts(
                 snapshot,
                 kept,
                 stamp,
                 frame,
                 self.params.node.markers_text_max,
+                &order,
                 part_bytes,
             ),
         });
