@@ -406,7 +406,7 @@ fn write_tables(pipeline: &Pipeline, out: &Path, report: &ReplayReport) -> Resul
     };
     let mut drops: DataQuality = core.quality_total().clone();
     if let Some((_, q)) = core.session_quality() {
-        drops.add(q);
+        drops.add(&q);
     }
     let drops: BTreeMap<&str, u64> = drops.reasons().into_iter().collect();
     let (landmarks, kept, threshold, model) = match snapshot {

@@ -191,8 +191,8 @@ fn a_match_with_no_pose_within_the_tolerance_is_dropped_and_counted() {
     core.handle_pose(pose(0, 0.0, 0.0));
     core.handle_pose(pose(500 * MS, 5.0, 0.0));
     core.handle_scan(scan(250 * MS, &[1, 1])); // both poses 0.25 s away > 0.2 s
-    core.handle_scan(scan(3 * S, &[1])); // after the last pose: never bracketed
     core.handle_scan(scan(500 * MS, &[1])); // exactly on a pose: used as it is
+    core.handle_scan(scan(3 * S, &[1])); // after the last pose: never bracketed
     let record = completed(&mut core);
     assert_eq!(record.quality.no_pose, 3);
     assert_eq!(record.counts.matches_used, 1);
@@ -474,9 +474,10 @@ fn feed(core: &mut Core, source: &str, events: &[Event]) -> SessionRecord {
 proptest! {
     #![proptest_config(ProptestConfig { cases: 32, ..ProptestConfig::default() })]
 
-    /// Messages shuffled within the reorder horizon give the same session, bit for bit.
+    /// Messages shuffled within the reorder horizon, and a scan stream lagging the poses by
+    /// any amount, give the same session, bit for bit.
     #[test]
-    fn arrival_order_inside_the_horizon_does_not_matter(seed in any::<u64>()) {
+    fn arrival_order_inside_the_horizon_does_not_matter(seed in any::<u64>(), scan_lag_s in prop_oneof![Just(0i64), 0i64..40]) {
         let (map, drives) = drives();
         let (source, events) = &drives[1];
         let mut reference = Core::new(CoreParams::default()).unwrap();
@@ -488,7 +489,8 @@ proptest! {
         let mut state = seed | 1;
         let mut keyed: Vec<(i64, usize, Event)> = events.iter().cloned().enumerate().map(|(i, e)| {
             state ^= state << 13; state ^= state >> 7; state ^= state << 17;
-            let stamp = match &e { Event::Pose(p) => p.stamp, Event::Scan(s) => s.stamp };
+            // The scan stream may also lag the pose stream as a whole (issue 17).
+            let stamp = match &e { Event::Pose(p) => p.stamp, Event::Scan(s) => s.stamp + scan_lag_s * S };
             (stamp + (state % 900) as i64 * MS, i, e)
         }).collect();
         keyed.sort_by_key(|(arrival, i, _)| (*arrival, *i));
@@ -556,4 +558,159 @@ fn the_running_session_shows_in_live_predictors_but_not_in_labels() {
         "no completed session yet"
     );
     assert_eq!(core.predictors(false)[0].detections, 0);
+}
+
+/// Delivers a drive's poses and scans as two streams, the scans arriving `lag` of stamp time
+/// after the poses of the same stamp (what a bag played fast over DDS, or a node that falls
+/// behind on one reader, produces).
+fn with_scan_lag(events: &[Event], lag: i64) -> Vec<Event> {
+    let mut keyed: Vec<(i64, usize, Event)> = events
+        .iter()
+        .cloned()
+        .enumerate()
+        .map(|(i, e)| match &e {
+            Event::Pose(p) => (p.stamp, i, e),
+            Event::Scan(s) => (s.stamp + lag, i, e),
+        })
+        .collect();
+    keyed.sort_by_key(|(arrival, i, _)| (*arrival, *i));
+    keyed.into_iter().map(|(_, _, e)| e).collect()
+}
+
+/// Issue 17: a scan stream that lags the pose stream by far more than the reorder horizon
+/// (here up to the whole drive) loses nothing and gives the same session, bit for bit.
+#[test]
+fn a_scan_stream_lagging_the_poses_loses_nothing() {
+    let (map, drives) = drives();
+    let (source, events) = &drives[2];
+    let mut reference = Core::new(CoreParams::default()).unwrap();
+    reference.handle_prior_map(&map);
+    let expected = feed(&mut reference, source, events);
+    assert!(expected.counts.matches_used > 100);
+    for lag in [2 * S, 15 * S, 25 * S, 1000 * S] {
+        let mut core = Core::new(CoreParams::default()).unwrap();
+        core.handle_prior_map(&map);
+        let got = feed(&mut core, source, &with_scan_lag(events, lag));
+        assert_eq!(got, expected, "scan lag {lag}");
+    }
+}
+
+/// Issue 17: at a session gap the next drive's poses may arrive while the ending drive's
+/// scans are still on their way; those scans stay with their session.
+#[test]
+fn scans_lagging_across_a_session_gap_stay_with_their_session() {
+    let (map, drives) = drives();
+    let shifted = |events: &[Event], dt: i64| -> Vec<Event> {
+        events
+            .iter()
+            .map(|e| match e {
+                Event::Pose(p) => Event::Pose(Pose {
+                    stamp: p.stamp + dt,
+                    ..*p
+                }),
+                Event::Scan(s) => Event::Scan(Scan {
+                    stamp: s.stamp + dt,
+                    matches: s.matches.clone(),
+                }),
+            })
+            .collect()
+    };
+    // Two drives 1000 s apart, one source (as the node sees them).
+    let mut both = drives[0].1.clone();
+    both.extend(shifted(&drives[3].1, 1000 * S));
+    let run = |events: &[Event]| {
+        let mut core = Core::new(CoreParams::default()).unwrap();
+        core.handle_prior_map(&map);
+        core.set_source("node");
+        for e in events {
+            match e {
+                Event::Pose(p) => core.handle_pose(*p),
+                Event::Scan(s) => core.handle_scan(s.clone()),
+            }
+        }
+        core.end_session();
+        let out: Vec<CoreOutput> = std::iter::from_fn(|| core.poll_output()).collect();
+        (out, core.totals().to_vec())
+    };
+    let (want, want_totals) = run(&both);
+    assert_eq!(want.len(), 2);
+    // Every scan arrives 30 s late, and 990 s late: then the second drive's poses all come
+    // before the first drive's last scans.
+    for lag in [30 * S, 990 * S, 2000 * S] {
+        let (got, totals) = run(&with_scan_lag(&both, lag));
+        assert_eq!(got, want, "scan lag {lag}");
+        assert_eq!(totals, want_totals);
+    }
+}
+
+/// A scan out of order on its own topic by more than the horizon is dropped as late: the
+/// scans after it may already be committed.
+#[test]
+fn a_scan_late_on_its_own_topic_is_dropped_and_counted() {
+    let mut core = core_with(&[pole(1, 0.0, 10.0)]);
+    for k in 0..40 {
+        core.handle_pose(pose(k * 100 * MS, k as f64 * 0.1, 0.0));
+    }
+    core.handle_scan(scan(3 * S, &[1]));
+    core.handle_scan(scan(2500 * MS, &[1])); // 0.5 s behind the newest scan: in the horizon
+    core.handle_scan(scan(1500 * MS, &[1, 1])); // 1.5 s behind: late
+    let record = completed(&mut core);
+    assert_eq!(record.quality.late_scan, 1);
+    assert_eq!(record.quality.no_pose, 2);
+    assert_eq!(record.counts.matches_used, 2);
+}
+
+/// The idle-gap rule on the adapter's clock, driven by a virtual clock (no DDS): a session
+/// ends once no pose has arrived for session_gap_s, whatever the stamps say, and not before.
+#[test]
+fn a_session_ends_when_no_pose_arrives_for_the_gap_on_the_adapter_clock() {
+    let gap = CoreParams::default().session_gap_s as i64 * S;
+    let mut core = core_with(&[pole(1, 0.0, 10.0)]);
+    assert_eq!(core.poll_timeout(), None, "no session: no deadline");
+    // Stamps in one clock domain, arrivals in another (a localiser on its own clock).
+    let clock0 = 5_000 * S;
+    for k in 0..20 {
+        core.handle_tick(clock0 + k * 100 * MS);
+        core.handle_pose(pose(k * 100 * MS, k as f64 * 0.1, 0.0));
+        core.handle_tick(clock0 + k * 100 * MS + MS);
+        core.handle_scan(scan(k * 100 * MS, &[1]));
+    }
+    let last_pose_at = clock0 + 19 * 100 * MS;
+    assert_eq!(core.poll_timeout(), Some(last_pose_at + gap + 1));
+    core.handle_tick(last_pose_at + gap);
+    assert!(core.in_session(), "exactly the gap is not over it");
+    assert!(core.poll_output().is_none());
+    // The clock never goes back: an earlier tick changes nothing.
+    core.handle_tick(clock0);
+    core.handle_tick(core.poll_timeout().unwrap());
+    assert!(!core.in_session());
+    match core.poll_output() {
+        Some(CoreOutput::SessionCompleted(r)) => assert_eq!(r.counts.poses_used, 20),
+        other => panic!("{other:?}"),
+    }
+    assert_eq!(core.poll_timeout(), None);
+}
+
+/// A session closing after a pose gap waits for its lagging scans at most session_gap_s of
+/// adapter clock.
+#[test]
+fn a_closing_session_finishes_on_the_clock_when_its_scans_never_come() {
+    let gap = CoreParams::default().session_gap_s as i64 * S;
+    let mut core = core_with(&[pole(1, 0.0, 10.0)]);
+    core.handle_tick(0);
+    for k in 0..10 {
+        core.handle_pose(pose(k * 100 * MS, k as f64 * 0.1, 0.0));
+    }
+    core.handle_tick(10 * S);
+    core.handle_pose(pose(500 * S, 0.0, 0.0)); // the next drive: the first one closes
+    assert!(core.poll_output().is_none(), "closing, not finished");
+    core.handle_tick(10 * S + gap / 2);
+    core.handle_pose(pose(500 * S + 100 * MS, 0.1, 0.0));
+    assert!(core.poll_output().is_none());
+    core.handle_tick(10 * S + gap + 1);
+    match core.poll_output() {
+        Some(CoreOutput::SessionCompleted(r)) => assert_eq!(r.id.first_stamp, 0),
+        other => panic!("{other:?}"),
+    }
+    assert!(core.in_session(), "the second drive runs on");
 }

@@ -2,7 +2,7 @@
 
 use super::accumulator::{LandmarkAccumulator, LandmarkPredictors};
 use super::bins::BinEdges;
-use super::events::{seconds, Pose, PriorLandmark, Scan};
+use super::events::{seconds, Pose, PriorLandmark, Scan, Stamp};
 use super::landmarks::{LandmarkInfo, LandmarkTable, MapUpdate};
 use super::params::{CoreParams, ParamError};
 use super::session::{
@@ -45,6 +45,12 @@ pub enum DiscardReason {
 /// at the end of a drive (a pose gap over `session_gap_s` also ends one); then drain
 /// [`Core::poll_output`]. [`Core::predictors`] reads the current table at any time.
 ///
+/// Time, the quinn-proto way: the core reads no clock. An adapter that knows when inputs
+/// arrive tells it with [`Core::handle_tick`] (`now` on the adapter's clock: the node's clock,
+/// or a bag's log time), before each input and whenever [`Core::poll_timeout`] falls due;
+/// a session then also ends when no pose has arrived for `session_gap_s` of that clock. An
+/// adapter that never ticks ends sessions by stamp gaps and explicit ends only.
+///
 /// ```
 /// use map_scorer::core::{Core, CoreParams, Pose, PriorLandmark, LandmarkClass, Scan, Match};
 /// let mut core = Core::new(CoreParams::default()).unwrap();
@@ -77,7 +83,23 @@ pub struct Core {
     /// Handed to the session the next pose starts, or to the running one once its poses
     /// catch up; at an explicit end they go to the ending session (and count as no_pose).
     ahead: Vec<Scan>,
+    /// A session ended by a forward pose gap whose scans may still be on their way (the
+    /// scan stream can lag the pose stream): it takes the scans stamped up to its last pose
+    /// plus the gap, and finishes once the scan stream has passed it, the next session
+    /// ends, or `session_gap_s` of adapter clock has gone by.
+    closing: Option<Closing>,
+    /// The adapter's clock (see [`Core::handle_tick`]); None until it first ticks.
+    clock: Option<Stamp>,
+    /// The clock when the running session's latest pose arrived.
+    last_pose_clock: Option<Stamp>,
     outputs: VecDeque<CoreOutput>,
+}
+
+#[derive(Debug)]
+struct Closing {
+    session: ActiveSession,
+    /// The adapter clock when it began closing (None when the adapter does not tick).
+    since: Option<Stamp>,
 }
 
 /// Most scans held for the session after a gap; beyond, they go to the running session.
@@ -107,6 +129,9 @@ impl Core {
             source: "unnamed".into(),
             session: None,
             ahead: Vec::new(),
+            closing: None,
+            clock: None,
+            last_pose_clock: None,
             outputs: VecDeque::new(),
         })
     }
@@ -175,12 +200,18 @@ impl Core {
         if let Some(session) = &mut self.session {
             session.grow(self.table.len());
         }
+        if let Some(closing) = &mut self.closing {
+            closing.session.grow(self.table.len());
+        }
         update
     }
 
     /// A vehicle pose. Starts a session if none is running; a stamp gap over
     /// `session_gap_s`, forwards or backwards, ends the running one and starts another.
     pub fn handle_pose(&mut self, pose: Pose) {
+        if self.clock.is_some() {
+            self.last_pose_clock = self.clock;
+        }
         if !(pose.x.is_finite() && pose.y.is_finite() && pose.yaw.is_finite()) {
             let session = self.session_mut();
             session.counts.poses_in += 1;
@@ -190,10 +221,9 @@ impl Core {
         let gap = seconds(self.params.session_gap_s);
         if let Some(w) = self.session.as_ref().and_then(|s| s.watermark()) {
             if pose.stamp > w + gap {
-                // The scans that came ahead of this pose are the next session's.
-                let ahead = std::mem::take(&mut self.ahead);
-                self.end_session();
-                self.ahead = ahead;
+                // The scans that came ahead of this pose are the next session's; the ending
+                // session's own scans may still be on their way.
+                self.begin_closing();
             } else if pose.stamp < w - gap {
                 self.session_mut().quality.time_jump_back += 1;
                 self.end_session();
@@ -229,12 +259,63 @@ impl Core {
         }
     }
 
+    /// Moves the running session into closing at a forward pose gap (finishing one that was
+    /// already closing), or finishes it at once when none of its scans can still come.
+    fn begin_closing(&mut self) {
+        self.finish_closing();
+        let Some(session) = self.session.take() else {
+            return;
+        };
+        self.last_pose_clock = None;
+        if session.may_take_scans(&self.timing) {
+            self.closing = Some(Closing {
+                session,
+                since: self.clock,
+            });
+        } else {
+            self.finish(session);
+        }
+    }
+
+    /// Finishes the closing session, if any.
+    fn finish_closing(&mut self) {
+        if let Some(closing) = self.closing.take() {
+            self.finish(closing.session);
+        }
+    }
+
+    /// Whether a scan stamped `stamp` is the closing session's (stamped up to its last pose
+    /// plus the gap). A later scan finishes that session: the scan stream has passed it.
+    fn closing_owns(&mut self, stamp: Stamp) -> bool {
+        let Some(closing) = &self.closing else {
+            return false;
+        };
+        let gap = seconds(self.params.session_gap_s);
+        let ends_at = closing.session.watermark().unwrap_or(Stamp::MIN);
+        if stamp <= ends_at.saturating_add(gap) {
+            return true;
+        }
+        self.finish_closing();
+        false
+    }
+
     /// The matches of one scan. Matches holding NaN or infinity are dropped and counted.
     pub fn handle_scan(&mut self, mut scan: Scan) {
         let before = scan.matches.len();
         scan.matches
             .retain(|m| m.observed.iter().all(|v| v.is_finite()));
         let dropped = (before - scan.matches.len()) as u64;
+        if self.closing_owns(scan.stamp) {
+            let closing = self.closing.as_mut().expect("closing_owns saw it");
+            let session = &mut closing.session;
+            session.quality.non_finite += dropped;
+            session.counts.matches_in += dropped;
+            session.handle_scan(scan, &self.table, &self.timing);
+            if !session.may_take_scans(&self.timing) {
+                self.finish_closing();
+            }
+            return;
+        }
         let gap = seconds(self.params.session_gap_s);
         let session = self.session_mut();
         session.quality.non_finite += dropped;
@@ -258,9 +339,9 @@ impl Core {
             .get_or_insert_with(|| ActiveSession::new(source.clone(), count))
     }
 
-    /// Whether a session is running.
+    /// Whether a session is running (or closing: ended by a pose gap, taking its last scans).
     pub fn in_session(&self) -> bool {
-        self.session.is_some()
+        self.session.is_some() || self.closing.is_some()
     }
 
     /// The running session's newest pose stamp.
@@ -272,11 +353,21 @@ impl Core {
     /// into the totals (or discarded when it had no pose or was already completed). The
     /// outcome is queued for [`Core::poll_output`] and returned.
     pub fn end_session(&mut self) -> Option<CoreOutput> {
-        let mut session = self.session.take()?;
+        let closing = self.closing.take().map(|c| self.finish(c.session));
+        let Some(mut session) = self.session.take() else {
+            return closing;
+        };
+        self.last_pose_clock = None;
         // Scans held for a session that never started are this one's (and find no pose).
         for scan in std::mem::take(&mut self.ahead) {
             session.handle_scan(scan, &self.table, &self.timing);
         }
+        Some(self.finish(session))
+    }
+
+    /// Commits what `session` still holds and merges it into the totals (or discards it);
+    /// the outcome is queued and returned.
+    fn finish(&mut self, mut session: ActiveSession) -> CoreOutput {
         session.flush(&self.table, &self.timing);
         let output = match session.finish(&self.table) {
             Finished::Record(record) => {
@@ -304,7 +395,38 @@ impl Core {
             },
         };
         self.outputs.push_back(output.clone());
-        Some(output)
+        output
+    }
+
+    /// The adapter's clock has reached `now` (it never goes back: an earlier `now` is taken
+    /// as the latest one). Call it before each input with the instant the input arrived, and
+    /// when [`Core::poll_timeout`] falls due. Ends the running session when no pose has
+    /// arrived for more than `session_gap_s`, and finishes a closing session that long after
+    /// its gap began.
+    pub fn handle_tick(&mut self, now: Stamp) {
+        let now = self.clock.map_or(now, |c| c.max(now));
+        self.clock = Some(now);
+        let gap = seconds(self.params.session_gap_s);
+        let overdue = |since: Option<Stamp>| since.is_some_and(|t| now - t > gap);
+        if self.closing.as_ref().is_some_and(|c| overdue(c.since)) {
+            self.finish_closing();
+        }
+        if self.session.is_some() && overdue(self.last_pose_clock) {
+            self.end_session();
+        }
+    }
+
+    /// The adapter-clock instant by which [`Core::handle_tick`] must next be called if nothing
+    /// else arrives (None: no deadline).
+    pub fn poll_timeout(&self) -> Option<Stamp> {
+        let gap = seconds(self.params.session_gap_s);
+        let closing = self.closing.as_ref().and_then(|c| c.since);
+        let running = self.session.as_ref().and(self.last_pose_clock);
+        [closing, running]
+            .into_iter()
+            .flatten()
+            .min()
+            .map(|t| t.saturating_add(gap).saturating_add(1))
     }
 
     /// The next thing the adapter must act on.
@@ -327,9 +449,16 @@ impl Core {
         &self.quality_total
     }
 
-    /// The running session's counters so far.
-    pub fn session_quality(&self) -> Option<(&SessionCounts, &DataQuality)> {
-        self.session.as_ref().map(|s| (&s.counts, &s.quality))
+    /// The counters so far of the sessions not yet completed (closing and running, summed).
+    pub fn session_quality(&self) -> Option<(SessionCounts, DataQuality)> {
+        let open = self.closing.iter().map(|c| &c.session).chain(&self.session);
+        let mut sum: Option<(SessionCounts, DataQuality)> = None;
+        for s in open {
+            let (counts, quality) = sum.get_or_insert_with(Default::default);
+            counts.add(&s.counts);
+            quality.add(&s.quality);
+        }
+        sum
     }
 
     /// Every landmark known, by index.
@@ -348,7 +477,8 @@ impl Core {
     pub fn predictors(&self, include_running: bool) -> Vec<LandmarkPredictors> {
         let mut accs = self.totals.clone();
         if include_running {
-            if let Some(session) = &self.session {
+            let open = self.closing.iter().map(|c| &c.session).chain(&self.session);
+            for session in open {
                 for (i, acc) in session.partial() {
                     let mut partial = acc.clone();
                     partial.sessions_observed = 0;

@@ -1,14 +1,21 @@
 //! One drive: reordering by stamp, matching scans to poses, the trail, and what the session
 //! saw of each landmark.
 //!
-//! Everything runs on message stamps. Poses and scans wait in stamp-ordered buffers until the
-//! newest pose stamp W has moved far enough past them that nothing arriving later may change
-//! them: a pose is committed once its stamp <= W - H (H = `late_pose_wait_s`), and a scan at
-//! stamp t once t + tol <= W - H (tol = `match_pose_tolerance_s`), when every pose that could
-//! bracket it is final. A pose arriving with a stamp below W - H is dropped as late. So the
-//! arrival order of messages inside the horizon never changes the result, and live and
-//! replayed data agree bit for bit.
-
+//! Everything runs on message stamps, and each input is judged against its own stream: poses
+//! and scans come on different topics, and one stream may run far ahead of the other on the
+//! way to us (a bag played fast over DDS, a node that falls behind), so what is "late" is
+//! decided only from what has arrived on that input, never from the other one or a clock.
+//!
+//! - Poses wait in a stamp-ordered buffer until the newest pose stamp W has moved past them
+//!   by H (`late_pose_wait_s`); a pose arriving with a stamp below W - H is dropped as late.
+//! - A scan at stamp t is committed once every pose that could bracket it is final
+//!   (t + tol <= W - H, tol = `match_pose_tolerance_s`) and no earlier scan can still come
+//!   (t <= S - H, S the newest scan stamp). A scan arriving with a stamp below S - H is
+//!   dropped as late. The committed poses a scan may still need are kept however far the
+//!   scan stream lags the pose stream (up to [`MAX_POSE_WINDOW`] poses).
+//!
+//! So the arrival order of messages inside the horizon, and any lag of one stream behind the
+//! other, never change the result: live and replayed data agree bit for bit.
 use super::accumulator::LandmarkAccumulator;
 use super::bins::{bearing, bearing_bin, distance, BinEdges};
 use super::events::{Pose, Scan, Stamp};
@@ -16,12 +23,10 @@ use super::landmarks::LandmarkTable;
 use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, VecDeque};
 
-/// How far (stamp time) behind the reorder horizon a scan may still arrive and be placed:
-/// poses are final there, so a late scan reads the same poses it would have read in order
-/// (only the driven-distance predictor can differ, for a scan older than the landmark's
-/// latest detection). Topics of a bag played fast over DDS drift apart by more than the
-/// horizon in stamp time; this keeps their scans.
-pub const LATE_SCAN_WINDOW: Stamp = 10 * 1_000_000_000;
+/// Most committed poses kept for scans that lag the pose stream: 500,000 poses (about 20 MB)
+/// are 2.8 hours of a 50 Hz localiser. Only a scan topic that stalls for longer than that
+/// within one drive loses matches to it (counted as no_pose).
+pub const MAX_POSE_WINDOW: usize = 500_000;
 
 /// A session's identity: its source (bag file name, or the node's start) and the stamp of
 /// its first pose. The same bag replayed twice gives the same id, so it is counted once.
@@ -46,7 +51,7 @@ pub struct DataQuality {
     pub out_of_order: u64,
     /// Dropped poses older than the reorder horizon behind the newest pose.
     pub late_pose: u64,
-    /// Dropped scans arriving more than LATE_SCAN_WINDOW behind the horizon (their matches
+    /// Dropped scans older than the reorder horizon behind the newest scan (their matches
     /// count in no_pose).
     pub late_scan: u64,
     /// Dropped poses or scans repeating a stamp already seen.
@@ -100,6 +105,17 @@ pub struct SessionCounts {
     pub matches_in: u64,
     /// Matches that updated an accumulator.
     pub matches_used: u64,
+}
+
+impl SessionCounts {
+    /// Adds another session's counts.
+    pub fn add(&mut self, other: &SessionCounts) {
+        self.poses_in += other.poses_in;
+        self.poses_used += other.poses_used;
+        self.scans_in += other.scans_in;
+        self.matches_in += other.matches_in;
+        self.matches_used += other.matches_used;
+    }
 }
 
 /// A completed session, as the store keeps it.
@@ -208,6 +224,15 @@ impl ActiveSession {
         self.watermark
     }
 
+    /// Whether a scan of this session may still arrive in time: false once the scan stream
+    /// has moved past the last pose by more than the horizon (tolerance included).
+    pub fn may_take_scans(&self, t: &Timing) -> bool {
+        match (self.watermark, self.newest_scan) {
+            (Some(w), Some(s)) => s - t.horizon <= w + t.tolerance,
+            _ => true,
+        }
+    }
+
     /// Follows a prior map that grew.
     pub fn grow(&mut self, landmark_count: usize) {
         if self.landmarks.len() < landmark_count {
@@ -242,9 +267,10 @@ impl ActiveSession {
     pub fn handle_scan(&mut self, scan: Scan, table: &LandmarkTable, t: &Timing) {
         self.counts.scans_in += 1;
         self.counts.matches_in += scan.matches.len() as u64;
-        if let Some(w) = self.watermark {
-            // Older than the poses kept for matching: nothing can place it any more.
-            if scan.stamp < w - t.horizon - LATE_SCAN_WINDOW - t.tolerance {
+        if let Some(newest) = self.newest_scan {
+            // Out of order on its own topic by more than the horizon: the scans after it
+            // may already be committed.
+            if scan.stamp < newest - t.horizon {
                 self.quality.late_scan += 1;
                 self.quality.no_pose += scan.matches.len() as u64;
                 return;
@@ -273,16 +299,27 @@ impl ActiveSession {
             let pose = entry.remove();
             self.commit_pose(pose, table, t);
         }
+        // Scans in stamp order: a scan is final once its poses are and no earlier scan can
+        // still come on its own topic.
+        let scans_final_before = self.newest_scan.map_or(Stamp::MIN, |s| s - t.horizon);
         while let Some(entry) = self.pending_scans.first_entry() {
-            if *entry.key() + t.tolerance > final_before {
+            let stamp = *entry.key();
+            if stamp + t.tolerance > final_before || stamp > scans_final_before {
                 break;
             }
             let scan = entry.remove();
             self.commit_scan(scan, table, t);
         }
-        // Keep the poses a late scan could still need (see handle_scan).
-        let keep_from = w - t.horizon - LATE_SCAN_WINDOW - 2 * t.tolerance;
-        while self.window.len() > 1 && self.window[1].stamp < keep_from {
+        // Keep the poses that a pending scan, or one still to come, could need: however far
+        // the scan stream lags, up to MAX_POSE_WINDOW poses.
+        let oldest_needed = self
+            .pending_scans
+            .first_key_value()
+            .map_or(scans_final_before, |(s, _)| (*s).min(scans_final_before));
+        let keep_from = oldest_needed.saturating_sub(t.tolerance);
+        while self.window.len() > 1
+            && (self.window[1].stamp < keep_from || self.window.len() > MAX_POSE_WINDOW)
+        {
             self.window.pop_front();
         }
     }

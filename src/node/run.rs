@@ -1011,7 +1011,7 @@ impl Worker {
         }
         let mut drops = core.quality_total().clone();
         if let Some((_, q)) = core.session_quality() {
-            drops.add(q);
+            drops.add(&q);
         }
         let mut dropped = 0;
         for (reason, count) in drops.reasons() {
