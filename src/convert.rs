@@ -31,6 +31,7 @@ fn planar_covariance(c: &[f64; 36]) -> [f64; 9] {
 }
 
 /// A decoded pose message: the pose and its header's frame.
+#[derive(Debug, Clone)]
 pub struct PoseIn {
     /// The pose (stamp from the header).
     pub pose: Pose,

@@ -214,6 +214,23 @@ impl Pipeline {
         self.drain()
     }
 
+    /// A pose dropped by its adapter for its frame (see [`crate::router`]): counted.
+    pub fn handle_wrong_frame_pose(&mut self) {
+        self.core.handle_wrong_frame_pose();
+    }
+
+    /// The adapter's clock reached `now` (see [`Core::handle_tick`]): a session it ends is
+    /// persisted and refitted before this returns.
+    pub fn handle_tick(&mut self, now: crate::core::Stamp) -> Result<(), PipelineError> {
+        self.core.handle_tick(now);
+        self.drain()
+    }
+
+    /// When [`Pipeline::handle_tick`] must next be called if nothing else arrives.
+    pub fn poll_timeout(&self) -> Option<crate::core::Stamp> {
+        self.core.poll_timeout()
+    }
+
     /// Ends the running session: persist, refit, score. Events still waiting for a prior
     /// map go in first (their matches then count as unknown ids).
     pub fn end_session(&mut self) -> Result<(), PipelineError> {

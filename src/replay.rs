@@ -7,19 +7,17 @@
 //! final tables into CSV and JSON. Nothing persisted is lost when a replay fails half-way,
 //! and a rerun counts no session twice (the core recognises completed sessions).
 
-use crate::bag::reader::{read_file, FileReport, ReadError};
+use crate::bag::reader::{read_file, ChannelInfo, FileReport, ReadError};
 use crate::bag::writer::{BagWriter, RecordedQos};
 use crate::bag::{open_bag, BagInput};
-use crate::convert;
 use crate::core::DataQuality;
-use crate::msgs::map_scorer_msgs::{LandmarkMap, MatchedLandmarks};
-use crate::msgs::RosMessage;
 use crate::outputs;
 use crate::params::Params;
 use crate::pipeline::{Pipeline, Snapshot};
+use crate::router::{Input, Router};
 use anyhow::{bail, Context, Result};
 use serde_json::json;
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -87,21 +85,12 @@ pub struct ReplayReport {
 /// Replays `bags` into the state at `options.state_dir`, writing outputs to `options.out_dir`.
 pub fn replay(bags: &[PathBuf], options: &ReplayOptions) -> Result<ReplayReport> {
     options.params.validate()?;
-    let mut inputs: Vec<BagInput> = bags.iter().map(|b| open_bag(b)).collect::<Result<_, _>>()?;
-    let mut warnings: Vec<String> = inputs.iter().flat_map(|b| b.warnings.clone()).collect();
-    for input in &mut inputs {
-        if input.starting_time.is_none() {
-            input.starting_time = first_log_time(&input.files);
-        }
-    }
-    // Sessions in order of start time (bags whose start cannot be read go last, by name).
-    inputs.sort_by_key(|b| (b.starting_time.unwrap_or(u64::MAX), b.name.clone()));
+    let (inputs, mut warnings) = open_in_start_order(bags)?;
     let expected: Option<u64> = inputs
         .iter()
         .flat_map(|b| &b.files)
         .map(|f| message_count(f))
         .sum::<Option<u64>>();
-
     std::fs::create_dir_all(&options.out_dir)
         .with_context(|| format!("creating {}", options.out_dir.display()))?;
     let bag_out = options.out_dir.join("bag");
@@ -109,10 +98,8 @@ pub fn replay(bags: &[PathBuf], options: &ReplayOptions) -> Result<ReplayReport>
         std::fs::remove_dir_all(&bag_out)
             .with_context(|| format!("replacing {}", bag_out.display()))?;
     }
-    let mut writer = BagWriter::create(&bag_out)?;
-
     let params = &options.params;
-    let (mut pipeline, open) = Pipeline::open(
+    let (pipeline, open) = Pipeline::open(
         &options.state_dir,
         params.core.clone(),
         params.model.clone(),
@@ -124,246 +111,291 @@ pub fn replay(bags: &[PathBuf], options: &ReplayOptions) -> Result<ReplayReport>
             interrupted.source
         ));
     }
-    if let Some(file) = &params.input.prior_map_file {
-        let text = std::fs::read_to_string(file)
-            .with_context(|| format!("reading prior map {}", file.display()))?;
-        let map = crate::mapfile::parse_prior_map_csv(&text)
-            .with_context(|| format!("prior map {}", file.display()))?;
-        let update = pipeline.handle_prior_map(&map)?;
+    let mut run = Replay {
+        options,
+        pipeline,
+        router: Router::new(&params.input, &params.core.map_frame),
+        writer: BagWriter::create(&bag_out)?,
+        report: ReplayReport {
+            files: Vec::new(),
+            messages: MessageCounts::default(),
+            completed: 0,
+            duplicates: 0,
+            warnings: Vec::new(),
+            streaming_s: 0.0,
+            session_end_s: 0.0,
+            matches: 0,
+        },
+        warnings,
+        session_end_s: 0.0,
+        started: Instant::now(),
+        last_progress: Instant::now(),
+        expected,
+    };
+    if let Some(update) = run.router.load_prior_map_file(&mut run.pipeline)? {
         if update.changed() {
-            warnings.push(format!(
+            let file = params
+                .input
+                .prior_map_file
+                .as_ref()
+                .expect("loaded from it");
+            run.warnings.push(format!(
                 "prior map {}: {}",
                 file.display(),
                 update.summary()
             ));
         }
     }
-
-    let mut report = ReplayReport {
-        files: Vec::new(),
-        messages: MessageCounts::default(),
-        completed: 0,
-        duplicates: 0,
-        warnings: Vec::new(),
-        streaming_s: 0.0,
-        session_end_s: 0.0,
-        matches: 0,
-    };
-    let started = Instant::now();
-    let mut session_end = 0.0f64;
-    let mut last_progress = Instant::now();
-    let frame = params.core.map_frame.clone();
-    // The markers replay writes are the node's: same parameter, same drawing.
-    let text_max = params.node.markers_text_max;
-    let mut frame_warned: BTreeMap<String, String> = BTreeMap::new();
-    // Prior maps published in parts are reassembled across files and bags, as the node does.
-    let mut assembler = convert::MapAssembler::default();
-
-    // Writes the three outputs of one session end into the bag.
-    let write_outputs = |writer: &mut BagWriter, snapshot: &Snapshot, stamp: i64| -> Result<()> {
-        let time = stamp.max(1) as u64;
-        let threshold = snapshot.summary.threshold;
-        let scored = outputs::scored_map(snapshot, &snapshot.kept, threshold, stamp, &frame);
-        let pruned = outputs::pruned_map(snapshot, &snapshot.kept, stamp, &frame);
-        let markers = outputs::markers(snapshot, &snapshot.kept, stamp, &frame, text_max);
-        writer.write(
-            "/map_scorer/scored_map",
-            RecordedQos::Latched,
-            time,
-            &scored,
-        )?;
-        writer.write(
-            "/map_scorer/pruned_map",
-            RecordedQos::Latched,
-            time,
-            &pruned,
-        )?;
-        writer.write("/map_scorer/markers", RecordedQos::Latched, time, &markers)?;
-        Ok(())
-    };
-
     for input in &inputs {
-        pipeline.begin_source(&input.name)?;
-        let mut checked: BTreeMap<String, ()> = BTreeMap::new();
+        run.bag(input)?;
+    }
+    run.finish()
+}
+
+/// The bags in order of start time (bags whose start cannot be read go last, by name), and
+/// the warnings found opening them.
+fn open_in_start_order(bags: &[PathBuf]) -> Result<(Vec<BagInput>, Vec<String>)> {
+    let mut inputs: Vec<BagInput> = bags.iter().map(|b| open_bag(b)).collect::<Result<_, _>>()?;
+    let warnings = inputs.iter().flat_map(|b| b.warnings.clone()).collect();
+    for input in &mut inputs {
+        if input.starting_time.is_none() {
+            input.starting_time = first_log_time(&input.files);
+        }
+    }
+    inputs.sort_by_key(|b| (b.starting_time.unwrap_or(u64::MAX), b.name.clone()));
+    Ok((inputs, warnings))
+}
+
+/// One replay in progress: the pipeline and the router every adapter uses, the output bag,
+/// and what has been counted.
+struct Replay<'a> {
+    options: &'a ReplayOptions,
+    pipeline: Pipeline,
+    router: Router,
+    writer: BagWriter,
+    report: ReplayReport,
+    warnings: Vec<String>,
+    session_end_s: f64,
+    started: Instant,
+    last_progress: Instant,
+    expected: Option<u64>,
+}
+
+impl Replay<'_> {
+    /// One bag: one session (or more, where pose stamps jump by more than session_gap_s).
+    fn bag(&mut self, input: &BagInput) -> Result<()> {
+        self.pipeline.begin_source(&input.name)?;
+        let mut checked: BTreeSet<String> = BTreeSet::new();
         for file in &input.files {
-            let counts = &mut report.messages;
-            let matches = &mut report.matches;
-            let mut pending_error: Option<anyhow::Error> = None;
-            let file_report = read_file(file, |channel, log_time, payload| {
-                counts.read += 1;
-                let topic = channel.topic.as_str();
-                let expected_type = if topic == params.input.pose_topic {
-                    params.input.pose_type.ros_name()
-                } else if topic == params.input.matches_topic {
-                    MatchedLandmarks::ROS_NAME
-                } else if topic == params.input.prior_map_topic
-                    && params.input.prior_map_file.is_none()
-                {
-                    LandmarkMap::ROS_NAME
-                } else {
-                    counts.ignored += 1;
-                    return Ok(());
-                };
-                if !checked.contains_key(topic) {
-                    let found = channel.type_name.replacen("/msg/", "/", 1);
-                    if found != expected_type.replacen("/msg/", "/", 1) {
-                        return Err(format!(
-                            "{}: topic {topic} carries {}, but {expected_type} is expected (see pose_type and the topic parameters)",
-                            file.display(),
-                            channel.type_name
-                        ));
-                    }
-                    checked.insert(topic.to_string(), ());
-                }
-                let time_override = |stamp: i64| match options.time {
-                    TimeSource::Header => stamp,
-                    TimeSource::Log => log_time as i64,
-                };
-                let step = if topic == params.input.pose_topic {
-                    match convert::decode_pose(params.input.pose_type, payload) {
-                        Ok(mut p) => {
-                            if p.frame_id != frame && !frame_warned.contains_key(topic) {
-                                frame_warned.insert(topic.to_string(), p.frame_id.clone());
-                            }
-                            p.pose.stamp = time_override(p.pose.stamp);
-                            Some(pipeline.handle_pose(p.pose))
-                        }
-                        Err(_) => None,
-                    }
-                } else if topic == params.input.matches_topic {
-                    match MatchedLandmarks::from_cdr(payload) {
-                        Ok(m) => {
-                            let mut scan = convert::scan(&m);
-                            scan.stamp = time_override(scan.stamp);
-                            *matches += scan.matches.len() as u64;
-                            Some(pipeline.handle_scan(scan))
-                        }
-                        Err(_) => None,
-                    }
-                } else {
-                    match LandmarkMap::from_cdr(payload) {
-                        Ok(m) => {
-                            let dropped = assembler.dropped_parts;
-                            let whole = assembler.push(&m);
-                            counts.map_parts_dropped += assembler.dropped_parts - dropped;
-                            match whole {
-                                Some(map) => Some(pipeline.handle_prior_map(&map[..]).map(|_| ())),
-                                None => Some(Ok(())),
-                            }
-                        }
-                        Err(_) => None,
-                    }
-                };
-                match step {
-                    None => counts.failed += 1,
-                    Some(Ok(())) => counts.decoded += 1,
-                    Some(Err(e)) => {
-                        pending_error = Some(e.into());
-                        return Err("the state store failed".into());
+            let mut failure: Option<anyhow::Error> = None;
+            let read = read_file(file, |channel, log_time, payload| {
+                match self.message(channel, log_time, payload, &mut checked, file) {
+                    Ok(()) => Ok(()),
+                    Err(e) => {
+                        let message = format!("{e:#}");
+                        failure = Some(e);
+                        Err(message)
                     }
                 }
-                // A session that ended inside the bag (a pose gap) gets its outputs now.
-                let completed = pipeline.take_completed();
-                if !completed.is_empty() {
-                    let t = Instant::now();
-                    for record in &completed {
-                        if let Some(snapshot) = pipeline.snapshot() {
-                            if let Err(e) = write_outputs(&mut writer, snapshot, record.last_stamp)
-                            {
-                                pending_error = Some(e);
-                                return Err("writing outputs failed".into());
-                            }
-                        }
-                    }
-                    session_end += t.elapsed().as_secs_f64();
-                    report.completed += completed.len();
-                }
-                if let Some(progress) = options.progress {
-                    if counts.read.is_multiple_of(4096)
-                        && last_progress.elapsed().as_millis() >= 200
-                    {
-                        last_progress = Instant::now();
-                        progress(counts.read, expected, started.elapsed().as_secs_f64());
-                    }
-                }
-                Ok(())
             });
-            if let Some(e) = pending_error {
+            if let Some(e) = failure {
                 return Err(e);
             }
-            let file_report = match file_report {
+            let file_report = match read {
                 Ok(r) => r,
                 Err(ReadError::Rejected(message)) => bail!(message),
                 Err(e) => return Err(e.into()),
             };
-            if let Some(cut) = &file_report.cut_short {
-                warnings.push(format!(
-                    "{} ends early ({cut}): recovered the {} messages before the damage",
-                    file.display(),
-                    file_report.messages
-                ));
-            }
-            if file_report.corrupt_chunks > 0 {
-                warnings.push(format!(
-                    "{}: skipped {} corrupt chunk(s), {} message(s) lost",
-                    file.display(),
-                    file_report.corrupt_chunks,
-                    file_report.lost_messages
-                ));
-            }
-            report.files.push(file_report);
+            self.note_damage(file, &file_report);
+            self.report.files.push(file_report);
         }
         let t = Instant::now();
-        pipeline.end_session()?;
-        for record in pipeline.take_completed() {
-            if let Some(snapshot) = pipeline.snapshot() {
-                write_outputs(&mut writer, snapshot, record.last_stamp)?;
-            }
-            report.completed += 1;
-        }
-        for (source, reason) in pipeline.take_discarded() {
+        self.pipeline.end_session()?;
+        self.write_completed()?;
+        for (source, reason) in self.pipeline.take_discarded() {
             match reason {
                 crate::core::DiscardReason::Duplicate(_) => {
-                    report.duplicates += 1;
-                    warnings.push(format!(
+                    self.report.duplicates += 1;
+                    self.warnings.push(format!(
                         "{source}: this session is already in the state: not counted again"
                     ));
                 }
-                crate::core::DiscardReason::NoPose => warnings.push(format!(
+                crate::core::DiscardReason::NoPose => self.warnings.push(format!(
                     "{source}: no usable pose on {}: no session",
-                    params.input.pose_topic
+                    self.options.params.input.pose_topic
                 )),
             }
         }
-        session_end += t.elapsed().as_secs_f64();
+        self.session_end_s += t.elapsed().as_secs_f64();
+        Ok(())
     }
-    for (topic, found) in frame_warned {
-        warnings.push(format!(
-            "{topic}: poses are in frame '{found}', not map_frame '{frame}' (used as they are)"
-        ));
+
+    /// One message of a bag: routed, fed to the pipeline with the bag's log time as the
+    /// adapter clock (what the recorder saw is what a node beside it would have seen).
+    fn message(
+        &mut self,
+        channel: &ChannelInfo,
+        log_time: u64,
+        payload: &[u8],
+        checked: &mut BTreeSet<String>,
+        file: &Path,
+    ) -> Result<()> {
+        let counts = &mut self.report.messages;
+        counts.read += 1;
+        let topic = channel.topic.as_str();
+        let Some(kind) = self.router.input_of(topic) else {
+            counts.ignored += 1;
+            return Ok(());
+        };
+        if !checked.contains(topic) {
+            let expected = self.router.expected_type(kind);
+            let found = channel.type_name.replacen("/msg/", "/", 1);
+            if found != expected.replacen("/msg/", "/", 1) {
+                bail!(
+                    "{}: topic {topic} carries {}, but {expected} is expected (see pose_type and the topic parameters)",
+                    file.display(),
+                    channel.type_name
+                );
+            }
+            checked.insert(topic.to_string());
+        }
+        let mut input = self.router.decode(kind, payload);
+        if self.options.time == TimeSource::Log {
+            match &mut input {
+                Input::Pose(p) => p.pose.stamp = log_time as i64,
+                Input::Scan(s) => s.stamp = log_time as i64,
+                _ => {}
+            }
+        }
+        match &input {
+            Input::Undecodable(_) => counts.failed += 1,
+            _ => counts.decoded += 1,
+        }
+        if let Input::Scan(s) = &input {
+            self.report.matches += s.matches.len() as u64;
+        }
+        self.pipeline.handle_tick(log_time as i64)?;
+        self.router.handle(&mut self.pipeline, input)?;
+        self.report.messages.map_parts_dropped = self.router.counts().map_parts_dropped;
+        self.warnings.extend(self.router.take_warnings());
+        // A session that ended inside the bag (a pose gap) gets its outputs now.
+        let t = Instant::now();
+        if self.write_completed()? {
+            self.session_end_s += t.elapsed().as_secs_f64();
+        }
+        self.progress();
+        Ok(())
     }
-    let t = Instant::now();
-    if report.completed == 0 {
-        // Nothing new (a rerun over known sessions): the bag still shows the state's scores,
-        // stamped at the end of the latest session.
-        if let Some(snapshot) = pipeline.snapshot() {
-            let last = pipeline
-                .store()
-                .sessions()?
-                .iter()
-                .map(|s| s.last_stamp)
-                .max()
-                .unwrap_or(1);
-            write_outputs(&mut writer, snapshot, last)?;
+
+    /// Writes the outputs of the sessions completed since the last call; true if any.
+    fn write_completed(&mut self) -> Result<bool> {
+        let completed = self.pipeline.take_completed();
+        for record in &completed {
+            if let Some(snapshot) = self.pipeline.snapshot() {
+                write_outputs(
+                    &mut self.writer,
+                    snapshot,
+                    record.last_stamp,
+                    &self.options.params,
+                )?;
+            }
+        }
+        self.report.completed += completed.len();
+        Ok(!completed.is_empty())
+    }
+
+    fn progress(&mut self) {
+        let Some(progress) = self.options.progress else {
+            return;
+        };
+        let read = self.report.messages.read;
+        if read.is_multiple_of(4096) && self.last_progress.elapsed().as_millis() >= 200 {
+            self.last_progress = Instant::now();
+            progress(read, self.expected, self.started.elapsed().as_secs_f64());
         }
     }
-    writer.finish()?;
-    write_tables(&pipeline, &options.out_dir, &report)?;
-    session_end += t.elapsed().as_secs_f64();
-    report.session_end_s = session_end;
-    report.streaming_s = started.elapsed().as_secs_f64() - session_end;
-    report.warnings = warnings;
-    Ok(report)
+
+    fn note_damage(&mut self, file: &Path, file_report: &FileReport) {
+        if let Some(cut) = &file_report.cut_short {
+            self.warnings.push(format!(
+                "{} ends early ({cut}): recovered the {} messages before the damage",
+                file.display(),
+                file_report.messages
+            ));
+        }
+        if file_report.corrupt_chunks > 0 {
+            self.warnings.push(format!(
+                "{}: skipped {} corrupt chunk(s), {} message(s) lost",
+                file.display(),
+                file_report.corrupt_chunks,
+                file_report.lost_messages
+            ));
+        }
+    }
+
+    /// The final bag message (when nothing new completed) and the tables.
+    fn finish(mut self) -> Result<ReplayReport> {
+        let t = Instant::now();
+        if self.report.completed == 0 {
+            // Nothing new (a rerun over known sessions): the bag still shows the state's
+            // scores, stamped at the end of the latest session.
+            if let Some(snapshot) = self.pipeline.snapshot() {
+                let last = self
+                    .pipeline
+                    .store()
+                    .sessions()?
+                    .iter()
+                    .map(|s| s.last_stamp)
+                    .max()
+                    .unwrap_or(1);
+                write_outputs(&mut self.writer, snapshot, last, &self.options.params)?;
+            }
+        }
+        self.writer.finish()?;
+        write_tables(&self.pipeline, &self.options.out_dir, &self.report)?;
+        self.session_end_s += t.elapsed().as_secs_f64();
+        let mut report = self.report;
+        report.session_end_s = self.session_end_s;
+        report.streaming_s = self.started.elapsed().as_secs_f64() - self.session_end_s;
+        report.warnings = self.warnings;
+        Ok(report)
+    }
+}
+
+/// Writes the three outputs of one session end into the bag, as the node publishes them
+/// (same markers parameter, same drawing).
+fn write_outputs(
+    writer: &mut BagWriter,
+    snapshot: &Snapshot,
+    stamp: i64,
+    params: &Params,
+) -> Result<()> {
+    let frame = &params.core.map_frame;
+    let time = stamp.max(1) as u64;
+    let threshold = snapshot.summary.threshold;
+    let scored = outputs::scored_map(snapshot, &snapshot.kept, threshold, stamp, frame);
+    let pruned = outputs::pruned_map(snapshot, &snapshot.kept, stamp, frame);
+    let markers = outputs::markers(
+        snapshot,
+        &snapshot.kept,
+        stamp,
+        frame,
+        params.node.markers_text_max,
+    );
+    writer.write(
+        "/map_scorer/scored_map",
+        RecordedQos::Latched,
+        time,
+        &scored,
+    )?;
+    writer.write(
+        "/map_scorer/pruned_map",
+        RecordedQos::Latched,
+        time,
+        &pruned,
+    )?;
+    writer.write("/map_scorer/markers", RecordedQos::Latched, time, &markers)?;
+    Ok(())
 }
 
 /// A read-only map of a file (bags can be far larger than memory).

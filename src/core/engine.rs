@@ -237,6 +237,14 @@ impl Core {
         self.release_ahead();
     }
 
+    /// A pose its adapter dropped because it is in another frame than the map's: counted
+    /// (as a pose taken in, and as wrong_frame) by the session it arrived in.
+    pub fn handle_wrong_frame_pose(&mut self) {
+        let session = self.session_mut();
+        session.counts.poses_in += 1;
+        session.quality.wrong_frame += 1;
+    }
+
     /// Hands the held scans that the running session's poses have caught up with to it, in
     /// arrival order.
     fn release_ahead(&mut self) {

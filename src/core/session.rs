@@ -61,6 +61,9 @@ pub struct DataQuality {
     pub time_jump_back: u64,
     /// Dropped matches with no pose within the tolerance of their stamp.
     pub no_pose: u64,
+    /// Dropped poses whose header.frame_id is neither `map_frame` nor empty (a pose in the
+    /// odom frame scored against map-frame landmarks would be garbage).
+    pub wrong_frame: u64,
 }
 
 impl DataQuality {
@@ -74,10 +77,11 @@ impl DataQuality {
         self.duplicate_stamp += other.duplicate_stamp;
         self.time_jump_back += other.time_jump_back;
         self.no_pose += other.no_pose;
+        self.wrong_frame += other.wrong_frame;
     }
 
     /// (reason, count) pairs, in a stable order.
-    pub fn reasons(&self) -> [(&'static str, u64); 8] {
+    pub fn reasons(&self) -> [(&'static str, u64); 9] {
         [
             ("unknown_id", self.unknown_id),
             ("non_finite", self.non_finite),
@@ -87,6 +91,7 @@ impl DataQuality {
             ("duplicate_stamp", self.duplicate_stamp),
             ("time_jump_back", self.time_jump_back),
             ("no_pose", self.no_pose),
+            ("wrong_frame", self.wrong_frame),
         ]
     }
 }
