@@ -21,6 +21,11 @@ map_scorer:
     input_reliability: reliable
     # Reader history depth of the inputs: deep, so that bursts (a bag played fast) arrive whole.
     input_queue_depth: 1000
+    # [messages] Most messages per input waiting for the pipeline while it is busy (a refit, a
+    # loaded machine): falling behind costs latency, never data. Past this the node stops taking
+    # from DDS, whose reader holds input_queue_depth more; only past both can messages be lost.
+    # /diagnostics shows each input's queue_fill and queue_headroom_s; a warning comes at 25%.
+    input_backlog_messages: 100000
     # [s] Republish ~/scored_map during a session with the current model's scores; 0 = only at
     # session end.
     publish_period_s: 0.0

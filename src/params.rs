@@ -82,6 +82,9 @@ pub struct NodeParams {
     pub input_reliable: bool,
     /// Reader history depth of the input subscriptions.
     pub input_queue_depth: usize,
+    /// Most messages per input waiting for the pipeline while it is busy; past this the node
+    /// stops taking from DDS (back-pressure), whose reader holds `input_queue_depth` more.
+    pub input_backlog_messages: usize,
     /// Republish `~/scored_map` during a session every this many seconds (0: at session end only).
     pub publish_period_s: f64,
     /// Text markers (id and score) only while the map has at most this many landmarks.
@@ -100,6 +103,7 @@ impl Default for NodeParams {
         NodeParams {
             input_reliable: true,
             input_queue_depth: 1000,
+            input_backlog_messages: 100_000,
             publish_period_s: 0.0,
             markers_text_max: 2000,
             output_part_bytes: 32768,
@@ -290,6 +294,16 @@ impl Params {
                     });
                 }
                 self.node.input_queue_depth = depth as usize;
+            }
+            "input_backlog_messages" => {
+                let n = as_u64(name, v)?;
+                if n == 0 {
+                    return Err(ParamsError::Invalid {
+                        name: name.into(),
+                        reason: "must be at least 1".into(),
+                    });
+                }
+                self.node.input_backlog_messages = n as usize;
             }
             "publish_period_s" => {
                 let p = as_f64(name, v)?;

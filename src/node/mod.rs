@@ -1,12 +1,25 @@
 //! The ROS 2 adapter: everything that knows DDS, QoS and topic names lives here.
 //!
-//! `args.rs` parses `--ros-args`; `run.rs` is the node (subscriptions, services, diagnostics,
-//! the worker that owns the pipeline); `output.rs` sends the latched outputs in paced parts;
-//! `ros_types.rs` is the glue between the generated message types and ros2-client.
+//! - `run.rs`: the node itself: create, declare, wire, spin, shut down.
+//! - `args.rs`: `--ros-args` parsing; `names.rs`: name resolution and remaps.
+//! - `parameters.rs`: the parameters on the ROS parameter services.
+//! - `qos.rs`: the named QoS profiles every endpoint takes.
+//! - `subscriptions.rs`: the one input loop and the backlogs (back-pressure, never loss).
+//! - `worker.rs`: the thread that owns the pipeline; `services.rs`: prune_map and
+//!   end_session; `diagnostics.rs`: /diagnostics.
+//! - `output.rs`: the latched outputs in paced parts; `ros_types.rs`: the glue between the
+//!   generated message types and ros2-client.
 
 pub mod args;
+mod diagnostics;
+pub mod names;
 mod output;
+mod parameters;
+mod qos;
 mod ros_types;
 pub mod run;
+mod services;
+mod subscriptions;
+mod worker;
 
 pub use ros_types::type_name;

@@ -18,14 +18,11 @@
 //!   graph information, which grows by one GID per replaced writer.
 //! - Bursts (many prune_map calls) coalesce: only the newest waiting publication is sent.
 
+use super::qos::latched;
 use crate::msgs::map_scorer_msgs::{LandmarkMap, ScoredMap};
 use crate::msgs::visualization_msgs::MarkerArray;
 use crate::msgs::RosMessage;
-use ros2_client::{
-    dds::rustdds::Topic,
-    qos::{Durability, History, WhenFull},
-    Node, Publisher, QosProfile,
-};
+use ros2_client::{dds::rustdds::Topic, Node, Publisher};
 use serde::Serialize;
 use std::sync::{mpsc, Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -48,16 +45,6 @@ enum Job {
 pub struct Flushed {
     /// Bytes of the latest publication.
     pub bytes: u64,
-}
-
-/// The QoS of a latched output whose history holds `parts` samples.
-pub fn latched(parts: usize) -> QosProfile {
-    QosProfile::publisher_default()
-        .reliability_reliable(WhenFull::DEFAULT)
-        .durability(Durability::TransientLocal)
-        .history(History::KeepLast {
-            depth: parts.max(1),
-        })
 }
 
 /// The three output topics, created once (topics may be reused by many writers), with their

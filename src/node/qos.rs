@@ -1,0 +1,59 @@
+//! The node's QoS profiles, named in one place (as nav2_ros_common's qos_profiles.hpp does):
+//! every endpoint the node creates takes one of these.
+
+use crate::params::NodeParams;
+use ros2_client::{
+    qos::{Durability, History, Reliability, WhenFull},
+    QosProfile,
+};
+
+/// The inputs (pose, matches): reliable or best effort as `input_reliability` says,
+/// volatile, a reader history of `input_queue_depth`.
+pub fn input(params: &NodeParams) -> QosProfile {
+    let reliability = if params.input_reliable {
+        Reliability::Reliable {
+            when_full: WhenFull::DEFAULT,
+        }
+    } else {
+        Reliability::BestEffort
+    };
+    QosProfile::subscription_default()
+        .reliability(reliability)
+        .durability(Durability::Volatile)
+        .history(History::KeepLast {
+            depth: params.input_queue_depth,
+        })
+}
+
+/// Latched (reliable, transient-local) with a history of `depth` samples: the maps. An
+/// output writer holds exactly its publication's parts; the prior-map reader holds
+/// `input_queue_depth`, so that every part of a map published in parts is kept.
+pub fn latched(depth: usize) -> QosProfile {
+    QosProfile::publisher_default()
+        .reliability_reliable(WhenFull::DEFAULT)
+        .durability(Durability::TransientLocal)
+        .history(History::KeepLast {
+            depth: depth.max(1),
+        })
+}
+
+/// Reliable, volatile, `depth` deep: /diagnostics (10, ROS's default).
+pub fn standard(depth: usize) -> QosProfile {
+    QosProfile::publisher_default()
+        .reliability_reliable(WhenFull::DEFAULT)
+        .durability(Durability::Volatile)
+        .history(History::KeepLast { depth })
+}
+
+/// The services: deep, so that a burst of calls (100 at once, say) is queued, not dropped
+/// by the reader.
+pub fn services() -> QosProfile {
+    standard(1000)
+}
+
+/// /clock as rclcpp's ClockQoS: best effort, the latest sample only.
+pub fn clock() -> QosProfile {
+    QosProfile::subscription_default()
+        .reliability(Reliability::BestEffort)
+        .history(History::KeepLast { depth: 1 })
+}

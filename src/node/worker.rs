@@ -1,0 +1,456 @@
+//! The worker: the one thread that owns the pipeline. Everything the node does to it comes
+//! through one queue, in arrival order: inputs (with the instant DDS delivered them), /clock,
+//! service calls, the 1 Hz tick and shutdown.
+//!
+//! Falling behind costs latency, never data. The core decides what is late from the stamps
+//! of each input alone, and the idle-gap rule runs on arrival times: each input ticks the
+//! core with the node-clock instant it arrived, and the 1 Hz tick only counts once every
+//! input's backlog is empty and nothing has arrived for a second, so a worker held up by a
+//! refit (or a busy machine) never ends a session whose messages are still queued.
+
+use super::diagnostics::{self, Measurements};
+use super::output::{OutputSender, Publication};
+use super::services;
+use super::subscriptions::Backlog;
+use crate::core::{events::NANOS_PER_SEC, Stamp};
+use crate::model::select::Selection;
+use crate::msgs::diagnostic_msgs::DiagnosticArray;
+use crate::msgs::map_scorer_msgs::{PruneMapRequest, PruneMapResponse, ScoredMap};
+use crate::msgs::std_srvs::TriggerResponse;
+use crate::outputs;
+use crate::params::Params;
+use crate::pipeline::Pipeline;
+use crate::router::{Input, InputKind, Router};
+use anyhow::Result;
+use ros2_client::Publisher;
+use std::sync::{mpsc, Arc};
+use std::time::{Duration, Instant, SystemTime};
+use tokio::sync::oneshot;
+
+/// What the worker is asked to do, in arrival order.
+pub enum Work {
+    /// An input message, with the instant it was taken from DDS.
+    Input(InputKind, Input, Instant),
+    /// /clock (with use_sim_time).
+    Clock(Stamp),
+    Prune(PruneMapRequest, oneshot::Sender<PruneMapResponse>),
+    EndSession(oneshot::Sender<TriggerResponse>),
+    /// The 1 Hz tick, with the instant it was due.
+    Tick(Instant),
+    Shutdown(oneshot::Sender<()>),
+}
+
+impl Work {
+    fn kind(&self) -> &'static str {
+        match self {
+            Work::Input(InputKind::Pose, ..) => "a pose",
+            Work::Input(InputKind::Matches, ..) => "a scan",
+            Work::Input(InputKind::PriorMap, ..) => "a prior map",
+            Work::Clock(_) => "a clock tick",
+            Work::Prune(..) => "prune_map",
+            Work::EndSession(_) => "end_session",
+            Work::Tick(_) => "the 1 Hz tick",
+            Work::Shutdown(_) => "shutdown",
+        }
+    }
+}
+
+/// Where the worker's results go.
+pub struct Outputs {
+    pub latched: OutputSender,
+    /// Resolved name of `~/scored_map`, for prune_map replies that point to its parts.
+    pub scored_topic: String,
+    pub diagnostics: Publisher<DiagnosticArray>,
+}
+
+/// The node's clock: the system clock, or /clock with use_sim_time.
+struct NodeClock {
+    use_sim_time: bool,
+    sim: Option<Stamp>,
+    start: Instant,
+    start_wall: Stamp,
+}
+
+fn wall_now() -> Stamp {
+    SystemTime::now()
+        .duration_since(SystemTime::UNIX_EPOCH)
+        .map(|d| d.as_nanos() as i64)
+        .unwrap_or(0)
+}
+
+impl NodeClock {
+    /// Now, for stamping publications.
+    fn now(&self) -> Stamp {
+        match (self.use_sim_time, self.sim) {
+            (true, Some(t)) => t,
+            _ => wall_now(),
+        }
+    }
+
+    /// The node-clock reading at `instant` (an arrival or a tick), for the core's idle-gap
+    /// rule: monotonic on the system clock; the latest /clock with use_sim_time (None
+    /// before the first one).
+    fn at(&self, instant: Instant) -> Option<Stamp> {
+        if self.use_sim_time {
+            return self.sim;
+        }
+        let since = instant.saturating_duration_since(self.start).as_nanos() as i64;
+        Some(self.start_wall.saturating_add(since))
+    }
+}
+
+/// The worker's state (see the module doc).
+pub struct Worker {
+    pipeline: Pipeline,
+    router: Router,
+    params: Params,
+    out: Outputs,
+    backlogs: Vec<Arc<Backlog>>,
+    clock: NodeClock,
+    /// A session's source: the node's start time and a running number.
+    source: String,
+    source_started: bool,
+    sessions_started: u64,
+    last_input_at: Option<Instant>,
+    last_refit: Option<Instant>,
+    /// Node-clock stamp of the latest live (publish_period_s) publication.
+    last_live_publish: Stamp,
+    /// Stamp of the latest publication: each gets a later one, since consumers tell the parts
+    /// of one map from another's by header.stamp (a paused /clock would repeat it).
+    last_published: std::cell::Cell<Stamp>,
+    measured: Measurements,
+    /// A test hook (`MAP_SCORER_TEST_WORK_DELAY_MS`): a delay per input item, to prove that a
+    /// slow worker loses nothing.
+    test_delay: Option<Duration>,
+}
+
+impl Worker {
+    pub fn new(
+        pipeline: Pipeline,
+        params: Params,
+        out: Outputs,
+        backlogs: Vec<Arc<Backlog>>,
+    ) -> Self {
+        let start_wall = wall_now();
+        let test_delay = std::env::var("MAP_SCORER_TEST_WORK_DELAY_MS")
+            .ok()
+            .and_then(|v| v.parse::<f64>().ok())
+            .filter(|ms| ms.is_finite() && *ms > 0.0)
+            .map(|ms| Duration::from_secs_f64(ms / 1e3));
+        if let Some(d) = test_delay {
+            tracing::warn!(
+                "test hook: {:.3} ms of delay per input item",
+                d.as_secs_f64() * 1e3
+            );
+        }
+        Worker {
+            router: Router::new(&params.input, &params.core.map_frame),
+            clock: NodeClock {
+                use_sim_time: params.node.use_sim_time,
+                sim: None,
+                start: Instant::now(),
+                start_wall,
+            },
+            pipeline,
+            params,
+            out,
+            backlogs,
+            source: format!("node@{start_wall}"),
+            source_started: false,
+            sessions_started: 0,
+            last_input_at: None,
+            last_refit: None,
+            last_live_publish: Stamp::MIN,
+            last_published: std::cell::Cell::new(Stamp::MIN),
+            measured: Measurements::default(),
+            test_delay,
+        }
+    }
+
+    /// Loads `prior_map_file`, when one is configured (before any input).
+    pub fn load_prior_map_file(&mut self) -> Result<()> {
+        if let Some(update) = self.router.load_prior_map_file(&mut self.pipeline)? {
+            tracing::info!("prior map: {}", update.summary());
+        }
+        Ok(())
+    }
+
+    /// Handles work until shutdown (or until every sender is gone).
+    pub fn run(mut self, rx: mpsc::Receiver<Work>) -> Result<()> {
+        // The latest scores are there for late joiners from the start.
+        if self.pipeline.snapshot().is_some() {
+            self.publish(None);
+        }
+        while let Ok(work) = rx.recv() {
+            let started = Instant::now();
+            let kind = work.kind();
+            let shutdown = matches!(work, Work::Shutdown(_));
+            self.handle(work)?;
+            // Input queues behind whatever the worker does: say when something held it up.
+            let took = started.elapsed();
+            if took > Duration::from_millis(250) {
+                tracing::warn!(
+                    "{kind} took {:.0} ms (input waits meanwhile)",
+                    took.as_secs_f64() * 1e3
+                );
+            }
+            if shutdown {
+                break;
+            }
+        }
+        Ok(())
+    }
+
+    fn handle(&mut self, work: Work) -> Result<()> {
+        match work {
+            Work::Input(kind, input, taken) => self.input(kind, input, taken)?,
+            Work::Clock(t) => self.clock.sim = Some(t),
+            Work::Prune(request, reply) => {
+                let response = self.prune(request);
+                let _ = reply.send(response);
+            }
+            Work::EndSession(reply) => {
+                let response = self.end_session()?;
+                let _ = reply.send(response);
+            }
+            Work::Tick(due) => {
+                if self.quiet(due) {
+                    if let Some(now) = self.clock.at(due) {
+                        self.pipeline.handle_tick(now)?;
+                        self.after_pipeline();
+                    }
+                }
+                self.measured.update_rates(due);
+                for warning in self
+                    .measured
+                    .backlog_warnings(&self.backlogs, self.params.node.input_queue_depth)
+                {
+                    tracing::warn!("{warning}");
+                }
+                self.publish_diagnostics();
+            }
+            Work::Shutdown(done) => {
+                self.end_session()?;
+                let _ = done.send(());
+            }
+        }
+        Ok(())
+    }
+
+    /// Whether the idle-gap rule may look at the clock: no input is queued, and none has
+    /// arrived for a second (a reader can still hold what DDS is delivering).
+    fn quiet(&self, due: Instant) -> bool {
+        self.backlogs.iter().all(|b| b.queued() == 0)
+            && self
+                .last_input_at
+                .is_none_or(|t| due.saturating_duration_since(t) >= Duration::from_secs(1))
+    }
+
+    fn input(&mut self, kind: InputKind, input: Input, taken: Instant) -> Result<()> {
+        if let Some(b) = self.backlogs.iter().find(|b| b.kind == kind) {
+            b.taken();
+        }
+        self.measured.arrived(kind);
+        self.last_input_at = Some(taken);
+        if let Some(delay) = self.test_delay {
+            std::thread::sleep(delay);
+        }
+        let is_scan = matches!(input, Input::Scan(_));
+        match &input {
+            Input::Pose(_) | Input::Scan(_) => self.ensure_source()?,
+            Input::Undecodable(what) => {
+                tracing::warn!("dropped an undecodable {} message", what.name())
+            }
+            Input::MapPart(_) => {}
+        }
+        if let Some(now) = self.clock.at(taken) {
+            self.pipeline.handle_tick(now)?;
+        }
+        let parts_dropped = self.router.counts().map_parts_dropped;
+        if let Some(update) = self.router.handle(&mut self.pipeline, input)? {
+            tracing::info!("prior map: {}", update.summary());
+        }
+        if self.router.counts().map_parts_dropped > parts_dropped {
+            tracing::warn!("dropped a part of a prior map published in parts");
+        }
+        for warning in self.router.take_warnings() {
+            tracing::warn!("{warning}");
+        }
+        if is_scan {
+            // Receipt to "taken by the core" (queueing and processing; the core then holds
+            // the scan for the reorder horizon in stamp time).
+            self.measured.scan_latency(taken.elapsed());
+        }
+        self.after_pipeline();
+        Ok(())
+    }
+
+    fn ensure_source(&mut self) -> Result<()> {
+        if !self.source_started {
+            // Restarts and successive drives are told apart by the running number.
+            let source = format!("{}#{}", self.source, self.sessions_started);
+            self.pipeline.begin_source(&source)?;
+            self.source_started = true;
+            self.sessions_started += 1;
+        }
+        Ok(())
+    }
+
+    /// Publishes what the pipeline's last step produced: the outcome of sessions it ended,
+    /// and the live scores every publish_period_s of node clock.
+    fn after_pipeline(&mut self) {
+        if !self.pipeline.take_completed().is_empty() {
+            self.last_refit = Some(Instant::now());
+            self.publish(None);
+        }
+        let period = (self.params.node.publish_period_s * NANOS_PER_SEC as f64) as Stamp;
+        let now = self.clock.now();
+        if period > 0
+            && now.saturating_sub(self.last_live_publish) >= period
+            && self.pipeline.snapshot().is_some()
+        {
+            self.last_live_publish = now;
+            // The current model's scores of the accumulators as they stand.
+            if let Some(live) = self.pipeline.live_snapshot() {
+                self.publish_snapshot(&live, &live.kept, live.summary.threshold);
+            }
+        }
+    }
+
+    fn end_session(&mut self) -> Result<TriggerResponse> {
+        let running = self.pipeline.core().in_session();
+        self.pipeline.end_session()?;
+        self.source_started = false;
+        let completed = self.pipeline.take_completed();
+        let discarded = self.pipeline.take_discarded();
+        if !completed.is_empty() {
+            self.last_refit = Some(Instant::now());
+            self.publish(None);
+        }
+        let kept = self
+            .pipeline
+            .snapshot()
+            .map_or(0, |s| s.kept.iter().filter(|k| **k).count());
+        Ok(services::end_session_response(&services::SessionOutcome {
+            running,
+            completed: completed.last().map(|r| {
+                (
+                    r.id.source.as_str(),
+                    r.counts.poses_used,
+                    r.counts.matches_used,
+                )
+            }),
+            discarded: discarded
+                .last()
+                .map(|(source, reason)| (source.as_str(), format!("{reason:?}"))),
+            sessions: self.pipeline.core().session_count(),
+            kept,
+        }))
+    }
+
+    fn prune(&mut self, request: PruneMapRequest) -> PruneMapResponse {
+        let mode = match services::prune_mode(&request) {
+            Ok(mode) => mode,
+            Err(message) => return services::prune_failed(message),
+        };
+        if request.refit || self.pipeline.snapshot().is_none() {
+            if let Err(e) = self.pipeline.refit() {
+                return services::prune_failed(format!("refit failed: {e}"));
+            }
+            self.last_refit = Some(Instant::now());
+        }
+        match self.pipeline.prune(mode) {
+            Some(Ok(selection)) => {
+                let map = self.publish(Some(&selection));
+                PruneMapResponse {
+                    success: true,
+                    message: services::parts_message(
+                        &selection.message,
+                        selection.kept.len(),
+                        &self.out.scored_topic,
+                        &map,
+                    ),
+                    map,
+                }
+            }
+            Some(Err(e)) => services::prune_failed(e.to_string()),
+            None => services::prune_failed("no scores yet".into()),
+        }
+    }
+
+    /// Publishes the scored map, the pruned map and the markers for `selection` (or the
+    /// auto selection of the latest refit), in parts; returns what a prune_map reply carries:
+    /// the scored map when it fits in one part, else its header and model fields with no
+    /// landmarks and `parts` telling how many parts went out on `~/scored_map`.
+    fn publish(&self, selection: Option<&Selection>) -> ScoredMap {
+        let Some(snapshot) = self.pipeline.snapshot() else {
+            return ScoredMap::default();
+        };
+        let (kept, threshold) = match selection {
+            Some(s) => (&s.kept, s.threshold),
+            None => (&snapshot.kept, snapshot.summary.threshold),
+        };
+        self.publish_snapshot(snapshot, kept, threshold)
+    }
+
+    /// Publishes `snapshot` with `kept` and `threshold`; returns what a prune_map reply
+    /// carries (see [`Worker::publish`]).
+    fn publish_snapshot(
+        &self,
+        snapshot: &crate::pipeline::Snapshot,
+        kept: &[bool],
+        threshold: Option<f64>,
+    ) -> ScoredMap {
+        let stamp = self
+            .clock
+            .now()
+            .max(self.last_published.get().saturating_add(1));
+        self.last_published.set(stamp);
+        let frame = &self.params.core.map_frame;
+        let part_bytes = self.params.node.output_part_bytes;
+        // One tile order for the three outputs.
+        let order = outputs::tile_order(snapshot);
+        let scored =
+            outputs::scored_map_parts(snapshot, kept, threshold, stamp, frame, &order, part_bytes);
+        let reply = if scored.len() == 1 {
+            scored[0].clone()
+        } else {
+            ScoredMap {
+                landmarks: Vec::new(),
+                ..scored[0].clone()
+            }
+        };
+        self.out.latched.publish(Publication {
+            scored,
+            pruned: outputs::pruned_map_parts(snapshot, kept, stamp, frame, &order, part_bytes),
+            markers: outputs::marker_parts(
+                snapshot,
+                kept,
+                stamp,
+                frame,
+                self.params.node.markers_text_max,
+                &order,
+                part_bytes,
+            ),
+        });
+        reply
+    }
+
+    fn publish_diagnostics(&self) {
+        let status = diagnostics::status(&diagnostics::Report {
+            core: self.pipeline.core(),
+            counts: self.router.counts(),
+            backlogs: &self.backlogs,
+            dds_depth: self.params.node.input_queue_depth,
+            measured: &self.measured,
+            last_refit: self.last_refit,
+        });
+        let _ = self.out.diagnostics.publish(DiagnosticArray {
+            header: crate::msgs::std_msgs::Header {
+                stamp: outputs::ros_time(self.clock.now()),
+                frame_id: String::new(),
+            },
+            status: vec![status],
+        });
+    }
+}
