@@ -5,8 +5,12 @@
 //! exactly associative and commutative: counts add as integers, bins are a union with max
 //! ranges, swept bins a bitset union, and the driven distance adds in whole micrometres (a
 //! float sum would depend on the order of the merge).
+//!
+//! Merging needs both sides built for the same bin count; the bins do not carry theirs, so
+//! [`LandmarkAccumulator::merge_checked`] checks what can be checked and refuses the rest
+//! of a mismatched merge instead of adding bins that mean different angles.
 
-use super::bins::{BinSet, DetectedBins};
+use super::bins::{BinMismatch, BinSet, DetectedBins};
 use super::events::LandmarkClass;
 use super::landmarks::LandmarkInfo;
 use super::params::LabelMode;
@@ -30,7 +34,9 @@ pub struct LandmarkAccumulator {
 }
 
 impl LandmarkAccumulator {
-    /// Adds everything `other` saw.
+    /// Adds everything `other` saw. Both must be built for the same bin count: use
+    /// [`LandmarkAccumulator::merge_checked`] for anything that did not come from this
+    /// process's own core (stored sessions).
     pub fn merge(&mut self, other: &LandmarkAccumulator) {
         self.detections += other.detections;
         self.detected.merge(&other.detected);
@@ -38,6 +44,25 @@ impl LandmarkAccumulator {
         self.distance_observed_um += other.distance_observed_um;
         self.sessions_observed += other.sessions_observed;
         self.sessions_exposed += other.sessions_exposed;
+    }
+
+    /// Adds everything `other` saw if its bins fit `bins` bins; on a mismatch nothing is
+    /// added and `self` is unchanged.
+    pub fn merge_checked(
+        &mut self,
+        other: &LandmarkAccumulator,
+        bins: usize,
+    ) -> Result<(), BinMismatch> {
+        other.fits(bins)?;
+        self.merge(other);
+        Ok(())
+    }
+
+    /// Whether the bins can have been built for `bins` bins (see [`BinSet::fits`] for what
+    /// this can and cannot tell apart).
+    pub fn fits(&self, bins: usize) -> Result<(), BinMismatch> {
+        self.detected.fits(bins)?;
+        self.possible.fits(bins)
     }
 
     /// Nothing seen at all.
@@ -123,5 +148,41 @@ impl LandmarkPredictors {
             sessions_exposed: acc.sessions_exposed,
             empirical_probability,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn seen(bins: usize) -> LandmarkAccumulator {
+        let mut acc = LandmarkAccumulator {
+            detections: 3,
+            sessions_observed: 1,
+            sessions_exposed: 1,
+            ..Default::default()
+        };
+        acc.detected.record((bins - 1) as u16, 4.0);
+        acc.possible.mark_span(0, (bins / 3) as u16, bins);
+        acc
+    }
+
+    #[test]
+    fn a_checked_merge_of_another_bin_count_is_refused_and_changes_nothing() {
+        let mut total = seen(360);
+        let before = total.clone();
+        let e = total.merge_checked(&seen(180), 360).unwrap_err();
+        assert!(matches!(e, BinMismatch::SweptSize { words: 3, .. }), "{e}");
+        assert_eq!(total, before);
+        let e = total.merge_checked(&seen(360), 180).unwrap_err();
+        assert!(
+            matches!(e, BinMismatch::DetectedOutOfRange { bin: 359, .. }),
+            "{e}"
+        );
+        assert_eq!(total, before);
+        total.merge_checked(&seen(360), 360).unwrap();
+        assert_eq!(total.detections, 6);
+        assert_eq!(total.sessions_observed, 2);
+        assert_eq!(total.possible.count(), 121);
     }
 }

@@ -6,8 +6,35 @@
 //! Two structures hold bins: [`DetectedBins`], the paper's vector mR_fn of the largest range
 //! seen in each bin (only marked bins are stored), and [`BinSet`], a bitset for the bins the
 //! trajectory swept (the maximum possible spanned angle).
+//!
+//! Neither structure stores its bin count (it would cost every stored accumulator a field),
+//! so merging sets built for different counts would add up bins that mean different angles.
+//! [`DetectedBins::fits`] and [`BinSet::fits`] tell whether a set can have been built for a
+//! given count, for the checked merge ([`super::accumulator::LandmarkAccumulator::merge_checked`])
+//! and for data read from disk.
 
 use serde::{Deserialize, Serialize};
+
+/// Bins built for another bin count than the one in force (another `bearing_bin_deg`).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum BinMismatch {
+    /// A detected bin index beyond the count.
+    #[error("detected bearing bin {bin} lies outside the {bins} bins in force")]
+    DetectedOutOfRange {
+        /// The bin found.
+        bin: u16,
+        /// The bins in force.
+        bins: usize,
+    },
+    /// A swept-bin set sized (or marked) for another count.
+    #[error("a swept-bin set of {words} 64-bit words does not fit the {bins} bins in force (that takes {expected} words, no bit beyond bin {last})", expected = .bins.div_ceil(64), last = .bins.saturating_sub(1))]
+    SweptSize {
+        /// Words found.
+        words: usize,
+        /// The bins in force.
+        bins: usize,
+    },
+}
 
 /// Rounds half away from zero, exactly as `f64::round`, without the libm call that
 /// `round` costs on baseline x86-64 (no SSE4.1): the truncation is one instruction and the
@@ -128,6 +155,19 @@ impl DetectedBins {
     /// Heap bytes held.
     pub fn heap_bytes(&self) -> usize {
         self.0.capacity() * std::mem::size_of::<(u16, f32)>()
+    }
+
+    /// Whether every marked bin lies inside `bins` bins. A set built for fewer bins passes
+    /// (its indices are valid ones); the swept set beside it ([`BinSet::fits`]) is what
+    /// tells most such counts apart.
+    pub fn fits(&self, bins: usize) -> Result<(), BinMismatch> {
+        // Sorted by bin: the last is the largest.
+        match self.0.last() {
+            Some(&(bin, _)) if bin as usize >= bins => {
+                Err(BinMismatch::DetectedOutOfRange { bin, bins })
+            }
+            _ => Ok(()),
+        }
     }
 }
 
@@ -251,6 +291,26 @@ impl BinSet {
     /// Heap bytes held.
     pub fn heap_bytes(&self) -> usize {
         self.0.capacity() * 8
+    }
+
+    /// Whether the set can have been built for `bins` bins: empty, or exactly the words
+    /// `bins` bins take (marking allocates exactly that many, and a union of equal sets
+    /// keeps it) with no bit at or beyond `bins`. So 360 and 180 bins (6 and 3 words) are
+    /// told apart whichever way round, and 330 vs 360 when a bin beyond 329 is marked.
+    pub fn fits(&self, bins: usize) -> Result<(), BinMismatch> {
+        if self.0.is_empty() {
+            return Ok(());
+        }
+        let words = bins.div_ceil(64);
+        let spill = bins % 64;
+        let beyond = spill != 0 && self.0.last().is_some_and(|w| w >> spill != 0);
+        if self.0.len() != words || beyond {
+            return Err(BinMismatch::SweptSize {
+                words: self.0.len(),
+                bins,
+            });
+        }
+        Ok(())
     }
 }
 
@@ -389,5 +449,44 @@ mod tests {
         a.union(&b);
         assert_eq!(a.count(), 2);
         assert!(BinSet::default().count() == 0);
+    }
+
+    #[test]
+    fn sets_of_another_bin_count_do_not_fit() {
+        let mut fine = BinSet::default();
+        fine.mark_span(350, 5, 360);
+        let mut coarse = BinSet::default();
+        coarse.mark_span(170, 5, 180);
+        assert_eq!(fine.fits(360), Ok(()));
+        assert_eq!(coarse.fits(180), Ok(()));
+        assert_eq!(BinSet::default().fits(7), Ok(()), "empty fits anything");
+        assert_eq!(
+            fine.fits(180),
+            Err(BinMismatch::SweptSize {
+                words: 6,
+                bins: 180
+            })
+        );
+        assert!(coarse.fits(360).is_err(), "fewer words than 360 bins take");
+        // Same word count, a bit beyond the count: 330 bins take 6 words too.
+        assert!(fine.fits(330).is_err());
+        let mut low = BinSet::default();
+        low.mark(3, 360);
+        assert_eq!(low.fits(330), Ok(()), "undetectable, and harmless to count");
+        let e = fine.fits(180).unwrap_err().to_string();
+        assert!(
+            e.contains("6 64-bit words") && e.contains("180 bins"),
+            "{e}"
+        );
+
+        let mut detected = DetectedBins::default();
+        assert_eq!(detected.fits(1), Ok(()));
+        detected.record(4, 1.0);
+        detected.record(300, 2.0);
+        assert_eq!(detected.fits(360), Ok(()));
+        assert_eq!(
+            detected.fits(72),
+            Err(BinMismatch::DetectedOutOfRange { bin: 300, bins: 72 })
+        );
     }
 }
