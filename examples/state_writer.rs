@@ -7,7 +7,7 @@
 use map_scorer::core::{
     Core, CoreOutput, CoreParams, LandmarkClass, Match, Pose, PriorLandmark, Scan,
 };
-use map_scorer::store::{InProgress, StateStore};
+use map_scorer::store::{InProgress, RecordedParams, StateStore};
 use std::io::Write;
 
 fn main() -> anyhow::Result<()> {
@@ -19,7 +19,8 @@ fn main() -> anyhow::Result<()> {
     let dir = &args[1];
     let sessions: u64 = args[2].parse()?;
     let landmark_count: u64 = args[3].parse()?;
-    let (store, report) = StateStore::open(dir)?;
+    let params = CoreParams::default();
+    let (store, report) = StateStore::open(dir, &RecordedParams::from_core(&params))?;
     if let Some(interrupted) = report.interrupted {
         eprintln!(
             "discarding the interrupted session from {}",
@@ -39,7 +40,7 @@ fn main() -> anyhow::Result<()> {
         })
         .collect();
     let (mut core, _) = Core::restore(
-        CoreParams::default(),
+        params,
         store.landmarks()?.unwrap_or_default(),
         &store.sessions()?,
     )?;

@@ -12,7 +12,7 @@ use crate::core::{
 };
 use crate::model::select::{auto_selection, select, PruneMode, Selection};
 use crate::model::{fit, FitMode, ModelFit, ModelParams, Table};
-use crate::store::{InProgress, OpenReport, StateStore, StoreError};
+use crate::store::{InProgress, OpenReport, RecordedParams, StateStore, StoreError};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -107,16 +107,25 @@ pub struct Pipeline {
 }
 
 impl Pipeline {
-    /// Opens the state at `dir` and restores the core from it.
+    /// Opens the state at `dir` and restores the core from it. The state must have been
+    /// built with the same recorded parameters as `core_params` (a new state records
+    /// them, a format-1 one is upgraded: see [`crate::store`]), and every stored session's
+    /// bins must fit them; the report's warnings say what an upgrade assumed.
     pub fn open(
         dir: impl AsRef<Path>,
         core_params: CoreParams,
         model_params: ModelParams,
     ) -> Result<(Pipeline, OpenReport), PipelineError> {
+        // Checked before the store records them in a new state.
+        core_params.validate()?;
         model_params.validate()?;
-        let (store, report) = StateStore::open(dir)?;
+        let (store, report) = StateStore::open(dir, &RecordedParams::from_core(&core_params))?;
         let landmarks = store.landmarks()?.unwrap_or_default();
         let sessions = store.sessions()?;
+        // The core merges stored sessions unchecked: a damaged one stops here instead.
+        for record in &sessions {
+            store.check_bins(record, core_params.bin_count())?;
+        }
         let (core, _skipped) = Core::restore(core_params, landmarks, &sessions)?;
         let mut pipeline = Pipeline {
             waiting_for_map: Vec::new(),

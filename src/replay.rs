@@ -124,6 +124,7 @@ pub fn replay(bags: &[PathBuf], options: &ReplayOptions) -> Result<ReplayReport>
             interrupted.source
         ));
     }
+    warnings.extend(open.warnings);
     if let Some(file) = &params.input.prior_map_file {
         let text = std::fs::read_to_string(file)
             .with_context(|| format!("reading prior map {}", file.display()))?;

@@ -271,7 +271,7 @@ fn a_replay_that_fails_half_way_keeps_what_it_persisted_and_a_rerun_resumes() {
     let state = dir.join("state");
     let (ok, err) = replay(&state, &dir.join("out"), &[&good[0], &good[1], &bad], &[]);
     assert!(!ok && err.contains("PoseStamped"), "{err}");
-    let (store, _) = map_scorer::store::StateStore::open(&state).unwrap();
+    let (store, _) = map_scorer::store::StateStore::open_read_only(&state).unwrap();
     assert_eq!(
         store.sessions().unwrap().len(),
         2,

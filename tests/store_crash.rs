@@ -13,6 +13,11 @@ fn writer() -> PathBuf {
     bin.parent().unwrap().join("examples/state_writer")
 }
 
+/// The parameters the writer records (its defaults).
+fn defaults() -> map_scorer::store::RecordedParams {
+    map_scorer::store::RecordedParams::from_core(&map_scorer::core::CoreParams::default())
+}
+
 fn temp_dir(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("map_scorer_crash_{name}_{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
@@ -22,8 +27,8 @@ fn temp_dir(name: &str) -> PathBuf {
 /// Checks the store at `dir` opens, and that it holds sessions 0..n in order with
 /// `acknowledged <= n <= acknowledged + 1`.
 fn check_store(dir: &Path, acknowledged: usize) -> (usize, bool) {
-    let (store, report) =
-        map_scorer::store::StateStore::open(dir).expect("the store opens after a kill");
+    let (store, report) = map_scorer::store::StateStore::open(dir, &defaults())
+        .expect("the store opens after a kill");
     let sessions = store.sessions().expect("every stored session reads");
     assert!(
         sessions.len() >= acknowledged && sessions.len() <= acknowledged + 1,
@@ -92,7 +97,7 @@ fn sigkill_at_random_instants_never_loses_a_completed_session() {
             .status()
             .unwrap();
         assert!(status.success());
-        let (store, report) = map_scorer::store::StateStore::open(&dir).unwrap();
+        let (store, report) = map_scorer::store::StateStore::open(&dir, &defaults()).unwrap();
         assert!(report.interrupted.is_none());
         assert_eq!(
             store.sessions().unwrap().len(),

@@ -411,6 +411,9 @@ async fn serve(
             interrupted.source
         );
     }
+    for warning in &report.warnings {
+        tracing::warn!("{warning}");
+    }
     tracing::info!(
         "map_scorer {} on domain {domain}: {} sessions in {}, {} landmarks",
         resolve(&node_name, &namespace, &node_name, &[]),

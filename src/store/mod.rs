@@ -9,30 +9,41 @@
 //! records are read whole, and plain files keep the state inspectable with `cat` and `jq`
 //! and copyable between machines, with no C dependency in the build.
 //!
-//! Layout (format version 1):
+//! Layout (format version 2; the versions and what each changed: [`format`]):
 //!
 //! ```text
-//! DIR/state.json              {"format": "map_scorer-state", "version": 1}
+//! DIR/state.json              {"format": "map_scorer-state", "version": 2,
+//!                              "parameters": {"bearing_bin_deg": 1.0, ...}}
 //! DIR/landmarks.json          every landmark ever in a prior map (core::LandmarkInfo)
 //! DIR/sessions/<hash>.json    one core::SessionRecord per completed session
 //! DIR/model.json              the latest model and scores (written by the model stage)
 //! DIR/in_progress.json        the session running now, if any (see below)
 //! ```
 //!
+//! `parameters` are the values that shaped the sessions ([`RecordedParams`]): a writable
+//! open with other values in force is refused, naming each parameter and both values, and
+//! a format-1 state (which records none) is upgraded on its first writable open by
+//! recording the values in force, once its sessions' bearing bins are checked to fit them;
+//! [`OpenReport::warnings`] says so, that once. The upgrade is one write-then-rename of
+//! `state.json`, so a crash leaves format 1 or format 2, never half of one.
+//!
 //! The session in progress is not persisted event by event: after a crash it is discarded,
 //! and [`OpenReport::interrupted`] names it so the adapter can say so. Completed sessions are
 //! durable the moment [`StateStore::save_session`] returns.
 
+pub mod format;
+
+pub use format::{RecordedParams, FORMAT_VERSION};
+
+use crate::core::bins::BinMismatch;
 use crate::core::{LandmarkInfo, SessionId, SessionRecord};
+use format::{describe_mismatches, Format, MarkerV2, Mismatch};
 use serde::{de::DeserializeOwned, Deserialize, Serialize};
 use std::fs::{self, File, OpenOptions};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
 
-/// The format this build writes and reads.
-pub const FORMAT_VERSION: u32 = 1;
-const FORMAT_NAME: &str = "map_scorer-state";
 const MARKER: &str = "state.json";
 const LANDMARKS: &str = "landmarks.json";
 const SESSIONS: &str = "sessions";
@@ -69,6 +80,26 @@ pub enum StoreError {
         /// The OS error.
         source: std::io::Error,
     },
+    /// The state was built with other parameters than those in force.
+    #[error("state {} was built with {}: use a new state directory or the recorded value(s)", path.display(), describe_mismatches(mismatches))]
+    ParameterMismatch {
+        /// The directory.
+        path: PathBuf,
+        /// Each differing parameter.
+        mismatches: Vec<Mismatch>,
+    },
+    /// A stored session's bearing bins do not fit the bin count in force.
+    #[error("{path}: landmark {landmark}: {mismatch}; {hint}")]
+    Bins {
+        /// The session file.
+        path: PathBuf,
+        /// The landmark whose accumulator does not fit.
+        landmark: u64,
+        /// How it does not fit.
+        mismatch: BinMismatch,
+        /// What it means and what to do.
+        hint: String,
+    },
     /// A file is not what this format says it should be (damaged outside map_scorer).
     #[error("{path} is damaged: {reason} (move it away to open the rest of the state)")]
     Corrupt {
@@ -85,12 +116,6 @@ fn io<'a>(action: &'static str, path: &'a Path) -> impl FnOnce(std::io::Error) -
         path: path.to_path_buf(),
         source,
     }
-}
-
-#[derive(Debug, Serialize, Deserialize)]
-struct Marker {
-    format: String,
-    version: u32,
 }
 
 /// The session that was running when the state was last written.
@@ -111,25 +136,40 @@ pub struct OpenReport {
     pub removed_partial_writes: usize,
     /// A session that was in progress when the writer stopped; it is discarded.
     pub interrupted: Option<InProgress>,
+    /// The format version the state was upgraded from (by this open).
+    pub upgraded_from: Option<u32>,
+    /// What the adapter must tell its user (an upgrade and what it assumed).
+    pub warnings: Vec<String>,
 }
 
 /// An open state directory.
 #[derive(Debug)]
 pub struct StateStore {
     dir: PathBuf,
+    /// The version on disk (after any upgrade by this open).
+    version: u32,
+    /// The recorded parameters (None: a format-1 state opened read-only).
+    parameters: Option<RecordedParams>,
 }
 
 static TEMP_COUNTER: AtomicU64 = AtomicU64::new(0);
 
 impl StateStore {
-    /// Opens (creating if need be) the state directory `dir` for writing: leftovers of
-    /// interrupted writes are removed, and an interrupted session is reported and forgotten.
-    pub fn open(dir: impl AsRef<Path>) -> Result<(StateStore, OpenReport), StoreError> {
-        Self::open_with(dir.as_ref(), true)
+    /// Opens (creating if need be) the state directory `dir` for writing, with `in_force`
+    /// the parameters the caller will extend it with: a new state records them, a state
+    /// built with others is refused ([`StoreError::ParameterMismatch`]) and an older format
+    /// is upgraded (see the module doc). Leftovers of interrupted writes are removed, and an
+    /// interrupted session is reported and forgotten.
+    pub fn open(
+        dir: impl AsRef<Path>,
+        in_force: &RecordedParams,
+    ) -> Result<(StateStore, OpenReport), StoreError> {
+        Self::open_with(dir.as_ref(), Some(in_force))
     }
 
     /// Opens an existing state directory without changing anything in it (for inspection);
-    /// the report counts what [`StateStore::open`] would clean up.
+    /// the report counts what [`StateStore::open`] would clean up, and an older format stays
+    /// as it is ([`StateStore::format_version`], [`StateStore::recorded_parameters`]).
     pub fn open_read_only(dir: impl AsRef<Path>) -> Result<(StateStore, OpenReport), StoreError> {
         let dir = dir.as_ref();
         if !dir.join(MARKER).exists() {
@@ -138,34 +178,24 @@ impl StateStore {
                 reason: format!("no {MARKER} there"),
             });
         }
-        Self::open_with(dir, false)
+        Self::open_with(dir, None)
     }
 
-    fn open_with(dir: &Path, writable: bool) -> Result<(StateStore, OpenReport), StoreError> {
+    /// `in_force` is Some for a writable open.
+    fn open_with(
+        dir: &Path,
+        in_force: Option<&RecordedParams>,
+    ) -> Result<(StateStore, OpenReport), StoreError> {
+        let writable = in_force.is_some();
         let dir = dir.to_path_buf();
         let mut report = OpenReport::default();
         if !dir.exists() {
             fs::create_dir_all(&dir).map_err(io("creating", &dir))?;
         }
         let marker_path = dir.join(MARKER);
-        if marker_path.exists() {
+        let found = if marker_path.exists() {
             let text = fs::read_to_string(&marker_path).map_err(io("reading", &marker_path))?;
-            let marker: Marker = serde_json::from_str(&text).map_err(|e| StoreError::Foreign {
-                path: dir.clone(),
-                reason: format!("{MARKER} is not ours: {e}"),
-            })?;
-            if marker.format != FORMAT_NAME {
-                return Err(StoreError::Foreign {
-                    path: dir,
-                    reason: format!("{MARKER} names format '{}'", marker.format),
-                });
-            }
-            if marker.version > FORMAT_VERSION {
-                return Err(StoreError::Newer {
-                    path: marker_path,
-                    found: marker.version,
-                });
-            }
+            Some(format::read_marker(&dir, &marker_path, &text)?)
         } else {
             let mut entries = fs::read_dir(&dir).map_err(io("listing", &dir))?;
             if let Some(entry) = entries.next() {
@@ -179,19 +209,52 @@ impl StateStore {
                 });
             }
             report.created = true;
-        }
-        let store = StateStore { dir };
-        if writable {
+            None
+        };
+        let mut store = StateStore {
+            dir,
+            version: found.as_ref().map_or(FORMAT_VERSION, |f| f.version),
+            parameters: found.as_ref().and_then(|f| f.parameters),
+        };
+        if let Some(in_force) = in_force {
+            // Refused or upgraded before anything else is touched: a refused open changes
+            // nothing in the directory.
+            match &found {
+                None => {}
+                Some(Format {
+                    parameters: Some(recorded),
+                    ..
+                }) => {
+                    let mismatches = recorded.differences(in_force);
+                    if !mismatches.is_empty() {
+                        return Err(StoreError::ParameterMismatch {
+                            path: store.dir,
+                            mismatches,
+                        });
+                    }
+                }
+                Some(Format {
+                    version,
+                    parameters: None,
+                }) => {
+                    store.upgrade(*version, in_force)?;
+                    report.upgraded_from = Some(*version);
+                    report.warnings.push(format!(
+                        "state {} was format {version}, which records no parameters: upgraded to \
+                         format {FORMAT_VERSION}, recording the values in force ({}); from now on \
+                         it opens only with these (if it was built with others, correct them \
+                         in {})",
+                        store.dir.display(),
+                        in_force.describe(),
+                        marker_path.display()
+                    ));
+                }
+            }
             fs::create_dir_all(store.sessions_dir())
                 .map_err(io("creating", &store.sessions_dir()))?;
             if report.created {
-                store.write_json(
-                    &store.dir.join(MARKER),
-                    &Marker {
-                        format: FORMAT_NAME.into(),
-                        version: FORMAT_VERSION,
-                    },
-                )?;
+                store.write_json(&marker_path, &MarkerV2::new(*in_force))?;
+                store.parameters = Some(*in_force);
             }
         }
         report.removed_partial_writes = store.partial_writes(writable)?;
@@ -200,6 +263,70 @@ impl StateStore {
             store.clear_in_progress()?;
         }
         Ok((store, report))
+    }
+
+    /// Brings a state that records no parameters (format `from`) to the current format,
+    /// recording `in_force`, once every stored session's bins are checked to fit them (the
+    /// one check a wrong assumption cannot pass unnoticed; the radii and spacings leave no
+    /// such trace).
+    fn upgrade(&mut self, from: u32, in_force: &RecordedParams) -> Result<(), StoreError> {
+        let bins = in_force.bin_count();
+        for record in self.sessions()? {
+            self.check_bins_with(&record, bins, || {
+                format!(
+                    "this format-{from} state records no parameters and was built with another \
+                     bearing_bin_deg than {} in force: open it with the value it was built \
+                     with (that value is then recorded)",
+                    in_force.bearing_bin_deg
+                )
+            })?;
+        }
+        // Format 1 to 2 is the only step so far; each later one goes here, in order.
+        self.write_json(&self.dir.join(MARKER), &MarkerV2::new(*in_force))?;
+        self.version = FORMAT_VERSION;
+        self.parameters = Some(*in_force);
+        Ok(())
+    }
+
+    /// Checks that a stored session's accumulators fit `bins` bearing bins, so that no
+    /// merge of another bin count reaches the core ([`StoreError::Bins`] names the file and
+    /// the landmark).
+    pub fn check_bins(&self, record: &SessionRecord, bins: usize) -> Result<(), StoreError> {
+        self.check_bins_with(record, bins, || {
+            format!(
+                "the session was stored with another bin count than the {bins} in force \
+                 (damaged, or written outside map_scorer)"
+            )
+        })
+    }
+
+    fn check_bins_with(
+        &self,
+        record: &SessionRecord,
+        bins: usize,
+        hint: impl Fn() -> String,
+    ) -> Result<(), StoreError> {
+        for (landmark, acc) in &record.landmarks {
+            if let Err(mismatch) = acc.fits(bins) {
+                return Err(StoreError::Bins {
+                    path: self.session_path(&record.id),
+                    landmark: *landmark,
+                    mismatch,
+                    hint: hint(),
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// The format version on disk.
+    pub fn format_version(&self) -> u32 {
+        self.version
+    }
+
+    /// The parameters the state records (None for a format-1 state opened read-only).
+    pub fn recorded_parameters(&self) -> Option<&RecordedParams> {
+        self.parameters.as_ref()
     }
 
     /// The directory.
@@ -400,6 +527,10 @@ mod tests {
         }
     }
 
+    fn in_force() -> RecordedParams {
+        RecordedParams::from_core(&crate::core::CoreParams::default())
+    }
+
     fn temp_dir(name: &str) -> PathBuf {
         let dir =
             std::env::temp_dir().join(format!("map_scorer_store_{name}_{}", std::process::id()));
@@ -410,7 +541,7 @@ mod tests {
     #[test]
     fn sessions_round_trip_exactly_and_are_stored_once() {
         let dir = temp_dir("roundtrip");
-        let (store, report) = StateStore::open(&dir).unwrap();
+        let (store, report) = StateStore::open(&dir, &in_force()).unwrap();
         assert!(report.created);
         let b = record("b.mcap", 5);
         let a = record("a.mcap", 5);
@@ -418,7 +549,7 @@ mod tests {
         for r in [&b, &a, &c, &a] {
             store.save_session(r).unwrap();
         }
-        let (store, report) = StateStore::open(&dir).unwrap();
+        let (store, report) = StateStore::open(&dir, &in_force()).unwrap();
         assert!(!report.created);
         let loaded = store.sessions().unwrap();
         assert_eq!(loaded, vec![c, a.clone(), b]);
@@ -432,18 +563,18 @@ mod tests {
         let dir = temp_dir("foreign");
         fs::create_dir_all(&dir).unwrap();
         fs::write(dir.join("notes.txt"), "hello").unwrap();
-        let e = StateStore::open(&dir).unwrap_err();
+        let e = StateStore::open(&dir, &in_force()).unwrap_err();
         assert!(matches!(e, StoreError::Foreign { .. }), "{e}");
         assert!(e.to_string().contains("notes.txt"), "{e}");
         fs::remove_file(dir.join("notes.txt")).unwrap();
 
-        let (store, _) = StateStore::open(&dir).unwrap();
+        let (store, _) = StateStore::open(&dir, &in_force()).unwrap();
         fs::write(
             dir.join(MARKER),
             r#"{"format":"map_scorer-state","version":99}"#,
         )
         .unwrap();
-        let e = StateStore::open(&dir).unwrap_err();
+        let e = StateStore::open(&dir, &in_force()).unwrap_err();
         assert!(
             e.to_string().contains("newer") && e.to_string().contains("99"),
             "{e}"
@@ -466,7 +597,7 @@ mod tests {
     #[test]
     fn partial_writes_and_an_interrupted_session_are_reported_on_open() {
         let dir = temp_dir("partial");
-        let (store, _) = StateStore::open(&dir).unwrap();
+        let (store, _) = StateStore::open(&dir, &in_force()).unwrap();
         fs::write(dir.join("sessions/.tmp.abc.json.1.2"), "{\"half").unwrap();
         store
             .mark_in_progress(&InProgress {
@@ -477,11 +608,39 @@ mod tests {
         let (_, report) = StateStore::open_read_only(&dir).unwrap();
         assert_eq!(report.removed_partial_writes, 1, "counted, not removed");
         assert!(report.interrupted.is_some());
-        let (_, report) = StateStore::open(&dir).unwrap();
+        let (_, report) = StateStore::open(&dir, &in_force()).unwrap();
         assert_eq!(report.removed_partial_writes, 1);
         assert_eq!(report.interrupted.unwrap().source, "node@123");
-        let (_, report) = StateStore::open(&dir).unwrap();
+        let (_, report) = StateStore::open(&dir, &in_force()).unwrap();
         assert_eq!(report, OpenReport::default());
+        fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn other_parameters_are_refused_naming_each_and_change_nothing() {
+        let dir = temp_dir("mismatch");
+        let (_, report) = StateStore::open(&dir, &in_force()).unwrap();
+        assert!(report.created && report.warnings.is_empty());
+        let marker = fs::read_to_string(dir.join(MARKER)).unwrap();
+        assert!(marker.contains(r#""version":2"#), "{marker}");
+        let other = RecordedParams {
+            bearing_bin_deg: 2.0,
+            trail_spacing_m: 0.5,
+            ..in_force()
+        };
+        let e = StateStore::open(&dir, &other).unwrap_err();
+        assert!(matches!(e, StoreError::ParameterMismatch { .. }), "{e}");
+        let text = e.to_string();
+        assert!(
+            text.contains("bearing_bin_deg = 1 but 2 is in force")
+                && text.contains("trail_spacing_m = 0.25 but 0.5 is in force")
+                && text.contains(&dir.display().to_string()),
+            "{text}"
+        );
+        assert_eq!(fs::read_to_string(dir.join(MARKER)).unwrap(), marker);
+        let (store, _) = StateStore::open_read_only(&dir).unwrap();
+        assert_eq!(store.recorded_parameters(), Some(&in_force()));
+        assert_eq!(store.format_version(), FORMAT_VERSION);
         fs::remove_dir_all(&dir).unwrap();
     }
 }
