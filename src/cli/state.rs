@@ -1,7 +1,7 @@
 //! `map_scorer state inspect DIR`: a human summary of a state directory.
 
-use crate::core::{Core, CoreParams, LandmarkClass, NANOS_PER_SEC};
-use crate::store::StateStore;
+use crate::core::{Core, CoreParams, LandmarkClass, SessionRecord, NANOS_PER_SEC};
+use crate::store::{RecordedParams, StateStore};
 use anyhow::{Context, Result};
 use std::fmt::Write as _;
 use std::path::PathBuf;
@@ -35,21 +35,64 @@ fn seconds(stamp: i64) -> f64 {
     stamp as f64 / NANOS_PER_SEC as f64
 }
 
-/// The summary text (changes nothing in the directory).
+/// The summary text (changes nothing in the directory). The core is restored with the
+/// parameters the state records, so the figures are the ones replay and the node see; a
+/// format-1 state records none and is shown with the defaults, said so.
 pub fn inspect(dir: &PathBuf) -> Result<String> {
     let (store, report) = StateStore::open_read_only(dir)
         .with_context(|| format!("opening state directory {}", dir.display()))?;
     let landmarks = store.landmarks()?.unwrap_or_default();
     let sessions = store.sessions()?;
-    let (core, skipped) = Core::restore(CoreParams::default(), landmarks.clone(), &sessions)?;
+    let recorded = store.recorded_parameters().copied();
+    let assumed = recorded.unwrap_or_else(|| RecordedParams::from_core(&CoreParams::default()));
+    // Bins that do not fit would restore into garbage: say so and leave their sessions out.
+    let misfits: Vec<(usize, String)> = sessions
+        .iter()
+        .enumerate()
+        .filter_map(|(i, s)| {
+            store
+                .check_bins(s, assumed.bin_count())
+                .err()
+                .map(|e| (i, e.to_string()))
+        })
+        .collect();
+    let fitting: Vec<SessionRecord>;
+    let restored: &[SessionRecord] = if misfits.is_empty() {
+        &sessions
+    } else {
+        fitting = (sessions.iter().enumerate())
+            .filter(|(i, _)| !misfits.iter().any(|(m, _)| m == i))
+            .map(|(_, s)| s.clone())
+            .collect();
+        &fitting
+    };
+    let (core, skipped) = Core::restore(
+        assumed.apply(CoreParams::default()),
+        landmarks.clone(),
+        restored,
+    )?;
     let mut out = String::new();
     let w = &mut out;
     writeln!(
         w,
         "state {} (format {})",
         dir.display(),
-        crate::store::FORMAT_VERSION
+        store.format_version()
     )?;
+    match recorded {
+        Some(p) => writeln!(w, "parameters (recorded): {}", p.describe())?,
+        None => writeln!(
+            w,
+            "parameters: none recorded (format {}); assumed the defaults: {}\n  \
+             (replay or the node upgrades it to format {} on its next open, recording the values in force)",
+            store.format_version(),
+            assumed.describe(),
+            crate::store::FORMAT_VERSION
+        )?,
+    }
+    for (_, misfit) in &misfits {
+        writeln!(w, "  left out: {misfit}")?;
+    }
     if report.removed_partial_writes > 0 {
         writeln!(
             w,
