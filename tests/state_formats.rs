@@ -1,0 +1,261 @@
+//! Every state format ever written opens with this build: one committed fixture state per
+//! version under `tests/fixtures/state_vN/`, each written by the build of its time through
+//! `Pipeline` (three drives of 100 poses past six landmarks, 105 seen in the first drive
+//! only), and a test per version that opens a copy (opening upgrades) and checks what it
+//! holds. A new format version adds its fixture and its test here.
+
+use map_scorer::core::{CoreParams, LandmarkPredictors};
+use map_scorer::model::ModelParams;
+use map_scorer::pipeline::{Pipeline, PipelineError};
+use map_scorer::store::{RecordedParams, StateStore, StoreError, FORMAT_VERSION};
+use std::fs;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn fixture(version: u32) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("tests/fixtures/state_v{version}"))
+}
+
+fn copy_dir(from: &Path, to: &Path) {
+    fs::create_dir_all(to).unwrap();
+    for entry in fs::read_dir(from).unwrap() {
+        let entry = entry.unwrap();
+        let target = to.join(entry.file_name());
+        if entry.file_type().unwrap().is_dir() {
+            copy_dir(&entry.path(), &target);
+        } else {
+            fs::copy(entry.path(), target).unwrap();
+        }
+    }
+}
+
+/// A fresh copy of the fixture of `version`.
+fn copy_of(version: u32, name: &str) -> PathBuf {
+    let dir =
+        std::env::temp_dir().join(format!("map_scorer_formats_{name}_{}", std::process::id()));
+    let _ = fs::remove_dir_all(&dir);
+    copy_dir(&fixture(version), &dir);
+    dir
+}
+
+fn open(dir: &Path, params: &CoreParams) -> Result<Pipeline, PipelineError> {
+    Pipeline::open(dir, params.clone(), ModelParams::default()).map(|(p, report)| {
+        assert!(report.warnings.is_empty(), "{:?}", report.warnings);
+        p
+    })
+}
+
+/// What both fixtures hold, whatever the parameters they were built with.
+fn check_contents(pipeline: &Pipeline) -> Vec<LandmarkPredictors> {
+    let core = pipeline.core();
+    assert_eq!(core.session_count(), 3);
+    let sources: Vec<&str> = core
+        .completed_sessions()
+        .iter()
+        .map(|s| s.source.as_str())
+        .collect();
+    assert_eq!(sources, ["week_00.mcap", "week_01.mcap", "week_02.mcap"]);
+    let rows = core.predictors(false);
+    assert_eq!(
+        rows.iter().map(|r| r.id).collect::<Vec<_>>(),
+        (100..106).collect::<Vec<_>>()
+    );
+    assert_eq!(
+        rows.iter().map(|r| r.detections).sum::<u64>(),
+        136 + 122 + 122
+    );
+    for r in &rows {
+        let expected = if r.id == 105 { 1.0 / 3.0 } else { 1.0 };
+        assert_eq!(r.empirical_probability, expected, "landmark {}", r.id);
+    }
+    assert_eq!(pipeline.snapshot().unwrap().summary.session_count, 3);
+    rows
+}
+
+fn inspect(dir: &Path) -> String {
+    let out = Command::new(env!("CARGO_BIN_EXE_map_scorer"))
+        .args(["state", "inspect"])
+        .arg(dir)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8(out.stdout).unwrap()
+}
+
+#[test]
+fn every_format_version_has_a_fixture() {
+    for version in 1..=FORMAT_VERSION {
+        let marker = fs::read_to_string(fixture(version).join("state.json")).unwrap();
+        assert!(
+            marker.contains(&format!(r#""version":{version}"#)),
+            "version {version}: {marker}"
+        );
+    }
+}
+
+#[test]
+fn format_1_is_upgraded_once_recording_the_values_in_force() {
+    let dir = copy_of(1, "v1");
+    let defaults = CoreParams::default();
+    let (pipeline, report) =
+        Pipeline::open(&dir, defaults.clone(), ModelParams::default()).unwrap();
+    assert_eq!(report.upgraded_from, Some(1));
+    assert_eq!(report.warnings.len(), 1, "{:?}", report.warnings);
+    let warning = &report.warnings[0];
+    assert!(
+        warning.contains("format 1")
+            && warning.contains("upgraded to format 2")
+            && warning.contains("bearing_bin_deg = 1")
+            && warning.contains("match_pose_tolerance_s = 0.2"),
+        "{warning}"
+    );
+    let rows = check_contents(&pipeline);
+    assert!(rows.iter().all(|r| r.spanned_angle_deg.fract() == 0.0));
+    assert_eq!(pipeline.store().format_version(), 2);
+    drop(pipeline);
+
+    // On disk now: format 2 with the defaults; the second open says nothing.
+    let (store, _) = StateStore::open_read_only(&dir).unwrap();
+    assert_eq!(store.format_version(), 2);
+    assert_eq!(
+        store.recorded_parameters(),
+        Some(&RecordedParams::from_core(&defaults))
+    );
+    let (again, report) = Pipeline::open(&dir, defaults.clone(), ModelParams::default()).unwrap();
+    assert_eq!((report.upgraded_from, report.warnings.len()), (None, 0));
+    assert_eq!(check_contents(&again), rows);
+    drop(again);
+
+    // And from now on it opens only with those values.
+    let other = CoreParams {
+        observe_gap_s: 3.0,
+        ..defaults
+    };
+    let e = open(&dir, &other).unwrap_err().to_string();
+    assert!(e.contains("observe_gap_s = 2 but 3 is in force"), "{e}");
+    fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn format_1_opened_with_bins_it_was_not_built_with_is_refused_not_upgraded() {
+    let dir = copy_of(1, "v1_bins");
+    let coarse = CoreParams {
+        bearing_bin_deg: 2.0,
+        ..CoreParams::default()
+    };
+    let e = open(&dir, &coarse).unwrap_err();
+    assert!(
+        matches!(e, PipelineError::Store(StoreError::Bins { .. })),
+        "{e}"
+    );
+    let text = e.to_string();
+    assert!(
+        text.contains("records no parameters") && text.contains("bearing_bin_deg than 2"),
+        "{text}"
+    );
+    assert_eq!(
+        fs::read(dir.join("state.json")).unwrap(),
+        fs::read(fixture(1).join("state.json")).unwrap(),
+        "still format 1"
+    );
+    fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn inspect_shows_format_1_with_the_defaults_assumed_and_upgrades_nothing() {
+    let dir = copy_of(1, "v1_inspect");
+    let text = inspect(&dir);
+    assert!(text.contains("(format 1)"), "{text}");
+    assert!(
+        text.contains("none recorded")
+            && text.contains("assumed the defaults: bearing_bin_deg = 1"),
+        "{text}"
+    );
+    assert!(text.contains("sessions: 3"), "{text}");
+    assert_eq!(
+        fs::read(dir.join("state.json")).unwrap(),
+        fs::read(fixture(1).join("state.json")).unwrap(),
+        "inspect opens read-only"
+    );
+    fs::remove_dir_all(&dir).unwrap();
+}
+
+/// The parameters the format-2 fixture was built with (not the defaults, so that a
+/// restore with the defaults would show).
+fn v2_params() -> CoreParams {
+    CoreParams {
+        bearing_bin_deg: 2.0,
+        trajectory_radius_m: 25.0,
+        trail_spacing_m: 0.5,
+        ..CoreParams::default()
+    }
+}
+
+#[test]
+fn format_2_opens_with_its_recorded_parameters_only() {
+    let dir = copy_of(2, "v2");
+    let (pipeline, report) = Pipeline::open(&dir, v2_params(), ModelParams::default()).unwrap();
+    assert_eq!(report.upgraded_from, None);
+    assert!(report.warnings.is_empty(), "{:?}", report.warnings);
+    let rows = check_contents(&pipeline);
+    // Two-degree bins: every spanned angle is a multiple of 2.
+    assert!(rows.iter().all(|r| r.spanned_angle_deg % 2.0 == 0.0));
+    assert!(rows.iter().any(|r| r.spanned_angle_deg > 0.0));
+    drop(pipeline);
+
+    let e = open(&dir, &CoreParams::default()).unwrap_err();
+    assert!(
+        matches!(
+            e,
+            PipelineError::Store(StoreError::ParameterMismatch { .. })
+        ),
+        "{e}"
+    );
+    let text = e.to_string();
+    for part in [
+        "bearing_bin_deg = 2 but 1 is in force",
+        "trajectory_radius_m = 25 but 30 is in force",
+        "trail_spacing_m = 0.5 but 0.25 is in force",
+        "use a new state directory or the recorded value",
+    ] {
+        assert!(text.contains(part), "{part}: {text}");
+    }
+    assert!(!text.contains("neighbour_radius_m"), "{text}");
+
+    // Inspect restores with what is recorded: the same table the pipeline restored.
+    let text = inspect(&dir);
+    assert!(text.contains("(format 2)"), "{text}");
+    assert!(
+        text.contains("parameters (recorded): bearing_bin_deg = 2, trajectory_radius_m = 25"),
+        "{text}"
+    );
+    fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn a_damaged_session_with_bins_of_another_count_is_refused_at_open() {
+    let dir = copy_of(2, "v2_damaged");
+    // A session file from a 1-degree state dropped into this 2-degree one.
+    let foreign = fs::read_dir(fixture(1).join("sessions"))
+        .unwrap()
+        .next()
+        .unwrap()
+        .unwrap();
+    fs::copy(
+        foreign.path(),
+        dir.join("sessions").join(foreign.file_name()),
+    )
+    .unwrap();
+    let text = open(&dir, &v2_params()).unwrap_err().to_string();
+    assert!(
+        text.contains("landmark") && text.contains("180 bins in force"),
+        "{text}"
+    );
+    let text = inspect(&dir);
+    assert!(text.contains("left out:"), "{text}");
+    fs::remove_dir_all(&dir).unwrap();
+}
