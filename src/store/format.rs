@@ -14,7 +14,7 @@
 //! A writable open of an older state upgrades it, one step per version, and says so once;
 //! a read-only open changes nothing and reports the version found. A newer version than
 //! [`FORMAT_VERSION`] is refused. Adding a version: a `MarkerVn` and its reader in
-//! [`read_marker`], a step in the upgrade (`StateStore::open`), a line in the table above,
+//! `read_marker`, a step in the upgrade (`StateStore::upgrade`), a line in the table above,
 //! and a fixture state written by the build before the change under
 //! `tests/fixtures/state_vN/` with a test that opens it (`tests/state_formats.rs`).
 
