@@ -1,6 +1,6 @@
 //! `map_scorer state inspect DIR`: a human summary of a state directory.
 
-use crate::core::{Core, CoreParams, LandmarkClass, SessionRecord, NANOS_PER_SEC};
+use crate::core::{Core, CoreParams, LandmarkClass, LandmarkInfo, SessionRecord, NANOS_PER_SEC};
 use crate::store::{RecordedParams, StateStore};
 use anyhow::{Context, Result};
 use std::fmt::Write as _;
@@ -35,6 +35,59 @@ fn seconds(stamp: i64) -> f64 {
     stamp as f64 / NANOS_PER_SEC as f64
 }
 
+/// The core as replay and the node would restore it: with the parameters the state
+/// records (the defaults for a format-1 state, which records none), from the sessions
+/// whose bins fit them. Returns the core, the entries skipped for unknown ids, and the
+/// text of the parameters and of each session left out.
+fn restore(
+    store: &StateStore,
+    landmarks: &[LandmarkInfo],
+    sessions: &[SessionRecord],
+) -> Result<(Core, usize, String)> {
+    let mut text = String::new();
+    let assumed = match store.recorded_parameters() {
+        Some(p) => {
+            writeln!(text, "parameters (recorded): {}", p.describe())?;
+            *p
+        }
+        None => {
+            let defaults = RecordedParams::from_core(&CoreParams::default());
+            writeln!(
+                text,
+                "parameters: none recorded (format {}); assumed the defaults: {}\n  \
+                 (replay or the node upgrades it to format {} on its next open, recording the values in force)",
+                store.format_version(),
+                defaults.describe(),
+                crate::store::FORMAT_VERSION
+            )?;
+            defaults
+        }
+    };
+    // Bins that do not fit would restore into garbage: say so and leave their sessions out.
+    let mut fitting = Vec::with_capacity(sessions.len());
+    for s in sessions {
+        match store.check_bins(s, assumed.bin_count()) {
+            Ok(()) => fitting.push(s),
+            Err(e) => writeln!(text, "  left out: {e}")?,
+        }
+    }
+    let (core, skipped) = if fitting.len() == sessions.len() {
+        Core::restore(
+            assumed.apply(CoreParams::default()),
+            landmarks.to_vec(),
+            sessions,
+        )?
+    } else {
+        let fitting: Vec<SessionRecord> = fitting.into_iter().cloned().collect();
+        Core::restore(
+            assumed.apply(CoreParams::default()),
+            landmarks.to_vec(),
+            &fitting,
+        )?
+    };
+    Ok((core, skipped, text))
+}
+
 /// The summary text (changes nothing in the directory). The core is restored with the
 /// parameters the state records, so the figures are the ones replay and the node see; a
 /// format-1 state records none and is shown with the defaults, said so.
@@ -43,34 +96,7 @@ pub fn inspect(dir: &PathBuf) -> Result<String> {
         .with_context(|| format!("opening state directory {}", dir.display()))?;
     let landmarks = store.landmarks()?.unwrap_or_default();
     let sessions = store.sessions()?;
-    let recorded = store.recorded_parameters().copied();
-    let assumed = recorded.unwrap_or_else(|| RecordedParams::from_core(&CoreParams::default()));
-    // Bins that do not fit would restore into garbage: say so and leave their sessions out.
-    let misfits: Vec<(usize, String)> = sessions
-        .iter()
-        .enumerate()
-        .filter_map(|(i, s)| {
-            store
-                .check_bins(s, assumed.bin_count())
-                .err()
-                .map(|e| (i, e.to_string()))
-        })
-        .collect();
-    let fitting: Vec<SessionRecord>;
-    let restored: &[SessionRecord] = if misfits.is_empty() {
-        &sessions
-    } else {
-        fitting = (sessions.iter().enumerate())
-            .filter(|(i, _)| !misfits.iter().any(|(m, _)| m == i))
-            .map(|(_, s)| s.clone())
-            .collect();
-        &fitting
-    };
-    let (core, skipped) = Core::restore(
-        assumed.apply(CoreParams::default()),
-        landmarks.clone(),
-        restored,
-    )?;
+    let (core, skipped, parameters) = restore(&store, &landmarks, &sessions)?;
     let mut out = String::new();
     let w = &mut out;
     writeln!(
@@ -79,20 +105,7 @@ pub fn inspect(dir: &PathBuf) -> Result<String> {
         dir.display(),
         store.format_version()
     )?;
-    match recorded {
-        Some(p) => writeln!(w, "parameters (recorded): {}", p.describe())?,
-        None => writeln!(
-            w,
-            "parameters: none recorded (format {}); assumed the defaults: {}\n  \
-             (replay or the node upgrades it to format {} on its next open, recording the values in force)",
-            store.format_version(),
-            assumed.describe(),
-            crate::store::FORMAT_VERSION
-        )?,
-    }
-    for (_, misfit) in &misfits {
-        writeln!(w, "  left out: {misfit}")?;
-    }
+    w.push_str(&parameters);
     if report.removed_partial_writes > 0 {
         writeln!(
             w,
