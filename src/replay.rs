@@ -111,6 +111,7 @@ pub fn replay(bags: &[PathBuf], options: &ReplayOptions) -> Result<ReplayReport>
             interrupted.source
         ));
     }
+    warnings.extend(open.warnings);
     let mut run = Replay {
         options,
         pipeline,

@@ -1,7 +1,7 @@
 //! `map_scorer state inspect DIR`: a human summary of a state directory.
 
-use crate::core::{Core, CoreParams, LandmarkClass, NANOS_PER_SEC};
-use crate::store::StateStore;
+use crate::core::{Core, CoreParams, LandmarkClass, LandmarkInfo, SessionRecord, NANOS_PER_SEC};
+use crate::store::{RecordedParams, StateStore};
 use anyhow::{Context, Result};
 use std::fmt::Write as _;
 use std::path::PathBuf;
@@ -35,21 +35,77 @@ fn seconds(stamp: i64) -> f64 {
     stamp as f64 / NANOS_PER_SEC as f64
 }
 
-/// The summary text (changes nothing in the directory).
+/// The core as replay and the node would restore it: with the parameters the state
+/// records (the defaults for a format-1 state, which records none), from the sessions
+/// whose bins fit them. Returns the core, the entries skipped for unknown ids, and the
+/// text of the parameters and of each session left out.
+fn restore(
+    store: &StateStore,
+    landmarks: &[LandmarkInfo],
+    sessions: &[SessionRecord],
+) -> Result<(Core, usize, String)> {
+    let mut text = String::new();
+    let assumed = match store.recorded_parameters() {
+        Some(p) => {
+            writeln!(text, "parameters (recorded): {}", p.describe())?;
+            *p
+        }
+        None => {
+            let defaults = RecordedParams::from_core(&CoreParams::default());
+            writeln!(
+                text,
+                "parameters: none recorded (format {}); assumed the defaults: {}\n  \
+                 (replay or the node upgrades it to format {} on its next open, recording the values in force)",
+                store.format_version(),
+                defaults.describe(),
+                crate::store::FORMAT_VERSION
+            )?;
+            defaults
+        }
+    };
+    // Bins that do not fit would restore into garbage: say so and leave their sessions out.
+    let mut fitting = Vec::with_capacity(sessions.len());
+    for s in sessions {
+        match store.check_bins(s, assumed.bin_count()) {
+            Ok(()) => fitting.push(s),
+            Err(e) => writeln!(text, "  left out: {e}")?,
+        }
+    }
+    let (core, skipped) = if fitting.len() == sessions.len() {
+        Core::restore(
+            assumed.apply(CoreParams::default()),
+            landmarks.to_vec(),
+            sessions,
+        )?
+    } else {
+        let fitting: Vec<SessionRecord> = fitting.into_iter().cloned().collect();
+        Core::restore(
+            assumed.apply(CoreParams::default()),
+            landmarks.to_vec(),
+            &fitting,
+        )?
+    };
+    Ok((core, skipped, text))
+}
+
+/// The summary text (changes nothing in the directory). The core is restored with the
+/// parameters the state records, so the figures are the ones replay and the node see; a
+/// format-1 state records none and is shown with the defaults, said so.
 pub fn inspect(dir: &PathBuf) -> Result<String> {
     let (store, report) = StateStore::open_read_only(dir)
         .with_context(|| format!("opening state directory {}", dir.display()))?;
     let landmarks = store.landmarks()?.unwrap_or_default();
     let sessions = store.sessions()?;
-    let (core, skipped) = Core::restore(CoreParams::default(), landmarks.clone(), &sessions)?;
+    let (core, skipped, parameters) = restore(&store, &landmarks, &sessions)?;
     let mut out = String::new();
     let w = &mut out;
     writeln!(
         w,
         "state {} (format {})",
         dir.display(),
-        crate::store::FORMAT_VERSION
+        store.format_version()
     )?;
+    w.push_str(&parameters);
     if report.removed_partial_writes > 0 {
         writeln!(
             w,
@@ -91,8 +147,13 @@ pub fn inspect(dir: &PathBuf) -> Result<String> {
     }
     for s in &sessions {
         let q = &s.quality;
-        let dropped =
-            q.unknown_id + q.non_finite + q.late_pose + q.late_scan + q.duplicate_stamp + q.no_pose;
+        let dropped = q.unknown_id
+            + q.non_finite
+            + q.late_pose
+            + q.late_scan
+            + q.duplicate_stamp
+            + q.no_pose
+            + q.wrong_frame;
         writeln!(
             w,
             "  {:<28} {:>16.3} {:>8.1}s {:>8.1}m {:>8} {:>7} {:>8}/{:<8} {:>7}",

@@ -164,8 +164,17 @@ impl Core {
             .max(self.params.trajectory_radius_m)
     }
 
-    /// Adds a completed session to the totals; returns entries skipped for unknown ids.
+    /// Adds a completed session to the totals; returns entries skipped for unknown ids. A
+    /// stored record whose bin sets were built for another bin count is refused whole (all
+    /// its entries count as skipped): a session counts entirely or not at all.
     fn merge_record(&mut self, record: &SessionRecord) -> usize {
+        if record
+            .landmarks
+            .iter()
+            .any(|(_, acc)| acc.fits(self.timing.bins).is_err())
+        {
+            return record.landmarks.len();
+        }
         if !self.completed.insert(record.id.clone()) {
             return 0;
         }

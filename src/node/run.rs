@@ -143,6 +143,9 @@ async fn serve(names: Names, params: Params, state_dir: PathBuf) -> Result<ExitC
             interrupted.source
         );
     }
+    for warning in &report.warnings {
+        tracing::warn!("{warning}");
+    }
     tracing::info!(
         "map_scorer {} on domain {domain}: {} sessions in {}, {} landmarks",
         names.fully_qualified(),
