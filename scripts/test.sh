@@ -54,7 +54,7 @@ RELEASE_BIN=$REPO/target/release/map_scorer
 
 step "Rust tests, inside a private network namespace"
 run cargo-test scripts/netns-run "MAP_SCORER_INTEROP_DIR='$INTEROP' MAP_SCORER_REQUIRE_INTEROP=1 \
-    MAP_SCORER_REQUIRE_DDS=1 MAP_SCORER_BIN='$RELEASE_BIN' cargo test --locked --offline"
+    MAP_SCORER_REQUIRE_DDS=1 MAP_SCORER_BIN='$RELEASE_BIN' cargo test --locked --offline -- --include-ignored"
 
 step "Python side: rosbags and rclpy decode what Rust wrote"
 run rust-cases-rosbags "$VENV/tools/bin/python" tests/python/check_cases.py --with rosbags --bytes strict "$INTEROP/rust_cases.json"

@@ -6,7 +6,7 @@ mod common;
 
 use common::arbitrary::arbitrary;
 use common::canonical::to_canonical;
-use common::isolation::dds_allowed;
+use common::isolation::require_isolation;
 use map_scorer::msgs::map_scorer_msgs::{ScoredLandmark, ScoredMap};
 use map_scorer::msgs::RosMessage;
 use map_scorer::node::type_name;
@@ -24,10 +24,9 @@ fn latched() -> QosProfile {
 }
 
 #[test]
+#[ignore = "opens DDS: scripts/test.sh runs it in a private network namespace"]
 fn scored_map_crosses_dds_whole_to_a_late_subscriber() {
-    if !dds_allowed("scored_map_crosses_dds_whole_to_a_late_subscriber") {
-        return;
-    }
+    require_isolation("scored_map_crosses_dds_whole_to_a_late_subscriber");
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .enable_all()

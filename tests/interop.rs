@@ -10,9 +10,10 @@
 //! - the reverse direction: this test writes `rust_cases.json` there for the Python side to
 //!   decode with rosbags and rclpy.
 //!
-//! Without `MAP_SCORER_INTEROP_DIR` the rclpy checks say they were skipped; the test command
-//! sets it together with `MAP_SCORER_REQUIRE_INTEROP=1`, which turns a missing file into a
-//! failure.
+//! The rclpy checks need the case files the test command makes in the ROS venvs: they are
+//! `#[ignore]`d, so a plain `cargo test` reports them as ignored rather than passed, and
+//! scripts/test.sh runs them with `--include-ignored`, `MAP_SCORER_INTEROP_DIR` and
+//! `MAP_SCORER_REQUIRE_INTEROP=1`. Run without their files, they fail and say why.
 
 mod common;
 
@@ -93,35 +94,39 @@ fn rosbags_big_endian_cases_decode_to_the_same_values() {
 }
 
 fn rclpy_cases(distro: &str, variant: &str, bytes: Bytes) {
-    let Some(dir) = interop_dir() else {
-        eprintln!("skipped: MAP_SCORER_INTEROP_DIR is not set (the README's test command sets it)");
-        return;
-    };
+    let dir = interop_dir().expect(
+        "MAP_SCORER_INTEROP_DIR is not set: scripts/test.sh makes the rclpy case files and runs this",
+    );
     let file = dir.join(format!("rclpy_{distro}{variant}_cases.json"));
-    if !file.exists() {
-        assert!(!required(), "{} is missing", file.display());
-        eprintln!("skipped: {} does not exist", file.display());
-        return;
-    }
+    assert!(
+        file.exists(),
+        "{} is missing (required: {}); scripts/test.sh makes it",
+        file.display(),
+        required()
+    );
     assert_cases(&file, bytes);
 }
 
 #[test]
+#[ignore = "needs the rclpy case files: scripts/test.sh runs it"]
 fn rclpy_jazzy_raw_bytes_decode() {
     rclpy_cases("jazzy", "_raw", Bytes::ValuesOnly);
 }
 
 #[test]
+#[ignore = "needs the rclpy case files: scripts/test.sh runs it"]
 fn rclpy_jazzy_bytes_match_ours_once_padding_is_zeroed() {
     rclpy_cases("jazzy", "", Bytes::ModuloPadding);
 }
 
 #[test]
+#[ignore = "needs the rclpy case files: scripts/test.sh runs it"]
 fn rclpy_kilted_raw_bytes_decode() {
     rclpy_cases("kilted", "_raw", Bytes::ValuesOnly);
 }
 
 #[test]
+#[ignore = "needs the rclpy case files: scripts/test.sh runs it"]
 fn rclpy_kilted_bytes_match_ours_once_padding_is_zeroed() {
     rclpy_cases("kilted", "", Bytes::ModuloPadding);
 }

@@ -13,22 +13,15 @@ pub fn interfaces() -> Vec<String> {
         .collect()
 }
 
-/// True when DDS may be opened: only `lo` is visible. Otherwise says why it refuses; when
-/// the test command demands DDS tests (`MAP_SCORER_REQUIRE_DDS=1`), refusing is a failure.
-#[must_use]
-pub fn dds_allowed(test: &str) -> bool {
+/// Refuses (fails the test, opening nothing) unless DDS may be opened: only `lo` is
+/// visible. DDS tests are `#[ignore]`d, so a plain `cargo test` reports them as ignored;
+/// scripts/test.sh runs them inside a namespace with `--include-ignored`.
+pub fn require_isolation(test: &str) {
     let seen = interfaces();
-    if seen == ["lo"] {
-        return true;
-    }
-    let message = format!(
-        "{test}: refusing to open DDS outside a private network namespace (interfaces seen: \
-         {seen:?}); run it as `scripts/netns-run 'cargo test ...'` or through scripts/test.sh"
-    );
     assert!(
-        std::env::var("MAP_SCORER_REQUIRE_DDS").as_deref() != Ok("1"),
-        "{message}"
+        seen == ["lo"],
+        "{test}: refusing to open DDS outside a private network namespace (interfaces seen: \
+         {seen:?}); run it as `scripts/netns-run 'cargo test -- --include-ignored'` or through \
+         scripts/test.sh"
     );
-    eprintln!("skipped: {message}");
-    false
 }

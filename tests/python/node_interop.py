@@ -438,12 +438,13 @@ class Interop:
 
     # ---------------------------------------------------------------- process
 
-    def start_node(self, state: Path, extra: list[str] | None = None, binary: str | None = None) -> subprocess.Popen:
+    def start_node(self, state: Path, extra: list[str] | None = None, binary: str | None = None,
+                   env_extra: dict[str, str] | None = None) -> subprocess.Popen:
         self.node_starts += 1
         log = self.work / f"node{self.node_starts}.log"
         self.node_log = log
         cmd = [binary or self.bin, "--ros-args", "-p", f"state_dir:={state}"] + (extra or [])
-        env = dict(os.environ, ROS_DOMAIN_ID=str(self.domain))
+        env = dict(os.environ, ROS_DOMAIN_ID=str(self.domain), **(env_extra or {}))
         env.setdefault("RUST_LOG", "warn,map_scorer=info")
         info(f"starting node {self.node_starts}: {shlex.join(cmd)} (ROS_DOMAIN_ID={self.domain}, log {log})")
         self.node_proc = subprocess.Popen(cmd, stdout=open(log, "w"), stderr=subprocess.STDOUT, env=env)
@@ -720,7 +721,7 @@ class Interop:
                       ("5 prune_map", self.phase_prune), ("6 parity", self.phase_parity),
                       ("7 abuse", self.phase_abuse), ("8 sigint", self.phase_sigint),
                       ("measure load", self.phase_load), ("measure large maps", self.phase_large),
-                      ("9 bag play", self.phase_bag_play)]
+                      ("9 bag play", self.phase_bag_play), ("9b slow node", self.phase_slow_node)]
             for name, fn in phases:
                 if self.args.only and not any(name.startswith(o) for o in self.args.only.split(",")):
                     continue
@@ -1362,6 +1363,23 @@ class Interop:
 
     # 9: the parity bags played into a node by an rclpy bag player, with /clock and use_sim_time
     def phase_bag_play(self):
+        self.bag_play("9 bag play")
+
+    # 9b: the same bags at the same rate into a node made slow on purpose (a delay per input
+    # item in its worker): falling behind must cost latency, never data (issue 17)
+    def phase_slow_node(self):
+        delay = self.args.slow_delay_ms
+        self.bag_play("9b slow node", env_extra={"MAP_SCORER_TEST_WORK_DELAY_MS": str(delay)},
+                      expect_lag=True)
+
+    def replay_drops(self) -> dict | None:
+        try:
+            summ = json.loads((self.work / "replay_out" / "summary.json").read_text())
+            return {k: int(v) for k, v in summ["drops"].items()}
+        except Exception:
+            return None
+
+    def bag_play(self, label: str, env_extra: dict[str, str] | None = None, expect_lag: bool = False):
         from map_scorer_msgs.msg import LandmarkMap, MatchedLandmarks, ScoredMap
         from geometry_msgs.msg import PoseWithCovarianceStamped
         from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -1370,14 +1388,14 @@ class Interop:
 
         rows = getattr(self, "replay_rows", None)
         if rows is None:
-            self.r.check("9 bag play: needs phase 6's bags and replay", False)
+            self.r.check(f"{label}: needs phase 6's bags and replay", False)
             return
         if self.node_proc is not None:
-            self.stop_node("9 bag play: previous node")
+            self.stop_node(f"{label}: previous node")
         if getattr(self, "pm", None) is not None:
             self.n.destroy_publisher(self.pm)
             self.pm = None
-        state = self.work / "state_bag_play"
+        state = self.work / ("state_" + label.split()[0])
         if state.exists():
             import shutil
 
@@ -1389,8 +1407,9 @@ class Interop:
         # linger in discovery for ~45 s (the known rustdds defect of phase 8), and a reliable
         # Fast DDS writer still matched to them delays what reaches the new node.
         play = {TOPIC_POSE: "/play/pose", TOPIC_MATCHES: "/play/matched_landmarks", TOPIC_MAP: "/play/landmarks"}
+        play = {t: f"{to}_{label.split()[0]}" for t, to in play.items()}
         self.start_node(state, ["-p", "use_sim_time:=true", "-p", "publish_period_s:=5.0"]
-                        + [a for t, to in play.items() for a in ("-r", f"{t}:={to}")])
+                        + [a for t, to in play.items() for a in ("-r", f"{t}:={to}")], env_extra=env_extra)
         if not hasattr(self, "end_cli"):
             self.make_clients()
         # What `ros2 bag play --clock` does: the recorded bytes, published as they are, with
@@ -1433,25 +1452,39 @@ class Interop:
                         self.scans_sent += 1
                     elif conn.topic == TOPIC_MAP:
                         self.spin_for(0.3)   # the map before the drive, as a latched topic would be
-        info(f"9 bag play: {len(bags)} bags, {sent} messages in {time.monotonic() - t0:.1f} s with /clock")
+        info(f"{label}: {len(bags)} bags, {sent} messages in {time.monotonic() - t0:.1f} s with /clock")
         from rclpy.duration import Duration
 
         acked = all(p.wait_for_all_acked(Duration(seconds=10.0)) for p in (ppose, pscan))
-        intake = self.wait_intake()
+        intake = self.wait_intake(timeout=120.0 if expect_lag else 30.0)
         reply = self.end_session()
-        self.r.check("9 bag play: every message acknowledged and taken, end_session success",
+        self.r.check(f"{label}: every message acknowledged and taken, end_session success",
                      ok and acked and intake and reply is not None and reply.success,
                      f"matched {ok}, acked {acked}, intake {intake}; diagnostics {self.diag}; "
                      f"reply {reply.message if reply else None!r}")
+        # No drops but those replay also counts, whatever the lag.
+        node_drops = {k[len("drops."):]: int(v) for k, v in self.diag.items() if k.startswith("drops.")}
+        want = self.replay_drops()
+        lag = {k: self.diag.get(k) for k in ("scan_latency_p50_ms", "scan_latency_p99_ms",
+                                              "queue_peak.pose", "queue_peak.matches")}
+        info(f"{label}: lag absorbed {lag}")
+        if want is not None:
+            self.r.check(f"{label}: the node drops what replay drops, no more",
+                         all(node_drops.get(k, 0) == want.get(k, 0) for k in set(want) | set(node_drops)),
+                         f"node {node_drops}, replay {want}")
+        if expect_lag:
+            p99 = float(self.diag.get("scan_latency_p99_ms", "0") or 0)
+            self.r.check(f"{label}: the node really fell behind (scan latency p99 > 1 s)", p99 > 1000.0,
+                         f"{lag}")
         got: list = []
         sub = self.n.create_subscription(ScoredMap, "/map_scorer/scored_map", got.append, self.qos_latched_in)
         done = self.spin_until(lambda: (m := whole_map(got)) is not None and m.session_count == 3, 30.0)
         sm = whole_map(got)
-        if self.r.check("9 bag play: the node's scored map has the bags' 3 sessions", done,
+        if self.r.check(f"{label}: the node's scored map has the bags' 3 sessions", done,
                         f"session_count {sm.session_count if sm else None}"):
-            self.compare_with_replay("9 bag play", rows, sm)
+            self.compare_with_replay(label, rows, sm)
             st = sm.header.stamp.sec * NS + sm.header.stamp.nanosec
-            self.r.check("9 bag play: the map is stamped in bag time (use_sim_time)",
+            self.r.check(f"{label}: the map is stamped in bag time (use_sim_time)",
                          T0 <= st <= (last_clock or 0) + NS, f"stamp {st}, last /clock {last_clock}")
         self.n.destroy_subscription(sub)
         self.spin_for(1.0)
@@ -1464,13 +1497,13 @@ class Interop:
             ends[sc_] = min(ends.get(sc_, tot), tot)
         mid = [(sc_, tot) for sc_, tot in totals if sc_ in ends and sc_ + 1 in ends
                and ends[sc_] < tot < ends[sc_ + 1]]
-        self.r.check("9 bag play: publish_period_s republishes ~/scored_map during a session, the running "
+        self.r.check(f"{label}: publish_period_s republishes ~/scored_map during a session, the running "
                      "session's detections scored by the model in force", bool(mid),
                      f"{len(maps)} whole maps (session_count, total detections): {totals[:30]}")
         self.n.destroy_subscription(live_sub)
         for p in (clock, pmap, ppose, pscan):
             self.n.destroy_publisher(p)
-        self.stop_node("9 bag play")
+        self.stop_node(label)
 
     # measurement: large maps reach rclpy (default Fast DDS settings) in parts
     def phase_large(self):
@@ -1646,6 +1679,8 @@ def main() -> int:
     ap.add_argument("--domain", type=int, default=None, help="ROS_DOMAIN_ID (default: from the pid)")
     ap.add_argument("--rate", type=float, default=3000.0, help="publish rate of the drives, msg/s")
     ap.add_argument("--only", help="comma-separated phase prefixes to run (1,2,3,...)")
+    ap.add_argument("--slow-delay-ms", type=float, default=1.0,
+                    help="phase 9b: the node worker's delay per input item (ms)")
     ap.add_argument("--write-bags", nargs=2, metavar=("SCENARIO", "OUTDIR"), help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.write_bags:
