@@ -26,5 +26,6 @@ pub mod params;
 pub mod pipeline;
 pub mod plot;
 pub mod replay;
+pub mod rng;
 pub mod sim;
 pub mod store;

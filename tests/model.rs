@@ -96,6 +96,10 @@ fn folds_are_seeded_balanced_and_the_same_for_every_alpha() {
         sizes[*f] += 1;
     }
     assert!(sizes.iter().all(|s| *s == 10 || *s == 11), "{sizes:?}");
+    // Pinned (from an independent SplitMix64 in Python): stored models and the parity
+    // tests' folds depend on this exact assignment.
+    assert_eq!(assign_folds(12, 3, 0), [2, 1, 1, 0, 0, 0, 2, 2, 1, 2, 0, 1]);
+    assert_eq!(assign_folds(10, 4, 42), [0, 1, 0, 1, 3, 0, 2, 3, 1, 2]);
 }
 
 #[test]

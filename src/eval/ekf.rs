@@ -235,7 +235,7 @@ mod tests {
     fn a_filter_with_landmarks_stays_consistent() {
         // Drive a straight past poles every 10 m with noisy odometry and observations:
         // the true error stays within 3 sigma nearly always (normalised error squared).
-        use crate::sim::rng::Rng;
+        use crate::rng::Rng;
         let mut rng = Rng::new(11);
         let params = EkfParams::default();
         let truth_start = [0.0, 0.0, 0.0];

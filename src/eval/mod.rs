@@ -11,7 +11,7 @@
 pub mod ekf;
 
 use crate::model::select::{select, PruneMode};
-use crate::sim::rng::Rng;
+use crate::rng::Rng;
 use ekf::{Ekf, EkfParams};
 use serde::Serialize;
 

@@ -14,6 +14,7 @@ pub mod enet;
 pub mod select;
 
 use crate::core::LandmarkPredictors;
+use crate::rng::Rng;
 use enet::{lambda_path, Problem, RowSums};
 use serde::{Deserialize, Serialize};
 
@@ -310,16 +311,10 @@ pub struct ChosenModel {
 /// `sample(rep(1:K, length = N))`), the same for every alpha.
 pub fn assign_folds(labelled: usize, folds: usize, seed: u64) -> Vec<usize> {
     let mut order: Vec<usize> = (0..labelled).collect();
-    let mut state = seed ^ 0x9E37_79B9_7F4A_7C15;
-    let mut next = || {
-        state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = state;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    };
+    // The seed is offset so that seed 0 does not start from SplitMix64's zero state.
+    let mut rng = Rng::new(seed ^ 0x9E37_79B9_7F4A_7C15);
     for i in (1..labelled).rev() {
-        let j = (next() % (i as u64 + 1)) as usize;
+        let j = (rng.next_u64() % (i as u64 + 1)) as usize;
         order.swap(i, j);
     }
     let mut fold = vec![0; labelled];

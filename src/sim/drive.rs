@@ -5,9 +5,9 @@
 //!
 //! Pure computation from (world, week, seed): the adapters write the result into bags.
 
-use super::rng::Rng;
 use super::world::{Kind, Source, World, CAR_HALF_LENGTH, CAR_HALF_WIDTH};
 use crate::core::LandmarkClass;
+use crate::rng::Rng;
 
 /// How the vehicle and its sensors behave (defaults: the demo's).
 #[derive(Debug, Clone, PartialEq)]

@@ -4,11 +4,10 @@
 //!
 //! Pure and deterministic for a seed: [`world`] lays out the route and the objects,
 //! [`drive`] simulates one week's drive (truth, detector, odometry, the localiser's pose and
-//! its data association), [`rng`] is the seeded generator. Writing bags is the CLI's job
+//! its data association), seeded by [`crate::rng`]. Writing bags is the CLI's job
 //! (`map_scorer simulate`).
 
 pub mod drive;
-pub mod rng;
 pub mod world;
 
 pub use drive::{associate, DriveLog, DriveParams, MapLandmark};

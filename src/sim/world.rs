@@ -10,8 +10,8 @@
 //! ~45 m on one side), because the concentration ratio Cr_n and the localisation evaluation
 //! are about exactly that contrast.
 
-use super::rng::Rng;
 use crate::core::LandmarkClass;
+use crate::rng::Rng;
 
 /// A point of the route: position and heading.
 #[derive(Debug, Clone, Copy, PartialEq)]

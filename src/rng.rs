@@ -1,8 +1,10 @@
-//! A small seeded PRNG (SplitMix64) with the few distributions the simulator needs.
+//! A small seeded PRNG (SplitMix64) with the few distributions the simulator, the model's
+//! fold assignment and the evaluation's random orders need.
 //!
-//! Our own rather than a crate's so that a seed gives the same world and the same drives on
-//! every platform and every dependency update: the simulator's output is part of what the
-//! demo's figures are checked against.
+//! Our own rather than a crate's so that a seed gives the same world, the same drives and
+//! the same cross-validation folds on every platform and every dependency update: the
+//! simulator's output is part of what the demo's figures are checked against, and the folds
+//! decide the fitted model. One generator for all of them, so the sequence is defined once.
 
 /// SplitMix64 (Steele, Lea, Flood 2014): 64-bit state, passes BigCrush, trivially seedable.
 #[derive(Debug, Clone)]
@@ -82,5 +84,29 @@ mod tests {
         let u: Vec<f64> = (0..n).map(|_| r.uniform()).collect();
         assert!(u.iter().all(|v| (0.0..1.0).contains(v)));
         assert_ne!(Rng::fork(3, 1).next_u64(), Rng::fork(3, 2).next_u64());
+    }
+
+    #[test]
+    fn the_sequence_is_pinned() {
+        // From an independent SplitMix64 in Python (seed 0 gives the published reference
+        // value 0xe220a8397b1dcdaf): any change here changes every simulated byte and fold.
+        let mut r = Rng::new(7);
+        let got: Vec<u64> = (0..4).map(|_| r.next_u64()).collect();
+        assert_eq!(
+            got,
+            [
+                0x63cb_e1e4_5932_0dd7,
+                0x044c_3cd7_f43c_661c,
+                0xe698_4080_bab1_2a02,
+                0x953a_eb70_673e_29cb
+            ]
+        );
+        let mut r = Rng::new(0);
+        assert_eq!(
+            [r.next_u64(), r.next_u64()],
+            [0xe220_a839_7b1d_cdaf, 0x6e78_9e6a_a1b9_65f4]
+        );
+        assert_eq!(Rng::fork(3, 1).next_u64(), 0x9ef4_f81f_9352_52b9);
+        assert_eq!(Rng::new(7).uniform(), 0.3898297483912715);
     }
 }
