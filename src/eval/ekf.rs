@@ -3,6 +3,11 @@
 //! observations of known landmarks. The paper judges a pruned map by the largest position
 //! covariance such a filter reaches while driving with it (Berrio et al., Section IV,
 //! "Localisation covariance versus feature drop rate").
+//!
+//! The maths is written with nalgebra's fixed-size matrices so each line reads as the
+//! textbook formula it implements (Thrun, Burgard, Fox, "Probabilistic Robotics", Table 3.3).
+
+use nalgebra::{Matrix2, Matrix2x3, Matrix3, Matrix3x2, Vector2, Vector3};
 
 /// Noise model of the filter.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -41,9 +46,9 @@ impl Default for EkfParams {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Ekf {
     /// (x, y, yaw).
-    pub x: [f64; 3],
-    /// Covariance, row-major.
-    pub p: [[f64; 3]; 3],
+    pub x: Vector3<f64>,
+    /// Covariance.
+    pub p: Matrix3<f64>,
     params: EkfParams,
 }
 
@@ -51,44 +56,27 @@ fn wrap(a: f64) -> f64 {
     (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI
 }
 
-/// The matrix product A B.
-fn mul<const N: usize, const K: usize, const M: usize>(
-    a: &[[f64; K]; N],
-    b: &[[f64; M]; K],
-) -> [[f64; M]; N] {
-    let mut out = [[0.0; M]; N];
-    for (i, row) in out.iter_mut().enumerate() {
-        for (j, v) in row.iter_mut().enumerate() {
-            *v = (0..K).map(|k| a[i][k] * b[k][j]).sum();
-        }
-    }
-    out
-}
-
-/// The transpose.
-fn transpose<const N: usize, const M: usize>(a: &[[f64; M]; N]) -> [[f64; N]; M] {
-    let mut out = [[0.0; N]; M];
-    for (i, row) in a.iter().enumerate() {
-        for (j, v) in row.iter().enumerate() {
-            out[j][i] = *v;
-        }
-    }
-    out
-}
-
 impl Ekf {
     /// A filter at `pose` with the initial uncertainty.
     pub fn new(pose: [f64; 3], params: EkfParams) -> Ekf {
-        let mut p = [[0.0; 3]; 3];
-        for (i, sd) in params.initial_sd.iter().enumerate() {
-            p[i][i] = sd * sd;
+        let sd = Vector3::from(params.initial_sd);
+        Ekf {
+            x: Vector3::from(pose),
+            p: Matrix3::from_diagonal(&sd.component_mul(&sd)),
+            params,
         }
-        Ekf { x: pose, p, params }
+    }
+
+    /// The measurement noise R = diag(sigma_r^2, sigma_b^2).
+    fn measurement_noise(&self) -> Matrix2<f64> {
+        Matrix2::from_diagonal(&Vector2::new(
+            self.params.range_sd.powi(2),
+            self.params.bearing_sd.powi(2),
+        ))
     }
 
     /// Prediction over `dt` seconds with speed `v` and yaw rate `omega`:
-    /// x' = x + v dt cos(yaw), y' = y + v dt sin(yaw), yaw' = yaw + omega dt;
-    /// P' = F P F^T + G diag(q_v dt, q_w dt) G^T with F = d(x')/d(x), G = d(x')/d(v dt, omega dt).
+    /// x' = x + v dt cos(yaw), y' = y + v dt sin(yaw), yaw' = yaw + omega dt.
     pub fn predict(&mut self, v: f64, omega: f64, dt: f64) {
         if dt <= 0.0 || !v.is_finite() || !omega.is_finite() {
             return;
@@ -97,21 +85,26 @@ impl Ekf {
         self.x[0] += v * dt * c;
         self.x[1] += v * dt * s;
         self.x[2] = wrap(self.x[2] + omega * dt);
-        let f = [
-            [1.0, 0.0, -v * dt * s],
-            [0.0, 1.0, v * dt * c],
-            [0.0, 0.0, 1.0],
-        ];
-        let mut p = mul(&mul(&f, &self.p), &transpose(&f));
-        // G = [[c, 0], [s, 0], [0, 1]] on (distance, turn) noise.
-        let qd = self.params.speed_noise.powi(2) * dt;
-        let qw = self.params.yaw_rate_noise.powi(2) * dt;
-        p[0][0] += c * c * qd;
-        p[0][1] += c * s * qd;
-        p[1][0] += c * s * qd;
-        p[1][1] += s * s * qd;
-        p[2][2] += qw;
-        self.p = p;
+        // F = d(x')/d(x), G = d(x')/d(v dt, omega dt), both at the prior heading.
+        #[rustfmt::skip]
+        let f = Matrix3::new(
+            1.0, 0.0, -v * dt * s,
+            0.0, 1.0, v * dt * c,
+            0.0, 0.0, 1.0,
+        );
+        #[rustfmt::skip]
+        let g = Matrix3x2::new(
+            c, 0.0,
+            s, 0.0,
+            0.0, 1.0,
+        );
+        // Distance and turn noise grow with dt: Q = diag(q_v dt, q_w dt).
+        let q = Matrix2::from_diagonal(&Vector2::new(
+            self.params.speed_noise.powi(2) * dt,
+            self.params.yaw_rate_noise.powi(2) * dt,
+        ));
+        // P' = F P F^T + G Q G^T
+        self.p = f * self.p * f.transpose() + g * q * g.transpose();
     }
 
     /// Update with a landmark at `landmark` observed at `range` and `bearing` (from the
@@ -124,78 +117,59 @@ impl Ekf {
         if r < 1e-6 || !range.is_finite() || !bearing.is_finite() {
             return false;
         }
-        let innovation = [range - r, wrap(bearing - (dy.atan2(dx) - self.x[2]))];
-        let h = [[-dx / r, -dy / r, 0.0], [dy / q, -dx / q, -1.0]];
+        // y = z - h(x), the bearing wrapped.
+        let innovation = Vector2::new(range - r, wrap(bearing - (dy.atan2(dx) - self.x[2])));
+        // H = dh/dx.
+        #[rustfmt::skip]
+        let h = Matrix2x3::new(
+            -dx / r, -dy / r, 0.0,
+            dy / q, -dx / q, -1.0,
+        );
+        let noise = self.measurement_noise();
         // S = H P H^T + R
-        let hp = mul(&h, &self.p);
-        let mut s = mul(&hp, &transpose(&h));
-        s[0][0] += self.params.range_sd.powi(2);
-        s[1][1] += self.params.bearing_sd.powi(2);
-        let det = s[0][0] * s[1][1] - s[0][1] * s[1][0];
+        let s = h * self.p * h.transpose() + noise;
+        let det = s.determinant();
         if det <= 0.0 || !det.is_finite() {
             return false;
         }
-        let si = [
-            [s[1][1] / det, -s[0][1] / det],
-            [-s[1][0] / det, s[0][0] / det],
-        ];
-        let d2 = innovation[0] * (si[0][0] * innovation[0] + si[0][1] * innovation[1])
-            + innovation[1] * (si[1][0] * innovation[0] + si[1][1] * innovation[1]);
-        if d2 > self.params.gate_chi2 {
+        let Some(s_inv) = s.try_inverse() else {
+            return false;
+        };
+        // The squared Mahalanobis distance d^2 = y^T S^-1 y against the chi-square gate.
+        if innovation.dot(&(s_inv * innovation)) > self.params.gate_chi2 {
             return false;
         }
-        // K = P H^T S^-1 = (H P)^T S^-1
-        let k = mul(&transpose(&hp), &si);
-        for (x, gain) in self.x.iter_mut().zip(&k) {
-            *x += gain[0] * innovation[0] + gain[1] * innovation[1];
-        }
+        // K = P H^T S^-1
+        let k = self.p * h.transpose() * s_inv;
+        // x' = x + K y
+        self.x += k * innovation;
         self.x[2] = wrap(self.x[2]);
-        // Joseph form, P = (I - K H) P (I - K H)^T + K R K^T, keeps P symmetric positive.
-        let kh = mul(&k, &h);
-        let mut a = [[0.0; 3]; 3];
-        for (i, row) in a.iter_mut().enumerate() {
-            for (j, v) in row.iter_mut().enumerate() {
-                *v = (i == j) as u8 as f64 - kh[i][j];
-            }
-        }
-        let r = [
-            [self.params.range_sd.powi(2), 0.0],
-            [0.0, self.params.bearing_sd.powi(2)],
-        ];
-        let mut p = mul(&mul(&a, &self.p), &transpose(&a));
-        let krk = mul(&mul(&k, &r), &transpose(&k));
-        for (row, extra) in p.iter_mut().zip(&krk) {
-            for (v, e) in row.iter_mut().zip(extra) {
-                *v += e;
-            }
-        }
-        self.p = p;
+        // Joseph form, P' = (I - K H) P (I - K H)^T + K R K^T, keeps P symmetric positive.
+        let a = Matrix3::identity() - k * h;
+        self.p = a * self.p * a.transpose() + k * noise * k.transpose();
         true
     }
 
     /// Whether the state and the covariance are all finite numbers (a NaN odometry value or
     /// starting pose poisons the filter for good).
     pub fn is_finite(&self) -> bool {
-        self.x
-            .iter()
-            .chain(self.p.iter().flatten())
-            .all(|v| v.is_finite())
+        self.x.iter().chain(self.p.iter()).all(|v| v.is_finite())
     }
 
     /// sqrt of the largest eigenvalue of the 2x2 position covariance: the semi-major axis
     /// of the 1-sigma position ellipse; infinite when the covariance is not finite (never a
     /// small number for a broken filter).
     pub fn position_sigma(&self) -> f64 {
-        if !self.p[..2]
-            .iter()
-            .all(|row| row[..2].iter().all(|v| v.is_finite()))
-        {
+        let position = self.p.fixed_view::<2, 2>(0, 0);
+        if !position.iter().all(|v| v.is_finite()) {
             return f64::INFINITY;
         }
+        // The larger root of the characteristic polynomial of [[a, b], [b, d]] (b the mean of
+        // the two off-diagonal entries): (a + d) / 2 + sqrt((a - d)^2 / 4 + b^2).
         let (a, b, d) = (
-            self.p[0][0],
-            0.5 * (self.p[0][1] + self.p[1][0]),
-            self.p[1][1],
+            position[(0, 0)],
+            0.5 * (position[(0, 1)] + position[(1, 0)]),
+            position[(1, 1)],
         );
         let mean = 0.5 * (a + d);
         let spread = (0.25 * (a - d).powi(2) + b * b).sqrt();
@@ -260,7 +234,7 @@ mod tests {
                 }
             }
             let e = [ekf.x[0] - truth[0], ekf.x[1] - truth[1]];
-            let (a, b, d) = (ekf.p[0][0], ekf.p[0][1], ekf.p[1][1]);
+            let (a, b, d) = (ekf.p[(0, 0)], ekf.p[(0, 1)], ekf.p[(1, 1)]);
             let det = a * d - b * b;
             let nees = (d * e[0] * e[0] - 2.0 * b * e[0] * e[1] + a * e[1] * e[1]) / det;
             if nees > 11.8 {
@@ -275,7 +249,7 @@ mod tests {
     fn a_broken_covariance_is_infinitely_uncertain() {
         let mut ekf = Ekf::new([0.0, 0.0, 0.0], EkfParams::default());
         assert!(ekf.is_finite());
-        ekf.p[0][0] = f64::NAN;
+        ekf.p[(0, 0)] = f64::NAN;
         assert!(!ekf.is_finite());
         assert_eq!(ekf.position_sigma(), f64::INFINITY);
     }
@@ -284,6 +258,6 @@ mod tests {
     fn the_gate_rejects_a_wild_observation() {
         let mut ekf = Ekf::new([0.0, 0.0, 0.0], EkfParams::default());
         assert!(!ekf.update([10.0, 0.0], 25.0, 0.0));
-        assert_eq!(ekf.x, [0.0, 0.0, 0.0]);
+        assert_eq!(ekf.x, Vector3::zeros());
     }
 }

@@ -8,6 +8,7 @@
 use super::world::{Kind, Source, World, CAR_HALF_LENGTH, CAR_HALF_WIDTH};
 use crate::core::LandmarkClass;
 use crate::rng::Rng;
+use nalgebra::Vector2;
 
 /// How the vehicle and its sensors behave (defaults: the demo's).
 #[derive(Debug, Clone, PartialEq)]
@@ -136,20 +137,23 @@ struct Feature {
 /// A line segment that blocks the detector's rays (the road-facing side of a car).
 type Segment = [[f64; 2]; 2];
 
-/// Whether the ray from `a` to `b` crosses `seg` before reaching `b`.
+/// Whether the ray from `a` to `b` crosses `seg` before reaching `b`. With r = b - a,
+/// s = q - p and the 2D cross product u x v = u_x v_y - u_y v_x, the ray a + t r meets the
+/// segment p + u s at t = ((p - a) x s) / (r x s), u = ((p - a) x r) / (r x s).
 fn blocks(a: [f64; 2], b: [f64; 2], seg: &Segment) -> bool {
-    let (p, q) = (seg[0], seg[1]);
-    let r = [b[0] - a[0], b[1] - a[1]];
-    let s = [q[0] - p[0], q[1] - p[1]];
-    let denom = r[0] * s[1] - r[1] * s[0];
+    let (a, b) = (Vector2::from(a), Vector2::from(b));
+    let (p, q) = (Vector2::from(seg[0]), Vector2::from(seg[1]));
+    let (r, s) = (b - a, q - p);
+    let denom = r.perp(&s);
     if denom.abs() < 1e-12 {
         return false;
     }
-    let ap = [p[0] - a[0], p[1] - a[1]];
-    let t = (ap[0] * s[1] - ap[1] * s[0]) / denom; // along the ray
-    let u = (ap[0] * r[1] - ap[1] * r[0]) / denom; // along the segment
-                                                   // A feature on the segment itself (a car's own corner) is not hidden by it.
-    let len = r[0].hypot(r[1]);
+    let ap = p - a;
+    let t = ap.perp(&s) / denom; // along the ray
+    let u = ap.perp(&r) / denom; // along the segment
+                                 // A feature on the segment itself (a car's own corner) is not hidden by it. hypot, not
+                                 // norm(): the simulated bytes are pinned to its rounding.
+    let len = r.x.hypot(r.y);
     t > 0.0 && t < 1.0 - 0.2 / len.max(0.2) && (0.0..=1.0).contains(&u)
 }
 
