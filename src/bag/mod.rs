@@ -1,8 +1,11 @@
 //! rosbag2 bags in MCAP: finding a bag's files, reading them robustly, writing bags that
 //! `ros2 bag`, Foxglove and `rosbags` open. Conventions: rosbag2_storage_mcap's.
 
+pub mod metadata;
 pub mod reader;
 pub mod writer;
+
+use metadata::MetadataFile;
 
 use std::path::{Path, PathBuf};
 
@@ -75,36 +78,27 @@ pub fn open_bag(path: &Path) -> Result<BagInput, BagError> {
             reason,
         };
         let text = std::fs::read_to_string(&metadata).map_err(|e| bad(e.to_string()))?;
-        let doc: serde_yaml_ng::Value =
-            serde_yaml_ng::from_str(&text).map_err(|e| bad(e.to_string()))?;
-        let info = doc
-            .get("rosbag2_bagfile_information")
-            .ok_or_else(|| bad("no rosbag2_bagfile_information".into()))?;
-        let storage = info
-            .get("storage_identifier")
-            .and_then(|s| s.as_str())
-            .unwrap_or("");
-        if storage != "mcap" {
+        let info = MetadataFile::parse(&text)
+            .map_err(bad)?
+            .rosbag2_bagfile_information;
+        if info.storage_identifier != "mcap" {
             return Err(BagError::NotABag {
                 path: path.to_path_buf(),
-                reason: format!("storage '{storage}' is not supported (only mcap; convert with `ros2 bag convert`)"),
+                reason: format!(
+                    "storage '{}' is not supported (only mcap; convert with `ros2 bag convert`)",
+                    info.storage_identifier
+                ),
             });
         }
+        if info.relative_file_paths.is_empty() {
+            return Err(bad("relative_file_paths is missing or empty".into()));
+        }
         let files: Vec<PathBuf> = info
-            .get("relative_file_paths")
-            .and_then(|f| f.as_sequence())
-            .ok_or_else(|| bad("no relative_file_paths".into()))?
+            .relative_file_paths
             .iter()
-            .filter_map(|f| f.as_str())
             .map(|f| path.join(f))
             .collect();
-        if files.is_empty() {
-            return Err(bad("relative_file_paths is empty".into()));
-        }
-        let starting_time = info
-            .get("starting_time")
-            .and_then(|t| t.get("nanoseconds_since_epoch"))
-            .and_then(|t| t.as_u64());
+        let starting_time = info.starting_time.map(|t| t.nanoseconds_since_epoch);
         let mut warnings = Vec::new();
         let present: Vec<PathBuf> = files
             .into_iter()

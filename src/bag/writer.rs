@@ -1,7 +1,11 @@
 //! Writing rosbag2 bags: a directory with `metadata.yaml` (version 8, which Humble, Jazzy and
 //! rosbags all read) beside one MCAP file with profile `ros2`, full `ros2msg` schemas, zstd
-//! chunks, statistics and indexes.
+//! chunks, statistics and indexes. metadata.yaml goes through [`super::metadata`], the type
+//! the reader parses.
 
+use super::metadata::{
+    BagInfo, Epoch, FileInfo, MetadataFile, Nanoseconds, TopicMetadata, TopicWithCount,
+};
 use crate::msgs::RosMessage;
 use mcap::records::{MessageHeader, Metadata};
 use std::collections::BTreeMap;
@@ -171,32 +175,48 @@ impl BagWriter {
         let start = self.first_time.unwrap_or(0);
         let duration = self.last_time.saturating_sub(start);
         let total: u64 = self.topics.iter().map(|t| t.count).sum();
-        let mut yaml = String::new();
-        yaml.push_str("rosbag2_bagfile_information:\n  version: 8\n  storage_identifier: mcap\n");
-        yaml.push_str(&format!(
-            "  duration:\n    nanoseconds: {duration}\n  starting_time:\n    nanoseconds_since_epoch: {start}\n  message_count: {total}\n"
-        ));
-        yaml.push_str(if self.topics.is_empty() {
-            "  topics_with_message_count: []\n"
-        } else {
-            "  topics_with_message_count:\n"
-        });
-        for t in &self.topics {
-            yaml.push_str(&format!(
-                "    - topic_metadata:\n        name: {}\n        type: {}\n        serialization_format: cdr\n        \
-                 offered_qos_profiles: {:?}\n        type_description_hash: \"\"\n      message_count: {}\n",
-                t.name,
-                t.type_name,
-                t.qos.yaml(),
-                t.count
-            ));
+        let duration = Nanoseconds {
+            nanoseconds: duration,
+        };
+        let starting_time = Epoch {
+            nanoseconds_since_epoch: start,
+        };
+        let info = BagInfo {
+            version: 8,
+            storage_identifier: "mcap".into(),
+            duration,
+            starting_time: Some(starting_time),
+            message_count: total,
+            topics_with_message_count: self
+                .topics
+                .iter()
+                .map(|t| TopicWithCount {
+                    topic_metadata: TopicMetadata {
+                        name: t.name.clone(),
+                        type_name: t.type_name.into(),
+                        serialization_format: "cdr".into(),
+                        offered_qos_profiles: serde_yaml_ng::Value::String(t.qos.yaml()),
+                        type_description_hash: String::new(),
+                    },
+                    message_count: t.count,
+                })
+                .collect(),
+            compression_format: String::new(),
+            compression_mode: String::new(),
+            relative_file_paths: vec![self.file_name.clone()],
+            files: vec![FileInfo {
+                path: self.file_name.clone(),
+                starting_time,
+                duration,
+                message_count: total,
+            }],
+            custom_data: None,
+            ros_distro: Some("jazzy".into()),
+        };
+        let yaml = MetadataFile {
+            rosbag2_bagfile_information: info,
         }
-        yaml.push_str(&format!(
-            "  compression_format: \"\"\n  compression_mode: \"\"\n  relative_file_paths:\n    - {f}\n  files:\n    - path: {f}\n      \
-             starting_time:\n        nanoseconds_since_epoch: {start}\n      duration:\n        nanoseconds: {duration}\n      \
-             message_count: {total}\n  custom_data: ~\n  ros_distro: jazzy\n",
-            f = self.file_name
-        ));
+        .to_yaml();
         let path = self.dir.join("metadata.yaml");
         std::fs::write(&path, yaml).map_err(|e| self.err(e))?;
         Ok(self.dir.clone())
