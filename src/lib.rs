@@ -29,3 +29,4 @@ pub mod replay;
 pub mod rng;
 pub mod sim;
 pub mod store;
+pub mod tables;

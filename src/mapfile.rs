@@ -2,10 +2,12 @@
 //!
 //! The header row is required and names the columns (in any order; extra columns are
 //! ignored, so replay's `pruned_map.csv` and hand-made files both read). `class` is
-//! `pole`/`corner`/`unknown` or `0`-`2`; `z` may be empty (0). Every bad row is reported with
-//! its line number, and nothing is half-read: a file with a bad row is an error as a whole.
+//! `pole`/`corner`/`unknown` or `0`-`2`; `z` may be empty (0). Cells may be quoted and are
+//! trimmed (the `csv` crate through [`crate::tables`]). Every bad row is reported with its
+//! line number, and nothing is half-read: a file with a bad row is an error as a whole.
 
 use crate::core::{LandmarkClass, PriorLandmark};
+use crate::tables::{write_csv, CsvReader, PriorMapRecord, PriorMapRow, PRIOR_MAP_COLUMNS};
 use std::collections::HashSet;
 
 /// A CSV prior map that cannot be used, with the 1-based line of each problem.
@@ -18,89 +20,40 @@ pub struct MapFileError {
 
 /// Parses a prior-map CSV.
 pub fn parse_prior_map_csv(text: &str) -> Result<Vec<PriorLandmark>, MapFileError> {
-    let mut problems = Vec::new();
-    let mut lines = text
-        .lines()
-        .enumerate()
-        .filter(|(_, l)| !l.trim().is_empty());
-    let Some((_, header)) = lines.next() else {
+    let Some(reader) = CsvReader::new(text, str::to_ascii_lowercase) else {
         return Err(MapFileError {
             problems: vec![(1, "empty file: expected the header id,x,y,z,class".into())],
         });
     };
-    let columns: Vec<String> = header
-        .split(',')
-        .map(|c| c.trim().trim_start_matches('\u{feff}').to_ascii_lowercase())
-        .collect();
-    let find = |name: &str| columns.iter().position(|c| c == name);
-    let (Some(id_col), Some(x_col), Some(y_col)) = (find("id"), find("x"), find("y")) else {
+    let has = |name: &str| reader.headers().any(|c| c == name);
+    if !(has("id") && has("x") && has("y")) {
         return Err(MapFileError {
             problems: vec![(
                 1,
-                format!("header '{header}' must name the columns id, x, y (and z, class)"),
+                format!(
+                    "header '{}' must name the columns id, x, y (and z, class)",
+                    reader.header_text()
+                ),
             )],
         });
-    };
-    let (z_col, class_col) = (find("z"), find("class"));
+    }
+    let mut problems = Vec::new();
     let mut landmarks = Vec::new();
     let mut seen = HashSet::new();
-    for (index, line) in lines {
-        let line_no = index + 1;
-        let cells: Vec<&str> = line.split(',').map(str::trim).collect();
-        let cell = |col: usize| cells.get(col).copied().unwrap_or("");
-        let number = |col: usize, name: &str, problems: &mut Vec<(usize, String)>| match cell(col)
-            .parse::<f64>(
-        ) {
-            Ok(v) if v.is_finite() => Some(v),
-            _ => {
-                problems.push((
-                    line_no,
-                    format!("{name} '{}' is not a finite number", cell(col)),
-                ));
-                None
-            }
-        };
-        let id = match cell(id_col).parse::<u64>() {
-            Ok(id) => Some(id),
-            Err(_) => {
-                problems.push((
-                    line_no,
-                    format!("id '{}' is not an unsigned integer", cell(id_col)),
-                ));
-                None
-            }
-        };
-        let x = number(x_col, "x", &mut problems);
-        let y = number(y_col, "y", &mut problems);
-        let z = match z_col {
-            Some(col) if !cell(col).is_empty() => number(col, "z", &mut problems),
-            _ => Some(0.0),
-        };
-        let class = match class_col {
-            Some(col) if !cell(col).is_empty() => match LandmarkClass::parse(cell(col)) {
-                Some(c) => Some(c),
-                None => {
-                    problems.push((
-                        line_no,
-                        format!("class '{}' is not pole, corner, unknown or 0-2", cell(col)),
-                    ));
-                    None
-                }
-            },
-            _ => Some(LandmarkClass::Unknown),
-        };
-        if let Some(id) = id {
-            if !seen.insert(id) {
-                problems.push((line_no, format!("id {id} appears twice")));
+    for row in reader.rows::<PriorMapRecord>() {
+        let (line_no, row) = match row {
+            Ok(row) => row,
+            Err(e) => {
+                problems.push((e.line, e.message));
                 continue;
             }
-        }
-        if let (Some(id), Some(x), Some(y), Some(z), Some(class)) = (id, x, y, z, class) {
-            landmarks.push(PriorLandmark {
-                id,
-                class,
-                position: [x, y, z],
-            });
+        };
+        if let Some(landmark) = landmark(line_no, &row, &mut problems) {
+            if seen.insert(landmark.id) {
+                landmarks.push(landmark);
+            } else {
+                problems.push((line_no, format!("id {} appears twice", landmark.id)));
+            }
         }
         if problems.len() >= 20 {
             break;
@@ -113,20 +66,63 @@ pub fn parse_prior_map_csv(text: &str) -> Result<Vec<PriorLandmark>, MapFileErro
     }
 }
 
+/// The landmark of one row, or None with every bad cell added to `problems`.
+fn landmark(
+    line_no: usize,
+    row: &PriorMapRecord,
+    problems: &mut Vec<(usize, String)>,
+) -> Option<PriorLandmark> {
+    let id = match row.id.parse::<u64>() {
+        Ok(id) => Some(id),
+        Err(_) => {
+            problems.push((
+                line_no,
+                format!("id '{}' is not an unsigned integer", row.id),
+            ));
+            None
+        }
+    };
+    let mut number = |cell: &str, name: &str| match cell.parse::<f64>() {
+        Ok(v) if v.is_finite() => Some(v),
+        _ => {
+            problems.push((line_no, format!("{name} '{cell}' is not a finite number")));
+            None
+        }
+    };
+    let x = number(&row.x, "x");
+    let y = number(&row.y, "y");
+    // z and class may be absent or empty.
+    let z = match row.z.as_str() {
+        "" => Some(0.0),
+        cell => number(cell, "z"),
+    };
+    let class = match row.class.as_str() {
+        "" => Some(LandmarkClass::Unknown),
+        cell => LandmarkClass::parse(cell).or_else(|| {
+            problems.push((
+                line_no,
+                format!("class '{cell}' is not pole, corner, unknown or 0-2"),
+            ));
+            None
+        }),
+    };
+    Some(PriorLandmark {
+        id: id?,
+        class: class?,
+        position: [x?, y?, z?],
+    })
+}
+
 /// Writes landmarks as the CSV [`parse_prior_map_csv`] reads.
 pub fn write_prior_map_csv(landmarks: &[PriorLandmark]) -> String {
-    let mut out = String::from("id,x,y,z,class\n");
-    for l in landmarks {
-        out.push_str(&format!(
-            "{},{},{},{},{}\n",
-            l.id,
-            l.position[0],
-            l.position[1],
-            l.position[2],
-            l.class.name()
-        ));
-    }
-    out
+    let rows = landmarks.iter().map(|l| PriorMapRow {
+        id: l.id,
+        x: l.position[0],
+        y: l.position[1],
+        z: l.position[2],
+        class: l.class.name(),
+    });
+    write_csv(PRIOR_MAP_COLUMNS, rows)
 }
 
 #[cfg(test)]
@@ -146,6 +142,26 @@ mod tests {
         assert_eq!(
             parse_prior_map_csv(&write_prior_map_csv(&map)).unwrap(),
             map
+        );
+    }
+
+    #[test]
+    fn quoted_cells_and_spaces_read() {
+        // A spreadsheet's export: quoted cells, a quoted column name with a comma, spaces,
+        // upper-case names, Windows line ends.
+        // (A quote opens a quoted cell only as its first character, as RFC 4180 has it.)
+        let text =
+            "ID,\"x\", Y ,\"note, free text\",Class\r\n\"7\", 1.5 ,\"-2\",\"a, b\",\"pole \"\r\n";
+        let map = parse_prior_map_csv(text).unwrap();
+        assert_eq!(map.len(), 1);
+        assert_eq!(map[0].id, 7);
+        assert_eq!(map[0].position, [1.5, -2.0, 0.0]);
+        assert_eq!(map[0].class, LandmarkClass::Pole);
+        // A quoted cell that is still not a number names its line.
+        let err = parse_prior_map_csv("id,x,y\n1,0,0\n\n2,\"1,5\",0\n").unwrap_err();
+        assert_eq!(
+            err.problems,
+            vec![(4, "x '1,5' is not a finite number".to_string())]
         );
     }
 

@@ -9,7 +9,8 @@ use crate::msgs::map_scorer_msgs::{Landmark, LandmarkMap, ScoredLandmark, Scored
 use crate::msgs::std_msgs::{ColorRGBA, Header};
 use crate::msgs::visualization_msgs::{Marker, MarkerArray};
 use crate::pipeline::Snapshot;
-use std::fmt::Write as _;
+pub use crate::tables::SCORED_MAP_COLUMNS;
+use crate::tables::{write_csv, ScoredMapRow};
 
 /// The ROS time of a stamp.
 pub fn ros_time(stamp: Stamp) -> Time {
@@ -372,40 +373,33 @@ pub fn marker_parts(
     arrays
 }
 
-/// The columns of `scored_map.csv`.
-pub const SCORED_MAP_COLUMNS: &str = "id,x,y,class,detections,spanned_angle_deg,track_length_m,detection_area_m2,\
-possible_spanned_angle_deg,concentration_ratio,cr_x_detections,distance_observed_m,sessions_observed,sessions_exposed,\
-empirical_probability,score,kept";
-
 /// `scored_map.csv`: one row per landmark, NaN where undefined.
 pub fn scored_map_csv(snapshot: &Snapshot, kept: &[bool]) -> String {
-    let mut out = String::with_capacity(snapshot.rows.len() * 160);
-    out.push_str(SCORED_MAP_COLUMNS);
-    out.push('\n');
-    for ((r, score), kept) in snapshot.rows.iter().zip(&snapshot.scores).zip(kept) {
-        let _ = writeln!(
-            out,
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
-            r.id,
-            r.position[0],
-            r.position[1],
-            r.class.name(),
-            r.detections,
-            r.spanned_angle_deg,
-            r.track_length_m,
-            r.detection_area_m2,
-            r.possible_spanned_angle_deg,
-            r.concentration_ratio,
-            r.cr_x_detections,
-            r.distance_observed_m,
-            r.sessions_observed,
-            r.sessions_exposed,
-            r.empirical_probability,
-            score,
-            kept
-        );
-    }
-    out
+    let rows = snapshot
+        .rows
+        .iter()
+        .zip(&snapshot.scores)
+        .zip(kept)
+        .map(|((r, score), kept)| ScoredMapRow {
+            id: r.id,
+            x: r.position[0],
+            y: r.position[1],
+            class: r.class.name(),
+            detections: r.detections,
+            spanned_angle_deg: r.spanned_angle_deg,
+            track_length_m: r.track_length_m,
+            detection_area_m2: r.detection_area_m2,
+            possible_spanned_angle_deg: r.possible_spanned_angle_deg,
+            concentration_ratio: r.concentration_ratio,
+            cr_x_detections: r.cr_x_detections,
+            distance_observed_m: r.distance_observed_m,
+            sessions_observed: r.sessions_observed,
+            sessions_exposed: r.sessions_exposed,
+            empirical_probability: r.empirical_probability,
+            score: *score,
+            kept: *kept,
+        });
+    write_csv(SCORED_MAP_COLUMNS, rows)
 }
 
 /// `pruned_map.csv`: the kept landmarks, readable as a prior map again.
@@ -486,6 +480,55 @@ mod tests {
             },
             rows,
         }
+    }
+
+    #[test]
+    fn the_csv_tables_are_the_hand_formatted_text() {
+        // The text the tables had when they were written with format!: other tools and
+        // byte-for-byte tests read it, so the csv crate must not change a byte.
+        let mut s = snapshot(40);
+        s.rows[1].empirical_probability = f64::NAN;
+        s.rows[2].concentration_ratio = f64::INFINITY;
+        s.rows[3].position = [1e-7, -1e21, 0.1 + 0.2];
+        s.rows[4].track_length_m = f64::NEG_INFINITY;
+        s.scores[5] = -0.0;
+        s.scores[6] = 1.0 / 3.0;
+        let mut want = format!("{SCORED_MAP_COLUMNS}\n");
+        for ((r, score), kept) in s.rows.iter().zip(&s.scores).zip(&s.kept) {
+            want.push_str(&format!(
+                "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
+                r.id,
+                r.position[0],
+                r.position[1],
+                r.class.name(),
+                r.detections,
+                r.spanned_angle_deg,
+                r.track_length_m,
+                r.detection_area_m2,
+                r.possible_spanned_angle_deg,
+                r.concentration_ratio,
+                r.cr_x_detections,
+                r.distance_observed_m,
+                r.sessions_observed,
+                r.sessions_exposed,
+                r.empirical_probability,
+                score,
+                kept
+            ));
+        }
+        assert_eq!(scored_map_csv(&s, &s.kept), want);
+        let mut want = String::from("id,x,y,z,class\n");
+        for (r, _) in s.rows.iter().zip(&s.kept).filter(|(_, k)| **k) {
+            let p = r.position;
+            let class = r.class.name();
+            want.push_str(&format!("{},{},{},{},{class}\n", r.id, p[0], p[1], p[2]));
+        }
+        assert_eq!(pruned_map_csv(&s, &s.kept), want);
+        let empty = snapshot(0);
+        assert_eq!(
+            scored_map_csv(&empty, &[]),
+            format!("{SCORED_MAP_COLUMNS}\n")
+        );
     }
 
     #[test]

@@ -16,6 +16,7 @@ use crate::params::{InputParams, Params};
 use crate::pipeline::{score, Snapshot};
 use crate::plot::{self, colour, Series};
 use crate::store::StateStore;
+use crate::tables::{write_csv, EvalRow, EVAL_COLUMNS};
 use anyhow::{bail, Context, Result};
 use serde_json::json;
 use std::collections::HashMap;
@@ -367,16 +368,6 @@ pub(crate) fn load_drive(
     Ok(drive)
 }
 
-/// A CSV field: as is, or quoted (RFC 4180, quotes doubled) when it holds a comma, a quote
-/// or a line break.
-pub(crate) fn csv_field(text: &str) -> String {
-    if text.contains([',', '"', '\n', '\r']) {
-        format!("\"{}\"", text.replace('"', "\"\""))
-    } else {
-        text.to_string()
-    }
-}
-
 /// eval.csv, eval.json and the sigma_max plot.
 pub(crate) fn write_outputs(
     out: &Path,
@@ -389,18 +380,15 @@ pub(crate) fn write_outputs(
         let path = out.join(name);
         std::fs::write(&path, bytes).with_context(|| format!("writing {}", path.display()))
     };
-    let mut csv = String::from("scorer,drop_rate,bag,sigma_max_m,rmse_m,failed\n");
-    for r in &result.rows {
-        csv.push_str(&format!(
-            "{},{},{},{:.6},{:.6},{}\n",
-            r.scorer.name(),
-            r.drop_rate,
-            csv_field(&r.bag),
-            r.sigma_max_m,
-            r.rmse_m,
-            r.failed
-        ));
-    }
+    let rows = result.rows.iter().map(|r| EvalRow {
+        scorer: r.scorer.name().into(),
+        drop_rate: r.drop_rate,
+        bag: r.bag.clone(),
+        sigma_max_m: r.sigma_max_m,
+        rmse_m: r.rmse_m,
+        failed: r.failed,
+    });
+    let csv = write_csv(EVAL_COLUMNS, rows);
     write("eval.csv", csv.as_bytes())?;
     let finite = |v: f64| {
         if v.is_finite() {
@@ -497,13 +485,6 @@ pub(crate) fn sigma_plot(result: &Sweep, config: &SweepConfig) -> Vec<u8> {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn bag_names_are_quoted_in_csv_when_needed() {
-        assert_eq!(csv_field("week_05"), "week_05");
-        assert_eq!(csv_field("a,b"), "\"a,b\"");
-        assert_eq!(csv_field("say \"hi\""), "\"say \"\"hi\"\"\"");
-    }
 
     #[test]
     fn seeds_are_capped() {

@@ -3,6 +3,7 @@
 
 use crate::model::select::auto_selection;
 use crate::model::{fit, FitMode, ModelFit, ModelParams, Predictor, Table};
+use crate::tables::{CsvReader, ModelTableRecord};
 use anyhow::{bail, Context, Result};
 use serde_json::{json, Map, Value};
 use std::path::{Path, PathBuf};
@@ -116,59 +117,48 @@ pub fn run(args: Args) -> Result<ExitCode> {
 /// Reads the table: a header row, then one row per landmark. Missing predictor columns and
 /// bad numbers are errors with line numbers; an empty or NaN label leaves the row unlabelled.
 pub fn read_table(text: &str, predictors: &[Predictor]) -> Result<Table> {
-    let mut lines = text
-        .lines()
-        .enumerate()
-        .filter(|(_, l)| !l.trim().is_empty());
-    let (_, header) = lines.next().context("empty file: expected a header row")?;
-    let columns: Vec<&str> = header
-        .split(',')
-        .map(|c| c.trim().trim_start_matches('\u{feff}'))
-        .collect();
-    let find = |names: &[&str]| columns.iter().position(|c| names.contains(c));
-    let mut predictor_columns = Vec::new();
+    let reader =
+        CsvReader::new(text, str::to_string).context("empty file: expected a header row")?;
+    let header = reader.header_text();
+    let has = |names: &[&str]| reader.headers().any(|c| names.contains(&c));
     for p in predictors {
-        match find(&[p.name(), p.column_with_units()]) {
-            Some(c) => predictor_columns.push(c),
-            None => bail!(
+        if !has(&[p.name(), p.column_with_units()]) {
+            bail!(
                 "no column '{}' (or '{}') in the header '{header}'",
                 p.name(),
                 p.column_with_units()
-            ),
+            );
         }
     }
-    let label_column = find(&["label", "empirical_probability"])
-        .with_context(|| format!("no 'label' (or 'empirical_probability') column in '{header}'"))?;
-    let id_column = find(&["id"]);
+    if !has(&["label", "empirical_probability"]) {
+        bail!("no 'label' (or 'empirical_probability') column in '{header}'");
+    }
     let mut table = Table {
-        ids: id_column.map(|_| Vec::new()),
+        ids: has(&["id"]).then(Vec::new),
         predictors: predictors.to_vec(),
         values: Vec::new(),
         labels: Vec::new(),
     };
-    for (index, line) in lines {
-        let line_no = index + 1;
-        let cells: Vec<&str> = line.split(',').map(str::trim).collect();
-        let cell = |c: usize| cells.get(c).copied().unwrap_or("");
-        for (p, &c) in predictors.iter().zip(&predictor_columns) {
-            let v: f64 = cell(c).parse().map_err(|_| {
-                anyhow::anyhow!("line {line_no}: {} '{}' is not a number", p.name(), cell(c))
+    for row in reader.rows::<ModelTableRecord>() {
+        let (line_no, row) = row?;
+        for p in predictors {
+            let cell = row.predictor(*p);
+            let v: f64 = cell.parse().map_err(|_| {
+                anyhow::anyhow!("line {line_no}: {} '{cell}' is not a number", p.name())
             })?;
             table.values.push(v);
         }
-        let label = match cell(label_column) {
+        let label = match row.label.as_deref().unwrap_or("") {
             "" => f64::NAN,
             s => s
                 .parse::<f64>()
                 .map_err(|_| anyhow::anyhow!("line {line_no}: label '{s}' is not a number"))?,
         };
         table.labels.push(label);
-        if let (Some(ids), Some(c)) = (&mut table.ids, id_column) {
-            ids.push(cell(c).parse().map_err(|_| {
-                anyhow::anyhow!(
-                    "line {line_no}: id '{}' is not an unsigned integer",
-                    cell(c)
-                )
+        if let Some(ids) = &mut table.ids {
+            let cell = row.id.as_deref().unwrap_or("");
+            ids.push(cell.parse().map_err(|_| {
+                anyhow::anyhow!("line {line_no}: id '{cell}' is not an unsigned integer")
             })?);
         }
     }
@@ -346,4 +336,32 @@ fn to_json(
     out.insert("labelled".into(), json!(result.labelled));
     out.insert("warnings".into(), json!(result.warnings));
     Ok(Value::Object(out))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn tables_read_by_name_with_quotes_units_and_line_numbers() {
+        let predictors = [Predictor::SpannedAngle, Predictor::Detections];
+        // Columns with units as scored_map.csv has them, a quoted cell, an unused column with
+        // a comma in it, an empty and a NaN label, a blank line.
+        let text = "id,note,spanned_angle_deg,detections,empirical_probability\n\
+                    7,\"a, b\",\"12.5\",3,0.25\n\n8,x, 1 ,0,\n9,,2,1,NaN\n";
+        let table = read_table(text, &predictors).unwrap();
+        assert_eq!(table.ids, Some(vec![7, 8, 9]));
+        assert_eq!(table.values, [12.5, 3.0, 1.0, 0.0, 2.0, 1.0]);
+        assert_eq!(table.labels[0], 0.25);
+        assert!(table.labels[1].is_nan() && table.labels[2].is_nan());
+        let bad = text.replace("9,,2", "9,,two");
+        let err = read_table(&bad, &predictors).unwrap_err().to_string();
+        assert_eq!(err, "line 5: spanned_angle 'two' is not a number");
+        let err = read_table("id,label\n1,0.5\n", &predictors).unwrap_err();
+        assert!(
+            err.to_string().contains("no column 'spanned_angle'"),
+            "{err}"
+        );
+        assert!(read_table("", &predictors).is_err());
+    }
 }

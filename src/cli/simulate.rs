@@ -14,6 +14,7 @@ use crate::msgs::map_scorer_msgs::{Landmark, LandmarkMap, MatchedLandmark, Match
 use crate::msgs::nav_msgs::Odometry;
 use crate::msgs::std_msgs::Header;
 use crate::sim::{SimConfig, Simulation, DEFAULT_SEED};
+use crate::tables::{write_csv, GroundTruthRow, GROUND_TRUTH_COLUMNS};
 use anyhow::{bail, Context, Result};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -124,15 +125,12 @@ pub(crate) fn write_simulation(
         Ok(dir)
     });
     let written = results.into_iter().collect::<Result<Vec<_>>>()?;
-    let mut csv = String::from("id,kind,removed_week\n");
-    for m in &sim.map {
-        csv.push_str(&format!(
-            "{},{},{}\n",
-            m.id,
-            m.kind.name(),
-            m.removed_week.map_or(-1, |w| w as i64)
-        ));
-    }
+    let rows = sim.map.iter().map(|m| GroundTruthRow {
+        id: m.id,
+        kind: m.kind.name().into(),
+        removed_week: m.removed_week.map_or(-1, i64::from),
+    });
+    let csv = write_csv(GROUND_TRUTH_COLUMNS, rows);
     let path = out.join("ground_truth.csv");
     std::fs::write(&path, csv).with_context(|| format!("writing {}", path.display()))?;
     Ok(written)
