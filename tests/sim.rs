@@ -89,6 +89,19 @@ fn the_same_seed_writes_the_same_bytes_and_another_seed_does_not() {
             .clone(),
     )
     .unwrap();
+    let info = map_scorer::bag::metadata::MetadataFile::parse(&meta)
+        .unwrap()
+        .rosbag2_bagfile_information;
+    let topics: Vec<(&str, &str)> = info
+        .topics_with_message_count
+        .iter()
+        .map(|t| {
+            (
+                t.topic_metadata.name.as_str(),
+                t.topic_metadata.type_name.as_str(),
+            )
+        })
+        .collect();
     for (topic, ty) in [
         (
             "/localisation/pose",
@@ -102,10 +115,7 @@ fn the_same_seed_writes_the_same_bytes_and_another_seed_does_not() {
         ("/ground_truth/pose", "geometry_msgs/msg/PoseStamped"),
         ("/map/landmarks", "map_scorer_msgs/msg/LandmarkMap"),
     ] {
-        assert!(
-            meta.contains(&format!("name: {topic}\n        type: {ty}")),
-            "{topic} in\n{meta}"
-        );
+        assert!(topics.contains(&(topic, ty)), "{topic} in\n{meta}");
     }
 }
 
