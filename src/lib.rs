@@ -26,6 +26,8 @@ pub mod params;
 pub mod pipeline;
 pub mod plot;
 pub mod replay;
+pub mod rng;
 pub mod router;
 pub mod sim;
 pub mod store;
+pub mod tables;
