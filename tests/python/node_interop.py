@@ -722,6 +722,9 @@ class Interop:
                       ("7 abuse", self.phase_abuse), ("8 sigint", self.phase_sigint),
                       ("measure load", self.phase_load), ("measure large maps", self.phase_large),
                       ("9 bag play", self.phase_bag_play), ("9b slow node", self.phase_slow_node)]
+            # --repeat N: the timing-sensitive bag play N more times (a flakiness check).
+            phases += [(f"9 bag play #{k}", lambda k=k: self.bag_play(f"9#{k} bag play"))
+                       for k in range(2, self.args.repeat + 1)]
             for name, fn in phases:
                 if self.args.only and not any(name.startswith(o) for o in self.args.only.split(",")):
                     continue
@@ -1395,7 +1398,7 @@ class Interop:
         if getattr(self, "pm", None) is not None:
             self.n.destroy_publisher(self.pm)
             self.pm = None
-        state = self.work / ("state_" + label.split()[0])
+        state = self.work / ("state_" + label.split()[0].replace("#", "_"))
         if state.exists():
             import shutil
 
@@ -1407,7 +1410,7 @@ class Interop:
         # linger in discovery for ~45 s (the known rustdds defect of phase 8), and a reliable
         # Fast DDS writer still matched to them delays what reaches the new node.
         play = {TOPIC_POSE: "/play/pose", TOPIC_MATCHES: "/play/matched_landmarks", TOPIC_MAP: "/play/landmarks"}
-        play = {t: f"{to}_{label.split()[0]}" for t, to in play.items()}
+        play = {t: f"{to}_{label.split()[0].replace("#", "_")}" for t, to in play.items()}
         self.start_node(state, ["-p", "use_sim_time:=true", "-p", "publish_period_s:=5.0"]
                         + [a for t, to in play.items() for a in ("-r", f"{t}:={to}")], env_extra=env_extra)
         if not hasattr(self, "end_cli"):
@@ -1679,6 +1682,7 @@ def main() -> int:
     ap.add_argument("--domain", type=int, default=None, help="ROS_DOMAIN_ID (default: from the pid)")
     ap.add_argument("--rate", type=float, default=3000.0, help="publish rate of the drives, msg/s")
     ap.add_argument("--only", help="comma-separated phase prefixes to run (1,2,3,...)")
+    ap.add_argument("--repeat", type=int, default=1, help="run phase 9 (bag play) this many times")
     ap.add_argument("--slow-delay-ms", type=float, default=1.0,
                     help="phase 9b: the node worker's delay per input item (ms)")
     ap.add_argument("--write-bags", nargs=2, metavar=("SCENARIO", "OUTDIR"), help=argparse.SUPPRESS)
