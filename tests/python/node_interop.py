@@ -1398,7 +1398,8 @@ class Interop:
         if getattr(self, "pm", None) is not None:
             self.n.destroy_publisher(self.pm)
             self.pm = None
-        state = self.work / ("state_" + label.split()[0].replace("#", "_"))
+        tag = label.split()[0].replace("#", "_")
+        state = self.work / ("state_" + tag)
         if state.exists():
             import shutil
 
@@ -1410,7 +1411,7 @@ class Interop:
         # linger in discovery for ~45 s (the known rustdds defect of phase 8), and a reliable
         # Fast DDS writer still matched to them delays what reaches the new node.
         play = {TOPIC_POSE: "/play/pose", TOPIC_MATCHES: "/play/matched_landmarks", TOPIC_MAP: "/play/landmarks"}
-        play = {t: f"{to}_{label.split()[0].replace("#", "_")}" for t, to in play.items()}
+        play = {t: f"{to}_{tag}" for t, to in play.items()}
         self.start_node(state, ["-p", "use_sim_time:=true", "-p", "publish_period_s:=5.0"]
                         + [a for t, to in play.items() for a in ("-r", f"{t}:={to}")], env_extra=env_extra)
         if not hasattr(self, "end_cli"):
