@@ -31,3 +31,4 @@ pub mod router;
 pub mod sim;
 pub mod store;
 pub mod tables;
+pub mod topics;

@@ -15,6 +15,7 @@ use crate::outputs;
 use crate::params::Params;
 use crate::pipeline::{Pipeline, Snapshot};
 use crate::router::{Input, Router};
+use crate::topics::{MARKERS, PRUNED_MAP, SCORED_MAP};
 use anyhow::{bail, Context, Result};
 use serde_json::json;
 use std::collections::{BTreeMap, BTreeSet};
@@ -383,19 +384,11 @@ fn write_outputs(
         frame,
         params.node.markers_text_max,
     );
-    writer.write(
-        "/map_scorer/scored_map",
-        RecordedQos::Latched,
-        time,
-        &scored,
-    )?;
-    writer.write(
-        "/map_scorer/pruned_map",
-        RecordedQos::Latched,
-        time,
-        &pruned,
-    )?;
-    writer.write("/map_scorer/markers", RecordedQos::Latched, time, &markers)?;
+    // The node's output topics, recorded with the latched QoS they are offered with.
+    let topic = crate::topics::under_default_node;
+    writer.write(&topic(SCORED_MAP), RecordedQos::Latched, time, &scored)?;
+    writer.write(&topic(PRUNED_MAP), RecordedQos::Latched, time, &pruned)?;
+    writer.write(&topic(MARKERS), RecordedQos::Latched, time, &markers)?;
     Ok(())
 }
 

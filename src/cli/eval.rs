@@ -1,7 +1,6 @@
 //! `map_scorer eval`: how far the map in a state directory can be pruned before an EKF
 //! localising the held-out drives breaks, for our score, the baseline and random orders.
 
-use super::simulate::{ODOM_TOPIC, TRUTH_TOPIC};
 use crate::bag::open_bag;
 use crate::bag::reader::{read_file, ReadError};
 use crate::convert;
@@ -17,6 +16,7 @@ use crate::pipeline::{score, Snapshot};
 use crate::plot::{self, colour, Series};
 use crate::store::StateStore;
 use crate::tables::{write_csv, EvalRow, EVAL_COLUMNS};
+use crate::topics::{GROUND_TRUTH_POSE as TRUTH_TOPIC, ODOM as ODOM_TOPIC};
 use anyhow::{bail, Context, Result};
 use serde_json::json;
 use std::collections::HashMap;

@@ -15,20 +15,10 @@ use crate::msgs::nav_msgs::Odometry;
 use crate::msgs::std_msgs::Header;
 use crate::sim::{SimConfig, Simulation, DEFAULT_SEED};
 use crate::tables::{write_csv, GroundTruthRow, GROUND_TRUTH_COLUMNS};
+use crate::topics::{GROUND_TRUTH_POSE as TRUTH_TOPIC, ODOM as ODOM_TOPIC};
 use anyhow::{bail, Context, Result};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
-
-/// Topics of the simulated bags (the defaults of config/map_scorer.yaml for the first three).
-pub const POSE_TOPIC: &str = "/localisation/pose";
-/// MatchedLandmarks.
-pub const MATCHES_TOPIC: &str = "/localisation/matched_landmarks";
-/// The prior map (latched).
-pub const MAP_TOPIC: &str = "/map/landmarks";
-/// Wheel odometry with twist.
-pub const ODOM_TOPIC: &str = "/odom";
-/// Ground-truth pose.
-pub const TRUTH_TOPIC: &str = "/ground_truth/pose";
 
 /// Week 0 starts at this ROS time (14 Nov 2023); week k a week later each.
 const EPOCH_S: i64 = 1_700_000_000;
@@ -197,14 +187,21 @@ fn write_week(sim: &Simulation, week: u32, dir: &Path) -> Result<()> {
         part: 0,
         parts: 1,
     };
-    bag.write(MAP_TOPIC, RecordedQos::Latched, t0 as u64, &map)?;
+    // The bags carry the inputs on their default topics (config/map_scorer.yaml's).
+    let inputs = crate::params::InputParams::default();
+    bag.write(
+        &inputs.prior_map_topic,
+        RecordedQos::Latched,
+        t0 as u64,
+        &map,
+    )?;
     let (loc_xy, loc_yaw) = (p.localiser_sd.0.powi(2), p.localiser_sd.1.powi(2));
     let mut scans = log.scans.iter().zip(&w.matches).peekable();
     for i in 0..log.truth.len() {
         let (truth, loc, odom) = (log.truth[i], log.localiser[i], log.odom[i]);
         let t = stamp(week, truth.t);
         bag.write(
-            POSE_TOPIC,
+            &inputs.pose_topic,
             RecordedQos::Reliable,
             t as u64,
             &PoseWithCovarianceStamped {
@@ -268,7 +265,12 @@ fn write_week(sim: &Simulation, week: u32, dir: &Path) -> Result<()> {
                     })
                     .collect(),
             };
-            bag.write(MATCHES_TOPIC, RecordedQos::Reliable, ts as u64, &msg)?;
+            bag.write(
+                &inputs.matches_topic,
+                RecordedQos::Reliable,
+                ts as u64,
+                &msg,
+            )?;
         }
     }
     bag.finish()?;

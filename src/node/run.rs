@@ -23,6 +23,7 @@ use crate::msgs::visualization_msgs::MarkerArray;
 use crate::params::{Params, PoseType};
 use crate::pipeline::Pipeline;
 use crate::router::{Input, InputKind};
+use crate::topics;
 use anyhow::{bail, Context as _, Result};
 use futures::StreamExt;
 use ros2_client::{Context, ContextOptions, Node, NodeName, NodeOptions};
@@ -39,7 +40,10 @@ pub fn run(argv: &[String]) -> Result<ExitCode> {
     if let Some(extra) = rest.iter().find(|a| *a != "node") {
         bail!("unexpected argument '{extra}' (node options go after --ros-args)");
     }
-    let node = ros.node_name.clone().unwrap_or_else(|| "map_scorer".into());
+    let node = ros
+        .node_name
+        .clone()
+        .unwrap_or_else(|| topics::NODE_NAME.into());
     let names = Names {
         namespace: ros.namespace.clone().unwrap_or_else(|| "/".into()),
         remaps: ros.remaps.clone(),
@@ -113,15 +117,25 @@ async fn serve(names: Names, params: Params, state_dir: PathBuf) -> Result<ExitC
     // Wire: inputs, outputs, services, the tick.
     let (tx, rx) = mpsc::channel::<Work>();
     let backlogs = subscribe_inputs(&mut node, &names, &params, &mut tasks, &tx)?;
-    let topics = OutputTopics {
-        scored: output_topic(&mut node, &names, "~/scored_map", type_name::<ScoredMap>())?,
+    let output_topics = OutputTopics {
+        scored: output_topic(
+            &mut node,
+            &names,
+            topics::SCORED_MAP,
+            type_name::<ScoredMap>(),
+        )?,
         pruned: output_topic(
             &mut node,
             &names,
-            "~/pruned_map",
+            topics::PRUNED_MAP,
             type_name::<LandmarkMap>(),
         )?,
-        markers: output_topic(&mut node, &names, "~/markers", type_name::<MarkerArray>())?,
+        markers: output_topic(
+            &mut node,
+            &names,
+            topics::MARKERS,
+            type_name::<MarkerArray>(),
+        )?,
     };
     let diagnostics = {
         let topic = node.create_topic(
@@ -157,12 +171,12 @@ async fn serve(names: Names, params: Params, state_dir: PathBuf) -> Result<ExitC
     let node = Arc::new(Mutex::new(node));
     let (latched, output_thread) = output::spawn(
         Arc::clone(&node),
-        topics,
+        output_topics,
         params.node.output_rate_bytes_per_s,
     )?;
     let out = Outputs {
         latched: latched.clone(),
-        scored_topic: names.resolve("~/scored_map"),
+        scored_topic: names.resolve(topics::SCORED_MAP),
         diagnostics,
     };
     let mut worker = Worker::new(pipeline, params, out, backlogs);

@@ -1,0 +1,42 @@
+//! Topic names that are not parameters, in one place: the node's outputs (relative to the
+//! node, resolved by it under its name and namespace; replay records them under the default
+//! node name, as a node started without remaps would publish them) and the simulator's
+//! odometry and ground truth, which `eval` reads back. The inputs are parameters, with their
+//! defaults in [`crate::params::InputParams`].
+
+/// The node's default name.
+pub const NODE_NAME: &str = "map_scorer";
+/// The scored map (map_scorer_msgs/ScoredMap), latched.
+pub const SCORED_MAP: &str = "~/scored_map";
+/// The pruned map (map_scorer_msgs/LandmarkMap), latched.
+pub const PRUNED_MAP: &str = "~/pruned_map";
+/// The markers (visualization_msgs/MarkerArray), latched.
+pub const MARKERS: &str = "~/markers";
+/// Wheel odometry (nav_msgs/Odometry) in the simulated bags: the evaluation's EKF predicts
+/// with it.
+pub const ODOM: &str = "/odom";
+/// The simulated vehicle's true pose (geometry_msgs/PoseStamped): the evaluation's start
+/// and its error reference.
+pub const GROUND_TRUTH_POSE: &str = "/ground_truth/pose";
+
+/// An output topic as a node with the default name in the root namespace publishes it.
+pub fn under_default_node(relative: &str) -> String {
+    match relative.strip_prefix("~/") {
+        Some(rest) => format!("/{NODE_NAME}/{rest}"),
+        None => relative.to_string(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn outputs_resolve_under_the_default_node_as_the_node_resolves_them() {
+        for t in [super::SCORED_MAP, super::PRUNED_MAP, super::MARKERS] {
+            assert_eq!(
+                super::under_default_node(t),
+                crate::node::names::resolve(t, "/", super::NODE_NAME, &[])
+            );
+        }
+        assert_eq!(super::under_default_node("/odom"), "/odom");
+    }
+}
