@@ -235,6 +235,11 @@ impl Pipeline {
         self.drain()
     }
 
+    /// The adapter's clock reads `now` (see [`Core::advance_clock`]); nothing is decided.
+    pub fn advance_clock(&mut self, now: crate::core::Stamp) {
+        self.core.advance_clock(now);
+    }
+
     /// When [`Pipeline::handle_tick`] must next be called if nothing else arrives.
     pub fn poll_timeout(&self) -> Option<crate::core::Stamp> {
         self.core.poll_timeout()

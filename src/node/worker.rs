@@ -3,10 +3,12 @@
 //! service calls, the 1 Hz tick and shutdown.
 //!
 //! Falling behind costs latency, never data. The core decides what is late from the stamps
-//! of each input alone, and the idle-gap rule runs on arrival times: each input ticks the
-//! core with the node-clock instant it arrived, and the 1 Hz tick only counts once every
-//! input's backlog is empty and nothing has arrived for a second, so a worker held up by a
-//! refit (or a busy machine) never ends a session whose messages are still queued.
+//! of each input alone, and the idle-gap rule runs on arrival times: each input moves the
+//! core's clock to the node-clock instant it arrived, and the rule itself runs only at the
+//! 1 Hz tick once every input's backlog is empty and nothing has arrived for a second. So a
+//! worker held up by a refit (or a busy machine) never ends a session whose messages are
+//! still queued, and a /clock that jumps ahead (the next bag of a playback) while a slower
+//! reader still delivers the previous drive's scans does not cut that drive short.
 
 use super::diagnostics::{self, Measurements};
 use super::output::{OutputSender, Publication};
@@ -263,8 +265,9 @@ impl Worker {
             }
             Input::MapPart(_) => {}
         }
+        // The arrival instant moves the core's clock; only the quiet 1 Hz tick decides.
         if let Some(now) = self.clock.at(taken) {
-            self.pipeline.handle_tick(now)?;
+            self.pipeline.advance_clock(now);
         }
         let parts_dropped = self.router.counts().map_parts_dropped;
         if let Some(update) = self.router.handle(&mut self.pipeline, input)? {
