@@ -1,6 +1,6 @@
 //! Every parameter the tool takes, by name, from a ROS 2 parameter file (and, for the node,
-//! from `-p name:=value`): one registry, so the node and replay read `config/map_scorer.yaml`
-//! identically.
+//! from `-p name:=value`): one table, [`PARAMETERS`] (`table.rs`), so the node and replay
+//! read `config/map_scorer.yaml` identically and the node declares exactly what they read.
 //!
 //! The file format is ROS 2's: a top-level key per node (`map_scorer`, `/map_scorer`, or a
 //! namespaced `/ns/map_scorer`) or the wildcard `/**`, each holding `ros__parameters`; nested
@@ -9,10 +9,13 @@
 //! the wrong type is an error naming the parameter and the type it needs. Where ROS would
 //! insist on `60.0`, an integer is accepted for a floating-point parameter.
 
-use crate::core::{CoreParams, LabelMode};
-use crate::model::{ModelParams, Predictor};
+use crate::core::CoreParams;
+use crate::model::ModelParams;
 use serde_yaml_ng::Value;
 use std::path::{Path, PathBuf};
+
+mod table;
+pub use table::{parameter, Access, ParamValue, Parameter, RosType, PARAMETERS};
 
 /// The message type carrying the vehicle pose.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -203,140 +206,11 @@ fn as_list<'a>(
 }
 
 impl Params {
-    /// Sets one parameter from a YAML value.
+    /// Sets one parameter from a YAML value (its entry in [`PARAMETERS`] does).
     pub fn set(&mut self, name: &str, v: &Value) -> Result<(), ParamsError> {
-        let c = &mut self.core;
-        let m = &mut self.model;
-        let i = &mut self.input;
-        match name {
-            "map_frame" => c.map_frame = as_str(name, v)?.to_string(),
-            "match_pose_tolerance_s" => c.match_pose_tolerance_s = as_f64(name, v)?,
-            "late_pose_wait_s" => c.late_pose_wait_s = as_f64(name, v)?,
-            "bearing_bin_deg" => c.bearing_bin_deg = as_f64(name, v)?,
-            "neighbour_radius_m" => c.neighbour_radius_m = as_f64(name, v)?,
-            "trajectory_radius_m" => c.trajectory_radius_m = as_f64(name, v)?,
-            "trail_spacing_m" => c.trail_spacing_m = as_f64(name, v)?,
-            "observe_gap_s" => c.observe_gap_s = as_f64(name, v)?,
-            "session_gap_s" => c.session_gap_s = as_f64(name, v)?,
-            "label_mode" => {
-                c.label_mode = as_str(name, v)?.parse::<LabelMode>().map_err(|reason| {
-                    ParamsError::Invalid {
-                        name: name.into(),
-                        reason,
-                    }
-                })?
-            }
-            "state_dir" => {
-                let s = as_str(name, v)?;
-                c.state_dir = (!s.is_empty()).then(|| PathBuf::from(s));
-            }
-            "predictors" => {
-                m.predictors = as_list(name, v, "a list of predictor names")?
-                    .iter()
-                    .map(|p| {
-                        let s = as_str(name, p)?;
-                        Predictor::parse(s).ok_or_else(|| ParamsError::Invalid {
-                            name: name.into(),
-                            reason: format!(
-                                "unknown predictor '{s}' (known: {})",
-                                Predictor::ALL.map(|p| p.name()).join(", ")
-                            ),
-                        })
-                    })
-                    .collect::<Result<_, _>>()?
-            }
-            "alphas" => {
-                m.alphas = as_list(name, v, "a list of numbers")?
-                    .iter()
-                    .map(|a| as_f64(name, a))
-                    .collect::<Result<_, _>>()?
-            }
-            "cv_folds" => m.cv_folds = as_u64(name, v)? as usize,
-            "cv_seed" => m.cv_seed = as_u64(name, v)?,
-            "lambda_count" => m.lambda_count = as_u64(name, v)? as usize,
-            "lambda_min_ratio" => m.lambda_min_ratio = as_f64(name, v)?,
-            "kde_std_factor" => m.kde_std_factor = as_f64(name, v)?,
-            "pose_topic" => i.pose_topic = as_str(name, v)?.to_string(),
-            "pose_type" => {
-                let s = as_str(name, v)?;
-                i.pose_type = PoseType::parse(s).ok_or_else(|| ParamsError::Invalid {
-                    name: name.into(),
-                    reason: format!(
-                        "'{s}' is not one of geometry_msgs/msg/PoseWithCovarianceStamped, \
-                         geometry_msgs/msg/PoseStamped, nav_msgs/msg/Odometry"
-                    ),
-                })?
-            }
-            "matches_topic" => i.matches_topic = as_str(name, v)?.to_string(),
-            "prior_map_topic" => i.prior_map_topic = as_str(name, v)?.to_string(),
-            "prior_map_file" => {
-                let s = as_str(name, v)?;
-                i.prior_map_file = (!s.is_empty()).then(|| PathBuf::from(s));
-            }
-            "input_reliability" => {
-                self.node.input_reliable = match as_str(name, v)? {
-                    "reliable" => true,
-                    "best_effort" => false,
-                    other => {
-                        return Err(ParamsError::Invalid {
-                            name: name.into(),
-                            reason: format!("'{other}' is not reliable or best_effort"),
-                        })
-                    }
-                }
-            }
-            "input_queue_depth" => {
-                let depth = as_u64(name, v)?;
-                if depth == 0 {
-                    return Err(ParamsError::Invalid {
-                        name: name.into(),
-                        reason: "must be at least 1".into(),
-                    });
-                }
-                self.node.input_queue_depth = depth as usize;
-            }
-            "input_backlog_messages" => {
-                let n = as_u64(name, v)?;
-                if n == 0 {
-                    return Err(ParamsError::Invalid {
-                        name: name.into(),
-                        reason: "must be at least 1".into(),
-                    });
-                }
-                self.node.input_backlog_messages = n as usize;
-            }
-            "publish_period_s" => {
-                let p = as_f64(name, v)?;
-                if !(p.is_finite() && p >= 0.0) {
-                    return Err(ParamsError::Invalid {
-                        name: name.into(),
-                        reason: format!("must be >= 0, got {p}"),
-                    });
-                }
-                self.node.publish_period_s = p;
-            }
-            "markers_text_max" => self.node.markers_text_max = as_u64(name, v)? as usize,
-            "output_part_bytes" => {
-                let bytes = as_u64(name, v)?;
-                if bytes < 1024 {
-                    return Err(ParamsError::Invalid {
-                        name: name.into(),
-                        reason: format!("must be at least 1024, got {bytes}"),
-                    });
-                }
-                self.node.output_part_bytes = bytes as usize;
-            }
-            "output_rate_bytes_per_s" => self.node.output_rate_bytes_per_s = as_u64(name, v)?,
-            "use_sim_time" => {
-                self.node.use_sim_time = v.as_bool().ok_or_else(|| ParamsError::Type {
-                    name: name.into(),
-                    expected: "true or false",
-                    found: show(v),
-                })?
-            }
-            _ => return Err(ParamsError::Unknown(name.to_string())),
-        }
-        Ok(())
+        parameter(name)
+            .ok_or_else(|| ParamsError::Unknown(name.to_string()))?
+            .set(self, v)
     }
 
     /// Checks the whole set (ranges, consistency).
@@ -510,5 +384,91 @@ mod tests {
             .unwrap_err()
             .to_string()
             .contains("bearing_bin_deg"));
+    }
+
+    /// The error texts as they were before the table (users and tests match them).
+    #[test]
+    fn error_texts_are_unchanged() {
+        let cases = [
+            ("sesion_gap_s", "3.0", "unknown parameter 'sesion_gap_s'"),
+            (
+                "map_frame",
+                "[a]",
+                "parameter 'map_frame' must be a string, got - a",
+            ),
+            (
+                "cv_folds",
+                "-3",
+                "parameter 'cv_folds' must be a non-negative integer, got -3",
+            ),
+            (
+                "alphas",
+                "0.5",
+                "parameter 'alphas' must be a list of numbers, got 0.5",
+            ),
+            (
+                "alphas",
+                "[a]",
+                "parameter 'alphas' must be a number, got a",
+            ),
+            (
+                "predictors",
+                "detections",
+                "parameter 'predictors' must be a list of predictor names, got detections",
+            ),
+            (
+                "predictors",
+                "[height]",
+                "parameter 'predictors': unknown predictor 'height' (known: detections, \
+                 spanned_angle, track_length, detection_area, possible_spanned_angle, \
+                 concentration_ratio, cr_x_detections)",
+            ),
+            (
+                "label_mode",
+                "some",
+                "parameter 'label_mode': label_mode must be 'exposed' or 'all', not 'some'",
+            ),
+            (
+                "pose_type",
+                "sensor_msgs/msg/Imu",
+                "parameter 'pose_type': 'sensor_msgs/msg/Imu' is not one of \
+                 geometry_msgs/msg/PoseWithCovarianceStamped, geometry_msgs/msg/PoseStamped, \
+                 nav_msgs/msg/Odometry",
+            ),
+            (
+                "input_reliability",
+                "fast",
+                "parameter 'input_reliability': 'fast' is not reliable or best_effort",
+            ),
+            (
+                "input_queue_depth",
+                "0",
+                "parameter 'input_queue_depth': must be at least 1",
+            ),
+            (
+                "input_backlog_messages",
+                "0",
+                "parameter 'input_backlog_messages': must be at least 1",
+            ),
+            (
+                "publish_period_s",
+                "-1",
+                "parameter 'publish_period_s': must be >= 0, got -1",
+            ),
+            (
+                "output_part_bytes",
+                "1000",
+                "parameter 'output_part_bytes': must be at least 1024, got 1000",
+            ),
+            (
+                "use_sim_time",
+                "yes",
+                "parameter 'use_sim_time' must be true or false, got yes",
+            ),
+        ];
+        for (name, text, expected) in cases {
+            let e = Params::default().set_from_text(name, text).unwrap_err();
+            assert_eq!(e.to_string(), expected, "{name}: {text}");
+        }
     }
 }

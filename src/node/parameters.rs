@@ -1,25 +1,27 @@
-//! The node's parameters on the ROS parameter services: every parameter in force is
-//! declared (so `ros2 param list/get/describe` show them); they are read at start-up, so a
-//! change at run time is refused with the reason.
+//! The node's parameters on the ROS parameter services: every parameter of the table
+//! (`params::PARAMETERS`) is declared with the value in force (so `ros2 param
+//! list/get/describe` show them); a change at run time is refused, with the reason, for every
+//! parameter the table says is read at start-up (today: all of them).
 
-use crate::params::Params;
+use crate::params::{parameter, Access, ParamValue, Params, PARAMETERS};
 use ros2_client::parameters::ParameterValue;
 use ros2_client::NodeOptions;
-use std::path::PathBuf;
+use serde_yaml_ng::Value;
 
-/// `options` with every parameter in force declared, and a validator that refuses changes.
+/// `options` with every parameter in force declared, and a validator that refuses changes
+/// to start-up parameters.
 pub fn declare(options: NodeOptions, params: &Params) -> NodeOptions {
     let in_force = declared(params);
     let initial = in_force.clone();
+    let start = params.clone();
     let mut options = options.parameter_validator(Box::new(move |name, value| {
-        // The declarations themselves pass; any change is refused.
-        if initial.iter().any(|(n, v)| *n == name && v == value) {
-            Ok(())
-        } else {
-            Err(format!(
-                "map_scorer reads '{name}' at start-up only: restart the node with -p {name}:=VALUE"
-            ))
-        }
+        vet(
+            &start,
+            &initial,
+            parameter(name).map(|p| p.access),
+            name,
+            value,
+        )
     }));
     for (name, value) in in_force {
         options = options.declare_parameter(name, value);
@@ -27,78 +29,69 @@ pub fn declare(options: NodeOptions, params: &Params) -> NodeOptions {
     options
 }
 
-/// The parameters in force, as ROS parameter values.
+/// Whether the node takes `value` for `name`, whose table entry has `access` (None: no such
+/// parameter). The declarations themselves pass; so does a run-time parameter's value that
+/// its entry's setter and `Params::validate` accept. Anything else is refused, an unknown name
+/// with the start-up text as before the table existed.
+fn vet(
+    start: &Params,
+    initial: &[(&'static str, ParameterValue)],
+    access: Option<Access>,
+    name: &str,
+    value: &ParameterValue,
+) -> Result<(), String> {
+    if initial.iter().any(|(n, v)| *n == name && v == value) {
+        return Ok(());
+    }
+    match access {
+        Some(Access::RunTime) => {
+            let yaml = yaml_value(value).ok_or_else(|| format!("'{name}' cannot be unset"))?;
+            let mut p = start.clone();
+            p.set(name, &yaml)
+                .and_then(|()| p.validate())
+                .map_err(|e| e.to_string())
+        }
+        Some(Access::StartUp) | None => Err(format!(
+            "map_scorer reads '{name}' at start-up only: restart the node with -p {name}:=VALUE"
+        )),
+    }
+}
+
+/// A ROS value as a parameter file would hold it, for the table's setters.
+fn yaml_value(value: &ParameterValue) -> Option<Value> {
+    use ParameterValue as P;
+    let list = |items: Vec<Value>| Some(Value::Sequence(items));
+    match value {
+        P::NotSet => None,
+        P::Boolean(b) => Some(Value::from(*b)),
+        P::Integer(i) => Some(Value::from(*i)),
+        P::Double(x) => Some(Value::from(*x)),
+        P::String(s) => Some(Value::from(s.as_str())),
+        P::ByteArray(v) => list(v.iter().map(|&b| Value::from(b)).collect()),
+        P::BooleanArray(v) => list(v.iter().map(|&b| Value::from(b)).collect()),
+        P::IntegerArray(v) => list(v.iter().map(|&i| Value::from(i)).collect()),
+        P::DoubleArray(v) => list(v.iter().map(|&x| Value::from(x)).collect()),
+        P::StringArray(v) => list(v.iter().map(|s| Value::from(s.as_str())).collect()),
+    }
+}
+
+/// The parameters in force, as ROS parameter values, in the table's order.
 pub fn declared(params: &Params) -> Vec<(&'static str, ParameterValue)> {
-    use ParameterValue::{Boolean, Double, DoubleArray, Integer, String as Text, StringArray};
-    let c = &params.core;
-    let m = &params.model;
-    let i = &params.input;
-    let n = &params.node;
-    let path = |p: &Option<PathBuf>| {
-        Text(
-            p.as_ref()
-                .map(|p| p.display().to_string())
-                .unwrap_or_default(),
-        )
-    };
-    vec![
-        ("map_frame", Text(c.map_frame.clone())),
-        ("match_pose_tolerance_s", Double(c.match_pose_tolerance_s)),
-        ("late_pose_wait_s", Double(c.late_pose_wait_s)),
-        ("bearing_bin_deg", Double(c.bearing_bin_deg)),
-        ("neighbour_radius_m", Double(c.neighbour_radius_m)),
-        ("trajectory_radius_m", Double(c.trajectory_radius_m)),
-        ("trail_spacing_m", Double(c.trail_spacing_m)),
-        ("observe_gap_s", Double(c.observe_gap_s)),
-        (
-            "label_mode",
-            Text(match c.label_mode {
-                crate::core::LabelMode::Exposed => "exposed".into(),
-                crate::core::LabelMode::All => "all".into(),
-            }),
-        ),
-        ("session_gap_s", Double(c.session_gap_s)),
-        ("state_dir", path(&c.state_dir)),
-        (
-            "predictors",
-            StringArray(m.predictors.iter().map(|p| p.name().to_string()).collect()),
-        ),
-        ("alphas", DoubleArray(m.alphas.clone())),
-        ("cv_folds", Integer(m.cv_folds as i64)),
-        ("cv_seed", Integer(m.cv_seed as i64)),
-        ("lambda_count", Integer(m.lambda_count as i64)),
-        ("lambda_min_ratio", Double(m.lambda_min_ratio)),
-        ("kde_std_factor", Double(m.kde_std_factor)),
-        ("pose_topic", Text(i.pose_topic.clone())),
-        ("pose_type", Text(i.pose_type.ros_name().into())),
-        ("matches_topic", Text(i.matches_topic.clone())),
-        ("prior_map_topic", Text(i.prior_map_topic.clone())),
-        ("prior_map_file", path(&i.prior_map_file)),
-        (
-            "input_reliability",
-            Text(
-                if n.input_reliable {
-                    "reliable"
-                } else {
-                    "best_effort"
-                }
-                .into(),
-            ),
-        ),
-        ("input_queue_depth", Integer(n.input_queue_depth as i64)),
-        (
-            "input_backlog_messages",
-            Integer(n.input_backlog_messages as i64),
-        ),
-        ("publish_period_s", Double(n.publish_period_s)),
-        ("markers_text_max", Integer(n.markers_text_max as i64)),
-        ("output_part_bytes", Integer(n.output_part_bytes as i64)),
-        (
-            "output_rate_bytes_per_s",
-            Integer(n.output_rate_bytes_per_s.min(i64::MAX as u64) as i64),
-        ),
-        ("use_sim_time", Boolean(n.use_sim_time)),
-    ]
+    PARAMETERS
+        .iter()
+        .map(|p| (p.name, ros_value(p.value(params))))
+        .collect()
+}
+
+fn ros_value(value: ParamValue) -> ParameterValue {
+    match value {
+        ParamValue::String(s) => ParameterValue::String(s),
+        ParamValue::Double(x) => ParameterValue::Double(x),
+        ParamValue::Integer(i) => ParameterValue::Integer(i),
+        ParamValue::Bool(b) => ParameterValue::Boolean(b),
+        ParamValue::StringArray(v) => ParameterValue::StringArray(v),
+        ParamValue::DoubleArray(v) => ParameterValue::DoubleArray(v),
+    }
 }
 
 #[cfg(test)]
@@ -205,5 +198,56 @@ mod tests {
         assert_eq!(value("output_rate_bytes_per_s"), Integer(i64::MAX));
         assert_eq!(value("use_sim_time"), Boolean(true));
         assert_eq!(value("session_gap_s"), Double(30.0));
+    }
+
+    #[test]
+    fn a_start_up_parameter_keeps_its_declared_value_and_refuses_a_change() {
+        let start = Params::default();
+        let initial = declared(&start);
+        let startup = parameter("session_gap_s").map(|p| p.access);
+        assert_eq!(startup, Some(Access::StartUp));
+        assert_eq!(
+            vet(&start, &initial, startup, "session_gap_s", &Double(60.0)),
+            Ok(())
+        );
+        let refusal = "map_scorer reads 'session_gap_s' at start-up only: \
+                       restart the node with -p session_gap_s:=VALUE";
+        assert_eq!(
+            vet(&start, &initial, startup, "session_gap_s", &Double(30.0)),
+            Err(refusal.to_string())
+        );
+        // The declared value under another name is still a change.
+        assert!(vet(&start, &initial, startup, "late_pose_wait_s", &Double(60.0)).is_err());
+        assert_eq!(
+            vet(&start, &initial, None, "robot_radius", &Double(0.3)),
+            Err("map_scorer reads 'robot_radius' at start-up only: \
+                 restart the node with -p robot_radius:=VALUE"
+                .to_string())
+        );
+    }
+
+    /// What a parameter the table marks run-time would get: its entry's setter and the whole
+    /// set's validation decide, with their own texts.
+    #[test]
+    fn a_run_time_parameter_is_checked_by_its_setter_and_validate() {
+        let start = Params::default();
+        let initial = declared(&start);
+        let run = Some(Access::RunTime);
+        assert_eq!(
+            vet(&start, &initial, run, "publish_period_s", &Double(5.0)),
+            Ok(())
+        );
+        assert_eq!(
+            vet(&start, &initial, run, "publish_period_s", &Double(-1.0)),
+            Err("parameter 'publish_period_s': must be >= 0, got -1".to_string())
+        );
+        assert_eq!(
+            vet(&start, &initial, run, "markers_text_max", &text("many")),
+            Err("parameter 'markers_text_max' must be a non-negative integer, got many".into())
+        );
+        assert!(vet(&start, &initial, run, "bearing_bin_deg", &Double(7.0))
+            .unwrap_err()
+            .contains("bearing_bin_deg"));
+        assert!(vet(&start, &initial, run, "alphas", &ParameterValue::NotSet).is_err());
     }
 }

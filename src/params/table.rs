@@ -1,0 +1,610 @@
+//! The one table of parameters: each entry's name, ROS type, unit, description, when it is
+//! read, how it takes a value from a parameter file and how it reads back the value in force.
+//! `Params::set` looks names up here and the node declares exactly these, in this order, so
+//! a parameter exists once; defaults are read back from `Params::default()`, never written
+//! twice. `config/map_scorer.yaml` is checked against this table by `tests/params_table.rs`.
+
+use super::{as_f64, as_list, as_str, as_u64, show, Params, ParamsError, PoseType};
+use crate::core::LabelMode;
+use crate::model::Predictor;
+use serde_yaml_ng::Value;
+use std::path::{Path, PathBuf};
+
+/// A parameter's type as ROS 2 declares it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RosType {
+    /// `string`.
+    String,
+    /// `double`.
+    Double,
+    /// `integer` (i64).
+    Integer,
+    /// `bool`.
+    Bool,
+    /// `string_array`.
+    StringArray,
+    /// `double_array`.
+    DoubleArray,
+}
+
+impl RosType {
+    /// The name `ros2 param describe` gives it.
+    pub fn name(self) -> &'static str {
+        match self {
+            RosType::String => "string",
+            RosType::Double => "double",
+            RosType::Integer => "integer",
+            RosType::Bool => "bool",
+            RosType::StringArray => "string array",
+            RosType::DoubleArray => "double array",
+        }
+    }
+}
+
+/// A parameter's value as ROS carries it. Ours rather than ros2-client's, because only
+/// `src/node/` may know ros2-client; the node maps this one-to-one onto its `ParameterValue`.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ParamValue {
+    /// A string.
+    String(String),
+    /// A double.
+    Double(f64),
+    /// An integer.
+    Integer(i64),
+    /// A boolean.
+    Bool(bool),
+    /// A list of strings.
+    StringArray(Vec<String>),
+    /// A list of doubles.
+    DoubleArray(Vec<f64>),
+}
+
+impl ParamValue {
+    /// Its ROS type.
+    pub fn ros_type(&self) -> RosType {
+        match self {
+            ParamValue::String(_) => RosType::String,
+            ParamValue::Double(_) => RosType::Double,
+            ParamValue::Integer(_) => RosType::Integer,
+            ParamValue::Bool(_) => RosType::Bool,
+            ParamValue::StringArray(_) => RosType::StringArray,
+            ParamValue::DoubleArray(_) => RosType::DoubleArray,
+        }
+    }
+}
+
+/// When the tool reads a parameter.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Access {
+    /// Read once at start-up: a change on the parameter services is refused.
+    StartUp,
+    /// May be changed on the parameter services while the node runs.
+    RunTime,
+}
+
+/// One parameter.
+#[derive(Debug, Clone, Copy)]
+pub struct Parameter {
+    /// Its name (also the key in a parameter file).
+    pub name: &'static str,
+    /// The type the node declares it with.
+    pub ros_type: RosType,
+    /// Its unit ("s", "m", "deg", "bytes", ...), or none for names, counts of nothing in
+    /// particular, ratios and flags.
+    pub unit: Option<&'static str>,
+    /// One line on what it does.
+    pub description: &'static str,
+    /// When it is read.
+    pub access: Access,
+    /// Takes a value from a parameter file or `-p`; the name is passed for the error texts.
+    pub(crate) setter: fn(&mut Params, &str, &Value) -> Result<(), ParamsError>,
+    /// Reads back the value in force.
+    pub(crate) getter: fn(&Params) -> ParamValue,
+}
+
+impl Parameter {
+    /// Sets this parameter in `params` from a YAML value.
+    pub fn set(&self, params: &mut Params, value: &Value) -> Result<(), ParamsError> {
+        (self.setter)(params, self.name, value)
+    }
+
+    /// The value in force in `params`.
+    pub fn value(&self, params: &Params) -> ParamValue {
+        (self.getter)(params)
+    }
+
+    /// The default, read from `Params::default()` (the defaults' one source).
+    pub fn default_value(&self) -> ParamValue {
+        self.value(&Params::default())
+    }
+}
+
+/// The parameter called `name`, if there is one.
+pub fn parameter(name: &str) -> Option<&'static Parameter> {
+    PARAMETERS.iter().find(|p| p.name == name)
+}
+
+fn invalid(name: &str, reason: impl Into<String>) -> ParamsError {
+    ParamsError::Invalid {
+        name: name.into(),
+        reason: reason.into(),
+    }
+}
+
+/// At least 1, for the depths and counts where 0 would stall the node.
+fn positive(name: &str, v: &Value) -> Result<usize, ParamsError> {
+    match as_u64(name, v)? {
+        0 => Err(invalid(name, "must be at least 1")),
+        n => Ok(n as usize),
+    }
+}
+
+/// An empty string means "none given" for the optional paths.
+fn optional_path(name: &str, v: &Value) -> Result<Option<PathBuf>, ParamsError> {
+    let s = as_str(name, v)?;
+    Ok((!s.is_empty()).then(|| PathBuf::from(s)))
+}
+
+fn path_text(p: Option<&Path>) -> ParamValue {
+    ParamValue::String(p.map(|p| p.display().to_string()).unwrap_or_default())
+}
+
+/// ROS integers are i64; a count beyond it is declared as the largest one.
+fn saturating(n: u64) -> ParamValue {
+    ParamValue::Integer(n.min(i64::MAX as u64) as i64)
+}
+
+fn set_label_mode(p: &mut Params, name: &str, v: &Value) -> Result<(), ParamsError> {
+    p.core.label_mode = as_str(name, v)?
+        .parse::<LabelMode>()
+        .map_err(|reason| invalid(name, reason))?;
+    Ok(())
+}
+
+fn set_predictors(p: &mut Params, name: &str, v: &Value) -> Result<(), ParamsError> {
+    p.model.predictors = as_list(name, v, "a list of predictor names")?
+        .iter()
+        .map(|item| {
+            let s = as_str(name, item)?;
+            Predictor::parse(s).ok_or_else(|| {
+                invalid(
+                    name,
+                    format!(
+                        "unknown predictor '{s}' (known: {})",
+                        Predictor::ALL.map(|p| p.name()).join(", ")
+                    ),
+                )
+            })
+        })
+        .collect::<Result<_, _>>()?;
+    Ok(())
+}
+
+fn set_pose_type(p: &mut Params, name: &str, v: &Value) -> Result<(), ParamsError> {
+    let s = as_str(name, v)?;
+    p.input.pose_type = PoseType::parse(s).ok_or_else(|| {
+        invalid(
+            name,
+            format!(
+                "'{s}' is not one of geometry_msgs/msg/PoseWithCovarianceStamped, \
+                 geometry_msgs/msg/PoseStamped, nav_msgs/msg/Odometry"
+            ),
+        )
+    })?;
+    Ok(())
+}
+
+fn set_input_reliability(p: &mut Params, name: &str, v: &Value) -> Result<(), ParamsError> {
+    p.node.input_reliable = match as_str(name, v)? {
+        "reliable" => true,
+        "best_effort" => false,
+        other => {
+            return Err(invalid(
+                name,
+                format!("'{other}' is not reliable or best_effort"),
+            ))
+        }
+    };
+    Ok(())
+}
+
+fn set_publish_period(p: &mut Params, name: &str, v: &Value) -> Result<(), ParamsError> {
+    let period = as_f64(name, v)?;
+    if !(period.is_finite() && period >= 0.0) {
+        return Err(invalid(name, format!("must be >= 0, got {period}")));
+    }
+    p.node.publish_period_s = period;
+    Ok(())
+}
+
+fn set_output_part_bytes(p: &mut Params, name: &str, v: &Value) -> Result<(), ParamsError> {
+    let bytes = as_u64(name, v)?;
+    if bytes < 1024 {
+        return Err(invalid(name, format!("must be at least 1024, got {bytes}")));
+    }
+    p.node.output_part_bytes = bytes as usize;
+    Ok(())
+}
+
+/// An entry read at start-up, as every parameter is today.
+const fn start_up(
+    name: &'static str,
+    ros_type: RosType,
+    unit: Option<&'static str>,
+    description: &'static str,
+    setter: fn(&mut Params, &str, &Value) -> Result<(), ParamsError>,
+    getter: fn(&Params) -> ParamValue,
+) -> Parameter {
+    Parameter {
+        name,
+        ros_type,
+        unit,
+        description,
+        access: Access::StartUp,
+        setter,
+        getter,
+    }
+}
+
+use ParamValue::{Bool, Double, DoubleArray, Integer, String as Text, StringArray};
+
+/// Every parameter, in the order the node declares them (the order clients list them in).
+pub static PARAMETERS: &[Parameter] = &[
+    // ---- the scoring core ----
+    start_up(
+        "map_frame",
+        RosType::String,
+        None,
+        "Frame of the prior map and of the vehicle poses.",
+        |p, n, v| {
+            p.core.map_frame = as_str(n, v)?.to_string();
+            Ok(())
+        },
+        |p| Text(p.core.map_frame.clone()),
+    ),
+    start_up(
+        "match_pose_tolerance_s",
+        RosType::Double,
+        Some("s"),
+        "A match uses the pose at its stamp, or interpolates two poses this close to it.",
+        |p, n, v| {
+            p.core.match_pose_tolerance_s = as_f64(n, v)?;
+            Ok(())
+        },
+        |p| Double(p.core.match_pose_tolerance_s),
+    ),
+    start_up(
+        "late_pose_wait_s",
+        RosType::Double,
+        Some("s"),
+        "Reorder horizon in stamp time: later matches and poses are dropped.",
+        |p, n, v| {
+            p.core.late_pose_wait_s = as_f64(n, v)?;
+            Ok(())
+        },
+        |p| Double(p.core.late_pose_wait_s),
+    ),
+    start_up(
+        "bearing_bin_deg",
+        RosType::Double,
+        Some("deg"),
+        "Width of a bearing bin around a landmark; must divide 360.",
+        |p, n, v| {
+            p.core.bearing_bin_deg = as_f64(n, v)?;
+            Ok(())
+        },
+        |p| Double(p.core.bearing_bin_deg),
+    ),
+    start_up(
+        "neighbour_radius_m",
+        RosType::Double,
+        Some("m"),
+        "Radius of the concentration ratio's neighbourhood.",
+        |p, n, v| {
+            p.core.neighbour_radius_m = as_f64(n, v)?;
+            Ok(())
+        },
+        |p| Double(p.core.neighbour_radius_m),
+    ),
+    start_up(
+        "trajectory_radius_m",
+        RosType::Double,
+        Some("m"),
+        "The trajectory within this radius counts for the possible spanned angle and exposure.",
+        |p, n, v| {
+            p.core.trajectory_radius_m = as_f64(n, v)?;
+            Ok(())
+        },
+        |p| Double(p.core.trajectory_radius_m),
+    ),
+    start_up(
+        "trail_spacing_m",
+        RosType::Double,
+        Some("m"),
+        "Spacing of each session's decimated trail.",
+        |p, n, v| {
+            p.core.trail_spacing_m = as_f64(n, v)?;
+            Ok(())
+        },
+        |p| Double(p.core.trail_spacing_m),
+    ),
+    start_up(
+        "observe_gap_s",
+        RosType::Double,
+        Some("s"),
+        "Detections further apart than this add no driven distance (the baseline score).",
+        |p, n, v| {
+            p.core.observe_gap_s = as_f64(n, v)?;
+            Ok(())
+        },
+        |p| Double(p.core.observe_gap_s),
+    ),
+    start_up(
+        "label_mode",
+        RosType::String,
+        None,
+        "Label = sessions observed / sessions exposed (\"exposed\") or / all sessions (\"all\").",
+        set_label_mode,
+        |p| {
+            Text(match p.core.label_mode {
+                LabelMode::Exposed => "exposed".into(),
+                LabelMode::All => "all".into(),
+            })
+        },
+    ),
+    start_up(
+        "session_gap_s",
+        RosType::Double,
+        Some("s"),
+        "A gap in pose stamps longer than this ends a session.",
+        |p, n, v| {
+            p.core.session_gap_s = as_f64(n, v)?;
+            Ok(())
+        },
+        |p| Double(p.core.session_gap_s),
+    ),
+    start_up(
+        "state_dir",
+        RosType::String,
+        None,
+        "Directory of the state store; \"\" = none (then --state DIR is required).",
+        |p, n, v| {
+            p.core.state_dir = optional_path(n, v)?;
+            Ok(())
+        },
+        |p| path_text(p.core.state_dir.as_deref()),
+    ),
+    // ---- the score model ----
+    start_up(
+        "predictors",
+        RosType::StringArray,
+        None,
+        "Predictors of the elastic net.",
+        set_predictors,
+        |p| {
+            StringArray(
+                p.model
+                    .predictors
+                    .iter()
+                    .map(|x| x.name().to_string())
+                    .collect(),
+            )
+        },
+    ),
+    start_up(
+        "alphas",
+        RosType::DoubleArray,
+        None,
+        "Elastic-net L1 weights tried by cross-validation (1 = lasso).",
+        |p, n, v| {
+            p.model.alphas = as_list(n, v, "a list of numbers")?
+                .iter()
+                .map(|a| as_f64(n, a))
+                .collect::<Result<_, _>>()?;
+            Ok(())
+        },
+        |p| DoubleArray(p.model.alphas.clone()),
+    ),
+    start_up(
+        "cv_folds",
+        RosType::Integer,
+        None,
+        "Cross-validation folds.",
+        |p, n, v| {
+            p.model.cv_folds = as_u64(n, v)? as usize;
+            Ok(())
+        },
+        |p| Integer(p.model.cv_folds as i64),
+    ),
+    start_up(
+        "cv_seed",
+        RosType::Integer,
+        None,
+        "Seed of the fold assignment (the same folds for every alpha).",
+        |p, n, v| {
+            p.model.cv_seed = as_u64(n, v)?;
+            Ok(())
+        },
+        // As declared before the table: a seed past i64::MAX wraps (it is only a seed).
+        |p| Integer(p.model.cv_seed as i64),
+    ),
+    start_up(
+        "lambda_count",
+        RosType::Integer,
+        None,
+        "Lambdas per path.",
+        |p, n, v| {
+            p.model.lambda_count = as_u64(n, v)? as usize;
+            Ok(())
+        },
+        |p| Integer(p.model.lambda_count as i64),
+    ),
+    start_up(
+        "lambda_min_ratio",
+        RosType::Double,
+        None,
+        "Smallest lambda of a path, as a fraction of lambda_max.",
+        |p, n, v| {
+            p.model.lambda_min_ratio = as_f64(n, v)?;
+            Ok(())
+        },
+        |p| Double(p.model.lambda_min_ratio),
+    ),
+    start_up(
+        "kde_std_factor",
+        RosType::Double,
+        None,
+        "Auto selection keeps scores above density minimum - this factor * std of scores.",
+        |p, n, v| {
+            p.model.kde_std_factor = as_f64(n, v)?;
+            Ok(())
+        },
+        |p| Double(p.model.kde_std_factor),
+    ),
+    // ---- the inputs ----
+    start_up(
+        "pose_topic",
+        RosType::String,
+        None,
+        "Vehicle pose topic.",
+        |p, n, v| {
+            p.input.pose_topic = as_str(n, v)?.to_string();
+            Ok(())
+        },
+        |p| Text(p.input.pose_topic.clone()),
+    ),
+    start_up(
+        "pose_type",
+        RosType::String,
+        None,
+        "Message type of the pose topic.",
+        set_pose_type,
+        |p| Text(p.input.pose_type.ros_name().into()),
+    ),
+    start_up(
+        "matches_topic",
+        RosType::String,
+        None,
+        "MatchedLandmarks topic, one message per scan.",
+        |p, n, v| {
+            p.input.matches_topic = as_str(n, v)?.to_string();
+            Ok(())
+        },
+        |p| Text(p.input.matches_topic.clone()),
+    ),
+    start_up(
+        "prior_map_topic",
+        RosType::String,
+        None,
+        "LandmarkMap topic of the prior map.",
+        |p, n, v| {
+            p.input.prior_map_topic = as_str(n, v)?.to_string();
+            Ok(())
+        },
+        |p| Text(p.input.prior_map_topic.clone()),
+    ),
+    start_up(
+        "prior_map_file",
+        RosType::String,
+        None,
+        "Or a CSV prior map (id,x,y,z,class); \"\" = none.",
+        |p, n, v| {
+            p.input.prior_map_file = optional_path(n, v)?;
+            Ok(())
+        },
+        |p| path_text(p.input.prior_map_file.as_deref()),
+    ),
+    // ---- the live node ----
+    start_up(
+        "input_reliability",
+        RosType::String,
+        None,
+        "Input QoS: reliable or best_effort.",
+        set_input_reliability,
+        |p| {
+            Text(
+                if p.node.input_reliable {
+                    "reliable"
+                } else {
+                    "best_effort"
+                }
+                .into(),
+            )
+        },
+    ),
+    start_up(
+        "input_queue_depth",
+        RosType::Integer,
+        Some("messages"),
+        "Reader history depth of the inputs.",
+        |p, n, v| {
+            p.node.input_queue_depth = positive(n, v)?;
+            Ok(())
+        },
+        |p| Integer(p.node.input_queue_depth as i64),
+    ),
+    start_up(
+        "input_backlog_messages",
+        RosType::Integer,
+        Some("messages"),
+        "Most messages per input waiting for the pipeline before back-pressure.",
+        |p, n, v| {
+            p.node.input_backlog_messages = positive(n, v)?;
+            Ok(())
+        },
+        |p| Integer(p.node.input_backlog_messages as i64),
+    ),
+    start_up(
+        "publish_period_s",
+        RosType::Double,
+        Some("s"),
+        "Republish ~/scored_map during a session this often; 0 = at session end only.",
+        set_publish_period,
+        |p| Double(p.node.publish_period_s),
+    ),
+    start_up(
+        "markers_text_max",
+        RosType::Integer,
+        Some("landmarks"),
+        "Text markers (id, score) only while the map has at most this many landmarks.",
+        |p, n, v| {
+            p.node.markers_text_max = as_u64(n, v)? as usize;
+            Ok(())
+        },
+        |p| Integer(p.node.markers_text_max as i64),
+    ),
+    start_up(
+        "output_part_bytes",
+        RosType::Integer,
+        Some("bytes"),
+        "Largest output message (about); bigger ones go out in parts.",
+        set_output_part_bytes,
+        |p| Integer(p.node.output_part_bytes as i64),
+    ),
+    start_up(
+        "output_rate_bytes_per_s",
+        RosType::Integer,
+        Some("bytes/s"),
+        "Pace published parts to at most this rate; 0 = unpaced.",
+        |p, n, v| {
+            p.node.output_rate_bytes_per_s = as_u64(n, v)?;
+            Ok(())
+        },
+        |p| saturating(p.node.output_rate_bytes_per_s),
+    ),
+    start_up(
+        "use_sim_time",
+        RosType::Bool,
+        None,
+        "Take time from /clock instead of the system clock.",
+        |p, n, v| {
+            p.node.use_sim_time = v.as_bool().ok_or_else(|| ParamsError::Type {
+                name: n.into(),
+                expected: "true or false",
+                found: show(v),
+            })?;
+            Ok(())
+        },
+        |p| Bool(p.node.use_sim_time),
+    ),
+];
