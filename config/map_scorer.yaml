@@ -1,7 +1,10 @@
 # map_scorer parameters, in the ROS 2 parameter-file format. The live node reads this file
 # with `--ros-args --params-file config/map_scorer.yaml`, and `map_scorer replay
 # --params-file` reads the same one, so live and replayed runs are configured alike.
-# Every value below is the default.
+# Every value below is the default. A comment block above a key starts with the parameter's
+# unit in brackets, e.g. `[s]`, when it has one. The parameters themselves, with their types,
+# defaults and units, are defined once in src/params/table.rs; tests/params_table.rs fails
+# when this file and that table disagree.
 map_scorer:
   ros__parameters:
     # ---- inputs (the node subscribes to these; replay reads them from bags) ----
@@ -19,7 +22,8 @@ map_scorer:
     # ---- the live node ----
     # Input QoS: reliable, or best_effort for sensor-data localisers.
     input_reliability: reliable
-    # Reader history depth of the inputs: deep, so that bursts (a bag played fast) arrive whole.
+    # [messages] Reader history depth of the inputs: deep, so that bursts (a bag played fast)
+    # arrive whole.
     input_queue_depth: 1000
     # [messages] Most messages per input waiting for the pipeline while it is busy (a refit, a
     # loaded machine): falling behind costs latency, never data. Past this the node stops taking
@@ -29,14 +33,14 @@ map_scorer:
     # [s] Republish ~/scored_map during a session with the current model's scores; 0 = only at
     # session end.
     publish_period_s: 0.0
-    # Text markers with id and score while the map has at most this many landmarks.
+    # [landmarks] Text markers with id and score while the map has at most this many landmarks.
     markers_text_max: 2000
-    # Largest output message, bytes (about). Bigger maps and marker sets go out in parts
+    # [bytes] Largest output message (about). Bigger maps and marker sets go out in parts
     # (ScoredMap/LandmarkMap part and parts fields; several MarkerArrays), so that a reader with
     # default socket buffers (Fast DDS: ~208 KB) is never flooded. The prune_map reply carries
     # the map only when it fits in one part.
     output_part_bytes: 32768
-    # Pace published parts to at most this many bytes per second (0: unpaced), bytes/s.
+    # [bytes/s] Pace published parts to at most this many bytes per second (0: unpaced).
     output_rate_bytes_per_s: 8000000
     # Take time from /clock (for `ros2 bag play --clock`).
     use_sim_time: false
