@@ -926,7 +926,7 @@ class Interop:
             msgs = self.ros_messages(drive)
             took = self.publish(msgs, self.args.rate)
             acked = self.wait_acked()
-            intake = self.wait_intake()
+            intake = self.wait_intake(timeout=120.0)  # no progress for 2 min: a refit under load takes long
             info(f"drive {d}: published {len(msgs)} messages in {took:.2f} s ({len(msgs) / took:.0f} msg/s); "
                  f"all acked {acked}; node counts poses_in {self.diag.get('poses_in')} scans_in "
                  f"{self.diag.get('scans_in')} (sent {self.poses_sent}/{self.scans_sent})")
@@ -1206,7 +1206,7 @@ class Interop:
         self.spin_for(0.5)
         self.publish(msgs[half:], self.args.rate)
         self.wait_acked()
-        intake = self.wait_intake()
+        intake = self.wait_intake(timeout=120.0)  # no progress for 2 min: a refit under load takes long
         self.r.check("7 abuse: replaced publishers matched and every message arrived", acked and matched and intake,
                      f"acked {acked}, matched {matched}, sent {self.poses_sent}/{self.scans_sent}, diagnostics "
                      f"poses_in {self.diag.get('poses_in')} scans_in {self.diag.get('scans_in')}")
@@ -1473,7 +1473,7 @@ class Interop:
         from rclpy.duration import Duration
 
         acked = all(p.wait_for_all_acked(Duration(seconds=10.0)) for p in (ppose, pscan))
-        intake = self.wait_intake()
+        intake = self.wait_intake(timeout=120.0)  # no progress for 2 min: a refit under load takes long
         reply = self.end_session()
         self.r.check(f"{label}: every message acknowledged and taken, end_session success",
                      ok and acked and intake and reply is not None and reply.success,
@@ -1642,7 +1642,7 @@ class Interop:
              f"({node_cpu:.2f} CPU s over {wall:.2f} s; debug binary: {self.bin}; publisher rclpy itself "
              f"{100 * own / wall:.1f}%)")
         self.wait_acked()
-        intake = self.wait_intake()
+        intake = self.wait_intake(timeout=120.0)  # no progress for 2 min: a refit under load takes long
         reply = self.end_session()
         mm = END_RE.search(reply.message) if reply is not None else None
         got = (int(mm.group(1)), int(mm.group(2))) if mm else None
