@@ -309,3 +309,40 @@ fn the_command_reads_scored_map_csv_and_writes_every_key() {
     );
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// `model fit --json`'s bytes, pinned: keys, their order, nesting, number text and null for
+/// non-finite values (NaN r_squared, undefined predictor R^2), for a cross-validated fit (with
+/// the ridge and lasso reports), a single point, a too-small table and a constant label
+/// (non-finite column left out, no id column). The golden files were written by the
+/// hand-built `json!` writer this output replaced.
+#[test]
+fn the_command_writes_the_pinned_json() {
+    let dir = temp("golden");
+    let golden = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/golden");
+    for (csv, extra, expected) in [
+        (
+            "model_fit_small.csv",
+            &["--alphas", "0.5,1"][..],
+            "model_fit_small_cv.json",
+        ),
+        (
+            "model_fit_small.csv",
+            &["--alpha", "0.5", "--lambda", "0.01"][..],
+            "model_fit_small_fixed.json",
+        ),
+        ("model_fit_few.csv", &[][..], "model_fit_few.json"),
+        ("model_fit_equal.csv", &[][..], "model_fit_equal.json"),
+    ] {
+        let out = dir.join(expected);
+        let csv = golden.join(csv);
+        let mut args = vec!["model", "fit", "--csv", csv.to_str().unwrap()];
+        args.extend_from_slice(extra);
+        args.extend_from_slice(&["--json", out.to_str().unwrap()]);
+        let (ok, err) = run(&args);
+        assert!(ok, "{err}");
+        let got = std::fs::read_to_string(&out).unwrap();
+        let want = std::fs::read_to_string(golden.join(expected)).unwrap();
+        assert!(got == want, "{expected}: the output differs from the golden file");
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
