@@ -54,16 +54,22 @@ fn main() {
         predictors: Predictor::ALL.to_vec(),
         ..ModelParams::default()
     };
-    println!(
-        "model refit: 7 alphas x 100 lambdas x 10 folds (+ ridge and lasso paths), 7 predictors"
-    );
+    println!("model refit: 7 alphas x 100 lambdas x 10 folds, 7 predictors (the live refit)");
+    let with_reports = FitMode::CrossValidate {
+        fold_ids: None,
+        reports: true,
+    };
     for n in [10_000, 100_000] {
         let t = table(n);
-        let (mut fits, mut selects) = (Vec::new(), Vec::new());
+        let (mut fits, mut reported, mut selects) = (Vec::new(), Vec::new(), Vec::new());
         let mut alpha = 0.0;
         for _ in 0..7 {
+            // `model fit` and the demo: + the ridge and lasso CV paths.
             let start = Instant::now();
-            let result = fit(&t, &params, &FitMode::CrossValidate { fold_ids: None }).unwrap();
+            std::hint::black_box(fit(&t, &params, &with_reports).unwrap());
+            reported.push(start.elapsed().as_secs_f64());
+            let start = Instant::now();
+            let result = fit(&t, &params, &FitMode::LIVE).unwrap();
             fits.push(start.elapsed().as_secs_f64());
             let start = Instant::now();
             let selection = select(
@@ -77,9 +83,12 @@ fn main() {
             alpha = result.model.unwrap().fit.alpha;
             std::hint::black_box(selection);
         }
+        let (live, reported) = (median(fits), median(reported));
         println!(
-            "  {n:>7} landmarks: refit {:.1} ms (median of 7), density selection {:.1} ms; chose alpha {alpha}",
-            median(fits) * 1e3,
+            "  {n:>7} landmarks: refit {:.1} ms (median of 7; with the ridge and lasso reports {:.1} ms, x{:.2}), density selection {:.1} ms; chose alpha {alpha}",
+            live * 1e3,
+            reported * 1e3,
+            reported / live,
             median(selects) * 1e3
         );
     }

@@ -347,7 +347,7 @@ pub fn score(
     session_count: u32,
 ) -> Result<Snapshot, PipelineError> {
     let table = Table::from_core(rows, &params.predictors);
-    let result: ModelFit = fit(&table, params, &FitMode::CrossValidate { fold_ids: None })?;
+    let result: ModelFit = fit(&table, params, &FitMode::LIVE)?;
     let ids: Vec<u64> = rows.iter().map(|r| r.id).collect();
     let selection =
         auto_selection(&result, &ids, params.kde_std_factor).expect("one score per row");

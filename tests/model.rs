@@ -69,8 +69,30 @@ fn a_known_linear_model_is_recovered_and_a_constant_column_is_left_out() {
     assert!((intercept - 0.2).abs() < 1e-3);
     assert!(result.r_squared > 0.999);
     // Cross-validated: the 1-SE lambda shrinks a little but keeps both signs.
-    let cv = fit(&table, &params, &FitMode::CrossValidate { fold_ids: None }).unwrap();
+    let cv = fit(&table, &params, &FitMode::LIVE).unwrap();
     let chosen = cv.model.as_ref().unwrap();
+    // The live refit leaves the ridge and lasso reports out; asking for them adds them and
+    // changes nothing else, bit for bit.
+    assert!(chosen.ridge.is_none() && chosen.lasso.is_none());
+    let reported = fit(
+        &table,
+        &params,
+        &FitMode::CrossValidate {
+            fold_ids: None,
+            reports: true,
+        },
+    )
+    .unwrap();
+    let with = reported.model.as_ref().unwrap();
+    let (ridge, lasso) = (with.ridge.as_ref().unwrap(), with.lasso.as_ref().unwrap());
+    assert_eq!((ridge.alpha, lasso.alpha), (0.0, 1.0));
+    assert!(ridge.coefficients.iter().all(|b| *b != 0.0), "{ridge:?}");
+    assert_eq!(with.fit, chosen.fit);
+    assert_eq!(with.cv, chosen.cv);
+    assert_eq!(with.lambda_min.to_bits(), chosen.lambda_min.to_bits());
+    let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+    assert_eq!(bits(&reported.scores), bits(&cv.scores));
+    assert_eq!(reported.r_squared.to_bits(), cv.r_squared.to_bits());
     assert_eq!(chosen.cv.len(), 7);
     assert!(chosen.fit.lambda >= chosen.lambda_min);
     assert!(chosen.fit.coefficients[0] > 0.0 && chosen.fit.coefficients[1] < 0.0);
@@ -111,7 +133,7 @@ fn degenerate_inputs_fall_back_to_the_label_never_to_nan() {
     for l in table.labels.iter_mut().skip(5) {
         *l = f64::NAN;
     }
-    let few = fit(&table, &params, &FitMode::CrossValidate { fold_ids: None }).unwrap();
+    let few = fit(&table, &params, &FitMode::LIVE).unwrap();
     assert!(few.model.is_none());
     assert!(
         few.warnings.iter().any(|w| w.contains("fewer than")),
@@ -123,12 +145,12 @@ fn degenerate_inputs_fall_back_to_the_label_never_to_nan() {
     // All labels equal.
     let mut table = linear_table(50);
     table.labels.iter_mut().for_each(|l| *l = 1.0);
-    let equal = fit(&table, &params, &FitMode::CrossValidate { fold_ids: None }).unwrap();
+    let equal = fit(&table, &params, &FitMode::LIVE).unwrap();
     assert!(equal.model.is_none() && equal.scores.iter().all(|s| *s == 1.0));
     // No usable predictor: every column constant.
     let mut table = linear_table(50);
     table.values.iter_mut().for_each(|v| *v = 2.0);
-    let none = fit(&table, &params, &FitMode::CrossValidate { fold_ids: None }).unwrap();
+    let none = fit(&table, &params, &FitMode::LIVE).unwrap();
     assert!(none.model.is_none());
     assert!(none
         .warnings
@@ -170,7 +192,7 @@ fn bad_model_parameters_are_refused_by_name() {
             "predictors",
         ),
     ] {
-        let e = fit(&table, &params, &FitMode::CrossValidate { fold_ids: None }).unwrap_err();
+        let e = fit(&table, &params, &FitMode::LIVE).unwrap_err();
         assert_eq!(e.name, name);
     }
 }
@@ -342,7 +364,10 @@ fn the_command_writes_the_pinned_json() {
         assert!(ok, "{err}");
         let got = std::fs::read_to_string(&out).unwrap();
         let want = std::fs::read_to_string(golden.join(expected)).unwrap();
-        assert!(got == want, "{expected}: the output differs from the golden file");
+        assert!(
+            got == want,
+            "{expected}: the output differs from the golden file"
+        );
     }
     std::fs::remove_dir_all(&dir).ok();
 }

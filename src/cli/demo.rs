@@ -208,7 +208,10 @@ pub fn run(args: Args) -> Result<ExitCode> {
     let model = fit(
         &table,
         &params.model,
-        &FitMode::CrossValidate { fold_ids: None },
+        &FitMode::CrossValidate {
+            fold_ids: None,
+            reports: true,
+        },
     )?;
     let truth = truth_of(&sim);
     let summary_core = measure(&snapshot, &truth);

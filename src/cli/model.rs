@@ -1,11 +1,12 @@
 //! `map_scorer model fit`: the score model from a table, for analysis and for comparing with
 //! other tools on identical folds.
 
+use crate::model::density::Density;
 use crate::model::select::auto_selection;
-use crate::model::{fit, FitMode, ModelFit, ModelParams, Predictor, Table};
+use crate::model::{fit, FitMode, LinearScore, ModelFit, ModelParams, Predictor, Table};
 use crate::tables::{CsvReader, ModelTableRecord};
 use anyhow::{bail, Context, Result};
-use serde_json::{json, Map, Value};
+use serde::{Serialize, Serializer};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
@@ -101,14 +102,19 @@ pub fn run(args: Args) -> Result<ExitCode> {
             if let Some(ids) = &fold_ids {
                 params.cv_folds = ids.iter().copied().max().unwrap_or(0) + 1;
             }
-            FitMode::CrossValidate { fold_ids }
+            // The ridge and lasso reports are part of this command's output.
+            FitMode::CrossValidate {
+                fold_ids,
+                reports: true,
+            }
         }
     };
     let result = fit(&table, &params, &mode)?;
     for warning in &result.warnings {
         eprintln!("map_scorer: warning: {warning}");
     }
-    let json = to_json(&table, &params, &result, &mode)?;
+    let original = result.original_scale();
+    let json = to_json(&table, &params, &result, &original, &mode)?;
     std::fs::write(&args.json, serde_json::to_string_pretty(&json)? + "\n")
         .with_context(|| format!("writing {}", args.json.display()))?;
     Ok(ExitCode::SUCCESS)
@@ -188,154 +194,196 @@ fn read_fold_ids(path: &Path, rows: usize) -> Result<Vec<usize>> {
     Ok(ids)
 }
 
-fn number(v: f64) -> Value {
-    serde_json::Number::from_f64(v).map_or(Value::Null, Value::Number)
+/// A map from predictor name to value, in the model's predictor order (a `{}` when there
+/// are no values).
+struct Named<'a> {
+    names: &'a [Predictor],
+    values: &'a [f64],
 }
 
-fn named(names: &[Predictor], values: &[f64]) -> Value {
-    Value::Object(
-        names
-            .iter()
-            .zip(values)
-            .map(|(p, v)| (p.name().to_string(), number(*v)))
-            .collect(),
-    )
+impl Serialize for Named<'_> {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.collect_map(
+            self.names
+                .iter()
+                .zip(self.values)
+                .map(|(p, v)| (p.name(), v)),
+        )
+    }
 }
 
-fn to_json(
-    table: &Table,
+/// A predictor-by-predictor matrix, row-major, as a map of [`Named`] rows.
+struct NamedMatrix<'a> {
+    names: &'a [Predictor],
+    values: &'a [f64],
+}
+
+impl Serialize for NamedMatrix<'_> {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        let p = self.names.len();
+        s.collect_map(self.names.iter().enumerate().map(|(a, pa)| {
+            let values = &self.values[a * p..(a + 1) * p];
+            (
+                pa.name(),
+                Named {
+                    names: self.names,
+                    values,
+                },
+            )
+        }))
+    }
+}
+
+/// A coefficient path (per lambda, one value per predictor) as one array per predictor.
+struct PathByPredictor<'a> {
+    names: &'a [Predictor],
+    path: &'a [Vec<f64>],
+}
+
+impl Serialize for PathByPredictor<'_> {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.collect_map(self.names.iter().enumerate().map(|(j, p)| {
+            let column: Vec<f64> = self.path.iter().map(|b| b[j]).collect();
+            (p.name(), column)
+        }))
+    }
+}
+
+/// One alpha's CV curve in `model fit`'s JSON.
+#[derive(Serialize)]
+struct CvJson<'a> {
+    alpha: f64,
+    lambda: &'a [f64],
+    mse_mean: &'a [f64],
+    mse_se: &'a [f64],
+    coefficient_path: PathByPredictor<'a>,
+}
+
+/// The ridge or lasso report at its lambda_1se.
+#[derive(Serialize)]
+struct ReportJson<'a> {
+    lambda_1se: f64,
+    coefficients: Named<'a>,
+    intercept: f64,
+}
+
+/// `model fit --json`: keys in this order. serde_json writes a non-finite f64 as null (as
+/// `json!` did), so NaN needs no special case. `Option<Option<_>>` fields are absent when
+/// the outer is None (a fixed-point fit has no ridge, lasso or lasso_zeroed) and null when
+/// the inner is (cross-validation that fell back).
+#[derive(Serialize)]
+struct FitJson<'a> {
+    alpha: Option<f64>,
+    lambda_min: Option<f64>,
+    lambda_1se: Option<f64>,
+    intercept: Option<f64>,
+    coefficients: Named<'a>,
+    coefficients_original: Named<'a>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    intercept_original: Option<f64>,
+    mean: Named<'a>,
+    std: Named<'a>,
+    r_squared: f64,
+    cv: Vec<CvJson<'a>>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    ridge: Option<Option<ReportJson<'a>>>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    lasso: Option<Option<ReportJson<'a>>>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    lasso_zeroed: Option<Vec<&'static str>>,
+    correlation: NamedMatrix<'a>,
+    predictor_r_squared: Named<'a>,
+    scores: &'a [f64],
+    kept: Vec<bool>,
+    threshold: Option<f64>,
+    selection: String,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    density: Option<Density>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    ids: Option<&'a [u64]>,
+    labelled: usize,
+    warnings: &'a [String],
+}
+
+/// The JSON document of a fit; `original` holds [`ModelFit::original_scale`].
+fn to_json<'a>(
+    table: &'a Table,
     params: &ModelParams,
-    result: &ModelFit,
+    result: &'a ModelFit,
+    original: &'a Option<(f64, Vec<f64>)>,
     mode: &FitMode,
-) -> Result<Value> {
-    let names = &result.predictors;
+) -> Result<FitJson<'a>> {
+    let names = &result.predictors[..];
+    let named = |values: &'a [f64]| Named { names, values };
     let ids: Vec<u64> = table
         .ids
         .clone()
         .unwrap_or_else(|| (0..table.len() as u64).collect());
     let selection = auto_selection(result, &ids, params.kde_std_factor)?;
-    let mut out = Map::new();
     let model = result.model.as_ref();
-    out.insert(
-        "alpha".into(),
-        model.map_or(Value::Null, |m| number(m.fit.alpha)),
-    );
-    out.insert(
-        "lambda_min".into(),
-        model.map_or(Value::Null, |m| number(m.lambda_min)),
-    );
-    out.insert(
-        "lambda_1se".into(),
-        model.map_or(Value::Null, |m| number(m.fit.lambda)),
-    );
-    out.insert(
-        "intercept".into(),
-        model.map_or(Value::Null, |m| number(m.fit.intercept)),
-    );
-    out.insert(
-        "coefficients".into(),
-        model.map_or(json!({}), |m| named(names, &m.fit.coefficients)),
-    );
-    if let Some((intercept, coefficients)) = result.original_scale() {
-        out.insert("coefficients_original".into(), named(names, &coefficients));
-        out.insert("intercept_original".into(), number(intercept));
-    } else {
-        out.insert("coefficients_original".into(), json!({}));
-    }
-    out.insert("mean".into(), named(names, &result.mean));
-    out.insert("std".into(), named(names, &result.std));
-    out.insert("r_squared".into(), number(result.r_squared));
-    let cv: Vec<Value> = model
-        .map(|m| {
-            m.cv.iter()
-                .map(|c| {
-                    let path: Map<String, Value> = names
-                        .iter()
-                        .enumerate()
-                        .map(|(j, p)| {
-                            (
-                                p.name().to_string(),
-                                json!(c.path.iter().map(|b| b[j]).collect::<Vec<f64>>()),
-                            )
-                        })
-                        .collect();
-                    json!({
-                        "alpha": c.alpha,
-                        "lambda": c.lambda,
-                        "mse_mean": c.mse_mean,
-                        "mse_se": c.mse_se,
-                        "coefficient_path": path,
-                    })
-                })
+    let cross_validated = matches!(mode, FitMode::CrossValidate { .. });
+    let report = |fit: Option<&'a LinearScore>| {
+        cross_validated.then(|| {
+            fit.map(|f| ReportJson {
+                lambda_1se: f.lambda,
+                coefficients: named(&f.coefficients),
+                intercept: f.intercept,
+            })
+        })
+    };
+    let lasso = model.and_then(|m| m.lasso.as_ref());
+    let lasso_zeroed = cross_validated.then(|| {
+        lasso.map_or_else(Vec::new, |l| {
+            names
+                .iter()
+                .zip(&l.coefficients)
+                .filter(|(_, b)| **b == 0.0)
+                .map(|(p, _)| p.name())
                 .collect()
         })
-        .unwrap_or_default();
-    out.insert("cv".into(), Value::Array(cv));
-    for (key, fit) in [
-        ("ridge", model.and_then(|m| m.ridge.as_ref())),
-        ("lasso", model.and_then(|m| m.lasso.as_ref())),
-    ] {
-        if let Some(f) = fit {
-            out.insert(
-                key.into(),
-                json!({"lambda_1se": number(f.lambda), "coefficients": named(names, &f.coefficients), "intercept": number(f.intercept)}),
-            );
-        } else if matches!(mode, FitMode::CrossValidate { .. }) {
-            out.insert(key.into(), Value::Null);
-        }
-    }
-    if matches!(mode, FitMode::CrossValidate { .. }) {
-        let lasso_zero: Vec<&str> = model
-            .and_then(|m| m.lasso.as_ref())
-            .map(|l| {
-                names
-                    .iter()
-                    .zip(&l.coefficients)
-                    .filter(|(_, b)| **b == 0.0)
-                    .map(|(p, _)| p.name())
-                    .collect()
+    });
+    Ok(FitJson {
+        alpha: model.map(|m| m.fit.alpha),
+        lambda_min: model.map(|m| m.lambda_min),
+        lambda_1se: model.map(|m| m.fit.lambda),
+        intercept: model.map(|m| m.fit.intercept),
+        coefficients: named(model.map_or(&[][..], |m| &m.fit.coefficients)),
+        coefficients_original: named(original.as_ref().map_or(&[][..], |(_, b)| &b[..])),
+        intercept_original: original.as_ref().map(|(b0, _)| *b0),
+        mean: named(&result.mean),
+        std: named(&result.std),
+        r_squared: result.r_squared,
+        cv: model
+            .map_or(&[][..], |m| &m.cv[..])
+            .iter()
+            .map(|c| CvJson {
+                alpha: c.alpha,
+                lambda: &c.lambda,
+                mse_mean: &c.mse_mean,
+                mse_se: &c.mse_se,
+                coefficient_path: PathByPredictor {
+                    names,
+                    path: &c.path,
+                },
             })
-            .unwrap_or_default();
-        out.insert("lasso_zeroed".into(), json!(lasso_zero));
-    }
-    let p = names.len();
-    let correlation: Map<String, Value> = names
-        .iter()
-        .enumerate()
-        .map(|(a, pa)| {
-            (
-                pa.name().to_string(),
-                named(names, &result.correlation[a * p..(a + 1) * p]),
-            )
-        })
-        .collect();
-    out.insert("correlation".into(), Value::Object(correlation));
-    out.insert(
-        "predictor_r_squared".into(),
-        named(names, &result.predictor_r_squared),
-    );
-    out.insert(
-        "scores".into(),
-        Value::Array(result.scores.iter().map(|s| number(*s)).collect()),
-    );
-    out.insert("kept".into(), json!(selection.kept));
-    out.insert(
-        "threshold".into(),
-        selection.threshold.map_or(Value::Null, number),
-    );
-    out.insert("selection".into(), json!(selection.message));
-    if let Some(d) = &selection.density {
-        out.insert(
-            "density".into(),
-            json!({"x": d.x, "y": d.y, "bandwidth": d.bandwidth}),
-        );
-    }
-    if let Some(ids) = &table.ids {
-        out.insert("ids".into(), json!(ids));
-    }
-    out.insert("labelled".into(), json!(result.labelled));
-    out.insert("warnings".into(), json!(result.warnings));
-    Ok(Value::Object(out))
+            .collect(),
+        ridge: report(model.and_then(|m| m.ridge.as_ref())),
+        lasso: report(lasso),
+        lasso_zeroed,
+        correlation: NamedMatrix {
+            names,
+            values: &result.correlation,
+        },
+        predictor_r_squared: named(&result.predictor_r_squared),
+        scores: &result.scores,
+        kept: selection.kept,
+        threshold: selection.threshold,
+        selection: selection.message,
+        density: selection.density,
+        ids: table.ids.as_deref(),
+        labelled: result.labelled,
+        warnings: &result.warnings,
+    })
 }
 
 #[cfg(test)]

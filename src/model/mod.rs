@@ -4,19 +4,24 @@
 //!
 //! Pure computation on a [`Table`] (one row per landmark: predictor values and the label,
 //! NaN where a landmark was never exposed). [`fit`] standardises each predictor once over
-//! the labelled rows (z-scores, 1/N variance, as glmnet and MATLAB do internally), then fits
-//! and cross-validates on those standardised values; unlabelled rows are scored, not fitted.
+//! the labelled rows (`standardise.rs`: z-scores, 1/N variance, as glmnet and MATLAB do
+//! internally), then fits and cross-validates (`cv.rs`) on those standardised values;
+//! unlabelled rows are scored, not fitted.
 //! Conventions follow glmnet/MATLAB (objective, lambda path, 1-SE rule) and agree with
 //! scikit-learn's `ElasticNet` on the standardised data; the parity tests check both.
 
+mod cv;
 pub mod density;
 pub mod enet;
 pub mod select;
+mod standardise;
+
+pub use cv::{assign_folds, CvCurve};
 
 use crate::core::LandmarkPredictors;
-use crate::rng::Rng;
-use enet::{lambda_path, Problem, RowSums};
+use enet::{Problem, RowSums};
 use serde::{Deserialize, Serialize};
+use standardise::Standardised;
 
 /// A predictor the model can use.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
@@ -232,28 +237,6 @@ impl Table {
     }
 }
 
-/// One alpha's cross-validation curve.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct CvCurve {
-    /// The mixing value.
-    pub alpha: f64,
-    /// The lambda path, descending.
-    pub lambda: Vec<f64>,
-    /// Fold-size-weighted mean of the fold MSEs.
-    pub mse_mean: Vec<f64>,
-    /// Its standard error (glmnet's cvsd).
-    pub mse_se: Vec<f64>,
-    /// The coefficient path on all labelled rows: per lambda, one value per predictor
-    /// (the paper's trace plot).
-    pub path: Vec<Vec<f64>>,
-    /// Index of the minimum.
-    #[serde(skip)]
-    pub index_min: usize,
-    /// Index of lambda_1se.
-    #[serde(skip)]
-    pub index_1se: usize,
-}
-
 /// A fitted linear score on standardised predictors.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct LinearScore {
@@ -301,27 +284,11 @@ pub struct ChosenModel {
     pub lambda_min: f64,
     /// One curve per alpha (empty for a fixed-point fit).
     pub cv: Vec<CvCurve>,
-    /// Ridge (a = 0) at its lambda_1se, for predictor selection.
+    /// Ridge (a = 0) at its lambda_1se, for predictor selection; None unless asked for
+    /// (`FitMode::CrossValidate::reports`).
     pub ridge: Option<LinearScore>,
-    /// Lasso (a = 1) at its lambda_1se.
+    /// Lasso (a = 1) at its lambda_1se; None unless asked for, like `ridge`.
     pub lasso: Option<LinearScore>,
-}
-
-/// Fold of each labelled row: a seeded shuffle dealt round the folds (as glmnet's
-/// `sample(rep(1:K, length = N))`), the same for every alpha.
-pub fn assign_folds(labelled: usize, folds: usize, seed: u64) -> Vec<usize> {
-    let mut order: Vec<usize> = (0..labelled).collect();
-    // The seed is offset so that seed 0 does not start from SplitMix64's zero state.
-    let mut rng = Rng::new(seed ^ 0x9E37_79B9_7F4A_7C15);
-    for i in (1..labelled).rev() {
-        let j = (rng.next_u64() % (i as u64 + 1)) as usize;
-        order.swap(i, j);
-    }
-    let mut fold = vec![0; labelled];
-    for (position, &row) in order.iter().enumerate() {
-        fold[row] = position % folds;
-    }
-    fold
 }
 
 /// How to fit.
@@ -331,6 +298,11 @@ pub enum FitMode {
     CrossValidate {
         /// Fold per table row (only labelled rows' entries are used); None: seeded folds.
         fold_ids: Option<Vec<usize>>,
+        /// Also cross-validate ridge (a = 0) and lasso (a = 1) and report them at their
+        /// lambda_1se ([`ChosenModel::ridge`], [`ChosenModel::lasso`]), for predictor
+        /// selection. They never change the chosen model or the scores: `model fit` and the
+        /// demo ask for them, the live refit does not (two more CV curves).
+        reports: bool,
     },
     /// Fit one (alpha, lambda) on every labelled row.
     Fixed {
@@ -341,6 +313,17 @@ pub enum FitMode {
     },
 }
 
+impl FitMode {
+    /// The session-end refit of the pipeline (node and replay): seeded folds, no ridge or
+    /// lasso reports (nothing live reads them).
+    pub const LIVE: FitMode = FitMode::CrossValidate {
+        fold_ids: None,
+        reports: false,
+    };
+}
+
+/// Coordinate descent stops when no coefficient moves by more than this times the largest
+/// coefficient ([`enet::Problem::solve`]).
 const TOLERANCE: f64 = 1e-13;
 
 /// The fitted score as a function of new rows: what live republishing applies to the running
@@ -413,224 +396,129 @@ impl ModelFit {
     }
 }
 
-/// Refits the model on the labelled rows of `table` and scores every row.
+/// Refits the model on the labelled rows of `table` and scores every row: standardise,
+/// fall back to the labels where no model can be fitted, otherwise fit (cross-validated or
+/// at a fixed point) and score.
 pub fn fit(
     table: &Table,
     params: &ModelParams,
     mode: &FitMode,
 ) -> Result<ModelFit, ModelParamError> {
     params.validate()?;
-    let labelled: Vec<usize> = (0..table.len())
-        .filter(|&i| table.labels[i].is_finite())
-        .collect();
-    let n = labelled.len();
-    let mut warnings = Vec::new();
-    let p_all = table.predictors.len();
-
-    // z-scores over the labelled rows, 1/N variance; constant columns are left out.
-    let mut used = Vec::new();
-    let (mut mean, mut std) = (Vec::new(), Vec::new());
-    for j in 0..p_all {
-        let column: Vec<f64> = labelled.iter().map(|&i| table.row(i)[j]).collect();
-        let name = table.predictors[j].name();
-        if column.iter().any(|v| !v.is_finite()) {
-            warnings.push(format!(
-                "predictor {name} holds non-finite values: left out"
-            ));
-            continue;
-        }
-        if n == 0 {
-            continue;
-        }
-        let m = column.iter().sum::<f64>() / n as f64;
-        let s = (column.iter().map(|v| (v - m).powi(2)).sum::<f64>() / n as f64).sqrt();
-        if s.is_nan() || s <= 1e-12 * m.abs().max(1.0) {
-            warnings.push(format!(
-                "predictor {name} is constant over the labelled landmarks: left out"
-            ));
-            continue;
-        }
-        used.push(j);
-        mean.push(m);
-        std.push(s);
+    let s = Standardised::new(table);
+    if let Some(reason) = fallback_reason(&s, params, mode) {
+        return Ok(fallback(table, s, &reason));
     }
-    let p = used.len();
-    let predictors: Vec<Predictor> = used.iter().map(|&j| table.predictors[j]).collect();
-    let z_row = |i: usize| -> Vec<f64> {
-        let row = table.row(i);
-        used.iter()
-            .enumerate()
-            .map(|(k, &j)| {
-                let v = (row[j] - mean[k]) / std[k];
-                if v.is_finite() {
-                    v
-                } else {
-                    0.0
-                }
-            })
-            .collect()
+    let z = s.labelled_z();
+    let mut all = RowSums::zero(s.p());
+    for (row, y) in z.iter().zip(&s.labels) {
+        all.add(row, *y);
+    }
+    all.symmetrise();
+    let full = Problem::new(&all);
+    let chosen = match mode {
+        FitMode::Fixed { alpha, lambda } => fixed_point(&full, s.p(), *alpha, *lambda),
+        FitMode::CrossValidate { fold_ids, reports } => {
+            let folds: Vec<usize> = match fold_ids {
+                Some(ids) => s.labelled.iter().map(|&i| ids[i]).collect(),
+                None => assign_folds(s.labelled.len(), params.cv_folds, params.cv_seed),
+            };
+            let fold_sums = cv::fold_sums(s.p(), &z, &s.labels, &folds);
+            cv::cross_validate(&full, &all, &fold_sums, params, *reports)
+        }
     };
-    let labels: Vec<f64> = labelled.iter().map(|&i| table.labels[i]).collect();
-    let label_mean = if n > 0 {
-        labels.iter().sum::<f64>() / n as f64
-    } else {
-        0.0
-    };
-    let label_spread = labels.iter().any(|y| *y != labels[0]);
+    Ok(scored(table, s, &z, &all, chosen))
+}
 
+/// Why no model can be fitted, if so: no usable predictor, fewer labelled rows than the
+/// mode needs (one per fold to cross-validate, two for a fixed point), or a label without
+/// spread.
+fn fallback_reason(s: &Standardised, params: &ModelParams, mode: &FitMode) -> Option<String> {
+    let n = s.labelled.len();
     let min_rows = match mode {
         FitMode::CrossValidate { .. } => params.cv_folds,
         FitMode::Fixed { .. } => 2,
     };
-    let fallback_reason = if p == 0 {
+    if s.p() == 0 {
         Some("no usable predictor".to_string())
     } else if n < min_rows {
         Some(format!(
             "{n} labelled landmarks, fewer than the {min_rows} needed"
         ))
-    } else if !label_spread {
+    } else if !s.labels.iter().any(|y| *y != s.labels[0]) {
         Some(format!(
             "every label equals {}",
-            labels.first().copied().unwrap_or(f64::NAN)
+            s.labels.first().copied().unwrap_or(f64::NAN)
         ))
     } else {
         None
-    };
-    let correlation_and_r2 = |z: &[Vec<f64>]| {
-        let mut corr = vec![0.0; p * p];
-        for a in 0..p {
-            for b in 0..p {
-                corr[a * p + b] = z.iter().map(|r| r[a] * r[b]).sum::<f64>() / n as f64;
-            }
-        }
-        let label_std =
-            (labels.iter().map(|y| (y - label_mean).powi(2)).sum::<f64>() / n as f64).sqrt();
-        let r2 = (0..p)
-            .map(|a| {
-                let cov = z
-                    .iter()
-                    .zip(&labels)
-                    .map(|(r, y)| r[a] * (y - label_mean))
-                    .sum::<f64>()
-                    / n as f64;
-                if label_std > 0.0 {
-                    (cov / label_std).powi(2)
-                } else {
-                    f64::NAN
-                }
-            })
-            .collect::<Vec<f64>>();
-        (corr, r2)
-    };
-    if let Some(reason) = fallback_reason {
-        warnings.push(format!(
-            "{reason}: the score falls back to the label where known (the mean label elsewhere)"
-        ));
-        let scores = (0..table.len())
-            .map(|i| {
-                if table.labels[i].is_finite() {
-                    table.labels[i]
-                } else {
-                    label_mean
-                }
-            })
-            .collect();
-        let z: Vec<Vec<f64>> = if n > 0 {
-            labelled.iter().map(|&i| z_row(i)).collect()
-        } else {
-            Vec::new()
-        };
-        let (correlation, predictor_r_squared) = if n > 0 {
-            correlation_and_r2(&z)
-        } else {
-            (vec![0.0; p * p], vec![f64::NAN; p])
-        };
-        return Ok(ModelFit {
-            predictors,
-            mean,
-            std,
-            model: None,
-            scores,
-            r_squared: f64::NAN,
-            correlation,
-            predictor_r_squared,
-            labelled: n,
-            warnings,
-        });
     }
+}
 
-    let z: Vec<Vec<f64>> = labelled.iter().map(|&i| z_row(i)).collect();
-    let mut all = RowSums::zero(p);
-    for (row, y) in z.iter().zip(&labels) {
-        all.add(row, *y);
-    }
-    all.symmetrise();
-    let full = Problem::new(&all);
-
-    let chosen = match mode {
-        FitMode::Fixed { alpha, lambda } => {
-            let mut b = vec![0.0; p];
-            let (intercept, _) = full.solve(*alpha, *lambda, &mut b, TOLERANCE);
-            ChosenModel {
-                fit: LinearScore {
-                    alpha: *alpha,
-                    lambda: *lambda,
-                    intercept,
-                    coefficients: b,
-                },
-                lambda_min: *lambda,
-                cv: Vec::new(),
-                ridge: None,
-                lasso: None,
+/// The fallback fit: the label where known, the mean label elsewhere, so that a table that
+/// cannot be fitted still scores every row with a finite value; the diagnostics as far as
+/// they are defined.
+fn fallback(table: &Table, s: Standardised, reason: &str) -> ModelFit {
+    let scores = (0..table.len())
+        .map(|i| {
+            if table.labels[i].is_finite() {
+                table.labels[i]
+            } else {
+                s.label_mean
             }
-        }
-        FitMode::CrossValidate { fold_ids } => {
-            let folds: Vec<usize> = match fold_ids {
-                Some(ids) => labelled.iter().map(|&i| ids[i]).collect(),
-                None => assign_folds(n, params.cv_folds, params.cv_seed),
-            };
-            let k = folds.iter().copied().max().unwrap_or(0) + 1;
-            let mut fold_sums = vec![RowSums::zero(p); k];
-            for ((row, y), &f) in z.iter().zip(&labels).zip(&folds) {
-                fold_sums[f].add(row, *y);
-            }
-            for s in &mut fold_sums {
-                s.symmetrise();
-            }
-            let fold_sums: Vec<RowSums> = fold_sums.into_iter().filter(|s| s.n > 0.0).collect();
-            let curve = |alpha: f64| cv_curve(&full, &all, &fold_sums, alpha, params);
-            let curves: Vec<CvCurve> = params.alphas.iter().map(|&a| curve(a)).collect();
-            let best = curves
-                .iter()
-                .enumerate()
-                .min_by(|(_, a), (_, b)| {
-                    a.mse_mean[a.index_min].total_cmp(&b.mse_mean[b.index_min])
-                })
-                .map(|(i, _)| i)
-                .expect("at least one alpha");
-            let at_1se = |c: &CvCurve| {
-                // The path was fitted with warm starts down to lambda_1se; polish that point.
-                let mut b = c.path[c.index_1se].clone();
-                let (intercept, _) = full.solve(c.alpha, c.lambda[c.index_1se], &mut b, TOLERANCE);
-                LinearScore {
-                    alpha: c.alpha,
-                    lambda: c.lambda[c.index_1se],
-                    intercept,
-                    coefficients: b,
-                }
-            };
-            let c = &curves[best];
-            let ridge = at_1se(&curve(0.0));
-            let lasso = at_1se(&curve(1.0));
-            ChosenModel {
-                fit: at_1se(c),
-                lambda_min: c.lambda[c.index_min],
-                ridge: Some(ridge),
-                lasso: Some(lasso),
-                cv: curves,
-            }
-        }
+        })
+        .collect();
+    let p = s.p();
+    let (correlation, predictor_r_squared) = if s.labelled.is_empty() {
+        (vec![0.0; p * p], vec![f64::NAN; p])
+    } else {
+        correlation_and_r2(p, &s.labelled_z(), &s.labels, s.label_mean)
     };
+    let mut warnings = s.warnings;
+    warnings.push(format!(
+        "{reason}: the score falls back to the label where known (the mean label elsewhere)"
+    ));
+    ModelFit {
+        labelled: s.labelled.len(),
+        predictors: s.predictors,
+        mean: s.mean,
+        std: s.std,
+        model: None,
+        scores,
+        r_squared: f64::NAN,
+        correlation,
+        predictor_r_squared,
+        warnings,
+    }
+}
+
+/// One (alpha, lambda) fitted on every labelled row, from zero.
+fn fixed_point(full: &Problem, p: usize, alpha: f64, lambda: f64) -> ChosenModel {
+    let mut b = vec![0.0; p];
+    let (intercept, _) = full.solve(alpha, lambda, &mut b, TOLERANCE);
+    ChosenModel {
+        fit: LinearScore {
+            alpha,
+            lambda,
+            intercept,
+            coefficients: b,
+        },
+        lambda_min: lambda,
+        cv: Vec::new(),
+        ridge: None,
+        lasso: None,
+    }
+}
+
+/// Scores every table row with the chosen model (b0 + z . b on the standardised row), and
+/// its R^2 = 1 - RSS/TSS on the labelled rows (`z`, summed in `all`).
+fn scored(
+    table: &Table,
+    s: Standardised,
+    z: &[Vec<f64>],
+    all: &RowSums,
+    chosen: ChosenModel,
+) -> ModelFit {
     let score_of = |row: &[f64]| {
         chosen.fit.intercept
             + row
@@ -639,91 +527,62 @@ pub fn fit(
                 .map(|(x, b)| x * b)
                 .sum::<f64>()
     };
-    let scores: Vec<f64> = (0..table.len()).map(|i| score_of(&z_row(i))).collect();
+    let scores: Vec<f64> = (0..table.len()).map(|i| score_of(&s.z_row(i))).collect();
     let rss = all.residual_sum_of_squares(chosen.fit.intercept, &chosen.fit.coefficients);
-    let tss = labels.iter().map(|y| (y - label_mean).powi(2)).sum::<f64>();
-    let (correlation, predictor_r_squared) = correlation_and_r2(&z);
-    Ok(ModelFit {
-        predictors,
-        mean,
-        std,
+    let tss = s
+        .labels
+        .iter()
+        .map(|y| (y - s.label_mean).powi(2))
+        .sum::<f64>();
+    let (correlation, predictor_r_squared) = correlation_and_r2(s.p(), z, &s.labels, s.label_mean);
+    ModelFit {
+        labelled: s.labelled.len(),
+        predictors: s.predictors,
+        mean: s.mean,
+        std: s.std,
         model: Some(chosen),
         scores,
         r_squared: 1.0 - rss / tss,
         correlation,
         predictor_r_squared,
-        labelled: n,
-        warnings,
-    })
+        warnings: s.warnings,
+    }
 }
 
-/// The CV curve of one alpha: the path from the full data, every fold fitted along it with
-/// warm starts, the held-out MSE from the fold's sums.
-fn cv_curve(
-    full: &Problem,
-    all: &RowSums,
-    folds: &[RowSums],
-    alpha: f64,
-    params: &ModelParams,
-) -> CvCurve {
-    let p = all.x.len();
-    let path = lambda_path(
-        full.lambda_max(alpha),
-        params.lambda_min_ratio,
-        params.lambda_count,
-    );
-    let mut mse = vec![vec![0.0; path.len()]; folds.len()];
-    for (f, held_out) in folds.iter().enumerate() {
-        let train = Problem::new(&all.minus(held_out));
-        let mut b = vec![0.0; p];
-        for (l, &lambda) in path.iter().enumerate() {
-            let (b0, _) = train.solve(alpha, lambda, &mut b, TOLERANCE);
-            mse[f][l] = held_out.residual_sum_of_squares(b0, &b) / held_out.n;
+/// The correlation matrix of the `p` standardised columns of the labelled rows `z` (row-major; z-scores, so
+/// the mean cross product), and each predictor's R^2 against the label: the squared
+/// correlation cov(z_a, y)^2 / var(y) (the paper's Table I), NaN for a label without spread.
+fn correlation_and_r2(
+    p: usize,
+    z: &[Vec<f64>],
+    labels: &[f64],
+    label_mean: f64,
+) -> (Vec<f64>, Vec<f64>) {
+    let n = labels.len();
+    let mut corr = vec![0.0; p * p];
+    for a in 0..p {
+        for b in 0..p {
+            corr[a * p + b] = z.iter().map(|r| r[a] * r[b]).sum::<f64>() / n as f64;
         }
     }
-    let weights: Vec<f64> = folds.iter().map(|s| s.n).collect();
-    let total: f64 = weights.iter().sum();
-    let k = folds.len() as f64;
-    let mut mse_mean = Vec::with_capacity(path.len());
-    let mut mse_se = Vec::with_capacity(path.len());
-    #[allow(clippy::needless_range_loop)] // l indexes every fold's curve at once
-    for l in 0..path.len() {
-        let m = (0..folds.len())
-            .map(|f| weights[f] * mse[f][l])
-            .sum::<f64>()
-            / total;
-        let v = (0..folds.len())
-            .map(|f| weights[f] * (mse[f][l] - m).powi(2))
-            .sum::<f64>()
-            / total;
-        mse_mean.push(m);
-        mse_se.push((v / (k - 1.0)).sqrt());
-    }
-    let mut b = vec![0.0; p];
-    let coefficient_path = path
-        .iter()
-        .map(|&lambda| {
-            full.solve(alpha, lambda, &mut b, TOLERANCE);
-            b.clone()
+    let label_std =
+        (labels.iter().map(|y| (y - label_mean).powi(2)).sum::<f64>() / n as f64).sqrt();
+    let r2 = (0..p)
+        .map(|a| {
+            let cov = z
+                .iter()
+                .zip(labels)
+                .map(|(r, y)| r[a] * (y - label_mean))
+                .sum::<f64>()
+                / n as f64;
+            if label_std > 0.0 {
+                (cov / label_std).powi(2)
+            } else {
+                f64::NAN
+            }
         })
         .collect();
-    let index_min = (0..path.len())
-        .min_by(|&a, &b| mse_mean[a].total_cmp(&mse_mean[b]).then(a.cmp(&b)))
-        .unwrap_or(0);
-    let bound = mse_mean[index_min] + mse_se[index_min];
-    // The largest lambda (the path descends) whose error is within one SE of the minimum.
-    let index_1se = (0..=index_min)
-        .find(|&l| mse_mean[l] <= bound)
-        .unwrap_or(index_min);
-    CvCurve {
-        alpha,
-        lambda: path,
-        mse_mean,
-        mse_se,
-        path: coefficient_path,
-        index_min,
-        index_1se,
-    }
+    (corr, r2)
 }
 
 impl ModelFit {
