@@ -214,3 +214,169 @@ fn declare(
         })
     });
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use mcap::records::MessageHeader;
+    use mcap::{Compression, WriteOptions};
+    use std::collections::BTreeMap;
+    use std::io::Cursor;
+
+    /// FNV-1a, 64 bit: a fixed digest (std's hashers may change between releases).
+    fn fnv1a(bytes: &[u8]) -> u64 {
+        bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, &b| {
+            (h ^ b as u64).wrapping_mul(0x0100_0000_01b3)
+        })
+    }
+
+    /// A small bag written by the mcap crate: three channels, 300 messages in chunks of
+    /// about 2 kB (so cuts and flips land in many chunks), with or without chunks and the
+    /// summary. One compression thread: zstd's multi-threaded frames differ.
+    fn bag(compression: Option<Compression>, chunked: bool, summary: bool) -> Vec<u8> {
+        let options = WriteOptions::new()
+            .compression(compression)
+            .compression_threads(0)
+            .chunk_size(Some(2000))
+            .use_chunks(chunked)
+            .emit_summary_records(summary)
+            .emit_summary_offsets(summary)
+            .emit_statistics(summary)
+            .emit_chunk_indexes(summary);
+        let mut w = options.create(Cursor::new(Vec::new())).unwrap();
+        let mut ids = Vec::new();
+        for (topic, ty) in [("/a", "p/msg/A"), ("/b", "p/msg/B"), ("/c", "p/msg/C")] {
+            let schema = w.add_schema(ty, "ros2msg", ty.as_bytes()).unwrap();
+            ids.push(
+                w.add_channel(schema, topic, "cdr", &BTreeMap::new())
+                    .unwrap(),
+            );
+        }
+        for i in 0..300u32 {
+            let header = MessageHeader {
+                channel_id: ids[(i % 3) as usize],
+                sequence: i,
+                log_time: 1_000 + 7 * i as u64,
+                publish_time: 1_000 + 7 * i as u64,
+            };
+            let payload: Vec<u8> = (0..(20 + i % 17)).map(|k| (i + k) as u8).collect();
+            w.write_to_known_channel(&header, &payload).unwrap();
+        }
+        w.finish().unwrap();
+        w.into_inner().into_inner()
+    }
+
+    /// The byte ranges of every chunk's uncompressed_size field and compressed records: MCAP
+    /// records are an opcode byte and a u64 length after the 8-byte magic; a chunk (0x06)
+    /// holds its start and end times, the size, a u32 CRC, the compression string (u32
+    /// length first) and the records (u64 length first).
+    fn fragile_chunk_fields(bytes: &[u8]) -> Vec<std::ops::Range<usize>> {
+        let u32_at = |i: usize| u32::from_le_bytes(bytes[i..i + 4].try_into().unwrap()) as usize;
+        let u64_at = |i: usize| u64::from_le_bytes(bytes[i..i + 8].try_into().unwrap()) as usize;
+        let mut out = Vec::new();
+        let mut at = 8;
+        while at + 9 <= bytes.len() {
+            let len = u64_at(at + 1);
+            if bytes[at] == 0x06 {
+                out.push(at + 25..at + 33);
+                let records = at + 37 + 4 + u32_at(at + 37) + 8;
+                out.push(records..at + 9 + len);
+            }
+            at += 9 + len;
+        }
+        out
+    }
+
+    /// What `read_file` makes of `bytes` (written to `path`), as text without the path: the
+    /// messages delivered (a callback that refuses the 100th when `refuse`) and the report
+    /// or the error.
+    fn outcome(path: &Path, bytes: &[u8], refuse: bool) -> String {
+        std::fs::write(path, bytes).unwrap();
+        let mut out = String::new();
+        let mut n = 0;
+        let result = read_file(path, |c, t, data| {
+            n += 1;
+            if refuse && n == 100 {
+                return Err(format!("refused {} at {t}", c.topic));
+            }
+            out += &format!("{c:?} {t} {data:?}\n");
+            Ok(())
+        });
+        match result {
+            Ok(mut report) => {
+                report.path = PathBuf::new();
+                out += &format!("{report:?}\n");
+            }
+            Err(ReadError::Io { .. }) => out += "io error\n",
+            Err(ReadError::NotMcap { .. }) => out += "not mcap\n",
+            Err(ReadError::Rejected(why)) => out += &format!("rejected: {why}\n"),
+        }
+        out
+    }
+
+    /// Pins what the reader recovers from whole, truncated, corrupted and refused bags of
+    /// every storage variant, so that a restructuring of `read_file` is proven to recover
+    /// exactly what it did (counts, cut reasons and every message delivered). The digest also
+    /// depends on the mcap crate's writer bytes: should an mcap upgrade change it, check the
+    /// reader against tests/python/test_replay_fixtures.py before pinning the new value.
+    #[test]
+    fn recovery_from_damaged_bags_is_pinned_to_its_digest() {
+        let dir = std::env::temp_dir().join(format!("map_scorer_reader_{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("bag.mcap");
+        let mut text = String::new();
+        let (mut cut, mut corrupt, mut lost, mut orphans) = (0, 0, 0, 0);
+        for compression in [None, Some(Compression::Zstd), Some(Compression::Lz4)] {
+            for (chunked, summary) in [(true, true), (true, false), (false, true), (false, false)] {
+                if !chunked && compression.is_some() {
+                    continue;
+                }
+                let whole = bag(compression, chunked, summary);
+                let mut variants: Vec<Vec<u8>> = vec![whole.clone()];
+                // Cuts at 61 places, from inside the magic to just short of the end.
+                for k in 0..=60 {
+                    variants.push(whole[..(whole.len() - 1) * k / 60].to_vec());
+                }
+                // A byte flipped at 97 places (every record kind gets hit somewhere), but not
+                // in a compressed chunk's uncompressed size or compressed records: from some
+                // such flips the mcap crate allocates terabytes and the process aborts (a
+                // known limitation of the reader, not what this test pins).
+                let sizes = fragile_chunk_fields(&whole);
+                for k in 0..97 {
+                    let mut v = whole.clone();
+                    let mut at = 8 + (v.len() - 9) * k / 96;
+                    while compression.is_some() && sizes.iter().any(|r| r.contains(&at)) {
+                        at += 1;
+                    }
+                    v[at] ^= 0x5A;
+                    variants.push(v);
+                }
+                for v in &variants {
+                    text += &outcome(&path, v, false);
+                }
+                text += &outcome(&path, &whole, true);
+                for v in &variants {
+                    std::fs::write(&path, v).unwrap();
+                    if let Ok(r) = read_file(&path, |_, _, _| Ok(())) {
+                        cut += r.cut_short.is_some() as u64;
+                        corrupt += r.corrupt_chunks;
+                        lost += r.lost_messages;
+                        orphans += r.orphan_messages;
+                    }
+                }
+            }
+        }
+        std::fs::remove_dir_all(&dir).unwrap();
+        // Every recovery path is exercised.
+        assert!(
+            cut > 0 && corrupt > 0 && lost > 0 && orphans > 0,
+            "{cut} {corrupt} {lost} {orphans}"
+        );
+        assert_eq!(
+            fnv1a(text.as_bytes()),
+            17579933303470010137,
+            "{} bytes",
+            text.len()
+        );
+    }
+}

@@ -190,4 +190,37 @@ mod tests {
         assert_eq!(construction_week(26, 4), 11);
         assert_eq!(construction_week(3, 1), 1);
     }
+
+    /// FNV-1a, 64 bit: a fixed, dependency-free digest (std's hashers may change between
+    /// releases, and this digest is pinned below).
+    fn fnv1a(bytes: &[u8]) -> u64 {
+        bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, &b| {
+            (h ^ b as u64).wrapping_mul(0x0100_0000_01b3)
+        })
+    }
+
+    /// Pins every simulated value of a small data set (world, prior map, the drives of
+    /// three weeks both ways round and their matches), so that a refactor of the simulator
+    /// is proven to make the same RNG draws in the same order. `{:?}` prints each f64 as
+    /// its shortest round-trip text, so the digest sees every bit.
+    #[test]
+    fn a_small_simulation_is_pinned_to_its_digest() {
+        let mut config = SimConfig::new(11, 3, 1).unwrap();
+        config.drive.both_directions = true;
+        let sim = Simulation::new(config);
+        let mut text = format!(
+            "{:?}\n{:?}\n{:?}\n{:?}\n",
+            sim.world.objects, sim.world.slots, sim.world.week0_cars, sim.map
+        );
+        for week in 0..3 {
+            let w = sim.week(week);
+            text += &format!("{:?}\n{:?}\n", w.log, w.matches);
+        }
+        assert_eq!(
+            fnv1a(text.as_bytes()),
+            17221808716548153370,
+            "{} bytes",
+            text.len()
+        );
+    }
 }
