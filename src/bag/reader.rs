@@ -68,14 +68,52 @@ pub enum ReadError {
 /// an error, which is passed back as [`ReadError::Rejected`].
 pub fn read_file(
     path: &Path,
-    mut on_message: impl FnMut(&ChannelInfo, u64, &[u8]) -> Result<(), String>,
+    on_message: impl FnMut(&ChannelInfo, u64, &[u8]) -> Result<(), String>,
 ) -> Result<FileReport, ReadError> {
+    let map = map_mcap(path)?;
+    let mut pass = Pass {
+        report: FileReport {
+            path: path.to_path_buf(),
+            ..Default::default()
+        },
+        schemas: HashMap::new(),
+        channels: summary_channels(&map),
+        counting_lost: false,
+        on_message,
+    };
+    let reader =
+        LinearReader::new_with_options(&map, Options::IgnoreEndMagic.into()).map_err(|e| {
+            ReadError::Io {
+                path: path.to_path_buf(),
+                source: std::io::Error::other(e),
+            }
+        })?;
+    for record in reader {
+        match record {
+            Ok(record) => {
+                if !pass.record(record)? {
+                    break;
+                }
+            }
+            // The cut: everything before it has been delivered.
+            Err(e) => {
+                pass.report.cut_short = Some(e.to_string());
+                break;
+            }
+        }
+    }
+    Ok(pass.report)
+}
+
+/// Maps the file at `path` and checks its MCAP magic, so that a file that is no bag at all is
+/// refused up front rather than read as one cut short at its first byte.
+fn map_mcap(path: &Path) -> Result<memmap2::Mmap, ReadError> {
     let io = |source| ReadError::Io {
         path: path.to_path_buf(),
         source,
     };
     let file = std::fs::File::open(path).map_err(io)?;
-    // SAFETY: the map is read-only and lives only inside this function; a bag file changed
+    // SAFETY: the map is read-only and lives only inside `read_file`; a bag file changed
     // underneath us by another process would give garbage records, which read as damage.
     let map = unsafe { memmap2::Mmap::map(&file) }.map_err(io)?;
     if map.len() < mcap::MAGIC.len() || map[..mcap::MAGIC.len()] != *mcap::MAGIC {
@@ -83,15 +121,15 @@ pub fn read_file(
             path: path.to_path_buf(),
         });
     }
-    let mut report = FileReport {
-        path: path.to_path_buf(),
-        ..Default::default()
-    };
-    let mut schemas: HashMap<u16, String> = HashMap::new();
-    let mut channels: HashMap<u16, Arc<ChannelInfo>> = HashMap::new();
-    // The summary, when the file has one, declares every channel up front: messages after a
-    // corrupt chunk that declared their channel are still placed.
-    if let Ok(Some(summary)) = mcap::Summary::read(&map) {
+    Ok(map)
+}
+
+/// The channels the summary declares, when the file has one (none when it is cut short or
+/// was written without). Declaring every channel up front means messages after a corrupt
+/// chunk that declared their channel are still placed.
+fn summary_channels(map: &[u8]) -> HashMap<u16, Arc<ChannelInfo>> {
+    let mut channels = HashMap::new();
+    if let Ok(Some(summary)) = mcap::Summary::read(map) {
         for (id, channel) in &summary.channels {
             channels.insert(
                 *id,
@@ -107,100 +145,97 @@ pub fn read_file(
             );
         }
     }
-    let reader =
-        LinearReader::new_with_options(&map, Options::IgnoreEndMagic.into()).map_err(|e| {
-            ReadError::Io {
-                path: path.to_path_buf(),
-                source: std::io::Error::other(e),
-            }
-        })?;
-    // After a corrupt chunk, the message indexes that follow it count what was lost.
-    let mut counting_lost = false;
-    let mut deliver = |report: &mut FileReport,
-                       channels: &HashMap<u16, Arc<ChannelInfo>>,
-                       channel_id: u16,
-                       log_time: u64,
-                       data: &[u8]|
-     -> Result<(), ReadError> {
-        match channels.get(&channel_id) {
-            Some(channel) => {
-                on_message(channel, log_time, data).map_err(ReadError::Rejected)?;
-                report.messages += 1;
-            }
-            None => report.orphan_messages += 1,
-        }
-        Ok(())
-    };
-    for record in reader {
-        let record = match record {
-            Ok(r) => r,
-            Err(e) => {
-                report.cut_short = Some(e.to_string());
-                break;
-            }
-        };
+    channels
+}
+
+/// One linear pass over a file: what it has declared so far, what it found, and where the
+/// messages go.
+struct Pass<F> {
+    report: FileReport,
+    schemas: HashMap<u16, String>,
+    channels: HashMap<u16, Arc<ChannelInfo>>,
+    /// Set by a corrupt chunk, so that the message indexes that follow it count what was
+    /// lost; any other record but a message index ends them.
+    counting_lost: bool,
+    on_message: F,
+}
+
+impl<F: FnMut(&ChannelInfo, u64, &[u8]) -> Result<(), String>> Pass<F> {
+    /// Handles one top-level record; false at the end of the data section (the summary that
+    /// follows holds no messages).
+    fn record(&mut self, record: Record) -> Result<bool, ReadError> {
         match record {
             Record::Chunk { header, data } => {
-                counting_lost = false;
+                self.counting_lost = false;
                 // Decompress and check the whole chunk before trusting any of it.
                 let records: Result<Vec<Record>, String> = ChunkReader::new(header, &data)
                     .map_err(|e| e.to_string())
                     .and_then(|r| r.collect::<Result<Vec<_>, _>>().map_err(|e| e.to_string()));
                 match records {
                     Err(_) => {
-                        report.corrupt_chunks += 1;
-                        counting_lost = true;
+                        self.report.corrupt_chunks += 1;
+                        self.counting_lost = true;
                     }
                     Ok(records) => {
                         for inner in records {
-                            match inner {
-                                Record::Schema { header, .. } => {
-                                    schemas.insert(header.id, header.name);
-                                }
-                                Record::Channel(c) => {
-                                    declare(&mut channels, &schemas, c);
-                                }
-                                Record::Message { header, data } => deliver(
-                                    &mut report,
-                                    &channels,
-                                    header.channel_id,
-                                    header.log_time,
-                                    &data,
-                                )?,
-                                _ => {}
-                            }
+                            self.chunk_record(inner)?;
                         }
                     }
                 }
             }
-            Record::MessageIndex(index) if counting_lost => {
-                report.lost_messages += index.records.len() as u64;
+            Record::MessageIndex(index) if self.counting_lost => {
+                self.report.lost_messages += index.records.len() as u64;
             }
             Record::Schema { header, .. } => {
-                counting_lost = false;
-                schemas.insert(header.id, header.name);
+                self.counting_lost = false;
+                self.schemas.insert(header.id, header.name);
             }
             Record::Channel(c) => {
-                counting_lost = false;
-                declare(&mut channels, &schemas, c);
+                self.counting_lost = false;
+                declare(&mut self.channels, &self.schemas, c);
             }
             Record::Message { header, data } => {
-                counting_lost = false;
-                deliver(
-                    &mut report,
-                    &channels,
-                    header.channel_id,
-                    header.log_time,
-                    &data,
-                )?
+                self.counting_lost = false;
+                self.deliver(header.channel_id, header.log_time, &data)?
             }
-            Record::DataEnd(_) => break,
+            Record::DataEnd(_) => return Ok(false),
             _ => {}
         }
+        Ok(true)
     }
-    Ok(report)
+
+    /// Handles one record of a chunk that decompressed and passed its CRC. Unlike a
+    /// top-level record it leaves the lost-message count alone: the chunk itself ended it.
+    fn chunk_record(&mut self, record: Record) -> Result<(), ReadError> {
+        match record {
+            Record::Schema { header, .. } => {
+                self.schemas.insert(header.id, header.name);
+            }
+            Record::Channel(c) => declare(&mut self.channels, &self.schemas, c),
+            Record::Message { header, data } => {
+                self.deliver(header.channel_id, header.log_time, &data)?
+            }
+            _ => {}
+        }
+        Ok(())
+    }
+
+    /// Hands a message of a declared channel to the callback and counts it; a message whose
+    /// channel was never declared is counted as an orphan and skipped.
+    fn deliver(&mut self, channel_id: u16, log_time: u64, data: &[u8]) -> Result<(), ReadError> {
+        match self.channels.get(&channel_id) {
+            Some(channel) => {
+                (self.on_message)(channel, log_time, data).map_err(ReadError::Rejected)?;
+                self.report.messages += 1;
+            }
+            None => self.report.orphan_messages += 1,
+        }
+        Ok(())
+    }
 }
 
+/// Declares channel `c` with its schema's name, unless the summary (or an earlier record)
+/// already did: the first declaration wins.
 fn declare(
     channels: &mut HashMap<u16, Arc<ChannelInfo>>,
     schemas: &HashMap<u16, String>,

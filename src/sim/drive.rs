@@ -1,14 +1,15 @@
-//! One weekly drive around the campus: the vehicle's true motion, what a VLP-16-like
-//! feature detector reports, the wheel odometry, and the pose a localiser would publish;
-//! then the prior map built from the mapping drive, and the localiser's data association of
-//! each scan's detections with that map.
+//! One weekly drive around the campus: the week's scene, the vehicle's true motion, the
+//! wheel odometry and the pose a localiser would publish; what the detector reports is
+//! the `detector` module's, the prior map and the association [`super::localiser`]'s
+//! (re-exported here).
 //!
 //! Pure computation from (world, week, seed): the adapters write the result into bags.
 
-use super::world::{Kind, Source, World, CAR_HALF_LENGTH, CAR_HALF_WIDTH};
-use crate::core::LandmarkClass;
+use super::detector::{self, car_side, Segment};
+use super::world::{Route, Source, World, CAR_HALF_LENGTH, CAR_HALF_WIDTH};
 use crate::rng::Rng;
-use nalgebra::Vector2;
+
+pub use super::localiser::{associate, prior_map, Association, MapLandmark, MAP_MIN_DETECTIONS};
 
 /// How the vehicle and its sensors behave (defaults: the demo's).
 #[derive(Debug, Clone, PartialEq)]
@@ -128,53 +129,48 @@ pub struct DriveLog {
 }
 
 /// A feature present in a week.
-struct Feature {
-    position: [f64; 2],
-    detect_p: f64,
-    object: Option<usize>,
+pub(super) struct Feature {
+    pub(super) position: [f64; 2],
+    pub(super) detect_p: f64,
+    pub(super) object: Option<usize>,
 }
 
-/// A line segment that blocks the detector's rays (the road-facing side of a car).
-type Segment = [[f64; 2]; 2];
-
-/// Whether the ray from `a` to `b` crosses `seg` before reaching `b`. With r = b - a,
-/// s = q - p and the 2D cross product u x v = u_x v_y - u_y v_x, the ray a + t r meets the
-/// segment p + u s at t = ((p - a) x s) / (r x s), u = ((p - a) x r) / (r x s).
-fn blocks(a: [f64; 2], b: [f64; 2], seg: &Segment) -> bool {
-    let (a, b) = (Vector2::from(a), Vector2::from(b));
-    let (p, q) = (Vector2::from(seg[0]), Vector2::from(seg[1]));
-    let (r, s) = (b - a, q - p);
-    let denom = r.perp(&s);
-    if denom.abs() < 1e-12 {
-        return false;
-    }
-    let ap = p - a;
-    let t = ap.perp(&s) / denom; // along the ray
-    let u = ap.perp(&r) / denom; // along the segment
-                                 // A feature on the segment itself (a car's own corner) is not hidden by it. hypot, not
-                                 // norm(): the simulated bytes are pinned to its rounding.
-    let len = r.x.hypot(r.y);
-    t > 0.0 && t < 1.0 - 0.2 / len.max(0.2) && (0.0..=1.0).contains(&u)
+/// The week's scene as the detector sees it: the features present, the road-facing sides of
+/// the parked cars, the oncoming traffic, and which way and in which lane the vehicle drives.
+pub(super) struct Scene {
+    pub(super) features: Vec<Feature>,
+    pub(super) parked: Vec<Segment>,
+    /// Oncoming cars: (arc length at t = 0, speed); they drive against us in the other lane.
+    pub(super) traffic: Vec<(f64, f64)>,
+    /// +1 along the route, -1 against it.
+    pub(super) dir: f64,
+    /// The vehicle's lane, metres left of the centreline along the route.
+    pub(super) lane: f64,
 }
 
-fn wrap(a: f64) -> f64 {
+/// The vehicle's per-drive draws, taken together in this order so that the random stream
+/// stays as it was when they were made inline.
+struct Vehicle {
+    /// The week's cruising speed, m/s.
+    v_week: f64,
+    /// Odometry speed scale (1 + its error).
+    scale: f64,
+    /// Gyro bias, rad/s.
+    bias: f64,
+    /// Arc length of the start.
+    start_s: f64,
+}
+
+/// Angle `a` wrapped into [-pi, pi).
+pub(super) fn wrap(a: f64) -> f64 {
     (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI
 }
 
-/// The road-facing side of a car centred at arc length `s`, `lateral` metres left.
-fn car_side(world: &World, s: f64, lateral: f64) -> Segment {
-    let face = lateral - lateral.signum() * CAR_HALF_WIDTH;
-    [
-        world.route.at(s - CAR_HALF_LENGTH).offset(face),
-        world.route.at(s + CAR_HALF_LENGTH).offset(face),
-    ]
-}
-
-/// Simulates the drive of `week`.
+/// Simulates the drive of `week`. The steps share one random stream, so their order (scene,
+/// traffic, vehicle, truth, odometry, localiser, scans) fixes the bytes for a seed.
 pub fn drive(world: &World, week: u32, seed: u64, params: &DriveParams) -> DriveLog {
     let mut rng = Rng::fork(seed, 0xD21F_E000 + week as u64);
     let route = &world.route;
-    let length = route.length();
     // Direction of travel and the lane (on the left of travel, as in Sydney).
     let dir = if params.both_directions && week % 2 == 1 {
         -1.0
@@ -182,8 +178,47 @@ pub fn drive(world: &World, week: u32, seed: u64, params: &DriveParams) -> Drive
         1.0
     };
     let lane = dir * params.lane;
+    let (features, parked) = scene(world, week, &mut rng, params);
+    let traffic = (0..params.oncoming)
+        .map(|_| (rng.range(0.0, route.length()), rng.range(4.0, 8.0)))
+        .collect();
+    let scene = Scene {
+        features,
+        parked,
+        traffic,
+        dir,
+        lane,
+    };
+    let vehicle = Vehicle {
+        v_week: rng.range(4.5, 6.5),
+        scale: 1.0 + rng.gauss(params.odom_sd.2),
+        bias: rng.gauss(params.odom_sd.3),
+        start_s: rng.range(0.0, 10.0),
+    };
+    let truth = true_path(route, &vehicle, dir, lane, &mut rng, params);
+    let odom = odometry(&truth, &vehicle, &mut rng, params);
+    let localiser = localiser_poses(&truth, &mut rng, params);
+    let scans = detector::scans(route, &scene, &truth, &mut rng, params);
+    DriveLog {
+        week,
+        truth,
+        localiser,
+        odom,
+        scans,
+    }
+}
 
-    // The scene of this week.
+/// The features present in `week` and the parked cars' sides. Statics and not-yet-removed
+/// objects stand every week; each parking slot is then taken or not (week 0: exactly the
+/// mapping drive's cars), by the mapping drive's car returning (its corners re-observed,
+/// rarely) or by another car parked anywhere along the bay (corners no map holds).
+fn scene(
+    world: &World,
+    week: u32,
+    rng: &mut Rng,
+    params: &DriveParams,
+) -> (Vec<Feature>, Vec<Segment>) {
+    let route = &world.route;
     let mut features: Vec<Feature> = world
         .objects
         .iter()
@@ -244,19 +279,24 @@ pub fn drive(world: &World, week: u32, seed: u64, params: &DriveParams) -> Drive
             });
         }
     }
-    // Oncoming traffic: (arc length at t = 0, speed); they drive against us in the other lane.
-    let traffic: Vec<(f64, f64)> = (0..params.oncoming)
-        .map(|_| (rng.range(0.0, length), rng.range(4.0, 8.0)))
-        .collect();
+    (features, parked)
+}
 
-    // The vehicle.
-    let v_week = rng.range(4.5, 6.5);
-    let scale = 1.0 + rng.gauss(params.odom_sd.2);
-    let bias = rng.gauss(params.odom_sd.3);
+/// The true poses at `pose_hz` over a lap and 15 m more (so the drive closes its loop): the
+/// speed relaxes towards the week's, slower in curves, with noise; the lateral position
+/// wanders about the lane; the yaw follows the route and the wander's slope.
+fn true_path(
+    route: &Route,
+    vehicle: &Vehicle,
+    dir: f64,
+    lane: f64,
+    rng: &mut Rng,
+    params: &DriveParams,
+) -> Vec<Sample> {
+    let v_week = vehicle.v_week;
     let dt = 1.0 / params.pose_hz;
-    let start_s = rng.range(0.0, 10.0);
-    let total = length + 15.0;
-    let (mut s, mut travelled, mut v, mut wander) = (start_s, 0.0, 0.5 * v_week, 0.0f64);
+    let total = route.length() + 15.0;
+    let (mut s, mut travelled, mut v, mut wander) = (vehicle.start_s, 0.0, 0.5 * v_week, 0.0f64);
     let mut truth = Vec::new();
     let mut prev_lateral = lane;
     let mut step = 0usize;
@@ -288,8 +328,18 @@ pub fn drive(world: &World, week: u32, seed: u64, params: &DriveParams) -> Drive
         travelled += v * dt;
         step += 1;
     }
+    truth
+}
 
-    // Odometry from the true increments, with its errors.
+/// Wheel odometry from the true increments, with the drive's scale error and gyro bias and
+/// white noise on both, dead-reckoned in its own frame from the origin.
+fn odometry(
+    truth: &[Sample],
+    vehicle: &Vehicle,
+    rng: &mut Rng,
+    params: &DriveParams,
+) -> Vec<OdomSample> {
+    let dt = 1.0 / params.pose_hz;
     let mut odom = Vec::with_capacity(truth.len());
     let mut o = Sample {
         t: 0.0,
@@ -304,8 +354,8 @@ pub fn drive(world: &World, week: u32, seed: u64, params: &DriveParams) -> Drive
         } else {
             (0.0, 0.0)
         };
-        let vm = v_true * scale + rng.gauss(params.odom_sd.0);
-        let wm = w_true + bias + rng.gauss(params.odom_sd.1);
+        let vm = v_true * vehicle.scale + rng.gauss(params.odom_sd.0);
+        let wm = w_true + vehicle.bias + rng.gauss(params.odom_sd.1);
         o.t = truth[i].t;
         odom.push(OdomSample {
             pose: o,
@@ -316,7 +366,13 @@ pub fn drive(world: &World, week: u32, seed: u64, params: &DriveParams) -> Drive
         o.y += vm * dt * o.yaw.sin();
         o.yaw = wrap(o.yaw + wm * dt);
     }
-    let localiser = truth
+    odom
+}
+
+/// What the localiser publishes: the truth with white position and heading noise (a
+/// well-converged localiser on a good map).
+fn localiser_poses(truth: &[Sample], rng: &mut Rng, params: &DriveParams) -> Vec<Sample> {
+    truth
         .iter()
         .map(|p| Sample {
             t: p.t,
@@ -324,197 +380,13 @@ pub fn drive(world: &World, week: u32, seed: u64, params: &DriveParams) -> Drive
             y: p.y + rng.gauss(params.localiser_sd.0),
             yaw: wrap(p.yaw + rng.gauss(params.localiser_sd.1)),
         })
-        .collect();
-
-    // Scans.
-    let bearing_sd = params.bearing_sd_deg.to_radians();
-    let mut scans = Vec::new();
-    for (i, pose) in truth
-        .iter()
-        .enumerate()
-        .step_by(params.poses_per_scan.max(1))
-    {
-        let me = [pose.x, pose.y];
-        let mut blockers: Vec<Segment> = parked
-            .iter()
-            .filter(|seg| (seg[0][0] - me[0]).hypot(seg[0][1] - me[1]) < params.range_max + 6.0)
-            .copied()
-            .collect();
-        for &(s0, speed) in &traffic {
-            let s_car = s0 - dir * speed * pose.t;
-            let c = route.at(s_car).offset(-lane);
-            if (c[0] - me[0]).hypot(c[1] - me[1]) < params.range_max + 6.0 {
-                blockers.push([
-                    route
-                        .at(s_car - CAR_HALF_LENGTH)
-                        .offset(-lane + dir * CAR_HALF_WIDTH),
-                    route
-                        .at(s_car + CAR_HALF_LENGTH)
-                        .offset(-lane + dir * CAR_HALF_WIDTH),
-                ]);
-            }
-        }
-        let mut detections = Vec::new();
-        for f in &features {
-            let (dx, dy) = (f.position[0] - me[0], f.position[1] - me[1]);
-            let r = dx.hypot(dy);
-            if r > params.range_max || r < params.range_min {
-                continue;
-            }
-            // Fewer returns on a far feature: the detection rate falls off with range.
-            let p = f.detect_p * (1.0 - 0.4 * (r / params.range_max).powi(2));
-            if !rng.chance(p) {
-                continue;
-            }
-            if blockers.iter().any(|seg| blocks(me, f.position, seg)) {
-                continue;
-            }
-            detections.push(Detection {
-                range: r + rng.gauss(params.range_sd),
-                bearing: wrap(dy.atan2(dx) - pose.yaw + rng.gauss(bearing_sd)),
-                object: f.object,
-            });
-        }
-        // Clutter: a Poisson-ish count of spurious returns within 20 m.
-        let mut k = 0;
-        while rng.chance(params.clutter_per_scan / (1.0 + params.clutter_per_scan)) && k < 5 {
-            detections.push(Detection {
-                range: rng.range(2.0, 20.0),
-                bearing: rng.range(-std::f64::consts::PI, std::f64::consts::PI),
-                object: None,
-            });
-            k += 1;
-        }
-        scans.push(ScanSample {
-            t: pose.t,
-            pose_index: i,
-            detections,
-        });
-    }
-    DriveLog {
-        week,
-        truth,
-        localiser,
-        odom,
-        scans,
-    }
-}
-
-/// A landmark of the prior map, with its ground truth.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct MapLandmark {
-    /// The id matches refer to.
-    pub id: u64,
-    /// The world object it was mapped from.
-    pub object: usize,
-    /// Pole or corner.
-    pub class: LandmarkClass,
-    /// Mapped position (the object's, with the mapping error).
-    pub position: [f64; 2],
-    /// Ground-truth kind.
-    pub kind: Kind,
-    /// Construction week of a removed landmark.
-    pub removed_week: Option<u32>,
-}
-
-/// Detections an object needs in the mapping drive to enter the prior map (a SLAM front end
-/// confirms a feature before mapping it).
-pub const MAP_MIN_DETECTIONS: usize = 3;
-
-/// The prior map as a SLAM run over the mapping drive would build it: every object detected
-/// at least [`MAP_MIN_DETECTIONS`] times, transients included, with 5 cm of mapping error.
-/// Ids are 1000 .. 1000 + n in a seeded random order, and the map is listed by id, so that
-/// neither an id nor a position in the map says anything about a landmark's kind (rankings
-/// break score ties by id).
-pub fn prior_map(world: &World, mapping: &DriveLog, seed: u64) -> Vec<MapLandmark> {
-    let mut rng = Rng::fork(seed, 0x3A90_0001);
-    let mut counts = vec![0usize; world.objects.len()];
-    for scan in &mapping.scans {
-        for d in &scan.detections {
-            if let Some(o) = d.object {
-                counts[o] += 1;
-            }
-        }
-    }
-    let mut map = Vec::new();
-    for o in &world.objects {
-        let noise = [rng.gauss(0.05), rng.gauss(0.05)];
-        if counts[o.index] < MAP_MIN_DETECTIONS {
-            continue;
-        }
-        map.push(MapLandmark {
-            id: 0,
-            object: o.index,
-            class: o.class(),
-            position: [o.position[0] + noise[0], o.position[1] + noise[1]],
-            kind: o.kind,
-            removed_week: o.removed_week,
-        });
-    }
-    // A Fisher-Yates shuffle of the ids, from its own stream.
-    let mut ids: Vec<u64> = (0..map.len() as u64).map(|i| 1000 + i).collect();
-    let mut shuffle = Rng::fork(seed, 0x3A90_0002);
-    for i in (1..ids.len()).rev() {
-        let j = (shuffle.next_u64() % (i as u64 + 1)) as usize;
-        ids.swap(i, j);
-    }
-    for (m, id) in map.iter_mut().zip(ids) {
-        m.id = id;
-    }
-    map.sort_by_key(|m| m.id);
-    map
-}
-
-/// One detection associated with a map landmark: (landmark index in the map, detection).
-pub type Association = (usize, Detection);
-
-/// The localiser's data association: each detection, placed in the map frame with the
-/// localiser's pose, goes to the nearest landmark within the gate; a landmark takes at most
-/// one detection per scan (the nearest). Detections of things the map does not hold match
-/// nothing unless they happen to fall within the gate of a landmark.
-pub fn associate(
-    map: &[MapLandmark],
-    pose: &Sample,
-    scan: &ScanSample,
-    gate: f64,
-    range_max: f64,
-) -> Vec<Association> {
-    let near: Vec<usize> = (0..map.len())
-        .filter(|&i| {
-            let p = map[i].position;
-            (p[0] - pose.x).hypot(p[1] - pose.y) <= range_max + gate
-        })
-        .collect();
-    let mut candidates: Vec<(f64, usize, usize)> = Vec::new();
-    for (k, d) in scan.detections.iter().enumerate() {
-        let a = pose.yaw + d.bearing;
-        let (x, y) = (pose.x + d.range * a.cos(), pose.y + d.range * a.sin());
-        let best = near
-            .iter()
-            .map(|&i| ((map[i].position[0] - x).hypot(map[i].position[1] - y), i))
-            .min_by(|a, b| a.0.total_cmp(&b.0));
-        if let Some((dist, i)) = best {
-            if dist <= gate {
-                candidates.push((dist, i, k));
-            }
-        }
-    }
-    candidates.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-    let mut taken = vec![false; map.len()];
-    let mut out: Vec<Association> = Vec::new();
-    for (_, i, k) in candidates {
-        if !taken[i] {
-            taken[i] = true;
-            out.push((i, scan.detections[k]));
-        }
-    }
-    out.sort_by_key(|a| a.0);
-    out
+        .collect()
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::sim::world::Kind;
     use crate::sim::world::WorldParams;
 
     #[test]
@@ -625,50 +497,5 @@ mod tests {
         };
         assert!(mean_cos(2) > 0.95);
         assert!(mean_cos(3) < -0.95);
-    }
-
-    #[test]
-    fn a_car_hides_what_is_behind_it() {
-        let seg: Segment = [[5.0, -1.0], [5.0, 1.0]];
-        assert!(blocks([0.0, 0.0], [10.0, 0.0], &seg));
-        assert!(!blocks([0.0, 0.0], [10.0, 5.0], &seg));
-        assert!(!blocks([0.0, 0.0], [4.0, 0.0], &seg));
-        // Its own corner is not hidden.
-        assert!(!blocks([0.0, 0.0], [5.0, 1.0], &seg));
-    }
-
-    #[test]
-    fn association_takes_the_nearest_within_the_gate() {
-        let lm = |id, x, y| MapLandmark {
-            id,
-            object: 0,
-            class: LandmarkClass::Pole,
-            position: [x, y],
-            kind: Kind::Static,
-            removed_week: None,
-        };
-        let map = [lm(1, 10.0, 0.0), lm(2, 10.0, 0.8), lm(3, 0.0, 10.0)];
-        let pose = Sample {
-            t: 0.0,
-            x: 0.0,
-            y: 0.0,
-            yaw: 0.0,
-        };
-        let det = |range: f64, bearing: f64| Detection {
-            range,
-            bearing,
-            object: None,
-        };
-        let scan = ScanSample {
-            t: 0.0,
-            pose_index: 0,
-            detections: vec![det(10.0, 0.01), det(10.0, 0.0), det(5.0, 1.0)],
-        };
-        let a = associate(&map, &pose, &scan, 0.5, 30.0);
-        // Both near detections go for landmark 0; the exact one wins; landmark 1 is 0.8 m
-        // away from both (outside the gate); the third matches nothing.
-        assert_eq!(a.len(), 1);
-        assert_eq!(a[0].0, 0);
-        assert_eq!(a[0].1.bearing, 0.0);
     }
 }

@@ -7,7 +7,9 @@
 //! its data association), seeded by [`crate::rng`]. Writing bags is the CLI's job
 //! (`map_scorer simulate`).
 
+mod detector;
 pub mod drive;
+pub mod localiser;
 pub mod world;
 
 pub use drive::{associate, DriveLog, DriveParams, MapLandmark};

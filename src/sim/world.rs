@@ -318,144 +318,31 @@ pub struct World {
 }
 
 impl World {
-    /// Generates the campus for `seed`.
+    /// Generates the campus for `seed`: furnishes each stretch, marks the construction site,
+    /// parks the mapping drive's cars and places its pedestrians and ghosts, in that order
+    /// (the order of the random draws, which fixes the world for a seed).
     pub fn generate(seed: u64, params: WorldParams) -> World {
         let route = Route::campus();
-        let mut rng = Rng::fork(seed, 0x5EED_0001);
         let length = route.length();
-        let mut objects: Vec<Object> = Vec::new();
-        let mut slots = Vec::new();
-        let push = |objects: &mut Vec<Object>,
-                    kind: Kind,
-                    source: Source,
-                    position: [f64; 2],
-                    detect_p: f64,
-                    slot: Option<usize>| {
-            let index = objects.len();
-            objects.push(Object {
-                index,
-                kind,
-                source,
-                position,
-                detect_p,
-                removed_week: None,
-                slot,
-            });
+        let mut layout = Layout {
+            route: &route,
+            rng: Rng::fork(seed, 0x5EED_0001),
+            objects: Vec::new(),
+            slots: Vec::new(),
         };
         for (f0, f1, density) in STRETCHES {
             let (s0, s1) = (f0 * length, f1 * length);
             match density {
-                Density::Dense => {
-                    for side in [-1.0, 1.0] {
-                        let mut s = s0 + rng.range(0.0, 4.0);
-                        while s < s1 {
-                            let p = route.at(s).offset(side * rng.range(9.0, 16.0));
-                            let dp = rng.range(0.75, 0.95);
-                            push(&mut objects, Kind::Static, Source::Corner, p, dp, None);
-                            s += rng.range(5.0, 9.0);
-                        }
-                        let mut s = s0 + rng.range(0.0, 6.0);
-                        while s < s1 {
-                            let p = route.at(s).offset(side * rng.range(5.0, 6.5));
-                            let dp = rng.range(0.7, 0.95);
-                            push(&mut objects, Kind::Static, Source::Pole, p, dp, None);
-                            s += rng.range(9.0, 15.0);
-                        }
-                    }
-                    // Parking on the left (between the lane and the poles).
-                    let mut s = s0 + 5.0;
-                    while s + 5.0 < s1 {
-                        slots.push(Slot { s, lateral: 4.1 });
-                        s += 6.5;
-                    }
-                }
-                Density::Medium => {
-                    for side in [-1.0, 1.0] {
-                        let mut s = s0 + rng.range(0.0, 8.0);
-                        while s < s1 {
-                            let p = route.at(s).offset(side * rng.range(5.0, 7.0));
-                            let dp = rng.range(0.7, 0.95);
-                            push(&mut objects, Kind::Static, Source::Pole, p, dp, None);
-                            s += rng.range(12.0, 20.0);
-                        }
-                    }
-                    let mut s = s0 + 5.0;
-                    while s + 5.0 < s1 {
-                        slots.push(Slot { s, lateral: -4.1 });
-                        s += 6.5;
-                    }
-                }
-                Density::Sparse => {
-                    let mut s = s0 + rng.range(5.0, 15.0);
-                    let mut side = if rng.chance(0.5) { 1.0 } else { -1.0 };
-                    while s < s1 - 5.0 {
-                        let p = route.at(s).offset(side * rng.range(5.0, 7.0));
-                        let dp = rng.range(0.8, 0.95);
-                        push(&mut objects, Kind::Static, Source::Pole, p, dp, None);
-                        s += rng.range(38.0, 52.0);
-                        side = -side;
-                    }
-                }
+                Density::Dense => layout.dense(s0, s1),
+                Density::Medium => layout.medium(s0, s1),
+                Density::Sparse => layout.sparse(s0, s1),
             }
         }
-        // Construction: the poles on the left of the medium stretch and the corners of one
-        // building front (the first 35 m of the last dense stretch, right side) go.
-        let (m0, m1) = (STRETCHES[2].0 * length, STRETCHES[2].1 * length);
-        let (b0, b1) = (STRETCHES[4].0 * length, STRETCHES[4].0 * length + 35.0);
-        for o in objects.iter_mut() {
-            let (s, lateral) = project(&route, o.position);
-            let in_site = (o.source == Source::Pole && lateral > 0.0 && s > m0 && s < m1)
-                || (o.source == Source::Corner && lateral < 0.0 && s > b0 && s < b1);
-            if in_site {
-                o.kind = Kind::Removed;
-                o.removed_week = Some(params.construction_week);
-            }
-        }
-        // The cars parked during the mapping drive: two corners each face the road.
-        let mut week0_cars = Vec::new();
-        for (i, slot) in slots.iter().enumerate() {
-            if !rng.chance(params.parking_occupancy) {
-                continue;
-            }
-            week0_cars.push(i);
-            for end in [-CAR_HALF_LENGTH, CAR_HALF_LENGTH] {
-                let p = route
-                    .at(slot.s + end)
-                    .offset(slot.lateral - slot.lateral.signum() * CAR_HALF_WIDTH);
-                let dp = rng.range(0.5, 0.8);
-                push(
-                    &mut objects,
-                    Kind::Transient,
-                    Source::ParkedCar,
-                    p,
-                    dp,
-                    Some(i),
-                );
-            }
-        }
-        for _ in 0..params.pedestrians {
-            let side = if rng.chance(0.5) { 1.0 } else { -1.0 };
-            let p = route
-                .at(rng.range(0.0, length))
-                .offset(side * rng.range(5.5, 8.0));
-            let dp = rng.range(0.5, 0.8);
-            push(
-                &mut objects,
-                Kind::Transient,
-                Source::Pedestrian,
-                p,
-                dp,
-                None,
-            );
-        }
-        for _ in 0..params.ghosts {
-            let side = if rng.chance(0.5) { 1.0 } else { -1.0 };
-            let p = route
-                .at(rng.range(0.0, length))
-                .offset(side * rng.range(0.0, 18.0));
-            let dp = rng.range(0.3, 0.6);
-            push(&mut objects, Kind::Transient, Source::Ghost, p, dp, None);
-        }
+        layout.construction_site(params.construction_week);
+        let week0_cars = layout.week0_cars(params.parking_occupancy);
+        layout.pedestrians(params.pedestrians);
+        layout.ghosts(params.ghosts);
+        let Layout { objects, slots, .. } = layout;
         World {
             route,
             objects,
@@ -471,6 +358,168 @@ impl World {
             Kind::Static => true,
             Kind::Removed => week < object.removed_week.unwrap_or(u32::MAX),
             Kind::Transient => week == 0,
+        }
+    }
+}
+
+/// A world being laid out: the objects and slots so far and the one random stream they are
+/// drawn from.
+struct Layout<'r> {
+    route: &'r Route,
+    rng: Rng,
+    objects: Vec<Object>,
+    slots: Vec<Slot>,
+}
+
+impl Layout<'_> {
+    /// Adds an object (not removed: [`Layout::construction_site`] decides that later).
+    fn push(
+        &mut self,
+        kind: Kind,
+        source: Source,
+        position: [f64; 2],
+        detect_p: f64,
+        slot: Option<usize>,
+    ) {
+        let index = self.objects.len();
+        self.objects.push(Object {
+            index,
+            kind,
+            source,
+            position,
+            detect_p,
+            removed_week: None,
+            slot,
+        });
+    }
+
+    /// Building fronts on both sides of `s0 .. s1`: corners 5-9 m apart, poles 9-15 m, and
+    /// parking on the left, so that this stretch is where landmarks crowd (high Cr_n).
+    fn dense(&mut self, s0: f64, s1: f64) {
+        let route = self.route;
+        for side in [-1.0, 1.0] {
+            let mut s = s0 + self.rng.range(0.0, 4.0);
+            while s < s1 {
+                let p = route.at(s).offset(side * self.rng.range(9.0, 16.0));
+                let dp = self.rng.range(0.75, 0.95);
+                self.push(Kind::Static, Source::Corner, p, dp, None);
+                s += self.rng.range(5.0, 9.0);
+            }
+            let mut s = s0 + self.rng.range(0.0, 6.0);
+            while s < s1 {
+                let p = route.at(s).offset(side * self.rng.range(5.0, 6.5));
+                let dp = self.rng.range(0.7, 0.95);
+                self.push(Kind::Static, Source::Pole, p, dp, None);
+                s += self.rng.range(9.0, 15.0);
+            }
+        }
+        // Parking on the left (between the lane and the poles).
+        let mut s = s0 + 5.0;
+        while s + 5.0 < s1 {
+            self.slots.push(Slot { s, lateral: 4.1 });
+            s += 6.5;
+        }
+    }
+
+    /// Poles on both sides of `s0 .. s1`, 12-20 m apart, and parking on the right: between
+    /// the dense and the sparse stretches.
+    fn medium(&mut self, s0: f64, s1: f64) {
+        let route = self.route;
+        for side in [-1.0, 1.0] {
+            let mut s = s0 + self.rng.range(0.0, 8.0);
+            while s < s1 {
+                let p = route.at(s).offset(side * self.rng.range(5.0, 7.0));
+                let dp = self.rng.range(0.7, 0.95);
+                self.push(Kind::Static, Source::Pole, p, dp, None);
+                s += self.rng.range(12.0, 20.0);
+            }
+        }
+        let mut s = s0 + 5.0;
+        while s + 5.0 < s1 {
+            self.slots.push(Slot { s, lateral: -4.1 });
+            s += 6.5;
+        }
+    }
+
+    /// A pole every 38-52 m along `s0 .. s1`, alternating sides: where the localiser has
+    /// little to hold on to, so that pruning here shows in the evaluation.
+    fn sparse(&mut self, s0: f64, s1: f64) {
+        let route = self.route;
+        let mut s = s0 + self.rng.range(5.0, 15.0);
+        let mut side = if self.rng.chance(0.5) { 1.0 } else { -1.0 };
+        while s < s1 - 5.0 {
+            let p = route.at(s).offset(side * self.rng.range(5.0, 7.0));
+            let dp = self.rng.range(0.8, 0.95);
+            self.push(Kind::Static, Source::Pole, p, dp, None);
+            s += self.rng.range(38.0, 52.0);
+            side = -side;
+        }
+    }
+
+    /// Construction: the poles on the left of the medium stretch and the corners of one
+    /// building front (the first 35 m of the last dense stretch, right side) go from
+    /// `week` on. No random draws: the site is fixed by the layout.
+    fn construction_site(&mut self, week: u32) {
+        let length = self.route.length();
+        let (m0, m1) = (STRETCHES[2].0 * length, STRETCHES[2].1 * length);
+        let (b0, b1) = (STRETCHES[4].0 * length, STRETCHES[4].0 * length + 35.0);
+        for o in self.objects.iter_mut() {
+            let (s, lateral) = project(self.route, o.position);
+            let in_site = (o.source == Source::Pole && lateral > 0.0 && s > m0 && s < m1)
+                || (o.source == Source::Corner && lateral < 0.0 && s > b0 && s < b1);
+            if in_site {
+                o.kind = Kind::Removed;
+                o.removed_week = Some(week);
+            }
+        }
+    }
+
+    /// The cars parked during the mapping drive, each slot taken with probability
+    /// `occupancy`: two corners each face the road and become transient objects. Returns
+    /// the slots taken.
+    fn week0_cars(&mut self, occupancy: f64) -> Vec<usize> {
+        let route = self.route;
+        let mut week0_cars = Vec::new();
+        for i in 0..self.slots.len() {
+            let slot = self.slots[i];
+            if !self.rng.chance(occupancy) {
+                continue;
+            }
+            week0_cars.push(i);
+            for end in [-CAR_HALF_LENGTH, CAR_HALF_LENGTH] {
+                let p = route
+                    .at(slot.s + end)
+                    .offset(slot.lateral - slot.lateral.signum() * CAR_HALF_WIDTH);
+                let dp = self.rng.range(0.5, 0.8);
+                self.push(Kind::Transient, Source::ParkedCar, p, dp, Some(i));
+            }
+        }
+        week0_cars
+    }
+
+    /// `n` pedestrians standing 5.5-8 m either side of the road during the mapping drive.
+    fn pedestrians(&mut self, n: usize) {
+        let route = self.route;
+        for _ in 0..n {
+            let side = if self.rng.chance(0.5) { 1.0 } else { -1.0 };
+            let p = route
+                .at(self.rng.range(0.0, route.length()))
+                .offset(side * self.rng.range(5.5, 8.0));
+            let dp = self.rng.range(0.5, 0.8);
+            self.push(Kind::Transient, Source::Pedestrian, p, dp, None);
+        }
+    }
+
+    /// `n` mistaken detections of the mapping drive, anywhere up to 18 m from the road.
+    fn ghosts(&mut self, n: usize) {
+        let route = self.route;
+        for _ in 0..n {
+            let side = if self.rng.chance(0.5) { 1.0 } else { -1.0 };
+            let p = route
+                .at(self.rng.range(0.0, route.length()))
+                .offset(side * self.rng.range(0.0, 18.0));
+            let dp = self.rng.range(0.3, 0.6);
+            self.push(Kind::Transient, Source::Ghost, p, dp, None);
         }
     }
 }

@@ -1,0 +1,160 @@
+//! The localiser's side of the simulation: the prior map a SLAM run over the mapping drive
+//! would build, and the localiser's gated nearest-neighbour association of each scan's
+//! detections with that map.
+
+use super::drive::{Detection, DriveLog, Sample, ScanSample};
+use super::world::{Kind, World};
+use crate::core::LandmarkClass;
+use crate::rng::Rng;
+
+/// A landmark of the prior map, with its ground truth.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MapLandmark {
+    /// The id matches refer to.
+    pub id: u64,
+    /// The world object it was mapped from.
+    pub object: usize,
+    /// Pole or corner.
+    pub class: LandmarkClass,
+    /// Mapped position (the object's, with the mapping error).
+    pub position: [f64; 2],
+    /// Ground-truth kind.
+    pub kind: Kind,
+    /// Construction week of a removed landmark.
+    pub removed_week: Option<u32>,
+}
+
+/// Detections an object needs in the mapping drive to enter the prior map (a SLAM front end
+/// confirms a feature before mapping it).
+pub const MAP_MIN_DETECTIONS: usize = 3;
+
+/// The prior map as a SLAM run over the mapping drive would build it: every object detected
+/// at least [`MAP_MIN_DETECTIONS`] times, transients included, with 5 cm of mapping error.
+/// Ids are 1000 .. 1000 + n in a seeded random order, and the map is listed by id, so that
+/// neither an id nor a position in the map says anything about a landmark's kind (rankings
+/// break score ties by id).
+pub fn prior_map(world: &World, mapping: &DriveLog, seed: u64) -> Vec<MapLandmark> {
+    let mut rng = Rng::fork(seed, 0x3A90_0001);
+    let mut counts = vec![0usize; world.objects.len()];
+    for scan in &mapping.scans {
+        for d in &scan.detections {
+            if let Some(o) = d.object {
+                counts[o] += 1;
+            }
+        }
+    }
+    let mut map = Vec::new();
+    for o in &world.objects {
+        let noise = [rng.gauss(0.05), rng.gauss(0.05)];
+        if counts[o.index] < MAP_MIN_DETECTIONS {
+            continue;
+        }
+        map.push(MapLandmark {
+            id: 0,
+            object: o.index,
+            class: o.class(),
+            position: [o.position[0] + noise[0], o.position[1] + noise[1]],
+            kind: o.kind,
+            removed_week: o.removed_week,
+        });
+    }
+    // A Fisher-Yates shuffle of the ids, from its own stream.
+    let mut ids: Vec<u64> = (0..map.len() as u64).map(|i| 1000 + i).collect();
+    let mut shuffle = Rng::fork(seed, 0x3A90_0002);
+    for i in (1..ids.len()).rev() {
+        let j = (shuffle.next_u64() % (i as u64 + 1)) as usize;
+        ids.swap(i, j);
+    }
+    for (m, id) in map.iter_mut().zip(ids) {
+        m.id = id;
+    }
+    map.sort_by_key(|m| m.id);
+    map
+}
+
+/// One detection associated with a map landmark: (landmark index in the map, detection).
+pub type Association = (usize, Detection);
+
+/// The localiser's data association: each detection, placed in the map frame with the
+/// localiser's pose, goes to the nearest landmark within the gate; a landmark takes at most
+/// one detection per scan (the nearest). Detections of things the map does not hold match
+/// nothing unless they happen to fall within the gate of a landmark.
+pub fn associate(
+    map: &[MapLandmark],
+    pose: &Sample,
+    scan: &ScanSample,
+    gate: f64,
+    range_max: f64,
+) -> Vec<Association> {
+    let near: Vec<usize> = (0..map.len())
+        .filter(|&i| {
+            let p = map[i].position;
+            (p[0] - pose.x).hypot(p[1] - pose.y) <= range_max + gate
+        })
+        .collect();
+    let mut candidates: Vec<(f64, usize, usize)> = Vec::new();
+    for (k, d) in scan.detections.iter().enumerate() {
+        let a = pose.yaw + d.bearing;
+        let (x, y) = (pose.x + d.range * a.cos(), pose.y + d.range * a.sin());
+        let best = near
+            .iter()
+            .map(|&i| ((map[i].position[0] - x).hypot(map[i].position[1] - y), i))
+            .min_by(|a, b| a.0.total_cmp(&b.0));
+        if let Some((dist, i)) = best {
+            if dist <= gate {
+                candidates.push((dist, i, k));
+            }
+        }
+    }
+    candidates.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    let mut taken = vec![false; map.len()];
+    let mut out: Vec<Association> = Vec::new();
+    for (_, i, k) in candidates {
+        if !taken[i] {
+            taken[i] = true;
+            out.push((i, scan.detections[k]));
+        }
+    }
+    out.sort_by_key(|a| a.0);
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn association_takes_the_nearest_within_the_gate() {
+        let lm = |id, x, y| MapLandmark {
+            id,
+            object: 0,
+            class: LandmarkClass::Pole,
+            position: [x, y],
+            kind: Kind::Static,
+            removed_week: None,
+        };
+        let map = [lm(1, 10.0, 0.0), lm(2, 10.0, 0.8), lm(3, 0.0, 10.0)];
+        let pose = Sample {
+            t: 0.0,
+            x: 0.0,
+            y: 0.0,
+            yaw: 0.0,
+        };
+        let det = |range: f64, bearing: f64| Detection {
+            range,
+            bearing,
+            object: None,
+        };
+        let scan = ScanSample {
+            t: 0.0,
+            pose_index: 0,
+            detections: vec![det(10.0, 0.01), det(10.0, 0.0), det(5.0, 1.0)],
+        };
+        let a = associate(&map, &pose, &scan, 0.5, 30.0);
+        // Both near detections go for landmark 0; the exact one wins; landmark 1 is 0.8 m
+        // away from both (outside the gate); the third matches nothing.
+        assert_eq!(a.len(), 1);
+        assert_eq!(a[0].0, 0);
+        assert_eq!(a[0].1.bearing, 0.0);
+    }
+}
