@@ -68,14 +68,52 @@ pub enum ReadError {
 /// an error, which is passed back as [`ReadError::Rejected`].
 pub fn read_file(
     path: &Path,
-    mut on_message: impl FnMut(&ChannelInfo, u64, &[u8]) -> Result<(), String>,
+    on_message: impl FnMut(&ChannelInfo, u64, &[u8]) -> Result<(), String>,
 ) -> Result<FileReport, ReadError> {
+    let map = map_mcap(path)?;
+    let mut pass = Pass {
+        report: FileReport {
+            path: path.to_path_buf(),
+            ..Default::default()
+        },
+        schemas: HashMap::new(),
+        channels: summary_channels(&map),
+        counting_lost: false,
+        on_message,
+    };
+    let reader =
+        LinearReader::new_with_options(&map, Options::IgnoreEndMagic.into()).map_err(|e| {
+            ReadError::Io {
+                path: path.to_path_buf(),
+                source: std::io::Error::other(e),
+            }
+        })?;
+    for record in reader {
+        match record {
+            Ok(record) => {
+                if !pass.record(record)? {
+                    break;
+                }
+            }
+            // The cut: everything before it has been delivered.
+            Err(e) => {
+                pass.report.cut_short = Some(e.to_string());
+                break;
+            }
+        }
+    }
+    Ok(pass.report)
+}
+
+/// Maps the file at `path` and checks its MCAP magic, so that a file that is no bag at all is
+/// refused up front rather than read as one cut short at its first byte.
+fn map_mcap(path: &Path) -> Result<memmap2::Mmap, ReadError> {
     let io = |source| ReadError::Io {
         path: path.to_path_buf(),
         source,
     };
     let file = std::fs::File::open(path).map_err(io)?;
-    // SAFETY: the map is read-only and lives only inside this function; a bag file changed
+    // SAFETY: the map is read-only and lives only inside `read_file`; a bag file changed
     // underneath us by another process would give garbage records, which read as damage.
     let map = unsafe { memmap2::Mmap::map(&file) }.map_err(io)?;
     if map.len() < mcap::MAGIC.len() || map[..mcap::MAGIC.len()] != *mcap::MAGIC {
@@ -83,15 +121,15 @@ pub fn read_file(
             path: path.to_path_buf(),
         });
     }
-    let mut report = FileReport {
-        path: path.to_path_buf(),
-        ..Default::default()
-    };
-    let mut schemas: HashMap<u16, String> = HashMap::new();
-    let mut channels: HashMap<u16, Arc<ChannelInfo>> = HashMap::new();
-    // The summary, when the file has one, declares every channel up front: messages after a
-    // corrupt chunk that declared their channel are still placed.
-    if let Ok(Some(summary)) = mcap::Summary::read(&map) {
+    Ok(map)
+}
+
+/// The channels the summary declares, when the file has one (none when it is cut short or
+/// was written without). Declaring every channel up front means messages after a corrupt
+/// chunk that declared their channel are still placed.
+fn summary_channels(map: &[u8]) -> HashMap<u16, Arc<ChannelInfo>> {
+    let mut channels = HashMap::new();
+    if let Ok(Some(summary)) = mcap::Summary::read(map) {
         for (id, channel) in &summary.channels {
             channels.insert(
                 *id,
@@ -107,100 +145,97 @@ pub fn read_file(
             );
         }
     }
-    let reader =
-        LinearReader::new_with_options(&map, Options::IgnoreEndMagic.into()).map_err(|e| {
-            ReadError::Io {
-                path: path.to_path_buf(),
-                source: std::io::Error::other(e),
-            }
-        })?;
-    // After a corrupt chunk, the message indexes that follow it count what was lost.
-    let mut counting_lost = false;
-    let mut deliver = |report: &mut FileReport,
-                       channels: &HashMap<u16, Arc<ChannelInfo>>,
-                       channel_id: u16,
-                       log_time: u64,
-                       data: &[u8]|
-     -> Result<(), ReadError> {
-        match channels.get(&channel_id) {
-            Some(channel) => {
-                on_message(channel, log_time, data).map_err(ReadError::Rejected)?;
-                report.messages += 1;
-            }
-            None => report.orphan_messages += 1,
-        }
-        Ok(())
-    };
-    for record in reader {
-        let record = match record {
-            Ok(r) => r,
-            Err(e) => {
-                report.cut_short = Some(e.to_string());
-                break;
-            }
-        };
+    channels
+}
+
+/// One linear pass over a file: what it has declared so far, what it found, and where the
+/// messages go.
+struct Pass<F> {
+    report: FileReport,
+    schemas: HashMap<u16, String>,
+    channels: HashMap<u16, Arc<ChannelInfo>>,
+    /// Set by a corrupt chunk, so that the message indexes that follow it count what was
+    /// lost; any other record but a message index ends them.
+    counting_lost: bool,
+    on_message: F,
+}
+
+impl<F: FnMut(&ChannelInfo, u64, &[u8]) -> Result<(), String>> Pass<F> {
+    /// Handles one top-level record; false at the end of the data section (the summary that
+    /// follows holds no messages).
+    fn record(&mut self, record: Record) -> Result<bool, ReadError> {
         match record {
             Record::Chunk { header, data } => {
-                counting_lost = false;
+                self.counting_lost = false;
                 // Decompress and check the whole chunk before trusting any of it.
                 let records: Result<Vec<Record>, String> = ChunkReader::new(header, &data)
                     .map_err(|e| e.to_string())
                     .and_then(|r| r.collect::<Result<Vec<_>, _>>().map_err(|e| e.to_string()));
                 match records {
                     Err(_) => {
-                        report.corrupt_chunks += 1;
-                        counting_lost = true;
+                        self.report.corrupt_chunks += 1;
+                        self.counting_lost = true;
                     }
                     Ok(records) => {
                         for inner in records {
-                            match inner {
-                                Record::Schema { header, .. } => {
-                                    schemas.insert(header.id, header.name);
-                                }
-                                Record::Channel(c) => {
-                                    declare(&mut channels, &schemas, c);
-                                }
-                                Record::Message { header, data } => deliver(
-                                    &mut report,
-                                    &channels,
-                                    header.channel_id,
-                                    header.log_time,
-                                    &data,
-                                )?,
-                                _ => {}
-                            }
+                            self.chunk_record(inner)?;
                         }
                     }
                 }
             }
-            Record::MessageIndex(index) if counting_lost => {
-                report.lost_messages += index.records.len() as u64;
+            Record::MessageIndex(index) if self.counting_lost => {
+                self.report.lost_messages += index.records.len() as u64;
             }
             Record::Schema { header, .. } => {
-                counting_lost = false;
-                schemas.insert(header.id, header.name);
+                self.counting_lost = false;
+                self.schemas.insert(header.id, header.name);
             }
             Record::Channel(c) => {
-                counting_lost = false;
-                declare(&mut channels, &schemas, c);
+                self.counting_lost = false;
+                declare(&mut self.channels, &self.schemas, c);
             }
             Record::Message { header, data } => {
-                counting_lost = false;
-                deliver(
-                    &mut report,
-                    &channels,
-                    header.channel_id,
-                    header.log_time,
-                    &data,
-                )?
+                self.counting_lost = false;
+                self.deliver(header.channel_id, header.log_time, &data)?
             }
-            Record::DataEnd(_) => break,
+            Record::DataEnd(_) => return Ok(false),
             _ => {}
         }
+        Ok(true)
     }
-    Ok(report)
+
+    /// Handles one record of a chunk that decompressed and passed its CRC. Unlike a
+    /// top-level record it leaves the lost-message count alone: the chunk itself ended it.
+    fn chunk_record(&mut self, record: Record) -> Result<(), ReadError> {
+        match record {
+            Record::Schema { header, .. } => {
+                self.schemas.insert(header.id, header.name);
+            }
+            Record::Channel(c) => declare(&mut self.channels, &self.schemas, c),
+            Record::Message { header, data } => {
+                self.deliver(header.channel_id, header.log_time, &data)?
+            }
+            _ => {}
+        }
+        Ok(())
+    }
+
+    /// Hands a message of a declared channel to the callback and counts it; a message whose
+    /// channel was never declared is counted as an orphan and skipped.
+    fn deliver(&mut self, channel_id: u16, log_time: u64, data: &[u8]) -> Result<(), ReadError> {
+        match self.channels.get(&channel_id) {
+            Some(channel) => {
+                (self.on_message)(channel, log_time, data).map_err(ReadError::Rejected)?;
+                self.report.messages += 1;
+            }
+            None => self.report.orphan_messages += 1,
+        }
+        Ok(())
+    }
 }
 
+/// Declares channel `c` with its schema's name, unless the summary (or an earlier record)
+/// already did: the first declaration wins.
 fn declare(
     channels: &mut HashMap<u16, Arc<ChannelInfo>>,
     schemas: &HashMap<u16, String>,
@@ -213,4 +248,170 @@ fn declare(
             encoding: c.message_encoding,
         })
     });
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use mcap::records::MessageHeader;
+    use mcap::{Compression, WriteOptions};
+    use std::collections::BTreeMap;
+    use std::io::Cursor;
+
+    /// FNV-1a, 64 bit: a fixed digest (std's hashers may change between releases).
+    fn fnv1a(bytes: &[u8]) -> u64 {
+        bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, &b| {
+            (h ^ b as u64).wrapping_mul(0x0100_0000_01b3)
+        })
+    }
+
+    /// A small bag written by the mcap crate: three channels, 300 messages in chunks of
+    /// about 2 kB (so cuts and flips land in many chunks), with or without chunks and the
+    /// summary. One compression thread: zstd's multi-threaded frames differ.
+    fn bag(compression: Option<Compression>, chunked: bool, summary: bool) -> Vec<u8> {
+        let options = WriteOptions::new()
+            .compression(compression)
+            .compression_threads(0)
+            .chunk_size(Some(2000))
+            .use_chunks(chunked)
+            .emit_summary_records(summary)
+            .emit_summary_offsets(summary)
+            .emit_statistics(summary)
+            .emit_chunk_indexes(summary);
+        let mut w = options.create(Cursor::new(Vec::new())).unwrap();
+        let mut ids = Vec::new();
+        for (topic, ty) in [("/a", "p/msg/A"), ("/b", "p/msg/B"), ("/c", "p/msg/C")] {
+            let schema = w.add_schema(ty, "ros2msg", ty.as_bytes()).unwrap();
+            ids.push(
+                w.add_channel(schema, topic, "cdr", &BTreeMap::new())
+                    .unwrap(),
+            );
+        }
+        for i in 0..300u32 {
+            let header = MessageHeader {
+                channel_id: ids[(i % 3) as usize],
+                sequence: i,
+                log_time: 1_000 + 7 * i as u64,
+                publish_time: 1_000 + 7 * i as u64,
+            };
+            let payload: Vec<u8> = (0..(20 + i % 17)).map(|k| (i + k) as u8).collect();
+            w.write_to_known_channel(&header, &payload).unwrap();
+        }
+        w.finish().unwrap();
+        w.into_inner().into_inner()
+    }
+
+    /// The byte ranges of every chunk's uncompressed_size field and compressed records: MCAP
+    /// records are an opcode byte and a u64 length after the 8-byte magic; a chunk (0x06)
+    /// holds its start and end times, the size, a u32 CRC, the compression string (u32
+    /// length first) and the records (u64 length first).
+    fn fragile_chunk_fields(bytes: &[u8]) -> Vec<std::ops::Range<usize>> {
+        let u32_at = |i: usize| u32::from_le_bytes(bytes[i..i + 4].try_into().unwrap()) as usize;
+        let u64_at = |i: usize| u64::from_le_bytes(bytes[i..i + 8].try_into().unwrap()) as usize;
+        let mut out = Vec::new();
+        let mut at = 8;
+        while at + 9 <= bytes.len() {
+            let len = u64_at(at + 1);
+            if bytes[at] == 0x06 {
+                out.push(at + 25..at + 33);
+                let records = at + 37 + 4 + u32_at(at + 37) + 8;
+                out.push(records..at + 9 + len);
+            }
+            at += 9 + len;
+        }
+        out
+    }
+
+    /// What `read_file` makes of `bytes` (written to `path`), as text without the path: the
+    /// messages delivered (a callback that refuses the 100th when `refuse`) and the report
+    /// or the error.
+    fn outcome(path: &Path, bytes: &[u8], refuse: bool) -> String {
+        std::fs::write(path, bytes).unwrap();
+        let mut out = String::new();
+        let mut n = 0;
+        let result = read_file(path, |c, t, data| {
+            n += 1;
+            if refuse && n == 100 {
+                return Err(format!("refused {} at {t}", c.topic));
+            }
+            out += &format!("{c:?} {t} {data:?}\n");
+            Ok(())
+        });
+        match result {
+            Ok(mut report) => {
+                report.path = PathBuf::new();
+                out += &format!("{report:?}\n");
+            }
+            Err(ReadError::Io { .. }) => out += "io error\n",
+            Err(ReadError::NotMcap { .. }) => out += "not mcap\n",
+            Err(ReadError::Rejected(why)) => out += &format!("rejected: {why}\n"),
+        }
+        out
+    }
+
+    /// Pins what the reader recovers from whole, truncated, corrupted and refused bags of
+    /// every storage variant, so that a restructuring of `read_file` is proven to recover
+    /// exactly what it did (counts, cut reasons and every message delivered). The digest also
+    /// depends on the mcap crate's writer bytes: should an mcap upgrade change it, check the
+    /// reader against tests/python/test_replay_fixtures.py before pinning the new value.
+    #[test]
+    fn recovery_from_damaged_bags_is_pinned_to_its_digest() {
+        let dir = std::env::temp_dir().join(format!("map_scorer_reader_{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("bag.mcap");
+        let mut text = String::new();
+        let (mut cut, mut corrupt, mut lost, mut orphans) = (0, 0, 0, 0);
+        for compression in [None, Some(Compression::Zstd), Some(Compression::Lz4)] {
+            for (chunked, summary) in [(true, true), (true, false), (false, true), (false, false)] {
+                if !chunked && compression.is_some() {
+                    continue;
+                }
+                let whole = bag(compression, chunked, summary);
+                let mut variants: Vec<Vec<u8>> = vec![whole.clone()];
+                // Cuts at 61 places, from inside the magic to just short of the end.
+                for k in 0..=60 {
+                    variants.push(whole[..(whole.len() - 1) * k / 60].to_vec());
+                }
+                // A byte flipped at 97 places (every record kind gets hit somewhere), but not
+                // in a compressed chunk's uncompressed size or compressed records: from some
+                // such flips the mcap crate allocates terabytes and the process aborts (a
+                // known limitation of the reader, not what this test pins).
+                let sizes = fragile_chunk_fields(&whole);
+                for k in 0..97 {
+                    let mut v = whole.clone();
+                    let mut at = 8 + (v.len() - 9) * k / 96;
+                    while compression.is_some() && sizes.iter().any(|r| r.contains(&at)) {
+                        at += 1;
+                    }
+                    v[at] ^= 0x5A;
+                    variants.push(v);
+                }
+                for v in &variants {
+                    text += &outcome(&path, v, false);
+                }
+                text += &outcome(&path, &whole, true);
+                for v in &variants {
+                    std::fs::write(&path, v).unwrap();
+                    if let Ok(r) = read_file(&path, |_, _, _| Ok(())) {
+                        cut += r.cut_short.is_some() as u64;
+                        corrupt += r.corrupt_chunks;
+                        lost += r.lost_messages;
+                        orphans += r.orphan_messages;
+                    }
+                }
+            }
+        }
+        std::fs::remove_dir_all(&dir).unwrap();
+        // Every recovery path is exercised.
+        assert!(
+            cut > 0 && corrupt > 0 && lost > 0 && orphans > 0,
+            "{cut} {corrupt} {lost} {orphans}"
+        );
+        assert_eq!(
+            fnv1a(text.as_bytes()),
+            17579933303470010137,
+            "{} bytes",
+            text.len()
+        );
+    }
 }
