@@ -160,6 +160,20 @@ struct Pass<F> {
     on_message: F,
 }
 
+/// Largest uncompressed chunk taken: rosbag2 writes chunks of a few MiB; 1 GiB is far past any.
+const MAX_CHUNK_BYTES: u64 = 1 << 30;
+
+/// Whether a compressed chunk's recorded uncompressed size cannot be true: over
+/// [`MAX_CHUNK_BYTES`], or more than lz4's and zstd's practical ratio (4096:1 here, with 1 MiB
+/// of slack) above its compressed size. A flipped bit there made the decompressor ask for
+/// terabytes and abort the process. (An uncompressed chunk's size is checked by the reader.)
+fn implausible_size(uncompressed: u64, compressed: usize, compression: &str) -> bool {
+    let compressed = compressed as u64;
+    !compression.is_empty()
+        && (uncompressed > MAX_CHUNK_BYTES
+            || uncompressed > compressed.saturating_mul(4096) + (1 << 20))
+}
+
 impl<F: FnMut(&ChannelInfo, u64, &[u8]) -> Result<(), String>> Pass<F> {
     /// Handles one top-level record; false at the end of the data section (the summary that
     /// follows holds no messages).
@@ -167,10 +181,19 @@ impl<F: FnMut(&ChannelInfo, u64, &[u8]) -> Result<(), String>> Pass<F> {
         match record {
             Record::Chunk { header, data } => {
                 self.counting_lost = false;
-                // Decompress and check the whole chunk before trusting any of it.
-                let records: Result<Vec<Record>, String> = ChunkReader::new(header, &data)
-                    .map_err(|e| e.to_string())
-                    .and_then(|r| r.collect::<Result<Vec<_>, _>>().map_err(|e| e.to_string()));
+                // Decompress and check the whole chunk before trusting any of it; a size no
+                // real chunk has is damage (the decompressor would try to allocate it).
+                let records: Result<Vec<Record>, String> = if implausible_size(
+                    header.uncompressed_size,
+                    data.len(),
+                    &header.compression,
+                ) {
+                    Err("implausible uncompressed size".into())
+                } else {
+                    ChunkReader::new(header, &data)
+                        .map_err(|e| e.to_string())
+                        .and_then(|r| r.collect::<Result<Vec<_>, _>>().map_err(|e| e.to_string()))
+                };
                 match records {
                     Err(_) => {
                         self.report.corrupt_chunks += 1;
@@ -322,6 +345,40 @@ mod tests {
         out
     }
 
+    /// A flipped byte in a compressed chunk's uncompressed_size is a corrupt chunk, counted,
+    /// never an abort (such a flip made the decompressor ask for terabytes).
+    #[test]
+    fn flipped_bytes_in_compressed_chunks_are_counted_never_fatal() {
+        let dir = std::env::temp_dir().join(format!("map_scorer_flip_{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("bag.mcap");
+        for compression in [Compression::Zstd, Compression::Lz4] {
+            let whole = bag(Some(compression), true, true);
+            let fields = fragile_chunk_fields(&whole);
+            assert!(!fields.is_empty());
+            // The uncompressed_size fields (every other range; the compressed records between
+            // them can still make the zstd decoder abort: see the known limitation above).
+            let flips: Vec<usize> = fields.iter().step_by(2).flat_map(|r| r.clone()).collect();
+            for at in flips {
+                for mask in [0x5Au8, 0x80, 0xFF] {
+                    let mut v = whole.clone();
+                    v[at] ^= mask;
+                    std::fs::write(&path, &v).unwrap();
+                    let report =
+                        read_file(&path, |_, _, _| Ok(())).expect("a damaged chunk is no error");
+                    let whole_count = 300;
+                    assert!(
+                        report.corrupt_chunks > 0
+                            || report.cut_short.is_some()
+                            || report.messages == whole_count,
+                        "{compression:?} flip {mask:#x} at {at}: {report:?}"
+                    );
+                }
+            }
+        }
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
     /// What `read_file` makes of `bytes` (written to `path`), as text without the path: the
     /// messages delivered (a callback that refuses the 100th when `refuse`) and the report
     /// or the error.
@@ -373,9 +430,10 @@ mod tests {
                     variants.push(whole[..(whole.len() - 1) * k / 60].to_vec());
                 }
                 // A byte flipped at 97 places (every record kind gets hit somewhere), but not
-                // in a compressed chunk's uncompressed size or compressed records: from some
-                // such flips the mcap crate allocates terabytes and the process aborts (a
-                // known limitation of the reader, not what this test pins).
+                // in a compressed chunk's uncompressed size (its own test below) or compressed
+                // records: from some such flips the zstd/lz4 decoding inside the mcap crate
+                // allocates terabytes and the process aborts (a known limitation, not what
+                // this test pins).
                 let sizes = fragile_chunk_fields(&whole);
                 for k in 0..97 {
                     let mut v = whole.clone();
