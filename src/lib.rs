@@ -16,6 +16,7 @@ pub mod bag;
 pub mod cli;
 pub mod convert;
 pub mod core;
+pub mod demo;
 pub mod eval;
 pub mod mapfile;
 pub mod model;

@@ -76,11 +76,32 @@ pub struct Snapshot {
     pub fitted: crate::model::FittedScore,
 }
 
-#[derive(Serialize, Deserialize)]
-struct StoredModel {
-    summary: ModelSummary,
-    /// (id, score, kept) per landmark.
-    scores: Vec<(u64, f64, bool)>,
+/// `model.json`: what the pipeline stored at the latest refit, read back typed by eval (so
+/// the writer and the reader cannot disagree on the layout).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StoredModel {
+    /// The model and selection in force.
+    pub summary: ModelSummary,
+    /// (id, score, kept) per landmark; a NaN score is written as null and read back as NaN.
+    #[serde(with = "nan_as_null::scores")]
+    pub scores: Vec<(u64, f64, bool)>,
+}
+
+/// A core restored from a state's landmark table and some of its sessions, with the
+/// parameters the state recorded (`recorded`, applied over `base`; `base` alone for a
+/// format-1 state, which records none). Eval and the demo's week-by-week history restore
+/// cores outside a [`Pipeline`] (read-only, or from a subset of the sessions, which
+/// [`Pipeline::open`] does not offer); this is the one way they do it, so a state is never
+/// restored with the run's parameters where it recorded others.
+pub fn restore_core(
+    base: &CoreParams,
+    recorded: Option<&RecordedParams>,
+    landmarks: Vec<crate::core::LandmarkInfo>,
+    sessions: &[SessionRecord],
+) -> Result<Core, PipelineError> {
+    let params = recorded.map_or_else(|| base.clone(), |r| r.apply(base.clone()));
+    let (core, _skipped) = Core::restore(params, landmarks, sessions)?;
+    Ok(core)
 }
 
 /// Events held until the first prior map arrives (a latched map can reach a live node a few
@@ -394,5 +415,31 @@ mod nan_as_null {
 
     pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
         Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
+    }
+
+    /// The same for the (id, score, kept) rows of `model.json`.
+    pub mod scores {
+        use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+        pub fn serialize<S: Serializer>(
+            rows: &[(u64, f64, bool)],
+            s: S,
+        ) -> Result<S::Ok, S::Error> {
+            let rows: Vec<(u64, Option<f64>, bool)> = rows
+                .iter()
+                .map(|&(id, v, kept)| (id, v.is_finite().then_some(v), kept))
+                .collect();
+            rows.serialize(s)
+        }
+
+        pub fn deserialize<'de, D: Deserializer<'de>>(
+            d: D,
+        ) -> Result<Vec<(u64, f64, bool)>, D::Error> {
+            let rows = Vec::<(u64, Option<f64>, bool)>::deserialize(d)?;
+            Ok(rows
+                .into_iter()
+                .map(|(id, v, kept)| (id, v.unwrap_or(f64::NAN), kept))
+                .collect())
+        }
     }
 }

@@ -5,7 +5,6 @@ use super::simulate::{ODOM_TOPIC, TRUTH_TOPIC};
 use crate::bag::open_bag;
 use crate::bag::reader::{read_file, ReadError};
 use crate::convert;
-use crate::core::Core;
 use crate::eval::{parse_drop_rates, sweep, Drive, EvalMap, Event, ScorerKind, Sweep, SweepConfig};
 use crate::model::select::Scorer;
 use crate::msgs::geometry_msgs::PoseStamped;
@@ -13,7 +12,7 @@ use crate::msgs::map_scorer_msgs::MatchedLandmarks;
 use crate::msgs::nav_msgs::Odometry;
 use crate::msgs::RosMessage;
 use crate::params::{InputParams, Params};
-use crate::pipeline::{score, Snapshot};
+use crate::pipeline::{restore_core, score, ModelSummary, Snapshot, StoredModel};
 use crate::plot::{self, colour, Series};
 use crate::store::StateStore;
 use crate::tables::{write_csv, EvalRow, EVAL_COLUMNS};
@@ -145,23 +144,25 @@ pub(crate) fn training_bag_warnings(drives: &[Drive], sources: &[String]) -> Vec
         .collect()
 }
 
-/// The scores and auto selection the pipeline stored in model.json, by id: `Ok(None)` when
-/// the state holds no model; a stored NaN score (written as null) reads as NaN.
-pub(crate) fn stored_scores(store: &StateStore) -> Result<Option<HashMap<u64, (f64, bool)>>> {
-    let Some(model) = store.model::<serde_json::Value>()? else {
+/// (score, kept) per landmark id.
+pub(crate) type ScoresById = HashMap<u64, (f64, bool)>;
+
+/// The model the pipeline stored in model.json and its scores and auto selection by id:
+/// `Ok(None)` when the state holds no model; a stored NaN score (written as null) reads as
+/// NaN.
+pub(crate) fn stored_scores(store: &StateStore) -> Result<Option<(ModelSummary, ScoresById)>> {
+    let Some(model) = store
+        .model::<StoredModel>()
+        .context("model.json in the state does not read as the pipeline's stored model")?
+    else {
         return Ok(None);
     };
-    let Some(scores) = model.get("scores") else {
-        bail!("model.json in the state holds no \"scores\"");
-    };
-    let rows: Vec<(u64, Option<f64>, bool)> = serde_json::from_value(scores.clone()).context(
-        "model.json in the state: \"scores\" is not a list of [id, score or null, kept]",
-    )?;
-    Ok(Some(
-        rows.into_iter()
-            .map(|(id, s, kept)| (id, (s.unwrap_or(f64::NAN), kept)))
-            .collect(),
-    ))
+    let scores = model
+        .scores
+        .into_iter()
+        .map(|(id, s, kept)| (id, (s, kept)))
+        .collect();
+    Ok(Some((model.summary, scores)))
 }
 
 /// The state's landmarks with our scores and the baseline's (distance driven while
@@ -185,11 +186,16 @@ pub(crate) fn load_eval_map(state: &Path, params: &Params) -> Result<(EvalMap, S
             state.display()
         );
     }
-    let (core, _) = Core::restore(params.core.clone(), landmarks, &sessions)?;
+    let core = restore_core(
+        &params.core,
+        store.recorded_parameters(),
+        landmarks,
+        &sessions,
+    )?;
     let rows = core.predictors(false);
     let mut snapshot = score(&rows, &params.model, core.session_count())?;
     match stored_scores(&store)? {
-        Some(stored) if rows.iter().all(|r| stored.contains_key(&r.id)) => {
+        Some((summary, stored)) if rows.iter().all(|r| stored.contains_key(&r.id)) => {
             let differ = rows
                 .iter()
                 .zip(&snapshot.kept)
@@ -208,15 +214,9 @@ pub(crate) fn load_eval_map(state: &Path, params: &Params) -> Result<(EvalMap, S
                 snapshot.scores[i] = s;
                 snapshot.kept[i] = kept;
             }
-            if let Some(summary) = store
-                .model::<serde_json::Value>()?
-                .and_then(|m| m.get("summary").cloned())
-            {
-                snapshot.summary = serde_json::from_value(summary)
-                    .context("model.json in the state: \"summary\" does not read")?;
-            }
+            snapshot.summary = summary;
         }
-        Some(stored) => {
+        Some((_, stored)) => {
             let missing = rows.iter().filter(|r| !stored.contains_key(&r.id)).count();
             eprintln!(
                 "map_scorer: warning: {}: model.json holds no score for {missing} of the {} landmarks: using a refit on the {} sessions for every score",
@@ -302,10 +302,7 @@ pub(crate) fn load_drive(
                     },
                 ));
             } else if topic == pose_topic {
-                if let Ok(p) = convert::decode_pose(
-                    crate::params::PoseType::PoseWithCovarianceStamped,
-                    payload,
-                ) {
+                if let Ok(p) = convert::decode_pose(topics.pose_type, payload) {
                     let p = p.pose;
                     if initial_pose.is_none_or(|(t0, _)| p.stamp < t0) {
                         initial_pose = Some((p.stamp, [p.x, p.y, p.yaw]));

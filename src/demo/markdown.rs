@@ -1,0 +1,296 @@
+//! report.md, rendered from the demo's typed summary and history: one function per section,
+//! so the text is reviewed (and changed) a section at a time.
+
+use super::history::{History, WeekValue};
+use super::report::Summary;
+use std::fmt::Write as _;
+use std::ops::Range;
+
+/// Everything report.md says.
+#[derive(Debug, Clone)]
+pub struct Report<'a> {
+    /// The figures (with the checks).
+    pub summary: &'a Summary,
+    /// The simulated loop's length, metres.
+    pub route_length_m: f64,
+    /// The weeks replayed for training.
+    pub training_weeks: Range<u32>,
+    /// The weeks held out for the evaluation.
+    pub heldout_weeks: Range<u32>,
+    /// How the selection was made (the model summary's text).
+    pub selection: &'a str,
+    /// The removed landmarks week by week.
+    pub history: &'a History,
+}
+
+/// The figures report.md links to, with what each shows.
+const FIGURES: [(&str, &str); 5] = [
+    ("map.png", "the final map: kept green, discarded red"),
+    ("predictors.png", "predictor histograms"),
+    (
+        "coefficients.png",
+        "elastic-net coefficient trace, lambda_1se marked",
+    ),
+    ("scores.png", "predicted scores, density and threshold"),
+    ("sigma_vs_drop_rate.png", "sigma_max against drop rate"),
+];
+
+impl Report<'_> {
+    /// report.md.
+    pub fn markdown(&self) -> String {
+        let mut r = String::new();
+        self.intro(&mut r);
+        self.results(&mut r);
+        self.against_trivial_rule(&mut r);
+        let _ = writeln!(r, "## The issue's checks\n");
+        for c in &self.summary.checks {
+            let _ = writeln!(r, "- [{}] {}", if c.ok { "x" } else { " " }, c.name);
+        }
+        self.removed_week_by_week(&mut r);
+        r
+    }
+
+    fn intro(&self, w: &mut String) {
+        let s = self.summary;
+        let t = &s.truth;
+        let _ = writeln!(w, "# map_scorer demo\n");
+        let _ = writeln!(
+            w,
+            "A simulated campus (seed {}): a {:.0} m closed loop driven once a week for {} weeks. Week 0 built the \
+             prior map of {} landmarks ({} static, {} transient, {} removed at the construction in week {}); weeks \
+             {}-{} were replayed as training sessions; weeks {}-{} are held out for the evaluation. Took {:.1} s.\n",
+            s.seed,
+            self.route_length_m,
+            s.weeks,
+            t.statics + t.transient + t.removed,
+            t.statics,
+            t.transient,
+            t.removed,
+            s.construction_week,
+            self.training_weeks.start,
+            self.training_weeks.end - 1,
+            self.heldout_weeks.start,
+            self.heldout_weeks.end - 1,
+            s.elapsed_s
+        );
+        let m = &s.model;
+        let _ = writeln!(w, "## Model and selection\n");
+        let _ = writeln!(
+            w,
+            "Elastic net (alpha {:.2}, lambda_1se {:.4}, R^2 {:.3}) on {}: coefficients {}. {}.\n",
+            m.alpha,
+            m.lambda,
+            m.r_squared,
+            m.predictors.join(", "),
+            m.coefficients
+                .iter()
+                .map(|c| format!("{c:.4}"))
+                .collect::<Vec<_>>()
+                .join(", "),
+            self.selection
+        );
+        let _ = writeln!(w, "| figure | |\n|---|---|");
+        for (f, what) in FIGURES {
+            let _ = writeln!(w, "| [{f}]({f}) | {what} |");
+        }
+    }
+
+    fn results(&self, w: &mut String) {
+        let s = self.summary;
+        let f = &s.failure_drop_rate;
+        let _ = writeln!(w, "\n## Results\n");
+        let _ = writeln!(w, "| measure | value |\n|---|---|");
+        let per_seed = s
+            .random_failure_rates
+            .iter()
+            .map(|v| format!("{v:.2}"))
+            .collect::<Vec<_>>()
+            .join(", ");
+        let rows = [
+            ("landmarks / kept", format!("{} / {}", s.landmarks, s.kept)),
+            (
+                "discard precision (of the discarded, truly transient or removed)",
+                format!("{:.3}", s.discard_precision),
+            ),
+            (
+                "discard recall (of the transients, discarded)",
+                format!("{:.3}", s.discard_recall),
+            ),
+            (
+                "removed recall (of the removed, discarded)",
+                format!("{:.3}", s.removed_recall),
+            ),
+            (
+                "static landmarks discarded",
+                format!("{}", s.statics_discarded),
+            ),
+            (
+                "sigma_max, full map (m)",
+                format!("{:.3}", s.sigma_max_full_m),
+            ),
+            (
+                "sigma_max, auto threshold (m)",
+                format!("{:.3}", s.sigma_max_auto_m),
+            ),
+            (
+                "largest position error, full / auto (m)",
+                format!("{:.3} / {:.3}", s.max_error_full_m, s.max_error_auto_m),
+            ),
+            ("failure drop rate: score", format!("{:.2}", f.score)),
+            (
+                "failure drop rate: baseline (distance observed)",
+                format!("{:.2}", f.baseline),
+            ),
+            (
+                "failure drop rate: random (mean of the seeds)",
+                format!("{:.3} (per seed: {per_seed})", f.random),
+            ),
+        ];
+        for (k, v) in rows {
+            let _ = writeln!(w, "| {k} | {v} |");
+        }
+        let _ = writeln!(w, "\nA drive fails when sigma_max exceeds 1.0 m or its position error exceeds 2.0 m; the failure drop \
+                             rate is the first rate at which any held-out drive fails (1.0: none up to 0.95).\n");
+        let _ = writeln!(
+            w,
+            "Limitation: the held-out drives' data association is precomputed, by the simulated localiser against the \
+             full prior map with its near-perfect pose (5 cm), and the EKF updates from the matched detections of the \
+             landmarks the pruned map keeps. A drifting EKF therefore still gets correct matches: these figures measure \
+             how the covariance grows as the map thins, not association failures, and flatter heavily pruned maps.\n"
+        );
+    }
+
+    fn against_trivial_rule(&self, w: &mut String) {
+        let s = self.summary;
+        let trivial = &s.trivial_rule;
+        let _ = writeln!(w, "### Against a trivial rule\n");
+        let _ = writeln!(
+            w,
+            "How hard the transient checks are: the trivial rule \"discard every landmark with no detection in \
+             the training weeks\" beside the auto selection (returning cars and clutter give some transients a \
+             detection or two):\n"
+        );
+        let _ = writeln!(
+            w,
+            "| selection | discarded | discard precision | discard recall | removed recall | statics discarded |\n|---|---|---|---|---|---|"
+        );
+        for (name, d, p, r, rr, st) in [
+            (
+                "our score, auto threshold",
+                s.landmarks - s.kept,
+                s.discard_precision,
+                s.discard_recall,
+                s.removed_recall,
+                s.statics_discarded,
+            ),
+            (
+                "trivial rule (no training detection)",
+                trivial.discarded,
+                trivial.discard_precision,
+                trivial.discard_recall,
+                trivial.removed_recall,
+                trivial.statics_discarded,
+            ),
+        ] {
+            let _ = writeln!(w, "| {name} | {d} | {p:.3} | {r:.3} | {rr:.3} | {st} |");
+        }
+        let _ = writeln!(w);
+    }
+
+    fn removed_week_by_week(&self, w: &mut String) {
+        let history = self.history;
+        let threshold_text = self
+            .summary
+            .threshold
+            .map_or("none (keep all)".into(), |t| format!("{t:.2}"));
+        let _ = writeln!(w, "\n## Removed landmarks, week by week\n");
+        let _ = writeln!(
+            w,
+            "The predictors accumulate over every session, so a landmark removed in week {} keeps the spanned angle, \
+             track length and area it earned before; its label (sessions observed / sessions exposed) falls week \
+             after week. Each cell below is label / score, with * where the landmark is discarded at that week's \
+             auto threshold.\n",
+            history.construction_week.map_or("-".into(), |w| w.to_string()),
+        );
+        let _ = writeln!(w, "{}\n", self.verdict(&threshold_text));
+        // How far labels and scores fell from the week before the construction to the last.
+        if let Some(before) = history.week_before_construction() {
+            let last = history.weeks.len() - 1;
+            let _ = writeln!(
+                w,
+                "On average their label went from {:.2} (week {}) to {:.2} (week {}) and their score from {:.2} to \
+                 {:.2}, against an auto threshold of {threshold_text}.\n",
+                history.mean(before, |x| x.label),
+                history.weeks[before],
+                history.mean(last, |x| x.label),
+                history.weeks[last],
+                history.mean(before, |x| x.score),
+                history.mean(last, |x| x.score),
+            );
+        }
+        history_table(w, history);
+    }
+
+    /// Whether the score caught the construction, from the removed landmarks' final values.
+    fn verdict(&self, threshold_text: &str) -> String {
+        let finals: Vec<WeekValue> = self.history.finals();
+        let total = self.history.rows.len();
+        let caught = finals.iter().filter(|x| !x.kept).count();
+        let below = self
+            .summary
+            .threshold
+            .map_or(0, |t| finals.iter().filter(|x| x.score < t).count());
+        let final_mean = finals.iter().map(|x| x.score).sum::<f64>() / finals.len().max(1) as f64;
+        let removed_recall = self.summary.removed_recall;
+        if total == 0 {
+            "There are no removed landmarks in the map.".to_string()
+        } else if caught == total {
+            format!(
+                "All {total} removed landmarks are discarded after the last training week (removed recall {:.3}): \
+                 their final scores (mean {final_mean:.2}) lie below the auto threshold of {threshold_text}, so the \
+                 score catches the construction within the training weeks.",
+                removed_recall
+            )
+        } else if caught == 0 {
+            format!(
+                "None of the {total} removed landmarks is discarded after the last training week (removed recall \
+                 {:.3}): {below} of their final scores lie below the auto threshold of {threshold_text} (mean \
+                 {final_mean:.2}), so within the training weeks the score does not catch the construction.",
+                removed_recall
+            )
+        } else {
+            format!(
+                "{caught} of {total} removed landmarks are discarded after the last training week (removed recall \
+                 {:.3}); {below} of their final scores lie below the auto threshold of {threshold_text} (mean \
+                 {final_mean:.2}), so the score catches the construction only in part within the training weeks.",
+                removed_recall
+            )
+        }
+    }
+}
+
+/// The week-by-week table: label / score per landmark and week, * where discarded.
+fn history_table(w: &mut String, history: &History) {
+    let _ = write!(w, "| id |");
+    for wk in &history.weeks {
+        let _ = write!(w, " w{wk} |");
+    }
+    let _ = write!(w, "\n|---|");
+    for _ in &history.weeks {
+        let _ = write!(w, "---|");
+    }
+    let _ = writeln!(w);
+    for (id, values) in &history.rows {
+        let _ = write!(w, "| {id} |");
+        for v in values {
+            let _ = write!(
+                w,
+                " {:.2} / {:.2}{} |",
+                v.label,
+                v.score,
+                if v.kept { "" } else { "*" }
+            );
+        }
+        let _ = writeln!(w);
+    }
+}

@@ -1,0 +1,174 @@
+//! What the demo writes about itself: summary.json as one typed struct (serde keeps the
+//! keys in declaration order, so the fields are declared in the file's order) and report.md
+//! rendered from it, the checks and the week-by-week history. Kept out of the CLI so that
+//! the figures and the text stay one tested piece of library code.
+
+use super::truth::{Split, TruthCounts};
+use crate::pipeline::ModelSummary;
+use serde::{Serialize, Serializer};
+use std::collections::BTreeMap;
+
+/// The trivial rule's text, as summary.json and report.md name it.
+pub const TRIVIAL_RULE: &str = "discard every landmark with no detection in the training weeks";
+
+/// summary.json. Its keys are in alphabetical order (the order of the file since it was
+/// first written), so new fields go where their names sort.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Summary {
+    /// The checks, by name.
+    #[serde(serialize_with = "checks_by_name")]
+    pub checks: Vec<Check>,
+    /// The week the removed landmarks went.
+    pub construction_week: u32,
+    /// Of the discarded, the fraction truly transient or removed.
+    pub discard_precision: f64,
+    /// Of the truly transient, the fraction discarded.
+    pub discard_recall: f64,
+    /// Wall time of the whole demo, seconds.
+    pub elapsed_s: f64,
+    /// Failure drop rate per scorer.
+    pub failure_drop_rate: FailureRates,
+    /// Held-out weeks.
+    pub heldout: u32,
+    /// Landmarks kept at the auto threshold.
+    pub kept: usize,
+    /// Landmarks in the map.
+    pub landmarks: usize,
+    /// Largest position error on the held-out weeks with the auto map, metres.
+    pub max_error_auto_m: f64,
+    /// ... with the full map.
+    pub max_error_full_m: f64,
+    /// The model in force.
+    pub model: SummaryModel,
+    /// Random's failure drop rate per seed.
+    pub random_failure_rates: Vec<f64>,
+    /// Of the removed, the fraction discarded.
+    pub removed_recall: f64,
+    /// Seed of the simulated campus.
+    pub seed: u64,
+    /// sigma_max on the held-out weeks with the map kept at the auto threshold (worst
+    /// drive), metres.
+    pub sigma_max_auto_m: f64,
+    /// ... with the full map.
+    pub sigma_max_full_m: f64,
+    /// Static landmarks discarded at the auto threshold.
+    pub statics_discarded: usize,
+    /// The auto threshold (None: keep all).
+    pub threshold: Option<f64>,
+    /// The trivial rule beside the auto selection.
+    pub trivial_rule: TrivialRule,
+    /// Landmarks of each kind.
+    pub truth: TruthCounts,
+    /// Weekly drives simulated.
+    pub weeks: u32,
+}
+
+/// Failure drop rates (summary.json's `failure_drop_rate`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct FailureRates {
+    /// The baseline (distance observed).
+    pub baseline: f64,
+    /// Random orders, the mean of the seeds.
+    pub random: f64,
+    /// Our score.
+    pub score: f64,
+}
+
+/// The model in force (summary.json's `model`).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SummaryModel {
+    /// L1 weight.
+    pub alpha: f64,
+    /// Coefficients on the standardised predictors.
+    pub coefficients: Vec<f64>,
+    /// Intercept.
+    pub intercept: f64,
+    /// Penalty.
+    pub lambda: f64,
+    /// Predictors used.
+    pub predictors: Vec<String>,
+    /// Training R^2.
+    pub r_squared: f64,
+}
+
+impl SummaryModel {
+    /// The figures of a stored model summary.
+    pub fn of(m: &ModelSummary) -> SummaryModel {
+        SummaryModel {
+            alpha: m.alpha,
+            coefficients: m.coefficients.clone(),
+            intercept: m.intercept,
+            lambda: m.lambda,
+            predictors: m.predictor_names.clone(),
+            r_squared: m.r_squared,
+        }
+    }
+}
+
+/// The trivial rule's split (summary.json's `trivial_rule`).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct TrivialRule {
+    /// Of the discarded, the fraction truly transient or removed.
+    pub discard_precision: f64,
+    /// Of the truly transient, the fraction discarded.
+    pub discard_recall: f64,
+    /// Landmarks discarded.
+    pub discarded: usize,
+    /// Of the removed, the fraction discarded.
+    pub removed_recall: f64,
+    /// The rule, in words.
+    pub rule: String,
+    /// Static landmarks discarded.
+    pub statics_discarded: usize,
+}
+
+impl TrivialRule {
+    /// The rule's split.
+    pub fn of(s: &Split) -> TrivialRule {
+        TrivialRule {
+            discard_precision: s.discard_precision,
+            discard_recall: s.discard_recall,
+            discarded: s.discarded,
+            removed_recall: s.removed_recall,
+            rule: TRIVIAL_RULE.to_string(),
+            statics_discarded: s.statics_discarded,
+        }
+    }
+}
+
+/// One of the checks and how it came out.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Check {
+    /// What is checked.
+    pub name: &'static str,
+    /// Whether it holds.
+    pub ok: bool,
+}
+
+/// The checks on the figures of `s` (its own `checks` are not read), in the
+/// report's order.
+pub fn checks(s: &Summary) -> Vec<Check> {
+    let f = &s.failure_drop_rate;
+    [
+        ("discard_precision >= 0.9", s.discard_precision >= 0.9),
+        ("discard_recall >= 0.9", s.discard_recall >= 0.9),
+        (
+            "sigma_max_auto within 10% of sigma_max_full",
+            (s.sigma_max_auto_m - s.sigma_max_full_m).abs() <= 0.1 * s.sigma_max_full_m,
+        ),
+        ("failure drop rate: score > baseline", f.score > f.baseline),
+        (
+            "failure drop rate: baseline > random",
+            f.baseline > f.random,
+        ),
+        ("elapsed_s < 120", s.elapsed_s < 120.0),
+    ]
+    .into_iter()
+    .map(|(name, ok)| Check { name, ok })
+    .collect()
+}
+
+fn checks_by_name<S: Serializer>(checks: &[Check], s: S) -> Result<S::Ok, S::Error> {
+    let map: BTreeMap<&str, bool> = checks.iter().map(|c| (c.name, c.ok)).collect();
+    map.serialize(s)
+}
