@@ -171,7 +171,10 @@ pub(crate) fn stored_scores(store: &StateStore) -> Result<Option<(ModelSummary, 
 /// One source for the scores and the kept flags: those the pipeline stored in model.json
 /// (the state's own parameters made them), with its summary, when it holds one for every
 /// landmark; else a refit on the state's sessions, as the pipeline does (with a warning
-/// when a stored model exists but does not cover the map).
+/// when a stored model exists but does not cover the map). The core is restored with the
+/// parameters the state recorded ([`restore_core`]), not the run's: its sessions were
+/// accumulated with those. Not through a [`crate::pipeline::Pipeline`]: that opens the
+/// state for writing, and eval only reads it.
 pub(crate) fn load_eval_map(state: &Path, params: &Params) -> Result<(EvalMap, Snapshot)> {
     if !state.is_dir() {
         bail!("{}: no such state directory", state.display());
@@ -489,6 +492,30 @@ mod tests {
         assert!(ok.is_ok());
         let e = sweep_config("0,0.5", "random", MAX_SEEDS + 1, 1.0, 2.0).unwrap_err();
         assert!(e.to_string().contains("--seeds must be at most"), "{e}");
+    }
+
+    #[test]
+    fn the_stored_model_reads_back_typed_with_nan_as_null() {
+        let summary: ModelSummary = serde_json::from_str(
+            r#"{"session_count": 2, "predictor_names": ["spanned_angle"], "coefficients": [0.5],
+                "intercept": null, "alpha": 0.5, "lambda": 0.1, "r_squared": 0.9,
+                "threshold": 0.3, "selection": "auto", "labelled": 4, "warnings": []}"#,
+        )
+        .unwrap();
+        assert!(summary.intercept.is_nan());
+        let model = StoredModel {
+            summary,
+            scores: vec![(7, 0.25, true), (9, f64::NAN, false)],
+        };
+        let text = serde_json::to_string(&model).unwrap();
+        assert!(
+            text.contains(r#""scores":[[7,0.25,true],[9,null,false]]"#),
+            "{text}"
+        );
+        let back: StoredModel = serde_json::from_str(&text).unwrap();
+        assert_eq!(back.scores[0], (7, 0.25, true));
+        assert!(back.scores[1].1.is_nan() && !back.scores[1].2);
+        assert_eq!(back.summary.threshold, Some(0.3));
     }
 
     #[test]

@@ -165,6 +165,20 @@ mod tests {
     }
 
     #[test]
+    fn cores_are_restored_with_the_recorded_parameters() {
+        let recorded = RecordedParams::from_core(&CoreParams {
+            bearing_bin_deg: 2.0,
+            ..CoreParams::default()
+        });
+        let base = CoreParams::default();
+        let core = restore_core(&base, Some(&recorded), vec![landmark(1)], &[]).unwrap();
+        assert_eq!(core.params().bearing_bin_deg, 2.0);
+        // A state that records none (format 1) is restored with the base.
+        let core = restore_core(&base, None, vec![landmark(1)], &[]).unwrap();
+        assert_eq!(core.params(), &base);
+    }
+
+    #[test]
     fn means_finals_and_the_week_before_construction() {
         let v = |label, score, kept| WeekValue { label, score, kept };
         let history = History {

@@ -294,3 +294,71 @@ fn history_table(w: &mut String, history: &History) {
         let _ = writeln!(w);
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::demo::report::tests::summary;
+
+    fn history(kept: [bool; 2]) -> History {
+        let v = |label, score, kept| WeekValue { label, score, kept };
+        History {
+            weeks: vec![10, 11, 12],
+            construction_week: Some(11),
+            rows: vec![
+                (
+                    3,
+                    vec![v(1.0, 0.8, true), v(0.9, 0.7, true), v(0.5, 0.2, kept[0])],
+                ),
+                (
+                    8,
+                    vec![v(1.0, 0.6, true), v(0.8, 0.5, true), v(0.6, 0.3, kept[1])],
+                ),
+            ],
+        }
+    }
+
+    fn report(s: &Summary, h: &History) -> String {
+        Report {
+            summary: s,
+            route_length_m: 510.2,
+            training_weeks: 1..22,
+            heldout_weeks: 22..26,
+            selection: "kept 150 of 252",
+            history: h,
+        }
+        .markdown()
+    }
+
+    #[test]
+    fn the_report_states_the_figures_checks_and_history() {
+        let s = summary();
+        let text = report(&s, &history([true, true]));
+        assert!(text.starts_with("# map_scorer demo\n"));
+        assert!(text.contains("a 510 m closed loop driven once a week for 26 weeks"));
+        assert!(text.contains("prior map of 252 landmarks (134 static, 108 transient, 10 removed"));
+        assert!(text.contains("weeks 1-21 were replayed"));
+        assert!(text.contains("| landmarks / kept | 252 / 150 |"));
+        assert!(text.contains("| our score, auto threshold | 102 | 1.000 | 0.950 | 0.000 | 0 |"));
+        assert!(text.contains("- [x] elapsed_s < 120"));
+        assert!(text.contains("None of the 2 removed landmarks is discarded"));
+        assert!(text.contains("1 of their final scores lie below the auto threshold of 0.25"));
+        assert!(text.contains("label went from 1.00 (week 10) to 0.55 (week 12)"));
+        assert!(text.ends_with("| 8 | 1.00 / 0.60 | 0.80 / 0.50 | 0.60 / 0.30 |\n"));
+    }
+
+    #[test]
+    fn the_verdict_says_how_much_of_the_construction_was_caught() {
+        let s = summary();
+        let all = report(&s, &history([false, false]));
+        assert!(
+            all.contains("All 2 removed landmarks are discarded"),
+            "{all}"
+        );
+        assert!(all.contains("0.60 / 0.30* |\n"));
+        let part = report(&s, &history([false, true]));
+        assert!(part.contains("1 of 2 removed landmarks are discarded"));
+        let none = report(&s, &History::default());
+        assert!(none.contains("There are no removed landmarks in the map."));
+    }
+}

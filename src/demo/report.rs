@@ -172,3 +172,134 @@ fn checks_by_name<S: Serializer>(checks: &[Check], s: S) -> Result<S::Ok, S::Err
     let map: BTreeMap<&str, bool> = checks.iter().map(|c| (c.name, c.ok)).collect();
     map.serialize(s)
 }
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+
+    /// A summary with round figures (its checks evaluated).
+    pub(crate) fn summary() -> Summary {
+        let mut s = Summary {
+            checks: Vec::new(),
+            construction_week: 11,
+            discard_precision: 1.0,
+            discard_recall: 0.95,
+            elapsed_s: 30.0,
+            failure_drop_rate: FailureRates {
+                baseline: 0.8,
+                random: 0.6,
+                score: 0.9,
+            },
+            heldout: 4,
+            kept: 150,
+            landmarks: 252,
+            max_error_auto_m: 0.25,
+            max_error_full_m: 0.25,
+            model: SummaryModel {
+                alpha: 0.5,
+                coefficients: vec![0.25, 0.0],
+                intercept: 0.5,
+                lambda: f64::NAN,
+                predictors: vec!["spanned_angle".into(), "track_length".into()],
+                r_squared: 0.875,
+            },
+            random_failure_rates: vec![0.5, 0.7],
+            removed_recall: 0.0,
+            seed: 7,
+            sigma_max_auto_m: 0.2,
+            sigma_max_full_m: 0.19,
+            statics_discarded: 0,
+            threshold: Some(0.25),
+            trivial_rule: TrivialRule::of(&Split {
+                discarded: 49,
+                discard_precision: 1.0,
+                discard_recall: 0.5,
+                removed_recall: 0.0,
+                statics_discarded: 0,
+            }),
+            truth: TruthCounts {
+                removed: 10,
+                statics: 134,
+                transient: 108,
+            },
+            weeks: 26,
+        };
+        s.checks = checks(&s);
+        s
+    }
+
+    #[test]
+    fn summary_json_keeps_its_keys_in_order_and_nan_as_null() {
+        let v = serde_json::to_value(summary()).unwrap();
+        let text = serde_json::to_string(&summary()).unwrap();
+        let keys: Vec<&str> = [
+            "checks",
+            "construction_week",
+            "discard_precision",
+            "discard_recall",
+            "elapsed_s",
+            "failure_drop_rate",
+            "heldout",
+            "kept",
+            "landmarks",
+            "max_error_auto_m",
+            "max_error_full_m",
+            "model",
+            "random_failure_rates",
+            "removed_recall",
+            "seed",
+            "sigma_max_auto_m",
+            "sigma_max_full_m",
+            "statics_discarded",
+            "threshold",
+            "trivial_rule",
+            "truth",
+            "weeks",
+        ]
+        .to_vec();
+        let mut at = 0;
+        for k in &keys {
+            let found = text[at..].find(&format!("\"{k}\":")).expect(k);
+            at += found;
+        }
+        assert!(text.contains(r#""truth":{"removed":10,"static":134,"transient":108}"#));
+        assert!(text.contains(r#""failure_drop_rate":{"baseline":0.8,"random":0.6,"score":0.9}"#));
+        assert!(text.contains(r#""lambda":null"#), "{text}");
+        assert_eq!(v["trivial_rule"]["rule"], TRIVIAL_RULE);
+        // The checks: a map by name, sorted.
+        let names: Vec<&String> = v["checks"].as_object().unwrap().keys().collect();
+        let mut sorted = names.clone();
+        sorted.sort();
+        assert_eq!(names, sorted);
+        assert_eq!(names.len(), 6);
+    }
+
+    #[test]
+    fn checks_follow_the_figures() {
+        let s = summary();
+        assert!(s.checks.iter().all(|c| c.ok), "{:?}", s.checks);
+        let worse = Summary {
+            sigma_max_auto_m: 0.3,
+            elapsed_s: 120.0,
+            failure_drop_rate: FailureRates {
+                baseline: 0.9,
+                random: 0.6,
+                score: 0.9,
+            },
+            ..s
+        };
+        let failed: Vec<&str> = checks(&worse)
+            .iter()
+            .filter(|c| !c.ok)
+            .map(|c| c.name)
+            .collect();
+        assert_eq!(
+            failed,
+            [
+                "sigma_max_auto within 10% of sigma_max_full",
+                "failure drop rate: score > baseline",
+                "elapsed_s < 120"
+            ]
+        );
+    }
+}
