@@ -4,7 +4,6 @@
 use crate::bag::open_bag;
 use crate::bag::reader::{read_file, ReadError};
 use crate::convert;
-use crate::core::Core;
 use crate::eval::{parse_drop_rates, sweep, Drive, EvalMap, Event, ScorerKind, Sweep, SweepConfig};
 use crate::model::select::Scorer;
 use crate::msgs::geometry_msgs::PoseStamped;
@@ -12,7 +11,7 @@ use crate::msgs::map_scorer_msgs::MatchedLandmarks;
 use crate::msgs::nav_msgs::Odometry;
 use crate::msgs::RosMessage;
 use crate::params::{InputParams, Params};
-use crate::pipeline::{score, Snapshot};
+use crate::pipeline::{restore_core, score, ModelSummary, Snapshot, StoredModel};
 use crate::plot::{self, colour, Series};
 use crate::store::StateStore;
 use crate::tables::{write_csv, EvalRow, EVAL_COLUMNS};
@@ -145,23 +144,25 @@ pub(crate) fn training_bag_warnings(drives: &[Drive], sources: &[String]) -> Vec
         .collect()
 }
 
-/// The scores and auto selection the pipeline stored in model.json, by id: `Ok(None)` when
-/// the state holds no model; a stored NaN score (written as null) reads as NaN.
-pub(crate) fn stored_scores(store: &StateStore) -> Result<Option<HashMap<u64, (f64, bool)>>> {
-    let Some(model) = store.model::<serde_json::Value>()? else {
+/// (score, kept) per landmark id.
+pub(crate) type ScoresById = HashMap<u64, (f64, bool)>;
+
+/// The model the pipeline stored in model.json and its scores and auto selection by id:
+/// `Ok(None)` when the state holds no model; a stored NaN score (written as null) reads as
+/// NaN.
+pub(crate) fn stored_scores(store: &StateStore) -> Result<Option<(ModelSummary, ScoresById)>> {
+    let Some(model) = store
+        .model::<StoredModel>()
+        .context("model.json in the state does not read as the pipeline's stored model")?
+    else {
         return Ok(None);
     };
-    let Some(scores) = model.get("scores") else {
-        bail!("model.json in the state holds no \"scores\"");
-    };
-    let rows: Vec<(u64, Option<f64>, bool)> = serde_json::from_value(scores.clone()).context(
-        "model.json in the state: \"scores\" is not a list of [id, score or null, kept]",
-    )?;
-    Ok(Some(
-        rows.into_iter()
-            .map(|(id, s, kept)| (id, (s.unwrap_or(f64::NAN), kept)))
-            .collect(),
-    ))
+    let scores = model
+        .scores
+        .into_iter()
+        .map(|(id, s, kept)| (id, (s, kept)))
+        .collect();
+    Ok(Some((model.summary, scores)))
 }
 
 /// The state's landmarks with our scores and the baseline's (distance driven while
@@ -170,7 +171,10 @@ pub(crate) fn stored_scores(store: &StateStore) -> Result<Option<HashMap<u64, (f
 /// One source for the scores and the kept flags: those the pipeline stored in model.json
 /// (the state's own parameters made them), with its summary, when it holds one for every
 /// landmark; else a refit on the state's sessions, as the pipeline does (with a warning
-/// when a stored model exists but does not cover the map).
+/// when a stored model exists but does not cover the map). The core is restored with the
+/// parameters the state recorded ([`restore_core`]), not the run's: its sessions were
+/// accumulated with those. Not through a [`crate::pipeline::Pipeline`]: that opens the
+/// state for writing, and eval only reads it.
 pub(crate) fn load_eval_map(state: &Path, params: &Params) -> Result<(EvalMap, Snapshot)> {
     if !state.is_dir() {
         bail!("{}: no such state directory", state.display());
@@ -185,11 +189,16 @@ pub(crate) fn load_eval_map(state: &Path, params: &Params) -> Result<(EvalMap, S
             state.display()
         );
     }
-    let (core, _) = Core::restore(params.core.clone(), landmarks, &sessions)?;
+    let core = restore_core(
+        &params.core,
+        store.recorded_parameters(),
+        landmarks,
+        &sessions,
+    )?;
     let rows = core.predictors(false);
     let mut snapshot = score(&rows, &params.model, core.session_count())?;
     match stored_scores(&store)? {
-        Some(stored) if rows.iter().all(|r| stored.contains_key(&r.id)) => {
+        Some((summary, stored)) if rows.iter().all(|r| stored.contains_key(&r.id)) => {
             let differ = rows
                 .iter()
                 .zip(&snapshot.kept)
@@ -208,15 +217,9 @@ pub(crate) fn load_eval_map(state: &Path, params: &Params) -> Result<(EvalMap, S
                 snapshot.scores[i] = s;
                 snapshot.kept[i] = kept;
             }
-            if let Some(summary) = store
-                .model::<serde_json::Value>()?
-                .and_then(|m| m.get("summary").cloned())
-            {
-                snapshot.summary = serde_json::from_value(summary)
-                    .context("model.json in the state: \"summary\" does not read")?;
-            }
+            snapshot.summary = summary;
         }
-        Some(stored) => {
+        Some((_, stored)) => {
             let missing = rows.iter().filter(|r| !stored.contains_key(&r.id)).count();
             eprintln!(
                 "map_scorer: warning: {}: model.json holds no score for {missing} of the {} landmarks: using a refit on the {} sessions for every score",
@@ -302,10 +305,7 @@ pub(crate) fn load_drive(
                     },
                 ));
             } else if topic == pose_topic {
-                if let Ok(p) = convert::decode_pose(
-                    crate::params::PoseType::PoseWithCovarianceStamped,
-                    payload,
-                ) {
+                if let Ok(p) = convert::decode_pose(topics.pose_type, payload) {
                     let p = p.pose;
                     if initial_pose.is_none_or(|(t0, _)| p.stamp < t0) {
                         initial_pose = Some((p.stamp, [p.x, p.y, p.yaw]));
@@ -492,6 +492,30 @@ mod tests {
         assert!(ok.is_ok());
         let e = sweep_config("0,0.5", "random", MAX_SEEDS + 1, 1.0, 2.0).unwrap_err();
         assert!(e.to_string().contains("--seeds must be at most"), "{e}");
+    }
+
+    #[test]
+    fn the_stored_model_reads_back_typed_with_nan_as_null() {
+        let summary: ModelSummary = serde_json::from_str(
+            r#"{"session_count": 2, "predictor_names": ["spanned_angle"], "coefficients": [0.5],
+                "intercept": null, "alpha": 0.5, "lambda": 0.1, "r_squared": 0.9,
+                "threshold": 0.3, "selection": "auto", "labelled": 4, "warnings": []}"#,
+        )
+        .unwrap();
+        assert!(summary.intercept.is_nan());
+        let model = StoredModel {
+            summary,
+            scores: vec![(7, 0.25, true), (9, f64::NAN, false)],
+        };
+        let text = serde_json::to_string(&model).unwrap();
+        assert!(
+            text.contains(r#""scores":[[7,0.25,true],[9,null,false]]"#),
+            "{text}"
+        );
+        let back: StoredModel = serde_json::from_str(&text).unwrap();
+        assert_eq!(back.scores[0], (7, 0.25, true));
+        assert!(back.scores[1].1.is_nan() && !back.scores[1].2);
+        assert_eq!(back.summary.threshold, Some(0.3));
     }
 
     #[test]
