@@ -130,44 +130,7 @@ pub fn inspect(dir: &PathBuf) -> Result<String> {
         count(LandmarkClass::Corner),
         count(LandmarkClass::Unknown),
     )?;
-    writeln!(w, "sessions: {}", sessions.len())?;
-    if !sessions.is_empty() {
-        writeln!(
-            w,
-            "  {:<28} {:>16} {:>9} {:>9} {:>8} {:>7} {:>17} {:>7}",
-            "source",
-            "first stamp (s)",
-            "duration",
-            "distance",
-            "poses",
-            "scans",
-            "matches used/in",
-            "dropped"
-        )?;
-    }
-    for s in &sessions {
-        let q = &s.quality;
-        let dropped = q.unknown_id
-            + q.non_finite
-            + q.late_pose
-            + q.late_scan
-            + q.duplicate_stamp
-            + q.no_pose
-            + q.wrong_frame;
-        writeln!(
-            w,
-            "  {:<28} {:>16.3} {:>8.1}s {:>8.1}m {:>8} {:>7} {:>8}/{:<8} {:>7}",
-            s.id.source,
-            seconds(s.id.first_stamp),
-            seconds(s.last_stamp - s.id.first_stamp),
-            s.distance_m,
-            s.counts.poses_used,
-            s.counts.scans_in,
-            s.counts.matches_used,
-            s.counts.matches_in,
-            dropped
-        )?;
-    }
+    sessions_table(w, &sessions)?;
     let reasons: Vec<String> = core
         .quality_total()
         .reasons()
@@ -217,4 +180,48 @@ pub fn inspect(dir: &PathBuf) -> Result<String> {
         }
     }
     Ok(out)
+}
+
+/// One line per stored session: where it came from, how long, how far, what it took in and
+/// what it dropped.
+fn sessions_table(w: &mut String, sessions: &[crate::core::SessionRecord]) -> std::fmt::Result {
+    writeln!(w, "sessions: {}", sessions.len())?;
+    if !sessions.is_empty() {
+        writeln!(
+            w,
+            "  {:<28} {:>16} {:>9} {:>9} {:>8} {:>7} {:>17} {:>7}",
+            "source",
+            "first stamp (s)",
+            "duration",
+            "distance",
+            "poses",
+            "scans",
+            "matches used/in",
+            "dropped"
+        )?;
+    }
+    for s in sessions {
+        let q = &s.quality;
+        let dropped = q.unknown_id
+            + q.non_finite
+            + q.late_pose
+            + q.late_scan
+            + q.duplicate_stamp
+            + q.no_pose
+            + q.wrong_frame;
+        writeln!(
+            w,
+            "  {:<28} {:>16.3} {:>8.1}s {:>8.1}m {:>8} {:>7} {:>8}/{:<8} {:>7}",
+            s.id.source,
+            seconds(s.id.first_stamp),
+            seconds(s.last_stamp - s.id.first_stamp),
+            s.distance_m,
+            s.counts.poses_used,
+            s.counts.scans_in,
+            s.counts.matches_used,
+            s.counts.matches_in,
+            dropped
+        )?;
+    }
+    Ok(())
 }

@@ -191,6 +191,42 @@ async fn serve(names: Names, params: Params, state_dir: PathBuf) -> Result<ExitC
         _ = tokio::signal::ctrl_c() => {},
         _ = term.recv() => {},
     }
+    shut_down(Running {
+        tx,
+        latched,
+        worker,
+        output_thread,
+        tasks,
+        node,
+        context,
+    })
+    .await
+}
+
+/// What runs once the node is wired: torn down in order by [`shut_down`].
+struct Running {
+    tx: mpsc::Sender<Work>,
+    latched: output::OutputSender,
+    worker: std::thread::JoinHandle<Result<()>>,
+    output_thread: std::thread::JoinHandle<()>,
+    tasks: JoinSet<()>,
+    node: Arc<Mutex<Node>>,
+    context: Context,
+}
+
+/// Ends the session cleanly, lets the latched outputs reach their readers, then drops
+/// subscriptions and servers before the node and the node before the DDS participant (so
+/// peers see it leave at once instead of when its lease expires).
+async fn shut_down(r: Running) -> Result<ExitCode> {
+    let Running {
+        tx,
+        latched,
+        worker,
+        output_thread,
+        mut tasks,
+        node,
+        context,
+    } = r;
     tracing::info!("shutting down: ending the session");
     let (done, finished) = oneshot::channel();
     tx.send(Work::Shutdown(done)).ok();
