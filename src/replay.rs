@@ -273,12 +273,8 @@ impl Replay<'_> {
             Input::Undecodable(_) => counts.failed += 1,
             _ => counts.decoded += 1,
         }
-        if let Input::Scan(s) = &input {
-            self.report.matches += s.matches.len() as u64;
-        }
         self.pipeline.handle_tick(log_time as i64)?;
         self.router.handle(&mut self.pipeline, input)?;
-        self.report.messages.map_parts_dropped = self.router.counts().map_parts_dropped;
         self.warnings.extend(self.router.take_warnings());
         // A session that ended inside the bag (a pose gap) gets its outputs now.
         let t = Instant::now();
@@ -354,6 +350,10 @@ impl Replay<'_> {
             }
         }
         self.writer.finish()?;
+        // What the router counted is the one account of matches and map parts.
+        let counts = self.router.counts();
+        self.report.matches = counts.matches;
+        self.report.messages.map_parts_dropped = counts.map_parts_dropped;
         write_tables(&self.pipeline, &self.options.out_dir, &self.report)?;
         self.session_end_s += t.elapsed().as_secs_f64();
         let mut report = self.report;
