@@ -2,8 +2,8 @@
 //! landmarks x 7 predictors, and the density selection over the scores, timed separately.
 //! `cargo bench --bench model`. (scripts/bench_model.py compares with scikit-learn.)
 
-use map_scorer::model::select::{select, PruneMode};
 use map_scorer::model::{fit, FitMode, ModelParams, Predictor, Table};
+use map_scorer::selection::modes::{select, PruneMode};
 use std::time::Instant;
 
 fn table(n: usize) -> Table {

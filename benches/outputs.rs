@@ -3,11 +3,11 @@
 //! landmarks. `cargo bench --bench outputs`.
 
 use map_scorer::core::{LandmarkClass, LandmarkPredictors};
-use map_scorer::model::select::{select, PruneMode};
 use map_scorer::model::FittedScore;
 use map_scorer::msgs::RosMessage;
 use map_scorer::outputs;
 use map_scorer::pipeline::{ModelSummary, Snapshot};
+use map_scorer::selection::modes::{select, PruneMode};
 use std::time::Instant;
 
 fn snapshot(n: usize) -> Snapshot {
@@ -50,6 +50,7 @@ fn snapshot(n: usize) -> Snapshot {
             r_squared: 0.8,
             threshold: Some(0.2),
             selection: String::new(),
+            ignored_peaks: Vec::new(),
             labelled: n,
             warnings: Vec::new(),
         },

@@ -29,6 +29,7 @@ pub mod plot;
 pub mod replay;
 pub mod rng;
 pub mod router;
+pub mod selection;
 pub mod sim;
 pub mod store;
 pub mod tables;

@@ -468,6 +468,7 @@ mod tests {
                 r_squared: 0.7,
                 threshold: Some(0.3),
                 selection: "test".into(),
+                ignored_peaks: Vec::new(),
                 labelled: n,
                 warnings: Vec::new(),
             },

@@ -10,8 +10,8 @@ use crate::core::{
     Core, CoreOutput, CoreParams, DiscardReason, LandmarkPredictors, MapUpdate, Pose,
     PriorLandmark, Scan, SessionRecord,
 };
-use crate::model::select::{auto_selection, select, PruneMode, Selection};
 use crate::model::{fit, FitMode, ModelFit, ModelParams, Table};
+use crate::selection::modes::{auto_selection, select, PruneMode, Selection};
 use crate::store::{InProgress, OpenReport, RecordedParams, StateStore, StoreError};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -55,6 +55,9 @@ pub struct ModelSummary {
     pub threshold: Option<f64>,
     /// How the selection was made.
     pub selection: String,
+    /// Density peaks the selection rule left out (score and share of each).
+    #[serde(default)]
+    pub ignored_peaks: Vec<crate::selection::density::Peak>,
     /// Labelled landmarks fitted.
     pub labelled: usize,
     /// Dropped predictors, fallbacks.
@@ -354,7 +357,7 @@ impl Pipeline {
     pub fn prune(
         &self,
         mode: PruneMode,
-    ) -> Option<Result<Selection, crate::model::select::SelectError>> {
+    ) -> Option<Result<Selection, crate::selection::modes::SelectError>> {
         let snapshot = self.snapshot.as_ref()?;
         let ids: Vec<u64> = snapshot.rows.iter().map(|r| r.id).collect();
         Some(select(
@@ -394,6 +397,7 @@ pub fn score(
         r_squared: result.r_squared,
         threshold: selection.threshold,
         selection: selection.message.clone(),
+        ignored_peaks: selection.ignored_peaks.clone(),
         labelled: result.labelled,
         warnings: result.warnings.clone(),
     };

@@ -2,9 +2,9 @@
 //! that gives the same scores bit for bit.
 
 use map_scorer::core::{CoreParams, LandmarkClass, Match, Pose, PriorLandmark, Scan};
-use map_scorer::model::select::PruneMode;
 use map_scorer::model::ModelParams;
 use map_scorer::pipeline::Pipeline;
+use map_scorer::selection::modes::PruneMode;
 
 fn world() -> Vec<PriorLandmark> {
     (0..90u64)

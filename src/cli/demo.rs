@@ -17,12 +17,12 @@ use crate::demo::report::{checks, FailureRates, Summary, SummaryModel, TrivialRu
 use crate::demo::truth::{split, trivial_rule, Truth};
 use crate::demo::worst_drive;
 use crate::eval::{sweep, EvalMap, ScorerKind, Sweep, SweepConfig};
-use crate::model::density::density_threshold;
 use crate::model::{fit, FitMode, ModelFit, Table};
 use crate::params::Params;
 use crate::pipeline::Snapshot;
 use crate::plot::{self, colour, Panel, Series};
 use crate::replay::{replay, ReplayOptions, TimeSource};
+use crate::selection::density::density_threshold;
 use crate::sim::{SimConfig, Simulation, DEFAULT_HELDOUT, DEFAULT_SEED, DEFAULT_WEEKS};
 use crate::store::StateStore;
 use anyhow::{bail, Context, Result};

@@ -1,9 +1,9 @@
 //! `map_scorer model fit`: the score model from a table, for analysis and for comparing with
 //! other tools on identical folds.
 
-use crate::model::density::Density;
-use crate::model::select::auto_selection;
 use crate::model::{fit, FitMode, LinearScore, ModelFit, ModelParams, Predictor, Table};
+use crate::selection::density::Density;
+use crate::selection::modes::auto_selection;
 use crate::tables::{CsvReader, ModelTableRecord};
 use anyhow::{bail, Context, Result};
 use serde::{Serialize, Serializer};

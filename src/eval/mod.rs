@@ -10,8 +10,8 @@
 
 pub mod ekf;
 
-use crate::model::select::{select, PruneMode};
 use crate::rng::Rng;
+use crate::selection::modes::{select, PruneMode};
 use ekf::{Ekf, EkfParams};
 use serde::Serialize;
 

@@ -11,9 +11,7 @@
 //! scikit-learn's `ElasticNet` on the standardised data; the parity tests check both.
 
 mod cv;
-pub mod density;
 pub mod enet;
-pub mod select;
 mod standardise;
 
 pub use cv::{assign_folds, CvCurve};

@@ -8,9 +8,9 @@
 use super::names::Names;
 use super::qos;
 use super::worker::Work;
-use crate::model::select::PruneMode;
 use crate::msgs::map_scorer_msgs::{PruneMapRequest, PruneMapResponse, ScoredMap};
 use crate::msgs::std_srvs::{TriggerRequest, TriggerResponse};
+use crate::selection::modes::PruneMode;
 use anyhow::Result;
 use futures::StreamExt;
 use ros2_client::{Node, ServiceMapping, ServiceTypeName};

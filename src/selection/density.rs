@@ -91,9 +91,20 @@ pub fn kde(values: &[f64], h: f64, points: usize) -> Density {
     Density { x, y, bandwidth: h }
 }
 
+/// A density peak a selection rule left out of the threshold.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
+pub struct Peak {
+    /// The score at the peak.
+    pub score: f64,
+    /// The share of the scored landmarks in its basin.
+    pub share: f64,
+}
+
 /// The outcome of the density rule.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DensityThreshold {
+    /// Peaks the rule did not count (empty for the paper's rule).
+    pub ignored_peaks: Vec<Peak>,
     /// Keep scores above this; None keeps all.
     pub threshold: Option<f64>,
     /// The density it came from (None when the scores do not spread at all).
@@ -106,6 +117,7 @@ pub struct DensityThreshold {
 pub fn density_threshold(scores: &[f64], std_factor: f64) -> DensityThreshold {
     let Some(h) = matlab_bandwidth(scores) else {
         return DensityThreshold {
+            ignored_peaks: Vec::new(),
             threshold: None,
             density: None,
             reason: "the scores do not spread (standard deviation 0): every landmark kept".into(),
@@ -118,6 +130,7 @@ pub fn density_threshold(scores: &[f64], std_factor: f64) -> DensityThreshold {
         .collect();
     if peaks.len() < 2 {
         return DensityThreshold {
+            ignored_peaks: Vec::new(),
             threshold: None,
             density: Some(density),
             reason: "the score density has a single peak: every landmark kept".into(),
@@ -142,6 +155,7 @@ pub fn density_threshold(scores: &[f64], std_factor: f64) -> DensityThreshold {
         threshold
     );
     DensityThreshold {
+        ignored_peaks: Vec::new(),
         threshold: Some(threshold),
         density: Some(density),
         reason,

@@ -2,7 +2,7 @@
 //! budget, over the scores of any scorer (the model, or the baseline's distance driven while
 //! observing, so that pruning and evaluation can compare them).
 
-use super::density::{density_threshold, Density};
+use super::density::{density_threshold, Density, Peak};
 use crate::core::LandmarkPredictors;
 
 /// How to prune (the PruneMap service's modes).
@@ -41,6 +41,8 @@ pub struct Selection {
     pub threshold: Option<f64>,
     /// The density the threshold came from.
     pub density: Option<Density>,
+    /// Density peaks the rule left out (Auto only).
+    pub ignored_peaks: Vec<Peak>,
     /// A sentence for logs and service replies.
     pub message: String,
 }
@@ -96,6 +98,7 @@ pub fn select(
                 kept,
                 threshold: rule.threshold,
                 density: rule.density,
+                ignored_peaks: rule.ignored_peaks,
             }
         }
         PruneMode::DropFraction(f) => {
@@ -107,6 +110,7 @@ pub fn select(
                 kept: keep_best(n - drop),
                 threshold: None,
                 density: None,
+                ignored_peaks: Vec::new(),
                 message: format!("dropped the {drop} lowest-scoring of {n} (fraction {f})"),
             }
         }
@@ -116,6 +120,7 @@ pub fn select(
                 kept: keep_best(keep),
                 threshold: None,
                 density: None,
+                ignored_peaks: Vec::new(),
                 message: format!("kept the {keep} best-scoring of {n}"),
             }
         }
@@ -126,7 +131,7 @@ pub fn select(
 /// model that fell back (too few labels, no usable predictor) prunes nothing: without a
 /// fitted score, unlabelled landmarks would be judged on a placeholder.
 pub fn auto_selection(
-    fit: &super::ModelFit,
+    fit: &crate::model::ModelFit,
     ids: &[u64],
     kde_std_factor: f64,
 ) -> Result<Selection, SelectError> {
@@ -135,6 +140,7 @@ pub fn auto_selection(
             kept: vec![true; fit.scores.len()],
             threshold: None,
             density: None,
+            ignored_peaks: Vec::new(),
             message: "no fitted model (see the warnings): every landmark kept".into(),
         });
     }
@@ -151,7 +157,7 @@ pub enum Scorer {
 }
 
 impl Scorer {
-    /// The baseline's scores of the core's rows (the model's come from [`super::fit`]).
+    /// The baseline's scores of the core's rows (the model's come from [`crate::model::fit`]).
     pub fn baseline_scores(rows: &[LandmarkPredictors]) -> Vec<f64> {
         rows.iter().map(|r| r.distance_observed_m).collect()
     }
