@@ -4,10 +4,14 @@
 
 use map_scorer::core::{LandmarkClass, LandmarkPredictors};
 use map_scorer::model::FittedScore;
+use map_scorer::model::ModelParams;
 use map_scorer::msgs::RosMessage;
 use map_scorer::outputs;
-use map_scorer::pipeline::{ModelSummary, Snapshot};
-use map_scorer::selection::modes::{select, PruneMode};
+use map_scorer::pipeline::{reselect, CoverageInputs, ModelSummary, Snapshot};
+use map_scorer::selection::coverage::TrailCells;
+use map_scorer::selection::modes::PruneMode;
+use map_scorer::selection::policy::SelectionInForce;
+use map_scorer::selection::Decision;
 use std::time::Instant;
 
 fn snapshot(n: usize) -> Snapshot {
@@ -40,6 +44,9 @@ fn snapshot(n: usize) -> Snapshot {
             .map(|i| ((i * 7919) % 1000) as f64 / 1000.0)
             .collect(),
         kept: vec![true; n],
+        decisions: vec![Decision::KeptScore; n],
+        selection: Default::default(),
+        fitted_model: true,
         summary: ModelSummary {
             session_count: 3,
             predictor_names: vec!["detections".into()],
@@ -68,27 +75,35 @@ fn snapshot(n: usize) -> Snapshot {
 fn main() {
     for n in [10_000usize, 100_000] {
         let s = snapshot(n);
-        let ids: Vec<u64> = s.rows.iter().map(|r| r.id).collect();
+        let policy = SelectionInForce {
+            mode: PruneMode::DropFraction(0.3),
+            ..Default::default()
+        };
+        let trail = TrailCells::default();
+        let coverage = CoverageInputs {
+            trail: &trail,
+            can_cover: vec![true; n],
+        };
+        let params = ModelParams::default();
         let reps = if n > 50_000 { 5 } else { 20 };
         let (mut t_select, mut t_order, mut t_scored, mut t_pruned, mut t_markers, mut t_cdr) =
             (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
         let mut parts = (0, 0, 0);
         for _ in 0..reps {
             let t = Instant::now();
-            let selection = select(&s.scores, &ids, PruneMode::DropFraction(0.3), 1.0).unwrap();
+            let s = reselect(&s, &params, &policy, &coverage).unwrap();
             t_select += t.elapsed().as_secs_f64();
             let t = Instant::now();
             let order = outputs::tile_order(&s);
             t_order += t.elapsed().as_secs_f64();
             let t = Instant::now();
-            let scored =
-                outputs::scored_map_parts(&s, &selection.kept, None, 0, "map", &order, 32768);
+            let scored = outputs::scored_map_parts(&s, 0, "map", &order, 32768);
             t_scored += t.elapsed().as_secs_f64();
             let t = Instant::now();
-            let pruned = outputs::pruned_map_parts(&s, &selection.kept, 0, "map", &order, 32768);
+            let pruned = outputs::pruned_map_parts(&s, 0, "map", &order, 32768);
             t_pruned += t.elapsed().as_secs_f64();
             let t = Instant::now();
-            let markers = outputs::marker_parts(&s, &selection.kept, 0, "map", 2000, &order, 32768);
+            let markers = outputs::marker_parts(&s, 0, "map", 2000, &order, 32768);
             t_markers += t.elapsed().as_secs_f64();
             let t = Instant::now();
             let bytes: usize = scored.iter().map(|m| m.to_cdr().len()).sum::<usize>()

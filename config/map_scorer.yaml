@@ -44,6 +44,14 @@ map_scorer:
     output_rate_bytes_per_s: 8000000
     # Take time from /clock (for `ros2 bag play --clock`).
     use_sim_time: false
+    # What ~/save_map writes, comma-separated: csv (pruned_map.csv, the prior-map format)
+    # and geojson (pruned_map.geojson and scored_map.geojson, which need the origin below).
+    save_map_formats: csv
+    # [deg] WGS84 origin of the map frame, taken as east-north-up metres there (for GeoJSON);
+    # .nan = not set.
+    map_origin_lat: .nan
+    # [deg] ... its longitude.
+    map_origin_lon: .nan
     # ---- scoring core (Berrio et al., Section III) ----
     # Frame of the prior map and of the vehicle poses.
     map_frame: map
@@ -91,3 +99,17 @@ map_scorer:
     lambda_min_ratio: 0.0001
     # Auto selection keeps scores above (density minimum - kde_std_factor * std of scores).
     kde_std_factor: 0.5
+
+    # ---- the selection's safety rails (applied after any rule; reported when they bind) ----
+    # The auto selection never discards more than this fraction of the map's scored
+    # landmarks; beyond it the best-ranked are kept (decision kept_cap). 1 = no cap.
+    max_drop_fraction: 0.5
+    # [landmarks] Coverage floor (after maplab's per-keyframe minimum): kept landmarks needed
+    # within coverage_radius_m of every point of the stored sessions' trails; where a
+    # selection leaves fewer, the best-ranked discarded ones are re-admitted (kept_coverage).
+    coverage_min_landmarks: 3
+    # [m] Radius of the coverage floor.
+    coverage_radius_m: 30.0
+    # [sessions] A landmark counts toward the floor only if it was matched in at least one of
+    # the last this many sessions that exposed it (a parked car that left covers nothing).
+    coverage_recent_sessions: 3

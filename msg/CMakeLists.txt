@@ -14,6 +14,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/ScoredLandmark.msg"
   "msg/ScoredMap.msg"
   "srv/PruneMap.srv"
+  "srv/SaveMap.srv"
   DEPENDENCIES std_msgs geometry_msgs
 )
 

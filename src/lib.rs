@@ -18,6 +18,7 @@ pub mod convert;
 pub mod core;
 pub mod demo;
 pub mod eval;
+pub mod export;
 pub mod mapfile;
 pub mod model;
 pub mod msgs;

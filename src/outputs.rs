@@ -9,6 +9,7 @@ use crate::msgs::map_scorer_msgs::{Landmark, LandmarkMap, ScoredLandmark, Scored
 use crate::msgs::std_msgs::{ColorRGBA, Header};
 use crate::msgs::visualization_msgs::{Marker, MarkerArray};
 use crate::pipeline::Snapshot;
+use crate::selection::Decision;
 pub use crate::tables::SCORED_MAP_COLUMNS;
 use crate::tables::{write_csv, ScoredMapRow};
 
@@ -35,14 +36,8 @@ fn point(p: [f64; 3]) -> Point {
     }
 }
 
-/// The scored map, with `kept` as given (the auto selection, or a prune request's).
-pub fn scored_map(
-    snapshot: &Snapshot,
-    kept: &[bool],
-    threshold: Option<f64>,
-    stamp: Stamp,
-    frame: &str,
-) -> ScoredMap {
+/// The scored map, with the decisions of the selection in force.
+pub fn scored_map(snapshot: &Snapshot, stamp: Stamp, frame: &str) -> ScoredMap {
     let s = &snapshot.summary;
     ScoredMap {
         header: header(stamp, frame),
@@ -50,13 +45,17 @@ pub fn scored_map(
             .rows
             .iter()
             .zip(&snapshot.scores)
-            .zip(kept)
-            .map(|((r, score), kept)| ScoredLandmark {
+            .zip(&snapshot.decisions)
+            .map(|((r, score), decision)| ScoredLandmark {
                 id: r.id,
                 landmark_class: r.class.code(),
                 position: point(r.position),
                 score: *score,
-                kept: *kept,
+                kept: decision.kept(),
+                decision: decision.code(),
+                // Filled by the persistence estimate (not yet made): unknown.
+                persistence_probability: f64::NAN,
+                sessions_since_observed: 0,
                 detections: r.detections.min(u32::MAX as u64) as u32,
                 spanned_angle_deg: r.spanned_angle_deg,
                 track_length_m: r.track_length_m,
@@ -76,7 +75,7 @@ pub fn scored_map(
         elastic_net_alpha: s.alpha,
         elastic_net_lambda: s.lambda,
         r_squared: s.r_squared,
-        threshold: threshold.unwrap_or(f64::NAN),
+        threshold: s.threshold.unwrap_or(f64::NAN),
         part: 0,
         parts: 1,
     }
@@ -91,13 +90,13 @@ fn landmark(r: &LandmarkPredictors) -> Landmark {
 }
 
 /// The kept landmarks as a prior map the localiser can load.
-pub fn pruned_map(snapshot: &Snapshot, kept: &[bool], stamp: Stamp, frame: &str) -> LandmarkMap {
+pub fn pruned_map(snapshot: &Snapshot, stamp: Stamp, frame: &str) -> LandmarkMap {
     LandmarkMap {
         header: header(stamp, frame),
         landmarks: snapshot
             .rows
             .iter()
-            .zip(kept)
+            .zip(&snapshot.kept)
             .filter(|(_, k)| **k)
             .map(|(r, _)| landmark(r))
             .collect(),
@@ -106,19 +105,13 @@ pub fn pruned_map(snapshot: &Snapshot, kept: &[bool], stamp: Stamp, frame: &str)
     }
 }
 
-/// Markers for RViz and Foxglove: one SPHERE_LIST per class and kept/discarded (kept green,
-/// discarded red), and a text marker with id and score per landmark while the map has at
+/// Markers for RViz and Foxglove: one SPHERE_LIST per class and decision group (kept green,
+/// re-admitted for coverage blue, pinned by an operator amber, discarded red), and a text marker with id and score per landmark while the map has at
 /// most `text_max` landmarks. The first marker clears what an earlier array drew.
-pub fn markers(
-    snapshot: &Snapshot,
-    kept: &[bool],
-    stamp: Stamp,
-    frame: &str,
-    text_max: usize,
-) -> MarkerArray {
+pub fn markers(snapshot: &Snapshot, stamp: Stamp, frame: &str, text_max: usize) -> MarkerArray {
     let order: Vec<usize> = (0..snapshot.rows.len()).collect();
     MarkerArray {
-        markers: markers_in(snapshot, kept, stamp, frame, text_max, &order, usize::MAX),
+        markers: markers_in(snapshot, stamp, frame, text_max, &order, usize::MAX),
     }
 }
 
@@ -126,7 +119,6 @@ pub fn markers(
 /// points.
 fn markers_in(
     snapshot: &Snapshot,
-    kept: &[bool],
     stamp: Stamp,
     frame: &str,
     text_max: usize,
@@ -138,17 +130,20 @@ fn markers_in(
         action: Marker::DELETEALL,
         ..Default::default()
     }];
-    let green = ColorRGBA {
-        r: 0.1,
-        g: 0.8,
-        b: 0.2,
-        a: 1.0,
-    };
-    let red = ColorRGBA {
-        r: 0.9,
-        g: 0.15,
-        b: 0.1,
-        a: 1.0,
+    let colour = |r, g, b| ColorRGBA { r, g, b, a: 1.0 };
+    // Kept by score (or the cap) green, re-admitted for coverage blue, pinned by an
+    // operator amber, discarded (by score, pin, or no longer in the map) red.
+    let groups = [
+        ("kept", colour(0.1, 0.8, 0.2)),
+        ("kept_coverage", colour(0.15, 0.45, 0.95)),
+        ("kept_operator", colour(1.0, 0.7, 0.0)),
+        ("discarded", colour(0.9, 0.15, 0.1)),
+    ];
+    let group_of = |d: Decision| match d {
+        Decision::KeptScore | Decision::KeptCap => "kept",
+        Decision::KeptCoverage => "kept_coverage",
+        Decision::KeptOperator => "kept_operator",
+        _ => "discarded",
     };
     let classes = [
         crate::core::LandmarkClass::Pole,
@@ -157,20 +152,18 @@ fn markers_in(
     ];
     let mut id = 0;
     for class in classes {
-        for keep in [true, false] {
+        for (group, color) in &groups {
             let points: Vec<Point> = order
                 .iter()
-                .filter(|&&i| snapshot.rows[i].class == class && kept[i] == keep)
+                .filter(|&&i| {
+                    snapshot.rows[i].class == class && group_of(snapshot.decisions[i]) == *group
+                })
                 .map(|&i| point(snapshot.rows[i].position))
                 .collect();
             for points in points.chunks(list_max.max(1)) {
                 out.push(Marker {
                     header: header(stamp, frame),
-                    ns: format!(
-                        "{}_{}",
-                        if keep { "kept" } else { "discarded" },
-                        class.name()
-                    ),
+                    ns: format!("{group}_{}", class.name()),
                     id,
                     r#type: Marker::SPHERE_LIST,
                     action: Marker::ADD,
@@ -188,7 +181,7 @@ fn markers_in(
                         y: 0.6,
                         z: 0.6,
                     },
-                    color: if keep { green.clone() } else { red.clone() },
+                    color: color.clone(),
                     lifetime: Duration::default(),
                     points: points.to_vec(),
                     ..Default::default()
@@ -237,7 +230,7 @@ fn markers_in(
 /// Side of the square tiles that parts are cut along, metres.
 pub const TILE_M: f64 = 50.0;
 /// Serialized CDR size of one `ScoredLandmark` (fixed: it holds no string or sequence).
-pub const SCORED_LANDMARK_BYTES: usize = 120;
+pub const SCORED_LANDMARK_BYTES: usize = 144;
 /// Serialized CDR size of one `Landmark`.
 pub const LANDMARK_BYTES: usize = 40;
 /// Room left in each part for the header, the model fields and the sequence lengths.
@@ -282,14 +275,12 @@ fn runs(order: &[usize], chunk: usize) -> Vec<&[usize]> {
 /// empty map is one part without landmarks.
 pub fn scored_map_parts(
     snapshot: &Snapshot,
-    kept: &[bool],
-    threshold: Option<f64>,
     stamp: Stamp,
     frame: &str,
     order: &[usize],
     part_bytes: usize,
 ) -> Vec<ScoredMap> {
-    let mut whole = scored_map(snapshot, kept, threshold, stamp, frame);
+    let mut whole = scored_map(snapshot, stamp, frame);
     let mut landmarks: Vec<Option<ScoredLandmark>> = std::mem::take(&mut whole.landmarks)
         .into_iter()
         .map(Some)
@@ -311,13 +302,16 @@ pub fn scored_map_parts(
 /// The pruned map (the kept landmarks) cut into parts like [`scored_map_parts`].
 pub fn pruned_map_parts(
     snapshot: &Snapshot,
-    kept: &[bool],
     stamp: Stamp,
     frame: &str,
     order: &[usize],
     part_bytes: usize,
 ) -> Vec<LandmarkMap> {
-    let order: Vec<usize> = order.iter().copied().filter(|&i| kept[i]).collect();
+    let order: Vec<usize> = order
+        .iter()
+        .copied()
+        .filter(|&i| snapshot.kept[i])
+        .collect();
     let runs = runs(&order, per_part(part_bytes, LANDMARK_BYTES));
     let parts = runs.len();
     runs.into_iter()
@@ -341,7 +335,6 @@ fn marker_bytes(m: &Marker) -> usize {
 /// array starts with the DELETEALL; RViz and Foxglove accumulate the rest by namespace and id.
 pub fn marker_parts(
     snapshot: &Snapshot,
-    kept: &[bool],
     stamp: Stamp,
     frame: &str,
     text_max: usize,
@@ -350,7 +343,6 @@ pub fn marker_parts(
 ) -> Vec<MarkerArray> {
     let all = markers_in(
         snapshot,
-        kept,
         stamp,
         frame,
         text_max,
@@ -374,13 +366,13 @@ pub fn marker_parts(
 }
 
 /// `scored_map.csv`: one row per landmark, NaN where undefined.
-pub fn scored_map_csv(snapshot: &Snapshot, kept: &[bool]) -> String {
+pub fn scored_map_csv(snapshot: &Snapshot) -> String {
     let rows = snapshot
         .rows
         .iter()
         .zip(&snapshot.scores)
-        .zip(kept)
-        .map(|((r, score), kept)| ScoredMapRow {
+        .zip(&snapshot.decisions)
+        .map(|((r, score), decision)| ScoredMapRow {
             id: r.id,
             x: r.position[0],
             y: r.position[1],
@@ -397,17 +389,20 @@ pub fn scored_map_csv(snapshot: &Snapshot, kept: &[bool]) -> String {
             sessions_exposed: r.sessions_exposed,
             empirical_probability: r.empirical_probability,
             score: *score,
-            kept: *kept,
+            kept: decision.kept(),
+            decision: decision.name(),
+            persistence_probability: f64::NAN,
+            sessions_since_observed: 0,
         });
     write_csv(SCORED_MAP_COLUMNS, rows)
 }
 
 /// `pruned_map.csv`: the kept landmarks, readable as a prior map again.
-pub fn pruned_map_csv(snapshot: &Snapshot, kept: &[bool]) -> String {
+pub fn pruned_map_csv(snapshot: &Snapshot) -> String {
     let landmarks: Vec<PriorLandmark> = snapshot
         .rows
         .iter()
-        .zip(kept)
+        .zip(&snapshot.kept)
         .filter(|(_, k)| **k)
         .map(|(r, _)| PriorLandmark {
             id: r.id,
@@ -458,6 +453,16 @@ mod tests {
         Snapshot {
             scores: (0..n).map(|i| 1.0 - i as f64 / n as f64).collect(),
             kept: (0..n).map(|i| i % 4 != 0).collect(),
+            decisions: (0..n)
+                .map(|i| match i % 4 {
+                    0 => Decision::DroppedScore,
+                    1 => Decision::KeptScore,
+                    2 => Decision::KeptCoverage,
+                    _ => Decision::KeptOperator,
+                })
+                .collect(),
+            selection: Default::default(),
+            fitted_model: true,
             summary: ModelSummary {
                 session_count: 3,
                 predictor_names: vec!["detections".into(), "spanned_angle".into()],
@@ -495,9 +500,9 @@ mod tests {
         s.scores[5] = -0.0;
         s.scores[6] = 1.0 / 3.0;
         let mut want = format!("{SCORED_MAP_COLUMNS}\n");
-        for ((r, score), kept) in s.rows.iter().zip(&s.scores).zip(&s.kept) {
+        for ((r, score), decision) in s.rows.iter().zip(&s.scores).zip(&s.decisions) {
             want.push_str(&format!(
-                "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
+                "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},NaN,0\n",
                 r.id,
                 r.position[0],
                 r.position[1],
@@ -514,22 +519,20 @@ mod tests {
                 r.sessions_exposed,
                 r.empirical_probability,
                 score,
-                kept
+                decision.kept(),
+                decision.name()
             ));
         }
-        assert_eq!(scored_map_csv(&s, &s.kept), want);
+        assert_eq!(scored_map_csv(&s), want);
         let mut want = String::from("id,x,y,z,class\n");
         for (r, _) in s.rows.iter().zip(&s.kept).filter(|(_, k)| **k) {
             let p = r.position;
             let class = r.class.name();
             want.push_str(&format!("{},{},{},{},{class}\n", r.id, p[0], p[1], p[2]));
         }
-        assert_eq!(pruned_map_csv(&s, &s.kept), want);
+        assert_eq!(pruned_map_csv(&s), want);
         let empty = snapshot(0);
-        assert_eq!(
-            scored_map_csv(&empty, &[]),
-            format!("{SCORED_MAP_COLUMNS}\n")
-        );
+        assert_eq!(scored_map_csv(&empty), format!("{SCORED_MAP_COLUMNS}\n"));
     }
 
     #[test]
@@ -562,9 +565,9 @@ mod tests {
         ] {
             let s = snapshot(n);
             let stamp = 1_700_000_000_123_456_789;
-            let whole = scored_map(&s, &s.kept, Some(0.3), stamp, "map");
+            let whole = scored_map(&s, stamp, "map");
             let order = tile_order(&s);
-            let parts = scored_map_parts(&s, &s.kept, Some(0.3), stamp, "map", &order, part_bytes);
+            let parts = scored_map_parts(&s, stamp, "map", &order, part_bytes);
             assert!(!parts.is_empty());
             let mut got = Vec::new();
             for (k, p) in parts.iter().enumerate() {
@@ -579,13 +582,19 @@ mod tests {
             let mut want = whole.landmarks.clone();
             want.sort_by_key(key);
             got.sort_by_key(key);
-            assert_eq!(got, want, "{n} landmarks in {} parts", parts.len());
+            // Debug text: persistence_probability is NaN, which `==` never matches.
+            assert_eq!(
+                format!("{got:?}"),
+                format!("{want:?}"),
+                "{n} landmarks in {} parts",
+                parts.len()
+            );
             if n == 10_000 {
-                // 10k landmarks of 120 bytes in parts of 32 KiB.
-                assert_eq!(parts.len(), 10_000usize.div_ceil((32768 - 1024) / 120));
+                // 10k landmarks of 144 bytes in parts of 32 KiB.
+                assert_eq!(parts.len(), 10_000usize.div_ceil((32768 - 1024) / 144));
             }
 
-            let pruned = pruned_map_parts(&s, &s.kept, stamp, "map", &order, part_bytes);
+            let pruned = pruned_map_parts(&s, stamp, "map", &order, part_bytes);
             let mut got: Vec<u64> = Vec::new();
             for (k, p) in pruned.iter().enumerate() {
                 assert!(p.to_cdr().len() <= part_bytes);
@@ -593,7 +602,7 @@ mod tests {
                 got.extend(p.landmarks.iter().map(|l| l.id));
             }
             got.sort_unstable();
-            let mut want: Vec<u64> = pruned_map(&s, &s.kept, stamp, "map")
+            let mut want: Vec<u64> = pruned_map(&s, stamp, "map")
                 .landmarks
                 .iter()
                 .map(|l| l.id)
@@ -601,8 +610,8 @@ mod tests {
             want.sort_unstable();
             assert_eq!(got, want);
 
-            let arrays = marker_parts(&s, &s.kept, stamp, "map", 2000, &order, part_bytes);
-            let whole_markers = markers(&s, &s.kept, stamp, "map", 2000);
+            let arrays = marker_parts(&s, stamp, "map", 2000, &order, part_bytes);
+            let whole_markers = markers(&s, stamp, "map", 2000);
             assert_eq!(arrays[0].markers[0].action, Marker::DELETEALL);
             let mut points = 0;
             let mut texts = 0;
@@ -627,7 +636,7 @@ mod tests {
     fn parts_cover_compact_areas() {
         // 10k landmarks over ~300 m x 300 m in parts of 264: each part spans few tiles.
         let s = snapshot(10_000);
-        let parts = scored_map_parts(&s, &s.kept, None, 0, "map", &tile_order(&s), 32768);
+        let parts = scored_map_parts(&s, 0, "map", &tile_order(&s), 32768);
         for p in &parts {
             let rows: std::collections::BTreeSet<i64> = p
                 .landmarks

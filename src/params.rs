@@ -99,6 +99,12 @@ pub struct NodeParams {
     pub output_rate_bytes_per_s: u64,
     /// Take time from /clock (rosgraph_msgs/Clock) instead of the system clock.
     pub use_sim_time: bool,
+    /// What `~/save_map` writes: comma-separated formats of [`crate::export`].
+    pub save_map_formats: String,
+    /// The map frame's WGS84 origin for GeoJSON, degrees (ROS parameter NaN: not set).
+    pub map_origin_lat: Option<f64>,
+    /// ... longitude.
+    pub map_origin_lon: Option<f64>,
 }
 
 impl Default for NodeParams {
@@ -112,6 +118,9 @@ impl Default for NodeParams {
             output_part_bytes: 32768,
             output_rate_bytes_per_s: 8_000_000,
             use_sim_time: false,
+            save_map_formats: "csv".into(),
+            map_origin_lat: None,
+            map_origin_lon: None,
         }
     }
 }

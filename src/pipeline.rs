@@ -11,7 +11,10 @@ use crate::core::{
     PriorLandmark, Scan, SessionRecord,
 };
 use crate::model::{fit, FitMode, ModelFit, ModelParams, Table};
-use crate::selection::modes::{auto_selection, select, PruneMode, Selection};
+use crate::selection::coverage::TrailCells;
+use crate::selection::modes::{PruneMode, SelectError};
+use crate::selection::policy::{PinChange, PinError, SelectionInForce};
+use crate::selection::{decide, Candidates, Decision, SelectionReport};
 use crate::store::{InProgress, OpenReport, RecordedParams, StateStore, StoreError};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -28,6 +31,32 @@ pub enum PipelineError {
     /// A model parameter is invalid.
     #[error(transparent)]
     Model(#[from] crate::model::ModelParamError),
+}
+
+/// Why a prune request was refused (nothing changed then).
+#[derive(Debug, thiserror::Error)]
+pub enum PruneError {
+    /// No scores yet.
+    #[error("no scores yet: no session has completed")]
+    NoScores,
+    /// The mode cannot be met.
+    #[error(transparent)]
+    Select(#[from] SelectError),
+    /// The pins cannot be taken.
+    #[error(transparent)]
+    Pins(#[from] PinError),
+    /// The selection could not be stored.
+    #[error(transparent)]
+    Store(#[from] StoreError),
+}
+
+/// A prune request: a new mode (None: the mode in force stays) and a change of pins.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct PruneRequest {
+    /// The mode to put in force.
+    pub mode: Option<PruneMode>,
+    /// Pins to set or clear.
+    pub pins: PinChange,
 }
 
 /// The model and scores in force, as stored in `model.json` and published.
@@ -64,19 +93,26 @@ pub struct ModelSummary {
     pub warnings: Vec<String>,
 }
 
-/// The scored table in force.
+/// The scored table and the selection in force.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Snapshot {
     /// One row per known landmark.
     pub rows: Vec<LandmarkPredictors>,
     /// The score of each row.
     pub scores: Vec<f64>,
-    /// The auto selection.
+    /// The decision of each row (the selection in force: see [`crate::selection`]).
+    pub decisions: Vec<Decision>,
+    /// Whether each row goes into the pruned map (`decisions[i].kept()`).
     pub kept: Vec<bool>,
+    /// The rails and pins at work in the selection.
+    pub selection: SelectionReport,
     /// Model and selection summary.
     pub summary: ModelSummary,
     /// The model, to score rows it was not fitted on (live republishing).
     pub fitted: crate::model::FittedScore,
+    /// Whether the scores come from a fitted model (false: the fallback, which prunes
+    /// nothing automatically).
+    pub fitted_model: bool,
 }
 
 /// `model.json`: what the pipeline stored at the latest refit, read back typed by eval (so
@@ -88,6 +124,13 @@ pub struct StoredModel {
     /// (id, score, kept) per landmark; a NaN score is written as null and read back as NaN.
     #[serde(with = "nan_as_null::scores")]
     pub scores: Vec<(u64, f64, bool)>,
+    /// The decision per landmark, in the order of `scores` (empty in a state written before
+    /// decisions were stored).
+    #[serde(default)]
+    pub decisions: Vec<Decision>,
+    /// The selection in force and the rails at work.
+    #[serde(default)]
+    pub selection: SelectionReport,
 }
 
 /// A core restored from a state's landmark table and some of its sessions, with the
@@ -128,6 +171,7 @@ pub struct Pipeline {
     snapshot: Option<Snapshot>,
     completed: Vec<SessionRecord>,
     discarded: Vec<(String, DiscardReason)>,
+    policy: SelectionInForce,
 }
 
 impl Pipeline {
@@ -151,7 +195,9 @@ impl Pipeline {
             store.check_bins(record, core_params.bin_count())?;
         }
         let (core, _skipped) = Core::restore(core_params, landmarks, &sessions)?;
+        let policy = store.selection()?.unwrap_or_default();
         let mut pipeline = Pipeline {
+            policy,
             waiting_for_map: Vec::new(),
             core,
             store,
@@ -310,21 +356,40 @@ impl Pipeline {
     }
 
     /// Refits the model on every completed session, scores every landmark, applies the
-    /// auto selection and stores the result.
+    /// selection in force and stores the result.
     pub fn refit(&mut self) -> Result<&Snapshot, PipelineError> {
         let rows = self.core.predictors(false);
-        let snapshot = score(&rows, &self.model_params, self.core.session_count())?;
+        let snapshot = score(
+            &rows,
+            &self.model_params,
+            self.core.session_count(),
+            &self.policy,
+            &coverage_inputs(&self.core, &self.model_params),
+        )?;
+        self.store_snapshot(snapshot)?;
+        Ok(self.snapshot.as_ref().expect("just set"))
+    }
+
+    fn store_snapshot(&mut self, snapshot: Snapshot) -> Result<(), StoreError> {
         self.store.save_model(&StoredModel {
             summary: snapshot.summary.clone(),
-            scores: rows
+            scores: snapshot
+                .rows
                 .iter()
                 .zip(&snapshot.scores)
                 .zip(&snapshot.kept)
                 .map(|((r, s), k)| (r.id, *s, *k))
                 .collect(),
+            decisions: snapshot.decisions.clone(),
+            selection: snapshot.selection.clone(),
         })?;
         self.snapshot = Some(snapshot);
-        Ok(self.snapshot.as_ref().expect("just set"))
+        Ok(())
+    }
+
+    /// The selection in force (mode and pins).
+    pub fn selection_in_force(&self) -> &SelectionInForce {
+        &self.policy
     }
 
     /// The latest scored table (None before the first completed session).
@@ -333,40 +398,118 @@ impl Pipeline {
     }
 
     /// The table as it stands now: the running session's partial accumulators merged in,
-    /// scored by the model of the latest refit and selected by its threshold (score above
-    /// it). Labels still count completed sessions only. None before the first refit.
+    /// scored by the model of the latest refit, with the decisions of the latest refit (the
+    /// selection the localiser has; a landmark new since then: unknown). Labels still count
+    /// completed sessions only. None before the first refit.
     pub fn live_snapshot(&self) -> Option<Snapshot> {
         let latest = self.snapshot.as_ref()?;
         let rows = self.core.predictors(true);
         let table = Table::from_core(&rows, &self.model_params.predictors);
         let scores = latest.fitted.score(&table);
-        let kept = scores
+        let by_id: std::collections::HashMap<u64, Decision> = latest
+            .rows
             .iter()
-            .map(|s| latest.summary.threshold.is_none_or(|t| *s > t))
+            .zip(&latest.decisions)
+            .map(|(r, d)| (r.id, *d))
+            .collect();
+        let decisions: Vec<Decision> = rows
+            .iter()
+            .map(|r| by_id.get(&r.id).copied().unwrap_or(Decision::Unknown))
             .collect();
         Some(Snapshot {
+            kept: decisions.iter().map(|d| d.kept()).collect(),
+            decisions,
+            selection: latest.selection.clone(),
             rows,
             scores,
-            kept,
             summary: latest.summary.clone(),
             fitted: latest.fitted.clone(),
+            fitted_model: latest.fitted_model,
         })
     }
 
-    /// A selection by `mode` over the latest scores (a view: nothing is deleted).
-    pub fn prune(
-        &self,
-        mode: PruneMode,
-    ) -> Option<Result<Selection, crate::selection::modes::SelectError>> {
-        let snapshot = self.snapshot.as_ref()?;
-        let ids: Vec<u64> = snapshot.rows.iter().map(|r| r.id).collect();
-        Some(select(
-            &snapshot.scores,
-            &ids,
-            mode,
-            self.model_params.kde_std_factor,
-        ))
+    /// Puts a new selection in force (a prune_map call): the mode (or the one in force) and
+    /// the pins, applied to the latest scores, stored in the state and re-applied at every
+    /// refit from now on. Nothing changes when the request is refused.
+    pub fn prune(&mut self, request: &PruneRequest) -> Result<&Snapshot, PruneError> {
+        let latest = self.snapshot.as_ref().ok_or(PruneError::NoScores)?;
+        let mut policy = self.policy.clone();
+        if let Some(mode) = request.mode {
+            policy.mode = mode;
+        }
+        let known = self.core.landmarks();
+        policy.change_pins(&request.pins, |id| known.iter().any(|l| l.id == id))?;
+        let snapshot = reselect(
+            latest,
+            &self.model_params,
+            &policy,
+            &coverage_inputs(&self.core, &self.model_params),
+        )?;
+        if policy != self.policy {
+            self.store.save_selection(&policy)?;
+            self.policy = policy;
+        }
+        self.store_snapshot(snapshot)?;
+        Ok(self.snapshot.as_ref().expect("just set"))
     }
+}
+
+/// What the coverage floor needs from the core: the stored trails and which landmarks were
+/// matched recently enough to count.
+pub struct CoverageInputs<'a> {
+    /// The stored sessions' trails.
+    pub trail: &'a TrailCells,
+    /// Per core row: whether it can cover.
+    pub can_cover: Vec<bool>,
+}
+
+/// The coverage inputs of `core`.
+pub fn coverage_inputs<'a>(core: &'a Core, params: &ModelParams) -> CoverageInputs<'a> {
+    // TEMPORARY until the coverage branch lands the core's trail cells and exposure history.
+    static EMPTY: std::sync::OnceLock<TrailCells> = std::sync::OnceLock::new();
+    let _ = params;
+    CoverageInputs {
+        trail: EMPTY.get_or_init(TrailCells::default),
+        can_cover: vec![true; core.landmarks().len()],
+    }
+}
+
+/// The selection `policy` over a snapshot's scores (the model unchanged).
+pub fn reselect(
+    snapshot: &Snapshot,
+    params: &ModelParams,
+    policy: &SelectionInForce,
+    coverage: &CoverageInputs,
+) -> Result<Snapshot, SelectError> {
+    let rows = &snapshot.rows;
+    let ids: Vec<u64> = rows.iter().map(|r| r.id).collect();
+    let in_map: Vec<bool> = rows.iter().map(|r| r.in_latest_map).collect();
+    let positions: Vec<[f64; 2]> = rows
+        .iter()
+        .map(|r| [r.position[0], r.position[1]])
+        .collect();
+    let decided = decide(
+        &Candidates {
+            ids: &ids,
+            scores: &snapshot.scores,
+            in_map: &in_map,
+            positions: &positions,
+            can_cover: &coverage.can_cover,
+            trail: coverage.trail,
+            fitted: snapshot.fitted_model,
+        },
+        policy,
+        params.kde_std_factor,
+        &params.rails(),
+    )?;
+    let mut out = snapshot.clone();
+    out.kept = decided.kept();
+    out.decisions = decided.decisions;
+    out.selection = decided.report;
+    out.summary.threshold = decided.threshold;
+    out.summary.selection = decided.message;
+    out.summary.ignored_peaks = decided.ignored_peaks;
+    Ok(out)
 }
 
 /// Fits, scores and selects: the session-end work, without I/O.
@@ -374,12 +517,11 @@ pub fn score(
     rows: &[LandmarkPredictors],
     params: &ModelParams,
     session_count: u32,
+    policy: &SelectionInForce,
+    coverage: &CoverageInputs,
 ) -> Result<Snapshot, PipelineError> {
     let table = Table::from_core(rows, &params.predictors);
     let result: ModelFit = fit(&table, params, &FitMode::LIVE)?;
-    let ids: Vec<u64> = rows.iter().map(|r| r.id).collect();
-    let selection =
-        auto_selection(&result, &ids, params.kde_std_factor).expect("one score per row");
     let chosen = result.model.as_ref().map(|m| &m.fit);
     let summary = ModelSummary {
         session_count,
@@ -395,19 +537,23 @@ pub fn score(
         alpha: chosen.map_or(f64::NAN, |f| f.alpha),
         lambda: chosen.map_or(f64::NAN, |f| f.lambda),
         r_squared: result.r_squared,
-        threshold: selection.threshold,
-        selection: selection.message.clone(),
-        ignored_peaks: selection.ignored_peaks.clone(),
+        threshold: None,
+        selection: String::new(),
+        ignored_peaks: Vec::new(),
         labelled: result.labelled,
         warnings: result.warnings.clone(),
     };
-    Ok(Snapshot {
+    let unselected = Snapshot {
         fitted: result.fitted_score(&table),
+        fitted_model: result.model.is_some(),
         rows: rows.to_vec(),
+        decisions: vec![Decision::Unknown; rows.len()],
+        kept: vec![false; rows.len()],
+        selection: SelectionReport::default(),
         scores: result.scores,
-        kept: selection.kept,
         summary,
-    })
+    };
+    Ok(reselect(&unselected, params, policy, coverage).expect("one score per row"))
 }
 
 /// JSON has no NaN: store it as null and read null back as NaN.

@@ -374,16 +374,9 @@ fn write_outputs(
 ) -> Result<()> {
     let frame = &params.core.map_frame;
     let time = stamp.max(1) as u64;
-    let threshold = snapshot.summary.threshold;
-    let scored = outputs::scored_map(snapshot, &snapshot.kept, threshold, stamp, frame);
-    let pruned = outputs::pruned_map(snapshot, &snapshot.kept, stamp, frame);
-    let markers = outputs::markers(
-        snapshot,
-        &snapshot.kept,
-        stamp,
-        frame,
-        params.node.markers_text_max,
-    );
+    let scored = outputs::scored_map(snapshot, stamp, frame);
+    let pruned = outputs::pruned_map(snapshot, stamp, frame);
+    let markers = outputs::markers(snapshot, stamp, frame, params.node.markers_text_max);
     // The node's output topics, recorded with the latched QoS they are offered with.
     let topic = crate::topics::under_default_node;
     writer.write(&topic(SCORED_MAP), RecordedQos::Latched, time, &scored)?;
@@ -435,10 +428,17 @@ fn write_tables(pipeline: &Pipeline, out: &Path, report: &ReplayReport) -> Resul
         drops.add(&q);
     }
     let drops: BTreeMap<&str, u64> = drops.reasons().into_iter().collect();
+    let (decisions, selection) = match snapshot {
+        Some(s) => (
+            json!(crate::selection::decision::counts(&s.decisions)),
+            json!(s.selection),
+        ),
+        None => (serde_json::Value::Null, serde_json::Value::Null),
+    };
     let (landmarks, kept, threshold, model) = match snapshot {
         Some(s) => {
-            write("scored_map.csv", outputs::scored_map_csv(s, &s.kept))?;
-            write("pruned_map.csv", outputs::pruned_map_csv(s, &s.kept))?;
+            write("scored_map.csv", outputs::scored_map_csv(s))?;
+            write("pruned_map.csv", outputs::pruned_map_csv(s))?;
             let m = &s.summary;
             let coefficients: serde_json::Map<String, serde_json::Value> = m
                 .predictor_names
@@ -464,6 +464,7 @@ fn write_tables(pipeline: &Pipeline, out: &Path, report: &ReplayReport) -> Resul
                     "coefficients": coefficients,
                     "r_squared": finite(m.r_squared),
                     "selection": m.selection,
+                    "ignored_peaks": m.ignored_peaks,
                     "warnings": m.warnings,
                 }),
             )
@@ -494,6 +495,8 @@ fn write_tables(pipeline: &Pipeline, out: &Path, report: &ReplayReport) -> Resul
         "landmarks": landmarks,
         "kept": kept,
         "threshold": threshold,
+        "decisions": decisions,
+        "selection": selection,
         "drops": drops,
         "model": model,
         "messages": {

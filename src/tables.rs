@@ -193,7 +193,7 @@ fn deserialize_message(e: &csv::Error, headers: &csv::StringRecord) -> String {
 /// The columns of `scored_map.csv`.
 pub const SCORED_MAP_COLUMNS: &str = "id,x,y,class,detections,spanned_angle_deg,track_length_m,detection_area_m2,\
 possible_spanned_angle_deg,concentration_ratio,cr_x_detections,distance_observed_m,sessions_observed,sessions_exposed,\
-empirical_probability,score,kept";
+empirical_probability,score,kept,decision,persistence_probability,sessions_since_observed";
 
 /// One row of `scored_map.csv`: a landmark's predictors, label, score and decision.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -227,6 +227,11 @@ pub struct ScoredMapRow<'a> {
     #[serde(serialize_with = "display")]
     pub score: f64,
     pub kept: bool,
+    /// The decision's name (`kept_score`, `dropped_vanished`, ...).
+    pub decision: &'a str,
+    #[serde(serialize_with = "display")]
+    pub persistence_probability: f64,
+    pub sessions_since_observed: u32,
 }
 
 /// The columns of a prior-map CSV as we write it.
@@ -403,6 +408,9 @@ mod tests {
             empirical_probability: 0.0,
             score: 0.0,
             kept: true,
+            decision: "kept_score",
+            persistence_probability: f64::NAN,
+            sessions_since_observed: 0,
         };
         assert_eq!(derived_header(&scored), SCORED_MAP_COLUMNS);
         let prior = PriorMapRow {

@@ -215,20 +215,54 @@ fn the_contract_fields_are_exactly_as_the_interface_issue_names_them() {
             "uint32 sessions_observed",
             "uint32 sessions_exposed",
             "float64 empirical_probability",
+            "uint8 decision",
+            "float64 persistence_probability",
+            "uint32 sessions_since_observed",
         ]
     );
+    use map_scorer::selection::Decision;
+    type Sl = map_scorer_msgs::ScoredLandmark;
+    let constants = [
+        (Sl::DECISION_UNKNOWN, Decision::Unknown),
+        (Sl::DECISION_KEPT_SCORE, Decision::KeptScore),
+        (Sl::DECISION_KEPT_COVERAGE, Decision::KeptCoverage),
+        (Sl::DECISION_KEPT_CAP, Decision::KeptCap),
+        (Sl::DECISION_KEPT_OPERATOR, Decision::KeptOperator),
+        (Sl::DECISION_DROPPED_SCORE, Decision::DroppedScore),
+        (Sl::DECISION_DROPPED_OPERATOR, Decision::DroppedOperator),
+        (Sl::DECISION_NOT_IN_MAP, Decision::NotInMap),
+        (Sl::DECISION_DROPPED_VANISHED, Decision::DroppedVanished),
+    ];
+    for (i, (constant, decision)) in constants.into_iter().enumerate() {
+        assert_eq!(constant as usize, i, "the issue's numbering");
+        assert_eq!(decision.code(), constant, "{decision:?}");
+    }
     assert_eq!(
         names(map_scorer_msgs::PruneMapRequest::FIELDS),
         [
             "uint8 mode",
             "float64 drop_fraction",
             "uint32 keep_count",
-            "bool refit"
+            "bool refit",
+            "uint64[] keep_ids",
+            "uint64[] drop_ids",
+            "bool clear_pins",
+        ]
+    );
+    assert_eq!(
+        names(map_scorer_msgs::PruneMapResponse::FIELDS),
+        [
+            "bool success",
+            "string message",
+            "map_scorer_msgs/ScoredMap map",
+            "uint32 kept_count",
+            "uint32 landmark_count",
         ]
     );
     assert_eq!(map_scorer_msgs::PruneMapRequest::MODE_AUTO, 0);
     assert_eq!(map_scorer_msgs::PruneMapRequest::MODE_DROP_FRACTION, 1);
     assert_eq!(map_scorer_msgs::PruneMapRequest::MODE_KEEP_COUNT, 2);
+    assert_eq!(map_scorer_msgs::PruneMapRequest::MODE_UNCHANGED, 3);
     assert_eq!(map_scorer_msgs::Landmark::CLASS_CORNER, 2);
     assert_eq!(
         <map_scorer_msgs::PruneMap as map_scorer::msgs::RosService>::ROS_NAME,

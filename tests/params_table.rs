@@ -261,6 +261,10 @@ fn setter_and_getter_of_each_entry_agree() {
         ("lambda_count", "50"),
         ("lambda_min_ratio", "0.001"),
         ("kde_std_factor", "1.0"),
+        ("max_drop_fraction", "0.25"),
+        ("coverage_min_landmarks", "5"),
+        ("coverage_radius_m", "12.5"),
+        ("coverage_recent_sessions", "4"),
         ("pose_topic", "/p"),
         ("pose_type", "geometry_msgs/PoseStamped"),
         ("matches_topic", "/m"),
@@ -273,6 +277,9 @@ fn setter_and_getter_of_each_entry_agree() {
         ("markers_text_max", "10"),
         ("output_part_bytes", "2048"),
         ("output_rate_bytes_per_s", "1000"),
+        ("save_map_formats", "csv,geojson"),
+        ("map_origin_lat", "-33.9"),
+        ("map_origin_lon", "151.2"),
         ("use_sim_time", "true"),
     ] {
         changed.set_from_text(name, text).unwrap();

@@ -3,8 +3,15 @@
 
 use map_scorer::core::{CoreParams, LandmarkClass, Match, Pose, PriorLandmark, Scan};
 use map_scorer::model::ModelParams;
-use map_scorer::pipeline::Pipeline;
+use map_scorer::pipeline::{Pipeline, PruneRequest};
 use map_scorer::selection::modes::PruneMode;
+
+fn mode(mode: PruneMode) -> PruneRequest {
+    PruneRequest {
+        mode: Some(mode),
+        ..Default::default()
+    }
+}
 
 fn world() -> Vec<PriorLandmark> {
     (0..90u64)
@@ -93,13 +100,12 @@ fn sessions_refit_score_select_and_survive_a_restart() {
         "{}",
         snapshot.summary.selection
     );
-    // Prune modes are views over the same scores.
-    let budget = pipeline.prune(PruneMode::KeepCount(10)).unwrap().unwrap();
+    // A prune mode becomes the selection in force; a refused request changes nothing.
+    let budget = pipeline.prune(&mode(PruneMode::KeepCount(10))).unwrap();
     assert_eq!(budget.kept.iter().filter(|k| **k).count(), 10);
-    assert!(pipeline
-        .prune(PruneMode::DropFraction(1.5))
-        .unwrap()
-        .is_err());
+    assert_eq!(budget.scores, snapshot.scores, "the same scores");
+    assert!(pipeline.prune(&mode(PruneMode::DropFraction(1.5))).is_err());
+    assert_eq!(pipeline.selection_in_force().mode, PruneMode::KeepCount(10));
     drop(pipeline);
 
     // A restart restores the same state and the same scores, bit for bit.
@@ -122,6 +128,9 @@ fn sessions_refit_score_select_and_survive_a_restart() {
     );
     let stored: serde_json::Value = again.store().model().unwrap().unwrap();
     assert_eq!(stored["summary"]["session_count"], 6);
+    // ... and the selection in force sticks across it.
+    assert_eq!(again.selection_in_force().mode, PruneMode::KeepCount(10));
+    assert_eq!(restored.kept.iter().filter(|k| **k).count(), 10);
     std::fs::remove_dir_all(&dir).ok();
 }
 
@@ -213,11 +222,11 @@ fn live_scores_apply_the_model_in_force_to_the_running_session() {
         grew += usize::from(b.detections > a.detections);
     }
     assert!(grew > 10, "{grew} transient landmarks seen again");
-    // The live scores are the refit model applied to the live rows, and the selection is
-    // its threshold.
-    let threshold = snapshot.summary.threshold;
-    for (s, k) in live.scores.iter().zip(&live.kept) {
-        assert_eq!(*k, threshold.is_none_or(|t| *s > t));
+    // The live scores are the refit model applied to the live rows; the decisions stay the
+    // latest refit's (the map the localiser has) until the session ends.
+    for ((r, d), k) in live.rows.iter().zip(&live.decisions).zip(&live.kept) {
+        assert_eq!(*d, snapshot.decisions[row(&snapshot, r.id)]);
+        assert_eq!(*k, d.kept());
     }
     let changed = (1060..1090u64)
         .filter(|&id| live.scores[row(&live, id)] != snapshot.scores[row(&snapshot, id)])

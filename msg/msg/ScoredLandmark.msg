@@ -14,3 +14,17 @@ float64 distance_observed_m     # distance driven while observing (the baseline'
 uint32 sessions_observed
 uint32 sessions_exposed
 float64 empirical_probability   # the label; NaN when the landmark was never exposed
+# Why the landmark is kept or dropped (precedence: operator pins, vanished, not in the map,
+# coverage floor, drop cap, score).
+uint8 DECISION_UNKNOWN=0           # no selection made yet
+uint8 DECISION_KEPT_SCORE=1        # kept by the selection rule or prune mode in force
+uint8 DECISION_KEPT_COVERAGE=2     # re-admitted so every stretch of road keeps its coverage floor
+uint8 DECISION_KEPT_CAP=3          # kept because the auto selection may drop no more (max_drop_fraction)
+uint8 DECISION_KEPT_OPERATOR=4     # pinned by an operator (prune_map keep_ids)
+uint8 DECISION_DROPPED_SCORE=5     # dropped by the selection rule or prune mode in force
+uint8 DECISION_DROPPED_OPERATOR=6  # pinned by an operator (prune_map drop_ids)
+uint8 DECISION_NOT_IN_MAP=7        # known from an earlier prior map, not in the latest one
+uint8 DECISION_DROPPED_VANISHED=8  # judged gone from the world (persistence)
+uint8 decision
+float64 persistence_probability    # probability the landmark is still there; NaN when not estimated
+uint32 sessions_since_observed     # completed sessions since it was last matched

@@ -320,6 +320,7 @@ fn summarise(
     let mut summary = Summary {
         checks: Vec::new(),
         construction_week: sim.config.world.construction_week,
+        decisions: crate::selection::decision::counts(&snapshot.decisions),
         discard_precision: auto.discard_precision,
         discard_recall: auto.discard_recall,
         elapsed_s,
@@ -337,6 +338,7 @@ fn summarise(
         random_failure_rates: evaluation.result.random_failure_rates.clone(),
         removed_recall: auto.removed_recall,
         seed: sim.config.seed,
+        selection: snapshot.selection.clone(),
         sigma_max_auto_m: evaluation.auto.0,
         sigma_max_full_m: evaluation.full.0,
         statics_discarded: auto.statics_discarded,

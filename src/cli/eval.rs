@@ -10,7 +10,7 @@ use crate::msgs::map_scorer_msgs::MatchedLandmarks;
 use crate::msgs::nav_msgs::Odometry;
 use crate::msgs::RosMessage;
 use crate::params::{InputParams, Params};
-use crate::pipeline::{restore_core, score, ModelSummary, Snapshot, StoredModel};
+use crate::pipeline::{coverage_inputs, restore_core, score, ModelSummary, Snapshot, StoredModel};
 use crate::plot::{self, colour, Series};
 use crate::selection::modes::Scorer;
 use crate::store::StateStore;
@@ -196,7 +196,14 @@ pub(crate) fn load_eval_map(state: &Path, params: &Params) -> Result<(EvalMap, S
         &sessions,
     )?;
     let rows = core.predictors(false);
-    let mut snapshot = score(&rows, &params.model, core.session_count())?;
+    let policy = store.selection()?.unwrap_or_default();
+    let mut snapshot = score(
+        &rows,
+        &params.model,
+        core.session_count(),
+        &policy,
+        &coverage_inputs(&core, &params.model),
+    )?;
     match stored_scores(&store)? {
         Some((summary, stored)) if rows.iter().all(|r| stored.contains_key(&r.id)) => {
             let differ = rows
@@ -506,6 +513,8 @@ mod tests {
         let model = StoredModel {
             summary,
             scores: vec![(7, 0.25, true), (9, f64::NAN, false)],
+            decisions: Vec::new(),
+            selection: Default::default(),
         };
         let text = serde_json::to_string(&model).unwrap();
         assert!(

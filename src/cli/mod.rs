@@ -4,6 +4,7 @@
 
 mod demo;
 mod eval;
+mod export;
 mod interfaces;
 mod model;
 mod replay;
@@ -47,6 +48,8 @@ enum Command {
     Eval(eval::Args),
     /// The whole method in one command: simulate, replay, fit, prune, evaluate, report.
     Demo(demo::Args),
+    /// The selection in force (or a what-if one) as pruned_map.csv and GeoJSON.
+    Export(export::Args),
 }
 
 /// Runs the command line given by `args` (program name first).
@@ -74,5 +77,6 @@ where
         Command::Simulate(args) => simulate::run(args),
         Command::Eval(args) => eval::run(args),
         Command::Demo(args) => demo::run(args),
+        Command::Export(args) => export::run(args),
     }
 }

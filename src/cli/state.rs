@@ -1,6 +1,8 @@
 //! `map_scorer state inspect DIR`: a human summary of a state directory.
 
 use crate::core::{Core, CoreParams, LandmarkClass, LandmarkInfo, SessionRecord, NANOS_PER_SEC};
+use crate::pipeline::StoredModel;
+use crate::selection::policy::SelectionInForce;
 use crate::store::{RecordedParams, StateStore};
 use anyhow::{Context, Result};
 use std::fmt::Write as _;
@@ -179,7 +181,48 @@ pub fn inspect(dir: &PathBuf) -> Result<String> {
             writeln!(w, "model: stored ({})", keys.join(", "))?;
         }
     }
+    selection_lines(w, &store)?;
     Ok(out)
+}
+
+/// The selection in force, its pins, and the decisions of the latest refit.
+fn selection_lines(w: &mut String, store: &StateStore) -> Result<()> {
+    let policy: SelectionInForce = store.selection()?.unwrap_or_default();
+    writeln!(w, "selection in force: {}", policy.describe())?;
+    let ids = |set: &std::collections::BTreeSet<u64>| {
+        set.iter().map(u64::to_string).collect::<Vec<_>>().join(" ")
+    };
+    if !policy.keep_ids.is_empty() {
+        writeln!(w, "  pinned kept: {}", ids(&policy.keep_ids))?;
+    }
+    if !policy.drop_ids.is_empty() {
+        writeln!(w, "  pinned dropped: {}", ids(&policy.drop_ids))?;
+    }
+    if let Some(model) = store.model::<StoredModel>()? {
+        if !model.decisions.is_empty() {
+            let counts: Vec<String> = crate::selection::decision::counts(&model.decisions)
+                .into_iter()
+                .map(|(name, n)| format!("{name}={n}"))
+                .collect();
+            writeln!(w, "decisions: {}", counts.join(" "))?;
+        }
+        if let Some(cap) = model.selection.cap {
+            writeln!(
+                w,
+                "  the drop cap bound: the rule would discard {}, max_drop_fraction allowed {}",
+                cap.wanted, cap.allowed
+            )?;
+        }
+        let sel = &model.selection;
+        if sel.coverage_readmitted > 0 || sel.coverage_points_short > 0 {
+            writeln!(
+                w,
+                "  coverage floor: {} re-admitted; {} of {} trail points short",
+                sel.coverage_readmitted, sel.coverage_points_short, sel.coverage_points_checked
+            )?;
+        }
+    }
+    Ok(())
 }
 
 /// One line per stored session: where it came from, how long, how far, what it took in and

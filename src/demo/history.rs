@@ -8,7 +8,8 @@
 use super::truth::{week_of_source, Truth};
 use crate::core::{CoreParams, LandmarkInfo, SessionRecord};
 use crate::model::ModelParams;
-use crate::pipeline::{restore_core, score, PipelineError};
+use crate::pipeline::{coverage_inputs, restore_core, score, PipelineError};
+use crate::selection::policy::SelectionInForce;
 use crate::store::RecordedParams;
 use std::collections::HashMap;
 
@@ -83,7 +84,14 @@ pub fn removed_history(
     for k in 1..=sessions.len() {
         let core = restore_core(base, recorded, landmarks.to_vec(), &sessions[..k])?;
         let table = core.predictors(false);
-        let snapshot = score(&table, model, core.session_count())?;
+        // The automatic selection, as that week's refit made it (the demo pins nothing).
+        let snapshot = score(
+            &table,
+            model,
+            core.session_count(),
+            &SelectionInForce::default(),
+            &coverage_inputs(&core, model),
+        )?;
         let index: HashMap<u64, usize> = table.iter().enumerate().map(|(i, r)| (r.id, i)).collect();
         for (id, values) in rows.iter_mut() {
             if let Some(&i) = index.get(id) {

@@ -20,6 +20,8 @@ pub struct Summary {
     pub checks: Vec<Check>,
     /// The week the removed landmarks went.
     pub construction_week: u32,
+    /// Landmarks per decision (every decision name, zero included).
+    pub decisions: BTreeMap<String, u64>,
     /// Of the discarded, the fraction truly transient or removed.
     pub discard_precision: f64,
     /// Of the truly transient, the fraction discarded.
@@ -46,6 +48,8 @@ pub struct Summary {
     pub removed_recall: f64,
     /// Seed of the simulated campus.
     pub seed: u64,
+    /// The selection in force and the rails that bound.
+    pub selection: crate::selection::SelectionReport,
     /// sigma_max on the held-out weeks with the map kept at the auto threshold (worst
     /// drive), metres.
     pub sigma_max_auto_m: f64,
@@ -182,6 +186,7 @@ pub(crate) mod tests {
         let mut s = Summary {
             checks: Vec::new(),
             construction_week: 11,
+            decisions: crate::selection::decision::counts(&[]),
             discard_precision: 1.0,
             discard_recall: 0.95,
             elapsed_s: 30.0,
@@ -206,6 +211,7 @@ pub(crate) mod tests {
             random_failure_rates: vec![0.5, 0.7],
             removed_recall: 0.0,
             seed: 7,
+            selection: Default::default(),
             sigma_max_auto_m: 0.2,
             sigma_max_full_m: 0.19,
             statics_discarded: 0,
@@ -235,6 +241,7 @@ pub(crate) mod tests {
         let keys: Vec<&str> = [
             "checks",
             "construction_week",
+            "decisions",
             "discard_precision",
             "discard_recall",
             "elapsed_s",
@@ -248,6 +255,7 @@ pub(crate) mod tests {
             "random_failure_rates",
             "removed_recall",
             "seed",
+            "selection",
             "sigma_max_auto_m",
             "sigma_max_full_m",
             "statics_discarded",
@@ -266,6 +274,11 @@ pub(crate) mod tests {
         assert!(text.contains(r#""failure_drop_rate":{"baseline":0.8,"random":0.6,"score":0.9}"#));
         assert!(text.contains(r#""lambda":null"#), "{text}");
         assert_eq!(v["trivial_rule"]["rule"], TRIVIAL_RULE);
+        assert_eq!(
+            v["decisions"]["kept_coverage"], 0,
+            "every name, zero included"
+        );
+        assert_eq!(v["decisions"].as_object().unwrap().len(), 9);
         // The checks: a map by name, sorted.
         let names: Vec<&String> = v["checks"].as_object().unwrap().keys().collect();
         let mut sorted = names.clone();

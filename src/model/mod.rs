@@ -127,6 +127,14 @@ pub struct ModelParams {
     pub lambda_min_ratio: f64,
     /// The threshold is the density minimum minus this many standard deviations.
     pub kde_std_factor: f64,
+    /// The auto selection discards at most this fraction of the map's scored landmarks.
+    pub max_drop_fraction: f64,
+    /// The coverage floor: kept landmarks needed near every point of the stored trails...
+    pub coverage_min_landmarks: u32,
+    /// ... within this distance (m) ...
+    pub coverage_radius_m: f64,
+    /// ... counting only landmarks matched in one of their last this many exposing sessions.
+    pub coverage_recent_sessions: u32,
 }
 
 impl Default for ModelParams {
@@ -139,6 +147,10 @@ impl Default for ModelParams {
             lambda_count: 100,
             lambda_min_ratio: 1e-4,
             kde_std_factor: 0.5,
+            max_drop_fraction: 0.5,
+            coverage_min_landmarks: 3,
+            coverage_radius_m: 30.0,
+            coverage_recent_sessions: 3,
         }
     }
 }
@@ -187,7 +199,22 @@ impl ModelParams {
                 format!("must be finite and >= 0, got {}", self.kde_std_factor),
             );
         }
+        if let Err((name, reason)) = self.rails().validate() {
+            return bad(name, reason);
+        }
         Ok(())
+    }
+
+    /// The selection's safety rails.
+    pub fn rails(&self) -> crate::selection::RailParams {
+        crate::selection::RailParams {
+            max_drop_fraction: self.max_drop_fraction,
+            coverage: crate::selection::coverage::CoverageParams {
+                min_landmarks: self.coverage_min_landmarks,
+                radius_m: self.coverage_radius_m,
+                recent_sessions: self.coverage_recent_sessions,
+            },
+        }
     }
 }
 

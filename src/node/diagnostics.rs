@@ -1,12 +1,14 @@
 //! /diagnostics: what the node reports once a second (diagnostic_msgs/DiagnosticArray, one
 //! status "map_scorer: pipeline"): sessions, intake and drops, the model's age, how long
 //! scans wait before the core takes them, and per input how full its backlog is and how
-//! much further the node could fall behind before anything could be lost.
+//! much further the node could fall behind before anything could be lost; the selection
+//! (decisions, and when the drop cap or the coverage floor bound).
 
 use super::subscriptions::Backlog;
 use crate::core::Core;
 use crate::msgs::diagnostic_msgs::{DiagnosticStatus, KeyValue};
 use crate::router::{InputCounts, InputKind};
+use crate::selection::SelectionReport;
 use std::collections::VecDeque;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -130,6 +132,8 @@ pub struct Report<'a> {
     pub dds_depth: usize,
     pub measured: &'a Measurements,
     pub last_refit: Option<Instant>,
+    /// The latest refit's selection (None before the first).
+    pub selection: Option<(&'a [crate::selection::Decision], &'a SelectionReport)>,
 }
 
 fn kv(key: impl Into<String>, value: impl ToString) -> KeyValue {
@@ -139,7 +143,43 @@ fn kv(key: impl Into<String>, value: impl ToString) -> KeyValue {
     }
 }
 
-/// The pipeline's status: WARN while anything was dropped or did not decode.
+/// The selection's figures; the message says when a rail bound.
+fn selection_values(
+    values: &mut Vec<KeyValue>,
+    message: &mut String,
+    decisions: &[crate::selection::Decision],
+    report: &SelectionReport,
+) {
+    values.push(kv("selection.policy", &report.policy));
+    for (name, count) in crate::selection::decision::counts(decisions) {
+        values.push(kv(format!("selection.decisions.{name}"), count));
+    }
+    if let Some(cap) = report.cap {
+        values.push(kv("selection.cap_wanted", cap.wanted));
+        values.push(kv("selection.cap_allowed", cap.allowed));
+        message.push_str(&format!(
+            "; the drop cap bound: the rule would discard {}, max_drop_fraction allows {}",
+            cap.wanted, cap.allowed
+        ));
+    }
+    values.push(kv(
+        "selection.coverage_readmitted",
+        report.coverage_readmitted,
+    ));
+    values.push(kv(
+        "selection.coverage_points_short",
+        report.coverage_points_short,
+    ));
+    if report.coverage_readmitted > 0 {
+        message.push_str(&format!(
+            "; coverage floor re-admitted {}",
+            report.coverage_readmitted
+        ));
+    }
+}
+
+/// The pipeline's status: WARN while anything was dropped or did not decode, or while the
+/// drop cap binds (the rule wanted to discard more than max_drop_fraction of the map).
 pub fn status(r: &Report) -> DiagnosticStatus {
     let core = r.core;
     let mut values = vec![
@@ -194,17 +234,23 @@ pub fn status(r: &Report) -> DiagnosticStatus {
         }
         values.push(kv(format!("drops.{reason}"), count));
     }
+    let mut message = format!(
+        "{} sessions; {dropped} messages dropped",
+        core.session_count()
+    );
+    let mut cap_bound = false;
+    if let Some((decisions, report)) = r.selection {
+        cap_bound = report.cap.is_some();
+        selection_values(&mut values, &mut message, decisions, report);
+    }
     DiagnosticStatus {
-        level: if dropped > 0 || r.counts.undecodable > 0 {
+        level: if dropped > 0 || r.counts.undecodable > 0 || cap_bound {
             DiagnosticStatus::WARN
         } else {
             DiagnosticStatus::OK
         },
         name: "map_scorer: pipeline".into(),
-        message: format!(
-            "{} sessions; {dropped} messages dropped",
-            core.session_count()
-        ),
+        message,
         hardware_id: "map_scorer".into(),
         values,
     }

@@ -143,6 +143,10 @@ mod tests {
             ("lambda_count", Integer(100)),
             ("lambda_min_ratio", Double(1e-4)),
             ("kde_std_factor", Double(0.5)),
+            ("max_drop_fraction", Double(0.5)),
+            ("coverage_min_landmarks", Integer(3)),
+            ("coverage_radius_m", Double(30.0)),
+            ("coverage_recent_sessions", Integer(3)),
             ("pose_topic", text("/localisation/pose")),
             (
                 "pose_type",
@@ -158,10 +162,17 @@ mod tests {
             ("markers_text_max", Integer(2000)),
             ("output_part_bytes", Integer(32768)),
             ("output_rate_bytes_per_s", Integer(8_000_000)),
+            ("save_map_formats", text("csv")),
+            ("map_origin_lat", Double(f64::NAN)),
+            ("map_origin_lon", Double(f64::NAN)),
             ("use_sim_time", Boolean(false)),
         ];
-        assert_eq!(expected.len(), 31);
-        assert_eq!(declared(&Params::default()), expected);
+        assert_eq!(expected.len(), 38);
+        // As text: the origin's "not set" is NaN, which `==` never matches.
+        assert_eq!(
+            format!("{:?}", declared(&Params::default())),
+            format!("{expected:?}")
+        );
     }
 
     /// Values other than the defaults come out as they are in force: the enums by their

@@ -1,6 +1,7 @@
-//! The node's services, `~/prune_map` (map_scorer_msgs/srv/PruneMap) and `~/end_session`
-//! (std_srvs/srv/Trigger): server tasks that queue each request for the worker and send its
-//! answer back, and the translation of requests and outcomes.
+//! The node's services, `~/prune_map` (map_scorer_msgs/srv/PruneMap), `~/save_map`
+//! (map_scorer_msgs/srv/SaveMap) and `~/end_session` (std_srvs/srv/Trigger): server tasks
+//! that queue each request for the worker and send its answer back, and the translation of
+//! requests and outcomes.
 //!
 //! A request that does not decode is skipped and the service stays up; requests queue
 //! behind whatever the worker is doing (a refit) and are answered in order.
@@ -8,16 +9,21 @@
 use super::names::Names;
 use super::qos;
 use super::worker::Work;
-use crate::msgs::map_scorer_msgs::{PruneMapRequest, PruneMapResponse, ScoredMap};
+use crate::export;
+use crate::msgs::map_scorer_msgs::{
+    PruneMapRequest, PruneMapResponse, SaveMapRequest, SaveMapResponse, ScoredMap,
+};
 use crate::msgs::std_srvs::{TriggerRequest, TriggerResponse};
+use crate::pipeline::PruneRequest;
 use crate::selection::modes::PruneMode;
+use crate::selection::policy::PinChange;
 use anyhow::Result;
 use futures::StreamExt;
-use ros2_client::{Node, ServiceMapping, ServiceTypeName};
+use ros2_client::{Message, Node, Server, ServiceMapping, ServiceTypeName};
 use std::sync::mpsc;
 use tokio::sync::oneshot;
 
-/// Creates both servers and the tasks that serve them.
+/// Creates the servers and the tasks that serve them.
 pub fn spawn(
     node: &mut Node,
     names: &Names,
@@ -38,41 +44,95 @@ pub fn spawn(
         qos::services(),
         qos::services(),
     )?;
-    let worker = tx.clone();
-    tasks.spawn(async move {
-        let mut requests = Box::pin(prune.receive_request_stream());
-        while let Some(item) = requests.next().await {
-            let Ok((id, request)) = item else { continue };
-            let (reply, answer) = oneshot::channel();
-            if worker.send(Work::Prune(request, reply)).is_err() {
-                break;
-            }
-            if let Ok(response) = answer.await {
-                let _ = prune.async_send_response(id, response).await;
-            }
-        }
-    });
-    let worker = tx.clone();
-    tasks.spawn(async move {
-        let mut requests = Box::pin(end.receive_request_stream());
-        while let Some(item) = requests.next().await {
-            let Ok((id, _)) = item else { continue };
-            let (reply, answer) = oneshot::channel();
-            if worker.send(Work::EndSession(reply)).is_err() {
-                break;
-            }
-            if let Ok(response) = answer.await {
-                let _ = end.async_send_response(id, response).await;
-            }
-        }
-    });
+    let save = node.create_server::<SaveMapRequest, SaveMapResponse>(
+        ServiceMapping::Enhanced,
+        &names.ros_name("~/save_map")?,
+        &ServiceTypeName::new("map_scorer_msgs", "SaveMap"),
+        qos::services(),
+        qos::services(),
+    )?;
+    tasks.spawn(serve(prune, tx.clone(), Work::Prune));
+    tasks.spawn(serve(end, tx.clone(), |_, reply| Work::EndSession(reply)));
+    tasks.spawn(serve(save, tx.clone(), Work::SaveMap));
     Ok(())
 }
 
-/// The prune mode a request asks for, or why it cannot be served.
-pub fn prune_mode(request: &PruneMapRequest) -> Result<PruneMode, String> {
-    match request.mode {
-        PruneMapRequest::MODE_AUTO => Ok(PruneMode::Auto),
+/// One server's loop: each request goes to the worker as the work `to_work` makes of it,
+/// and its answer back; a request that does not decode is skipped.
+async fn serve<Req, Resp>(
+    server: Server<Req, Resp>,
+    worker: mpsc::Sender<Work>,
+    to_work: impl Fn(Req, oneshot::Sender<Resp>) -> Work,
+) where
+    Req: Message + Clone + 'static,
+    Resp: Message + 'static,
+{
+    let mut requests = Box::pin(server.receive_request_stream());
+    while let Some(item) = requests.next().await {
+        let Ok((id, request)) = item else { continue };
+        let (reply, answer) = oneshot::channel();
+        if worker.send(to_work(request, reply)).is_err() {
+            break;
+        }
+        if let Ok(response) = answer.await {
+            let _ = server.async_send_response(id, response).await;
+        }
+    }
+}
+
+/// The save_map reply for a directory: the files written, or why none were.
+pub fn save_map(
+    snapshot: Option<&crate::pipeline::Snapshot>,
+    request: &SaveMapRequest,
+    node: &crate::params::NodeParams,
+) -> SaveMapResponse {
+    let failed = |message: String| SaveMapResponse {
+        success: false,
+        message,
+        files: Vec::new(),
+    };
+    let dir = std::path::Path::new(&request.directory);
+    if !dir.is_absolute() {
+        return failed(format!(
+            "directory must be an absolute path, got '{}'",
+            request.directory
+        ));
+    }
+    let Some(snapshot) = snapshot else {
+        return failed("no scores yet: no session has completed".into());
+    };
+    let origin = match (node.map_origin_lat, node.map_origin_lon) {
+        (Some(lat), Some(lon)) => match export::Origin::new(lat, lon) {
+            Ok(o) => Some(o),
+            Err(e) => return failed(e.to_string()),
+        },
+        _ => None,
+    };
+    let written = export::parse_formats(&node.save_map_formats)
+        .and_then(|formats| export::files(snapshot, &formats, origin))
+        .and_then(|files| export::write_all(dir, &files));
+    match written {
+        Ok(paths) => {
+            let kept = snapshot.kept.iter().filter(|k| **k).count();
+            SaveMapResponse {
+                success: true,
+                message: format!(
+                    "wrote {} file(s): {kept} of {} landmarks kept ({})",
+                    paths.len(),
+                    snapshot.rows.len(),
+                    snapshot.selection.policy
+                ),
+                files: paths.iter().map(|p| p.display().to_string()).collect(),
+            }
+        }
+        Err(e) => failed(e.to_string()),
+    }
+}
+
+/// The selection a request asks for, or why it cannot be served.
+pub fn prune_request(request: &PruneMapRequest) -> Result<PruneRequest, String> {
+    let mode = match request.mode {
+        PruneMapRequest::MODE_AUTO => Some(PruneMode::Auto),
         PruneMapRequest::MODE_DROP_FRACTION => {
             if !(0.0..1.0).contains(&request.drop_fraction) {
                 return Err(format!(
@@ -80,21 +140,34 @@ pub fn prune_mode(request: &PruneMapRequest) -> Result<PruneMode, String> {
                     request.drop_fraction
                 ));
             }
-            Ok(PruneMode::DropFraction(request.drop_fraction))
+            Some(PruneMode::DropFraction(request.drop_fraction))
         }
-        PruneMapRequest::MODE_KEEP_COUNT => Ok(PruneMode::KeepCount(request.keep_count as u64)),
-        other => Err(format!(
-            "unknown mode {other} (0 auto, 1 drop fraction, 2 keep count)"
-        )),
-    }
+        PruneMapRequest::MODE_KEEP_COUNT => Some(PruneMode::KeepCount(request.keep_count as u64)),
+        PruneMapRequest::MODE_UNCHANGED => None,
+        other => {
+            return Err(format!(
+                "unknown mode {other} (0 auto, 1 drop fraction, 2 keep count, 3 unchanged)"
+            ))
+        }
+    };
+    Ok(PruneRequest {
+        mode,
+        pins: PinChange {
+            clear: request.clear_pins,
+            keep_ids: request.keep_ids.clone(),
+            drop_ids: request.drop_ids.clone(),
+        },
+    })
 }
 
-/// A failed prune_map reply.
-pub fn prune_failed(message: String) -> PruneMapResponse {
+/// A failed prune_map reply (nothing changed): the counts of the selection still in force.
+pub fn prune_failed(message: String, kept_count: u32, landmark_count: u32) -> PruneMapResponse {
     PruneMapResponse {
         success: false,
         message,
         map: ScoredMap::default(),
+        kept_count,
+        landmark_count,
     }
 }
 
@@ -155,16 +228,35 @@ mod tests {
             keep_count,
             ..Default::default()
         };
-        assert_eq!(prune_mode(&req(0, 0.0, 0)), Ok(PruneMode::Auto));
+        let mode = |r: &PruneMapRequest| prune_request(r).map(|p| p.mode);
+        assert_eq!(mode(&req(0, 0.0, 0)), Ok(Some(PruneMode::Auto)));
         assert_eq!(
-            prune_mode(&req(1, 0.3, 0)),
-            Ok(PruneMode::DropFraction(0.3))
+            mode(&req(1, 0.3, 0)),
+            Ok(Some(PruneMode::DropFraction(0.3)))
         );
-        assert_eq!(prune_mode(&req(2, 0.0, 7)), Ok(PruneMode::KeepCount(7)));
-        assert!(prune_mode(&req(1, 1.0, 0)).unwrap_err().contains("[0, 1)"));
-        assert!(prune_mode(&req(1, f64::NAN, 0)).is_err());
-        assert!(prune_mode(&req(9, 0.0, 0))
+        assert_eq!(mode(&req(2, 0.0, 7)), Ok(Some(PruneMode::KeepCount(7))));
+        assert_eq!(mode(&req(3, 5.0, 7)), Ok(None));
+        assert!(mode(&req(1, 1.0, 0)).unwrap_err().contains("[0, 1)"));
+        assert!(mode(&req(1, f64::NAN, 0)).is_err());
+        assert!(mode(&req(9, 0.0, 0))
             .unwrap_err()
             .contains("unknown mode 9"));
+        let pins = prune_request(&PruneMapRequest {
+            mode: PruneMapRequest::MODE_UNCHANGED,
+            keep_ids: vec![4, 5],
+            drop_ids: vec![6],
+            clear_pins: true,
+            ..Default::default()
+        })
+        .unwrap()
+        .pins;
+        assert_eq!(
+            pins,
+            PinChange {
+                clear: true,
+                keep_ids: vec![4, 5],
+                drop_ids: vec![6]
+            }
+        );
     }
 }

@@ -16,13 +16,14 @@ use super::services;
 use super::subscriptions::Backlog;
 use crate::core::{events::NANOS_PER_SEC, Stamp};
 use crate::msgs::diagnostic_msgs::DiagnosticArray;
-use crate::msgs::map_scorer_msgs::{PruneMapRequest, PruneMapResponse, ScoredMap};
+use crate::msgs::map_scorer_msgs::{
+    PruneMapRequest, PruneMapResponse, SaveMapRequest, SaveMapResponse, ScoredMap,
+};
 use crate::msgs::std_srvs::TriggerResponse;
 use crate::outputs;
 use crate::params::Params;
 use crate::pipeline::Pipeline;
 use crate::router::{Input, InputKind, Router};
-use crate::selection::modes::Selection;
 use anyhow::Result;
 use ros2_client::Publisher;
 use std::sync::{mpsc, Arc};
@@ -36,6 +37,7 @@ pub enum Work {
     /// /clock (with use_sim_time).
     Clock(Stamp),
     Prune(PruneMapRequest, oneshot::Sender<PruneMapResponse>),
+    SaveMap(SaveMapRequest, oneshot::Sender<SaveMapResponse>),
     EndSession(oneshot::Sender<TriggerResponse>),
     /// The 1 Hz tick, with the instant it was due.
     Tick(Instant),
@@ -50,6 +52,7 @@ impl Work {
             Work::Input(InputKind::PriorMap, ..) => "a prior map",
             Work::Clock(_) => "a clock tick",
             Work::Prune(..) => "prune_map",
+            Work::SaveMap(..) => "save_map",
             Work::EndSession(_) => "end_session",
             Work::Tick(_) => "the 1 Hz tick",
             Work::Shutdown(_) => "shutdown",
@@ -181,7 +184,7 @@ impl Worker {
     pub fn run(mut self, rx: mpsc::Receiver<Work>) -> Result<()> {
         // The latest scores are there for late joiners from the start.
         if self.pipeline.snapshot().is_some() {
-            self.publish(None);
+            self.publish();
         }
         while let Ok(work) = rx.recv() {
             let started = Instant::now();
@@ -209,6 +212,16 @@ impl Worker {
             Work::Clock(t) => self.clock.sim = Some(t),
             Work::Prune(request, reply) => {
                 let response = self.prune(request);
+                let _ = reply.send(response);
+            }
+            Work::SaveMap(request, reply) => {
+                let response =
+                    services::save_map(self.pipeline.snapshot(), &request, &self.params.node);
+                if response.success {
+                    tracing::info!("save_map: {}", response.message);
+                } else {
+                    tracing::warn!("save_map: {}", response.message);
+                }
                 let _ = reply.send(response);
             }
             Work::EndSession(reply) => {
@@ -304,7 +317,7 @@ impl Worker {
     fn after_pipeline(&mut self) {
         if !self.pipeline.take_completed().is_empty() {
             self.last_refit = Some(Instant::now());
-            self.publish(None);
+            self.publish();
         }
         let period = (self.params.node.publish_period_s * NANOS_PER_SEC as f64) as Stamp;
         let now = self.clock.now();
@@ -315,7 +328,7 @@ impl Worker {
             self.last_live_publish = now;
             // The current model's scores of the accumulators as they stand.
             if let Some(live) = self.pipeline.live_snapshot() {
-                self.publish_snapshot(&live, &live.kept, live.summary.threshold);
+                self.publish_snapshot(&live);
             }
         }
     }
@@ -328,7 +341,7 @@ impl Worker {
         let discarded = self.pipeline.take_discarded();
         if !completed.is_empty() {
             self.last_refit = Some(Instant::now());
-            self.publish(None);
+            self.publish();
         }
         let kept = self
             .pipeline
@@ -352,58 +365,64 @@ impl Worker {
     }
 
     fn prune(&mut self, request: PruneMapRequest) -> PruneMapResponse {
-        let mode = match services::prune_mode(&request) {
-            Ok(mode) => mode,
-            Err(message) => return services::prune_failed(message),
+        let counts = |pipeline: &Pipeline| {
+            pipeline.snapshot().map_or((0, 0), |s| {
+                let kept = s.kept.iter().filter(|k| **k).count();
+                (kept as u32, s.rows.len() as u32)
+            })
+        };
+        let failed = |pipeline: &Pipeline, message: String| {
+            let (kept, all) = counts(pipeline);
+            services::prune_failed(message, kept, all)
+        };
+        let asked = match services::prune_request(&request) {
+            Ok(asked) => asked,
+            Err(message) => return failed(&self.pipeline, message),
         };
         if request.refit || self.pipeline.snapshot().is_none() {
             if let Err(e) = self.pipeline.refit() {
-                return services::prune_failed(format!("refit failed: {e}"));
+                return failed(&self.pipeline, format!("refit failed: {e}"));
             }
             self.last_refit = Some(Instant::now());
         }
-        match self.pipeline.prune(mode) {
-            Some(Ok(selection)) => {
-                let map = self.publish(Some(&selection));
-                PruneMapResponse {
-                    success: true,
-                    message: services::parts_message(
-                        &selection.message,
-                        selection.kept.len(),
-                        &self.out.scored_topic,
-                        &map,
-                    ),
-                    map,
-                }
-            }
-            Some(Err(e)) => services::prune_failed(e.to_string()),
-            None => services::prune_failed("no scores yet".into()),
+        let message = match self.pipeline.prune(&asked) {
+            Ok(snapshot) => snapshot.summary.selection.clone(),
+            Err(e) => return failed(&self.pipeline, e.to_string()),
+        };
+        tracing::info!(
+            "prune_map: {message} (in force: {})",
+            self.pipeline.selection_in_force().describe()
+        );
+        let map = self.publish();
+        let (kept_count, landmark_count) = counts(&self.pipeline);
+        PruneMapResponse {
+            success: true,
+            message: services::parts_message(
+                &message,
+                kept_count as usize,
+                &self.out.scored_topic,
+                &map,
+            ),
+            map,
+            kept_count,
+            landmark_count,
         }
     }
 
-    /// Publishes the scored map, the pruned map and the markers for `selection` (or the
-    /// auto selection of the latest refit), in parts; returns what a prune_map reply carries:
-    /// the scored map when it fits in one part, else its header and model fields with no
-    /// landmarks and `parts` telling how many parts went out on `~/scored_map`.
-    fn publish(&self, selection: Option<&Selection>) -> ScoredMap {
-        let Some(snapshot) = self.pipeline.snapshot() else {
-            return ScoredMap::default();
-        };
-        let (kept, threshold) = match selection {
-            Some(s) => (&s.kept, s.threshold),
-            None => (&snapshot.kept, snapshot.summary.threshold),
-        };
-        self.publish_snapshot(snapshot, kept, threshold)
+    /// Publishes the scored map, the pruned map and the markers of the latest refit and the
+    /// selection in force, in parts; returns what a prune_map reply carries: the scored map
+    /// when it fits in one part, else its header and model fields with no landmarks and
+    /// `parts` telling how many parts went out on `~/scored_map`.
+    fn publish(&self) -> ScoredMap {
+        match self.pipeline.snapshot() {
+            Some(snapshot) => self.publish_snapshot(snapshot),
+            None => ScoredMap::default(),
+        }
     }
 
-    /// Publishes `snapshot` with `kept` and `threshold`; returns what a prune_map reply
-    /// carries (see [`Worker::publish`]).
-    fn publish_snapshot(
-        &self,
-        snapshot: &crate::pipeline::Snapshot,
-        kept: &[bool],
-        threshold: Option<f64>,
-    ) -> ScoredMap {
+    /// Publishes `snapshot`; returns what a prune_map reply carries (see
+    /// [`Worker::publish`]).
+    fn publish_snapshot(&self, snapshot: &crate::pipeline::Snapshot) -> ScoredMap {
         let stamp = self
             .clock
             .now()
@@ -413,8 +432,7 @@ impl Worker {
         let part_bytes = self.params.node.output_part_bytes;
         // One tile order for the three outputs.
         let order = outputs::tile_order(snapshot);
-        let scored =
-            outputs::scored_map_parts(snapshot, kept, threshold, stamp, frame, &order, part_bytes);
+        let scored = outputs::scored_map_parts(snapshot, stamp, frame, &order, part_bytes);
         let reply = if scored.len() == 1 {
             scored[0].clone()
         } else {
@@ -425,10 +443,9 @@ impl Worker {
         };
         self.out.latched.publish(Publication {
             scored,
-            pruned: outputs::pruned_map_parts(snapshot, kept, stamp, frame, &order, part_bytes),
+            pruned: outputs::pruned_map_parts(snapshot, stamp, frame, &order, part_bytes),
             markers: outputs::marker_parts(
                 snapshot,
-                kept,
                 stamp,
                 frame,
                 self.params.node.markers_text_max,
@@ -447,6 +464,10 @@ impl Worker {
             dds_depth: self.params.node.input_queue_depth,
             measured: &self.measured,
             last_refit: self.last_refit,
+            selection: self
+                .pipeline
+                .snapshot()
+                .map(|s| (s.decisions.as_slice(), &s.selection)),
         });
         let _ = self.out.diagnostics.publish(DiagnosticArray {
             header: crate::msgs::std_msgs::Header {

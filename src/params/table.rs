@@ -41,9 +41,27 @@ impl RosType {
     }
 }
 
+impl PartialEq for ParamValue {
+    /// Doubles compare as values, NaN equal to NaN ("not set" is a default like any other).
+    fn eq(&self, other: &Self) -> bool {
+        let same = |a: &f64, b: &f64| a == b || (a.is_nan() && b.is_nan());
+        match (self, other) {
+            (ParamValue::Double(a), ParamValue::Double(b)) => same(a, b),
+            (ParamValue::DoubleArray(a), ParamValue::DoubleArray(b)) => {
+                a.len() == b.len() && a.iter().zip(b).all(|(a, b)| same(a, b))
+            }
+            (ParamValue::String(a), ParamValue::String(b)) => a == b,
+            (ParamValue::Integer(a), ParamValue::Integer(b)) => a == b,
+            (ParamValue::Bool(a), ParamValue::Bool(b)) => a == b,
+            (ParamValue::StringArray(a), ParamValue::StringArray(b)) => a == b,
+            _ => false,
+        }
+    }
+}
+
 /// A parameter's value as ROS carries it. Ours rather than ros2-client's, because only
 /// `src/node/` may know ros2-client; the node maps this one-to-one onto its `ParameterValue`.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone)]
 pub enum ParamValue {
     /// A string.
     String(String),
@@ -136,6 +154,25 @@ fn positive(name: &str, v: &Value) -> Result<usize, ParamsError> {
     match as_u64(name, v)? {
         0 => Err(invalid(name, "must be at least 1")),
         n => Ok(n as usize),
+    }
+}
+
+fn as_u32(name: &str, v: &Value) -> Result<u32, ParamsError> {
+    u32::try_from(as_u64(name, v)?).map_err(|_| invalid(name, "must fit in 32 bits"))
+}
+
+/// Degrees within [-limit, limit], or NaN for "not set" (None).
+fn origin_degrees(name: &str, v: &Value, limit: f64) -> Result<Option<f64>, ParamsError> {
+    let x = as_f64(name, v)?;
+    if x.is_nan() {
+        Ok(None)
+    } else if (-limit..=limit).contains(&x) {
+        Ok(Some(x))
+    } else {
+        Err(invalid(
+            name,
+            format!("must lie in [-{limit}, {limit}] (or be NaN: not set)"),
+        ))
     }
 }
 
@@ -461,6 +498,51 @@ pub static PARAMETERS: &[Parameter] = &[
         },
         |p| Double(p.model.kde_std_factor),
     ),
+    // ---- the selection's safety rails ----
+    start_up(
+        "max_drop_fraction",
+        RosType::Double,
+        None,
+        "The auto selection never discards more than this fraction of the scored landmarks.",
+        |p, n, v| {
+            p.model.max_drop_fraction = as_f64(n, v)?;
+            Ok(())
+        },
+        |p| Double(p.model.max_drop_fraction),
+    ),
+    start_up(
+        "coverage_min_landmarks",
+        RosType::Integer,
+        Some("landmarks"),
+        "Kept landmarks every point of the stored trails needs within coverage_radius_m.",
+        |p, n, v| {
+            p.model.coverage_min_landmarks = as_u32(n, v)?;
+            Ok(())
+        },
+        |p| Integer(p.model.coverage_min_landmarks as i64),
+    ),
+    start_up(
+        "coverage_radius_m",
+        RosType::Double,
+        Some("m"),
+        "Radius of the coverage floor.",
+        |p, n, v| {
+            p.model.coverage_radius_m = as_f64(n, v)?;
+            Ok(())
+        },
+        |p| Double(p.model.coverage_radius_m),
+    ),
+    start_up(
+        "coverage_recent_sessions",
+        RosType::Integer,
+        Some("sessions"),
+        "A landmark covers only if matched in one of its last this many exposing sessions.",
+        |p, n, v| {
+            p.model.coverage_recent_sessions = as_u32(n, v)?;
+            Ok(())
+        },
+        |p| Integer(p.model.coverage_recent_sessions as i64),
+    ),
     // ---- the inputs ----
     start_up(
         "pose_topic",
@@ -591,6 +673,41 @@ pub static PARAMETERS: &[Parameter] = &[
             Ok(())
         },
         |p| saturating(p.node.output_rate_bytes_per_s),
+    ),
+    start_up(
+        "save_map_formats",
+        RosType::String,
+        None,
+        "What ~/save_map writes, comma-separated: csv, geojson (needs map_origin_lat/lon).",
+        |p, n, v| {
+            let text = as_str(n, v)?;
+            crate::export::parse_formats(text).map_err(|e| invalid(n, e.to_string()))?;
+            p.node.save_map_formats = text.to_string();
+            Ok(())
+        },
+        |p| Text(p.node.save_map_formats.clone()),
+    ),
+    start_up(
+        "map_origin_lat",
+        RosType::Double,
+        Some("deg"),
+        "WGS84 latitude of the map frame's origin (east-north-up metres); NaN = not set.",
+        |p, n, v| {
+            p.node.map_origin_lat = origin_degrees(n, v, 90.0)?;
+            Ok(())
+        },
+        |p| Double(p.node.map_origin_lat.unwrap_or(f64::NAN)),
+    ),
+    start_up(
+        "map_origin_lon",
+        RosType::Double,
+        Some("deg"),
+        "WGS84 longitude of the map frame's origin; NaN = not set.",
+        |p, n, v| {
+            p.node.map_origin_lon = origin_degrees(n, v, 180.0)?;
+            Ok(())
+        },
+        |p| Double(p.node.map_origin_lon.unwrap_or(f64::NAN)),
     ),
     start_up(
         "use_sim_time",

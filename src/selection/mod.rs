@@ -2,13 +2,502 @@
 //! that bound what any rule may discard, the operator's pins, and the decision each landmark
 //! ends up with. Pure computation, like the model it follows.
 //!
-//! - `density.rs`: the score density (MATLAB's `ksdensity` bandwidth) and the threshold rules
-//!   (the paper's, and the robust one that ignores minor peaks);
+//! [`decide`] runs the steps in this order, each on what the previous one left:
+//! 1. the mode in force ([`policy`]) over the landmarks of the latest prior map: the density
+//!    rule (auto), a drop fraction or a landmark budget ([`modes`]);
+//! 2. the drop cap (auto only): never more than `max_drop_fraction` of the map's scored
+//!    landmarks discarded; the best-ranked of the rest are kept (`kept_cap`);
+//! 3. the operator's pins (kept or dropped whatever the score);
+//! 4. the coverage floor ([`coverage`]), in every mode: the best-ranked discarded landmarks
+//!    that can cover a short stretch of the stored trails are re-admitted (`kept_coverage`).
+//!
+//! Each landmark's [`Decision`] names the step that settled it, with the precedence of
+//! [`decision`] (pins, vanished, not in the map, coverage, cap, score).
+//!
+//! - `density.rs`: the score density (MATLAB's `ksdensity` bandwidth) and the threshold rules;
 //! - `modes.rs`: the prune modes (auto, drop fraction, keep count) and the ranking;
+//! - `coverage.rs`: the coverage floor over the stored sessions' trails;
+//! - `policy.rs`: the selection in force (mode and pins), as stored in the state;
 //! - `decision.rs`: the per-landmark decision and its precedence.
 
+pub mod coverage;
 pub mod decision;
 pub mod density;
 pub mod modes;
+pub mod policy;
 
 pub use decision::Decision;
+
+use coverage::{coverage_pass, CoverageParams, CoverageReport, TrailCells};
+use density::{Density, Peak};
+use modes::{ranking, select, PruneMode, SelectError};
+use policy::SelectionInForce;
+use serde::{Deserialize, Serialize};
+
+/// The safety rails' parameters.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RailParams {
+    /// The auto selection discards at most this fraction of the map's scored landmarks.
+    pub max_drop_fraction: f64,
+    /// The coverage floor.
+    pub coverage: CoverageParams,
+}
+
+impl Default for RailParams {
+    fn default() -> Self {
+        RailParams {
+            max_drop_fraction: 0.5,
+            coverage: CoverageParams::default(),
+        }
+    }
+}
+
+/// What the selection is made from, one entry per landmark in the same order.
+#[derive(Debug, Clone, Copy)]
+pub struct Candidates<'a> {
+    /// Landmark ids.
+    pub ids: &'a [u64],
+    /// Scores (NaN: none).
+    pub scores: &'a [f64],
+    /// Whether the latest prior map holds it.
+    pub in_map: &'a [bool],
+    /// Map-frame (x, y).
+    pub positions: &'a [[f64; 2]],
+    /// Whether it may count toward the coverage floor (matched recently enough).
+    pub can_cover: &'a [bool],
+    /// The stored sessions' trails.
+    pub trail: &'a TrailCells,
+    /// Whether the scores come from a fitted model: without one the auto selection keeps
+    /// all (unlabelled landmarks would be judged on a placeholder).
+    pub fitted: bool,
+}
+
+/// When the drop cap bound.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct CapReport {
+    /// Landmarks the rule wanted to discard.
+    pub wanted: usize,
+    /// Landmarks the cap allowed to discard.
+    pub allowed: usize,
+}
+
+/// How the selection went, beside the decisions: what summary.json and the diagnostics say.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct SelectionReport {
+    /// The selection in force, in a line.
+    pub policy: String,
+    /// Set when the drop cap bound.
+    pub cap: Option<CapReport>,
+    /// Landmarks the coverage floor re-admitted.
+    pub coverage_readmitted: usize,
+    /// Trail points (cells) checked.
+    pub coverage_points_checked: usize,
+    /// Trail points still short after re-admission (no candidate left near them).
+    pub coverage_points_short: usize,
+}
+
+/// The outcome of [`decide`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Decided {
+    /// One per landmark, in input order.
+    pub decisions: Vec<Decision>,
+    /// The score threshold of the auto rule (None: none applies).
+    pub threshold: Option<f64>,
+    /// The density it came from.
+    pub density: Option<Density>,
+    /// Density peaks the rule left out.
+    pub ignored_peaks: Vec<Peak>,
+    /// A sentence for logs and service replies.
+    pub message: String,
+    /// The rails and pins at work.
+    pub report: SelectionReport,
+}
+
+impl Decided {
+    /// Whether each landmark goes into the pruned map.
+    pub fn kept(&self) -> Vec<bool> {
+        self.decisions.iter().map(|d| d.kept()).collect()
+    }
+}
+
+/// Decides every landmark: the mode of `policy`, the cap, the pins, the coverage floor (see
+/// the module doc).
+pub fn decide(
+    c: &Candidates,
+    policy: &SelectionInForce,
+    kde_std_factor: f64,
+    rails: &RailParams,
+) -> Result<Decided, SelectError> {
+    let n = c.ids.len();
+    for len in [
+        c.scores.len(),
+        c.in_map.len(),
+        c.positions.len(),
+        c.can_cover.len(),
+    ] {
+        if len != n {
+            return Err(SelectError::Mismatch {
+                scores: len,
+                ids: n,
+            });
+        }
+    }
+    // 1. The mode, over the landmarks of the latest prior map only.
+    let in_map: Vec<usize> = (0..n).filter(|&i| c.in_map[i]).collect();
+    let scores: Vec<f64> = in_map.iter().map(|&i| c.scores[i]).collect();
+    let ids: Vec<u64> = in_map.iter().map(|&i| c.ids[i]).collect();
+    let selection = if policy.mode == PruneMode::Auto && !c.fitted {
+        modes::Selection {
+            kept: vec![true; in_map.len()],
+            threshold: None,
+            density: None,
+            ignored_peaks: Vec::new(),
+            message: "no fitted model (see the warnings): every landmark kept".into(),
+        }
+    } else {
+        select(&scores, &ids, policy.mode, kde_std_factor)?
+    };
+    let mut decisions = vec![Decision::NotInMap; n];
+    for (&i, &kept) in in_map.iter().zip(&selection.kept) {
+        decisions[i] = if kept {
+            Decision::KeptScore
+        } else {
+            Decision::DroppedScore
+        };
+    }
+    let order = ranking(c.scores, c.ids);
+    let mut report = SelectionReport {
+        policy: policy.describe(),
+        ..Default::default()
+    };
+    let mut message = selection.message.clone();
+    // 2. The drop cap: the lowest-ranked `allowed` stay dropped.
+    if policy.mode == PruneMode::Auto {
+        report.cap = apply_cap(
+            &mut decisions,
+            &order,
+            in_map.len(),
+            rails.max_drop_fraction,
+        );
+        if let Some(cap) = report.cap {
+            message.push_str(&format!(
+                "; the rule would discard {} but max_drop_fraction {} allows {}: the best-ranked {} of them kept",
+                cap.wanted,
+                rails.max_drop_fraction,
+                cap.allowed,
+                cap.wanted - cap.allowed
+            ));
+        }
+    }
+    // 3. The pins.
+    for (i, id) in c.ids.iter().enumerate() {
+        if policy.keep_ids.contains(id) {
+            decisions[i] = Decision::KeptOperator;
+        } else if policy.drop_ids.contains(id) {
+            decisions[i] = Decision::DroppedOperator;
+        }
+    }
+    // 4. The coverage floor.
+    let coverage = apply_coverage(&mut decisions, c, &order, &rails.coverage);
+    report.coverage_readmitted = coverage.readmitted.len();
+    report.coverage_points_checked = coverage.points_checked;
+    report.coverage_points_short = coverage.points_short_after;
+    if !coverage.readmitted.is_empty() || coverage.points_short_after > 0 {
+        message.push_str(&format!(
+            "; coverage floor ({} within {} m): {} re-admitted, {} of {} trail points still short",
+            rails.coverage.min_landmarks,
+            rails.coverage.radius_m,
+            coverage.readmitted.len(),
+            coverage.points_short_after,
+            coverage.points_checked
+        ));
+    }
+    if !(policy.keep_ids.is_empty() && policy.drop_ids.is_empty()) {
+        message.push_str(&format!(
+            "; pins: {} kept, {} dropped",
+            policy.keep_ids.len(),
+            policy.drop_ids.len()
+        ));
+    }
+    let kept = decisions.iter().filter(|d| d.kept()).count();
+    Ok(Decided {
+        message: format!("{kept} of {n} kept; {message}"),
+        decisions,
+        threshold: selection.threshold,
+        density: selection.density,
+        ignored_peaks: selection.ignored_peaks,
+        report,
+    })
+}
+
+/// Keeps (as `kept_cap`) the best-ranked score-dropped landmarks beyond the cap:
+/// floor(max_drop_fraction x scored) may be discarded. Returns the cap when it bound.
+fn apply_cap(
+    decisions: &mut [Decision],
+    order: &[usize],
+    scored: usize,
+    max_drop_fraction: f64,
+) -> Option<CapReport> {
+    let dropped: Vec<usize> = order
+        .iter()
+        .copied()
+        .filter(|&i| decisions[i] == Decision::DroppedScore)
+        .collect();
+    let allowed = (max_drop_fraction * scored as f64).floor() as usize;
+    if dropped.len() <= allowed {
+        return None;
+    }
+    // `dropped` is best first: all but the last `allowed` are kept.
+    for &i in &dropped[..dropped.len() - allowed] {
+        decisions[i] = Decision::KeptCap;
+    }
+    Some(CapReport {
+        wanted: dropped.len(),
+        allowed,
+    })
+}
+
+/// Re-admits (as `kept_coverage`) score-dropped landmarks where the trails fall short.
+fn apply_coverage(
+    decisions: &mut [Decision],
+    c: &Candidates,
+    order: &[usize],
+    params: &CoverageParams,
+) -> CoverageReport {
+    let kept: Vec<bool> = decisions.iter().map(|d| d.kept()).collect();
+    let candidate: Vec<bool> = decisions
+        .iter()
+        .map(|d| *d == Decision::DroppedScore)
+        .collect();
+    let report = coverage_pass(
+        c.positions,
+        &kept,
+        &candidate,
+        c.can_cover,
+        order,
+        c.trail,
+        params,
+    );
+    for &i in &report.readmitted {
+        decisions[i] = Decision::KeptCoverage;
+    }
+    report
+}
+
+impl RailParams {
+    /// Checks the values; the error names the parameter.
+    pub fn validate(&self) -> Result<(), (&'static str, String)> {
+        if !(0.0..=1.0).contains(&self.max_drop_fraction) {
+            return Err((
+                "max_drop_fraction",
+                format!("must lie in [0, 1], got {}", self.max_drop_fraction),
+            ));
+        }
+        let c = &self.coverage;
+        if !(c.radius_m.is_finite() && c.radius_m > 0.0) {
+            return Err((
+                "coverage_radius_m",
+                format!("must be finite and > 0, got {}", c.radius_m),
+            ));
+        }
+        if !(1..=64).contains(&c.recent_sessions) {
+            return Err((
+                "coverage_recent_sessions",
+                format!("must lie in 1..=64, got {}", c.recent_sessions),
+            ));
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::collections::BTreeSet;
+
+    /// `n` landmarks on a straight road every 10 m, scores falling along it.
+    struct Road {
+        ids: Vec<u64>,
+        scores: Vec<f64>,
+        in_map: Vec<bool>,
+        positions: Vec<[f64; 2]>,
+        can_cover: Vec<bool>,
+        trail: TrailCells,
+    }
+
+    impl Road {
+        fn new(scores: Vec<f64>) -> Road {
+            let n = scores.len();
+            Road {
+                ids: (0..n as u64).map(|i| 100 + i).collect(),
+                scores,
+                in_map: vec![true; n],
+                positions: (0..n).map(|i| [i as f64 * 10.0, 3.0]).collect(),
+                can_cover: vec![true; n],
+                trail: TrailCells::default(),
+            }
+        }
+
+        fn decide(&self, policy: &SelectionInForce, rails: &RailParams) -> Decided {
+            decide(
+                &Candidates {
+                    ids: &self.ids,
+                    scores: &self.scores,
+                    in_map: &self.in_map,
+                    positions: &self.positions,
+                    can_cover: &self.can_cover,
+                    trail: &self.trail,
+                    fitted: true,
+                },
+                policy,
+                0.5,
+                rails,
+            )
+            .unwrap()
+        }
+    }
+
+    fn count(d: &Decided, which: Decision) -> usize {
+        d.decisions.iter().filter(|x| **x == which).count()
+    }
+
+    fn mode(mode: PruneMode) -> SelectionInForce {
+        SelectionInForce {
+            mode,
+            ..Default::default()
+        }
+    }
+
+    /// 30 landmarks around 0.9 and 70 around 0.1: the rule wants to drop 70 of 100.
+    fn two_clusters() -> Vec<f64> {
+        (0..100)
+            .map(|i| {
+                if i < 30 {
+                    0.9 + (i % 5) as f64 * 0.01
+                } else {
+                    0.1 + (i % 5) as f64 * 0.01
+                }
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_cap_keeps_the_best_ranked_beyond_max_drop_fraction_in_auto_only() {
+        // Expected: the rule drops the 70 low ones; a cap of 0.5 allows 50: the 20
+        // best-ranked of the 70 are kept_cap, 50 dropped_score.
+        let road = Road::new(two_clusters());
+        let d = road.decide(&SelectionInForce::default(), &RailParams::default());
+        assert_eq!(count(&d, Decision::KeptScore), 30, "{}", d.message);
+        assert_eq!(count(&d, Decision::KeptCap), 20);
+        assert_eq!(count(&d, Decision::DroppedScore), 50);
+        assert_eq!(
+            d.report.cap,
+            Some(CapReport {
+                wanted: 70,
+                allowed: 50
+            })
+        );
+        assert!(d.message.contains("max_drop_fraction"), "{}", d.message);
+        let order = ranking(&road.scores, &road.ids);
+        let worst_kept = order.iter().rposition(|&i| d.decisions[i].kept()).unwrap();
+        let best_dropped = order
+            .iter()
+            .position(|&i| d.decisions[i] == Decision::DroppedScore)
+            .unwrap();
+        assert!(worst_kept < best_dropped, "the cap keeps the best-ranked");
+        // No cap at 1, and none on an explicit mode.
+        let free = RailParams {
+            max_drop_fraction: 1.0,
+            ..Default::default()
+        };
+        let d = road.decide(&SelectionInForce::default(), &free);
+        assert_eq!(
+            (count(&d, Decision::DroppedScore), d.report.cap),
+            (70, None)
+        );
+        let d = road.decide(&mode(PruneMode::KeepCount(10)), &RailParams::default());
+        assert_eq!(count(&d, Decision::DroppedScore), 90);
+    }
+
+    #[test]
+    fn pins_come_first_then_not_in_the_map_then_the_score() {
+        // Expected: 100 (best) pinned dropped, 199 (worst) pinned kept, 150 not in the
+        // latest map (not_in_map even though a score would drop or keep it), 101 pinned
+        // kept and not in the map: the pin wins.
+        let mut road = Road::new(two_clusters());
+        road.in_map[50] = false;
+        road.in_map[1] = false;
+        let policy = SelectionInForce {
+            mode: PruneMode::KeepCount(40),
+            keep_ids: BTreeSet::from([199, 101]),
+            drop_ids: BTreeSet::from([100]),
+        };
+        let d = road.decide(&policy, &RailParams::default());
+        assert_eq!(d.decisions[0], Decision::DroppedOperator);
+        assert_eq!(d.decisions[99], Decision::KeptOperator);
+        assert_eq!(d.decisions[1], Decision::KeptOperator);
+        assert_eq!(d.decisions[50], Decision::NotInMap);
+        // The mode counts the 98 landmarks of the map: 40 kept by score, of which the pin
+        // on 100 takes one.
+        assert_eq!(count(&d, Decision::KeptScore), 39);
+        assert_eq!(d.kept().iter().filter(|k| **k).count(), 41);
+    }
+
+    #[test]
+    fn nan_scores_are_kept_by_auto_and_dropped_last_by_budgets() {
+        let mut scores = two_clusters();
+        scores[3] = f64::NAN;
+        let road = Road::new(scores);
+        let free = RailParams {
+            max_drop_fraction: 1.0,
+            ..Default::default()
+        };
+        let d = road.decide(&SelectionInForce::default(), &free);
+        assert_eq!(d.decisions[3], Decision::KeptScore, "{}", d.message);
+        let d = road.decide(&mode(PruneMode::KeepCount(99)), &free);
+        assert_eq!(d.decisions[3], Decision::DroppedScore);
+    }
+
+    #[test]
+    fn the_coverage_floor_readmits_the_best_ranked_near_a_short_stretch_in_every_mode() {
+        // Expected: a trail along the whole road (0..1000 m); keep_count 5 keeps the first
+        // five (scores fall along the road), so the far stretch has none within 30 m; the
+        // floor re-admits the best-ranked near each short point until 3 are within 30 m.
+        let scores: Vec<f64> = (0..100).map(|i| 1.0 - i as f64 / 100.0).collect();
+        let mut road = Road::new(scores);
+        let trail: Vec<[f64; 2]> = (0..=1000).map(|x| [x as f64, 0.0]).collect();
+        road.trail.add(&trail);
+        // Landmarks 60..70 cannot cover (not matched lately): none of them may be
+        // re-admitted, and the stretch around them must then use its neighbours.
+        for i in 60..70 {
+            road.can_cover[i] = false;
+        }
+        let d = road.decide(&mode(PruneMode::KeepCount(5)), &RailParams::default());
+        assert_eq!(count(&d, Decision::KeptScore), 5);
+        assert!(count(&d, Decision::KeptCoverage) > 50, "{}", d.message);
+        assert!((60..70).all(|i| d.decisions[i] == Decision::DroppedScore));
+        let near = |i: usize, p: [f64; 2]| {
+            let q = road.positions[i];
+            ((q[0] - p[0]).powi(2) + (q[1] - p[1]).powi(2)).sqrt() <= 30.0
+        };
+        let covering = |p: [f64; 2], kept_only: bool| {
+            (0..100)
+                .filter(|&i| road.can_cover[i] && (!kept_only || d.decisions[i].kept()))
+                .filter(|&i| near(i, p))
+                .count()
+        };
+        let short: Vec<[f64; 2]> = trail
+            .iter()
+            .copied()
+            .filter(|&p| covering(p, true) < 3)
+            .collect();
+        // A point stays short only when every landmark that could cover it is kept: around
+        // the non-covering 600..690 m, and at the road's end (990 m is the last landmark).
+        assert_eq!(d.report.coverage_points_short, short.len());
+        assert!(short
+            .iter()
+            .all(|&p| covering(p, true) == covering(p, false)));
+        assert!(short.iter().any(|p| p[0] == 645.0) && short.iter().any(|p| p[0] == 1000.0));
+        assert!(d.message.contains("coverage floor"), "{}", d.message);
+    }
+}

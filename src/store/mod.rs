@@ -17,6 +17,7 @@
 //! DIR/landmarks.json          every landmark ever in a prior map (core::LandmarkInfo)
 //! DIR/sessions/<hash>.json    one core::SessionRecord per completed session
 //! DIR/model.json              the latest model and scores (written by the model stage)
+//! DIR/selection.json          the selection in force: prune mode and pins (absent: auto)
 //! DIR/in_progress.json        the session running now, if any (see below)
 //! ```
 //!
@@ -48,6 +49,7 @@ const MARKER: &str = "state.json";
 const LANDMARKS: &str = "landmarks.json";
 const SESSIONS: &str = "sessions";
 const MODEL: &str = "model.json";
+const SELECTION: &str = "selection.json";
 const IN_PROGRESS: &str = "in_progress.json";
 const TEMP_PREFIX: &str = ".tmp.";
 
@@ -434,6 +436,16 @@ impl StateStore {
     /// Replaces the latest model.
     pub fn save_model<T: Serialize>(&self, model: &T) -> Result<(), StoreError> {
         self.write_json(&self.dir.join(MODEL), model)
+    }
+
+    /// The selection in force (None: never set, the automatic selection).
+    pub fn selection<T: DeserializeOwned>(&self) -> Result<Option<T>, StoreError> {
+        self.read_json(&self.dir.join(SELECTION))
+    }
+
+    /// Replaces the selection in force.
+    pub fn save_selection<T: Serialize>(&self, selection: &T) -> Result<(), StoreError> {
+        self.write_json(&self.dir.join(SELECTION), selection)
     }
 
     /// Notes that a session is running (so a crash can be reported on the next open).
