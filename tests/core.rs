@@ -714,3 +714,267 @@ fn a_closing_session_finishes_on_the_clock_when_its_scans_never_come() {
     }
     assert!(core.in_session(), "the second drive runs on");
 }
+
+// ---- The localiser's active map (issue 12: two maps, and the feedback loop) ----
+
+/// A drive past four landmarks along y = 0, each within the trajectory radius; the localiser
+/// matches `seen` in every other scan.
+fn drive_past(core: &mut Core, source: &str, seen: &[u64], map_at: Option<(usize, ActiveMap)>) {
+    core.set_source(source);
+    let mut map_at = map_at;
+    for k in 0..=800usize {
+        if map_at.as_ref().is_some_and(|(at, _)| *at == k) {
+            core.handle_active_map(map_at.take().unwrap().1);
+        }
+        let t = k as i64 * 100 * MS;
+        core.handle_pose(pose(t, k as f64 * 0.1, 0.0));
+        if k % 2 == 0 {
+            core.handle_scan(scan(t, seen));
+        }
+    }
+    if let Some((_, map)) = map_at {
+        core.handle_active_map(map);
+    }
+}
+
+fn four() -> Vec<PriorLandmark> {
+    vec![
+        pole(1, 10.0, 10.0),
+        pole(2, 30.0, 10.0),
+        pole(3, 50.0, 10.0),
+        pole(4, 70.0, 10.0),
+    ]
+}
+
+fn entry(record: &SessionRecord, id: u64) -> Option<&LandmarkAccumulator> {
+    record
+        .landmarks
+        .iter()
+        .find(|(i, _)| *i == id)
+        .map(|(_, a)| a)
+}
+
+/// A landmark the localiser has not loaded is neither observed nor missed: the session leaves
+/// it out whole (no exposure, no swept bins); the landmarks in its map, and one it matched
+/// anyway, count as they would without it, bit for bit.
+#[test]
+fn a_landmark_outside_the_localiser_map_is_neither_observed_nor_missed() {
+    let mut reference = core_with(&four());
+    drive_past(&mut reference, "d", &[1, 4], None);
+    let want = completed(&mut reference);
+    assert!(
+        entry(&want, 3).unwrap().possible.count() > 0,
+        "3 was passed"
+    );
+
+    let mut core = core_with(&four());
+    let update = core.handle_active_map(ActiveMap::Ids(vec![2, 1, 99, 1]));
+    assert_eq!(
+        update,
+        ActiveMapUpdate {
+            landmarks: 3,
+            repeated: 1,
+            unknown: 1,
+            unknown_examples: vec![99],
+            left_out: 2,
+        }
+    );
+    drive_past(&mut core, "d", &[1, 4], None);
+    let got = completed(&mut core);
+    assert_eq!(
+        entry(&got, 3),
+        None,
+        "not in the localiser's map: no exposure"
+    );
+    for id in [1, 2, 4] {
+        assert_eq!(entry(&got, id), entry(&want, id), "landmark {id}");
+    }
+    let (missed, matched_anyway) = (row(&core, 2), row(&core, 4));
+    assert_eq!((missed.sessions_observed, missed.sessions_exposed), (0, 1));
+    assert_eq!(
+        (
+            matched_anyway.sessions_observed,
+            matched_anyway.sessions_exposed
+        ),
+        (1, 1),
+        "matched: evidently in the localiser's map"
+    );
+    let left_out = row(&core, 3);
+    assert_eq!(left_out.sessions_exposed, 0);
+    assert_eq!(left_out.possible_spanned_angle_deg, 0.0);
+    assert!(left_out.empirical_probability.is_nan());
+    assert_eq!(got.trail, want.trail);
+    assert_eq!(got.counts, want.counts);
+}
+
+/// The union of the maps in force while the session was open: a map that comes mid-session
+/// adds its landmarks to the session; the next session has only the newer map.
+#[test]
+fn a_map_changed_mid_session_counts_both_for_that_session_and_the_newer_after() {
+    let mut core = core_with(&four());
+    core.handle_active_map(ActiveMap::Ids(vec![1]));
+    drive_past(&mut core, "a", &[], Some((400, ActiveMap::Ids(vec![2]))));
+    let first = completed(&mut core);
+    let ids: Vec<u64> = first.landmarks.iter().map(|(id, _)| *id).collect();
+    assert_eq!(ids, vec![1, 2]);
+    drive_past(&mut core, "b", &[], None);
+    let second = completed(&mut core);
+    let ids: Vec<u64> = second.landmarks.iter().map(|(id, _)| *id).collect();
+    assert_eq!(ids, vec![2]);
+    // Back to the reference map: everything again.
+    core.handle_active_map(ActiveMap::Reference);
+    drive_past(&mut core, "c", &[], None);
+    assert_eq!(completed(&mut core).landmarks.len(), 4);
+    assert_eq!(core.active_map_status().in_force, "reference");
+}
+
+/// While the localiser's map is awaited, the first one that comes counts from the start of
+/// the open session; a session that finishes before any came counts the reference map, and
+/// says so.
+#[test]
+fn an_awaited_map_counts_from_the_session_start_and_none_at_all_is_the_reference_map() {
+    let mut reference = core_with(&four());
+    drive_past(&mut reference, "d", &[1], None);
+    let want = completed(&mut reference);
+
+    let mut core = core_with(&four());
+    core.handle_active_map(ActiveMap::Awaited);
+    drive_past(&mut core, "d", &[1], None);
+    assert_eq!(completed(&mut core), want, "no map came: the reference map");
+    assert_eq!(core.active_map_status().sessions_without_map, 1);
+
+    let mut late = core_with(&four());
+    late.handle_active_map(ActiveMap::Awaited);
+    drive_past(
+        &mut late,
+        "d",
+        &[1],
+        Some((700, ActiveMap::Ids(vec![1, 2]))),
+    );
+    let got = completed(&mut late);
+    let ids: Vec<u64> = got.landmarks.iter().map(|(id, _)| *id).collect();
+    assert_eq!(ids, vec![1, 2], "the late map counts for the whole session");
+    let status = late.active_map_status();
+    assert_eq!(
+        (
+            status.in_force,
+            status.landmarks,
+            status.sessions_without_map
+        ),
+        ("localiser", 2, 0)
+    );
+}
+
+/// The reference map given explicitly (what an empty `localiser_map_topic` means) is today's
+/// behaviour, bit for bit, wherever it is given.
+#[test]
+fn the_reference_map_as_the_active_map_changes_nothing() {
+    let (map, drives) = drives();
+    let mut plain = Core::new(CoreParams::default()).unwrap();
+    plain.handle_prior_map(&map);
+    let want = feed(&mut plain, &drives[0].0, &drives[0].1);
+    let mut core = Core::new(CoreParams::default()).unwrap();
+    core.handle_prior_map(&map);
+    core.handle_active_map(ActiveMap::Reference);
+    let (head, tail) = drives[0].1.split_at(100);
+    core.set_source(&drives[0].0);
+    for e in head {
+        match e {
+            Event::Pose(p) => core.handle_pose(*p),
+            Event::Scan(s) => core.handle_scan(s.clone()),
+        }
+    }
+    // A smaller map mid-session, then the reference map again: the union is everything.
+    core.handle_active_map(ActiveMap::Ids(vec![0, 1]));
+    core.handle_active_map(ActiveMap::Reference);
+    let got = feed(&mut core, &drives[0].0, tail);
+    assert_eq!(got, want);
+    assert_eq!(core.totals(), plain.totals());
+}
+
+/// Live predictors leave out what the running session would not count.
+#[test]
+fn live_predictors_leave_out_landmarks_outside_the_localiser_map() {
+    let mut core = core_with(&four());
+    core.handle_active_map(ActiveMap::Ids(vec![1, 2]));
+    drive_past(&mut core, "d", &[1], None);
+    let live = core.predictors(true);
+    let by_id = |id: u64| live.iter().find(|r| r.id == id).unwrap();
+    assert!(by_id(2).possible_spanned_angle_deg > 0.0);
+    assert_eq!(by_id(3).possible_spanned_angle_deg, 0.0);
+}
+
+/// A map that arrives while a session is closing (ended by a pose gap, waiting for its
+/// lagging scans) still counts for it: it is open until it finishes.
+#[test]
+fn a_map_reaching_a_closing_session_counts_for_it() {
+    let mut core = core_with(&four());
+    core.handle_active_map(ActiveMap::Awaited);
+    for k in 0..=800i64 {
+        core.handle_pose(pose(k * 100 * MS, k as f64 * 0.1, 0.0));
+    }
+    core.handle_pose(pose(1000 * S, 0.0, 0.0)); // the next drive: the first one closes
+    core.handle_active_map(ActiveMap::Ids(vec![4]));
+    core.end_session();
+    let records: Vec<SessionRecord> = std::iter::from_fn(|| core.poll_output())
+        .filter_map(|o| match o {
+            CoreOutput::SessionCompleted(r) => Some(r),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(records.len(), 2);
+    let ids: Vec<u64> = records[0].landmarks.iter().map(|(id, _)| *id).collect();
+    assert_eq!(ids, vec![4]);
+    assert_eq!(core.active_map_status().sessions_without_map, 0);
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 32, ..ProptestConfig::default() })]
+
+    /// Where the localiser's map arrives within a session (while it is awaited, or replacing
+    /// the map of an earlier session before this one started), and how the poses and scans
+    /// around it are ordered within the horizon, never changes the session: a bag that
+    /// recorded the latched map mid-drive gives what a live node that got it first gives.
+    #[test]
+    fn where_the_localiser_map_arrives_within_a_session_does_not_matter(
+        at in 0usize..=600, seed in any::<u64>(), keep in 2u64..5,
+    ) {
+        let (map, drives) = drives();
+        let (source, events) = &drives[1];
+        let ids: Vec<u64> = map.iter().map(|l| l.id).filter(|id| id % keep == 0).collect();
+        let mut first = Core::new(CoreParams::default()).unwrap();
+        first.handle_prior_map(&map);
+        first.handle_active_map(ActiveMap::Ids(ids.clone()));
+        let expected = feed(&mut first, source, events);
+        prop_assert!(expected.landmarks.len() < map.len());
+
+        let mut state = seed | 1;
+        let mut keyed: Vec<(i64, usize, Event)> = events.iter().cloned().enumerate().map(|(i, e)| {
+            state ^= state << 13; state ^= state >> 7; state ^= state << 17;
+            let stamp = match &e { Event::Pose(p) => p.stamp, Event::Scan(s) => s.stamp };
+            (stamp + (state % 900) as i64 * MS, i, e)
+        }).collect();
+        keyed.sort_by_key(|(arrival, i, _)| (*arrival, *i));
+        let shuffled: Vec<Event> = keyed.into_iter().map(|(_, _, e)| e).collect();
+        let at = at.min(shuffled.len());
+        let mut core = Core::new(CoreParams::default()).unwrap();
+        core.handle_prior_map(&map);
+        core.handle_active_map(ActiveMap::Awaited);
+        core.set_source(source);
+        for (k, e) in shuffled.iter().enumerate() {
+            if k == at {
+                core.handle_active_map(ActiveMap::Ids(ids.clone()));
+            }
+            match e {
+                Event::Pose(p) => core.handle_pose(*p),
+                Event::Scan(s) => core.handle_scan(s.clone()),
+            }
+        }
+        if at == shuffled.len() {
+            core.handle_active_map(ActiveMap::Ids(ids.clone()));
+        }
+        let got = completed(&mut core);
+        prop_assert_eq!(got.landmarks, expected.landmarks);
+        prop_assert_eq!(core.totals(), first.totals());
+    }
+}

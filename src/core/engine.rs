@@ -1,6 +1,7 @@
 //! [`Core`]: the deterministic state machine every adapter drives.
 
 use super::accumulator::{LandmarkAccumulator, LandmarkPredictors};
+use super::active_map::{ActiveMap, ActiveMapStatus, ActiveMapUpdate, Exposure, IdSet, InForce};
 use super::bins::BinEdges;
 use super::events::{seconds, Pose, PriorLandmark, Scan, Stamp};
 use super::landmarks::{LandmarkInfo, LandmarkTable, MapUpdate};
@@ -41,9 +42,10 @@ pub enum DiscardReason {
 /// no clock; every input carries its stamp.
 ///
 /// Call order: [`Core::set_source`] before a drive's events; [`Core::handle_prior_map`],
-/// [`Core::handle_pose`] and [`Core::handle_scan`] in any interleaving; [`Core::end_session`]
-/// at the end of a drive (a pose gap over `session_gap_s` also ends one); then drain
-/// [`Core::poll_output`]. [`Core::predictors`] reads the current table at any time.
+/// [`Core::handle_active_map`], [`Core::handle_pose`] and [`Core::handle_scan`] in any
+/// interleaving; [`Core::end_session`] at the end of a drive (a pose gap over
+/// `session_gap_s` also ends one); then drain [`Core::poll_output`]. [`Core::predictors`]
+/// reads the current table at any time.
 ///
 /// Time, the quinn-proto way: the core reads no clock. An adapter that knows when inputs
 /// arrive tells it with [`Core::handle_tick`] (`now` on the adapter's clock: the node's clock,
@@ -76,6 +78,10 @@ pub struct Core {
     session_count: u32,
     quality_total: DataQuality,
     source: String,
+    /// The localiser's map in force (the reference map unless told otherwise).
+    active: InForce,
+    /// Sessions completed while the localiser's map was awaited and none came.
+    sessions_without_map: u32,
     session: Option<ActiveSession>,
     /// Scans stamped more than `session_gap_s` past the running session's newest pose: they
     /// belong to the drive after a gap, whose first pose has not come yet (poses and scans
@@ -127,6 +133,8 @@ impl Core {
             session_count: 0,
             quality_total: DataQuality::default(),
             source: "unnamed".into(),
+            active: InForce::Reference,
+            sessions_without_map: 0,
             session: None,
             ahead: Vec::new(),
             closing: None,
@@ -215,6 +223,72 @@ impl Core {
         update
     }
 
+    /// The localiser's active map (see [`super::active_map`]): a reference-map landmark
+    /// outside every localiser map in force while a session is open gets no exposure from
+    /// that session unless the localiser matched it. The map applies to the open sessions
+    /// (running, and closing after a pose gap) and to those that start while it is in force;
+    /// [`ActiveMap::Reference`] goes back to the reference map, [`ActiveMap::Awaited`] says
+    /// the localiser's map comes separately and has not come yet.
+    pub fn handle_active_map(&mut self, map: ActiveMap) -> ActiveMapUpdate {
+        let mut update = ActiveMapUpdate::default();
+        self.active = match map {
+            ActiveMap::Reference => InForce::Reference,
+            // A map already in force stays: awaiting adds nothing.
+            ActiveMap::Awaited if matches!(self.active, InForce::Map(_)) => return update,
+            ActiveMap::Awaited => InForce::Awaited,
+            ActiveMap::Ids(ids) => {
+                let (set, repeated) = IdSet::new(ids);
+                update = self.describe(&set, repeated);
+                match &self.active {
+                    // The same map again (a latched map re-delivered): shared, not copied.
+                    InForce::Map(m) if **m == set => InForce::Map(std::sync::Arc::clone(m)),
+                    _ => InForce::Map(std::sync::Arc::new(set)),
+                }
+            }
+        };
+        let open = self.closing.iter_mut().map(|c| &mut c.session);
+        for session in open.chain(self.session.as_mut()) {
+            session.exposure.include(&self.active);
+        }
+        update
+    }
+
+    /// A localiser map against the reference map.
+    fn describe(&self, set: &IdSet, repeated: usize) -> ActiveMapUpdate {
+        let mut update = ActiveMapUpdate {
+            landmarks: set.len(),
+            repeated,
+            ..ActiveMapUpdate::default()
+        };
+        let known = self.table.all();
+        let in_map = known
+            .iter()
+            .filter(|l| l.in_latest_map && set.contains(l.id))
+            .count();
+        update.left_out = known.iter().filter(|l| l.in_latest_map).count() - in_map;
+        for id in set.iter() {
+            if self.table.index(id).is_none() {
+                update.unknown += 1;
+                if update.unknown_examples.len() < 5 {
+                    update.unknown_examples.push(id);
+                }
+            }
+        }
+        update
+    }
+
+    /// The localiser map in force.
+    pub fn active_map_status(&self) -> ActiveMapStatus {
+        ActiveMapStatus {
+            in_force: self.active.name(),
+            landmarks: match &self.active {
+                InForce::Map(m) => m.len(),
+                _ => 0,
+            },
+            sessions_without_map: self.sessions_without_map,
+        }
+    }
+
     /// A vehicle pose. Starts a session if none is running; a stamp gap over
     /// `session_gap_s`, forwards or backwards, ends the running one and starts another.
     pub fn handle_pose(&mut self, pose: Pose) {
@@ -238,11 +312,11 @@ impl Core {
                 self.end_session();
             }
         }
+        self.session_mut();
         let (table, timing) = (&self.table, &self.timing);
-        let session = self
-            .session
-            .get_or_insert_with(|| ActiveSession::new(self.source.clone(), table.len()));
-        session.handle_pose(pose, table, timing);
+        if let Some(session) = &mut self.session {
+            session.handle_pose(pose, table, timing);
+        }
         self.release_ahead();
     }
 
@@ -351,9 +425,10 @@ impl Core {
 
     fn session_mut(&mut self) -> &mut ActiveSession {
         let count = self.table.len();
-        let source = &self.source;
-        self.session
-            .get_or_insert_with(|| ActiveSession::new(source.clone(), count))
+        let (source, active) = (&self.source, &self.active);
+        self.session.get_or_insert_with(|| {
+            ActiveSession::new(source.clone(), count, Exposure::starting_under(active))
+        })
     }
 
     /// Whether a session is running (or closing: ended by a pose gap, taking its last scans).
@@ -386,6 +461,7 @@ impl Core {
     /// the outcome is queued and returned.
     fn finish(&mut self, mut session: ActiveSession) -> CoreOutput {
         session.flush(&self.table, &self.timing);
+        let session_never_had_a_map = session.exposure.never_had_a_map();
         let output = match session.finish(&self.table) {
             Finished::Record(record) => {
                 if self.completed.contains(&record.id) {
@@ -397,6 +473,9 @@ impl Core {
                     }
                 } else {
                     self.merge_record(&record);
+                    if session_never_had_a_map {
+                        self.sessions_without_map += 1;
+                    }
                     CoreOutput::SessionCompleted(record)
                 }
             }
@@ -505,7 +584,7 @@ impl Core {
         if include_running {
             let open = self.closing.iter().map(|c| &c.session).chain(&self.session);
             for session in open {
-                for (i, acc) in session.partial() {
+                for (i, acc) in session.partial(&self.table) {
                     let mut partial = acc.clone();
                     partial.sessions_observed = 0;
                     partial.sessions_exposed = 0;

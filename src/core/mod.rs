@@ -5,12 +5,14 @@
 //!
 //! - [`events`]: what goes in (prior map, poses, matched scans), with stamps in nanoseconds.
 //! - [`session`]: one drive: reordering by stamp, scan-to-pose association, the trail.
+//! - [`active_map`]: the localiser's active map, and which landmarks a session may expose.
 //! - [`accumulator`]: per-landmark predictor accumulators (Berrio et al., Section III-A),
 //!   mergeable across sessions, and the predictor row with its label.
 //! - [`landmarks`]: the prior map, its history and the concentration ratio Cr_n.
 //! - [`bins`], [`spatial`]: bearing bins and the grid index behind the radius queries.
 
 pub mod accumulator;
+pub mod active_map;
 pub mod bins;
 pub mod engine;
 pub mod events;
@@ -20,6 +22,7 @@ pub mod session;
 pub mod spatial;
 
 pub use accumulator::{LandmarkAccumulator, LandmarkPredictors};
+pub use active_map::{ActiveMap, ActiveMapStatus, ActiveMapUpdate};
 pub use engine::{Core, CoreOutput, DiscardReason};
 pub use events::{LandmarkClass, Match, Pose, PriorLandmark, Scan, Stamp, NANOS_PER_SEC};
 pub use landmarks::{LandmarkInfo, MapUpdate};

@@ -17,6 +17,7 @@
 //! So the arrival order of messages inside the horizon, and any lag of one stream behind the
 //! other, never change the result: live and replayed data agree bit for bit.
 use super::accumulator::LandmarkAccumulator;
+use super::active_map::Exposure;
 use super::bins::{bearing, bearing_bin, distance, BinEdges};
 use super::events::{Pose, Scan, Stamp};
 use super::landmarks::LandmarkTable;
@@ -186,6 +187,13 @@ struct SessionLandmark {
     swept_to: Option<(u32, u16)>,
 }
 
+/// Whether a landmark is in its session's record (and live scores): matched, or exposed while
+/// in a localiser map in force during the session (see active_map.rs). One that was not in
+/// any is left out whole: neither observed nor missed, its swept bins not counted either.
+fn counted(l: &SessionLandmark, exposure: &Exposure, id: u64) -> bool {
+    l.acc.detections > 0 || (l.exposed && exposure.admits(id))
+}
+
 /// The session in progress.
 #[derive(Debug)]
 pub(crate) struct ActiveSession {
@@ -201,12 +209,16 @@ pub(crate) struct ActiveSession {
     last_scan_done: Option<Stamp>,
     trail: Vec<[f64; 2]>,
     landmarks: Vec<SessionLandmark>,
+    /// Which landmarks it may expose without matching them (the localiser's maps while it
+    /// was open: see active_map.rs). Applied when it finishes, never while committing, so
+    /// that when a map arrives within the session does not matter.
+    pub exposure: Exposure,
     pub counts: SessionCounts,
     pub quality: DataQuality,
 }
 
 impl ActiveSession {
-    pub fn new(source: String, landmark_count: usize) -> Self {
+    pub fn new(source: String, landmark_count: usize, exposure: Exposure) -> Self {
         ActiveSession {
             source,
             first_stamp: None,
@@ -219,6 +231,7 @@ impl ActiveSession {
             last_scan_done: None,
             trail: Vec::new(),
             landmarks: vec![SessionLandmark::default(); landmark_count],
+            exposure,
             counts: SessionCounts::default(),
             quality: DataQuality::default(),
         }
@@ -508,13 +521,19 @@ impl ActiveSession {
         });
     }
 
-    /// The partial accumulators so far, by landmark index (for live scores).
-    pub fn partial(&self) -> impl Iterator<Item = (usize, &LandmarkAccumulator)> {
+    /// The partial accumulators so far, by landmark index (for live scores): those the
+    /// session would count if it finished now.
+    pub fn partial<'a>(
+        &'a self,
+        table: &'a LandmarkTable,
+    ) -> impl Iterator<Item = (usize, &'a LandmarkAccumulator)> + 'a {
+        let infos = table.all();
         self.landmarks
             .iter()
+            .zip(infos)
             .enumerate()
-            .filter(|(_, l)| !l.acc.is_empty())
-            .map(|(i, l)| (i, &l.acc))
+            .filter(|(_, (l, info))| !l.acc.is_empty() && counted(l, &self.exposure, info.id))
+            .map(|(i, (l, _))| (i, &l.acc))
     }
 
     /// Closes the session (after [`ActiveSession::flush`]).
@@ -530,11 +549,12 @@ impl ActiveSession {
             .last_committed
             .expect("a first pose implies a last one");
         let infos = table.all();
+        let exposure = self.exposure;
         let landmarks = self
             .landmarks
             .into_iter()
             .enumerate()
-            .filter(|(_, l)| l.exposed || l.acc.detections > 0)
+            .filter(|(i, l)| counted(l, &exposure, infos[*i].id))
             .map(|(i, mut l)| {
                 l.acc.sessions_observed = (l.acc.detections > 0) as u32;
                 l.acc.sessions_exposed = 1;
