@@ -19,6 +19,10 @@ map_scorer:
     # (id,x,y,z,class) instead when prior_map_file is set.
     prior_map_topic: /map/landmarks
     prior_map_file: ""
+    # map_scorer_msgs/msg/LandmarkMap the localiser actually runs on (transient_local), e.g.
+    # ~/pruned_map remapped here; "" = the reference map above. Landmarks outside it get no
+    # exposure: a pruned landmark the localiser cannot match is not counted as missed.
+    localiser_map_topic: ""
     # ---- the live node ----
     # Input QoS: reliable, or best_effort for sensor-data localisers.
     input_reliability: reliable

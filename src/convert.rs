@@ -171,10 +171,11 @@ impl MapAssembler {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
-    fn part(sec: i32, part: u32, parts: u32, ids: &[u64]) -> LandmarkMap {
+    /// Part `part` of `parts` of a map stamped `sec` s (the router's tests use it too).
+    pub(crate) fn part(sec: i32, part: u32, parts: u32, ids: &[u64]) -> LandmarkMap {
         LandmarkMap {
             header: crate::msgs::std_msgs::Header {
                 stamp: crate::msgs::builtin_interfaces::Time { sec, nanosec: 0 },

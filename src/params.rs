@@ -64,6 +64,39 @@ pub struct InputParams {
     pub prior_map_topic: String,
     /// Or a CSV file (`id,x,y,z,class`); empty = none.
     pub prior_map_file: Option<PathBuf>,
+    /// LandmarkMap topic of the localiser's active map; empty = the reference map (the prior
+    /// map) is what the localiser runs on.
+    pub localiser_map_topic: String,
+}
+
+impl InputParams {
+    /// The localiser-map topic must not be another input's: which map a message on it is
+    /// would be ambiguous.
+    fn validate(&self) -> Result<(), ParamsError> {
+        let topic = &self.localiser_map_topic;
+        let prior_topic = self
+            .prior_map_file
+            .is_none()
+            .then_some(&self.prior_map_topic);
+        let clash = [
+            Some(&self.pose_topic),
+            Some(&self.matches_topic),
+            prior_topic,
+        ]
+        .into_iter()
+        .flatten()
+        .any(|t| t == topic);
+        if !topic.is_empty() && clash {
+            return Err(ParamsError::Invalid {
+                name: "localiser_map_topic".into(),
+                reason: format!(
+                    "'{topic}' is already another input's topic (\"\" when the localiser runs \
+                     on the reference map itself)"
+                ),
+            });
+        }
+        Ok(())
+    }
 }
 
 impl Default for InputParams {
@@ -74,6 +107,7 @@ impl Default for InputParams {
             matches_topic: "/localisation/matched_landmarks".into(),
             prior_map_topic: "/map/landmarks".into(),
             prior_map_file: None,
+            localiser_map_topic: String::new(),
         }
     }
 }
@@ -223,7 +257,7 @@ impl Params {
             name: e.name.into(),
             reason: e.reason,
         })?;
-        Ok(())
+        self.input.validate()
     }
 
     /// Sets a parameter from a command-line value (`-p name:=value`), read as a YAML scalar
@@ -384,6 +418,27 @@ mod tests {
             .unwrap_err()
             .to_string()
             .contains("bearing_bin_deg"));
+    }
+
+    #[test]
+    fn the_localiser_map_topic_must_not_be_another_inputs() {
+        let mut p = Params::default();
+        p.set_from_text("localiser_map_topic", "/localiser/map")
+            .unwrap();
+        p.validate().unwrap();
+        p.set_from_text("localiser_map_topic", "/map/landmarks")
+            .unwrap();
+        let e = p.validate().unwrap_err().to_string();
+        assert!(
+            e.contains("localiser_map_topic") && e.contains("already"),
+            "{e}"
+        );
+        // With the reference map from a file, its topic is free for the localiser's map.
+        p.set_from_text("prior_map_file", "map.csv").unwrap();
+        p.validate().unwrap();
+        p.set_from_text("localiser_map_topic", "/localisation/pose")
+            .unwrap();
+        assert!(p.validate().is_err());
     }
 
     /// The error texts as they were before the table (users and tests match them).

@@ -199,6 +199,14 @@ impl Pipeline {
         Ok(update)
     }
 
+    /// The localiser's active map (see [`crate::core::active_map`]); nothing is stored.
+    pub fn handle_active_map(
+        &mut self,
+        map: crate::core::ActiveMap,
+    ) -> crate::core::ActiveMapUpdate {
+        self.core.handle_active_map(map)
+    }
+
     /// Events waiting for the first prior map.
     pub fn waiting_for_map(&self) -> usize {
         self.waiting_for_map.len()

@@ -4,15 +4,23 @@
 //! An adapter turns what it received into an [`Input`] (replay decodes a payload with
 //! [`Router::decode`]; the node gets typed samples from DDS and converts them with the same
 //! [`crate::convert`] functions) and hands it to [`Router::handle`], which applies the one
-//! frame rule, reassembles prior maps published in parts, feeds the pipeline and counts what
-//! it took and what it dropped. The prior-map file is loaded here too.
+//! frame rule, reassembles maps published in parts, feeds the pipeline and counts what it
+//! took and what it dropped. The prior-map file is loaded here too.
+//!
+//! Two maps: the reference map (`prior_map_topic` or `prior_map_file`: every landmark the
+//! scorer scores) and, when `localiser_map_topic` is set, the localiser's active map (what the
+//! localiser actually loaded; see [`crate::core::active_map`]). Each has its own assembler, so
+//! the parts of one never abandon the other's. With the topic set, the router tells the
+//! pipeline before the first input that the localiser's map comes separately; a localiser map
+//! that arrives before any reference map is held until one has come, so that its unknown ids
+//! (ids the reference map does not hold) are counted against a map, and warned about once.
 //!
 //! The frame rule: a pose whose `header.frame_id` is neither `map_frame` nor empty is dropped
 //! and counted as `wrong_frame` (a pose in the odom frame scored against map-frame landmarks
 //! would be garbage), with one warning per frame naming it and the `map_frame` parameter.
 
 use crate::convert::{self, MapAssembler, PoseIn};
-use crate::core::{MapUpdate, Scan};
+use crate::core::{ActiveMap, MapUpdate, Scan};
 use crate::msgs::map_scorer_msgs::{LandmarkMap, MatchedLandmarks};
 use crate::msgs::RosMessage;
 use crate::params::InputParams;
@@ -29,6 +37,8 @@ pub enum InputKind {
     Matches,
     /// The prior map (`prior_map_topic`), when no `prior_map_file` is given.
     PriorMap,
+    /// The localiser's active map (`localiser_map_topic`), when that is set.
+    LocaliserMap,
 }
 
 impl InputKind {
@@ -38,6 +48,7 @@ impl InputKind {
             InputKind::Pose => "pose",
             InputKind::Matches => "matches",
             InputKind::PriorMap => "prior_map",
+            InputKind::LocaliserMap => "localiser_map",
         }
     }
 }
@@ -51,6 +62,8 @@ pub enum Input {
     Scan(Scan),
     /// A prior map, or one part of a map published in parts.
     MapPart(LandmarkMap),
+    /// The localiser's map, or one part of it.
+    LocaliserMapPart(LandmarkMap),
     /// A message of this input that did not decode.
     Undecodable(InputKind),
 }
@@ -73,6 +86,14 @@ pub struct InputCounts {
     pub map_parts_dropped: u64,
     /// Poses dropped for their frame (also in the sessions' `wrong_frame` drops).
     pub wrong_frame: u64,
+    /// Whole localiser maps taken (a map in parts counts once, when complete).
+    pub localiser_maps: u64,
+    /// Parts of localiser maps published in parts that could not be used (as
+    /// `map_parts_dropped`).
+    pub localiser_map_parts_dropped: u64,
+    /// Ids of the localiser maps taken that the reference map did not hold when they were
+    /// taken (ignored), summed over the maps.
+    pub localiser_map_unknown_ids: u64,
 }
 
 /// A prior-map file that cannot be used.
@@ -105,6 +126,12 @@ pub struct Router {
     inputs: InputParams,
     map_frame: String,
     assembler: MapAssembler,
+    localiser_assembler: MapAssembler,
+    /// Whether the pipeline has been told that the localiser's map comes separately.
+    localiser_declared: bool,
+    /// A whole localiser map that came before any reference map (the latest one).
+    localiser_waiting: Option<Vec<u64>>,
+    warned_unknown_ids: bool,
     counts: InputCounts,
     warned_frames: BTreeSet<String>,
     warnings: Vec<String>,
@@ -117,6 +144,10 @@ impl Router {
             inputs: inputs.clone(),
             map_frame: map_frame.to_string(),
             assembler: MapAssembler::default(),
+            localiser_assembler: MapAssembler::default(),
+            localiser_declared: false,
+            localiser_waiting: None,
+            warned_unknown_ids: false,
             counts: InputCounts::default(),
             warned_frames: BTreeSet::new(),
             warnings: Vec::new(),
@@ -124,7 +155,7 @@ impl Router {
     }
 
     /// The input a topic carries (None: not one of ours). The prior-map topic is an input
-    /// only when no `prior_map_file` is configured.
+    /// only when no `prior_map_file` is configured, the localiser-map topic only when set.
     pub fn input_of(&self, topic: &str) -> Option<InputKind> {
         if topic == self.inputs.pose_topic {
             Some(InputKind::Pose)
@@ -132,9 +163,16 @@ impl Router {
             Some(InputKind::Matches)
         } else if topic == self.inputs.prior_map_topic && self.inputs.prior_map_file.is_none() {
             Some(InputKind::PriorMap)
+        } else if topic == self.inputs.localiser_map_topic && self.has_localiser_map() {
+            Some(InputKind::LocaliserMap)
         } else {
             None
         }
+    }
+
+    /// Whether the localiser's map comes on its own topic (else it is the reference map).
+    fn has_localiser_map(&self) -> bool {
+        !self.inputs.localiser_map_topic.is_empty()
     }
 
     /// The ROS type an input must carry.
@@ -142,7 +180,7 @@ impl Router {
         match kind {
             InputKind::Pose => self.inputs.pose_type.ros_name(),
             InputKind::Matches => MatchedLandmarks::ROS_NAME,
-            InputKind::PriorMap => LandmarkMap::ROS_NAME,
+            InputKind::PriorMap | InputKind::LocaliserMap => LandmarkMap::ROS_NAME,
         }
     }
 
@@ -156,6 +194,7 @@ impl Router {
                 MatchedLandmarks::from_cdr(payload).map(|m| Input::Scan(convert::scan(&m)))
             }
             InputKind::PriorMap => LandmarkMap::from_cdr(payload).map(Input::MapPart),
+            InputKind::LocaliserMap => LandmarkMap::from_cdr(payload).map(Input::LocaliserMapPart),
         };
         decoded.unwrap_or(Input::Undecodable(kind))
     }
@@ -167,6 +206,11 @@ impl Router {
         pipeline: &mut Pipeline,
         input: Input,
     ) -> Result<Option<MapUpdate>, PipelineError> {
+        if !self.localiser_declared && self.has_localiser_map() {
+            // Before any input reaches the core: sessions wait for the localiser's map.
+            self.localiser_declared = true;
+            pipeline.handle_active_map(ActiveMap::Awaited);
+        }
         match input {
             Input::Pose(p) => {
                 self.counts.poses += 1;
@@ -195,12 +239,69 @@ impl Router {
                 self.counts.map_parts_dropped += self.assembler.dropped_parts - dropped;
                 if let Some(map) = whole {
                     self.counts.prior_maps += 1;
-                    return pipeline.handle_prior_map(&map).map(Some);
+                    let update = pipeline.handle_prior_map(&map)?;
+                    if let Some(ids) = self.localiser_waiting.take() {
+                        self.take_localiser_map(pipeline, ids);
+                    }
+                    return Ok(Some(update));
                 }
             }
+            Input::LocaliserMapPart(part) => self.localiser_map_part(pipeline, &part),
             Input::Undecodable(_) => self.counts.undecodable += 1,
         }
         Ok(None)
+    }
+
+    /// One localiser map, or a part of one: assembled, then handed over once whole (held
+    /// while no reference map has come).
+    fn localiser_map_part(&mut self, pipeline: &mut Pipeline, part: &LandmarkMap) {
+        let dropped = self.localiser_assembler.dropped_parts;
+        let whole = self.localiser_assembler.push(part);
+        let now_dropped = self.localiser_assembler.dropped_parts - dropped;
+        if now_dropped > 0 {
+            self.counts.localiser_map_parts_dropped += now_dropped;
+            self.warnings.push(format!(
+                "{}: dropped {now_dropped} part(s) of a localiser map published in parts \
+                 (stale, repeated, or of a map abandoned for a newer one)",
+                self.inputs.localiser_map_topic
+            ));
+        }
+        if let Some(map) = whole {
+            self.counts.localiser_maps += 1;
+            let ids = map.iter().map(|l| l.id).collect();
+            if pipeline.core().landmarks().is_empty() {
+                self.localiser_waiting = Some(ids);
+            } else {
+                self.take_localiser_map(pipeline, ids);
+            }
+        }
+    }
+
+    /// Hands a whole localiser map to the pipeline; counts its unknown ids and warns about
+    /// them once.
+    fn take_localiser_map(&mut self, pipeline: &mut Pipeline, ids: Vec<u64>) {
+        let update = pipeline.handle_active_map(ActiveMap::Ids(ids));
+        self.counts.localiser_map_unknown_ids += update.unknown as u64;
+        if update.unknown > 0 && !self.warned_unknown_ids {
+            self.warned_unknown_ids = true;
+            self.warnings.push(format!(
+                "{}: {} id(s) of the localiser's map are not in the reference map (e.g. {:?}): \
+                 ignored, counted as localiser_map_unknown_ids (warned once). The reference map \
+                 ({}) must be the full map the localiser's map was taken from.",
+                self.inputs.localiser_map_topic,
+                update.unknown,
+                update.unknown_examples,
+                self.reference_map_name()
+            ));
+        }
+    }
+
+    /// Where the reference map comes from, for messages.
+    fn reference_map_name(&self) -> String {
+        match &self.inputs.prior_map_file {
+            Some(file) => file.display().to_string(),
+            None => self.inputs.prior_map_topic.clone(),
+        }
     }
 
     /// Loads `prior_map_file`, when one is configured, into the pipeline.
@@ -213,6 +314,9 @@ impl Router {
         };
         let update = pipeline.handle_prior_map(&read_prior_map_file(&file)?)?;
         self.counts.prior_maps += 1;
+        if let Some(ids) = self.localiser_waiting.take() {
+            self.take_localiser_map(pipeline, ids);
+        }
         Ok(Some(update))
     }
 
@@ -221,7 +325,8 @@ impl Router {
         &self.counts
     }
 
-    /// Warnings raised since the last call (each frame is warned about once).
+    /// Warnings raised since the last call (each frame, and unknown localiser-map ids, are
+    /// warned about once).
     pub fn take_warnings(&mut self) -> Vec<String> {
         std::mem::take(&mut self.warnings)
     }
@@ -243,6 +348,7 @@ pub fn read_prior_map_file(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::convert::tests::part as map_part;
     use crate::core::{CoreParams, Pose};
     use crate::model::ModelParams;
 
@@ -294,6 +400,82 @@ mod tests {
         std::fs::remove_dir_all(&dir).unwrap();
     }
 
+    /// The localiser's map: in parts, assembled apart from the prior map's parts (interleaved,
+    /// neither abandons the other), held until a reference map has come, its unknown ids
+    /// counted per map and warned about once; the pipeline awaits it from the first input.
+    #[test]
+    fn localiser_maps_assemble_apart_wait_for_the_reference_map_and_count_unknown_ids() {
+        let dir = std::env::temp_dir().join(format!("map_scorer_router_lm_{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let (mut pipeline, _) =
+            Pipeline::open(&dir, CoreParams::default(), ModelParams::default()).unwrap();
+        let inputs = InputParams {
+            localiser_map_topic: "/localiser/map".into(),
+            ..InputParams::default()
+        };
+        let mut router = Router::new(&inputs, "map");
+        let mut feed = |router: &mut Router, input: Input| {
+            router.handle(&mut pipeline, input).unwrap();
+        };
+        feed(
+            &mut router,
+            Input::LocaliserMapPart(map_part(5, 0, 2, &[1, 2])),
+        );
+        feed(&mut router, Input::MapPart(map_part(3, 1, 2, &[3, 4])));
+        feed(
+            &mut router,
+            Input::LocaliserMapPart(map_part(5, 1, 2, &[9])),
+        );
+        assert_eq!(router.counts().localiser_maps, 1);
+        assert_eq!(
+            router.counts().localiser_map_unknown_ids,
+            0,
+            "held, not counted yet"
+        );
+        feed(&mut router, Input::MapPart(map_part(3, 0, 2, &[1, 2])));
+        assert_eq!(router.counts().prior_maps, 1);
+        assert_eq!(router.counts().map_parts_dropped, 0);
+        assert_eq!(router.counts().localiser_map_parts_dropped, 0);
+        assert_eq!(router.counts().localiser_map_unknown_ids, 1, "id 9");
+        feed(
+            &mut router,
+            Input::LocaliserMapPart(map_part(6, 0, 0, &[1, 8, 9])),
+        );
+        assert_eq!(router.counts().localiser_map_unknown_ids, 3);
+        // A stale part of the older localiser map: dropped, counted, warned.
+        feed(
+            &mut router,
+            Input::LocaliserMapPart(map_part(5, 0, 2, &[1])),
+        );
+        assert_eq!(router.counts().localiser_map_parts_dropped, 1);
+        let warnings = router.take_warnings();
+        assert_eq!(warnings.len(), 2, "{warnings:?}");
+        assert!(warnings[0].contains("not in the reference map") && warnings[0].contains("[9]"));
+        assert!(warnings[1].contains("dropped 1 part"));
+        let core = pipeline.core();
+        assert_eq!(core.landmarks().len(), 4);
+        let status = core.active_map_status();
+        assert_eq!((status.in_force, status.landmarks), ("localiser", 3));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn without_a_localiser_topic_the_reference_map_stays_in_force() {
+        let dir =
+            std::env::temp_dir().join(format!("map_scorer_router_ref_{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let (mut pipeline, _) =
+            Pipeline::open(&dir, CoreParams::default(), ModelParams::default()).unwrap();
+        let mut router = Router::new(&InputParams::default(), "map");
+        assert_eq!(router.input_of(""), None, "an empty topic is no input");
+        router
+            .handle(&mut pipeline, Input::MapPart(map_part(1, 0, 0, &[1])))
+            .unwrap();
+        router.handle(&mut pipeline, pose_in("map", 0)).unwrap();
+        assert_eq!(pipeline.core().active_map_status().in_force, "reference");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
     #[test]
     fn topics_route_to_their_input_and_payloads_that_do_not_decode_are_named() {
         let mut inputs = InputParams::default();
@@ -304,6 +486,26 @@ mod tests {
             Some(InputKind::PriorMap)
         );
         assert_eq!(router.input_of("/other"), None);
+        assert_eq!(router.input_of(""), None);
+        inputs.localiser_map_topic = "/localiser/map".into();
+        let router = Router::new(&inputs, "map");
+        assert_eq!(
+            router.input_of("/localiser/map"),
+            Some(InputKind::LocaliserMap)
+        );
+        assert_eq!(
+            router.expected_type(InputKind::LocaliserMap),
+            LandmarkMap::ROS_NAME
+        );
+        assert!(matches!(
+            router.decode(InputKind::LocaliserMap, &[1, 2, 3]),
+            Input::Undecodable(InputKind::LocaliserMap)
+        ));
+        let whole = map_part(1, 0, 0, &[7]).to_cdr();
+        assert!(matches!(
+            router.decode(InputKind::LocaliserMap, &whole),
+            Input::LocaliserMapPart(m) if m.landmarks[0].id == 7
+        ));
         assert!(matches!(
             router.decode(InputKind::Matches, &[1, 2, 3]),
             Input::Undecodable(InputKind::Matches)

@@ -266,6 +266,7 @@ fn setter_and_getter_of_each_entry_agree() {
         ("matches_topic", "/m"),
         ("prior_map_topic", "/map"),
         ("prior_map_file", "map.csv"),
+        ("localiser_map_topic", "/localiser/map"),
         ("input_reliability", "best_effort"),
         ("input_queue_depth", "10"),
         ("input_backlog_messages", "10"),

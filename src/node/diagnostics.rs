@@ -23,19 +23,23 @@ pub struct Measurements {
     /// Receipt-to-core seconds of the latest scans.
     latencies: VecDeque<f64>,
     /// Per input: arrivals since the last rate update.
-    arrivals: [u64; 3],
+    arrivals: [u64; INPUTS],
     /// Per input: arrivals per second (exponentially smoothed over ~5 s).
-    rates: [f64; 3],
+    rates: [f64; INPUTS],
     rates_at: Option<Instant>,
     /// Per input: the fill level last warned about.
-    warned_fill: [f64; 3],
+    warned_fill: [f64; INPUTS],
 }
+
+/// Inputs measured (the slots of [`slot`]).
+const INPUTS: usize = 4;
 
 fn slot(kind: InputKind) -> usize {
     match kind {
         InputKind::Pose => 0,
         InputKind::Matches => 1,
         InputKind::PriorMap => 2,
+        InputKind::LocaliserMap => 3,
     }
 }
 
@@ -43,10 +47,10 @@ impl Default for Measurements {
     fn default() -> Self {
         Measurements {
             latencies: VecDeque::with_capacity(LATENCY_WINDOW),
-            arrivals: [0; 3],
-            rates: [0.0; 3],
+            arrivals: [0; INPUTS],
+            rates: [0.0; INPUTS],
             rates_at: None,
-            warned_fill: [0.0; 3],
+            warned_fill: [0.0; INPUTS],
         }
     }
 }
@@ -142,6 +146,7 @@ fn kv(key: impl Into<String>, value: impl ToString) -> KeyValue {
 /// The pipeline's status: WARN while anything was dropped or did not decode.
 pub fn status(r: &Report) -> DiagnosticStatus {
     let core = r.core;
+    let active = core.active_map_status();
     let mut values = vec![
         kv(
             "session",
@@ -158,6 +163,21 @@ pub fn status(r: &Report) -> DiagnosticStatus {
         kv("prior_maps_in", r.counts.prior_maps),
         kv("undecodable", r.counts.undecodable),
         kv("prior_map_parts_dropped", r.counts.map_parts_dropped),
+        kv("localiser_map", active.in_force),
+        kv("localiser_map_landmarks", active.landmarks),
+        kv("localiser_maps_in", r.counts.localiser_maps),
+        kv(
+            "localiser_map_parts_dropped",
+            r.counts.localiser_map_parts_dropped,
+        ),
+        kv(
+            "localiser_map_unknown_ids",
+            r.counts.localiser_map_unknown_ids,
+        ),
+        kv(
+            "sessions_without_localiser_map",
+            active.sessions_without_map,
+        ),
         kv(
             "model_age_s",
             r.last_refit.map_or("none".into(), |t| {
@@ -195,7 +215,11 @@ pub fn status(r: &Report) -> DiagnosticStatus {
         values.push(kv(format!("drops.{reason}"), count));
     }
     DiagnosticStatus {
-        level: if dropped > 0 || r.counts.undecodable > 0 {
+        level: if dropped > 0
+            || r.counts.undecodable > 0
+            || r.counts.localiser_map_unknown_ids > 0
+            || active.sessions_without_map > 0
+        {
             DiagnosticStatus::WARN
         } else {
             DiagnosticStatus::OK

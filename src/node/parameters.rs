@@ -151,6 +151,7 @@ mod tests {
             ("matches_topic", text("/localisation/matched_landmarks")),
             ("prior_map_topic", text("/map/landmarks")),
             ("prior_map_file", text("")),
+            ("localiser_map_topic", text("")),
             ("input_reliability", text("reliable")),
             ("input_queue_depth", Integer(1000)),
             ("input_backlog_messages", Integer(100_000)),
@@ -160,7 +161,7 @@ mod tests {
             ("output_rate_bytes_per_s", Integer(8_000_000)),
             ("use_sim_time", Boolean(false)),
         ];
-        assert_eq!(expected.len(), 31);
+        assert_eq!(expected.len(), 32);
         assert_eq!(declared(&Params::default()), expected);
     }
 

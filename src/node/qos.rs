@@ -26,8 +26,8 @@ pub fn input(params: &NodeParams) -> QosProfile {
 }
 
 /// Latched (reliable, transient-local) with a history of `depth` samples: the maps. An
-/// output writer holds exactly its publication's parts; the prior-map reader holds
-/// `input_queue_depth`, so that every part of a map published in parts is kept.
+/// output writer holds exactly its publication's parts; the prior-map and localiser-map
+/// readers hold `input_queue_depth`, so that every part of a map published in parts is kept.
 pub fn latched(depth: usize) -> QosProfile {
     QosProfile::publisher_default()
         .reliability_reliable(WhenFull::DEFAULT)

@@ -255,8 +255,8 @@ async fn shut_down(r: Running) -> Result<ExitCode> {
     result
 }
 
-/// The pose, the matches, the prior map (unless it comes from a file) and, with
-/// use_sim_time, /clock; returns the inputs' backlogs.
+/// The pose, the matches, the prior map (unless it comes from a file), the localiser's map
+/// (when its topic is set) and, with use_sim_time, /clock; returns the inputs' backlogs.
 fn subscribe_inputs(
     node: &mut Node,
     names: &Names,
@@ -307,19 +307,34 @@ fn subscribe_inputs(
         |m: MatchedLandmarks| Input::Scan(convert::scan(&m)),
     )?;
     let mut backlogs = vec![pose, matches];
-    if inputs.prior_map_file.is_none() {
+    // The reference map, unless it comes from a file, and the localiser's active map, when
+    // it has a topic: latched, and in parts when large.
+    let mut map = |topic: &str, kind: InputKind, convert: fn(LandmarkMap) -> Input| {
         // Deep, so that every part of a map published in parts is kept.
-        let map = Backlog::new(InputKind::PriorMap, capacity);
+        let backlog = Backlog::new(kind, capacity);
+        let map_qos = qos::latched(params.node.input_queue_depth);
+        let (b, t) = (Arc::clone(&backlog), tx.clone());
         subscribe(
             node,
             tasks,
-            &names.ros_name(&inputs.prior_map_topic)?,
-            &qos::latched(params.node.input_queue_depth),
-            Arc::clone(&map),
-            tx.clone(),
-            Input::MapPart,
+            &names.ros_name(topic)?,
+            &map_qos,
+            b,
+            t,
+            convert,
         )?;
-        backlogs.push(map);
+        backlogs.push(backlog);
+        anyhow::Ok(())
+    };
+    if inputs.prior_map_file.is_none() {
+        map(&inputs.prior_map_topic, InputKind::PriorMap, Input::MapPart)?;
+    }
+    if !inputs.localiser_map_topic.is_empty() {
+        if let Some(warning) = crate::core::active_map::label_mode_warning(&params.core) {
+            tracing::warn!("{warning}");
+        }
+        let kind = InputKind::LocaliserMap;
+        map(&inputs.localiser_map_topic, kind, Input::LocaliserMapPart)?;
     }
     if params.node.use_sim_time {
         // rosgraph_msgs/Clock ourselves: the spinner's /clock type name is wrong for Fast DDS.

@@ -48,6 +48,7 @@ impl Work {
             Work::Input(InputKind::Pose, ..) => "a pose",
             Work::Input(InputKind::Matches, ..) => "a scan",
             Work::Input(InputKind::PriorMap, ..) => "a prior map",
+            Work::Input(InputKind::LocaliserMap, ..) => "a localiser map",
             Work::Clock(_) => "a clock tick",
             Work::Prune(..) => "prune_map",
             Work::EndSession(_) => "end_session",
@@ -263,7 +264,7 @@ impl Worker {
             Input::Undecodable(what) => {
                 tracing::warn!("dropped an undecodable {} message", what.name())
             }
-            Input::MapPart(_) => {}
+            Input::MapPart(_) | Input::LocaliserMapPart(_) => {}
         }
         // The arrival instant moves the core's clock; only the quiet 1 Hz tick decides.
         if let Some(now) = self.clock.at(taken) {

@@ -514,6 +514,17 @@ pub static PARAMETERS: &[Parameter] = &[
         },
         |p| path_text(p.input.prior_map_file.as_deref()),
     ),
+    start_up(
+        "localiser_map_topic",
+        RosType::String,
+        None,
+        "LandmarkMap topic of the localiser's active map; \"\" = the reference map.",
+        |p, n, v| {
+            p.input.localiser_map_topic = as_str(n, v)?.to_string();
+            Ok(())
+        },
+        |p| Text(p.input.localiser_map_topic.clone()),
+    ),
     // ---- the live node ----
     start_up(
         "input_reliability",
