@@ -6,6 +6,11 @@
 //! scores and selects; the outputs of every session end go into a bag of our own, and the
 //! final tables into CSV and JSON. Nothing persisted is lost when a replay fails half-way,
 //! and a rerun counts no session twice (the core recognises completed sessions).
+//!
+//! With `localiser_map_topic` set, the localiser's map comes from the bags through the same
+//! router as the node's: where in a bag it was recorded does not matter within a session
+//! (see [`crate::core::active_map`]), and the one in force carries over to the next bags as
+//! it does in a node that keeps running.
 
 use crate::bag::reader::{read_file, ChannelInfo, FileReport, ReadError};
 use crate::bag::writer::{BagWriter, RecordedQos};
@@ -113,6 +118,9 @@ pub fn replay(bags: &[PathBuf], options: &ReplayOptions) -> Result<ReplayReport>
         ));
     }
     warnings.extend(open.warnings);
+    if !params.input.localiser_map_topic.is_empty() {
+        warnings.extend(crate::core::active_map::label_mode_warning(&params.core));
+    }
     let mut run = Replay {
         options,
         pipeline,
@@ -331,9 +339,38 @@ impl Replay<'_> {
         }
     }
 
+    /// summary.json's `localiser_map` (null without `localiser_map_topic`), and a warning for
+    /// the sessions that found no localiser map in the bags.
+    fn localiser_map_summary(&mut self) -> serde_json::Value {
+        let options = self.options;
+        let topic = &options.params.input.localiser_map_topic;
+        if topic.is_empty() {
+            return serde_json::Value::Null;
+        }
+        let counts = self.router.counts().clone();
+        let status = self.pipeline.core().active_map_status();
+        if status.sessions_without_map > 0 {
+            self.warnings.push(format!(
+                "{} session(s) ended before any localiser map came on {topic}: they counted the \
+                 whole reference map (record that topic, or leave localiser_map_topic empty)",
+                status.sessions_without_map
+            ));
+        }
+        json!({
+            "topic": topic,
+            "maps": counts.localiser_maps,
+            "parts_dropped": counts.localiser_map_parts_dropped,
+            "unknown_ids": counts.localiser_map_unknown_ids,
+            "in_force": status.in_force,
+            "landmarks": status.landmarks,
+            "sessions_without_map": status.sessions_without_map,
+        })
+    }
+
     /// The final bag message (when nothing new completed) and the tables.
     fn finish(mut self) -> Result<ReplayReport> {
         let t = Instant::now();
+        let localiser = self.localiser_map_summary();
         if self.report.completed == 0 {
             // Nothing new (a rerun over known sessions): the bag still shows the state's
             // scores, stamped at the end of the latest session.
@@ -354,7 +391,12 @@ impl Replay<'_> {
         let counts = self.router.counts();
         self.report.matches = counts.matches;
         self.report.messages.map_parts_dropped = counts.map_parts_dropped;
-        write_tables(&self.pipeline, &self.options.out_dir, &self.report)?;
+        write_tables(
+            &self.pipeline,
+            &self.options.out_dir,
+            &self.report,
+            &localiser,
+        )?;
         self.session_end_s += t.elapsed().as_secs_f64();
         let mut report = self.report;
         report.session_end_s = self.session_end_s;
@@ -423,7 +465,12 @@ fn message_count(file: &Path) -> Option<u64> {
         .map(|s| s.message_count)
 }
 
-fn write_tables(pipeline: &Pipeline, out: &Path, report: &ReplayReport) -> Result<()> {
+fn write_tables(
+    pipeline: &Pipeline,
+    out: &Path,
+    report: &ReplayReport,
+    localiser_map: &serde_json::Value,
+) -> Result<()> {
     let core = pipeline.core();
     let snapshot = pipeline.snapshot();
     let write = |name: &str, text: String| -> Result<()> {
@@ -503,6 +550,7 @@ fn write_tables(pipeline: &Pipeline, out: &Path, report: &ReplayReport) -> Resul
             "ignored": report.messages.ignored,
             "map_parts_dropped": report.messages.map_parts_dropped,
         },
+        "localiser_map": localiser_map,
         "sessions_completed_now": report.completed,
         "sessions_already_known": report.duplicates,
         "files": files,

@@ -1,7 +1,9 @@
 //! The session-end work through the pipeline: persist, refit, score, select; and a restart
 //! that gives the same scores bit for bit.
 
-use map_scorer::core::{CoreParams, LandmarkClass, Match, Pose, PriorLandmark, Scan};
+use map_scorer::core::{
+    ActiveMap, CoreParams, LandmarkClass, LandmarkPredictors, Match, Pose, PriorLandmark, Scan,
+};
 use map_scorer::model::ModelParams;
 use map_scorer::pipeline::Pipeline;
 use map_scorer::selection::modes::PruneMode;
@@ -26,6 +28,11 @@ fn world() -> Vec<PriorLandmark> {
 
 /// Landmarks 1000..1059 persist; 1060..1089 are transient: seen only in session 0.
 fn drive(pipeline: &mut Pipeline, session: u64) {
+    drive_on(pipeline, session, None);
+}
+
+/// A drive whose localiser has loaded only `loaded` (all when None): it matches nothing else.
+fn drive_on(pipeline: &mut Pipeline, session: u64, loaded: Option<&[u64]>) {
     pipeline.begin_source(&format!("drive_{session}")).unwrap();
     let map = world();
     let start = session as i64 * 10_000_000_000_000;
@@ -47,6 +54,7 @@ fn drive(pipeline: &mut Pipeline, session: u64) {
                 .filter(|l| (l.position[0] - x).abs() < 18.0)
                 .filter(|l| l.id < 1060 || session == 0)
                 .filter(|l| !(l.id + k as u64 + session).is_multiple_of(4))
+                .filter(|l| loaded.is_none_or(|ids| ids.contains(&l.id)))
                 .map(|l| Match {
                     landmark_id: l.id,
                     observed: [0.0; 3],
@@ -224,4 +232,77 @@ fn live_scores_apply_the_model_in_force_to_the_running_session() {
         .count();
     assert!(changed > 0, "the new detections move the scores");
     std::fs::remove_dir_all(&dir).ok();
+}
+
+/// Issue 12, the feedback loop: after a prune, the localiser runs on the kept landmarks only
+/// and can no longer match the discarded ones. With its map on the localiser-map input, the
+/// discarded landmarks' labels and predictors do not change, session after session; without
+/// it they would be counted as missed and their labels would fall, confirming the prune.
+#[test]
+fn pruned_landmarks_keep_their_labels_and_predictors_while_the_localiser_runs_without_them() {
+    let run = |active_map: bool| {
+        let dir = std::env::temp_dir().join(format!(
+            "map_scorer_pipeline_loop_{active_map}_{}",
+            std::process::id()
+        ));
+        let _ = std::fs::remove_dir_all(&dir);
+        let (mut pipeline, _) =
+            Pipeline::open(&dir, CoreParams::default(), ModelParams::default()).unwrap();
+        pipeline.handle_prior_map(&world()).unwrap();
+        for session in 0..6 {
+            drive(&mut pipeline, session);
+        }
+        // Prune: the localiser loads the kept landmarks.
+        let snapshot = pipeline.snapshot().unwrap().clone();
+        let kept: Vec<u64> = snapshot
+            .rows
+            .iter()
+            .zip(&snapshot.kept)
+            .filter(|(_, k)| **k)
+            .map(|(r, _)| r.id)
+            .collect();
+        if active_map {
+            let update = pipeline.handle_active_map(ActiveMap::Ids(kept.clone()));
+            assert_eq!(update.unknown, 0);
+            assert_eq!(update.left_out, snapshot.rows.len() - kept.len());
+        }
+        for session in 6..10 {
+            drive_on(&mut pipeline, session, Some(&kept));
+        }
+        let after = pipeline.core().predictors(false);
+        std::fs::remove_dir_all(&dir).ok();
+        (snapshot.rows, kept, after)
+    };
+    let text = |r: &LandmarkPredictors| format!("{r:?}"); // NaN-proof, bit-exact floats
+    let (before, kept, after) = run(true);
+    let discarded: Vec<&LandmarkPredictors> =
+        before.iter().filter(|r| !kept.contains(&r.id)).collect();
+    assert!(discarded.len() >= 20, "{} discarded", discarded.len());
+    for old in &discarded {
+        let new = after.iter().find(|r| r.id == old.id).unwrap();
+        assert_eq!(text(new), text(old), "discarded landmark {}", old.id);
+    }
+    // The kept ones were driven past four more times.
+    for id in &kept {
+        let (old, new) = (
+            before.iter().find(|r| r.id == *id).unwrap(),
+            after.iter().find(|r| r.id == *id).unwrap(),
+        );
+        assert_eq!(new.sessions_exposed, old.sessions_exposed + 4, "kept {id}");
+    }
+
+    // Without the localiser's map the same sessions count the discarded ones as missed.
+    let (before, kept, after) = run(false);
+    let fell = before
+        .iter()
+        .filter(|r| !kept.contains(&r.id))
+        .filter(|old| {
+            let new = after.iter().find(|r| r.id == old.id).unwrap();
+            new.empirical_probability < old.empirical_probability
+        })
+        .count();
+    assert!(
+        fell >= 20,
+        "only {fell} labels fell: the test would not see the loop"
+    );
 }

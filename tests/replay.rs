@@ -49,23 +49,77 @@ fn landmarks() -> Vec<Landmark> {
 /// One drive as a bag: the map, 20 Hz poses, 10 Hz scans; landmarks 560.. are seen only in
 /// drive 0. A `gap_at` inserts a pose-stamp gap (a second session inside the bag).
 fn write_drive(dir: &Path, drive: i64, gap_at: Option<i64>) -> PathBuf {
-    let path = dir.join(format!("drive{drive}"));
-    let mut bag = BagWriter::create(&path).unwrap();
+    let messages = recorded_drive(drive, gap_at, None, None);
+    write_recorded(&dir.join(format!("drive{drive}")), &messages)
+}
+
+/// One recorded message of a drive.
+enum Recorded {
+    Map(&'static str, LandmarkMap),
+    Pose(Box<PoseWithCovarianceStamped>),
+    Scan(MatchedLandmarks),
+}
+
+const LOCALISER_MAP: &str = "/localiser/map";
+
+/// A drive as recorded messages (log time, message): the reference map first, 20 Hz poses,
+/// 10 Hz scans; landmarks 560.. are seen only in drive 0, and the localiser matches only what
+/// it `loaded` (everything when None). A `gap_at` inserts a pose-stamp gap (a second session
+/// inside the bag). With `localiser_map_at`, the localiser's map (the loaded landmarks and one
+/// id the reference map does not hold) is recorded in two parts, after that many poses and
+/// 100 poses later.
+fn recorded_drive(
+    drive: i64,
+    gap_at: Option<i64>,
+    loaded: Option<&[u64]>,
+    localiser_map_at: Option<i64>,
+) -> Vec<(u64, Recorded)> {
     let start = 1_700_000_000_000_000_000 + drive * 86_400_000_000_000;
-    let map = LandmarkMap {
-        header: header(start, "map"),
-        landmarks: landmarks(),
+    let in_map = |id: u64| loaded.is_none_or(|ids| ids.contains(&id));
+    let mut out = vec![(
+        start as u64,
+        Recorded::Map(
+            "/map/landmarks",
+            LandmarkMap {
+                header: header(start, "map"),
+                landmarks: landmarks(),
+                ..Default::default()
+            },
+        ),
+    )];
+    let mut localiser: Vec<Landmark> = landmarks().into_iter().filter(|l| in_map(l.id)).collect();
+    localiser.push(Landmark {
+        id: 9000,
         ..Default::default()
+    });
+    let half = localiser.len() / 2;
+    let part = |k: u32, landmarks: &[Landmark]| LandmarkMap {
+        header: header(start, "map"),
+        landmarks: landmarks.to_vec(),
+        part: k,
+        parts: 2,
     };
-    bag.write("/map/landmarks", RecordedQos::Latched, start as u64, &map)
-        .unwrap();
     let mut stamp = start;
     for k in 0..1000i64 {
         stamp += 50_000_000;
         if gap_at == Some(k) {
             stamp += 120_000_000_000;
         }
-        let x = (k % 500) as f64 * 1.0;
+        if let Some(at) = localiser_map_at {
+            if k == at {
+                out.push((
+                    stamp as u64,
+                    Recorded::Map(LOCALISER_MAP, part(0, &localiser[..half])),
+                ));
+            }
+            if k == at + 100 {
+                out.push((
+                    stamp as u64,
+                    Recorded::Map(LOCALISER_MAP, part(1, &localiser[half..])),
+                ));
+            }
+        }
+        let x = (k % 500) as f64;
         let pose = PoseWithCovarianceStamped {
             header: header(stamp, "map"),
             pose: PoseWithCovariance {
@@ -76,17 +130,11 @@ fn write_drive(dir: &Path, drive: i64, gap_at: Option<i64>) -> PathBuf {
                 covariance: [0.01; 36],
             },
         };
-        bag.write(
-            "/localisation/pose",
-            RecordedQos::Reliable,
-            stamp as u64 + 1_000_000,
-            &pose,
-        )
-        .unwrap();
+        out.push((stamp as u64 + 1_000_000, Recorded::Pose(Box::new(pose))));
         if k % 2 == 0 {
             let matches = landmarks()
                 .iter()
-                .filter(|l| (l.position.x - x).abs() < 20.0)
+                .filter(|l| (l.position.x - x).abs() < 20.0 && in_map(l.id))
                 .filter(|l| l.id < 560 || drive == 0)
                 .filter(|l| (l.id as i64 + k + drive) % 5 != 0)
                 .map(|l| MatchedLandmark {
@@ -102,14 +150,28 @@ fn write_drive(dir: &Path, drive: i64, gap_at: Option<i64>) -> PathBuf {
                 header: header(stamp, "base_link"),
                 matches,
             };
-            bag.write(
+            out.push((stamp as u64 + 2_000_000, Recorded::Scan(scan)));
+        }
+    }
+    out
+}
+
+fn write_recorded(path: &Path, messages: &[(u64, Recorded)]) -> PathBuf {
+    let mut bag = BagWriter::create(path).unwrap();
+    for (time, m) in messages {
+        match m {
+            Recorded::Map(topic, map) => bag.write(topic, RecordedQos::Latched, *time, map),
+            Recorded::Pose(p) => {
+                bag.write("/localisation/pose", RecordedQos::Reliable, *time, &**p)
+            }
+            Recorded::Scan(s) => bag.write(
                 "/localisation/matched_landmarks",
                 RecordedQos::Reliable,
-                stamp as u64 + 2_000_000,
-                &scan,
-            )
-            .unwrap();
+                *time,
+                s,
+            ),
         }
+        .unwrap();
     }
     bag.finish().unwrap()
 }
@@ -300,4 +362,94 @@ fn write_params(dir: &Path, line: &str) -> PathBuf {
     )
     .unwrap();
     path
+}
+
+/// Issue 12: the localiser's map taken from the bags (in parts, recorded mid-drive, with an id
+/// the reference map does not hold) gives what the pipeline gives when fed the same drives
+/// directly with the localiser's map handed over before each drive starts; without the
+/// parameter the same bags give today's result, which differs.
+#[test]
+fn a_localiser_map_in_the_bags_gives_what_the_core_fed_directly_gives() {
+    use map_scorer::convert;
+    use map_scorer::core::{ActiveMap, CoreParams};
+    let dir = temp("localiser_map");
+    // Drives 0-2 on the full map (no localiser map recorded), 3 and 4 on a pruned one.
+    let loaded: Vec<u64> = (500..540).chain(560..570).collect();
+    let drives: Vec<(String, Vec<(u64, Recorded)>)> = (0..5)
+        .map(|d| {
+            let on_pruned = d >= 3;
+            let messages = recorded_drive(
+                d,
+                None,
+                on_pruned.then_some(&loaded[..]),
+                on_pruned.then_some(if d == 3 { 400 } else { 0 }),
+            );
+            (format!("drive{d}"), messages)
+        })
+        .collect();
+    let bags: Vec<PathBuf> = drives
+        .iter()
+        .map(|(name, m)| write_recorded(&dir.join(name), m))
+        .collect();
+    let bag_refs: Vec<&Path> = bags.iter().map(PathBuf::as_path).collect();
+    let params = write_params(&dir, &format!("localiser_map_topic: {LOCALISER_MAP}"));
+    let out = dir.join("out");
+    let (ok, err) = replay(
+        &dir.join("state"),
+        &out,
+        &bag_refs,
+        &["--params-file", params.to_str().unwrap()],
+    );
+    assert!(ok, "{err}");
+    let s = summary(&out);
+    let localiser = &s["localiser_map"];
+    assert_eq!(localiser["maps"], 2, "{s}");
+    assert_eq!(localiser["unknown_ids"], 2);
+    assert_eq!(localiser["parts_dropped"], 0);
+    assert_eq!(localiser["landmarks"], loaded.len() + 1);
+    assert_eq!(localiser["sessions_without_map"], 3);
+    let replayed = std::fs::read_to_string(out.join("scored_map.csv")).unwrap();
+
+    // The same drives fed to a pipeline directly.
+    let (mut pipeline, _) = map_scorer::pipeline::Pipeline::open(
+        dir.join("state_direct"),
+        CoreParams::default(),
+        map_scorer::model::ModelParams::default(),
+    )
+    .unwrap();
+    for (d, (name, messages)) in drives.iter().enumerate() {
+        pipeline.begin_source(name).unwrap();
+        if d >= 3 {
+            let mut ids = loaded.clone();
+            ids.push(9000);
+            pipeline.handle_active_map(ActiveMap::Ids(ids));
+        }
+        for (_, m) in messages {
+            match m {
+                Recorded::Map(LOCALISER_MAP, _) => {} // handed over above
+                Recorded::Map(_, map) => {
+                    pipeline.handle_prior_map(&convert::prior_map(map)).unwrap();
+                }
+                Recorded::Pose(p) => pipeline
+                    .handle_pose(convert::pose_with_covariance(p).pose)
+                    .unwrap(),
+                Recorded::Scan(s) => pipeline.handle_scan(convert::scan(s)).unwrap(),
+            }
+        }
+        pipeline.end_session().unwrap();
+    }
+    let snapshot = pipeline.snapshot().unwrap();
+    assert_eq!(
+        map_scorer::outputs::scored_map_csv(snapshot, &snapshot.kept),
+        replayed
+    );
+
+    // Without the parameter the pruned-out landmarks count as missed in drives 3 and 4.
+    let plain = dir.join("out_plain");
+    let (ok, err) = replay(&dir.join("state_plain"), &plain, &bag_refs, &[]);
+    assert!(ok, "{err}");
+    assert!(summary(&plain)["localiser_map"].is_null());
+    let today = std::fs::read_to_string(plain.join("scored_map.csv")).unwrap();
+    assert_ne!(today, replayed);
+    std::fs::remove_dir_all(&dir).ok();
 }
