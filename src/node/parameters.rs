@@ -155,6 +155,7 @@ mod tests {
             ("matches_topic", text("/localisation/matched_landmarks")),
             ("prior_map_topic", text("/map/landmarks")),
             ("prior_map_file", text("")),
+            ("localiser_map_topic", text("")),
             ("input_reliability", text("reliable")),
             ("input_queue_depth", Integer(1000)),
             ("input_backlog_messages", Integer(100_000)),
@@ -167,7 +168,7 @@ mod tests {
             ("map_origin_lon", Double(f64::NAN)),
             ("use_sim_time", Boolean(false)),
         ];
-        assert_eq!(expected.len(), 38);
+        assert_eq!(expected.len(), 39);
         // As text: the origin's "not set" is NaN, which `==` never matches.
         assert_eq!(
             format!("{:?}", declared(&Params::default())),
