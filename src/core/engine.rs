@@ -3,11 +3,13 @@
 use super::accumulator::{LandmarkAccumulator, LandmarkPredictors};
 use super::bins::BinEdges;
 use super::events::{seconds, Pose, PriorLandmark, Scan, Stamp};
+use super::exposure::ExposureHistory;
 use super::landmarks::{LandmarkInfo, LandmarkTable, MapUpdate};
 use super::params::{CoreParams, ParamError};
 use super::session::{
     ActiveSession, DataQuality, Finished, SessionCounts, SessionId, SessionRecord, Timing,
 };
+use super::trail_cells::TrailCells;
 use std::collections::{BTreeSet, VecDeque};
 
 /// What the core asks its adapter to do, in the order it happened.
@@ -75,6 +77,9 @@ pub struct Core {
     completed: BTreeSet<SessionId>,
     session_count: u32,
     quality_total: DataQuality,
+    /// The coverage floor's inputs, derived from the merged sessions (never stored).
+    trail_cells: TrailCells,
+    exposure: ExposureHistory,
     source: String,
     session: Option<ActiveSession>,
     /// Scans stamped more than `session_gap_s` past the running session's newest pose: they
@@ -126,6 +131,8 @@ impl Core {
             completed: BTreeSet::new(),
             session_count: 0,
             quality_total: DataQuality::default(),
+            trail_cells: TrailCells::default(),
+            exposure: ExposureHistory::new(),
             source: "unnamed".into(),
             session: None,
             ahead: Vec::new(),
@@ -180,6 +187,9 @@ impl Core {
         }
         self.session_count += 1;
         self.quality_total.add(&record.quality);
+        self.trail_cells.add(&record.trail);
+        let table = &self.table;
+        self.exposure.add_record(record, |id| table.index(id));
         let mut skipped = 0;
         for (id, acc) in &record.landmarks {
             match self.table.index(*id) {
@@ -485,6 +495,19 @@ impl Core {
             quality.add(&s.quality);
         }
         sum
+    }
+
+    /// The cells of every completed session's trail: where the coverage floor is checked.
+    pub fn trail_cells(&self) -> &TrailCells {
+        &self.trail_cells
+    }
+
+    /// Per landmark, in [`Core::predictors`] row order: matched in at least one of the last
+    /// `recent_sessions` completed sessions that exposed it (see
+    /// [`super::exposure::ExposureHistory::recently_matched`]).
+    pub fn recently_matched(&self, recent_sessions: u32) -> Vec<bool> {
+        self.exposure
+            .recently_matched(recent_sessions, self.table.len())
     }
 
     /// Every landmark known, by index.

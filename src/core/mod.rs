@@ -9,15 +9,19 @@
 //!   mergeable across sessions, and the predictor row with its label.
 //! - [`landmarks`]: the prior map, its history and the concentration ratio Cr_n.
 //! - [`bins`], [`spatial`]: bearing bins and the grid index behind the radius queries.
+//! - [`trail_cells`], [`exposure`]: what the coverage floor needs from the sessions (where
+//!   the trails went; which landmarks were matched recently), derived, never stored.
 
 pub mod accumulator;
 pub mod bins;
 pub mod engine;
 pub mod events;
+pub mod exposure;
 pub mod landmarks;
 pub mod params;
 pub mod session;
 pub mod spatial;
+pub mod trail_cells;
 
 pub use accumulator::{LandmarkAccumulator, LandmarkPredictors};
 pub use engine::{Core, CoreOutput, DiscardReason};

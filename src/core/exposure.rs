@@ -1,0 +1,306 @@
+//! [`ExposureHistory`]: per landmark, whether it was matched in its recent exposing sessions,
+//! for the coverage floor's rule that a landmark can cover only if it was matched in at least
+//! one of the last R sessions that exposed it (a parked car that left covers nothing).
+//!
+//! Session order is the store's: first stamp, then source. Completion order can differ (an
+//! older bag replayed into a state after newer ones), and a restored core merges the stored
+//! sessions in the store's order, so the history must not depend on the order sessions are
+//! added in, or a restart could change the selection. A shift register of matched bits
+//! would; this keeps instead, per landmark, the newest session that matched it and the
+//! sessions after that one that exposed it without matching (its misses). "Matched in one of
+//! the last R exposing sessions" is exactly "fewer than R misses after the newest match", and
+//! both parts update exactly whatever order the sessions come in:
+//! - a miss older than the newest match changes nothing; a newer one joins the misses;
+//! - a match older than the newest match changes nothing; a newer one becomes the newest
+//!   match, and only the misses newer than it remain.
+//!
+//! Only the 64 newest misses are kept (R is at most [`MAX_RECENT`]): a dropped miss is older
+//! than every kept one, so whenever it would still count, 64 kept ones count already.
+//! Memory: a healthy landmark holds no miss; one that keeps being missed holds up to 64 u32
+//! session handles.
+
+use super::events::Stamp;
+use super::session::SessionRecord;
+
+/// The most recent sessions the rule can look back over.
+pub const MAX_RECENT: u32 = 64;
+
+const NONE: u32 = u32::MAX;
+
+/// Per landmark (by table index): its newest matching session and its misses after it.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ExposureHistory {
+    /// The sessions added, by handle (the order they were added in); compared by key.
+    sessions: Vec<(Stamp, String)>,
+    /// Per landmark, the handle of the newest session that matched it (NONE: never).
+    last_match: Vec<u32>,
+    /// Per landmark, the handles of the sessions newer than `last_match` that exposed it
+    /// without matching, newest first, at most MAX_RECENT.
+    misses: Vec<Vec<u32>>,
+}
+
+impl ExposureHistory {
+    /// An empty history.
+    pub fn new() -> ExposureHistory {
+        ExposureHistory::default()
+    }
+
+    /// Sessions added.
+    pub fn session_count(&self) -> usize {
+        self.sessions.len()
+    }
+
+    /// Adds one session, keyed (first stamp, source), with its exposures: (landmark index,
+    /// matched). The caller adds each session once (the core refuses duplicates first); an
+    /// index repeated within a session counts as matched if any of its entries is.
+    pub fn add_session(
+        &mut self,
+        first_stamp: Stamp,
+        source: &str,
+        exposures: impl IntoIterator<Item = (u32, bool)>,
+    ) {
+        let handle = self.sessions.len() as u32;
+        self.sessions.push((first_stamp, source.to_owned()));
+        let sessions = &self.sessions;
+        // a newer than b, in session order.
+        let newer = |a: u32, b: u32| {
+            let (ka, kb) = (&sessions[a as usize], &sessions[b as usize]);
+            (ka.0, ka.1.as_str()) > (kb.0, kb.1.as_str())
+        };
+        for (index, matched) in exposures {
+            let i = index as usize;
+            if i >= self.last_match.len() {
+                self.last_match.resize(i + 1, NONE);
+                self.misses.resize(i + 1, Vec::new());
+            }
+            let last = self.last_match[i];
+            let misses = &mut self.misses[i];
+            if matched {
+                if last == NONE || newer(handle, last) {
+                    self.last_match[i] = handle;
+                    misses.retain(|&m| newer(m, handle));
+                }
+            } else if last == NONE || newer(handle, last) {
+                let at = misses.partition_point(|&m| newer(m, handle));
+                // A repeated index of this session whose miss is already recorded.
+                if misses.get(at) != Some(&handle) {
+                    misses.insert(at, handle);
+                    misses.truncate(MAX_RECENT as usize);
+                }
+            }
+        }
+    }
+
+    /// Adds a completed session's record: an entry that was exposed (or matched) is an
+    /// exposure, matched when it matched at least once; `index` maps an id to its table
+    /// index (entries whose id it does not know are left out, as the totals leave them).
+    pub fn add_record(&mut self, record: &SessionRecord, index: impl Fn(u64) -> Option<u32>) {
+        let exposures = record.landmarks.iter().filter_map(|(id, acc)| {
+            let matched = acc.sessions_observed > 0 || acc.detections > 0;
+            let exposed = matched || acc.sessions_exposed > 0;
+            exposed.then(|| index(*id)).flatten().map(|i| (i, matched))
+        });
+        self.add_session(record.id.first_stamp, &record.id.source, exposures);
+    }
+
+    /// Per landmark index `0..landmarks`: matched in at least one of its last
+    /// `recent_sessions` exposing sessions (clamped to 1..=64; 0 answers false everywhere).
+    /// A landmark never matched (never exposed included) has no evidence it is there: false.
+    pub fn recently_matched(&self, recent_sessions: u32, landmarks: usize) -> Vec<bool> {
+        let recent = recent_sessions.min(MAX_RECENT) as usize;
+        (0..landmarks)
+            .map(|i| {
+                self.last_match.get(i).is_some_and(|&l| l != NONE) && self.misses[i].len() < recent
+            })
+            .collect()
+    }
+
+    /// The misses after the newest match of landmark `index` (at most 64), None when it was
+    /// never matched.
+    pub fn misses_since_match(&self, index: usize) -> Option<usize> {
+        match self.last_match.get(index) {
+            Some(&l) if l != NONE => Some(self.misses[index].len()),
+            _ => None,
+        }
+    }
+
+    /// Bytes held, struct and heap.
+    pub fn bytes(&self) -> usize {
+        std::mem::size_of::<Self>()
+            + self
+                .sessions
+                .iter()
+                .map(|s| std::mem::size_of_val(s) + s.1.capacity())
+                .sum::<usize>()
+            + self.last_match.capacity() * 4
+            + self.misses.capacity() * std::mem::size_of::<Vec<u32>>()
+            + self.misses.iter().map(|m| m.capacity() * 4).sum::<usize>()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// One landmark's sessions: (first stamp, matched).
+    fn history(sessions: &[(Stamp, bool)]) -> ExposureHistory {
+        let mut h = ExposureHistory::new();
+        for &(stamp, matched) in sessions {
+            h.add_session(stamp, "s", [(0, matched)]);
+        }
+        h
+    }
+
+    #[test]
+    fn matched_then_missed_three_times() {
+        let h = history(&[(1, true), (2, false), (3, false), (4, false)]);
+        assert_eq!(h.recently_matched(3, 1), vec![false]);
+        assert_eq!(h.recently_matched(4, 1), vec![true]);
+        assert_eq!(h.misses_since_match(0), Some(3));
+        // Unexposed rows, and R = 0.
+        assert_eq!(h.recently_matched(4, 3), vec![true, false, false]);
+        assert_eq!(h.recently_matched(0, 1), vec![false]);
+    }
+
+    #[test]
+    fn never_matched_is_false() {
+        let h = history(&[(1, false), (2, false)]);
+        assert_eq!(h.recently_matched(64, 1), vec![false]);
+        assert_eq!(h.misses_since_match(0), None);
+    }
+
+    #[test]
+    fn any_order_gives_the_same_history() {
+        // Landmark 0's pattern over 80 sessions, landmark 1 matched only in session 5.
+        let pattern: Vec<(Stamp, bool)> = (0..80).map(|k| (k * 10, k % 7 == 3)).collect();
+        let build = |order: &[usize]| {
+            let mut h = ExposureHistory::new();
+            for &k in order {
+                let (stamp, matched) = pattern[k];
+                let other = (k == 5, k % 2 == 0);
+                let mut exposures = vec![(0, matched)];
+                if other.0 || other.1 {
+                    exposures.push((1, other.0));
+                }
+                h.add_session(stamp, "bag", exposures);
+            }
+            (0..=64)
+                .map(|r| h.recently_matched(r, 2))
+                .collect::<Vec<_>>()
+        };
+        let in_order: Vec<usize> = (0..80).collect();
+        let want = build(&in_order);
+        let mut rng = crate::rng::Rng::new(11);
+        for _ in 0..20 {
+            let mut order = in_order.clone();
+            for i in (1..order.len()).rev() {
+                order.swap(i, (rng.next_u64() % (i as u64 + 1)) as usize);
+            }
+            assert_eq!(build(&order), want);
+        }
+        // Landmark 0: the newest match is session 73, then 6 misses (74..=79).
+        assert!(!want[6][0] && want[7][0]);
+        // Landmark 1: matched in session 5, then exposed by the 37 even sessions after it.
+        assert!(!want[37][1] && want[38][1]);
+    }
+
+    #[test]
+    fn only_64_misses_are_kept_and_that_is_enough() {
+        let mut sessions: Vec<(Stamp, bool)> = (1..=100).map(|k| (k, false)).collect();
+        sessions.push((0, true));
+        let h = history(&sessions);
+        assert_eq!(h.misses_since_match(0), Some(64));
+        assert_eq!(h.recently_matched(64, 1), vec![false]);
+        // A match arriving late, just after the miss at 40 ("z" sorts after "s"): the 60
+        // misses 41..=100 remain.
+        let mut h = h;
+        h.add_session(40, "z", [(0, true)]);
+        assert_eq!(h.misses_since_match(0), Some(60));
+        assert_eq!(h.recently_matched(61, 1), vec![true]);
+    }
+
+    #[test]
+    fn sources_break_stamp_ties() {
+        let mut h = ExposureHistory::new();
+        h.add_session(5, "b", [(0, false)]);
+        h.add_session(5, "a", [(0, true)]);
+        // (5, "b") is newer than (5, "a"): one miss after the match.
+        assert_eq!(h.misses_since_match(0), Some(1));
+    }
+
+    /// Through the core: landmark 7 matched in the first drive past it, then passed three
+    /// times unmatched; the same history and trail cells from the live core and from its
+    /// records restored in any order.
+    #[test]
+    fn the_core_keeps_the_same_history_live_and_restored() {
+        use crate::core::{
+            Core, CoreOutput, CoreParams, LandmarkClass, Match, Pose, PriorLandmark, Scan,
+        };
+        let params = CoreParams::default();
+        let map = [
+            PriorLandmark {
+                id: 7,
+                class: LandmarkClass::Pole,
+                position: [10.0, 0.0, 0.0],
+            },
+            PriorLandmark {
+                id: 9,
+                class: LandmarkClass::Pole,
+                position: [500.0, 0.0, 0.0],
+            },
+        ];
+        let mut core = Core::new(params.clone()).unwrap();
+        core.handle_prior_map(&map);
+        let mut records = Vec::new();
+        for session in 0..4i64 {
+            core.set_source(format!("drive{session}"));
+            let start = session * 3_600_000_000_000;
+            for i in 0..50 {
+                let stamp = start + i * 100_000_000;
+                let y = -5.0 - session as f64 * 0.3;
+                core.handle_pose(Pose {
+                    stamp,
+                    x: i as f64 * 0.5,
+                    y,
+                    yaw: 0.0,
+                    covariance: None,
+                });
+                let matches = if session == 0 {
+                    vec![Match {
+                        landmark_id: 7,
+                        observed: [0.0; 3],
+                    }]
+                } else {
+                    Vec::new()
+                };
+                core.handle_scan(Scan { stamp, matches });
+            }
+            core.end_session();
+            while let Some(output) = core.poll_output() {
+                if let CoreOutput::SessionCompleted(record) = output {
+                    records.push(record);
+                }
+            }
+        }
+        assert_eq!(records.len(), 4);
+        // Landmark 9 was never near: no evidence it is there.
+        assert_eq!(core.recently_matched(3), vec![false, false]);
+        assert_eq!(core.recently_matched(4), vec![true, false]);
+        assert!(!core.trail_cells().is_empty());
+        let all = |c: &Core| (0..=64).map(|r| c.recently_matched(r)).collect::<Vec<_>>();
+        for order in [[0, 1, 2, 3], [3, 1, 0, 2], [2, 3, 1, 0]] {
+            let stored: Vec<SessionRecord> = order.iter().map(|&k| records[k].clone()).collect();
+            let (restored, skipped) =
+                Core::restore(params.clone(), core.landmarks().to_vec(), &stored).unwrap();
+            assert_eq!(skipped, 0);
+            assert_eq!(restored.trail_cells(), core.trail_cells());
+            assert_eq!(all(&restored), all(&core));
+        }
+        // A duplicate is not counted twice.
+        let mut twice = records.clone();
+        twice.push(records[3].clone());
+        let (restored, _) = Core::restore(params, core.landmarks().to_vec(), &twice).unwrap();
+        assert_eq!(all(&restored), all(&core));
+        assert_eq!(restored.trail_cells(), core.trail_cells());
+    }
+}
