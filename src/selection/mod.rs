@@ -7,6 +7,7 @@
 //! - `modes.rs`: the prune modes (auto, drop fraction, keep count) and the ranking;
 //! - `decision.rs`: the per-landmark decision and its precedence.
 
+pub mod coverage;
 pub mod decision;
 pub mod density;
 pub mod modes;
