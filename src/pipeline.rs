@@ -473,12 +473,9 @@ pub struct CoverageInputs<'a> {
 
 /// The coverage inputs of `core`.
 pub fn coverage_inputs<'a>(core: &'a Core, params: &ModelParams) -> CoverageInputs<'a> {
-    // TEMPORARY until the coverage branch lands the core's trail cells and exposure history.
-    static EMPTY: std::sync::OnceLock<TrailCells> = std::sync::OnceLock::new();
-    let _ = params;
     CoverageInputs {
-        trail: EMPTY.get_or_init(TrailCells::default),
-        can_cover: vec![true; core.landmarks().len()],
+        trail: core.trail_cells(),
+        can_cover: core.recently_matched(params.coverage_recent_sessions),
     }
 }
 
