@@ -109,8 +109,16 @@ fn sessions_refit_score_select_and_survive_a_restart() {
         snapshot.summary.selection
     );
     // A prune mode becomes the selection in force; a refused request changes nothing.
+    // (The budget's 10 by score, and what the coverage floor re-admits beside them.)
     let budget = pipeline.prune(&mode(PruneMode::KeepCount(10))).unwrap();
-    assert_eq!(budget.kept.iter().filter(|k| **k).count(), 10);
+    let by_score = |s: &map_scorer::pipeline::Snapshot| {
+        s.decisions
+            .iter()
+            .filter(|d| **d == map_scorer::selection::Decision::KeptScore)
+            .count()
+    };
+    assert_eq!(by_score(budget), 10);
+    let budget_kept = budget.kept.iter().filter(|k| **k).count();
     assert_eq!(budget.scores, snapshot.scores, "the same scores");
     assert!(pipeline.prune(&mode(PruneMode::DropFraction(1.5))).is_err());
     assert_eq!(pipeline.selection_in_force().mode, PruneMode::KeepCount(10));
@@ -138,7 +146,8 @@ fn sessions_refit_score_select_and_survive_a_restart() {
     assert_eq!(stored["summary"]["session_count"], 6);
     // ... and the selection in force sticks across it.
     assert_eq!(again.selection_in_force().mode, PruneMode::KeepCount(10));
-    assert_eq!(restored.kept.iter().filter(|k| **k).count(), 10);
+    assert_eq!(by_score(restored), 10);
+    assert_eq!(restored.kept.iter().filter(|k| **k).count(), budget_kept);
     std::fs::remove_dir_all(&dir).ok();
 }
 
@@ -314,4 +323,181 @@ fn pruned_landmarks_keep_their_labels_and_predictors_while_the_localiser_runs_wi
         fell >= 20,
         "only {fell} labels fell: the test would not see the loop"
     );
+}
+
+/// A state of six drives (90 landmarks on a 550 m road; 1060..1089 seen only in the first).
+fn six_drive_state(name: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("map_scorer_{name}_{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let (mut pipeline, _) =
+        Pipeline::open(&dir, CoreParams::default(), ModelParams::default()).unwrap();
+    pipeline.handle_prior_map(&world()).unwrap();
+    for session in 0..6 {
+        drive(&mut pipeline, session);
+    }
+    dir
+}
+
+fn kept_ids(snapshot: &map_scorer::pipeline::Snapshot) -> Vec<u64> {
+    snapshot
+        .rows
+        .iter()
+        .zip(&snapshot.kept)
+        .filter(|(_, k)| **k)
+        .map(|(r, _)| r.id)
+        .collect()
+}
+
+#[test]
+fn pins_stick_refused_changes_change_nothing_and_every_mode_honours_the_coverage_floor() {
+    use map_scorer::selection::policy::PinChange;
+    use map_scorer::selection::Decision;
+    let dir = six_drive_state("pins");
+    let (mut pipeline, _) =
+        Pipeline::open(&dir, CoreParams::default(), ModelParams::default()).unwrap();
+    let auto = pipeline.snapshot().unwrap().clone();
+    let decision = |s: &map_scorer::pipeline::Snapshot, id: u64| {
+        s.decisions[s.rows.iter().position(|r| r.id == id).unwrap()]
+    };
+    // Expected: the transient 1070 is dropped by score, the persistent 1010 kept; pinning
+    // 1070 kept and 1010 dropped makes them kept_operator / dropped_operator, nothing else
+    // moves.
+    assert!(!decision(&auto, 1070).kept() && decision(&auto, 1010).kept());
+    let pins = |keep: &[u64], drop: &[u64], clear: bool| PruneRequest {
+        mode: None,
+        pins: PinChange {
+            clear,
+            keep_ids: keep.to_vec(),
+            drop_ids: drop.to_vec(),
+        },
+    };
+    let pinned = pipeline
+        .prune(&pins(&[1070], &[1010], false))
+        .unwrap()
+        .clone();
+    assert_eq!(decision(&pinned, 1070), Decision::KeptOperator);
+    assert_eq!(decision(&pinned, 1010), Decision::DroppedOperator);
+    let moved = (0..auto.rows.len())
+        .filter(|&i| auto.decisions[i] != pinned.decisions[i])
+        .count();
+    assert_eq!(moved, 2);
+    // Refused: an unknown id, an id in both lists; nothing changes.
+    assert!(pipeline.prune(&pins(&[424242], &[], true)).is_err());
+    assert!(pipeline.prune(&pins(&[1001], &[1001], true)).is_err());
+    assert_eq!(pipeline.snapshot().unwrap().decisions, pinned.decisions);
+    // A budget of 2 on a 550 m road: the coverage floor re-admits until every trail point
+    // has 3 covering landmarks within 30 m, so far more than 2 are kept.
+    let budget = pipeline
+        .prune(&mode(PruneMode::KeepCount(2)))
+        .unwrap()
+        .clone();
+    let count = |d: Decision| budget.decisions.iter().filter(|x| **x == d).count();
+    assert!(
+        count(Decision::KeptScore) <= 2,
+        "the 2 best, less any pinned dropped"
+    );
+    assert!(
+        count(Decision::KeptCoverage) > 20,
+        "{}",
+        budget.summary.selection
+    );
+    assert_eq!(decision(&budget, 1070), Decision::KeptOperator, "pins stay");
+    drop(pipeline);
+    // A restart keeps the mode and the pins, and the same decisions.
+    let (again, _) = Pipeline::open(&dir, CoreParams::default(), ModelParams::default()).unwrap();
+    assert_eq!(again.snapshot().unwrap().decisions, budget.decisions);
+    let stored: map_scorer::pipeline::StoredModel = again.store().model().unwrap().unwrap();
+    assert_eq!(stored.decisions, budget.decisions);
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn export_writes_the_selection_in_force_or_a_what_if_and_refuses_geojson_without_an_origin() {
+    let dir = six_drive_state("export");
+    let (mut pipeline, _) =
+        Pipeline::open(&dir, CoreParams::default(), ModelParams::default()).unwrap();
+    let in_force = pipeline
+        .prune(&mode(PruneMode::DropFraction(0.2)))
+        .unwrap()
+        .clone();
+    drop(pipeline);
+    let out = dir.join("export");
+    let run = |args: &[&str]| {
+        std::process::Command::new(env!("CARGO_BIN_EXE_map_scorer"))
+            .arg("export")
+            .arg("--state")
+            .arg(&dir)
+            .arg("--out")
+            .arg(&out)
+            .args(args)
+            .output()
+            .unwrap()
+    };
+    let done = run(&["--format", "csv,geojson", "--origin", "-33.8688,151.2093"]);
+    assert!(
+        done.status.success(),
+        "{}",
+        String::from_utf8_lossy(&done.stderr)
+    );
+    let csv = std::fs::read_to_string(out.join("pruned_map.csv")).unwrap();
+    let ids: Vec<u64> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').next().unwrap().parse().unwrap())
+        .collect();
+    assert_eq!(ids, kept_ids(&in_force));
+    let geo: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("scored_map.geojson")).unwrap())
+            .unwrap();
+    assert_eq!(geo["type"], "FeatureCollection");
+    let features = geo["features"].as_array().unwrap();
+    assert_eq!(features.len(), in_force.rows.len());
+    let first = &features[0];
+    let lon = first["geometry"]["coordinates"][0].as_f64().unwrap();
+    let lat = first["geometry"]["coordinates"][1].as_f64().unwrap();
+    assert!(
+        (lon - 151.2093).abs() < 0.01 && (lat + 33.8688).abs() < 0.01,
+        "{lon} {lat}"
+    );
+    assert!(first["properties"]["decision"].is_string());
+    let pruned: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("pruned_map.geojson")).unwrap())
+            .unwrap();
+    assert_eq!(pruned["features"].as_array().unwrap().len(), ids.len());
+    // A what-if budget, stored nowhere.
+    let what_if = run(&["--mode", "keep_count", "--keep-count", "85"]);
+    assert!(
+        what_if.status.success(),
+        "{}",
+        String::from_utf8_lossy(&what_if.stderr)
+    );
+    let lines = std::fs::read_to_string(out.join("pruned_map.csv"))
+        .unwrap()
+        .lines()
+        .count();
+    assert_eq!(lines, 1 + 85);
+    let (again, _) = Pipeline::open(&dir, CoreParams::default(), ModelParams::default()).unwrap();
+    assert_eq!(
+        again.selection_in_force().mode,
+        PruneMode::DropFraction(0.2)
+    );
+    drop(again);
+    // Refused with a clear message: GeoJSON without an origin, a bad origin, a bad mode.
+    for (args, says) in [
+        (&["--format", "geojson"][..], "origin"),
+        (
+            &["--format", "geojson", "--origin", "95,0"][..],
+            "bad origin",
+        ),
+        (&["--mode", "drop_fraction"][..], "--drop-fraction"),
+        (&["--format", "kml"][..], "unknown format"),
+    ] {
+        let refused = run(args);
+        let stderr = String::from_utf8_lossy(&refused.stderr);
+        assert!(
+            !refused.status.success() && stderr.contains(says),
+            "{args:?}: {stderr}"
+        );
+    }
+    std::fs::remove_dir_all(&dir).ok();
 }
