@@ -633,6 +633,46 @@ mod tests {
     }
 
     #[test]
+    fn markers_colour_each_decision_group_apart() {
+        // The test snapshot cycles dropped, kept by score, kept for coverage, kept by an
+        // operator: four groups per class, each its own namespace and colour.
+        let s = snapshot(40);
+        let m = markers(&s, 0, "map", 0);
+        let lists: Vec<&Marker> = m
+            .markers
+            .iter()
+            .filter(|m| m.r#type == Marker::SPHERE_LIST)
+            .collect();
+        let namespaces: std::collections::BTreeSet<&str> =
+            lists.iter().map(|m| m.ns.as_str()).collect();
+        for ns in [
+            "kept_pole",
+            "kept_coverage_pole",
+            "kept_operator_pole",
+            "discarded_pole",
+        ] {
+            assert!(namespaces.contains(ns), "{namespaces:?}");
+        }
+        let colours: std::collections::BTreeSet<String> = lists
+            .iter()
+            .filter(|m| m.ns.ends_with("_pole"))
+            .map(|m| format!("{:?}", m.color))
+            .collect();
+        assert_eq!(colours.len(), 4);
+        let points: usize = lists
+            .iter()
+            .filter(|m| m.ns == "kept_coverage_pole" || m.ns == "kept_coverage_corner")
+            .map(|m| m.points.len())
+            .sum();
+        let want = s
+            .decisions
+            .iter()
+            .filter(|d| **d == Decision::KeptCoverage)
+            .count();
+        assert_eq!(points, want);
+    }
+
+    #[test]
     fn parts_cover_compact_areas() {
         // 10k landmarks over ~300 m x 300 m in parts of 264: each part spans few tiles.
         let s = snapshot(10_000);
