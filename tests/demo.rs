@@ -1,5 +1,6 @@
 //! `map_scorer demo` on the default seed: the figures the issue asks it to show, measured in
-//! summary.json. Runs the built binary named by MAP_SCORER_BIN (e.g. the release build) when
+//! summary.json; and its checks on two more seeds (a selection rule tuned to one seed would
+//! fail them). Runs the built binary named by MAP_SCORER_BIN (e.g. the release build) when
 //! set, else the demo in-process.
 
 use serde_json::Value;
@@ -88,6 +89,43 @@ fn the_default_demo_meets_the_issues_thresholds() {
             .unwrap();
     assert_eq!(eval["bags"].as_array().unwrap().len(), 4);
     let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn the_demos_checks_hold_on_seeds_1_and_3() {
+    for seed in ["1", "3"] {
+        let out = std::env::temp_dir().join(format!(
+            "map_scorer_demo_seed{seed}_{}",
+            std::process::id()
+        ));
+        let _ = std::fs::remove_dir_all(&out);
+        let args = ["demo", "--seed", seed, "--out", out.to_str().unwrap()];
+        match std::env::var_os("MAP_SCORER_BIN") {
+            Some(bin) => {
+                let status = std::process::Command::new(PathBuf::from(bin))
+                    .args(args)
+                    .status()
+                    .unwrap();
+                assert!(status.success());
+            }
+            None => {
+                map_scorer::cli::run(std::iter::once("map_scorer").chain(args)).unwrap();
+            }
+        }
+        let s: Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap())
+                .unwrap();
+        // The checks the demo itself evaluates (report.md's list), every one passing.
+        let checks = s["checks"].as_object().expect("checks");
+        assert_eq!(checks.len(), 6, "{s}");
+        for (name, check) in checks {
+            assert_eq!(check["passed"], true, "seed {seed}: {name}: {check}");
+        }
+        let decisions = s["decisions"].as_object().expect("decisions");
+        let total: u64 = decisions.values().map(|v| v.as_u64().unwrap()).sum();
+        assert_eq!(total, s["landmarks"].as_u64().unwrap(), "seed {seed}: {s}");
+        let _ = std::fs::remove_dir_all(&out);
+    }
 }
 
 #[test]
