@@ -76,7 +76,7 @@ fn main() {
                 &result.scores,
                 t.ids.as_ref().unwrap(),
                 PruneMode::Auto,
-                0.5,
+                &params.rule(),
             )
             .unwrap();
             selects.push(start.elapsed().as_secs_f64());

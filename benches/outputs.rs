@@ -7,6 +7,7 @@ use map_scorer::model::FittedScore;
 use map_scorer::msgs::RosMessage;
 use map_scorer::outputs;
 use map_scorer::pipeline::{ModelSummary, Snapshot};
+use map_scorer::selection::density::RuleParams;
 use map_scorer::selection::modes::{select, PruneMode};
 use std::time::Instant;
 
@@ -75,7 +76,13 @@ fn main() {
         let mut parts = (0, 0, 0);
         for _ in 0..reps {
             let t = Instant::now();
-            let selection = select(&s.scores, &ids, PruneMode::DropFraction(0.3), 1.0).unwrap();
+            let selection = select(
+                &s.scores,
+                &ids,
+                PruneMode::DropFraction(0.3),
+                &RuleParams::DEFAULT,
+            )
+            .unwrap();
             t_select += t.elapsed().as_secs_f64();
             let t = Instant::now();
             let order = outputs::tile_order(&s);

@@ -91,3 +91,13 @@ map_scorer:
     lambda_min_ratio: 0.0001
     # Auto selection keeps scores above (density minimum - kde_std_factor * std of scores).
     kde_std_factor: 0.5
+    # The density rule of the auto selection: "robust" counts a density peak only when its
+    # basin holds selection_min_mode_share of the scored landmarks and its prominence is
+    # selection_min_prominence of the highest peak, so that a few unusual landmarks cannot
+    # move the threshold; "paper" counts every peak (Berrio et al., as published).
+    selection_rule: robust
+    # Robust rule: least share of the scored landmarks in a counted peak's basin, in [0, 1).
+    selection_min_mode_share: 0.05
+    # Robust rule: least prominence of a counted peak, as a fraction of the highest peak's
+    # density, in [0, 1).
+    selection_min_prominence: 0.1

@@ -364,7 +364,7 @@ impl Pipeline {
             &snapshot.scores,
             &ids,
             mode,
-            self.model_params.kde_std_factor,
+            &self.model_params.rule(),
         ))
     }
 }
@@ -378,8 +378,7 @@ pub fn score(
     let table = Table::from_core(rows, &params.predictors);
     let result: ModelFit = fit(&table, params, &FitMode::LIVE)?;
     let ids: Vec<u64> = rows.iter().map(|r| r.id).collect();
-    let selection =
-        auto_selection(&result, &ids, params.kde_std_factor).expect("one score per row");
+    let selection = auto_selection(&result, &ids, &params.rule()).expect("one score per row");
     let chosen = result.model.as_ref().map(|m| &m.fit);
     let summary = ModelSummary {
         session_count,

@@ -22,7 +22,7 @@ use crate::params::Params;
 use crate::pipeline::Snapshot;
 use crate::plot::{self, colour, Panel, Series};
 use crate::replay::{replay, ReplayOptions, TimeSource};
-use crate::selection::density::density_threshold;
+use crate::selection::density::rule_threshold;
 use crate::sim::{SimConfig, Simulation, DEFAULT_HELDOUT, DEFAULT_SEED, DEFAULT_WEEKS};
 use crate::store::StateStore;
 use anyhow::{bail, Context, Result};
@@ -433,7 +433,7 @@ fn figures(
         .copied()
         .filter(|s| s.is_finite())
         .collect();
-    let rule = density_threshold(&finite, params.model.kde_std_factor);
+    let rule = rule_threshold(&finite, &params.model.rule());
     let mut vlines = Vec::new();
     if let Some(t) = rule.threshold {
         vlines.push((t, colour::RED, "threshold".to_string()));

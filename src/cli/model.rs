@@ -2,7 +2,7 @@
 //! other tools on identical folds.
 
 use crate::model::{fit, FitMode, LinearScore, ModelFit, ModelParams, Predictor, Table};
-use crate::selection::density::Density;
+use crate::selection::density::{Density, Peak};
 use crate::selection::modes::auto_selection;
 use crate::tables::{CsvReader, ModelTableRecord};
 use anyhow::{bail, Context, Result};
@@ -49,6 +49,18 @@ struct FitArgs {
     /// The mixing value of a single fit (with --lambda).
     #[arg(long, requires = "lambda")]
     alpha: Option<f64>,
+    /// The auto selection's density rule: paper (every density peak counts) or robust
+    /// (default: only peaks with enough landmarks and prominence count).
+    #[arg(long, value_name = "paper|robust")]
+    selection_rule: Option<String>,
+    /// Robust rule: least share of the scored landmarks in a counted peak's basin, in [0, 1)
+    /// (default 0.05).
+    #[arg(long, value_name = "F")]
+    selection_min_mode_share: Option<f64>,
+    /// Robust rule: least prominence of a counted peak as a fraction of the highest peak's
+    /// density, in [0, 1) (default 0.1).
+    #[arg(long, value_name = "F")]
+    selection_min_prominence: Option<f64>,
     /// Where to write the JSON result.
     #[arg(long)]
     json: PathBuf,
@@ -79,6 +91,18 @@ pub fn run(args: Args) -> Result<ExitCode> {
     if let Some(seed) = args.seed {
         params.cv_seed = seed;
     }
+    if let Some(rule) = &args.selection_rule {
+        params.selection_rule = rule
+            .parse()
+            .map_err(|e: String| anyhow::anyhow!("--selection-rule: {e}"))?;
+    }
+    if let Some(share) = args.selection_min_mode_share {
+        params.selection_min_mode_share = share;
+    }
+    if let Some(prominence) = args.selection_min_prominence {
+        params.selection_min_prominence = prominence;
+    }
+    params.validate()?;
     let text = std::fs::read_to_string(&args.csv)
         .with_context(|| format!("reading {}", args.csv.display()))?;
     let table = read_table(&text, &params.predictors)
@@ -297,6 +321,7 @@ struct FitJson<'a> {
     kept: Vec<bool>,
     threshold: Option<f64>,
     selection: String,
+    ignored_peaks: Vec<Peak>,
     #[serde(skip_serializing_if = "Option::is_none")]
     density: Option<Density>,
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -319,7 +344,7 @@ fn to_json<'a>(
         .ids
         .clone()
         .unwrap_or_else(|| (0..table.len() as u64).collect());
-    let selection = auto_selection(result, &ids, params.kde_std_factor)?;
+    let selection = auto_selection(result, &ids, &params.rule())?;
     let model = result.model.as_ref();
     let cross_validated = matches!(mode, FitMode::CrossValidate { .. });
     let report = |fit: Option<&'a LinearScore>| {
@@ -379,6 +404,7 @@ fn to_json<'a>(
         kept: selection.kept,
         threshold: selection.threshold,
         selection: selection.message,
+        ignored_peaks: selection.ignored_peaks,
         density: selection.density,
         ids: table.ids.as_deref(),
         labelled: result.labelled,

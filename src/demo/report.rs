@@ -5,6 +5,7 @@
 
 use super::truth::{Split, TruthCounts};
 use crate::pipeline::ModelSummary;
+use crate::selection::density::Peak;
 use serde::{Serialize, Serializer};
 use std::collections::BTreeMap;
 
@@ -81,6 +82,8 @@ pub struct SummaryModel {
     pub alpha: f64,
     /// Coefficients on the standardised predictors.
     pub coefficients: Vec<f64>,
+    /// Density peaks the selection rule left out (score and share of each).
+    pub ignored_peaks: Vec<Peak>,
     /// Intercept.
     pub intercept: f64,
     /// Penalty.
@@ -97,6 +100,7 @@ impl SummaryModel {
         SummaryModel {
             alpha: m.alpha,
             coefficients: m.coefficients.clone(),
+            ignored_peaks: m.ignored_peaks.clone(),
             intercept: m.intercept,
             lambda: m.lambda,
             predictors: m.predictor_names.clone(),
@@ -198,6 +202,10 @@ pub(crate) mod tests {
             model: SummaryModel {
                 alpha: 0.5,
                 coefficients: vec![0.25, 0.0],
+                ignored_peaks: vec![Peak {
+                    score: 1.5,
+                    share: 0.0025,
+                }],
                 intercept: 0.5,
                 lambda: f64::NAN,
                 predictors: vec!["spanned_angle".into(), "track_length".into()],

@@ -379,9 +379,14 @@ pub fn failed(m: &DriveMetrics, config: &SweepConfig) -> bool {
 
 /// The kept set that drops the lowest-scoring `rate` of the map (select.rs's drop fraction).
 pub fn kept_for(scores: &[f64], ids: &[u64], rate: f64) -> Vec<bool> {
-    select(scores, ids, PruneMode::DropFraction(rate), 0.0)
-        .map(|s| s.kept)
-        .unwrap_or_else(|_| vec![true; scores.len()])
+    select(
+        scores,
+        ids,
+        PruneMode::DropFraction(rate),
+        &crate::selection::density::RuleParams::DEFAULT,
+    )
+    .map(|s| s.kept)
+    .unwrap_or_else(|_| vec![true; scores.len()])
 }
 
 /// Random scores for seed `k` (a uniformly random order).

@@ -17,6 +17,7 @@ mod standardise;
 pub use cv::{assign_folds, CvCurve};
 
 use crate::core::LandmarkPredictors;
+use crate::selection::density::{RuleParams, SelectionRule};
 use enet::{Problem, RowSums};
 use serde::{Deserialize, Serialize};
 use standardise::Standardised;
@@ -127,6 +128,12 @@ pub struct ModelParams {
     pub lambda_min_ratio: f64,
     /// The threshold is the density minimum minus this many standard deviations.
     pub kde_std_factor: f64,
+    /// The auto selection's density rule: the paper's or the robust one.
+    pub selection_rule: SelectionRule,
+    /// Robust rule: least share of the scored landmarks in a counted density peak's basin.
+    pub selection_min_mode_share: f64,
+    /// Robust rule: least prominence of a counted peak, as a fraction of the highest peak.
+    pub selection_min_prominence: f64,
 }
 
 impl Default for ModelParams {
@@ -138,7 +145,10 @@ impl Default for ModelParams {
             cv_seed: 0,
             lambda_count: 100,
             lambda_min_ratio: 1e-4,
-            kde_std_factor: 0.5,
+            kde_std_factor: RuleParams::DEFAULT.std_factor,
+            selection_rule: RuleParams::DEFAULT.rule,
+            selection_min_mode_share: RuleParams::DEFAULT.min_mode_share,
+            selection_min_prominence: RuleParams::DEFAULT.min_prominence,
         }
     }
 }
@@ -187,7 +197,29 @@ impl ModelParams {
                 format!("must be finite and >= 0, got {}", self.kde_std_factor),
             );
         }
+        if !(0.0..1.0).contains(&self.selection_min_mode_share) {
+            return bad(
+                "selection_min_mode_share",
+                format!("must lie in [0, 1), got {}", self.selection_min_mode_share),
+            );
+        }
+        if !(0.0..1.0).contains(&self.selection_min_prominence) {
+            return bad(
+                "selection_min_prominence",
+                format!("must lie in [0, 1), got {}", self.selection_min_prominence),
+            );
+        }
         Ok(())
+    }
+
+    /// The auto selection's density rule and its parameters.
+    pub fn rule(&self) -> RuleParams {
+        RuleParams {
+            rule: self.selection_rule,
+            std_factor: self.kde_std_factor,
+            min_mode_share: self.selection_min_mode_share,
+            min_prominence: self.selection_min_prominence,
+        }
     }
 }
 

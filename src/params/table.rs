@@ -180,6 +180,13 @@ fn set_predictors(p: &mut Params, name: &str, v: &Value) -> Result<(), ParamsErr
     Ok(())
 }
 
+fn set_selection_rule(p: &mut Params, name: &str, v: &Value) -> Result<(), ParamsError> {
+    p.model.selection_rule = as_str(name, v)?
+        .parse()
+        .map_err(|reason: String| invalid(name, reason))?;
+    Ok(())
+}
+
 fn set_pose_type(p: &mut Params, name: &str, v: &Value) -> Result<(), ParamsError> {
     let s = as_str(name, v)?;
     p.input.pose_type = PoseType::parse(s).ok_or_else(|| {
@@ -460,6 +467,39 @@ pub static PARAMETERS: &[Parameter] = &[
             Ok(())
         },
         |p| Double(p.model.kde_std_factor),
+    ),
+    start_up(
+        "selection_rule",
+        RosType::String,
+        None,
+        "Auto selection's density rule: robust (only peaks with enough landmarks and \
+         prominence count) or paper (every peak counts).",
+        set_selection_rule,
+        |p| Text(p.model.selection_rule.name().into()),
+    ),
+    start_up(
+        "selection_min_mode_share",
+        RosType::Double,
+        None,
+        "Robust rule: a density peak counts only with this share of the scored landmarks \
+         in its basin, in [0, 1).",
+        |p, n, v| {
+            p.model.selection_min_mode_share = as_f64(n, v)?;
+            Ok(())
+        },
+        |p| Double(p.model.selection_min_mode_share),
+    ),
+    start_up(
+        "selection_min_prominence",
+        RosType::Double,
+        None,
+        "Robust rule: a density peak counts only with this prominence, as a fraction of \
+         the highest peak's density, in [0, 1).",
+        |p, n, v| {
+            p.model.selection_min_prominence = as_f64(n, v)?;
+            Ok(())
+        },
+        |p| Double(p.model.selection_min_prominence),
     ),
     // ---- the inputs ----
     start_up(

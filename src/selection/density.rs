@@ -1,13 +1,52 @@
-//! The paper's selection rule: fit a kernel density to the predicted scores, find the lowest
-//! density between the lowest-score and the highest-score peaks, and keep the landmarks whose
-//! score is above (that minimum - 0.5 * standard deviation of the scores).
+//! The auto selection's threshold rules over the predicted scores: the paper's, and a robust
+//! one that does not let a handful of landmarks move the threshold.
 //!
-//! The paper used MATLAB's `ksdensity`, whose default normal-kernel bandwidth is
-//! h = sigma (4 / 3N)^(1/5) with the robust sigma = MAD / 0.6745 (MAD: the median absolute
-//! deviation from the median). "Its standard deviation" we read as the standard deviation of
-//! the predicted scores, with MATLAB's `std` (N - 1).
+//! Both fit a kernel density to the finite scores. The paper used MATLAB's `ksdensity`, whose
+//! default normal-kernel bandwidth is h = sigma (4 / 3N)^(1/5) with the robust
+//! sigma = MAD / 0.6745 (MAD: the median absolute deviation from the median); it is evaluated
+//! on [`GRID_POINTS`] points over [min - 3h, max + 3h]. A *peak* is a grid point higher than
+//! its left neighbour and at least as high as its right one.
+//!
+//! **The paper's rule** ([`SelectionRule::Paper`], Berrio et al., Section III-C): find the
+//! lowest density between the lowest-score and the highest-score peaks and keep the landmarks
+//! whose score is above (that minimum - 0.5 * standard deviation of the scores). "Its
+//! standard deviation" we read as the standard deviation of the predicted scores, with
+//! MATLAB's `std` (N - 1). A single peak keeps every landmark. Every peak counts, so one far
+//! landmark makes a peak of its own and the "lowest density between the extreme peaks" moves
+//! into the empty gap beside it: 400 landmarks in two clusters plus one scoring far above
+//! them keep 1 landmark of 401.
+//!
+//! **The robust rule** ([`SelectionRule::Robust`], the default) counts only the peaks that
+//! stand for a real group of landmarks, then applies the paper's threshold between them:
+//!
+//! 1. *Prominence* (the topographic one, as scipy's `peak_prominences`): from a peak of
+//!    height H walk left until the density first exceeds H (or the grid ends) and note the
+//!    lowest density on the way; likewise to the right; the prominence is H minus the higher
+//!    of the two. A peak whose prominence is below `min_prominence` x the highest peak's
+//!    density is a wiggle, not a group: it is *merged* into the neighbouring group on the
+//!    side of that higher minimum (its key col), which in one dimension is the same as
+//!    cutting the grid only at the lowest density between consecutive prominent peaks.
+//! 2. *Share*: the basin of a prominent peak is the grid interval between those cuts on either
+//!    side of it (the grid ends outermost); its share is the fraction of the finite scores
+//!    that fall in it (a score on a cut belongs to the basin below). A prominent peak whose
+//!    share is below `min_mode_share` is a small group (outliers, a stop-line landmark with
+//!    thousands of detections) and does not count either; it is not merged, so its landmarks
+//!    do not swell a neighbour's share.
+//! 3. The threshold is the paper's, between the lowest-score and the highest-score *counted*
+//!    peaks: the lowest density between them, minus `std_factor` x std of all finite scores.
+//!    One counted peak (or none) keeps every landmark, as the paper's single peak does.
+//!
+//! Why merge the wiggles before counting shares: a cluster's density often has a shallow
+//! secondary maximum on its shoulder; cutting at it would split the cluster's landmarks
+//! between two basins and could push a real, 10%-sized cluster under the share floor. Why
+//! not merge the small prominent groups: they are separate from their neighbours by a real
+//! density valley, so their landmarks belong to no neighbour. The peaks left out are reported
+//! ([`DensityThreshold::ignored_peaks`]) with the share the rule judged: a wiggle's own basin
+//! between the density minima on either side of it, a small group's basin as in step 2.
+//! Fewer than [`MIN_DENSITY_LANDMARKS`] finite scores keep every landmark: too few to fit a
+//! density at all.
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// A density evaluated on a grid.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -92,7 +131,7 @@ pub fn kde(values: &[f64], h: f64, points: usize) -> Density {
 }
 
 /// A density peak a selection rule left out of the threshold.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Peak {
     /// The score at the peak.
     pub score: f64,
@@ -113,46 +152,159 @@ pub struct DensityThreshold {
     pub reason: String,
 }
 
+/// Which rule turns the score density into a threshold (parameter `selection_rule`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SelectionRule {
+    /// The paper's: every density peak counts.
+    Paper,
+    /// Only peaks with enough landmarks and prominence count (the module doc).
+    #[default]
+    Robust,
+}
+
+impl SelectionRule {
+    /// Its parameter spelling.
+    pub fn name(self) -> &'static str {
+        match self {
+            SelectionRule::Paper => "paper",
+            SelectionRule::Robust => "robust",
+        }
+    }
+}
+
+impl std::str::FromStr for SelectionRule {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s.trim() {
+            "paper" => Ok(SelectionRule::Paper),
+            "robust" => Ok(SelectionRule::Robust),
+            other => Err(format!(
+                "unknown selection rule '{other}' (known: paper, robust)"
+            )),
+        }
+    }
+}
+
+/// What the auto selection's threshold rule needs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RuleParams {
+    /// The rule.
+    pub rule: SelectionRule,
+    /// The threshold is the density minimum minus this many standard deviations.
+    pub std_factor: f64,
+    /// Robust rule: least share of the scored landmarks in a counted peak's basin.
+    pub min_mode_share: f64,
+    /// Robust rule: least prominence of a counted peak, as a fraction of the highest peak.
+    pub min_prominence: f64,
+}
+
+impl RuleParams {
+    /// The defaults of the parameters `selection_rule`, `kde_std_factor`,
+    /// `selection_min_mode_share` and `selection_min_prominence`.
+    pub const DEFAULT: RuleParams = RuleParams {
+        rule: SelectionRule::Robust,
+        std_factor: 0.5,
+        min_mode_share: 0.05,
+        min_prominence: 0.1,
+    };
+}
+
+impl Default for RuleParams {
+    fn default() -> Self {
+        RuleParams::DEFAULT
+    }
+}
+
+/// Fewer finite scores than this keep every landmark under the robust rule: a density of
+/// five points says nothing about groups.
+pub const MIN_DENSITY_LANDMARKS: usize = 6;
+
+/// Applies `params.rule` to `scores` (finite ones: the caller leaves the others out).
+pub fn rule_threshold(scores: &[f64], params: &RuleParams) -> DensityThreshold {
+    match params.rule {
+        SelectionRule::Paper => density_threshold(scores, params.std_factor),
+        SelectionRule::Robust => robust_density_threshold(
+            scores,
+            params.std_factor,
+            params.min_mode_share,
+            params.min_prominence,
+        ),
+    }
+}
+
+/// Keep-all outcomes.
+fn keep_all(
+    density: Option<Density>,
+    ignored_peaks: Vec<Peak>,
+    reason: String,
+) -> DensityThreshold {
+    DensityThreshold {
+        ignored_peaks,
+        threshold: None,
+        density,
+        reason,
+    }
+}
+
+const NO_SPREAD: &str = "the scores do not spread (standard deviation 0): every landmark kept";
+
+/// The density's peaks: grid points above the left neighbour and not below the right one.
+fn peak_indices(y: &[f64]) -> Vec<usize> {
+    (1..y.len() - 1)
+        .filter(|&i| y[i] > y[i - 1] && y[i] >= y[i + 1])
+        .collect()
+}
+
+/// The grid point of lowest density in [a, b] (the first one on ties).
+fn lowest_between(y: &[f64], a: usize, b: usize) -> usize {
+    (a..=b)
+        .min_by(|&i, &j| y[i].total_cmp(&y[j]).then(i.cmp(&j)))
+        .expect("a <= b")
+}
+
+/// The paper's threshold at the grid point `lowest` between the peaks `first` and `last`.
+fn threshold_between(
+    density: &Density,
+    scores: &[f64],
+    std_factor: f64,
+    (first, lowest, last): (usize, usize, usize),
+    peaks: &str,
+) -> (f64, String) {
+    let (x, y) = (&density.x, &density.y);
+    let spread = sample_std(scores);
+    let threshold = x[lowest] - std_factor * spread;
+    let reason = format!(
+        "{peaks}; lowest density {:.4} at score {:.4} between the peaks at {:.4} and {:.4}; \
+         threshold = {:.4} - {std_factor} x std {:.4} = {:.4}",
+        y[lowest], x[lowest], x[first], x[last], x[lowest], spread, threshold
+    );
+    (threshold, reason)
+}
+
 /// Applies the paper's rule to `scores`.
 pub fn density_threshold(scores: &[f64], std_factor: f64) -> DensityThreshold {
     let Some(h) = matlab_bandwidth(scores) else {
-        return DensityThreshold {
-            ignored_peaks: Vec::new(),
-            threshold: None,
-            density: None,
-            reason: "the scores do not spread (standard deviation 0): every landmark kept".into(),
-        };
+        return keep_all(None, Vec::new(), NO_SPREAD.into());
     };
     let density = kde(scores, h, GRID_POINTS);
-    let y = &density.y;
-    let peaks: Vec<usize> = (1..y.len() - 1)
-        .filter(|&i| y[i] > y[i - 1] && y[i] >= y[i + 1])
-        .collect();
+    let peaks = peak_indices(&density.y);
     if peaks.len() < 2 {
-        return DensityThreshold {
-            ignored_peaks: Vec::new(),
-            threshold: None,
-            density: Some(density),
-            reason: "the score density has a single peak: every landmark kept".into(),
-        };
+        return keep_all(
+            Some(density),
+            Vec::new(),
+            "the score density has a single peak: every landmark kept".into(),
+        );
     }
     let (first, last) = (peaks[0], peaks[peaks.len() - 1]);
-    let lowest = (first..=last)
-        .min_by(|&a, &b| y[a].total_cmp(&y[b]).then(a.cmp(&b)))
-        .expect("first <= last");
-    let spread = sample_std(scores);
-    let threshold = density.x[lowest] - std_factor * spread;
-    let reason = format!(
-        "{} density peaks; lowest density {:.4} at score {:.4} between the peaks at {:.4} and {:.4}; \
-         threshold = {:.4} - {std_factor} x std {:.4} = {:.4}",
-        peaks.len(),
-        y[lowest],
-        density.x[lowest],
-        density.x[first],
-        density.x[last],
-        density.x[lowest],
-        spread,
-        threshold
+    let lowest = lowest_between(&density.y, first, last);
+    let (threshold, reason) = threshold_between(
+        &density,
+        scores,
+        std_factor,
+        (first, lowest, last),
+        &format!("{} density peaks", peaks.len()),
     );
     DensityThreshold {
         ignored_peaks: Vec::new(),
@@ -160,6 +312,150 @@ pub fn density_threshold(scores: &[f64], std_factor: f64) -> DensityThreshold {
         density: Some(density),
         reason,
     }
+}
+
+/// The topographic prominence of the peak at `p`: its height minus the higher of the lowest
+/// densities met walking left and right until the density first exceeds it (or the grid ends).
+fn prominence(y: &[f64], p: usize) -> f64 {
+    let h = y[p];
+    let base = |range: &mut dyn Iterator<Item = usize>| {
+        range
+            .map(|i| y[i])
+            .take_while(|&v| v <= h)
+            .fold(h, f64::min)
+    };
+    let left = base(&mut (0..p).rev());
+    let right = base(&mut (p + 1..y.len()));
+    h - left.max(right)
+}
+
+/// The fraction of `sorted` (ascending) in each basin cut at the scores `cuts` (ascending): a
+/// score on a cut belongs to the basin below it.
+fn basin_shares(sorted: &[f64], cuts: &[f64]) -> Vec<f64> {
+    let n = sorted.len() as f64;
+    let mut below: Vec<usize> = cuts
+        .iter()
+        .map(|&c| sorted.partition_point(|&s| s <= c))
+        .collect();
+    below.push(sorted.len());
+    let mut previous = 0;
+    below
+        .into_iter()
+        .map(|b| {
+            let share = (b - previous) as f64 / n;
+            previous = b;
+            share
+        })
+        .collect()
+}
+
+/// The robust rule (the module doc): only peaks holding at least `min_mode_share` of the
+/// scores in their basin, with a prominence of at least `min_prominence` x the highest peak's
+/// density, count; the paper's threshold between the extreme counted peaks.
+pub fn robust_density_threshold(
+    scores: &[f64],
+    std_factor: f64,
+    min_mode_share: f64,
+    min_prominence: f64,
+) -> DensityThreshold {
+    if scores.len() < MIN_DENSITY_LANDMARKS {
+        return keep_all(
+            None,
+            Vec::new(),
+            format!(
+                "{} scored landmarks are too few to fit a density (at least \
+                 {MIN_DENSITY_LANDMARKS}): every landmark kept",
+                scores.len()
+            ),
+        );
+    }
+    let Some(h) = matlab_bandwidth(scores) else {
+        return keep_all(None, Vec::new(), NO_SPREAD.into());
+    };
+    let density = kde(scores, h, GRID_POINTS);
+    let (x, y) = (&density.x, &density.y);
+    let peaks = peak_indices(y);
+    if peaks.len() < 2 {
+        return keep_all(
+            Some(density),
+            Vec::new(),
+            "the score density has a single peak: every landmark kept".into(),
+        );
+    }
+    let mut sorted = scores.to_vec();
+    sorted.sort_by(f64::total_cmp);
+    let top = peaks.iter().map(|&p| y[p]).fold(0.0, f64::max);
+    let cuts_between = |of: &[usize]| -> Vec<f64> {
+        of.windows(2)
+            .map(|w| x[lowest_between(y, w[0], w[1])])
+            .collect()
+    };
+    // Step 1: the wiggles, with the share of their own basin (for the report).
+    let own_shares = basin_shares(&sorted, &cuts_between(&peaks));
+    let (prominent, wiggles): (Vec<usize>, Vec<usize>) =
+        (0..peaks.len()).partition(|&k| prominence(y, peaks[k]) >= min_prominence * top);
+    let mut ignored: Vec<(usize, f64)> = wiggles.iter().map(|&k| (k, own_shares[k])).collect();
+    // Step 2: the prominent peaks' basins, cut only between prominent peaks.
+    let prominent_at: Vec<usize> = prominent.iter().map(|&k| peaks[k]).collect();
+    let shares = basin_shares(&sorted, &cuts_between(&prominent_at));
+    let mut counted = Vec::new();
+    for (&k, &share) in prominent.iter().zip(&shares) {
+        if share >= min_mode_share {
+            counted.push(peaks[k]);
+        } else {
+            ignored.push((k, share));
+        }
+    }
+    ignored.sort_by_key(|&(k, _)| k);
+    let ignored_peaks: Vec<Peak> = ignored
+        .iter()
+        .map(|&(k, share)| Peak {
+            score: x[peaks[k]],
+            share,
+        })
+        .collect();
+    let summary = format!(
+        "{} density peaks, {} counted (basin share >= {min_mode_share}, prominence >= \
+         {min_prominence} of the highest){}",
+        peaks.len(),
+        counted.len(),
+        describe_ignored(&ignored_peaks)
+    );
+    if counted.len() < 2 {
+        let reason = format!("{summary}: every landmark kept");
+        return keep_all(Some(density), ignored_peaks, reason);
+    }
+    let (first, last) = (counted[0], counted[counted.len() - 1]);
+    let lowest = lowest_between(y, first, last);
+    let (threshold, reason) = threshold_between(
+        &density,
+        scores,
+        std_factor,
+        (first, lowest, last),
+        &summary,
+    );
+    DensityThreshold {
+        ignored_peaks,
+        threshold: Some(threshold),
+        density: Some(density),
+        reason,
+    }
+}
+
+/// "; ignored the peaks at 1.6000 (share 0.2%), ..." (the first five), or "".
+fn describe_ignored(peaks: &[Peak]) -> String {
+    if peaks.is_empty() {
+        return String::new();
+    }
+    let mut listed: Vec<String> = peaks
+        .iter()
+        .take(5)
+        .map(|p| format!("{:.4} (share {:.1}%)", p.score, 100.0 * p.share))
+        .collect();
+    if peaks.len() > 5 {
+        listed.push(format!("and {} more", peaks.len() - 5));
+    }
+    format!("; ignored the peaks at {}", listed.join(", "))
 }
 
 #[cfg(test)]

@@ -1,14 +1,14 @@
-//! Which landmarks to keep: the paper's density threshold, a drop fraction or a landmark
-//! budget, over the scores of any scorer (the model, or the baseline's distance driven while
+//! Which landmarks to keep: the density threshold (the paper's rule or the robust one), a
+//! drop fraction or a landmark budget, over the scores of any scorer (the model, or the baseline's distance driven while
 //! observing, so that pruning and evaluation can compare them).
 
-use super::density::{density_threshold, Density, Peak};
+use super::density::{rule_threshold, Density, Peak, RuleParams};
 use crate::core::LandmarkPredictors;
 
 /// How to prune (the PruneMap service's modes).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum PruneMode {
-    /// The paper's density threshold.
+    /// The density threshold of the selection rule in force.
     Auto,
     /// Drop the floor(f N) lowest-scoring landmarks; f in [0, 1).
     DropFraction(f64),
@@ -63,12 +63,13 @@ pub fn ranking(scores: &[f64], ids: &[u64]) -> Vec<usize> {
     order
 }
 
-/// Applies `mode` to `scores` (one per landmark, with its id).
+/// Applies `mode` to `scores` (one per landmark, with its id); `rule` is the density rule of
+/// [`PruneMode::Auto`].
 pub fn select(
     scores: &[f64],
     ids: &[u64],
     mode: PruneMode,
-    kde_std_factor: f64,
+    rule: &RuleParams,
 ) -> Result<Selection, SelectError> {
     if scores.len() != ids.len() {
         return Err(SelectError::Mismatch {
@@ -85,22 +86,7 @@ pub fn select(
         kept
     };
     Ok(match mode {
-        PruneMode::Auto => {
-            let finite: Vec<f64> = scores.iter().copied().filter(|s| s.is_finite()).collect();
-            let rule = density_threshold(&finite, kde_std_factor);
-            let kept: Vec<bool> = match rule.threshold {
-                Some(t) => scores.iter().map(|&s| s > t).collect(),
-                None => vec![true; n],
-            };
-            let count = kept.iter().filter(|k| **k).count();
-            Selection {
-                message: format!("kept {count} of {n}: {}", rule.reason),
-                kept,
-                threshold: rule.threshold,
-                density: rule.density,
-                ignored_peaks: rule.ignored_peaks,
-            }
-        }
+        PruneMode::Auto => auto(scores, rule),
         PruneMode::DropFraction(f) => {
             if !(0.0..1.0).contains(&f) {
                 return Err(SelectError::DropFraction(f));
@@ -127,13 +113,47 @@ pub fn select(
     })
 }
 
+/// The density threshold over the finite scores. A landmark without a finite score (a NaN
+/// from a predictor that could not be computed) says nothing about the density, and
+/// dropping it would discard it for a missing value rather than a low score: it is left out
+/// of the density, kept, and counted in the message.
+fn auto(scores: &[f64], rule: &RuleParams) -> Selection {
+    let n = scores.len();
+    let finite: Vec<f64> = scores.iter().copied().filter(|s| s.is_finite()).collect();
+    let unscored = n - finite.len();
+    let threshold = rule_threshold(&finite, rule);
+    let kept: Vec<bool> = match threshold.threshold {
+        Some(t) => scores.iter().map(|&s| !s.is_finite() || s > t).collect(),
+        None => vec![true; n],
+    };
+    let count = kept.iter().filter(|k| **k).count();
+    let mut message = format!(
+        "kept {count} of {n} ({} rule): {}",
+        rule.rule.name(),
+        threshold.reason
+    );
+    if unscored > 0 {
+        message.push_str(&format!(
+            "; warning: {unscored} landmark{} with no finite score kept (left out of the density)",
+            if unscored == 1 { "" } else { "s" }
+        ));
+    }
+    Selection {
+        message,
+        kept,
+        threshold: threshold.threshold,
+        density: threshold.density,
+        ignored_peaks: threshold.ignored_peaks,
+    }
+}
+
 /// The auto selection of a refit: the density threshold over its scores, except that a
 /// model that fell back (too few labels, no usable predictor) prunes nothing: without a
 /// fitted score, unlabelled landmarks would be judged on a placeholder.
 pub fn auto_selection(
     fit: &crate::model::ModelFit,
     ids: &[u64],
-    kde_std_factor: f64,
+    rule: &RuleParams,
 ) -> Result<Selection, SelectError> {
     if fit.model.is_none() {
         return Ok(Selection {
@@ -144,7 +164,7 @@ pub fn auto_selection(
             message: "no fitted model (see the warnings): every landmark kept".into(),
         });
     }
-    select(&fit.scores, ids, PruneMode::Auto, kde_std_factor)
+    select(&fit.scores, ids, PruneMode::Auto, rule)
 }
 
 /// Where scores come from.
@@ -166,6 +186,17 @@ impl Scorer {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::selection::density::SelectionRule;
+
+    const RULE: RuleParams = RuleParams::DEFAULT;
+
+    fn paper(std_factor: f64) -> RuleParams {
+        RuleParams {
+            rule: SelectionRule::Paper,
+            std_factor,
+            ..RULE
+        }
+    }
 
     #[test]
     fn ties_go_to_the_lower_id_and_nan_ranks_last() {
@@ -178,21 +209,21 @@ mod tests {
     fn drop_fraction_and_keep_count() {
         let scores: Vec<f64> = (0..10).map(|i| i as f64).collect();
         let ids: Vec<u64> = (0..10).collect();
-        let s = select(&scores, &ids, PruneMode::DropFraction(0.35), 0.5).unwrap();
+        let s = select(&scores, &ids, PruneMode::DropFraction(0.35), &RULE).unwrap();
         // floor(3.5) = 3 dropped: 0, 1, 2.
         assert_eq!(s.kept.iter().filter(|k| **k).count(), 7);
         assert!(!s.kept[2] && s.kept[3]);
-        let s = select(&scores, &ids, PruneMode::KeepCount(4), 0.5).unwrap();
+        let s = select(&scores, &ids, PruneMode::KeepCount(4), &RULE).unwrap();
         assert_eq!(
             s.kept,
             [false, false, false, false, false, false, true, true, true, true]
         );
-        let s = select(&scores, &ids, PruneMode::KeepCount(99), 0.5).unwrap();
+        let s = select(&scores, &ids, PruneMode::KeepCount(99), &RULE).unwrap();
         assert!(s.kept.iter().all(|k| *k));
-        assert!(select(&scores, &ids, PruneMode::DropFraction(1.0), 0.5).is_err());
-        assert!(select(&scores, &ids, PruneMode::DropFraction(-0.1), 0.5).is_err());
-        assert!(select(&scores, &ids, PruneMode::DropFraction(f64::NAN), 0.5).is_err());
-        assert!(select(&scores, &ids, PruneMode::DropFraction(0.0), 0.5)
+        assert!(select(&scores, &ids, PruneMode::DropFraction(1.0), &RULE).is_err());
+        assert!(select(&scores, &ids, PruneMode::DropFraction(-0.1), &RULE).is_err());
+        assert!(select(&scores, &ids, PruneMode::DropFraction(f64::NAN), &RULE).is_err());
+        assert!(select(&scores, &ids, PruneMode::DropFraction(0.0), &RULE)
             .unwrap()
             .kept
             .iter()
@@ -204,7 +235,7 @@ mod tests {
         let mut scores: Vec<f64> = (0..30).map(|i| 0.1 + (i % 5) as f64 * 0.01).collect();
         scores.extend((0..70).map(|i| 0.9 + (i % 5) as f64 * 0.01));
         let ids: Vec<u64> = (0..100).collect();
-        let s = select(&scores, &ids, PruneMode::Auto, 0.0).unwrap();
+        let s = select(&scores, &ids, PruneMode::Auto, &paper(0.0)).unwrap();
         assert_eq!(s.kept.iter().filter(|k| **k).count(), 70, "{}", s.message);
         assert!(s.threshold.is_some());
     }
