@@ -84,6 +84,31 @@ pub fn sample_std(values: &[f64]) -> f64 {
 /// MATLAB ksdensity's default bandwidth; when the MAD is 0, 1.06 std N^(-1/5) (Silverman's
 /// rule of thumb); None when the standard deviation is 0 too (all scores equal).
 pub fn matlab_bandwidth(values: &[f64]) -> Option<f64> {
+    reference_bandwidth(values, false)
+}
+
+/// The robust rule's bandwidth: MATLAB's, with its robust sigma capped at the interquartile
+/// one, IQR / 1.349 (as Silverman's rule of thumb takes the smaller of two spreads: Silverman
+/// 1986, Section 3.4.2). The MAD of a map whose landmarks fall in two groups of nearly equal
+/// size jumps when one landmark moves the median from the gap between them to a group's far
+/// edge (by 2x or more, enough to blur the two groups into one peak); the quartiles stay in
+/// their groups and do not jump, and, unlike the standard deviation, ignore outliers too.
+/// Where the MAD is the smaller (one group, groups of unequal size) this is MATLAB's.
+pub fn capped_bandwidth(values: &[f64]) -> Option<f64> {
+    reference_bandwidth(values, true)
+}
+
+/// The `q` quantile of `sorted` (ascending), linearly interpolated (R's type 7, numpy's default).
+fn quantile(sorted: &[f64], q: f64) -> f64 {
+    let at = q * (sorted.len() - 1) as f64;
+    let (i, f) = (at.floor() as usize, at.fract());
+    match sorted.get(i + 1) {
+        Some(next) => sorted[i] + f * (next - sorted[i]),
+        None => sorted[i],
+    }
+}
+
+fn reference_bandwidth(values: &[f64], cap_at_iqr: bool) -> Option<f64> {
     let n = values.len();
     if n < 2 {
         return None;
@@ -98,7 +123,14 @@ pub fn matlab_bandwidth(values: &[f64]) -> Option<f64> {
     deviations.sort_by(f64::total_cmp);
     let mad = median(&deviations);
     let h = if mad > 0.0 {
-        mad / 0.6745 * (4.0 / (3.0 * n as f64)).powf(0.2)
+        let sigma = mad / 0.6745;
+        let iqr = quantile(&sorted, 0.75) - quantile(&sorted, 0.25);
+        let sigma = if cap_at_iqr && iqr > 0.0 {
+            sigma.min(iqr / 1.349)
+        } else {
+            sigma
+        };
+        sigma * (4.0 / (3.0 * n as f64)).powf(0.2)
     } else {
         1.06 * sample_std(values) * (n as f64).powf(-0.2)
     };
@@ -314,19 +346,27 @@ pub fn density_threshold(scores: &[f64], std_factor: f64) -> DensityThreshold {
     }
 }
 
-/// The topographic prominence of the peak at `p`: its height minus the higher of the lowest
-/// densities met walking left and right until the density first exceeds it (or the grid ends).
+/// The topographic prominence of the peak at `p`: its height minus its key col, the higher of
+/// the lowest densities met on the way to higher ground on either side (a side that reaches
+/// no higher density before the grid ends leads nowhere and does not count; the highest
+/// peak's prominence is its height).
 fn prominence(y: &[f64], p: usize) -> f64 {
     let h = y[p];
-    let base = |range: &mut dyn Iterator<Item = usize>| {
-        range
-            .map(|i| y[i])
-            .take_while(|&v| v <= h)
-            .fold(h, f64::min)
+    let col = |range: &mut dyn Iterator<Item = usize>| {
+        let mut lowest = h;
+        for i in range {
+            if y[i] > h {
+                return Some(lowest);
+            }
+            lowest = lowest.min(y[i]);
+        }
+        None
     };
-    let left = base(&mut (0..p).rev());
-    let right = base(&mut (p + 1..y.len()));
-    h - left.max(right)
+    match (col(&mut (0..p).rev()), col(&mut (p + 1..y.len()))) {
+        (Some(a), Some(b)) => h - a.max(b),
+        (Some(a), None) | (None, Some(a)) => h - a,
+        (None, None) => h,
+    }
 }
 
 /// The fraction of `sorted` (ascending) in each basin cut at the scores `cuts` (ascending): a
@@ -349,39 +389,16 @@ fn basin_shares(sorted: &[f64], cuts: &[f64]) -> Vec<f64> {
         .collect()
 }
 
-/// The robust rule (the module doc): only peaks holding at least `min_mode_share` of the
-/// scores in their basin, with a prominence of at least `min_prominence` x the highest peak's
-/// density, count; the paper's threshold between the extreme counted peaks.
-pub fn robust_density_threshold(
+/// The peaks the robust rule counts (grid indices, ascending), the ones it ignores, and a
+/// sentence on them: steps 1 and 2 of the module doc.
+fn count_peaks(
+    density: &Density,
     scores: &[f64],
-    std_factor: f64,
+    peaks: &[usize],
     min_mode_share: f64,
     min_prominence: f64,
-) -> DensityThreshold {
-    if scores.len() < MIN_DENSITY_LANDMARKS {
-        return keep_all(
-            None,
-            Vec::new(),
-            format!(
-                "{} scored landmarks are too few to fit a density (at least \
-                 {MIN_DENSITY_LANDMARKS}): every landmark kept",
-                scores.len()
-            ),
-        );
-    }
-    let Some(h) = matlab_bandwidth(scores) else {
-        return keep_all(None, Vec::new(), NO_SPREAD.into());
-    };
-    let density = kde(scores, h, GRID_POINTS);
+) -> (Vec<usize>, Vec<Peak>, String) {
     let (x, y) = (&density.x, &density.y);
-    let peaks = peak_indices(y);
-    if peaks.len() < 2 {
-        return keep_all(
-            Some(density),
-            Vec::new(),
-            "the score density has a single peak: every landmark kept".into(),
-        );
-    }
     let mut sorted = scores.to_vec();
     sorted.sort_by(f64::total_cmp);
     let top = peaks.iter().map(|&p| y[p]).fold(0.0, f64::max);
@@ -391,7 +408,7 @@ pub fn robust_density_threshold(
             .collect()
     };
     // Step 1: the wiggles, with the share of their own basin (for the report).
-    let own_shares = basin_shares(&sorted, &cuts_between(&peaks));
+    let own_shares = basin_shares(&sorted, &cuts_between(peaks));
     let (prominent, wiggles): (Vec<usize>, Vec<usize>) =
         (0..peaks.len()).partition(|&k| prominence(y, peaks[k]) >= min_prominence * top);
     let mut ignored: Vec<(usize, f64)> = wiggles.iter().map(|&k| (k, own_shares[k])).collect();
@@ -421,18 +438,77 @@ pub fn robust_density_threshold(
         counted.len(),
         describe_ignored(&ignored_peaks)
     );
+    (counted, ignored_peaks, summary)
+}
+
+/// The robust rule (the module doc): only peaks holding at least `min_mode_share` of the
+/// scores in their basin, with a prominence of at least `min_prominence` x the highest peak's
+/// density, count; the paper's threshold between the extreme counted peaks.
+pub fn robust_density_threshold(
+    scores: &[f64],
+    std_factor: f64,
+    min_mode_share: f64,
+    min_prominence: f64,
+) -> DensityThreshold {
+    if scores.len() < MIN_DENSITY_LANDMARKS {
+        return keep_all(
+            None,
+            Vec::new(),
+            format!(
+                "{} scored landmarks are too few to fit a density (at least \
+                 {MIN_DENSITY_LANDMARKS}): every landmark kept",
+                scores.len()
+            ),
+        );
+    }
+    let Some(h) = capped_bandwidth(scores) else {
+        return keep_all(None, Vec::new(), NO_SPREAD.into());
+    };
+    let density = kde(scores, h, GRID_POINTS);
+    let peaks = peak_indices(&density.y);
+    if peaks.len() < 2 {
+        return keep_all(
+            Some(density),
+            Vec::new(),
+            "the score density has a single peak: every landmark kept".into(),
+        );
+    }
+    let (counted, ignored_peaks, summary) =
+        count_peaks(&density, scores, &peaks, min_mode_share, min_prominence);
     if counted.len() < 2 {
         let reason = format!("{summary}: every landmark kept");
         return keep_all(Some(density), ignored_peaks, reason);
     }
-    let (first, last) = (counted[0], counted[counted.len() - 1]);
-    let lowest = lowest_between(y, first, last);
-    let (threshold, reason) = threshold_between(
-        &density,
-        scores,
-        std_factor,
-        (first, lowest, last),
-        &summary,
+    // Step 3: the valley between consecutive counted peaks that is the lowest, or as low as
+    // the lowest within min_prominence x the highest peak (then the lowest-score one).
+    let (x, y) = (&density.x, &density.y);
+    let top = peaks.iter().map(|&p| y[p]).fold(0.0, f64::max);
+    let valleys: Vec<usize> = counted
+        .windows(2)
+        .map(|w| lowest_between(y, w[0], w[1]))
+        .collect();
+    let deepest = valleys.iter().map(|&g| y[g]).fold(f64::INFINITY, f64::min);
+    let k = valleys
+        .iter()
+        .position(|&g| y[g] <= deepest + min_prominence * top)
+        .expect("the deepest valley qualifies");
+    let (valley, below) = (valleys[k], counted[k]);
+    let spread = sample_std(scores);
+    let offset = x[valley] - std_factor * spread;
+    let halfway = 0.5 * (x[valley] + x[below]);
+    let threshold = offset.max(halfway);
+    let reason = format!(
+        "{summary}; valley (density {:.4}) at score {:.4} between the counted peaks at {:.4} \
+         and {:.4}; threshold = max({:.4} - {std_factor} x std {:.4}, halfway down to the \
+         peak below {:.4}) = {:.4}",
+        y[valley],
+        x[valley],
+        x[below],
+        x[counted[k + 1]],
+        x[valley],
+        spread,
+        halfway,
+        threshold
     );
     DensityThreshold {
         ignored_peaks,

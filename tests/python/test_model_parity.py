@@ -154,7 +154,9 @@ class Case:
     def rust(self, *extra, key="cv"):
         if key not in self._rust:
             out = self.dir / f"rust_{key}.json"
-            cmd = [BIN, "model", "fit", "--csv", str(self.csv), "--predictors", ",".join(self.predictors)]
+            # The reference implements the paper's selection rule (Berrio et al.), not the robust default.
+            cmd = [BIN, "model", "fit", "--csv", str(self.csv), "--predictors", ",".join(self.predictors),
+                   "--selection-rule", "paper"]
             if key == "cv":  # single-fit mode (--lambda/--alpha) needs no folds
                 cmd += ["--folds", str(K), "--fold-ids", str(self.folds_file)]
             cmd += [*extra, "--json", str(out)]
