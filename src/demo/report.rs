@@ -273,6 +273,10 @@ pub(crate) mod tests {
         assert!(text.contains(r#""truth":{"removed":10,"static":134,"transient":108}"#));
         assert!(text.contains(r#""failure_drop_rate":{"baseline":0.8,"random":0.6,"score":0.9}"#));
         assert!(text.contains(r#""lambda":null"#), "{text}");
+        assert!(
+            text.contains(r#""ignored_peaks":[{"score":1.5,"share":0.0025}]"#),
+            "{text}"
+        );
         assert_eq!(v["trivial_rule"]["rule"], TRIVIAL_RULE);
         // The checks: a map by name, sorted.
         let names: Vec<&String> = v["checks"].as_object().unwrap().keys().collect();

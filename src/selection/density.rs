@@ -19,22 +19,33 @@
 //! **The robust rule** ([`SelectionRule::Robust`], the default) counts only the peaks that
 //! stand for a real group of landmarks, then applies the paper's threshold between them:
 //!
-//! 1. *Prominence* (the topographic one, as scipy's `peak_prominences`): from a peak of
-//!    height H walk left until the density first exceeds H (or the grid ends) and note the
-//!    lowest density on the way; likewise to the right; the prominence is H minus the higher
-//!    of the two. A peak whose prominence is below `min_prominence` x the highest peak's
-//!    density is a wiggle, not a group: it is *merged* into the neighbouring group on the
-//!    side of that higher minimum (its key col), which in one dimension is the same as
-//!    cutting the grid only at the lowest density between consecutive prominent peaks.
+//! 0. *Density*: as the paper's, except that the robust sigma of the bandwidth is capped at
+//!    IQR / 1.349 ([`capped_bandwidth`]): the MAD of a map in two groups of nearly equal size
+//!    jumps when one landmark moves the median, and the bandwidth with it.
+//! 1. *Prominence* (topographic): from a peak of height H walk each way to the first density
+//!    above H and note the lowest density on the way; the key col is the higher of those
+//!    (a side that reaches no higher density before the grid ends does not count; the
+//!    highest peak's prominence is H). Prominence = H - key col. A peak whose prominence is
+//!    below `min_prominence` x the highest peak's density is a wiggle, not a group: it is
+//!    *merged* into the neighbouring group across its key col, which in one dimension is the
+//!    same as cutting the grid only at the lowest density between consecutive prominent
+//!    peaks.
 //! 2. *Share*: the basin of a prominent peak is the grid interval between those cuts on either
 //!    side of it (the grid ends outermost); its share is the fraction of the finite scores
 //!    that fall in it (a score on a cut belongs to the basin below). A prominent peak whose
 //!    share is below `min_mode_share` is a small group (outliers, a stop-line landmark with
 //!    thousands of detections) and does not count either; it is not merged, so its landmarks
 //!    do not swell a neighbour's share.
-//! 3. The threshold is the paper's, between the lowest-score and the highest-score *counted*
-//!    peaks: the lowest density between them, minus `std_factor` x std of all finite scores.
-//!    One counted peak (or none) keeps every landmark, as the paper's single peak does.
+//! 3. *Threshold*: one counted peak (or none) keeps every landmark, as the paper's single
+//!    peak does. Otherwise take the valleys (lowest density) between consecutive counted
+//!    peaks; the deepest one is the paper's "lowest density between" the extreme counted
+//!    peaks, except that valleys within `min_prominence` x the highest peak of the deepest
+//!    count as equally deep and the lowest-score one of them is taken (two empty gaps both
+//!    have density ~0, and which is "lower" is rounding; the lower one keeps more landmarks,
+//!    the safe side for a localiser). The threshold is that valley's score minus
+//!    `std_factor` x std of all finite scores, but never below halfway from the valley down to
+//!    the counted peak below it: in an empty gap the offset would otherwise cut the group
+//!    below through its middle, where one landmark more moves many.
 //!
 //! Why merge the wiggles before counting shares: a cluster's density often has a shallow
 //! secondary maximum on its shoulder; cutting at it would split the cluster's landmarks
@@ -45,6 +56,12 @@
 //! between the density minima on either side of it, a small group's basin as in step 2.
 //! Fewer than [`MIN_DENSITY_LANDMARKS`] finite scores keep every landmark: too few to fit a
 //! density at all.
+//!
+//! What is left: the standard deviation of step 3 is that of all finite scores, so far
+//! outliers widen the offset (by 0.5 x their added spread); the normal-reference bandwidth
+//! blurs separated groups (h ~ 0.3 std at N ~ 100), so a group of 10-50% of N can sit at
+//! prominence ~0.1 where one landmark flips it in or out: the property test
+//! (`tests/selection.rs`, ignored) fails on about 1% of its generated sets for that reason.
 
 use serde::{Deserialize, Serialize};
 
@@ -548,6 +565,21 @@ mod tests {
         let h = matlab_bandwidth(&v).unwrap();
         assert!((h - 1.06 * sample_std(&v) * 5f64.powf(-0.2)).abs() < 1e-12);
         assert_eq!(matlab_bandwidth(&[2.0; 6]), None);
+    }
+
+    #[test]
+    fn prominence_and_shares_by_hand() {
+        // Peaks at 1 (height 1), 3 (2, the highest) and 5 (0.8). Peak 1 reaches higher ground
+        // only to the right, past 0.5: prominence 0.5. Peak 3 is the highest: 2. Peak 5
+        // reaches higher ground only to the left, past 0.2: 0.6 (the grid end does not count).
+        let y = [0.0, 1.0, 0.5, 2.0, 0.2, 0.8, 0.0];
+        assert_eq!(peak_indices(&y), vec![1, 3, 5]);
+        assert_eq!(prominence(&y, 1), 0.5);
+        assert_eq!(prominence(&y, 3), 2.0);
+        assert!((prominence(&y, 5) - 0.6).abs() < 1e-15);
+        // Cuts at 1 and 2: a score on a cut belongs to the basin below.
+        let shares = basin_shares(&[0.0, 1.0, 1.5, 2.0, 2.5], &[1.0, 2.0]);
+        assert_eq!(shares, vec![0.4, 0.4, 0.2]);
     }
 
     #[test]
