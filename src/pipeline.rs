@@ -504,7 +504,7 @@ pub fn reselect(
             fitted: snapshot.fitted_model,
         },
         policy,
-        params.kde_std_factor,
+        &params.rule(),
         &params.rails(),
     )?;
     let mut out = snapshot.clone();

@@ -94,10 +94,8 @@ fn the_default_demo_meets_the_issues_thresholds() {
 #[test]
 fn the_demos_checks_hold_on_seeds_1_and_3() {
     for seed in ["1", "3"] {
-        let out = std::env::temp_dir().join(format!(
-            "map_scorer_demo_seed{seed}_{}",
-            std::process::id()
-        ));
+        let out =
+            std::env::temp_dir().join(format!("map_scorer_demo_seed{seed}_{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&out);
         let args = ["demo", "--seed", seed, "--out", out.to_str().unwrap()];
         match std::env::var_os("MAP_SCORER_BIN") {

@@ -143,6 +143,9 @@ mod tests {
             ("lambda_count", Integer(100)),
             ("lambda_min_ratio", Double(1e-4)),
             ("kde_std_factor", Double(0.5)),
+            ("selection_rule", text("robust")),
+            ("selection_min_mode_share", Double(0.05)),
+            ("selection_min_prominence", Double(0.1)),
             ("max_drop_fraction", Double(0.5)),
             ("coverage_min_landmarks", Integer(3)),
             ("coverage_radius_m", Double(30.0)),
@@ -168,7 +171,7 @@ mod tests {
             ("map_origin_lon", Double(f64::NAN)),
             ("use_sim_time", Boolean(false)),
         ];
-        assert_eq!(expected.len(), 39);
+        assert_eq!(expected.len(), 42);
         // As text: the origin's "not set" is NaN, which `==` never matches.
         assert_eq!(
             format!("{:?}", declared(&Params::default())),

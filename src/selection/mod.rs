@@ -125,7 +125,7 @@ impl Decided {
 pub fn decide(
     c: &Candidates,
     policy: &SelectionInForce,
-    kde_std_factor: f64,
+    rule: &density::RuleParams,
     rails: &RailParams,
 ) -> Result<Decided, SelectError> {
     let n = c.ids.len();
@@ -155,7 +155,7 @@ pub fn decide(
             message: "no fitted model (see the warnings): every landmark kept".into(),
         }
     } else {
-        select(&scores, &ids, policy.mode, kde_std_factor)?
+        select(&scores, &ids, policy.mode, rule)?
     };
     let mut decisions = vec![Decision::NotInMap; n];
     for (&i, &kept) in in_map.iter().zip(&selection.kept) {
@@ -344,7 +344,7 @@ mod tests {
                     fitted: true,
                 },
                 policy,
-                0.5,
+                &density::RuleParams::DEFAULT,
                 rails,
             )
             .unwrap()
