@@ -117,7 +117,7 @@ fn the_demos_checks_hold_on_seeds_1_and_3() {
         let checks = s["checks"].as_object().expect("checks");
         assert_eq!(checks.len(), 6, "{s}");
         for (name, check) in checks {
-            assert_eq!(check["passed"], true, "seed {seed}: {name}: {check}");
+            assert_eq!(check, true, "seed {seed}: {name}");
         }
         let decisions = s["decisions"].as_object().expect("decisions");
         let total: u64 = decisions.values().map(|v| v.as_u64().unwrap()).sum();

@@ -52,6 +52,8 @@ ALL_TYPES = [
     "map_scorer_msgs/msg/ScoredMap",
     "map_scorer_msgs/srv/PruneMap_Request",
     "map_scorer_msgs/srv/PruneMap_Response",
+    "map_scorer_msgs/srv/SaveMap_Request",
+    "map_scorer_msgs/srv/SaveMap_Response",
 ]
 
 # Types that get a `long` case (their top-level sequence of messages gets LONG_LEN elements).
