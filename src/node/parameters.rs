@@ -40,7 +40,10 @@ fn vet(
     name: &str,
     value: &ParameterValue,
 ) -> Result<(), String> {
-    if initial.iter().any(|(n, v)| *n == name && v == value) {
+    if initial
+        .iter()
+        .any(|(n, v)| *n == name && same_value(v, value))
+    {
         return Ok(());
     }
     match access {
@@ -54,6 +57,21 @@ fn vet(
         Some(Access::StartUp) | None => Err(format!(
             "map_scorer reads '{name}' at start-up only: restart the node with -p {name}:=VALUE"
         )),
+    }
+}
+
+/// Whether two values are the same declaration. A double that is NaN is the same as NaN
+/// (the "not set" of map_origin_lat/lon): `==` on doubles never matches NaN, which made the
+/// node refuse its own declarations and fail to start with the default parameters.
+fn same_value(a: &ParameterValue, b: &ParameterValue) -> bool {
+    use ParameterValue as P;
+    let same = |x: f64, y: f64| x == y || (x.is_nan() && y.is_nan());
+    match (a, b) {
+        (P::Double(x), P::Double(y)) => same(*x, *y),
+        (P::DoubleArray(x), P::DoubleArray(y)) => {
+            x.len() == y.len() && x.iter().zip(y).all(|(x, y)| same(*x, *y))
+        }
+        _ => a == b,
     }
 }
 
@@ -230,6 +248,14 @@ mod tests {
         );
         // The declared value under another name is still a change.
         assert!(vet(&start, &initial, startup, "late_pose_wait_s", &Double(60.0)).is_err());
+        // Every default declaration passes, the NaN origin ("not set") included: ros2-client
+        // runs the validator on each declaration when it creates the node.
+        for (name, value) in &initial {
+            let access = parameter(name).map(|p| p.access);
+            assert_eq!(vet(&start, &initial, access, name, value), Ok(()), "{name}");
+        }
+        let origin = parameter("map_origin_lat").map(|p| p.access);
+        assert!(vet(&start, &initial, origin, "map_origin_lat", &Double(45.0)).is_err());
         assert_eq!(
             vet(&start, &initial, None, "robot_radius", &Double(0.3)),
             Err("map_scorer reads 'robot_radius' at start-up only: \
