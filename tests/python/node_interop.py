@@ -27,6 +27,7 @@ rosbag2 bags of a scenario file that a run dumped (used by the parity check).
 from __future__ import annotations
 
 import argparse
+import collections
 import copy
 import csv
 import json
@@ -78,8 +79,10 @@ NODE_LATCHED = ["/map_scorer/scored_map", "/map_scorer/pruned_map", "/map_scorer
 EXPECTED_SERVICES = {
     "/map_scorer/prune_map": "map_scorer_msgs/srv/PruneMap",
     "/map_scorer/end_session": "std_srvs/srv/Trigger",
+    "/map_scorer/save_map": "map_scorer_msgs/srv/SaveMap",
 }
 END_RE = re.compile(r"\((\d+) poses, (\d+) matches used\); (\d+) sessions in all, (\d+) landmarks kept")
+MAX_DROP_FRACTION = 0.5                        # the node's default (the suite never sets it)
 
 
 # --------------------------------------------------------------------------- isolation
@@ -371,6 +374,48 @@ def whole_markers(samples: list) -> list:
     return [m for a in samples if stamp_of(a) == newest for m in a.markers]
 
 
+class Decisions:
+    """ScoredLandmark's DECISION_* constants as the generated rclpy class holds them:
+    `KEPT_SCORE`, `DROPPED_OPERATOR`, ... (the values), `names` (value -> the name
+    scored_map.csv and the GeoJSON use: 'kept_score', ...) and `kept` (the KEPT_* values)."""
+
+    def __init__(self):
+        from map_scorer_msgs.msg import ScoredLandmark
+
+        prefix = "DECISION_"
+        self.names = {getattr(ScoredLandmark, c): c[len(prefix):].lower()
+                      for c in dir(ScoredLandmark) if c.startswith(prefix)}
+        for value, name in self.names.items():
+            setattr(self, name.upper(), value)
+        self.kept = {v for v, name in self.names.items() if name.startswith("kept_")}
+
+    def counts(self, landmarks) -> str:
+        """'kept_score 10, kept_coverage 65, dropped_score 45' (for details)."""
+        c = collections.Counter(self.names.get(l.decision, f"code {l.decision}") for l in landmarks)
+        return ", ".join(f"{name} {n}" for name, n in sorted(c.items()))
+
+
+def decisions(m) -> dict[int, int]:
+    """id -> decision of a ScoredMap."""
+    return {l.id: l.decision for l in m.landmarks}
+
+
+def ranked(landmarks) -> list[int]:
+    """Ids best first, as the node ranks them: higher score first, ties to the lower id, NaN last."""
+    return [l.id for l in sorted(landmarks, key=lambda l: (math.isnan(l.score),
+                                                             0.0 if math.isnan(l.score) else -l.score, l.id))]
+
+
+def phase_selected(name: str, only: str | None) -> bool:
+    """Whether --only's comma-separated prefixes select phase `name`. A prefix ending in a digit
+    does not match a longer number: "1" selects "1 start", not "10 sticky restart"; "9" selects
+    "9 bag play" and "9b slow node"."""
+    if not only:
+        return True
+    return any(re.match(re.escape(o) + (r"(?!\d)" if o[-1].isdigit() else ""), name)
+               for o in only.split(",") if o)
+
+
 class Results:
     def __init__(self):
         self.passed = 0
@@ -491,6 +536,7 @@ class Interop:
         os.environ["ROS_DOMAIN_ID"] = str(self.domain)
         rclpy.init(domain_id=self.domain)
         self.rclpy = rclpy
+        self.dec = Decisions()
         self.n = rclpy.create_node("node_interop")
         self.ex = SingleThreadedExecutor()
         self.ex.add_node(self.n)
@@ -669,19 +715,126 @@ class Interop:
         return self.call(self.end_cli, Trigger.Request(), timeout=60.0)
 
     def prune(self, mode: int, *, drop_fraction: float = 0.0, keep_count: int = 0, refit: bool = False,
+              keep_ids: list[int] = (), drop_ids: list[int] = (), clear_pins: bool = False,
               timeout: float = 60.0):
         from map_scorer_msgs.srv import PruneMap
 
         req = PruneMap.Request()
         req.mode, req.drop_fraction, req.keep_count, req.refit = mode, drop_fraction, keep_count, refit
+        req.keep_ids, req.drop_ids, req.clear_pins = list(keep_ids), list(drop_ids), clear_pins
         return self.call(self.prune_cli, req, timeout=timeout)
 
+    def save_map(self, directory: str, timeout: float = 30.0):
+        from map_scorer_msgs.srv import SaveMap
+
+        if not self.save_cli.wait_for_service(timeout_sec=10.0):
+            return None
+        req = SaveMap.Request()
+        req.directory = directory
+        return self.call(self.save_cli, req, timeout=timeout)
+
     def make_clients(self):
-        from map_scorer_msgs.srv import PruneMap
+        from map_scorer_msgs.srv import PruneMap, SaveMap
         from std_srvs.srv import Trigger
 
         self.end_cli = self.n.create_client(Trigger, "/map_scorer/end_session")
         self.prune_cli = self.n.create_client(PruneMap, "/map_scorer/prune_map")
+        self.save_cli = self.n.create_client(SaveMap, "/map_scorer/save_map")
+
+    def selection_line(self, state: Path) -> str | None:
+        """What `map_scorer state inspect` says is the selection in force (from selection.json)."""
+        r = subprocess.run([self.bin, "state", "inspect", str(state)], capture_output=True, text=True, timeout=60)
+        m = re.search(r"^selection in force: (.*)$", r.stdout, re.MULTILINE)
+        return m.group(1) if m else None
+
+    def check_selection_line(self, label: str, state: Path, want: str) -> bool:
+        got = self.selection_line(state)
+        return self.r.check(f"{label}: state inspect shows the selection in force: {want}", got == want,
+                            f"state inspect: {got!r}")
+
+    # ---------------------------------------------------------------- prune_map replies
+
+    def ensure_latched(self):
+        """The late joiner of phase 4 on the latched outputs (made again when a phase dropped it)."""
+        if getattr(self, "latched_subs", None) is None:
+            self.latched_subs = self.latched_subscribe()
+
+    def release_latched(self):
+        if getattr(self, "latched_subs", None) is not None:
+            self.drop_subs(self.latched_subs)
+            self.latched_subs = None
+
+    def latched_at(self, stamp: tuple[int, int], timeout: float = 15.0):
+        """The whole latched ~/scored_map and ~/pruned_map of one stamp (None while incomplete)."""
+        def at(kind):
+            return whole_map([m for m in self.latched[kind] if stamp_of(m) == stamp])
+        self.spin_until(lambda: at("scored") is not None and at("pruned") is not None, timeout)
+        return at("scored"), at("pruned")
+
+    def prune_ok(self, label: str, **kw):
+        """A prune_map call that must succeed. Checks its counts (kept_count, landmark_count), that
+        kept = decision is KEPT_*, and that the latched ~/scored_map and ~/pruned_map of the
+        reply's stamp carry its decisions. The reply, or None after a FAIL."""
+        t = time.monotonic()
+        resp = self.prune(**kw)
+        rtt = time.monotonic() - t
+        if not self.r.check(f"{label}: success", resp is not None and resp.success,
+                            f"{resp}" if resp is None or not resp.success else f"{resp.message!r} ({rtt:.2f} s)"):
+            return None
+        lms = resp.map.landmarks
+        kept = sorted(l.id for l in lms if l.kept)
+        disagree = [l.id for l in lms if l.kept != (l.decision in self.dec.kept)]
+        self.r.check(f"{label}: kept_count and landmark_count count the map; kept = decision is KEPT_*",
+                     bool(lms) and resp.kept_count == len(kept) and resp.landmark_count == len(lms) and not disagree,
+                     f"kept_count {resp.kept_count}, landmark_count {resp.landmark_count}; the map: {len(kept)} kept "
+                     f"of {len(lms)} ({self.dec.counts(lms)}); kept disagreeing with decision: {disagree[:10]}")
+        scored, pruned = self.latched_at(stamp_of(resp.map))
+        self.r.check(f"{label}: the latched ~/scored_map and ~/pruned_map of the reply's stamp carry its decisions",
+                     scored is not None and pruned is not None and decisions(scored) == decisions(resp.map)
+                     and sorted(l.id for l in pruned.landmarks) == kept,
+                     f"scored {'whole' if scored else 'missing'}, pruned "
+                     f"{len(pruned.landmarks) if pruned else 'missing'} landmarks, reply {len(kept)} kept")
+        return resp
+
+    def check_best(self, label: str, m, count: int, keep: set[int] = frozenset(), drop: set[int] = frozenset()):
+        """A keep_count/drop_fraction selection: KEPT_SCORE = the `count` best-ranked but the
+        pinned; the pinned KEPT_OPERATOR / DROPPED_OPERATOR; the rest DROPPED_SCORE or
+        KEPT_COVERAGE (the coverage floor re-admits in every mode)."""
+        dec = self.dec
+        d = decisions(m)
+        want = set(ranked(m.landmarks)[:count]) - keep - drop
+        got = {i for i, x in d.items() if x == dec.KEPT_SCORE}
+        pins = all(d.get(i) == dec.KEPT_OPERATOR for i in keep) and all(d.get(i) == dec.DROPPED_OPERATOR for i in drop)
+        rest = [(i, dec.names.get(x)) for i, x in d.items()
+                if i not in want | keep | drop and x not in (dec.DROPPED_SCORE, dec.KEPT_COVERAGE)]
+        pinned = f", pins {'as asked' if pins else 'WRONG'}" if keep or drop else ""
+        return self.r.check(f"{label}: kept_score = the {count} best-ranked" + (" but the pinned" if keep or drop else "")
+                            + "; the rest dropped_score or kept_coverage", got == want and pins and not rest,
+                            f"{len(got)} kept_score, want {len(want)}; only kept_score {sorted(got - want)[:8]}, "
+                            f"only wanted {sorted(want - got)[:8]}{pinned}; others {rest[:8]}; {dec.counts(m.landmarks)}")
+
+    def check_auto(self, label: str, m) -> bool:
+        """The auto selection: KEPT_SCORE = score > threshold (all when there is none); what the
+        rule discards is DROPPED_SCORE, or KEPT_CAP (the best-ranked beyond floor(max_drop_fraction
+        N)), or KEPT_COVERAGE."""
+        dec = self.dec
+        lms, th = m.landmarks, m.threshold
+        rule = {l.id for l in lms if math.isnan(th) or l.score > th}
+        got = {l.id for l in lms if l.decision == dec.KEPT_SCORE}
+        self.r.check(f"{label}: kept_score = score > threshold", got == rule,
+                     f"{len(got)} kept_score, {len(rule)} above threshold {th} of {len(lms)}; {dec.counts(lms)}")
+        rank = {i: k for k, i in enumerate(ranked(lms))}
+        discarded = [l for l in lms if l.id not in rule]
+        wrong = [(l.id, dec.names.get(l.decision)) for l in discarded
+                 if l.decision not in (dec.DROPPED_SCORE, dec.KEPT_CAP, dec.KEPT_COVERAGE)]
+        capped = [rank[l.id] for l in discarded if l.decision == dec.KEPT_CAP]
+        left = [rank[l.id] for l in discarded if l.decision != dec.KEPT_CAP]
+        allowed = math.floor(MAX_DROP_FRACTION * len(lms))
+        cap_ok = len(left) <= allowed and (not capped or (len(left) == allowed and max(capped) < min(left, default=len(lms))))
+        return self.r.check(f"{label}: the rule's discards are dropped_score, kept_cap (at most floor({MAX_DROP_FRACTION} N) "
+                            "discarded, the best-ranked kept) or kept_coverage", not wrong and cap_ok,
+                            f"{len(discarded)} below the threshold: {len(capped)} kept_cap, {len(left)} others "
+                            f"(allowed {allowed}); wrong decisions {wrong[:8]}")
 
     def latched_subscribe(self):
         """A late joiner on the three latched outputs; keeps every sample."""
@@ -739,7 +892,7 @@ class Interop:
             phases += [(f"9 bag play #{k}", lambda k=k: self.bag_play(f"9#{k} bag play"))
                        for k in range(2, self.args.repeat + 1)]
             for name, fn in phases:
-                if self.args.only and not any(name.startswith(o) for o in self.args.only.split(",")):
+                if not phase_selected(name, self.args.only):
                     continue
                 print(f"--- {name}", flush=True)
                 try:
@@ -988,6 +1141,11 @@ class Interop:
                      f"{len(ids)} landmarks, {len(set(ids))} distinct, want {len(want_ids)}")
         self.r.check("4 scored_map session_count 3", sm.session_count == 3, f"session_count {sm.session_count}")
         kept = sorted(l.id for l in sm.landmarks if l.kept)
+        undecided = [(l.id, l.decision, l.kept) for l in sm.landmarks
+                     if l.decision not in self.dec.names or l.decision == self.dec.UNKNOWN
+                     or l.kept != (l.decision in self.dec.kept)]
+        self.r.check("4 scored_map: every landmark decided, kept = decision is KEPT_*", not undecided,
+                     f"{self.dec.counts(sm.landmarks)}; (id, decision, kept) wrong: {undecided[:8]}")
         pm = whole_map(self.latched["pruned"])
         if pm is not None:
             pr = sorted(l.id for l in pm.landmarks)
@@ -1029,70 +1187,79 @@ class Interop:
     def phase_prune(self):
         from map_scorer_msgs.srv import PruneMap
 
+        R = PruneMap.Request
         if not self.prune_cli.wait_for_service(timeout_sec=10.0):
             self.r.check("5 prune_map service available", False)
             return
+        self.ensure_latched()
         N = len(self.sc["landmarks"])
         base = {l.id: l.score for l in self.scored.landmarks} if self.scored else None
-        cases = [("auto", dict(mode=PruneMap.Request.MODE_AUTO), None),
-                 ("drop_fraction 0.25", dict(mode=PruneMap.Request.MODE_DROP_FRACTION, drop_fraction=0.25),
-                  N - math.floor(0.25 * N)),
-                 ("keep_count 10", dict(mode=PruneMap.Request.MODE_KEEP_COUNT, keep_count=10), 10),
-                 ("keep_count 500", dict(mode=PruneMap.Request.MODE_KEEP_COUNT, keep_count=500), N),
-                 ("drop_fraction 0", dict(mode=PruneMap.Request.MODE_DROP_FRACTION, drop_fraction=0.0), N)]
+        cases = [("auto", dict(mode=R.MODE_AUTO), None),
+                 ("drop_fraction 0.25", dict(mode=R.MODE_DROP_FRACTION, drop_fraction=0.25), N - math.floor(0.25 * N)),
+                 ("keep_count 10", dict(mode=R.MODE_KEEP_COUNT, keep_count=10), 10),
+                 ("keep_count 500", dict(mode=R.MODE_KEEP_COUNT, keep_count=500), N),
+                 ("drop_fraction 0", dict(mode=R.MODE_DROP_FRACTION, drop_fraction=0.0), N)]
+        auto = in_force = None
         for refit in (False, True):
             for name, kw, want in cases:
                 label = f"5 prune_map {name}{' refit' if refit else ''}"
-                n_before = len(self.latched.get("pruned", []))
-                t = time.monotonic()
-                resp = self.prune(refit=refit, **kw)
-                rtt = time.monotonic() - t
-                if not self.r.check(f"{label}: success", resp is not None and resp.success,
-                                    f"{resp}" if resp is None or not resp.success else f"{resp.message!r} ({rtt:.2f} s)"):
+                resp = self.prune_ok(label, refit=refit, **kw)
+                if resp is None:
                     continue
-                lms = resp.map.landmarks
-                kept = [l for l in lms if l.kept]
-                dropped = [l for l in lms if not l.kept]
-                if want is None:  # auto: score > threshold, or all when there is none
-                    th = resp.map.threshold
-                    want_auto = [l.id for l in lms if math.isnan(th) or l.score > th]
-                    ok = sorted(l.id for l in kept) == sorted(want_auto)
-                    self.r.check(f"{label}: kept = score > threshold", ok and len(lms) == N,
-                                 f"{len(kept)} kept of {len(lms)}, threshold {th}")
+                in_force = resp
+                if want is None:
+                    self.check_auto(label, resp.map)
+                    auto = auto or resp
                 else:
-                    order_ok = not kept or not dropped or min(l.score for l in kept) >= max(l.score for l in dropped)
-                    self.r.check(f"{label}: {want} kept, the best-scoring ones", len(kept) == want and order_ok
-                                 and len(lms) == N, f"{len(kept)} kept of {len(lms)}; best-first {order_ok}")
+                    self.check_best(label, resp.map, want)
                 if base is not None:
+                    lms = resp.map.landmarks
                     diff = [l.id for l in lms if not rel_equal(l.score, base.get(l.id, float("nan")))]
-                    self.r.check(f"{label}: scores unchanged (same sessions)", not diff and resp.map.session_count == 3,
-                                 f"{len(diff)} differ, session_count {resp.map.session_count}")
-                # the latched pruned map follows the selection
-                nk = len(kept)
-                ok = self.spin_until(lambda: len(self.latched["pruned"]) > n_before
-                                     and len(self.latched["pruned"][-1].landmarks) == nk, 15.0)
-                self.r.check(f"{label}: latched ~/pruned_map republished with the {nk} kept", ok,
-                             f"last pruned_map has {len(self.latched['pruned'][-1].landmarks) if self.latched['pruned'] else None}")
-            for name, kw in [("drop_fraction 1.5", dict(mode=1, drop_fraction=1.5)),
-                             ("drop_fraction -0.1", dict(mode=1, drop_fraction=-0.1)),
-                             ("drop_fraction NaN", dict(mode=1, drop_fraction=float("nan"))),
+                    self.r.check(f"{label}: scores unchanged (same sessions)",
+                                 not diff and len(lms) == N and resp.map.session_count == 3,
+                                 f"{len(diff)} of {len(lms)} differ, session_count {resp.map.session_count}")
+            for name, kw in [("drop_fraction 1.5", dict(mode=R.MODE_DROP_FRACTION, drop_fraction=1.5)),
+                             ("drop_fraction -0.1", dict(mode=R.MODE_DROP_FRACTION, drop_fraction=-0.1)),
+                             ("drop_fraction NaN", dict(mode=R.MODE_DROP_FRACTION, drop_fraction=float("nan"))),
                              ("mode 7", dict(mode=7))]:
                 resp = self.prune(refit=refit, **kw)
-                self.r.check(f"5 prune_map {name}{' refit' if refit else ''}: success false with a message",
-                             resp is not None and not resp.success and bool(resp.message),
-                             f"{resp.message!r}" if resp is not None else "no reply")
+                counts = (in_force.kept_count, in_force.landmark_count) if in_force else None
+                self.r.check(f"5 prune_map {name}{' refit' if refit else ''}: success false with a message, "
+                             "the counts of the selection in force",
+                             resp is not None and not resp.success and bool(resp.message)
+                             and (resp.kept_count, resp.landmark_count) == counts,
+                             f"{resp.message!r}, kept_count {resp.kept_count}, landmark_count {resp.landmark_count}; "
+                             f"in force {counts}" if resp is not None else "no reply")
+        # Sticky: the mode of a call stays in force for the calls (and refits) that follow.
+        chosen = self.prune_ok("5 sticky: keep_count 10", mode=R.MODE_KEEP_COUNT, keep_count=10)
+        for refit in (True, False):
+            label = f"5 sticky: mode unchanged{' with refit' if refit else ''}"
+            again = self.prune_ok(label, mode=R.MODE_UNCHANGED, refit=refit)
+            if chosen is not None and again is not None:
+                self.check_best(label, again.map, 10)
+                self.r.check(f"{label}: keep_count 10 still in force, the same decisions and kept_count",
+                             decisions(again.map) == decisions(chosen.map) and again.kept_count == chosen.kept_count,
+                             f"kept_count {again.kept_count} (after keep_count 10: {chosen.kept_count}); "
+                             f"{self.dec.counts(again.map.landmarks)}")
         # measurement: round trip of keep_count on this map
         rtts = []
         for _ in range(10):
             t = time.monotonic()
-            resp = self.prune(mode=2, keep_count=10)
+            resp = self.prune(mode=R.MODE_KEEP_COUNT, keep_count=10)
             rtts.append(time.monotonic() - t)
             if resp is None or not resp.success:
                 break
         info(f"MEASURE prune_map keep_count round trip from rclpy ({N} landmarks): median "
              f"{statistics.median(rtts) * 1000:.1f} ms over {len(rtts)} calls "
              f"(min {min(rtts) * 1000:.1f}, max {max(rtts) * 1000:.1f} ms)")
-        self.drop_subs(self.latched_subs)
+        # Back to the automatic selection without pins: later phases compare with replay's.
+        end = self.prune_ok("5 back to auto", mode=R.MODE_AUTO, clear_pins=True)
+        if end is not None and auto is not None:
+            self.r.check("5 back to auto: the decisions of the first auto call again",
+                         decisions(end.map) == decisions(auto.map) and end.kept_count == auto.kept_count,
+                         f"kept_count {end.kept_count}, first auto {auto.kept_count}")
+        self.check_selection_line("5 back to auto", self.state, "mode auto; 0 pinned kept, 0 pinned dropped")
+        self.release_latched()
 
     # 6
     def phase_parity(self):
@@ -1141,8 +1308,9 @@ class Interop:
         floats = ["score", "spanned_angle_deg", "track_length_m", "detection_area_m2",
                   "possible_spanned_angle_deg", "concentration_ratio", "distance_observed_m",
                   "empirical_probability"]
-        ints = ["detections", "sessions_observed", "sessions_exposed"]
-        diffs = {k: [] for k in floats + ints + ["x", "y", "cr_x_detections", "kept"]}
+        floats.append("persistence_probability")
+        ints = ["detections", "sessions_observed", "sessions_exposed", "sessions_since_observed"]
+        diffs = {k: [] for k in floats + ints + ["x", "y", "cr_x_detections", "kept", "decision"]}
         for i in sorted(set(rows) & set(node)):
             row, l = rows[i], node[i]
             for k in floats:
@@ -1158,10 +1326,12 @@ class Interop:
                     diffs[k].append((i, float(row[k]), b))
             if (row["kept"] == "true") != l.kept:
                 diffs["kept"].append((i, row["kept"], l.kept))
+            if row["decision"] != self.dec.names.get(l.decision):
+                diffs["decision"].append((i, row["decision"], self.dec.names.get(l.decision)))
         self.r.check(f"{label}: replay scores = node scores per id (1e-12 relative)", not diffs["score"],
                      f"{len(diffs['score'])} differ, e.g. (id, replay, node) {diffs['score'][:5]}")
         pred_bad = {k: v for k, v in diffs.items() if k != "score" and v}
-        self.r.check(f"{label}: predictors, labels, positions and kept equal", not pred_bad,
+        self.r.check(f"{label}: predictors, labels, positions, kept and decisions equal", not pred_bad,
                      "; ".join(f"{k}: {len(v)} differ, e.g. {v[:3]}" for k, v in pred_bad.items()))
 
     # 7
@@ -1258,27 +1428,31 @@ class Interop:
                     except Exception:
                         pass
             missing = [i for i, (_, r) in enumerate(res) if r is None]
-            self.burst_last = (futs[-1][0], served[1])
+            self.burst_last = (res[-1][1], served[1])
             return done, took, res, missing, served[0]
 
         for rnd in (1, 2):   # twice: a burst right after another one is the harder case
             done, took, res, missing, n_served = burst(deep_cli, 30.0)
             ok_n = sum(1 for _, r in res if r is not None and r.success)
+            # keep_count k: the best min(k, N) are kept_score (the coverage floor may keep more).
             right = sum(1 for k, r in res if r is not None and r.success
-                        and sum(l.kept for l in r.map.landmarks) == min(k, N))
+                        and sum(l.decision == self.dec.KEPT_SCORE for l in r.map.landmarks) == min(k, N)
+                        and r.kept_count == sum(l.kept for l in r.map.landmarks))
             self.r.check(f"7 abuse: burst {rnd}: 100 concurrent prune_map calls all answered with success",
                          done and ok_n == 100,
                          f"{ok_n}/100 success, {len(missing)} unanswered (request #s {missing[:40]}), "
                          f"{took:.1f} s; {n_served} ~/pruned_map publications (coalesced)")
-            self.r.check(f"7 abuse: burst {rnd}: each reply keeps min(keep_count, N)", right == ok_n,
-                         f"{right}/{ok_n} right")
+            self.r.check(f"7 abuse: burst {rnd}: each reply has min(keep_count, N) kept_score and kept_count "
+                         "its kept", right == ok_n, f"{right}/{ok_n} right")
             # Publications coalesce (only the newest waiting one is sent), so fewer than 100
             # come; the last one must be the last request's selection.
-            k_last, last = self.burst_last
+            r_last, last = self.burst_last
+            want_last = r_last.kept_count if r_last is not None else None
             self.r.check(f"7 abuse: burst {rnd}: the ~/pruned_map left latched is the last request's selection",
-                         1 <= n_served <= 100 and last is not None and len(last.landmarks) == min(k_last, N),
+                         1 <= n_served <= 100 and last is not None and len(last.landmarks) == want_last,
                          f"{n_served} publications during the burst; the last has "
-                         f"{len(last.landmarks) if last is not None else None} landmarks, want {min(k_last, N)}")
+                         f"{len(last.landmarks) if last is not None else None} landmarks, the last reply's "
+                         f"kept_count {want_last}")
             self.r.check(f"7 abuse: burst {rnd}: node still up", self.node_alive(), f"rc {self.node_proc.poll()}")
         done, took, res, missing, n_served = burst(self.prune_cli, 20.0)
         info(f"the same burst with rclpy's default service QoS (KEEP_LAST 10): {100 - len(missing)}/100 answered "
