@@ -884,7 +884,8 @@ class Interop:
             phases = [("1 start", self.phase_start), ("2 graph", self.phase_graph),
                       ("2b parameters", self.phase_parameters),
                       ("3 drives", self.phase_drives), ("4 late joiner", self.phase_latched),
-                      ("5 prune_map", self.phase_prune), ("6 parity", self.phase_parity),
+                      ("5 prune_map", self.phase_prune), ("5b pins", self.phase_pins),
+                      ("5c save_map", self.phase_save_map), ("6 parity", self.phase_parity),
                       ("7 abuse", self.phase_abuse), ("8 sigint", self.phase_sigint),
                       ("measure load", self.phase_load), ("measure large maps", self.phase_large),
                       ("9 bag play", self.phase_bag_play), ("9b slow node", self.phase_slow_node)]
@@ -1260,6 +1261,188 @@ class Interop:
                          f"kept_count {end.kept_count}, first auto {auto.kept_count}")
         self.check_selection_line("5 back to auto", self.state, "mode auto; 0 pinned kept, 0 pinned dropped")
         self.release_latched()
+
+    # 5b: operator pins, refused changes, the pins across mode changes and refits
+    def phase_pins(self):
+        from map_scorer_msgs.srv import PruneMap
+
+        R, dec = PruneMap.Request, self.dec
+        if not self.node_alive():
+            self.r.check("5b pins: node running", False)
+            return
+        self.ensure_latched()
+        base = self.prune_ok("5b auto without pins (the baseline)", mode=R.MODE_AUTO, clear_pins=True)
+        if base is None:
+            return
+        base_dec = decisions(base.map)
+        order = ranked(base.map.landmarks)
+        hi = order[0]
+        lo = next((i for i in reversed(order) if base_dec[i] == dec.DROPPED_SCORE), order[-1])
+        mid = order[len(order) // 2]
+        info(f"5b pins: keep {lo} (ranked last of the auto discards, {dec.names[base_dec[lo]]}), "
+             f"drop {hi} (ranked first, {dec.names[base_dec[hi]]})")
+
+        r1 = self.prune_ok("5b keep_ids + drop_ids, mode unchanged", mode=R.MODE_UNCHANGED,
+                           keep_ids=[lo], drop_ids=[hi])
+        if r1 is not None:
+            d = decisions(r1.map)
+            moved = [i for i in d if i not in (lo, hi) and (d[i] == dec.KEPT_SCORE) != (base_dec[i] == dec.KEPT_SCORE)]
+            self.r.check("5b pins: the pinned are kept_operator and dropped_operator, auto (still in force) decides "
+                         "kept_score for the rest", d[lo] == dec.KEPT_OPERATOR and d[hi] == dec.DROPPED_OPERATOR
+                         and not moved and rel_equal(r1.map.threshold, base.map.threshold),
+                         f"{lo}: {dec.names[d[lo]]}, {hi}: {dec.names[d[hi]]}; kept_score changed for {moved[:8]}; "
+                         f"threshold {r1.map.threshold} (auto {base.map.threshold})")
+            self.check_operator_markers("5b pins", r1, lo)
+            self.check_selection_line("5b pins", self.state, "mode auto; 1 pinned kept, 1 pinned dropped")
+        r2 = self.prune_ok("5b keep_count 20, no ids", mode=R.MODE_KEEP_COUNT, keep_count=20)
+        if r2 is not None:
+            self.check_best("5b keep_count 20: the pins stay", r2.map, 20, keep={lo}, drop={hi})
+        r3 = self.prune_ok("5b refit, mode unchanged", mode=R.MODE_UNCHANGED, refit=True)
+        if r2 is None or r3 is None:
+            return
+        self.r.check("5b refit: the mode and pins in force are re-applied (same decisions)",
+                     decisions(r3.map) == decisions(r2.map), f"{dec.counts(r3.map.landmarks)}")
+        in_force = r3
+        for name, kw, says in [
+                ("an unknown id", dict(mode=R.MODE_DROP_FRACTION, drop_fraction=0.5, clear_pins=True,
+                                       keep_ids=[UNKNOWN_ID]), UNKNOWN_ID),
+                ("an id in both lists", dict(mode=R.MODE_AUTO, clear_pins=True, keep_ids=[mid], drop_ids=[mid]), mid)]:
+            in_force = self.check_refused(f"5b refused ({name})", kw, str(says), in_force, self.state) or in_force
+        r6 = self.prune_ok("5b drop_ids of a kept pin, mode unchanged", mode=R.MODE_UNCHANGED, drop_ids=[lo])
+        if r6 is not None:
+            self.check_best("5b the pin moved to drop_ids", r6.map, 20, drop={lo, hi})
+            self.check_selection_line("5b the pin moved", self.state, "mode keep_count 20; 0 pinned kept, 2 pinned dropped")
+        r7 = self.prune_ok("5b clear_pins, then keep_ids", mode=R.MODE_UNCHANGED, clear_pins=True, keep_ids=[hi])
+        if r7 is not None:
+            self.check_best("5b clear_pins then keep_ids: only this call's pin", r7.map, 20, keep={hi})
+            self.check_selection_line("5b clear_pins", self.state, "mode keep_count 20; 1 pinned kept, 0 pinned dropped")
+        end = self.prune_ok("5b back to auto without pins", mode=R.MODE_AUTO, clear_pins=True)
+        if end is not None:
+            self.r.check("5b back to auto without pins: the baseline's decisions again",
+                         decisions(end.map) == base_dec, f"{dec.counts(end.map.landmarks)}")
+        self.check_selection_line("5b back to auto", self.state, "mode auto; 0 pinned kept, 0 pinned dropped")
+        self.release_latched()
+
+    def check_refused(self, label: str, kw: dict, says: str, in_force, state: Path):
+        """A prune_map call that must be refused and change nothing: success false with a message
+        naming `says`, the counts of the selection in force, selection.json as before; the next
+        call (mode unchanged) has the decisions in force, and no map was published in between.
+        Returns that next reply."""
+        from map_scorer_msgs.srv import PruneMap
+
+        line = self.selection_line(state)
+        resp = self.prune(**kw)
+        self.r.check(f"{label}: success false, the message names {says}, the counts of the selection in force",
+                     resp is not None and not resp.success and says in resp.message
+                     and (resp.kept_count, resp.landmark_count) == (in_force.kept_count, in_force.landmark_count),
+                     f"{resp.message!r}, kept_count {resp.kept_count}, landmark_count {resp.landmark_count}"
+                     if resp is not None else "no reply")
+        after = self.prune_ok(f"{label}: then mode unchanged", mode=PruneMap.Request.MODE_UNCHANGED)
+        if after is None:
+            return None
+        since = {stamp_of(m) for m in self.latched["scored"] if stamp_of(m) > stamp_of(in_force.map)}
+        now = self.selection_line(state)
+        self.r.check(f"{label}: nothing changed (decisions, selection.json; no map published by the refused call)",
+                     decisions(after.map) == decisions(in_force.map) and now == line
+                     and since == {stamp_of(after.map)},
+                     f"{self.dec.counts(after.map.landmarks)}; state inspect {now!r} (before {line!r}); "
+                     f"{len(since)} map stamps since the selection in force")
+        return after
+
+    def check_operator_markers(self, label: str, resp, kept_pin: int) -> bool:
+        """~/markers of the reply's stamp: the operator-kept landmark in its own sphere list."""
+        stamp = stamp_of(resp.map)
+        lms = resp.map.landmarks
+
+        def spheres():
+            return [m for a in self.latched["markers"] if stamp_of(a) == stamp for m in a.markers if m.type == 7]
+        self.spin_until(lambda: sum(len(m.points) for m in spheres()) >= len(lms), 15.0)
+        operator = [(p.x, p.y) for m in spheres() if m.ns.startswith("kept_operator_") for p in m.points]
+        pin = next(l for l in lms if l.id == kept_pin)
+        return self.r.check(f"{label}: ~/markers show the operator-kept landmark apart (ns kept_operator_*)",
+                            operator == [(pin.position.x, pin.position.y)],
+                            f"kept_operator points {operator}, pinned at {(pin.position.x, pin.position.y)}; "
+                            f"namespaces {sorted({m.ns for m in spheres()})}")
+
+    # 5c: ~/save_map on the node's selection (the default format: csv)
+    def phase_save_map(self):
+        from map_scorer_msgs.srv import PruneMap
+
+        R = PruneMap.Request
+        if not self.node_alive():
+            self.r.check("5c save_map: node running", False)
+            return
+        self.ensure_latched()
+        root = self.work / "save_5c"
+        if root.exists():
+            import shutil
+
+            shutil.rmtree(root)
+        chosen = self.prune_ok("5c keep_count 40", mode=R.MODE_KEEP_COUNT, keep_count=40)
+        if chosen is None:
+            return
+        lo = ranked(chosen.map.landmarks)[-1]
+        pinned = self.prune_ok("5c keep_ids (the last-ranked)", mode=R.MODE_UNCHANGED, keep_ids=[lo])
+        if pinned is None:
+            return
+        out = root / "missing" / "dir"
+        self.check_saved("5c save_map into a missing directory", out, pinned, must_hold=lo)
+        rel = f"save_5c_relative_{os.getpid()}"
+        resp = self.save_map(rel)
+        self.r.check("5c save_map with a relative path: success false, the message says absolute, nothing created",
+                     resp is not None and not resp.success and "absolute" in resp.message and not resp.files
+                     and not Path(rel).exists(), f"{resp.message!r}, files {list(resp.files)}" if resp else "no reply")
+        a_file = root / "a_file"
+        a_file.write_text("not a directory\n")
+        resp = self.save_map(str(a_file / "sub"))
+        self.r.check("5c save_map under a regular file: success false with the path and the reason",
+                     resp is not None and not resp.success and str(a_file) in resp.message and not resp.files
+                     and a_file.read_text() == "not a directory\n",
+                     f"{resp.message!r}, files {list(resp.files)}" if resp else "no reply")
+        blocked = root / "blocked"
+        (blocked / "pruned_map.csv").mkdir(parents=True)
+        resp = self.save_map(str(blocked))
+        self.r.check("5c save_map where pruned_map.csv is a directory: success false, naming it",
+                     resp is not None and not resp.success and "pruned_map.csv" in resp.message and not resp.files,
+                     f"{resp.message!r}" if resp else "no reply")
+        end = self.prune_ok("5c back to auto without pins", mode=R.MODE_AUTO, clear_pins=True)
+        if end is not None:
+            self.check_saved("5c save_map again into the same directory (the new selection replaces the file)", out, end)
+        self.check_selection_line("5c back to auto", self.state, "mode auto; 0 pinned kept, 0 pinned dropped")
+        self.release_latched()
+
+    def check_saved(self, label: str, out: Path, selection, must_hold: int | None = None) -> None:
+        """save_map into `out`: success, exactly pruned_map.csv listed (absolute) and there (no
+        temporary files), its rows the kept landmarks of the selection's latched ~/scored_map with
+        their positions and classes."""
+        t = time.monotonic()
+        resp = self.save_map(str(out))
+        took = time.monotonic() - t
+        want = [str(out / "pruned_map.csv")]
+        if not self.r.check(f"{label}: success, pruned_map.csv listed and the only file there",
+                            resp is not None and resp.success and list(resp.files) == want
+                            and sorted(p.name for p in out.iterdir()) == ["pruned_map.csv"],
+                            f"{resp.message!r}, files {list(resp.files)} ({took:.2f} s); in the directory "
+                            f"{sorted(p.name for p in out.iterdir()) if out.is_dir() else None}" if resp else "no reply"):
+            return
+        scored, _ = self.latched_at(stamp_of(selection.map))
+        self.check_csv(label, out / "pruned_map.csv", scored, must_hold)
+
+    def check_csv(self, label: str, path: Path, scored, must_hold: int | None = None) -> bool:
+        """pruned_map.csv (the prior-map CSV format): the kept landmarks of `scored`, positions and
+        classes as scored."""
+        names = {CLASS_POLE: "pole", CLASS_CORNER: "corner"}
+        rows = {int(r["id"]): r for r in csv.DictReader(open(path))}
+        kept = {l.id: l for l in scored.landmarks if l.kept} if scored is not None else {}
+        bad = [i for i, r in rows.items() if i in kept and (
+            (float(r["x"]), float(r["y"]), float(r["z"])) != (kept[i].position.x, kept[i].position.y, kept[i].position.z)
+            or r["class"] != names.get(kept[i].landmark_class))]
+        return self.r.check(f"{label}: pruned_map.csv ids = the kept ids of the latched map, positions and classes as "
+                            "scored" + (f", the pinned {must_hold} included" if must_hold else ""),
+                            scored is not None and sorted(rows) == sorted(kept) and not bad
+                            and (must_hold is None or must_hold in rows),
+                            f"{len(rows)} rows, {len(kept)} kept; only in the file {sorted(set(rows) - set(kept))[:8]}, "
+                            f"only kept {sorted(set(kept) - set(rows))[:8]}; rows unlike the map {bad[:8]}")
 
     # 6
     def phase_parity(self):
