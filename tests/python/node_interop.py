@@ -83,6 +83,8 @@ EXPECTED_SERVICES = {
 }
 END_RE = re.compile(r"\((\d+) poses, (\d+) matches used\); (\d+) sessions in all, (\d+) landmarks kept")
 MAX_DROP_FRACTION = 0.5                        # the node's default (the suite never sets it)
+ORIGIN_LAT, ORIGIN_LON = 48.137154, 11.576124  # the map frame's origin for the GeoJSON phase
+WGS84_A, WGS84_E2 = 6_378_137.0, 6.69437999014e-3
 
 
 # --------------------------------------------------------------------------- isolation
@@ -741,6 +743,55 @@ class Interop:
         self.prune_cli = self.n.create_client(PruneMap, "/map_scorer/prune_map")
         self.save_cli = self.n.create_client(SaveMap, "/map_scorer/save_map")
 
+    def ensure_clients(self):
+        if not hasattr(self, "prune_cli"):
+            self.make_clients()
+
+    def use_inputs(self, tag: str) -> list[str]:
+        """Our pose and matches publishers (self.pp, self.ps) on input topics of their own
+        (/TAG/localisation/pose, ...), replacing the previous ones; self.map_topic is the prior
+        map's (send_prior_map). Returns the node's remap arguments. Each node start of the late
+        phases gets its own topics: a stopped node's readers linger in discovery (the known
+        rustdds defect of phase 8), and a reliable writer still matched to them delays what
+        reaches the next node (as in phase 9)."""
+        from geometry_msgs.msg import PoseWithCovarianceStamped
+        from map_scorer_msgs.msg import MatchedLandmarks
+
+        for name in ("pp", "ps", "pm"):
+            if getattr(self, name, None) is not None:
+                self.n.destroy_publisher(getattr(self, name))
+                setattr(self, name, None)
+        topics = {t: f"/{tag}{t}" for t in (TOPIC_POSE, TOPIC_MATCHES, TOPIC_MAP)}
+        self.pp = self.n.create_publisher(PoseWithCovarianceStamped, topics[TOPIC_POSE], self.qos_input)
+        self.ps = self.n.create_publisher(MatchedLandmarks, topics[TOPIC_MATCHES], self.qos_input)
+        self.map_topic = topics[TOPIC_MAP]
+        return [a for t, to in topics.items() for a in ("-r", f"{t}:={to}")]
+
+    def fresh_state(self, name: str) -> Path:
+        state = self.work / name
+        if state.exists():
+            import shutil
+
+            shutil.rmtree(state)
+        return state
+
+    def drive_session(self, label: str, drive: dict):
+        """Publishes one drive and ends its session: the end_session reply when every pose and
+        match was taken and used, else None (after a FAIL)."""
+        msgs = self.ros_messages(drive)
+        took = self.publish(msgs, self.args.rate)
+        acked = self.wait_acked()
+        intake = self.wait_intake(timeout=120.0)
+        reply = self.end_session()
+        mm = END_RE.search(reply.message) if reply is not None else None
+        got = (int(mm.group(1)), int(mm.group(2))) if mm else None
+        want = (len(drive["poses"]), match_count(drive))
+        ok = self.r.check(f"{label}: every message taken, end_session success with every pose and match used",
+                          acked and intake and reply is not None and reply.success and got == want,
+                          f"{len(msgs)} messages in {took:.2f} s, acked {acked}, intake {intake}; want (poses, "
+                          f"matches) {want}; reply {reply.message if reply else None!r}")
+        return reply if ok else None
+
     def selection_line(self, state: Path) -> str | None:
         """What `map_scorer state inspect` says is the selection in force (from selection.json)."""
         r = subprocess.run([self.bin, "state", "inspect", str(state)], capture_output=True, text=True, timeout=60)
@@ -770,6 +821,13 @@ class Interop:
             return whole_map([m for m in self.latched[kind] if stamp_of(m) == stamp])
         self.spin_until(lambda: at("scored") is not None and at("pruned") is not None, timeout)
         return at("scored"), at("pruned")
+
+    def newest_scored(self, samples: list, pred, timeout: float = 30.0):
+        """The newest whole ScoredMap among `samples` that satisfies pred, waiting for one."""
+        def find():
+            return next((m for m in reversed(all_whole_maps(samples)) if pred(m)), None)
+        self.spin_until(lambda: find() is not None, timeout)
+        return find()
 
     def prune_ok(self, label: str, **kw):
         """A prune_map call that must succeed. Checks its counts (kept_count, landmark_count), that
@@ -888,7 +946,10 @@ class Interop:
                       ("5c save_map", self.phase_save_map), ("6 parity", self.phase_parity),
                       ("7 abuse", self.phase_abuse), ("8 sigint", self.phase_sigint),
                       ("measure load", self.phase_load), ("measure large maps", self.phase_large),
-                      ("9 bag play", self.phase_bag_play), ("9b slow node", self.phase_slow_node)]
+                      ("9 bag play", self.phase_bag_play), ("9b slow node", self.phase_slow_node),
+                      ("10 sticky restart", self.phase_sticky_restart),
+                      ("11 save_map formats", self.phase_save_formats),
+                      ("12 localiser map", self.phase_localiser_map)]
             # --repeat N: the timing-sensitive bag play N more times (a flakiness check).
             phases += [(f"9 bag play #{k}", lambda k=k: self.bag_play(f"9#{k} bag play"))
                        for k in range(2, self.args.repeat + 1)]
@@ -974,7 +1035,7 @@ class Interop:
             self.r.check(f"2 graph: {t} published by /map_scorer (reliable, {want_dur.name.lower()})", ok,
                          f"publishers {desc}")
 
-    def send_prior_map(self, lms: list[dict], name: str, parts: int = 1) -> bool:
+    def send_prior_map(self, lms: list[dict], name: str, parts: int = 1, topic: str = TOPIC_MAP) -> bool:
         """Latched prior map (in `parts` messages of one stamp when parts > 1); republished 0.5 s
         after the node's subscription matched (an early latched sample can be lost right after
         discovery); waits for /diagnostics to count it."""
@@ -985,7 +1046,7 @@ class Interop:
         qos = self.qos_latched if parts == 1 else QoSProfile(
             depth=parts, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
             durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self.pm = self.n.create_publisher(LandmarkMap, TOPIC_MAP, qos)
+        self.pm = self.n.create_publisher(LandmarkMap, topic, qos)
         if parts == 1:
             msgs = [self.map_msg(lms, self.map_stamp)]
         else:
@@ -1001,8 +1062,11 @@ class Interop:
         self.spin_for(0.5)
         for m in msgs:
             self.pm.publish(m)
+        # poses_in: the /diagnostics of this node, not the last of a node stopped just before
+        # (it can still be in our queue after start_node reset self.diag).
         got = self.spin_until(lambda: self.diag.get("landmarks") == str(len(lms))
-                              and int(self.diag.get("prior_maps_in", "0")) >= 1, 20.0)
+                              and int(self.diag.get("prior_maps_in", "0")) >= 1
+                              and self.diag.get("poses_in") == str(self.poses_sent), 20.0)
         return self.r.check(f"{name}: node matched our publishers and took the prior map ({len(lms)} landmarks"
                             + (f" in {parts} parts)" if parts > 1 else ")"),
                             matched and got, f"matched {matched}; diagnostics {self.diag}")
@@ -1878,6 +1942,255 @@ class Interop:
         for p in (clock, pmap, ppose, pscan):
             self.n.destroy_publisher(p)
         self.stop_node(label)
+
+    # 10: the selection in force is re-applied at a session end and survives a restart (its
+    # own state; fresh input topics per node start, as in phase 9)
+    def phase_sticky_restart(self):
+        from map_scorer_msgs.msg import ScoredMap
+        from map_scorer_msgs.srv import PruneMap
+
+        R, K = PruneMap.Request, 30
+        if self.node_proc is not None:
+            self.stop_node("10: previous node")
+        self.ensure_clients()
+        state = self.fresh_state("state_10")
+        self.start_node(state, self.use_inputs("sticky_a"))
+        if not self.send_prior_map(self.sc["landmarks"], "10 sticky restart", topic=self.map_topic):
+            return
+        drives = [make_drive(self.sc, d, 1000) for d in range(3)]
+        if any(self.drive_session(f"10 drive {d}", drives[d]) is None for d in (0, 1)):
+            return
+        self.ensure_latched()
+        now = self.prune_ok("10 mode unchanged (the map to pin from)", mode=R.MODE_UNCHANGED)
+        if now is None:
+            return
+        order = ranked(now.map.landmarks)
+        keep, drop = {order[-1]}, {order[0]}
+        sel = self.prune_ok(f"10 keep_count {K}, keep_ids {sorted(keep)}, drop_ids {sorted(drop)}",
+                            mode=R.MODE_KEEP_COUNT, keep_count=K, keep_ids=sorted(keep), drop_ids=sorted(drop))
+        if sel is None:
+            return
+        self.check_best(f"10 keep_count {K} with pins", sel.map, K, keep, drop)
+        reply = self.drive_session("10 drive 2 with the selection in force", drives[2])
+        ended = self.newest_scored(self.latched["scored"], lambda m: m.session_count == 3)
+        if reply is None or not self.r.check("10 session end: ~/scored_map republished with 3 sessions",
+                                             ended is not None):
+            return
+        self.check_best("10 session end: the selection in force re-applied to the new scores", ended, K, keep, drop)
+        mm = END_RE.search(reply.message)
+        n_kept = sum(l.kept for l in ended.landmarks)
+        self.r.check("10 session end: end_session's landmarks kept = the latched map's kept",
+                     mm is not None and int(mm.group(4)) == n_kept, f"{reply.message!r}; latched kept {n_kept}")
+        self.release_latched()
+        self.stop_node("10 first node")
+        # A late joiner made before the restart: the first map it gets is the restarted node's first.
+        got: list = []
+        sub = self.n.create_subscription(ScoredMap, "/map_scorer/scored_map", got.append, self.qos_latched_in)
+        t = time.monotonic()
+        self.start_node(state, self.use_inputs("sticky_b"))
+        first = all_whole_maps(got)[0] if self.newest_scored(got, lambda m: True) is not None else None
+        info(f"MEASURE first ~/scored_map {time.monotonic() - t:.2f} s after the restart was started")
+        scores_same = first is not None and all(
+            rel_equal(a.score, b.score) for a, b in zip(sorted(first.landmarks, key=lambda l: l.id),
+                                                        sorted(ended.landmarks, key=lambda l: l.id)))
+        if self.r.check("10 restart: the first ~/scored_map has the decisions and scores from before the stop",
+                        first is not None and first.session_count == 3 and decisions(first) == decisions(ended)
+                        and scores_same,
+                        f"session_count {first.session_count}, {self.dec.counts(first.landmarks)}; scores equal "
+                        f"{scores_same}" if first is not None else f"no whole map ({len(got)} samples)"):
+            self.check_best("10 restart: the first map", first, K, keep, drop)
+        self.check_selection_line("10 restart", state, f"mode keep_count {K}; 1 pinned kept, 1 pinned dropped")
+        self.ensure_latched()
+        again = self.prune_ok("10 restart: mode unchanged", mode=R.MODE_UNCHANGED)
+        if again is not None and first is not None:
+            self.r.check("10 restart: prune_map serves the stored selection (same decisions)",
+                         decisions(again.map) == decisions(first), f"{self.dec.counts(again.map.landmarks)}")
+        self.release_latched()
+        self.n.destroy_subscription(sub)
+        self.stop_node("10 restarted node")
+
+    # 11: ~/save_map's GeoJSON, which needs map_origin_lat/lon (node starts with parameters)
+    def phase_save_formats(self):
+        from map_scorer_msgs.msg import ScoredMap
+
+        if self.node_proc is not None:
+            self.stop_node("11: previous node")
+        self.ensure_clients()
+        state = self.fresh_state("state_11")
+        out = self.work / "save_11"
+        if out.exists():
+            import shutil
+
+            shutil.rmtree(out)
+        formats = ["-p", "save_map_formats:=csv,geojson"]
+        self.start_node(state, self.use_inputs("geo_a") + formats)
+        if not self.send_prior_map(self.sc["landmarks"], "11 save_map formats", topic=self.map_topic):
+            return
+        if any(self.drive_session(f"11 drive {d}", make_drive(self.sc, d, 800)) is None for d in (0, 1)):
+            return
+        resp = self.save_map(str(out / "no_origin"))
+        self.r.check("11 geojson without map_origin_lat/lon: success false, the message names the origin "
+                     "parameters, nothing written", resp is not None and not resp.success
+                     and "map_origin_lat" in resp.message and "map_origin_lon" in resp.message and not resp.files
+                     and not list((out / "no_origin").glob("*")),
+                     f"{resp.message!r}, files {list(resp.files)}" if resp else "no reply")
+        self.stop_node("11 node without an origin")
+        got: list = []
+        sub = self.n.create_subscription(ScoredMap, "/map_scorer/scored_map", got.append, self.qos_latched_in)
+        self.start_node(state, self.use_inputs("geo_b") + formats
+                        + ["-p", f"map_origin_lat:={ORIGIN_LAT}", "-p", f"map_origin_lon:={ORIGIN_LON}"])
+        scored = self.newest_scored(got, lambda m: m.session_count == 2)
+        if not self.r.check("11 restarted with an origin: ~/scored_map of the 2 sessions", scored is not None,
+                            f"{len(got)} samples"):
+            return
+        where = out / "with_origin"
+        resp = self.save_map(str(where))
+        names = ["pruned_map.csv", "pruned_map.geojson", "scored_map.geojson"]
+        if not self.r.check("11 save_map with an origin: success, pruned_map.csv, pruned_map.geojson and "
+                            "scored_map.geojson listed and written",
+                            resp is not None and resp.success and sorted(resp.files) == [str(where / n) for n in names]
+                            and sorted(p.name for p in where.iterdir()) == names,
+                            f"{resp.message!r}, files {list(resp.files)}" if resp else "no reply"):
+            return
+        self.check_csv("11 save_map with an origin", where / "pruned_map.csv", scored)
+        self.check_geojson("11 pruned_map.geojson", where / "pruned_map.geojson",
+                           [l for l in scored.landmarks if l.kept])
+        self.check_geojson("11 scored_map.geojson", where / "scored_map.geojson", scored.landmarks)
+        self.n.destroy_subscription(sub)
+        self.stop_node("11 node with an origin")
+
+    def check_geojson(self, label: str, path: Path, landmarks) -> None:
+        """An RFC 7946 FeatureCollection with one Point per landmark, [lon, lat] at the landmark's
+        east-north-up position from the origin (to 0.5 m: local radii of curvature, exact enough
+        for a 1 km map), properties id, class, score, kept, decision as scored."""
+        try:
+            doc = json.loads(path.read_text())
+            features = doc["features"]
+        except Exception as e:
+            self.r.check(f"{label}: parses as JSON with features", False, f"{type(e).__name__}: {e}")
+            return
+        by_id = {l.id: l for l in landmarks}
+        ids = [f.get("properties", {}).get("id") for f in features]
+        self.r.check(f"{label}: a FeatureCollection of Points, one feature per landmark",
+                     doc.get("type") == "FeatureCollection" and sorted(ids) == sorted(by_id)
+                     and all(f.get("type") == "Feature" and f["geometry"]["type"] == "Point" for f in features),
+                     f"type {doc.get('type')}, {len(features)} features for {len(by_id)} landmarks")
+        lat0 = math.radians(ORIGIN_LAT)
+        w = 1.0 - WGS84_E2 * math.sin(lat0) ** 2
+        north_m = WGS84_A * (1.0 - WGS84_E2) / w ** 1.5      # metres per radian of latitude
+        east_m = WGS84_A / math.sqrt(w) * math.cos(lat0)       # metres per radian of longitude
+        classes = {CLASS_POLE: "pole", CLASS_CORNER: "corner"}
+        worst, bad = 0.0, []
+        for f in features:
+            props, l = f["properties"], by_id.get(f["properties"].get("id"))
+            if l is None:
+                continue
+            lon, lat = f["geometry"]["coordinates"]
+            e = math.radians(lon - ORIGIN_LON) * east_m
+            n = math.radians(lat - ORIGIN_LAT) * north_m
+            worst = max(worst, math.hypot(e - l.position.x, n - l.position.y))
+            score = props.get("score")
+            want = {"class": classes.get(l.landmark_class), "kept": l.kept, "decision": self.dec.names[l.decision]}
+            if {k: props.get(k) for k in want} != want or not (
+                    rel_equal(score, l.score) if score is not None else not math.isfinite(l.score)):
+                bad.append((l.id, props))
+        self.r.check(f"{label}: coordinates [lon, lat] within 0.5 m of the map-frame positions", worst < 0.5,
+                     f"worst {worst:.3f} m")
+        self.r.check(f"{label}: properties class, score, kept, decision as in ~/scored_map", not bad, f"{bad[:3]}")
+
+    # 12: localiser_map_topic: a landmark outside the localiser's map gets no exposure while that
+    # map is in force (the same drives into a node without the parameter are the control)
+    def phase_localiser_map(self):
+        if self.node_proc is not None:
+            self.stop_node("12: previous node")
+        self.ensure_clients()
+        lms = self.sc["landmarks"]
+        left_out = {l["id"] for k, l in enumerate(lms) if k % 4 == 1}
+        loaded = [l for l in lms if l["id"] not in left_out]
+        # The localiser matches only what it has loaded: both runs get the drives without them.
+        drives = [{"poses": d["poses"], "scans": [[st, [m for m in ms if m[0] not in left_out]] for st, ms in d["scans"]]}
+                  for d in self.drives]
+        info(f"12 localiser map: {len(loaded)} of {len(lms)} landmarks loaded; {len(left_out)} left out, "
+             f"their matches taken out of the {len(drives)} drives for both runs")
+        control = self.localiser_run("12 control (no localiser_map_topic)", "loc_ctl", drives, None)
+        treated = self.localiser_run("12 localiser_map_topic", "loc_trt", drives, loaded)
+        if control is None or treated is None:
+            return
+        fields = ["detections", "sessions_observed", "sessions_exposed", "spanned_angle_deg", "track_length_m",
+                  "detection_area_m2", "possible_spanned_angle_deg", "concentration_ratio", "distance_observed_m",
+                  "empirical_probability"]
+
+        def differ(a, b, ids):
+            """(id, field, a, b) where the maps a and b differ on the landmarks ids."""
+            la, lb = {l.id: l for l in a.landmarks}, {l.id: l for l in b.landmarks}
+            return [(i, k, getattr(la[i], k), getattr(lb[i], k)) for i in sorted(ids) for k in fields
+                    if not rel_equal(float(getattr(la[i], k)), float(getattr(lb[i], k)))]
+
+        after1 = {l.id: l.sessions_exposed for l in control[0].landmarks}
+        after3 = {l.id: l.sessions_exposed for l in control[-1].landmarks}
+        exposed = {i: (after1.get(i), after3.get(i)) for i in left_out}
+        self.r.check("12 control: every left-out landmark exposed in all 3 sessions (missed: never matched)",
+                     all(v == (1, 3) for v in exposed.values()),
+                     f"(after session 1, after 3) per id: {sorted(exposed.items())[:8]}")
+        d0 = differ(treated[0], control[0], {l["id"] for l in lms})
+        self.r.check("12 session 1, before any localiser map: the whole reference map exposed, as in the control",
+                     not d0, f"{len(d0)} differences, e.g. (id, field, with, control) {d0[:4]}")
+        dout = differ(treated[-1], control[0], left_out)
+        self.r.check("12 left-out landmarks: no exposure while the localiser map is in force (sessions 2-3): "
+                     "sessions_exposed and every predictor as after session 1",
+                     not dout, f"{len(dout)} differences, e.g. (id, field, with, control after 1) {dout[:4]}")
+        din = differ(treated[-1], control[-1], {l["id"] for l in loaded})
+        self.r.check("12 loaded landmarks: exposure, labels and predictors as in the control", not din,
+                     f"{len(din)} differences, e.g. (id, field, with, control) {din[:4]}")
+
+    def localiser_run(self, label: str, tag: str, drives: list[dict], localiser_map: list[dict] | None):
+        """The drives, each ended with end_session, into a node on a fresh state; with
+        localiser_map, the node reads localiser_map_topic and gets that map (transient_local)
+        after the first session. The whole ~/scored_map after each session, or None."""
+        from map_scorer_msgs.msg import LandmarkMap, ScoredMap
+
+        loc_topic = f"/{tag}/localiser/map"
+        extra = ["-p", f"localiser_map_topic:={loc_topic}"] if localiser_map is not None else []
+        self.start_node(self.fresh_state(f"state_{tag}"), self.use_inputs(tag) + extra)
+        if not self.send_prior_map(self.sc["landmarks"], label, topic=self.map_topic):
+            return None
+        got: list = []
+        sub = self.n.create_subscription(ScoredMap, "/map_scorer/scored_map", got.append, self.qos_latched_in)
+        loc_pub = None
+        maps = []
+        for d, drive in enumerate(drives):
+            if d == 1 and localiser_map is not None:
+                loc_pub = self.n.create_publisher(LandmarkMap, loc_topic, self.qos_latched)
+                msg = self.map_msg(localiser_map, self.map_stamp)
+                loc_pub.publish(msg)
+
+                def taken():
+                    return int(self.diag.get("localiser_maps_in", "0")) >= 1
+                took = self.spin_until(taken, 5.0)
+                if not took:  # a latched sample can be lost right after discovery (see send_prior_map)
+                    info(f"{label}: the localiser map not taken within 5 s: published again")
+                    loc_pub.publish(msg)
+                    took = self.spin_until(taken, 15.0)
+                self.r.check(f"{label}: /diagnostics: the localiser map taken, {len(localiser_map)} landmarks",
+                             took and self.diag.get("localiser_map_landmarks") == str(len(localiser_map)),
+                             f"diagnostics localiser_*: {[(k, v) for k, v in self.diag.items() if 'localiser' in k]}")
+            if self.drive_session(f"{label}: drive {d}", drive) is None:
+                break
+            m = self.newest_scored(got, lambda m, n=d + 1: m.session_count == n)
+            if not self.r.check(f"{label}: ~/scored_map after session {d + 1}", m is not None, f"{len(got)} samples"):
+                break
+            maps.append(m)
+        if localiser_map is not None and len(maps) == len(drives):
+            n0 = self.diag_count
+            self.spin_until(lambda: self.diag_count > n0, 5.0)
+            self.r.check(f"{label}: /diagnostics sessions_without_localiser_map 1 (the first)",
+                         self.diag.get("sessions_without_localiser_map") == "1",
+                         f"{self.diag.get('sessions_without_localiser_map')}")
+        self.n.destroy_subscription(sub)
+        if loc_pub is not None:
+            self.n.destroy_publisher(loc_pub)
+        self.stop_node(label)
+        return maps if len(maps) == len(drives) else None
 
     # measurement: large maps reach rclpy (default Fast DDS settings) in parts
     def phase_large(self):
