@@ -12,7 +12,9 @@ state dir, its own ROS_DOMAIN_ID) and plays a localiser: a deterministic scenari
 landmarks along a winding road, a quarter of them transient (matched in drive 0 only), three
 drives of 2000 poses (20 Hz stamp time) and 1000 scans (10 Hz), published reliable at a few
 thousand messages per second, drive by drive, each ended with ~/end_session. Then it checks
-the latched outputs (late joiner), prune_map in every mode, parity with `map_scorer replay`
+the latched outputs (late joiner), prune_map in every mode with its decisions, operator pins
+and the selection that sticks (across refits, session ends and a restart), ~/save_map (CSV,
+GeoJSON), localiser_map_topic against a control node, parity with `map_scorer replay`
 over rosbag2 bags holding the same messages (written with rosbags by the tools venv), abuse
 (NaN poses, unknown ids, empty scans, a publisher replaced mid-drive, 100 concurrent
 prune_map calls, /diagnostics drop counters), SIGINT during a drive and a restart on the same

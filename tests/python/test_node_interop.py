@@ -9,7 +9,7 @@ one subprocess inside its own private network namespace holding only loopback
 (scripts/netns-run: root or unprivileged user namespaces); when this process is already
 isolated (only `lo` in /proc/net/dev) the script runs directly. The parity bags are written
 by this interpreter when it has rosbags (the tools venv), else by MAP_SCORER_TOOLS_PYTHON or
-.cache/venv/tools/bin/python. ~2-5 minutes per distro with a debug binary.
+.cache/venv/tools/bin/python. ~8 minutes per distro with a debug binary.
 """
 
 from __future__ import annotations
