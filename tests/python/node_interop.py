@@ -12,7 +12,9 @@ state dir, its own ROS_DOMAIN_ID) and plays a localiser: a deterministic scenari
 landmarks along a winding road, a quarter of them transient (matched in drive 0 only), three
 drives of 2000 poses (20 Hz stamp time) and 1000 scans (10 Hz), published reliable at a few
 thousand messages per second, drive by drive, each ended with ~/end_session. Then it checks
-the latched outputs (late joiner), prune_map in every mode, parity with `map_scorer replay`
+the latched outputs (late joiner), prune_map in every mode with its decisions, operator pins
+and the selection that sticks (across refits, session ends and a restart), ~/save_map (CSV,
+GeoJSON), localiser_map_topic against a control node, parity with `map_scorer replay`
 over rosbag2 bags holding the same messages (written with rosbags by the tools venv), abuse
 (NaN poses, unknown ids, empty scans, a publisher replaced mid-drive, 100 concurrent
 prune_map calls, /diagnostics drop counters), SIGINT during a drive and a restart on the same
@@ -27,6 +29,7 @@ rosbag2 bags of a scenario file that a run dumped (used by the parity check).
 from __future__ import annotations
 
 import argparse
+import collections
 import copy
 import csv
 import json
@@ -78,8 +81,12 @@ NODE_LATCHED = ["/map_scorer/scored_map", "/map_scorer/pruned_map", "/map_scorer
 EXPECTED_SERVICES = {
     "/map_scorer/prune_map": "map_scorer_msgs/srv/PruneMap",
     "/map_scorer/end_session": "std_srvs/srv/Trigger",
+    "/map_scorer/save_map": "map_scorer_msgs/srv/SaveMap",
 }
 END_RE = re.compile(r"\((\d+) poses, (\d+) matches used\); (\d+) sessions in all, (\d+) landmarks kept")
+MAX_DROP_FRACTION = 0.5                        # the node's default (the suite never sets it)
+ORIGIN_LAT, ORIGIN_LON = 48.137154, 11.576124  # the map frame's origin for the GeoJSON phase
+WGS84_A, WGS84_E2 = 6_378_137.0, 6.69437999014e-3
 
 
 # --------------------------------------------------------------------------- isolation
@@ -371,6 +378,48 @@ def whole_markers(samples: list) -> list:
     return [m for a in samples if stamp_of(a) == newest for m in a.markers]
 
 
+class Decisions:
+    """ScoredLandmark's DECISION_* constants as the generated rclpy class holds them:
+    `KEPT_SCORE`, `DROPPED_OPERATOR`, ... (the values), `names` (value -> the name
+    scored_map.csv and the GeoJSON use: 'kept_score', ...) and `kept` (the KEPT_* values)."""
+
+    def __init__(self):
+        from map_scorer_msgs.msg import ScoredLandmark
+
+        prefix = "DECISION_"
+        self.names = {getattr(ScoredLandmark, c): c[len(prefix):].lower()
+                      for c in dir(ScoredLandmark) if c.startswith(prefix)}
+        for value, name in self.names.items():
+            setattr(self, name.upper(), value)
+        self.kept = {v for v, name in self.names.items() if name.startswith("kept_")}
+
+    def counts(self, landmarks) -> str:
+        """'kept_score 10, kept_coverage 65, dropped_score 45' (for details)."""
+        c = collections.Counter(self.names.get(l.decision, f"code {l.decision}") for l in landmarks)
+        return ", ".join(f"{name} {n}" for name, n in sorted(c.items()))
+
+
+def decisions(m) -> dict[int, int]:
+    """id -> decision of a ScoredMap."""
+    return {l.id: l.decision for l in m.landmarks}
+
+
+def ranked(landmarks) -> list[int]:
+    """Ids best first, as the node ranks them: higher score first, ties to the lower id, NaN last."""
+    return [l.id for l in sorted(landmarks, key=lambda l: (math.isnan(l.score),
+                                                             0.0 if math.isnan(l.score) else -l.score, l.id))]
+
+
+def phase_selected(name: str, only: str | None) -> bool:
+    """Whether --only's comma-separated prefixes select phase `name`. A prefix ending in a digit
+    does not match a longer number: "1" selects "1 start", not "10 sticky restart"; "9" selects
+    "9 bag play" and "9b slow node"."""
+    if not only:
+        return True
+    return any(re.match(re.escape(o) + (r"(?!\d)" if o[-1].isdigit() else ""), name)
+               for o in only.split(",") if o)
+
+
 class Results:
     def __init__(self):
         self.passed = 0
@@ -491,6 +540,7 @@ class Interop:
         os.environ["ROS_DOMAIN_ID"] = str(self.domain)
         rclpy.init(domain_id=self.domain)
         self.rclpy = rclpy
+        self.dec = Decisions()
         self.n = rclpy.create_node("node_interop")
         self.ex = SingleThreadedExecutor()
         self.ex.add_node(self.n)
@@ -669,19 +719,182 @@ class Interop:
         return self.call(self.end_cli, Trigger.Request(), timeout=60.0)
 
     def prune(self, mode: int, *, drop_fraction: float = 0.0, keep_count: int = 0, refit: bool = False,
+              keep_ids: list[int] = (), drop_ids: list[int] = (), clear_pins: bool = False,
               timeout: float = 60.0):
         from map_scorer_msgs.srv import PruneMap
 
         req = PruneMap.Request()
         req.mode, req.drop_fraction, req.keep_count, req.refit = mode, drop_fraction, keep_count, refit
+        req.keep_ids, req.drop_ids, req.clear_pins = list(keep_ids), list(drop_ids), clear_pins
         return self.call(self.prune_cli, req, timeout=timeout)
 
+    def save_map(self, directory: str, timeout: float = 30.0):
+        from map_scorer_msgs.srv import SaveMap
+
+        if not self.save_cli.wait_for_service(timeout_sec=10.0):
+            return None
+        req = SaveMap.Request()
+        req.directory = directory
+        return self.call(self.save_cli, req, timeout=timeout)
+
     def make_clients(self):
-        from map_scorer_msgs.srv import PruneMap
+        from map_scorer_msgs.srv import PruneMap, SaveMap
         from std_srvs.srv import Trigger
 
         self.end_cli = self.n.create_client(Trigger, "/map_scorer/end_session")
         self.prune_cli = self.n.create_client(PruneMap, "/map_scorer/prune_map")
+        self.save_cli = self.n.create_client(SaveMap, "/map_scorer/save_map")
+
+    def ensure_clients(self):
+        if not hasattr(self, "prune_cli"):
+            self.make_clients()
+
+    def use_inputs(self, tag: str) -> list[str]:
+        """Our pose and matches publishers (self.pp, self.ps) on input topics of their own
+        (/TAG/localisation/pose, ...), replacing the previous ones; self.map_topic is the prior
+        map's (send_prior_map). Returns the node's remap arguments. Each node start of the late
+        phases gets its own topics: a stopped node's readers linger in discovery (the known
+        rustdds defect of phase 8), and a reliable writer still matched to them delays what
+        reaches the next node (as in phase 9)."""
+        from geometry_msgs.msg import PoseWithCovarianceStamped
+        from map_scorer_msgs.msg import MatchedLandmarks
+
+        for name in ("pp", "ps", "pm"):
+            if getattr(self, name, None) is not None:
+                self.n.destroy_publisher(getattr(self, name))
+                setattr(self, name, None)
+        topics = {t: f"/{tag}{t}" for t in (TOPIC_POSE, TOPIC_MATCHES, TOPIC_MAP)}
+        self.pp = self.n.create_publisher(PoseWithCovarianceStamped, topics[TOPIC_POSE], self.qos_input)
+        self.ps = self.n.create_publisher(MatchedLandmarks, topics[TOPIC_MATCHES], self.qos_input)
+        self.map_topic = topics[TOPIC_MAP]
+        return [a for t, to in topics.items() for a in ("-r", f"{t}:={to}")]
+
+    def fresh_state(self, name: str) -> Path:
+        state = self.work / name
+        if state.exists():
+            import shutil
+
+            shutil.rmtree(state)
+        return state
+
+    def drive_session(self, label: str, drive: dict):
+        """Publishes one drive and ends its session: the end_session reply when every pose and
+        match was taken and used, else None (after a FAIL)."""
+        msgs = self.ros_messages(drive)
+        took = self.publish(msgs, self.args.rate)
+        acked = self.wait_acked()
+        intake = self.wait_intake(timeout=120.0)
+        reply = self.end_session()
+        mm = END_RE.search(reply.message) if reply is not None else None
+        got = (int(mm.group(1)), int(mm.group(2))) if mm else None
+        want = (len(drive["poses"]), match_count(drive))
+        ok = self.r.check(f"{label}: every message taken, end_session success with every pose and match used",
+                          acked and intake and reply is not None and reply.success and got == want,
+                          f"{len(msgs)} messages in {took:.2f} s, acked {acked}, intake {intake}; want (poses, "
+                          f"matches) {want}; reply {reply.message if reply else None!r}")
+        return reply if ok else None
+
+    def selection_line(self, state: Path) -> str | None:
+        """What `map_scorer state inspect` says is the selection in force (from selection.json)."""
+        r = subprocess.run([self.bin, "state", "inspect", str(state)], capture_output=True, text=True, timeout=60)
+        m = re.search(r"^selection in force: (.*)$", r.stdout, re.MULTILINE)
+        return m.group(1) if m else None
+
+    def check_selection_line(self, label: str, state: Path, want: str) -> bool:
+        got = self.selection_line(state)
+        return self.r.check(f"{label}: state inspect shows the selection in force: {want}", got == want,
+                            f"state inspect: {got!r}")
+
+    # ---------------------------------------------------------------- prune_map replies
+
+    def ensure_latched(self):
+        """The late joiner of phase 4 on the latched outputs (made again when a phase dropped it)."""
+        if getattr(self, "latched_subs", None) is None:
+            self.latched_subs = self.latched_subscribe()
+
+    def release_latched(self):
+        if getattr(self, "latched_subs", None) is not None:
+            self.drop_subs(self.latched_subs)
+            self.latched_subs = None
+
+    def latched_at(self, stamp: tuple[int, int], timeout: float = 15.0):
+        """The whole latched ~/scored_map and ~/pruned_map of one stamp (None while incomplete)."""
+        def at(kind):
+            return whole_map([m for m in self.latched[kind] if stamp_of(m) == stamp])
+        self.spin_until(lambda: at("scored") is not None and at("pruned") is not None, timeout)
+        return at("scored"), at("pruned")
+
+    def newest_scored(self, samples: list, pred, timeout: float = 30.0):
+        """The newest whole ScoredMap among `samples` that satisfies pred, waiting for one."""
+        def find():
+            return next((m for m in reversed(all_whole_maps(samples)) if pred(m)), None)
+        self.spin_until(lambda: find() is not None, timeout)
+        return find()
+
+    def prune_ok(self, label: str, **kw):
+        """A prune_map call that must succeed. Checks its counts (kept_count, landmark_count), that
+        kept = decision is KEPT_*, and that the latched ~/scored_map and ~/pruned_map of the
+        reply's stamp carry its decisions. The reply, or None after a FAIL."""
+        t = time.monotonic()
+        resp = self.prune(**kw)
+        rtt = time.monotonic() - t
+        if not self.r.check(f"{label}: success", resp is not None and resp.success,
+                            f"{resp}" if resp is None or not resp.success else f"{resp.message!r} ({rtt:.2f} s)"):
+            return None
+        lms = resp.map.landmarks
+        kept = sorted(l.id for l in lms if l.kept)
+        disagree = [l.id for l in lms if l.kept != (l.decision in self.dec.kept)]
+        self.r.check(f"{label}: kept_count and landmark_count count the map; kept = decision is KEPT_*",
+                     bool(lms) and resp.kept_count == len(kept) and resp.landmark_count == len(lms) and not disagree,
+                     f"kept_count {resp.kept_count}, landmark_count {resp.landmark_count}; the map: {len(kept)} kept "
+                     f"of {len(lms)} ({self.dec.counts(lms)}); kept disagreeing with decision: {disagree[:10]}")
+        scored, pruned = self.latched_at(stamp_of(resp.map))
+        self.r.check(f"{label}: the latched ~/scored_map and ~/pruned_map of the reply's stamp carry its decisions",
+                     scored is not None and pruned is not None and decisions(scored) == decisions(resp.map)
+                     and sorted(l.id for l in pruned.landmarks) == kept,
+                     f"scored {'whole' if scored else 'missing'}, pruned "
+                     f"{len(pruned.landmarks) if pruned else 'missing'} landmarks, reply {len(kept)} kept")
+        return resp
+
+    def check_best(self, label: str, m, count: int, keep: set[int] = frozenset(), drop: set[int] = frozenset()):
+        """A keep_count/drop_fraction selection: KEPT_SCORE = the `count` best-ranked but the
+        pinned; the pinned KEPT_OPERATOR / DROPPED_OPERATOR; the rest DROPPED_SCORE or
+        KEPT_COVERAGE (the coverage floor re-admits in every mode)."""
+        dec = self.dec
+        d = decisions(m)
+        want = set(ranked(m.landmarks)[:count]) - keep - drop
+        got = {i for i, x in d.items() if x == dec.KEPT_SCORE}
+        pins = all(d.get(i) == dec.KEPT_OPERATOR for i in keep) and all(d.get(i) == dec.DROPPED_OPERATOR for i in drop)
+        rest = [(i, dec.names.get(x)) for i, x in d.items()
+                if i not in want | keep | drop and x not in (dec.DROPPED_SCORE, dec.KEPT_COVERAGE)]
+        pinned = f", pins {'as asked' if pins else 'WRONG'}" if keep or drop else ""
+        return self.r.check(f"{label}: kept_score = the {count} best-ranked" + (" but the pinned" if keep or drop else "")
+                            + "; the rest dropped_score or kept_coverage", got == want and pins and not rest,
+                            f"{len(got)} kept_score, want {len(want)}; only kept_score {sorted(got - want)[:8]}, "
+                            f"only wanted {sorted(want - got)[:8]}{pinned}; others {rest[:8]}; {dec.counts(m.landmarks)}")
+
+    def check_auto(self, label: str, m) -> bool:
+        """The auto selection: KEPT_SCORE = score > threshold (all when there is none); what the
+        rule discards is DROPPED_SCORE, or KEPT_CAP (the best-ranked beyond floor(max_drop_fraction
+        N)), or KEPT_COVERAGE."""
+        dec = self.dec
+        lms, th = m.landmarks, m.threshold
+        rule = {l.id for l in lms if math.isnan(th) or l.score > th}
+        got = {l.id for l in lms if l.decision == dec.KEPT_SCORE}
+        self.r.check(f"{label}: kept_score = score > threshold", got == rule,
+                     f"{len(got)} kept_score, {len(rule)} above threshold {th} of {len(lms)}; {dec.counts(lms)}")
+        rank = {i: k for k, i in enumerate(ranked(lms))}
+        discarded = [l for l in lms if l.id not in rule]
+        wrong = [(l.id, dec.names.get(l.decision)) for l in discarded
+                 if l.decision not in (dec.DROPPED_SCORE, dec.KEPT_CAP, dec.KEPT_COVERAGE)]
+        capped = [rank[l.id] for l in discarded if l.decision == dec.KEPT_CAP]
+        left = [rank[l.id] for l in discarded if l.decision != dec.KEPT_CAP]
+        allowed = math.floor(MAX_DROP_FRACTION * len(lms))
+        cap_ok = len(left) <= allowed and (not capped or (len(left) == allowed and max(capped) < min(left, default=len(lms))))
+        return self.r.check(f"{label}: the rule's discards are dropped_score, kept_cap (at most floor({MAX_DROP_FRACTION} N) "
+                            "discarded, the best-ranked kept) or kept_coverage", not wrong and cap_ok,
+                            f"{len(discarded)} below the threshold: {len(capped)} kept_cap, {len(left)} others "
+                            f"(allowed {allowed}); wrong decisions {wrong[:8]}")
 
     def latched_subscribe(self):
         """A late joiner on the three latched outputs; keeps every sample."""
@@ -731,15 +944,19 @@ class Interop:
             phases = [("1 start", self.phase_start), ("2 graph", self.phase_graph),
                       ("2b parameters", self.phase_parameters),
                       ("3 drives", self.phase_drives), ("4 late joiner", self.phase_latched),
-                      ("5 prune_map", self.phase_prune), ("6 parity", self.phase_parity),
+                      ("5 prune_map", self.phase_prune), ("5b pins", self.phase_pins),
+                      ("5c save_map", self.phase_save_map), ("6 parity", self.phase_parity),
                       ("7 abuse", self.phase_abuse), ("8 sigint", self.phase_sigint),
                       ("measure load", self.phase_load), ("measure large maps", self.phase_large),
-                      ("9 bag play", self.phase_bag_play), ("9b slow node", self.phase_slow_node)]
+                      ("9 bag play", self.phase_bag_play), ("9b slow node", self.phase_slow_node),
+                      ("10 sticky restart", self.phase_sticky_restart),
+                      ("11 save_map formats", self.phase_save_formats),
+                      ("12 localiser map", self.phase_localiser_map)]
             # --repeat N: the timing-sensitive bag play N more times (a flakiness check).
             phases += [(f"9 bag play #{k}", lambda k=k: self.bag_play(f"9#{k} bag play"))
                        for k in range(2, self.args.repeat + 1)]
             for name, fn in phases:
-                if self.args.only and not any(name.startswith(o) for o in self.args.only.split(",")):
+                if not phase_selected(name, self.args.only):
                     continue
                 print(f"--- {name}", flush=True)
                 try:
@@ -820,7 +1037,7 @@ class Interop:
             self.r.check(f"2 graph: {t} published by /map_scorer (reliable, {want_dur.name.lower()})", ok,
                          f"publishers {desc}")
 
-    def send_prior_map(self, lms: list[dict], name: str, parts: int = 1) -> bool:
+    def send_prior_map(self, lms: list[dict], name: str, parts: int = 1, topic: str = TOPIC_MAP) -> bool:
         """Latched prior map (in `parts` messages of one stamp when parts > 1); republished 0.5 s
         after the node's subscription matched (an early latched sample can be lost right after
         discovery); waits for /diagnostics to count it."""
@@ -831,7 +1048,7 @@ class Interop:
         qos = self.qos_latched if parts == 1 else QoSProfile(
             depth=parts, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
             durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self.pm = self.n.create_publisher(LandmarkMap, TOPIC_MAP, qos)
+        self.pm = self.n.create_publisher(LandmarkMap, topic, qos)
         if parts == 1:
             msgs = [self.map_msg(lms, self.map_stamp)]
         else:
@@ -847,8 +1064,11 @@ class Interop:
         self.spin_for(0.5)
         for m in msgs:
             self.pm.publish(m)
+        # poses_in: the /diagnostics of this node, not the last of a node stopped just before
+        # (it can still be in our queue after start_node reset self.diag).
         got = self.spin_until(lambda: self.diag.get("landmarks") == str(len(lms))
-                              and int(self.diag.get("prior_maps_in", "0")) >= 1, 20.0)
+                              and int(self.diag.get("prior_maps_in", "0")) >= 1
+                              and self.diag.get("poses_in") == str(self.poses_sent), 20.0)
         return self.r.check(f"{name}: node matched our publishers and took the prior map ({len(lms)} landmarks"
                             + (f" in {parts} parts)" if parts > 1 else ")"),
                             matched and got, f"matched {matched}; diagnostics {self.diag}")
@@ -988,6 +1208,11 @@ class Interop:
                      f"{len(ids)} landmarks, {len(set(ids))} distinct, want {len(want_ids)}")
         self.r.check("4 scored_map session_count 3", sm.session_count == 3, f"session_count {sm.session_count}")
         kept = sorted(l.id for l in sm.landmarks if l.kept)
+        undecided = [(l.id, l.decision, l.kept) for l in sm.landmarks
+                     if l.decision not in self.dec.names or l.decision == self.dec.UNKNOWN
+                     or l.kept != (l.decision in self.dec.kept)]
+        self.r.check("4 scored_map: every landmark decided, kept = decision is KEPT_*", not undecided,
+                     f"{self.dec.counts(sm.landmarks)}; (id, decision, kept) wrong: {undecided[:8]}")
         pm = whole_map(self.latched["pruned"])
         if pm is not None:
             pr = sorted(l.id for l in pm.landmarks)
@@ -1029,70 +1254,261 @@ class Interop:
     def phase_prune(self):
         from map_scorer_msgs.srv import PruneMap
 
+        R = PruneMap.Request
         if not self.prune_cli.wait_for_service(timeout_sec=10.0):
             self.r.check("5 prune_map service available", False)
             return
+        self.ensure_latched()
         N = len(self.sc["landmarks"])
         base = {l.id: l.score for l in self.scored.landmarks} if self.scored else None
-        cases = [("auto", dict(mode=PruneMap.Request.MODE_AUTO), None),
-                 ("drop_fraction 0.25", dict(mode=PruneMap.Request.MODE_DROP_FRACTION, drop_fraction=0.25),
-                  N - math.floor(0.25 * N)),
-                 ("keep_count 10", dict(mode=PruneMap.Request.MODE_KEEP_COUNT, keep_count=10), 10),
-                 ("keep_count 500", dict(mode=PruneMap.Request.MODE_KEEP_COUNT, keep_count=500), N),
-                 ("drop_fraction 0", dict(mode=PruneMap.Request.MODE_DROP_FRACTION, drop_fraction=0.0), N)]
+        cases = [("auto", dict(mode=R.MODE_AUTO), None),
+                 ("drop_fraction 0.25", dict(mode=R.MODE_DROP_FRACTION, drop_fraction=0.25), N - math.floor(0.25 * N)),
+                 ("keep_count 10", dict(mode=R.MODE_KEEP_COUNT, keep_count=10), 10),
+                 ("keep_count 500", dict(mode=R.MODE_KEEP_COUNT, keep_count=500), N),
+                 ("drop_fraction 0", dict(mode=R.MODE_DROP_FRACTION, drop_fraction=0.0), N)]
+        auto = in_force = None
         for refit in (False, True):
             for name, kw, want in cases:
                 label = f"5 prune_map {name}{' refit' if refit else ''}"
-                n_before = len(self.latched.get("pruned", []))
-                t = time.monotonic()
-                resp = self.prune(refit=refit, **kw)
-                rtt = time.monotonic() - t
-                if not self.r.check(f"{label}: success", resp is not None and resp.success,
-                                    f"{resp}" if resp is None or not resp.success else f"{resp.message!r} ({rtt:.2f} s)"):
+                resp = self.prune_ok(label, refit=refit, **kw)
+                if resp is None:
                     continue
-                lms = resp.map.landmarks
-                kept = [l for l in lms if l.kept]
-                dropped = [l for l in lms if not l.kept]
-                if want is None:  # auto: score > threshold, or all when there is none
-                    th = resp.map.threshold
-                    want_auto = [l.id for l in lms if math.isnan(th) or l.score > th]
-                    ok = sorted(l.id for l in kept) == sorted(want_auto)
-                    self.r.check(f"{label}: kept = score > threshold", ok and len(lms) == N,
-                                 f"{len(kept)} kept of {len(lms)}, threshold {th}")
+                in_force = resp
+                if want is None:
+                    self.check_auto(label, resp.map)
+                    auto = auto or resp
                 else:
-                    order_ok = not kept or not dropped or min(l.score for l in kept) >= max(l.score for l in dropped)
-                    self.r.check(f"{label}: {want} kept, the best-scoring ones", len(kept) == want and order_ok
-                                 and len(lms) == N, f"{len(kept)} kept of {len(lms)}; best-first {order_ok}")
+                    self.check_best(label, resp.map, want)
                 if base is not None:
+                    lms = resp.map.landmarks
                     diff = [l.id for l in lms if not rel_equal(l.score, base.get(l.id, float("nan")))]
-                    self.r.check(f"{label}: scores unchanged (same sessions)", not diff and resp.map.session_count == 3,
-                                 f"{len(diff)} differ, session_count {resp.map.session_count}")
-                # the latched pruned map follows the selection
-                nk = len(kept)
-                ok = self.spin_until(lambda: len(self.latched["pruned"]) > n_before
-                                     and len(self.latched["pruned"][-1].landmarks) == nk, 15.0)
-                self.r.check(f"{label}: latched ~/pruned_map republished with the {nk} kept", ok,
-                             f"last pruned_map has {len(self.latched['pruned'][-1].landmarks) if self.latched['pruned'] else None}")
-            for name, kw in [("drop_fraction 1.5", dict(mode=1, drop_fraction=1.5)),
-                             ("drop_fraction -0.1", dict(mode=1, drop_fraction=-0.1)),
-                             ("drop_fraction NaN", dict(mode=1, drop_fraction=float("nan"))),
+                    self.r.check(f"{label}: scores unchanged (same sessions)",
+                                 not diff and len(lms) == N and resp.map.session_count == 3,
+                                 f"{len(diff)} of {len(lms)} differ, session_count {resp.map.session_count}")
+            for name, kw in [("drop_fraction 1.5", dict(mode=R.MODE_DROP_FRACTION, drop_fraction=1.5)),
+                             ("drop_fraction -0.1", dict(mode=R.MODE_DROP_FRACTION, drop_fraction=-0.1)),
+                             ("drop_fraction NaN", dict(mode=R.MODE_DROP_FRACTION, drop_fraction=float("nan"))),
                              ("mode 7", dict(mode=7))]:
                 resp = self.prune(refit=refit, **kw)
-                self.r.check(f"5 prune_map {name}{' refit' if refit else ''}: success false with a message",
-                             resp is not None and not resp.success and bool(resp.message),
-                             f"{resp.message!r}" if resp is not None else "no reply")
+                counts = (in_force.kept_count, in_force.landmark_count) if in_force else None
+                self.r.check(f"5 prune_map {name}{' refit' if refit else ''}: success false with a message, "
+                             "the counts of the selection in force",
+                             resp is not None and not resp.success and bool(resp.message)
+                             and (resp.kept_count, resp.landmark_count) == counts,
+                             f"{resp.message!r}, kept_count {resp.kept_count}, landmark_count {resp.landmark_count}; "
+                             f"in force {counts}" if resp is not None else "no reply")
+        # Sticky: the mode of a call stays in force for the calls (and refits) that follow.
+        chosen = self.prune_ok("5 sticky: keep_count 10", mode=R.MODE_KEEP_COUNT, keep_count=10)
+        for refit in (True, False):
+            label = f"5 sticky: mode unchanged{' with refit' if refit else ''}"
+            again = self.prune_ok(label, mode=R.MODE_UNCHANGED, refit=refit)
+            if chosen is not None and again is not None:
+                self.check_best(label, again.map, 10)
+                self.r.check(f"{label}: keep_count 10 still in force, the same decisions and kept_count",
+                             decisions(again.map) == decisions(chosen.map) and again.kept_count == chosen.kept_count,
+                             f"kept_count {again.kept_count} (after keep_count 10: {chosen.kept_count}); "
+                             f"{self.dec.counts(again.map.landmarks)}")
         # measurement: round trip of keep_count on this map
         rtts = []
         for _ in range(10):
             t = time.monotonic()
-            resp = self.prune(mode=2, keep_count=10)
+            resp = self.prune(mode=R.MODE_KEEP_COUNT, keep_count=10)
             rtts.append(time.monotonic() - t)
             if resp is None or not resp.success:
                 break
         info(f"MEASURE prune_map keep_count round trip from rclpy ({N} landmarks): median "
              f"{statistics.median(rtts) * 1000:.1f} ms over {len(rtts)} calls "
              f"(min {min(rtts) * 1000:.1f}, max {max(rtts) * 1000:.1f} ms)")
-        self.drop_subs(self.latched_subs)
+        # Back to the automatic selection without pins: later phases compare with replay's.
+        end = self.prune_ok("5 back to auto", mode=R.MODE_AUTO, clear_pins=True)
+        if end is not None and auto is not None:
+            self.r.check("5 back to auto: the decisions of the first auto call again",
+                         decisions(end.map) == decisions(auto.map) and end.kept_count == auto.kept_count,
+                         f"kept_count {end.kept_count}, first auto {auto.kept_count}")
+        self.check_selection_line("5 back to auto", self.state, "mode auto; 0 pinned kept, 0 pinned dropped")
+        self.release_latched()
+
+    # 5b: operator pins, refused changes, the pins across mode changes and refits
+    def phase_pins(self):
+        from map_scorer_msgs.srv import PruneMap
+
+        R, dec = PruneMap.Request, self.dec
+        if not self.node_alive():
+            self.r.check("5b pins: node running", False)
+            return
+        self.ensure_latched()
+        base = self.prune_ok("5b auto without pins (the baseline)", mode=R.MODE_AUTO, clear_pins=True)
+        if base is None:
+            return
+        base_dec = decisions(base.map)
+        order = ranked(base.map.landmarks)
+        hi = order[0]
+        lo = next((i for i in reversed(order) if base_dec[i] == dec.DROPPED_SCORE), order[-1])
+        mid = order[len(order) // 2]
+        info(f"5b pins: keep {lo} (ranked last of the auto discards, {dec.names[base_dec[lo]]}), "
+             f"drop {hi} (ranked first, {dec.names[base_dec[hi]]})")
+
+        r1 = self.prune_ok("5b keep_ids + drop_ids, mode unchanged", mode=R.MODE_UNCHANGED,
+                           keep_ids=[lo], drop_ids=[hi])
+        if r1 is not None:
+            d = decisions(r1.map)
+            moved = [i for i in d if i not in (lo, hi) and (d[i] == dec.KEPT_SCORE) != (base_dec[i] == dec.KEPT_SCORE)]
+            self.r.check("5b pins: the pinned are kept_operator and dropped_operator, auto (still in force) decides "
+                         "kept_score for the rest", d[lo] == dec.KEPT_OPERATOR and d[hi] == dec.DROPPED_OPERATOR
+                         and not moved and rel_equal(r1.map.threshold, base.map.threshold),
+                         f"{lo}: {dec.names[d[lo]]}, {hi}: {dec.names[d[hi]]}; kept_score changed for {moved[:8]}; "
+                         f"threshold {r1.map.threshold} (auto {base.map.threshold})")
+            self.check_operator_markers("5b pins", r1, lo)
+            self.check_selection_line("5b pins", self.state, "mode auto; 1 pinned kept, 1 pinned dropped")
+        r2 = self.prune_ok("5b keep_count 20, no ids", mode=R.MODE_KEEP_COUNT, keep_count=20)
+        if r2 is not None:
+            self.check_best("5b keep_count 20: the pins stay", r2.map, 20, keep={lo}, drop={hi})
+        r3 = self.prune_ok("5b refit, mode unchanged", mode=R.MODE_UNCHANGED, refit=True)
+        if r2 is None or r3 is None:
+            return
+        self.r.check("5b refit: the mode and pins in force are re-applied (same decisions)",
+                     decisions(r3.map) == decisions(r2.map), f"{dec.counts(r3.map.landmarks)}")
+        in_force = r3
+        for name, kw, says in [
+                ("an unknown id", dict(mode=R.MODE_DROP_FRACTION, drop_fraction=0.5, clear_pins=True,
+                                       keep_ids=[UNKNOWN_ID]), UNKNOWN_ID),
+                ("an id in both lists", dict(mode=R.MODE_AUTO, clear_pins=True, keep_ids=[mid], drop_ids=[mid]), mid)]:
+            in_force = self.check_refused(f"5b refused ({name})", kw, str(says), in_force, self.state) or in_force
+        r6 = self.prune_ok("5b drop_ids of a kept pin, mode unchanged", mode=R.MODE_UNCHANGED, drop_ids=[lo])
+        if r6 is not None:
+            self.check_best("5b the pin moved to drop_ids", r6.map, 20, drop={lo, hi})
+            self.check_selection_line("5b the pin moved", self.state, "mode keep_count 20; 0 pinned kept, 2 pinned dropped")
+        r7 = self.prune_ok("5b clear_pins, then keep_ids", mode=R.MODE_UNCHANGED, clear_pins=True, keep_ids=[hi])
+        if r7 is not None:
+            self.check_best("5b clear_pins then keep_ids: only this call's pin", r7.map, 20, keep={hi})
+            self.check_selection_line("5b clear_pins", self.state, "mode keep_count 20; 1 pinned kept, 0 pinned dropped")
+        end = self.prune_ok("5b back to auto without pins", mode=R.MODE_AUTO, clear_pins=True)
+        if end is not None:
+            self.r.check("5b back to auto without pins: the baseline's decisions again",
+                         decisions(end.map) == base_dec, f"{dec.counts(end.map.landmarks)}")
+        self.check_selection_line("5b back to auto", self.state, "mode auto; 0 pinned kept, 0 pinned dropped")
+        self.release_latched()
+
+    def check_refused(self, label: str, kw: dict, says: str, in_force, state: Path):
+        """A prune_map call that must be refused and change nothing: success false with a message
+        naming `says`, the counts of the selection in force, selection.json as before; the next
+        call (mode unchanged) has the decisions in force, and no map was published in between.
+        Returns that next reply."""
+        from map_scorer_msgs.srv import PruneMap
+
+        line = self.selection_line(state)
+        resp = self.prune(**kw)
+        self.r.check(f"{label}: success false, the message names {says}, the counts of the selection in force",
+                     resp is not None and not resp.success and says in resp.message
+                     and (resp.kept_count, resp.landmark_count) == (in_force.kept_count, in_force.landmark_count),
+                     f"{resp.message!r}, kept_count {resp.kept_count}, landmark_count {resp.landmark_count}"
+                     if resp is not None else "no reply")
+        after = self.prune_ok(f"{label}: then mode unchanged", mode=PruneMap.Request.MODE_UNCHANGED)
+        if after is None:
+            return None
+        since = {stamp_of(m) for m in self.latched["scored"] if stamp_of(m) > stamp_of(in_force.map)}
+        now = self.selection_line(state)
+        self.r.check(f"{label}: nothing changed (decisions, selection.json; no map published by the refused call)",
+                     decisions(after.map) == decisions(in_force.map) and now == line
+                     and since == {stamp_of(after.map)},
+                     f"{self.dec.counts(after.map.landmarks)}; state inspect {now!r} (before {line!r}); "
+                     f"{len(since)} map stamps since the selection in force")
+        return after
+
+    def check_operator_markers(self, label: str, resp, kept_pin: int) -> bool:
+        """~/markers of the reply's stamp: the operator-kept landmark in its own sphere list."""
+        stamp = stamp_of(resp.map)
+        lms = resp.map.landmarks
+
+        def spheres():
+            return [m for a in self.latched["markers"] if stamp_of(a) == stamp for m in a.markers if m.type == 7]
+        self.spin_until(lambda: sum(len(m.points) for m in spheres()) >= len(lms), 15.0)
+        operator = [(p.x, p.y) for m in spheres() if m.ns.startswith("kept_operator_") for p in m.points]
+        pin = next(l for l in lms if l.id == kept_pin)
+        return self.r.check(f"{label}: ~/markers show the operator-kept landmark apart (ns kept_operator_*)",
+                            operator == [(pin.position.x, pin.position.y)],
+                            f"kept_operator points {operator}, pinned at {(pin.position.x, pin.position.y)}; "
+                            f"namespaces {sorted({m.ns for m in spheres()})}")
+
+    # 5c: ~/save_map on the node's selection (the default format: csv)
+    def phase_save_map(self):
+        from map_scorer_msgs.srv import PruneMap
+
+        R = PruneMap.Request
+        if not self.node_alive():
+            self.r.check("5c save_map: node running", False)
+            return
+        self.ensure_latched()
+        root = self.work / "save_5c"
+        if root.exists():
+            import shutil
+
+            shutil.rmtree(root)
+        chosen = self.prune_ok("5c keep_count 40", mode=R.MODE_KEEP_COUNT, keep_count=40)
+        if chosen is None:
+            return
+        lo = ranked(chosen.map.landmarks)[-1]
+        pinned = self.prune_ok("5c keep_ids (the last-ranked)", mode=R.MODE_UNCHANGED, keep_ids=[lo])
+        if pinned is None:
+            return
+        out = root / "missing" / "dir"
+        self.check_saved("5c save_map into a missing directory", out, pinned, must_hold=lo)
+        rel = f"save_5c_relative_{os.getpid()}"
+        resp = self.save_map(rel)
+        self.r.check("5c save_map with a relative path: success false, the message says absolute, nothing created",
+                     resp is not None and not resp.success and "absolute" in resp.message and not resp.files
+                     and not Path(rel).exists(), f"{resp.message!r}, files {list(resp.files)}" if resp else "no reply")
+        a_file = root / "a_file"
+        a_file.write_text("not a directory\n")
+        resp = self.save_map(str(a_file / "sub"))
+        self.r.check("5c save_map under a regular file: success false with the path and the reason",
+                     resp is not None and not resp.success and str(a_file) in resp.message and not resp.files
+                     and a_file.read_text() == "not a directory\n",
+                     f"{resp.message!r}, files {list(resp.files)}" if resp else "no reply")
+        blocked = root / "blocked"
+        (blocked / "pruned_map.csv").mkdir(parents=True)
+        resp = self.save_map(str(blocked))
+        self.r.check("5c save_map where pruned_map.csv is a directory: success false, naming it",
+                     resp is not None and not resp.success and "pruned_map.csv" in resp.message and not resp.files,
+                     f"{resp.message!r}" if resp else "no reply")
+        end = self.prune_ok("5c back to auto without pins", mode=R.MODE_AUTO, clear_pins=True)
+        if end is not None:
+            self.check_saved("5c save_map again into the same directory (the new selection replaces the file)", out, end)
+        self.check_selection_line("5c back to auto", self.state, "mode auto; 0 pinned kept, 0 pinned dropped")
+        self.release_latched()
+
+    def check_saved(self, label: str, out: Path, selection, must_hold: int | None = None) -> None:
+        """save_map into `out`: success, exactly pruned_map.csv listed (absolute) and there (no
+        temporary files), its rows the kept landmarks of the selection's latched ~/scored_map with
+        their positions and classes."""
+        t = time.monotonic()
+        resp = self.save_map(str(out))
+        took = time.monotonic() - t
+        want = [str(out / "pruned_map.csv")]
+        if not self.r.check(f"{label}: success, pruned_map.csv listed and the only file there",
+                            resp is not None and resp.success and list(resp.files) == want
+                            and sorted(p.name for p in out.iterdir()) == ["pruned_map.csv"],
+                            f"{resp.message!r}, files {list(resp.files)} ({took:.2f} s); in the directory "
+                            f"{sorted(p.name for p in out.iterdir()) if out.is_dir() else None}" if resp else "no reply"):
+            return
+        scored, _ = self.latched_at(stamp_of(selection.map))
+        self.check_csv(label, out / "pruned_map.csv", scored, must_hold)
+
+    def check_csv(self, label: str, path: Path, scored, must_hold: int | None = None) -> bool:
+        """pruned_map.csv (the prior-map CSV format): the kept landmarks of `scored`, positions and
+        classes as scored."""
+        names = {CLASS_POLE: "pole", CLASS_CORNER: "corner"}
+        rows = {int(r["id"]): r for r in csv.DictReader(open(path))}
+        kept = {l.id: l for l in scored.landmarks if l.kept} if scored is not None else {}
+        bad = [i for i, r in rows.items() if i in kept and (
+            (float(r["x"]), float(r["y"]), float(r["z"])) != (kept[i].position.x, kept[i].position.y, kept[i].position.z)
+            or r["class"] != names.get(kept[i].landmark_class))]
+        return self.r.check(f"{label}: pruned_map.csv ids = the kept ids of the latched map, positions and classes as "
+                            "scored" + (f", the pinned {must_hold} included" if must_hold else ""),
+                            scored is not None and sorted(rows) == sorted(kept) and not bad
+                            and (must_hold is None or must_hold in rows),
+                            f"{len(rows)} rows, {len(kept)} kept; only in the file {sorted(set(rows) - set(kept))[:8]}, "
+                            f"only kept {sorted(set(kept) - set(rows))[:8]}; rows unlike the map {bad[:8]}")
 
     # 6
     def phase_parity(self):
@@ -1141,8 +1557,9 @@ class Interop:
         floats = ["score", "spanned_angle_deg", "track_length_m", "detection_area_m2",
                   "possible_spanned_angle_deg", "concentration_ratio", "distance_observed_m",
                   "empirical_probability"]
-        ints = ["detections", "sessions_observed", "sessions_exposed"]
-        diffs = {k: [] for k in floats + ints + ["x", "y", "cr_x_detections", "kept"]}
+        floats.append("persistence_probability")
+        ints = ["detections", "sessions_observed", "sessions_exposed", "sessions_since_observed"]
+        diffs = {k: [] for k in floats + ints + ["x", "y", "cr_x_detections", "kept", "decision"]}
         for i in sorted(set(rows) & set(node)):
             row, l = rows[i], node[i]
             for k in floats:
@@ -1158,10 +1575,12 @@ class Interop:
                     diffs[k].append((i, float(row[k]), b))
             if (row["kept"] == "true") != l.kept:
                 diffs["kept"].append((i, row["kept"], l.kept))
+            if row["decision"] != self.dec.names.get(l.decision):
+                diffs["decision"].append((i, row["decision"], self.dec.names.get(l.decision)))
         self.r.check(f"{label}: replay scores = node scores per id (1e-12 relative)", not diffs["score"],
                      f"{len(diffs['score'])} differ, e.g. (id, replay, node) {diffs['score'][:5]}")
         pred_bad = {k: v for k, v in diffs.items() if k != "score" and v}
-        self.r.check(f"{label}: predictors, labels, positions and kept equal", not pred_bad,
+        self.r.check(f"{label}: predictors, labels, positions, kept and decisions equal", not pred_bad,
                      "; ".join(f"{k}: {len(v)} differ, e.g. {v[:3]}" for k, v in pred_bad.items()))
 
     # 7
@@ -1258,27 +1677,31 @@ class Interop:
                     except Exception:
                         pass
             missing = [i for i, (_, r) in enumerate(res) if r is None]
-            self.burst_last = (futs[-1][0], served[1])
+            self.burst_last = (res[-1][1], served[1])
             return done, took, res, missing, served[0]
 
         for rnd in (1, 2):   # twice: a burst right after another one is the harder case
             done, took, res, missing, n_served = burst(deep_cli, 30.0)
             ok_n = sum(1 for _, r in res if r is not None and r.success)
+            # keep_count k: the best min(k, N) are kept_score (the coverage floor may keep more).
             right = sum(1 for k, r in res if r is not None and r.success
-                        and sum(l.kept for l in r.map.landmarks) == min(k, N))
+                        and sum(l.decision == self.dec.KEPT_SCORE for l in r.map.landmarks) == min(k, N)
+                        and r.kept_count == sum(l.kept for l in r.map.landmarks))
             self.r.check(f"7 abuse: burst {rnd}: 100 concurrent prune_map calls all answered with success",
                          done and ok_n == 100,
                          f"{ok_n}/100 success, {len(missing)} unanswered (request #s {missing[:40]}), "
                          f"{took:.1f} s; {n_served} ~/pruned_map publications (coalesced)")
-            self.r.check(f"7 abuse: burst {rnd}: each reply keeps min(keep_count, N)", right == ok_n,
-                         f"{right}/{ok_n} right")
+            self.r.check(f"7 abuse: burst {rnd}: each reply has min(keep_count, N) kept_score and kept_count "
+                         "its kept", right == ok_n, f"{right}/{ok_n} right")
             # Publications coalesce (only the newest waiting one is sent), so fewer than 100
             # come; the last one must be the last request's selection.
-            k_last, last = self.burst_last
+            r_last, last = self.burst_last
+            want_last = r_last.kept_count if r_last is not None else None
             self.r.check(f"7 abuse: burst {rnd}: the ~/pruned_map left latched is the last request's selection",
-                         1 <= n_served <= 100 and last is not None and len(last.landmarks) == min(k_last, N),
+                         1 <= n_served <= 100 and last is not None and len(last.landmarks) == want_last,
                          f"{n_served} publications during the burst; the last has "
-                         f"{len(last.landmarks) if last is not None else None} landmarks, want {min(k_last, N)}")
+                         f"{len(last.landmarks) if last is not None else None} landmarks, the last reply's "
+                         f"kept_count {want_last}")
             self.r.check(f"7 abuse: burst {rnd}: node still up", self.node_alive(), f"rc {self.node_proc.poll()}")
         done, took, res, missing, n_served = burst(self.prune_cli, 20.0)
         info(f"the same burst with rclpy's default service QoS (KEEP_LAST 10): {100 - len(missing)}/100 answered "
@@ -1521,6 +1944,255 @@ class Interop:
         for p in (clock, pmap, ppose, pscan):
             self.n.destroy_publisher(p)
         self.stop_node(label)
+
+    # 10: the selection in force is re-applied at a session end and survives a restart (its
+    # own state; fresh input topics per node start, as in phase 9)
+    def phase_sticky_restart(self):
+        from map_scorer_msgs.msg import ScoredMap
+        from map_scorer_msgs.srv import PruneMap
+
+        R, K = PruneMap.Request, 30
+        if self.node_proc is not None:
+            self.stop_node("10: previous node")
+        self.ensure_clients()
+        state = self.fresh_state("state_10")
+        self.start_node(state, self.use_inputs("sticky_a"))
+        if not self.send_prior_map(self.sc["landmarks"], "10 sticky restart", topic=self.map_topic):
+            return
+        drives = [make_drive(self.sc, d, 1000) for d in range(3)]
+        if any(self.drive_session(f"10 drive {d}", drives[d]) is None for d in (0, 1)):
+            return
+        self.ensure_latched()
+        now = self.prune_ok("10 mode unchanged (the map to pin from)", mode=R.MODE_UNCHANGED)
+        if now is None:
+            return
+        order = ranked(now.map.landmarks)
+        keep, drop = {order[-1]}, {order[0]}
+        sel = self.prune_ok(f"10 keep_count {K}, keep_ids {sorted(keep)}, drop_ids {sorted(drop)}",
+                            mode=R.MODE_KEEP_COUNT, keep_count=K, keep_ids=sorted(keep), drop_ids=sorted(drop))
+        if sel is None:
+            return
+        self.check_best(f"10 keep_count {K} with pins", sel.map, K, keep, drop)
+        reply = self.drive_session("10 drive 2 with the selection in force", drives[2])
+        ended = self.newest_scored(self.latched["scored"], lambda m: m.session_count == 3)
+        if reply is None or not self.r.check("10 session end: ~/scored_map republished with 3 sessions",
+                                             ended is not None):
+            return
+        self.check_best("10 session end: the selection in force re-applied to the new scores", ended, K, keep, drop)
+        mm = END_RE.search(reply.message)
+        n_kept = sum(l.kept for l in ended.landmarks)
+        self.r.check("10 session end: end_session's landmarks kept = the latched map's kept",
+                     mm is not None and int(mm.group(4)) == n_kept, f"{reply.message!r}; latched kept {n_kept}")
+        self.release_latched()
+        self.stop_node("10 first node")
+        # A late joiner made before the restart: the first map it gets is the restarted node's first.
+        got: list = []
+        sub = self.n.create_subscription(ScoredMap, "/map_scorer/scored_map", got.append, self.qos_latched_in)
+        t = time.monotonic()
+        self.start_node(state, self.use_inputs("sticky_b"))
+        first = all_whole_maps(got)[0] if self.newest_scored(got, lambda m: True) is not None else None
+        info(f"MEASURE first ~/scored_map {time.monotonic() - t:.2f} s after the restart was started")
+        scores_same = first is not None and all(
+            rel_equal(a.score, b.score) for a, b in zip(sorted(first.landmarks, key=lambda l: l.id),
+                                                        sorted(ended.landmarks, key=lambda l: l.id)))
+        if self.r.check("10 restart: the first ~/scored_map has the decisions and scores from before the stop",
+                        first is not None and first.session_count == 3 and decisions(first) == decisions(ended)
+                        and scores_same,
+                        f"session_count {first.session_count}, {self.dec.counts(first.landmarks)}; scores equal "
+                        f"{scores_same}" if first is not None else f"no whole map ({len(got)} samples)"):
+            self.check_best("10 restart: the first map", first, K, keep, drop)
+        self.check_selection_line("10 restart", state, f"mode keep_count {K}; 1 pinned kept, 1 pinned dropped")
+        self.ensure_latched()
+        again = self.prune_ok("10 restart: mode unchanged", mode=R.MODE_UNCHANGED)
+        if again is not None and first is not None:
+            self.r.check("10 restart: prune_map serves the stored selection (same decisions)",
+                         decisions(again.map) == decisions(first), f"{self.dec.counts(again.map.landmarks)}")
+        self.release_latched()
+        self.n.destroy_subscription(sub)
+        self.stop_node("10 restarted node")
+
+    # 11: ~/save_map's GeoJSON, which needs map_origin_lat/lon (node starts with parameters)
+    def phase_save_formats(self):
+        from map_scorer_msgs.msg import ScoredMap
+
+        if self.node_proc is not None:
+            self.stop_node("11: previous node")
+        self.ensure_clients()
+        state = self.fresh_state("state_11")
+        out = self.work / "save_11"
+        if out.exists():
+            import shutil
+
+            shutil.rmtree(out)
+        formats = ["-p", "save_map_formats:=csv,geojson"]
+        self.start_node(state, self.use_inputs("geo_a") + formats)
+        if not self.send_prior_map(self.sc["landmarks"], "11 save_map formats", topic=self.map_topic):
+            return
+        if any(self.drive_session(f"11 drive {d}", make_drive(self.sc, d, 800)) is None for d in (0, 1)):
+            return
+        resp = self.save_map(str(out / "no_origin"))
+        self.r.check("11 geojson without map_origin_lat/lon: success false, the message names the origin "
+                     "parameters, nothing written", resp is not None and not resp.success
+                     and "map_origin_lat" in resp.message and "map_origin_lon" in resp.message and not resp.files
+                     and not list((out / "no_origin").glob("*")),
+                     f"{resp.message!r}, files {list(resp.files)}" if resp else "no reply")
+        self.stop_node("11 node without an origin")
+        got: list = []
+        sub = self.n.create_subscription(ScoredMap, "/map_scorer/scored_map", got.append, self.qos_latched_in)
+        self.start_node(state, self.use_inputs("geo_b") + formats
+                        + ["-p", f"map_origin_lat:={ORIGIN_LAT}", "-p", f"map_origin_lon:={ORIGIN_LON}"])
+        scored = self.newest_scored(got, lambda m: m.session_count == 2)
+        if not self.r.check("11 restarted with an origin: ~/scored_map of the 2 sessions", scored is not None,
+                            f"{len(got)} samples"):
+            return
+        where = out / "with_origin"
+        resp = self.save_map(str(where))
+        names = ["pruned_map.csv", "pruned_map.geojson", "scored_map.geojson"]
+        if not self.r.check("11 save_map with an origin: success, pruned_map.csv, pruned_map.geojson and "
+                            "scored_map.geojson listed and written",
+                            resp is not None and resp.success and sorted(resp.files) == [str(where / n) for n in names]
+                            and sorted(p.name for p in where.iterdir()) == names,
+                            f"{resp.message!r}, files {list(resp.files)}" if resp else "no reply"):
+            return
+        self.check_csv("11 save_map with an origin", where / "pruned_map.csv", scored)
+        self.check_geojson("11 pruned_map.geojson", where / "pruned_map.geojson",
+                           [l for l in scored.landmarks if l.kept])
+        self.check_geojson("11 scored_map.geojson", where / "scored_map.geojson", scored.landmarks)
+        self.n.destroy_subscription(sub)
+        self.stop_node("11 node with an origin")
+
+    def check_geojson(self, label: str, path: Path, landmarks) -> None:
+        """An RFC 7946 FeatureCollection with one Point per landmark, [lon, lat] at the landmark's
+        east-north-up position from the origin (to 0.5 m: local radii of curvature, exact enough
+        for a 1 km map), properties id, class, score, kept, decision as scored."""
+        try:
+            doc = json.loads(path.read_text())
+            features = doc["features"]
+        except Exception as e:
+            self.r.check(f"{label}: parses as JSON with features", False, f"{type(e).__name__}: {e}")
+            return
+        by_id = {l.id: l for l in landmarks}
+        ids = [f.get("properties", {}).get("id") for f in features]
+        self.r.check(f"{label}: a FeatureCollection of Points, one feature per landmark",
+                     doc.get("type") == "FeatureCollection" and sorted(ids) == sorted(by_id)
+                     and all(f.get("type") == "Feature" and f["geometry"]["type"] == "Point" for f in features),
+                     f"type {doc.get('type')}, {len(features)} features for {len(by_id)} landmarks")
+        lat0 = math.radians(ORIGIN_LAT)
+        w = 1.0 - WGS84_E2 * math.sin(lat0) ** 2
+        north_m = WGS84_A * (1.0 - WGS84_E2) / w ** 1.5      # metres per radian of latitude
+        east_m = WGS84_A / math.sqrt(w) * math.cos(lat0)       # metres per radian of longitude
+        classes = {CLASS_POLE: "pole", CLASS_CORNER: "corner"}
+        worst, bad = 0.0, []
+        for f in features:
+            props, l = f["properties"], by_id.get(f["properties"].get("id"))
+            if l is None:
+                continue
+            lon, lat = f["geometry"]["coordinates"]
+            e = math.radians(lon - ORIGIN_LON) * east_m
+            n = math.radians(lat - ORIGIN_LAT) * north_m
+            worst = max(worst, math.hypot(e - l.position.x, n - l.position.y))
+            score = props.get("score")
+            want = {"class": classes.get(l.landmark_class), "kept": l.kept, "decision": self.dec.names[l.decision]}
+            if {k: props.get(k) for k in want} != want or not (
+                    rel_equal(score, l.score) if score is not None else not math.isfinite(l.score)):
+                bad.append((l.id, props))
+        self.r.check(f"{label}: coordinates [lon, lat] within 0.5 m of the map-frame positions", worst < 0.5,
+                     f"worst {worst:.3f} m")
+        self.r.check(f"{label}: properties class, score, kept, decision as in ~/scored_map", not bad, f"{bad[:3]}")
+
+    # 12: localiser_map_topic: a landmark outside the localiser's map gets no exposure while that
+    # map is in force (the same drives into a node without the parameter are the control)
+    def phase_localiser_map(self):
+        if self.node_proc is not None:
+            self.stop_node("12: previous node")
+        self.ensure_clients()
+        lms = self.sc["landmarks"]
+        left_out = {l["id"] for k, l in enumerate(lms) if k % 4 == 1}
+        loaded = [l for l in lms if l["id"] not in left_out]
+        # The localiser matches only what it has loaded: both runs get the drives without them.
+        drives = [{"poses": d["poses"], "scans": [[st, [m for m in ms if m[0] not in left_out]] for st, ms in d["scans"]]}
+                  for d in self.drives]
+        info(f"12 localiser map: {len(loaded)} of {len(lms)} landmarks loaded; {len(left_out)} left out, "
+             f"their matches taken out of the {len(drives)} drives for both runs")
+        control = self.localiser_run("12 control (no localiser_map_topic)", "loc_ctl", drives, None)
+        treated = self.localiser_run("12 localiser_map_topic", "loc_trt", drives, loaded)
+        if control is None or treated is None:
+            return
+        fields = ["detections", "sessions_observed", "sessions_exposed", "spanned_angle_deg", "track_length_m",
+                  "detection_area_m2", "possible_spanned_angle_deg", "concentration_ratio", "distance_observed_m",
+                  "empirical_probability"]
+
+        def differ(a, b, ids):
+            """(id, field, a, b) where the maps a and b differ on the landmarks ids."""
+            la, lb = {l.id: l for l in a.landmarks}, {l.id: l for l in b.landmarks}
+            return [(i, k, getattr(la[i], k), getattr(lb[i], k)) for i in sorted(ids) for k in fields
+                    if not rel_equal(float(getattr(la[i], k)), float(getattr(lb[i], k)))]
+
+        after1 = {l.id: l.sessions_exposed for l in control[0].landmarks}
+        after3 = {l.id: l.sessions_exposed for l in control[-1].landmarks}
+        exposed = {i: (after1.get(i), after3.get(i)) for i in left_out}
+        self.r.check("12 control: every left-out landmark exposed in all 3 sessions (missed: never matched)",
+                     all(v == (1, 3) for v in exposed.values()),
+                     f"(after session 1, after 3) per id: {sorted(exposed.items())[:8]}")
+        d0 = differ(treated[0], control[0], {l["id"] for l in lms})
+        self.r.check("12 session 1, before any localiser map: the whole reference map exposed, as in the control",
+                     not d0, f"{len(d0)} differences, e.g. (id, field, with, control) {d0[:4]}")
+        dout = differ(treated[-1], control[0], left_out)
+        self.r.check("12 left-out landmarks: no exposure while the localiser map is in force (sessions 2-3): "
+                     "sessions_exposed and every predictor as after session 1",
+                     not dout, f"{len(dout)} differences, e.g. (id, field, with, control after 1) {dout[:4]}")
+        din = differ(treated[-1], control[-1], {l["id"] for l in loaded})
+        self.r.check("12 loaded landmarks: exposure, labels and predictors as in the control", not din,
+                     f"{len(din)} differences, e.g. (id, field, with, control) {din[:4]}")
+
+    def localiser_run(self, label: str, tag: str, drives: list[dict], localiser_map: list[dict] | None):
+        """The drives, each ended with end_session, into a node on a fresh state; with
+        localiser_map, the node reads localiser_map_topic and gets that map (transient_local)
+        after the first session. The whole ~/scored_map after each session, or None."""
+        from map_scorer_msgs.msg import LandmarkMap, ScoredMap
+
+        loc_topic = f"/{tag}/localiser/map"
+        extra = ["-p", f"localiser_map_topic:={loc_topic}"] if localiser_map is not None else []
+        self.start_node(self.fresh_state(f"state_{tag}"), self.use_inputs(tag) + extra)
+        if not self.send_prior_map(self.sc["landmarks"], label, topic=self.map_topic):
+            return None
+        got: list = []
+        sub = self.n.create_subscription(ScoredMap, "/map_scorer/scored_map", got.append, self.qos_latched_in)
+        loc_pub = None
+        maps = []
+        for d, drive in enumerate(drives):
+            if d == 1 and localiser_map is not None:
+                loc_pub = self.n.create_publisher(LandmarkMap, loc_topic, self.qos_latched)
+                msg = self.map_msg(localiser_map, self.map_stamp)
+                loc_pub.publish(msg)
+
+                def taken():
+                    return int(self.diag.get("localiser_maps_in", "0")) >= 1
+                took = self.spin_until(taken, 5.0)
+                if not took:  # a latched sample can be lost right after discovery (see send_prior_map)
+                    info(f"{label}: the localiser map not taken within 5 s: published again")
+                    loc_pub.publish(msg)
+                    took = self.spin_until(taken, 15.0)
+                self.r.check(f"{label}: /diagnostics: the localiser map taken, {len(localiser_map)} landmarks",
+                             took and self.diag.get("localiser_map_landmarks") == str(len(localiser_map)),
+                             f"diagnostics localiser_*: {[(k, v) for k, v in self.diag.items() if 'localiser' in k]}")
+            if self.drive_session(f"{label}: drive {d}", drive) is None:
+                break
+            m = self.newest_scored(got, lambda m, n=d + 1: m.session_count == n)
+            if not self.r.check(f"{label}: ~/scored_map after session {d + 1}", m is not None, f"{len(got)} samples"):
+                break
+            maps.append(m)
+        if localiser_map is not None and len(maps) == len(drives):
+            n0 = self.diag_count
+            self.spin_until(lambda: self.diag_count > n0, 5.0)
+            self.r.check(f"{label}: /diagnostics sessions_without_localiser_map 1 (the first)",
+                         self.diag.get("sessions_without_localiser_map") == "1",
+                         f"{self.diag.get('sessions_without_localiser_map')}")
+        self.n.destroy_subscription(sub)
+        if loc_pub is not None:
+            self.n.destroy_publisher(loc_pub)
+        self.stop_node(label)
+        return maps if len(maps) == len(drives) else None
 
     # measurement: large maps reach rclpy (default Fast DDS settings) in parts
     def phase_large(self):
