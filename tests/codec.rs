@@ -124,6 +124,42 @@ fn option_bytes_and_up_to_three_padding_bytes_are_ignored() {
 }
 
 #[test]
+fn fast_cdrs_size_estimate_after_empty_sequences_is_padding_too() {
+    // rclpy's PruneMap request with empty keep_ids and drop_ids: Fast CDR's length is its
+    // size estimate, which aligns to 8 after each empty uint64[]'s count; the data ends 8
+    // bytes earlier (measured on Jazzy and Kilted). Up to 7 per empty sequence, plus the
+    // rounding to 4, is padding; more is not.
+    let request = map_scorer_msgs::PruneMapRequest {
+        mode: 3,
+        clear_pins: true,
+        ..Default::default()
+    };
+    let mut bytes = request.to_cdr();
+    bytes.extend_from_slice(&[0; 8]);
+    assert_eq!(
+        map_scorer_msgs::PruneMapRequest::from_cdr(&bytes).unwrap(),
+        request
+    );
+    bytes.extend_from_slice(&[0; 10]);
+    assert_eq!(
+        map_scorer_msgs::PruneMapRequest::from_cdr(&bytes),
+        Err(CdrError::TrailingBytes { count: 18 })
+    );
+    let pinned = map_scorer_msgs::PruneMapRequest {
+        keep_ids: vec![1, 2],
+        drop_ids: vec![3],
+        ..Default::default()
+    };
+    let mut bytes = pinned.to_cdr();
+    bytes.extend_from_slice(&[0; 8]);
+    assert_eq!(
+        map_scorer_msgs::PruneMapRequest::from_cdr(&bytes),
+        Err(CdrError::TrailingBytes { count: 8 }),
+        "no empty sequence: no allowance beyond 3"
+    );
+}
+
+#[test]
 fn short_payloads_are_errors() {
     assert_eq!(
         geometry_msgs::Point::from_cdr(&[0, 1]),

@@ -62,7 +62,9 @@ pub enum CdrError {
     #[error("bool at byte {offset} has value {value} (expected 0 or 1)")]
     InvalidBool { offset: usize, value: u8 },
     /// More bytes after the message than alignment padding explains: usually the wrong type.
-    #[error("{count} bytes left after the message (at most 3 bytes of padding are allowed): wrong message type?")]
+    #[error(
+        "{count} bytes left after the message (more than padding can explain): wrong message type?"
+    )]
     TrailingBytes { count: usize },
     /// A serde construct that CDR cannot carry (a bug in a type, not in the input).
     #[error("CDR cannot carry {0}")]
@@ -131,10 +133,15 @@ pub fn from_slice<T: de::DeserializeOwned>(payload: &[u8]) -> Result<T, CdrError
         body: &payload[HEADER_LEN..],
         pos: 0,
         big_endian,
+        empty_sequences: 0,
     };
     let value = T::deserialize(&mut reader)?;
     let count = reader.body.len() - reader.pos;
-    if count > 3 {
+    // Bytes past the data: Fast CDR rounds a payload up to a multiple of 4, and its length is
+    // the typesupport's size estimate, which aligns to the element size after the count of
+    // every sequence, empty ones included, where the serializer writes no padding (rclpy's
+    // PruneMap request with empty keep_ids and drop_ids ends 8 bytes past its data).
+    if count > 3 + 7 * reader.empty_sequences {
         return Err(CdrError::TrailingBytes { count });
     }
     Ok(value)
@@ -351,6 +358,9 @@ struct Reader<'de> {
     body: &'de [u8],
     pos: usize,
     big_endian: bool,
+    /// Empty sequences read: each lets Fast CDR's payload run up to 7 bytes longer (see
+    /// [`from_slice`]).
+    empty_sequences: usize,
 }
 
 impl<'de> Reader<'de> {
@@ -504,6 +514,9 @@ impl<'de> de::Deserializer<'de> for &mut Reader<'de> {
     }
     fn deserialize_seq<V: Visitor<'de>>(self, visitor: V) -> Result<V::Value, CdrError> {
         let count = self.length("sequence length", 1)?;
+        if count == 0 {
+            self.empty_sequences += 1;
+        }
         visitor.visit_seq(Elements {
             reader: self,
             left: count,

@@ -52,11 +52,25 @@ pub enum Bytes {
     ValuesOnly,
 }
 
-/// Whether `theirs` is `ours` plus at most 3 trailing bytes, option bytes aside: what
+/// Whether `theirs` is `ours` plus trailing zero bytes, option bytes aside: at most 3 (Fast
+/// CDR rounds to 4) and 7 more per empty sequence in the value (its size estimate aligns
+/// after an empty sequence's count, where the serializer writes nothing): what
 /// `Bytes::ModuloPadding` accepts.
-fn equal_modulo_padding(ours: &[u8], theirs: &[u8]) -> bool {
+fn equal_modulo_padding(ours: &[u8], theirs: &[u8], value: &serde_json::Value) -> bool {
+    fn empty_arrays(v: &serde_json::Value) -> usize {
+        match v {
+            serde_json::Value::Array(a) if a.is_empty() => 1,
+            serde_json::Value::Array(a) => a.iter().map(empty_arrays).sum(),
+            serde_json::Value::Object(o) => o.values().map(empty_arrays).sum(),
+            _ => 0,
+        }
+    }
     let extra = theirs.len().wrapping_sub(ours.len());
-    extra <= 3 && ours.len() >= 4 && ours[..2] == theirs[..2] && ours[4..] == theirs[4..ours.len()]
+    extra <= 3 + 7 * empty_arrays(value)
+        && ours.len() >= 4
+        && ours[..2] == theirs[..2]
+        && ours[4..] == theirs[4..ours.len()]
+        && theirs[ours.len()..].iter().all(|b| *b == 0)
 }
 
 /// Decodes every case, compares its canonical value and re-encodes it. Returns
@@ -95,7 +109,7 @@ pub fn check_cases(file: &CaseFile, bytes: Bytes) -> (usize, Vec<String>, usize)
                 }
                 let ours = decoded.to_cdr();
                 if self.bytes != Bytes::ValuesOnly && ours != payload {
-                    let close = equal_modulo_padding(&ours, &payload);
+                    let close = equal_modulo_padding(&ours, &payload, &case.value);
                     if self.bytes == Bytes::ModuloPadding && close {
                         self.padding_only += 1;
                     } else {

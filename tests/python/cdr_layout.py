@@ -7,7 +7,11 @@ and its elements; a fixed array just its elements; a nested message just its fie
 
 Fast CDR (rclpy over rmw_fastrtps) does not clear alignment padding, and for a type of fixed
 size (no string, no sequence) rounds the payload up to a multiple of 4 bytes: those bytes hold
-whatever was in the buffer (the encapsulation options stay 00 00). So rclpy output can only be compared
+whatever was in the buffer (the encapsulation options stay 00 00). Its payload length is the
+typesupport's size estimate, which aligns to the element size after a sequence's count even
+when the sequence is empty (the serializer then writes no such padding): a message with an
+empty uint64[] before later fields ends up to 7 bytes past its data per such sequence
+([`fast_cdr_size`]). So rclpy output can only be compared
 with another serializer's modulo padding; compare() says exactly what differs.
 """
 
@@ -24,6 +28,46 @@ def body_mask(schema: Any, type_name: str, value: dict) -> bytearray:
     mask = bytearray()
     _walk_msg(schema, type_name, value, mask)
     return mask
+
+
+def fast_cdr_size(schema: Any, type_name: str, value: dict) -> int:
+    """The body length rosidl_typesupport_fastrtps's get_serialized_size gives: as the data,
+    except that a sequence of primitives aligns to its element size even when empty."""
+    size = [0]
+    _estimate_msg(schema, type_name, value, size)
+    return size[0]
+
+
+def _estimate_msg(schema: Any, type_name: str, value: dict, size: list[int]) -> None:
+    for name, t in schema.fields(type_name):
+        _estimate(schema, t, value[name], size)
+
+
+def _estimate(schema: Any, t: tuple, v: Any, size: list[int]) -> None:
+    def align(n: int) -> None:
+        size[0] += (-size[0]) % n
+    kind = t[0]
+    if kind == "prim":
+        n = PRIM_SIZES[t[1]]
+        align(n)
+        size[0] += n
+    elif kind == "string":
+        align(4)
+        size[0] += 4 + len(v.encode("utf-8")) + 1
+    elif kind == "msg":
+        _estimate_msg(schema, t[1], v, size)
+    elif kind == "array":
+        for x in v:
+            _estimate(schema, t[1], x, size)
+    elif kind == "seq":
+        align(4)
+        size[0] += 4
+        if t[1][0] == "prim":
+            align(PRIM_SIZES[t[1][1]])     # even for an empty sequence
+        for x in v:
+            _estimate(schema, t[1], x, size)
+    else:
+        raise TypeError(t)
 
 
 def _align(mask: bytearray, n: int) -> None:
@@ -70,12 +114,13 @@ class Comparison:
         return "; ".join(self.problems + self.notes) or "identical"
 
 
-def compare(expected: bytes, got: bytes, mask: bytearray) -> Comparison:
+def compare(expected: bytes, got: bytes, mask: bytearray, estimate: int | None = None) -> Comparison:
     """Compare two payloads of the same value whose body layout is mask.
 
     Allowed: different encapsulation option bytes (2-3), different alignment padding bytes, and
-    up to 3 bytes after the data when they pad the payload to a multiple of 4 (Fast CDR).
-    Everything else (header id, data bytes, other lengths) is a problem.
+    bytes after the data when they pad the payload to a multiple of 4 (Fast CDR), or, given
+    `estimate` (fast_cdr_size), when the body ends within Fast CDR's size estimate rounded up
+    to 4. Everything else (header id, data bytes, other lengths) is a problem.
     """
     c = Comparison(identical=expected == got, ok=True)
     if c.identical:
@@ -113,6 +158,9 @@ def compare(expected: bytes, got: bytes, mask: bytearray) -> Comparison:
         if len(tail) <= 3 and len(b) % 4 == 0:     # Fast CDR rounds fixed-size types up to 4
             c.notes.append(desc + " (payload padded to a multiple of 4)")
             c.kinds.append(f"{label} payload padded to a multiple of 4")
+        elif estimate is not None and len(b) - 4 <= estimate + (-estimate) % 4:
+            c.notes.append(desc + f" (within Fast CDR's size estimate of {estimate} bytes)")
+            c.kinds.append(f"{label} payload as long as Fast CDR's size estimate")
         else:
             c.problems.append(desc)
     c.ok = not c.problems
@@ -136,4 +184,5 @@ def zero_padding(payload: bytes, mask: bytearray) -> bytes:
     return bytes(out)
 
 
-__all__ = ["EMPTY_FIELD", "body_mask", "compare", "Comparison", "padding_zero", "zero_padding"]
+__all__ = ["EMPTY_FIELD", "body_mask", "compare", "Comparison", "fast_cdr_size", "padding_zero",
+           "zero_padding"]

@@ -10,8 +10,9 @@ message built from "value", and compare both payloads with "cdr".
 
 --with auto (default): rclpy when it can be imported (a ROS venv), else rosbags.
 --bytes strict: byte-identical payloads required. --bytes padding: identical modulo the two
-encapsulation option bytes, alignment padding bytes, and up to 3 trailing bytes that round the
-payload up to a multiple of 4 (what Fast CDR leaves uninitialised); such differences are counted.
+encapsulation option bytes, alignment padding bytes, and trailing bytes that round the
+payload up to a multiple of 4 or fill it to Fast CDR's size estimate (what Fast CDR leaves
+uninitialised, see cdr_layout.fast_cdr_size); such differences are counted.
 --bytes auto (default): strict for rosbags checking a rosbags-produced file, padding otherwise.
 --self-test: generate the cases with the same implementation (gen_*_cases.py) and check them.
 
@@ -32,7 +33,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from canonical import first_difference, from_canonical, to_canonical  # noqa: E402
 from cases import read_case_file, write_case_file  # noqa: E402
-from cdr_layout import body_mask, compare  # noqa: E402
+from cdr_layout import body_mask, compare, fast_cdr_size  # noqa: E402
 
 
 def pick_impl(name: str) -> str:
@@ -75,13 +76,14 @@ def check(doc: dict, impl: str, byte_mode: str, out=sys.stdout) -> int:
             if diff:
                 problems.append(f"decoded value differs: {diff}")
             mask = body_mask(factory, c["type"], c["value"])
+            estimate = fast_cdr_size(factory, c["type"], c["value"])
             payloads = [
                 ("re-serialized", factory.serialize(msg)),
                 ("serialized from value", factory.serialize(from_canonical(c["type"], c["value"], factory))),
             ]
             for what, b in payloads:
                 b = bytes(b)
-                cmp = compare(data, b, mask)
+                cmp = compare(data, b, mask, estimate)
                 stats[f"{what} identical" if cmp.identical else f"{what} not identical"] += 1
                 for kind in cmp.kinds:
                     stats[f"{what}: {kind}"] += 1
