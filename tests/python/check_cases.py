@@ -70,13 +70,20 @@ def check(doc: dict, impl: str, byte_mode: str, out=sys.stdout) -> int:
         problems: list[str] = []
         try:
             data = bytes.fromhex(c["cdr"])
-            msg = factory.deserialize(data, c["type"])
+            mask = body_mask(factory, c["type"], c["value"])
+            estimate = fast_cdr_size(factory, c["type"], c["value"])
+            readable = data
+            if impl == "rosbags" and len(mask) < len(data) - 4 <= estimate + (-estimate) % 4:
+                # rosbags refuses a payload longer than its data plus the rounding to 4, which
+                # is what Fast CDR's size estimate gives after an empty sequence: hand it the
+                # data rounded to 4 (counted; the full payload is still compared below).
+                readable = data[: 4 + len(mask) + (-len(mask)) % 4]
+                stats["Fast CDR size-estimate tail trimmed for rosbags"] += 1
+            msg = factory.deserialize(readable, c["type"])
             got = to_canonical(msg, factory)
             diff = first_difference(c["value"], got)
             if diff:
                 problems.append(f"decoded value differs: {diff}")
-            mask = body_mask(factory, c["type"], c["value"])
-            estimate = fast_cdr_size(factory, c["type"], c["value"])
             payloads = [
                 ("re-serialized", factory.serialize(msg)),
                 ("serialized from value", factory.serialize(from_canonical(c["type"], c["value"], factory))),

@@ -20,7 +20,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import types_def  # noqa: E402
 from canonical import RosbagsFactory, first_difference  # noqa: E402
 from cases import read_case_file  # noqa: E402
-from cdr_layout import body_mask, compare  # noqa: E402
+from cdr_layout import body_mask, compare, fast_cdr_size  # noqa: E402
 
 
 def main(argv: list[str]) -> int:
@@ -48,7 +48,8 @@ def main(argv: list[str]) -> int:
             print(f"FAIL {label}: values differ: {d}")
             failed += 1
             continue
-        cmp = compare(bytes.fromhex(ca["cdr"]), bytes.fromhex(cb["cdr"]), body_mask(schema, *key[:1], ca["value"]))
+        cmp = compare(bytes.fromhex(ca["cdr"]), bytes.fromhex(cb["cdr"]), body_mask(schema, *key[:1], ca["value"]),
+                      fast_cdr_size(schema, *key[:1], ca["value"]))
         stats["identical" if cmp.identical else "not identical"] += 1
         for k in cmp.kinds:
             stats[k.replace("expected", "A").replace("got", "B")] += 1

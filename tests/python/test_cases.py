@@ -23,7 +23,7 @@ sys.path.insert(0, str(HERE))
 import types_def  # noqa: E402
 from canonical import INT_RANGES, RosbagsFactory, canon_float, from_canonical, to_canonical, uncanon_float  # noqa: E402
 from cases import read_case_file, write_case_file  # noqa: E402
-from cdr_layout import body_mask, compare  # noqa: E402
+from cdr_layout import body_mask, compare, fast_cdr_size  # noqa: E402
 
 GOLDEN = types_def.REPO / "tests" / "golden" / "rosbags_cases.json"
 
@@ -60,16 +60,26 @@ def test_byte_is_an_octet(factory):
 
 
 def test_layout_of_prune_map_request(factory):
-    v = {"mode": 1, "drop_fraction": canon_float(0.5), "keep_count": 7, "refit": True}
+    v = {"mode": 1, "drop_fraction": canon_float(0.5), "keep_count": 7, "refit": True,
+         "keep_ids": [], "drop_ids": [], "clear_pins": False}
     mask = body_mask(factory, "map_scorer_msgs/srv/PruneMap_Request", v)
-    assert mask == bytearray([1] + [0] * 7 + [1] * 8 + [1] * 4 + [1])
+    # mode, pad 7, drop_fraction, keep_count, refit, pad 3, two empty counts, clear_pins
+    assert mask == bytearray([1] + [0] * 7 + [1] * 8 + [1] * 4 + [1] + [0] * 3 + [1] * 8 + [1])
     data = factory.serialize(from_canonical("map_scorer_msgs/srv/PruneMap_Request", v, factory))
-    assert len(data) == 4 + 21
+    assert len(data) == 4 + 33
     fast_cdr_like = data[:5] + b"\x55" + data[6:] + b"\x5f\x3a\x3a"
     c = compare(data, fast_cdr_like, mask)
     assert c.ok and not c.identical and len(c.notes) == 2, c.describe()
     broken = data[:-1] + b"\x02"
     assert not compare(data, broken, mask).ok
+    # Fast CDR's size estimate aligns to 8 after each empty uint64[] count (28 -> 32, 36 -> 40):
+    # its payload ends at 41, 8 bytes past the data, as rclpy writes it.
+    estimate = fast_cdr_size(factory, "map_scorer_msgs/srv/PruneMap_Request", v)
+    assert estimate == 41
+    rclpy_like = data + b"\x46\x5b\x01\x40\x01\x00\x00\x00"
+    assert compare(data, rclpy_like, mask, estimate).ok
+    assert not compare(data, rclpy_like, mask).ok
+    assert not compare(data, rclpy_like + b"\x00" * 4, mask, estimate).ok
 
 
 def test_golden_is_fresh(tmp_path):
