@@ -54,8 +54,12 @@ CLASS_NAMES = {0: "unknown", 1: "pole", 2: "corner"}
 SCORED_COLUMNS = (
     "id,x,y,class,detections,spanned_angle_deg,track_length_m,detection_area_m2,"
     "possible_spanned_angle_deg,concentration_ratio,cr_x_detections,distance_observed_m,"
-    "sessions_observed,sessions_exposed,empirical_probability,score,kept"
+    "sessions_observed,sessions_exposed,empirical_probability,score,kept,decision,"
+    "persistence_probability,sessions_since_observed"
 ).split(",")
+# ScoredLandmark.DECISION_* by value, as scored_map.csv names them.
+DECISION_NAMES = {0: "unknown", 1: "kept_score", 2: "kept_coverage", 3: "kept_cap", 4: "kept_operator",
+                  5: "dropped_score", 6: "dropped_operator", 7: "not_in_map", 8: "dropped_vanished"}
 FLOAT_FIELDS = [
     "spanned_angle_deg", "track_length_m", "detection_area_m2", "possible_spanned_angle_deg",
     "concentration_ratio", "distance_observed_m", "empirical_probability", "score",
@@ -235,17 +239,21 @@ def test_every_pruned_map_is_its_scored_maps_kept_landmarks(bag):
 def check_markers(ts, s, m, what: str):
     Marker = ts.types["visualization_msgs/msg/Marker"]
     spheres = [mk for mk in m.markers if mk.type == Marker.SPHERE_LIST and mk.action == Marker.ADD]
+    # Kept markers: green (by score or the cap), blue (coverage), amber (operator), each in a
+    # "kept*" namespace; discarded ones red in "discarded_*".
     green = Counter()
     red = Counter()
     for mk in spheres:
         c = mk.color
         assert c.a > 0, f"{what}: marker {mk.ns}/{mk.id} is transparent"
-        if c.g > c.r and c.g > c.b:
+        if mk.ns.startswith("kept"):
+            assert not (c.r > c.g and c.r > c.b), f"{what}: kept marker {mk.ns}/{mk.id} is red: {c}"
             bucket = green
-        elif c.r > c.g and c.r > c.b:
+        elif mk.ns.startswith("discarded"):
+            assert c.r > c.g and c.r > c.b, f"{what}: discarded marker {mk.ns}/{mk.id} is not red: {c}"
             bucket = red
         else:
-            raise AssertionError(f"{what}: marker {mk.ns}/{mk.id} is neither green nor red: {c}")
+            raise AssertionError(f"{what}: marker {mk.ns}/{mk.id} is in neither a kept nor a discarded namespace")
         assert mk.scale.x > 0 and mk.scale.y > 0 and mk.scale.z > 0, f"{what}: {mk.ns}/{mk.id} scale"
         for pt in mk.points:
             bucket[(pt.x, pt.y, pt.z)] += 1
@@ -296,6 +304,10 @@ def test_last_scored_map_equals_scored_map_csv(bag, scored_csv):
                 bad(f, row[f], getattr(l, f))
         if parse_bool(row["kept"]) != l.kept:
             bad("kept", row["kept"], l.kept)
+        if row["decision"] != DECISION_NAMES.get(l.decision):
+            bad("decision", row["decision"], l.decision)
+        if parse_bool(row["kept"]) != row["decision"].startswith("kept_"):
+            bad("kept vs decision", row["kept"], row["decision"])
         want_crx = l.concentration_ratio * l.detections
         got_crx = float(row["cr_x_detections"])
         if not (same_float(got_crx, want_crx) or math.isclose(got_crx, want_crx, rel_tol=1e-12)):
@@ -336,11 +348,15 @@ def test_summary_matches_the_tables_and_the_last_scored_map(bag, summary, scored
     assert as_json(last.r_squared) == model["r_squared"]
     assert dict(zip(last.predictor_names, last.coefficients.tolist())) == model["coefficients"]
     if summary["threshold"] is not None:
+        # The rule's own decisions follow the threshold; the rails (cap, coverage) may keep more.
         for r in scored_csv:
             score = float(r["score"])
-            assert parse_bool(r["kept"]) == (score > summary["threshold"]), (
-                f"landmark {r['id']}: score {score}, threshold {summary['threshold']}, kept {r['kept']}"
-            )
+            if r["decision"] in ("kept_score", "dropped_score") and math.isfinite(score):
+                assert (r["decision"] == "kept_score") == (score > summary["threshold"]), (
+                    f"landmark {r['id']}: score {score}, threshold {summary['threshold']}, {r['decision']}"
+                )
+    decisions = Counter(r["decision"] for r in scored_csv)
+    assert {k: v for k, v in summary["decisions"].items() if v} == dict(decisions), summary["decisions"]
     msgs = summary["messages"]
     assert msgs["read"] == msgs["decoded"] + msgs["failed"] + msgs["ignored"], msgs
 
