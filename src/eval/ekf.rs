@@ -52,6 +52,34 @@ pub struct Ekf {
     params: EkfParams,
 }
 
+/// A landmark's predicted observation from the filter's state (Thrun et al., Table 3.3,
+/// lines 10-13 with known correspondence): h(x), H = dh/dx and S = H P H^T + R.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Predicted {
+    /// Predicted range, metres.
+    pub range: f64,
+    /// Predicted bearing from the heading, radians (not wrapped: innovations wrap).
+    pub bearing: f64,
+    /// The measurement Jacobian.
+    pub h: Matrix2x3<f64>,
+    /// The innovation covariance S = H P H^T + R.
+    pub s: Matrix2<f64>,
+    /// S^-1.
+    pub s_inv: Matrix2<f64>,
+}
+
+impl Predicted {
+    /// The innovation y = z - h(x) of an observation (range, bearing), the bearing wrapped.
+    pub fn innovation(&self, range: f64, bearing: f64) -> Vector2<f64> {
+        Vector2::new(range - self.range, wrap(bearing - self.bearing))
+    }
+
+    /// The squared Mahalanobis distance d^2 = y^T S^-1 y of an innovation.
+    pub fn mahalanobis2(&self, innovation: &Vector2<f64>) -> f64 {
+        innovation.dot(&(self.s_inv * innovation))
+    }
+}
+
 fn wrap(a: f64) -> f64 {
     (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI
 }
@@ -107,38 +135,56 @@ impl Ekf {
         self.p = f * self.p * f.transpose() + g * q * g.transpose();
     }
 
-    /// Update with a landmark at `landmark` observed at `range` and `bearing` (from the
-    /// heading, counter-clockwise). h(x) = (|l - p|, atan2(l_y - y, l_x - x) - yaw).
-    /// Returns false when the innovation fails the gate (nothing changes).
-    pub fn update(&mut self, landmark: [f64; 2], range: f64, bearing: f64) -> bool {
+    /// The predicted observation of the landmark at `landmark` from the current state, with
+    /// its Jacobian and innovation covariance (what both an update and an association gate
+    /// need, so the maths is written once). h(x) = (|l - p|, atan2(l_y - y, l_x - x) - yaw).
+    /// None when the landmark sits on the vehicle (h is not differentiable there) or S is
+    /// not invertible.
+    pub fn predicted(&self, landmark: [f64; 2]) -> Option<Predicted> {
         let (dx, dy) = (landmark[0] - self.x[0], landmark[1] - self.x[1]);
         let q = dx * dx + dy * dy;
         let r = q.sqrt();
-        if r < 1e-6 || !range.is_finite() || !bearing.is_finite() {
-            return false;
+        if r < 1e-6 {
+            return None;
         }
-        // y = z - h(x), the bearing wrapped.
-        let innovation = Vector2::new(range - r, wrap(bearing - (dy.atan2(dx) - self.x[2])));
         // H = dh/dx.
         #[rustfmt::skip]
         let h = Matrix2x3::new(
             -dx / r, -dy / r, 0.0,
             dy / q, -dx / q, -1.0,
         );
-        let noise = self.measurement_noise();
         // S = H P H^T + R
-        let s = h * self.p * h.transpose() + noise;
+        let s = h * self.p * h.transpose() + self.measurement_noise();
         let det = s.determinant();
         if det <= 0.0 || !det.is_finite() {
+            return None;
+        }
+        let s_inv = s.try_inverse()?;
+        Some(Predicted {
+            range: r,
+            bearing: dy.atan2(dx) - self.x[2],
+            h,
+            s,
+            s_inv,
+        })
+    }
+
+    /// Update with a landmark at `landmark` observed at `range` and `bearing` (from the
+    /// heading, counter-clockwise); see [`Ekf::predicted`] for h(x).
+    /// Returns false when the innovation fails the gate (nothing changes).
+    pub fn update(&mut self, landmark: [f64; 2], range: f64, bearing: f64) -> bool {
+        if !range.is_finite() || !bearing.is_finite() {
             return false;
         }
-        let Some(s_inv) = s.try_inverse() else {
+        let Some(predicted) = self.predicted(landmark) else {
             return false;
         };
+        let innovation = predicted.innovation(range, bearing);
         // The squared Mahalanobis distance d^2 = y^T S^-1 y against the chi-square gate.
-        if innovation.dot(&(s_inv * innovation)) > self.params.gate_chi2 {
+        if predicted.mahalanobis2(&innovation) > self.params.gate_chi2 {
             return false;
         }
+        let Predicted { h, s_inv, .. } = predicted;
         // K = P H^T S^-1
         let k = self.p * h.transpose() * s_inv;
         // x' = x + K y
@@ -146,8 +192,14 @@ impl Ekf {
         self.x[2] = wrap(self.x[2]);
         // Joseph form, P' = (I - K H) P (I - K H)^T + K R K^T, keeps P symmetric positive.
         let a = Matrix3::identity() - k * h;
+        let noise = self.measurement_noise();
         self.p = a * self.p * a.transpose() + k * noise * k.transpose();
         true
+    }
+
+    /// The noise model the filter runs with.
+    pub fn params(&self) -> &EkfParams {
+        &self.params
     }
 
     /// Whether the state and the covariance are all finite numbers (a NaN odometry value or
@@ -252,6 +304,83 @@ mod tests {
         ekf.p[(0, 0)] = f64::NAN;
         assert!(!ekf.is_finite());
         assert_eq!(ekf.position_sigma(), f64::INFINITY);
+    }
+
+    /// `Ekf::update` as it was before the predicted observation became its own function
+    /// (issue 13), verbatim: the refactor must not move a bit.
+    fn update_before_issue_13(ekf: &mut Ekf, landmark: [f64; 2], range: f64, bearing: f64) -> bool {
+        let (dx, dy) = (landmark[0] - ekf.x[0], landmark[1] - ekf.x[1]);
+        let q = dx * dx + dy * dy;
+        let r = q.sqrt();
+        if r < 1e-6 || !range.is_finite() || !bearing.is_finite() {
+            return false;
+        }
+        let innovation = Vector2::new(range - r, wrap(bearing - (dy.atan2(dx) - ekf.x[2])));
+        #[rustfmt::skip]
+        let h = Matrix2x3::new(
+            -dx / r, -dy / r, 0.0,
+            dy / q, -dx / q, -1.0,
+        );
+        let noise = ekf.measurement_noise();
+        let s = h * ekf.p * h.transpose() + noise;
+        let det = s.determinant();
+        if det <= 0.0 || !det.is_finite() {
+            return false;
+        }
+        let Some(s_inv) = s.try_inverse() else {
+            return false;
+        };
+        if innovation.dot(&(s_inv * innovation)) > ekf.params.gate_chi2 {
+            return false;
+        }
+        let k = ekf.p * h.transpose() * s_inv;
+        ekf.x += k * innovation;
+        ekf.x[2] = wrap(ekf.x[2]);
+        let a = Matrix3::identity() - k * h;
+        ekf.p = a * ekf.p * a.transpose() + k * noise * k.transpose();
+        true
+    }
+
+    #[test]
+    fn update_is_bit_identical_to_the_code_before_issue_13() {
+        // Expected: the same accept/reject and the same state and covariance, bit for bit,
+        // over random observations (some outside the gate, some non-finite, one on the car).
+        use crate::rng::Rng;
+        let mut rng = Rng::new(13);
+        let mut new = Ekf::new([1.0, -2.0, 0.3], EkfParams::default());
+        let mut old = new;
+        let bits = |e: &Ekf| {
+            e.x.iter()
+                .chain(e.p.iter())
+                .map(|v| v.to_bits())
+                .collect::<Vec<_>>()
+        };
+        let mut accepted = 0;
+        for step in 0..2000 {
+            new.predict(4.0, 0.05, 0.05);
+            old.predict(4.0, 0.05, 0.05);
+            let l = match step % 97 {
+                0 => [new.x[0], new.x[1]],
+                _ => [
+                    new.x[0] + rng.range(-30.0, 30.0),
+                    new.x[1] + rng.range(-30.0, 30.0),
+                ],
+            };
+            let (dx, dy) = (l[0] - new.x[0], l[1] - new.x[1]);
+            let mut range = dx.hypot(dy) + rng.gauss(if step % 5 == 0 { 2.0 } else { 0.1 });
+            let bearing = dy.atan2(dx) - new.x[2] + rng.gauss(0.01);
+            if step % 89 == 0 {
+                range = f64::NAN;
+            }
+            let (a, b) = (
+                new.update(l, range, bearing),
+                update_before_issue_13(&mut old, l, range, bearing),
+            );
+            assert_eq!(a, b, "step {step}");
+            accepted += a as usize;
+            assert_eq!(bits(&new), bits(&old), "step {step}");
+        }
+        assert!(accepted > 1000 && accepted < 2000, "{accepted}");
     }
 
     #[test]

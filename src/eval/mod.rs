@@ -8,6 +8,7 @@
 //! same map: our score, the baseline (distance driven while observing, Dymczyk et al., the
 //! paper's comparison) and random orders (averaged over seeds).
 
+pub mod association;
 pub mod ekf;
 
 use crate::rng::Rng;
