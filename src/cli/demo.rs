@@ -293,11 +293,12 @@ fn evaluate(
     write_outputs(&dirs.eval, &result, &config, &drives)?;
     let full = worst_drive(
         &drives,
-        &map.positions,
+        map,
         &vec![true; map.ids.len()],
         &config.ekf,
+        config.association,
     );
-    let auto = worst_drive(&drives, &map.positions, kept, &config.ekf);
+    let auto = worst_drive(&drives, map, kept, &config.ekf, config.association);
     Ok(Evaluation {
         config,
         result,

@@ -4,7 +4,9 @@
 use crate::bag::open_bag;
 use crate::bag::reader::{read_file, ReadError};
 use crate::convert;
-use crate::eval::{parse_drop_rates, sweep, Drive, EvalMap, Event, ScorerKind, Sweep, SweepConfig};
+use crate::eval::{
+    parse_drop_rates, sweep, AssociationMode, Drive, EvalMap, Event, ScorerKind, Sweep, SweepConfig,
+};
 use crate::msgs::geometry_msgs::PoseStamped;
 use crate::msgs::map_scorer_msgs::MatchedLandmarks;
 use crate::msgs::nav_msgs::Odometry;
@@ -83,6 +85,8 @@ pub(crate) fn sweep_config(
         seeds,
         sigma_fail_m: sigma_fail,
         error_fail_m: error_fail,
+        // The recorded matches until the bags carry detections (issue 13's --association).
+        association: AssociationMode::Localiser,
         ..SweepConfig::default()
     })
 }
@@ -243,6 +247,7 @@ pub(crate) fn load_eval_map(state: &Path, params: &Params) -> Result<(EvalMap, S
             .iter()
             .map(|r| [r.position[0], r.position[1]])
             .collect(),
+        classes: rows.iter().map(|r| r.class).collect(),
         score: snapshot.scores.clone(),
         baseline: Scorer::baseline_scores(&rows),
     };
@@ -359,7 +364,10 @@ pub(crate) fn load_drive(
         .map(|(t, mut e)| {
             let secs = (t - t0) as f64 * 1e-9;
             match &mut e {
-                Event::Odom { t, .. } | Event::Scan { t, .. } | Event::Truth { t, .. } => *t = secs,
+                Event::Odom { t, .. }
+                | Event::Scan { t, .. }
+                | Event::Detections { t, .. }
+                | Event::Truth { t, .. } => *t = secs,
             }
             e
         })

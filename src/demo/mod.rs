@@ -14,19 +14,20 @@ pub mod report;
 pub mod truth;
 
 use crate::eval::ekf::EkfParams;
-use crate::eval::{localise, Drive};
+use crate::eval::{localise, AssociationMode, Drive, EvalMap};
 
-/// The worst held-out drive with the landmarks `kept` (one flag per position): its largest
-/// sigma_max and its largest position error, metres (each the maximum over the drives).
+/// The worst held-out drive with the landmarks `kept` of `map`: its largest sigma_max and
+/// its largest position error, metres (each the maximum over the drives).
 pub fn worst_drive(
     drives: &[Drive],
-    positions: &[[f64; 2]],
+    map: &EvalMap,
     kept: &[bool],
     ekf: &EkfParams,
+    mode: AssociationMode,
 ) -> (f64, f64) {
     drives
         .iter()
-        .map(|d| localise(d, positions, kept, ekf))
+        .map(|d| localise(d, map, kept, ekf, mode))
         .fold((0.0f64, 0.0f64), |(s, e), m| {
             (s.max(m.sigma_max_m), e.max(m.max_error_m))
         })

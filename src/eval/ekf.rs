@@ -52,8 +52,9 @@ pub struct Ekf {
     params: EkfParams,
 }
 
-/// A landmark's predicted observation from the filter's state (Thrun et al., Table 3.3,
-/// lines 10-13 with known correspondence): h(x), H = dh/dx and S = H P H^T + R.
+/// A landmark's predicted observation from the filter's state: h(x), H = dh/dx and the
+/// innovation covariance S = H P H^T + R (Thrun et al., Table 3.3; Table 7.2 for the
+/// range-bearing model).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Predicted {
     /// Predicted range, metres.
