@@ -205,23 +205,34 @@ pub fn associate(
 }
 
 /// Every admissible (row, column, d^2): classes agree and d^2 <= gate.
+///
+/// The range coordinate alone bounds d^2 from below (see [`associate`]): a pair needs
+/// |z_r - r̂| <= sqrt(gate S_rr), so each detection visits only the columns whose predicted
+/// range lies within the widest such window, found by binary search in range order (a few
+/// of the ~100 in reach), before the bearing's wrap and the quadratic form.
 fn gated_pairs(
     rows: &[usize],
     detections: &[Detection],
     columns: &[(usize, LandmarkClass, Predicted)],
     gate_chi2: f64,
 ) -> Vec<Edge> {
+    let window = columns
+        .iter()
+        .map(|(_, _, p)| (gate_chi2 * p.s[(0, 0)]).sqrt())
+        .fold(0.0, f64::max);
+    let mut by_range: Vec<usize> = (0..columns.len()).collect();
+    by_range.sort_by(|&a, &b| columns[a].2.range.total_cmp(&columns[b].2.range));
     let mut edges = Vec::new();
     for (r, &i) in rows.iter().enumerate() {
         let d = &detections[i];
-        for (c, (_, class, predicted)) in columns.iter().enumerate() {
-            if !classes_agree(d.class, *class) {
-                continue;
+        let first = by_range.partition_point(|&c| columns[c].2.range < d.range - window);
+        for &c in &by_range[first..] {
+            let (_, class, predicted) = &columns[c];
+            if predicted.range > d.range + window {
+                break;
             }
-            // The range coordinate alone bounds d^2 from below (see `associate`): a cheap
-            // refusal before the bearing's wrap and the quadratic form.
             let dr = d.range - predicted.range;
-            if dr * dr > gate_chi2 * predicted.s[(0, 0)] {
+            if !classes_agree(d.class, *class) || dr * dr > gate_chi2 * predicted.s[(0, 0)] {
                 continue;
             }
             let d2 = predicted.mahalanobis2(&predicted.innovation(d.range, d.bearing));
@@ -717,8 +728,8 @@ mod tests {
 
     #[test]
     fn far_landmarks_are_not_candidates_and_near_ones_all_are() {
-        // Expected: the grid query finds every landmark a brute-force gate would accept, on
-        // a dense random map (the bound in `associate` is exact, not a tuning).
+        // Expected: the grid query and the range window find every pair a brute-force gate
+        // accepts, on a dense random map (both bounds are exact, not tunings).
         use crate::rng::Rng;
         let mut rng = Rng::new(5);
         let positions: Vec<[f64; 2]> = (0..400)
@@ -761,6 +772,19 @@ mod tests {
             .collect();
         let rows: Vec<usize> = (0..detections.len()).collect();
         let edges = gated_pairs(&rows, &detections, &columns, GATE);
+        // The range window drops no pair: every pair by brute force.
+        let mut all = Vec::new();
+        for (r, d) in detections.iter().enumerate() {
+            for (c, (_, _, p)) in columns.iter().enumerate() {
+                let d2 = p.mahalanobis2(&p.innovation(d.range, d.bearing));
+                if d2 <= GATE {
+                    all.push((r, c, d2));
+                }
+            }
+        }
+        let mut windowed = edges.clone();
+        windowed.sort_by_key(|e| (e.0, e.1));
+        assert_eq!(windowed, all);
         let mut want: Vec<(usize, usize)> = assign(&edges, rows.len(), columns.len(), GATE);
         want.sort_unstable();
         assert!(want.len() > 10, "{}", want.len());
