@@ -333,9 +333,9 @@ pub fn greedy(edges: &[Edge]) -> Vec<(usize, usize)> {
     out
 }
 
-/// The Hungarian algorithm with potentials (Kuhn-Munkres in the O(n^2 m) shortest
-/// augmenting path form with dual potentials; Burkard, Dell'Amico and Martello, "Assignment
-/// Problems", chapter 4): the minimum-cost assignment of each of `n` rows to a distinct one of `m >= n`
+/// The Hungarian algorithm (Kuhn-Munkres, in the O(n^2 m) shortest augmenting path form
+/// with dual potentials; Burkard, Dell'Amico and Martello, "Assignment Problems", chapter
+/// 4): the minimum-cost assignment of each of `n` rows to a distinct one of `m >= n`
 /// columns of the row-major `cost` (infinite: not allowed; every row must have a finite
 /// column free, which the "unassigned" columns guarantee). Returns each row's column.
 ///
