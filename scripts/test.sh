@@ -53,12 +53,10 @@ cargo build --locked --release
 RELEASE_BIN=$REPO/target/release/map_scorer
 
 step "Rust tests, inside a private network namespace"
-# Every ignored test runs (the DDS and rclpy ones) except the robust rule's one-landmark
-# property, which is known to fail on ~1% of its generated sets: issue 12 is open on it
-# (run it with: cargo test --test selection -- --ignored).
+# Every ignored test runs too (the DDS and rclpy ones).
 run cargo-test scripts/netns-run "MAP_SCORER_INTEROP_DIR='$INTEROP' MAP_SCORER_REQUIRE_INTEROP=1 \
     MAP_SCORER_REQUIRE_DDS=1 MAP_SCORER_BIN='$RELEASE_BIN' cargo test --locked --offline --no-fail-fast -- \
-    --include-ignored --skip one_landmark_more_or_less_moves_the_kept_count_little"
+    --include-ignored"
 
 step "Python side: rosbags and rclpy decode what Rust wrote"
 run rust-cases-rosbags "$VENV/tools/bin/python" tests/python/check_cases.py --with rosbags --bytes strict "$INTEROP/rust_cases.json"

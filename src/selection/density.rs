@@ -20,8 +20,10 @@
 //! stand for a real group of landmarks, then applies the paper's threshold between them:
 //!
 //! 0. *Density*: as the paper's, except that the robust sigma of the bandwidth is capped at
-//!    IQR / 1.349 ([`capped_bandwidth`]): the MAD of a map in two groups of nearly equal size
-//!    jumps when one landmark moves the median, and the bandwidth with it.
+//!    IQR / 1.349 and at 2 x Qn ([`capped_bandwidth`]): the MAD of a map in two groups of
+//!    nearly equal size jumps when one landmark moves the median, and the bandwidth with it;
+//!    with three groups the MAD and the IQR both measure the distances between groups and
+//!    blur a middle group into its neighbour's shoulder, while Qn measures within groups.
 //! 1. *Prominence* (topographic): from a peak of height H walk each way to the first density
 //!    above H and note the lowest density on the way; the key col is the higher of those
 //!    (a side that reaches no higher density before the grid ends does not count; the
@@ -29,7 +31,12 @@
 //!    below `min_prominence` x the highest peak's density is a wiggle, not a group: it is
 //!    *merged* into the neighbouring group across its key col, which in one dimension is the
 //!    same as cutting the grid only at the lowest density between consecutive prominent
-//!    peaks.
+//!    peaks. So is a peak that is sampling noise by two tests ([`significant_peaks`]): its
+//!    rise above its key col is under [`SIGNIFICANCE_Z`] standard errors of the density
+//!    difference, and its basin holds fewer than that many sqrt(m) landmarks above what a flat
+//!    density at the col would hold. On uniform scores at N ~ 1,000 the floor of 0.1 is only
+//!    ~1.5 standard errors, and a noise bump passed it in one set in ten; in large maps the
+//!    errors are small and the floor decides.
 //! 2. *Share*: the basin of a prominent peak is the grid interval between those cuts on either
 //!    side of it (the grid ends outermost); its share is the fraction of the finite scores
 //!    that fall in it (a score on a cut belongs to the basin below). A prominent peak whose
@@ -58,10 +65,13 @@
 //! density at all.
 //!
 //! What is left: the standard deviation of step 3 is that of all finite scores, so far
-//! outliers widen the offset (by 0.5 x their added spread); the normal-reference bandwidth
-//! blurs separated groups (h ~ 0.3 std at N ~ 100), so a group of 10-50% of N can sit at
-//! prominence ~0.1 where one landmark flips it in or out: the property test
-//! (`tests/selection.rs`, ignored) fails on about 1% of its generated sets for that reason.
+//! outliers widen the offset (by 0.5 x their added spread). A group of 10% of N beside one of
+//! 90% has a peak about 0.11 of the highest (the ratio of their counts at equal spreads), just
+//! above the prominence floor, and at N ~ 100 the bandwidth, fit to the large group, leaves
+//! the small one's ten-odd landmarks in bumps: one landmark more or less can flip it in or
+//! out. The property test (`tests/selection.rs`) passes its 256 fixed cases and proptest's
+//! saved ones; on 6,000 more generated sets (seeds 1-4 of a counting harness) 2 failed, both
+//! such a 10%/90% split (before the Qn cap and the noise tests: about 1 set in 100 failed).
 
 use serde::{Deserialize, Serialize};
 
@@ -105,14 +115,67 @@ pub fn matlab_bandwidth(values: &[f64]) -> Option<f64> {
 }
 
 /// The robust rule's bandwidth: MATLAB's, with its robust sigma capped at the interquartile
-/// one, IQR / 1.349 (as Silverman's rule of thumb takes the smaller of two spreads: Silverman
-/// 1986, Section 3.4.2). The MAD of a map whose landmarks fall in two groups of nearly equal
-/// size jumps when one landmark moves the median from the gap between them to a group's far
-/// edge (by 2x or more, enough to blur the two groups into one peak); the quartiles stay in
-/// their groups and do not jump, and, unlike the standard deviation, ignore outliers too.
-/// Where the MAD is the smaller (one group, groups of unequal size) this is MATLAB's.
+/// one, IQR / 1.349, and at Rousseeuw and Croux's Qn (as Silverman's rule of thumb takes the
+/// smaller of two spreads: Silverman 1986, Section 3.4.2). The MAD of a map whose landmarks
+/// fall in two groups of nearly equal size jumps when one landmark moves the median from the
+/// gap between them to a group's far edge (by 2x or more, enough to blur the two groups into
+/// one peak); the quartiles stay in their groups and do not jump. Neither sees the groups
+/// themselves: with three groups 0.4 apart both measure the distance between groups, and the
+/// bandwidth (~0.25 there) melts the middle group into a shoulder of its neighbour, where one
+/// landmark more or less decides whether it is a peak. Qn, the first quartile of the pairwise
+/// distances, is a within-group spread as soon as a quarter of the pairs lie inside groups
+/// (two or three groups of any sizes above 10%, one dominant group), and for one group it is
+/// the group's spread (0.30 against 0.37 for the other two on uniform scores). The cap is
+/// [`QN_BANDWIDTH_FACTOR`] x Qn. All three ignore outliers. Where the MAD is the smallest (one
+/// normal group, say) this is MATLAB's.
 pub fn capped_bandwidth(values: &[f64]) -> Option<f64> {
     reference_bandwidth(values, true)
+}
+
+/// The robust rule's sigma is at most this many Qn: at Qn itself a group of 10 landmarks in
+/// a map of 100 is smoothed at about 0.4 of its own spread and breaks into bumps too small
+/// to count each (the property test found such sets); twice Qn keeps such groups whole and is
+/// still a fifth of the MAD-based sigma of three groups 0.4 apart.
+const QN_BANDWIDTH_FACTOR: f64 = 2.0;
+
+/// Qn's consistency factor for the normal distribution (Rousseeuw and Croux 1993, eq. 3.4).
+const QN_NORMAL_FACTOR: f64 = 2.2219;
+
+/// Rousseeuw and Croux's (1993) Qn scale of `sorted` (ascending, n >= 2): 2.2219 x the k-th
+/// smallest of the n (n - 1) / 2 distances |x_i - x_j|, i < j, with k = h (h - 1) / 2 and
+/// h = n / 2 + 1 (integer division), about the first quartile. Exact: the distances are
+/// non-negative floats, whose order is that of their bit patterns, so a bisection over the
+/// bits finds the smallest computed distance d with at least k distances <= d in 64 steps,
+/// each counting with two pointers in O(n): O(n) memory and 64 n steps rather than n^2 / 2.
+/// Without the small-sample correction factors (their effect is a few percent at n = 10 and
+/// vanishes with n; a bandwidth is no finer than that).
+pub fn qn_scale(sorted: &[f64]) -> f64 {
+    let n = sorted.len();
+    let half = n / 2 + 1;
+    let k = (half * (half - 1) / 2) as u64;
+    // Pairs (i, j), i < j, with sorted[j] - sorted[i] <= d.
+    let pairs_within = |d: f64| -> u64 {
+        let mut count = 0u64;
+        let mut i = 0;
+        for j in 0..n {
+            while sorted[j] - sorted[i] > d {
+                i += 1;
+            }
+            count += (j - i) as u64;
+        }
+        count
+    };
+    // The smallest bit pattern b (a non-negative float) with pairs_within(b) >= k.
+    let (mut lo, mut hi) = (0u64, (sorted[n - 1] - sorted[0]).to_bits());
+    while lo < hi {
+        let mid = lo + (hi - lo) / 2;
+        if pairs_within(f64::from_bits(mid)) >= k {
+            hi = mid;
+        } else {
+            lo = mid + 1;
+        }
+    }
+    QN_NORMAL_FACTOR * f64::from_bits(lo)
 }
 
 /// The `q` quantile of `sorted` (ascending), linearly interpolated (R's type 7, numpy's default).
@@ -143,7 +206,13 @@ fn reference_bandwidth(values: &[f64], cap_at_iqr: bool) -> Option<f64> {
         let sigma = mad / 0.6745;
         let iqr = quantile(&sorted, 0.75) - quantile(&sorted, 0.25);
         let sigma = if cap_at_iqr && iqr > 0.0 {
-            sigma.min(iqr / 1.349)
+            let qn = qn_scale(&sorted);
+            let sigma = sigma.min(iqr / 1.349);
+            if qn > 0.0 {
+                sigma.min(QN_BANDWIDTH_FACTOR * qn)
+            } else {
+                sigma
+            }
         } else {
             sigma
         };
@@ -406,6 +475,68 @@ fn basin_shares(sorted: &[f64], cuts: &[f64]) -> Vec<f64> {
         .collect()
 }
 
+/// How many standard errors of the density difference a peak must rise above its key col to
+/// be more than sampling noise (step 1 of the module doc).
+pub const SIGNIFICANCE_Z: f64 = 3.0;
+
+/// The standard error of the difference between the density estimates at a peak of height
+/// `peak` and its key col of height `col`: a Gaussian KDE's pointwise variance is about
+/// f(x) R(K) / (N h) with R(K) = 1 / (2 sqrt(pi)) (Silverman 1986, eq. 3.18); the two are taken
+/// as independent, which overstates the variance of a difference between nearby points: the
+/// test is conservative, it calls a group noise sooner than an exact one would, and a group
+/// called noise keeps its landmarks (the safe side for a localiser).
+fn kde_noise(density: &Density, n: usize) -> impl Fn(f64, f64) -> f64 {
+    let per_unit = 1.0 / (n as f64 * density.bandwidth * 2.0 * std::f64::consts::PI.sqrt());
+    move |peak: f64, col: f64| ((peak + col).max(0.0) * per_unit).sqrt()
+}
+
+/// The prominent peaks (indices into `peaks`, ascending) that are more than sampling noise,
+/// by either of two tests on the peak's basin (cut at the lowest density between consecutive
+/// prominent peaks, the grid ends outermost): its prominence is at least [`SIGNIFICANCE_Z`]
+/// standard errors of the density difference to its key col ([`kde_noise`]), or the basin,
+/// of width w and holding m of the N scores, holds at least [`SIGNIFICANCE_Z`] sqrt(m) more
+/// landmarks than a flat density at the key col c would put there (m - N c w; a count varies
+/// by about sqrt(m)). The first test judges a peak at the bandwidth's scale and fails a small
+/// group that a fine bandwidth leaves in bumps; the second judges the group's landmarks and
+/// fails where groups overlap. The highest peak always stands. A peak found to be noise is
+/// merged like a wiggle, and the cuts are redrawn without it until every peak left stands.
+fn significant_peaks(
+    density: &Density,
+    sorted: &[f64],
+    peaks: &[usize],
+    mut prominent: Vec<usize>,
+) -> Vec<usize> {
+    let (x, y) = (&density.x, &density.y);
+    let n = sorted.len() as f64;
+    let top = peaks.iter().map(|&p| y[p]).fold(0.0, f64::max);
+    let noise = kde_noise(density, sorted.len());
+    loop {
+        let at: Vec<usize> = prominent.iter().map(|&k| peaks[k]).collect();
+        let cuts: Vec<f64> = at
+            .windows(2)
+            .map(|w| x[lowest_between(y, w[0], w[1])])
+            .collect();
+        let shares = basin_shares(sorted, &cuts);
+        let mut edges = vec![x[0]];
+        edges.extend(&cuts);
+        edges.push(x[x.len() - 1]);
+        let before = prominent.len();
+        let mut k = 0;
+        prominent.retain(|&peak| {
+            let (p, m) = (peaks[peak], shares[k] * n);
+            let col = y[p] - prominence(y, p);
+            let expected = n * col * (edges[k + 1] - edges[k]);
+            k += 1;
+            y[p] >= top
+                || y[p] - col >= SIGNIFICANCE_Z * noise(y[p], col)
+                || m - expected >= SIGNIFICANCE_Z * m.sqrt()
+        });
+        if prominent.len() == before {
+            return prominent;
+        }
+    }
+}
+
 /// The peaks the robust rule counts (grid indices, ascending), the ones it ignores, and a
 /// sentence on them: steps 1 and 2 of the module doc.
 fn count_peaks(
@@ -426,8 +557,13 @@ fn count_peaks(
     };
     // Step 1: the wiggles, with the share of their own basin (for the report).
     let own_shares = basin_shares(&sorted, &cuts_between(peaks));
-    let (prominent, wiggles): (Vec<usize>, Vec<usize>) =
-        (0..peaks.len()).partition(|&k| prominence(y, peaks[k]) >= min_prominence * top);
+    let high: Vec<usize> = (0..peaks.len())
+        .filter(|&k| prominence(y, peaks[k]) >= min_prominence * top)
+        .collect();
+    let prominent = significant_peaks(density, &sorted, peaks, high);
+    let wiggles: Vec<usize> = (0..peaks.len())
+        .filter(|k| !prominent.contains(k))
+        .collect();
     let mut ignored: Vec<(usize, f64)> = wiggles.iter().map(|&k| (k, own_shares[k])).collect();
     // Step 2: the prominent peaks' basins, cut only between prominent peaks.
     let prominent_at: Vec<usize> = prominent.iter().map(|&k| peaks[k]).collect();
@@ -554,6 +690,30 @@ fn describe_ignored(peaks: &[Peak]) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn qn_is_the_kth_smallest_pairwise_distance() {
+        // Expected: 2.2219 x the k-th smallest |x_i - x_j|, k = h (h - 1) / 2, h = n / 2 + 1,
+        // exactly as a sort of all n (n - 1) / 2 distances finds it, for n = 2..60.
+        let mut rng = crate::rng::Rng::new(5);
+        for n in 2..60usize {
+            let mut v: Vec<f64> = (0..n).map(|_| rng.gauss(1.0)).collect();
+            if n % 7 == 0 {
+                v[1] = v[0]; // ties
+            }
+            v.sort_by(f64::total_cmp);
+            let mut d: Vec<f64> = Vec::new();
+            for i in 0..n {
+                for j in i + 1..n {
+                    d.push(v[j] - v[i]);
+                }
+            }
+            d.sort_by(f64::total_cmp);
+            let half = n / 2 + 1;
+            let k = half * (half - 1) / 2;
+            assert_eq!(qn_scale(&v), QN_NORMAL_FACTOR * d[k - 1], "n = {n}");
+        }
+    }
 
     #[test]
     fn bandwidth_by_hand() {
