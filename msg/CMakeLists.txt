@@ -7,6 +7,9 @@ find_package(std_msgs REQUIRED)
 find_package(geometry_msgs REQUIRED)
 
 rosidl_generate_interfaces(${PROJECT_NAME}
+  "msg/Detection.msg"
+  "msg/DetectionSources.msg"
+  "msg/Detections.msg"
   "msg/Landmark.msg"
   "msg/LandmarkMap.msg"
   "msg/MatchedLandmark.msg"

@@ -3,7 +3,7 @@
 <package format="3">
   <name>map_scorer_msgs</name>
   <version>0.1.0</version>
-  <description>Messages and services of map_scorer: landmark maps, matched landmarks, scored maps and the prune_map service.</description>
+  <description>Messages and services of map_scorer: landmark maps, matched landmarks, raw detections and their ground truth, scored maps and the prune_map and save_map services.</description>
   <maintainer email="maintainers@map-scorer.invalid">map_scorer maintainers</maintainer>
   <license>Apache-2.0</license>
 

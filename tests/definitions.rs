@@ -259,6 +259,26 @@ fn the_contract_fields_are_exactly_as_the_interface_issue_names_them() {
             "uint32 landmark_count",
         ]
     );
+    // Issue 13's raw detections and their ground truth.
+    assert_eq!(
+        names(map_scorer_msgs::Detection::FIELDS),
+        ["uint8 landmark_class", "geometry_msgs/Point position"]
+    );
+    assert_eq!(
+        names(map_scorer_msgs::Detections::FIELDS),
+        [
+            "std_msgs/Header header",
+            "map_scorer_msgs/Detection[] detections"
+        ]
+    );
+    assert_eq!(
+        names(map_scorer_msgs::DetectionSources::FIELDS),
+        ["std_msgs/Header header", "int64[] source_ids"]
+    );
+    assert_eq!(
+        map_scorer_msgs::Detections::DDS_TYPE_NAME,
+        "map_scorer_msgs::msg::dds_::Detections_"
+    );
     assert_eq!(map_scorer_msgs::PruneMapRequest::MODE_AUTO, 0);
     assert_eq!(map_scorer_msgs::PruneMapRequest::MODE_DROP_FRACTION, 1);
     assert_eq!(map_scorer_msgs::PruneMapRequest::MODE_KEEP_COUNT, 2);

@@ -44,6 +44,9 @@ ALL_TYPES = [
     "diagnostic_msgs/msg/KeyValue",
     "std_srvs/srv/Trigger_Request",
     "std_srvs/srv/Trigger_Response",
+    "map_scorer_msgs/msg/Detection",
+    "map_scorer_msgs/msg/DetectionSources",
+    "map_scorer_msgs/msg/Detections",
     "map_scorer_msgs/msg/Landmark",
     "map_scorer_msgs/msg/LandmarkMap",
     "map_scorer_msgs/msg/MatchedLandmark",
@@ -58,6 +61,7 @@ ALL_TYPES = [
 
 # Types that get a `long` case (their top-level sequence of messages gets LONG_LEN elements).
 LONG_TYPES = {
+    "map_scorer_msgs/msg/Detections",
     "map_scorer_msgs/msg/LandmarkMap",
     "map_scorer_msgs/msg/MatchedLandmarks",
     "map_scorer_msgs/msg/ScoredMap",
