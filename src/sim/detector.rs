@@ -4,6 +4,7 @@
 
 use super::drive::{wrap, Detection, DriveParams, Feature, Sample, ScanSample, Scene};
 use super::world::{Route, World, CAR_HALF_LENGTH, CAR_HALF_WIDTH};
+use crate::core::LandmarkClass;
 use crate::rng::Rng;
 use nalgebra::Vector2;
 
@@ -41,12 +42,14 @@ pub(super) fn car_side(world: &World, s: f64, lateral: f64) -> Segment {
 }
 
 /// The scans of a drive along `truth`, one every `poses_per_scan` poses. Each scan draws
-/// its detections, then its clutter, from `rng` in pose order.
+/// its detections, then its clutter, from `rng` in pose order (the situational features'
+/// detections from `situ`).
 pub(super) fn scans(
     route: &Route,
     scene: &Scene,
     truth: &[Sample],
     rng: &mut Rng,
+    situ: &mut Rng,
     params: &DriveParams,
 ) -> Vec<ScanSample> {
     let bearing_sd = params.bearing_sd_deg.to_radians();
@@ -57,7 +60,15 @@ pub(super) fn scans(
         .step_by(params.poses_per_scan.max(1))
     {
         let blockers = blockers(route, scene, pose, params);
-        let mut detections = detect(&scene.features, &blockers, pose, bearing_sd, rng, params);
+        let streams = Streams { rng, situ };
+        let mut detections = detect(
+            &scene.features,
+            &blockers,
+            pose,
+            bearing_sd,
+            streams,
+            params,
+        );
         clutter(&mut detections, rng, params);
         scans.push(ScanSample {
             t: pose.t,
@@ -97,20 +108,32 @@ fn blockers(route: &Route, scene: &Scene, pose: &Sample, params: &DriveParams) -
     blockers
 }
 
+/// The drive's stream and the situations' (see [`super::drive::drive`]).
+struct Streams<'a> {
+    rng: &'a mut Rng,
+    situ: &'a mut Rng,
+}
+
 /// The features detected from `pose`, in feature order, with range and bearing noise. The
 /// detection draw comes before the occlusion test (so a hidden feature still consumes its
-/// draw, which keeps the stream's order independent of the traffic).
+/// draw, which keeps the stream's order independent of the traffic); a situational feature
+/// draws from the situations' stream, so the others' draws are as without it.
 fn detect(
     features: &[Feature],
     blockers: &[Segment],
     pose: &Sample,
     bearing_sd: f64,
-    rng: &mut Rng,
+    streams: Streams,
     params: &DriveParams,
 ) -> Vec<Detection> {
     let me = [pose.x, pose.y];
     let mut detections = Vec::new();
     for f in features {
+        let rng: &mut Rng = if f.situational {
+            &mut *streams.situ
+        } else {
+            &mut *streams.rng
+        };
         let (dx, dy) = (f.position[0] - me[0], f.position[1] - me[1]);
         let r = dx.hypot(dy);
         if r > params.range_max || r < params.range_min {
@@ -128,13 +151,15 @@ fn detect(
             range: r + rng.gauss(params.range_sd),
             bearing: wrap(dy.atan2(dx) - pose.yaw + rng.gauss(bearing_sd)),
             object: f.object,
+            class: f.class,
         });
     }
     detections
 }
 
 /// Clutter: a Poisson-ish (geometric, at most 5) count of spurious returns within 20 m,
-/// which match nothing unless they fall within the gate of a landmark.
+/// which match nothing unless they fall within the gate of a landmark. A spurious return is
+/// a thin vertical thing to the detector: a pole.
 fn clutter(detections: &mut Vec<Detection>, rng: &mut Rng, params: &DriveParams) {
     let mut k = 0;
     while rng.chance(params.clutter_per_scan / (1.0 + params.clutter_per_scan)) && k < 5 {
@@ -142,6 +167,7 @@ fn clutter(detections: &mut Vec<Detection>, rng: &mut Rng, params: &DriveParams)
             range: rng.range(2.0, 20.0),
             bearing: rng.range(-std::f64::consts::PI, std::f64::consts::PI),
             object: None,
+            class: LandmarkClass::Pole,
         });
         k += 1;
     }

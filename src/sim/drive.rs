@@ -6,7 +6,10 @@
 //! Pure computation from (world, week, seed): the adapters write the result into bags.
 
 use super::detector::{self, car_side, Segment};
-use super::world::{Route, Source, World, CAR_HALF_LENGTH, CAR_HALF_WIDTH};
+use super::world::{
+    log_uniform, scatter, Kind, Route, Source, World, CAR_HALF_LENGTH, CAR_HALF_WIDTH,
+};
+use crate::core::LandmarkClass;
 use crate::rng::Rng;
 
 pub use super::localiser::{associate, prior_map, Association, MapLandmark, MAP_MIN_DETECTIONS};
@@ -98,8 +101,11 @@ pub struct Detection {
     pub range: f64,
     /// Radians, counter-clockwise from the vehicle's heading.
     pub bearing: f64,
-    /// The world object it came from (None: a car not parked there in week 0, clutter).
+    /// The world object it came from (None: a car not parked there in week 0, a person or
+    /// clutter of a later week).
     pub object: Option<usize>,
+    /// What the detector took it for (clutter looks like a thin pole).
+    pub class: LandmarkClass,
 }
 
 /// One scan.
@@ -133,6 +139,24 @@ pub(super) struct Feature {
     pub(super) position: [f64; 2],
     pub(super) detect_p: f64,
     pub(super) object: Option<usize>,
+    pub(super) class: LandmarkClass,
+    /// One of the week's situations ([`situations`]): the detector draws for it from the
+    /// situations' stream, so that the other features' draws do not depend on it.
+    pub(super) situational: bool,
+}
+
+impl Feature {
+    /// A world object as a feature of the week (one added after week 0, a replacement pole,
+    /// is one of the situations).
+    fn of(o: &super::world::Object) -> Feature {
+        Feature {
+            position: o.position,
+            detect_p: o.detect_p,
+            object: Some(o.index),
+            class: o.class(),
+            situational: o.added_week.is_some(),
+        }
+    }
 }
 
 /// The week's scene as the detector sees it: the features present, the road-facing sides of
@@ -167,9 +191,12 @@ pub(super) fn wrap(a: f64) -> f64 {
 }
 
 /// Simulates the drive of `week`. The steps share one random stream, so their order (scene,
-/// traffic, vehicle, truth, odometry, localiser, scans) fixes the bytes for a seed.
+/// traffic, vehicle, truth, odometry, localiser, scans) fixes the bytes for a seed; the
+/// week's situations ([`situations`]) and the detector's draws for them have a stream of
+/// their own.
 pub fn drive(world: &World, week: u32, seed: u64, params: &DriveParams) -> DriveLog {
     let mut rng = Rng::fork(seed, 0xD21F_E000 + week as u64);
+    let mut situ = Rng::fork(seed, 0x5171_E000 + week as u64);
     let route = &world.route;
     // Direction of travel and the lane (on the left of travel, as in Sydney).
     let dir = if params.both_directions && week % 2 == 1 {
@@ -178,7 +205,7 @@ pub fn drive(world: &World, week: u32, seed: u64, params: &DriveParams) -> Drive
         1.0
     };
     let lane = dir * params.lane;
-    let (features, parked) = scene(world, week, &mut rng, params);
+    let (features, parked) = scene(world, week, &mut rng, &mut situ, params);
     let traffic = (0..params.oncoming)
         .map(|_| (rng.range(0.0, route.length()), rng.range(4.0, 8.0)))
         .collect();
@@ -198,7 +225,7 @@ pub fn drive(world: &World, week: u32, seed: u64, params: &DriveParams) -> Drive
     let truth = true_path(route, &vehicle, dir, lane, &mut rng, params);
     let odom = odometry(&truth, &vehicle, &mut rng, params);
     let localiser = localiser_poses(&truth, &mut rng, params);
-    let scans = detector::scans(route, &scene, &truth, &mut rng, params);
+    let scans = detector::scans(route, &scene, &truth, &mut rng, &mut situ, params);
     DriveLog {
         week,
         truth,
@@ -211,11 +238,13 @@ pub fn drive(world: &World, week: u32, seed: u64, params: &DriveParams) -> Drive
 /// The features present in `week` and the parked cars' sides. Statics and not-yet-removed
 /// objects stand every week; each parking slot is then taken or not (week 0: exactly the
 /// mapping drive's cars), by the mapping drive's car returning (its corners re-observed,
-/// rarely) or by another car parked anywhere along the bay (corners no map holds).
+/// rarely) or by another car parked anywhere along the bay (corners no map holds). In a later
+/// week the situations ([`situations`], from `situ`) come on top.
 fn scene(
     world: &World,
     week: u32,
     rng: &mut Rng,
+    situ: &mut Rng,
     params: &DriveParams,
 ) -> (Vec<Feature>, Vec<Segment>) {
     let route = &world.route;
@@ -223,13 +252,11 @@ fn scene(
         .objects
         .iter()
         .filter(|o| o.source != Source::ParkedCar && world.present(o, week))
-        .map(|o| Feature {
-            position: o.position,
-            detect_p: o.detect_p,
-            object: Some(o.index),
-        })
+        .map(Feature::of)
         .collect();
     let mut parked: Vec<Segment> = Vec::new();
+    // The mapping day's slots that the week's own parking leaves free.
+    let mut free_mapped = Vec::new();
     for (i, slot) in world.slots.iter().enumerate() {
         let mapped_here = world.week0_cars.contains(&i);
         if week == 0 {
@@ -239,18 +266,21 @@ fn scene(
             continue;
         }
         if !rng.chance(world.params.parking_occupancy_later) {
+            if mapped_here {
+                free_mapped.push(i);
+            }
             continue;
         }
         if mapped_here && rng.chance(params.car_returns) {
             // The mapping drive's car is back where it was: its corners are re-observed.
             parked.push(car_side(world, slot.s, slot.lateral));
-            for o in world.objects.iter().filter(|o| o.slot == Some(i)) {
-                features.push(Feature {
-                    position: o.position,
-                    detect_p: o.detect_p,
-                    object: Some(o.index),
-                });
-            }
+            features.extend(
+                world
+                    .objects
+                    .iter()
+                    .filter(|o| o.slot == Some(i))
+                    .map(Feature::of),
+            );
         } else {
             // Another car, parked anywhere along its bay and nearer or further from the kerb.
             let s = slot.s + rng.range(-2.5, 2.5);
@@ -262,24 +292,103 @@ fn scene(
                     position: route.at(s + end).offset(face),
                     detect_p: rng.range(0.5, 0.8),
                     object: None,
+                    class: LandmarkClass::Corner,
+                    situational: false,
                 });
             }
         }
     }
     if week == 0 {
-        for o in world
-            .objects
-            .iter()
-            .filter(|o| o.source == Source::ParkedCar)
-        {
-            features.push(Feature {
-                position: o.position,
-                detect_p: o.detect_p,
-                object: Some(o.index),
-            });
-        }
+        features.extend(
+            world
+                .objects
+                .iter()
+                .filter(|o| o.source == Source::ParkedCar)
+                .map(Feature::of),
+        );
+    } else {
+        situations(world, &free_mapped, situ, &mut features, &mut parked);
     }
     (features, parked)
+}
+
+/// A feature of the week's situations: nothing the prior map holds (source -1).
+fn situational(position: [f64; 2], detect_p: f64, class: LandmarkClass) -> Feature {
+    Feature {
+        position,
+        detect_p,
+        object: None,
+        class,
+        situational: true,
+    }
+}
+
+/// The situations of a later week that make stale landmarks harmful, drawn from `situ`: a
+/// car parked near, not at, a mapping-day car's spot in each of `free_mapped` with
+/// probability `near_spot_parking`; someone near a mapping-day pedestrian's spot and clutter
+/// near a mapping-day ghost's; people near static landmarks (the parameters:
+/// [`super::WorldParams`]). Each of their detections comes from no mapped object, so a
+/// landmark that takes it is wrongly associated.
+fn situations(
+    world: &World,
+    free_mapped: &[usize],
+    situ: &mut Rng,
+    features: &mut Vec<Feature>,
+    parked: &mut Vec<Segment>,
+) {
+    let (route, p) = (&world.route, &world.params);
+    for &i in free_mapped {
+        if !situ.chance(p.near_spot_parking) {
+            continue;
+        }
+        let slot = world.slots[i];
+        let sign = if situ.chance(0.5) { 1.0 } else { -1.0 };
+        let s = slot.s + sign * log_uniform(situ, p.near_spot_offset_m);
+        let lateral = slot.lateral + situ.gauss(0.1);
+        let face = lateral - lateral.signum() * CAR_HALF_WIDTH;
+        parked.push(car_side(world, s, lateral));
+        for end in [-CAR_HALF_LENGTH, CAR_HALF_LENGTH] {
+            let position = route.at(s + end).offset(face);
+            features.push(situational(
+                position,
+                situ.range(0.5, 0.8),
+                LandmarkClass::Corner,
+            ));
+        }
+    }
+    for o in &world.objects {
+        let (chance, detect_p) = match o.source {
+            Source::Pedestrian => (p.pedestrian_spot_return, (0.5, 0.8)),
+            Source::Ghost => (p.ghost_spot_return, (0.3, 0.6)),
+            _ => continue,
+        };
+        if !situ.chance(chance) {
+            continue;
+        }
+        let distance = log_uniform(situ, p.spot_offset_m);
+        let position = scatter(situ, o.position, distance);
+        let dp = situ.range(detect_p.0, detect_p.1);
+        features.push(situational(position, dp, LandmarkClass::Pole));
+    }
+    let statics: Vec<[f64; 2]> = world
+        .objects
+        .iter()
+        .filter(|o| o.kind == Kind::Static && o.added_week.is_none())
+        .map(|o| o.position)
+        .collect();
+    if statics.is_empty() {
+        return;
+    }
+    for _ in 0..p.pedestrians_near_statics {
+        let near = statics[(situ.next_u64() % statics.len() as u64) as usize];
+        let distance = log_uniform(situ, p.near_static_offset_m);
+        let position = scatter(situ, near, distance);
+        features.push(situational(
+            position,
+            situ.range(0.5, 0.8),
+            LandmarkClass::Pole,
+        ));
+    }
 }
 
 /// The true poses at `pose_hz` over a lap and 15 m more (so the drive closes its loop): the
@@ -411,7 +520,7 @@ mod tests {
         let statics = world
             .objects
             .iter()
-            .filter(|o| o.kind == Kind::Static)
+            .filter(|o| o.kind == Kind::Static && o.added_week.is_none())
             .count();
         let mapped = map.iter().filter(|m| m.kind == Kind::Static).count();
         assert!(
@@ -473,6 +582,94 @@ mod tests {
         assert!(seen(0, Kind::Transient) > 100);
         // Only returning cars' corners, at most.
         assert!(seen(2, Kind::Transient) < 60);
+    }
+
+    /// Every situational feature of a later week's scene, by kind: cars near the mapped
+    /// spots (corner pairs), people and clutter near spots and statics.
+    fn situational_features(world: &World, week: u32, seed: u64) -> Vec<[f64; 2]> {
+        let mut rng = Rng::fork(seed, 0xD21F_E000 + week as u64);
+        let mut situ = Rng::fork(seed, 0x5171_E000 + week as u64);
+        let (features, _) = scene(world, week, &mut rng, &mut situ, &DriveParams::default());
+        features
+            .iter()
+            .filter(|f| f.situational && f.object.is_none())
+            .map(|f| f.position)
+            .collect()
+    }
+
+    #[test]
+    fn later_weeks_bring_the_situations_near_the_mapping_days_objects() {
+        let world = World::generate(4, WorldParams::default());
+        assert!(
+            situational_features(&world, 0, 4).is_empty(),
+            "week 0 is as mapped"
+        );
+        let distance = |a: [f64; 2], b: [f64; 2]| (a[0] - b[0]).hypot(a[1] - b[1]);
+        let near = |p: [f64; 2], source: Source, within: f64| {
+            world
+                .objects
+                .iter()
+                .any(|o| o.source == source && distance(o.position, p) <= within)
+        };
+        let (mut cars, mut people) = (0, 0);
+        for week in 1..12 {
+            let features = situational_features(&world, week, 4);
+            assert_eq!(features, situational_features(&world, week, 4), "seeded");
+            for &p in &features {
+                // Every one is near something the mapping day saw (a car's corner near the
+                // mapped car's, within the offset and the kerb's jitter).
+                let car = near(p, Source::ParkedCar, 3.5);
+                let spot = near(p, Source::Pedestrian, 2.5) || near(p, Source::Ghost, 2.5);
+                let by_static = world.objects.iter().any(|o| {
+                    o.kind == Kind::Static
+                        && o.added_week.is_none()
+                        && distance(o.position, p) <= 3.0
+                });
+                assert!(car || spot || by_static, "{p:?} in week {week}");
+                cars += usize::from(car);
+                people += usize::from(spot);
+            }
+        }
+        assert!(
+            cars >= 10 && people >= 10,
+            "{cars} car corners, {people} near spots"
+        );
+    }
+
+    #[test]
+    fn the_situations_leave_the_other_draws_alone() {
+        // Without the cars (which hide things, and so change which draws are made), a drive
+        // with the situations holds every detection of the drive without them, in order.
+        let quiet = WorldParams {
+            near_spot_parking: 0.0,
+            ..WorldParams::default()
+        };
+        let none = WorldParams {
+            replaced_poles: 0.0,
+            pedestrian_spot_return: 0.0,
+            ghost_spot_return: 0.0,
+            pedestrians_near_statics: 0,
+            ..quiet.clone()
+        };
+        let params = DriveParams::default();
+        let week = none.construction_week + 1;
+        let a = drive(&World::generate(6, quiet), week, 6, &params);
+        let b = drive(&World::generate(6, none), week, 6, &params);
+        assert_eq!(
+            (&a.truth, &a.odom, &a.localiser),
+            (&b.truth, &b.odom, &b.localiser)
+        );
+        let mut extra = 0;
+        for (sa, sb) in a.scans.iter().zip(&b.scans) {
+            let mut it = sa.detections.iter();
+            assert!(
+                sb.detections.iter().all(|d| it.any(|e| e == d)),
+                "t {}",
+                sa.t
+            );
+            extra += sa.detections.len() - sb.detections.len();
+        }
+        assert!(extra > 100, "{extra} detections of the situations");
     }
 
     #[test]

@@ -119,6 +119,80 @@ pub fn associate(
     out
 }
 
+/// How associations compare with the truth: the matches, and those whose landmark is not
+/// the detection's true source, by the landmark's ground-truth kind (a stale landmark, a
+/// transient or removed one, that takes the detection of something new is what pruning
+/// can prevent; a static one that does is not).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct AssociationTruth {
+    /// Associations counted.
+    pub matches: usize,
+    /// Wrong ones on static landmarks.
+    pub wrong_static: usize,
+    /// Wrong ones on transient landmarks (the mapping day's cars, people, ghosts).
+    pub wrong_transient: usize,
+    /// Wrong ones on removed landmarks (gone at the construction).
+    pub wrong_removed: usize,
+    /// Wrong ones (of any kind) whose detection came from nothing the map holds: a new
+    /// object or clutter captured by a landmark.
+    pub captured_unmapped: usize,
+}
+
+impl AssociationTruth {
+    /// Counts `matches` (per scan) against the truth: `source(d)` is the map index of the
+    /// landmark that detection `d` truly came from, None for anything the map does not hold.
+    pub fn count(
+        map: &[MapLandmark],
+        matches: &[Vec<Association>],
+        source: impl Fn(&Detection) -> Option<usize>,
+    ) -> AssociationTruth {
+        let mut t = AssociationTruth::default();
+        for (i, d) in matches.iter().flatten() {
+            t.matches += 1;
+            let truth = source(d);
+            if truth == Some(*i) {
+                continue;
+            }
+            t.captured_unmapped += usize::from(truth.is_none());
+            match map[*i].kind {
+                Kind::Static => t.wrong_static += 1,
+                Kind::Transient => t.wrong_transient += 1,
+                Kind::Removed => t.wrong_removed += 1,
+            }
+        }
+        t
+    }
+
+    /// Wrong associations of every kind.
+    pub fn wrong(&self) -> usize {
+        self.wrong_static + self.wrong_transient + self.wrong_removed
+    }
+
+    /// The wrong associations' share of the matches (0 when there are none).
+    pub fn wrong_rate(&self) -> f64 {
+        if self.matches == 0 {
+            0.0
+        } else {
+            self.wrong() as f64 / self.matches as f64
+        }
+    }
+}
+
+/// The sum of two counts (the weeks of a set).
+impl std::ops::Add for AssociationTruth {
+    type Output = AssociationTruth;
+
+    fn add(self, other: AssociationTruth) -> AssociationTruth {
+        AssociationTruth {
+            matches: self.matches + other.matches,
+            wrong_static: self.wrong_static + other.wrong_static,
+            wrong_transient: self.wrong_transient + other.wrong_transient,
+            wrong_removed: self.wrong_removed + other.wrong_removed,
+            captured_unmapped: self.captured_unmapped + other.captured_unmapped,
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -144,6 +218,7 @@ mod tests {
             range,
             bearing,
             object: None,
+            class: LandmarkClass::Pole,
         };
         let scan = ScanSample {
             t: 0.0,

@@ -13,6 +13,7 @@ pub mod localiser;
 pub mod world;
 
 pub use drive::{associate, DriveLog, DriveParams, MapLandmark};
+pub use localiser::AssociationTruth;
 pub use world::{Kind, World, WorldParams};
 
 /// What to simulate.
@@ -126,6 +127,8 @@ pub struct Simulation {
     pub world: World,
     /// The prior map (from week 0).
     pub map: Vec<MapLandmark>,
+    /// Per world object, its landmark's index in the map (None: not mapped).
+    mapped: Vec<Option<usize>>,
 }
 
 /// One drive with the localiser's matches against the prior map.
@@ -135,6 +138,9 @@ pub struct Week {
     pub log: DriveLog,
     /// Per scan, the associations (landmark index into the map, detection).
     pub matches: Vec<Vec<drive::Association>>,
+    /// Per scan, per detection in its order: the prior-map id of its true source, -1 for
+    /// clutter and objects the map does not hold (`/ground_truth/detections`).
+    pub sources: Vec<Vec<i64>>,
 }
 
 impl Simulation {
@@ -143,7 +149,49 @@ impl Simulation {
         let world = World::generate(config.seed, config.world.clone());
         let mapping = drive::drive(&world, 0, config.seed, &config.drive);
         let map = drive::prior_map(&world, &mapping, config.seed);
-        Simulation { config, world, map }
+        let mut mapped = vec![None; world.objects.len()];
+        for (i, m) in map.iter().enumerate() {
+            mapped[m.object] = Some(i);
+        }
+        Simulation {
+            config,
+            world,
+            map,
+            mapped,
+        }
+    }
+
+    /// The map index of the landmark detection `d` truly came from (None: clutter, or an
+    /// object the map does not hold).
+    pub fn source(&self, d: &drive::Detection) -> Option<usize> {
+        d.object.and_then(|o| self.mapped[o])
+    }
+
+    /// The prior-map id of `d`'s true source, -1 for none (as DetectionSources carries it).
+    pub fn source_id(&self, d: &drive::Detection) -> i64 {
+        self.source(d).map_or(-1, |i| self.map[i].id as i64)
+    }
+
+    /// The truth of a scan's detections, in their order: [`Simulation::source_id`] of each.
+    pub fn sources(&self, scan: &drive::ScanSample) -> Vec<i64> {
+        scan.detections.iter().map(|d| self.source_id(d)).collect()
+    }
+
+    /// How `matches` compare with the truth (see [`AssociationTruth`]).
+    pub fn association_truth(&self, matches: &[Vec<drive::Association>]) -> AssociationTruth {
+        AssociationTruth::count(&self.map, matches, |d| self.source(d))
+    }
+
+    /// The associations the localiser's rule would make with the true pose and `gate`
+    /// metres, against the full prior map: the reference for what the map itself gets wrong.
+    pub fn associate_with_truth(&self, log: &DriveLog, gate: f64) -> Vec<Vec<drive::Association>> {
+        log.scans
+            .iter()
+            .map(|scan| {
+                let pose = &log.truth[scan.pose_index];
+                associate(&self.map, pose, scan, gate, self.config.drive.range_max)
+            })
+            .collect()
     }
 
     /// The drive of `week` and its matches.
@@ -162,7 +210,12 @@ impl Simulation {
                 )
             })
             .collect();
-        Week { log, matches }
+        let sources = log.scans.iter().map(|scan| self.sources(scan)).collect();
+        Week {
+            log,
+            matches,
+            sources,
+        }
     }
 }
 
@@ -193,6 +246,69 @@ mod tests {
         assert_eq!(construction_week(3, 1), 1);
     }
 
+    #[test]
+    fn source_ids_name_the_true_source_and_an_empty_scan_has_none() {
+        let sim = Simulation::new(SimConfig::new(11, 14, 2).unwrap());
+        let w = sim.week(sim.config.world.construction_week + 1);
+        let (mut mapped, mut unmapped) = (0, 0);
+        for (scan, ids) in w.log.scans.iter().zip(&w.sources) {
+            assert_eq!(ids.len(), scan.detections.len());
+            for (d, &id) in scan.detections.iter().zip(ids) {
+                let truth = d
+                    .object
+                    .and_then(|o| sim.map.iter().find(|m| m.object == o))
+                    .map_or(-1, |m| m.id as i64);
+                assert_eq!(id, truth);
+                if id < 0 {
+                    unmapped += 1;
+                } else {
+                    mapped += 1;
+                }
+            }
+        }
+        assert!(
+            mapped > 1000 && unmapped > 100,
+            "{mapped} mapped, {unmapped} not"
+        );
+        // The replacement poles are objects the map does not hold.
+        let added: Vec<usize> = sim
+            .world
+            .objects
+            .iter()
+            .filter(|o| o.added_week.is_some())
+            .map(|o| o.index)
+            .collect();
+        assert!(sim.map.iter().all(|m| !added.contains(&m.object)));
+        let empty = drive::ScanSample {
+            t: 0.0,
+            pose_index: 0,
+            detections: Vec::new(),
+        };
+        assert!(sim.sources(&empty).is_empty());
+    }
+
+    #[test]
+    fn stale_landmarks_capture_new_objects_detections_in_the_training_bags() {
+        let sim = Simulation::new(SimConfig::default());
+        let mut training = AssociationTruth::default();
+        for week in [3, 9, 15] {
+            let w = sim.week(week);
+            training = training + sim.association_truth(&w.matches);
+        }
+        // The localiser takes new objects' detections onto stale landmarks, and the wrong
+        // associations are mostly on them, not on statics.
+        assert!(training.captured_unmapped > 50, "{training:?}");
+        assert!(
+            training.wrong_transient > 10 * training.wrong_static,
+            "{training:?}"
+        );
+        assert!(training.wrong_rate() < 0.05, "{training:?}");
+        // With the true pose and a filter's wider gate the held-out weeks go wrong more often.
+        let w = sim.week(sim.config.heldout_weeks().start);
+        let wide = sim.association_truth(&sim.associate_with_truth(&w.log, 0.5));
+        assert!(wide.wrong_rate() > 0.015, "{wide:?}");
+    }
+
     /// FNV-1a, 64 bit: a fixed, dependency-free digest (std's hashers may change between
     /// releases, and this digest is pinned below).
     fn fnv1a(bytes: &[u8]) -> u64 {
@@ -204,7 +320,9 @@ mod tests {
     /// Pins every simulated value of a small data set (world, prior map, the drives of
     /// three weeks both ways round and their matches), so that a refactor of the simulator
     /// is proven to make the same RNG draws in the same order. `{:?}` prints each f64 as
-    /// its shortest round-trip text, so the digest sees every bit.
+    /// its shortest round-trip text, so the digest sees every bit. (Issue 13 changed it: the
+    /// detections' class, the added objects and the week's situations; with the situations
+    /// off, the draws of everything else were checked to be the earlier ones.)
     #[test]
     fn a_small_simulation_is_pinned_to_its_digest() {
         let mut config = SimConfig::new(11, 3, 1).unwrap();
@@ -220,7 +338,7 @@ mod tests {
         }
         assert_eq!(
             fnv1a(text.as_bytes()),
-            17221808716548153370,
+            948853471888572016,
             "{} bytes",
             text.len()
         );

@@ -9,6 +9,12 @@
 //! dense stretches (building fronts: many corners and poles) with sparse ones (a pole every
 //! ~45 m on one side), because the concentration ratio Cr_n and the localisation evaluation
 //! are about exactly that contrast.
+//!
+//! The world also makes the situations in which a stale landmark does harm, because it can
+//! capture the detection of something new nearby: the construction puts some removed poles
+//! back up a few metres away (objects added that week, in no prior map), and the week's scene
+//! ([`super::drive`]) parks cars near the mapping day's car spots and puts people and clutter
+//! near the mapping day's landmarks.
 
 use crate::core::LandmarkClass;
 use crate::rng::Rng;
@@ -224,6 +230,9 @@ pub struct Object {
     pub removed_week: Option<u32>,
     /// The parking slot of a parked-car corner.
     pub slot: Option<usize>,
+    /// The week from which an added object stands (a pole put up at the construction to
+    /// replace a removed one); None: it stands from week 0.
+    pub added_week: Option<u32>,
 }
 
 impl Object {
@@ -266,6 +275,15 @@ pub const STRETCHES: [(f64, f64, Density); 5] = [
 ];
 
 /// How the world is laid out (the defaults are the demo's campus).
+///
+/// The situations' offsets start at 0.3 m because the simulated localiser's gate (0.3 m, with
+/// its near-perfect pose) takes only the nearest of them, rarely, so the training bags' matches
+/// and the scores built from them stay close to those of a world without them (a stale
+/// landmark that takes a whole pass of a new object's detections looks, to the predictors,
+/// like a landmark seen once); a filter's own pose and its wider gate (an EKF's chi-square
+/// gate is about 0.5 m at its usual covariance) take many of those within 0.3-1 m, which is
+/// the harm a pruned map avoids. Log-uniform, so that as many fall within 0.3-0.6 m as within
+/// 1.5-3 m.
 #[derive(Debug, Clone, PartialEq)]
 pub struct WorldParams {
     /// Week of the construction works: removed objects are gone from this week on.
@@ -280,6 +298,32 @@ pub struct WorldParams {
     pub pedestrians: usize,
     /// Mistaken detections during the mapping drive.
     pub ghosts: usize,
+    /// Fraction of the removed poles that the construction replaces with a new pole nearby
+    /// (a relocated lamp post or sign): an object the prior map does not hold.
+    pub replaced_poles: f64,
+    /// How far a replacement pole stands from the removed one, metres, log-uniform.
+    pub replaced_pole_offset_m: (f64, f64),
+    /// Per later week, the probability that a mapping-day car's slot, left free by the
+    /// week's own parking, takes a car parked near but not at the mapped car's spot (the
+    /// kerb by a door is popular): its corners land near the stale corner landmarks.
+    pub near_spot_parking: f64,
+    /// How far along the kerb such a car stands from the mapped one, metres, log-uniform,
+    /// either way.
+    pub near_spot_offset_m: (f64, f64),
+    /// Per later week, the probability that someone stands near a mapping-day pedestrian's
+    /// spot (people wait at the same doors and stops).
+    pub pedestrian_spot_return: f64,
+    /// Per later week, the probability that a mapping-day mistaken detection's cause (a
+    /// shrub, a reflective pane) yields clutter near the same spot again.
+    pub ghost_spot_return: f64,
+    /// How far those people and that clutter are from the mapped spot, metres, log-uniform.
+    pub spot_offset_m: (f64, f64),
+    /// People standing near a static pole or corner in each later week (beside a lamp post,
+    /// at a building's corner).
+    pub pedestrians_near_statics: usize,
+    /// How far those people are from the static landmark, metres, log-uniform: beyond the
+    /// nearest ranges above, so that they rarely take a static landmark's match.
+    pub near_static_offset_m: (f64, f64),
 }
 
 impl Default for WorldParams {
@@ -293,6 +337,15 @@ impl Default for WorldParams {
             parking_occupancy_later: 0.12,
             pedestrians: 24,
             ghosts: 20,
+            replaced_poles: 0.5,
+            replaced_pole_offset_m: (0.3, 4.0),
+            near_spot_parking: 0.1,
+            near_spot_offset_m: (0.3, 3.0),
+            pedestrian_spot_return: 0.1,
+            ghost_spot_return: 0.1,
+            spot_offset_m: (0.3, 2.5),
+            pedestrians_near_statics: 8,
+            near_static_offset_m: (0.8, 3.0),
         }
     }
 }
@@ -320,7 +373,8 @@ pub struct World {
 impl World {
     /// Generates the campus for `seed`: furnishes each stretch, marks the construction site,
     /// parks the mapping drive's cars and places its pedestrians and ghosts, in that order
-    /// (the order of the random draws, which fixes the world for a seed).
+    /// (the order of the random draws, which fixes the world for a seed), then puts up the
+    /// construction's replacement poles.
     pub fn generate(seed: u64, params: WorldParams) -> World {
         let route = Route::campus();
         let length = route.length();
@@ -342,6 +396,10 @@ impl World {
         let week0_cars = layout.week0_cars(params.parking_occupancy);
         layout.pedestrians(params.pedestrians);
         layout.ghosts(params.ghosts);
+        // The replacements come last, from their own stream, so that the objects and draws
+        // before them are those of a world without them.
+        layout.rng = Rng::fork(seed, 0x5EED_0002);
+        layout.replacement_poles(&params);
         let Layout { objects, slots, .. } = layout;
         World {
             route,
@@ -355,7 +413,7 @@ impl World {
     /// Whether `object` stands in `week` (parked cars returning are the drive's business).
     pub fn present(&self, object: &Object, week: u32) -> bool {
         match object.kind {
-            Kind::Static => true,
+            Kind::Static => week >= object.added_week.unwrap_or(0),
             Kind::Removed => week < object.removed_week.unwrap_or(u32::MAX),
             Kind::Transient => week == 0,
         }
@@ -390,6 +448,7 @@ impl Layout<'_> {
             detect_p,
             removed_week: None,
             slot,
+            added_week: None,
         });
     }
 
@@ -510,6 +569,30 @@ impl Layout<'_> {
         }
     }
 
+    /// The construction's new poles: each removed pole is replaced with probability
+    /// `replaced_poles` by one standing `replaced_pole_offset_m` away along the road (a lamp
+    /// post moved down the kerb, as far from the road as the old one), from the construction
+    /// week on.
+    fn replacement_poles(&mut self, params: &WorldParams) {
+        let removed: Vec<usize> = (0..self.objects.len())
+            .filter(|&i| {
+                self.objects[i].kind == Kind::Removed && self.objects[i].source == Source::Pole
+            })
+            .collect();
+        for i in removed {
+            if !self.rng.chance(params.replaced_poles) {
+                continue;
+            }
+            let (s, lateral) = project(self.route, self.objects[i].position);
+            let along = log_uniform(&mut self.rng, params.replaced_pole_offset_m);
+            let sign = if self.rng.chance(0.5) { 1.0 } else { -1.0 };
+            let p = self.route.at(s + sign * along).offset(lateral);
+            let dp = self.rng.range(0.7, 0.95);
+            self.push(Kind::Static, Source::Pole, p, dp, None);
+            self.objects.last_mut().expect("just pushed").added_week = self.objects[i].removed_week;
+        }
+    }
+
     /// `n` mistaken detections of the mapping drive, anywhere up to 18 m from the road.
     fn ghosts(&mut self, n: usize) {
         let route = self.route;
@@ -522,6 +605,18 @@ impl Layout<'_> {
             self.push(Kind::Transient, Source::Ghost, p, dp, None);
         }
     }
+}
+
+/// A draw log-uniform in `lo .. hi` (both positive): as many offsets between 0.1 and 0.3 m as
+/// between 1 and 3 m, so that near misses and clear misses both occur.
+pub fn log_uniform(rng: &mut Rng, (lo, hi): (f64, f64)) -> f64 {
+    (lo.ln() + rng.uniform() * (hi / lo).ln()).exp()
+}
+
+/// `p` moved `distance` metres in a random direction.
+pub fn scatter(rng: &mut Rng, p: [f64; 2], distance: f64) -> [f64; 2] {
+    let a = rng.range(-std::f64::consts::PI, std::f64::consts::PI);
+    [p[0] + distance * a.cos(), p[1] + distance * a.sin()]
 }
 
 /// Arc length and lateral offset of the route point nearest to `p` (a coarse search, then a
@@ -595,5 +690,62 @@ mod tests {
             World::generate(1, WorldParams::default()).objects,
             world.objects
         );
+    }
+
+    #[test]
+    fn the_construction_puts_new_poles_up_near_some_removed_ones() {
+        let params = WorldParams::default();
+        let (lo, hi) = params.replaced_pole_offset_m;
+        let mut replaced = 0;
+        for seed in 1..=5 {
+            let world = World::generate(seed, params.clone());
+            let added: Vec<&Object> = world
+                .objects
+                .iter()
+                .filter(|o| o.added_week.is_some())
+                .collect();
+            replaced += added.len();
+            for a in &added {
+                assert_eq!((a.kind, a.source), (Kind::Static, Source::Pole));
+                assert_eq!(a.added_week, Some(params.construction_week));
+                assert!(!world.present(a, params.construction_week - 1));
+                assert!(world.present(a, params.construction_week));
+                // Near a removed pole: the offset along the road, give or take the curve.
+                let nearest = world
+                    .objects
+                    .iter()
+                    .filter(|o| o.kind == Kind::Removed && o.source == Source::Pole)
+                    .map(|o| (o.position[0] - a.position[0]).hypot(o.position[1] - a.position[1]))
+                    .fold(f64::INFINITY, f64::min);
+                assert!(nearest >= 0.9 * lo && nearest <= 1.1 * hi, "{nearest}");
+            }
+            // The replacements come after every other object, from their own stream: the
+            // rest of the world is the one laid out without them.
+            let without = World::generate(
+                seed,
+                WorldParams {
+                    replaced_poles: 0.0,
+                    ..params.clone()
+                },
+            );
+            assert_eq!(without.objects[..], world.objects[..without.objects.len()]);
+            assert_eq!(World::generate(seed, params.clone()).objects, world.objects);
+        }
+        assert!(
+            replaced >= 5,
+            "{replaced} replacement poles over five seeds"
+        );
+    }
+
+    #[test]
+    fn log_uniform_draws_stay_in_range_and_spread_over_its_decades() {
+        let mut rng = Rng::new(9);
+        let draws: Vec<f64> = (0..2000)
+            .map(|_| log_uniform(&mut rng, (0.3, 3.0)))
+            .collect();
+        assert!(draws.iter().all(|d| (0.3..=3.0).contains(d)));
+        // Half of them below the geometric mean, sqrt(0.3 * 3) = 0.95.
+        let below = draws.iter().filter(|&&d| d < 0.9f64.sqrt()).count();
+        assert!((900..1100).contains(&below), "{below}");
     }
 }
