@@ -1,7 +1,7 @@
 //! Topic names that are not parameters, in one place: the node's outputs (relative to the
 //! node, resolved by it under its name and namespace; replay records them under the default
 //! node name, as a node started without remaps would publish them) and the simulator's
-//! odometry and ground truth, which `eval` reads back. The inputs are parameters, with their
+//! odometry, raw detections and ground truth, which `eval` reads back. The inputs are parameters, with their
 //! defaults in [`crate::params::InputParams`].
 
 /// The node's default name.
@@ -18,6 +18,12 @@ pub const ODOM: &str = "/odom";
 /// The simulated vehicle's true pose (geometry_msgs/PoseStamped): the evaluation's start
 /// and its error reference.
 pub const GROUND_TRUTH_POSE: &str = "/ground_truth/pose";
+/// What the simulated detector saw per scan, unassociated (map_scorer_msgs/Detections, in
+/// the sensor frame): the raw input of an evaluation that does its own data association.
+pub const DETECTIONS: &str = "/perception/detections";
+/// The truth of each scan's detections (map_scorer_msgs/DetectionSources): per detection the
+/// prior-map id of its source, -1 for clutter and objects the map does not hold.
+pub const GROUND_TRUTH_DETECTIONS: &str = "/ground_truth/detections";
 
 /// An output topic as a node with the default name in the root namespace publishes it.
 pub fn under_default_node(relative: &str) -> String {

@@ -1,5 +1,6 @@
 //! `map_scorer simulate` and `map_scorer eval` end to end on a small campus: determinism,
-//! bags that replay with the default configuration, the evaluation's outputs, clear errors.
+//! the topics of the bags (the raw detections and their truth with every scan), bags that
+//! replay with the default configuration, the evaluation's outputs, clear errors.
 
 use map_scorer::cli;
 use serde_json::Value;
@@ -114,9 +115,81 @@ fn the_same_seed_writes_the_same_bytes_and_another_seed_does_not() {
         ("/odom", "nav_msgs/msg/Odometry"),
         ("/ground_truth/pose", "geometry_msgs/msg/PoseStamped"),
         ("/map/landmarks", "map_scorer_msgs/msg/LandmarkMap"),
+        ("/perception/detections", "map_scorer_msgs/msg/Detections"),
+        (
+            "/ground_truth/detections",
+            "map_scorer_msgs/msg/DetectionSources",
+        ),
     ] {
         assert!(topics.contains(&(topic, ty)), "{topic} in\n{meta}");
     }
+    // A training week and the held-out one carry the raw detections and their truth.
+    let ids: Vec<i64> = rows.iter().map(|r| r[0].parse().unwrap()).collect();
+    for week in ["week_01", "week_03"] {
+        check_detection_topics(&a.join(week), &ids);
+    }
+}
+
+/// Every scan of the bag at `dir` has one Detections and one DetectionSources message,
+/// stamped (log time and header) like its MatchedLandmarks, with as many source ids as
+/// detections; the ids are -1 or prior-map ids (`ids`); the matches are some of the
+/// detections, mostly of their true sources.
+fn check_detection_topics(dir: &Path, ids: &[i64]) {
+    use map_scorer::msgs::map_scorer_msgs::{DetectionSources, Detections, MatchedLandmarks};
+    use map_scorer::msgs::RosMessage;
+    let (mut scans, mut detections, mut sources) = (Vec::new(), Vec::new(), Vec::new());
+    for file in map_scorer::bag::open_bag(dir).unwrap().files {
+        map_scorer::bag::reader::read_file(&file, |c, t, payload| {
+            match (c.topic.as_str(), c.type_name.as_str()) {
+                ("/localisation/matched_landmarks", "map_scorer_msgs/msg/MatchedLandmarks") => {
+                    scans.push((t, MatchedLandmarks::from_cdr(payload).unwrap()))
+                }
+                ("/perception/detections", "map_scorer_msgs/msg/Detections") => {
+                    detections.push((t, Detections::from_cdr(payload).unwrap()))
+                }
+                ("/ground_truth/detections", "map_scorer_msgs/msg/DetectionSources") => {
+                    sources.push((t, DetectionSources::from_cdr(payload).unwrap()))
+                }
+                (topic, ty) => assert!(!topic.contains("detections"), "{topic}: {ty}"),
+            }
+            Ok(())
+        })
+        .unwrap();
+    }
+    assert!(scans.len() > 500, "{} scans", scans.len());
+    assert_eq!(
+        (detections.len(), sources.len()),
+        (scans.len(), scans.len())
+    );
+    let (mut matched, mut matched_true, mut unmapped) = (0, 0, 0);
+    for ((scan, det), src) in scans.iter().zip(&detections).zip(&sources) {
+        assert_eq!((scan.0, scan.0), (det.0, src.0), "log times");
+        assert_eq!(scan.1.header, det.1.header);
+        assert_eq!(scan.1.header.stamp, src.1.header.stamp);
+        assert_eq!(det.1.header.frame_id, "base_link");
+        assert_eq!(det.1.detections.len(), src.1.source_ids.len());
+        for (d, &id) in det.1.detections.iter().zip(&src.1.source_ids) {
+            assert!(d.landmark_class == 1 || d.landmark_class == 2);
+            assert_eq!(d.position.z, 0.0);
+            assert!(id == -1 || ids.contains(&id), "{id}");
+            unmapped += usize::from(id == -1);
+        }
+        for m in &scan.1.matches {
+            let k = det
+                .1
+                .detections
+                .iter()
+                .position(|d| d.position == m.observed)
+                .expect("a match is one of the scan's detections");
+            matched += 1;
+            matched_true += usize::from(src.1.source_ids[k] == m.landmark_id as i64);
+        }
+    }
+    assert!(unmapped > 0 && matched > 1000, "{unmapped} {matched}");
+    assert!(
+        matched_true as f64 > 0.9 * matched as f64,
+        "{matched_true} of {matched}"
+    );
 }
 
 #[test]

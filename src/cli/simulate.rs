@@ -10,18 +10,27 @@ use crate::msgs::geometry_msgs::{
     Point, Pose, PoseStamped, PoseWithCovariance, PoseWithCovarianceStamped, Quaternion, Twist,
     TwistWithCovariance, Vector3,
 };
-use crate::msgs::map_scorer_msgs::{Landmark, LandmarkMap, MatchedLandmark, MatchedLandmarks};
+use crate::msgs::map_scorer_msgs::{
+    Detection, DetectionSources, Detections, Landmark, LandmarkMap, MatchedLandmark,
+    MatchedLandmarks,
+};
 use crate::msgs::nav_msgs::Odometry;
 use crate::msgs::std_msgs::Header;
-use crate::sim::{SimConfig, Simulation, DEFAULT_SEED};
+use crate::sim::{drive, SimConfig, Simulation, Week, DEFAULT_SEED};
 use crate::tables::{write_csv, GroundTruthRow, GROUND_TRUTH_COLUMNS};
-use crate::topics::{GROUND_TRUTH_POSE as TRUTH_TOPIC, ODOM as ODOM_TOPIC};
+use crate::topics::{
+    DETECTIONS, GROUND_TRUTH_DETECTIONS, GROUND_TRUTH_POSE as TRUTH_TOPIC, ODOM as ODOM_TOPIC,
+};
 use anyhow::{bail, Context, Result};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 /// Week 0 starts at this ROS time (14 Nov 2023); week k a week later each.
 const EPOCH_S: i64 = 1_700_000_000;
+
+/// The vehicle frame the scans are in; the simulated sensor sits at its origin, so it is the
+/// sensor frame too.
+const SENSOR_FRAME: &str = "base_link";
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
@@ -196,7 +205,7 @@ fn write_week(sim: &Simulation, week: u32, dir: &Path) -> Result<()> {
         &map,
     )?;
     let (loc_xy, loc_yaw) = (p.localiser_sd.0.powi(2), p.localiser_sd.1.powi(2));
-    let mut scans = log.scans.iter().zip(&w.matches).peekable();
+    let mut scans = log.scans.iter().enumerate().peekable();
     for i in 0..log.truth.len() {
         let (truth, loc, odom) = (log.truth[i], log.localiser[i], log.odom[i]);
         let t = stamp(week, truth.t);
@@ -249,30 +258,119 @@ fn write_week(sim: &Simulation, week: u32, dir: &Path) -> Result<()> {
                 pose: pose(truth.x, truth.y, truth.yaw),
             },
         )?;
-        while let Some((scan, matches)) = scans.next_if(|(s, _)| s.pose_index <= i) {
-            let ts = stamp(week, scan.t);
-            let msg = MatchedLandmarks {
-                header: header(ts, "base_link"),
-                matches: matches
-                    .iter()
-                    .map(|(k, d)| MatchedLandmark {
-                        landmark_id: sim.map[*k].id,
-                        observed: Point {
-                            x: d.range * d.bearing.cos(),
-                            y: d.range * d.bearing.sin(),
-                            z: 0.0,
-                        },
-                    })
-                    .collect(),
-            };
-            bag.write(
-                &inputs.matches_topic,
-                RecordedQos::Reliable,
-                ts as u64,
-                &msg,
-            )?;
+        while let Some((k, _)) = scans.next_if(|(_, s)| s.pose_index <= i) {
+            write_scan(&mut bag, sim, &w, k, &inputs.matches_topic)?;
         }
     }
     bag.finish()?;
     Ok(())
+}
+
+/// A detection in the vehicle frame (x forward, y left): the sensor sits at the origin.
+fn observed(d: &drive::Detection) -> Point {
+    Point {
+        x: d.range * d.bearing.cos(),
+        y: d.range * d.bearing.sin(),
+        z: 0.0,
+    }
+}
+
+/// Scan `k` of the week: the localiser's matches, the detector's raw detections and their
+/// truth, all stamped with the scan's time and (but the truth) in the vehicle frame. Every
+/// scan gets all three, an empty one too, so a reader can pair them by stamp.
+fn write_scan(
+    bag: &mut BagWriter,
+    sim: &Simulation,
+    w: &Week,
+    k: usize,
+    matches_topic: &str,
+) -> Result<()> {
+    let scan = &w.log.scans[k];
+    let ts = stamp(w.log.week, scan.t);
+    let matches = MatchedLandmarks {
+        header: header(ts, SENSOR_FRAME),
+        matches: w.matches[k]
+            .iter()
+            .map(|(i, d)| MatchedLandmark {
+                landmark_id: sim.map[*i].id,
+                observed: observed(d),
+            })
+            .collect(),
+    };
+    bag.write(matches_topic, RecordedQos::Reliable, ts as u64, &matches)?;
+    let detections = Detections {
+        header: header(ts, SENSOR_FRAME),
+        detections: scan
+            .detections
+            .iter()
+            .map(|d| Detection {
+                landmark_class: d.class.code(),
+                position: observed(d),
+            })
+            .collect(),
+    };
+    bag.write(DETECTIONS, RecordedQos::Reliable, ts as u64, &detections)?;
+    let sources = DetectionSources {
+        header: header(ts, SENSOR_FRAME),
+        source_ids: w.sources[k].clone(),
+    };
+    bag.write(
+        GROUND_TRUTH_DETECTIONS,
+        RecordedQos::Reliable,
+        ts as u64,
+        &sources,
+    )?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::msgs::RosMessage;
+
+    #[test]
+    fn an_empty_scan_is_written_as_empty_messages_on_all_three_topics() {
+        let sim = Simulation::new(SimConfig::new(11, 3, 1).unwrap());
+        let mut w = sim.week(1);
+        w.log.scans[0].detections.clear();
+        w.matches[0].clear();
+        w.sources[0] = sim.sources(&w.log.scans[0]);
+        let dir =
+            std::env::temp_dir().join(format!("map_scorer_empty_scan_{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let mut bag = BagWriter::create(&dir).unwrap();
+        write_scan(&mut bag, &sim, &w, 0, "/matches").unwrap();
+        write_scan(&mut bag, &sim, &w, 1, "/matches").unwrap();
+        bag.finish().unwrap();
+        let files = crate::bag::open_bag(&dir).unwrap().files;
+        let mut seen = Vec::new();
+        crate::bag::reader::read_file(&files[0], |c, _, payload| {
+            let len = match c.topic.as_str() {
+                "/matches" => MatchedLandmarks::from_cdr(payload).unwrap().matches.len(),
+                DETECTIONS => Detections::from_cdr(payload).unwrap().detections.len(),
+                GROUND_TRUTH_DETECTIONS => DetectionSources::from_cdr(payload)
+                    .unwrap()
+                    .source_ids
+                    .len(),
+                other => panic!("{other}"),
+            };
+            seen.push((c.topic.clone(), len));
+            Ok(())
+        })
+        .unwrap();
+        let n = w.log.scans[1].detections.len();
+        assert!(n > 0);
+        assert_eq!(
+            seen,
+            [
+                ("/matches".to_string(), 0),
+                (DETECTIONS.to_string(), 0),
+                (GROUND_TRUTH_DETECTIONS.to_string(), 0),
+                ("/matches".to_string(), w.matches[1].len()),
+                (DETECTIONS.to_string(), n),
+                (GROUND_TRUTH_DETECTIONS.to_string(), n),
+            ]
+        );
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 }
