@@ -270,7 +270,8 @@ pub struct PriorMapRecord {
 }
 
 /// The columns of eval.csv.
-pub const EVAL_COLUMNS: &str = "scorer,drop_rate,bag,sigma_max_m,rmse_m,failed";
+pub const EVAL_COLUMNS: &str = "scorer,drop_rate,bag,sigma_max_m,rmse_m,failed,\
+                                wrong_association_rate,missed_association_rate,max_error_m";
 
 /// One row of eval.csv: a scorer's drop rate on one held-out drive.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -291,6 +292,24 @@ pub struct EvalRow {
     /// 0/1, for random the fraction of seeds that failed.
     #[serde(serialize_with = "display")]
     pub failed: f64,
+    /// Accepted associations whose landmark is not the detection's true source, as a
+    /// fraction of the accepted ones with ground truth; NaN without ground truth or with the
+    /// localiser's matches. Absent in older files: NaN.
+    #[serde(serialize_with = "six_decimals", default = "not_a_number")]
+    pub wrong_association_rate: f64,
+    /// Detections whose true source is a kept landmark and that were not associated, as a
+    /// fraction of those detections; NaN as above.
+    #[serde(serialize_with = "six_decimals", default = "not_a_number")]
+    pub missed_association_rate: f64,
+    /// The largest position error, metres (NaN without ground truth). Absent in older
+    /// files: NaN.
+    #[serde(serialize_with = "six_decimals", default = "not_a_number")]
+    pub max_error_m: f64,
+}
+
+/// serde's default for the columns eval.csv gained later.
+fn not_a_number() -> f64 {
+    f64::NAN
 }
 
 /// Reads eval.csv.
@@ -385,6 +404,9 @@ mod tests {
             sigma_max_m: 0.123_456_789,
             rmse_m: f64::INFINITY,
             failed: 0.5,
+            wrong_association_rate: 0.0125,
+            missed_association_rate: f64::NAN,
+            max_error_m: 1.5,
         }
     }
 
@@ -435,8 +457,10 @@ mod tests {
         let text = write_csv(EVAL_COLUMNS, [eval_row("week_24"), eval_row("x")]);
         assert_eq!(
             text,
-            "scorer,drop_rate,bag,sigma_max_m,rmse_m,failed\n\
-             random,0.35,week_24,0.123457,inf,0.5\nrandom,0.35,x,0.123457,inf,0.5\n"
+            "scorer,drop_rate,bag,sigma_max_m,rmse_m,failed,wrong_association_rate,\
+             missed_association_rate,max_error_m\n\
+             random,0.35,week_24,0.123457,inf,0.5,0.012500,NaN,1.500000\n\
+             random,0.35,x,0.123457,inf,0.5,0.012500,NaN,1.500000\n"
         );
         let row = PriorMapRow {
             id: 7,
@@ -467,6 +491,9 @@ mod tests {
         assert_eq!(back[0].sigma_max_m, 0.123457);
         assert_eq!(back[0].rmse_m, f64::INFINITY);
         assert_eq!(back[0].failed, 0.5);
+        assert_eq!(back[0].wrong_association_rate, 0.0125);
+        assert!(back[0].missed_association_rate.is_nan());
+        assert_eq!(back[0].max_error_m, 1.5);
     }
 
     #[test]
@@ -504,6 +531,8 @@ mod tests {
         let good = read_eval_csv(&text.replace("zero", "0.3")).unwrap();
         assert_eq!(good.len(), 2);
         assert_eq!(good[0].drop_rate, 0.0);
+        // A file from before the association columns reads them as NaN.
+        assert!(good[0].wrong_association_rate.is_nan() && good[0].max_error_m.is_nan());
         assert!(read_eval_csv("").is_err() && read_eval_csv("\n \n").is_err());
         // Lines are counted in the file, blank lines and line breaks inside quotes included.
         let text = "scorer,drop_rate,bag,sigma_max_m,rmse_m,failed\r\nscore,0,a,0,0,0\r\n\r\n\r\n\

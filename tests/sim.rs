@@ -318,7 +318,10 @@ fn simulated_bags_replay_with_the_defaults_and_evaluate() {
     let mut lines = csv.lines();
     assert_eq!(
         lines.next(),
-        Some("scorer,drop_rate,bag,sigma_max_m,rmse_m,failed")
+        Some(
+            "scorer,drop_rate,bag,sigma_max_m,rmse_m,failed,wrong_association_rate,\
+             missed_association_rate,max_error_m"
+        )
     );
     let rows: Vec<Vec<String>> = lines
         .map(|l| l.split(',').map(String::from).collect())
@@ -332,9 +335,54 @@ fn simulated_bags_replay_with_the_defaults_and_evaluate() {
     let (sigma, rmse): (f64, f64) = (full[3].parse().unwrap(), full[4].parse().unwrap());
     assert!(sigma < 0.5 && rmse < 0.5, "{full:?}");
     assert_eq!(full[5], "0");
+    // The simulated bags carry raw detections and their truth: by default the filter
+    // associates them itself, and every rate is a fraction; the largest error is a distance.
+    for r in &rows {
+        for (column, value) in [("wrong", &r[6]), ("missed", &r[7]), ("max_error", &r[8])] {
+            let v: f64 = value.parse().unwrap();
+            assert!(
+                v >= 0.0 && (column == "max_error" || v <= 1.0),
+                "{column}: {r:?}"
+            );
+        }
+    }
     let doc: Value =
         serde_json::from_str(&std::fs::read_to_string(eval_out.join("eval.json")).unwrap())
             .unwrap();
+    assert_eq!(doc["association"], "map");
+    for key in [
+        "wrong_association_rate",
+        "missed_association_rate",
+        "max_error_m",
+    ] {
+        assert_eq!(doc[key]["score"].as_array().unwrap().len(), 3, "{key}");
+    }
+    assert!(doc["rows"][0]["wrong_association_rate"].is_number());
+    // The recorded matches instead: no association of its own, so no rates.
+    let localiser_out = base.join("eval_localiser");
+    run(&[
+        "eval",
+        "--state",
+        state.to_str().unwrap(),
+        "--out",
+        localiser_out.to_str().unwrap(),
+        "--bag",
+        heldout.to_str().unwrap(),
+        "--drop-rates",
+        "0,0.5",
+        "--scorers",
+        "score",
+        "--association",
+        "localiser",
+    ])
+    .unwrap();
+    let doc_localiser: Value =
+        serde_json::from_str(&std::fs::read_to_string(localiser_out.join("eval.json")).unwrap())
+            .unwrap();
+    assert_eq!(doc_localiser["association"], "localiser");
+    assert!(doc_localiser["rows"][0]["wrong_association_rate"].is_null());
+    let csv = std::fs::read_to_string(localiser_out.join("eval.csv")).unwrap();
+    assert!(csv.lines().nth(1).unwrap().contains(",NaN,NaN,"), "{csv}");
     for k in ["score", "baseline", "random"] {
         let r = doc["failure_drop_rate"][k].as_f64().unwrap();
         assert!((0.0..=1.0).contains(&r), "{k}: {r}");

@@ -4,11 +4,13 @@
 use crate::bag::open_bag;
 use crate::bag::reader::{read_file, ReadError};
 use crate::convert;
+use crate::core::events::LandmarkClass;
+use crate::eval::association::Detection;
 use crate::eval::{
     parse_drop_rates, sweep, AssociationMode, Drive, EvalMap, Event, ScorerKind, Sweep, SweepConfig,
 };
 use crate::msgs::geometry_msgs::PoseStamped;
-use crate::msgs::map_scorer_msgs::MatchedLandmarks;
+use crate::msgs::map_scorer_msgs::{DetectionSources, Detections, MatchedLandmarks};
 use crate::msgs::nav_msgs::Odometry;
 use crate::msgs::RosMessage;
 use crate::params::{InputParams, Params};
@@ -17,7 +19,10 @@ use crate::plot::{self, colour, Series};
 use crate::selection::modes::Scorer;
 use crate::store::StateStore;
 use crate::tables::{write_csv, EvalRow, EVAL_COLUMNS};
-use crate::topics::{GROUND_TRUTH_POSE as TRUTH_TOPIC, ODOM as ODOM_TOPIC};
+use crate::topics::{
+    DETECTIONS as DETECTIONS_TOPIC, GROUND_TRUTH_DETECTIONS as DETECTIONS_TRUTH_TOPIC,
+    GROUND_TRUTH_POSE as TRUTH_TOPIC, ODOM as ODOM_TOPIC,
+};
 use anyhow::{bail, Context, Result};
 use serde_json::json;
 use std::collections::HashMap;
@@ -54,6 +59,55 @@ pub struct Args {
     /// ROS 2 parameter file (core and model parameters, the matches topic).
     #[arg(long)]
     params_file: Option<PathBuf>,
+    /// Which associations the EKF updates with: `map` (it associates each scan's raw
+    /// detections on /perception/detections with the landmarks of the map under evaluation,
+    /// from its own estimate) or `localiser` (the recorded matches of the kept landmarks).
+    /// Default: map when every bag carries detections, localiser when none does.
+    #[arg(long, value_enum)]
+    association: Option<AssociationArg>,
+}
+
+/// `--association`'s values.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum AssociationArg {
+    /// Associate the raw detections against the evaluated map.
+    Map,
+    /// Use the localiser's recorded matches.
+    Localiser,
+}
+
+/// The association mode for `drives`: the one asked for, which the bags must support, or
+/// map when every drive carries detections and localiser when none does. A bag set in
+/// which only some drives carry detections is an error unless the mode is given: the
+/// figures of the two kinds of drive would not compare.
+pub(crate) fn association_mode(
+    asked: Option<AssociationArg>,
+    drives: &[Drive],
+) -> Result<AssociationMode> {
+    let without: Vec<&str> = drives
+        .iter()
+        .filter(|d| {
+            !d.events
+                .iter()
+                .any(|e| matches!(e, Event::Detections { .. }))
+        })
+        .map(|d| d.name.as_str())
+        .collect();
+    match asked {
+        Some(AssociationArg::Localiser) => Ok(AssociationMode::Localiser),
+        Some(AssociationArg::Map) if without.is_empty() => Ok(AssociationMode::Map),
+        Some(AssociationArg::Map) => bail!(
+            "--association map needs raw detections on {DETECTIONS_TOPIC}, and these bags have none: {}",
+            without.join(", ")
+        ),
+        None if without.is_empty() => Ok(AssociationMode::Map),
+        None if without.len() == drives.len() => Ok(AssociationMode::Localiser),
+        None => bail!(
+            "only some bags carry raw detections on {DETECTIONS_TOPIC} (not: {}): give --association localiser \
+             to evaluate all of them on the recorded matches",
+            without.join(", ")
+        ),
+    }
 }
 
 /// The most random orders a sweep averages over (each is a full sweep of every drive).
@@ -85,7 +139,7 @@ pub(crate) fn sweep_config(
         seeds,
         sigma_fail_m: sigma_fail,
         error_fail_m: error_fail,
-        // The recorded matches until the bags carry detections (issue 13's --association).
+        // Decided from the bags ([`association_mode`]) once they are read.
         association: AssociationMode::Localiser,
         ..SweepConfig::default()
     })
@@ -98,7 +152,7 @@ pub fn run(args: Args) -> Result<ExitCode> {
             eprintln!("map_scorer: warning: {warning}");
         }
     }
-    let config = sweep_config(
+    let mut config = sweep_config(
         &args.drop_rates,
         &args.scorers,
         args.seeds,
@@ -107,15 +161,17 @@ pub fn run(args: Args) -> Result<ExitCode> {
     )?;
     let (map, _) = load_eval_map(&args.state, &params)?;
     let drives = load_drives(&args.bags, &map, &params.input)?;
+    config.association = association_mode(args.association, &drives)?;
     for warning in training_bag_warnings(&drives, &session_sources(&args.state)?) {
         eprintln!("map_scorer: warning: {warning}");
     }
     eprintln!(
-        "evaluating {} landmarks on {} drive(s): {} drop rates x {} scorer(s)",
+        "evaluating {} landmarks on {} drive(s): {} drop rates x {} scorer(s), association: {}",
         map.ids.len(),
         drives.len(),
         config.drop_rates.len(),
-        config.scorers.len()
+        config.scorers.len(),
+        config.association.name()
     );
     let result = sweep(&map, &drives, &config);
     write_outputs(&args.out, &result, &config, &drives)?;
@@ -279,6 +335,9 @@ pub(crate) fn load_drive(
     let mut raw: Vec<(i64, Event)> = Vec::new();
     let mut initial_truth: Option<(i64, [f64; 3])> = None;
     let mut initial_pose: Option<(i64, [f64; 3])> = None;
+    // DetectionSources by stamp, paired with the Detections of the same stamp afterwards
+    // (the two topics need not interleave in the bag).
+    let mut truth_by_stamp: HashMap<i64, Vec<i64>> = HashMap::new();
     let (pose_topic, matches_topic) = (topics.pose_topic.as_str(), topics.matches_topic.as_str());
     for file in &input.files {
         let result = read_file(file, |channel, _, payload| {
@@ -336,6 +395,31 @@ pub(crate) fn load_drive(
                     })
                     .collect();
                 raw.push((scan.stamp, Event::Scan { t: 0.0, obs }));
+            } else if topic == DETECTIONS_TOPIC {
+                let m = Detections::from_cdr(payload).map_err(|_| bad("Detections"))?;
+                let t =
+                    crate::core::events::stamp_from_ros(m.header.stamp.sec, m.header.stamp.nanosec);
+                let detections = m
+                    .detections
+                    .iter()
+                    .map(|d| {
+                        let class = LandmarkClass::from_code(d.landmark_class);
+                        Detection::from_point(class, d.position.x, d.position.y)
+                    })
+                    .collect();
+                raw.push((
+                    t,
+                    Event::Detections {
+                        t: 0.0,
+                        detections,
+                        sources: None,
+                    },
+                ));
+            } else if topic == DETECTIONS_TRUTH_TOPIC {
+                let m = DetectionSources::from_cdr(payload).map_err(|_| bad("DetectionSources"))?;
+                let t =
+                    crate::core::events::stamp_from_ros(m.header.stamp.sec, m.header.stamp.nanosec);
+                truth_by_stamp.insert(t, m.source_ids);
             }
             Ok(())
         });
@@ -357,6 +441,7 @@ pub(crate) fn load_drive(
             path.display()
         );
     };
+    attach_sources(&mut raw, &truth_by_stamp, index);
     raw.sort_by_key(|(t, _)| *t);
     let t0 = raw[0].0;
     let events = raw
@@ -383,6 +468,88 @@ pub(crate) fn load_drive(
     Ok(drive)
 }
 
+/// Gives each scan's detections the true sources of the DetectionSources of the same stamp:
+/// prior-map ids as indices into the evaluation map (-1, and ids the map does not hold, as
+/// None). A scan without truth, or with a list of another length, keeps `sources: None`.
+fn attach_sources(
+    raw: &mut [(i64, Event)],
+    truth_by_stamp: &HashMap<i64, Vec<i64>>,
+    index: &HashMap<u64, u32>,
+) {
+    for (stamp, event) in raw.iter_mut() {
+        if let Event::Detections {
+            detections,
+            sources,
+            ..
+        } = event
+        {
+            *sources = truth_by_stamp
+                .get(stamp)
+                .filter(|ids| ids.len() == detections.len())
+                .map(|ids| {
+                    ids.iter()
+                        .map(|&id| {
+                            u64::try_from(id)
+                                .ok()
+                                .and_then(|id| index.get(&id).copied())
+                        })
+                        .collect()
+                });
+        }
+    }
+}
+
+/// Per scorer, one value per drop rate: `combine` of `field` over the drives' rows (null
+/// where nothing finite is left).
+fn by_drop_rate(
+    result: &Sweep,
+    config: &SweepConfig,
+    field: impl Fn(&crate::eval::Row) -> f64,
+    combine: fn(&[f64]) -> f64,
+) -> serde_json::Value {
+    let curves: serde_json::Map<String, serde_json::Value> = config
+        .scorers
+        .iter()
+        .map(|k| {
+            let values: Vec<serde_json::Value> = config
+                .drop_rates
+                .iter()
+                .map(|&rate| {
+                    let of: Vec<f64> = result
+                        .rows
+                        .iter()
+                        .filter(|r| r.scorer == *k && r.drop_rate == rate)
+                        .map(&field)
+                        .collect();
+                    let v = combine(&of);
+                    if v.is_finite() {
+                        json!(v)
+                    } else {
+                        serde_json::Value::Null
+                    }
+                })
+                .collect();
+            (k.name().to_string(), json!(values))
+        })
+        .collect();
+    serde_json::Value::Object(curves)
+}
+
+/// The mean of the finite values (NaN when there are none).
+fn mean_of_finite(values: &[f64]) -> f64 {
+    let finite: Vec<f64> = values.iter().copied().filter(|v| v.is_finite()).collect();
+    finite.iter().sum::<f64>() / finite.len() as f64
+}
+
+/// The largest value, infinite ones included (a broken filter's error); NaN when all are NaN.
+fn max_not_nan(values: &[f64]) -> f64 {
+    values
+        .iter()
+        .copied()
+        .filter(|v| !v.is_nan())
+        .fold(f64::NAN, f64::max)
+}
+
 /// eval.csv, eval.json and the sigma_max plot.
 pub(crate) fn write_outputs(
     out: &Path,
@@ -402,6 +569,9 @@ pub(crate) fn write_outputs(
         sigma_max_m: r.sigma_max_m,
         rmse_m: r.rmse_m,
         failed: r.failed,
+        wrong_association_rate: r.wrong_association_rate,
+        missed_association_rate: r.missed_association_rate,
+        max_error_m: r.max_error_m,
     });
     let csv = write_csv(EVAL_COLUMNS, rows);
     write("eval.csv", csv.as_bytes())?;
@@ -437,6 +607,8 @@ pub(crate) fn write_outputs(
                 "scorer": r.scorer.name(), "drop_rate": r.drop_rate, "bag": r.bag, "kept": r.kept,
                 "sigma_max_m": finite(r.sigma_max_m), "rmse_m": finite(r.rmse_m),
                 "max_error_m": finite(r.max_error_m), "failed": r.failed,
+                "wrong_association_rate": finite(r.wrong_association_rate),
+                "missed_association_rate": finite(r.missed_association_rate),
             })
         })
         .collect();
@@ -451,6 +623,11 @@ pub(crate) fn write_outputs(
         "failure_drop_rate": failure,
         "random_failure_rates": result.random_failure_rates,
         "sigma_max_m_by_drop_rate": curves,
+        "association": config.association.name(),
+        "non_finite_detections": drives.iter().map(|d| d.non_finite_detections).collect::<Vec<_>>(),
+        "wrong_association_rate": by_drop_rate(result, config, |r| r.wrong_association_rate, mean_of_finite),
+        "missed_association_rate": by_drop_rate(result, config, |r| r.missed_association_rate, mean_of_finite),
+        "max_error_m": by_drop_rate(result, config, |r| r.max_error_m, max_not_nan),
         "rows": rows,
     });
     write(
@@ -544,6 +721,50 @@ mod tests {
         assert!(
             w[0].contains("week_02") && w[0].contains("trained on"),
             "{w:?}"
+        );
+    }
+
+    #[test]
+    fn the_association_mode_follows_the_bags_unless_given() {
+        // Expected: all drives with detections -> map; none -> localiser; a mix -> an error
+        // naming the drives without them, unless --association is given; map asked of
+        // drives without detections -> an error naming them and the topic.
+        let with = |name: &str| {
+            let scan = Event::Detections {
+                t: 0.0,
+                detections: Vec::new(),
+                sources: None,
+            };
+            Drive::new(name.into(), [0.0; 3], vec![scan])
+        };
+        let without = |name: &str| Drive::new(name.into(), [0.0; 3], Vec::new());
+        let mode = |asked, drives: &[Drive]| association_mode(asked, drives);
+        assert_eq!(
+            mode(None, &[with("a"), with("b")]).unwrap(),
+            AssociationMode::Map
+        );
+        assert_eq!(
+            mode(None, &[without("a")]).unwrap(),
+            AssociationMode::Localiser
+        );
+        let mixed = [with("a"), without("b")];
+        let err = mode(None, &mixed).unwrap_err().to_string();
+        assert!(
+            err.contains("only some bags")
+                && err.contains("not: b")
+                && err.contains("--association"),
+            "{err}"
+        );
+        assert_eq!(
+            mode(Some(AssociationArg::Localiser), &mixed).unwrap(),
+            AssociationMode::Localiser
+        );
+        let err = mode(Some(AssociationArg::Map), &mixed)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains(DETECTIONS_TOPIC) && err.ends_with(": b"),
+            "{err}"
         );
     }
 }

@@ -163,6 +163,14 @@ pub enum AssociationMode {
 }
 
 impl AssociationMode {
+    /// Its `--association` spelling.
+    pub fn name(self) -> &'static str {
+        match self {
+            AssociationMode::Localiser => "localiser",
+            AssociationMode::Map => "map",
+        }
+    }
+
     /// Whether a run in this mode reads `event` at all: an ignored event neither predicts
     /// nor samples sigma_max, so a drive carrying both kinds of scan localises in each mode
     /// exactly as a drive carrying only its own kind.
