@@ -40,6 +40,17 @@ fn the_default_demo_meets_the_issues_thresholds() {
     assert!((0.0..=1.0).contains(&removed));
     let (full, auto) = (f("sigma_max_full_m"), f("sigma_max_auto_m"));
     assert!(full > 0.0 && (auto - full).abs() <= 0.1 * full, "{s}");
+    // With the filter's own association against the map under evaluation, the full map's
+    // stale landmarks capture detections of new objects, and the auto map loses most of
+    // them without localising worse.
+    assert_eq!(s["association"], "map", "{s}");
+    let (wrong_full, wrong_auto) = (
+        f("wrong_association_rate_full"),
+        f("wrong_association_rate_auto"),
+    );
+    assert!(wrong_full >= 0.01 && wrong_auto <= 0.5 * wrong_full, "{s}");
+    assert!(f("max_error_auto_m") <= 1.1 * f("max_error_full_m"), "{s}");
+    assert!(f("rmse_full_m") > 0.0 && f("rmse_auto_m") > 0.0, "{s}");
     let rate = |k: &str| s["failure_drop_rate"][k].as_f64().unwrap();
     assert!(rate("score") > rate("baseline"), "{s}");
     assert!(rate("baseline") > rate("random"), "{s}");
@@ -65,6 +76,7 @@ fn the_default_demo_meets_the_issues_thresholds() {
         "coefficients.png",
         "scores.png",
         "sigma_vs_drop_rate.png",
+        "association_vs_drop_rate.png",
     ] {
         let bytes = std::fs::read(out.join(png)).unwrap();
         assert_eq!(&bytes[1..4], b"PNG", "{png}");
@@ -78,7 +90,8 @@ fn the_default_demo_meets_the_issues_thresholds() {
         report.contains("- [x] elapsed_s < 120") || !release,
         "{report}"
     );
-    assert!(report.contains("Limitation: the held-out drives' data association"));
+    assert!(report.contains("Association (map): the EKF associates"));
+    assert!(report.contains("wrong-association rate, full / auto"));
     // The state holds the 21 training sessions; the evaluation the 4 held-out drives.
     let sessions = std::fs::read_dir(out.join("state").join("sessions"))
         .unwrap()
@@ -115,7 +128,7 @@ fn the_demos_checks_hold_on_seeds_1_and_3() {
                 .unwrap();
         // The checks the demo itself evaluates (report.md's list), every one passing.
         let checks = s["checks"].as_object().expect("checks");
-        assert_eq!(checks.len(), 6, "{s}");
+        assert_eq!(checks.len(), 9, "{s}");
         for (name, check) in checks {
             assert_eq!(check, true, "seed {seed}: {name}");
         }

@@ -8,14 +8,17 @@
 //! ground truth and what it writes about it is library code too ([`crate::demo`]), so this
 //! file only chains the stages and writes the files.
 
-use super::eval::{load_drives, load_eval_map, sigma_plot, sweep_config, write_outputs};
+use super::eval::{
+    association_mode, association_plot, load_drives, load_eval_map, sigma_plot, sweep_config,
+    write_outputs,
+};
 use super::simulate::{describe, week_dir, write_simulation};
 use crate::core::LandmarkPredictors;
 use crate::demo::history::{removed_history, History};
 use crate::demo::markdown::Report;
 use crate::demo::report::{checks, FailureRates, Summary, SummaryModel, TrivialRule};
 use crate::demo::truth::{split, trivial_rule, Truth};
-use crate::demo::worst_drive;
+use crate::demo::{map_figures, MapFigures};
 use crate::eval::{sweep, EvalMap, ScorerKind, Sweep, SweepConfig};
 use crate::model::{fit, FitMode, ModelFit, Table};
 use crate::params::Params;
@@ -257,9 +260,9 @@ struct Evaluation {
     config: SweepConfig,
     result: Sweep,
     /// (sigma_max, largest position error) of the worst drive with the full map.
-    full: (f64, f64),
+    full: MapFigures,
     /// ... with the map kept at the auto threshold.
-    auto: (f64, f64),
+    auto: MapFigures,
 }
 
 /// Stage 5: the drop-rate sweep on the held-out weeks (eval.csv and friends into the eval
@@ -277,7 +280,7 @@ fn evaluate(
         .heldout_weeks()
         .map(|w| week_dir(&dirs.sim, w))
         .collect();
-    let config = sweep_config("0:0.95:0.05", "score,baseline,random", 10, 1.0, 2.0)?;
+    let mut config = sweep_config("0:0.95:0.05", "score,baseline,random", 10, 1.0, 2.0)?;
     stage(
         started,
         5,
@@ -289,16 +292,18 @@ fn evaluate(
         ),
     );
     let drives = load_drives(&heldout, map, &params.input)?;
+    // The simulated bags carry raw detections: the filter associates them itself.
+    config.association = association_mode(None, &drives)?;
     let result = sweep(map, &drives, &config);
     write_outputs(&dirs.eval, &result, &config, &drives)?;
-    let full = worst_drive(
+    let full = map_figures(
         &drives,
         map,
         &vec![true; map.ids.len()],
         &config.ekf,
         config.association,
     );
-    let auto = worst_drive(&drives, map, kept, &config.ekf, config.association);
+    let auto = map_figures(&drives, map, kept, &config.ekf, config.association);
     Ok(Evaluation {
         config,
         result,
@@ -319,6 +324,7 @@ fn summarise(
     let trivial = split(&snapshot.rows, &trivial_rule(&snapshot.rows), truth);
     let failure = |k| evaluation.result.failure(k).unwrap_or(f64::NAN);
     let mut summary = Summary {
+        association: evaluation.config.association.name(),
         checks: Vec::new(),
         construction_week: sim.config.world.construction_week,
         decisions: crate::selection::decision::counts(&snapshot.decisions),
@@ -333,20 +339,24 @@ fn summarise(
         heldout: sim.config.heldout,
         kept: snapshot.kept.iter().filter(|k| **k).count(),
         landmarks: snapshot.rows.len(),
-        max_error_auto_m: evaluation.auto.1,
-        max_error_full_m: evaluation.full.1,
+        max_error_auto_m: evaluation.auto.max_error_m,
+        max_error_full_m: evaluation.full.max_error_m,
         model: SummaryModel::of(&snapshot.summary),
         random_failure_rates: evaluation.result.random_failure_rates.clone(),
         removed_recall: auto.removed_recall,
         seed: sim.config.seed,
         selection: snapshot.selection.clone(),
-        sigma_max_auto_m: evaluation.auto.0,
-        sigma_max_full_m: evaluation.full.0,
+        rmse_auto_m: evaluation.auto.rmse_m,
+        rmse_full_m: evaluation.full.rmse_m,
+        sigma_max_auto_m: evaluation.auto.sigma_max_m,
+        sigma_max_full_m: evaluation.full.sigma_max_m,
         statics_discarded: auto.statics_discarded,
         threshold: snapshot.summary.threshold,
         trivial_rule: TrivialRule::of(&trivial),
         truth: truth.counts(),
         weeks: sim.config.weeks,
+        wrong_association_rate_auto: evaluation.auto.wrong_association_rate,
+        wrong_association_rate_full: evaluation.full.wrong_association_rate,
     };
     summary.checks = checks(&summary);
     summary
@@ -454,6 +464,10 @@ fn figures(
         ),
     ));
     out.push(("sigma_vs_drop_rate.png", sigma_plot(result, sweep_cfg)));
+    out.push((
+        "association_vs_drop_rate.png",
+        association_plot(result, sweep_cfg),
+    ));
     out
 }
 

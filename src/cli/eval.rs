@@ -34,7 +34,8 @@ pub struct Args {
     /// The state directory of a replay (its sessions give the scores).
     #[arg(long)]
     state: PathBuf,
-    /// Output directory: eval.csv, eval.json, sigma_vs_drop_rate.png.
+    /// Output directory: eval.csv, eval.json, sigma_vs_drop_rate.png and, with
+    /// `--association map`, association_vs_drop_rate.png.
     #[arg(long)]
     out: PathBuf,
     /// Held-out drives (rosbag2 directories or .mcap files) with odometry on /odom,
@@ -396,25 +397,7 @@ pub(crate) fn load_drive(
                     .collect();
                 raw.push((scan.stamp, Event::Scan { t: 0.0, obs }));
             } else if topic == DETECTIONS_TOPIC {
-                let m = Detections::from_cdr(payload).map_err(|_| bad("Detections"))?;
-                let t =
-                    crate::core::events::stamp_from_ros(m.header.stamp.sec, m.header.stamp.nanosec);
-                let detections = m
-                    .detections
-                    .iter()
-                    .map(|d| {
-                        let class = LandmarkClass::from_code(d.landmark_class);
-                        Detection::from_point(class, d.position.x, d.position.y)
-                    })
-                    .collect();
-                raw.push((
-                    t,
-                    Event::Detections {
-                        t: 0.0,
-                        detections,
-                        sources: None,
-                    },
-                ));
+                raw.push(decode_detections(payload).ok_or_else(|| bad("Detections"))?);
             } else if topic == DETECTIONS_TRUTH_TOPIC {
                 let m = DetectionSources::from_cdr(payload).map_err(|_| bad("DetectionSources"))?;
                 let t =
@@ -442,10 +425,22 @@ pub(crate) fn load_drive(
         );
     };
     attach_sources(&mut raw, &truth_by_stamp, index);
+    let drive = Drive::new(input.name, initial, in_time_order(raw));
+    if drive.non_finite_odometry > 0 {
+        eprintln!(
+            "map_scorer: warning: {}: {} odometry message(s) on {ODOM_TOPIC} with a non-finite speed or yaw rate left out",
+            path.display(),
+            drive.non_finite_odometry
+        );
+    }
+    Ok(drive)
+}
+
+/// The events in stamp order, timed in seconds from the first.
+fn in_time_order(mut raw: Vec<(i64, Event)>) -> Vec<Event> {
     raw.sort_by_key(|(t, _)| *t);
-    let t0 = raw[0].0;
-    let events = raw
-        .into_iter()
+    let t0 = raw.first().map_or(0, |(t, _)| *t);
+    raw.into_iter()
         .map(|(t, mut e)| {
             let secs = (t - t0) as f64 * 1e-9;
             match &mut e {
@@ -456,16 +451,28 @@ pub(crate) fn load_drive(
             }
             e
         })
+        .collect()
+}
+
+/// A Detections message as (stamp, an event without sources): positions in the vehicle
+/// frame as range and bearing, classes by their codes; None when it does not decode.
+fn decode_detections(payload: &[u8]) -> Option<(i64, Event)> {
+    let m = Detections::from_cdr(payload).ok()?;
+    let t = crate::core::events::stamp_from_ros(m.header.stamp.sec, m.header.stamp.nanosec);
+    let detections = m
+        .detections
+        .iter()
+        .map(|d| {
+            let class = LandmarkClass::from_code(d.landmark_class);
+            Detection::from_point(class, d.position.x, d.position.y)
+        })
         .collect();
-    let drive = Drive::new(input.name, initial, events);
-    if drive.non_finite_odometry > 0 {
-        eprintln!(
-            "map_scorer: warning: {}: {} odometry message(s) on {ODOM_TOPIC} with a non-finite speed or yaw rate left out",
-            path.display(),
-            drive.non_finite_odometry
-        );
-    }
-    Ok(drive)
+    let event = Event::Detections {
+        t: 0.0,
+        detections,
+        sources: None,
+    };
+    Some((t, event))
 }
 
 /// Gives each scan's detections the true sources of the DetectionSources of the same stamp:
@@ -587,18 +594,8 @@ pub(crate) fn write_outputs(
         .iter()
         .map(|(k, r)| (k.name().to_string(), json!(r)))
         .collect();
-    let curves: serde_json::Map<String, serde_json::Value> = config
-        .scorers
-        .iter()
-        .map(|k| {
-            let values: Vec<serde_json::Value> = config
-                .drop_rates
-                .iter()
-                .map(|&r| finite(result.sigma_max(*k, r).unwrap_or(f64::NAN)))
-                .collect();
-            (k.name().to_string(), json!(values))
-        })
-        .collect();
+    // sigma_max per scorer and drop rate: the largest over the drives.
+    let curves = by_drop_rate(result, config, |r| r.sigma_max_m, max_not_nan);
     let rows: Vec<serde_json::Value> = result
         .rows
         .iter()
@@ -635,17 +632,21 @@ pub(crate) fn write_outputs(
         (serde_json::to_string_pretty(&doc)? + "\n").as_bytes(),
     )?;
     write("sigma_vs_drop_rate.png", &sigma_plot(result, config))?;
+    if config.association == AssociationMode::Map {
+        write(
+            "association_vs_drop_rate.png",
+            &association_plot(result, config),
+        )?;
+    }
     Ok(())
 }
 
-/// sigma_max (the worst held-out drive) against drop rate, per scorer; clipped at three
-/// times the failure level so that the curves stay readable after a failure.
-pub(crate) fn sigma_plot(result: &Sweep, config: &SweepConfig) -> Vec<u8> {
-    let clip = 3.0 * config.sigma_fail_m;
-    let series: Vec<Series> = config
+/// One curve per scorer of `value(scorer, drop rate)`, in the scorers' colours.
+fn scorer_series(config: &SweepConfig, value: impl Fn(ScorerKind, f64) -> f64) -> Vec<Series> {
+    config
         .scorers
         .iter()
-        .map(|k| Series {
+        .map(|&k| Series {
             label: match k {
                 ScorerKind::Score => "our score".to_string(),
                 ScorerKind::Baseline => "baseline (distance observed)".to_string(),
@@ -659,11 +660,20 @@ pub(crate) fn sigma_plot(result: &Sweep, config: &SweepConfig) -> Vec<u8> {
             points: config
                 .drop_rates
                 .iter()
-                .map(|&r| (r, result.sigma_max(*k, r).unwrap_or(f64::NAN).min(clip)))
+                .map(|&r| (r, value(k, r)))
                 .collect(),
             dashed: false,
         })
-        .collect();
+        .collect()
+}
+
+/// sigma_max (the worst held-out drive) against drop rate, per scorer; clipped at three
+/// times the failure level so that the curves stay readable after a failure.
+pub(crate) fn sigma_plot(result: &Sweep, config: &SweepConfig) -> Vec<u8> {
+    let clip = 3.0 * config.sigma_fail_m;
+    let series = scorer_series(config, |k, r| {
+        result.sigma_max(k, r).unwrap_or(f64::NAN).min(clip)
+    });
     plot::line_chart(
         "Localisation covariance versus feature drop rate",
         "drop rate (fraction of the map dropped, lowest scores first)",
@@ -671,6 +681,28 @@ pub(crate) fn sigma_plot(result: &Sweep, config: &SweepConfig) -> Vec<u8> {
         &series,
         &[],
         &[(config.sigma_fail_m, colour::RED, "failure level".into())],
+    )
+}
+
+/// The wrong-association rate (mean over the held-out drives) against drop rate, per
+/// scorer: what the filter's own association against the pruned map got wrong.
+pub(crate) fn association_plot(result: &Sweep, config: &SweepConfig) -> Vec<u8> {
+    let series = scorer_series(config, |k, rate| {
+        let of: Vec<f64> = result
+            .rows
+            .iter()
+            .filter(|r| r.scorer == k && r.drop_rate == rate)
+            .map(|r| r.wrong_association_rate)
+            .collect();
+        mean_of_finite(&of)
+    });
+    plot::line_chart(
+        "Wrong data associations versus feature drop rate",
+        "drop rate (fraction of the map dropped, lowest scores first)",
+        "wrong-association rate (of the filter's associations, mean over the drives)",
+        &series,
+        &[],
+        &[],
     )
 }
 

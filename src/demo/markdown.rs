@@ -24,7 +24,7 @@ pub struct Report<'a> {
 }
 
 /// The figures report.md links to, with what each shows.
-const FIGURES: [(&str, &str); 5] = [
+const FIGURES: [(&str, &str); 6] = [
     ("map.png", "the final map: kept green, discarded red"),
     ("predictors.png", "predictor histograms"),
     (
@@ -33,6 +33,10 @@ const FIGURES: [(&str, &str); 5] = [
     ),
     ("scores.png", "predicted scores, density and threshold"),
     ("sigma_vs_drop_rate.png", "sigma_max against drop rate"),
+    (
+        "association_vs_drop_rate.png",
+        "the filter's wrong-association rate against drop rate",
+    ),
 ];
 
 impl Report<'_> {
@@ -136,6 +140,17 @@ impl Report<'_> {
                 "largest position error, full / auto (m)",
                 format!("{:.3} / {:.3}", s.max_error_full_m, s.max_error_auto_m),
             ),
+            (
+                "position RMSE, worst drive, full / auto (m)",
+                format!("{:.3} / {:.3}", s.rmse_full_m, s.rmse_auto_m),
+            ),
+            (
+                "wrong-association rate, full / auto",
+                format!(
+                    "{:.4} / {:.4}",
+                    s.wrong_association_rate_full, s.wrong_association_rate_auto
+                ),
+            ),
             ("failure drop rate: score", format!("{:.2}", f.score)),
             (
                 "failure drop rate: baseline (distance observed)",
@@ -153,10 +168,13 @@ impl Report<'_> {
                              rate is the first rate at which any held-out drive fails (1.0: none up to 0.95).\n");
         let _ = writeln!(
             w,
-            "Limitation: the held-out drives' data association is precomputed, by the simulated localiser against the \
-             full prior map with its near-perfect pose (5 cm), and the EKF updates from the matched detections of the \
-             landmarks the pruned map keeps. A drifting EKF therefore still gets correct matches: these figures measure \
-             how the covariance grows as the map thins, not association failures, and flatter heavily pruned maps.\n"
+            "Association ({}): the EKF associates each scan's raw detections with the landmarks of the map \
+             under evaluation from its own predicted pose (classes agreeing, a Mahalanobis gate, one detection \
+             per landmark and one landmark per detection, a global assignment), as the localiser on the pruned \
+             map would; a stale landmark kept in the map can capture a new object's detection and pull the \
+             estimate. A wrong association is one whose landmark is not the detection's true source (the \
+             simulator's /ground_truth/detections).\n",
+            s.association
         );
     }
 

@@ -13,22 +13,46 @@ pub mod markdown;
 pub mod report;
 pub mod truth;
 
+use crate::eval::association::AssociationCounts;
 use crate::eval::ekf::EkfParams;
 use crate::eval::{localise, AssociationMode, Drive, EvalMap};
 
-/// The worst held-out drive with the landmarks `kept` of `map`: its largest sigma_max and
-/// its largest position error, metres (each the maximum over the drives).
-pub fn worst_drive(
+/// How the held-out drives localise with the landmarks `kept` of `map`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MapFigures {
+    /// The largest sigma_max over the drives, metres.
+    pub sigma_max_m: f64,
+    /// The largest position error over the drives, metres.
+    pub max_error_m: f64,
+    /// The largest of the drives' position RMSEs (the worst drive's), metres.
+    pub rmse_m: f64,
+    /// The filter's wrong associations over all drives' judged associations (pooled: each
+    /// association weighs the same); NaN with the localiser's matches or no ground truth.
+    pub wrong_association_rate: f64,
+}
+
+/// The held-out drives localised with the landmarks `kept` of `map` in `mode`.
+pub fn map_figures(
     drives: &[Drive],
     map: &EvalMap,
     kept: &[bool],
     ekf: &EkfParams,
     mode: AssociationMode,
-) -> (f64, f64) {
-    drives
-        .iter()
-        .map(|d| localise(d, map, kept, ekf, mode))
-        .fold((0.0f64, 0.0f64), |(s, e), m| {
-            (s.max(m.sigma_max_m), e.max(m.max_error_m))
-        })
+) -> MapFigures {
+    let mut counts = AssociationCounts::default();
+    let mut figures = MapFigures {
+        sigma_max_m: 0.0,
+        max_error_m: 0.0,
+        rmse_m: 0.0,
+        wrong_association_rate: f64::NAN,
+    };
+    for m in drives.iter().map(|d| localise(d, map, kept, ekf, mode)) {
+        figures.sigma_max_m = figures.sigma_max_m.max(m.sigma_max_m);
+        figures.max_error_m = figures.max_error_m.max(m.max_error_m);
+        figures.rmse_m = figures.rmse_m.max(m.rmse_m);
+        counts.judged += m.association.judged;
+        counts.wrong += m.association.wrong;
+    }
+    figures.wrong_association_rate = counts.wrong_rate();
+    figures
 }

@@ -16,6 +16,9 @@ pub const TRIVIAL_RULE: &str = "discard every landmark with no detection in the 
 /// first written), so new fields go where their names sort.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Summary {
+    /// How the evaluation's filter associated the held-out drives' detections: `map` (its
+    /// own association against the map under evaluation) or `localiser`.
+    pub association: &'static str,
     /// The issue's checks, by name.
     #[serde(serialize_with = "checks_by_name")]
     pub checks: Vec<Check>,
@@ -47,6 +50,10 @@ pub struct Summary {
     pub random_failure_rates: Vec<f64>,
     /// Of the removed, the fraction discarded.
     pub removed_recall: f64,
+    /// Position RMSE on the held-out weeks with the auto map (the worst drive's), metres.
+    pub rmse_auto_m: f64,
+    /// ... with the full map.
+    pub rmse_full_m: f64,
     /// Seed of the simulated campus.
     pub seed: u64,
     /// The selection in force and the rails that bound.
@@ -66,6 +73,11 @@ pub struct Summary {
     pub truth: TruthCounts,
     /// Weekly drives simulated.
     pub weeks: u32,
+    /// The filter's wrong associations on the held-out weeks with the auto map (of its
+    /// associations with ground truth, pooled over the drives).
+    pub wrong_association_rate_auto: f64,
+    /// ... with the full map.
+    pub wrong_association_rate_full: f64,
 }
 
 /// Failure drop rates (summary.json's `failure_drop_rate`).
@@ -169,6 +181,18 @@ pub fn checks(s: &Summary) -> Vec<Check> {
             "failure drop rate: baseline > random",
             f.baseline > f.random,
         ),
+        (
+            "wrong_association_rate_full >= 0.01",
+            s.wrong_association_rate_full >= 0.01,
+        ),
+        (
+            "wrong_association_rate_auto <= half of full",
+            s.wrong_association_rate_auto <= 0.5 * s.wrong_association_rate_full,
+        ),
+        (
+            "max_error_auto at most 10% above max_error_full",
+            s.max_error_auto_m <= 1.1 * s.max_error_full_m,
+        ),
         ("elapsed_s < 120", s.elapsed_s < 120.0),
     ]
     .into_iter()
@@ -188,6 +212,7 @@ pub(crate) mod tests {
     /// A summary with round figures (its checks evaluated).
     pub(crate) fn summary() -> Summary {
         let mut s = Summary {
+            association: "map",
             checks: Vec::new(),
             construction_week: 11,
             decisions: crate::selection::decision::counts(&[]),
@@ -218,6 +243,8 @@ pub(crate) mod tests {
             },
             random_failure_rates: vec![0.5, 0.7],
             removed_recall: 0.0,
+            rmse_auto_m: 0.1,
+            rmse_full_m: 0.09,
             seed: 7,
             selection: Default::default(),
             sigma_max_auto_m: 0.2,
@@ -237,6 +264,8 @@ pub(crate) mod tests {
                 transient: 108,
             },
             weeks: 26,
+            wrong_association_rate_auto: 0.005,
+            wrong_association_rate_full: 0.04,
         };
         s.checks = checks(&s);
         s
@@ -247,6 +276,7 @@ pub(crate) mod tests {
         let v = serde_json::to_value(summary()).unwrap();
         let text = serde_json::to_string(&summary()).unwrap();
         let keys: Vec<&str> = [
+            "association",
             "checks",
             "construction_week",
             "decisions",
@@ -262,6 +292,8 @@ pub(crate) mod tests {
             "model",
             "random_failure_rates",
             "removed_recall",
+            "rmse_auto_m",
+            "rmse_full_m",
             "seed",
             "selection",
             "sigma_max_auto_m",
@@ -271,6 +303,8 @@ pub(crate) mod tests {
             "trivial_rule",
             "truth",
             "weeks",
+            "wrong_association_rate_auto",
+            "wrong_association_rate_full",
         ]
         .to_vec();
         let mut at = 0;
@@ -296,7 +330,7 @@ pub(crate) mod tests {
         let mut sorted = names.clone();
         sorted.sort();
         assert_eq!(names, sorted);
-        assert_eq!(names.len(), 6);
+        assert_eq!(names.len(), 9);
     }
 
     #[test]
@@ -306,6 +340,8 @@ pub(crate) mod tests {
         let worse = Summary {
             sigma_max_auto_m: 0.3,
             elapsed_s: 120.0,
+            wrong_association_rate_auto: 0.021,
+            max_error_auto_m: 0.28,
             failure_drop_rate: FailureRates {
                 baseline: 0.9,
                 random: 0.6,
@@ -323,6 +359,8 @@ pub(crate) mod tests {
             [
                 "sigma_max_auto within 10% of sigma_max_full",
                 "failure drop rate: score > baseline",
+                "wrong_association_rate_auto <= half of full",
+                "max_error_auto at most 10% above max_error_full",
                 "elapsed_s < 120"
             ]
         );
