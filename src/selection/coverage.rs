@@ -80,18 +80,18 @@ impl Default for CoverageParams {
 
 impl CoverageParams {
     /// Checks the ranges: radius finite and positive, recent sessions 1..=64 (the exposure
-    /// history keeps 64).
-    pub fn validate(&self) -> Result<(), String> {
+    /// history keeps 64); an error names the parameter and says what is wrong with it.
+    pub fn validate(&self) -> Result<(), (&'static str, String)> {
         if !(self.radius_m.is_finite() && self.radius_m > 0.0) {
-            return Err(format!(
-                "coverage_radius_m must be finite and positive, got {}",
-                self.radius_m
+            return Err((
+                "coverage_radius_m",
+                format!("must be finite and positive, got {}", self.radius_m),
             ));
         }
         if !(1..=MAX_RECENT).contains(&self.recent_sessions) {
-            return Err(format!(
-                "coverage_recent_sessions must lie in 1..={MAX_RECENT}, got {}",
-                self.recent_sessions
+            return Err((
+                "coverage_recent_sessions",
+                format!("must lie in 1..={MAX_RECENT}, got {}", self.recent_sessions),
             ));
         }
         Ok(())

@@ -293,14 +293,7 @@ impl RailParams {
                 format!("must lie in [0, 1], got {}", self.max_drop_fraction),
             ));
         }
-        self.coverage.validate().map_err(|reason| {
-            let name = if reason.starts_with("coverage_recent_sessions") {
-                "coverage_recent_sessions"
-            } else {
-                "coverage_radius_m"
-            };
-            (name, reason)
-        })
+        self.coverage.validate()
     }
 }
 
