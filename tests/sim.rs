@@ -406,6 +406,53 @@ fn simulated_bags_replay_with_the_defaults_and_evaluate() {
     let h = heldout.to_str().unwrap();
     assert!(eval(&["--bag", h, "--drop-rates", "0:1.5"]).contains("--drop-rates"));
     assert!(eval(&["--bag", h, "--drop-rates", "0,1"]).contains("outside [0, 1)"));
+    // Topics of other people's bags: a missing one the mode needs is named.
+    assert!(eval(&["--bag", h, "--odom-topic", "/wheels"]).contains("no odometry on /wheels"));
+    let no_detections = eval(&[
+        "--bag",
+        h,
+        "--detections-topic",
+        "/det",
+        "--association",
+        "map",
+    ]);
+    assert!(
+        no_detections.contains("raw detections on /det"),
+        "{no_detections}"
+    );
+    assert!(eval(&["--bag", h, "--pose-type", "Pose"]).contains("--pose-type Pose"));
+    assert!(eval(&["--bag", h, "--gate-chi2", "0"]).contains("--gate-chi2 must be"));
+    assert!(eval(&["--bag", h, "--range-sd", "NaN"]).contains("--range-sd must be"));
+    // Without detections on the topic named and no --association: the recorded matches;
+    // without ground truth: no error figures (the localiser's pose starts the filter).
+    let other_out = base.join("eval_other_topics");
+    run(&[
+        "eval",
+        "--state",
+        state.to_str().unwrap(),
+        "--out",
+        other_out.to_str().unwrap(),
+        "--bag",
+        h,
+        "--drop-rates",
+        "0",
+        "--scorers",
+        "score",
+        "--detections-topic",
+        "/det",
+        "--truth-topic",
+        "/no_truth",
+    ])
+    .unwrap();
+    let doc_other: Value =
+        serde_json::from_str(&std::fs::read_to_string(other_out.join("eval.json")).unwrap())
+            .unwrap();
+    assert_eq!(doc_other["association"], "localiser");
+    assert!(doc_other["rows"][0]["max_error_m"].is_null(), "{doc_other}");
+    assert!(
+        doc_other["rows"][0]["sigma_max_m"].is_number(),
+        "{doc_other}"
+    );
     assert!(eval(&["--bag", h, "--scorers", "best"]).contains("unknown scorer"));
     assert!(eval(&["--bag", h, "--seeds", "10001"]).contains("--seeds must be at most 10000"));
     let missing = base.join("nothing");

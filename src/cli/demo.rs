@@ -10,7 +10,7 @@
 
 use super::eval::{
     association_mode, association_plot, load_drives, load_eval_map, sigma_plot, sweep_config,
-    write_outputs,
+    write_outputs, EvalTopics,
 };
 use super::simulate::{describe, week_dir, write_simulation};
 use crate::core::LandmarkPredictors;
@@ -291,9 +291,10 @@ fn evaluate(
             config.seeds
         ),
     );
-    let drives = load_drives(&heldout, map, &params.input)?;
+    let topics = EvalTopics::of(&params.input);
+    let drives = load_drives(&heldout, map, &topics)?;
     // The simulated bags carry raw detections: the filter associates them itself.
-    config.association = association_mode(None, &drives)?;
+    config.association = association_mode(None, &drives, &topics.detections_topic)?;
     let result = sweep(map, &drives, &config);
     write_outputs(&dirs.eval, &result, &config, &drives)?;
     let full = map_figures(

@@ -6,6 +6,7 @@ use crate::bag::reader::{read_file, ReadError};
 use crate::convert;
 use crate::core::events::LandmarkClass;
 use crate::eval::association::Detection;
+use crate::eval::ekf::EkfParams;
 use crate::eval::{
     parse_drop_rates, sweep, AssociationMode, Drive, EvalMap, Event, ScorerKind, Sweep, SweepConfig,
 };
@@ -13,7 +14,7 @@ use crate::msgs::geometry_msgs::PoseStamped;
 use crate::msgs::map_scorer_msgs::{DetectionSources, Detections, MatchedLandmarks};
 use crate::msgs::nav_msgs::Odometry;
 use crate::msgs::RosMessage;
-use crate::params::{InputParams, Params};
+use crate::params::{InputParams, Params, PoseType};
 use crate::pipeline::{coverage_inputs, restore_core, score, ModelSummary, Snapshot, StoredModel};
 use crate::plot::{self, colour, Series};
 use crate::selection::modes::Scorer;
@@ -66,6 +67,120 @@ pub struct Args {
     /// Default: map when every bag carries detections, localiser when none does.
     #[arg(long, value_enum)]
     association: Option<AssociationArg>,
+    /// The localiser's pose topic (its starting pose without ground truth); default the
+    /// parameter file's `pose_topic`.
+    #[arg(long)]
+    pose_topic: Option<String>,
+    /// Its type: geometry_msgs/msg/PoseWithCovarianceStamped, geometry_msgs/msg/PoseStamped
+    /// or nav_msgs/msg/Odometry; default the parameter file's `pose_type`.
+    #[arg(long)]
+    pose_type: Option<String>,
+    /// The odometry the filter predicts with (nav_msgs/msg/Odometry).
+    #[arg(long, default_value = ODOM_TOPIC)]
+    odom_topic: String,
+    /// The raw detections (map_scorer_msgs/msg/Detections) for `--association map`.
+    #[arg(long, default_value = DETECTIONS_TOPIC)]
+    detections_topic: String,
+    /// Their ground truth (map_scorer_msgs/msg/DetectionSources): without it no
+    /// association rates.
+    #[arg(long, default_value = DETECTIONS_TRUTH_TOPIC)]
+    detections_truth_topic: String,
+    /// The true pose (geometry_msgs/msg/PoseStamped): without it no error figures.
+    #[arg(long, default_value = TRUTH_TOPIC)]
+    truth_topic: String,
+    /// EKF: speed noise density, m/sqrt(s) (the simulator's odometry: 0.15).
+    #[arg(long, default_value_t = EkfParams::default().speed_noise)]
+    speed_noise: f64,
+    /// EKF: yaw-rate noise density, rad/sqrt(s).
+    #[arg(long, default_value_t = EkfParams::default().yaw_rate_noise)]
+    yaw_rate_noise: f64,
+    /// EKF: range noise of a detection, metres (detector plus mapping error).
+    #[arg(long, default_value_t = EkfParams::default().range_sd)]
+    range_sd: f64,
+    /// EKF: bearing noise of a detection, degrees.
+    #[arg(long, default_value_t = EkfParams::default().bearing_sd.to_degrees())]
+    bearing_sd_deg: f64,
+    /// EKF: the gate on the squared Mahalanobis innovation, for the association and the
+    /// update (9.21: the 99% point of chi-square with 2 degrees of freedom).
+    #[arg(long, default_value_t = EkfParams::default().gate_chi2)]
+    gate_chi2: f64,
+}
+
+/// Where a held-out drive's inputs are in its bag.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct EvalTopics {
+    /// The localiser's pose and its type.
+    pub pose_topic: String,
+    /// ...
+    pub pose_type: PoseType,
+    /// The localiser's matches (`--association localiser`).
+    pub matches_topic: String,
+    /// Odometry.
+    pub odom_topic: String,
+    /// Raw detections.
+    pub detections_topic: String,
+    /// Their ground truth.
+    pub detections_truth_topic: String,
+    /// The true pose.
+    pub truth_topic: String,
+}
+
+impl EvalTopics {
+    /// The node's input topics and the simulator's names for the rest.
+    pub(crate) fn of(input: &InputParams) -> EvalTopics {
+        EvalTopics {
+            pose_topic: input.pose_topic.clone(),
+            pose_type: input.pose_type,
+            matches_topic: input.matches_topic.clone(),
+            odom_topic: ODOM_TOPIC.into(),
+            detections_topic: DETECTIONS_TOPIC.into(),
+            detections_truth_topic: DETECTIONS_TRUTH_TOPIC.into(),
+            truth_topic: TRUTH_TOPIC.into(),
+        }
+    }
+
+    /// The parameter file's topics with the command line's over them.
+    fn from_args(input: &InputParams, args: &Args) -> Result<EvalTopics> {
+        let mut topics = EvalTopics::of(input);
+        if let Some(t) = &args.pose_topic {
+            topics.pose_topic = t.clone();
+        }
+        if let Some(t) = &args.pose_type {
+            topics.pose_type = PoseType::parse(t).with_context(|| {
+                format!(
+                    "--pose-type {t}: not one of geometry_msgs/msg/PoseWithCovarianceStamped, \
+                     geometry_msgs/msg/PoseStamped, nav_msgs/msg/Odometry"
+                )
+            })?;
+        }
+        topics.odom_topic = args.odom_topic.clone();
+        topics.detections_topic = args.detections_topic.clone();
+        topics.detections_truth_topic = args.detections_truth_topic.clone();
+        topics.truth_topic = args.truth_topic.clone();
+        Ok(topics)
+    }
+}
+
+/// The filter's noise model from the command line, each value finite and positive.
+fn ekf_from_args(args: &Args) -> Result<EkfParams> {
+    let values = [
+        ("--speed-noise", args.speed_noise),
+        ("--yaw-rate-noise", args.yaw_rate_noise),
+        ("--range-sd", args.range_sd),
+        ("--bearing-sd-deg", args.bearing_sd_deg),
+        ("--gate-chi2", args.gate_chi2),
+    ];
+    if let Some((flag, v)) = values.iter().find(|(_, v)| !(v.is_finite() && *v > 0.0)) {
+        bail!("{flag} must be a finite positive number, got {v}");
+    }
+    Ok(EkfParams {
+        speed_noise: args.speed_noise,
+        yaw_rate_noise: args.yaw_rate_noise,
+        range_sd: args.range_sd,
+        bearing_sd: args.bearing_sd_deg.to_radians(),
+        gate_chi2: args.gate_chi2,
+        ..EkfParams::default()
+    })
 }
 
 /// `--association`'s values.
@@ -84,6 +199,7 @@ pub enum AssociationArg {
 pub(crate) fn association_mode(
     asked: Option<AssociationArg>,
     drives: &[Drive],
+    detections_topic: &str,
 ) -> Result<AssociationMode> {
     let without: Vec<&str> = drives
         .iter()
@@ -98,13 +214,13 @@ pub(crate) fn association_mode(
         Some(AssociationArg::Localiser) => Ok(AssociationMode::Localiser),
         Some(AssociationArg::Map) if without.is_empty() => Ok(AssociationMode::Map),
         Some(AssociationArg::Map) => bail!(
-            "--association map needs raw detections on {DETECTIONS_TOPIC}, and these bags have none: {}",
+            "--association map needs raw detections on {detections_topic}, and these bags have none: {}",
             without.join(", ")
         ),
         None if without.is_empty() => Ok(AssociationMode::Map),
         None if without.len() == drives.len() => Ok(AssociationMode::Localiser),
         None => bail!(
-            "only some bags carry raw detections on {DETECTIONS_TOPIC} (not: {}): give --association localiser \
+            "only some bags carry raw detections on {detections_topic} (not: {}): give --association localiser \
              to evaluate all of them on the recorded matches",
             without.join(", ")
         ),
@@ -160,9 +276,11 @@ pub fn run(args: Args) -> Result<ExitCode> {
         args.sigma_fail,
         args.error_fail,
     )?;
+    config.ekf = ekf_from_args(&args)?;
+    let topics = EvalTopics::from_args(&params.input, &args)?;
     let (map, _) = load_eval_map(&args.state, &params)?;
-    let drives = load_drives(&args.bags, &map, &params.input)?;
-    config.association = association_mode(args.association, &drives)?;
+    let drives = load_drives(&args.bags, &map, &topics)?;
+    config.association = association_mode(args.association, &drives, &topics.detections_topic)?;
     for warning in training_bag_warnings(&drives, &session_sources(&args.state)?) {
         eprintln!("map_scorer: warning: {warning}");
     }
@@ -315,7 +433,7 @@ pub(crate) fn load_eval_map(state: &Path, params: &Params) -> Result<(EvalMap, S
 pub(crate) fn load_drives(
     bags: &[PathBuf],
     map: &EvalMap,
-    input: &InputParams,
+    topics: &EvalTopics,
 ) -> Result<Vec<Drive>> {
     let index: HashMap<u64, u32> = map
         .ids
@@ -323,14 +441,14 @@ pub(crate) fn load_drives(
         .enumerate()
         .map(|(i, id)| (*id, i as u32))
         .collect();
-    bags.iter().map(|b| load_drive(b, &index, input)).collect()
+    bags.iter().map(|b| load_drive(b, &index, topics)).collect()
 }
 
 /// One held-out drive from a bag: odometry, matches with known ids, ground truth.
 pub(crate) fn load_drive(
     path: &Path,
     index: &HashMap<u64, u32>,
-    topics: &InputParams,
+    topics: &EvalTopics,
 ) -> Result<Drive> {
     let input = open_bag(path)?;
     let mut raw: Vec<(i64, Event)> = Vec::new();
@@ -349,7 +467,14 @@ pub(crate) fn load_drive(
                     file.display()
                 )
             };
-            if topic == ODOM_TOPIC {
+            if topic == topics.odom_topic {
+                if channel.type_name != Odometry::ROS_NAME {
+                    return Err(format!(
+                        "{}: odometry on {topic} is {}: the evaluation reads nav_msgs/msg/Odometry",
+                        file.display(),
+                        channel.type_name
+                    ));
+                }
                 let m = Odometry::from_cdr(payload).map_err(|_| bad("nav_msgs/Odometry"))?;
                 let t =
                     crate::core::events::stamp_from_ros(m.header.stamp.sec, m.header.stamp.nanosec);
@@ -361,7 +486,7 @@ pub(crate) fn load_drive(
                         omega: m.twist.twist.angular.z,
                     },
                 ));
-            } else if topic == TRUTH_TOPIC {
+            } else if topic == topics.truth_topic {
                 let m =
                     PoseStamped::from_cdr(payload).map_err(|_| bad("geometry_msgs/PoseStamped"))?;
                 let p = convert::pose_stamped(&m).pose;
@@ -396,9 +521,9 @@ pub(crate) fn load_drive(
                     })
                     .collect();
                 raw.push((scan.stamp, Event::Scan { t: 0.0, obs }));
-            } else if topic == DETECTIONS_TOPIC {
+            } else if topic == topics.detections_topic {
                 raw.push(decode_detections(payload).ok_or_else(|| bad("Detections"))?);
-            } else if topic == DETECTIONS_TRUTH_TOPIC {
+            } else if topic == topics.detections_truth_topic {
                 let m = DetectionSources::from_cdr(payload).map_err(|_| bad("DetectionSources"))?;
                 let t =
                     crate::core::events::stamp_from_ros(m.header.stamp.sec, m.header.stamp.nanosec);
@@ -414,22 +539,25 @@ pub(crate) fn load_drive(
     }
     if !raw.iter().any(|(_, e)| matches!(e, Event::Odom { .. })) {
         bail!(
-            "{}: no odometry on {ODOM_TOPIC}: the evaluation's EKF predicts with it",
-            path.display()
+            "{}: no odometry on {}: the evaluation's EKF predicts with it (--odom-topic)",
+            path.display(),
+            topics.odom_topic
         );
     }
     let Some((_, initial)) = initial_truth.or(initial_pose) else {
         bail!(
-            "{}: neither {TRUTH_TOPIC} nor {pose_topic} gives a starting pose",
-            path.display()
+            "{}: neither {} nor {pose_topic} gives a starting pose (--truth-topic, --pose-topic)",
+            path.display(),
+            topics.truth_topic
         );
     };
     attach_sources(&mut raw, &truth_by_stamp, index);
     let drive = Drive::new(input.name, initial, in_time_order(raw));
     if drive.non_finite_odometry > 0 {
         eprintln!(
-            "map_scorer: warning: {}: {} odometry message(s) on {ODOM_TOPIC} with a non-finite speed or yaw rate left out",
+            "map_scorer: warning: {}: {} odometry message(s) on {} with a non-finite speed or yaw rate left out",
             path.display(),
+            topics.odom_topic,
             drive.non_finite_odometry
         );
     }
@@ -770,7 +898,7 @@ mod tests {
             Drive::new(name.into(), [0.0; 3], vec![scan])
         };
         let without = |name: &str| Drive::new(name.into(), [0.0; 3], Vec::new());
-        let mode = |asked, drives: &[Drive]| association_mode(asked, drives);
+        let mode = |asked, drives: &[Drive]| association_mode(asked, drives, DETECTIONS_TOPIC);
         assert_eq!(
             mode(None, &[with("a"), with("b")]).unwrap(),
             AssociationMode::Map
