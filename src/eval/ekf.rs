@@ -30,8 +30,9 @@ pub struct EkfParams {
     /// filter associating from its own estimate in the simulated world, where parked cars,
     /// new poles and people stand within a few metres of mapped landmarks, lost its way (errors
     /// of 9-40 m) in 3 of the 48 runs of the demo's full and auto maps over the 24 held-out
-    /// drives of seeds 1-5 and 7 (2 full, 1 auto), and seed 1's auto map erred 1.1 m against
-    /// the full map's 0.57; at 99 % in 2 (both with the full map), the rest within 0.65 m.
+    /// drives of seeds 1-5 and 7, one of them with the auto map, and seed 1's auto map erred
+    /// 1.1 m against the full map's 0.57; at 99 % also in 3, all with the full map (whose
+    /// stale landmarks capture new objects), and every auto-map run stayed within 0.51 m.
     pub gate_chi2: f64,
 }
 
