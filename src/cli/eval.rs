@@ -649,25 +649,21 @@ fn by_drop_rate(
             let values: Vec<serde_json::Value> = config
                 .drop_rates
                 .iter()
-                .map(|&rate| {
-                    let of: Vec<f64> = result
-                        .rows
-                        .iter()
-                        .filter(|r| r.scorer == *k && r.drop_rate == rate)
-                        .map(&field)
-                        .collect();
-                    let v = combine(&of);
-                    if v.is_finite() {
-                        json!(v)
-                    } else {
-                        serde_json::Value::Null
-                    }
-                })
+                .map(|&rate| finite_or_null(combine(&result.per_drive(*k, rate, &field))))
                 .collect();
             (k.name().to_string(), json!(values))
         })
         .collect();
     serde_json::Value::Object(curves)
+}
+
+/// A finite number as itself, anything else as JSON null.
+fn finite_or_null(v: f64) -> serde_json::Value {
+    if v.is_finite() {
+        json!(v)
+    } else {
+        serde_json::Value::Null
+    }
 }
 
 /// The mean of the finite values (NaN when there are none).
@@ -710,13 +706,6 @@ pub(crate) fn write_outputs(
     });
     let csv = write_csv(EVAL_COLUMNS, rows);
     write("eval.csv", csv.as_bytes())?;
-    let finite = |v: f64| {
-        if v.is_finite() {
-            json!(v)
-        } else {
-            serde_json::Value::Null
-        }
-    };
     let failure: serde_json::Map<String, serde_json::Value> = result
         .failure_drop_rate
         .iter()
@@ -730,10 +719,10 @@ pub(crate) fn write_outputs(
         .map(|r| {
             json!({
                 "scorer": r.scorer.name(), "drop_rate": r.drop_rate, "bag": r.bag, "kept": r.kept,
-                "sigma_max_m": finite(r.sigma_max_m), "rmse_m": finite(r.rmse_m),
-                "max_error_m": finite(r.max_error_m), "failed": r.failed,
-                "wrong_association_rate": finite(r.wrong_association_rate),
-                "missed_association_rate": finite(r.missed_association_rate),
+                "sigma_max_m": finite_or_null(r.sigma_max_m), "rmse_m": finite_or_null(r.rmse_m),
+                "max_error_m": finite_or_null(r.max_error_m), "failed": r.failed,
+                "wrong_association_rate": finite_or_null(r.wrong_association_rate),
+                "missed_association_rate": finite_or_null(r.missed_association_rate),
             })
         })
         .collect();
@@ -816,13 +805,7 @@ pub(crate) fn sigma_plot(result: &Sweep, config: &SweepConfig) -> Vec<u8> {
 /// scorer: what the filter's own association against the pruned map got wrong.
 pub(crate) fn association_plot(result: &Sweep, config: &SweepConfig) -> Vec<u8> {
     let series = scorer_series(config, |k, rate| {
-        let of: Vec<f64> = result
-            .rows
-            .iter()
-            .filter(|r| r.scorer == k && r.drop_rate == rate)
-            .map(|r| r.wrong_association_rate)
-            .collect();
-        mean_of_finite(&of)
+        mean_of_finite(&result.per_drive(k, rate, |r| r.wrong_association_rate))
     });
     plot::line_chart(
         "Wrong data associations versus feature drop rate",

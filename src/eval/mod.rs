@@ -487,11 +487,23 @@ impl Sweep {
 
     /// The largest sigma_max over the drives of `scorer` at `drop_rate`.
     pub fn sigma_max(&self, scorer: ScorerKind, drop_rate: f64) -> Option<f64> {
+        self.per_drive(scorer, drop_rate, |r| r.sigma_max_m)
+            .into_iter()
+            .reduce(f64::max)
+    }
+
+    /// `field` of each drive's row of `scorer` at `drop_rate`, in drive order.
+    pub fn per_drive(
+        &self,
+        scorer: ScorerKind,
+        drop_rate: f64,
+        field: impl Fn(&Row) -> f64,
+    ) -> Vec<f64> {
         self.rows
             .iter()
             .filter(|r| r.scorer == scorer && r.drop_rate == drop_rate)
-            .map(|r| r.sigma_max_m)
-            .reduce(f64::max)
+            .map(field)
+            .collect()
     }
 }
 

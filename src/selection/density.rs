@@ -475,8 +475,8 @@ fn basin_shares(sorted: &[f64], cuts: &[f64]) -> Vec<f64> {
         .collect()
 }
 
-/// How many standard errors of the density difference a peak must rise above its key col to
-/// be more than sampling noise (step 1 of the module doc).
+/// How many standard errors a peak must stand out by to be more than sampling noise, in
+/// either test of [`significant_peaks`] (step 1 of the module doc).
 pub const SIGNIFICANCE_Z: f64 = 3.0;
 
 /// The standard error of the difference between the density estimates at a peak of height
@@ -498,24 +498,22 @@ fn kde_noise(density: &Density, n: usize) -> impl Fn(f64, f64) -> f64 {
 /// landmarks than a flat density at the key col c would put there (m - N c w; a count varies
 /// by about sqrt(m)). The first test judges a peak at the bandwidth's scale and fails a small
 /// group that a fine bandwidth leaves in bumps; the second judges the group's landmarks and
-/// fails where groups overlap. The highest peak always stands. A peak found to be noise is
-/// merged like a wiggle, and the cuts are redrawn without it until every peak left stands.
+/// fails where groups overlap. The highest peak (density `top`) always stands. A peak found
+/// to be noise is merged like a wiggle, and the cuts are redrawn without it until every peak
+/// left stands. Returns those peaks and their basins' shares (step 2's).
 fn significant_peaks(
     density: &Density,
     sorted: &[f64],
     peaks: &[usize],
+    top: f64,
     mut prominent: Vec<usize>,
-) -> Vec<usize> {
+) -> (Vec<usize>, Vec<f64>) {
     let (x, y) = (&density.x, &density.y);
     let n = sorted.len() as f64;
-    let top = peaks.iter().map(|&p| y[p]).fold(0.0, f64::max);
     let noise = kde_noise(density, sorted.len());
     loop {
         let at: Vec<usize> = prominent.iter().map(|&k| peaks[k]).collect();
-        let cuts: Vec<f64> = at
-            .windows(2)
-            .map(|w| x[lowest_between(y, w[0], w[1])])
-            .collect();
+        let cuts = cuts_between(density, &at);
         let shares = basin_shares(sorted, &cuts);
         let mut edges = vec![x[0]];
         edges.extend(&cuts);
@@ -532,9 +530,17 @@ fn significant_peaks(
                 || m - expected >= SIGNIFICANCE_Z * m.sqrt()
         });
         if prominent.len() == before {
-            return prominent;
+            return (prominent, shares);
         }
     }
+}
+
+/// The basins' cuts between consecutive peaks `at` (grid indices, ascending): the score of
+/// the lowest density between each two.
+fn cuts_between(density: &Density, at: &[usize]) -> Vec<f64> {
+    at.windows(2)
+        .map(|w| density.x[lowest_between(&density.y, w[0], w[1])])
+        .collect()
 }
 
 /// The peaks the robust rule counts (grid indices, ascending), the ones it ignores, and a
@@ -550,24 +556,17 @@ fn count_peaks(
     let mut sorted = scores.to_vec();
     sorted.sort_by(f64::total_cmp);
     let top = peaks.iter().map(|&p| y[p]).fold(0.0, f64::max);
-    let cuts_between = |of: &[usize]| -> Vec<f64> {
-        of.windows(2)
-            .map(|w| x[lowest_between(y, w[0], w[1])])
-            .collect()
-    };
     // Step 1: the wiggles, with the share of their own basin (for the report).
-    let own_shares = basin_shares(&sorted, &cuts_between(peaks));
+    let own_shares = basin_shares(&sorted, &cuts_between(density, peaks));
     let high: Vec<usize> = (0..peaks.len())
         .filter(|&k| prominence(y, peaks[k]) >= min_prominence * top)
         .collect();
-    let prominent = significant_peaks(density, &sorted, peaks, high);
+    // Step 2's basins, cut only between the prominent peaks, come with them.
+    let (prominent, shares) = significant_peaks(density, &sorted, peaks, top, high);
     let wiggles: Vec<usize> = (0..peaks.len())
         .filter(|k| !prominent.contains(k))
         .collect();
     let mut ignored: Vec<(usize, f64)> = wiggles.iter().map(|&k| (k, own_shares[k])).collect();
-    // Step 2: the prominent peaks' basins, cut only between prominent peaks.
-    let prominent_at: Vec<usize> = prominent.iter().map(|&k| peaks[k]).collect();
-    let shares = basin_shares(&sorted, &cuts_between(&prominent_at));
     let mut counted = Vec::new();
     for (&k, &share) in prominent.iter().zip(&shares) {
         if share >= min_mode_share {
