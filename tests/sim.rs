@@ -455,6 +455,49 @@ fn simulated_bags_replay_with_the_defaults_and_evaluate() {
     );
     assert!(eval(&["--bag", h, "--scorers", "best"]).contains("unknown scorer"));
     assert!(eval(&["--bag", h, "--seeds", "10001"]).contains("--seeds must be at most 10000"));
+    // Odometry as geometry_msgs/msg/TwistStamped (the type read from the bag's schema): the
+    // same twists give the same figures; a topic of a third type is refused, naming both.
+    let twist_bag = twist_odometry_copy(&heldout, &base);
+    let twist_out = base.join("eval_twist");
+    let odom_out = base.join("eval_odom");
+    for (bag, out, topic) in [
+        (&twist_bag, &twist_out, "/odom_twist"),
+        (&heldout, &odom_out, "/odom"),
+    ] {
+        run(&[
+            "eval",
+            "--state",
+            state.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--bag",
+            bag.to_str().unwrap(),
+            "--drop-rates",
+            "0,0.5",
+            "--scorers",
+            "score",
+            "--odom-topic",
+            topic,
+        ])
+        .unwrap();
+    }
+    let rows_without_bag = |dir: &Path| -> Vec<String> {
+        let csv = std::fs::read_to_string(dir.join("eval.csv")).unwrap();
+        csv.lines()
+            .map(|l| {
+                let mut f: Vec<&str> = l.split(',').collect();
+                f.remove(2);
+                f.join(",")
+            })
+            .collect()
+    };
+    assert_eq!(rows_without_bag(&twist_out), rows_without_bag(&odom_out));
+    let wrong_type = eval(&["--bag", h, "--odom-topic", "/ground_truth/pose"]);
+    assert!(
+        wrong_type.contains("geometry_msgs/msg/PoseStamped")
+            && wrong_type.contains("geometry_msgs/msg/TwistStamped"),
+        "{wrong_type}"
+    );
     let missing = base.join("nothing");
     assert!(eval(&["--bag", missing.to_str().unwrap()]).contains("no such file"));
     // A bag without odometry: the replay's output bag holds only maps.
@@ -490,4 +533,43 @@ fn simulated_bags_replay_with_the_defaults_and_evaluate() {
         format!("{e:#}").contains("not a map_scorer state directory"),
         "{e:#}"
     );
+}
+
+/// A copy of the bag at `bag` (a directory of .mcap files, no metadata.yaml) with one more
+/// file: its odometry's twists as geometry_msgs/msg/TwistStamped on /odom_twist.
+fn twist_odometry_copy(bag: &Path, base: &Path) -> PathBuf {
+    use map_scorer::bag::reader::read_file;
+    use map_scorer::bag::writer::{BagWriter, RecordedQos};
+    use map_scorer::msgs::geometry_msgs::TwistStamped;
+    use map_scorer::msgs::nav_msgs::Odometry;
+    use map_scorer::msgs::RosMessage;
+    let copy = base.join("twist_bag");
+    std::fs::create_dir_all(&copy).unwrap();
+    let part = base.join("twist_part");
+    let mut writer = BagWriter::create(&part).unwrap();
+    for file in map_scorer::bag::open_bag(bag).unwrap().files {
+        std::fs::copy(&file, copy.join(file.file_name().unwrap())).unwrap();
+        read_file(&file, |channel, time, payload| {
+            if channel.topic == "/odom" {
+                let m = Odometry::from_cdr(payload).unwrap();
+                let twist = TwistStamped {
+                    header: m.header,
+                    twist: m.twist.twist,
+                };
+                writer
+                    .write("/odom_twist", RecordedQos::Reliable, time, &twist)
+                    .unwrap();
+            }
+            Ok(())
+        })
+        .unwrap();
+    }
+    let written = writer.finish().unwrap();
+    for entry in std::fs::read_dir(&written).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_some_and(|e| e == "mcap") {
+            std::fs::rename(&path, copy.join("odom_twist.mcap")).unwrap();
+        }
+    }
+    copy
 }

@@ -10,7 +10,8 @@ use crate::eval::ekf::EkfParams;
 use crate::eval::{
     parse_drop_rates, sweep, AssociationMode, Drive, EvalMap, Event, ScorerKind, Sweep, SweepConfig,
 };
-use crate::msgs::geometry_msgs::PoseStamped;
+use crate::msgs::builtin_interfaces;
+use crate::msgs::geometry_msgs::{PoseStamped, TwistStamped};
 use crate::msgs::map_scorer_msgs::{DetectionSources, Detections, MatchedLandmarks};
 use crate::msgs::nav_msgs::Odometry;
 use crate::msgs::RosMessage;
@@ -75,7 +76,8 @@ pub struct Args {
     /// or nav_msgs/msg/Odometry; default the parameter file's `pose_type`.
     #[arg(long)]
     pose_type: Option<String>,
-    /// The odometry the filter predicts with (nav_msgs/msg/Odometry).
+    /// The odometry the filter predicts with: nav_msgs/msg/Odometry or
+    /// geometry_msgs/msg/TwistStamped (the type read from the bag's schema).
     #[arg(long, default_value = ODOM_TOPIC)]
     odom_topic: String,
     /// The raw detections (map_scorer_msgs/msg/Detections) for `--association map`.
@@ -444,6 +446,32 @@ pub(crate) fn load_drives(
     bags.iter().map(|b| load_drive(b, &index, topics)).collect()
 }
 
+/// The filter's odometry from either type a bag may carry on the odometry topic (read from
+/// the channel's schema): the header stamp, the forward speed and the yaw rate.
+fn decode_odometry(
+    type_name: &str,
+    payload: &[u8],
+) -> std::result::Result<(builtin_interfaces::Time, f64, f64), String> {
+    if type_name == Odometry::ROS_NAME {
+        let m = Odometry::from_cdr(payload)
+            .map_err(|_| "a nav_msgs/msg/Odometry message does not decode".to_string())?;
+        Ok((
+            m.header.stamp,
+            m.twist.twist.linear.x,
+            m.twist.twist.angular.z,
+        ))
+    } else if type_name == TwistStamped::ROS_NAME {
+        let m = TwistStamped::from_cdr(payload)
+            .map_err(|_| "a geometry_msgs/msg/TwistStamped message does not decode".to_string())?;
+        Ok((m.header.stamp, m.twist.linear.x, m.twist.angular.z))
+    } else {
+        Err(format!(
+            "odometry of type {type_name}: the evaluation reads nav_msgs/msg/Odometry or \
+             geometry_msgs/msg/TwistStamped"
+        ))
+    }
+}
+
 /// One held-out drive from a bag: odometry, matches with known ids, ground truth.
 pub(crate) fn load_drive(
     path: &Path,
@@ -468,24 +496,10 @@ pub(crate) fn load_drive(
                 )
             };
             if topic == topics.odom_topic {
-                if channel.type_name != Odometry::ROS_NAME {
-                    return Err(format!(
-                        "{}: odometry on {topic} is {}: the evaluation reads nav_msgs/msg/Odometry",
-                        file.display(),
-                        channel.type_name
-                    ));
-                }
-                let m = Odometry::from_cdr(payload).map_err(|_| bad("nav_msgs/Odometry"))?;
-                let t =
-                    crate::core::events::stamp_from_ros(m.header.stamp.sec, m.header.stamp.nanosec);
-                raw.push((
-                    t,
-                    Event::Odom {
-                        t: 0.0,
-                        v: m.twist.twist.linear.x,
-                        omega: m.twist.twist.angular.z,
-                    },
-                ));
+                let (stamp, v, omega) = decode_odometry(&channel.type_name, payload)
+                    .map_err(|e| format!("{}: {e} on {topic}", file.display()))?;
+                let t = crate::core::events::stamp_from_ros(stamp.sec, stamp.nanosec);
+                raw.push((t, Event::Odom { t: 0.0, v, omega }));
             } else if topic == topics.truth_topic {
                 let m =
                     PoseStamped::from_cdr(payload).map_err(|_| bad("geometry_msgs/PoseStamped"))?;

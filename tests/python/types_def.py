@@ -30,6 +30,7 @@ ALL_TYPES = [
     "geometry_msgs/msg/PoseWithCovariance",
     "geometry_msgs/msg/PoseWithCovarianceStamped",
     "geometry_msgs/msg/Twist",
+    "geometry_msgs/msg/TwistStamped",
     "geometry_msgs/msg/TwistWithCovariance",
     "geometry_msgs/msg/Vector3",
     "nav_msgs/msg/Odometry",
