@@ -12,6 +12,7 @@
 
 mod cv;
 pub mod enet;
+pub mod persistence;
 mod standardise;
 
 pub use cv::{assign_folds, CvCurve};
