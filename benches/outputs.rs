@@ -7,7 +7,7 @@ use map_scorer::model::FittedScore;
 use map_scorer::model::ModelParams;
 use map_scorer::msgs::RosMessage;
 use map_scorer::outputs;
-use map_scorer::pipeline::{reselect, CoverageInputs, ModelSummary, Snapshot};
+use map_scorer::pipeline::{reselect, ModelSummary, SelectionInputs, Snapshot};
 use map_scorer::selection::coverage::TrailCells;
 use map_scorer::selection::modes::PruneMode;
 use map_scorer::selection::policy::SelectionInForce;
@@ -45,6 +45,7 @@ fn snapshot(n: usize) -> Snapshot {
             .collect(),
         kept: vec![true; n],
         decisions: vec![Decision::KeptScore; n],
+        persistence: vec![map_scorer::model::persistence::Persistence::NONE; n],
         selection: Default::default(),
         fitted_model: true,
         summary: ModelSummary {
@@ -80,9 +81,10 @@ fn main() {
             ..Default::default()
         };
         let trail = TrailCells::default();
-        let coverage = CoverageInputs {
+        let coverage = SelectionInputs {
             trail: &trail,
             can_cover: vec![true; n],
+            persistence: vec![map_scorer::model::persistence::Persistence::NONE; n],
         };
         let params = ModelParams::default();
         let reps = if n > 50_000 { 5 } else { 20 };

@@ -127,3 +127,18 @@ map_scorer:
     # [sessions] A landmark counts toward the floor only if it was matched in at least one of
     # the last this many sessions that exposed it (a parked car that left covers nothing).
     coverage_recent_sessions: 3
+    # ---- persistence: is the landmark still there? (src/model/persistence.rs) ----
+    # Per session, the scans in which a landmark was within trajectory_radius_m of the
+    # vehicle (while in the localiser's map) and how many matched it give the posterior
+    # probability that it is still present (the persistence filter of Rosen et al., 2016).
+    # a of the Beta prior over each landmark's own detection rate.
+    detection_rate_prior_a: 1.0
+    # b of that prior (a = b = 1: uniform, learnt from the landmark's own history).
+    detection_rate_prior_b: 1.0
+    # Probability per scan in reach that a landmark that has gone is matched anyway.
+    false_match_rate: 0.01
+    # [days] Half-life of the prior over when landmarks disappear.
+    removal_half_life_days: 365.0
+    # Below this probability a landmark is judged vanished: dropped in every prune mode
+    # (DECISION_DROPPED_VANISHED), outside max_drop_fraction; only a keep pin overrides it.
+    persistence_min: 0.5

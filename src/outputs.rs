@@ -46,16 +46,16 @@ pub fn scored_map(snapshot: &Snapshot, stamp: Stamp, frame: &str) -> ScoredMap {
             .iter()
             .zip(&snapshot.scores)
             .zip(&snapshot.decisions)
-            .map(|((r, score), decision)| ScoredLandmark {
+            .zip(&snapshot.persistence)
+            .map(|(((r, score), decision), persistence)| ScoredLandmark {
                 id: r.id,
                 landmark_class: r.class.code(),
                 position: point(r.position),
                 score: *score,
                 kept: decision.kept(),
                 decision: decision.code(),
-                // Filled by the persistence estimate (not yet made): unknown.
-                persistence_probability: f64::NAN,
-                sessions_since_observed: 0,
+                persistence_probability: persistence.probability,
+                sessions_since_observed: persistence.sessions_since_observed,
                 detections: r.detections.min(u32::MAX as u64) as u32,
                 spanned_angle_deg: r.spanned_angle_deg,
                 track_length_m: r.track_length_m,
@@ -132,17 +132,20 @@ fn markers_in(
     }];
     let colour = |r, g, b| ColorRGBA { r, g, b, a: 1.0 };
     // Kept by score (or the cap) green, re-admitted for coverage blue, pinned by an
-    // operator amber, discarded (by score, pin, or no longer in the map) red.
+    // operator amber, judged vanished (persistence) purple, discarded otherwise (by score,
+    // pin, or no longer in the map) red.
     let groups = [
         ("kept", colour(0.1, 0.8, 0.2)),
         ("kept_coverage", colour(0.15, 0.45, 0.95)),
         ("kept_operator", colour(1.0, 0.7, 0.0)),
+        ("vanished", colour(0.6, 0.2, 0.8)),
         ("discarded", colour(0.9, 0.15, 0.1)),
     ];
     let group_of = |d: Decision| match d {
         Decision::KeptScore | Decision::KeptCap => "kept",
         Decision::KeptCoverage => "kept_coverage",
         Decision::KeptOperator => "kept_operator",
+        Decision::DroppedVanished => "vanished",
         _ => "discarded",
     };
     let classes = [
@@ -372,7 +375,8 @@ pub fn scored_map_csv(snapshot: &Snapshot) -> String {
         .iter()
         .zip(&snapshot.scores)
         .zip(&snapshot.decisions)
-        .map(|((r, score), decision)| ScoredMapRow {
+        .zip(&snapshot.persistence)
+        .map(|(((r, score), decision), persistence)| ScoredMapRow {
             id: r.id,
             x: r.position[0],
             y: r.position[1],
@@ -391,8 +395,8 @@ pub fn scored_map_csv(snapshot: &Snapshot) -> String {
             score: *score,
             kept: decision.kept(),
             decision: decision.name(),
-            persistence_probability: f64::NAN,
-            sessions_since_observed: 0,
+            persistence_probability: persistence.probability,
+            sessions_since_observed: persistence.sessions_since_observed,
         });
     write_csv(SCORED_MAP_COLUMNS, rows)
 }
@@ -452,13 +456,20 @@ mod tests {
             .collect();
         Snapshot {
             scores: (0..n).map(|i| 1.0 - i as f64 / n as f64).collect(),
-            kept: (0..n).map(|i| i % 4 != 0).collect(),
+            kept: (0..n).map(|i| i % 4 != 0 && i % 5 != 4).collect(),
             decisions: (0..n)
-                .map(|i| match i % 4 {
-                    0 => Decision::DroppedScore,
-                    1 => Decision::KeptScore,
-                    2 => Decision::KeptCoverage,
+                .map(|i| match (i % 4, i % 5) {
+                    (0, _) => Decision::DroppedScore,
+                    (_, 4) => Decision::DroppedVanished,
+                    (1, _) => Decision::KeptScore,
+                    (2, _) => Decision::KeptCoverage,
                     _ => Decision::KeptOperator,
+                })
+                .collect(),
+            persistence: (0..n)
+                .map(|i| crate::model::persistence::Persistence {
+                    probability: if i % 5 == 4 { 0.1 } else { 0.97 },
+                    sessions_since_observed: (i % 5) as u32,
                 })
                 .collect(),
             selection: Default::default(),
@@ -499,10 +510,17 @@ mod tests {
         s.rows[4].track_length_m = f64::NEG_INFINITY;
         s.scores[5] = -0.0;
         s.scores[6] = 1.0 / 3.0;
+        s.persistence[7].probability = f64::NAN;
         let mut want = format!("{SCORED_MAP_COLUMNS}\n");
-        for ((r, score), decision) in s.rows.iter().zip(&s.scores).zip(&s.decisions) {
+        for (((r, score), decision), persistence) in s
+            .rows
+            .iter()
+            .zip(&s.scores)
+            .zip(&s.decisions)
+            .zip(&s.persistence)
+        {
             want.push_str(&format!(
-                "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},NaN,0\n",
+                "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
                 r.id,
                 r.position[0],
                 r.position[1],
@@ -520,7 +538,13 @@ mod tests {
                 r.empirical_probability,
                 score,
                 decision.kept(),
-                decision.name()
+                decision.name(),
+                if persistence.probability.is_nan() {
+                    "NaN".to_string()
+                } else {
+                    persistence.probability.to_string()
+                },
+                persistence.sessions_since_observed
             ));
         }
         assert_eq!(scored_map_csv(&s), want);
@@ -635,7 +659,8 @@ mod tests {
     #[test]
     fn markers_colour_each_decision_group_apart() {
         // The test snapshot cycles dropped, kept by score, kept for coverage, kept by an
-        // operator: four groups per class, each its own namespace and colour.
+        // operator, and every fifth vanished: five groups per class, each its own namespace
+        // and colour.
         let s = snapshot(40);
         let m = markers(&s, 0, "map", 0);
         let lists: Vec<&Marker> = m
@@ -649,6 +674,7 @@ mod tests {
             "kept_pole",
             "kept_coverage_pole",
             "kept_operator_pole",
+            "vanished_pole",
             "discarded_pole",
         ] {
             assert!(namespaces.contains(ns), "{namespaces:?}");
@@ -658,7 +684,7 @@ mod tests {
             .filter(|m| m.ns.ends_with("_pole"))
             .map(|m| format!("{:?}", m.color))
             .collect();
-        assert_eq!(colours.len(), 4);
+        assert_eq!(colours.len(), 5);
         let points: usize = lists
             .iter()
             .filter(|m| m.ns == "kept_coverage_pole" || m.ns == "kept_coverage_corner")

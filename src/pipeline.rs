@@ -10,6 +10,7 @@ use crate::core::{
     Core, CoreOutput, CoreParams, DiscardReason, LandmarkPredictors, MapUpdate, Pose,
     PriorLandmark, Scan, SessionRecord,
 };
+use crate::model::persistence::Persistence;
 use crate::model::{fit, FitMode, ModelFit, ModelParams, Table};
 use crate::selection::coverage::TrailCells;
 use crate::selection::modes::{PruneMode, SelectError};
@@ -100,6 +101,8 @@ pub struct Snapshot {
     pub rows: Vec<LandmarkPredictors>,
     /// The score of each row.
     pub scores: Vec<f64>,
+    /// The persistence estimate of each row (NaN probability: no evidence).
+    pub persistence: Vec<Persistence>,
     /// The decision of each row (the selection in force: see [`crate::selection`]).
     pub decisions: Vec<Decision>,
     /// Whether each row goes into the pruned map (`decisions[i].kept()`).
@@ -372,7 +375,7 @@ impl Pipeline {
             &self.model_params,
             self.core.session_count(),
             &self.policy,
-            &coverage_inputs(&self.core, &self.model_params),
+            &selection_inputs(&self.core, &self.model_params),
         )?;
         self.store_snapshot(snapshot)?;
         Ok(self.snapshot.as_ref().expect("just set"))
@@ -405,8 +408,9 @@ impl Pipeline {
         self.snapshot.as_ref()
     }
 
-    /// The table as it stands now: the running session's partial accumulators merged in,
-    /// scored by the model of the latest refit, with the decisions of the latest refit (the
+    /// The table as it stands now: the running session's partial accumulators and
+    /// persistence evidence merged in, scored by the model of the latest refit, with the
+    /// decisions of the latest refit (the
     /// selection the localiser has; a landmark new since then: unknown). Labels still count
     /// completed sessions only. None before the first refit.
     pub fn live_snapshot(&self) -> Option<Snapshot> {
@@ -428,6 +432,9 @@ impl Pipeline {
             kept: decisions.iter().map(|d| d.kept()).collect(),
             decisions,
             selection: latest.selection.clone(),
+            persistence: self
+                .core
+                .persistence(&self.model_params.persistence(), true),
             rows,
             scores,
             summary: latest.summary.clone(),
@@ -451,7 +458,7 @@ impl Pipeline {
             latest,
             &self.model_params,
             &policy,
-            &coverage_inputs(&self.core, &self.model_params),
+            &selection_inputs(&self.core, &self.model_params),
         )?;
         if policy != self.policy {
             self.store.save_selection(&policy)?;
@@ -462,20 +469,24 @@ impl Pipeline {
     }
 }
 
-/// What the coverage floor needs from the core: the stored trails and which landmarks were
-/// matched recently enough to count.
-pub struct CoverageInputs<'a> {
+/// What the selection needs from the core besides the scores: the stored trails and which
+/// landmarks were matched recently enough to count toward the coverage floor, and each
+/// landmark's persistence estimate.
+pub struct SelectionInputs<'a> {
     /// The stored sessions' trails.
     pub trail: &'a TrailCells,
     /// Per core row: whether it can cover.
     pub can_cover: Vec<bool>,
+    /// Per core row: the persistence estimate of the completed sessions.
+    pub persistence: Vec<Persistence>,
 }
 
-/// The coverage inputs of `core`.
-pub fn coverage_inputs<'a>(core: &'a Core, params: &ModelParams) -> CoverageInputs<'a> {
-    CoverageInputs {
+/// The selection inputs of `core` (completed sessions only: what a refit decides on).
+pub fn selection_inputs<'a>(core: &'a Core, params: &ModelParams) -> SelectionInputs<'a> {
+    SelectionInputs {
         trail: core.trail_cells(),
         can_cover: core.recently_matched(params.coverage_recent_sessions),
+        persistence: core.persistence(&params.persistence(), false),
     }
 }
 
@@ -484,7 +495,7 @@ pub fn reselect(
     snapshot: &Snapshot,
     params: &ModelParams,
     policy: &SelectionInForce,
-    coverage: &CoverageInputs,
+    coverage: &SelectionInputs,
 ) -> Result<Snapshot, SelectError> {
     let rows = &snapshot.rows;
     let ids: Vec<u64> = rows.iter().map(|r| r.id).collect();
@@ -493,6 +504,12 @@ pub fn reselect(
         .iter()
         .map(|r| [r.position[0], r.position[1]])
         .collect();
+    let persistence_min = params.persistence_min;
+    let vanished: Vec<bool> = coverage
+        .persistence
+        .iter()
+        .map(|p| p.vanished(persistence_min))
+        .collect();
     let decided = decide(
         &Candidates {
             ids: &ids,
@@ -500,6 +517,7 @@ pub fn reselect(
             in_map: &in_map,
             positions: &positions,
             can_cover: &coverage.can_cover,
+            vanished: &vanished,
             trail: coverage.trail,
             fitted: snapshot.fitted_model,
         },
@@ -508,6 +526,7 @@ pub fn reselect(
         &params.rails(),
     )?;
     let mut out = snapshot.clone();
+    out.persistence = coverage.persistence.clone();
     out.kept = decided.kept();
     out.decisions = decided.decisions;
     out.selection = decided.report;
@@ -523,7 +542,7 @@ pub fn score(
     params: &ModelParams,
     session_count: u32,
     policy: &SelectionInForce,
-    coverage: &CoverageInputs,
+    coverage: &SelectionInputs,
 ) -> Result<Snapshot, PipelineError> {
     let table = Table::from_core(rows, &params.predictors);
     let result: ModelFit = fit(&table, params, &FitMode::LIVE)?;
@@ -555,6 +574,7 @@ pub fn score(
         decisions: vec![Decision::Unknown; rows.len()],
         kept: vec![false; rows.len()],
         selection: SelectionReport::default(),
+        persistence: vec![Persistence::NONE; rows.len()],
         scores: result.scores,
         summary,
     };

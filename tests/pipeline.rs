@@ -465,17 +465,22 @@ fn export_writes_the_selection_in_force_or_a_what_if_and_refuses_geojson_without
             .unwrap();
     assert_eq!(pruned["features"].as_array().unwrap().len(), ids.len());
     // A what-if budget, stored nowhere.
-    let what_if = run(&["--mode", "keep_count", "--keep-count", "85"]);
-    assert!(
-        what_if.status.success(),
-        "{}",
-        String::from_utf8_lossy(&what_if.stderr)
-    );
-    let lines = std::fs::read_to_string(out.join("pruned_map.csv"))
-        .unwrap()
-        .lines()
-        .count();
-    assert_eq!(lines, 1 + 85);
+    let exported_lines = |budget: &str| {
+        let what_if = run(&["--mode", "keep_count", "--keep-count", budget]);
+        assert!(
+            what_if.status.success(),
+            "{}",
+            String::from_utf8_lossy(&what_if.stderr)
+        );
+        std::fs::read_to_string(out.join("pruned_map.csv"))
+            .unwrap()
+            .lines()
+            .count()
+    };
+    assert_eq!(exported_lines("50"), 1 + 50);
+    // The 30 transients, matched in the first drive only and in reach in five more, are
+    // judged vanished: a budget of 85 keeps the 60 that are still there.
+    assert_eq!(exported_lines("85"), 1 + 60);
     let (again, _) = Pipeline::open(&dir, CoreParams::default(), ModelParams::default()).unwrap();
     assert_eq!(
         again.selection_in_force().mode,

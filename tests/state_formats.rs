@@ -108,19 +108,19 @@ fn format_1_is_upgraded_once_recording_the_values_in_force() {
     let warning = &report.warnings[0];
     assert!(
         warning.contains("format 1")
-            && warning.contains("upgraded to format 2")
+            && warning.contains(&format!("upgraded to format {FORMAT_VERSION}"))
             && warning.contains("bearing_bin_deg = 1")
             && warning.contains("match_pose_tolerance_s = 0.2"),
         "{warning}"
     );
     let rows = check_contents(&pipeline);
     assert!(rows.iter().all(|r| r.spanned_angle_deg.fract() == 0.0));
-    assert_eq!(pipeline.store().format_version(), 2);
+    assert_eq!(pipeline.store().format_version(), FORMAT_VERSION);
     drop(pipeline);
 
-    // On disk now: format 2 with the defaults; the second open says nothing.
+    // On disk now: the current format with the defaults; the second open says nothing.
     let (store, _) = StateStore::open_read_only(&dir).unwrap();
-    assert_eq!(store.format_version(), 2);
+    assert_eq!(store.format_version(), FORMAT_VERSION);
     assert_eq!(
         store.recorded_parameters(),
         Some(&RecordedParams::from_core(&defaults))
@@ -198,10 +198,23 @@ fn v2_params() -> CoreParams {
 #[test]
 fn format_2_opens_with_its_recorded_parameters_only() {
     let dir = copy_of(2, "v2");
+    let text = inspect(&dir);
+    assert!(text.contains("(format 2)"), "{text}");
     let (pipeline, report) = Pipeline::open(&dir, v2_params(), ModelParams::default()).unwrap();
-    assert_eq!(report.upgraded_from, None);
-    assert!(report.warnings.is_empty(), "{:?}", report.warnings);
+    // Upgraded to 3: its sessions hold no persistence evidence, so none is estimated.
+    assert_eq!(report.upgraded_from, Some(2));
+    assert_eq!(report.warnings.len(), 1, "{:?}", report.warnings);
+    assert!(
+        report.warnings[0].contains("3 stored session(s) hold no persistence evidence"),
+        "{:?}",
+        report.warnings
+    );
     let rows = check_contents(&pipeline);
+    let snapshot = pipeline.snapshot().unwrap();
+    assert!(snapshot
+        .persistence
+        .iter()
+        .all(|p| p.probability.is_nan() && p.sessions_since_observed == 0));
     // Two-degree bins: every spanned angle is a multiple of 2.
     assert!(rows.iter().all(|r| r.spanned_angle_deg % 2.0 == 0.0));
     assert!(rows.iter().any(|r| r.spanned_angle_deg > 0.0));
@@ -228,7 +241,7 @@ fn format_2_opens_with_its_recorded_parameters_only() {
 
     // Inspect restores with what is recorded: the same table the pipeline restored.
     let text = inspect(&dir);
-    assert!(text.contains("(format 2)"), "{text}");
+    assert!(text.contains("(format 3)"), "{text}");
     assert!(
         text.contains("parameters (recorded): bearing_bin_deg = 2, trajectory_radius_m = 25"),
         "{text}"
@@ -258,4 +271,108 @@ fn a_damaged_session_with_bins_of_another_count_is_refused_at_open() {
     let text = inspect(&dir);
     assert!(text.contains("left out:"), "{text}");
     fs::remove_dir_all(&dir).unwrap();
+}
+
+/// The drives of the format-3 fixture: three weekly drives of 100 poses at 10 Hz along
+/// y = 0 (0.4 m apart), a scan with every other pose matching each landmark within 12.5 m;
+/// landmark 105 is matched in the first drive only (in reach in all three).
+fn v3_drives(pipeline: &mut Pipeline) {
+    use map_scorer::core::{LandmarkClass, Match, Pose, PriorLandmark, Scan};
+    let map: Vec<PriorLandmark> = (0..6u64)
+        .map(|i| PriorLandmark {
+            id: 100 + i,
+            class: if i % 3 == 0 {
+                LandmarkClass::Corner
+            } else {
+                LandmarkClass::Pole
+            },
+            position: [8.0 * i as f64, if i % 2 == 0 { 5.0 } else { -6.0 }, 0.0],
+        })
+        .collect();
+    pipeline.handle_prior_map(&map).unwrap();
+    for week in 0..3i64 {
+        pipeline
+            .begin_source(&format!("week_{week:02}.mcap"))
+            .unwrap();
+        let start = 1_700_000_000_000_000_000 + week * 604_800_000_000_000;
+        for k in 0..100i64 {
+            let (stamp, x) = (start + k * 100_000_000, 0.4 * k as f64);
+            pipeline
+                .handle_pose(Pose {
+                    stamp,
+                    x,
+                    y: 0.0,
+                    yaw: 0.0,
+                    covariance: None,
+                })
+                .unwrap();
+            if k % 2 == 0 {
+                let matches = map
+                    .iter()
+                    .filter(|l| (l.position[0] - x).hypot(l.position[1]) < 12.5)
+                    .filter(|l| l.id != 105 || week == 0)
+                    .map(|l| Match {
+                        landmark_id: l.id,
+                        observed: [l.position[0] - x, l.position[1], 0.0],
+                    })
+                    .collect();
+                pipeline.handle_scan(Scan { stamp, matches }).unwrap();
+            }
+        }
+        pipeline.end_session().unwrap();
+    }
+}
+
+/// Writes tests/fixtures/state_v3 (run once, by the build of format 3):
+/// `cargo test --test state_formats write_fixture_v3 -- --ignored`.
+#[test]
+#[ignore]
+fn write_fixture_v3() {
+    let dir = fixture(3);
+    let _ = fs::remove_dir_all(&dir);
+    let (mut pipeline, _) = Pipeline::open(&dir, v2_params(), ModelParams::default()).unwrap();
+    v3_drives(&mut pipeline);
+}
+
+#[test]
+fn format_3_opens_as_it_is_with_its_persistence_evidence() {
+    let dir = copy_of(3, "v3");
+    let (pipeline, report) = Pipeline::open(&dir, v2_params(), ModelParams::default()).unwrap();
+    assert_eq!(report.upgraded_from, None);
+    assert!(report.warnings.is_empty(), "{:?}", report.warnings);
+    let core = pipeline.core();
+    assert_eq!(core.session_count(), 3);
+    let snapshot = pipeline.snapshot().unwrap();
+    let by_id = |id: u64| {
+        let i = snapshot.rows.iter().position(|r| r.id == id).unwrap();
+        snapshot.persistence[i]
+    };
+    // 100..104 matched in every scan in reach: present; 105 unmatched in two drives of
+    // ~15 scans in reach each: judged vanished, and dropped as such.
+    for id in 100..105 {
+        assert!(by_id(id).probability > 0.99, "{id}: {:?}", by_id(id));
+        assert_eq!(by_id(id).sessions_since_observed, 0);
+    }
+    assert!(by_id(105).probability < 0.5, "{:?}", by_id(105));
+    assert_eq!(by_id(105).sessions_since_observed, 2);
+    let i = snapshot.rows.iter().position(|r| r.id == 105).unwrap();
+    assert_eq!(
+        snapshot.decisions[i],
+        map_scorer::selection::Decision::DroppedVanished
+    );
+    // The same from the fixture's files as from the drives replayed now.
+    let fresh = std::env::temp_dir().join(format!(
+        "map_scorer_formats_v3_fresh_{}",
+        std::process::id()
+    ));
+    let _ = fs::remove_dir_all(&fresh);
+    let (mut again, _) = Pipeline::open(&fresh, v2_params(), ModelParams::default()).unwrap();
+    v3_drives(&mut again);
+    let now = again.snapshot().unwrap();
+    assert_eq!(now.persistence.len(), snapshot.persistence.len());
+    for (a, b) in now.persistence.iter().zip(&snapshot.persistence) {
+        assert_eq!(a.probability.to_bits(), b.probability.to_bits());
+    }
+    fs::remove_dir_all(&dir).unwrap();
+    fs::remove_dir_all(&fresh).unwrap();
 }

@@ -16,7 +16,7 @@ use crate::msgs::map_scorer_msgs::{DetectionSources, Detections, MatchedLandmark
 use crate::msgs::nav_msgs::Odometry;
 use crate::msgs::RosMessage;
 use crate::params::{InputParams, Params, PoseType};
-use crate::pipeline::{coverage_inputs, restore_core, score, ModelSummary, Snapshot, StoredModel};
+use crate::pipeline::{restore_core, score, selection_inputs, ModelSummary, Snapshot, StoredModel};
 use crate::plot::{self, colour, Series};
 use crate::selection::modes::Scorer;
 use crate::store::StateStore;
@@ -383,7 +383,7 @@ pub(crate) fn load_eval_map(state: &Path, params: &Params) -> Result<(EvalMap, S
         &params.model,
         core.session_count(),
         &policy,
-        &coverage_inputs(&core, &params.model),
+        &selection_inputs(&core, &params.model),
     )?;
     match stored_scores(&store)? {
         Some((summary, stored)) if rows.iter().all(|r| stored.contains_key(&r.id)) => {

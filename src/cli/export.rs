@@ -4,7 +4,7 @@
 
 use crate::export::{self, Origin};
 use crate::params::Params;
-use crate::pipeline::{coverage_inputs, restore_core, score};
+use crate::pipeline::{restore_core, score, selection_inputs};
 use crate::selection::modes::PruneMode;
 use crate::selection::policy::SelectionInForce;
 use crate::store::StateStore;
@@ -113,7 +113,7 @@ pub fn run(args: Args) -> Result<ExitCode> {
         &params.model,
         core.session_count(),
         &policy,
-        &coverage_inputs(&core, &params.model),
+        &selection_inputs(&core, &params.model),
     )?;
     let files = export::files(&snapshot, &formats, origin)?;
     let written = export::write_all(&args.out, &files)?;

@@ -4,6 +4,7 @@ use super::accumulator::{LandmarkAccumulator, LandmarkPredictors};
 use super::active_map::{ActiveMap, ActiveMapStatus, ActiveMapUpdate, Exposure, IdSet, InForce};
 use super::bins::BinEdges;
 use super::events::{seconds, Pose, PriorLandmark, Scan, Stamp};
+use super::evidence::{EvidenceHistory, RunningEvidence};
 use super::exposure::ExposureHistory;
 use super::landmarks::{LandmarkInfo, LandmarkTable, MapUpdate};
 use super::params::{CoreParams, ParamError};
@@ -11,6 +12,7 @@ use super::session::{
     ActiveSession, DataQuality, Finished, SessionCounts, SessionId, SessionRecord, Timing,
 };
 use super::trail_cells::TrailCells;
+use crate::model::persistence::{Persistence, PersistenceParams};
 use std::collections::{BTreeSet, VecDeque};
 
 /// What the core asks its adapter to do, in the order it happened.
@@ -82,6 +84,8 @@ pub struct Core {
     /// The coverage floor's inputs, derived from the merged sessions (never stored).
     trail_cells: TrailCells,
     exposure: ExposureHistory,
+    /// The persistence evidence, derived from the merged sessions (never stored apart).
+    evidence: EvidenceHistory,
     source: String,
     /// The localiser's map in force (the reference map unless told otherwise).
     active: InForce,
@@ -139,6 +143,7 @@ impl Core {
             quality_total: DataQuality::default(),
             trail_cells: TrailCells::default(),
             exposure: ExposureHistory::new(),
+            evidence: EvidenceHistory::default(),
             source: "unnamed".into(),
             active: InForce::Reference,
             sessions_without_map: 0,
@@ -198,6 +203,7 @@ impl Core {
         self.trail_cells.add(&record.trail);
         let table = &self.table;
         self.exposure.add_record(record, |id| table.index(id));
+        self.evidence.add_record(record, |id| table.index(id));
         let mut skipped = 0;
         for (id, acc) in &record.landmarks {
             match self.table.index(*id) {
@@ -587,6 +593,38 @@ impl Core {
     pub fn recently_matched(&self, recent_sessions: u32) -> Vec<bool> {
         self.exposure
             .recently_matched(recent_sessions, self.table.len())
+    }
+
+    /// Per landmark, in [`Core::predictors`] row order: the persistence estimate from the
+    /// completed sessions, plus the open sessions' evidence when `include_running`.
+    pub fn persistence(
+        &self,
+        params: &PersistenceParams,
+        include_running: bool,
+    ) -> Vec<Persistence> {
+        type OpenSession<'a> = (Stamp, &'a str, Vec<(usize, u32, u32)>);
+        let open: Vec<OpenSession> = if include_running {
+            self.closing
+                .iter()
+                .map(|c| &c.session)
+                .chain(&self.session)
+                .filter_map(|s| {
+                    let first = s.first_stamp()?;
+                    Some((first, s.source(), s.partial_evidence(&self.table).collect()))
+                })
+                .collect()
+        } else {
+            Vec::new()
+        };
+        let running: Vec<RunningEvidence> = open
+            .iter()
+            .map(|(first_stamp, source, entries)| RunningEvidence {
+                first_stamp: *first_stamp,
+                source,
+                entries,
+            })
+            .collect();
+        self.evidence.estimates(self.table.len(), &running, params)
     }
 
     /// Every landmark known, by index.

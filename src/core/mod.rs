@@ -18,6 +18,7 @@ pub mod active_map;
 pub mod bins;
 pub mod engine;
 pub mod events;
+pub mod evidence;
 pub mod exposure;
 pub mod landmarks;
 pub mod params;

@@ -141,6 +141,12 @@ pub struct SessionRecord {
     pub trail: Vec<[f64; 2]>,
     /// What the session saw of each landmark it matched or came near: (id, accumulator).
     pub landmarks: Vec<(u64, LandmarkAccumulator)>,
+    /// The persistence evidence (format 3 on): (id, scans in reach, of those the scans that
+    /// matched it) for every landmark within reach of at least one scan while in the
+    /// localiser's map, by id. Empty in older states: their sessions are no evidence,
+    /// neither seen nor missed.
+    #[serde(default)]
+    pub evidence: Vec<(u64, u32, u32)>,
 }
 
 /// How a session ended.
@@ -185,6 +191,12 @@ struct SessionLandmark {
     /// (trail index, bin) of the last trail point seen inside the radius: consecutive
     /// segments share that end, so its bin is found once.
     swept_to: Option<(u32, u16)>,
+    /// Persistence evidence: scans with the vehicle within `trajectory_radius_m` of it.
+    scans_in_reach: u32,
+    /// Of those, the scans that matched it.
+    scans_matched: u32,
+    /// The sequence number of the latest scan that matched it.
+    matched_in_scan: u32,
 }
 
 /// Whether a landmark is in its session's record (and live scores): matched, or exposed while
@@ -192,6 +204,13 @@ struct SessionLandmark {
 /// any is left out whole: neither observed nor missed, its swept bins not counted either.
 fn counted(l: &SessionLandmark, exposure: &Exposure, id: u64) -> bool {
     l.acc.detections > 0 || (l.exposed && exposure.admits(id))
+}
+
+/// Whether a landmark's scans in reach are persistence evidence: it was in the localiser's
+/// map (a match proves that it was). A scan in reach of a landmark the localiser did not
+/// have says nothing about whether it is there.
+fn evidence_counts(l: &SessionLandmark, exposure: &Exposure, id: u64) -> bool {
+    l.scans_in_reach > 0 && (l.acc.detections > 0 || exposure.admits(id))
 }
 
 /// The session in progress.
@@ -209,6 +228,8 @@ pub(crate) struct ActiveSession {
     last_scan_done: Option<Stamp>,
     trail: Vec<[f64; 2]>,
     landmarks: Vec<SessionLandmark>,
+    /// Scans committed with a pose (numbered from 1, for the once-per-scan match count).
+    scan_sequence: u32,
     /// Which landmarks it may expose without matching them (the localiser's maps while it
     /// was open: see active_map.rs). Applied when it finishes, never while committing, so
     /// that when a map arrives within the session does not matter.
@@ -231,6 +252,7 @@ impl ActiveSession {
             last_scan_done: None,
             trail: Vec::new(),
             landmarks: vec![SessionLandmark::default(); landmark_count],
+            scan_sequence: 0,
             exposure,
             counts: SessionCounts::default(),
             quality: DataQuality::default(),
@@ -426,6 +448,21 @@ impl ActiveSession {
             self.quality.no_pose += scan.matches.len() as u64;
             return;
         };
+        // Persistence evidence: every landmark within reach of the vehicle at this scan;
+        // a match counts once per scan, and only within reach (so matched <= in reach).
+        self.scan_sequence += 1;
+        let sequence = self.scan_sequence;
+        for m in &scan.matches {
+            if let Some(n) = table.index(m.landmark_id) {
+                self.landmarks[n as usize].matched_in_scan = sequence;
+            }
+        }
+        let landmarks = &mut self.landmarks;
+        table.grid().within(vehicle.x, vehicle.y, t.radius, |i, _| {
+            let lm = &mut landmarks[i as usize];
+            lm.scans_in_reach += 1;
+            lm.scans_matched += (lm.matched_in_scan == sequence) as u32;
+        });
         let positions = table.all();
         for m in &scan.matches {
             let Some(n) = table.index(m.landmark_id) else {
@@ -536,6 +573,31 @@ impl ActiveSession {
             .map(|(i, (l, _))| (i, &l.acc))
     }
 
+    /// The persistence evidence so far, (landmark index, scans in reach, scans matched), for
+    /// live scores: what the session would record if it finished now.
+    pub fn partial_evidence<'a>(
+        &'a self,
+        table: &'a LandmarkTable,
+    ) -> impl Iterator<Item = (usize, u32, u32)> + 'a {
+        let infos = table.all();
+        self.landmarks
+            .iter()
+            .zip(infos)
+            .enumerate()
+            .filter(|(_, (l, info))| evidence_counts(l, &self.exposure, info.id))
+            .map(|(i, (l, _))| (i, l.scans_in_reach, l.scans_matched))
+    }
+
+    /// Where its data comes from.
+    pub fn source(&self) -> &str {
+        &self.source
+    }
+
+    /// The session's start (its first committed pose), once it has one.
+    pub fn first_stamp(&self) -> Option<Stamp> {
+        self.first_stamp
+    }
+
     /// Closes the session (after [`ActiveSession::flush`]).
     pub fn finish(self, table: &LandmarkTable) -> Finished {
         let Some(first_stamp) = self.first_stamp else {
@@ -550,6 +612,13 @@ impl ActiveSession {
             .expect("a first pose implies a last one");
         let infos = table.all();
         let exposure = self.exposure;
+        let evidence = self
+            .landmarks
+            .iter()
+            .enumerate()
+            .filter(|(i, l)| evidence_counts(l, &exposure, infos[*i].id))
+            .map(|(i, l)| (infos[i].id, l.scans_in_reach, l.scans_matched))
+            .collect();
         let landmarks = self
             .landmarks
             .into_iter()
@@ -572,6 +641,7 @@ impl ActiveSession {
             quality: self.quality,
             trail: self.trail,
             landmarks,
+            evidence,
         })
     }
 }

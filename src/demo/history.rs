@@ -8,7 +8,7 @@
 use super::truth::{week_of_source, Truth};
 use crate::core::{CoreParams, LandmarkInfo, SessionRecord};
 use crate::model::ModelParams;
-use crate::pipeline::{coverage_inputs, restore_core, score, PipelineError};
+use crate::pipeline::{restore_core, score, selection_inputs, PipelineError};
 use crate::selection::policy::SelectionInForce;
 use crate::store::RecordedParams;
 use std::collections::HashMap;
@@ -90,7 +90,7 @@ pub fn removed_history(
             model,
             core.session_count(),
             &SelectionInForce::default(),
-            &coverage_inputs(&core, model),
+            &selection_inputs(&core, model),
         )?;
         let index: HashMap<u64, usize> = table.iter().enumerate().map(|(i, r)| (r.id, i)).collect();
         for (id, values) in rows.iter_mut() {
@@ -129,6 +129,7 @@ mod tests {
             quality: DataQuality::default(),
             trail: vec![[0.0, 0.0], [1.0, 0.0]],
             landmarks: vec![],
+            evidence: vec![],
         }
     }
 

@@ -143,6 +143,16 @@ pub struct ModelParams {
     pub coverage_radius_m: f64,
     /// ... counting only landmarks matched in one of their last this many exposing sessions.
     pub coverage_recent_sessions: u32,
+    /// Persistence (`persistence.rs`): a of the Beta prior over a landmark's detection rate.
+    pub detection_rate_prior_a: f64,
+    /// b of that prior.
+    pub detection_rate_prior_b: f64,
+    /// Probability per scan in reach that a landmark that has gone is matched anyway.
+    pub false_match_rate: f64,
+    /// Half-life of the survival prior, days.
+    pub removal_half_life_days: f64,
+    /// Below this persistence probability a landmark is judged vanished.
+    pub persistence_min: f64,
 }
 
 impl Default for ModelParams {
@@ -162,9 +172,16 @@ impl Default for ModelParams {
             coverage_min_landmarks: 3,
             coverage_radius_m: 30.0,
             coverage_recent_sessions: 3,
+            detection_rate_prior_a: PERSISTENCE_DEFAULT.detection_rate_prior_a,
+            detection_rate_prior_b: PERSISTENCE_DEFAULT.detection_rate_prior_b,
+            false_match_rate: PERSISTENCE_DEFAULT.false_match_rate,
+            removal_half_life_days: PERSISTENCE_DEFAULT.removal_half_life_days,
+            persistence_min: PERSISTENCE_DEFAULT.persistence_min,
         }
     }
 }
+
+const PERSISTENCE_DEFAULT: persistence::PersistenceParams = persistence::PersistenceParams::DEFAULT;
 
 /// A model parameter value that cannot work.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -225,6 +242,9 @@ impl ModelParams {
         if let Err((name, reason)) = self.rails().validate() {
             return bad(name, reason);
         }
+        if let Err((name, reason)) = self.persistence().validate() {
+            return bad(name, reason);
+        }
         Ok(())
     }
 
@@ -235,6 +255,17 @@ impl ModelParams {
             std_factor: self.kde_std_factor,
             min_mode_share: self.selection_min_mode_share,
             min_prominence: self.selection_min_prominence,
+        }
+    }
+
+    /// The persistence model's parameters.
+    pub fn persistence(&self) -> persistence::PersistenceParams {
+        persistence::PersistenceParams {
+            detection_rate_prior_a: self.detection_rate_prior_a,
+            detection_rate_prior_b: self.detection_rate_prior_b,
+            false_match_rate: self.false_match_rate,
+            removal_half_life_days: self.removal_half_life_days,
+            persistence_min: self.persistence_min,
         }
     }
 

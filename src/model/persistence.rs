@@ -78,17 +78,20 @@ pub struct PersistenceParams {
 
 impl Default for PersistenceParams {
     fn default() -> Self {
-        PersistenceParams {
-            detection_rate_prior_a: 1.0,
-            detection_rate_prior_b: 1.0,
-            false_match_rate: 0.01,
-            removal_half_life_days: 365.0,
-            persistence_min: 0.5,
-        }
+        PersistenceParams::DEFAULT
     }
 }
 
 impl PersistenceParams {
+    /// The defaults (see the module doc).
+    pub const DEFAULT: PersistenceParams = PersistenceParams {
+        detection_rate_prior_a: 1.0,
+        detection_rate_prior_b: 1.0,
+        false_match_rate: 0.01,
+        removal_half_life_days: 365.0,
+        persistence_min: 0.5,
+    };
+
     /// Checks the values; the error names the parameter.
     pub fn validate(&self) -> Result<(), (&'static str, String)> {
         let positive = |name: &'static str, v: f64| {

@@ -168,6 +168,11 @@ mod tests {
             ("coverage_min_landmarks", Integer(3)),
             ("coverage_radius_m", Double(30.0)),
             ("coverage_recent_sessions", Integer(3)),
+            ("detection_rate_prior_a", Double(1.0)),
+            ("detection_rate_prior_b", Double(1.0)),
+            ("false_match_rate", Double(0.01)),
+            ("removal_half_life_days", Double(365.0)),
+            ("persistence_min", Double(0.5)),
             ("pose_topic", text("/localisation/pose")),
             (
                 "pose_type",
@@ -189,7 +194,7 @@ mod tests {
             ("map_origin_lon", Double(f64::NAN)),
             ("use_sim_time", Boolean(false)),
         ];
-        assert_eq!(expected.len(), 42);
+        assert_eq!(expected.len(), 47);
         // As text: the origin's "not set" is NaN, which `==` never matches.
         assert_eq!(
             format!("{:?}", declared(&Params::default())),

@@ -583,6 +583,62 @@ pub static PARAMETERS: &[Parameter] = &[
         },
         |p| Integer(p.model.coverage_recent_sessions as i64),
     ),
+    // ---- persistence (is the landmark still there?) ----
+    start_up(
+        "detection_rate_prior_a",
+        RosType::Double,
+        None,
+        "Persistence: a of the Beta prior over each landmark's own detection rate (scans in reach that match it).",
+        |p, n, v| {
+            p.model.detection_rate_prior_a = as_f64(n, v)?;
+            Ok(())
+        },
+        |p| Double(p.model.detection_rate_prior_a),
+    ),
+    start_up(
+        "detection_rate_prior_b",
+        RosType::Double,
+        None,
+        "Persistence: b of the Beta prior over each landmark's own detection rate.",
+        |p, n, v| {
+            p.model.detection_rate_prior_b = as_f64(n, v)?;
+            Ok(())
+        },
+        |p| Double(p.model.detection_rate_prior_b),
+    ),
+    start_up(
+        "false_match_rate",
+        RosType::Double,
+        None,
+        "Persistence: probability per scan in reach that a landmark that has gone is matched anyway (a wrong match).",
+        |p, n, v| {
+            p.model.false_match_rate = as_f64(n, v)?;
+            Ok(())
+        },
+        |p| Double(p.model.false_match_rate),
+    ),
+    start_up(
+        "removal_half_life_days",
+        RosType::Double,
+        Some("days"),
+        "Persistence: half-life of the prior over when landmarks disappear (survives this long with probability one half).",
+        |p, n, v| {
+            p.model.removal_half_life_days = as_f64(n, v)?;
+            Ok(())
+        },
+        |p| Double(p.model.removal_half_life_days),
+    ),
+    start_up(
+        "persistence_min",
+        RosType::Double,
+        None,
+        "Below this persistence probability a landmark is judged vanished and dropped in every prune mode (an operator's keep pin overrides it).",
+        |p, n, v| {
+            p.model.persistence_min = as_f64(n, v)?;
+            Ok(())
+        },
+        |p| Double(p.model.persistence_min),
+    ),
     // ---- the inputs ----
     start_up(
         "pose_topic",

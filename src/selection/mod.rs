@@ -5,8 +5,12 @@
 //! [`decide`] runs the steps in this order, each on what the previous one left:
 //! 1. the mode in force ([`policy`]) over the landmarks of the latest prior map: the density
 //!    rule (auto), a drop fraction or a landmark budget ([`modes`]);
+//!    then every landmark judged vanished (persistence below `persistence_min`) is
+//!    dropped (`dropped_vanished`), whatever its score; the drop fraction and the budget
+//!    rank them lowest;
 //! 2. the drop cap (auto only): never more than `max_drop_fraction` of the map's scored
-//!    landmarks discarded; the best-ranked of the rest are kept (`kept_cap`);
+//!    landmarks that are still there discarded (the vanished ones do not count: they are
+//!    not there); the best-ranked of the rest are kept (`kept_cap`);
 //! 3. the operator's pins (kept or dropped whatever the score);
 //! 4. the coverage floor ([`coverage`]), in every mode: the best-ranked discarded landmarks
 //!    that can cover a short stretch of the stored trails are re-admitted (`kept_coverage`).
@@ -30,7 +34,7 @@ pub use decision::Decision;
 
 use coverage::{coverage_pass, CoverageParams, CoverageReport, TrailCells};
 use density::{Density, Peak};
-use modes::{ranking, select, PruneMode, SelectError};
+use modes::{PruneMode, SelectError};
 use policy::SelectionInForce;
 use serde::{Deserialize, Serialize};
 
@@ -65,6 +69,9 @@ pub struct Candidates<'a> {
     pub positions: &'a [[f64; 2]],
     /// Whether it may count toward the coverage floor (matched recently enough).
     pub can_cover: &'a [bool],
+    /// Whether it is judged vanished (persistence below `persistence_min`): dropped in
+    /// every mode, outside the drop cap, never re-admitted; only a keep pin keeps it.
+    pub vanished: &'a [bool],
     /// The stored sessions' trails.
     pub trail: &'a TrailCells,
     /// Whether the scores come from a fitted model: without one the auto selection keeps
@@ -94,6 +101,13 @@ pub struct SelectionReport {
     pub coverage_points_checked: usize,
     /// Trail points still short after re-admission (no candidate left near them).
     pub coverage_points_short: usize,
+    /// Landmarks judged vanished (decision dropped_vanished).
+    #[serde(default)]
+    pub vanished: usize,
+    /// Set when more than `max_drop_fraction` of the map's landmarks are judged vanished:
+    /// a wrong map or frame is likelier than a vanished city (the diagnostics go to ERROR).
+    #[serde(default)]
+    pub vanished_over_cap: bool,
 }
 
 /// The outcome of [`decide`].
@@ -134,6 +148,7 @@ pub fn decide(
         c.in_map.len(),
         c.positions.len(),
         c.can_cover.len(),
+        c.vanished.len(),
     ] {
         if len != n {
             return Err(SelectError::Mismatch {
@@ -146,6 +161,7 @@ pub fn decide(
     let in_map: Vec<usize> = (0..n).filter(|&i| c.in_map[i]).collect();
     let scores: Vec<f64> = in_map.iter().map(|&i| c.scores[i]).collect();
     let ids: Vec<u64> = in_map.iter().map(|&i| c.ids[i]).collect();
+    let vanished: Vec<bool> = in_map.iter().map(|&i| c.vanished[i]).collect();
     let selection = if policy.mode == PruneMode::Auto && !c.fitted {
         modes::Selection {
             kept: vec![true; in_map.len()],
@@ -155,7 +171,7 @@ pub fn decide(
             message: "no fitted model (see the warnings): every landmark kept".into(),
         }
     } else {
-        select(&scores, &ids, policy.mode, rule)?
+        modes::select_vanished_last(&scores, &ids, &vanished, policy.mode, rule)?
     };
     let mut decisions = vec![Decision::NotInMap; n];
     for (&i, &kept) in in_map.iter().zip(&selection.kept) {
@@ -165,18 +181,40 @@ pub fn decide(
             Decision::DroppedScore
         };
     }
-    let order = ranking(c.scores, c.ids);
+    let order = modes::ranking_vanished_last(c.scores, c.ids, c.vanished);
     let mut report = SelectionReport {
         policy: policy.describe(),
         ..Default::default()
     };
     let mut message = selection.message.clone();
-    // 2. The drop cap: the lowest-ranked `allowed` stay dropped.
+    // 1b. Vanished landmarks: dropped whatever the mode made of their score (they are not
+    // there), before the cap, which they do not count toward.
+    for (i, d) in decisions.iter_mut().enumerate() {
+        if c.vanished[i] {
+            *d = Decision::DroppedVanished;
+        }
+    }
+    report.vanished = c.vanished.iter().filter(|v| **v).count();
+    let vanished_in_map = vanished.iter().filter(|v| **v).count();
+    report.vanished_over_cap =
+        vanished_in_map as f64 > rails.max_drop_fraction * in_map.len() as f64;
+    if report.vanished > 0 {
+        message.push_str(&format!("; {} judged vanished (dropped)", report.vanished));
+    }
+    if report.vanished_over_cap {
+        message.push_str(&format!(
+            "; error: {vanished_in_map} of the map's {} landmarks judged vanished, more than max_drop_fraction {}: \
+             a wrong map or frame is likelier than a vanished city",
+            in_map.len(),
+            rails.max_drop_fraction
+        ));
+    }
+    // 2. The drop cap over what is there: the lowest-ranked `allowed` stay dropped.
     if policy.mode == PruneMode::Auto {
         report.cap = apply_cap(
             &mut decisions,
             &order,
-            in_map.len(),
+            in_map.len() - vanished_in_map,
             rails.max_drop_fraction,
         );
         if let Some(cap) = report.cap {
@@ -309,6 +347,7 @@ mod tests {
         in_map: Vec<bool>,
         positions: Vec<[f64; 2]>,
         can_cover: Vec<bool>,
+        vanished: Vec<bool>,
         trail: TrailCells,
     }
 
@@ -321,6 +360,7 @@ mod tests {
                 in_map: vec![true; n],
                 positions: (0..n).map(|i| [i as f64 * 10.0, 3.0]).collect(),
                 can_cover: vec![true; n],
+                vanished: vec![false; n],
                 trail: TrailCells::default(),
             }
         }
@@ -333,6 +373,7 @@ mod tests {
                     in_map: &self.in_map,
                     positions: &self.positions,
                     can_cover: &self.can_cover,
+                    vanished: &self.vanished,
                     trail: &self.trail,
                     fitted: true,
                 },
@@ -385,7 +426,7 @@ mod tests {
             })
         );
         assert!(d.message.contains("max_drop_fraction"), "{}", d.message);
-        let order = ranking(&road.scores, &road.ids);
+        let order = modes::ranking(&road.scores, &road.ids);
         let worst_kept = order.iter().rposition(|&i| d.decisions[i].kept()).unwrap();
         let best_dropped = order
             .iter()
@@ -489,5 +530,58 @@ mod tests {
             .all(|&p| covering(p, true, 30.0) >= covering(p, false, reach).min(3)));
         assert!(short.iter().any(|p| p[0] == 645.0) && short.iter().any(|p| p[0] == 1000.0));
         assert!(d.message.contains("coverage floor"), "{}", d.message);
+    }
+
+    #[test]
+    fn vanished_landmarks_are_dropped_in_every_mode_outside_the_cap_and_only_a_keep_pin_keeps_one()
+    {
+        // 100 landmarks, scores falling along the road; 10 of the best judged vanished.
+        let scores: Vec<f64> = (0..100).map(|i| 1.0 - i as f64 / 100.0).collect();
+        let mut road = Road::new(scores);
+        for i in 0..10 {
+            road.vanished[i] = true;
+        }
+        for policy in [
+            mode(PruneMode::Auto),
+            mode(PruneMode::KeepCount(95)),
+            mode(PruneMode::DropFraction(0.05)),
+        ] {
+            let d = road.decide(&policy, &RailParams::default());
+            assert!(
+                (0..10).all(|i| d.decisions[i] == Decision::DroppedVanished),
+                "{}",
+                d.message
+            );
+            assert_eq!(d.report.vanished, 10);
+            assert!(!d.report.vanished_over_cap);
+        }
+        // A budget of 95 keeps the 90 that are there: the vanished rank last, not the
+        // lowest scores.
+        let d = road.decide(&mode(PruneMode::KeepCount(95)), &RailParams::default());
+        assert_eq!(count(&d, Decision::KeptScore), 90);
+        // Outside the cap: a cap of 0 keeps every score-dropped landmark, but not these.
+        let no_drops = RailParams {
+            max_drop_fraction: 0.0,
+            ..RailParams::default()
+        };
+        let d = road.decide(&mode(PruneMode::Auto), &no_drops);
+        assert_eq!(count(&d, Decision::DroppedVanished), 10);
+        assert_eq!(count(&d, Decision::DroppedScore), 0);
+        assert!(d.report.vanished_over_cap, "10 of 100 > 0 x 100");
+        assert!(d.message.contains("wrong map or frame"), "{}", d.message);
+        // Never re-admitted by the coverage floor, even where the trail is short.
+        road.trail
+            .add(&(0..=1000).map(|x| [x as f64, 0.0]).collect::<Vec<_>>());
+        let d = road.decide(&mode(PruneMode::KeepCount(5)), &RailParams::default());
+        assert!(count(&d, Decision::KeptCoverage) > 0);
+        assert!((0..10).all(|i| d.decisions[i] == Decision::DroppedVanished));
+        // A keep pin overrides it; a drop pin stays a drop pin.
+        let mut pinned = mode(PruneMode::Auto);
+        pinned.keep_ids.insert(road.ids[0]);
+        pinned.drop_ids.insert(road.ids[1]);
+        let d = road.decide(&pinned, &RailParams::default());
+        assert_eq!(d.decisions[0], Decision::KeptOperator);
+        assert_eq!(d.decisions[1], Decision::DroppedOperator);
+        assert_eq!(d.decisions[2], Decision::DroppedVanished);
     }
 }

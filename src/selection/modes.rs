@@ -50,15 +50,25 @@ pub struct Selection {
 /// Input order sorted best first: higher score first, ties to the lower id. NaN scores
 /// rank last.
 pub fn ranking(scores: &[f64], ids: &[u64]) -> Vec<usize> {
+    ranking_vanished_last(scores, ids, &[])
+}
+
+/// [`ranking`], except that landmarks judged vanished (`vanished[i]`; an empty slice: none)
+/// rank below every other, in the same order among themselves: a landmark that is not there
+/// is the first to go whatever its paper score.
+pub fn ranking_vanished_last(scores: &[f64], ids: &[u64], vanished: &[bool]) -> Vec<usize> {
+    let gone = |i: usize| vanished.get(i).copied().unwrap_or(false);
     let mut order: Vec<usize> = (0..scores.len()).collect();
     order.sort_by(|&a, &b| {
         let (sa, sb) = (scores[a], scores[b]);
-        match (sa.is_nan(), sb.is_nan()) {
-            (true, false) => std::cmp::Ordering::Greater,
-            (false, true) => std::cmp::Ordering::Less,
-            _ => sb.total_cmp(&sa),
-        }
-        .then(ids[a].cmp(&ids[b]))
+        gone(a)
+            .cmp(&gone(b))
+            .then(match (sa.is_nan(), sb.is_nan()) {
+                (true, false) => std::cmp::Ordering::Greater,
+                (false, true) => std::cmp::Ordering::Less,
+                _ => sb.total_cmp(&sa),
+            })
+            .then(ids[a].cmp(&ids[b]))
     });
     order
 }
@@ -71,6 +81,19 @@ pub fn select(
     mode: PruneMode,
     rule: &RuleParams,
 ) -> Result<Selection, SelectError> {
+    select_vanished_last(scores, ids, &[], mode, rule)
+}
+
+/// [`select`] with the drop fraction and the budget ranking vanished landmarks
+/// (`vanished[i]`) lowest ([`ranking_vanished_last`]); the auto rule's density is the
+/// scores' alone (the caller drops the vanished ones whatever the threshold says).
+pub fn select_vanished_last(
+    scores: &[f64],
+    ids: &[u64],
+    vanished: &[bool],
+    mode: PruneMode,
+    rule: &RuleParams,
+) -> Result<Selection, SelectError> {
     if scores.len() != ids.len() {
         return Err(SelectError::Mismatch {
             scores: scores.len(),
@@ -80,7 +103,10 @@ pub fn select(
     let n = scores.len();
     let keep_best = |count: usize| {
         let mut kept = vec![false; n];
-        for &i in ranking(scores, ids).iter().take(count) {
+        for &i in ranking_vanished_last(scores, ids, vanished)
+            .iter()
+            .take(count)
+        {
             kept[i] = true;
         }
         kept
@@ -203,6 +229,33 @@ mod tests {
         let scores = [0.5, 0.9, 0.5, f64::NAN, 0.1];
         let ids = [30, 10, 20, 5, 40];
         assert_eq!(ranking(&scores, &ids), vec![1, 2, 0, 4, 3]);
+    }
+
+    #[test]
+    fn vanished_landmarks_rank_last_whatever_their_score() {
+        let scores = [0.5, 0.9, 0.5, f64::NAN, 0.1];
+        let ids = [30, 10, 20, 5, 40];
+        let vanished = [false, true, false, false, true];
+        assert_eq!(
+            ranking_vanished_last(&scores, &ids, &vanished),
+            vec![2, 0, 3, 1, 4]
+        );
+        let s =
+            select_vanished_last(&scores, &ids, &vanished, PruneMode::KeepCount(3), &RULE).unwrap();
+        assert_eq!(s.kept, [true, false, true, true, false]);
+        let s = select_vanished_last(
+            &scores,
+            &ids,
+            &vanished,
+            PruneMode::DropFraction(0.2),
+            &RULE,
+        )
+        .unwrap();
+        assert_eq!(
+            s.kept,
+            [true, true, true, true, false],
+            "the vanished 40 goes first"
+        );
     }
 
     #[test]

@@ -10,6 +10,7 @@
 //! |---|---|---|
 //! | 1 | `{"format": "map_scorer-state", "version": 1}` | the first format: landmarks, sessions, model |
 //! | 2 | version 1's fields and `"parameters": {...}` ([`RecordedParams`]) | the parameters that shape the accumulators are recorded |
+//! | 3 | version 2's fields | session records carry `evidence` (persistence: scans in reach and matched per landmark); older sessions read as no evidence |
 //!
 //! A writable open of an older state upgrades it, one step per version, and says so once;
 //! a read-only open changes nothing and reports the version found. A newer version than
@@ -25,7 +26,7 @@ use std::path::Path;
 use super::StoreError;
 
 /// The format this build writes; it reads every version from 1 up to this one.
-pub const FORMAT_VERSION: u32 = 2;
+pub const FORMAT_VERSION: u32 = 3;
 /// The `format` field of `state.json`: what tells a state from any other directory.
 pub const FORMAT_NAME: &str = "map_scorer-state";
 
@@ -211,16 +212,17 @@ pub(super) fn read_marker(dir: &Path, path: &Path, text: &str) -> Result<Format,
                 parameters: None,
             })
         }
-        2 => {
+        // Version 3 changed the session records only (see the table): the same marker.
+        version @ (2 | 3) => {
             let marker: MarkerV2 = serde_json::from_str(text)
-                .map_err(|e| corrupt(format!("not a version-2 marker: {e}")))?;
+                .map_err(|e| corrupt(format!("not a version-{version} marker: {e}")))?;
             marker
                 .parameters
                 .apply(CoreParams::default())
                 .validate()
                 .map_err(|e| corrupt(format!("recorded {e}")))?;
             Ok(Format {
-                version: 2,
+                version,
                 parameters: Some(marker.parameters),
             })
         }
@@ -248,7 +250,7 @@ mod tests {
         assert_eq!(recorded.bin_count(), 180);
         let text = serde_json::to_string(&MarkerV2::new(recorded)).unwrap();
         let read = read_marker(Path::new("d"), Path::new("d/state.json"), &text).unwrap();
-        assert_eq!(read.version, 2);
+        assert_eq!(read.version, FORMAT_VERSION);
         assert_eq!(read.parameters, Some(recorded));
 
         let now = RecordedParams::from_core(&CoreParams::default());
@@ -278,8 +280,17 @@ mod tests {
         );
         let e = read(r#"{"format":"map_scorer-state","version":0}"#).unwrap_err();
         assert!(e.to_string().contains("never existed"), "{e}");
-        let e = read(r#"{"format":"map_scorer-state","version":3}"#).unwrap_err();
-        assert!(matches!(e, StoreError::Newer { found: 3, .. }), "{e}");
+        let e = read(r#"{"format":"map_scorer-state","version":4}"#).unwrap_err();
+        assert!(matches!(e, StoreError::Newer { found: 4, .. }), "{e}");
+        // Version 3 has version 2's marker.
+        let v3 = read(
+            &serde_json::to_string(&MarkerV2::new(RecordedParams::from_core(
+                &CoreParams::default(),
+            )))
+            .unwrap(),
+        )
+        .unwrap();
+        assert_eq!(v3.version, 3);
         let e = read(r#"{"format":"other","version":1}"#).unwrap_err();
         assert!(matches!(e, StoreError::Foreign { .. }), "{e}");
         // Recorded values this build could not work with are damage, not a state.

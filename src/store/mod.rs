@@ -225,7 +225,7 @@ impl StateStore {
                 None => {}
                 Some(Format {
                     parameters: Some(recorded),
-                    ..
+                    version,
                 }) => {
                     let mismatches = recorded.differences(in_force);
                     if !mismatches.is_empty() {
@@ -233,6 +233,20 @@ impl StateStore {
                             path: store.dir,
                             mismatches,
                         });
+                    }
+                    if *version < FORMAT_VERSION {
+                        // 2 -> 3: the session records gained their persistence evidence;
+                        // the stored ones stay as they are and read as no evidence.
+                        store.write_json(&marker_path, &MarkerV2::new(*recorded))?;
+                        store.version = FORMAT_VERSION;
+                        report.upgraded_from = Some(*version);
+                        report.warnings.push(format!(
+                            "state {} was format {version}: upgraded to format {FORMAT_VERSION}; \
+                             its {} stored session(s) hold no persistence evidence (neither seen \
+                             nor missed), so persistence is estimated from the sessions to come",
+                            store.dir.display(),
+                            fs::read_dir(store.sessions_dir()).map_or(0, |d| d.count())
+                        ));
                     }
                 }
                 Some(Format {
@@ -536,6 +550,7 @@ mod tests {
             quality: DataQuality::default(),
             trail: vec![[0.1, 0.2], [1.0 / 3.0, 2.0]],
             landmarks: vec![],
+            evidence: vec![(7, 40, 12)],
         }
     }
 
@@ -634,7 +649,10 @@ mod tests {
         let (_, report) = StateStore::open(&dir, &in_force()).unwrap();
         assert!(report.created && report.warnings.is_empty());
         let marker = fs::read_to_string(dir.join(MARKER)).unwrap();
-        assert!(marker.contains(r#""version":2"#), "{marker}");
+        assert!(
+            marker.contains(&format!(r#""version":{FORMAT_VERSION}"#)),
+            "{marker}"
+        );
         let other = RecordedParams {
             bearing_bin_deg: 2.0,
             trail_spacing_m: 0.5,

@@ -1,0 +1,260 @@
+//! [`EvidenceHistory`]: per landmark, its persistence evidence session by session (scans in
+//! reach, scans matched), in session order, for the persistence posterior
+//! ([`crate::model::persistence`]).
+//!
+//! Session order is the store's (first stamp, then source), not the order sessions are
+//! added in: an older bag replayed after newer ones, or a restore that reads the sessions in
+//! another order, must give the same posterior bit for bit. Each landmark's list is kept
+//! sorted by that key as entries come (an insertion at the right place; sessions usually
+//! come in order, so it is an append), so an estimate walks it once: O(sessions with
+//! evidence) per landmark. Memory: 12 bytes per landmark and session with evidence.
+
+use super::events::Stamp;
+use super::session::SessionRecord;
+use crate::model::persistence::{persistence, Persistence, PersistenceParams, SessionEvidence};
+
+/// (session key (first stamp, source), scans in reach, scans matched).
+type KeyedCounts<'a> = ((Stamp, &'a str), u32, u32);
+
+/// The evidence of every completed session, by landmark (table index).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct EvidenceHistory {
+    /// The sessions added, by handle: (first stamp, source).
+    sessions: Vec<(Stamp, String)>,
+    /// Per landmark: (session handle, scans in reach, scans matched), in session order.
+    per_landmark: Vec<Vec<(u32, u32, u32)>>,
+}
+
+/// The running session's evidence, for live estimates.
+#[derive(Debug, Clone, Copy)]
+pub struct RunningEvidence<'a> {
+    /// Its first pose stamp.
+    pub first_stamp: Stamp,
+    /// Its source.
+    pub source: &'a str,
+    /// (landmark index, scans in reach, scans matched).
+    pub entries: &'a [(usize, u32, u32)],
+}
+
+impl EvidenceHistory {
+    /// Adds a completed session (each once: the core refuses duplicates first); entries of
+    /// ids the table does not hold (`index_of` None) are skipped.
+    pub fn add_record(&mut self, record: &SessionRecord, index_of: impl Fn(u64) -> Option<u32>) {
+        let handle = self.sessions.len() as u32;
+        let key = (record.id.first_stamp, record.id.source.clone());
+        self.sessions.push(key);
+        let sessions = &self.sessions;
+        let key_of = |h: u32| {
+            let (stamp, source) = &sessions[h as usize];
+            (*stamp, source.as_str())
+        };
+        let new_key = key_of(handle);
+        for &(id, in_reach, matched) in &record.evidence {
+            let Some(i) = index_of(id) else { continue };
+            let i = i as usize;
+            if i >= self.per_landmark.len() {
+                self.per_landmark.resize(i + 1, Vec::new());
+            }
+            let list = &mut self.per_landmark[i];
+            let at = list.partition_point(|&(h, _, _)| key_of(h) < new_key);
+            list.insert(at, (handle, in_reach, matched));
+        }
+    }
+
+    /// Sessions added.
+    pub fn session_count(&self) -> usize {
+        self.sessions.len()
+    }
+
+    /// The persistence estimate of every landmark (`landmark_count` of them, by table
+    /// index): the completed sessions' evidence and the open sessions' (`running`, for live
+    /// estimates; empty at a refit). The origin is the first session's start, the time of
+    /// the estimate the latest one's.
+    pub fn estimates(
+        &self,
+        landmark_count: usize,
+        running: &[RunningEvidence],
+        params: &PersistenceParams,
+    ) -> Vec<Persistence> {
+        let starts = self
+            .sessions
+            .iter()
+            .map(|(stamp, _)| *stamp)
+            .chain(running.iter().map(|r| r.first_stamp));
+        let (Some(origin), Some(now)) = (starts.clone().min(), starts.max()) else {
+            return vec![Persistence::NONE; landmark_count];
+        };
+        // The open sessions' entries by landmark: (session key, in reach, matched).
+        let mut open: Vec<Vec<KeyedCounts>> = vec![Vec::new(); landmark_count];
+        for r in running {
+            for &(i, in_reach, matched) in r.entries {
+                if i < landmark_count {
+                    open[i].push(((r.first_stamp, r.source), in_reach, matched));
+                }
+            }
+        }
+        let mut keyed: Vec<((Stamp, &str), SessionEvidence)> = Vec::new();
+        let mut evidence: Vec<SessionEvidence> = Vec::new();
+        (0..landmark_count)
+            .map(|i| {
+                let stored = self.per_landmark.get(i).map_or(&[][..], |l| l.as_slice());
+                let as_evidence = |start: Stamp, in_reach: u32, matched: u32| SessionEvidence {
+                    start,
+                    in_reach,
+                    matched,
+                };
+                evidence.clear();
+                if open[i].is_empty() {
+                    // Already in session order.
+                    evidence.extend(
+                        stored
+                            .iter()
+                            .map(|&(h, n, k)| as_evidence(self.sessions[h as usize].0, n, k)),
+                    );
+                } else {
+                    keyed.clear();
+                    keyed.extend(stored.iter().map(|&(h, n, k)| {
+                        let (stamp, source) = &self.sessions[h as usize];
+                        ((*stamp, source.as_str()), as_evidence(*stamp, n, k))
+                    }));
+                    keyed.extend(
+                        open[i]
+                            .iter()
+                            .map(|&(key, n, k)| (key, as_evidence(key.0, n, k))),
+                    );
+                    keyed.sort_by(|x, y| x.0.cmp(&y.0));
+                    evidence.extend(keyed.iter().map(|(_, e)| *e));
+                }
+                persistence(&evidence, origin, now, params)
+            })
+            .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::core::session::{DataQuality, SessionCounts, SessionId};
+
+    const WEEK: i64 = 7 * 86_400_000_000_000;
+
+    fn record(source: &str, week: i64, evidence: Vec<(u64, u32, u32)>) -> SessionRecord {
+        SessionRecord {
+            id: SessionId {
+                source: source.into(),
+                first_stamp: week * WEEK,
+            },
+            last_stamp: week * WEEK + 1,
+            distance_m: 0.0,
+            counts: SessionCounts::default(),
+            quality: DataQuality::default(),
+            trail: Vec::new(),
+            landmarks: Vec::new(),
+            evidence,
+        }
+    }
+
+    fn records() -> Vec<SessionRecord> {
+        (0..8)
+            .map(|w| {
+                // Landmark 10 matched until week 4, then not; 11 always; 12 never in reach.
+                let gone = if w < 4 { 40 } else { 1 };
+                record(&format!("week_{w}"), w, vec![(10, 100, gone), (11, 50, 20)])
+            })
+            .collect()
+    }
+
+    fn index_of(id: u64) -> Option<u32> {
+        (10..13).contains(&id).then(|| (id - 10) as u32)
+    }
+
+    #[test]
+    fn any_order_of_sessions_gives_the_same_bits() {
+        let params = PersistenceParams::default();
+        let mut forward = EvidenceHistory::default();
+        for r in records() {
+            forward.add_record(&r, index_of);
+        }
+        let mut backward = EvidenceHistory::default();
+        for r in records().iter().rev() {
+            backward.add_record(r, index_of);
+        }
+        let (a, b) = (
+            forward.estimates(3, &[], &params),
+            backward.estimates(3, &[], &params),
+        );
+        for (x, y) in a.iter().zip(&b) {
+            assert_eq!(x.probability.to_bits(), y.probability.to_bits());
+            assert_eq!(x.sessions_since_observed, y.sessions_since_observed);
+        }
+        assert!(a[0].probability < 0.5, "{:?}", a[0]);
+        assert!(a[1].probability > 0.99, "{:?}", a[1]);
+        assert!(a[2].probability.is_nan());
+        assert_eq!(a[0].sessions_since_observed, 0, "a wrong match is a match");
+    }
+
+    #[test]
+    fn the_running_session_counts_as_if_it_had_completed() {
+        let params = PersistenceParams::default();
+        let all = records();
+        let mut history = EvidenceHistory::default();
+        for r in &all[..7] {
+            history.add_record(r, index_of);
+        }
+        let last = &all[7];
+        let entries: Vec<(usize, u32, u32)> = last
+            .evidence
+            .iter()
+            .map(|&(id, n, k)| ((id - 10) as usize, n, k))
+            .collect();
+        let live = history.estimates(
+            3,
+            &[RunningEvidence {
+                first_stamp: last.id.first_stamp,
+                source: &last.id.source,
+                entries: &entries,
+            }],
+            &params,
+        );
+        history.add_record(last, index_of);
+        let done = history.estimates(3, &[], &params);
+        for (x, y) in live.iter().zip(&done) {
+            assert_eq!(x.probability.to_bits(), y.probability.to_bits());
+        }
+        // A running session older than stored ones takes its place in time order.
+        let mut later = EvidenceHistory::default();
+        for r in &all[1..] {
+            later.add_record(r, index_of);
+        }
+        let first = &all[0];
+        let entries: Vec<(usize, u32, u32)> = first
+            .evidence
+            .iter()
+            .map(|&(id, n, k)| ((id - 10) as usize, n, k))
+            .collect();
+        let live = later.estimates(
+            3,
+            &[RunningEvidence {
+                first_stamp: first.id.first_stamp,
+                source: &first.id.source,
+                entries: &entries,
+            }],
+            &params,
+        );
+        for (x, y) in live.iter().zip(&done) {
+            assert_eq!(x.probability.to_bits(), y.probability.to_bits());
+        }
+    }
+
+    #[test]
+    fn unknown_ids_are_skipped_and_no_sessions_mean_no_estimate() {
+        let mut history = EvidenceHistory::default();
+        assert!(history.estimates(2, &[], &PersistenceParams::default())[0]
+            .probability
+            .is_nan());
+        history.add_record(&record("a", 0, vec![(99, 10, 5)]), index_of);
+        let e = history.estimates(3, &[], &PersistenceParams::default());
+        assert!(e.iter().all(|p| p.probability.is_nan()));
+        assert_eq!(history.session_count(), 1);
+    }
+}
