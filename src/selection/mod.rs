@@ -189,25 +189,9 @@ pub fn decide(
     let mut message = selection.message.clone();
     // 1b. Vanished landmarks: dropped whatever the mode made of their score (they are not
     // there), before the cap, which they do not count toward.
-    for (i, d) in decisions.iter_mut().enumerate() {
-        if c.vanished[i] {
-            *d = Decision::DroppedVanished;
-        }
-    }
-    report.vanished = c.vanished.iter().filter(|v| **v).count();
-    let vanished_in_map = vanished.iter().filter(|v| **v).count();
-    report.vanished_over_cap =
-        vanished_in_map as f64 > rails.max_drop_fraction * in_map.len() as f64;
-    if report.vanished > 0 {
-        message.push_str(&format!("; {} judged vanished (dropped)", report.vanished));
-    }
-    if report.vanished_over_cap {
-        message.push_str(&format!(
-            "; error: {vanished_in_map} of the map's {} landmarks judged vanished, more than max_drop_fraction {}: \
-             a wrong map or frame is likelier than a vanished city",
-            in_map.len(),
-            rails.max_drop_fraction
-        ));
+    let vanished_in_map = apply_vanished(&mut decisions, c, &vanished, rails, &mut report);
+    if let Some(note) = vanished_note(&report, vanished_in_map, in_map.len(), rails) {
+        message.push_str(&note);
     }
     // 2. The drop cap over what is there: the lowest-ranked `allowed` stay dropped.
     if policy.mode == PruneMode::Auto {
@@ -266,6 +250,48 @@ pub fn decide(
         ignored_peaks: selection.ignored_peaks,
         report,
     })
+}
+
+/// Marks every vanished landmark `dropped_vanished` and reports the count, and whether more
+/// than `max_drop_fraction` of the map's landmarks are vanished; returns those in the map.
+fn apply_vanished(
+    decisions: &mut [Decision],
+    c: &Candidates,
+    vanished_in_map: &[bool],
+    rails: &RailParams,
+    report: &mut SelectionReport,
+) -> usize {
+    for (d, gone) in decisions.iter_mut().zip(c.vanished) {
+        if *gone {
+            *d = Decision::DroppedVanished;
+        }
+    }
+    report.vanished = c.vanished.iter().filter(|v| **v).count();
+    let in_map = vanished_in_map.iter().filter(|v| **v).count();
+    report.vanished_over_cap =
+        in_map as f64 > rails.max_drop_fraction * vanished_in_map.len() as f64;
+    in_map
+}
+
+/// The message's words on the vanished landmarks, if any.
+fn vanished_note(
+    report: &SelectionReport,
+    vanished_in_map: usize,
+    map_size: usize,
+    rails: &RailParams,
+) -> Option<String> {
+    if report.vanished == 0 {
+        return None;
+    }
+    let mut note = format!("; {} judged vanished (dropped)", report.vanished);
+    if report.vanished_over_cap {
+        note.push_str(&format!(
+            "; error: {vanished_in_map} of the map's {map_size} landmarks judged vanished, more than \
+             max_drop_fraction {}: a wrong map or frame is likelier than a vanished city",
+            rails.max_drop_fraction
+        ));
+    }
+    Some(note)
 }
 
 /// Keeps (as `kept_cap`) the best-ranked score-dropped landmarks beyond the cap:
