@@ -42,6 +42,9 @@ pub struct Args {
     /// Seed of the simulated campus.
     #[arg(long, default_value_t = DEFAULT_SEED)]
     seed: u64,
+    /// Drive the loop in the other direction in odd weeks (as `simulate --both-directions`).
+    #[arg(long)]
+    both_directions: bool,
 }
 
 /// The marker file of a demo's output directory: only a directory holding it (or a new or
@@ -121,7 +124,7 @@ pub fn run(args: Args) -> Result<ExitCode> {
         eval: out.join("eval"),
     };
     prepare_out(out, &[&dirs.sim, &dirs.state, &dirs.replay, &dirs.eval])?;
-    let sim = simulate(&started, args.seed, &dirs.sim)?;
+    let sim = simulate(&started, args.seed, args.both_directions, &dirs.sim)?;
     let params = Params::default();
     replay_training(&started, &sim, &dirs, &params)?;
 
@@ -175,6 +178,7 @@ pub fn run(args: Args) -> Result<ExitCode> {
         &snapshot,
         &truth,
         &evaluation,
+        &history,
         started.elapsed().as_secs_f64(),
     );
     write_summary_and_report(out, &sim, &snapshot, &summary, &history)?;
@@ -183,8 +187,9 @@ pub fn run(args: Args) -> Result<ExitCode> {
 }
 
 /// Stage 1: simulates the campus into `dir`.
-fn simulate(started: &Instant, seed: u64, dir: &Path) -> Result<Simulation> {
-    let config = SimConfig::new(seed, DEFAULT_WEEKS, DEFAULT_HELDOUT)?;
+fn simulate(started: &Instant, seed: u64, both_directions: bool, dir: &Path) -> Result<Simulation> {
+    let mut config = SimConfig::new(seed, DEFAULT_WEEKS, DEFAULT_HELDOUT)?;
+    config.drive.both_directions = both_directions;
     stage(
         started,
         1,
@@ -319,6 +324,7 @@ fn summarise(
     snapshot: &Snapshot,
     truth: &Truth,
     evaluation: &Evaluation,
+    history: &History,
     elapsed_s: f64,
 ) -> Summary {
     let auto = split(&snapshot.rows, &snapshot.kept, truth);
@@ -344,6 +350,11 @@ fn summarise(
         max_error_full_m: evaluation.full.max_error_m,
         model: SummaryModel::of(&snapshot.summary),
         random_failure_rates: evaluation.result.random_failure_rates.clone(),
+        removal_delay_sessions: history
+            .removal_delays()
+            .into_iter()
+            .map(|(id, delay)| (id.to_string(), delay))
+            .collect(),
         removed_recall: auto.removed_recall,
         seed: sim.config.seed,
         selection: snapshot.selection.clone(),
@@ -355,6 +366,7 @@ fn summarise(
         threshold: snapshot.summary.threshold,
         trivial_rule: TrivialRule::of(&trivial),
         truth: truth.counts(),
+        vanished: snapshot.selection.vanished,
         weeks: sim.config.weeks,
         wrong_association_rate_auto: evaluation.auto.wrong_association_rate,
         wrong_association_rate_full: evaluation.full.wrong_association_rate,

@@ -214,6 +214,13 @@ fn selection_lines(w: &mut String, store: &StateStore) -> Result<()> {
             )?;
         }
         let sel = &model.selection;
+        writeln!(w, "vanished: {}", sel.vanished)?;
+        if sel.vanished_over_cap {
+            writeln!(
+                w,
+                "  error: more than max_drop_fraction of the map is judged vanished (a wrong map or frame?)"
+            )?;
+        }
         if sel.coverage_readmitted > 0 || sel.coverage_points_short > 0 {
             writeln!(
                 w,

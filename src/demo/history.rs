@@ -22,6 +22,10 @@ pub struct WeekValue {
     pub score: f64,
     /// Whether that week's auto selection keeps it.
     pub kept: bool,
+    /// Its persistence probability (NaN: no evidence).
+    pub persistence: f64,
+    /// Whether that week's selection judged it vanished.
+    pub vanished: bool,
 }
 
 /// Per removed landmark, per training week: its values after that week.
@@ -52,6 +56,29 @@ impl History {
             .filter_map(|(_, v)| v.get(i).map(f))
             .collect();
         values.iter().sum::<f64>() / values.len().max(1) as f64
+    }
+
+    /// Per removed landmark: the training sessions from the construction week on until the
+    /// first whose selection discards it (1: discarded at the end of the construction week
+    /// itself), None if none does. A landmark's values are the last weeks' (it is in every
+    /// restored table from its first session on).
+    pub fn removal_delays(&self) -> Vec<(u64, Option<u32>)> {
+        let Some(cw) = self.construction_week else {
+            return self.rows.iter().map(|(id, _)| (*id, None)).collect();
+        };
+        self.rows
+            .iter()
+            .map(|(id, values)| {
+                let offset = self.weeks.len() - values.len().min(self.weeks.len());
+                let delay = self.weeks[offset..]
+                    .iter()
+                    .zip(values)
+                    .filter(|(week, _)| **week >= cw)
+                    .position(|(_, v)| !v.kept)
+                    .map(|p| p as u32 + 1);
+                (*id, delay)
+            })
+            .collect()
     }
 
     /// The index of the week just before the construction, if the history has it.
@@ -99,6 +126,8 @@ pub fn removed_history(
                     label: table[i].empirical_probability,
                     score: snapshot.scores[i],
                     kept: snapshot.kept[i],
+                    persistence: snapshot.persistence[i].probability,
+                    vanished: snapshot.decisions[i] == crate::selection::Decision::DroppedVanished,
                 });
             }
         }
@@ -109,6 +138,19 @@ pub fn removed_history(
         construction_week: truth.construction_week(),
         rows,
     })
+}
+
+/// The median of `delays` (a landmark never discarded counts as longer than any other);
+/// None when that median is a never (or there are no removed landmarks).
+pub fn median_delay(delays: &[(u64, Option<u32>)]) -> Option<f64> {
+    let mut d: Vec<u32> = delays.iter().map(|(_, d)| d.unwrap_or(u32::MAX)).collect();
+    if d.is_empty() {
+        return None;
+    }
+    d.sort_unstable();
+    let n = d.len();
+    let (lo, hi) = (d[(n - 1) / 2], d[n / 2]);
+    (hi != u32::MAX).then(|| (lo as f64 + hi as f64) / 2.0)
 }
 
 #[cfg(test)]
@@ -189,7 +231,13 @@ mod tests {
 
     #[test]
     fn means_finals_and_the_week_before_construction() {
-        let v = |label, score, kept| WeekValue { label, score, kept };
+        let v = |label, score, kept| WeekValue {
+            label,
+            score,
+            kept,
+            persistence: f64::NAN,
+            vanished: false,
+        };
         let history = History {
             weeks: vec![1, 2, 3],
             construction_week: Some(3),
@@ -206,11 +254,47 @@ mod tests {
         assert!((history.mean(2, |x| x.score) - 0.1).abs() < 1e-15);
         assert_eq!(history.mean(5, |x| x.score), 0.0);
         let finals = history.finals();
-        assert_eq!(finals, vec![v(0.2, 0.1, false), v(0.6, 0.2, false)]);
+        assert_eq!(finals.len(), 2);
+        assert_eq!((finals[0].score, finals[1].score), (0.1, 0.2));
+        // 5 goes at the construction week's end (the first session of week 3): delay 1.
+        // 7's values are weeks 2 and 3 (the last two): also 1.
+        assert_eq!(history.removal_delays(), vec![(5, Some(1)), (7, Some(1))]);
         let none = History {
             construction_week: Some(9),
             ..history
         };
         assert_eq!(none.week_before_construction(), None);
+    }
+
+    #[test]
+    fn removal_delays_count_sessions_from_the_construction_on_and_the_median_counts_nevers_last() {
+        let v = |kept| WeekValue {
+            label: 0.5,
+            score: 0.5,
+            kept,
+            persistence: 0.5,
+            vanished: !kept,
+        };
+        let history = History {
+            weeks: vec![1, 2, 3, 4, 5],
+            construction_week: Some(2),
+            rows: vec![
+                (1, vec![v(true), v(true), v(true), v(false), v(false)]),
+                (2, vec![v(true), v(false), v(true), v(true), v(true)]),
+                (3, vec![v(true); 5]),
+                (4, vec![v(false), v(true), v(true), v(true), v(false)]),
+            ],
+        };
+        let delays = history.removal_delays();
+        // 4 was dropped before the construction: that does not count, its first discard
+        // after it is at week 5, the fourth session from week 2 on.
+        assert_eq!(
+            delays,
+            vec![(1, Some(3)), (2, Some(1)), (3, None), (4, Some(4))]
+        );
+        assert_eq!(median_delay(&delays), Some(3.5));
+        assert_eq!(median_delay(&delays[..3]), Some(3.0));
+        assert_eq!(median_delay(&[(1, None), (2, None), (3, Some(1))]), None);
+        assert_eq!(median_delay(&[]), None);
     }
 }

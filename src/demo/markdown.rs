@@ -226,8 +226,10 @@ impl Report<'_> {
             w,
             "The predictors accumulate over every session, so a landmark removed in week {} keeps the spanned angle, \
              track length and area it earned before; its label (sessions observed / sessions exposed) falls week \
-             after week. Each cell below is label / score, with * where the landmark is discarded at that week's \
-             auto threshold.\n",
+             after week, and its persistence (the probability that it is still there, from the scans in reach \
+             that matched it) falls as soon as the scans in reach stop matching it. Each cell below is label / \
+             score / persistence (- without evidence), with * where that week's selection discards the landmark \
+             and v where it is judged vanished.\n",
             history.construction_week.map_or("-".into(), |w| w.to_string()),
         );
         let _ = writeln!(w, "{}\n", self.verdict(&threshold_text));
@@ -249,39 +251,46 @@ impl Report<'_> {
         history_table(w, history);
     }
 
-    /// Whether the score caught the construction, from the removed landmarks' final values.
+    /// Whether the selection caught the construction, from the removed landmarks' final
+    /// values: how many are discarded, as vanished or by score, and how soon.
     fn verdict(&self, threshold_text: &str) -> String {
         let finals: Vec<WeekValue> = self.history.finals();
         let total = self.history.rows.len();
         let caught = finals.iter().filter(|x| !x.kept).count();
+        let vanished = finals.iter().filter(|x| x.vanished).count();
         let below = self
             .summary
             .threshold
             .map_or(0, |t| finals.iter().filter(|x| x.score < t).count());
         let final_mean = finals.iter().map(|x| x.score).sum::<f64>() / finals.len().max(1) as f64;
         let removed_recall = self.summary.removed_recall;
+        let delays: Vec<(u64, Option<u32>)> = self.history.removal_delays();
+        let median = crate::demo::history::median_delay(&delays)
+            .map_or("never (most are not discarded)".into(), |d| {
+                format!("{d} sessions")
+            });
+        let how = format!(
+            "{vanished} judged vanished by the persistence estimate, {} by the selection over the scores \
+             (auto threshold {threshold_text}; {below} final scores below it, mean {final_mean:.2}); median delay \
+             from the construction week to the first discard: {median}",
+            caught - vanished
+        );
         if total == 0 {
             "There are no removed landmarks in the map.".to_string()
         } else if caught == total {
             format!(
-                "All {total} removed landmarks are discarded after the last training week (removed recall {:.3}): \
-                 their final scores (mean {final_mean:.2}) lie below the auto threshold of {threshold_text}, so the \
-                 score catches the construction within the training weeks.",
-                removed_recall
+                "All {total} removed landmarks are discarded after the last training week (removed recall \
+                 {removed_recall:.3}): {how}."
             )
         } else if caught == 0 {
             format!(
                 "None of the {total} removed landmarks is discarded after the last training week (removed recall \
-                 {:.3}): {below} of their final scores lie below the auto threshold of {threshold_text} (mean \
-                 {final_mean:.2}), so within the training weeks the score does not catch the construction.",
-                removed_recall
+                 {removed_recall:.3}): {how}."
             )
         } else {
             format!(
                 "{caught} of {total} removed landmarks are discarded after the last training week (removed recall \
-                 {:.3}); {below} of their final scores lie below the auto threshold of {threshold_text} (mean \
-                 {final_mean:.2}), so the score catches the construction only in part within the training weeks.",
-                removed_recall
+                 {removed_recall:.3}): {how}."
             )
         }
     }
@@ -301,12 +310,18 @@ fn history_table(w: &mut String, history: &History) {
     for (id, values) in &history.rows {
         let _ = write!(w, "| {id} |");
         for v in values {
+            let persistence = if v.persistence.is_nan() {
+                "-".to_string()
+            } else {
+                format!("{:.2}", v.persistence)
+            };
             let _ = write!(
                 w,
-                " {:.2} / {:.2}{} |",
+                " {:.2} / {:.2} / {persistence}{}{} |",
                 v.label,
                 v.score,
-                if v.kept { "" } else { "*" }
+                if v.kept { "" } else { "*" },
+                if v.vanished { "v" } else { "" }
             );
         }
         let _ = writeln!(w);
@@ -319,7 +334,13 @@ mod tests {
     use crate::demo::report::tests::summary;
 
     fn history(kept: [bool; 2]) -> History {
-        let v = |label, score, kept| WeekValue { label, score, kept };
+        let v = |label, score, kept| WeekValue {
+            label,
+            score,
+            kept,
+            persistence: if kept { f64::NAN } else { 0.25 },
+            vanished: !kept && score < 0.4,
+        };
         History {
             weeks: vec![10, 11, 12],
             construction_week: Some(11),
@@ -357,12 +378,18 @@ mod tests {
         assert!(text.contains("prior map of 252 landmarks (134 static, 108 transient, 10 removed"));
         assert!(text.contains("weeks 1-21 were replayed"));
         assert!(text.contains("| landmarks / kept | 252 / 150 |"));
-        assert!(text.contains("| our score, auto threshold | 102 | 1.000 | 0.950 | 0.000 | 0 |"));
+        assert!(text.contains("| our score, auto threshold | 102 | 1.000 | 0.950 | 0.900 | 0 |"));
         assert!(text.contains("- [x] elapsed_s < 120"));
         assert!(text.contains("None of the 2 removed landmarks is discarded"));
-        assert!(text.contains("1 of their final scores lie below the auto threshold of 0.25"));
+        assert!(
+            text.contains("(auto threshold 0.25; 1 final scores below it, mean 0.25)"),
+            "{text}"
+        );
+        assert!(
+            text.contains("median delay from the construction week to the first discard: never")
+        );
         assert!(text.contains("label went from 1.00 (week 10) to 0.55 (week 12)"));
-        assert!(text.ends_with("| 8 | 1.00 / 0.60 | 0.80 / 0.50 | 0.60 / 0.30 |\n"));
+        assert!(text.ends_with("| 8 | 1.00 / 0.60 / - | 0.80 / 0.50 / - | 0.60 / 0.30 / - |\n"));
     }
 
     #[test]
@@ -373,7 +400,9 @@ mod tests {
             all.contains("All 2 removed landmarks are discarded"),
             "{all}"
         );
-        assert!(all.contains("0.60 / 0.30* |\n"));
+        assert!(all.contains("0.60 / 0.30 / 0.25*v |\n"), "{all}");
+        assert!(all.contains("2 judged vanished by the persistence estimate, 0 by the selection"));
+        assert!(all.contains("first discard: 2 sessions"), "{all}");
         let part = report(&s, &history([false, true]));
         assert!(part.contains("1 of 2 removed landmarks are discarded"));
         let none = report(&s, &History::default());

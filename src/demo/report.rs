@@ -48,6 +48,9 @@ pub struct Summary {
     pub model: SummaryModel,
     /// Random's failure drop rate per seed.
     pub random_failure_rates: Vec<f64>,
+    /// Per removed landmark (id as text): the training sessions from the construction week
+    /// on until the first that discards it; null if none does.
+    pub removal_delay_sessions: BTreeMap<String, Option<u32>>,
     /// Of the removed, the fraction discarded.
     pub removed_recall: f64,
     /// Position RMSE on the held-out weeks with the auto map (the worst drive's), metres.
@@ -71,6 +74,9 @@ pub struct Summary {
     pub trivial_rule: TrivialRule,
     /// Landmarks of each kind.
     pub truth: TruthCounts,
+    /// Landmarks judged vanished by the persistence estimate (decision dropped_vanished);
+    /// `selection.vanished_over_cap` says when more than max_drop_fraction of the map is.
+    pub vanished: usize,
     /// Weekly drives simulated.
     pub weeks: u32,
     /// The filter's wrong associations on the held-out weeks with the auto map (of its
@@ -169,9 +175,18 @@ pub struct Check {
 /// report's order.
 pub fn checks(s: &Summary) -> Vec<Check> {
     let f = &s.failure_drop_rate;
+    let delays: Vec<(u64, Option<u32>)> =
+        s.removal_delay_sessions.values().map(|d| (0, *d)).collect();
+    let median_delay = super::history::median_delay(&delays);
     [
         ("discard_precision >= 0.9", s.discard_precision >= 0.9),
         ("discard_recall >= 0.9", s.discard_recall >= 0.9),
+        ("removed_recall >= 0.9", s.removed_recall >= 0.9),
+        (
+            "median removal delay <= 3 sessions",
+            median_delay.is_some_and(|d| d <= 3.0),
+        ),
+        ("statics_discarded == 0", s.statics_discarded == 0),
         (
             "sigma_max_auto within 10% of sigma_max_full",
             (s.sigma_max_auto_m - s.sigma_max_full_m).abs() <= 0.1 * s.sigma_max_full_m,
@@ -242,7 +257,12 @@ pub(crate) mod tests {
                 r_squared: 0.875,
             },
             random_failure_rates: vec![0.5, 0.7],
-            removed_recall: 0.0,
+            removal_delay_sessions: BTreeMap::from([
+                ("1003".to_string(), Some(2)),
+                ("1010".to_string(), Some(3)),
+                ("1020".to_string(), None),
+            ]),
+            removed_recall: 0.9,
             rmse_auto_m: 0.1,
             rmse_full_m: 0.09,
             seed: 7,
@@ -263,6 +283,7 @@ pub(crate) mod tests {
                 statics: 134,
                 transient: 108,
             },
+            vanished: 12,
             weeks: 26,
             wrong_association_rate_auto: 0.005,
             wrong_association_rate_full: 0.04,
@@ -291,6 +312,7 @@ pub(crate) mod tests {
             "max_error_full_m",
             "model",
             "random_failure_rates",
+            "removal_delay_sessions",
             "removed_recall",
             "rmse_auto_m",
             "rmse_full_m",
@@ -302,6 +324,7 @@ pub(crate) mod tests {
             "threshold",
             "trivial_rule",
             "truth",
+            "vanished",
             "weeks",
             "wrong_association_rate_auto",
             "wrong_association_rate_full",
@@ -330,7 +353,8 @@ pub(crate) mod tests {
         let mut sorted = names.clone();
         sorted.sort();
         assert_eq!(names, sorted);
-        assert_eq!(names.len(), 9);
+        assert_eq!(names.len(), 12);
+        assert!(text.contains(r#""removal_delay_sessions":{"1003":2,"1010":3,"1020":null}"#));
     }
 
     #[test]
@@ -342,6 +366,12 @@ pub(crate) mod tests {
             elapsed_s: 120.0,
             wrong_association_rate_auto: 0.021,
             max_error_auto_m: 0.28,
+            removed_recall: 0.8,
+            statics_discarded: 1,
+            removal_delay_sessions: BTreeMap::from([
+                ("1".to_string(), Some(4)),
+                ("2".to_string(), None),
+            ]),
             failure_drop_rate: FailureRates {
                 baseline: 0.9,
                 random: 0.6,
@@ -357,6 +387,9 @@ pub(crate) mod tests {
         assert_eq!(
             failed,
             [
+                "removed_recall >= 0.9",
+                "median removal delay <= 3 sessions",
+                "statics_discarded == 0",
                 "sigma_max_auto within 10% of sigma_max_full",
                 "failure drop rate: score > baseline",
                 "wrong_association_rate_auto <= half of full",

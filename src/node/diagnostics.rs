@@ -147,6 +147,19 @@ fn kv(key: impl Into<String>, value: impl ToString) -> KeyValue {
     }
 }
 
+/// The pipeline status's level: ERROR when more than max_drop_fraction of the map is judged
+/// vanished (a wrong map or frame is likelier than a vanished city), WARN while anything was
+/// dropped or a rail bound, OK otherwise.
+fn pipeline_level(warn: bool, vanished_over_cap: bool) -> u8 {
+    if vanished_over_cap {
+        DiagnosticStatus::ERROR
+    } else if warn {
+        DiagnosticStatus::WARN
+    } else {
+        DiagnosticStatus::OK
+    }
+}
+
 /// The selection's figures; the message says when a rail bound.
 fn selection_values(
     values: &mut Vec<KeyValue>,
@@ -178,6 +191,14 @@ fn selection_values(
         message.push_str(&format!(
             "; coverage floor re-admitted {}",
             report.coverage_readmitted
+        ));
+    }
+    values.push(kv("selection.vanished", report.vanished));
+    if report.vanished_over_cap {
+        message.push_str(&format!(
+            "; {} landmarks judged vanished, more than max_drop_fraction of the map: a wrong map \
+             or frame is likelier than a vanished city",
+            report.vanished
         ));
     }
 }
@@ -258,25 +279,46 @@ pub fn status(r: &Report) -> DiagnosticStatus {
         "{} sessions; {dropped} messages dropped",
         core.session_count()
     );
-    let mut cap_bound = false;
+    let (mut cap_bound, mut vanished_over_cap) = (false, false);
     if let Some((decisions, report)) = r.selection {
         cap_bound = report.cap.is_some();
+        vanished_over_cap = report.vanished_over_cap;
         selection_values(&mut values, &mut message, decisions, report);
     }
+    let warn = dropped > 0
+        || r.counts.undecodable > 0
+        || r.counts.localiser_map_unknown_ids > 0
+        || active.sessions_without_map > 0
+        || cap_bound;
     DiagnosticStatus {
-        level: if dropped > 0
-            || r.counts.undecodable > 0
-            || r.counts.localiser_map_unknown_ids > 0
-            || active.sessions_without_map > 0
-            || cap_bound
-        {
-            DiagnosticStatus::WARN
-        } else {
-            DiagnosticStatus::OK
-        },
+        level: pipeline_level(warn, vanished_over_cap),
         name: "map_scorer: pipeline".into(),
         message,
         hardware_id: "map_scorer".into(),
         values,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_vanished_city_is_an_error_and_its_figures_are_reported() {
+        assert_eq!(pipeline_level(false, false), DiagnosticStatus::OK);
+        assert_eq!(pipeline_level(true, false), DiagnosticStatus::WARN);
+        assert_eq!(pipeline_level(true, true), DiagnosticStatus::ERROR);
+        assert_eq!(pipeline_level(false, true), DiagnosticStatus::ERROR);
+        let report = SelectionReport {
+            vanished: 600,
+            vanished_over_cap: true,
+            ..Default::default()
+        };
+        let (mut values, mut message) = (Vec::new(), String::new());
+        selection_values(&mut values, &mut message, &[], &report);
+        assert!(values
+            .iter()
+            .any(|kv| kv.key == "selection.vanished" && kv.value == "600"));
+        assert!(message.contains("wrong map"), "{message}");
     }
 }
