@@ -190,6 +190,13 @@ fn live_scores_apply_the_model_in_force_to_the_running_session() {
     let bits = |v: &[f64]| v.iter().map(|s| s.to_bits()).collect::<Vec<_>>();
     assert_eq!(bits(&live.scores), bits(&snapshot.scores));
     assert_eq!(live.kept, snapshot.kept);
+    let persistence = |s: &map_scorer::pipeline::Snapshot| {
+        s.persistence
+            .iter()
+            .map(|p| p.probability)
+            .collect::<Vec<f64>>()
+    };
+    assert_eq!(bits(&persistence(&live)), bits(&persistence(&snapshot)));
 
     // A drive (not ended) that sees only the transient landmarks: their predictors grow, the model
     // (and its threshold) stay those of the last refit, labels count completed sessions only.
@@ -249,6 +256,18 @@ fn live_scores_apply_the_model_in_force_to_the_running_session() {
         .filter(|&id| live.scores[row(&live, id)] != snapshot.scores[row(&snapshot, id)])
         .count();
     assert!(changed > 0, "the new detections move the scores");
+    // The running session's evidence is in the live persistence: the transients, judged
+    // vanished after three drives without a match, are matched again in every scan; the
+    // others are in reach and not matched.
+    let (before, now) = (persistence(&snapshot), persistence(&live));
+    let back = (1060..1090u64)
+        .filter(|&id| before[row(&snapshot, id)] < 0.5 && now[row(&live, id)] > 0.5)
+        .count();
+    assert!(back > 10, "{back} transients back above persistence_min");
+    let fell = (1000..1060u64)
+        .filter(|&id| now[row(&live, id)] < before[row(&snapshot, id)])
+        .count();
+    assert!(fell > 10, "{fell} unmatched landmarks fell");
     std::fs::remove_dir_all(&dir).ok();
 }
 

@@ -1246,6 +1246,18 @@ class Interop:
                    if l.sessions_exposed != 3 or l.sessions_observed != self.want_observed(l.id)]
         self.r.check("4 sessions observed/exposed per landmark as the scenario made them", not bad_obs,
                      f"(id, observed, exposed) differing: {bad_obs[:10]}")
+        # Persistence (issue 14): every landmark driven past has an estimate, a probability;
+        # one matched in the last drive was observed 0 sessions ago.
+        bad_p = [(l.id, l.persistence_probability) for l in sm.landmarks
+                 if not (0.0 <= l.persistence_probability <= 1.0)]
+        self.r.check("4 persistence_probability of every landmark driven past is a probability", not bad_p,
+                     f"(id, persistence) outside [0, 1] or NaN: {bad_p[:10]}")
+        last = self.drives[-1]
+        seen_last = {m[0] for s in last["scans"] for m in s[1]}
+        bad_since = [(l.id, l.sessions_since_observed) for l in sm.landmarks
+                     if l.id in seen_last and l.sessions_since_observed != 0]
+        self.r.check("4 sessions_since_observed is 0 for the landmarks matched in the last drive",
+                     bool(seen_last) and not bad_since, f"(id, sessions since) wrong: {bad_since[:10]}")
 
     def want_observed(self, lid: int) -> int:
         return sum(1 for d in self.drives if any(m[0] == lid for s in d["scans"] for m in s[1]))
