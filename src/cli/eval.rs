@@ -426,6 +426,13 @@ pub(crate) fn load_eval_map(state: &Path, params: &Params) -> Result<(EvalMap, S
             .collect(),
         classes: rows.iter().map(|r| r.class).collect(),
         score: snapshot.scores.clone(),
+        // The refit's persistence on the state's own sessions (model.json stores decisions
+        // only for the selection in force, which a what-if drop rate replaces).
+        vanished: snapshot
+            .decisions
+            .iter()
+            .map(|d| *d == crate::selection::Decision::DroppedVanished)
+            .collect(),
         baseline: Scorer::baseline_scores(&rows),
     };
     Ok((map, snapshot))

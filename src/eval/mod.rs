@@ -20,7 +20,7 @@ pub mod ekf;
 
 use crate::core::events::LandmarkClass;
 use crate::rng::Rng;
-use crate::selection::modes::{select, PruneMode};
+use crate::selection::modes::PruneMode;
 use association::{associate, AssociationCounts, Candidates, Detection};
 use ekf::{Ekf, EkfParams};
 use serde::Serialize;
@@ -433,6 +433,9 @@ pub struct EvalMap {
     pub classes: Vec<LandmarkClass>,
     /// Our score.
     pub score: Vec<f64>,
+    /// Whether each landmark is judged vanished (persistence): the `score` scorer ranks
+    /// those lowest, as the selection's drop fraction does (empty: none).
+    pub vanished: Vec<bool>,
     /// The baseline's.
     pub baseline: Vec<f64>,
 }
@@ -512,11 +515,13 @@ pub fn failed(m: &DriveMetrics, config: &SweepConfig) -> bool {
     m.sigma_max_m > config.sigma_fail_m || m.max_error_m > config.error_fail_m
 }
 
-/// The kept set that drops the lowest-scoring `rate` of the map (select.rs's drop fraction).
-pub fn kept_for(scores: &[f64], ids: &[u64], rate: f64) -> Vec<bool> {
-    select(
+/// The kept set that drops the lowest-ranked `rate` of the map (the selection's drop
+/// fraction: vanished landmarks first, then by score).
+pub fn kept_for(scores: &[f64], ids: &[u64], vanished: &[bool], rate: f64) -> Vec<bool> {
+    crate::selection::modes::select_vanished_last(
         scores,
         ids,
+        vanished,
         PruneMode::DropFraction(rate),
         &crate::selection::density::RuleParams::DEFAULT,
     )
@@ -549,7 +554,12 @@ pub fn sweep(map: &EvalMap, drives: &[Drive], config: &SweepConfig) -> Sweep {
         .flat_map(|o| (0..config.drop_rates.len()).map(move |r| (o, r)))
         .collect();
     let run = |&(o, r): &(usize, usize)| -> (usize, Vec<DriveMetrics>) {
-        let kept = kept_for(&orders[o].2, &map.ids, config.drop_rates[r]);
+        let vanished: &[bool] = if orders[o].0 == ScorerKind::Score {
+            &map.vanished
+        } else {
+            &[]
+        };
+        let kept = kept_for(&orders[o].2, &map.ids, vanished, config.drop_rates[r]);
         let metrics = drives
             .iter()
             .map(|d| localise(d, map, &kept, &config.ekf, config.association))
@@ -650,6 +660,25 @@ mod tests {
     use super::*;
 
     #[test]
+    fn the_drop_rates_drop_vanished_landmarks_first_then_by_score() {
+        let scores = [0.9, 0.8, 0.7, 0.6];
+        let ids = [1, 2, 3, 4];
+        assert_eq!(
+            kept_for(&scores, &ids, &[], 0.25),
+            [true, true, true, false]
+        );
+        let vanished = [true, false, false, false];
+        assert_eq!(
+            kept_for(&scores, &ids, &vanished, 0.25),
+            [false, true, true, true]
+        );
+        assert_eq!(
+            kept_for(&scores, &ids, &vanished, 0.5),
+            [false, true, true, false]
+        );
+    }
+
+    #[test]
     fn drop_rates_parse_and_refuse_bad_input() {
         let r = parse_drop_rates("0:0.95:0.05").unwrap();
         assert_eq!(r.len(), 20);
@@ -682,6 +711,7 @@ mod tests {
             ids: (0..n as u64).collect(),
             classes: vec![LandmarkClass::Pole; n],
             score: (0..n).map(|i| i as f64).collect(),
+            vanished: Vec::new(),
             baseline: (0..n).map(|i| -(i as f64)).collect(),
             positions,
         }
@@ -728,6 +758,7 @@ mod tests {
                 classes: vec![LandmarkClass::Pole; n],
                 positions,
                 score,
+                vanished: Vec::new(),
                 baseline,
             },
             Drive::new("road".into(), [0.0, 0.0, 0.0], events),
