@@ -307,17 +307,34 @@ fn pruned_landmarks_keep_their_labels_and_predictors_while_the_localiser_runs_wi
             drive_on(&mut pipeline, session, Some(&kept));
         }
         let after = pipeline.core().predictors(false);
+        // Persistence evidence counts only landmarks in the localiser's map: the sessions
+        // since each was last observed, by id, before and after.
+        let since = |rows: &[LandmarkPredictors],
+                     p: &[map_scorer::model::persistence::Persistence]| {
+            rows.iter()
+                .zip(p)
+                .map(|(r, p)| (r.id, p.sessions_since_observed))
+                .collect::<std::collections::HashMap<u64, u32>>()
+        };
+        let since_before = since(&snapshot.rows, &snapshot.persistence);
+        let params = ModelParams::default().persistence();
+        let since_after = since(&after, &pipeline.core().persistence(&params, false));
         std::fs::remove_dir_all(&dir).ok();
-        (snapshot.rows, kept, after)
+        (snapshot.rows, kept, after, since_before, since_after)
     };
     let text = |r: &LandmarkPredictors| format!("{r:?}"); // NaN-proof, bit-exact floats
-    let (before, kept, after) = run(true);
+    let (before, kept, after, since_before, since_after) = run(true);
     let discarded: Vec<&LandmarkPredictors> =
         before.iter().filter(|r| !kept.contains(&r.id)).collect();
     assert!(discarded.len() >= 20, "{} discarded", discarded.len());
     for old in &discarded {
         let new = after.iter().find(|r| r.id == old.id).unwrap();
         assert_eq!(text(new), text(old), "discarded landmark {}", old.id);
+        assert_eq!(
+            since_after[&old.id], since_before[&old.id],
+            "no evidence: {}",
+            old.id
+        );
     }
     // The kept ones were driven past four more times.
     for id in &kept {
@@ -329,7 +346,16 @@ fn pruned_landmarks_keep_their_labels_and_predictors_while_the_localiser_runs_wi
     }
 
     // Without the localiser's map the same sessions count the discarded ones as missed.
-    let (before, kept, after) = run(false);
+    let (before, kept, after, since_before, since_after) = run(false);
+    let missed = before
+        .iter()
+        .filter(|r| !kept.contains(&r.id))
+        .filter(|r| since_after[&r.id] == since_before[&r.id] + 4)
+        .count();
+    assert!(
+        missed >= 20,
+        "only {missed} counted as unmatched in reach 4 more times"
+    );
     let fell = before
         .iter()
         .filter(|r| !kept.contains(&r.id))
