@@ -404,9 +404,18 @@ def decisions(m) -> dict[int, int]:
     return {l.id: l.decision for l in m.landmarks}
 
 
+PERSISTENCE_MIN = 0.5   # the default
+
+
+def vanished(l) -> bool:
+    """Judged vanished: its persistence below persistence_min (NaN: no estimate, not vanished)."""
+    return l.persistence_probability < PERSISTENCE_MIN
+
+
 def ranked(landmarks) -> list[int]:
-    """Ids best first, as the node ranks them: higher score first, ties to the lower id, NaN last."""
-    return [l.id for l in sorted(landmarks, key=lambda l: (math.isnan(l.score),
+    """Ids best first, as the node ranks them: landmarks judged vanished last, then higher
+    score first, ties to the lower id, NaN last."""
+    return [l.id for l in sorted(landmarks, key=lambda l: (vanished(l), math.isnan(l.score),
                                                              0.0 if math.isnan(l.score) else -l.score, l.id))]
 
 
@@ -857,39 +866,50 @@ class Interop:
         return resp
 
     def check_best(self, label: str, m, count: int, keep: set[int] = frozenset(), drop: set[int] = frozenset()):
-        """A keep_count/drop_fraction selection: KEPT_SCORE = the `count` best-ranked but the
-        pinned; the pinned KEPT_OPERATOR / DROPPED_OPERATOR; the rest DROPPED_SCORE or
+        """A keep_count/drop_fraction selection: KEPT_SCORE = the `count` best-ranked (the
+        vanished rank last) but the pinned and the vanished; the pinned KEPT_OPERATOR /
+        DROPPED_OPERATOR; the vanished DROPPED_VANISHED; the rest DROPPED_SCORE or
         KEPT_COVERAGE (the coverage floor re-admits in every mode)."""
         dec = self.dec
         d = decisions(m)
-        want = set(ranked(m.landmarks)[:count]) - keep - drop
+        gone = {l.id for l in m.landmarks if vanished(l)} - keep - drop
+        want = set(ranked(m.landmarks)[:count]) - keep - drop - gone
         got = {i for i, x in d.items() if x == dec.KEPT_SCORE}
         pins = all(d.get(i) == dec.KEPT_OPERATOR for i in keep) and all(d.get(i) == dec.DROPPED_OPERATOR for i in drop)
-        rest = [(i, dec.names.get(x)) for i, x in d.items()
-                if i not in want | keep | drop and x not in (dec.DROPPED_SCORE, dec.KEPT_COVERAGE)]
+        def allowed(i, x):
+            return x == dec.DROPPED_VANISHED if i in gone else x in (dec.DROPPED_SCORE, dec.KEPT_COVERAGE)
+
+        rest = [(i, dec.names.get(x)) for i, x in d.items() if i not in want | keep | drop and not allowed(i, x)]
         pinned = f", pins {'as asked' if pins else 'WRONG'}" if keep or drop else ""
         return self.r.check(f"{label}: kept_score = the {count} best-ranked" + (" but the pinned" if keep or drop else "")
-                            + "; the rest dropped_score or kept_coverage", got == want and pins and not rest,
+                            + "; the vanished dropped_vanished; the rest dropped_score or kept_coverage",
+                            got == want and pins and not rest,
                             f"{len(got)} kept_score, want {len(want)}; only kept_score {sorted(got - want)[:8]}, "
                             f"only wanted {sorted(want - got)[:8]}{pinned}; others {rest[:8]}; {dec.counts(m.landmarks)}")
 
     def check_auto(self, label: str, m) -> bool:
-        """The auto selection: KEPT_SCORE = score > threshold (all when there is none); what the
-        rule discards is DROPPED_SCORE, or KEPT_CAP (the best-ranked beyond floor(max_drop_fraction
-        N)), or KEPT_COVERAGE."""
+        """The auto selection: KEPT_SCORE = score > threshold (all when there is none) but the
+        vanished, which are DROPPED_VANISHED; what the rule discards is DROPPED_SCORE, or
+        KEPT_CAP (the best-ranked beyond floor(max_drop_fraction N), N the landmarks not
+        vanished), or KEPT_COVERAGE."""
         dec = self.dec
         lms, th = m.landmarks, m.threshold
-        rule = {l.id for l in lms if math.isnan(th) or l.score > th}
+        gone = [l for l in lms if vanished(l)]
+        present = [l for l in lms if not vanished(l)]
+        rule = {l.id for l in present if math.isnan(th) or l.score > th}
         got = {l.id for l in lms if l.decision == dec.KEPT_SCORE}
-        self.r.check(f"{label}: kept_score = score > threshold", got == rule,
-                     f"{len(got)} kept_score, {len(rule)} above threshold {th} of {len(lms)}; {dec.counts(lms)}")
+        wrong_gone = [(l.id, dec.names.get(l.decision)) for l in gone if l.decision != dec.DROPPED_VANISHED]
+        self.r.check(f"{label}: kept_score = score > threshold but the vanished; those dropped_vanished",
+                     got == rule and not wrong_gone,
+                     f"{len(got)} kept_score, {len(rule)} above threshold {th} of {len(present)} not vanished; "
+                     f"vanished not dropped_vanished {wrong_gone[:8]}; {dec.counts(lms)}")
         rank = {i: k for k, i in enumerate(ranked(lms))}
-        discarded = [l for l in lms if l.id not in rule]
+        discarded = [l for l in present if l.id not in rule]
         wrong = [(l.id, dec.names.get(l.decision)) for l in discarded
                  if l.decision not in (dec.DROPPED_SCORE, dec.KEPT_CAP, dec.KEPT_COVERAGE)]
         capped = [rank[l.id] for l in discarded if l.decision == dec.KEPT_CAP]
         left = [rank[l.id] for l in discarded if l.decision != dec.KEPT_CAP]
-        allowed = math.floor(MAX_DROP_FRACTION * len(lms))
+        allowed = math.floor(MAX_DROP_FRACTION * len(present))
         cap_ok = len(left) <= allowed and (not capped or (len(left) == allowed and max(capped) < min(left, default=len(lms))))
         return self.r.check(f"{label}: the rule's discards are dropped_score, kept_cap (at most floor({MAX_DROP_FRACTION} N) "
                             "discarded, the best-ranked kept) or kept_coverage", not wrong and cap_ok,
@@ -1223,12 +1243,15 @@ class Interop:
             mk = whole_markers(self.latched["markers"])
             green = sum(len(m.points) for m in mk if m.ns.startswith("kept_"))
             red = sum(len(m.points) for m in mk if m.ns.startswith("discarded_"))
+            purple = sum(len(m.points) for m in mk if m.ns.startswith("vanished_"))
+            n_gone = sum(1 for l in sm.landmarks if l.decision == self.dec.DROPPED_VANISHED)
             texts = sum(1 for m in mk if m.type == 9)
-            self.r.check("4 markers: DELETEALL first, kept/discarded sphere lists cover the map, a label each",
-                         bool(mk) and mk[0].action == 3 and green == len(kept) and red == len(ids) - len(kept)
-                         and texts == len(ids),
+            self.r.check("4 markers: DELETEALL first, kept/discarded/vanished sphere lists cover the map, a label each",
+                         bool(mk) and mk[0].action == 3 and green == len(kept) and purple == n_gone
+                         and red == len(ids) - len(kept) - n_gone and texts == len(ids),
                          f"{len(mk)} markers in {len(self.latched['markers'])} arrays, first action "
-                         f"{mk[0].action if mk else None}, {green} kept points, {red} discarded points, {texts} labels")
+                         f"{mk[0].action if mk else None}, {green} kept points, {red} discarded points, "
+                         f"{purple} vanished points ({n_gone} vanished), {texts} labels")
         tr = set(self.sc["transient"])
         ts_ = [l.score for l in sm.landmarks if l.id in tr]
         ps_ = [l.score for l in sm.landmarks if l.id not in tr]
@@ -1695,15 +1718,17 @@ class Interop:
         for rnd in (1, 2):   # twice: a burst right after another one is the harder case
             done, took, res, missing, n_served = burst(deep_cli, 30.0)
             ok_n = sum(1 for _, r in res if r is not None and r.success)
-            # keep_count k: the best min(k, N) are kept_score (the coverage floor may keep more).
+            # keep_count k: the best min(k, N) of the N not vanished are kept_score (the
+            # coverage floor may keep more).
             right = sum(1 for k, r in res if r is not None and r.success
-                        and sum(l.decision == self.dec.KEPT_SCORE for l in r.map.landmarks) == min(k, N)
+                        and sum(l.decision == self.dec.KEPT_SCORE for l in r.map.landmarks)
+                        == min(k, sum(not vanished(l) for l in r.map.landmarks))
                         and r.kept_count == sum(l.kept for l in r.map.landmarks))
             self.r.check(f"7 abuse: burst {rnd}: 100 concurrent prune_map calls all answered with success",
                          done and ok_n == 100,
                          f"{ok_n}/100 success, {len(missing)} unanswered (request #s {missing[:40]}), "
                          f"{took:.1f} s; {n_served} ~/pruned_map publications (coalesced)")
-            self.r.check(f"7 abuse: burst {rnd}: each reply has min(keep_count, N) kept_score and kept_count "
+            self.r.check(f"7 abuse: burst {rnd}: each reply has min(keep_count, N not vanished) kept_score and kept_count "
                          "its kept", right == ok_n, f"{right}/{ok_n} right")
             # Publications coalesce (only the newest waiting one is sent), so fewer than 100
             # come; the last one must be the last request's selection.

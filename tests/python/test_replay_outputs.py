@@ -240,9 +240,11 @@ def check_markers(ts, s, m, what: str):
     Marker = ts.types["visualization_msgs/msg/Marker"]
     spheres = [mk for mk in m.markers if mk.type == Marker.SPHERE_LIST and mk.action == Marker.ADD]
     # Kept markers: green (by score or the cap), blue (coverage), amber (operator), each in a
-    # "kept*" namespace; discarded ones red in "discarded_*".
+    # "kept*" namespace; discarded ones red in "discarded_*", those judged vanished purple in
+    # "vanished_*" (more blue than green: neither green nor red).
     green = Counter()
     red = Counter()
+    purple = Counter()
     for mk in spheres:
         c = mk.color
         assert c.a > 0, f"{what}: marker {mk.ns}/{mk.id} is transparent"
@@ -252,15 +254,22 @@ def check_markers(ts, s, m, what: str):
         elif mk.ns.startswith("discarded"):
             assert c.r > c.g and c.r > c.b, f"{what}: discarded marker {mk.ns}/{mk.id} is not red: {c}"
             bucket = red
+        elif mk.ns.startswith("vanished"):
+            assert c.b > c.g and c.b > c.r, f"{what}: vanished marker {mk.ns}/{mk.id} is not purple: {c}"
+            bucket = purple
         else:
             raise AssertionError(f"{what}: marker {mk.ns}/{mk.id} is in neither a kept nor a discarded namespace")
         assert mk.scale.x > 0 and mk.scale.y > 0 and mk.scale.z > 0, f"{what}: {mk.ns}/{mk.id} scale"
         for pt in mk.points:
             bucket[(pt.x, pt.y, pt.z)] += 1
-    kept = Counter((l.position.x, l.position.y, l.position.z) for l in s.landmarks if l.kept)
-    dropped = Counter((l.position.x, l.position.y, l.position.z) for l in s.landmarks if not l.kept)
+    vanished_code = next(k for k, v in DECISION_NAMES.items() if v == "dropped_vanished")
+    at = lambda l: (l.position.x, l.position.y, l.position.z)  # noqa: E731
+    kept = Counter(at(l) for l in s.landmarks if l.kept)
+    vanished = Counter(at(l) for l in s.landmarks if l.decision == vanished_code)
+    dropped = Counter(at(l) for l in s.landmarks if not l.kept and l.decision != vanished_code)
     assert green == kept, f"{what}: green points {sum(green.values())} != kept landmarks {sum(kept.values())}"
     assert red == dropped, f"{what}: red points {sum(red.values())} != discarded landmarks {sum(dropped.values())}"
+    assert purple == vanished, f"{what}: purple points {sum(purple.values())} != vanished {sum(vanished.values())}"
     ids = [(mk.ns, mk.id) for mk in m.markers if mk.action == Marker.ADD]
     assert len(ids) == len(set(ids)), f"{what}: duplicate marker ns/id"
     if m.markers and m.markers[0].action != Marker.DELETEALL:
