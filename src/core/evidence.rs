@@ -93,43 +93,84 @@ impl EvidenceHistory {
                 }
             }
         }
-        let mut keyed: Vec<((Stamp, &str), SessionEvidence)> = Vec::new();
-        let mut evidence: Vec<SessionEvidence> = Vec::new();
-        (0..landmark_count)
-            .map(|i| {
-                let stored = self.per_landmark.get(i).map_or(&[][..], |l| l.as_slice());
-                let as_evidence = |start: Stamp, in_reach: u32, matched: u32| SessionEvidence {
-                    start,
-                    in_reach,
-                    matched,
-                };
-                evidence.clear();
-                if open[i].is_empty() {
-                    // Already in session order.
-                    evidence.extend(
-                        stored
-                            .iter()
-                            .map(|&(h, n, k)| as_evidence(self.sessions[h as usize].0, n, k)),
-                    );
-                } else {
-                    keyed.clear();
-                    keyed.extend(stored.iter().map(|&(h, n, k)| {
-                        let (stamp, source) = &self.sessions[h as usize];
-                        ((*stamp, source.as_str()), as_evidence(*stamp, n, k))
-                    }));
-                    keyed.extend(
-                        open[i]
-                            .iter()
-                            .map(|&(key, n, k)| (key, as_evidence(key.0, n, k))),
-                    );
-                    keyed.sort_by(|x, y| x.0.cmp(&y.0));
-                    evidence.extend(keyed.iter().map(|(_, e)| *e));
-                }
-                persistence(&evidence, origin, now, params)
-            })
-            .collect()
+        let open = &open;
+        // Landmarks are independent: large maps are estimated on every core, in contiguous
+        // chunks joined in order (the same bits as one thread).
+        let estimate_range = |range: std::ops::Range<usize>| -> Vec<Persistence> {
+            let mut keyed: Vec<((Stamp, &str), SessionEvidence)> = Vec::new();
+            let mut evidence: Vec<SessionEvidence> = Vec::new();
+            range
+                .map(|i| {
+                    self.gather(i, &open[i], &mut keyed, &mut evidence);
+                    persistence(&evidence, origin, now, params)
+                })
+                .collect()
+        };
+        let threads = std::thread::available_parallelism()
+            .map_or(1, |n| n.get())
+            .min(landmark_count / PARALLEL_MIN_LANDMARKS)
+            .max(1);
+        if threads == 1 {
+            return estimate_range(0..landmark_count);
+        }
+        let chunk = landmark_count.div_ceil(threads);
+        std::thread::scope(|scope| {
+            let handles: Vec<_> = (0..threads)
+                .map(|t| {
+                    let range =
+                        (t * chunk).min(landmark_count)..((t + 1) * chunk).min(landmark_count);
+                    scope.spawn(move || estimate_range(range))
+                })
+                .collect();
+            handles
+                .into_iter()
+                .flat_map(|h| h.join().expect("an estimate thread panicked"))
+                .collect()
+        })
+    }
+
+    /// Landmark `i`'s evidence in session order into `evidence`, the open sessions' entries
+    /// (`open`) put in their places.
+    fn gather<'a>(
+        &'a self,
+        i: usize,
+        open: &[KeyedCounts<'a>],
+        keyed: &mut Vec<((Stamp, &'a str), SessionEvidence)>,
+        evidence: &mut Vec<SessionEvidence>,
+    ) {
+        let stored = self.per_landmark.get(i).map_or(&[][..], |l| l.as_slice());
+        let as_evidence = |start: Stamp, in_reach: u32, matched: u32| SessionEvidence {
+            start,
+            in_reach,
+            matched,
+        };
+        evidence.clear();
+        if open.is_empty() {
+            // Already in session order.
+            evidence.extend(
+                stored
+                    .iter()
+                    .map(|&(h, n, k)| as_evidence(self.sessions[h as usize].0, n, k)),
+            );
+            return;
+        }
+        keyed.clear();
+        keyed.extend(stored.iter().map(|&(h, n, k)| {
+            let (stamp, source) = &self.sessions[h as usize];
+            ((*stamp, source.as_str()), as_evidence(*stamp, n, k))
+        }));
+        keyed.extend(
+            open.iter()
+                .map(|&(key, n, k)| (key, as_evidence(key.0, n, k))),
+        );
+        keyed.sort_by(|x, y| x.0.cmp(&y.0));
+        evidence.extend(keyed.iter().map(|(_, e)| *e));
     }
 }
+
+/// Below this many landmarks per thread the estimate runs on one (threads cost more than
+/// they save).
+const PARALLEL_MIN_LANDMARKS: usize = 20_000;
 
 #[cfg(test)]
 mod tests {
@@ -256,5 +297,34 @@ mod tests {
         let e = history.estimates(3, &[], &PersistenceParams::default());
         assert!(e.iter().all(|p| p.probability.is_nan()));
         assert_eq!(history.session_count(), 1);
+    }
+
+    #[test]
+    fn a_large_map_estimated_on_several_threads_gives_one_thread_s_bits() {
+        let n = 3 * PARALLEL_MIN_LANDMARKS + 7;
+        let mut history = EvidenceHistory::default();
+        for w in 0..4u32 {
+            let evidence = (0..n as u64)
+                .filter(|i| !(i + w as u64).is_multiple_of(3))
+                .map(|i| (i, 10 + (i % 50) as u32, ((i * 7 + w as u64) % 11) as u32))
+                .collect();
+            history.add_record(&record(&format!("w{w}"), w as i64, evidence), |id| {
+                Some(id as u32)
+            });
+        }
+        let params = PersistenceParams::default();
+        let all = history.estimates(n, &[], &params);
+        let (mut keyed, mut evidence) = (Vec::new(), Vec::new());
+        let origin = 0;
+        let now = 3 * WEEK;
+        for (i, p) in all.iter().enumerate() {
+            history.gather(i, &[], &mut keyed, &mut evidence);
+            let one = persistence(&evidence, origin, now, &params);
+            assert_eq!(
+                p.probability.to_bits(),
+                one.probability.to_bits(),
+                "landmark {i}"
+            );
+        }
     }
 }

@@ -267,7 +267,7 @@ impl Report<'_> {
         let delays: Vec<(u64, Option<u32>)> = self.history.removal_delays();
         let median = crate::demo::history::median_delay(&delays)
             .map_or("never (most are not discarded)".into(), |d| {
-                format!("{d} sessions")
+                format!("{d} session{}", if d == 1.0 { "" } else { "s" })
             });
         let how = format!(
             "{vanished} judged vanished by the persistence estimate, {} by the selection over the scores \
