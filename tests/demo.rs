@@ -36,8 +36,19 @@ fn the_default_demo_meets_the_issues_thresholds() {
     };
     assert!(f("discard_precision") >= 0.9, "{s}");
     assert!(f("discard_recall") >= 0.9, "{s}");
-    let removed = f("removed_recall");
-    assert!((0.0..=1.0).contains(&removed));
+    // Issue 14: the construction caught by the persistence estimate, soon, and no static
+    // landmark lost to it.
+    assert!(f("removed_recall") >= 0.9, "{s}");
+    assert_eq!(s["statics_discarded"], 0, "{s}");
+    let mut delays: Vec<u64> = s["removal_delay_sessions"]
+        .as_object()
+        .unwrap()
+        .values()
+        .map(|d| d.as_u64().unwrap_or(u64::MAX))
+        .collect();
+    delays.sort_unstable();
+    assert!(delays[delays.len() / 2] <= 3, "median removal delay: {s}");
+    assert!(s["vanished"].as_u64().unwrap() >= 10, "{s}");
     let (full, auto) = (f("sigma_max_full_m"), f("sigma_max_auto_m"));
     assert!(full > 0.0 && (auto - full).abs() <= 0.1 * full, "{s}");
     // With the filter's own association against the map under evaluation, the full map's
@@ -128,13 +139,18 @@ fn the_demos_checks_hold_on_seeds_1_and_3() {
                 .unwrap();
         // The checks the demo itself evaluates (report.md's list), every one passing.
         let checks = s["checks"].as_object().expect("checks");
-        assert_eq!(checks.len(), 9, "{s}");
+        assert_eq!(checks.len(), 12, "{s}");
         for (name, check) in checks {
             assert_eq!(check, true, "seed {seed}: {name}");
         }
         let decisions = s["decisions"].as_object().expect("decisions");
         let total: u64 = decisions.values().map(|v| v.as_u64().unwrap()).sum();
         assert_eq!(total, s["landmarks"].as_u64().unwrap(), "seed {seed}: {s}");
+        // Persistence (issue 14): one removal delay per removed landmark; the vanished
+        // count is the decisions' dropped_vanished.
+        let delays = s["removal_delay_sessions"].as_object().expect("delays");
+        assert_eq!(delays.len() as u64, s["truth"]["removed"].as_u64().unwrap());
+        assert_eq!(s["vanished"], decisions["dropped_vanished"], "seed {seed}");
         let _ = std::fs::remove_dir_all(&out);
     }
 }
