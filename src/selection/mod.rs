@@ -253,11 +253,12 @@ pub fn decide(
 }
 
 /// Marks every vanished landmark `dropped_vanished` and reports the count, and whether more
-/// than `max_drop_fraction` of the map's landmarks are vanished; returns those in the map.
+/// than `max_drop_fraction` of the map's landmarks are vanished. `map_vanished` holds one
+/// flag per landmark of the latest prior map; returns how many of those are vanished.
 fn apply_vanished(
     decisions: &mut [Decision],
     c: &Candidates,
-    vanished_in_map: &[bool],
+    map_vanished: &[bool],
     rails: &RailParams,
     report: &mut SelectionReport,
 ) -> usize {
@@ -267,10 +268,10 @@ fn apply_vanished(
         }
     }
     report.vanished = c.vanished.iter().filter(|v| **v).count();
-    let in_map = vanished_in_map.iter().filter(|v| **v).count();
+    let vanished_in_map = map_vanished.iter().filter(|v| **v).count();
     report.vanished_over_cap =
-        in_map as f64 > rails.max_drop_fraction * vanished_in_map.len() as f64;
-    in_map
+        vanished_in_map as f64 > rails.max_drop_fraction * map_vanished.len() as f64;
+    vanished_in_map
 }
 
 /// The message's words on the vanished landmarks, if any.
