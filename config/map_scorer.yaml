@@ -8,16 +8,19 @@
 map_scorer:
   ros__parameters:
     # ---- inputs (the node subscribes to these; replay reads them from bags) ----
+    # Relative names resolve under the node's namespace (`-r __ns:=/robot1` gives
+    # /robot1/localisation/pose), as nav2's do; replay, simulate and eval resolve them against
+    # the root namespace, so bags hold them as /localisation/....
     # Vehicle pose in the map frame, and its type: geometry_msgs/msg/PoseWithCovarianceStamped
     # (AMCL and most EKF localisers), geometry_msgs/msg/PoseStamped, or nav_msgs/msg/Odometry
     # (robot_localization).
-    pose_topic: /localisation/pose
+    pose_topic: localisation/pose
     pose_type: geometry_msgs/msg/PoseWithCovarianceStamped
     # map_scorer_msgs/msg/MatchedLandmarks, one per scan.
-    matches_topic: /localisation/matched_landmarks
+    matches_topic: localisation/matched_landmarks
     # map_scorer_msgs/msg/LandmarkMap of the prior map (transient_local), or a CSV file
     # (id,x,y,z,class) instead when prior_map_file is set.
-    prior_map_topic: /map/landmarks
+    prior_map_topic: map/landmarks
     prior_map_file: ""
     # map_scorer_msgs/msg/LandmarkMap the localiser actually runs on (transient_local), e.g.
     # ~/pruned_map remapped here; "" = the reference map above. Landmarks outside it get no
@@ -56,6 +59,16 @@ map_scorer:
     map_origin_lat: .nan
     # [deg] ... its longitude.
     map_origin_lon: .nan
+    # Start Unconfigured and follow the ROS 2 lifecycle (configure, activate, deactivate,
+    # cleanup, shutdown through ~/change_state, as nav2's lifecycle_manager drives nodes);
+    # false = configured and active at once.
+    managed: false
+    # [s] /diagnostics decides its level over this much of the running session (ERROR: no
+    # prior map; STALE: no input for session_gap_s; WARN: the window's dropped fraction
+    # exceeds diagnostics_drop_warn; OK otherwise).
+    diagnostics_window_s: 60.0
+    # Dropped fraction of the window's inputs above which /diagnostics is WARN.
+    diagnostics_drop_warn: 0.01
     # ---- scoring core (Berrio et al., Section III) ----
     # Frame of the prior map and of the vehicle poses.
     map_frame: map

@@ -19,6 +19,7 @@ pub mod core;
 pub mod demo;
 pub mod eval;
 pub mod export;
+pub mod logging;
 pub mod mapfile;
 pub mod model;
 pub mod msgs;

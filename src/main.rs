@@ -3,15 +3,9 @@
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
-    // Logs to stderr; RUST_LOG overrides the level (info by default).
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| {
-                tracing_subscriber::EnvFilter::new("info,rustdds=warn,ros2_client=warn")
-            }),
-        )
-        .with_writer(std::io::stderr)
-        .init();
+    // Logs to stderr (and, for the node, /rosout); RUST_LOG overrides the level (info by
+    // default), the node's --log-level overrides both.
+    map_scorer::logging::init();
     match map_scorer::cli::run(std::env::args_os()) {
         Ok(code) => code,
         Err(err) => {

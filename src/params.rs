@@ -70,17 +70,32 @@ pub struct InputParams {
 }
 
 impl InputParams {
+    /// The topics as the offline doors find them in bags: relative names resolved against
+    /// the root namespace ([`crate::topics::under_default_node`]), as a node started without
+    /// a namespace subscribes to them.
+    pub fn in_root_namespace(&self) -> InputParams {
+        let resolve = |t: &str| crate::topics::under_default_node(t);
+        InputParams {
+            pose_topic: resolve(&self.pose_topic),
+            matches_topic: resolve(&self.matches_topic),
+            prior_map_topic: resolve(&self.prior_map_topic),
+            localiser_map_topic: resolve(&self.localiser_map_topic),
+            ..self.clone()
+        }
+    }
+
     /// The localiser-map topic must not be another input's: which map a message on it is
-    /// would be ambiguous.
+    /// would be ambiguous. Compared as resolved in the root namespace, so `a` and `/a` clash.
     fn validate(&self) -> Result<(), ParamsError> {
-        let topic = &self.localiser_map_topic;
-        let prior_topic = self
+        let resolved = self.in_root_namespace();
+        let topic = &resolved.localiser_map_topic;
+        let prior_topic = resolved
             .prior_map_file
             .is_none()
-            .then_some(&self.prior_map_topic);
+            .then_some(&resolved.prior_map_topic);
         let clash = [
-            Some(&self.pose_topic),
-            Some(&self.matches_topic),
+            Some(&resolved.pose_topic),
+            Some(&resolved.matches_topic),
             prior_topic,
         ]
         .into_iter()
@@ -102,10 +117,11 @@ impl InputParams {
 impl Default for InputParams {
     fn default() -> Self {
         InputParams {
-            pose_topic: "/localisation/pose".into(),
+            // Relative, as nav2's are: `-r __ns:=/robot1` moves the inputs with the outputs.
+            pose_topic: "localisation/pose".into(),
             pose_type: PoseType::PoseWithCovarianceStamped,
-            matches_topic: "/localisation/matched_landmarks".into(),
-            prior_map_topic: "/map/landmarks".into(),
+            matches_topic: "localisation/matched_landmarks".into(),
+            prior_map_topic: "map/landmarks".into(),
             prior_map_file: None,
             localiser_map_topic: String::new(),
         }
@@ -139,6 +155,12 @@ pub struct NodeParams {
     pub map_origin_lat: Option<f64>,
     /// ... longitude.
     pub map_origin_lon: Option<f64>,
+    /// Start Unconfigured and follow the ROS 2 lifecycle (`~/change_state`).
+    pub managed: bool,
+    /// /diagnostics decides its level over this much of the running session, seconds.
+    pub diagnostics_window_s: f64,
+    /// /diagnostics is WARN when the window's dropped fraction exceeds this.
+    pub diagnostics_drop_warn: f64,
 }
 
 impl Default for NodeParams {
@@ -155,6 +177,9 @@ impl Default for NodeParams {
             save_map_formats: "csv".into(),
             map_origin_lat: None,
             map_origin_lon: None,
+            managed: false,
+            diagnostics_window_s: 60.0,
+            diagnostics_drop_warn: 0.01,
         }
     }
 }
@@ -427,6 +452,31 @@ mod tests {
             .unwrap_err()
             .to_string()
             .contains("bearing_bin_deg"));
+    }
+
+    #[test]
+    fn the_diagnostics_window_and_threshold_are_checked() {
+        let mut p = Params::default();
+        for (name, bad) in [
+            ("diagnostics_window_s", "0.0"),
+            ("diagnostics_window_s", "-5"),
+            ("diagnostics_drop_warn", "1.5"),
+            ("diagnostics_drop_warn", "-0.1"),
+        ] {
+            let err = p.set_from_text(name, bad).unwrap_err().to_string();
+            assert!(err.contains(name), "{err}");
+        }
+        p.set_from_text("diagnostics_drop_warn", "0").unwrap();
+        assert_eq!(p.node.diagnostics_drop_warn, 0.0);
+    }
+
+    #[test]
+    fn relative_inputs_resolve_against_the_root_namespace_for_bags() {
+        let bags = InputParams::default().in_root_namespace();
+        assert_eq!(bags.pose_topic, "/localisation/pose");
+        assert_eq!(bags.matches_topic, "/localisation/matched_landmarks");
+        assert_eq!(bags.prior_map_topic, "/map/landmarks");
+        assert_eq!(bags.localiser_map_topic, "");
     }
 
     #[test]

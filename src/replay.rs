@@ -124,7 +124,8 @@ pub fn replay(bags: &[PathBuf], options: &ReplayOptions) -> Result<ReplayReport>
     let mut run = Replay {
         options,
         pipeline,
-        router: Router::new(&params.input, &params.core.map_frame),
+        // Bag topics are the names a node in the root namespace would subscribe to.
+        router: Router::new(&params.input.in_root_namespace(), &params.core.map_frame),
         writer: BagWriter::create(&bag_out)?,
         report: ReplayReport {
             files: Vec::new(),

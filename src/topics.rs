@@ -25,11 +25,18 @@ pub const DETECTIONS: &str = "/perception/detections";
 /// prior-map id of its source, -1 for clutter and objects the map does not hold.
 pub const GROUND_TRUTH_DETECTIONS: &str = "/ground_truth/detections";
 
-/// An output topic as a node with the default name in the root namespace publishes it.
-pub fn under_default_node(relative: &str) -> String {
-    match relative.strip_prefix("~/") {
-        Some(rest) => format!("/{NODE_NAME}/{rest}"),
-        None => relative.to_string(),
+/// A topic name as a node with the default name in the root namespace, started without
+/// remaps, resolves it: `~/x` under the node, relative names under `/`. The offline doors
+/// (replay, simulate, eval) read and write bag topics by these names, so that the node's
+/// relative default inputs (`localisation/pose`) are the bags' `/localisation/pose`, and
+/// the node's outputs are recorded where the node publishes them. "" stays "" (no topic).
+pub fn under_default_node(name: &str) -> String {
+    if name.is_empty() || name.starts_with('/') {
+        name.to_string()
+    } else if let Some(rest) = name.strip_prefix("~/") {
+        format!("/{NODE_NAME}/{rest}")
+    } else {
+        format!("/{name}")
     }
 }
 
@@ -43,6 +50,17 @@ mod tests {
                 crate::node::names::resolve(t, "/", super::NODE_NAME, &[])
             );
         }
+        for t in ["/odom", "localisation/pose", "a/b", "~/x"] {
+            assert_eq!(
+                super::under_default_node(t),
+                crate::node::names::resolve(t, "/", super::NODE_NAME, &[])
+            );
+        }
         assert_eq!(super::under_default_node("/odom"), "/odom");
+        assert_eq!(
+            super::under_default_node("localisation/pose"),
+            "/localisation/pose"
+        );
+        assert_eq!(super::under_default_node(""), "");
     }
 }

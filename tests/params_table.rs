@@ -289,6 +289,9 @@ fn setter_and_getter_of_each_entry_agree() {
         ("save_map_formats", "csv,geojson"),
         ("map_origin_lat", "-33.9"),
         ("map_origin_lon", "151.2"),
+        ("managed", "true"),
+        ("diagnostics_window_s", "30.0"),
+        ("diagnostics_drop_warn", "0.05"),
         ("use_sim_time", "true"),
     ] {
         changed.set_from_text(name, text).unwrap();

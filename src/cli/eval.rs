@@ -128,8 +128,10 @@ pub(crate) struct EvalTopics {
 }
 
 impl EvalTopics {
-    /// The node's input topics and the simulator's names for the rest.
+    /// The node's input topics (as a node in the root namespace resolves them: the bags'
+    /// names) and the simulator's names for the rest.
     pub(crate) fn of(input: &InputParams) -> EvalTopics {
+        let input = input.in_root_namespace();
         EvalTopics {
             pose_topic: input.pose_topic.clone(),
             pose_type: input.pose_type,
@@ -145,7 +147,7 @@ impl EvalTopics {
     fn from_args(input: &InputParams, args: &Args) -> Result<EvalTopics> {
         let mut topics = EvalTopics::of(input);
         if let Some(t) = &args.pose_topic {
-            topics.pose_topic = t.clone();
+            topics.pose_topic = crate::topics::under_default_node(t);
         }
         if let Some(t) = &args.pose_type {
             topics.pose_type = PoseType::parse(t).with_context(|| {

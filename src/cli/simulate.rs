@@ -196,8 +196,9 @@ fn write_week(sim: &Simulation, week: u32, dir: &Path) -> Result<()> {
         part: 0,
         parts: 1,
     };
-    // The bags carry the inputs on their default topics (config/map_scorer.yaml's).
-    let inputs = crate::params::InputParams::default();
+    // The bags carry the inputs on their default topics (config/map_scorer.yaml's), as a
+    // node in the root namespace subscribes to them.
+    let inputs = crate::params::InputParams::default().in_root_namespace();
     bag.write(
         &inputs.prior_map_topic,
         RecordedQos::Latched,

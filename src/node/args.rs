@@ -5,6 +5,24 @@
 
 use std::path::PathBuf;
 
+/// One `-r [node:]from:=to` rule: a topic or service remap, or `__ns` / `__node` (`__name`).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Remap {
+    /// `node:` before the rule: it applies to that node only (rcl's node-specific remap).
+    pub node: Option<String>,
+    /// The name as written (`__ns`, `__node`, or a topic or service name).
+    pub from: String,
+    /// What it becomes.
+    pub to: String,
+}
+
+impl Remap {
+    /// Whether the rule applies to a node named `node`: unscoped rules apply to every node.
+    fn applies_to(&self, node: &str) -> bool {
+        self.node.as_deref().is_none_or(|n| n == node)
+    }
+}
+
 /// What `--ros-args` said.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct RosArgs {
@@ -12,16 +30,62 @@ pub struct RosArgs {
     pub params: Vec<(String, String)>,
     /// `--params-file FILE`, in order (later files override earlier ones, `-p` overrides all).
     pub params_files: Vec<PathBuf>,
-    /// `-r from:=to` topic and service remaps.
-    pub remaps: Vec<(String, String)>,
-    /// `-r __ns:=/ns`.
-    pub namespace: Option<String>,
-    /// `-r __node:=name` (or `__name`).
-    pub node_name: Option<String>,
-    /// `--log-level LEVEL` (or `name:=LEVEL`).
-    pub log_level: Option<String>,
-    /// Flags taken and ignored.
+    /// `-r [node:]from:=to` rules in the order given, `__ns` and `__node` included.
+    pub remaps: Vec<Remap>,
+    /// `--log-level LEVEL` (logger None) and `--log-level LOGGER:=LEVEL`, in order.
+    pub log_levels: Vec<(Option<String>, String)>,
+    /// Flags taken and ignored (map_scorer does not support them): warned about at start.
     pub ignored: Vec<String>,
+}
+
+/// The node's name, namespace and the topic remaps that apply to it.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Naming {
+    /// The node's name after `__node`.
+    pub node: String,
+    /// Its namespace (`/` unless `__ns`).
+    pub namespace: String,
+    /// The topic and service rules for this node, as (from, to).
+    pub remaps: Vec<(String, String)>,
+}
+
+impl RosArgs {
+    /// How a node whose code calls it `default_node` is named under these rules, as rcl does
+    /// it: the first matching rule wins; the `node:` prefix of a `__node` rule is matched
+    /// against the name in the code, every other rule's against the name after `__node`
+    /// (rclcpp's NodeBase remaps the name, then the namespace with the new name); a rule for
+    /// another node (`other:from:=to`) is not applied to this one.
+    pub fn naming(&self, default_node: &str) -> Naming {
+        let first = |what: &[&str], node: &str| {
+            self.remaps
+                .iter()
+                .find(|r| what.contains(&r.from.as_str()) && r.applies_to(node))
+                .map(|r| r.to.clone())
+        };
+        let node =
+            first(&["__node", "__name"], default_node).unwrap_or_else(|| default_node.into());
+        let namespace = first(&["__ns"], &node)
+            .map(|ns| {
+                if ns.starts_with('/') {
+                    ns
+                } else {
+                    format!("/{ns}")
+                }
+            })
+            .unwrap_or_else(|| "/".into());
+        let remaps = self
+            .remaps
+            .iter()
+            .filter(|r| !matches!(r.from.as_str(), "__node" | "__name" | "__ns"))
+            .filter(|r| r.applies_to(&node))
+            .map(|r| (r.from.clone(), r.to.clone()))
+            .collect();
+        Naming {
+            node,
+            namespace,
+            remaps,
+        }
+    }
 }
 
 /// A `--ros-args` block that cannot be read.
@@ -36,6 +100,18 @@ fn split_assignment(flag: &str, item: &str) -> Result<(String, String), RosArgsE
             "{flag} expects NAME:=VALUE, got '{item}'"
         ))),
     }
+}
+
+/// `[node:]from:=to`: the node prefix is what stands before the first `:` of the left side.
+fn remap_rule(flag: &str, item: &str) -> Result<Remap, RosArgsError> {
+    let (from, to) = split_assignment(flag, item)?;
+    let (node, from) = match from.split_once(':') {
+        Some((node, rule)) if !node.is_empty() && !rule.is_empty() => {
+            (Some(node.to_string()), rule.to_string())
+        }
+        _ => (None, from),
+    };
+    Ok(Remap { node, from, to })
 }
 
 /// Parses the arguments after the program name; everything outside `--ros-args` blocks is
@@ -73,37 +149,18 @@ pub fn parse(args: &[String]) -> Result<(RosArgs, Vec<String>), RosArgsError> {
                 i += 1;
             }
             "-r" | "--remap" => {
-                let v = need(i, a)?;
-                let (from, to) = split_assignment(a, v)?;
-                // `node:from:=to` remaps for one node; ours is the only one in the process.
-                let from = match from.split_once(':') {
-                    Some((_node, rule)) if !rule.starts_with('=') => rule.to_string(),
-                    _ => from,
-                };
-                match from.as_str() {
-                    "__ns" => {
-                        let ns = if to.starts_with('/') {
-                            to
-                        } else {
-                            format!("/{to}")
-                        };
-                        out.namespace = Some(ns);
-                    }
-                    "__node" | "__name" => out.node_name = Some(to),
-                    _ => out.remaps.push((from, to)),
-                }
+                out.remaps.push(remap_rule(a, need(i, a)?)?);
                 i += 1;
             }
             "--log-level" => {
                 let v = need(i, a)?;
-                out.log_level = Some(
-                    v.split_once(":=")
-                        .map_or(v.as_str(), |(_, l)| l)
-                        .to_string(),
-                );
+                out.log_levels.push(match v.split_once(":=") {
+                    Some((logger, level)) => (Some(logger.to_string()), level.to_string()),
+                    None => (None, v.clone()),
+                });
                 i += 1;
             }
-            "-e" | "--enclave" | "--log-config-file" => {
+            "-e" | "--enclave" | "--log-config-file" | "--log-file-name" => {
                 out.ignored.push(format!("{a} {}", need(i, a)?));
                 i += 1;
             }
@@ -152,21 +209,67 @@ mod tests {
         ]))
         .unwrap();
         assert_eq!(rest, v(&["node", "--extra"]));
-        assert_eq!(ros.node_name.as_deref(), Some("scorer"));
-        assert_eq!(ros.namespace.as_deref(), Some("/robot1"));
+        let naming = ros.naming("map_scorer");
+        assert_eq!(naming.node, "scorer");
+        assert_eq!(naming.namespace, "/robot1");
         assert_eq!(ros.params_files, vec![PathBuf::from("/tmp/p.yaml")]);
         assert_eq!(
             ros.params,
             vec![("session_gap_s".to_string(), "30.0".to_string())]
         );
         assert_eq!(
-            ros.remaps,
+            naming.remaps,
             vec![
                 ("/localisation/pose".to_string(), "/amcl_pose".to_string()),
                 ("/map/landmarks".to_string(), "/prior".to_string())
             ]
         );
-        assert_eq!(ros.log_level.as_deref(), Some("debug"));
+        assert_eq!(ros.log_levels, vec![(None, "debug".to_string())]);
+    }
+
+    #[test]
+    fn node_scoped_rules_apply_to_that_node_only() {
+        let (ros, _) = parse(&v(&[
+            "--ros-args",
+            "-r",
+            "localiser:/localisation/pose:=/elsewhere",
+            "-r",
+            "localiser:__ns:=/other",
+            "-r",
+            "localiser:__node:=renamed",
+            "-r",
+            "map_scorer:/clock:=/sim/clock",
+            "-r",
+            "map/landmarks:=/prior",
+            "--log-level",
+            "map_scorer:=DEBUG",
+        ]))
+        .unwrap();
+        let ours = ros.naming("map_scorer");
+        assert_eq!(ours.node, "map_scorer");
+        assert_eq!(ours.namespace, "/");
+        assert_eq!(
+            ours.remaps,
+            vec![
+                ("/clock".to_string(), "/sim/clock".to_string()),
+                ("map/landmarks".to_string(), "/prior".to_string())
+            ]
+        );
+        let theirs = ros.naming("localiser");
+        assert_eq!(theirs.node, "renamed");
+        // Its `localiser:` rules are matched against its new name, so they no longer apply.
+        assert_eq!(theirs.namespace, "/");
+        assert_eq!(
+            theirs.remaps,
+            vec![("map/landmarks".to_string(), "/prior".to_string())]
+        );
+        assert_eq!(
+            ros.log_levels,
+            vec![(Some("map_scorer".to_string()), "DEBUG".to_string())]
+        );
+        // The first rule that matches wins, as in rcl.
+        let (ros, _) = parse(&v(&["--ros-args", "-r", "__ns:=a", "-r", "__ns:=/b"])).unwrap();
+        assert_eq!(ros.naming("map_scorer").namespace, "/a");
     }
 
     #[test]

@@ -3,6 +3,13 @@
 //! scans wait before the core takes them, and per input how full its backlog is and how
 //! much further the node could fall behind before anything could be lost; the selection
 //! (decisions, and when the drop cap or the coverage floor bound).
+//!
+//! The counters are totals since the node started; the level is about now. It is decided
+//! over the last `diagnostics_window_s` of the running session (one late pose months ago
+//! must not hold the node at WARN), in this order: ERROR without a prior map, or when more
+//! than max_drop_fraction of the map is judged vanished; STALE while subscribed and no input
+//! has come for `session_gap_s`; WARN when the window's dropped fraction exceeds
+//! `diagnostics_drop_warn`; OK otherwise. README's "Diagnostics" lists the keys.
 
 use super::subscriptions::Backlog;
 use crate::core::Core;
@@ -31,6 +38,31 @@ pub struct Measurements {
     rates_at: Option<Instant>,
     /// Per input: the fill level last warned about.
     warned_fill: [f64; INPUTS],
+    /// Cumulative (messages in, dropped) at each tick of the running session, oldest first,
+    /// reaching back one sample past the window (the baseline of the differences).
+    window: VecDeque<(Instant, u64, u64)>,
+    /// The session the window's samples belong to (its number), None while idle.
+    window_session: Option<u32>,
+}
+
+/// Messages in and dropped over the diagnostics window.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Window {
+    /// Inputs that arrived in the window (poses, scans, undecodable messages).
+    pub messages: u64,
+    /// Of them, dropped (by the core's rules, or undecodable).
+    pub dropped: u64,
+}
+
+impl Window {
+    /// dropped / messages (0 without messages).
+    pub fn dropped_fraction(&self) -> f64 {
+        if self.messages == 0 {
+            0.0
+        } else {
+            self.dropped as f64 / self.messages as f64
+        }
+    }
 }
 
 /// Inputs measured (the slots of [`slot`]).
@@ -53,6 +85,8 @@ impl Default for Measurements {
             rates: [0.0; INPUTS],
             rates_at: None,
             warned_fill: [0.0; INPUTS],
+            window: VecDeque::new(),
+            window_session: None,
         }
     }
 }
@@ -84,6 +118,34 @@ impl Measurements {
             }
         }
         self.rates_at = Some(now);
+    }
+
+    /// Records the cumulative counts at a tick of `session` (None: no session is open, and
+    /// the window is empty) and returns the window's figures over the last `span`.
+    pub fn update_window(
+        &mut self,
+        now: Instant,
+        session: Option<u32>,
+        (messages, dropped): (u64, u64),
+        span: Duration,
+    ) -> Window {
+        if session != self.window_session || session.is_none() {
+            self.window.clear();
+            self.window_session = session;
+        }
+        if session.is_none() {
+            return Window::default();
+        }
+        self.window.push_back((now, messages, dropped));
+        // Keep the newest sample at or before the window's start as the baseline.
+        while self.window.len() > 2 && now.saturating_duration_since(self.window[1].0) >= span {
+            self.window.pop_front();
+        }
+        let (_, m0, d0) = self.window[0];
+        Window {
+            messages: messages.saturating_sub(m0),
+            dropped: dropped.saturating_sub(d0),
+        }
     }
 
     /// Warnings for backlogs that filled past the warning level (once per doubling, again
@@ -138,6 +200,38 @@ pub struct Report<'a> {
     pub last_refit: Option<Instant>,
     /// The latest refit's selection (None before the first).
     pub selection: Option<(&'a [crate::selection::Decision], &'a SelectionReport)>,
+    /// The window's figures ([`Measurements::update_window`]) and its length.
+    pub window: Window,
+    /// ...
+    pub window_s: f64,
+    /// `diagnostics_drop_warn`.
+    pub drop_warn: f64,
+    /// While subscribed: how long since the last input (or since subscribing), and after how
+    /// long that is STALE (`session_gap_s`). None while not subscribed.
+    pub input_age: Option<(Duration, Duration)>,
+}
+
+/// The inputs' cumulative (messages, dropped) for the window: what the level is about.
+pub fn window_counts(core: &Core, counts: &InputCounts) -> (u64, u64) {
+    let mut drops = core.quality_total().clone();
+    if let Some((_, q)) = core.session_quality() {
+        drops.add(&q);
+    }
+    let dropped: u64 = drops
+        .reasons()
+        .into_iter()
+        .filter(|(reason, _)| !is_reorder(reason))
+        .map(|(_, count)| count)
+        .sum();
+    (
+        counts.poses + counts.scans + counts.undecodable,
+        dropped + counts.undecodable,
+    )
+}
+
+/// Reordered (but kept) inputs: counted, not dropped.
+fn is_reorder(reason: &str) -> bool {
+    reason == "out_of_order" || reason == "time_jump_back"
 }
 
 fn kv(key: impl Into<String>, value: impl ToString) -> KeyValue {
@@ -147,13 +241,24 @@ fn kv(key: impl Into<String>, value: impl ToString) -> KeyValue {
     }
 }
 
-/// The pipeline status's level: ERROR when more than max_drop_fraction of the map is judged
-/// vanished (a wrong map or frame is likelier than a vanished city), WARN while anything was
-/// dropped or a rail bound, OK otherwise.
-fn pipeline_level(warn: bool, vanished_over_cap: bool) -> u8 {
-    if vanished_over_cap {
+/// What decides the level (see the module doc).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+struct Condition {
+    no_prior_map: bool,
+    /// More than max_drop_fraction of the map judged vanished (a wrong map or frame is
+    /// likelier than a vanished city).
+    vanished_over_cap: bool,
+    stale: bool,
+    /// The window's dropped fraction exceeds diagnostics_drop_warn.
+    dropping: bool,
+}
+
+fn pipeline_level(c: Condition) -> u8 {
+    if c.no_prior_map || c.vanished_over_cap {
         DiagnosticStatus::ERROR
-    } else if warn {
+    } else if c.stale {
+        DiagnosticStatus::STALE
+    } else if c.dropping {
         DiagnosticStatus::WARN
     } else {
         DiagnosticStatus::OK
@@ -270,28 +375,50 @@ pub fn status(r: &Report) -> DiagnosticStatus {
     }
     let mut dropped = 0;
     for (reason, count) in drops.reasons() {
-        if reason != "out_of_order" && reason != "time_jump_back" {
+        if !is_reorder(reason) {
             dropped += count;
         }
         values.push(kv(format!("drops.{reason}"), count));
     }
+    let w = r.window;
+    let mut condition = Condition {
+        no_prior_map: core.landmarks().is_empty(),
+        stale: r.input_age.is_some_and(|(age, after)| age >= after),
+        dropping: w.dropped_fraction() > r.drop_warn,
+        ..Condition::default()
+    };
+    values.push(kv("window_s", format!("{:.0}", r.window_s)));
+    values.push(kv("window.messages_in", w.messages));
+    values.push(kv("window.dropped", w.dropped));
+    values.push(kv(
+        "window.dropped_fraction",
+        format!("{:.4}", w.dropped_fraction()),
+    ));
+    values.push(kv(
+        "input_age_s",
+        r.input_age.map_or("none".into(), |(age, _)| {
+            format!("{:.1}", age.as_secs_f64())
+        }),
+    ));
     let mut message = format!(
-        "{} sessions; {dropped} messages dropped",
-        core.session_count()
+        "{} sessions; {dropped} messages dropped; {} of {} in the last {:.0} s",
+        core.session_count(),
+        w.dropped,
+        w.messages,
+        r.window_s
     );
-    let (mut cap_bound, mut vanished_over_cap) = (false, false);
+    if condition.no_prior_map {
+        message.push_str("; no prior map yet: nothing to score");
+    }
+    if condition.stale {
+        message.push_str("; no input for session_gap_s");
+    }
     if let Some((decisions, report)) = r.selection {
-        cap_bound = report.cap.is_some();
-        vanished_over_cap = report.vanished_over_cap;
+        condition.vanished_over_cap = report.vanished_over_cap;
         selection_values(&mut values, &mut message, decisions, report);
     }
-    let warn = dropped > 0
-        || r.counts.undecodable > 0
-        || r.counts.localiser_map_unknown_ids > 0
-        || active.sessions_without_map > 0
-        || cap_bound;
     DiagnosticStatus {
-        level: pipeline_level(warn, vanished_over_cap),
+        level: pipeline_level(condition),
         name: "map_scorer: pipeline".into(),
         message,
         hardware_id: "map_scorer".into(),
@@ -305,10 +432,30 @@ mod tests {
 
     #[test]
     fn a_vanished_city_is_an_error_and_its_figures_are_reported() {
-        assert_eq!(pipeline_level(false, false), DiagnosticStatus::OK);
-        assert_eq!(pipeline_level(true, false), DiagnosticStatus::WARN);
-        assert_eq!(pipeline_level(true, true), DiagnosticStatus::ERROR);
-        assert_eq!(pipeline_level(false, true), DiagnosticStatus::ERROR);
+        let c = Condition::default();
+        assert_eq!(pipeline_level(c), DiagnosticStatus::OK);
+        let dropping = Condition {
+            dropping: true,
+            ..c
+        };
+        assert_eq!(pipeline_level(dropping), DiagnosticStatus::WARN);
+        let stale = Condition {
+            stale: true,
+            ..dropping
+        };
+        assert_eq!(pipeline_level(stale), DiagnosticStatus::STALE);
+        for error in [
+            Condition {
+                vanished_over_cap: true,
+                ..stale
+            },
+            Condition {
+                no_prior_map: true,
+                ..c
+            },
+        ] {
+            assert_eq!(pipeline_level(error), DiagnosticStatus::ERROR);
+        }
         let report = SelectionReport {
             vanished: 600,
             vanished_over_cap: true,
@@ -320,5 +467,34 @@ mod tests {
             .iter()
             .any(|kv| kv.key == "selection.vanished" && kv.value == "600"));
         assert!(message.contains("wrong map"), "{message}");
+    }
+
+    #[test]
+    fn the_window_sees_only_recent_drops_of_the_running_session() {
+        let mut m = Measurements::default();
+        let t0 = Instant::now();
+        let at = |s: u64| t0 + Duration::from_secs(s);
+        let span = Duration::from_secs(60);
+        // Idle: nothing.
+        assert_eq!(
+            m.update_window(at(0), None, (10, 5), span),
+            Window::default()
+        );
+        // Session 3 opens; 5 drops happened before it (another session): not counted.
+        assert_eq!(m.update_window(at(1), Some(3), (10, 5), span).dropped, 0);
+        let w = m.update_window(at(2), Some(3), (110, 6), span);
+        assert_eq!((w.messages, w.dropped), (100, 1));
+        assert!((w.dropped_fraction() - 0.01).abs() < 1e-12);
+        // Sixty seconds of clean input: the drop leaves the window.
+        let mut w = Window::default();
+        for s in 3..=70 {
+            w = m.update_window(at(s), Some(3), (110 + 10 * (s - 2), 6), span);
+        }
+        assert_eq!(w.dropped, 0);
+        assert_eq!(w.messages, 600);
+        // A new session starts a new window.
+        let w = m.update_window(at(71), Some(4), (800, 9), span);
+        assert_eq!((w.messages, w.dropped), (0, 0));
+        assert_eq!(Window::default().dropped_fraction(), 0.0);
     }
 }

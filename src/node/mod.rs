@@ -1,22 +1,29 @@
 //! The ROS 2 adapter: everything that knows DDS, QoS and topic names lives here.
 //!
-//! - `run.rs`: the node itself: create, declare, wire, spin, shut down.
+//! - `run.rs`: the node itself: create, declare, run (unmanaged or managed), shut down;
+//!   `app.rs`: the lifecycle steps (configure, activate, deactivate, cleanup);
+//!   `lifecycle.rs`: the lifecycle state machine; `lifecycle_services.rs`: its services.
 //! - `args.rs`: `--ros-args` parsing; `names.rs`: name resolution and remaps.
 //! - `parameters.rs`: the parameters on the ROS parameter services.
 //! - `qos.rs`: the named QoS profiles every endpoint takes.
 //! - `subscriptions.rs`: the one input loop and the backlogs (back-pressure, never loss).
 //! - `worker.rs`: the thread that owns the pipeline; `services.rs`: prune_map and
 //!   end_session; `diagnostics.rs`: /diagnostics.
+//! - `rosout.rs`: the node's log records on /rosout.
 //! - `output.rs`: the latched outputs in paced parts; `ros_types.rs`: the glue between the
 //!   generated message types and ros2-client.
 
+mod app;
 pub mod args;
 mod diagnostics;
+pub mod lifecycle;
+mod lifecycle_services;
 pub mod names;
 mod output;
 mod parameters;
 mod qos;
 mod ros_types;
+mod rosout;
 pub mod run;
 mod services;
 mod subscriptions;

@@ -21,6 +21,14 @@ impl Names {
         resolve(&self.node, &self.namespace, &self.node, &[])
     }
 
+    /// The node's logger name as rclcpp gives it: the fully qualified name without the
+    /// leading `/`, with `.` between the parts (`robot1.map_scorer`).
+    pub fn logger_name(&self) -> String {
+        self.fully_qualified()
+            .trim_start_matches('/')
+            .replace('/', ".")
+    }
+
     /// A topic or service name as ROS resolves it, remaps applied.
     pub fn resolve(&self, name: &str) -> String {
         resolve(name, &self.namespace, &self.node, &self.remaps)

@@ -173,13 +173,13 @@ mod tests {
             ("false_match_rate", Double(0.01)),
             ("removal_half_life_days", Double(365.0)),
             ("persistence_min", Double(0.5)),
-            ("pose_topic", text("/localisation/pose")),
+            ("pose_topic", text("localisation/pose")),
             (
                 "pose_type",
                 text("geometry_msgs/msg/PoseWithCovarianceStamped"),
             ),
-            ("matches_topic", text("/localisation/matched_landmarks")),
-            ("prior_map_topic", text("/map/landmarks")),
+            ("matches_topic", text("localisation/matched_landmarks")),
+            ("prior_map_topic", text("map/landmarks")),
             ("prior_map_file", text("")),
             ("localiser_map_topic", text("")),
             ("input_reliability", text("reliable")),
@@ -192,9 +192,12 @@ mod tests {
             ("save_map_formats", text("csv")),
             ("map_origin_lat", Double(f64::NAN)),
             ("map_origin_lon", Double(f64::NAN)),
+            ("managed", Boolean(false)),
+            ("diagnostics_window_s", Double(60.0)),
+            ("diagnostics_drop_warn", Double(0.01)),
             ("use_sim_time", Boolean(false)),
         ];
-        assert_eq!(expected.len(), 47);
+        assert_eq!(expected.len(), 50);
         // As text: the origin's "not set" is NaN, which `==` never matches.
         assert_eq!(
             format!("{:?}", declared(&Params::default())),

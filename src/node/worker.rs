@@ -125,6 +125,11 @@ pub struct Worker {
     /// of one map from another's by header.stamp (a paused /clock would repeat it).
     last_published: std::cell::Cell<Stamp>,
     measured: Measurements,
+    /// The diagnostics window's figures at the latest tick.
+    window: diagnostics::Window,
+    /// When the inputs were subscribed (the node's start): STALE counts from here until the
+    /// first input.
+    subscribed_at: Instant,
     /// A test hook (`MAP_SCORER_TEST_WORK_DELAY_MS`): a delay per input item, to prove that a
     /// slow worker loses nothing.
     test_delay: Option<Duration>,
@@ -169,6 +174,8 @@ impl Worker {
             last_live_publish: Stamp::MIN,
             last_published: std::cell::Cell::new(Stamp::MIN),
             measured: Measurements::default(),
+            window: diagnostics::Window::default(),
+            subscribed_at: Instant::now(),
             test_delay,
         }
     }
@@ -182,7 +189,17 @@ impl Worker {
     }
 
     /// Handles work until shutdown (or until every sender is gone).
-    pub fn run(mut self, rx: mpsc::Receiver<Work>) -> Result<()> {
+    /// The inputs' backlogs (new at each activation): the diagnostics report them, and the
+    /// STALE clock starts now.
+    pub fn set_backlogs(&mut self, backlogs: Vec<Arc<Backlog>>) {
+        self.backlogs = backlogs;
+        self.subscribed_at = Instant::now();
+        self.last_input_at = None;
+    }
+
+    /// Handles work until `Work::Shutdown` (the session ended), then hands itself back (a
+    /// lifecycle node may be activated again).
+    pub fn run(mut self, rx: mpsc::Receiver<Work>) -> Result<Worker> {
         // The latest scores are there for late joiners from the start.
         if self.pipeline.snapshot().is_some() {
             self.publish();
@@ -204,7 +221,7 @@ impl Worker {
                 break;
             }
         }
-        Ok(())
+        Ok(self)
     }
 
     fn handle(&mut self, work: Work) -> Result<()> {
@@ -237,6 +254,11 @@ impl Worker {
                     }
                 }
                 self.measured.update_rates(due);
+                let core = self.pipeline.core();
+                let session = core.in_session().then(|| core.session_count());
+                let counts = diagnostics::window_counts(core, self.router.counts());
+                let span = Duration::from_secs_f64(self.params.node.diagnostics_window_s);
+                self.window = self.measured.update_window(due, session, counts, span);
                 for warning in self
                     .measured
                     .backlog_warnings(&self.backlogs, self.params.node.input_queue_depth)
@@ -469,6 +491,13 @@ impl Worker {
                 .pipeline
                 .snapshot()
                 .map(|s| (s.decisions.as_slice(), &s.selection)),
+            window: self.window,
+            window_s: self.params.node.diagnostics_window_s,
+            drop_warn: self.params.node.diagnostics_drop_warn,
+            input_age: Some((
+                self.last_input_at.unwrap_or(self.subscribed_at).elapsed(),
+                Duration::from_secs_f64(self.params.core.session_gap_s),
+            )),
         });
         let _ = self.out.diagnostics.publish(DiagnosticArray {
             header: crate::msgs::std_msgs::Header {

@@ -261,6 +261,24 @@ fn set_publish_period(p: &mut Params, name: &str, v: &Value) -> Result<(), Param
     Ok(())
 }
 
+fn set_diagnostics_window(p: &mut Params, name: &str, v: &Value) -> Result<(), ParamsError> {
+    let window = as_f64(name, v)?;
+    if !(window.is_finite() && window > 0.0) {
+        return Err(invalid(name, format!("must be > 0, got {window}")));
+    }
+    p.node.diagnostics_window_s = window;
+    Ok(())
+}
+
+fn set_diagnostics_drop_warn(p: &mut Params, name: &str, v: &Value) -> Result<(), ParamsError> {
+    let fraction = as_f64(name, v)?;
+    if !(0.0..=1.0).contains(&fraction) {
+        return Err(invalid(name, format!("must lie in [0, 1], got {fraction}")));
+    }
+    p.node.diagnostics_drop_warn = fraction;
+    Ok(())
+}
+
 fn set_output_part_bytes(p: &mut Params, name: &str, v: &Value) -> Result<(), ParamsError> {
     let bytes = as_u64(name, v)?;
     if bytes < 1024 {
@@ -815,6 +833,37 @@ pub static PARAMETERS: &[Parameter] = &[
             Ok(())
         },
         |p| Double(p.node.map_origin_lon.unwrap_or(f64::NAN)),
+    ),
+    start_up(
+        "managed",
+        RosType::Bool,
+        None,
+        "Start Unconfigured and follow the ROS 2 lifecycle (~/change_state); false = active at once.",
+        |p, n, v| {
+            p.node.managed = v.as_bool().ok_or_else(|| ParamsError::Type {
+                name: n.into(),
+                expected: "true or false",
+                found: show(v),
+            })?;
+            Ok(())
+        },
+        |p| Bool(p.node.managed),
+    ),
+    start_up(
+        "diagnostics_window_s",
+        RosType::Double,
+        Some("s"),
+        "/diagnostics decides its level over this much of the running session.",
+        set_diagnostics_window,
+        |p| Double(p.node.diagnostics_window_s),
+    ),
+    start_up(
+        "diagnostics_drop_warn",
+        RosType::Double,
+        None,
+        "/diagnostics is WARN when the window's dropped fraction exceeds this.",
+        set_diagnostics_drop_warn,
+        |p| Double(p.node.diagnostics_drop_warn),
     ),
     start_up(
         "use_sim_time",

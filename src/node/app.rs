@@ -1,0 +1,403 @@
+//! What the node is at each lifecycle step, and the steps themselves (lifecycle.rs says which
+//! step leads where). An unmanaged node takes configure and activate at start and the
+//! shutdown path at SIGINT, so both kinds run the same code.
+//!
+//! - configure: open the state, load the prior map file, create the output writers and the
+//!   worker (not running: nothing is published while inactive).
+//! - activate: subscribe to the inputs, serve the services, start the tick, run the worker
+//!   on its thread (it publishes the latest scores at once, for late joiners).
+//! - deactivate: stop intake and the services, then end the open session (persisted,
+//!   refitted, published) and take the worker back.
+//! - cleanup: drop the worker and the writers; the state is closed.
+
+use super::names::Names;
+use super::output::{self, OutputSender, OutputTopics};
+use super::qos;
+use super::subscriptions::{subscribe, Backlog};
+use super::type_name;
+use super::worker::{Outputs, Work, Worker};
+use crate::convert;
+use crate::msgs::diagnostic_msgs::DiagnosticArray;
+use crate::msgs::geometry_msgs::{PoseStamped, PoseWithCovarianceStamped};
+use crate::msgs::map_scorer_msgs::{LandmarkMap, MatchedLandmarks, ScoredMap};
+use crate::msgs::nav_msgs::Odometry;
+use crate::msgs::rosgraph_msgs::Clock;
+use crate::msgs::visualization_msgs::MarkerArray;
+use crate::params::{Params, PoseType};
+use crate::pipeline::Pipeline;
+use crate::router::{Input, InputKind};
+use crate::topics;
+use anyhow::{Context as _, Result};
+use futures::StreamExt;
+use ros2_client::Node;
+use std::path::PathBuf;
+use std::sync::{mpsc, Arc, Mutex};
+use std::time::{Duration, Instant};
+use tokio::sync::oneshot;
+use tokio::task::JoinSet;
+
+/// Configured: the worker (here while inactive, on its thread while active) and the output
+/// thread.
+struct Configured {
+    worker: Option<Worker>,
+    latched: OutputSender,
+    output_thread: std::thread::JoinHandle<()>,
+}
+
+/// Active: the worker on its thread, fed by the subscriptions, services and tick.
+struct Active {
+    tx: mpsc::Sender<Work>,
+    worker: std::thread::JoinHandle<Result<Worker>>,
+    tasks: JoinSet<()>,
+}
+
+/// The node's parts, built and torn down step by step.
+pub struct App {
+    pub names: Names,
+    pub params: Params,
+    pub state_dir: PathBuf,
+    pub node: Arc<Mutex<Node>>,
+    configured: Option<Configured>,
+    active: Option<Active>,
+}
+
+impl App {
+    /// An unconfigured node.
+    pub fn new(names: Names, params: Params, state_dir: PathBuf, node: Arc<Mutex<Node>>) -> App {
+        App {
+            names,
+            params,
+            state_dir,
+            node,
+            configured: None,
+            active: None,
+        }
+    }
+
+    fn lock(&self) -> Result<std::sync::MutexGuard<'_, Node>> {
+        self.node
+            .lock()
+            .map_err(|_| anyhow::anyhow!("node lock poisoned"))
+    }
+
+    /// Opens the state, loads the prior map file, creates the writers and the worker.
+    pub fn configure(&mut self) -> Result<()> {
+        let (pipeline, report) = Pipeline::open(
+            &self.state_dir,
+            self.params.core.clone(),
+            self.params.model.clone(),
+        )
+        .with_context(|| format!("opening state {}", self.state_dir.display()))?;
+        if let Some(interrupted) = report.interrupted {
+            tracing::warn!(
+                "the session from {} was in progress when the node last stopped: it is discarded",
+                interrupted.source
+            );
+        }
+        for warning in &report.warnings {
+            tracing::warn!("{warning}");
+        }
+        tracing::info!(
+            "map_scorer {}: {} sessions in {}, {} landmarks",
+            self.names.fully_qualified(),
+            pipeline.core().session_count(),
+            self.state_dir.display(),
+            pipeline.core().landmarks().len()
+        );
+        let (output_topics, diagnostics) = {
+            let mut node = self.lock()?;
+            let names = &self.names;
+            let output_topics = OutputTopics {
+                scored: output_topic(
+                    &mut node,
+                    names,
+                    topics::SCORED_MAP,
+                    type_name::<ScoredMap>(),
+                )?,
+                pruned: output_topic(
+                    &mut node,
+                    names,
+                    topics::PRUNED_MAP,
+                    type_name::<LandmarkMap>(),
+                )?,
+                markers: output_topic(
+                    &mut node,
+                    names,
+                    topics::MARKERS,
+                    type_name::<MarkerArray>(),
+                )?,
+            };
+            let topic = node.create_topic(
+                &names.ros_name("/diagnostics")?,
+                type_name::<DiagnosticArray>(),
+                &qos::standard(10),
+            )?;
+            let diagnostics = node.create_publisher(&topic, Some(qos::standard(10)))?;
+            (output_topics, diagnostics)
+        };
+        // From here on the output thread creates writers too (a writer per publication).
+        let (latched, output_thread) = output::spawn(
+            Arc::clone(&self.node),
+            output_topics,
+            self.params.node.output_rate_bytes_per_s,
+        )?;
+        let out = Outputs {
+            latched: latched.clone(),
+            scored_topic: self.names.resolve(topics::SCORED_MAP),
+            diagnostics,
+        };
+        let mut worker = Worker::new(pipeline, self.params.clone(), out, Vec::new());
+        worker.load_prior_map_file()?;
+        self.configured = Some(Configured {
+            worker: Some(worker),
+            latched,
+            output_thread,
+        });
+        Ok(())
+    }
+
+    /// Subscribes, serves and runs the worker.
+    pub fn activate(&mut self) -> Result<()> {
+        let (tx, rx) = mpsc::channel::<Work>();
+        let mut tasks = JoinSet::new();
+        let backlogs = {
+            let mut node = self.lock()?;
+            let backlogs = subscribe_inputs(&mut node, &self.names, &self.params, &mut tasks, &tx)?;
+            super::services::spawn(&mut node, &self.names, &mut tasks, &tx)?;
+            backlogs
+        };
+        spawn_tick(&mut tasks, tx.clone());
+        let Some(mut worker) = self.configured.as_mut().and_then(|c| c.worker.take()) else {
+            anyhow::bail!("activate: not configured");
+        };
+        worker.set_backlogs(backlogs);
+        let worker = std::thread::Builder::new()
+            .name("map_scorer-pipeline".into())
+            .spawn(move || worker.run(rx))?;
+        self.active = Some(Active { tx, worker, tasks });
+        Ok(())
+    }
+
+    /// Stops intake and the services, ends the open session, takes the worker back.
+    pub async fn deactivate(&mut self) -> Result<()> {
+        let Some(Active {
+            tx,
+            worker,
+            mut tasks,
+        }) = self.active.take()
+        else {
+            anyhow::bail!("deactivate: not active");
+        };
+        // Intake first, so that nothing arrives after the session's end; what was taken is
+        // queued before the end and handled first.
+        tasks.shutdown().await;
+        let (done, finished) = oneshot::channel();
+        tx.send(Work::Shutdown(done)).ok();
+        let _ = finished.await;
+        drop(tx);
+        let worker = tokio::task::spawn_blocking(move || worker.join())
+            .await
+            .map_err(|e| anyhow::anyhow!("joining the pipeline thread: {e}"))?;
+        match worker {
+            Ok(Ok(worker)) => {
+                if let Some(c) = self.configured.as_mut() {
+                    c.worker = Some(worker);
+                }
+                Ok(())
+            }
+            Ok(Err(e)) => {
+                // The worker is gone with its state: only cleanup is left.
+                self.configured = None;
+                Err(e)
+            }
+            Err(_) => {
+                self.configured = None;
+                Err(anyhow::anyhow!("the pipeline thread panicked"))
+            }
+        }
+    }
+
+    /// Lets the latest latched outputs reach their readers: rustdds repairs a late or lossy
+    /// reader at about 3 MB/s (one part per 10 ms round), so wait in proportion, up to 15 s.
+    pub async fn flush_outputs(&self) {
+        let Some(c) = self.configured.as_ref() else {
+            return;
+        };
+        let latched = c.latched.clone();
+        let flushed = tokio::task::spawn_blocking(move || latched.flush(Duration::from_secs(60)))
+            .await
+            .ok()
+            .flatten();
+        let bytes = flushed.map_or(0, |f| f.bytes);
+        let wait = Duration::from_millis(300) + Duration::from_secs_f64(bytes as f64 / 3e6);
+        tokio::time::sleep(wait.min(Duration::from_secs(15))).await;
+    }
+
+    /// Drops the worker and the writers (the state closes with the pipeline).
+    pub async fn cleanup(&mut self) {
+        if let Some(Configured {
+            worker,
+            latched,
+            output_thread,
+        }) = self.configured.take()
+        {
+            // The worker and this hold the last senders: the output thread drops its writers
+            // and ends.
+            drop(worker);
+            drop(latched);
+            let _ = tokio::task::spawn_blocking(move || output_thread.join()).await;
+        }
+    }
+
+    /// Whatever is up, torn down in order: deactivate, flush, cleanup.
+    pub async fn shut_down(&mut self) -> Result<()> {
+        let mut result = Ok(());
+        if self.active.is_some() {
+            tracing::info!("shutting down: ending the session");
+            result = self.deactivate().await;
+            self.flush_outputs().await;
+        }
+        self.cleanup().await;
+        result
+    }
+}
+
+/// The pose, the matches, the prior map (unless it comes from a file), the localiser's map
+/// (when its topic is set) and, with use_sim_time, /clock; returns the inputs' backlogs.
+fn subscribe_inputs(
+    node: &mut Node,
+    names: &Names,
+    params: &Params,
+    tasks: &mut JoinSet<()>,
+    tx: &mpsc::Sender<Work>,
+) -> Result<Vec<Arc<Backlog>>> {
+    let inputs = &params.input;
+    let input_qos = qos::input(&params.node);
+    let capacity = params.node.input_backlog_messages;
+    let pose = Backlog::new(InputKind::Pose, capacity);
+    let matches = Backlog::new(InputKind::Matches, capacity);
+    let pose_topic = names.ros_name(&inputs.pose_topic)?;
+    // The same conversions replay uses (router.rs decodes bags with them).
+    let (b, t) = (Arc::clone(&pose), tx.clone());
+    match inputs.pose_type {
+        PoseType::PoseWithCovarianceStamped => subscribe(
+            node,
+            tasks,
+            &pose_topic,
+            &input_qos,
+            b,
+            t,
+            |m: PoseWithCovarianceStamped| Input::Pose(convert::pose_with_covariance(&m)),
+        )?,
+        PoseType::PoseStamped => subscribe(
+            node,
+            tasks,
+            &pose_topic,
+            &input_qos,
+            b,
+            t,
+            |m: PoseStamped| Input::Pose(convert::pose_stamped(&m)),
+        )?,
+        PoseType::Odometry => {
+            subscribe(node, tasks, &pose_topic, &input_qos, b, t, |m: Odometry| {
+                Input::Pose(convert::odometry(&m))
+            })?
+        }
+    }
+    subscribe(
+        node,
+        tasks,
+        &names.ros_name(&inputs.matches_topic)?,
+        &input_qos,
+        Arc::clone(&matches),
+        tx.clone(),
+        |m: MatchedLandmarks| Input::Scan(convert::scan(&m)),
+    )?;
+    let mut backlogs = vec![pose, matches];
+    // The reference map, unless it comes from a file, and the localiser's active map, when
+    // it has a topic: latched, and in parts when large.
+    let mut map = |topic: &str, kind: InputKind, convert: fn(LandmarkMap) -> Input| {
+        // Deep, so that every part of a map published in parts is kept.
+        let backlog = Backlog::new(kind, capacity);
+        let map_qos = qos::latched(params.node.input_queue_depth);
+        let (b, t) = (Arc::clone(&backlog), tx.clone());
+        subscribe(
+            node,
+            tasks,
+            &names.ros_name(topic)?,
+            &map_qos,
+            b,
+            t,
+            convert,
+        )?;
+        backlogs.push(backlog);
+        anyhow::Ok(())
+    };
+    if inputs.prior_map_file.is_none() {
+        map(&inputs.prior_map_topic, InputKind::PriorMap, Input::MapPart)?;
+    }
+    if !inputs.localiser_map_topic.is_empty() {
+        if let Some(warning) = crate::core::active_map::label_mode_warning(&params.core) {
+            tracing::warn!("{warning}");
+        }
+        let kind = InputKind::LocaliserMap;
+        map(&inputs.localiser_map_topic, kind, Input::LocaliserMapPart)?;
+    }
+    if params.node.use_sim_time {
+        subscribe_clock(node, names, tasks, tx)?;
+    }
+    Ok(backlogs)
+}
+
+/// /clock as rosgraph_msgs/Clock, ourselves: the spinner's /clock type name is wrong for
+/// Fast DDS. Resolved like any name, so `-r /clock:=/sim/clock` moves it.
+fn subscribe_clock(
+    node: &mut Node,
+    names: &Names,
+    tasks: &mut JoinSet<()>,
+    tx: &mpsc::Sender<Work>,
+) -> Result<()> {
+    let topic = node.create_topic(
+        &names.ros_name("/clock")?,
+        type_name::<Clock>(),
+        &qos::clock(),
+    )?;
+    let sub = node.create_subscription::<Clock>(&topic, Some(qos::clock()))?;
+    let tx = tx.clone();
+    tasks.spawn(async move {
+        let mut stream = Box::pin(sub.async_stream());
+        while let Some(Ok((c, _))) = stream.next().await {
+            let t = crate::core::events::stamp_from_ros(c.clock.sec, c.clock.nanosec);
+            if tx.send(Work::Clock(t)).is_err() {
+                break;
+            }
+        }
+    });
+    Ok(())
+}
+
+/// An output topic (latched outputs get a fresh writer per publication, see output.rs) and
+/// its resolved name.
+fn output_topic(
+    node: &mut Node,
+    names: &Names,
+    name: &str,
+    type_name: ros2_client::MessageTypeName,
+) -> Result<(ros2_client::dds::rustdds::Topic, String)> {
+    let resolved = names.resolve(name);
+    let topic = node.create_topic(&names.ros_name(name)?, type_name, &qos::latched(1))?;
+    Ok((topic, resolved))
+}
+
+/// The 1 Hz tick: diagnostics, and the idle-gap rule on the node's clock.
+fn spawn_tick(tasks: &mut JoinSet<()>, tx: mpsc::Sender<Work>) {
+    tasks.spawn(async move {
+        let mut interval = tokio::time::interval(Duration::from_secs(1));
+        loop {
+            interval.tick().await;
+            if tx.send(Work::Tick(Instant::now())).is_err() {
+                break;
+            }
+        }
+    });
+}
