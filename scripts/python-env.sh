@@ -1,15 +1,17 @@
 #!/usr/bin/env bash
 # Python environments for map_scorer's interoperability tests (see tests/python/README.md).
 #
-#   scripts/python-env.sh [tools|kilted|jazzy|all]...   build the venvs (default: all)
-#   scripts/python-env.sh lock [tools|kilted|jazzy|all]... re-resolve tests/python/requirements/NAME.in
-#                                                         into the full lock NAME.txt
+#   scripts/python-env.sh [tools|kilted|jazzy|colcon|all]...   build the venvs (default: all)
+#   scripts/python-env.sh lock [tools|kilted|jazzy|colcon|all]... re-resolve
+#                                     tests/python/requirements/NAME.in into the full lock NAME.txt
 #
 # Venvs go to ${MAP_SCORER_CACHE:-<repo>/.cache}/venv/NAME and are installed from the fully
 # pinned lock tests/python/requirements/NAME.txt (PyPI only). A stamp file in each venv holds a
 # hash of the lock, of msg/ (ROS venvs) and of the interpreter; a matching stamp skips the venv,
 # anything else deletes and rebuilds it. The ROS venvs (kilted, jazzy) also get msg/
 # (map_scorer_msgs) built into them with plain CMake; the build dir is under the cache dir.
+# The colcon venv holds colcon, colcon-ros-cargo and cargo-ament-build (the cargo subcommand,
+# a PyPI wheel) for scripts/colcon-ws.sh, which builds the repository as colcon packages.
 #
 # Environment: MAP_SCORER_CACHE (cache dir), MAP_SCORER_PYTHON (base interpreter, default
 # python3; the ROS wheels exist for CPython 3.10-3.13), MAP_SCORER_JOBS (CMake build jobs, default 2).
@@ -27,7 +29,7 @@ log() { printf 'python-env: %s\n' "$*" >&2; }
 die() { log "ERROR: $*"; exit 1; }
 
 usage() {
-    sed -n '2,15p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//' >&2
+    awk 'NR > 1 && /^#/ { print; next } NR > 1 { exit }' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//' >&2
     exit 2
 }
 
@@ -38,8 +40,8 @@ expand_names() {
     [[ $# -eq 0 ]] && set -- all
     for n in "$@"; do
         case $n in
-            all) echo tools kilted jazzy ;;
-            tools|kilted|jazzy) echo "$n" ;;
+            all) echo tools kilted jazzy colcon ;;
+            tools|kilted|jazzy|colcon) echo "$n" ;;
             -h|--help|help) usage ;;
             *) log "unknown venv name: $n"; usage ;;
         esac
@@ -81,10 +83,22 @@ assert serialize_message(PruneMap.Response())[:2] == b"\x00\x01"
 '
 }
 
+# colcon finds the ament_cargo extension and the cargo subcommand it calls runs.
+verify_colcon() {
+    local V=$1
+    "$V/bin/python" -c '
+import importlib.metadata as md
+kinds = {e.name for e in md.entry_points(group="colcon_core.package_identification")}
+assert {"ament_cargo", "ros"} <= kinds, kinds
+' && PATH="$V/bin:$PATH" cargo ament-build --help >/dev/null
+}
+
 verify() {
     local name=$1 V=$2
     if is_ros "$name"; then
         verify_ros "$V"
+    elif [[ $name == colcon ]]; then
+        verify_colcon "$V"
     else
         "$V/bin/python" -c '
 import importlib.util, rosbags.typesys, numpy

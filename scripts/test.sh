@@ -5,10 +5,12 @@
 #   scripts/test.sh
 #
 # Steps: format and lint; Python venvs (rosbags; rclpy for Jazzy and Kilted with our msg/
-# package built into each); golden cases from rosbags and rclpy; the Rust tests, run inside a
-# private network namespace holding only loopback (DDS must never leave the machine); then the
-# Python side checks what Rust wrote. Everything is built before entering the namespace,
-# where there is no network.
+# package built into each; colcon); golden cases from rosbags and rclpy; the repository built
+# as colcon packages per distro (scripts/colcon-ws.sh, reusing the release build); the Rust
+# tests, run inside a private network namespace holding only loopback (DDS must never leave
+# the machine); then the Python side checks what Rust wrote, and the pytest suites (the node
+# against rclpy, the colcon-installed node found as `ros2 run` finds it). Everything is built
+# before entering the namespace, where there is no network.
 set -euo pipefail
 
 REPO=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
@@ -28,7 +30,7 @@ step "cargo fmt --check and clippy"
 run fmt cargo fmt --all -- --check
 run clippy cargo clippy --locked --all-targets -- -D warnings
 
-step "Python environments (tools, kilted, jazzy)"
+step "Python environments (tools, kilted, jazzy, colcon)"
 scripts/python-env.sh all
 
 step "Golden cases from rosbags and rclpy"
@@ -52,6 +54,10 @@ cargo test --locked --no-run
 cargo build --locked --release
 RELEASE_BIN=$REPO/target/release/map_scorer
 
+step "colcon workspaces (Jazzy, Kilted): map_scorer_msgs and map_scorer as colcon packages"
+# target/colcon/DISTRO/install: what `ros2 run` and launch_ros find (test_colcon_package.py).
+run colcon-ws scripts/colcon-ws.sh jazzy kilted
+
 step "Rust tests, inside a private network namespace"
 # Every ignored test runs too (the DDS and rclpy ones).
 run cargo-test scripts/netns-run "MAP_SCORER_INTEROP_DIR='$INTEROP' MAP_SCORER_REQUIRE_INTEROP=1 \
@@ -67,6 +73,7 @@ done
 
 step "Python tests (pytest)"
 run pytest env MAP_SCORER_VENV_JAZZY="$VENV/jazzy" MAP_SCORER_VENV_KILTED="$VENV/kilted" \
+    MAP_SCORER_VENV_COLCON="$VENV/colcon" MAP_SCORER_COLCON_WS="$REPO/target/colcon" \
     MAP_SCORER_BIN="$REPO/target/debug/map_scorer" MAP_SCORER_LARGE_BIN="$RELEASE_BIN" \
     "$VENV/tools/bin/python" -m pytest -q tests/python
 
