@@ -41,6 +41,8 @@ build_ws() {
     fi
     mkdir -p "$WS/src" "$WS/build"
     echo "$stamp" >"$WS/.venv_stamp"
+    # (a real directory there, from a build without the link, would take the link inside it)
+    [[ -L $WS/build/map_scorer || ! -e $WS/build/map_scorer ]] || rm -rf "$WS/build/map_scorer"
     ln -sfn "$REPO" "$WS/src/map_scorer"
     ln -sfn "$REPO/target" "$WS/build/map_scorer"
     log "$distro: colcon build in $WS (log: $WS/colcon-build.log)"
