@@ -157,10 +157,105 @@ pub struct NodeParams {
     pub map_origin_lon: Option<f64>,
     /// Start Unconfigured and follow the ROS 2 lifecycle (`~/change_state`).
     pub managed: bool,
+    /// rclcpp's `qos_overrides./TOPIC.ENTITY.POLICY` parameters, by full name, in the order
+    /// given (a later one for the same name replaces it).
+    pub qos_overrides: Vec<(String, QosOverride)>,
     /// /diagnostics decides its level over this much of the running session, seconds.
     pub diagnostics_window_s: f64,
     /// /diagnostics is WARN when the window's dropped fraction exceeds this.
     pub diagnostics_drop_warn: f64,
+}
+
+/// One of rclcpp's QoS override parameters, `qos_overrides./TOPIC.ENTITY.POLICY`: read at
+/// start-up (read-only, as in rclcpp). The node honours those for its input subscriptions,
+/// where they win over input_reliability and input_queue_depth.
+#[derive(Debug, Clone, PartialEq)]
+pub struct QosOverride {
+    /// The fully qualified topic (`/localisation/pose`).
+    pub topic: String,
+    /// `subscription` or `publisher`.
+    pub entity: String,
+    /// What it sets.
+    pub policy: QosPolicy,
+}
+
+/// The policies an override may set.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum QosPolicy {
+    /// `reliability`: reliable (true) or best_effort.
+    Reliable(bool),
+    /// `history`: keep_all (true) or keep_last.
+    KeepAll(bool),
+    /// `depth`: the keep_last depth.
+    Depth(usize),
+    /// `durability`: transient_local (true) or volatile.
+    TransientLocal(bool),
+}
+
+impl QosOverride {
+    /// Parses `qos_overrides./TOPIC.ENTITY.POLICY` = `value`.
+    fn parse(name: &str, v: &Value) -> Result<QosOverride, ParamsError> {
+        let bad = |reason: String| ParamsError::Invalid {
+            name: name.to_string(),
+            reason,
+        };
+        let rest = name.strip_prefix("qos_overrides.").unwrap_or(name);
+        let mut parts = rest.rsplitn(3, '.');
+        let (policy, entity, topic) =
+            match (parts.next(), parts.next(), parts.next()) {
+                (Some(p), Some(e), Some(t)) if t.starts_with('/') => (p, e, t),
+                _ => return Err(bad(
+                    "expected qos_overrides./TOPIC.subscription.POLICY (a fully qualified topic)"
+                        .into(),
+                )),
+            };
+        if entity != "subscription" && entity != "publisher" {
+            return Err(bad(format!("'{entity}' is not subscription or publisher")));
+        }
+        let word = |choices: [&str; 2]| -> Result<bool, ParamsError> {
+            match v.as_str() {
+                Some(w) if w == choices[0] => Ok(true),
+                Some(w) if w == choices[1] => Ok(false),
+                _ => Err(bad(format!(
+                    "must be {} or {}, got {}",
+                    choices[0],
+                    choices[1],
+                    show(v)
+                ))),
+            }
+        };
+        let policy = match policy {
+            "reliability" => QosPolicy::Reliable(word(["reliable", "best_effort"])?),
+            "history" => QosPolicy::KeepAll(word(["keep_all", "keep_last"])?),
+            "durability" => QosPolicy::TransientLocal(word(["transient_local", "volatile"])?),
+            "depth" => match v.as_u64() {
+                Some(d) if d >= 1 => QosPolicy::Depth(d as usize),
+                _ => return Err(bad(format!("must be an integer >= 1, got {}", show(v)))),
+            },
+            other => {
+                return Err(bad(format!(
+                    "'{other}' is not one of reliability, history, depth, durability"
+                )))
+            }
+        };
+        Ok(QosOverride {
+            topic: topic.to_string(),
+            entity: entity.to_string(),
+            policy,
+        })
+    }
+
+    /// The value as the parameter services show it.
+    pub fn value_text(&self) -> ParamValue {
+        let word =
+            |b: bool, yes: &str, no: &str| ParamValue::String(if b { yes } else { no }.into());
+        match self.policy {
+            QosPolicy::Reliable(b) => word(b, "reliable", "best_effort"),
+            QosPolicy::KeepAll(b) => word(b, "keep_all", "keep_last"),
+            QosPolicy::TransientLocal(b) => word(b, "transient_local", "volatile"),
+            QosPolicy::Depth(d) => ParamValue::Integer(d as i64),
+        }
+    }
 }
 
 impl Default for NodeParams {
@@ -178,6 +273,7 @@ impl Default for NodeParams {
             map_origin_lat: None,
             map_origin_lon: None,
             managed: false,
+            qos_overrides: Vec::new(),
             diagnostics_window_s: 60.0,
             diagnostics_drop_warn: 0.01,
         }
@@ -276,6 +372,13 @@ fn as_list<'a>(
 impl Params {
     /// Sets one parameter from a YAML value (its entry in [`PARAMETERS`] does).
     pub fn set(&mut self, name: &str, v: &Value) -> Result<(), ParamsError> {
+        if name.starts_with("qos_overrides.") {
+            let o = QosOverride::parse(name, v)?;
+            let list = &mut self.node.qos_overrides;
+            list.retain(|(n, _)| n != name);
+            list.push((name.to_string(), o));
+            return Ok(());
+        }
         parameter(name)
             .ok_or_else(|| ParamsError::Unknown(name.to_string()))?
             .set(self, v)
@@ -452,6 +555,55 @@ mod tests {
             .unwrap_err()
             .to_string()
             .contains("bearing_bin_deg"));
+    }
+
+    #[test]
+    fn qos_overrides_are_read_as_rclcpp_names_them() {
+        let mut p = Params::default();
+        let yaml = |s: &str| serde_yaml_ng::from_str::<Value>(s).unwrap();
+        p.set(
+            "qos_overrides./localisation/pose.subscription.reliability",
+            &yaml("best_effort"),
+        )
+        .unwrap();
+        p.set(
+            "qos_overrides./localisation/pose.subscription.depth",
+            &yaml("5"),
+        )
+        .unwrap();
+        p.set(
+            "qos_overrides./localisation/pose.subscription.depth",
+            &yaml("7"),
+        )
+        .unwrap();
+        assert_eq!(p.node.qos_overrides.len(), 2);
+        let (_, depth) = &p.node.qos_overrides[1];
+        assert_eq!(depth.topic, "/localisation/pose");
+        assert_eq!(depth.policy, QosPolicy::Depth(7));
+        assert_eq!(depth.value_text(), ParamValue::Integer(7));
+        for (name, value) in [
+            ("qos_overrides./x.subscription.reliability", "sometimes"),
+            ("qos_overrides./x.subscription.depth", "0"),
+            ("qos_overrides./x.subscription.lifespan", "1"),
+            ("qos_overrides./x.client.depth", "1"),
+            ("qos_overrides.relative.subscription.depth", "1"),
+        ] {
+            let err = p.set(name, &yaml(value)).unwrap_err().to_string();
+            assert!(err.contains(name), "{err}");
+        }
+        // Nested, as in a parameter file.
+        let dir = std::env::temp_dir().join(format!("qos_overrides_{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = dir.join("p.yaml");
+        std::fs::write(
+            &file,
+            "map_scorer:\n  ros__parameters:\n    qos_overrides:\n      /localisation/pose:\n        \
+             subscription:\n          history: keep_all\n",
+        )
+        .unwrap();
+        let mut q = Params::default();
+        q.apply_file(&file, "map_scorer").unwrap();
+        assert_eq!(q.node.qos_overrides[0].1.policy, QosPolicy::KeepAll(true));
     }
 
     #[test]

@@ -443,6 +443,27 @@ impl Pipeline {
         })
     }
 
+    /// Takes new model parameters (the node's run-time changes: the selection's rule, rails
+    /// and persistence threshold) and re-applies the selection in force to the latest
+    /// scores with them, stored; the fit itself waits for the next refit. Returns whether
+    /// there were scores to re-select. The caller has validated them (the parameter
+    /// services do, before they accept a change).
+    pub fn set_model_params(&mut self, params: ModelParams) -> Result<bool, PruneError> {
+        debug_assert!(params.validate().is_ok());
+        self.model_params = params;
+        let Some(latest) = self.snapshot.as_ref() else {
+            return Ok(false);
+        };
+        let snapshot = reselect(
+            latest,
+            &self.model_params,
+            &self.policy,
+            &selection_inputs(&self.core, &self.model_params),
+        )?;
+        self.store_snapshot(snapshot)?;
+        Ok(true)
+    }
+
     /// Puts a new selection in force (a prune_map call): the mode (or the one in force) and
     /// the pins, applied to the latest scores, stored in the state and re-applied at every
     /// refit from now on. Nothing changes when the request is refused.

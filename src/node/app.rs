@@ -12,6 +12,7 @@
 
 use super::names::Names;
 use super::output::{self, OutputSender, OutputTopics};
+use super::parameter_services::SharedParameters;
 use super::qos;
 use super::subscriptions::{subscribe, Backlog};
 use super::type_name;
@@ -54,7 +55,10 @@ struct Active {
 /// The node's parts, built and torn down step by step.
 pub struct App {
     pub names: Names,
+    /// The parameters as read at the latest configure.
     pub params: Params,
+    /// The parameters in force, which the parameter services change.
+    pub shared: SharedParameters,
     pub state_dir: PathBuf,
     pub node: Arc<Mutex<Node>>,
     configured: Option<Configured>,
@@ -63,10 +67,16 @@ pub struct App {
 
 impl App {
     /// An unconfigured node.
-    pub fn new(names: Names, params: Params, state_dir: PathBuf, node: Arc<Mutex<Node>>) -> App {
+    pub fn new(
+        names: Names,
+        shared: SharedParameters,
+        state_dir: PathBuf,
+        node: Arc<Mutex<Node>>,
+    ) -> App {
         App {
             names,
-            params,
+            params: shared.params(),
+            shared,
             state_dir,
             node,
             configured: None,
@@ -82,6 +92,8 @@ impl App {
 
     /// Opens the state, loads the prior map file, creates the writers and the worker.
     pub fn configure(&mut self) -> Result<()> {
+        // A managed node may have been given new start-up parameters while unconfigured.
+        self.params = self.shared.params();
         let (pipeline, report) = Pipeline::open(
             &self.state_dir,
             self.params.core.clone(),
@@ -174,6 +186,7 @@ impl App {
         let worker = std::thread::Builder::new()
             .name("map_scorer-pipeline".into())
             .spawn(move || worker.run(rx))?;
+        self.shared.set_worker(Some(tx.clone()));
         self.active = Some(Active { tx, worker, tasks });
         Ok(())
     }
@@ -188,6 +201,7 @@ impl App {
         else {
             anyhow::bail!("deactivate: not active");
         };
+        self.shared.set_worker(None);
         // Intake first, so that nothing arrives after the session's end; what was taken is
         // queued before the end and handled first.
         tasks.shutdown().await;
@@ -272,11 +286,19 @@ fn subscribe_inputs(
     tx: &mpsc::Sender<Work>,
 ) -> Result<Vec<Arc<Backlog>>> {
     let inputs = &params.input;
-    let input_qos = qos::input(&params.node);
+    // The node's QoS, with rclcpp's qos_overrides parameters for the topic over it.
+    let input_qos = |topic: &str| {
+        qos::with_overrides(
+            qos::input(&params.node),
+            &names.resolve(topic),
+            &params.node,
+        )
+    };
     let capacity = params.node.input_backlog_messages;
     let pose = Backlog::new(InputKind::Pose, capacity);
     let matches = Backlog::new(InputKind::Matches, capacity);
     let pose_topic = names.ros_name(&inputs.pose_topic)?;
+    let pose_qos = input_qos(&inputs.pose_topic);
     // The same conversions replay uses (router.rs decodes bags with them).
     let (b, t) = (Arc::clone(&pose), tx.clone());
     match inputs.pose_type {
@@ -284,7 +306,7 @@ fn subscribe_inputs(
             node,
             tasks,
             &pose_topic,
-            &input_qos,
+            &pose_qos,
             b,
             t,
             |m: PoseWithCovarianceStamped| Input::Pose(convert::pose_with_covariance(&m)),
@@ -293,13 +315,13 @@ fn subscribe_inputs(
             node,
             tasks,
             &pose_topic,
-            &input_qos,
+            &pose_qos,
             b,
             t,
             |m: PoseStamped| Input::Pose(convert::pose_stamped(&m)),
         )?,
         PoseType::Odometry => {
-            subscribe(node, tasks, &pose_topic, &input_qos, b, t, |m: Odometry| {
+            subscribe(node, tasks, &pose_topic, &pose_qos, b, t, |m: Odometry| {
                 Input::Pose(convert::odometry(&m))
             })?
         }
@@ -308,7 +330,7 @@ fn subscribe_inputs(
         node,
         tasks,
         &names.ros_name(&inputs.matches_topic)?,
-        &input_qos,
+        &input_qos(&inputs.matches_topic),
         Arc::clone(&matches),
         tx.clone(),
         |m: MatchedLandmarks| Input::Scan(convert::scan(&m)),
@@ -319,7 +341,11 @@ fn subscribe_inputs(
     let mut map = |topic: &str, kind: InputKind, convert: fn(LandmarkMap) -> Input| {
         // Deep, so that every part of a map published in parts is kept.
         let backlog = Backlog::new(kind, capacity);
-        let map_qos = qos::latched(params.node.input_queue_depth);
+        let map_qos = qos::with_overrides(
+            qos::latched(params.node.input_queue_depth),
+            &names.resolve(topic),
+            &params.node,
+        );
         let (b, t) = (Arc::clone(&backlog), tx.clone());
         subscribe(
             node,

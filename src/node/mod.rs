@@ -4,7 +4,10 @@
 //!   `app.rs`: the lifecycle steps (configure, activate, deactivate, cleanup);
 //!   `lifecycle.rs`: the lifecycle state machine; `lifecycle_services.rs`: its services.
 //! - `args.rs`: `--ros-args` parsing; `names.rs`: name resolution and remaps.
-//! - `parameters.rs`: the parameters on the ROS parameter services.
+//! - `parameters.rs`: the parameters as the ROS parameter services show them (values,
+//!   descriptors from the table, the rules for a change); `parameter_services.rs` serves them
+//!   and announces changes on /parameter_events.
+//! - `discovery.rs`: ROS_AUTOMATIC_DISCOVERY_RANGE and friends, as far as rustdds can.
 //! - `qos.rs`: the named QoS profiles every endpoint takes.
 //! - `subscriptions.rs`: the one input loop and the backlogs (back-pressure, never loss).
 //! - `worker.rs`: the thread that owns the pipeline; `services.rs`: prune_map and
@@ -16,10 +19,12 @@
 mod app;
 pub mod args;
 mod diagnostics;
+mod discovery;
 pub mod lifecycle;
 mod lifecycle_services;
 pub mod names;
 mod output;
+mod parameter_services;
 mod parameters;
 mod qos;
 mod ros_types;

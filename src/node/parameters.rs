@@ -1,63 +1,227 @@
-//! The node's parameters on the ROS parameter services: every parameter of the table
-//! (`params::PARAMETERS`) is declared with the value in force (so `ros2 param
-//! list/get/describe` show them); a change at run time is refused, with the reason, for every
-//! parameter the table says is read at start-up (today: all of them).
+//! The node's parameters as the ROS parameter services show them, from the parameter table
+//! (`params::PARAMETERS`): every parameter with the value in force, its descriptor
+//! (description with the unit, type, range, read_only for those read at start-up), and the
+//! rules for a change. Pure: `parameter_services.rs` serves it over DDS.
+//!
+//! A change to a run-time parameter is checked by its entry's setter and `Params::validate`
+//! on a copy of the parameters in force, so a refusal says why and changes nothing; an
+//! accepted change is what the node then applies (re-selects, republishes) and announces on
+//! /parameter_events. A start-up parameter is refused while the node runs, with the reason;
+//! a managed node takes it while unconfigured (it reads its parameters at configure). The
+//! `qos_overrides.*` parameters (rclcpp's) are read-only.
 
-use crate::params::{parameter, Access, ParamValue, Params, PARAMETERS};
-use ros2_client::parameters::ParameterValue;
-use ros2_client::NodeOptions;
+use crate::params::{parameter, Access, ParamValue, Params, RosType, PARAMETERS};
+use ros2_client::parameters::{raw, ParameterValue};
 use serde_yaml_ng::Value;
 
-/// `options` with every parameter in force declared, and a validator that refuses changes
-/// to start-up parameters.
-pub fn declare(options: NodeOptions, params: &Params) -> NodeOptions {
-    let in_force = declared(params);
-    let initial = in_force.clone();
-    let start = params.clone();
-    let mut options = options.parameter_validator(Box::new(move |name, value| {
-        vet(
-            &start,
-            &initial,
-            parameter(name).map(|p| p.access),
-            name,
-            value,
-        )
-    }));
-    for (name, value) in in_force {
-        options = options.declare_parameter(name, value);
-    }
-    options
+/// The parameters in force and the rules for changing them.
+#[derive(Debug, Clone)]
+pub struct ParameterStore {
+    params: Params,
+    /// Read-only parameters outside the table (`qos_overrides.*`), as given at start-up.
+    read_only: Vec<(String, ParameterValue)>,
+    /// A managed node that is unconfigured takes start-up parameters too.
+    unconfigured: bool,
 }
 
-/// Whether the node takes `value` for `name`, whose table entry has `access` (None: no such
-/// parameter). The declarations themselves pass; so does a run-time parameter's value that
-/// its entry's setter and `Params::validate` accept. Anything else is refused, an unknown name
-/// with the start-up text as before the table existed.
-fn vet(
-    start: &Params,
-    initial: &[(&'static str, ParameterValue)],
-    access: Option<Access>,
-    name: &str,
-    value: &ParameterValue,
-) -> Result<(), String> {
-    if initial
-        .iter()
-        .any(|(n, v)| *n == name && same_value(v, value))
-    {
-        return Ok(());
-    }
-    match access {
-        Some(Access::RunTime) => {
-            let yaml = yaml_value(value).ok_or_else(|| format!("'{name}' cannot be unset"))?;
-            let mut p = start.clone();
-            p.set(name, &yaml)
-                .and_then(|()| p.validate())
-                .map_err(|e| e.to_string())
+/// What an accepted change did: the parameters now in force, and the changed ones.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Change {
+    /// The parameters in force after it.
+    pub params: Params,
+    /// The parameters whose value changed, with the new value.
+    pub changed: Vec<(String, ParameterValue)>,
+    /// Whether a run-time parameter changed (the node re-applies the selection).
+    pub run_time: bool,
+}
+
+impl ParameterStore {
+    /// The store of `params`, with the read-only extras.
+    pub fn new(params: Params, read_only: Vec<(String, ParameterValue)>) -> ParameterStore {
+        ParameterStore {
+            params,
+            read_only,
+            unconfigured: false,
         }
-        Some(Access::StartUp) | None => Err(format!(
-            "map_scorer reads '{name}' at start-up only: restart the node with -p {name}:=VALUE"
-        )),
     }
+
+    /// The parameters in force.
+    pub fn params(&self) -> &Params {
+        &self.params
+    }
+
+    /// Whether start-up parameters may change (a managed node while unconfigured).
+    pub fn set_unconfigured(&mut self, unconfigured: bool) {
+        self.unconfigured = unconfigured;
+    }
+
+    /// Every parameter's name: the table's, then the extras.
+    pub fn names(&self) -> Vec<String> {
+        PARAMETERS
+            .iter()
+            .map(|p| p.name.to_string())
+            .chain(self.read_only.iter().map(|(n, _)| n.clone()))
+            .collect()
+    }
+
+    /// The value of `name` (NotSet when there is no such parameter).
+    pub fn get(&self, name: &str) -> ParameterValue {
+        match parameter(name) {
+            Some(p) => ros_value(p.value(&self.params)),
+            None => self
+                .read_only
+                .iter()
+                .find(|(n, _)| n == name)
+                .map_or(ParameterValue::NotSet, |(_, v)| v.clone()),
+        }
+    }
+
+    /// `name`'s descriptor, as rcl_interfaces/ParameterDescriptor carries it (a bare one with
+    /// only the name when there is no such parameter).
+    pub fn describe(&self, name: &str) -> raw::ParameterDescriptor {
+        let mut d = raw::ParameterDescriptor {
+            name: name.to_string(),
+            r#type: 0,
+            description: String::new(),
+            additional_constraints: String::new(),
+            read_only: false,
+            dynamic_typing: false,
+            floating_point_range: Vec::new(),
+            integer_range: Vec::new(),
+        };
+        if let Some(p) = parameter(name) {
+            d.r#type = ParameterValue::to_parameter_type_raw(&ros_value(p.value(&self.params)));
+            d.description = match p.unit {
+                Some(unit) => format!("[{unit}] {}", p.description),
+                None => p.description.to_string(),
+            };
+            d.read_only = p.access == Access::StartUp;
+            if d.read_only {
+                d.additional_constraints =
+                    "read at start-up (a managed node also takes it while unconfigured)".into();
+            }
+            if let Some((from_value, to_value)) = p.range {
+                d.floating_point_range.push(raw::FloatingPointRange {
+                    from_value,
+                    to_value,
+                    step: 0.0,
+                });
+            }
+        } else if let Some((_, v)) = self.read_only.iter().find(|(n, _)| n == name) {
+            d.r#type = ParameterValue::to_parameter_type_raw(v);
+            d.description = "rclcpp's QoS override of an input subscription".into();
+            d.read_only = true;
+        }
+        d
+    }
+
+    /// Sets one parameter; see [`ParameterStore::set_all`].
+    #[cfg(test)]
+    pub fn set(&mut self, name: &str, value: &ParameterValue) -> Result<Change, String> {
+        self.set_all(&[(name.to_string(), value.clone())])
+    }
+
+    /// Sets the parameters together, all or none: each must exist, keep its type, be
+    /// changeable now and pass its setter, and the whole set must validate. Nothing changes
+    /// when one is refused; the error says which and why.
+    pub fn set_all(&mut self, values: &[(String, ParameterValue)]) -> Result<Change, String> {
+        let mut next = self.params.clone();
+        let mut changed = Vec::new();
+        let mut run_time = false;
+        for (name, value) in values {
+            if same_value(&self.get(name), value) {
+                continue;
+            }
+            let Some(entry) = parameter(name) else {
+                return Err(if self.read_only.iter().any(|(n, _)| n == name) {
+                    format!("parameter '{name}' is read-only: it is read at start-up")
+                } else {
+                    format!("parameter '{name}' cannot be set because it was not declared")
+                });
+            };
+            if !type_matches(entry.ros_type, value) {
+                return Err(format!(
+                    "Wrong parameter type, parameter {{{name}}} is of type {{{}}}, setting it \
+                     to {{{}}} is not allowed.",
+                    entry.ros_type.name(),
+                    type_name(value)
+                ));
+            }
+            if entry.access == Access::StartUp && !self.unconfigured {
+                return Err(format!(
+                    "map_scorer reads '{name}' at start-up only: restart the node with \
+                     -p {name}:=VALUE (a managed node takes it while unconfigured)"
+                ));
+            }
+            let yaml = yaml_value(value).ok_or_else(|| format!("'{name}' cannot be unset"))?;
+            entry.set(&mut next, &yaml).map_err(|e| e.to_string())?;
+            run_time |= entry.access == Access::RunTime;
+            changed.push((name.clone(), value.clone()));
+        }
+        next.validate().map_err(|e| e.to_string())?;
+        self.params = next.clone();
+        Ok(Change {
+            params: next,
+            changed,
+            run_time,
+        })
+    }
+}
+
+fn type_matches(ros_type: RosType, value: &ParameterValue) -> bool {
+    use ParameterValue as P;
+    matches!(
+        (ros_type, value),
+        (RosType::String, P::String(_))
+            | (RosType::Double, P::Double(_))
+            | (RosType::Integer, P::Integer(_))
+            | (RosType::Bool, P::Boolean(_))
+            | (RosType::StringArray, P::StringArray(_))
+            | (RosType::DoubleArray, P::DoubleArray(_))
+    )
+}
+
+fn type_name(value: &ParameterValue) -> &'static str {
+    use ParameterValue as P;
+    match value {
+        P::NotSet => "not set",
+        P::Boolean(_) => "bool",
+        P::Integer(_) => "integer",
+        P::Double(_) => "double",
+        P::String(_) => "string",
+        P::ByteArray(_) => "byte array",
+        P::BooleanArray(_) => "bool array",
+        P::IntegerArray(_) => "integer array",
+        P::DoubleArray(_) => "double array",
+        P::StringArray(_) => "string array",
+    }
+}
+
+/// rclcpp's list_parameters: with no prefixes, the names with fewer than `depth` dots (0:
+/// any); else the names equal to a prefix or under `prefix.` within `depth` more levels;
+/// and the namespaces (up to the last dot) of the names listed.
+pub fn list(names: &[String], prefixes: &[String], depth: u64) -> (Vec<String>, Vec<String>) {
+    let within = |s: &str| depth == 0 || (s.matches('.').count() as u64) < depth;
+    let (mut listed, mut namespaces): (Vec<String>, Vec<String>) = (Vec::new(), Vec::new());
+    for name in names {
+        let all = prefixes.is_empty() && within(name);
+        let under = prefixes.iter().any(|prefix| {
+            name == prefix
+                || name
+                    .strip_prefix(prefix.as_str())
+                    .and_then(|rest| rest.strip_prefix('.'))
+                    .is_some_and(|rest| within(&format!(".{rest}")))
+        });
+        if all || under {
+            listed.push(name.clone());
+            if let Some((ns, _)) = name.rsplit_once('.') {
+                if !namespaces.iter().any(|p| p == ns) {
+                    namespaces.push(ns.to_string());
+                }
+            }
+        }
+    }
+    (listed, namespaces)
 }
 
 /// Whether two values are the same declaration. A double that is NaN is the same as NaN
@@ -94,6 +258,7 @@ fn yaml_value(value: &ParameterValue) -> Option<Value> {
 }
 
 /// The parameters in force, as ROS parameter values, in the table's order.
+#[cfg(test)]
 pub fn declared(params: &Params) -> Vec<(&'static str, ParameterValue)> {
     PARAMETERS
         .iter()
@@ -101,7 +266,8 @@ pub fn declared(params: &Params) -> Vec<(&'static str, ParameterValue)> {
         .collect()
 }
 
-fn ros_value(value: ParamValue) -> ParameterValue {
+/// A table value as a ROS parameter value.
+pub fn ros_value(value: ParamValue) -> ParameterValue {
     match value {
         ParamValue::String(s) => ParameterValue::String(s),
         ParamValue::Double(x) => ParameterValue::Double(x),
@@ -242,61 +408,95 @@ mod tests {
     }
 
     #[test]
-    fn a_start_up_parameter_keeps_its_declared_value_and_refuses_a_change() {
-        let start = Params::default();
-        let initial = declared(&start);
-        let startup = parameter("session_gap_s").map(|p| p.access);
-        assert_eq!(startup, Some(Access::StartUp));
-        assert_eq!(
-            vet(&start, &initial, startup, "session_gap_s", &Double(60.0)),
-            Ok(())
+    fn a_start_up_parameter_refuses_a_change_with_the_reason_and_keeps_its_value() {
+        let mut store = ParameterStore::new(Params::default(), Vec::new());
+        // Its own value is no change.
+        assert!(store.set("session_gap_s", &Double(60.0)).is_ok());
+        let err = store.set("session_gap_s", &Double(30.0)).unwrap_err();
+        assert!(
+            err.contains("reads 'session_gap_s' at start-up only"),
+            "{err}"
         );
-        let refusal = "map_scorer reads 'session_gap_s' at start-up only: \
-                       restart the node with -p session_gap_s:=VALUE";
-        assert_eq!(
-            vet(&start, &initial, startup, "session_gap_s", &Double(30.0)),
-            Err(refusal.to_string())
-        );
-        // The declared value under another name is still a change.
-        assert!(vet(&start, &initial, startup, "late_pose_wait_s", &Double(60.0)).is_err());
-        // Every default declaration passes, the NaN origin ("not set") included: ros2-client
-        // runs the validator on each declaration when it creates the node.
-        for (name, value) in &initial {
-            let access = parameter(name).map(|p| p.access);
-            assert_eq!(vet(&start, &initial, access, name, value), Ok(()), "{name}");
-        }
-        let origin = parameter("map_origin_lat").map(|p| p.access);
-        assert!(vet(&start, &initial, origin, "map_origin_lat", &Double(45.0)).is_err());
-        assert_eq!(
-            vet(&start, &initial, None, "robot_radius", &Double(0.3)),
-            Err("map_scorer reads 'robot_radius' at start-up only: \
-                 restart the node with -p robot_radius:=VALUE"
-                .to_string())
-        );
+        assert_eq!(store.get("session_gap_s"), Double(60.0));
+        // The NaN origin ("not set") is its own value too.
+        assert!(store.set("map_origin_lat", &Double(f64::NAN)).is_ok());
+        // A managed node takes it while unconfigured.
+        store.set_unconfigured(true);
+        let change = store.set("session_gap_s", &Double(30.0)).unwrap();
+        assert!(!change.run_time);
+        assert_eq!(store.params().core.session_gap_s, 30.0);
+        assert!(store
+            .set("robot_radius", &Double(0.3))
+            .unwrap_err()
+            .contains("not declared"));
     }
 
-    /// What a parameter the table marks run-time would get: its entry's setter and the whole
-    /// set's validation decide, with their own texts.
     #[test]
-    fn a_run_time_parameter_is_checked_by_its_setter_and_validate() {
-        let start = Params::default();
-        let initial = declared(&start);
-        let run = Some(Access::RunTime);
+    fn a_run_time_change_is_checked_by_its_setter_and_validate_and_all_or_nothing() {
+        let mut store = ParameterStore::new(Params::default(), Vec::new());
+        let change = store.set("max_drop_fraction", &Double(0.25)).unwrap();
+        assert!(change.run_time);
         assert_eq!(
-            vet(&start, &initial, run, "publish_period_s", &Double(5.0)),
-            Ok(())
+            change.changed,
+            vec![("max_drop_fraction".into(), Double(0.25))]
         );
+        assert_eq!(store.params().model.max_drop_fraction, 0.25);
         assert_eq!(
-            vet(&start, &initial, run, "publish_period_s", &Double(-1.0)),
-            Err("parameter 'publish_period_s': must be >= 0, got -1".to_string())
+            store.set("publish_period_s", &Double(-1.0)).unwrap_err(),
+            "parameter 'publish_period_s': must be >= 0, got -1"
         );
-        assert_eq!(
-            vet(&start, &initial, run, "markers_text_max", &text("many")),
-            Err("parameter 'markers_text_max' must be a non-negative integer, got many".into())
-        );
-        assert!(vet(&start, &initial, run, "bearing_bin_deg", &Double(7.0))
+        assert!(store
+            .set("markers_text_max", &text("many"))
             .unwrap_err()
-            .contains("bearing_bin_deg"));
-        assert!(vet(&start, &initial, run, "alphas", &ParameterValue::NotSet).is_err());
+            .contains("Wrong parameter type"));
+        assert!(store
+            .set("persistence_min", &Double(1.5))
+            .unwrap_err()
+            .contains("persistence_min"));
+        // All or none: the good one is not taken with the bad one.
+        let err = store
+            .set_all(&[
+                ("persistence_min".into(), Double(0.4)),
+                ("false_match_rate".into(), Double(0.0)),
+            ])
+            .unwrap_err();
+        assert!(err.contains("false_match_rate"), "{err}");
+        assert_eq!(store.params().model.persistence_min, 0.5);
+        assert!(store.set("alphas", &ParameterValue::NotSet).is_err());
+    }
+
+    #[test]
+    fn descriptors_come_from_the_table() {
+        let extra = vec![(
+            "qos_overrides./localisation/pose.subscription.depth".to_string(),
+            Integer(50),
+        )];
+        let store = ParameterStore::new(Params::default(), extra);
+        let d = store.describe("max_drop_fraction");
+        assert_eq!(d.r#type, 3);
+        assert!(!d.read_only);
+        assert_eq!(d.floating_point_range.len(), 1);
+        assert_eq!(d.floating_point_range[0].to_value, 1.0);
+        let d = store.describe("session_gap_s");
+        assert!(d.read_only && d.description.starts_with("[s] "), "{d:?}");
+        let d = store.describe("qos_overrides./localisation/pose.subscription.depth");
+        assert!(d.read_only && d.r#type == 2);
+        assert_eq!(store.describe("nothing").r#type, 0);
+        assert_eq!(store.names().len(), PARAMETERS.len() + 1);
+    }
+
+    #[test]
+    fn list_parameters_goes_as_rclcpp() {
+        let names: Vec<String> = ["a", "b.c", "b.d.e", "qos_overrides./x.subscription.depth"]
+            .iter()
+            .map(|s| s.to_string())
+            .collect();
+        assert_eq!(list(&names, &[], 1).0, vec!["a"]);
+        assert_eq!(list(&names, &[], 0).0.len(), 4);
+        // rclcpp counts the separators after the prefix, its own included.
+        assert!(list(&names, &["b".into()], 1).0.is_empty());
+        let (listed, ns) = list(&names, &["b".into()], 2);
+        assert_eq!(listed, vec!["b.c"]);
+        assert_eq!(ns, vec!["b"]);
     }
 }

@@ -1,7 +1,7 @@
 //! The node's QoS profiles, named in one place (as nav2_ros_common's qos_profiles.hpp does):
 //! every endpoint the node creates takes one of these.
 
-use crate::params::NodeParams;
+use crate::params::{NodeParams, QosPolicy};
 use ros2_client::{
     qos::{Durability, History, Reliability, WhenFull},
     QosProfile,
@@ -56,4 +56,39 @@ pub fn clock() -> QosProfile {
     QosProfile::subscription_default()
         .reliability(Reliability::BestEffort)
         .history(History::KeepLast { depth: 1 })
+}
+
+/// `profile` with the node's `qos_overrides./TOPIC.subscription.*` parameters for `topic`
+/// (fully qualified) applied, in the order given: as in rclcpp they win over the node's own
+/// QoS parameters.
+pub fn with_overrides(profile: QosProfile, topic: &str, params: &NodeParams) -> QosProfile {
+    let (mut depth, mut keep_all) = match profile.history {
+        History::KeepLast { depth } => (depth, false),
+        History::KeepAll => (1000, true),
+    };
+    let mut profile = profile;
+    for (_, o) in &params.qos_overrides {
+        if o.topic != topic || o.entity != "subscription" {
+            continue;
+        }
+        match o.policy {
+            QosPolicy::Reliable(true) => {
+                profile = profile.reliability(Reliability::Reliable {
+                    when_full: WhenFull::DEFAULT,
+                })
+            }
+            QosPolicy::Reliable(false) => profile = profile.reliability(Reliability::BestEffort),
+            QosPolicy::TransientLocal(true) => {
+                profile = profile.durability(Durability::TransientLocal)
+            }
+            QosPolicy::TransientLocal(false) => profile = profile.durability(Durability::Volatile),
+            QosPolicy::KeepAll(all) => keep_all = all,
+            QosPolicy::Depth(d) => depth = d,
+        }
+    }
+    profile.history(if keep_all {
+        History::KeepAll
+    } else {
+        History::KeepLast { depth }
+    })
 }

@@ -13,12 +13,14 @@ use super::args::{self, RosArgs};
 use super::lifecycle::{self, LifecycleState, Outcome, Request};
 use super::lifecycle_services::{self, ChangeRequest, Lifecycle};
 use super::names::Names;
-use super::parameters;
+use super::parameter_services::{self, SharedParameters};
+use super::parameters::{self, ParameterStore};
 use crate::msgs::lifecycle_msgs::Transition;
 use crate::params::Params;
 use crate::topics;
 use anyhow::{bail, Context as _, Result};
-use ros2_client::{Context, ContextOptions, NodeName, NodeOptions};
+use ros2_client::dds::rustdds::DomainParticipantBuilder;
+use ros2_client::{Context, NodeName, NodeOptions};
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::{Arc, Mutex};
@@ -117,9 +119,24 @@ fn domain_id() -> Result<u16> {
 async fn serve(names: Names, params: Params, state_dir: PathBuf) -> Result<ExitCode> {
     // Create and declare.
     let domain = domain_id()?;
-    let context = Context::with_options(ContextOptions::new().domain_id(domain))?;
+    let discovery = super::discovery::Discovery::from_env(|name| std::env::var(name).ok());
+    for warning in &discovery.warnings {
+        tracing::warn!("{warning}");
+    }
+    let mut participant = DomainParticipantBuilder::new(domain);
+    if let Some(networks) = discovery.only_networks() {
+        tracing::info!(
+            "discovery over loopback only (ROS_AUTOMATIC_DISCOVERY_RANGE / ROS_LOCALHOST_ONLY)"
+        );
+        participant = participant.with_only_networks(networks);
+    }
+    let context = Context::from_domain_participant(participant.build()?)?;
     // /rosout is ours (rosout.rs): ros2-client's writer would echo each record to stderr.
-    let options = parameters::declare(NodeOptions::new().enable_rosout(false), &params);
+    // The parameter services too (parameter_services.rs): ros2-client's descriptors come
+    // from the values alone.
+    let options = NodeOptions::new()
+        .enable_rosout(false)
+        .start_parameter_services(false);
     let mut node = context.new_node(
         NodeName::new(&names.namespace, &names.node)
             .map_err(|e| anyhow::anyhow!("bad node name: {e:?}"))?,
@@ -143,13 +160,24 @@ async fn serve(names: Names, params: Params, state_dir: PathBuf) -> Result<ExitC
     tasks.spawn(async move {
         let _ = spinner.spin().await;
     });
-    let lifecycle = if params.node.managed {
+    warn_about_qos_overrides(&names, &params);
+    let read_only = params
+        .node
+        .qos_overrides
+        .iter()
+        .map(|(name, o)| (name.clone(), parameters::ros_value(o.value_text())))
+        .collect();
+    let managed = params.node.managed;
+    let shared = SharedParameters::new(ParameterStore::new(params, read_only));
+    shared.set_unconfigured(managed);
+    parameter_services::spawn(&mut node, &context, &names, &shared, &mut tasks)?;
+    let lifecycle = if managed {
         Some(lifecycle_services::spawn(&mut node, &names, &mut tasks)?)
     } else {
         None
     };
     let node = Arc::new(Mutex::new(node));
-    let mut app = App::new(names, params, state_dir, Arc::clone(&node));
+    let mut app = App::new(names, shared, state_dir, Arc::clone(&node));
     let result = match lifecycle {
         None => run_unmanaged(&mut app).await,
         Some((lifecycle, requests)) => run_managed(&mut app, &lifecycle, requests).await,
@@ -161,6 +189,31 @@ async fn serve(names: Names, params: Params, state_dir: PathBuf) -> Result<ExitC
     drop(context);
     tokio::time::sleep(Duration::from_millis(100)).await;
     result
+}
+
+/// A qos_overrides parameter the node does not honour (not one of its input subscriptions)
+/// draws a warning naming it.
+fn warn_about_qos_overrides(names: &Names, params: &Params) {
+    let inputs = &params.input;
+    let topics: Vec<String> = [
+        &inputs.pose_topic,
+        &inputs.matches_topic,
+        &inputs.prior_map_topic,
+        &inputs.localiser_map_topic,
+    ]
+    .into_iter()
+    .filter(|t| !t.is_empty())
+    .map(|t| names.resolve(t))
+    .collect();
+    for (name, o) in &params.node.qos_overrides {
+        if o.entity != "subscription" || !topics.contains(&o.topic) {
+            tracing::warn!(
+                "{name}: not honoured: map_scorer takes QoS overrides for its input \
+                 subscriptions only ({})",
+                topics.join(", ")
+            );
+        }
+    }
 }
 
 /// SIGINT or SIGTERM.
@@ -208,6 +261,8 @@ async fn run_managed(
                     anyhow::bail!("the lifecycle service stopped");
                 };
                 let (success, _) = change_state(app, lifecycle, &transition).await;
+                app.shared
+                    .set_unconfigured(lifecycle.state() == LifecycleState::Unconfigured);
                 let _ = reply.send(success);
                 if lifecycle.state() == LifecycleState::Finalized {
                     // The shutdown's answer reaches the client before the node goes.

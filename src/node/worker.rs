@@ -39,6 +39,9 @@ pub enum Work {
     Prune(PruneMapRequest, oneshot::Sender<PruneMapResponse>),
     SaveMap(SaveMapRequest, oneshot::Sender<SaveMapResponse>),
     EndSession(oneshot::Sender<TriggerResponse>),
+    /// Run-time parameters changed (the parameter services accepted them): re-select and
+    /// republish.
+    Parameters(Box<Params>),
     /// The 1 Hz tick, with the instant it was due.
     Tick(Instant),
     Shutdown(oneshot::Sender<()>),
@@ -56,6 +59,7 @@ impl Work {
             Work::SaveMap(..) => "save_map",
             Work::EndSession(_) => "end_session",
             Work::Tick(_) => "the 1 Hz tick",
+            Work::Parameters(_) => "a parameter change",
             Work::Shutdown(_) => "shutdown",
         }
     }
@@ -232,6 +236,7 @@ impl Worker {
                 let response = self.prune(request);
                 let _ = reply.send(response);
             }
+            Work::Parameters(params) => self.set_parameters(*params)?,
             Work::SaveMap(request, reply) => {
                 let response =
                     services::save_map(self.pipeline.snapshot(), &request, &self.params.node);
@@ -436,6 +441,23 @@ impl Worker {
     /// selection in force, in parts; returns what a prune_map reply carries: the scored map
     /// when it fits in one part, else its header and model fields with no landmarks and
     /// `parts` telling how many parts went out on `~/scored_map`.
+    /// Takes the run-time parameters in force: the selection's go to the pipeline, which
+    /// re-applies the selection to the latest scores; then everything is republished.
+    fn set_parameters(&mut self, params: Params) -> Result<()> {
+        self.params = params;
+        match self.pipeline.set_model_params(self.params.model.clone()) {
+            Ok(true) => {
+                self.publish();
+            }
+            Ok(false) => {}
+            Err(e) => tracing::warn!(
+                "the new parameters hold from the next refit; re-selecting the latest scores \
+                 failed: {e}"
+            ),
+        }
+        Ok(())
+    }
+
     fn publish(&self) -> ScoredMap {
         match self.pipeline.snapshot() {
             Some(snapshot) => self.publish_snapshot(snapshot),

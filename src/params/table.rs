@@ -114,6 +114,10 @@ pub struct Parameter {
     pub description: &'static str,
     /// When it is read.
     pub access: Access,
+    /// The closed interval its value lies in, when the table can say (ROS descriptors carry
+    /// it as a floating_point_range); the setter and `Params::validate` may refuse more (an
+    /// open end, say).
+    pub range: Option<(f64, f64)>,
     /// Takes a value from a parameter file or `-p`; the name is passed for the error texts.
     pub(crate) setter: fn(&mut Params, &str, &Value) -> Result<(), ParamsError>,
     /// Reads back the value in force.
@@ -134,6 +138,16 @@ impl Parameter {
     /// The default, read from `Params::default()` (the defaults' one source).
     pub fn default_value(&self) -> ParamValue {
         self.value(&Params::default())
+    }
+}
+
+impl Parameter {
+    /// This entry with `range`.
+    const fn within(self, from: f64, to: f64) -> Parameter {
+        Parameter {
+            range: Some((from, to)),
+            ..self
+        }
     }
 }
 
@@ -288,7 +302,7 @@ fn set_output_part_bytes(p: &mut Params, name: &str, v: &Value) -> Result<(), Pa
     Ok(())
 }
 
-/// An entry read at start-up, as every parameter is today.
+/// An entry read at start-up only.
 const fn start_up(
     name: &'static str,
     ros_type: RosType,
@@ -303,8 +317,25 @@ const fn start_up(
         unit,
         description,
         access: Access::StartUp,
+        range: None,
         setter,
         getter,
+    }
+}
+
+/// An entry that may change while the node runs: the selection's and the outputs' (a
+/// change re-applies the selection to the latest scores and republishes).
+const fn run_time(
+    name: &'static str,
+    ros_type: RosType,
+    unit: Option<&'static str>,
+    description: &'static str,
+    setter: fn(&mut Params, &str, &Value) -> Result<(), ParamsError>,
+    getter: fn(&Params) -> ParamValue,
+) -> Parameter {
+    Parameter {
+        access: Access::RunTime,
+        ..start_up(name, ros_type, unit, description, setter, getter)
     }
 }
 
@@ -512,7 +543,7 @@ pub static PARAMETERS: &[Parameter] = &[
         },
         |p| Double(p.model.lambda_min_ratio),
     ),
-    start_up(
+    run_time(
         "kde_std_factor",
         RosType::Double,
         None,
@@ -523,7 +554,7 @@ pub static PARAMETERS: &[Parameter] = &[
         },
         |p| Double(p.model.kde_std_factor),
     ),
-    start_up(
+    run_time(
         "selection_rule",
         RosType::String,
         None,
@@ -532,7 +563,7 @@ pub static PARAMETERS: &[Parameter] = &[
         set_selection_rule,
         |p| Text(p.model.selection_rule.name().into()),
     ),
-    start_up(
+    run_time(
         "selection_min_mode_share",
         RosType::Double,
         None,
@@ -543,8 +574,9 @@ pub static PARAMETERS: &[Parameter] = &[
             Ok(())
         },
         |p| Double(p.model.selection_min_mode_share),
-    ),
-    start_up(
+    )
+    .within(0.0, 1.0),
+    run_time(
         "selection_min_prominence",
         RosType::Double,
         None,
@@ -555,9 +587,10 @@ pub static PARAMETERS: &[Parameter] = &[
             Ok(())
         },
         |p| Double(p.model.selection_min_prominence),
-    ),
+    )
+    .within(0.0, 1.0),
     // ---- the selection's safety rails ----
-    start_up(
+    run_time(
         "max_drop_fraction",
         RosType::Double,
         None,
@@ -567,8 +600,9 @@ pub static PARAMETERS: &[Parameter] = &[
             Ok(())
         },
         |p| Double(p.model.max_drop_fraction),
-    ),
-    start_up(
+    )
+    .within(0.0, 1.0),
+    run_time(
         "coverage_min_landmarks",
         RosType::Integer,
         Some("landmarks"),
@@ -579,7 +613,7 @@ pub static PARAMETERS: &[Parameter] = &[
         },
         |p| Integer(p.model.coverage_min_landmarks as i64),
     ),
-    start_up(
+    run_time(
         "coverage_radius_m",
         RosType::Double,
         Some("m"),
@@ -590,7 +624,7 @@ pub static PARAMETERS: &[Parameter] = &[
         },
         |p| Double(p.model.coverage_radius_m),
     ),
-    start_up(
+    run_time(
         "coverage_recent_sessions",
         RosType::Integer,
         Some("sessions"),
@@ -602,7 +636,7 @@ pub static PARAMETERS: &[Parameter] = &[
         |p| Integer(p.model.coverage_recent_sessions as i64),
     ),
     // ---- persistence (is the landmark still there?) ----
-    start_up(
+    run_time(
         "detection_rate_prior_a",
         RosType::Double,
         None,
@@ -613,7 +647,7 @@ pub static PARAMETERS: &[Parameter] = &[
         },
         |p| Double(p.model.detection_rate_prior_a),
     ),
-    start_up(
+    run_time(
         "detection_rate_prior_b",
         RosType::Double,
         None,
@@ -624,7 +658,7 @@ pub static PARAMETERS: &[Parameter] = &[
         },
         |p| Double(p.model.detection_rate_prior_b),
     ),
-    start_up(
+    run_time(
         "false_match_rate",
         RosType::Double,
         None,
@@ -634,8 +668,9 @@ pub static PARAMETERS: &[Parameter] = &[
             Ok(())
         },
         |p| Double(p.model.false_match_rate),
-    ),
-    start_up(
+    )
+    .within(0.0, 1.0),
+    run_time(
         "removal_half_life_days",
         RosType::Double,
         Some("days"),
@@ -646,7 +681,7 @@ pub static PARAMETERS: &[Parameter] = &[
         },
         |p| Double(p.model.removal_half_life_days),
     ),
-    start_up(
+    run_time(
         "persistence_min",
         RosType::Double,
         None,
@@ -656,7 +691,8 @@ pub static PARAMETERS: &[Parameter] = &[
             Ok(())
         },
         |p| Double(p.model.persistence_min),
-    ),
+    )
+    .within(0.0, 1.0),
     // ---- the inputs ----
     start_up(
         "pose_topic",
@@ -761,7 +797,7 @@ pub static PARAMETERS: &[Parameter] = &[
         },
         |p| Integer(p.node.input_backlog_messages as i64),
     ),
-    start_up(
+    run_time(
         "publish_period_s",
         RosType::Double,
         Some("s"),
@@ -769,7 +805,7 @@ pub static PARAMETERS: &[Parameter] = &[
         set_publish_period,
         |p| Double(p.node.publish_period_s),
     ),
-    start_up(
+    run_time(
         "markers_text_max",
         RosType::Integer,
         Some("landmarks"),
@@ -799,7 +835,7 @@ pub static PARAMETERS: &[Parameter] = &[
         },
         |p| saturating(p.node.output_rate_bytes_per_s),
     ),
-    start_up(
+    run_time(
         "save_map_formats",
         RosType::String,
         None,
@@ -812,7 +848,7 @@ pub static PARAMETERS: &[Parameter] = &[
         },
         |p| Text(p.node.save_map_formats.clone()),
     ),
-    start_up(
+    run_time(
         "map_origin_lat",
         RosType::Double,
         Some("deg"),
@@ -823,7 +859,7 @@ pub static PARAMETERS: &[Parameter] = &[
         },
         |p| Double(p.node.map_origin_lat.unwrap_or(f64::NAN)),
     ),
-    start_up(
+    run_time(
         "map_origin_lon",
         RosType::Double,
         Some("deg"),
@@ -849,7 +885,7 @@ pub static PARAMETERS: &[Parameter] = &[
         },
         |p| Bool(p.node.managed),
     ),
-    start_up(
+    run_time(
         "diagnostics_window_s",
         RosType::Double,
         Some("s"),
@@ -857,14 +893,15 @@ pub static PARAMETERS: &[Parameter] = &[
         set_diagnostics_window,
         |p| Double(p.node.diagnostics_window_s),
     ),
-    start_up(
+    run_time(
         "diagnostics_drop_warn",
         RosType::Double,
         None,
         "/diagnostics is WARN when the window's dropped fraction exceeds this.",
         set_diagnostics_drop_warn,
         |p| Double(p.node.diagnostics_drop_warn),
-    ),
+    )
+    .within(0.0, 1.0),
     start_up(
         "use_sim_time",
         RosType::Bool,

@@ -1026,11 +1026,15 @@ class Interop:
         have_s = dict(n.get_service_names_and_types())
         for s, ty in EXPECTED_SERVICES.items():
             self.r.check(f"2 graph: service {s} has type {ty}", have_s.get(s) == [ty], f"seen {have_s.get(s)}")
-        by_node = {}
-        try:
-            by_node = dict(n.get_service_names_and_types_by_node(NODE, "/"))
-        except Exception as e:
-            by_node = {"error": str(e)}
+        def listed_by_node():
+            try:
+                return dict(n.get_service_names_and_types_by_node(NODE, "/"))
+            except Exception as e:
+                return {"error": str(e)}
+        # The node's entities reach the graph's by-node view (ros_discovery_info) a little
+        # after its endpoints: wait for it as for the endpoints above.
+        self.spin_until(lambda: all(listed_by_node().get(s) == [ty] for s, ty in EXPECTED_SERVICES.items()), 10.0)
+        by_node = listed_by_node()
         self.r.check("2 graph: services listed under node /map_scorer",
                      all(by_node.get(s) == [ty] for s, ty in EXPECTED_SERVICES.items()), f"by node: {by_node}")
         # endpoints: node names and QoS as discovery shows them

@@ -196,6 +196,27 @@ class Harness:
                 self.spin_for(behind)
         return n
 
+    # ------------------------------------------------------------------ parameters
+
+    def set_params(self, node: str, values: list):
+        from rcl_interfaces.msg import Parameter
+        from rclpy.parameter import Parameter as P
+        from rcl_interfaces.srv import SetParameters
+        req = SetParameters.Request(parameters=[P(n, value=v).to_parameter_msg() for n, v in values])
+        reply = self.call(SetParameters, f"{node}/set_parameters", req)
+        return None if reply is None else reply.results
+
+    def get_param(self, node: str, name: str):
+        from rcl_interfaces.srv import GetParameters
+        from rclpy.parameter import parameter_value_to_python
+        reply = self.call(GetParameters, f"{node}/get_parameters", GetParameters.Request(names=[name]))
+        return None if reply is None or not reply.values else parameter_value_to_python(reply.values[0])
+
+    def describe(self, node: str, names: list[str]):
+        from rcl_interfaces.srv import DescribeParameters
+        reply = self.call(DescribeParameters, f"{node}/describe_parameters", DescribeParameters.Request(names=names))
+        return None if reply is None else reply.descriptors
+
     # ------------------------------------------------------------------ phase 1
 
     def change(self, node: str, label: str) -> bool | None:
@@ -221,6 +242,9 @@ class Harness:
                                "-p", "session_gap_s:=600.0"])
         st = self.state(node)
         r.check("1 managed: starts unconfigured", st == (1, "unconfigured"), f"get_state {st}\n{self.log()[-2000:]}")
+        res = self.set_params(node, [("session_gap_s", 500.0)])
+        r.check("1 managed: a start-up parameter is taken while unconfigured",
+                res is not None and res[0].successful and self.get_param(node, "session_gap_s") == 500.0, f"{res}")
         services = dict(self.n.get_service_names_and_types())
         want = {f"{node}/{s}" for s in ("change_state", "get_state", "get_available_states",
                                         "get_available_transitions", "get_transition_graph")}
@@ -243,6 +267,9 @@ class Harness:
         ok = self.change(node, "configure")
         st = self.state(node)
         self.spin_until(lambda: len(self.events) >= 2, 5.0)
+        res = self.set_params(node, [("session_gap_s", 400.0)])
+        r.check("1 managed: ... and refused once configured, with the reason",
+                res is not None and not res[0].successful and "start-up" in res[0].reason, f"{res}")
         ev = [(e.transition.label, e.start_state.id, e.goal_state.id) for e in self.events]
         r.check("1 managed: configure -> inactive, announced on ~/transition_event",
                 ok is True and st == (2, "inactive") and ev[:2] == [("configure", 1, 10), ("transition_success", 10, 2)],
@@ -301,7 +328,11 @@ class Harness:
         pubs = self.publishers("")
         self.rosout.clear()
         self.diag, self.diag_level = {}, None
+        from rcl_interfaces.msg import ParameterEvent
+        events = []
+        self.n.create_subscription(ParameterEvent, "/parameter_events", events.append, 100)
         self.start("unmanaged", ["-p", f"state_dir:={state_dir}", "-p", "session_gap_s:=3.0",
+                                 "-p", "qos_overrides./localisation/pose.subscription.reliability:=best_effort",
                                  "-p", "diagnostics_window_s:=4.0", "-p", "diagnostics_drop_warn:=0.02",
                                  "-r", "other_node:/localisation/pose:=/elsewhere",
                                  "--log-level", "nobody:=debug", "--enclave", "/x"])
@@ -317,6 +348,28 @@ class Harness:
         matched = self.spin_until(lambda: pubs[0].get_subscription_count() >= 1, 20.0)
         r.check("2 remap: another node's rule (other_node:/localisation/pose:=...) is not applied here", matched,
                 f"subscribers on /localisation/pose: {pubs[0].get_subscription_count()}")
+        from rclpy.qos import ReliabilityPolicy
+        infos = [i for i in self.n.get_subscriptions_info_by_topic("/localisation/pose") if i.node_name == "map_scorer"]
+        mat = [i for i in self.n.get_subscriptions_info_by_topic("/localisation/matched_landmarks") if i.node_name == "map_scorer"]
+        r.check("2 qos_overrides: the pose subscription is best effort, the others keep input_reliability",
+                len(infos) == 1 and infos[0].qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT
+                and len(mat) == 1 and mat[0].qos_profile.reliability == ReliabilityPolicy.RELIABLE,
+                f"pose {[i.qos_profile for i in infos]}; matches {[i.qos_profile for i in mat]}")
+        qos_name = "qos_overrides./localisation/pose.subscription.reliability"
+        desc = self.describe("/map_scorer", ["max_drop_fraction", "session_gap_s", qos_name])
+        ok = desc is not None and len(desc) == 3
+        if ok:
+            mdf, gap, qo = desc
+            ok = (mdf.description and not mdf.read_only and len(mdf.floating_point_range) == 1
+                  and mdf.floating_point_range[0].from_value == 0.0 and mdf.floating_point_range[0].to_value == 1.0
+                  and gap.read_only and gap.description.startswith("[s] ") and qo.read_only)
+        r.check("2 parameters: descriptors from the table (description with unit, range, read_only)",
+                ok and self.get_param("/map_scorer", qos_name) == "best_effort", f"{desc}")
+        res = self.set_params("/map_scorer", [("session_gap_s", 30.0), ("max_drop_fraction", 1.5)])
+        r.check("2 parameters: a start-up parameter and an out-of-range value are refused, saying why",
+                res is not None and not res[0].successful and "start-up" in res[0].reason
+                and not res[1].successful and "max_drop_fraction" in res[1].reason
+                and self.get_param("/map_scorer", "max_drop_fraction") == 0.5, f"{res}")
         ok = self.spin_until(lambda: self.diag_level is not None and self.diag.get("landmarks") == "0", 10.0)
         r.check("2 diagnostics: ERROR without a prior map", ok and self.diag_level == 2,
                 f"level {self.diag_level}; {self.diag}")
@@ -339,6 +392,25 @@ class Harness:
         ok = self.spin_until(lambda: self.diag_level == 3, 10.0)
         r.check("2 diagnostics: STALE after session_gap_s without input", ok,
                 f"level {self.diag_level}; input_age_s {self.diag.get('input_age_s')}")
+        # The idle gap ended the session: there are scores. A run-time change re-selects and
+        # republishes, and /parameter_events says so.
+        from map_scorer_msgs.msg import ScoredMap
+        from rclpy.qos import QoSProfile, DurabilityPolicy
+        scored = []
+        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        sub = self.n.create_subscription(ScoredMap, "/map_scorer/scored_map", scored.append, latched)
+        got = self.spin_until(lambda: any(m.session_count == 1 for m in scored), 15.0)
+        before = len(scored)
+        events.clear()
+        res = self.set_params("/map_scorer", [("max_drop_fraction", 0.2), ("persistence_min", 0.3)])
+        again = self.spin_until(lambda: len(scored) > before, 10.0)
+        ev = [(e.node, [p.name for p in e.changed_parameters]) for e in events]
+        r.check("2 parameters: a run-time change is taken, announced on /parameter_events and republished",
+                got and res is not None and all(x.successful for x in res) and again
+                and ("/map_scorer", ["max_drop_fraction"]) in ev and ("/map_scorer", ["persistence_min"]) in ev
+                and self.get_param("/map_scorer", "max_drop_fraction") == 0.2,
+                f"scores {got}; results {res}; republished {again} ({len(scored)} samples); events {ev}")
+        self.n.destroy_subscription(sub)
         rc = self.stop()
         r.check("2 unmanaged: SIGINT exits 0", rc == 0, self.log()[-1500:])
         # --log-level warn: no info on /rosout, and none on stderr either.
