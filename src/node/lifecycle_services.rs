@@ -7,6 +7,7 @@
 use super::lifecycle::{self, LifecycleState, Step};
 use super::names::Names;
 use super::qos;
+use super::services::{answer, server};
 use super::type_name;
 use crate::msgs::lifecycle_msgs::{
     ChangeStateRequest, ChangeStateResponse, GetAvailableStatesRequest, GetAvailableStatesResponse,
@@ -15,7 +16,7 @@ use crate::msgs::lifecycle_msgs::{
 };
 use anyhow::Result;
 use futures::StreamExt;
-use ros2_client::{Message, Node, Publisher, Server, ServiceMapping, ServiceTypeName};
+use ros2_client::{Node, Publisher};
 use std::sync::{Arc, Mutex};
 use tokio::sync::{mpsc, oneshot};
 
@@ -69,6 +70,7 @@ pub fn spawn(
         node,
         names,
         "change_state",
+        "lifecycle_msgs",
         "ChangeState",
     )?;
     tasks.spawn(async move {
@@ -92,7 +94,13 @@ pub fn spawn(
         }
     });
 
-    let get = server::<GetStateRequest, GetStateResponse>(node, names, "get_state", "GetState")?;
+    let get = server::<GetStateRequest, GetStateResponse>(
+        node,
+        names,
+        "get_state",
+        "lifecycle_msgs",
+        "GetState",
+    )?;
     let s = Arc::clone(&state);
     tasks.spawn(answer(get, move |_| GetStateResponse {
         current_state: current(&s).msg(),
@@ -101,6 +109,7 @@ pub fn spawn(
         node,
         names,
         "get_available_states",
+        "lifecycle_msgs",
         "GetAvailableStates",
     )?;
     tasks.spawn(answer(states, |_| GetAvailableStatesResponse {
@@ -110,6 +119,7 @@ pub fn spawn(
         node,
         names,
         "get_available_transitions",
+        "lifecycle_msgs",
         "GetAvailableTransitions",
     )?;
     let s = Arc::clone(&state);
@@ -125,6 +135,7 @@ pub fn spawn(
         node,
         names,
         "get_transition_graph",
+        "lifecycle_msgs",
         "GetAvailableTransitions",
     )?;
     tasks.spawn(answer(graph, |_| GetAvailableTransitionsResponse {
@@ -135,32 +146,4 @@ pub fn spawn(
 
 fn current(state: &Mutex<LifecycleState>) -> LifecycleState {
     *state.lock().unwrap_or_else(|e| e.into_inner())
-}
-
-fn server<Req: Message + Clone + 'static, Resp: Message + 'static>(
-    node: &mut Node,
-    names: &Names,
-    name: &str,
-    type_name: &str,
-) -> Result<Server<Req, Resp>> {
-    Ok(node.create_server::<Req, Resp>(
-        ServiceMapping::Enhanced,
-        &names.ros_name(&format!("~/{name}"))?,
-        &ServiceTypeName::new("lifecycle_msgs", type_name),
-        qos::services(),
-        qos::services(),
-    )?)
-}
-
-/// A query server's loop: each request answered at once by `respond`.
-async fn answer<Req, Resp>(server: Server<Req, Resp>, respond: impl Fn(Req) -> Resp)
-where
-    Req: Message + Clone + 'static,
-    Resp: Message + 'static,
-{
-    let mut requests = Box::pin(server.receive_request_stream());
-    while let Some(item) = requests.next().await {
-        let Ok((id, request)) = item else { continue };
-        let _ = server.async_send_response(id, respond(request)).await;
-    }
 }

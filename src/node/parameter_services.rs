@@ -8,13 +8,12 @@
 
 use super::names::Names;
 use super::parameters::{self, ParameterStore};
-use super::qos;
+use super::services::{answer, server};
 use super::worker::Work;
 use anyhow::Result;
-use futures::StreamExt;
 use ros2_client::parameters::{raw, ParameterValue};
 use ros2_client::rcl_interfaces as rcl;
-use ros2_client::{Context, Message, Node, Publisher, Server, ServiceMapping, ServiceTypeName};
+use ros2_client::{Context, Node, Publisher};
 use std::sync::{mpsc, Arc, Mutex};
 
 /// The parameters in force, shared by the services and the node's lifecycle steps.
@@ -94,38 +93,6 @@ impl SharedParameters {
     }
 }
 
-fn server<Req, Resp>(
-    node: &mut Node,
-    names: &Names,
-    name: &str,
-    type_name: &str,
-) -> Result<Server<Req, Resp>>
-where
-    Req: Message + Clone + 'static,
-    Resp: Message + 'static,
-{
-    Ok(node.create_server::<Req, Resp>(
-        ServiceMapping::Enhanced,
-        &names.ros_name(&format!("~/{name}"))?,
-        &ServiceTypeName::new("rcl_interfaces", type_name),
-        qos::services(),
-        qos::services(),
-    )?)
-}
-
-/// A server's loop: each request answered at once by `respond`.
-async fn answer<Req, Resp>(server: Server<Req, Resp>, respond: impl Fn(Req) -> Resp)
-where
-    Req: Message + Clone + 'static,
-    Resp: Message + 'static,
-{
-    let mut requests = Box::pin(server.receive_request_stream());
-    while let Some(item) = requests.next().await {
-        let Ok((id, request)) = item else { continue };
-        let _ = server.async_send_response(id, respond(request)).await;
-    }
-}
-
 fn result(outcome: Result<(), String>) -> raw::SetParametersResult {
     match outcome {
         Ok(()) => raw::SetParametersResult {
@@ -164,6 +131,7 @@ pub fn spawn(
         node,
         names,
         "list_parameters",
+        "rcl_interfaces",
         "ListParameters",
     )?;
     let s = shared.clone();
@@ -177,6 +145,7 @@ pub fn spawn(
         node,
         names,
         "get_parameters",
+        "rcl_interfaces",
         "GetParameters",
     )?;
     let s = shared.clone();
@@ -187,6 +156,7 @@ pub fn spawn(
         node,
         names,
         "get_parameter_types",
+        "rcl_interfaces",
         "GetParameterTypes",
     )?;
     let s = shared.clone();
@@ -201,6 +171,7 @@ pub fn spawn(
         node,
         names,
         "describe_parameters",
+        "rcl_interfaces",
         "DescribeParameters",
     )?;
     let s = shared.clone();
@@ -211,6 +182,7 @@ pub fn spawn(
         node,
         names,
         "set_parameters",
+        "rcl_interfaces",
         "SetParameters",
     )?;
     let (s, e, n) = (shared.clone(), Arc::clone(&events), fqn.clone());
@@ -225,6 +197,7 @@ pub fn spawn(
         node,
         names,
         "set_parameters_atomically",
+        "rcl_interfaces",
         "SetParametersAtomically",
     )?;
     let (s, e, n) = (shared.clone(), events, fqn);

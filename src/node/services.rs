@@ -30,31 +30,67 @@ pub fn spawn(
     tasks: &mut tokio::task::JoinSet<()>,
     tx: &mpsc::Sender<Work>,
 ) -> Result<()> {
-    let prune = node.create_server::<PruneMapRequest, PruneMapResponse>(
-        ServiceMapping::Enhanced,
-        &names.ros_name("~/prune_map")?,
-        &ServiceTypeName::new("map_scorer_msgs", "PruneMap"),
-        qos::services(),
-        qos::services(),
+    let prune = server::<PruneMapRequest, PruneMapResponse>(
+        node,
+        names,
+        "prune_map",
+        "map_scorer_msgs",
+        "PruneMap",
     )?;
-    let end = node.create_server::<TriggerRequest, TriggerResponse>(
-        ServiceMapping::Enhanced,
-        &names.ros_name("~/end_session")?,
-        &ServiceTypeName::new("std_srvs", "Trigger"),
-        qos::services(),
-        qos::services(),
+    let end = server::<TriggerRequest, TriggerResponse>(
+        node,
+        names,
+        "end_session",
+        "std_srvs",
+        "Trigger",
     )?;
-    let save = node.create_server::<SaveMapRequest, SaveMapResponse>(
-        ServiceMapping::Enhanced,
-        &names.ros_name("~/save_map")?,
-        &ServiceTypeName::new("map_scorer_msgs", "SaveMap"),
-        qos::services(),
-        qos::services(),
+    let save = server::<SaveMapRequest, SaveMapResponse>(
+        node,
+        names,
+        "save_map",
+        "map_scorer_msgs",
+        "SaveMap",
     )?;
     tasks.spawn(serve(prune, tx.clone(), Work::Prune));
     tasks.spawn(serve(end, tx.clone(), |_, reply| Work::EndSession(reply)));
     tasks.spawn(serve(save, tx.clone(), Work::SaveMap));
     Ok(())
+}
+
+/// A server of `package/srv/type_name` at `~/name` (resolved as every name is), on the
+/// services' QoS and rmw_fastrtps' request/reply mapping.
+pub fn server<Req, Resp>(
+    node: &mut Node,
+    names: &Names,
+    name: &str,
+    package: &str,
+    type_name: &str,
+) -> Result<Server<Req, Resp>>
+where
+    Req: Message + Clone + 'static,
+    Resp: Message + 'static,
+{
+    Ok(node.create_server::<Req, Resp>(
+        ServiceMapping::Enhanced,
+        &names.ros_name(&format!("~/{name}"))?,
+        &ServiceTypeName::new(package, type_name),
+        qos::services(),
+        qos::services(),
+    )?)
+}
+
+/// A server's loop for requests answered at once (no worker): each by `respond`; one that
+/// does not decode is skipped.
+pub async fn answer<Req, Resp>(server: Server<Req, Resp>, respond: impl Fn(Req) -> Resp)
+where
+    Req: Message + Clone + 'static,
+    Resp: Message + 'static,
+{
+    let mut requests = Box::pin(server.receive_request_stream());
+    while let Some(item) = requests.next().await {
+        let Ok((id, request)) = item else { continue };
+        let _ = server.async_send_response(id, respond(request)).await;
+    }
 }
 
 /// One server's loop: each request goes to the worker as the work `to_work` makes of it,

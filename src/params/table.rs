@@ -275,6 +275,14 @@ fn set_publish_period(p: &mut Params, name: &str, v: &Value) -> Result<(), Param
     Ok(())
 }
 
+fn as_bool(name: &str, v: &Value) -> Result<bool, ParamsError> {
+    v.as_bool().ok_or_else(|| ParamsError::Type {
+        name: name.into(),
+        expected: "true or false",
+        found: show(v),
+    })
+}
+
 fn set_diagnostics_window(p: &mut Params, name: &str, v: &Value) -> Result<(), ParamsError> {
     let window = as_f64(name, v)?;
     if !(window.is_finite() && window > 0.0) {
@@ -876,11 +884,7 @@ pub static PARAMETERS: &[Parameter] = &[
         None,
         "Start Unconfigured and follow the ROS 2 lifecycle (~/change_state); false = active at once.",
         |p, n, v| {
-            p.node.managed = v.as_bool().ok_or_else(|| ParamsError::Type {
-                name: n.into(),
-                expected: "true or false",
-                found: show(v),
-            })?;
+            p.node.managed = as_bool(n, v)?;
             Ok(())
         },
         |p| Bool(p.node.managed),
@@ -908,11 +912,7 @@ pub static PARAMETERS: &[Parameter] = &[
         None,
         "Take time from /clock instead of the system clock.",
         |p, n, v| {
-            p.node.use_sim_time = v.as_bool().ok_or_else(|| ParamsError::Type {
-                name: n.into(),
-                expected: "true or false",
-                found: show(v),
-            })?;
+            p.node.use_sim_time = as_bool(n, v)?;
             Ok(())
         },
         |p| Bool(p.node.use_sim_time),
