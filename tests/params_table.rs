@@ -237,10 +237,8 @@ fn names_are_unique_and_every_value_has_its_entrys_type() {
     }
 }
 
-/// Each entry's setter writes the field its getter reads: setting the value read back from a
-/// changed parameter set onto the defaults reproduces it there, and moves nothing else.
-#[test]
-fn setter_and_getter_of_each_entry_agree() {
+/// Every parameter set to a value other than its default.
+fn changed_params() -> Params {
     let mut changed = Params::default();
     for (name, text) in [
         ("map_frame", "odom"),
@@ -296,6 +294,15 @@ fn setter_and_getter_of_each_entry_agree() {
     ] {
         changed.set_from_text(name, text).unwrap();
     }
+    changed
+}
+
+/// Each entry's setter writes the field its getter reads: setting the value read back from a
+/// changed parameter set onto the defaults reproduces it there, and moves nothing else.
+#[test]
+fn setter_and_getter_of_each_entry_agree() {
+    let changed = changed_params();
+
     for p in PARAMETERS {
         let value = p.value(&changed);
         assert_ne!(value, p.default_value(), "{}: not changed", p.name);
@@ -326,13 +333,41 @@ fn setter_and_getter_of_each_entry_agree() {
     }
 }
 
-/// Nothing applies a changed value to a running pipeline yet, so a run-time entry would be
-/// accepted by the node and then ignored: wire the change into the worker first.
+/// The running node applies a run-time change by handing the model parameters to the
+/// pipeline (which re-selects) and taking the node parameters as they are; the core's and the
+/// inputs' are read once, at configure. So a run-time entry must move nothing else, and the
+/// model parameters it moves must not need a refit (the predictors, the CV path).
 #[test]
-fn every_parameter_is_read_at_start_up() {
-    for p in PARAMETERS {
-        assert_eq!(p.access, Access::StartUp, "{}", p.name);
+fn run_time_parameters_touch_only_what_the_running_node_applies() {
+    let changed = changed_params();
+    let defaults = Params::default();
+    let mut run_time = 0;
+    for p in PARAMETERS.iter().filter(|p| p.access == Access::RunTime) {
+        run_time += 1;
+        let mut q = Params::default();
+        let value = p.value(&changed);
+        let yaml = match value {
+            ParamValue::String(s) => Value::from(s),
+            ParamValue::Double(x) => Value::from(x),
+            ParamValue::Integer(i) => Value::from(i),
+            ParamValue::Bool(b) => Value::from(b),
+            _ => panic!("{}: a run-time list", p.name),
+        };
+        p.set(&mut q, &yaml).unwrap();
+        assert_eq!(q.core, defaults.core, "{} moves the core's", p.name);
+        assert_eq!(q.input, defaults.input, "{} moves the inputs'", p.name);
+        let m = (&q.model, &defaults.model);
+        assert_eq!(m.0.predictors, m.1.predictors, "{}", p.name);
+        assert_eq!(m.0.alphas, m.1.alphas, "{}", p.name);
+        assert_eq!(
+            (m.0.cv_folds, m.0.cv_seed, m.0.lambda_count),
+            (m.1.cv_folds, m.1.cv_seed, m.1.lambda_count),
+            "{}",
+            p.name
+        );
+        assert_ne!(q, defaults, "{}: not changed", p.name);
     }
+    assert_eq!(run_time, 20);
 }
 
 #[test]
