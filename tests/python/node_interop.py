@@ -85,6 +85,12 @@ EXPECTED_SERVICES = {
 }
 END_RE = re.compile(r"\((\d+) poses, (\d+) matches used\); (\d+) sessions in all, (\d+) landmarks kept")
 MAX_DROP_FRACTION = 0.5                        # the node's default (the suite never sets it)
+LATE_POSE_WAIT_S = 1.0                         # the node's reorder horizon (default)
+GOODBYE_S = 2.0                                # a node that exits cleanly leaves peers' graph this fast
+RESTART_DELAY_S = 1.0                          # phase 8 starts the node again this long after it exited
+RESTART_SPEED = 1.0                            # phase 8's drive runs in real time, as a localiser
+RESTART_AFTER_SPEED = 1.0                      # and after the restarted node has matched
+RESTART_AFTER_S = 5.0                          # for this long (wall)
 ORIGIN_LAT, ORIGIN_LON = 48.137154, 11.576124  # the map frame's origin for the GeoJSON phase
 WGS84_A, WGS84_E2 = 6_378_137.0, 6.69437999014e-3
 
@@ -325,13 +331,7 @@ def write_bags(scenario_file: Path, outdir: Path) -> int:
 # Known node defects, tracked on the node issue: a check whose name starts with one of these
 # prints XFAIL instead of FAIL (and XPASS when it passes), so the suite stays a gate for
 # everything else while the defect is open. Remove an entry when its fix lands.
-KNOWN_FAILURES = {
-    "8 sigint: the exited node's subscriptions leave the graph":
-        "rustdds does not announce the participant's end: peers drop its endpoints only when "
-        "the lease expires (~45 s)",
-    "8 restart: short drive + end_session":
-        "while the previous node's endpoints linger (above), a restarted node loses scans",
-}
+KNOWN_FAILURES: dict[str, str] = {}
 
 
 def stamp_of(m) -> tuple[int, int]:
@@ -1756,76 +1756,50 @@ class Interop:
         self.r.check("7 abuse: /diagnostics sessions_completed 4", self.diag.get("sessions_completed") == "4",
                      f"{self.diag.get('sessions_completed')}")
 
-    # 8
+    # 8: SIGINT during a drive, and the node started again on the same topics while the drive
+    # goes on, as a supervisor (launch's respawn) would
     def phase_sigint(self):
         if not self.node_alive():
             self.r.check("8 sigint: node running", False)
             return
-        drive = make_drive(self.sc, 4, 1200)
-        msgs = self.ros_messages(drive)
-        sent = {"at": None}
-        t_sig = {"t": None}
-
-        def hook(i):
-            if i == len(msgs) // 2:
-                self.node_proc.send_signal(signal.SIGINT)
-                t_sig["t"] = time.monotonic()
-                sent["at"] = i
-        self.publish(msgs, 1500.0, hook=hook)
-        p = self.node_proc
-        left = 10.0 - (time.monotonic() - t_sig["t"])
-        try:
-            rc = p.wait(timeout=max(left, 0.0))
-        except subprocess.TimeoutExpired:
-            rc = None
-        took = time.monotonic() - t_sig["t"]
-        if rc is None:
-            p.kill()
-            p.wait()
-        self.r.check("8 sigint during a drive: node exits 0 within 10 s", rc == 0,
-                     f"SIGINT after message {sent['at']} of {len(msgs)}; rc {rc} after {took:.2f} s\n{self.log_tail(8)}")
-        self.node_proc = None
+        if getattr(self, "pm", None) is None:
+            self.r.check("8 sigint: phase 1-3's prior map publisher", False)
+            return
+        msgs = self.ros_messages(make_drive(self.sc, 4, 2000))
+        f = self.restart_during_drive(msgs, signal.SIGINT, self.state)
+        rc, exited = f["rc"], f["exited"]
+        self.r.check("8 sigint during a drive: node exits 0 within 10 s", rc == 0 and exited is not None
+                     and exited < 10.0, f"SIGINT after message {f['i_signal']} of {len(msgs)}; rc {rc} after "
+                     f"{exited} s\n{self.log_tail(8)}")
         # A participant that exits cleanly disposes its endpoints; else peers keep them matched
         # until its lease runs out (and keep sending to them).
-        t = time.monotonic()
-        gone = self.spin_until(lambda: all(p.get_subscription_count() == 0 for p in (self.pp, self.ps, self.pm)), 10.0)
-        self.r.check("8 sigint: the exited node's subscriptions leave the graph (within 10 s)", gone,
-                     f"{time.monotonic() - t:.1f} s; our publishers still matched to "
-                     f"{[p.get_subscription_count() for p in (self.pp, self.ps, self.pm)]} readers (pose, matches, map)")
-        r = subprocess.run([self.bin, "state", "inspect", str(self.state)], capture_output=True, text=True, timeout=60)
-        m = re.search(r"^sessions: (\d+)", r.stdout, re.MULTILINE)
-        n_after_sigint = int(m.group(1)) if m else None
+        self.r.check(f"8 sigint: the exited node's subscriptions leave the graph within {GOODBYE_S:.0f} s of its exit",
+                     f["linger"] is not None and f["linger"] <= GOODBYE_S,
+                     f"gone {f['linger']} s after the exit (None: still there {f['watched']:.1f} s after it)")
+        n_after_sigint = f["sessions_after_exit"]
         self.r.check("8 sigint: state holds 5 sessions (3 drives, abuse, the interrupted one)",
-                     n_after_sigint == 5 and "in progress" not in r.stdout,
-                     f"state inspect: sessions {n_after_sigint}\n" + "\n".join("    | " + l for l in r.stdout.splitlines()[:14]))
-        # restart on the same state
-        old = self.subscriber_gids()
-        self.start_node(self.state)
-        ok = self.spin_until(lambda: (NODE, "/") in self.n.get_node_names_and_namespaces(), 30.0)
-        ok = ok and self.wait_new_subscribers(old, 20.0)
-        self.spin_for(0.5)
-        self.pm.publish(self.map_msg(self.sc["landmarks"], self.map_stamp))
-        got = self.spin_until(lambda: int(self.diag.get("prior_maps_in", "0")) >= 1, 20.0)
-        self.r.check("8 restart: node up again, matched, prior map taken", ok and got and self.node_alive(),
-                     f"diagnostics {self.diag}")
+                     n_after_sigint == 5 and not f["in_progress"], f"state inspect: sessions {n_after_sigint}, "
+                     f"in progress {f['in_progress']}")
+        self.r.check(f"8 restart: started again {RESTART_DELAY_S:.0f} s after the exit, subscriptions matched "
+                     "within 5 s of the exit, prior map taken",
+                     f["matched"] is not None and f["matched"] < 5.0 and int(self.diag.get("prior_maps_in", "0")) >= 1
+                     and self.node_alive(), f"matched {f['matched']} s after the exit; diagnostics {self.diag}")
         prev = n_after_sigint if n_after_sigint is not None else 5
         self.r.check("8 restart: /diagnostics sessions_completed = sessions in the state",
                      self.diag.get("sessions_completed") == str(prev), f"{self.diag.get('sessions_completed')} vs {prev}")
-        info(f"after the restart our publishers are matched to {self.pp.get_subscription_count()} pose, "
-             f"{self.ps.get_subscription_count()} matches, {self.pm.get_subscription_count()} map readers")
-        short = make_drive(self.sc, 5, 400)
-        self.publish(self.ros_messages(short), self.args.rate)
-        self.wait_acked(10.0)
-        self.wait_intake()
         reply = self.end_session()
         mm = END_RE.search(reply.message) if reply is not None else None
-        got = (int(mm.group(1)), int(mm.group(2)), int(mm.group(3))) if mm else None
-        want = (len(short["poses"]), match_count(short), 6)
+        used, sessions = (int(mm.group(2)), int(mm.group(3))) if mm else (None, None)
         self.spin_for(1.2)
-        self.r.check("8 restart: short drive + end_session: success, all matches used, 6 sessions in all",
-                     reply is not None and reply.success and got == want,
-                     f"want (poses, matches, sessions) {want}; reply {reply.message if reply else None!r}; "
-                     f"diagnostics drops {[(k, v) for k, v in self.diag.items() if k.startswith('drops.') and v != '0']}")
+        self.r.check(f"8 restart: every scan published after the new node's subscriptions matched is used but those "
+                     f"within the first reorder horizon ({LATE_POSE_WAIT_S:.0f} s); end_session success, 6 sessions",
+                     reply is not None and reply.success and sessions == 6 and used is not None
+                     and f["matches_after_horizon"] <= used <= f["matches_after_start"],
+                     f"matches used {used}; published after the match {f['matches_after_match']} in "
+                     f"{f['scans_after_match']} scans, of them after the first horizon {f['matches_after_horizon']} in "
+                     f"{f['scans_after_horizon']} scans; since the restart {f['matches_after_start']}; reply "
+                     f"{reply.message if reply else None!r}; diagnostics drops "
+                     f"{[(k, v) for k, v in self.diag.items() if k.startswith('drops.') and v != '0']}")
         subs = self.latched_subscribe()
         ok = self.spin_until(lambda: any(m.session_count == 6 for m in self.latched["scored"]), 20.0)
         self.r.check("8 restart: ~/scored_map session_count = previous (4) + 2", ok,
@@ -1836,6 +1810,103 @@ class Interop:
         m = re.search(r"^sessions: (\d+)", r.stdout, re.MULTILINE)
         self.r.check("8 state inspect: 6 sessions", m is not None and int(m.group(1)) == 6,
                      f"sessions {m.group(1) if m else None}")
+
+    def restart_during_drive(self, msgs, sig, state: Path, topics=NODE_SUBSCRIBES, extra: list[str] | None = None,
+                             speed: float = RESTART_SPEED, after_speed: float = RESTART_AFTER_SPEED,
+                             after_s: float = RESTART_AFTER_S, watch_s: float = GOODBYE_S) -> dict:
+        """Publishes `msgs` (self.pp, self.ps on `topics`) `speed` times faster than their stamps
+        (`after_speed` times once the new node has matched); 1 s in, sends `sig` to the running
+        node and, RESTART_DELAY_S after it has exited, starts it again on `state` with `extra`
+        while the drive goes on (the prior map on self.pm is
+        published again once the new node has matched); stops at a pose `after_s` (wall) after
+        the new node's subscriptions matched. Timings in s from the old node's exit: `exited`
+        (from the signal), `linger` (until none of the old node's subscriptions is in the graph,
+        None if not within `watch_s`), `matched`; the matches and scans published after the
+        restart, after the match and after the first reorder horizon past the match."""
+        old = {t: {bytes(i.endpoint_gid) for i in self.n.get_subscriptions_info_by_topic(t)} for t in topics}
+        p = self.node_proc
+        stamps = [m.header.stamp.sec * NS + m.header.stamp.nanosec for _, m in msgs]
+        f = {"rc": None, "exited": None, "linger": None, "matched": None, "sessions_after_exit": None,
+             "in_progress": None, "i_signal": None, "i_start": None, "i_match": None, "watched": 0.0}
+        t0, i0, pace = time.monotonic(), 0, speed
+        t_sig = t_exit = t_poll = None
+        stop_at = len(msgs)
+        for i, (kind, m) in enumerate(msgs):
+            now = time.monotonic()
+            delay = t0 + (stamps[i] - stamps[i0]) / NS / pace - now
+            if delay > 0:
+                time.sleep(delay)
+                now = time.monotonic()
+            if t_sig is None and now - t0 >= 1.0:
+                p.send_signal(sig)
+                t_sig, f["i_signal"] = now, i
+            if t_sig is not None and (t_poll is None or now - t_poll >= 0.02):
+                t_poll = now
+                if t_exit is None and p.poll() is not None:
+                    t_exit, f["rc"], f["exited"] = now, p.returncode, round(now - t_sig, 3)
+                    r = subprocess.run([self.bin, "state", "inspect", str(state)], capture_output=True, text=True,
+                                       timeout=60)
+                    n = re.search(r"^sessions: (\d+)", r.stdout, re.MULTILINE)
+                    f["sessions_after_exit"] = int(n.group(1)) if n else None
+                    f["in_progress"] = "in progress" in r.stdout
+                    now = time.monotonic()
+                if t_exit is not None and f["linger"] is None and now - t_exit <= watch_s:
+                    f["watched"] = now - t_exit
+                    gids = {t: {bytes(x.endpoint_gid) for x in self.n.get_subscriptions_info_by_topic(t)}
+                            for t in topics}
+                    if not any(gids[t] & old[t] for t in topics):
+                        f["linger"] = round(now - t_exit, 3)
+                if t_exit is not None and f["i_start"] is None and now - t_exit >= RESTART_DELAY_S:
+                    self.start_node(state, extra)
+                    f["i_start"] = i
+                elif f["i_start"] is not None and f["i_match"] is None:
+                    gids = {t: {bytes(x.endpoint_gid) for x in self.n.get_subscriptions_info_by_topic(t)}
+                            for t in topics}
+                    if all(gids[t] - old[t] for t in topics):
+                        f["i_match"], f["matched"] = i, round(now - t_exit, 3)
+                        stop_at = min(i + int(after_s * after_speed * 30), len(msgs))
+                        t0, i0, pace = now, i, after_speed
+                        self.pm.publish(self.map_msg(self.sc["landmarks"], self.map_stamp))
+            if i >= stop_at and kind == 0 and msgs[i - 1][0] == 1:
+                (self.pp if kind == 0 else self.ps).publish(m)
+                stop_at = i + 1
+                break
+            (self.pp if kind == 0 else self.ps).publish(m)
+        sent = msgs[:stop_at]
+        f["old_gids"], f["t_exit"] = old, t_exit
+
+        def tally(frm: int | None, since: int | None = None):
+            if frm is None:
+                return None, None
+            scans = [m for k, (kind, m) in enumerate(sent) if kind == 1 and k >= frm
+                     and (since is None or stamps[k] >= since)]
+            return len(scans), sum(len(m.matches) for m in scans)
+        i_match = f["i_match"]
+        horizon = stamps[i_match] + int(LATE_POSE_WAIT_S * NS) if i_match is not None else None
+        f["scans_after_start"], f["matches_after_start"] = tally(f["i_start"])
+        f["scans_after_match"], f["matches_after_match"] = tally(i_match)
+        f["scans_after_horizon"], f["matches_after_horizon"] = tally(i_match, horizon)
+        # Until the new node has taken all it was sent after the match, or two fresh /diagnostics
+        # show it has stopped taking (a busy worker holds inputs back and sends none); first past
+        # the old node's /diagnostics still queued here.
+        from rclpy.duration import Duration
+
+        for pub in (self.pp, self.ps):
+            pub.wait_for_all_acked(Duration(seconds=5.0))
+        self.spin_for(0.5)
+        self.diag = {}
+        want = stop_at - (i_match if i_match is not None else stop_at)
+
+        def taken():
+            return int(self.diag.get("poses_in", "0")) + int(self.diag.get("scans_in", "0"))
+        n, last, end = self.diag_count, None, time.monotonic() + 120.0
+        while taken() < want and time.monotonic() < end:
+            self.spin_for(0.2)
+            if self.diag_count >= n + 2:
+                if taken() == last:
+                    break
+                last, n = taken(), self.diag_count
+        return f
 
     # 9: the parity bags played into a node by an rclpy bag player, with /clock and use_sim_time
     def phase_bag_play(self):
