@@ -33,10 +33,12 @@ def trial(it: ni.Interop, sig: signal.Signals, k: int, watch: float) -> dict:
     state = it.fresh_state(f"state_{tag}")
     it.start_node(state, remaps)
     if not it.send_prior_map(it.sc["landmarks"], tag, topic=it.map_topic):
+        it.stop_node(tag)
         return {"trial": tag, "error": "the node did not take the prior map"}
     # A first whole session, as a node that has been running has (a first refit on a few scans
     # alone can take a minute in a debug build).
     if it.drive_session(f"{tag}: first drive", ni.make_drive(it.sc, 0, 2000)) is None:
+        it.stop_node(tag)
         return {"trial": tag, "error": "the first drive failed"}
     topics = [f"/{tag}{t}" for t in (ni.TOPIC_POSE, ni.TOPIC_MATCHES, ni.TOPIC_MAP)]
     msgs = it.ros_messages(ni.make_drive(it.sc, 10 + k, 2000))
