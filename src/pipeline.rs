@@ -398,6 +398,17 @@ impl Pipeline {
         Ok(())
     }
 
+    /// Whether the latest scores are over the reference map in force: a prior map that
+    /// arrived or changed since the latest refit leaves them over other landmarks, and the
+    /// selection's inputs (one per landmark of the core) no longer line up with them.
+    pub fn scores_are_current(&self) -> bool {
+        let landmarks = self.core.landmarks();
+        self.snapshot.as_ref().is_some_and(|s| {
+            s.rows.len() == landmarks.len()
+                && s.rows.iter().zip(landmarks).all(|(r, l)| r.id == l.id)
+        })
+    }
+
     /// The selection in force (mode and pins).
     pub fn selection_in_force(&self) -> &SelectionInForce {
         &self.policy
@@ -451,7 +462,8 @@ impl Pipeline {
     pub fn set_model_params(&mut self, params: ModelParams) -> Result<bool, PruneError> {
         debug_assert!(params.validate().is_ok());
         self.model_params = params;
-        let Some(latest) = self.snapshot.as_ref() else {
+        // Scores over another map wait for the next refit.
+        let Some(latest) = self.snapshot.as_ref().filter(|_| self.scores_are_current()) else {
             return Ok(false);
         };
         let snapshot = reselect(
@@ -642,5 +654,40 @@ mod nan_as_null {
                 .map(|(id, v, kept)| (id, v.unwrap_or(f64::NAN), kept))
                 .collect())
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::core::{CoreParams, LandmarkClass, PriorLandmark};
+
+    /// A refit before the prior map came (the node's first prune_map, say) scores no
+    /// landmark; once the map is in, those scores are not current, and what the node does
+    /// then (refit, then prune) works instead of failing on rows that do not line up.
+    #[test]
+    fn scores_from_before_the_prior_map_are_not_current() {
+        let dir = std::env::temp_dir().join(format!("map_scorer_stale_{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let (mut p, _) =
+            Pipeline::open(&dir, CoreParams::default(), ModelParams::default()).unwrap();
+        assert!(!p.scores_are_current());
+        p.refit().unwrap();
+        assert!(p.scores_are_current());
+        let map: Vec<PriorLandmark> = (0..40)
+            .map(|i| PriorLandmark {
+                id: 100 + i,
+                class: LandmarkClass::Pole,
+                position: [5.0 * i as f64, 0.0, 0.0],
+            })
+            .collect();
+        p.handle_prior_map(&map).unwrap();
+        assert!(!p.scores_are_current());
+        assert!(!p.set_model_params(ModelParams::default()).unwrap());
+        p.refit().unwrap();
+        assert!(p.scores_are_current());
+        let pruned = p.prune(&PruneRequest::default()).unwrap();
+        assert_eq!(pruned.rows.len(), 40);
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }

@@ -407,7 +407,9 @@ impl Worker {
             Ok(asked) => asked,
             Err(message) => return failed(&self.pipeline, message),
         };
-        if request.refit || self.pipeline.snapshot().is_none() {
+        // No scores yet, or scores over a map that has changed since (the prior map arrived
+        // after them): refit first.
+        if request.refit || !self.pipeline.scores_are_current() {
             if let Err(e) = self.pipeline.refit() {
                 return failed(&self.pipeline, format!("refit failed: {e}"));
             }
