@@ -290,11 +290,11 @@ class Harness:
         r.check("1 managed: deactivate -> inactive, the open session ended and persisted",
                 ok is True and self.state(node) == (2, "inactive") and "sessions: 1" in inspect.stdout,
                 f"success {ok}; state inspect:\n{inspect.stdout[:800]}{inspect.stderr[-500:]}")
-        left = self.spin_until(lambda: pubs[0].get_subscription_count() == 0, 5.0)
-        # Not a check: whether a dropped rustdds reader leaves Fast DDS' graph at once is
-        # rustdds' business (the node stops taking input either way).
-        print(f"INFO deactivated: the pose topic's subscribers {'left' if left else 'linger'} "
-              f"({pubs[0].get_subscription_count()} after 5 s)", flush=True)
+        t = time.monotonic()
+        left = self.spin_until(lambda: pubs[0].get_subscription_count() == 0, 10.0)
+        # rustdds' endpoint disposes reach Fast DDS with the patched key hash (vendor/rustdds).
+        r.check("1 managed: deactivated, the node's subscriptions leave the graph (within 10 s)", left,
+                f"pose subscribers {pubs[0].get_subscription_count()} after {time.monotonic() - t:.1f} s")
         ok = self.change(node, "cleanup")
         r.check("1 managed: cleanup -> unconfigured", ok is True and self.state(node) == (1, "unconfigured"), f"{ok}")
         ok = self.change(node, "configure")
@@ -349,8 +349,11 @@ class Harness:
         r.check("2 remap: another node's rule (other_node:/localisation/pose:=...) is not applied here", matched,
                 f"subscribers on /localisation/pose: {pubs[0].get_subscription_count()}")
         from rclpy.qos import ReliabilityPolicy
-        infos = [i for i in self.n.get_subscriptions_info_by_topic("/localisation/pose") if i.node_name == "map_scorer"]
-        mat = [i for i in self.n.get_subscriptions_info_by_topic("/localisation/matched_landmarks") if i.node_name == "map_scorer"]
+        def ours(topic: str) -> list:
+            return [i for i in self.n.get_subscriptions_info_by_topic(topic) if i.node_name == "map_scorer"]
+        # The endpoints' node names come with ros_discovery_info, a little after the match.
+        self.spin_until(lambda: ours("/localisation/pose") and ours("/localisation/matched_landmarks"), 10.0)
+        infos, mat = ours("/localisation/pose"), ours("/localisation/matched_landmarks")
         r.check("2 qos_overrides: the pose subscription is best effort, the others keep input_reliability",
                 len(infos) == 1 and infos[0].qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT
                 and len(mat) == 1 and mat[0].qos_profile.reliability == ReliabilityPolicy.RELIABLE,
