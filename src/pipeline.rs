@@ -656,38 +656,3 @@ mod nan_as_null {
         }
     }
 }
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::core::{CoreParams, LandmarkClass, PriorLandmark};
-
-    /// A refit before the prior map came (the node's first prune_map, say) scores no
-    /// landmark; once the map is in, those scores are not current, and what the node does
-    /// then (refit, then prune) works instead of failing on rows that do not line up.
-    #[test]
-    fn scores_from_before_the_prior_map_are_not_current() {
-        let dir = std::env::temp_dir().join(format!("map_scorer_stale_{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        let (mut p, _) =
-            Pipeline::open(&dir, CoreParams::default(), ModelParams::default()).unwrap();
-        assert!(!p.scores_are_current());
-        p.refit().unwrap();
-        assert!(p.scores_are_current());
-        let map: Vec<PriorLandmark> = (0..40)
-            .map(|i| PriorLandmark {
-                id: 100 + i,
-                class: LandmarkClass::Pole,
-                position: [5.0 * i as f64, 0.0, 0.0],
-            })
-            .collect();
-        p.handle_prior_map(&map).unwrap();
-        assert!(!p.scores_are_current());
-        assert!(!p.set_model_params(ModelParams::default()).unwrap());
-        p.refit().unwrap();
-        assert!(p.scores_are_current());
-        let pruned = p.prune(&PruneRequest::default()).unwrap();
-        assert_eq!(pruned.rows.len(), 40);
-        let _ = std::fs::remove_dir_all(&dir);
-    }
-}

@@ -551,3 +551,25 @@ fn export_writes_the_selection_in_force_or_a_what_if_and_refuses_geojson_without
     }
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// A refit before the prior map came (the node's first prune_map, say) scores no landmark;
+/// once the map is in, those scores are not current, and what the node does then (refit,
+/// then prune) works instead of failing on rows that do not line up.
+#[test]
+fn scores_from_before_the_prior_map_are_not_current() {
+    let dir = std::env::temp_dir().join(format!("map_scorer_stale_{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let (mut p, _) = Pipeline::open(&dir, CoreParams::default(), ModelParams::default()).unwrap();
+    assert!(!p.scores_are_current());
+    p.refit().unwrap();
+    assert!(p.scores_are_current());
+    let map = world();
+    p.handle_prior_map(&map).unwrap();
+    assert!(!p.scores_are_current());
+    assert!(!p.set_model_params(ModelParams::default()).unwrap());
+    p.refit().unwrap();
+    assert!(p.scores_are_current());
+    let pruned = p.prune(&PruneRequest::default()).unwrap();
+    assert_eq!(pruned.rows.len(), map.len());
+    let _ = std::fs::remove_dir_all(&dir);
+}
