@@ -336,7 +336,9 @@ fn the_command_reads_scored_map_csv_and_writes_every_key() {
 /// non-finite values (NaN r_squared, undefined predictor R^2), for a cross-validated fit (with
 /// the ridge and lasso reports), a single point, a too-small table and a constant label
 /// (non-finite column left out, no id column). The golden files were written by the
-/// hand-built `json!` writer this output replaced.
+/// hand-built `json!` writer this output replaced; the fitted numbers of the two
+/// model_fit_small files were rewritten when the solver gained its exact active-set step
+/// (src/model/enet.rs), which moved them by at most 6e-9 relative, towards the optimum.
 #[test]
 fn the_command_writes_the_pinned_json() {
     let dir = temp("golden");

@@ -143,11 +143,37 @@ impl Problem {
 
     /// Minimises the objective at (a, lambda), starting from `b` (warm start) and leaving
     /// the solution there; returns the intercept and the number of sweeps.
+    ///
+    /// Coordinate descent finds the active set and the signs quickly, but with correlated
+    /// predictors (n_F, Cr n_F and the track length move together) it then creeps towards
+    /// the optimum for thousands of sweeps at small lambda. So whenever the sign pattern
+    /// of `b` holds still, the optimum for that pattern is solved outright: on the active
+    /// set A with signs s, the stationarity condition (G_AA + lambda (1 - a) I) b_A =
+    /// c_A - lambda a s_A is a linear system (Cholesky, p is tiny). The candidate is taken
+    /// only if it satisfies every KKT condition (the signs are s, and
+    /// |c_j - G_jA b_A| <= lambda a off A), which makes it the exact minimiser (the
+    /// objective is convex), not an approximation of it; otherwise the sweeps go on, so the
+    /// result is never worse than descent to `tolerance` alone.
     pub fn solve(&self, a: f64, lambda: f64, b: &mut [f64], tolerance: f64) -> (f64, usize) {
+        self.minimise(a, lambda, b, tolerance, true)
+    }
+
+    /// [`Problem::solve`], with the exact active-set step or by descent alone.
+    fn minimise(
+        &self,
+        a: f64,
+        lambda: f64,
+        b: &mut [f64],
+        tolerance: f64,
+        exact_steps: bool,
+    ) -> (f64, usize) {
         let p = self.p;
         let l1 = lambda * a;
         let l2 = lambda * (1.0 - a);
         let mut sweeps = 0;
+        let mut tried: Option<u32> = None;
+        let mut since_try = 0usize;
+        let mut exact = ActiveSetScratch::default();
         loop {
             sweeps += 1;
             let mut max_change = 0.0f64;
@@ -173,10 +199,141 @@ impl Problem {
             if max_change <= tolerance * max_coef.max(1e-3) || sweeps >= 1_000_000 {
                 break;
             }
+            // Try the exact solution when the pattern is new, or again every few sweeps
+            // while it holds (a failed try means descent had not settled the signs yet).
+            if !exact_steps {
+                continue;
+            }
+            let pattern = sign_pattern(b);
+            since_try += 1;
+            if tried != Some(pattern) || since_try >= 16 {
+                tried = Some(pattern);
+                since_try = 0;
+                if exact.solve(self, l1, l2, b) {
+                    break;
+                }
+            }
         }
         let intercept = self.mean_y - b.iter().zip(&self.mean_x).map(|(b, m)| b * m).sum::<f64>();
         (intercept, sweeps)
     }
+}
+
+/// The sign of each coefficient, two bits each (p <= 16).
+fn sign_pattern(b: &[f64]) -> u32 {
+    b.iter().enumerate().fold(0, |acc, (j, &v)| {
+        let s = if v > 0.0 {
+            1
+        } else if v < 0.0 {
+            2
+        } else {
+            0
+        };
+        acc | (s << (2 * j))
+    })
+}
+
+/// Buffers of the active-set solve, reused across tries.
+#[derive(Default)]
+struct ActiveSetScratch {
+    active: Vec<usize>,
+    matrix: Vec<f64>,
+    rhs: Vec<f64>,
+}
+
+impl ActiveSetScratch {
+    /// Solves the stationarity system on the active set and sign pattern of `b`; if the
+    /// solution satisfies every KKT condition it is written to `b` and true returned, else
+    /// `b` is left as it was.
+    fn solve(&mut self, problem: &Problem, l1: f64, l2: f64, b: &mut [f64]) -> bool {
+        let p = problem.p;
+        let gram = &problem.gram;
+        self.active.clear();
+        self.active.extend((0..p).filter(|&j| b[j] != 0.0));
+        let m = self.active.len();
+        self.matrix.clear();
+        self.rhs.clear();
+        for &j in &self.active {
+            for &k in &self.active {
+                let ridge = if j == k { l2 } else { 0.0 };
+                self.matrix.push(gram[j * p + k] + ridge);
+            }
+            self.rhs.push(problem.c[j] - l1 * b[j].signum());
+        }
+        if !cholesky_solve(&mut self.matrix, &mut self.rhs, m) {
+            return false;
+        }
+        // KKT on A: each coefficient keeps its sign.
+        let signs_hold = self
+            .active
+            .iter()
+            .zip(&self.rhs)
+            .all(|(&j, &x)| x != 0.0 && x.signum() == b[j].signum());
+        if !signs_hold {
+            return false;
+        }
+        // KKT off A: the correlation with the residual stays within the l1 penalty.
+        let inactive_hold = (0..p).filter(|&j| b[j] == 0.0).all(|j| {
+            if gram[j * p + j] <= 0.0 {
+                return true;
+            }
+            let correlation: f64 = problem.c[j]
+                - self
+                    .active
+                    .iter()
+                    .zip(&self.rhs)
+                    .map(|(&k, &x)| gram[j * p + k] * x)
+                    .sum::<f64>();
+            correlation.abs() <= l1
+        });
+        if !inactive_hold {
+            return false;
+        }
+        for (&j, &x) in self.active.iter().zip(&self.rhs) {
+            b[j] = x;
+        }
+        true
+    }
+}
+
+/// Solves the m x m symmetric system in place (`rhs` becomes the solution) by Cholesky;
+/// false when the matrix is not numerically positive definite (collinear predictors with
+/// no ridge term), which leaves descent to carry on.
+fn cholesky_solve(matrix: &mut [f64], rhs: &mut [f64], m: usize) -> bool {
+    for j in 0..m {
+        let mut d = matrix[j * m + j];
+        for k in 0..j {
+            d -= matrix[j * m + k] * matrix[j * m + k];
+        }
+        // Relative pivot floor: a pivot lost to cancellation means rank deficiency.
+        if d.is_nan() || d <= 1e-12 * matrix[j * m + j].abs().max(f64::MIN_POSITIVE) {
+            return false;
+        }
+        let d = d.sqrt();
+        matrix[j * m + j] = d;
+        for i in j + 1..m {
+            let mut v = matrix[i * m + j];
+            for k in 0..j {
+                v -= matrix[i * m + k] * matrix[j * m + k];
+            }
+            matrix[i * m + j] = v / d;
+        }
+    }
+    for i in 0..m {
+        let mut v = rhs[i];
+        for k in 0..i {
+            v -= matrix[i * m + k] * rhs[k];
+        }
+        rhs[i] = v / matrix[i * m + i];
+    }
+    for i in (0..m).rev() {
+        let mut v = rhs[i];
+        for k in i + 1..m {
+            v -= matrix[k * m + i] * rhs[k];
+        }
+        rhs[i] = v / matrix[i * m + i];
+    }
+    rhs.iter().all(|v| v.is_finite())
 }
 
 #[inline]
@@ -241,6 +398,107 @@ mod tests {
         assert_eq!(z, vec![0.0, 0.0]);
         problem.solve(1.0, lmax * 0.99, &mut z, 1e-14);
         assert!(z.iter().any(|v| *v != 0.0));
+    }
+
+    /// Rows with strongly correlated predictors (as n_F, Cr n_F and the track length are),
+    /// where descent alone needs many sweeps at small lambda.
+    fn correlated_rows(n: usize) -> Vec<(Vec<f64>, f64)> {
+        let mut state = 0x2545_F491_4F6C_DD1Du64;
+        let mut uniform = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        (0..n)
+            .map(|_| {
+                let q = uniform();
+                let x0 = q + 0.01 * uniform();
+                let x1 = q + 0.01 * uniform();
+                let x2 = uniform();
+                let x3 = x2 * q;
+                let y = (q + 0.3 * x2 + 0.2 * (uniform() - 0.5)).clamp(0.0, 1.0);
+                (vec![x0, x1, x2, x3], y)
+            })
+            .collect()
+    }
+
+    /// The centred objective, 1/2 b'Gb - c'b + lambda (a ||b||_1 + (1 - a)/2 ||b||^2).
+    fn objective(problem: &Problem, a: f64, lambda: f64, b: &[f64]) -> f64 {
+        let p = problem.p;
+        let mut value = 0.0;
+        for j in 0..p {
+            for k in 0..p {
+                value += 0.5 * b[j] * problem.gram[j * p + k] * b[k];
+            }
+            value -= problem.c[j] * b[j];
+            value += lambda * (a * b[j].abs() + 0.5 * (1.0 - a) * b[j] * b[j]);
+        }
+        value
+    }
+
+    #[test]
+    fn the_exact_step_finds_the_optimum_descent_converges_to() {
+        let s = sums(&correlated_rows(500));
+        let problem = Problem::new(&s);
+        for a in [0.0, 0.1, 0.5, 0.9, 1.0] {
+            let path = lambda_path(problem.lambda_max(a), 1e-4, 100);
+            let (mut fast, mut slow) = (vec![0.0; 4], vec![0.0; 4]);
+            let (mut fast_sweeps, mut slow_sweeps) = (0, 0);
+            for &lambda in &path {
+                let (b0_fast, n_fast) = problem.minimise(a, lambda, &mut fast, 1e-13, true);
+                let (b0_slow, n_slow) = problem.minimise(a, lambda, &mut slow, 1e-15, false);
+                fast_sweeps += n_fast;
+                slow_sweeps += n_slow;
+                for (f, s) in fast.iter().zip(&slow) {
+                    assert!(
+                        (f - s).abs() <= 1e-9 * s.abs().max(1.0),
+                        "a {a} lambda {lambda}: {fast:?} vs {slow:?}"
+                    );
+                    // The same zeros: the exact step never invents or drops a coefficient.
+                    assert_eq!(
+                        *f == 0.0,
+                        *s == 0.0,
+                        "a {a} lambda {lambda}: {fast:?} vs {slow:?}"
+                    );
+                }
+                assert!((b0_fast - b0_slow).abs() <= 1e-9);
+                // And it is at least as good: the objective is no larger than descent's.
+                let (f, s) = (
+                    objective(&problem, a, lambda, &fast),
+                    objective(&problem, a, lambda, &slow),
+                );
+                assert!(
+                    f <= s + 1e-15 * s.abs().max(1.0),
+                    "a {a} lambda {lambda}: {f} > {s}"
+                );
+            }
+            assert!(
+                fast_sweeps * 10 < slow_sweeps,
+                "a {a}: {fast_sweeps} sweeps against {slow_sweeps}"
+            );
+        }
+    }
+
+    #[test]
+    fn collinear_predictors_fall_back_to_descent() {
+        // x1 = 2 x0 exactly: the lasso's active-set matrix is singular, descent still
+        // converges and the exact step must not produce a non-finite answer.
+        let rows: Vec<(Vec<f64>, f64)> = (0..30)
+            .map(|i| {
+                let x0 = (i % 7) as f64;
+                (vec![x0, 2.0 * x0], 0.5 * x0 + ((i * 3) % 5) as f64 * 0.1)
+            })
+            .collect();
+        let problem = Problem::new(&sums(&rows));
+        let mut b = vec![0.0; 2];
+        let (b0, _) = problem.solve(1.0, 1e-4, &mut b, 1e-13);
+        assert!(b.iter().all(|v| v.is_finite()) && b0.is_finite(), "{b:?}");
+        let mut reference = vec![0.0; 2];
+        problem.minimise(1.0, 1e-4, &mut reference, 1e-15, false);
+        // The fitted values agree (the split between collinear columns need not).
+        let fitted = |b: &[f64]| b[0] + 2.0 * b[1];
+        assert!((fitted(&b) - fitted(&reference)).abs() < 1e-9);
     }
 
     #[test]
