@@ -190,13 +190,58 @@ impl BinEdges {
         )
     }
 
-    /// Whether direction (dx, dy) lies strictly inside bin `k` (not on an edge, where
-    /// rounding decides and the caller must compute the bearing).
+    /// Whether direction (dx, dy) lies inside bin `k` clear of both edges, so that
+    /// `bearing_bin(atan2(dy, dx))` is provably `k` without calling atan2. The cross
+    /// products are sin(angle to the edge) |d|; requiring them beyond 1e-12 |d| (an angle of
+    /// 1e-12 rad) dwarfs every rounding involved: the edges' cos/sin and the products
+    /// (~1e-16 relative), atan2 (~1e-16 rad) and the scaling to bin units in `bearing_bin`
+    /// (~1e-13 units, 1e-15 rad at 1-degree bins). A direction nearer an edge than that, or
+    /// a zero one, gets false and the caller computes the bearing.
     #[inline]
     pub fn strictly_inside(&self, k: u16, dx: f64, dy: f64) -> bool {
         let lo = self.0[k as usize];
         let hi = self.0[(k as usize + 1) % self.0.len()];
-        lo[0] * dy - lo[1] * dx > 0.0 && hi[0] * dy - hi[1] * dx < 0.0
+        let margin = 1e-12 * (dx.abs() + dy.abs());
+        lo[0] * dy - lo[1] * dx > margin && hi[0] * dy - hi[1] * dx < -margin
+    }
+
+    /// The bin of direction (dx, dy), found by stepping from bin `k` towards it with
+    /// [`BinEdges::strictly_inside`] (so provably `bearing_bin`'s answer), or None when it
+    /// is not within a few bins of `k` or lies at an edge: the caller computes the bearing.
+    /// A vehicle that moves a little between two calls moves the bearing by a bin or two.
+    #[inline]
+    pub fn near(&self, k: u16, dx: f64, dy: f64) -> Option<u16> {
+        let n = self.0.len();
+        let margin = 1e-12 * (dx.abs() + dy.abs());
+        let mut k = k as usize;
+        for _ in 0..4 {
+            let lo = self.0[k];
+            let hi = self.0[if k + 1 == n { 0 } else { k + 1 }];
+            let above_lo = lo[0] * dy - lo[1] * dx;
+            let below_hi = hi[0] * dy - hi[1] * dx;
+            if above_lo > margin && below_hi < -margin {
+                return Some(k as u16);
+            }
+            // Past the upper edge: the next bin; short of the lower edge: the previous one.
+            // (A direction outside both, possible only for bins wider than half the
+            // circle, or on an edge, falls through to the bearing.)
+            k = if below_hi > margin && above_lo > margin {
+                if k + 1 == n {
+                    0
+                } else {
+                    k + 1
+                }
+            } else if above_lo < -margin && below_hi < -margin {
+                if k == 0 {
+                    n - 1
+                } else {
+                    k - 1
+                }
+            } else {
+                return None;
+            };
+        }
+        None
     }
 }
 
@@ -255,6 +300,11 @@ impl BinSet {
     /// Marks the bins from `from` to `to` inclusive, stepping the shorter way round.
     pub fn mark_span(&mut self, from: u16, to: u16, bins: usize) {
         self.ensure(bins);
+        if from == to {
+            // Most trail segments stay in one bin.
+            self.0[from as usize / 64] |= 1 << (from % 64);
+            return;
+        }
         let n = bins as i64;
         let mut d = (to as i64 - from as i64).rem_euclid(n);
         if d > n / 2 {
@@ -347,6 +397,59 @@ mod tests {
         // 5-degree bins: 72 of them.
         assert_eq!(bearing_bin(deg(12.4), 72), 2);
         assert_eq!(bearing_bin(deg(357.6), 72), 0);
+    }
+
+    /// `BinEdges::near` and `strictly_inside` against the atan2 they stand in for: random
+    /// directions, directions a few ulps either side of every bin edge, axis directions,
+    /// from every hint within a few bins, for several bin counts. Where they answer, the
+    /// answer must be bearing_bin's; and away from the edges they must answer.
+    #[test]
+    fn the_bin_found_without_atan2_is_the_bin_atan2_gives() {
+        let mut rng = crate::rng::Rng::new(0x853C_49E6_748F_EA9B);
+        let mut uniform = move || rng.uniform();
+        for bins in [360usize, 720, 72, 7, 3] {
+            let edges = BinEdges::new(bins);
+            let w = std::f64::consts::TAU / bins as f64;
+            let mut directions: Vec<(f64, f64)> = Vec::new();
+            for _ in 0..20_000 {
+                let a = (uniform() - 0.5) * std::f64::consts::TAU;
+                let r = 10f64.powf(uniform() * 6.0 - 3.0);
+                directions.push((r * a.cos(), r * a.sin()));
+            }
+            for k in 0..bins {
+                let edge = (k as f64 - 0.5) * w;
+                for ulps in [-3i64, -1, 0, 1, 3] {
+                    let a = f64::from_bits((edge.to_bits() as i64 + ulps) as u64);
+                    directions.push((a.cos() * 7.0, a.sin() * 7.0));
+                }
+            }
+            directions.extend([(1.0, 0.0), (0.0, 1.0), (-1.0, 0.0), (0.0, -1.0), (0.0, 0.0)]);
+            let (mut answered, mut total) = (0usize, 0usize);
+            for (n, &(dx, dy)) in directions.iter().enumerate() {
+                let random = n < 20_000;
+                let want = bearing_bin(dy.atan2(dx), bins);
+                for step in -3i64..=3 {
+                    let hint = (want as i64 + step).rem_euclid(bins as i64) as u16;
+                    if let Some(got) = edges.near(hint, dx, dy) {
+                        assert_eq!(got, want, "bins {bins} hint {hint} direction ({dx}, {dy})");
+                        answered += random as usize;
+                    }
+                    if edges.strictly_inside(hint, dx, dy) {
+                        assert_eq!(hint, want, "bins {bins} direction ({dx}, {dy})");
+                    }
+                    total += random as usize;
+                }
+            }
+            if bins >= 72 {
+                // Random directions: all but those within 1e-12 rad of an edge. (With a few
+                // wide bins, a hint three bins away can lie on the far side of the circle,
+                // where the edges do not say which way to step.)
+                assert!(
+                    answered * 1000 > total * 999,
+                    "bins {bins}: {answered} of {total}"
+                );
+            }
+        }
     }
 
     #[test]

@@ -66,6 +66,9 @@ pub struct LandmarkTable {
     index_of: IntMap<u64, u32>,
     grid: GridIndex,
     concentration: Vec<f64>,
+    /// Counts the rebuilds of the grid, so that what was gathered from an older one
+    /// (`spatial::Neighbourhood`) is known to be stale.
+    generation: u64,
 }
 
 impl LandmarkTable {
@@ -93,6 +96,11 @@ impl LandmarkTable {
     /// The grid over landmark positions (by index).
     pub fn grid(&self) -> &GridIndex {
         &self.grid
+    }
+
+    /// Which build of the grid is current (changes whenever a map is applied).
+    pub fn generation(&self) -> u64 {
+        self.generation
     }
 
     /// Cr_n by index.
@@ -184,6 +192,7 @@ impl LandmarkTable {
             .map(|l| [l.position[0], l.position[1]])
             .collect();
         self.grid = GridIndex::build(points, cell);
+        self.generation += 1;
         self.concentration = (0..self.landmarks.len())
             .map(|n| self.concentration_ratio(n, neighbour_radius))
             .collect();

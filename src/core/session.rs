@@ -21,6 +21,7 @@ use super::active_map::Exposure;
 use super::bins::{bearing, bearing_bin, distance, BinEdges};
 use super::events::{Pose, Scan, Stamp};
 use super::landmarks::LandmarkTable;
+use super::spatial::Neighbourhood;
 use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, VecDeque};
 
@@ -197,6 +198,9 @@ struct SessionLandmark {
     scans_matched: u32,
     /// The sequence number of the latest scan that matched it.
     matched_in_scan: u32,
+    /// The bin of its latest match: the next match, from nearly the same place, is most
+    /// often in it, which `BinEdges::strictly_inside` tells without an atan2.
+    detected_bin: Option<u16>,
 }
 
 /// Whether a landmark is in its session's record (and live scores): matched, or exposed while
@@ -211,6 +215,122 @@ fn counted(l: &SessionLandmark, exposure: &Exposure, id: u64) -> bool {
 /// have says nothing about whether it is there.
 fn evidence_counts(l: &SessionLandmark, exposure: &Exposure, id: u64) -> bool {
     l.scans_in_reach > 0 && (l.acc.detections > 0 || exposure.admits(id))
+}
+
+/// `distance(dx, dy) <= radius` (GridIndex::within's test, so the same landmarks count)
+/// without the square root where the squared distance decides it: sqrt is correctly
+/// rounded, so a square clear of r^2 by 1e-12 relative gives a distance on the same side
+/// of r; only the rest take the root.
+struct WithinRadius {
+    radius: f64,
+    surely_in: f64,
+    surely_out: f64,
+}
+
+impl WithinRadius {
+    fn new(radius: f64) -> Self {
+        let square = radius * radius;
+        WithinRadius {
+            radius,
+            surely_in: square * (1.0 - 1e-12),
+            surely_out: square * (1.0 + 1e-12),
+        }
+    }
+
+    #[inline]
+    fn test(&self, dx: f64, dy: f64) -> bool {
+        let square = dx * dx + dy * dy;
+        if square < self.surely_in {
+            true
+        } else if square > self.surely_out {
+            false
+        } else {
+            square.sqrt() <= self.radius
+        }
+    }
+}
+
+/// One trail segment a -> b, the `index_a`-th trail point to the next.
+struct Segment {
+    a: [f64; 2],
+    b: [f64; 2],
+    index_a: u32,
+    index_b: u32,
+}
+
+impl Segment {
+    /// Marks the bins the segment sweeps for the landmark at `f` if it passes within the
+    /// trajectory radius of it (theta s_max_fn), and marks the landmark exposed. The segment
+    /// is clipped to the radius disk first, so only the part within reach counts.
+    #[inline]
+    fn sweep(&self, lm: &mut SessionLandmark, f: [f64; 2], t: &Timing) {
+        let (a, b, r) = (self.a, self.b, t.radius);
+        let d = [b[0] - a[0], b[1] - a[1]];
+        let m = [a[0] - f[0], a[1] - f[1]];
+        let dd = d[0] * d[0] + d[1] * d[1];
+        let md = m[0] * d[0] + m[1] * d[1];
+        let mm = m[0] * m[0] + m[1] * m[1];
+        let (t0, t1) = if dd == 0.0 {
+            if mm > r * r {
+                return;
+            }
+            (0.0, 0.0)
+        } else if let Some(inside) = Self::well_inside(mm, b, f, r) {
+            // Both ends well inside the disk, the common case: what the roots below give
+            // there, without the square root.
+            debug_assert_eq!(inside, Self::clip(dd, md, mm, r).unwrap());
+            inside
+        } else {
+            match Self::clip(dd, md, mm, r) {
+                Some(range) => range,
+                None => return,
+            }
+        };
+        // theta s_max_fn: the arc from the bearing at the segment's entry into the disk to
+        // the bearing at its exit; only bins matter, so a point within a few bins of the
+        // previous trail point's bin needs no atan2 (BinEdges::near).
+        let bin_of = |x: f64, y: f64, hint: Option<u16>| {
+            hint.and_then(|k| t.edges.near(k, x - f[0], y - f[1]))
+                .unwrap_or_else(|| bearing_bin(bearing(f[0], f[1], x, y), t.bins))
+        };
+        let from = match lm.swept_to {
+            Some((index, bin)) if t0 == 0.0 && index == self.index_a => bin,
+            _ => bin_of(a[0] + t0 * d[0], a[1] + t0 * d[1], None),
+        };
+        let to = if t1 == 0.0 {
+            from
+        } else {
+            bin_of(a[0] + t1 * d[0], a[1] + t1 * d[1], Some(from))
+        };
+        lm.swept_to = (t1 == 1.0 || dd == 0.0).then_some((self.index_b, to));
+        lm.acc.possible.mark_span(from, to, t.bins);
+        lm.exposed = true;
+    }
+
+    /// The part [t0, t1] of the segment inside the disk of radius r around f, from the roots
+    /// of |m + t d|^2 = r^2 (m = a - f); None if it misses the disk.
+    #[inline]
+    fn clip(dd: f64, md: f64, mm: f64, r: f64) -> Option<(f64, f64)> {
+        let disc = md * md - dd * (mm - r * r);
+        if disc < 0.0 {
+            return None;
+        }
+        let root = disc.sqrt();
+        let t0 = ((-md - root) / dd).max(0.0);
+        let t1 = ((-md + root) / dd).min(1.0);
+        (t0 <= t1).then_some((t0, t1))
+    }
+
+    /// (0, 1) when both ends lie inside the disk by a relative margin of 1e-9 of r^2, where
+    /// `clip` provably gives exactly that: with |m|^2 < r^2 the smaller root is negative
+    /// (clamped to 0), and the larger exceeds 1 by at least (r^2 - |b - f|^2) / (2 |d| r),
+    /// far beyond the rounding of its computation. Checked against `clip` in debug builds.
+    #[inline]
+    fn well_inside(mm: f64, b: [f64; 2], f: [f64; 2], r: f64) -> Option<(f64, f64)> {
+        let limit = r * r * (1.0 - 1e-9);
+        let (bx, by) = (b[0] - f[0], b[1] - f[1]);
+        (mm < limit && bx * bx + by * by < limit).then_some((0.0, 1.0))
+    }
 }
 
 /// The session in progress.
@@ -228,6 +348,11 @@ pub(crate) struct ActiveSession {
     last_scan_done: Option<Stamp>,
     trail: Vec<[f64; 2]>,
     landmarks: Vec<SessionLandmark>,
+    /// The landmarks near the trail's end and near the latest scan (see `Neighbourhood`).
+    trail_near: Neighbourhood,
+    scan_near: Neighbourhood,
+    /// The landmark index of each match of the scan being committed (reused).
+    scan_indices: Vec<Option<u32>>,
     /// Scans committed with a pose (numbered from 1, for the once-per-scan match count).
     scan_sequence: u32,
     /// Which landmarks it may expose without matching them (the localiser's maps while it
@@ -252,6 +377,9 @@ impl ActiveSession {
             last_scan_done: None,
             trail: Vec::new(),
             landmarks: vec![SessionLandmark::default(); landmark_count],
+            trail_near: Neighbourhood::default(),
+            scan_near: Neighbourhood::default(),
+            scan_indices: Vec::new(),
             scan_sequence: 0,
             exposure,
             counts: SessionCounts::default(),
@@ -452,20 +580,37 @@ impl ActiveSession {
         // a match counts once per scan, and only within reach (so matched <= in reach).
         self.scan_sequence += 1;
         let sequence = self.scan_sequence;
-        for m in &scan.matches {
-            if let Some(n) = table.index(m.landmark_id) {
-                self.landmarks[n as usize].matched_in_scan = sequence;
-            }
+        let mut indices = std::mem::take(&mut self.scan_indices);
+        indices.clear();
+        indices.extend(scan.matches.iter().map(|m| table.index(m.landmark_id)));
+        for n in indices.iter().flatten() {
+            self.landmarks[*n as usize].matched_in_scan = sequence;
         }
         let landmarks = &mut self.landmarks;
-        table.grid().within(vehicle.x, vehicle.y, t.radius, |i, _| {
-            let lm = &mut landmarks[i as usize];
+        let count_in_reach = |lm: &mut SessionLandmark| {
             lm.scans_in_reach += 1;
             lm.scans_matched += (lm.matched_in_scan == sequence) as u32;
-        });
+        };
+        let here = [vehicle.x, vehicle.y];
+        match self
+            .scan_near
+            .covering(table.grid(), table.generation(), here, here, t.radius)
+        {
+            Some(members) => {
+                let within = WithinRadius::new(t.radius);
+                for &(i, p) in members {
+                    if within.test(p[0] - vehicle.x, p[1] - vehicle.y) {
+                        count_in_reach(&mut landmarks[i as usize]);
+                    }
+                }
+            }
+            None => table.grid().within(vehicle.x, vehicle.y, t.radius, |i, _| {
+                count_in_reach(&mut landmarks[i as usize])
+            }),
+        }
         let positions = table.all();
-        for m in &scan.matches {
-            let Some(n) = table.index(m.landmark_id) else {
+        for n in &indices {
+            let Some(n) = *n else {
                 self.quality.unknown_id += 1;
                 continue;
             };
@@ -475,10 +620,15 @@ impl ActiveSession {
             // n_F
             acc.detections += 1;
             // theta_fn, rounded to its bin; mR_fn keeps the largest r_theta_fn of the bin.
-            let theta = bearing(f[0], f[1], vehicle.x, vehicle.y);
-            let range = distance(vehicle.x - f[0], vehicle.y - f[1]);
-            acc.detected
-                .record(bearing_bin(theta, t.bins), range as f32);
+            // Found from the bin of the previous match when the bearing is provably near it.
+            let (dx, dy) = (vehicle.x - f[0], vehicle.y - f[1]);
+            let bin = lm
+                .detected_bin
+                .and_then(|k| t.edges.near(k, dx, dy))
+                .unwrap_or_else(|| bearing_bin(bearing(f[0], f[1], vehicle.x, vehicle.y), t.bins));
+            lm.detected_bin = Some(bin);
+            let range = distance(dx, dy);
+            acc.detected.record(bin, range as f32);
             // Distance driven while observing: path between consecutive detections, gaps
             // longer than observe_gap_s excluded.
             match lm.last_detection {
@@ -494,68 +644,40 @@ impl ActiveSession {
             lm.exposed = true;
             self.counts.matches_used += 1;
         }
+        self.scan_indices = indices;
     }
 
     /// Marks the bins swept by the trail segment a -> b for every landmark it passes within
     /// the trajectory radius of (theta s_max_fn), and marks those landmarks exposed. The
     /// segment is clipped to the radius disk first, so only the part within reach counts.
     fn sweep(&mut self, a: [f64; 2], b: [f64; 2], table: &LandmarkTable, t: &Timing) {
-        let r = t.radius;
         // a is the last trail point (or the first one, for the single-point sweep), b the next.
-        let index_a = self.trail.len().saturating_sub(1) as u32;
-        let index_b = self.trail.len() as u32;
-        let grid = table.grid();
-        let (x0, x1) = (a[0].min(b[0]) - r, a[0].max(b[0]) + r);
-        let (y0, y1) = (a[1].min(b[1]) - r, a[1].max(b[1]) + r);
+        let segment = Segment {
+            a,
+            b,
+            index_a: self.trail.len().saturating_sub(1) as u32,
+            index_b: self.trail.len() as u32,
+        };
         let landmarks = &mut self.landmarks;
-        let bins = t.bins;
-        let edges = &t.edges;
-        grid.candidates(x0, y0, x1, y1, |i| {
-            let f = grid.point(i);
-            let d = [b[0] - a[0], b[1] - a[1]];
-            let m = [a[0] - f[0], a[1] - f[1]];
-            let dd = d[0] * d[0] + d[1] * d[1];
-            let md = m[0] * d[0] + m[1] * d[1];
-            let mm = m[0] * m[0] + m[1] * m[1];
-            let (t0, t1) = if dd == 0.0 {
-                if mm > r * r {
-                    return;
+        let grid = table.grid();
+        match self
+            .trail_near
+            .covering(grid, table.generation(), a, b, t.radius)
+        {
+            Some(members) => {
+                for &(i, f) in members {
+                    segment.sweep(&mut landmarks[i as usize], f, t);
                 }
-                (0.0, 0.0)
-            } else {
-                let disc = md * md - dd * (mm - r * r);
-                if disc < 0.0 {
-                    return;
-                }
-                let root = disc.sqrt();
-                let t0 = ((-md - root) / dd).max(0.0);
-                let t1 = ((-md + root) / dd).min(1.0);
-                if t0 > t1 {
-                    return;
-                }
-                (t0, t1)
-            };
-            let lm = &mut landmarks[i as usize];
-            // theta s_max_fn: the arc from the bearing at the segment's entry into the disk
-            // to the bearing at its exit; only bins matter, so a point still strictly inside
-            // the bin of the previous trail point needs no atan2.
-            let bin_of = |x: f64, y: f64, hint: Option<u16>| match hint {
-                Some(k) if edges.strictly_inside(k, x - f[0], y - f[1]) => k,
-                _ => bearing_bin(bearing(f[0], f[1], x, y), bins),
-            };
-            let from = match lm.swept_to {
-                Some((index, bin)) if t0 == 0.0 && index == index_a => bin,
-                _ => bin_of(a[0] + t0 * d[0], a[1] + t0 * d[1], None),
-            };
-            let to = if t1 == 0.0 {
-                from
-            } else {
-                bin_of(a[0] + t1 * d[0], a[1] + t1 * d[1], Some(from))
-            };
-            lm.swept_to = (t1 == 1.0 || dd == 0.0).then_some((index_b, to));
-            lm.acc.possible.mark_span(from, to, bins);
-            lm.exposed = true;
-        });
+            }
+            None => {
+                let r = t.radius;
+                let (x0, x1) = (a[0].min(b[0]) - r, a[0].max(b[0]) + r);
+                let (y0, y1) = (a[1].min(b[1]) - r, a[1].max(b[1]) + r);
+                grid.candidates(x0, y0, x1, y1, |i| {
+                    segment.sweep(&mut landmarks[i as usize], grid.point(i), t)
+                });
+            }
+        }
     }
 
     /// The partial accumulators so far, by landmark index (for live scores): those the
@@ -643,5 +765,34 @@ impl ActiveSession {
             landmarks,
             evidence,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_radius_test_without_a_root_agrees_with_the_distance() {
+        let mut rng = crate::rng::Rng::new(0x9E37_79B9_7F4A_7C15);
+        let mut uniform = move || rng.uniform();
+        for radius in [30.0, 0.25, 1e-3, 7.3, 1e4] {
+            let within = WithinRadius::new(radius);
+            for _ in 0..100_000 {
+                let a = uniform() * std::f64::consts::TAU;
+                // Half of them within a few ulps of the circle.
+                let r = if uniform() < 0.5 {
+                    radius * (1.0 + (uniform() - 0.5) * 1e-14)
+                } else {
+                    radius * uniform() * 2.0
+                };
+                let (dx, dy) = (r * a.cos(), r * a.sin());
+                assert_eq!(
+                    within.test(dx, dy),
+                    distance(dx, dy) <= radius,
+                    "radius {radius}: ({dx}, {dy})"
+                );
+            }
+        }
     }
 }

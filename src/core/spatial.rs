@@ -33,6 +33,60 @@ impl Hasher for IntHasher {
 /// A HashMap keyed by integers, hashed with [`IntHasher`].
 pub type IntMap<K, V> = HashMap<K, V, BuildHasherDefault<IntHasher>>;
 
+/// The points near a small neighbourhood of the vehicle, kept while it stays there: the
+/// trail advances 0.25 m per segment and scans come 10 times a second, so one grid query
+/// (3x3 cells, about three times the disk's points) serves the dozens of radius tests that
+/// follow within [`Neighbourhood::REACH_M`] of its centre, each against a list that is
+/// nearly the disk itself.
+///
+/// Exactness: every point within `radius` of any point of a segment whose ends both lie
+/// within the reach of the centre is within `radius + reach` of the centre (triangle
+/// inequality, the segment being inside the reach's disk by convexity), and the members
+/// are all points within that (plus a micrometre against rounding). Callers apply their own
+/// exact test to each member, so they find the same points as a grid query would, in
+/// another order; every per-point update is independent of the order.
+#[derive(Debug, Clone, Default)]
+pub struct Neighbourhood {
+    /// (centre, radius, table generation) the members were gathered for.
+    key: Option<([f64; 2], f64, u64)>,
+    members: Vec<(u32, [f64; 2])>,
+}
+
+impl Neighbourhood {
+    /// How far the queries may stray from the centre before the members are gathered again.
+    pub const REACH_M: f64 = 4.0;
+
+    /// Points that include every point within `radius` of the segment p-q, as (index,
+    /// position); None when the segment is longer than the reach (the caller queries the
+    /// grid itself). `generation` names the grid's contents: another one gathers again.
+    pub fn covering(
+        &mut self,
+        grid: &GridIndex,
+        generation: u64,
+        p: [f64; 2],
+        q: [f64; 2],
+        radius: f64,
+    ) -> Option<&[(u32, [f64; 2])]> {
+        let reach = Self::REACH_M;
+        let near =
+            |c: [f64; 2], x: [f64; 2]| super::bins::distance(x[0] - c[0], x[1] - c[1]) <= reach;
+        if !(near(p, q) && p[0].is_finite() && p[1].is_finite()) {
+            return None;
+        }
+        let fresh = self
+            .key
+            .is_some_and(|(c, r, g)| r == radius && g == generation && near(c, p) && near(c, q));
+        if !fresh {
+            self.members.clear();
+            let gather = radius + reach + 1e-6;
+            let members = &mut self.members;
+            grid.within(p[0], p[1], gather, |i, _| members.push((i, grid.point(i))));
+            self.key = Some((p, radius, generation));
+        }
+        Some(&self.members)
+    }
+}
+
 /// Landmark indices bucketed by grid cell.
 #[derive(Debug, Clone, Default)]
 pub struct GridIndex {
