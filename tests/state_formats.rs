@@ -241,7 +241,10 @@ fn format_2_opens_with_its_recorded_parameters_only() {
 
     // Inspect restores with what is recorded: the same table the pipeline restored.
     let text = inspect(&dir);
-    assert!(text.contains("(format 3)"), "{text}");
+    assert!(
+        text.contains(&format!("(format {FORMAT_VERSION})")),
+        "{text}"
+    );
     assert!(
         text.contains("parameters (recorded): bearing_bin_deg = 2, trajectory_radius_m = 25"),
         "{text}"
@@ -334,11 +337,36 @@ fn write_fixture_v3() {
     v3_drives(&mut pipeline);
 }
 
+/// Writes tests/fixtures/state_v4 (run once, by the build of format 4):
+/// `cargo test --test state_formats write_fixture_v4 -- --ignored`.
+#[test]
+#[ignore]
+fn write_fixture_v4() {
+    let dir = fixture(4);
+    let _ = fs::remove_dir_all(&dir);
+    let (mut pipeline, _) = Pipeline::open(&dir, v2_params(), ModelParams::default()).unwrap();
+    v3_drives(&mut pipeline);
+}
+
 #[test]
 fn format_3_opens_as_it_is_with_its_persistence_evidence() {
-    let dir = copy_of(3, "v3");
+    format_3_or_4_opens_with_its_persistence_evidence(3);
+}
+
+#[test]
+fn format_4_opens_as_it_is_with_its_persistence_evidence() {
+    format_3_or_4_opens_with_its_persistence_evidence(4);
+}
+
+/// Format 3 (JSON records) is upgraded to 4 by a marker write that assumes nothing (its
+/// records stay JSON and read as they are), so it says nothing; both hold the evidence.
+fn format_3_or_4_opens_with_its_persistence_evidence(version: u32) {
+    let dir = copy_of(version, &format!("v{version}"));
     let (pipeline, report) = Pipeline::open(&dir, v2_params(), ModelParams::default()).unwrap();
-    assert_eq!(report.upgraded_from, None);
+    assert_eq!(
+        report.upgraded_from,
+        (version < FORMAT_VERSION).then_some(version)
+    );
     assert!(report.warnings.is_empty(), "{:?}", report.warnings);
     let core = pipeline.core();
     assert_eq!(core.session_count(), 3);
@@ -362,7 +390,7 @@ fn format_3_opens_as_it_is_with_its_persistence_evidence() {
     );
     // The same from the fixture's files as from the drives replayed now.
     let fresh = std::env::temp_dir().join(format!(
-        "map_scorer_formats_v3_fresh_{}",
+        "map_scorer_formats_v{version}_fresh_{}",
         std::process::id()
     ));
     let _ = fs::remove_dir_all(&fresh);

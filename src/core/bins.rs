@@ -91,6 +91,15 @@ impl DetectedBins {
         }
     }
 
+    /// The bins of `pairs` (bin, max range), which must be strictly increasing by bin (as
+    /// [`DetectedBins::iter`] gives them); None otherwise. For the store's decoder.
+    pub fn from_sorted(pairs: Vec<(u16, f32)>) -> Option<DetectedBins> {
+        pairs
+            .windows(2)
+            .all(|w| w[0].0 < w[1].0)
+            .then_some(DetectedBins(pairs))
+    }
+
     /// Number of marked bins.
     pub fn len(&self) -> usize {
         self.0.len()
@@ -271,6 +280,17 @@ impl BinSet {
                 k = n - 1;
             }
         }
+    }
+
+    /// The 64-bit words, bin k in bit k % 64 of word k / 64 (for the store's encoder:
+    /// the word count is part of what [`BinSet::fits`] checks, so it is kept as it is).
+    pub fn words(&self) -> &[u64] {
+        &self.0
+    }
+
+    /// The set with exactly these words (the inverse of [`BinSet::words`]).
+    pub fn from_words(words: Vec<u64>) -> BinSet {
+        BinSet(words)
     }
 
     /// Number of marked bins.

@@ -11,6 +11,7 @@
 //! | 1 | `{"format": "map_scorer-state", "version": 1}` | the first format: landmarks, sessions, model |
 //! | 2 | version 1's fields and `"parameters": {...}` ([`RecordedParams`]) | the parameters that shape the accumulators are recorded |
 //! | 3 | version 2's fields | session records carry `evidence` (persistence: scans in reach and matched per landmark); older sessions read as no evidence |
+//! | 4 | version 2's fields | new sessions are binary records, `sessions/<hash>.rec` ([`super::record`]); the JSON ones of older versions stay readable beside them until `state upgrade` rewrites them; `snapshot.bin` may hold the merged totals |
 //!
 //! A writable open of an older state upgrades it, one step per version, and says so once;
 //! a read-only open changes nothing and reports the version found. A newer version than
@@ -26,7 +27,7 @@ use std::path::Path;
 use super::StoreError;
 
 /// The format this build writes; it reads every version from 1 up to this one.
-pub const FORMAT_VERSION: u32 = 3;
+pub const FORMAT_VERSION: u32 = 4;
 /// The `format` field of `state.json`: what tells a state from any other directory.
 pub const FORMAT_NAME: &str = "map_scorer-state";
 
@@ -212,8 +213,9 @@ pub(super) fn read_marker(dir: &Path, path: &Path, text: &str) -> Result<Format,
                 parameters: None,
             })
         }
-        // Version 3 changed the session records only (see the table): the same marker.
-        version @ (2 | 3) => {
+        // Versions 3 and 4 changed the session records only (see the table): the same
+        // marker.
+        version @ (2..=4) => {
             let marker: MarkerV2 = serde_json::from_str(text)
                 .map_err(|e| corrupt(format!("not a version-{version} marker: {e}")))?;
             marker
@@ -280,9 +282,9 @@ mod tests {
         );
         let e = read(r#"{"format":"map_scorer-state","version":0}"#).unwrap_err();
         assert!(e.to_string().contains("never existed"), "{e}");
-        let e = read(r#"{"format":"map_scorer-state","version":4}"#).unwrap_err();
-        assert!(matches!(e, StoreError::Newer { found: 4, .. }), "{e}");
-        // Version 3 has version 2's marker.
+        let e = read(r#"{"format":"map_scorer-state","version":5}"#).unwrap_err();
+        assert!(matches!(e, StoreError::Newer { found: 5, .. }), "{e}");
+        // The current version has version 2's marker.
         let v3 = read(
             &serde_json::to_string(&MarkerV2::new(RecordedParams::from_core(
                 &CoreParams::default(),
@@ -290,7 +292,7 @@ mod tests {
             .unwrap(),
         )
         .unwrap();
-        assert_eq!(v3.version, 3);
+        assert_eq!(v3.version, FORMAT_VERSION);
         let e = read(r#"{"format":"other","version":1}"#).unwrap_err();
         assert!(matches!(e, StoreError::Foreign { .. }), "{e}");
         // Recorded values this build could not work with are damage, not a state.

@@ -1,21 +1,23 @@
 //! The state directory: the prior map, every completed session, the latest model.
 //!
-//! Files, not a database: each completed session is one JSON file written to a temporary
-//! name, flushed to disk, renamed into place and the directory flushed (the POSIX
+//! Files, not a database: each completed session is one file written to a temporary name,
+//! flushed to disk, renamed into place and the directory flushed (the POSIX
 //! write-then-rename idiom), so a reader sees a session whole or not at all, and a `kill -9`
 //! at any instant leaves either the old state or the new one. Nothing is ever rewritten in
 //! place: the totals are re-derived from the sessions on open (merging is exact, see
 //! `core::accumulator`). Why not SQLite: the store is append-mostly with one writer, its
-//! records are read whole, and plain files keep the state inspectable with `cat` and `jq`
-//! and copyable between machines, with no C dependency in the build.
+//! records are read whole, and plain files keep the state copyable between machines, with
+//! no C dependency in the build. Sessions are binary records ([`record`]: a tenth of their
+//! JSON, exact to the bit, checksummed); `map_scorer state inspect --json` prints them.
 //!
-//! Layout (format version 2; the versions and what each changed: [`format`]):
+//! Layout (format version 4; the versions and what each changed: [`format`]):
 //!
 //! ```text
-//! DIR/state.json              {"format": "map_scorer-state", "version": 2,
+//! DIR/state.json              {"format": "map_scorer-state", "version": 4,
 //!                              "parameters": {"bearing_bin_deg": 1.0, ...}}
 //! DIR/landmarks.json          every landmark ever in a prior map (core::LandmarkInfo)
-//! DIR/sessions/<hash>.json    one core::SessionRecord per completed session
+//! DIR/sessions/<hash>.rec     one core::SessionRecord per completed session (binary)
+//! DIR/sessions/<hash>.json    the same, as a state of format 1 to 3 wrote it
 //! DIR/model.json              the latest model and scores (written by the model stage)
 //! DIR/selection.json          the selection in force: prune mode and pins (absent: auto)
 //! DIR/in_progress.json        the session running now, if any (see below)
@@ -25,14 +27,18 @@
 //! open with other values in force is refused, naming each parameter and both values, and
 //! a format-1 state (which records none) is upgraded on its first writable open by
 //! recording the values in force, once its sessions' bearing bins are checked to fit them;
-//! [`OpenReport::warnings`] says so, that once. The upgrade is one write-then-rename of
-//! `state.json`, so a crash leaves format 1 or format 2, never half of one.
+//! [`OpenReport::warnings`] says so, that once. An upgrade on open is one write-then-rename
+//! of `state.json`, so a crash leaves the old format or the new one, never half of one;
+//! the JSON records of a format-3 state stay as they are beside the binary ones written
+//! after it (a JSON file and a record of the same session: the record is read).
 //!
 //! The session in progress is not persisted event by event: after a crash it is discarded,
 //! and [`OpenReport::interrupted`] names it so the adapter can say so. Completed sessions are
 //! durable the moment [`StateStore::save_session`] returns.
 
+pub mod bits;
 pub mod format;
+pub mod record;
 
 pub use format::{RecordedParams, FORMAT_VERSION};
 
@@ -52,6 +58,8 @@ const MODEL: &str = "model.json";
 const SELECTION: &str = "selection.json";
 const IN_PROGRESS: &str = "in_progress.json";
 const TEMP_PREFIX: &str = ".tmp.";
+/// A session file of format 4 on ([`record`]); `.json` ones are of formats 1 to 3.
+const RECORD_EXT: &str = "rec";
 
 /// Why the store could not do what was asked. Every variant names the path involved.
 #[derive(Debug, thiserror::Error)]
@@ -237,9 +245,13 @@ impl StateStore {
                     if *version < FORMAT_VERSION {
                         // 2 -> 3: the session records gained their persistence evidence;
                         // the stored ones stay as they are and read as no evidence.
+                        // 3 -> 4: new sessions are binary records; the JSON ones stay and
+                        // are read as they are (`state upgrade` rewrites them).
                         store.write_json(&marker_path, &MarkerV2::new(*recorded))?;
                         store.version = FORMAT_VERSION;
                         report.upgraded_from = Some(*version);
+                    }
+                    if *version < 3 {
                         report.warnings.push(format!(
                             "state {} was format {version}: upgraded to format {FORMAT_VERSION}; \
                              its {} stored session(s) hold no persistence evidence (neither seen \
@@ -374,39 +386,42 @@ impl StateStore {
         Ok(found)
     }
 
-    /// The file a session lives in: a stable hash of its identity.
+    /// The file a session is written to (format 4 on: a binary record named by a stable
+    /// hash of its identity; [`StateStore::stored_session_path`] finds older ones too).
     pub fn session_path(&self, id: &SessionId) -> PathBuf {
-        // FNV-1a over the source and the stamp: stable across builds and platforms.
-        let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-        for b in id
-            .source
-            .as_bytes()
+        self.sessions_dir()
+            .join(format!("{}.{RECORD_EXT}", session_stem(id)))
+    }
+
+    /// The file a stored session is in: its binary record, or the JSON file of an older
+    /// format; None when it is not stored.
+    pub fn stored_session_path(&self, id: &SessionId) -> Option<PathBuf> {
+        let stem = session_stem(id);
+        [RECORD_EXT, "json"]
             .iter()
-            .chain(&[0u8])
-            .chain(&id.first_stamp.to_le_bytes())
-        {
-            h ^= *b as u64;
-            h = h.wrapping_mul(0x100_0000_01b3);
-        }
-        self.sessions_dir().join(format!("{h:016x}.json"))
+            .map(|ext| self.sessions_dir().join(format!("{stem}.{ext}")))
+            .find(|p| p.exists())
     }
 
     /// Whether a session with this identity is stored.
     pub fn has_session(&self, id: &SessionId) -> bool {
-        self.session_path(id).exists()
+        self.stored_session_path(id).is_some()
     }
 
     /// Stores a completed session durably. Storing the same session again is a no-op.
     pub fn save_session(&self, record: &SessionRecord) -> Result<PathBuf, StoreError> {
-        let path = self.session_path(&record.id);
-        if !path.exists() {
-            self.write_json(&path, record)?;
+        if let Some(path) = self.stored_session_path(&record.id) {
+            return Ok(path);
         }
+        let path = self.session_path(&record.id);
+        self.write_bytes(&path, &record::encode(record))?;
         Ok(path)
     }
 
-    /// Every stored session, ordered by first stamp then source.
-    pub fn sessions(&self) -> Result<Vec<SessionRecord>, StoreError> {
+    /// The session files, one per session (a binary record where a JSON file of the same
+    /// session is also there: an upgrade stopped between writing one and removing the
+    /// other), sorted by name.
+    pub fn session_files(&self) -> Result<Vec<PathBuf>, StoreError> {
         let dir = self.sessions_dir();
         if !dir.exists() {
             return Ok(Vec::new());
@@ -414,13 +429,71 @@ impl StateStore {
         let mut paths: Vec<PathBuf> = fs::read_dir(&dir)
             .map_err(io("listing", &dir))?
             .filter_map(|e| e.ok().map(|e| e.path()))
-            .filter(|p| p.extension().is_some_and(|e| e == "json"))
+            .filter(|p| {
+                let name = p.file_name().map(|n| n.to_string_lossy().into_owned());
+                !name.is_some_and(|n| n.starts_with(TEMP_PREFIX))
+                    && p.extension()
+                        .is_some_and(|e| e == "json" || e == RECORD_EXT)
+            })
             .collect();
         paths.sort();
+        // "x.json" sorts before "x.rec": a JSON file followed by its record is superseded.
+        let superseded: Vec<bool> = (0..paths.len())
+            .map(|i| {
+                paths[i].extension().is_some_and(|e| e == "json")
+                    && paths
+                        .get(i + 1)
+                        .is_some_and(|next| next.file_stem() == paths[i].file_stem())
+            })
+            .collect();
+        let mut keep = superseded.iter().map(|s| !s);
+        paths.retain(|_| keep.next().unwrap_or(true));
+        Ok(paths)
+    }
+
+    /// One stored session file, whichever format ([`StoreError::Corrupt`] names the file;
+    /// None when it was removed meanwhile).
+    pub fn read_session(&self, path: &Path) -> Result<Option<SessionRecord>, StoreError> {
+        if path.extension().is_some_and(|e| e == "json") {
+            return self.read_json(path);
+        }
+        let Some(bytes) = read_file(path)? else {
+            return Ok(None);
+        };
+        record::decode(&bytes)
+            .map(Some)
+            .map_err(|e| StoreError::Corrupt {
+                path: path.to_path_buf(),
+                reason: e.to_string(),
+            })
+    }
+}
+
+/// A stable hash of a session's identity: its files' name.
+fn session_stem(id: &SessionId) -> String {
+    // FNV-1a over the source and the stamp: stable across builds and platforms.
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in id
+        .source
+        .as_bytes()
+        .iter()
+        .chain(&[0u8])
+        .chain(&id.first_stamp.to_le_bytes())
+    {
+        h ^= *b as u64;
+        h = h.wrapping_mul(0x100_0000_01b3);
+    }
+    format!("{h:016x}")
+}
+
+impl StateStore {
+    /// Every stored session, ordered by first stamp then source.
+    pub fn sessions(&self) -> Result<Vec<SessionRecord>, StoreError> {
+        let paths = self.session_files()?;
         let mut records = Vec::with_capacity(paths.len());
         for path in paths {
             // A file removed between listing and reading is simply no longer there.
-            if let Some(record) = self.read_json::<SessionRecord>(&path)? {
+            if let Some(record) = self.read_session(&path)? {
                 records.push(record);
             }
         }
@@ -478,10 +551,8 @@ impl StateStore {
     }
 
     fn read_json<T: DeserializeOwned>(&self, path: &Path) -> Result<Option<T>, StoreError> {
-        let bytes = match fs::read(path) {
-            Ok(bytes) => bytes,
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
-            Err(e) => return Err(io("reading", path)(e)),
+        let Some(bytes) = read_file(path)? else {
+            return Ok(None);
         };
         serde_json::from_slice(&bytes)
             .map(Some)
@@ -491,8 +562,18 @@ impl StateStore {
             })
     }
 
-    /// Write-then-rename: the file at `path` is the old one or the new one, never a mix.
+    /// [`StateStore::write_bytes`] of `value` as JSON.
     fn write_json<T: Serialize + ?Sized>(&self, path: &Path, value: &T) -> Result<(), StoreError> {
+        let bytes = serde_json::to_vec(value).map_err(|e| StoreError::Io {
+            action: "encoding",
+            path: path.to_path_buf(),
+            source: std::io::Error::other(e),
+        })?;
+        self.write_bytes(path, &bytes)
+    }
+
+    /// Write-then-rename: the file at `path` is the old one or the new one, never a mix.
+    fn write_bytes(&self, path: &Path, bytes: &[u8]) -> Result<(), StoreError> {
         let dir = path.parent().expect("store paths have a parent");
         let name = path
             .file_name()
@@ -509,12 +590,7 @@ impl StateStore {
                 .create_new(true)
                 .open(&temp)
                 .map_err(io("creating", &temp))?;
-            let bytes = serde_json::to_vec(value).map_err(|e| StoreError::Io {
-                action: "encoding",
-                path: path.to_path_buf(),
-                source: std::io::Error::other(e),
-            })?;
-            file.write_all(&bytes).map_err(io("writing", &temp))?;
+            file.write_all(bytes).map_err(io("writing", &temp))?;
             file.sync_all().map_err(io("flushing", &temp))?;
             drop(file);
             fs::rename(&temp, path).map_err(io("renaming into", path))?;
@@ -524,6 +600,15 @@ impl StateStore {
             let _ = fs::remove_file(&temp);
         }
         result
+    }
+}
+
+/// The bytes of `path`; None when it is not there.
+fn read_file(path: &Path) -> Result<Option<Vec<u8>>, StoreError> {
+    match fs::read(path) {
+        Ok(bytes) => Ok(Some(bytes)),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+        Err(e) => Err(io("reading", path)(e)),
     }
 }
 
@@ -618,6 +703,14 @@ mod tests {
         let e = store.sessions().unwrap_err();
         assert!(matches!(e, StoreError::Corrupt { .. }), "{e}");
         assert!(e.to_string().contains(&path.display().to_string()), "{e}");
+        // A record cut short (a copy that stopped, a disk that lost its tail).
+        let whole = record::encode(&record("x", 1));
+        fs::write(&path, &whole[..whole.len() - 3]).unwrap();
+        let e = store.sessions().unwrap_err().to_string();
+        assert!(
+            e.contains(&path.display().to_string()) && e.contains("truncated"),
+            "{e}"
+        );
         fs::remove_dir_all(&dir).unwrap();
     }
 
