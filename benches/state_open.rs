@@ -1,0 +1,164 @@
+//! Opening a year's state (issue 16): 365 daily sessions over a 100,000-landmark map, each
+//! touching a random 20% of it, as binary records written by the store. Each touched
+//! landmark gets what a drive past it leaves (the bearing bins of a pass with their max
+//! ranges, the swept bins around them, counts, evidence); each session a 10,000-point
+//! trail. Prints the state's size per landmark-session, the time to open it as the node
+//! does before its first refit (list, decode, check the bins, restore the core) and the
+//! time one more session's save takes. `cargo bench --bench state_open`.
+
+use map_scorer::core::bins::{BinSet, DetectedBins};
+use map_scorer::core::{
+    Core, CoreParams, DataQuality, LandmarkAccumulator, LandmarkClass, LandmarkInfo, SessionCounts,
+    SessionId, SessionRecord,
+};
+use map_scorer::rng::Rng;
+use map_scorer::store::{RecordedParams, StateStore};
+use std::time::Instant;
+
+const LANDMARKS: usize = 100_000;
+const SESSIONS: usize = 365;
+const DAY_NS: i64 = 86_400_000_000_000;
+
+/// A drive past a landmark: consecutive bins from a random start, ranges falling then
+/// rising as the vehicle passes (f64 geometry cast to f32, as the core does).
+fn pass(rng: &mut Rng) -> LandmarkAccumulator {
+    let mut detected = DetectedBins::default();
+    let first = (rng.next_u64() % 360) as i64;
+    let bins = 10 + (rng.next_u64() % 60) as i64;
+    let offset = rng.range(4.0, 25.0);
+    for k in 0..bins {
+        if rng.chance(0.1) {
+            continue;
+        }
+        let angle = (k as f64 + rng.range(-0.5, 0.5)) / bins as f64 * 2.6 + 0.27;
+        let range = offset / angle.sin();
+        detected.record(((first + k) % 360) as u16, range as f32);
+    }
+    let mut possible = BinSet::default();
+    possible.mark_span(
+        ((first + 350) % 360) as u16,
+        ((first + bins + 10) % 360) as u16,
+        360,
+    );
+    LandmarkAccumulator {
+        detections: detected.len() as u64 + rng.next_u64() % 20,
+        detected,
+        possible,
+        distance_observed_um: rng.next_u64() % 60_000_000,
+        sessions_observed: 1,
+        sessions_exposed: 1,
+    }
+}
+
+fn record(rng: &mut Rng, day: usize) -> SessionRecord {
+    let mut landmarks = Vec::new();
+    let mut evidence = Vec::new();
+    for i in 0..LANDMARKS as u64 {
+        if !rng.chance(0.2) {
+            continue;
+        }
+        landmarks.push((i, pass(rng)));
+        let in_reach = 1 + (rng.next_u64() % 200) as u32;
+        evidence.push((i, in_reach, (rng.next_u64() % (in_reach as u64 + 1)) as u32));
+    }
+    // A loop of straight stretches and arcs, 0.3 m apart.
+    let mut trail = Vec::with_capacity(10_000);
+    let (mut x, mut y, mut heading) = (0.0f64, 0.0f64, 0.0f64);
+    for k in 0..10_000 {
+        if (k / 500) % 2 == 1 {
+            heading += 0.01;
+        }
+        x += 0.3 * heading.cos();
+        y += 0.3 * heading.sin();
+        trail.push([x, y]);
+    }
+    SessionRecord {
+        id: SessionId {
+            source: format!("day_{day:03}.mcap"),
+            first_stamp: 1_700_000_000_000_000_000 + day as i64 * DAY_NS,
+        },
+        last_stamp: 1_700_000_000_000_000_000 + day as i64 * DAY_NS + 1_800_000_000_000,
+        distance_m: 3000.0 + day as f64,
+        counts: SessionCounts::default(),
+        quality: DataQuality::default(),
+        trail,
+        landmarks,
+        evidence,
+    }
+}
+
+fn main() {
+    let params = CoreParams::default();
+    let recorded = RecordedParams::from_core(&params);
+    let dir = std::env::temp_dir().join(format!("map_scorer_state_open_{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let (store, _) = StateStore::open(&dir, &recorded).unwrap();
+    let landmarks: Vec<LandmarkInfo> = (0..LANDMARKS as u64)
+        .map(|i| LandmarkInfo {
+            id: i,
+            class: LandmarkClass::Pole,
+            position: [(i % 1000) as f64 * 3.0, (i / 1000) as f64 * 3.0, 0.0],
+            in_latest_map: true,
+        })
+        .collect();
+    store.save_landmarks(&landmarks).unwrap();
+    let mut rng = Rng::new(16);
+    let mut saves = Vec::new();
+    let built = Instant::now();
+    for day in 0..SESSIONS {
+        let r = record(&mut rng, day);
+        let t = Instant::now();
+        store.save_session(&r).unwrap();
+        saves.push(t.elapsed().as_secs_f64());
+    }
+    eprintln!(
+        "built {SESSIONS} sessions in {:.1} s",
+        built.elapsed().as_secs_f64()
+    );
+    let bytes: u64 = walk(&dir);
+    println!(
+        "state: {:.1} MB, {:.1} bytes per landmark-session ({} sessions x {} landmarks)",
+        bytes as f64 / 1e6,
+        bytes as f64 / (SESSIONS * LANDMARKS) as f64,
+        SESSIONS,
+        LANDMARKS
+    );
+    saves.sort_by(f64::total_cmp);
+    println!(
+        "save_session: median {:.1} ms, max {:.1} ms (encode, write, fsync, rename)",
+        saves[saves.len() / 2] * 1e3,
+        saves[saves.len() - 1] * 1e3
+    );
+    for run in 0..2 {
+        let t = Instant::now();
+        let (store, _) = StateStore::open(&dir, &recorded).unwrap();
+        let landmarks = store.landmarks().unwrap().unwrap();
+        let t_list = Instant::now();
+        let sessions = store.sessions().unwrap();
+        let decoded = t_list.elapsed().as_secs_f64();
+        for r in &sessions {
+            store.check_bins(r, params.bin_count()).unwrap();
+        }
+        let (core, _) = Core::restore(params.clone(), landmarks, &sessions).unwrap();
+        println!(
+            "open {run}: {:.2} s (decoding the records {decoded:.2} s), {} sessions restored",
+            t.elapsed().as_secs_f64(),
+            core.session_count()
+        );
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+fn walk(dir: &std::path::Path) -> u64 {
+    std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| {
+            let e = e.unwrap();
+            if e.file_type().unwrap().is_dir() {
+                walk(&e.path())
+            } else {
+                e.metadata().unwrap().len()
+            }
+        })
+        .sum()
+}
