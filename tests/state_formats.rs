@@ -404,3 +404,103 @@ fn format_3_or_4_opens_with_its_persistence_evidence(version: u32) {
     fs::remove_dir_all(&dir).unwrap();
     fs::remove_dir_all(&fresh).unwrap();
 }
+
+/// The core a state restores, as text with every float's bits (Debug prints them exactly).
+fn restored(dir: &Path) -> String {
+    let (store, _) = StateStore::open_read_only(dir).unwrap();
+    let core = map_scorer::pipeline::restore_core(
+        &CoreParams::default(),
+        store.recorded_parameters(),
+        store.landmarks().unwrap().unwrap(),
+        &store.sessions().unwrap(),
+    )
+    .unwrap();
+    let persistence: Vec<u64> = core
+        .persistence(&Default::default(), false)
+        .iter()
+        .map(|p| p.probability.to_bits())
+        .collect();
+    format!(
+        "{:?} {:?} {:?} {:?} {:?} {persistence:?}",
+        core.predictors(false),
+        core.totals(),
+        core.trail_cells(),
+        (0..=64)
+            .map(|r| core.recently_matched(r))
+            .collect::<Vec<_>>(),
+        core.completed_sessions()
+    )
+}
+
+#[test]
+fn state_upgrade_rewrites_older_sessions_as_records_restoring_the_same_core() {
+    for version in [2, 3] {
+        let dir = copy_of(version, &format!("upgrade_v{version}"));
+        let before = restored(&dir);
+        let out = Command::new(env!("CARGO_BIN_EXE_map_scorer"))
+            .args(["state", "upgrade"])
+            .arg(&dir)
+            .output()
+            .unwrap();
+        let text = String::from_utf8_lossy(&out.stdout);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        assert!(
+            text.contains(&format!("format {version} -> {FORMAT_VERSION}"))
+                && text.contains("3 JSON session file(s) rewritten"),
+            "{text}"
+        );
+        let names: Vec<String> = fs::read_dir(dir.join("sessions"))
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        assert_eq!(names.len(), 3, "{names:?}");
+        assert!(names.iter().all(|n| n.ends_with(".rec")), "{names:?}");
+        assert_eq!(restored(&dir), before, "format {version}");
+        let (store, _) = StateStore::open_read_only(&dir).unwrap();
+        assert_eq!(store.format_version(), FORMAT_VERSION);
+        // Interrupted between a record and the removal of its JSON file: still one
+        // session each, and the next upgrade tidies up.
+        let json = fixture(version).join("sessions");
+        let first = fs::read_dir(&json).unwrap().next().unwrap().unwrap();
+        fs::copy(first.path(), dir.join("sessions").join(first.file_name())).unwrap();
+        assert_eq!(store.sessions().unwrap().len(), 3);
+        assert_eq!(restored(&dir), before);
+        let out = Command::new(env!("CARGO_BIN_EXE_map_scorer"))
+            .args(["state", "upgrade"])
+            .arg(&dir)
+            .output()
+            .unwrap();
+        assert!(out.status.success());
+        assert_eq!(fs::read_dir(dir.join("sessions")).unwrap().count(), 3);
+        fs::remove_dir_all(&dir).unwrap();
+    }
+}
+
+#[test]
+fn inspect_json_prints_the_binary_records() {
+    let dir = copy_of(4, "inspect_json");
+    let out = Command::new(env!("CARGO_BIN_EXE_map_scorer"))
+        .args(["state", "inspect", "--json"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let value: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(value["version"], FORMAT_VERSION);
+    assert_eq!(value["parameters"]["bearing_bin_deg"], 2.0);
+    let sessions = value["sessions"].as_array().unwrap();
+    assert_eq!(sessions.len(), 3);
+    assert_eq!(sessions[0]["id"]["source"], "week_00.mcap");
+    assert!(sessions[0]["trail"].as_array().unwrap().len() > 10);
+    assert!(!sessions[0]["landmarks"].as_array().unwrap().is_empty());
+    assert!(!sessions[0]["evidence"].as_array().unwrap().is_empty());
+    fs::remove_dir_all(&dir).unwrap();
+}

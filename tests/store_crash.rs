@@ -131,9 +131,9 @@ fn a_full_disk_and_a_read_only_disk_are_clear_errors_that_keep_the_old_state() {
     let dir = temp_dir("full");
     std::fs::create_dir_all(&dir).unwrap();
     let bin = env!("CARGO_BIN_EXE_map_scorer");
-    // 6 MB holds the landmark table and two sessions of ~2 MB, not more.
+    // 1 MB holds the landmark table (~250 KB) and two sessions of ~330 KB, not more.
     let script = r#"
-        mount -t tmpfs -o size=6m tmpfs "$1" || exit 90
+        mount -t tmpfs -o size=1m tmpfs "$1" || exit 90
         "$2" "$1" 10 3000; echo "full-exit=$?"
         "$3" state inspect "$1"; echo "inspect-exit=$?"
         mount -o remount,ro "$1" || exit 91

@@ -1,4 +1,5 @@
-//! `map_scorer state inspect DIR`: a human summary of a state directory.
+//! `map_scorer state inspect DIR`: a human summary of a state directory (`--json`: the
+//! state itself); `map_scorer state upgrade DIR`: an older state in the current format.
 
 use crate::core::{Core, CoreParams, LandmarkClass, LandmarkInfo, SessionRecord, NANOS_PER_SEC};
 use crate::pipeline::StoredModel;
@@ -21,16 +22,66 @@ enum Action {
     Inspect {
         /// The state directory.
         dir: PathBuf,
+        /// Print the state itself as JSON (marker, parameters, every session with its
+        /// counts, quality, trail and per-landmark accumulators) instead of the summary.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Rewrites a state of an older format in the current one (crash-safe: a kill at any
+    /// instant leaves a state that opens, in the old format or the new).
+    Upgrade {
+        /// The state directory.
+        dir: PathBuf,
     },
 }
 
 pub fn run(args: Args) -> Result<ExitCode> {
     match args.action {
-        Action::Inspect { dir } => {
+        Action::Inspect { dir, json: false } => {
             print!("{}", inspect(&dir)?);
             Ok(ExitCode::SUCCESS)
         }
+        Action::Inspect { dir, json: true } => {
+            println!("{}", inspect_json(&dir)?);
+            Ok(ExitCode::SUCCESS)
+        }
+        Action::Upgrade { dir } => {
+            let (mut store, _) = StateStore::open_read_only(&dir)
+                .with_context(|| format!("opening state directory {}", dir.display()))?;
+            let report = store
+                .upgrade_records()
+                .with_context(|| format!("upgrading {}", dir.display()))?;
+            println!(
+                "state {}: format {} -> {}; {} JSON session file(s) rewritten as binary records; \
+                 session files {} -> {} bytes",
+                dir.display(),
+                report.from,
+                store.format_version(),
+                report.rewritten,
+                report.bytes_before,
+                report.bytes_after
+            );
+            Ok(ExitCode::SUCCESS)
+        }
     }
+}
+
+/// The state as JSON: what the binary records hold, for people and `jq` (changes nothing).
+pub fn inspect_json(dir: &PathBuf) -> Result<String> {
+    let (store, report) = StateStore::open_read_only(dir)
+        .with_context(|| format!("opening state directory {}", dir.display()))?;
+    let sessions = store.sessions()?;
+    let value = serde_json::json!({
+        "dir": dir.display().to_string(),
+        "format": crate::store::format::FORMAT_NAME,
+        "version": store.format_version(),
+        "parameters": store.recorded_parameters(),
+        "partial_writes": report.removed_partial_writes,
+        "interrupted": report.interrupted,
+        "landmarks": store.landmarks()?.map_or(0, |l| l.len()),
+        "sessions": sessions,
+    });
+    Ok(serde_json::to_string_pretty(&value)?)
 }
 
 fn seconds(stamp: i64) -> f64 {

@@ -469,6 +469,78 @@ impl StateStore {
     }
 }
 
+/// What [`StateStore::upgrade_records`] did.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct UpgradeReport {
+    /// The format found.
+    pub from: u32,
+    /// JSON session files rewritten as binary records (and removed).
+    pub rewritten: usize,
+    /// Bytes of session files before and after.
+    pub bytes_before: u64,
+    /// After.
+    pub bytes_after: u64,
+}
+
+impl StateStore {
+    /// Rewrites every JSON session file as a binary record, then brings the marker to the
+    /// current format (`state upgrade`). Crash safety, at any instant: each record is
+    /// written to a temporary name, flushed and renamed into place before its JSON file is
+    /// removed, and the marker is written last, so a kill leaves a state that opens with
+    /// every session once (where both files of a session are there, the record is read and
+    /// the JSON file is removed by the next upgrade), in the old format or the new one.
+    /// A format-1 state (no recorded parameters) is refused: open it writable first, which
+    /// records the parameters it was built with.
+    pub fn upgrade_records(&mut self) -> Result<UpgradeReport, StoreError> {
+        let Some(parameters) = self.parameters else {
+            return Err(StoreError::Foreign {
+                path: self.dir.clone(),
+                reason: "a format-1 state records no parameters: open it once with replay or \
+                         the node (which records the values in force), then upgrade it"
+                    .into(),
+            });
+        };
+        let mut report = UpgradeReport {
+            from: self.version,
+            ..UpgradeReport::default()
+        };
+        let size = |p: &Path| fs::metadata(p).map_or(0, |m| m.len());
+        for path in self.session_files()? {
+            report.bytes_before += size(&path);
+            if path.extension().is_some_and(|e| e == "json") {
+                let Some(record) = self.read_session(&path)? else {
+                    continue;
+                };
+                let target = self.session_path(&record.id);
+                self.write_bytes(&target, &record::encode(&record))?;
+                // The record is durable before its JSON file goes.
+                fs::remove_file(&path).map_err(io("removing", &path))?;
+                report.rewritten += 1;
+                report.bytes_after += size(&target);
+            } else {
+                report.bytes_after += size(&path);
+            }
+        }
+        // JSON files superseded by a record an interrupted upgrade wrote.
+        if let Ok(entries) = fs::read_dir(self.sessions_dir()) {
+            for entry in entries.flatten() {
+                let path = entry.path();
+                if path.extension().is_some_and(|e| e == "json")
+                    && path.with_extension(RECORD_EXT).exists()
+                {
+                    fs::remove_file(&path).map_err(io("removing", &path))?;
+                }
+            }
+        }
+        sync_dir(&self.sessions_dir())?;
+        if self.version < FORMAT_VERSION {
+            self.write_json(&self.dir.join(MARKER), &MarkerV2::new(parameters))?;
+            self.version = FORMAT_VERSION;
+        }
+        Ok(report)
+    }
+}
+
 /// A stable hash of a session's identity: its files' name.
 fn session_stem(id: &SessionId) -> String {
     // FNV-1a over the source and the stamp: stable across builds and platforms.
