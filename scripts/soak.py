@@ -127,7 +127,7 @@ def dir_bytes(path: Path) -> tuple[int, int]:
                 total += os.path.getsize(os.path.join(root, name))
             except OSError:
                 pass  # a temporary file renamed meanwhile
-            if root.endswith("sessions") and name.endswith(".json"):
+            if root.endswith("sessions") and name.endswith((".json", ".rec")):
                 sessions += 1
     return total, sessions
 
