@@ -403,13 +403,8 @@ mod tests {
     /// Rows with strongly correlated predictors (as n_F, Cr n_F and the track length are),
     /// where descent alone needs many sweeps at small lambda.
     fn correlated_rows(n: usize) -> Vec<(Vec<f64>, f64)> {
-        let mut state = 0x2545_F491_4F6C_DD1Du64;
-        let mut uniform = move || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            (state >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut rng = crate::rng::Rng::new(0x2545_F491_4F6C_DD1D);
+        let mut uniform = move || rng.uniform();
         (0..n)
             .map(|_| {
                 let q = uniform();
