@@ -172,6 +172,7 @@ fn main() {
             out_dir: root.join("out"),
             time: TimeSource::Header,
             progress: None,
+            jobs: 1,
         };
         let report = replay(&bags, &options).unwrap();
         if best

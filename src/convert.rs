@@ -120,7 +120,7 @@ pub fn prior_map(m: &LandmarkMap) -> Vec<PriorLandmark> {
 /// all have come, in any order; a part of a newer stamp abandons an older incomplete map,
 /// and parts of a stamp older than the last completed map are ignored. What was abandoned or
 /// ignored is counted, never silently lost.
-#[derive(Debug, Default)]
+#[derive(Debug, Default, Clone)]
 pub struct MapAssembler {
     stamp: Option<crate::core::Stamp>,
     parts: Vec<Option<Vec<PriorLandmark>>>,
@@ -130,6 +130,11 @@ pub struct MapAssembler {
 }
 
 impl MapAssembler {
+    /// Whether both would do the same with the same next parts (the drop count aside).
+    pub fn same_state(&self, other: &MapAssembler) -> bool {
+        self.stamp == other.stamp && self.parts == other.parts && self.completed == other.completed
+    }
+
     /// Takes one message; returns the whole map once it is complete.
     pub fn push(&mut self, m: &LandmarkMap) -> Option<Vec<PriorLandmark>> {
         let parts = m.parts.max(1) as usize;

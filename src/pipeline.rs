@@ -164,6 +164,168 @@ enum Held {
     Scan(Scan),
 }
 
+/// What an adapter's router feeds (see [`crate::router`]): the pipeline, or a [`Rehearsal`]
+/// of one bag's events for the parallel replay. Both hold events back while no prior map
+/// is known, by the same code (`take`, `release_held`).
+pub trait Door {
+    /// A pose; a session it ends is concluded before this returns.
+    fn handle_pose(&mut self, pose: Pose) -> Result<(), PipelineError>;
+    /// A scan.
+    fn handle_scan(&mut self, scan: Scan) -> Result<(), PipelineError>;
+    /// A pose dropped by its adapter for its frame: counted.
+    fn handle_wrong_frame_pose(&mut self);
+    /// A (new) prior map; events held for it are fed now.
+    fn handle_prior_map(&mut self, map: &[PriorLandmark]) -> Result<MapUpdate, PipelineError>;
+    /// The localiser's active map.
+    fn handle_active_map(&mut self, map: crate::core::ActiveMap) -> crate::core::ActiveMapUpdate;
+    /// The adapter's clock reached `now` (see [`Core::handle_tick`]).
+    fn handle_tick(&mut self, now: crate::core::Stamp) -> Result<(), PipelineError>;
+    /// The core (read-only).
+    fn core(&self) -> &Core;
+}
+
+/// The parts a door holds events with: its core, its held events, and what it does with
+/// the core's outputs.
+trait Holding {
+    fn core_and_held(&mut self) -> (&mut Core, &mut Vec<Held>);
+    fn drain(&mut self) -> Result<(), PipelineError>;
+}
+
+/// Feeds the events held for the first prior map, in the order they came.
+fn release_held(door: &mut impl Holding) -> Result<(), PipelineError> {
+    let held = std::mem::take(door.core_and_held().1);
+    for event in held {
+        event.feed(door.core_and_held().0);
+        door.drain()?;
+    }
+    Ok(())
+}
+
+/// Whether an event must wait for a prior map (once too many wait, they all go in).
+fn must_hold(door: &mut impl Holding) -> Result<bool, PipelineError> {
+    let (core, held) = door.core_and_held();
+    if !core.landmarks().is_empty() {
+        return Ok(false);
+    }
+    if held.len() < MAX_WAITING_FOR_MAP {
+        return Ok(true);
+    }
+    release_held(door)?;
+    Ok(false)
+}
+
+/// A pose or scan: held while no prior map is known, else fed and its outputs drained.
+fn take(door: &mut impl Holding, event: Held) -> Result<(), PipelineError> {
+    if must_hold(door)? {
+        door.core_and_held().1.push(event);
+        return Ok(());
+    }
+    event.feed(door.core_and_held().0);
+    door.drain()
+}
+
+impl Held {
+    fn feed(self, core: &mut Core) {
+        match self {
+            Held::Pose(p) => core.handle_pose(p),
+            Held::Scan(s) => core.handle_scan(s),
+        }
+    }
+}
+
+/// What a rehearsed bag did, in order: what the main pipeline repeats to end up exactly
+/// where it would have been had it taken the events itself.
+#[derive(Debug)]
+pub enum Effect {
+    /// A whole prior map was taken.
+    PriorMap(Vec<PriorLandmark>),
+    /// A session ended (completed or discarded).
+    Session(Box<CoreOutput>),
+}
+
+/// One bag's events through a core of its own, no store and no model: the parallel
+/// replay's worker. Given a core restored with the main pipeline's landmark table, between
+/// sessions, it computes the sessions the main core would, and records the
+/// [`Effect`]s for [`Pipeline::adopt`] and [`Pipeline::handle_prior_map`] to repeat in
+/// order. (Whether its start still matches the main pipeline is the caller's check.)
+#[derive(Debug)]
+pub struct Rehearsal {
+    core: Core,
+    waiting_for_map: Vec<Held>,
+    effects: Vec<Effect>,
+}
+
+impl Rehearsal {
+    /// A rehearsal on `core`.
+    pub fn new(core: Core) -> Self {
+        Rehearsal {
+            core,
+            waiting_for_map: Vec::new(),
+            effects: Vec::new(),
+        }
+    }
+
+    /// Names the source of the next events.
+    pub fn begin_source(&mut self, source: &str) {
+        self.core.set_source(source);
+    }
+
+    /// Ends the running session, as [`Pipeline::end_session`] does.
+    pub fn end_session(&mut self) -> Result<(), PipelineError> {
+        release_held(self)?;
+        self.core.end_session();
+        self.drain()
+    }
+
+    /// What happened, in order, and the core it happened to.
+    pub fn finish(self) -> (Vec<Effect>, Core) {
+        (self.effects, self.core)
+    }
+}
+
+impl Holding for Rehearsal {
+    fn core_and_held(&mut self) -> (&mut Core, &mut Vec<Held>) {
+        (&mut self.core, &mut self.waiting_for_map)
+    }
+
+    fn drain(&mut self) -> Result<(), PipelineError> {
+        while let Some(output) = self.core.poll_output() {
+            self.effects.push(Effect::Session(Box::new(output)));
+        }
+        Ok(())
+    }
+}
+
+impl Door for Rehearsal {
+    fn handle_pose(&mut self, pose: Pose) -> Result<(), PipelineError> {
+        take(self, Held::Pose(pose))
+    }
+    fn handle_scan(&mut self, scan: Scan) -> Result<(), PipelineError> {
+        take(self, Held::Scan(scan))
+    }
+    fn handle_wrong_frame_pose(&mut self) {
+        self.core.handle_wrong_frame_pose();
+    }
+    fn handle_prior_map(&mut self, map: &[PriorLandmark]) -> Result<MapUpdate, PipelineError> {
+        let update = self.core.handle_prior_map(map);
+        self.effects.push(Effect::PriorMap(map.to_vec()));
+        if !self.core.landmarks().is_empty() {
+            release_held(self)?;
+        }
+        Ok(update)
+    }
+    fn handle_active_map(&mut self, map: crate::core::ActiveMap) -> crate::core::ActiveMapUpdate {
+        self.core.handle_active_map(map)
+    }
+    fn handle_tick(&mut self, now: crate::core::Stamp) -> Result<(), PipelineError> {
+        self.core.handle_tick(now);
+        self.drain()
+    }
+    fn core(&self) -> &Core {
+        &self.core
+    }
+}
+
 /// Core + store + model.
 #[derive(Debug)]
 pub struct Pipeline {
@@ -243,7 +405,7 @@ impl Pipeline {
             self.store.save_landmarks(self.core.landmarks())?;
         }
         if !self.core.landmarks().is_empty() {
-            self.release_held()?;
+            release_held(self)?;
         }
         Ok(update)
     }
@@ -261,46 +423,21 @@ impl Pipeline {
         self.waiting_for_map.len()
     }
 
-    fn release_held(&mut self) -> Result<(), PipelineError> {
-        for held in std::mem::take(&mut self.waiting_for_map) {
-            match held {
-                Held::Pose(p) => self.core.handle_pose(p),
-                Held::Scan(s) => self.core.handle_scan(s),
-            }
-            self.drain()?;
-        }
-        Ok(())
-    }
-
-    /// Whether events must wait for a prior map.
-    fn hold(&mut self) -> Result<bool, PipelineError> {
-        if !self.core.landmarks().is_empty() {
-            return Ok(false);
-        }
-        if self.waiting_for_map.len() < MAX_WAITING_FOR_MAP {
-            return Ok(true);
-        }
-        self.release_held()?;
-        Ok(false)
-    }
-
     /// A pose; a session it ends is persisted and refitted before this returns.
     pub fn handle_pose(&mut self, pose: Pose) -> Result<(), PipelineError> {
-        if self.hold()? {
-            self.waiting_for_map.push(Held::Pose(pose));
-            return Ok(());
-        }
-        self.core.handle_pose(pose);
-        self.drain()
+        take(self, Held::Pose(pose))
     }
 
     /// A scan.
     pub fn handle_scan(&mut self, scan: Scan) -> Result<(), PipelineError> {
-        if self.hold()? {
-            self.waiting_for_map.push(Held::Scan(scan));
-            return Ok(());
-        }
-        self.core.handle_scan(scan);
+        take(self, Held::Scan(scan))
+    }
+
+    /// A session another core computed from the same events with the same landmark table
+    /// (see [`Rehearsal`] and [`Core::adopt`]): counted, persisted and refitted exactly as
+    /// if this pipeline's core had ended it.
+    pub fn adopt(&mut self, output: CoreOutput) -> Result<(), PipelineError> {
+        self.core.adopt(output);
         self.drain()
     }
 
@@ -329,7 +466,7 @@ impl Pipeline {
     /// Ends the running session: persist, refit, score. Events still waiting for a prior
     /// map go in first (their matches then count as unknown ids).
     pub fn end_session(&mut self) -> Result<(), PipelineError> {
-        self.release_held()?;
+        release_held(self)?;
         self.core.end_session();
         self.drain()?;
         self.store.clear_in_progress()?;
@@ -344,26 +481,6 @@ impl Pipeline {
     /// Sessions discarded since the last call: (source, why).
     pub fn take_discarded(&mut self) -> Vec<(String, DiscardReason)> {
         std::mem::take(&mut self.discarded)
-    }
-
-    fn drain(&mut self) -> Result<(), PipelineError> {
-        let mut refit = false;
-        while let Some(output) = self.core.poll_output() {
-            match output {
-                CoreOutput::SessionCompleted(record) => {
-                    self.store.save_session(&record)?;
-                    self.completed.push(record);
-                    refit = true;
-                }
-                CoreOutput::SessionDiscarded { source, reason, .. } => {
-                    self.discarded.push((source, reason));
-                }
-            }
-        }
-        if refit {
-            self.refit()?;
-        }
-        Ok(())
     }
 
     /// Refits the model on every completed session, scores every landmark, applies the
@@ -504,6 +621,56 @@ impl Pipeline {
 
 /// What the selection needs from the core besides the scores: the stored trails and which
 /// landmarks were matched recently enough to count toward the coverage floor, and each
+impl Holding for Pipeline {
+    fn core_and_held(&mut self) -> (&mut Core, &mut Vec<Held>) {
+        (&mut self.core, &mut self.waiting_for_map)
+    }
+
+    fn drain(&mut self) -> Result<(), PipelineError> {
+        let mut refit = false;
+        while let Some(output) = self.core.poll_output() {
+            match output {
+                CoreOutput::SessionCompleted(record) => {
+                    self.store.save_session(&record)?;
+                    self.completed.push(record);
+                    refit = true;
+                }
+                CoreOutput::SessionDiscarded { source, reason, .. } => {
+                    self.discarded.push((source, reason));
+                }
+            }
+        }
+        if refit {
+            self.refit()?;
+        }
+        Ok(())
+    }
+}
+
+impl Door for Pipeline {
+    fn handle_pose(&mut self, pose: Pose) -> Result<(), PipelineError> {
+        Pipeline::handle_pose(self, pose)
+    }
+    fn handle_scan(&mut self, scan: Scan) -> Result<(), PipelineError> {
+        Pipeline::handle_scan(self, scan)
+    }
+    fn handle_wrong_frame_pose(&mut self) {
+        Pipeline::handle_wrong_frame_pose(self)
+    }
+    fn handle_prior_map(&mut self, map: &[PriorLandmark]) -> Result<MapUpdate, PipelineError> {
+        Pipeline::handle_prior_map(self, map)
+    }
+    fn handle_active_map(&mut self, map: crate::core::ActiveMap) -> crate::core::ActiveMapUpdate {
+        Pipeline::handle_active_map(self, map)
+    }
+    fn handle_tick(&mut self, now: crate::core::Stamp) -> Result<(), PipelineError> {
+        Pipeline::handle_tick(self, now)
+    }
+    fn core(&self) -> &Core {
+        Pipeline::core(self)
+    }
+}
+
 /// landmark's persistence estimate.
 pub struct SelectionInputs<'a> {
     /// The stored sessions' trails.

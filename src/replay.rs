@@ -16,9 +16,10 @@ use crate::bag::reader::{read_file, ChannelInfo, FileReport, ReadError};
 use crate::bag::writer::{BagWriter, RecordedQos};
 use crate::bag::{open_bag, BagInput};
 use crate::core::DataQuality;
+use crate::core::{Core, LandmarkInfo};
 use crate::outputs;
 use crate::params::Params;
-use crate::pipeline::{Pipeline, Snapshot};
+use crate::pipeline::{Door, Effect, Pipeline, Rehearsal, Snapshot};
 use crate::router::{Input, Router};
 use crate::topics::{MARKERS, PRUNED_MAP, SCORED_MAP};
 use anyhow::{bail, Context, Result};
@@ -49,6 +50,13 @@ pub struct ReplayOptions {
     pub time: TimeSource,
     /// Called now and then with (messages done, messages expected if known).
     pub progress: Option<fn(u64, Option<u64>, f64)>,
+    /// Bags read and accumulated at once (see [`replay`]); 1 replays them one by one.
+    pub jobs: usize,
+}
+
+/// The default of `replay --jobs`: the core count.
+pub fn default_jobs() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
 }
 
 /// Per-topic message counts.
@@ -65,6 +73,16 @@ pub struct MessageCounts {
     /// Parts of prior maps published in parts that could not be used (stale, duplicated,
     /// or of a map abandoned for a newer one).
     pub map_parts_dropped: u64,
+}
+
+impl MessageCounts {
+    fn add(&mut self, other: &MessageCounts) {
+        self.read += other.read;
+        self.decoded += other.decoded;
+        self.failed += other.failed;
+        self.ignored += other.ignored;
+        self.map_parts_dropped += other.map_parts_dropped;
+    }
 }
 
 /// What a replay did.
@@ -157,9 +175,7 @@ pub fn replay(bags: &[PathBuf], options: &ReplayOptions) -> Result<ReplayReport>
             ));
         }
     }
-    for input in &inputs {
-        run.bag(input)?;
-    }
+    run.bags(&inputs)?;
     run.finish()
 }
 
@@ -193,33 +209,129 @@ struct Replay<'a> {
 }
 
 impl Replay<'_> {
+    /// Every bag, in order. With `jobs` > 1 the bags are rehearsed `jobs` at a time, each
+    /// on its own thread through a core that starts from this pipeline's landmark table
+    /// (`pipeline::Rehearsal`): reading, decoding and accumulating, the bulk of a replay,
+    /// run in parallel. Their sessions are then taken in bag order ([`Replay::commit`]:
+    /// persisted, refitted, written) exactly as if this pipeline had taken the events, which
+    /// holds while the state a bag's events meet is the one the rehearsal started from:
+    /// the same landmark table, no session open, the same router state, a clock not past the
+    /// bag's first message. A bag whose rehearsal no longer matches (an earlier bag changed
+    /// the map, say) is rehearsed again from the new state, or replayed here when it leads
+    /// its group; with a localiser-map topic every bag is replayed here (that map's state
+    /// spans bags). So any `jobs` gives the same state and outputs, bit for bit.
+    fn bags(&mut self, inputs: &[BagInput]) -> Result<()> {
+        let jobs = self.options.jobs.max(1);
+        if jobs == 1
+            || inputs.len() < 2
+            || !self.options.params.input.localiser_map_topic.is_empty()
+        {
+            for input in inputs {
+                self.bag(input)?;
+            }
+            return Ok(());
+        }
+        let mut next = 0;
+        while next < inputs.len() {
+            let group = &inputs[next..(next + jobs).min(inputs.len())];
+            let start = RehearsalStart {
+                landmarks: self.pipeline.core().landmarks().to_vec(),
+                router: self.router.for_rehearsal(),
+            };
+            let options = self.options;
+            let rehearsals: Vec<Result<Rehearsed>> = std::thread::scope(|scope| {
+                let workers: Vec<_> = group
+                    .iter()
+                    .map(|input| scope.spawn(|| rehearse(input, &start, options)))
+                    .collect();
+                workers
+                    .into_iter()
+                    .map(|w| {
+                        w.join()
+                            .unwrap_or_else(|_| Err(anyhow::anyhow!("a replay worker panicked")))
+                    })
+                    .collect()
+            });
+            for (position, (input, rehearsed)) in group.iter().zip(rehearsals).enumerate() {
+                match rehearsed {
+                    Ok(r) if self.still_matches(&start, &r) => self.commit(input, r)?,
+                    // Replayed here: exactly what one-by-one does, errors included.
+                    _ if position == 0 => self.bag(input)?,
+                    _ => break,
+                }
+                next += 1;
+            }
+        }
+        Ok(())
+    }
+
+    /// Whether a rehearsal's start is the state the pipeline is in now (see [`Replay::bags`]).
+    fn still_matches(&self, start: &RehearsalStart, r: &Rehearsed) -> bool {
+        let core = self.pipeline.core();
+        let clock_ok = match (core.clock(), r.first_tick) {
+            (Some(now), Some(first)) => now <= first,
+            _ => true,
+        };
+        r.ended_between_sessions
+            && core.between_sessions()
+            && clock_ok
+            && core.landmarks() == start.landmarks.as_slice()
+            && self.router.rehearses_like(&start.router)
+    }
+
+    /// Takes a rehearsed bag: its maps and sessions in the order they happened, then the
+    /// bag's end as [`Replay::bag`] has it.
+    fn commit(&mut self, input: &BagInput, r: Rehearsed) -> Result<()> {
+        self.pipeline.begin_source(&input.name)?;
+        self.report.messages.add(&r.counts);
+        for effect in r.effects {
+            match effect {
+                Effect::PriorMap(map) => {
+                    self.pipeline.handle_prior_map(&map)?;
+                }
+                Effect::Session(output) => {
+                    let t = Instant::now();
+                    self.pipeline.adopt(*output)?;
+                    self.write_completed()?;
+                    self.session_end_s += t.elapsed().as_secs_f64();
+                }
+            }
+        }
+        if let Some(clock) = r.last_clock {
+            self.pipeline.advance_clock(clock);
+        }
+        self.router.absorb(r.router);
+        self.warnings.extend(r.warnings);
+        self.report.files.extend(r.files);
+        if let Some(progress) = self.options.progress {
+            progress(
+                self.report.messages.read,
+                self.expected,
+                self.started.elapsed().as_secs_f64(),
+            );
+        }
+        self.end_bag()
+    }
+
     /// One bag: one session (or more, where pose stamps jump by more than session_gap_s).
     fn bag(&mut self, input: &BagInput) -> Result<()> {
         self.pipeline.begin_source(&input.name)?;
         let mut checked: BTreeSet<String> = BTreeSet::new();
-        for file in &input.files {
-            let mut failure: Option<anyhow::Error> = None;
-            let read = read_file(file, |channel, log_time, payload| {
-                match self.message(channel, log_time, payload, &mut checked, file) {
-                    Ok(()) => Ok(()),
-                    Err(e) => {
-                        let message = format!("{e:#}");
-                        failure = Some(e);
-                        Err(message)
-                    }
-                }
-            });
-            if let Some(e) = failure {
-                return Err(e);
+        read_bag(input, |event| match event {
+            BagEvent::Message(channel, log_time, payload, file) => {
+                self.message(channel, log_time, payload, &mut checked, file)
             }
-            let file_report = match read {
-                Ok(r) => r,
-                Err(ReadError::Rejected(message)) => bail!(message),
-                Err(e) => return Err(e.into()),
-            };
-            self.note_damage(file, &file_report);
-            self.report.files.push(file_report);
-        }
+            BagEvent::FileDone(file, report) => {
+                self.warnings.extend(damage_warnings(file, &report));
+                self.report.files.push(report);
+                Ok(())
+            }
+        })?;
+        self.end_bag()
+    }
+
+    /// The end of a bag: the session still running ends (persisted, refitted, written).
+    fn end_bag(&mut self) -> Result<()> {
         let t = Instant::now();
         self.pipeline.end_session()?;
         self.write_completed()?;
@@ -241,8 +353,8 @@ impl Replay<'_> {
         Ok(())
     }
 
-    /// One message of a bag: routed, fed to the pipeline with the bag's log time as the
-    /// adapter clock (what the recorder saw is what a node beside it would have seen).
+    /// One message of a bag, through [`route_message`]; a session that ended inside the bag
+    /// (a pose gap) gets its outputs at once.
     fn message(
         &mut self,
         channel: &ChannelInfo,
@@ -251,41 +363,14 @@ impl Replay<'_> {
         checked: &mut BTreeSet<String>,
         file: &Path,
     ) -> Result<()> {
-        let counts = &mut self.report.messages;
-        counts.read += 1;
-        let topic = channel.topic.as_str();
-        let Some(kind) = self.router.input_of(topic) else {
-            counts.ignored += 1;
-            return Ok(());
+        let mut intake = Intake {
+            router: &mut self.router,
+            counts: &mut self.report.messages,
+            checked,
+            warnings: &mut self.warnings,
+            time: self.options.time,
         };
-        if !checked.contains(topic) {
-            let expected = self.router.expected_type(kind);
-            let found = channel.type_name.replacen("/msg/", "/", 1);
-            if found != expected.replacen("/msg/", "/", 1) {
-                bail!(
-                    "{}: topic {topic} carries {}, but {expected} is expected (see pose_type and the topic parameters)",
-                    file.display(),
-                    channel.type_name
-                );
-            }
-            checked.insert(topic.to_string());
-        }
-        let mut input = self.router.decode(kind, payload);
-        if self.options.time == TimeSource::Log {
-            match &mut input {
-                Input::Pose(p) => p.pose.stamp = log_time as i64,
-                Input::Scan(s) => s.stamp = log_time as i64,
-                _ => {}
-            }
-        }
-        match &input {
-            Input::Undecodable(_) => counts.failed += 1,
-            _ => counts.decoded += 1,
-        }
-        self.pipeline.handle_tick(log_time as i64)?;
-        self.router.handle(&mut self.pipeline, input)?;
-        self.warnings.extend(self.router.take_warnings());
-        // A session that ended inside the bag (a pose gap) gets its outputs now.
+        intake.message(&mut self.pipeline, channel, log_time, payload, file)?;
         let t = Instant::now();
         if self.write_completed()? {
             self.session_end_s += t.elapsed().as_secs_f64();
@@ -319,24 +404,6 @@ impl Replay<'_> {
         if read.is_multiple_of(4096) && self.last_progress.elapsed().as_millis() >= 200 {
             self.last_progress = Instant::now();
             progress(read, self.expected, self.started.elapsed().as_secs_f64());
-        }
-    }
-
-    fn note_damage(&mut self, file: &Path, file_report: &FileReport) {
-        if let Some(cut) = &file_report.cut_short {
-            self.warnings.push(format!(
-                "{} ends early ({cut}): recovered the {} messages before the damage",
-                file.display(),
-                file_report.messages
-            ));
-        }
-        if file_report.corrupt_chunks > 0 {
-            self.warnings.push(format!(
-                "{}: skipped {} corrupt chunk(s), {} message(s) lost",
-                file.display(),
-                file_report.corrupt_chunks,
-                file_report.lost_messages
-            ));
         }
     }
 
@@ -404,6 +471,187 @@ impl Replay<'_> {
         report.streaming_s = self.started.elapsed().as_secs_f64() - self.session_end_s;
         report.warnings = self.warnings;
         Ok(report)
+    }
+}
+
+/// Where a group of rehearsals starts (see [`Replay::bags`]).
+struct RehearsalStart {
+    landmarks: Vec<LandmarkInfo>,
+    router: Router,
+}
+
+/// One bag rehearsed on a worker thread: what [`Replay::commit`] takes over.
+struct Rehearsed {
+    effects: Vec<Effect>,
+    router: Router,
+    counts: MessageCounts,
+    files: Vec<FileReport>,
+    warnings: Vec<String>,
+    /// The clock at the bag's first routed message, and at its end.
+    first_tick: Option<i64>,
+    last_clock: Option<i64>,
+    ended_between_sessions: bool,
+}
+
+/// Rehearses one bag from `start` (see [`Replay::bags`]); pure but for reading the bag.
+fn rehearse(
+    input: &BagInput,
+    start: &RehearsalStart,
+    options: &ReplayOptions,
+) -> Result<Rehearsed> {
+    let (core, _) = Core::restore(options.params.core.clone(), start.landmarks.clone(), &[])?;
+    let mut door = Rehearsal::new(core);
+    door.begin_source(&input.name);
+    let mut router = start.router.clone();
+    let (mut counts, mut warnings) = (MessageCounts::default(), Vec::new());
+    let mut checked = BTreeSet::new();
+    let mut first_tick = None;
+    let mut files = Vec::new();
+    read_bag(input, |event| {
+        match event {
+            BagEvent::Message(channel, log_time, payload, file) => {
+                let mut intake = Intake {
+                    router: &mut router,
+                    counts: &mut counts,
+                    checked: &mut checked,
+                    warnings: &mut warnings,
+                    time: options.time,
+                };
+                if let Some(tick) = intake.message(&mut door, channel, log_time, payload, file)? {
+                    first_tick.get_or_insert(tick);
+                }
+            }
+            BagEvent::FileDone(file, report) => {
+                warnings.extend(damage_warnings(file, &report));
+                files.push(report);
+            }
+        }
+        Ok(())
+    })?;
+    door.end_session()?;
+    let last_clock = door.core().clock();
+    let ended_between_sessions = door.core().between_sessions();
+    let (effects, _) = door.finish();
+    Ok(Rehearsed {
+        effects,
+        router,
+        counts,
+        files,
+        warnings,
+        first_tick,
+        last_clock,
+        ended_between_sessions,
+    })
+}
+
+/// What reading a bag yields, in order.
+enum BagEvent<'a> {
+    /// One message: its channel, log time, payload and file.
+    Message(&'a ChannelInfo, u64, &'a [u8], &'a Path),
+    /// A file read to its end (or to its damage).
+    FileDone(&'a Path, FileReport),
+}
+
+/// Reads every file of a bag, handing each message and then each file's report to
+/// `on_event`; an error it returns stops the read and is returned.
+fn read_bag(input: &BagInput, mut on_event: impl FnMut(BagEvent) -> Result<()>) -> Result<()> {
+    for file in &input.files {
+        let mut failure: Option<anyhow::Error> = None;
+        let read = read_file(file, |channel, log_time, payload| {
+            on_event(BagEvent::Message(channel, log_time, payload, file)).map_err(|e| {
+                let message = format!("{e:#}");
+                failure = Some(e);
+                message
+            })
+        });
+        if let Some(e) = failure {
+            return Err(e);
+        }
+        match read {
+            Ok(report) => on_event(BagEvent::FileDone(file, report))?,
+            Err(ReadError::Rejected(message)) => bail!(message),
+            Err(e) => return Err(e.into()),
+        }
+    }
+    Ok(())
+}
+
+/// What a file's damage means for the user.
+fn damage_warnings(file: &Path, file_report: &FileReport) -> Vec<String> {
+    let mut warnings = Vec::new();
+    if let Some(cut) = &file_report.cut_short {
+        warnings.push(format!(
+            "{} ends early ({cut}): recovered the {} messages before the damage",
+            file.display(),
+            file_report.messages
+        ));
+    }
+    if file_report.corrupt_chunks > 0 {
+        warnings.push(format!(
+            "{}: skipped {} corrupt chunk(s), {} message(s) lost",
+            file.display(),
+            file_report.corrupt_chunks,
+            file_report.lost_messages
+        ));
+    }
+    warnings
+}
+
+/// What routing a bag's messages into a door takes besides the door.
+struct Intake<'a> {
+    router: &'a mut Router,
+    counts: &'a mut MessageCounts,
+    checked: &'a mut BTreeSet<String>,
+    warnings: &'a mut Vec<String>,
+    time: TimeSource,
+}
+
+impl Intake<'_> {
+    /// One message of a bag: routed, fed to the door with the bag's log time as the
+    /// adapter clock (what the recorder saw is what a node beside it would have seen).
+    /// Returns the clock it ticked to (None: not one of our topics).
+    fn message(
+        &mut self,
+        door: &mut impl Door,
+        channel: &ChannelInfo,
+        log_time: u64,
+        payload: &[u8],
+        file: &Path,
+    ) -> Result<Option<i64>> {
+        self.counts.read += 1;
+        let topic = channel.topic.as_str();
+        let Some(kind) = self.router.input_of(topic) else {
+            self.counts.ignored += 1;
+            return Ok(None);
+        };
+        if !self.checked.contains(topic) {
+            let expected = self.router.expected_type(kind);
+            let found = channel.type_name.replacen("/msg/", "/", 1);
+            if found != expected.replacen("/msg/", "/", 1) {
+                bail!(
+                    "{}: topic {topic} carries {}, but {expected} is expected (see pose_type and the topic parameters)",
+                    file.display(),
+                    channel.type_name
+                );
+            }
+            self.checked.insert(topic.to_string());
+        }
+        let mut input = self.router.decode(kind, payload);
+        if self.time == TimeSource::Log {
+            match &mut input {
+                Input::Pose(p) => p.pose.stamp = log_time as i64,
+                Input::Scan(s) => s.stamp = log_time as i64,
+                _ => {}
+            }
+        }
+        match &input {
+            Input::Undecodable(_) => self.counts.failed += 1,
+            _ => self.counts.decoded += 1,
+        }
+        door.handle_tick(log_time as i64)?;
+        self.router.handle(door, input)?;
+        self.warnings.extend(self.router.take_warnings());
+        Ok(Some(log_time as i64))
     }
 }
 

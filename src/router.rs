@@ -24,7 +24,7 @@ use crate::core::{ActiveMap, MapUpdate, Scan};
 use crate::msgs::map_scorer_msgs::{LandmarkMap, MatchedLandmarks};
 use crate::msgs::RosMessage;
 use crate::params::InputParams;
-use crate::pipeline::{Pipeline, PipelineError};
+use crate::pipeline::{Door, PipelineError};
 use std::collections::BTreeSet;
 use std::path::Path;
 
@@ -96,6 +96,26 @@ pub struct InputCounts {
     pub localiser_map_unknown_ids: u64,
 }
 
+impl InputCounts {
+    /// Both counts added.
+    fn plus(self, other: &InputCounts) -> InputCounts {
+        InputCounts {
+            poses: self.poses + other.poses,
+            scans: self.scans + other.scans,
+            matches: self.matches + other.matches,
+            prior_maps: self.prior_maps + other.prior_maps,
+            undecodable: self.undecodable + other.undecodable,
+            map_parts_dropped: self.map_parts_dropped + other.map_parts_dropped,
+            wrong_frame: self.wrong_frame + other.wrong_frame,
+            localiser_maps: self.localiser_maps + other.localiser_maps,
+            localiser_map_parts_dropped: self.localiser_map_parts_dropped
+                + other.localiser_map_parts_dropped,
+            localiser_map_unknown_ids: self.localiser_map_unknown_ids
+                + other.localiser_map_unknown_ids,
+        }
+    }
+}
+
 /// A prior-map file that cannot be used.
 #[derive(Debug, thiserror::Error)]
 pub enum PriorMapFileError {
@@ -121,7 +141,7 @@ pub enum PriorMapFileError {
 }
 
 /// The router of one adapter (see the module doc).
-#[derive(Debug)]
+#[derive(Debug, Clone)]
 pub struct Router {
     inputs: InputParams,
     map_frame: String,
@@ -203,7 +223,7 @@ impl Router {
     /// the state store failing. Returns the prior-map update when a whole map was taken.
     pub fn handle(
         &mut self,
-        pipeline: &mut Pipeline,
+        pipeline: &mut impl Door,
         input: Input,
     ) -> Result<Option<MapUpdate>, PipelineError> {
         if !self.localiser_declared && self.has_localiser_map() {
@@ -254,7 +274,7 @@ impl Router {
 
     /// One localiser map, or a part of one: assembled, then handed over once whole (held
     /// while no reference map has come).
-    fn localiser_map_part(&mut self, pipeline: &mut Pipeline, part: &LandmarkMap) {
+    fn localiser_map_part(&mut self, pipeline: &mut impl Door, part: &LandmarkMap) {
         let dropped = self.localiser_assembler.dropped_parts;
         let whole = self.localiser_assembler.push(part);
         let now_dropped = self.localiser_assembler.dropped_parts - dropped;
@@ -279,7 +299,7 @@ impl Router {
 
     /// Hands a whole localiser map to the pipeline; counts its unknown ids and warns about
     /// them once.
-    fn take_localiser_map(&mut self, pipeline: &mut Pipeline, ids: Vec<u64>) {
+    fn take_localiser_map(&mut self, pipeline: &mut impl Door, ids: Vec<u64>) {
         let update = pipeline.handle_active_map(ActiveMap::Ids(ids));
         self.counts.localiser_map_unknown_ids += update.unknown as u64;
         if update.unknown > 0 && !self.warned_unknown_ids {
@@ -307,7 +327,7 @@ impl Router {
     /// Loads `prior_map_file`, when one is configured, into the pipeline.
     pub fn load_prior_map_file(
         &mut self,
-        pipeline: &mut Pipeline,
+        pipeline: &mut impl Door,
     ) -> Result<Option<MapUpdate>, PriorMapFileError> {
         let Some(file) = self.inputs.prior_map_file.clone() else {
             return Ok(None);
@@ -318,6 +338,38 @@ impl Router {
             self.take_localiser_map(pipeline, ids);
         }
         Ok(Some(update))
+    }
+
+    /// Whether another router's rehearsal of the next bag can stand for this one's: the
+    /// state that decides what the next messages do is the same (map assembly, the frames
+    /// already warned about), and no localiser's map is routed (its state spans bags).
+    /// Counts and warnings are not compared: a rehearsal starts them afresh and
+    /// [`Router::absorb`] adds them.
+    pub fn rehearses_like(&self, other: &Router) -> bool {
+        !self.has_localiser_map()
+            && self.assembler.same_state(&other.assembler)
+            && self.warned_frames == other.warned_frames
+    }
+
+    /// A copy to rehearse the next bag with: the same state, counts and warnings empty.
+    pub fn for_rehearsal(&self) -> Router {
+        Router {
+            counts: InputCounts::default(),
+            warnings: Vec::new(),
+            ..self.clone()
+        }
+    }
+
+    /// Takes over the state a rehearsal of the next bag ended in and adds what it counted;
+    /// its warnings are the caller's to take (they were, message by message).
+    pub fn absorb(&mut self, rehearsed: Router) {
+        let counts = rehearsed.counts.clone();
+        let mine = std::mem::take(&mut self.counts);
+        *self = Router {
+            counts: mine.plus(&counts),
+            warnings: std::mem::take(&mut self.warnings),
+            ..rehearsed
+        };
     }
 
     /// What was taken and dropped so far.
@@ -351,6 +403,7 @@ mod tests {
     use crate::convert::tests::part as map_part;
     use crate::core::{CoreParams, Pose};
     use crate::model::ModelParams;
+    use crate::pipeline::Pipeline;
 
     fn pose_in(frame: &str, stamp: i64) -> Input {
         Input::Pose(PoseIn {

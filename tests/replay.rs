@@ -450,3 +450,119 @@ fn a_localiser_map_in_the_bags_gives_what_the_core_fed_directly_gives() {
     assert_ne!(today, replayed);
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// Every file under `dir`, by relative path, with its bytes.
+fn tree(dir: &Path) -> Vec<(PathBuf, Vec<u8>)> {
+    let mut files = Vec::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for entry in std::fs::read_dir(&d).unwrap() {
+            let path = entry.unwrap().path();
+            if path.is_dir() {
+                stack.push(path);
+            } else {
+                let bytes = std::fs::read(&path).unwrap();
+                files.push((path.strip_prefix(dir).unwrap().to_path_buf(), bytes));
+            }
+        }
+    }
+    files.sort();
+    files
+}
+
+/// Two trees hold the same files with the same bytes.
+fn same_files(got: &[(PathBuf, Vec<u8>)], want: &[(PathBuf, Vec<u8>)], what: &str) {
+    let names = |t: &[(PathBuf, Vec<u8>)]| t.iter().map(|(p, _)| p.clone()).collect::<Vec<_>>();
+    assert_eq!(names(got), names(want), "{what}");
+    for ((path, bytes), (_, wanted)) in got.iter().zip(want) {
+        assert!(bytes == wanted, "{what}: {} differs", path.display());
+    }
+}
+
+/// `replay --jobs N` rehearses bags in parallel and takes their sessions in bag order; the
+/// state, the tables, summary.json and the output bag must be byte for byte those of a
+/// one-by-one replay, also where a rehearsal goes stale: the first bag brings the map, the
+/// third moves a landmark and adds one, the fourth has no map (rehearsed with the map before
+/// the third, it must be done again), a bag holds two sessions (a pose gap), one has poses
+/// in a wrong frame (warned once), and a bag that is already in the state comes again.
+#[test]
+fn any_number_of_jobs_gives_the_one_by_one_result_byte_for_byte() {
+    let dir = temp("jobs");
+    let mut bags = Vec::new();
+    for drive in 0..7i64 {
+        let mut messages = recorded_drive(drive, (drive == 1).then_some(400), None, None);
+        for (_, m) in messages.iter_mut() {
+            match m {
+                Recorded::Map(_, map) if drive >= 2 => {
+                    map.landmarks[3].position.x += 0.5;
+                    if !map.landmarks.iter().any(|l| l.id == 700) {
+                        map.landmarks.push(Landmark {
+                            id: 700,
+                            landmark_class: 1,
+                            position: Point {
+                                x: 100.0,
+                                y: 3.0,
+                                z: 0.0,
+                            },
+                        });
+                    }
+                }
+                Recorded::Pose(p) if drive == 4 && p.header.stamp.nanosec % 7 == 0 => {
+                    p.header.frame_id = "odom".into();
+                }
+                _ => {}
+            }
+        }
+        if drive == 3 {
+            // No map in this bag: it needs the one the bags before it left in force.
+            messages.retain(|(_, m)| !matches!(m, Recorded::Map(..)));
+        }
+        bags.push(write_recorded(
+            &dir.join(format!("drive{drive}")),
+            &messages,
+        ));
+    }
+    // drive 1 again, under its own name: a duplicate of a session the state has.
+    bags.push(bags[1].clone());
+    let refs: Vec<&Path> = bags.iter().map(|b| b.as_path()).collect();
+    let run = |jobs: &str| {
+        let (state, out) = (
+            dir.join(format!("state{jobs}")),
+            dir.join(format!("out{jobs}")),
+        );
+        // Not --quiet: the warnings must come the same, in the same order.
+        let output = Command::new(env!("CARGO_BIN_EXE_map_scorer"))
+            .args(["replay", "--jobs", jobs, "--state"])
+            .arg(&state)
+            .arg("--out")
+            .arg(&out)
+            .args(&refs)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&output.stderr).into_owned();
+        assert!(output.status.success(), "--jobs {jobs}: {err}");
+        // All but the last line's timings.
+        let warnings: Vec<String> = err
+            .lines()
+            .filter(|l| !l.starts_with("replayed "))
+            .map(String::from)
+            .collect();
+        (tree(&state), tree(&out), warnings)
+    };
+    let (state1, out1, err1) = run("1");
+    let s = summary(&dir.join("out1"));
+    assert_eq!(s["sessions_completed_now"], 8, "{s}");
+    assert_eq!(s["sessions_already_known"], 2, "{s}"); // drive 1 holds two
+    assert!(
+        err1.iter().any(|l| l.contains("'odom'"))
+            && err1.iter().any(|l| l.contains("already in the state")),
+        "{err1:?}"
+    );
+    for jobs in ["2", "3", "8"] {
+        let (state, out, err) = run(jobs);
+        assert_eq!(err, err1, "--jobs {jobs}: another account on stderr");
+        same_files(&state, &state1, &format!("--jobs {jobs}: state"));
+        same_files(&out, &out1, &format!("--jobs {jobs}: outputs"));
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}

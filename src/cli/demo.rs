@@ -234,6 +234,7 @@ fn replay_training(
             out_dir: dirs.replay.clone(),
             time: TimeSource::Header,
             progress: Some(replay_progress),
+            jobs: crate::replay::default_jobs(),
         },
     )?;
     eprintln!(

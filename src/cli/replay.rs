@@ -28,6 +28,10 @@ pub struct Args {
     /// No progress and no warnings on the terminal.
     #[arg(long)]
     quiet: bool,
+    /// Bags read and accumulated at once (default: the core count). The result is the same
+    /// for any N: sessions are merged in bag order.
+    #[arg(long, value_parser = clap::value_parser!(u16).range(1..))]
+    jobs: Option<u16>,
     /// rosbag2 directories or bare .mcap files, one session each.
     #[arg(required = true)]
     bags: Vec<PathBuf>,
@@ -77,6 +81,9 @@ pub fn run(args: Args) -> Result<ExitCode> {
             TimeSource::Header
         },
         progress: show_progress.then_some(progress as fn(u64, Option<u64>, f64)),
+        jobs: args
+            .jobs
+            .map_or_else(crate::replay::default_jobs, usize::from),
     };
     let report = replay(&args.bags, &options)?;
     if show_progress {

@@ -479,22 +479,7 @@ impl Core {
         session.flush(&self.table, &self.timing);
         let session_never_had_a_map = session.exposure.never_had_a_map();
         let output = match session.finish(&self.table) {
-            Finished::Record(record) => {
-                if self.completed.contains(&record.id) {
-                    CoreOutput::SessionDiscarded {
-                        source: record.id.source.clone(),
-                        reason: DiscardReason::Duplicate(record.id.clone()),
-                        counts: record.counts,
-                        quality: record.quality,
-                    }
-                } else {
-                    self.merge_record(&record);
-                    if session_never_had_a_map {
-                        self.sessions_without_map += 1;
-                    }
-                    CoreOutput::SessionCompleted(record)
-                }
-            }
+            Finished::Record(record) => self.count_completed(record, session_never_had_a_map),
             Finished::NoPose {
                 source,
                 counts,
@@ -508,6 +493,49 @@ impl Core {
         };
         self.outputs.push_back(output.clone());
         output
+    }
+
+    /// A completed session counted once: merged into the totals, or discarded when this
+    /// core already has it.
+    fn count_completed(&mut self, record: SessionRecord, never_had_a_map: bool) -> CoreOutput {
+        if self.completed.contains(&record.id) {
+            return CoreOutput::SessionDiscarded {
+                source: record.id.source.clone(),
+                reason: DiscardReason::Duplicate(record.id.clone()),
+                counts: record.counts,
+                quality: record.quality,
+            };
+        }
+        self.merge_record(&record);
+        if never_had_a_map {
+            self.sessions_without_map += 1;
+        }
+        CoreOutput::SessionCompleted(record)
+    }
+
+    /// Takes the outcome of a session that another core, holding the same landmark table
+    /// and parameters and between sessions like this one, computed from the same events
+    /// (the parallel replay rehearses bags that way): counted exactly as if this core had
+    /// finished the session itself, queued and returned. A session that found no
+    /// localiser's map is not for adopting (the caller replays that bag here instead).
+    pub fn adopt(&mut self, output: CoreOutput) -> CoreOutput {
+        let output = match output {
+            CoreOutput::SessionCompleted(record) => self.count_completed(record, false),
+            discarded => discarded,
+        };
+        self.outputs.push_back(output.clone());
+        output
+    }
+
+    /// Whether no session is running, closing or waiting for its first pose: what a core
+    /// must be for another to rehearse its next events (see [`Core::adopt`]).
+    pub fn between_sessions(&self) -> bool {
+        self.session.is_none() && self.closing.is_none() && self.ahead.is_empty()
+    }
+
+    /// The adapter's clock (None until it first ticks).
+    pub fn clock(&self) -> Option<Stamp> {
+        self.clock
     }
 
     /// The adapter's clock reads `now` (it never goes back: an earlier `now` is taken as the
