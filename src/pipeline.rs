@@ -8,7 +8,7 @@
 
 use crate::core::{
     Core, CoreOutput, CoreParams, DiscardReason, LandmarkPredictors, MapUpdate, Pose,
-    PriorLandmark, Scan, SessionRecord,
+    PriorLandmark, RestoreError, Scan, SessionRecord,
 };
 use crate::model::persistence::Persistence;
 use crate::model::{fit, FitMode, ModelFit, ModelParams, Table};
@@ -153,6 +153,81 @@ pub fn restore_core(
     Ok(core)
 }
 
+/// A writable open whose snapshot leaves at least this many stored sessions uncovered (or
+/// that finds none, or a stale one) writes a new one once the core is restored: merging
+/// fewer costs an open less than rewriting the snapshot would (~0.1 s a session against
+/// ~1 s a write on issue 16's year at 100k landmarks; see `crate::store`).
+pub const SNAPSHOT_AFTER_SESSIONS: usize = 8;
+
+/// The core of every session stored in `store` (its landmark table, its recorded parameters
+/// applied over `base`), from its snapshot and the sessions the snapshot does not cover
+/// when the snapshot holds, else from every session. A writable open (`write`) checks every
+/// session it merges against the bins in force and writes a new snapshot when there was none
+/// that held or it left [`SNAPSHOT_AFTER_SESSIONS`] or more uncovered; a read-only one
+/// (`state inspect`, eval, export) never writes. Returns the core and what its caller must
+/// tell the user (a snapshot ignored, or not written).
+pub fn restore_stored(
+    base: &CoreParams,
+    store: &StateStore,
+    write: bool,
+) -> Result<(Core, Vec<String>), PipelineError> {
+    let recorded = store.recorded_parameters();
+    let params = recorded.map_or_else(|| base.clone(), |r| r.apply(base.clone()));
+    let landmarks = store.landmarks()?.unwrap_or_default();
+    let ids: Vec<u64> = landmarks.iter().map(|l| l.id).collect();
+    let mut warnings = Vec::new();
+    let mut stored = store.load_for_restore(&ids, true)?;
+    let check = |sessions: &[SessionRecord]| -> Result<(), StoreError> {
+        // The core merges stored sessions unchecked: a damaged one stops here instead.
+        if write {
+            for record in sessions {
+                store.check_bins(record, params.bin_count())?;
+            }
+        }
+        Ok(())
+    };
+    check(&stored.sessions)?;
+    let mut restored = None;
+    if let Some(snapshot) = stored.snapshot.take() {
+        let skipped = snapshot.skipped as usize;
+        match Core::restore_merged(
+            params.clone(),
+            landmarks.clone(),
+            snapshot.parts,
+            &stored.sessions,
+        ) {
+            Ok((core, more)) => restored = Some((core, skipped + more, stored.sessions.len())),
+            Err(RestoreError::Params(e)) => return Err(e.into()),
+            Err(RestoreError::Parts(reason)) => {
+                warnings.push(format!(
+                    "{} ignored ({reason}): the core is rebuilt from the sessions",
+                    store.snapshot_path().display()
+                ));
+                stored = store.load_for_restore(&ids, false)?;
+                check(&stored.sessions)?;
+            }
+        }
+    }
+    warnings.extend(stored.ignored.take());
+    let (core, skipped, uncovered) = match restored {
+        Some(r) => r,
+        None => {
+            let (core, skipped) = Core::restore(params, landmarks, &stored.sessions)?;
+            (core, skipped, usize::MAX)
+        }
+    };
+    if write && core.session_count() > 0 && uncovered >= SNAPSHOT_AFTER_SESSIONS {
+        let ids: Vec<u64> = core.landmarks().iter().map(|l| l.id).collect();
+        match store.save_snapshot(core.merged(), &ids, skipped as u64, &stored.files) {
+            Ok(_) => {}
+            // The sessions are the state: a snapshot that cannot be written costs the next
+            // open time, nothing else.
+            Err(e) => warnings.push(format!("snapshot not written: {e}")),
+        }
+    }
+    Ok((core, warnings))
+}
+
 /// Events held until the first prior map arrives (a latched map can reach a live node a few
 /// seconds after the first poses and scans); beyond this many they are let through, and
 /// their matches count as unknown ids.
@@ -190,14 +265,9 @@ impl Pipeline {
         // Checked before the store records them in a new state.
         core_params.validate()?;
         model_params.validate()?;
-        let (store, report) = StateStore::open(dir, &RecordedParams::from_core(&core_params))?;
-        let landmarks = store.landmarks()?.unwrap_or_default();
-        let sessions = store.sessions()?;
-        // The core merges stored sessions unchecked: a damaged one stops here instead.
-        for record in &sessions {
-            store.check_bins(record, core_params.bin_count())?;
-        }
-        let (core, _skipped) = Core::restore(core_params, landmarks, &sessions)?;
+        let (store, mut report) = StateStore::open(dir, &RecordedParams::from_core(&core_params))?;
+        let (core, warnings) = restore_stored(&core_params, &store, true)?;
+        report.warnings.extend(warnings);
         let policy = store.selection()?.unwrap_or_default();
         let mut pipeline = Pipeline {
             policy,

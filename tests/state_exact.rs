@@ -146,3 +146,177 @@ fn a_core_restored_from_stored_records_is_the_live_core_bit_for_bit() {
     assert!(live.totals().iter().any(|a| a.detected.len() > 5));
     fs::remove_dir_all(&dir).unwrap();
 }
+
+/// The merged state, field for field (Debug prints every float exactly).
+fn merged(core: &Core) -> String {
+    format!("{:?}", core.merged())
+}
+
+fn snapshot_dir(name: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("map_scorer_snap_{name}_{}", std::process::id()));
+    let _ = fs::remove_dir_all(&dir);
+    dir
+}
+
+fn restore(store: &StateStore, write: bool) -> (Core, Vec<String>) {
+    map_scorer::pipeline::restore_stored(&CoreParams::default(), store, write).unwrap()
+}
+
+fn assert_same(a: &Core, b: &Core) {
+    let (fa, fb) = (fingerprint(a), fingerprint(b));
+    assert_eq!(fa.len(), fb.len());
+    for (x, y) in fa.iter().zip(&fb) {
+        assert_eq!(x, y);
+    }
+    assert_eq!(merged(a), merged(b));
+}
+
+/// A snapshot of sessions 0, 2 and 4, then sessions 1 and 3 (older than the newest covered
+/// one): the core is the full restore's, and the live one's, bit for bit.
+#[test]
+fn a_snapshot_plus_the_sessions_since_is_the_full_restore_bit_for_bit() {
+    let params = CoreParams::default();
+    let (live, records) = live_core(&params);
+    let dir = snapshot_dir("exact");
+    let (store, _) = StateStore::open(&dir, &RecordedParams::from_core(&params)).unwrap();
+    store.save_landmarks(live.landmarks()).unwrap();
+    for k in [0, 2, 4] {
+        store.save_session(&records[k]).unwrap();
+    }
+    let ids: Vec<u64> = live.landmarks().iter().map(|l| l.id).collect();
+    assert!(store
+        .load_for_restore(&ids, true)
+        .unwrap()
+        .snapshot
+        .is_none());
+    let (_, warnings) = restore(&store, true);
+    assert!(warnings.is_empty(), "{warnings:?}");
+    assert!(
+        store.snapshot_path().exists(),
+        "a missing snapshot is written"
+    );
+    for k in [1, 3] {
+        store.save_session(&records[k]).unwrap();
+    }
+    let loaded = store.load_for_restore(&ids, true).unwrap();
+    assert!(loaded.snapshot.is_some() && loaded.ignored.is_none());
+    assert_eq!(
+        loaded.sessions.len(),
+        2,
+        "only the sessions since are decoded"
+    );
+    let (from_snapshot, warnings) = restore(&store, false);
+    assert!(warnings.is_empty(), "{warnings:?}");
+    let full = map_scorer::pipeline::restore_core(
+        &params,
+        store.recorded_parameters(),
+        store.landmarks().unwrap().unwrap(),
+        &store.sessions().unwrap(),
+    )
+    .unwrap();
+    assert_same(&from_snapshot, &full);
+    assert_same(&from_snapshot, &live);
+    fs::remove_dir_all(&dir).unwrap();
+}
+
+/// Every way a snapshot stops holding: it is ignored with a warning, the core rebuilt from
+/// the sessions (the full restore's), and a writable open writes a good one again.
+#[test]
+fn a_stale_or_damaged_snapshot_is_ignored_and_rebuilt() {
+    let params = CoreParams::default();
+    let (live, records) = live_core(&params);
+    type Spoil = fn(&StateStore, &[SessionRecord]);
+    let cases: [(&str, Spoil, &str); 6] = [
+        (
+            "removed",
+            |store, records| fs::remove_file(store.session_path(&records[1].id)).unwrap(),
+            "gone",
+        ),
+        (
+            "replaced",
+            |store, records| {
+                let mut other = records[2].clone();
+                other.distance_m += 1.0;
+                let path = store.session_path(&other.id);
+                fs::write(&path, map_scorer::store::record::encode(&other)).unwrap();
+            },
+            "changed",
+        ),
+        (
+            "flipped",
+            |store, _| {
+                let path = store.snapshot_path();
+                let mut bytes = fs::read(&path).unwrap();
+                let at = bytes.len() / 2;
+                bytes[at] ^= 0x04;
+                fs::write(&path, bytes).unwrap();
+            },
+            "checksum",
+        ),
+        (
+            "truncated",
+            |store, _| {
+                let path = store.snapshot_path();
+                let bytes = fs::read(&path).unwrap();
+                fs::write(&path, &bytes[..bytes.len() - 100]).unwrap();
+            },
+            "truncated",
+        ),
+        (
+            "foreign",
+            |store, _| fs::write(store.snapshot_path(), b"{}").unwrap(),
+            "damaged",
+        ),
+        (
+            "other table",
+            |store, _| {
+                let mut landmarks = store.landmarks().unwrap().unwrap();
+                landmarks.swap(0, 1);
+                store.save_landmarks(&landmarks).unwrap();
+            },
+            "landmark table",
+        ),
+    ];
+    for (name, spoil, reason) in cases {
+        let dir = snapshot_dir(&name.replace(' ', "_"));
+        let (store, _) = StateStore::open(&dir, &RecordedParams::from_core(&params)).unwrap();
+        store.save_landmarks(live.landmarks()).unwrap();
+        for record in &records[..4] {
+            store.save_session(record).unwrap();
+        }
+        restore(&store, true);
+        let written = fs::read(store.snapshot_path()).unwrap();
+        spoil(&store, &records);
+        // And a session added since (which alone would not make it stale).
+        store.save_session(&records[4]).unwrap();
+        let full = || {
+            map_scorer::pipeline::restore_core(
+                &params,
+                store.recorded_parameters(),
+                store.landmarks().unwrap().unwrap(),
+                &store.sessions().unwrap(),
+            )
+            .unwrap()
+        };
+        let before = fs::read(store.snapshot_path()).unwrap();
+        let (core, warnings) = restore(&store, false);
+        assert!(
+            warnings.len() == 1 && warnings[0].contains("ignored") && warnings[0].contains(reason),
+            "{name}: {warnings:?}"
+        );
+        assert_same(&core, &full());
+        assert_eq!(
+            fs::read(store.snapshot_path()).unwrap(),
+            before,
+            "{name}: a read-only restore writes nothing"
+        );
+        let (core, warnings) = restore(&store, true);
+        assert_eq!(warnings.len(), 1, "{name}: {warnings:?}");
+        assert_same(&core, &full());
+        assert_ne!(fs::read(store.snapshot_path()).unwrap(), written, "{name}");
+        let (core, warnings) = restore(&store, false);
+        assert!(warnings.is_empty(), "{name}: rebuilt, {warnings:?}");
+        assert_same(&core, &full());
+        fs::remove_dir_all(&dir).unwrap();
+    }
+}

@@ -7,14 +7,21 @@
 //! another order, must give the same posterior bit for bit. Each landmark's list is kept
 //! sorted by that key as entries come (an insertion at the right place; sessions usually
 //! come in order, so it is an append), so an estimate walks it once: O(sessions with
-//! evidence) per landmark. Memory: 12 bytes per landmark and session with evidence.
+//! evidence) per landmark. The lists hold the same entries in the same order whatever order
+//! the sessions came in; only the handles that number the sessions follow it, and
+//! [`EvidenceHistory::in_session_order`] renumbers them in session order (so that a restore
+//! from the store's snapshot plus newer sessions equals the full restore field for field). Memory: 12 bytes per landmark and session with evidence.
 
 use super::events::Stamp;
+use super::exposure::{reorder_sessions, session_order_ranks, SessionKey};
 use super::session::SessionRecord;
 use crate::model::persistence::{persistence, Persistence, PersistenceParams, SessionEvidence};
 
 /// (session key (first stamp, source), scans in reach, scans matched).
 type KeyedCounts<'a> = ((Stamp, &'a str), u32, u32);
+
+/// One landmark's evidence: (session handle, scans in reach, scans matched), in session order.
+pub type LandmarkEvidence = Vec<(u32, u32, u32)>;
 
 /// The evidence of every completed session, by landmark (table index).
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -22,7 +29,7 @@ pub struct EvidenceHistory {
     /// The sessions added, by handle: (first stamp, source).
     sessions: Vec<(Stamp, String)>,
     /// Per landmark: (session handle, scans in reach, scans matched), in session order.
-    per_landmark: Vec<Vec<(u32, u32, u32)>>,
+    per_landmark: Vec<LandmarkEvidence>,
 }
 
 /// The running session's evidence, for live estimates.
@@ -64,6 +71,46 @@ impl EvidenceHistory {
     /// Sessions added.
     pub fn session_count(&self) -> usize {
         self.sessions.len()
+    }
+
+    /// What the store's snapshot keeps: the sessions by handle and, per landmark, its
+    /// (session handle, scans in reach, scans matched) in session order.
+    pub fn parts(&self) -> (&[SessionKey], &[LandmarkEvidence]) {
+        (&self.sessions, &self.per_landmark)
+    }
+
+    /// The inverse of [`EvidenceHistory::parts`], checked: every handle names a session and
+    /// each landmark's list is in strict session order.
+    pub fn from_parts(
+        sessions: Vec<SessionKey>,
+        per_landmark: Vec<LandmarkEvidence>,
+    ) -> Result<EvidenceHistory, &'static str> {
+        let n = sessions.len() as u32;
+        let key = |h: u32| (sessions[h as usize].0, sessions[h as usize].1.as_str());
+        for list in &per_landmark {
+            if list.iter().any(|&(h, _, _)| h >= n)
+                || list.windows(2).any(|w| key(w[0].0) >= key(w[1].0))
+            {
+                return Err("an evidence history entry out of place");
+            }
+        }
+        Ok(EvidenceHistory {
+            sessions,
+            per_landmark,
+        })
+    }
+
+    /// Renumbers the sessions in session order (see the module doc).
+    pub fn in_session_order(&mut self) {
+        let Some(rank) = session_order_ranks(&self.sessions) else {
+            return;
+        };
+        reorder_sessions(&mut self.sessions, &rank);
+        for list in &mut self.per_landmark {
+            for entry in list {
+                entry.0 = rank[entry.0 as usize];
+            }
+        }
     }
 
     /// The persistence estimate of every landmark (`landmark_count` of them, by table
@@ -209,9 +256,8 @@ mod tests {
         (10..13).contains(&id).then(|| (id - 10) as u32)
     }
 
-    #[test]
-    fn any_order_of_sessions_gives_the_same_bits() {
-        let params = PersistenceParams::default();
+    /// [`records`] added in order, and in reverse.
+    fn forward_and_backward() -> (EvidenceHistory, EvidenceHistory) {
         let mut forward = EvidenceHistory::default();
         for r in records() {
             forward.add_record(&r, index_of);
@@ -220,6 +266,13 @@ mod tests {
         for r in records().iter().rev() {
             backward.add_record(r, index_of);
         }
+        (forward, backward)
+    }
+
+    #[test]
+    fn any_order_of_sessions_gives_the_same_bits() {
+        let params = PersistenceParams::default();
+        let (forward, backward) = forward_and_backward();
         let (a, b) = (
             forward.estimates(3, &[], &params),
             backward.estimates(3, &[], &params),
@@ -285,6 +338,22 @@ mod tests {
         for (x, y) in live.iter().zip(&done) {
             assert_eq!(x.probability.to_bits(), y.probability.to_bits());
         }
+    }
+
+    #[test]
+    fn renumbered_in_session_order_equals_built_in_order_and_parts_round_trip() {
+        let (forward, mut backward) = forward_and_backward();
+        assert_ne!(backward, forward);
+        backward.in_session_order();
+        assert_eq!(backward, forward);
+        let (s, l) = forward.parts();
+        assert_eq!(
+            EvidenceHistory::from_parts(s.to_vec(), l.to_vec()).unwrap(),
+            forward
+        );
+        let mut bad = l.to_vec();
+        bad[0].swap(0, 1);
+        assert!(EvidenceHistory::from_parts(s.to_vec(), bad).is_err());
     }
 
     #[test]

@@ -14,6 +14,13 @@
 //! - a match older than the newest match changes nothing; a newer one becomes the newest
 //!   match, and only the misses newer than it remain.
 //!
+//! Both parts, as sets of sessions, are the same whatever the order (a miss dropped for
+//! being past the 64 newest is older than 64 kept ones, which only a match newer than all of
+//! them could remove). Only the handles sessions are numbered by follow the order they came
+//! in; [`ExposureHistory::in_session_order`] renumbers them in session order, which makes
+//! the history equal, field for field, to one built in session order (a restore from the
+//! store's snapshot plus newer sessions does, so that it is the full restore's bit for bit).
+//!
 //! Only the 64 newest misses are kept (R is at most [`MAX_RECENT`]): a dropped miss is older
 //! than every kept one, so whenever it would still count, 64 kept ones count already.
 //! Memory: a healthy landmark holds no miss; one that keeps being missed holds up to 64 u32
@@ -25,7 +32,40 @@ use super::session::SessionRecord;
 /// The most recent sessions the rule can look back over.
 pub const MAX_RECENT: u32 = 64;
 
-const NONE: u32 = u32::MAX;
+/// The handle of "no session" in [`ExposureHistory::parts`] (never matched).
+pub const NEVER: u32 = u32::MAX;
+const NONE: u32 = NEVER;
+
+/// A session's key in session order: (first stamp, source).
+pub type SessionKey = (Stamp, String);
+
+/// Per handle, its rank among `sessions` in session order; None when the handles already
+/// are in session order (the usual case: sessions come in order). Keys are distinct (one
+/// session each).
+pub(super) fn session_order_ranks(sessions: &[SessionKey]) -> Option<Vec<u32>> {
+    fn key(k: &SessionKey) -> (Stamp, &str) {
+        (k.0, k.1.as_str())
+    }
+    if sessions.windows(2).all(|w| key(&w[0]) < key(&w[1])) {
+        return None;
+    }
+    let mut order: Vec<u32> = (0..sessions.len() as u32).collect();
+    order.sort_by(|&a, &b| key(&sessions[a as usize]).cmp(&key(&sessions[b as usize])));
+    let mut rank = vec![0u32; sessions.len()];
+    for (r, &h) in order.iter().enumerate() {
+        rank[h as usize] = r as u32;
+    }
+    Some(rank)
+}
+
+/// `sessions` permuted so that handle `h` moves to `rank[h]`.
+pub(super) fn reorder_sessions(sessions: &mut Vec<SessionKey>, rank: &[u32]) {
+    let mut sorted = vec![(0, String::new()); sessions.len()];
+    for (h, key) in std::mem::take(sessions).into_iter().enumerate() {
+        sorted[rank[h] as usize] = key;
+    }
+    *sessions = sorted;
+}
 
 /// Per landmark (by table index): its newest matching session and its misses after it.
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -48,6 +88,67 @@ impl ExposureHistory {
     /// Sessions added.
     pub fn session_count(&self) -> usize {
         self.sessions.len()
+    }
+
+    /// What the store's snapshot keeps: the sessions by handle, per landmark the handle of
+    /// its newest match ([`NEVER`]: none) and the handles of its misses since, newest first.
+    pub fn parts(&self) -> (&[SessionKey], &[u32], &[Vec<u32>]) {
+        (&self.sessions, &self.last_match, &self.misses)
+    }
+
+    /// The inverse of [`ExposureHistory::parts`], checked: every handle names a session,
+    /// keys are distinct, each list of misses holds at most [`MAX_RECENT`], newest first,
+    /// all newer than the landmark's newest match.
+    pub fn from_parts(
+        sessions: Vec<SessionKey>,
+        last_match: Vec<u32>,
+        misses: Vec<Vec<u32>>,
+    ) -> Result<ExposureHistory, &'static str> {
+        let n = sessions.len() as u32;
+        let key = |h: u32| (sessions[h as usize].0, sessions[h as usize].1.as_str());
+        let mut keys: Vec<_> = (0..n).map(key).collect();
+        keys.sort_unstable();
+        if keys.windows(2).any(|w| w[0] == w[1]) {
+            return Err("a session repeated in the exposure history");
+        }
+        if last_match.len() != misses.len() {
+            return Err("exposure history: matches and misses of unequal length");
+        }
+        for (&last, list) in last_match.iter().zip(&misses) {
+            if (last != NEVER && last >= n)
+                || list.len() > MAX_RECENT as usize
+                || list.iter().any(|&m| m >= n)
+                || list.windows(2).any(|w| key(w[0]) <= key(w[1]))
+                || (last != NEVER && list.last().is_some_and(|&m| key(m) <= key(last)))
+            {
+                return Err("an exposure history entry out of place");
+            }
+        }
+        Ok(ExposureHistory {
+            sessions,
+            last_match,
+            misses,
+        })
+    }
+
+    /// Renumbers the sessions in session order (see the module doc): the same history,
+    /// equal to one built in that order.
+    pub fn in_session_order(&mut self) {
+        let Some(rank) = session_order_ranks(&self.sessions) else {
+            return;
+        };
+        reorder_sessions(&mut self.sessions, &rank);
+        for last in &mut self.last_match {
+            if *last != NONE {
+                *last = rank[*last as usize];
+            }
+        }
+        for list in &mut self.misses {
+            // Newest first stays newest first: ranks follow the keys.
+            for m in list {
+                *m = rank[*m as usize];
+            }
+        }
     }
 
     /// Adds one session, keyed (first stamp, source), with its exposures: (landmark index,
@@ -217,6 +318,31 @@ mod tests {
         h.add_session(40, "z", [(0, true)]);
         assert_eq!(h.misses_since_match(0), Some(60));
         assert_eq!(h.recently_matched(61, 1), vec![true]);
+    }
+
+    #[test]
+    fn renumbered_in_session_order_equals_built_in_order_and_parts_round_trip() {
+        let pattern: Vec<(Stamp, bool)> = (0..90).map(|k| (k * 10, k % 9 == 2)).collect();
+        let build = |order: &[usize]| {
+            let mut h = ExposureHistory::new();
+            for &k in order {
+                let (stamp, matched) = pattern[k];
+                h.add_session(stamp, "bag", [(0, matched), (2, k % 2 == 0)]);
+            }
+            h
+        };
+        let in_order = build(&(0..90).collect::<Vec<_>>());
+        let mut shuffled = build(&(0..90).rev().collect::<Vec<_>>());
+        assert_ne!(shuffled, in_order, "handles follow the order of adding");
+        shuffled.in_session_order();
+        assert_eq!(shuffled, in_order);
+        let (s, l, m) = in_order.parts();
+        let back = ExposureHistory::from_parts(s.to_vec(), l.to_vec(), m.to_vec()).unwrap();
+        assert_eq!(back, in_order);
+        let mut bad = m.to_vec();
+        bad[1] = vec![0, 0];
+        assert!(ExposureHistory::from_parts(s.to_vec(), l.to_vec(), bad).is_err());
+        assert!(ExposureHistory::from_parts(s.to_vec(), vec![999; l.len()], m.to_vec()).is_err());
     }
 
     #[test]

@@ -154,6 +154,24 @@ impl TrailCells {
     pub fn bytes(&self) -> usize {
         std::mem::size_of::<Self>() + self.sorted.capacity() * 8
     }
+
+    /// What the store's snapshot keeps: the cell keys (sorted, distinct), the points added
+    /// and the points skipped. The cell side is [`TrailCells::cell_m`].
+    pub fn parts(&self) -> (&[u64], u64, u64) {
+        (&self.sorted, self.points, self.skipped)
+    }
+
+    /// The inverse of [`TrailCells::parts`] for cells of side `cell_m` (which must be finite
+    /// and positive); None unless the keys are strictly increasing.
+    pub fn from_parts(cell_m: f64, keys: Vec<u64>, points: u64, skipped: u64) -> Option<Self> {
+        let valid = cell_m.is_finite() && cell_m > 0.0 && keys.windows(2).all(|w| w[0] < w[1]);
+        valid.then_some(TrailCells {
+            cell: cell_m,
+            sorted: keys,
+            points,
+            skipped,
+        })
+    }
 }
 
 /// The first index at or after `from` whose key is not below `k` (all before `from` are).
@@ -240,6 +258,17 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn parts_round_trip_and_unsorted_keys_are_refused() {
+        let mut cells = TrailCells::new(0.5);
+        cells.add(&[[1.0, 2.0], [f64::NAN, 0.0], [-3.0, 7.5]]);
+        let (keys, points, skipped) = cells.parts();
+        let back = TrailCells::from_parts(0.5, keys.to_vec(), points, skipped).unwrap();
+        assert_eq!(back, cells);
+        assert!(TrailCells::from_parts(0.5, vec![3, 3], 0, 0).is_none());
+        assert!(TrailCells::from_parts(f64::NAN, vec![], 0, 0).is_none());
     }
 
     #[test]

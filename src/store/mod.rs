@@ -39,6 +39,7 @@
 pub mod bits;
 pub mod format;
 pub mod record;
+pub mod snapshot;
 
 pub use format::{RecordedParams, FORMAT_VERSION};
 
@@ -46,8 +47,10 @@ use crate::core::bins::BinMismatch;
 use crate::core::{LandmarkInfo, SessionId, SessionRecord};
 use format::{describe_mismatches, Format, MarkerV2, Mismatch};
 use serde::{de::DeserializeOwned, Deserialize, Serialize};
+use snapshot::{FileStamp, Snapshot, SnapshotSource};
+use std::collections::{BTreeMap, HashSet};
 use std::fs::{self, File, OpenOptions};
-use std::io::Write;
+use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
 
@@ -57,6 +60,7 @@ const SESSIONS: &str = "sessions";
 const MODEL: &str = "model.json";
 const SELECTION: &str = "selection.json";
 const IN_PROGRESS: &str = "in_progress.json";
+const SNAPSHOT: &str = "snapshot.bin";
 const TEMP_PREFIX: &str = ".tmp.";
 /// A session file of format 4 on ([`record`]); `.json` ones are of formats 1 to 3.
 const RECORD_EXT: &str = "rec";
@@ -160,6 +164,8 @@ pub struct StateStore {
     version: u32,
     /// The recorded parameters (None: a format-1 state opened read-only).
     parameters: Option<RecordedParams>,
+    /// Opened for writing.
+    writable: bool,
 }
 
 static TEMP_COUNTER: AtomicU64 = AtomicU64::new(0);
@@ -225,6 +231,7 @@ impl StateStore {
             dir,
             version: found.as_ref().map_or(FORMAT_VERSION, |f| f.version),
             parameters: found.as_ref().and_then(|f| f.parameters),
+            writable,
         };
         if let Some(in_force) = in_force {
             // Refused or upgraded before anything else is touched: a refused open changes
@@ -454,18 +461,43 @@ impl StateStore {
     /// One stored session file, whichever format ([`StoreError::Corrupt`] names the file;
     /// None when it was removed meanwhile).
     pub fn read_session(&self, path: &Path) -> Result<Option<SessionRecord>, StoreError> {
-        if path.extension().is_some_and(|e| e == "json") {
-            return self.read_json(path);
-        }
+        Ok(self.read_session_stamped(path)?.map(|(record, _)| record))
+    }
+
+    /// [`StateStore::read_session`], with what a snapshot names the file by.
+    fn read_session_stamped(
+        &self,
+        path: &Path,
+    ) -> Result<Option<(SessionRecord, FileStamp)>, StoreError> {
         let Some(bytes) = read_file(path)? else {
             return Ok(None);
         };
-        record::decode(&bytes)
-            .map(Some)
-            .map_err(|e| StoreError::Corrupt {
-                path: path.to_path_buf(),
-                reason: e.to_string(),
-            })
+        let corrupt = |reason: String| StoreError::Corrupt {
+            path: path.to_path_buf(),
+            reason,
+        };
+        let len = bytes.len() as u64;
+        if path.extension().is_some_and(|e| e == "json") {
+            let record = serde_json::from_slice(&bytes).map_err(|e| corrupt(e.to_string()))?;
+            let crc = crc32fast::hash(&bytes);
+            return Ok(Some((
+                record,
+                FileStamp {
+                    json: true,
+                    len,
+                    crc,
+                },
+            )));
+        }
+        let (record, crc) = record::decode_with_crc(&bytes).map_err(|e| corrupt(e.to_string()))?;
+        Ok(Some((
+            record,
+            FileStamp {
+                json: false,
+                len,
+                crc,
+            },
+        )))
     }
 }
 
@@ -541,6 +573,181 @@ impl StateStore {
     }
 }
 
+/// What [`StateStore::load_for_restore`] found: a snapshot that holds for the state as it
+/// is, and the sessions it does not cover.
+#[derive(Debug)]
+pub struct Stored {
+    /// The snapshot, when there is one and it covers only sessions still stored unchanged,
+    /// with the parameters and landmark table in force.
+    pub snapshot: Option<Snapshot>,
+    /// The sessions the snapshot does not cover (every one without it), ordered by first
+    /// stamp then source.
+    pub sessions: Vec<SessionRecord>,
+    /// Why a snapshot there was not used (damaged, or stale): for [`OpenReport::warnings`].
+    pub ignored: Option<String>,
+    /// Every stored session's file (covered or read), for [`StateStore::save_snapshot`].
+    pub files: BTreeMap<SessionId, FileStamp>,
+}
+
+impl StateStore {
+    /// The snapshot file.
+    pub fn snapshot_path(&self) -> PathBuf {
+        self.dir.join(SNAPSHOT)
+    }
+
+    /// Reads what a restore needs: the snapshot, when `use_snapshot` and it holds for the
+    /// state as it is (every session it covers stored unchanged, the recorded parameters,
+    /// `landmark_ids` the table's ids in index order: the snapshot's, or more after them when
+    /// no covered entry was skipped), and the sessions it does not cover, decoded on every
+    /// core. A snapshot that does not hold is ignored and said so in [`Stored::ignored`],
+    /// never an error; a damaged session is ([`StoreError::Corrupt`]).
+    pub fn load_for_restore(
+        &self,
+        landmark_ids: &[u64],
+        use_snapshot: bool,
+    ) -> Result<Stored, StoreError> {
+        let paths = self.session_files()?;
+        let mut stored = Stored {
+            snapshot: None,
+            sessions: Vec::new(),
+            ignored: None,
+            files: BTreeMap::new(),
+        };
+        let mut covered = HashSet::new();
+        if use_snapshot {
+            match self.valid_snapshot(&paths, landmark_ids) {
+                Ok(None) => {}
+                Ok(Some((snapshot, paths))) => {
+                    covered = paths;
+                    stored.files = snapshot.sessions.iter().cloned().collect();
+                    stored.snapshot = Some(snapshot);
+                }
+                Err(reason) => {
+                    stored.ignored = Some(format!(
+                        "{} ignored ({reason}): the core is rebuilt from the sessions",
+                        self.snapshot_path().display()
+                    ))
+                }
+            }
+        }
+        let rest = paths.into_iter().filter(|p| !covered.contains(p)).collect();
+        for (record, stamp) in self.read_sessions(rest)? {
+            stored.files.insert(record.id.clone(), stamp);
+            stored.sessions.push(record);
+        }
+        Ok(stored)
+    }
+
+    /// The snapshot and the session files it covers; None when there is none, Err(why)
+    /// when it does not hold.
+    fn valid_snapshot(
+        &self,
+        paths: &[PathBuf],
+        landmark_ids: &[u64],
+    ) -> Result<Option<(Snapshot, HashSet<PathBuf>)>, String> {
+        let path = self.snapshot_path();
+        let bytes = match read_file(&path) {
+            Ok(Some(bytes)) => bytes,
+            Ok(None) => return Ok(None),
+            Err(e) => return Err(e.to_string()),
+        };
+        let snapshot = snapshot::decode(&bytes).map_err(|e| format!("damaged: {e}"))?;
+        let params_hold = self
+            .parameters
+            .is_some_and(|p| p.differences(&snapshot.params).is_empty());
+        if !params_hold {
+            return Err("merged with other parameters".into());
+        }
+        let n = snapshot.landmark_ids.len();
+        if landmark_ids.get(..n) != Some(&snapshot.landmark_ids[..])
+            || (landmark_ids.len() > n && snapshot.skipped > 0)
+        {
+            return Err("merged over another landmark table".into());
+        }
+        let listed: HashSet<&PathBuf> = paths.iter().collect();
+        let mut covered = HashSet::with_capacity(snapshot.sessions.len());
+        for (id, stamp) in &snapshot.sessions {
+            let ext = if stamp.json { "json" } else { RECORD_EXT };
+            let file = self
+                .sessions_dir()
+                .join(format!("{}.{ext}", session_stem(id)));
+            if !listed.contains(&file) {
+                return Err(format!("it covers {}, which is gone", file.display()));
+            }
+            if file_stamp(&file, stamp.json).ok().as_ref() != Some(stamp) {
+                return Err(format!("it covers {}, which changed", file.display()));
+            }
+            covered.insert(file);
+        }
+        Ok(Some((snapshot, covered)))
+    }
+
+    /// Writes the snapshot of `merged` (write-then-rename, flushed), covering the sessions
+    /// its histories name, each file as `files` stamps it (from [`Stored::files`], plus
+    /// the sessions saved since). Returns false, writing nothing, when a session it holds
+    /// has no stamped file (merged but not stored: a snapshot must cover exactly what is on
+    /// disk) or the store is read-only.
+    pub fn save_snapshot(
+        &self,
+        merged: crate::core::MergedView,
+        landmark_ids: &[u64],
+        skipped: u64,
+        files: &BTreeMap<SessionId, FileStamp>,
+    ) -> Result<bool, StoreError> {
+        let Some(params) = self.parameters.filter(|_| self.writable) else {
+            return Ok(false);
+        };
+        let keys = merged.exposure.parts().0;
+        if keys != merged.evidence.parts().0 {
+            return Ok(false);
+        }
+        let mut stamps = Vec::with_capacity(keys.len());
+        for (first_stamp, source) in keys {
+            let id = SessionId {
+                source: source.clone(),
+                first_stamp: *first_stamp,
+            };
+            match files.get(&id) {
+                Some(stamp) => stamps.push(*stamp),
+                None => return Ok(false),
+            }
+        }
+        let bytes = snapshot::encode(&SnapshotSource {
+            params: &params,
+            landmark_ids,
+            skipped,
+            files: &stamps,
+            merged,
+        });
+        self.write_bytes(&self.snapshot_path(), &bytes)?;
+        Ok(true)
+    }
+}
+
+/// A session file's stamp as it is on disk: a record's from its header (20 bytes read),
+/// a JSON file's from all of it.
+fn file_stamp(path: &Path, json: bool) -> std::io::Result<FileStamp> {
+    let mut file = File::open(path)?;
+    let len = file.metadata()?.len();
+    if json {
+        let mut bytes = Vec::new();
+        file.read_to_end(&mut bytes)?;
+        let crc = crc32fast::hash(&bytes);
+        return Ok(FileStamp { json, len, crc });
+    }
+    let mut header = [0u8; record::HEADER_LEN];
+    file.read_exact(&mut header)?;
+    let promised = u64::from_le_bytes(header[8..16].try_into().expect("8 bytes"));
+    if header[0..4] != record::MAGIC
+        || u32::from_le_bytes(header[4..8].try_into().expect("4 bytes")) != record::RECORD_VERSION
+        || promised + record::HEADER_LEN as u64 != len
+    {
+        return Err(std::io::Error::other("not the record it was"));
+    }
+    let crc = u32::from_le_bytes(header[16..20].try_into().expect("4 bytes"));
+    Ok(FileStamp { json, len, crc })
+}
+
 /// A stable hash of a session's identity: its files' name.
 fn session_stem(id: &SessionId) -> String {
     // FNV-1a over the source and the stamp: stable across builds and platforms.
@@ -562,14 +769,25 @@ impl StateStore {
     /// Every stored session, ordered by first stamp then source.
     pub fn sessions(&self) -> Result<Vec<SessionRecord>, StoreError> {
         let paths = self.session_files()?;
+        Ok(self
+            .read_sessions(paths)?
+            .into_iter()
+            .map(|(record, _)| record)
+            .collect())
+    }
+
+    /// The sessions in `paths`, decoded on every core, ordered by first stamp then source
+    /// (the first damaged file in `paths` order is the error).
+    fn read_sessions(
+        &self,
+        paths: Vec<PathBuf>,
+    ) -> Result<Vec<(SessionRecord, FileStamp)>, StoreError> {
         let mut records = Vec::with_capacity(paths.len());
-        for path in paths {
+        for read in snapshot::parallel_map(paths, |path| self.read_session_stamped(path)) {
             // A file removed between listing and reading is simply no longer there.
-            if let Some(record) = self.read_session(&path)? {
-                records.push(record);
-            }
+            records.extend(read?);
         }
-        records.sort_by(|a, b| {
+        records.sort_by(|(a, _), (b, _)| {
             a.id.first_stamp
                 .cmp(&b.id.first_stamp)
                 .then(a.id.source.cmp(&b.id.source))

@@ -133,11 +133,16 @@ pub fn encode(record: &SessionRecord) -> Vec<u8> {
 
 /// A record from a file's bytes.
 pub fn decode(bytes: &[u8]) -> Result<SessionRecord, RecordError> {
-    let (version, _, payload) = unframe(MAGIC, bytes)?;
+    decode_with_crc(bytes).map(|(record, _)| record)
+}
+
+/// A record from a file's bytes, with the CRC-32 its header holds.
+pub fn decode_with_crc(bytes: &[u8]) -> Result<(SessionRecord, u32), RecordError> {
+    let (version, crc, payload) = unframe(MAGIC, bytes)?;
     if version != RECORD_VERSION {
         return Err(RecordError::Version(version));
     }
-    Ok(decode_payload(payload)?)
+    Ok((decode_payload(payload)?, crc))
 }
 
 fn encode_payload(r: &SessionRecord) -> Vec<u8> {
@@ -245,7 +250,7 @@ fn counts(c: &SessionCounts) -> [u64; 5] {
 }
 
 /// In the order of [`DataQuality::reasons`].
-fn quality_from(q: [u64; 9]) -> DataQuality {
+pub(super) fn quality_from(q: [u64; 9]) -> DataQuality {
     DataQuality {
         unknown_id: q[0],
         non_finite: q[1],

@@ -1,0 +1,473 @@
+//! `DIR/snapshot.bin`: what the core merged from a set of completed sessions
+//! ([`crate::core::MergedParts`]), so that an open merges only the sessions stored since
+//! instead of decoding and merging every one (a year of daily drives over a 100k-landmark
+//! map: ~45 s from the records, under 2 s from a snapshot).
+//!
+//! A snapshot is a cache, never the truth: the sessions are. It names exactly the session
+//! files it covers, each by its session id, its kind (record or JSON), its length and its
+//! CRC-32 (a record's from its header; a JSON file's over its bytes), and it records the
+//! parameters and the landmark ids (in table order) it was merged with. The store uses it
+//! only when all of that still holds ([`super::StateStore::load_for_restore`]); otherwise
+//! it is ignored, with a warning, and the core is rebuilt from the sessions.
+//!
+//! Layout: the 20-byte header of the records ([`super::record`]: magic `MSSN`, the layout
+//! version, the payload length, the payload's CRC-32), then the payload, byte-oriented for
+//! decoding speed (LEB128 varints, zigzag deltas, f32 ranges as deltas of their bit
+//! patterns, swept-bin words raw): the parameters' bit patterns, the landmark ids, the
+//! entries skipped, the summed data quality, the sessions, the trail cells, then the
+//! per-landmark sections (exposure, evidence, totals) in blocks of [`BLOCK`] landmarks,
+//! each prefixed by its byte length so that blocks encode and decode on every core. Every
+//! value reads back bit for bit; the decoder is bounds-checked and never panics.
+
+use super::bits::BitError;
+use super::record::{frame, quality_from, unframe, RecordError};
+use super::RecordedParams;
+use crate::core::bins::{BinSet, DetectedBins};
+use crate::core::evidence::EvidenceHistory;
+use crate::core::exposure::{ExposureHistory, SessionKey};
+use crate::core::trail_cells::TrailCells;
+use crate::core::{LandmarkAccumulator, MergedParts, MergedView, SessionId};
+
+/// The first bytes of a snapshot file.
+pub const MAGIC: [u8; 4] = *b"MSSN";
+/// The layout this module writes.
+pub const SNAPSHOT_VERSION: u32 = 1;
+/// Landmarks per block of a per-landmark section.
+pub const BLOCK: usize = 4096;
+
+/// A session file as a snapshot names it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct FileStamp {
+    /// A JSON file of formats 1 to 3 (else a binary record).
+    pub json: bool,
+    /// Its length in bytes.
+    pub len: u64,
+    /// A record's payload CRC-32 (from its header); a JSON file's CRC-32 over all of it.
+    pub crc: u32,
+}
+
+/// A decoded snapshot.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Snapshot {
+    /// The parameters it was merged with.
+    pub params: RecordedParams,
+    /// The landmark table's ids, in index order, when it was merged.
+    pub landmark_ids: Vec<u64>,
+    /// Accumulator entries of the covered sessions whose id the table did not hold.
+    pub skipped: u64,
+    /// The covered sessions, by handle (the histories' order), with their files.
+    pub sessions: Vec<(SessionId, FileStamp)>,
+    /// What they merged into.
+    pub parts: MergedParts,
+}
+
+/// What a snapshot is written from.
+#[derive(Debug, Clone, Copy)]
+pub struct SnapshotSource<'a> {
+    /// The parameters in force.
+    pub params: &'a RecordedParams,
+    /// The landmark ids in index order.
+    pub landmark_ids: &'a [u64],
+    /// Entries skipped.
+    pub skipped: u64,
+    /// Each covered session's file, by handle (the order of `merged`'s histories).
+    pub files: &'a [FileStamp],
+    /// The merged state.
+    pub merged: MergedView<'a>,
+}
+
+/// The snapshot file's bytes.
+pub fn encode(s: &SnapshotSource) -> Vec<u8> {
+    let mut w = Vec::new();
+    for (_, v) in s.params.named() {
+        w.extend_from_slice(&v.to_bits().to_le_bytes());
+    }
+    put_deltas(&mut w, s.landmark_ids.iter().copied());
+    varint(&mut w, s.skipped);
+    for (_, v) in s.merged.quality_total.reasons() {
+        varint(&mut w, v);
+    }
+    let (keys, last_match, misses) = s.merged.exposure.parts();
+    varint(&mut w, keys.len() as u64);
+    let mut prev = 0i64;
+    for ((stamp, source), file) in keys.iter().zip(s.files) {
+        varint(&mut w, zigzag(stamp.wrapping_sub(prev)));
+        prev = *stamp;
+        varint(&mut w, source.len() as u64);
+        w.extend_from_slice(source.as_bytes());
+        w.push(file.json as u8);
+        varint(&mut w, file.len);
+        w.extend_from_slice(&file.crc.to_le_bytes());
+    }
+    let cells = s.merged.trail_cells;
+    let (cell_keys, points, skipped) = cells.parts();
+    w.extend_from_slice(&cells.cell_m().to_bits().to_le_bytes());
+    varint(&mut w, points);
+    varint(&mut w, skipped);
+    put_deltas(&mut w, cell_keys.iter().copied());
+    let exposure: Vec<(u32, &Vec<u32>)> = last_match.iter().copied().zip(misses).collect();
+    put_blocks(&mut w, &exposure, |w, (last, misses)| {
+        varint(w, last.wrapping_add(1) as u64);
+        varint(w, misses.len() as u64);
+        for &m in *misses {
+            varint(w, m as u64);
+        }
+    });
+    put_blocks(&mut w, s.merged.evidence.parts().1, |w, list| {
+        varint(w, list.len() as u64);
+        let mut prev = 0u32;
+        for &(h, n, k) in list {
+            varint(w, zigzag(h as i64 - prev as i64));
+            prev = h;
+            varint(w, n as u64);
+            varint(w, k as u64);
+        }
+    });
+    put_blocks(&mut w, s.merged.totals, put_accumulator);
+    frame(MAGIC, SNAPSHOT_VERSION, &w)
+}
+
+/// A snapshot from a file's bytes.
+pub fn decode(bytes: &[u8]) -> Result<Snapshot, RecordError> {
+    let (version, _, payload) = unframe(MAGIC, bytes)?;
+    if version != SNAPSHOT_VERSION {
+        return Err(RecordError::Version(version));
+    }
+    Ok(decode_payload(payload)?)
+}
+
+fn decode_payload(payload: &[u8]) -> Result<Snapshot, BitError> {
+    let mut r = Reader { data: payload };
+    let mut p = [0f64; 6];
+    for v in &mut p {
+        *v = f64::from_bits(r.u64_le()?);
+    }
+    let params = RecordedParams {
+        bearing_bin_deg: p[0],
+        trajectory_radius_m: p[1],
+        neighbour_radius_m: p[2],
+        trail_spacing_m: p[3],
+        observe_gap_s: p[4],
+        match_pose_tolerance_s: p[5],
+    };
+    let landmark_ids = get_deltas(&mut r)?;
+    let skipped = r.varint()?;
+    let mut q = [0u64; 9];
+    for v in &mut q {
+        *v = r.varint()?;
+    }
+    let quality_total = quality_from(q);
+    let n = r.count()?;
+    let mut sessions = Vec::with_capacity(n);
+    let mut keys: Vec<SessionKey> = Vec::with_capacity(n);
+    let mut prev = 0i64;
+    for _ in 0..n {
+        let stamp = prev.wrapping_add(unzigzag(r.varint()?));
+        prev = stamp;
+        let len = r.count()?;
+        let source = String::from_utf8(r.take(len)?.to_vec())
+            .map_err(|_| BitError::Invalid("session source"))?;
+        let json = match r.u8()? {
+            0 => false,
+            1 => true,
+            _ => return Err(BitError::Invalid("session file kind")),
+        };
+        let file = FileStamp {
+            json,
+            len: r.varint()?,
+            crc: u32::from_le_bytes(r.take(4)?.try_into().expect("4 bytes")),
+        };
+        keys.push((stamp, source.clone()));
+        sessions.push((
+            SessionId {
+                source,
+                first_stamp: stamp,
+            },
+            file,
+        ));
+    }
+    let cell = f64::from_bits(r.u64_le()?);
+    let points = r.varint()?;
+    let cells_skipped = r.varint()?;
+    let cell_keys = get_deltas(&mut r)?;
+    let trail_cells = TrailCells::from_parts(cell, cell_keys, points, cells_skipped)
+        .ok_or(BitError::Invalid("trail cells"))?;
+    let exposure = get_blocks(&mut r, |r| {
+        let last = (r.varint()? as u32).wrapping_sub(1);
+        let len = r.count()?;
+        let misses = (0..len).map(|_| r.u32()).collect::<Result<Vec<u32>, _>>()?;
+        Ok((last, misses))
+    })?;
+    let (last_match, misses) = exposure.into_iter().unzip();
+    let exposure =
+        ExposureHistory::from_parts(keys.clone(), last_match, misses).map_err(BitError::Invalid)?;
+    let per_landmark = get_blocks(&mut r, |r| {
+        let len = r.count()?;
+        let mut list = Vec::with_capacity(len);
+        let mut prev = 0i64;
+        for _ in 0..len {
+            let h = prev.wrapping_add(unzigzag(r.varint()?));
+            prev = h;
+            let h = u32::try_from(h).map_err(|_| BitError::Invalid("session handle"))?;
+            list.push((h, r.u32()?, r.u32()?));
+        }
+        Ok(list)
+    })?;
+    let evidence = EvidenceHistory::from_parts(keys, per_landmark).map_err(BitError::Invalid)?;
+    let totals = get_blocks(&mut r, get_accumulator)?;
+    if !r.data.is_empty() {
+        return Err(BitError::Invalid("trailing data after the snapshot"));
+    }
+    Ok(Snapshot {
+        params,
+        landmark_ids,
+        skipped,
+        sessions,
+        parts: MergedParts {
+            totals,
+            quality_total,
+            trail_cells,
+            exposure,
+            evidence,
+        },
+    })
+}
+
+fn put_accumulator(w: &mut Vec<u8>, acc: &LandmarkAccumulator) {
+    varint(w, acc.detections);
+    varint(w, acc.distance_observed_um);
+    varint(w, acc.sessions_observed as u64);
+    varint(w, acc.sessions_exposed as u64);
+    varint(w, acc.detected.len() as u64);
+    let mut prev: Option<u16> = None;
+    for (bin, _) in acc.detected.iter() {
+        varint(w, prev.map_or(bin, |p| bin - p - 1) as u64);
+        prev = Some(bin);
+    }
+    let mut prev = 0i64;
+    for (_, range) in acc.detected.iter() {
+        let v = range.to_bits() as i64;
+        varint(w, zigzag(v - prev));
+        prev = v;
+    }
+    let words = acc.possible.words();
+    varint(w, words.len() as u64);
+    for word in words {
+        w.extend_from_slice(&word.to_le_bytes());
+    }
+}
+
+fn get_accumulator(r: &mut Reader) -> Result<LandmarkAccumulator, BitError> {
+    let detections = r.varint()?;
+    let distance_observed_um = r.varint()?;
+    let sessions_observed = r.u32()?;
+    let sessions_exposed = r.u32()?;
+    let len = r.count()?;
+    if len > u16::MAX as usize + 1 {
+        return Err(BitError::Invalid("detected bin count"));
+    }
+    let mut bins = Vec::with_capacity(len);
+    let mut prev: Option<u16> = None;
+    for _ in 0..len {
+        let gap = r.varint()?;
+        let bin = prev.map_or(Some(gap), |p| (p as u64 + 1).checked_add(gap));
+        let bin = bin
+            .and_then(|b| u16::try_from(b).ok())
+            .ok_or(BitError::Invalid("bearing bin"))?;
+        bins.push(bin);
+        prev = Some(bin);
+    }
+    let mut pairs = Vec::with_capacity(len);
+    let mut prev = 0i64;
+    for bin in bins {
+        let v = prev.wrapping_add(unzigzag(r.varint()?));
+        prev = v;
+        let bits = u32::try_from(v).map_err(|_| BitError::Invalid("range"))?;
+        pairs.push((bin, f32::from_bits(bits)));
+    }
+    let detected =
+        DetectedBins::from_sorted(pairs).ok_or(BitError::Invalid("detected bin order"))?;
+    let words = r.count()?;
+    let words = (0..words)
+        .map(|_| r.u64_le())
+        .collect::<Result<Vec<u64>, _>>()?;
+    Ok(LandmarkAccumulator {
+        detections,
+        detected,
+        possible: BinSet::from_words(words),
+        distance_observed_um,
+        sessions_observed,
+        sessions_exposed,
+    })
+}
+
+fn varint(w: &mut Vec<u8>, mut v: u64) {
+    while v >= 0x80 {
+        w.push(v as u8 | 0x80);
+        v >>= 7;
+    }
+    w.push(v as u8);
+}
+
+fn zigzag(v: i64) -> u64 {
+    super::bits::zigzag(v)
+}
+
+fn unzigzag(v: u64) -> i64 {
+    super::bits::unzigzag(v)
+}
+
+/// A count, then each value as the zigzag delta from the one before.
+fn put_deltas(w: &mut Vec<u8>, values: impl ExactSizeIterator<Item = u64>) {
+    varint(w, values.len() as u64);
+    let mut prev = 0u64;
+    for v in values {
+        varint(w, zigzag(v.wrapping_sub(prev) as i64));
+        prev = v;
+    }
+}
+
+fn get_deltas(r: &mut Reader) -> Result<Vec<u64>, BitError> {
+    let n = r.count()?;
+    let mut out = Vec::with_capacity(n);
+    let mut prev = 0u64;
+    for _ in 0..n {
+        prev = prev.wrapping_add(unzigzag(r.varint()?) as u64);
+        out.push(prev);
+    }
+    Ok(out)
+}
+
+/// The item count, then blocks of [`BLOCK`] items, each its byte length and its bytes,
+/// encoded on every core.
+fn put_blocks<T: Sync>(w: &mut Vec<u8>, items: &[T], put: impl Fn(&mut Vec<u8>, &T) + Sync) {
+    let encode = |chunk: &[T]| {
+        let mut out = Vec::new();
+        for item in chunk {
+            put(&mut out, item);
+        }
+        out
+    };
+    let blocks: Vec<Vec<u8>> = parallel_map(items.chunks(BLOCK).collect(), |c| encode(c));
+    varint(w, items.len() as u64);
+    for block in blocks {
+        varint(w, block.len() as u64);
+        w.extend_from_slice(&block);
+    }
+}
+
+fn get_blocks<T: Send>(
+    r: &mut Reader,
+    get: impl Fn(&mut Reader) -> Result<T, BitError> + Sync,
+) -> Result<Vec<T>, BitError> {
+    let n = r.count()?;
+    let mut blocks = Vec::with_capacity(n.div_ceil(BLOCK));
+    for start in (0..n).step_by(BLOCK) {
+        let len = r.count()?;
+        blocks.push(((n - start).min(BLOCK), r.take(len)?));
+    }
+    let decoded = parallel_map(blocks, |&(count, data)| {
+        let mut r = Reader { data };
+        let items = (0..count)
+            .map(|_| get(&mut r))
+            .collect::<Result<Vec<T>, _>>()?;
+        if !r.data.is_empty() {
+            return Err(BitError::Invalid("trailing data in a block"));
+        }
+        Ok(items)
+    });
+    let mut out = Vec::with_capacity(n);
+    for block in decoded {
+        out.extend(block?);
+    }
+    Ok(out)
+}
+
+/// `f` of each item, on every core, in order.
+pub(super) fn parallel_map<I: Sync, O: Send>(items: Vec<I>, f: impl Fn(&I) -> O + Sync) -> Vec<O> {
+    let threads = std::thread::available_parallelism()
+        .map_or(1, |n| n.get())
+        .min(items.len());
+    if threads <= 1 {
+        return items.iter().map(f).collect();
+    }
+    // Interleaved so that each thread takes a share of large and small items alike.
+    let (f, items) = (&f, &items);
+    let mut slots: Vec<Option<O>> = (0..items.len()).map(|_| None).collect();
+    std::thread::scope(|scope| {
+        let handles: Vec<_> = (0..threads)
+            .map(|t| {
+                scope.spawn(move || {
+                    (t..items.len())
+                        .step_by(threads)
+                        .map(|i| (i, f(&items[i])))
+                        .collect::<Vec<_>>()
+                })
+            })
+            .collect();
+        for handle in handles {
+            for (i, out) in handle.join().expect("a store thread panicked") {
+                slots[i] = Some(out);
+            }
+        }
+    });
+    slots
+        .into_iter()
+        .map(|o| o.expect("every item mapped"))
+        .collect()
+}
+
+/// A bounds-checked byte reader.
+struct Reader<'a> {
+    data: &'a [u8],
+}
+
+impl<'a> Reader<'a> {
+    fn take(&mut self, n: usize) -> Result<&'a [u8], BitError> {
+        if n > self.data.len() {
+            return Err(BitError::Truncated);
+        }
+        let (head, tail) = self.data.split_at(n);
+        self.data = tail;
+        Ok(head)
+    }
+
+    fn u8(&mut self) -> Result<u8, BitError> {
+        Ok(self.take(1)?[0])
+    }
+
+    fn u64_le(&mut self) -> Result<u64, BitError> {
+        Ok(u64::from_le_bytes(
+            self.take(8)?.try_into().expect("8 bytes"),
+        ))
+    }
+
+    fn varint(&mut self) -> Result<u64, BitError> {
+        let mut v = 0u64;
+        for shift in (0..64).step_by(7) {
+            let b = self.u8()?;
+            if shift == 63 && b > 1 {
+                return Err(BitError::Invalid("varint"));
+            }
+            v |= ((b & 0x7f) as u64) << shift;
+            if b & 0x80 == 0 {
+                return Ok(v);
+            }
+        }
+        Err(BitError::Invalid("varint"))
+    }
+
+    fn u32(&mut self) -> Result<u32, BitError> {
+        u32::try_from(self.varint()?).map_err(|_| BitError::Invalid("a 32-bit count"))
+    }
+
+    /// A count of items each taking at least one byte: refused when more than the bytes
+    /// left, so that damaged data never makes a huge allocation.
+    fn count(&mut self) -> Result<usize, BitError> {
+        let n = self.varint()?;
+        if n > self.data.len() as u64 {
+            return Err(BitError::Invalid("count"));
+        }
+        Ok(n as usize)
+    }
+}
