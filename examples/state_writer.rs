@@ -1,12 +1,11 @@
 //! Test support for the state store's crash tests: drives synthetic sessions through the real
 //! core and persists each as replay and the node do, printing `committed N` once a session is
-//! durable. The tests kill it at random instants and check what survives.
+//! durable, and a snapshot of the merged state after every third (so that kills land in
+//! snapshot writes too). The tests kill it at random instants and check what survives.
 //!
 //!     state_writer DIR SESSIONS LANDMARKS
 
-use map_scorer::core::{
-    Core, CoreOutput, CoreParams, LandmarkClass, Match, Pose, PriorLandmark, Scan,
-};
+use map_scorer::core::{CoreOutput, CoreParams, LandmarkClass, Match, Pose, PriorLandmark, Scan};
 use map_scorer::store::{InProgress, RecordedParams, StateStore};
 use std::io::Write;
 
@@ -39,13 +38,15 @@ fn main() -> anyhow::Result<()> {
             ],
         })
         .collect();
-    let (mut core, _) = Core::restore(
-        params,
-        store.landmarks()?.unwrap_or_default(),
-        &store.sessions()?,
-    )?;
+    // As the pipeline opens: from the snapshot when it holds.
+    let (mut core, _) = map_scorer::pipeline::restore_stored(&params, &store, true)?;
     core.handle_prior_map(&map);
     store.save_landmarks(core.landmarks())?;
+    let mut files: std::collections::BTreeMap<_, _> = core
+        .completed_sessions()
+        .iter()
+        .filter_map(|id| Some((id.clone(), store.session_stamp(id)?)))
+        .collect();
     let mut out = std::io::stdout().lock();
     // Resume after whatever survived: the next session number is the count stored.
     let first = core.session_count() as u64;
@@ -87,6 +88,13 @@ fn main() -> anyhow::Result<()> {
                 store.save_session(&record)?;
                 writeln!(out, "committed {s}")?;
                 out.flush()?;
+                if let Some(stamp) = store.session_stamp(&record.id) {
+                    files.insert(record.id.clone(), stamp);
+                }
+                if s % 3 == 2 {
+                    let ids: Vec<u64> = core.landmarks().iter().map(|l| l.id).collect();
+                    store.save_snapshot(core.merged(), &ids, 0, &files)?;
+                }
             }
         }
         store.clear_in_progress()?;

@@ -155,9 +155,9 @@ pub fn restore_core(
 
 /// A writable open whose snapshot leaves at least this many stored sessions uncovered (or
 /// that finds none, or a stale one) writes a new one once the core is restored: merging
-/// fewer costs an open less than rewriting the snapshot would (~0.1 s a session against
-/// ~1 s a write on issue 16's year at 100k landmarks; see `crate::store`).
-pub const SNAPSHOT_AFTER_SESSIONS: usize = 8;
+/// fewer costs an open less than rewriting the snapshot would (~0.15 s a session against
+/// ~1.5 s a write on issue 16's year at 100k landmarks; see `crate::store`).
+pub const SNAPSHOT_AFTER_SESSIONS: usize = 4;
 
 /// The core of every session stored in `store` (its landmark table, its recorded parameters
 /// applied over `base`), from its snapshot and the sessions the snapshot does not cover

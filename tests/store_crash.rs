@@ -48,6 +48,16 @@ fn check_store(dir: &Path, acknowledged: usize) -> (usize, bool) {
         map_scorer::core::Core::restore(Default::default(), landmarks, &sessions).unwrap();
     assert_eq!(skipped, 0);
     assert_eq!(core.session_count() as usize, sessions.len());
+    // The writer's snapshot, whole or not there (a kill mid-write leaves the old one), is
+    // the full restore whenever it is used.
+    let (from_snapshot, warnings) =
+        map_scorer::pipeline::restore_stored(&Default::default(), &store, false).unwrap();
+    assert!(warnings.is_empty(), "{warnings:?}");
+    assert_eq!(
+        from_snapshot.completed_sessions(),
+        core.completed_sessions()
+    );
+    assert_eq!(from_snapshot.totals(), core.totals());
     (sessions.len(), report.removed_partial_writes > 0)
 }
 

@@ -21,7 +21,25 @@
 //! DIR/model.json              the latest model and scores (written by the model stage)
 //! DIR/selection.json          the selection in force: prune mode and pins (absent: auto)
 //! DIR/in_progress.json        the session running now, if any (see below)
+//! DIR/snapshot.bin            the merged state of the sessions it names (a cache, below)
 //! ```
+//!
+//! The snapshot ([`snapshot`]) holds what restoring the core derives from the sessions it
+//! names (totals, trail cells, exposure and evidence histories, by landmark index), so that
+//! an open decodes and merges only the sessions stored since: a year of daily sessions over
+//! a 100k-landmark map opens in ~1.3 s instead of ~50 s. It is a cache, never the truth: it
+//! names each session file it covers by id, length and CRC (a record's from its header),
+//! and the parameters and landmark ids it was merged with; [`StateStore::load_for_restore`]
+//! uses it only while all of that holds, and otherwise ignores it, says so, and the core is
+//! rebuilt from the sessions. When it is written: by a writable open
+//! (`pipeline::restore_stored`) that found none that held, or that left 4 or more sessions
+//! uncovered (`pipeline::SNAPSHOT_AFTER_SESSIONS`): merging up to 3 costs an open less
+//! (~0.15 s each, decoded and merged) than a rewrite (~1.5 s, 180 MB at 100k landmarks) and
+//! keeps it under 2 s, and `save_session` stays as it
+//! was (one record, ~60 to 80 ms at 100k). Never by a read-only open, nor by `save_session`
+//! (the store does not hold the merged core; see ARCHITECTURE.md for what that leaves).
+//! Written like every file here (temporary name, flushed, renamed, directory flushed), so a
+//! kill leaves the old snapshot or the new one, and either only speeds the next open.
 //!
 //! `parameters` are the values that shaped the sessions ([`RecordedParams`]): a writable
 //! open with other values in force is refused, naming each parameter and both values, and
@@ -590,6 +608,13 @@ pub struct Stored {
 }
 
 impl StateStore {
+    /// The stamp a snapshot would name a stored session's file by (None: not stored, or
+    /// not readable as the file it should be).
+    pub fn session_stamp(&self, id: &SessionId) -> Option<FileStamp> {
+        let path = self.stored_session_path(id)?;
+        file_stamp(&path, path.extension().is_some_and(|e| e == "json")).ok()
+    }
+
     /// The snapshot file.
     pub fn snapshot_path(&self) -> PathBuf {
         self.dir.join(SNAPSHOT)

@@ -12,8 +12,9 @@
 //!
 //! Layout: the 20-byte header of the records ([`super::record`]: magic `MSSN`, the layout
 //! version, the payload length, the payload's CRC-32), then the payload, byte-oriented for
-//! decoding speed (LEB128 varints, zigzag deltas, f32 ranges as deltas of their bit
-//! patterns, swept-bin words raw): the parameters' bit patterns, the landmark ids, the
+//! decoding speed (LEB128 varints, zigzag deltas; an accumulator's detected bins as a bitmap
+//! and their f32 ranges and swept-bin words raw, since merged over many sessions they are
+//! nearly all marked and their maxima leave little to predict): the parameters' bit patterns, the landmark ids, the
 //! entries skipped, the summed data quality, the sessions, the trail cells, then the
 //! per-landmark sections (exposure, evidence, totals) in blocks of [`BLOCK`] landmarks,
 //! each prefixed by its byte length so that blocks encode and decode on every core. Every
@@ -238,17 +239,21 @@ fn put_accumulator(w: &mut Vec<u8>, acc: &LandmarkAccumulator) {
     varint(w, acc.distance_observed_um);
     varint(w, acc.sessions_observed as u64);
     varint(w, acc.sessions_exposed as u64);
-    varint(w, acc.detected.len() as u64);
-    let mut prev: Option<u16> = None;
+    // Merged over many sessions the detected bins are nearly all marked: a bitmap up to the
+    // last one, then each range's bits raw (a max over passes leaves little to predict).
+    let last = acc
+        .detected
+        .iter()
+        .last()
+        .map_or(0, |(bin, _)| bin as usize + 1);
+    let mut bitmap = vec![0u8; last.div_ceil(8)];
     for (bin, _) in acc.detected.iter() {
-        varint(w, prev.map_or(bin, |p| bin - p - 1) as u64);
-        prev = Some(bin);
+        bitmap[bin as usize / 8] |= 1 << (bin % 8);
     }
-    let mut prev = 0i64;
+    varint(w, bitmap.len() as u64);
+    w.extend_from_slice(&bitmap);
     for (_, range) in acc.detected.iter() {
-        let v = range.to_bits() as i64;
-        varint(w, zigzag(v - prev));
-        prev = v;
+        w.extend_from_slice(&range.to_bits().to_le_bytes());
     }
     let words = acc.possible.words();
     varint(w, words.len() as u64);
@@ -262,35 +267,42 @@ fn get_accumulator(r: &mut Reader) -> Result<LandmarkAccumulator, BitError> {
     let distance_observed_um = r.varint()?;
     let sessions_observed = r.u32()?;
     let sessions_exposed = r.u32()?;
-    let len = r.count()?;
-    if len > u16::MAX as usize + 1 {
-        return Err(BitError::Invalid("detected bin count"));
+    let bytes = r.count()?;
+    if bytes > (u16::MAX as usize + 1) / 8 {
+        return Err(BitError::Invalid("detected bin bitmap"));
     }
-    let mut bins = Vec::with_capacity(len);
-    let mut prev: Option<u16> = None;
-    for _ in 0..len {
-        let gap = r.varint()?;
-        let bin = prev.map_or(Some(gap), |p| (p as u64 + 1).checked_add(gap));
-        let bin = bin
-            .and_then(|b| u16::try_from(b).ok())
-            .ok_or(BitError::Invalid("bearing bin"))?;
-        bins.push(bin);
-        prev = Some(bin);
-    }
+    let bitmap = r.take(bytes)?;
+    let len: usize = bitmap.iter().map(|b| b.count_ones() as usize).sum();
+    let ranges = r.take(len * 4)?;
     let mut pairs = Vec::with_capacity(len);
-    let mut prev = 0i64;
-    for bin in bins {
-        let v = prev.wrapping_add(unzigzag(r.varint()?));
-        prev = v;
-        let bits = u32::try_from(v).map_err(|_| BitError::Invalid("range"))?;
-        pairs.push((bin, f32::from_bits(bits)));
+    let mut ranges = ranges.chunks_exact(4);
+    for (i, &byte) in bitmap.iter().enumerate() {
+        let mut b = byte;
+        while b != 0 {
+            let bin = (i * 8 + b.trailing_zeros() as usize) as u16;
+            b &= b - 1;
+            let bits = u32::from_le_bytes(
+                ranges
+                    .next()
+                    .expect("one per bit")
+                    .try_into()
+                    .expect("4 bytes"),
+            );
+            pairs.push((bin, f32::from_bits(bits)));
+        }
     }
     let detected =
         DetectedBins::from_sorted(pairs).ok_or(BitError::Invalid("detected bin order"))?;
     let words = r.count()?;
-    let words = (0..words)
-        .map(|_| r.u64_le())
-        .collect::<Result<Vec<u64>, _>>()?;
+    let words = r
+        .take(
+            words
+                .checked_mul(8)
+                .ok_or(BitError::Invalid("swept word count"))?,
+        )?
+        .chunks_exact(8)
+        .map(|c| u64::from_le_bytes(c.try_into().expect("8 bytes")))
+        .collect();
     Ok(LandmarkAccumulator {
         detections,
         detected,
@@ -443,6 +455,13 @@ impl<'a> Reader<'a> {
     }
 
     fn varint(&mut self) -> Result<u64, BitError> {
+        // Most values are one byte.
+        if let Some(&b) = self.data.first() {
+            if b < 0x80 {
+                self.data = &self.data[1..];
+                return Ok(b as u64);
+            }
+        }
         let mut v = 0u64;
         for shift in (0..64).step_by(7) {
             let b = self.u8()?;
@@ -469,5 +488,113 @@ impl<'a> Reader<'a> {
             return Err(BitError::Invalid("count"));
         }
         Ok(n as usize)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::core::{
+        Core, CoreParams, DataQuality, LandmarkClass, LandmarkInfo, SessionCounts, SessionRecord,
+    };
+
+    fn core() -> Core {
+        let landmarks: Vec<LandmarkInfo> = (0..5u64)
+            .map(|i| LandmarkInfo {
+                id: 10 + i,
+                class: LandmarkClass::Pole,
+                position: [i as f64, 0.0, 0.0],
+                in_latest_map: true,
+            })
+            .collect();
+        let records: Vec<SessionRecord> = (0..3i64)
+            .map(|s| {
+                let mut acc = LandmarkAccumulator {
+                    detections: 3 + s as u64,
+                    distance_observed_um: 1 << 40,
+                    sessions_observed: 1,
+                    sessions_exposed: 1,
+                    ..Default::default()
+                };
+                acc.detected.record(359, f32::NAN);
+                acc.detected.record(s as u16, -0.0);
+                acc.detected.record(100, 1.0 / 3.0);
+                acc.possible.mark_span(350, 20, 360);
+                SessionRecord {
+                    id: SessionId {
+                        source: format!("é{s}"),
+                        first_stamp: -s * 1000,
+                    },
+                    last_stamp: 0,
+                    distance_m: 1.0,
+                    counts: SessionCounts::default(),
+                    quality: DataQuality {
+                        late_scan: s as u64,
+                        ..Default::default()
+                    },
+                    trail: vec![[0.5, -0.25 * s as f64], [f64::NAN, 1.0]],
+                    landmarks: vec![(11, acc.clone()), (14, acc), (99, Default::default())],
+                    evidence: vec![(10, 7, s as u32), (14, 1 << 20, 0)],
+                }
+            })
+            .collect();
+        Core::restore(CoreParams::default(), landmarks, &records)
+            .unwrap()
+            .0
+    }
+
+    fn bytes(core: &Core) -> Vec<u8> {
+        let files: Vec<FileStamp> = (0..3)
+            .map(|i| FileStamp {
+                json: i == 1,
+                len: 1000 + i,
+                crc: 0xdead_beef,
+            })
+            .collect();
+        let ids: Vec<u64> = core.landmarks().iter().map(|l| l.id).collect();
+        encode(&SnapshotSource {
+            params: &RecordedParams::from_core(core.params()),
+            landmark_ids: &ids,
+            skipped: 3,
+            files: &files,
+            merged: core.merged(),
+        })
+    }
+
+    #[test]
+    fn a_snapshot_round_trips_bit_for_bit() {
+        let core = core();
+        let snapshot = decode(&bytes(&core)).unwrap();
+        assert_eq!(
+            format!("{:?}", snapshot.parts),
+            format!("{:?}", core.merged().to_parts())
+        );
+        assert_eq!(snapshot.skipped, 3);
+        assert_eq!(snapshot.landmark_ids, vec![10, 11, 12, 13, 14]);
+        assert_eq!(snapshot.sessions.len(), 3);
+        assert!(snapshot.sessions[1].1.json);
+        assert_eq!(
+            snapshot.params,
+            RecordedParams::from_core(&CoreParams::default())
+        );
+    }
+
+    #[test]
+    fn damaged_bytes_are_an_error_never_a_panic() {
+        let whole = bytes(&core());
+        for cut in 0..whole.len() {
+            assert!(decode(&whole[..cut]).is_err(), "cut at {cut}");
+        }
+        for at in 0..whole.len() {
+            let mut flipped = whole.clone();
+            flipped[at] ^= 0x21;
+            assert!(decode(&flipped).is_err(), "flip at {at}");
+            // And the payload decoder alone, past the checksum.
+            let _ = decode_payload(&flipped[super::super::record::HEADER_LEN..]);
+        }
+        let payload = &whole[super::super::record::HEADER_LEN..];
+        for cut in 0..payload.len() {
+            assert!(decode_payload(&payload[..cut]).is_err());
+        }
     }
 }
