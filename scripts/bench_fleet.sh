@@ -55,7 +55,7 @@ seconds() { # runs "$@", prints its wall time in seconds on fd 3, its output on 
 }
 
 calc() { awk "BEGIN { print $1 }"; }
-echo "fleet benchmark: $(ls -d "$bags"/week_* | wc -l) bags, $(du -sh "$bags" | cut -f1), $(nproc) cores; $bags"
+echo "fleet benchmark: $(ls -d "$bags"/week_* | wc -l) bags, $(du -shL "$bags" | cut -f1), $(nproc) cores; $bags"
 raw1=$( { seconds "$reader" --jobs 1 "$bags"/week_*; } 3>&1 2>/dev/null )
 rawn=$( { seconds "$reader" --jobs "$jobs" "$bags"/week_*; } 3>&1 2>/dev/null )
 state="$work/state" out="$work/out"
