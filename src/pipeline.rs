@@ -159,6 +159,31 @@ pub fn restore_core(
 /// ~1.5 s a write on issue 16's year at 100k landmarks; see `crate::store`).
 pub const SNAPSHOT_AFTER_SESSIONS: usize = 4;
 
+/// Below this many landmark-sessions (sessions x landmarks) a state opens in well under a
+/// second from its sessions alone (~1.5 us each on issue 16's year), so it gets no snapshot:
+/// one would only add its ~1.8 KB a landmark to a small state's size.
+pub const SNAPSHOT_MIN_LANDMARK_SESSIONS: u64 = 500_000;
+
+/// Whether `core`'s state is large enough for a snapshot to pay (see
+/// [`SNAPSHOT_MIN_LANDMARK_SESSIONS`]).
+fn snapshot_pays(core: &Core, min_landmark_sessions: u64) -> bool {
+    core.session_count() as u64 * core.landmarks().len() as u64 >= min_landmark_sessions
+}
+
+/// What [`restore_stored`] gives besides the core: what a later snapshot needs.
+#[derive(Debug, Default)]
+struct SnapshotBasis {
+    /// Every merged session's file.
+    files: std::collections::BTreeMap<crate::core::SessionId, crate::store::snapshot::FileStamp>,
+    /// Accumulator entries skipped for unknown ids.
+    skipped: u64,
+    /// Merged sessions the snapshot on disk does not cover.
+    uncovered: usize,
+    /// False once a saved session's file could not be stamped: no snapshot can name it
+    /// until the next open.
+    named_all: bool,
+}
+
 /// The core of every session stored in `store` (its landmark table, its recorded parameters
 /// applied over `base`), from its snapshot and the sessions the snapshot does not cover
 /// when the snapshot holds, else from every session. A writable open (`write`) checks every
@@ -171,6 +196,18 @@ pub fn restore_stored(
     store: &StateStore,
     write: bool,
 ) -> Result<(Core, Vec<String>), PipelineError> {
+    restore_with_basis(base, store, write, 0).map(|(core, warnings, _)| (core, warnings))
+}
+
+/// [`restore_stored`], with what a later snapshot needs; a snapshot is written only for a
+/// state of at least `min_landmark_sessions` (`Pipeline::open` asks
+/// [`SNAPSHOT_MIN_LANDMARK_SESSIONS`]; an explicit [`restore_stored`] none).
+fn restore_with_basis(
+    base: &CoreParams,
+    store: &StateStore,
+    write: bool,
+    min_landmark_sessions: u64,
+) -> Result<(Core, Vec<String>, SnapshotBasis), PipelineError> {
     let recorded = store.recorded_parameters();
     let params = recorded.map_or_else(|| base.clone(), |r| r.apply(base.clone()));
     let landmarks = store.landmarks()?.unwrap_or_default();
@@ -216,16 +253,32 @@ pub fn restore_stored(
             (core, skipped, usize::MAX)
         }
     };
-    if write && core.session_count() > 0 && uncovered >= SNAPSHOT_AFTER_SESSIONS {
-        let ids: Vec<u64> = core.landmarks().iter().map(|l| l.id).collect();
-        match store.save_snapshot(core.merged(), &ids, skipped as u64, &stored.files) {
-            Ok(_) => {}
-            // The sessions are the state: a snapshot that cannot be written costs the next
-            // open time, nothing else.
-            Err(e) => warnings.push(format!("snapshot not written: {e}")),
-        }
+    let mut basis = SnapshotBasis {
+        files: stored.files,
+        skipped: skipped as u64,
+        uncovered: uncovered.min(core.session_count() as usize),
+        named_all: true,
+    };
+    if write && snapshot_pays(&core, min_landmark_sessions) && uncovered >= SNAPSHOT_AFTER_SESSIONS
+    {
+        warnings.extend(write_snapshot(store, &core, &mut basis));
     }
-    Ok((core, warnings))
+    Ok((core, warnings, basis))
+}
+
+/// Writes the snapshot of `core` (the sessions of `basis`); a warning when it could not be
+/// written. The sessions are the state: a snapshot that cannot be written costs the next
+/// open time, nothing else.
+fn write_snapshot(store: &StateStore, core: &Core, basis: &mut SnapshotBasis) -> Option<String> {
+    let ids: Vec<u64> = core.landmarks().iter().map(|l| l.id).collect();
+    match store.save_snapshot(core.merged(), &ids, basis.skipped, &basis.files) {
+        Ok(true) => {
+            basis.uncovered = 0;
+            None
+        }
+        Ok(false) => None,
+        Err(e) => Some(format!("snapshot not written: {e}")),
+    }
 }
 
 /// Events held until the first prior map arrives (a latched map can reach a live node a few
@@ -412,6 +465,11 @@ pub struct Pipeline {
     completed: Vec<SessionRecord>,
     discarded: Vec<(String, DiscardReason)>,
     policy: SelectionInForce,
+    /// What the next snapshot covers: written at a session end once
+    /// [`SNAPSHOT_AFTER_SESSIONS`] are uncovered (in a state large enough for it to pay),
+    /// so a node that runs for a year, or a long replay, leaves a state that opens fast.
+    snapshot_basis: SnapshotBasis,
+    warnings: Vec<String>,
 }
 
 impl Pipeline {
@@ -428,7 +486,8 @@ impl Pipeline {
         core_params.validate()?;
         model_params.validate()?;
         let (store, mut report) = StateStore::open(dir, &RecordedParams::from_core(&core_params))?;
-        let (core, warnings) = restore_stored(&core_params, &store, true)?;
+        let (core, warnings, snapshot_basis) =
+            restore_with_basis(&core_params, &store, true, SNAPSHOT_MIN_LANDMARK_SESSIONS)?;
         report.warnings.extend(warnings);
         let policy = store.selection()?.unwrap_or_default();
         let mut pipeline = Pipeline {
@@ -440,6 +499,8 @@ impl Pipeline {
             snapshot: None,
             completed: Vec::new(),
             discarded: Vec::new(),
+            snapshot_basis,
+            warnings: Vec::new(),
         };
         if pipeline.core.session_count() > 0 {
             pipeline.refit()?;
@@ -546,6 +607,11 @@ impl Pipeline {
     /// Sessions completed (and persisted) since the last call.
     pub fn take_completed(&mut self) -> Vec<SessionRecord> {
         std::mem::take(&mut self.completed)
+    }
+
+    /// Warnings raised since the last call (a snapshot that could not be written).
+    pub fn take_warnings(&mut self) -> Vec<String> {
+        std::mem::take(&mut self.warnings)
     }
 
     /// Sessions discarded since the last call: (source, why).
@@ -702,6 +768,13 @@ impl Holding for Pipeline {
             match output {
                 CoreOutput::SessionCompleted(record) => {
                     self.store.save_session(&record)?;
+                    match self.store.session_stamp(&record.id) {
+                        Some(stamp) => {
+                            self.snapshot_basis.files.insert(record.id.clone(), stamp);
+                            self.snapshot_basis.uncovered += 1;
+                        }
+                        None => self.snapshot_basis.named_all = false,
+                    }
                     self.completed.push(record);
                     refit = true;
                 }
@@ -711,6 +784,14 @@ impl Holding for Pipeline {
             }
         }
         if refit {
+            let basis = &mut self.snapshot_basis;
+            if basis.uncovered >= SNAPSHOT_AFTER_SESSIONS
+                && basis.named_all
+                && snapshot_pays(&self.core, SNAPSHOT_MIN_LANDMARK_SESSIONS)
+            {
+                self.warnings
+                    .extend(write_snapshot(&self.store, &self.core, basis));
+            }
             self.refit()?;
         }
         Ok(())

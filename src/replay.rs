@@ -335,6 +335,7 @@ impl Replay<'_> {
         let t = Instant::now();
         self.pipeline.end_session()?;
         self.write_completed()?;
+        self.warnings.extend(self.pipeline.take_warnings());
         for (source, reason) in self.pipeline.take_discarded() {
             match reason {
                 crate::core::DiscardReason::Duplicate(_) => {

@@ -573,3 +573,59 @@ fn scores_from_before_the_prior_map_are_not_current() {
     assert_eq!(pruned.rows.len(), map.len());
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A long-running pipeline writes the snapshot itself once a few sessions are uncovered and
+/// the state is large enough for it to pay (`SNAPSHOT_MIN_LANDMARK_SESSIONS`): here the
+/// world plus 110k far-away landmarks, six drives. A reopen then restores from it, and the
+/// core equals one merged from the sessions alone.
+#[test]
+fn a_long_run_leaves_a_snapshot_that_restores_what_the_sessions_do() {
+    let dir = std::env::temp_dir().join(format!("map_scorer_pipeline_snap_{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let mut map = world();
+    map.extend((0..110_000u64).map(|i| PriorLandmark {
+        id: 100_000 + i,
+        class: LandmarkClass::Pole,
+        position: [
+            5_000.0 + (i % 300) as f64 * 3.0,
+            5_000.0 + (i / 300) as f64 * 3.0,
+            0.0,
+        ],
+    }));
+    {
+        let (mut pipeline, _) =
+            Pipeline::open(&dir, CoreParams::default(), ModelParams::default()).unwrap();
+        pipeline.handle_prior_map(&map).unwrap();
+        for session in 0..3 {
+            drive(&mut pipeline, session);
+        }
+        // 3 x 110k landmark-sessions: too small to pay, none written yet.
+        assert!(!dir.join("snapshot.bin").exists());
+        for session in 3..6 {
+            drive(&mut pipeline, session);
+        }
+        assert!(pipeline.take_warnings().is_empty());
+    }
+    assert!(
+        dir.join("snapshot.bin").exists(),
+        "no snapshot after six sessions"
+    );
+    let (store, _) = map_scorer::store::StateStore::open_read_only(&dir).unwrap();
+    let (from_snapshot, warnings) =
+        map_scorer::pipeline::restore_stored(&CoreParams::default(), &store, false).unwrap();
+    assert!(warnings.is_empty(), "{warnings:?}");
+    let full = map_scorer::pipeline::restore_core(
+        &CoreParams::default(),
+        store.recorded_parameters(),
+        store.landmarks().unwrap().unwrap(),
+        &store.sessions().unwrap(),
+    )
+    .unwrap();
+    assert_eq!(from_snapshot.session_count(), 6);
+    let bits = |rows: Vec<LandmarkPredictors>| format!("{rows:?}");
+    assert_eq!(
+        bits(from_snapshot.predictors(false)),
+        bits(full.predictors(false))
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}

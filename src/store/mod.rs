@@ -31,13 +31,15 @@
 //! names each session file it covers by id, length and CRC (a record's from its header),
 //! and the parameters and landmark ids it was merged with; [`StateStore::load_for_restore`]
 //! uses it only while all of that holds, and otherwise ignores it, says so, and the core is
-//! rebuilt from the sessions. When it is written: by a writable open
-//! (`pipeline::restore_stored`) that found none that held, or that left 4 or more sessions
-//! uncovered (`pipeline::SNAPSHOT_AFTER_SESSIONS`): merging up to 3 costs an open less
-//! (~0.15 s each, decoded and merged) than a rewrite (~1.5 s, 180 MB at 100k landmarks) and
-//! keeps it under 2 s, and `save_session` stays as it
-//! was (one record, ~60 to 80 ms at 100k). Never by a read-only open, nor by `save_session`
-//! (the store does not hold the merged core; see ARCHITECTURE.md for what that leaves).
+//! rebuilt from the sessions. When it is written: whenever 4 or more sessions are uncovered
+//! (`pipeline::SNAPSHOT_AFTER_SESSIONS`), by a writable open (`pipeline::restore_stored`,
+//! also when it found none that held) and by the pipeline at a session end, in a state of
+//! at least `pipeline::SNAPSHOT_MIN_LANDMARK_SESSIONS` landmark-sessions (a smaller one
+//! opens fast without, and a snapshot would only add to its size). Merging up to 3 costs an
+//! open less (~0.15 s each at 100k landmarks, decoded and merged) than a rewrite (~1.5 s,
+//! 180 MB) and keeps it under 2 s; a node saving daily sessions rewrites it every fourth
+//! day. `save_session` itself stays one record (~60 to 80 ms at 100k): the store holds no
+//! merged core. Never by a read-only open.
 //! Written like every file here (temporary name, flushed, renamed, directory flushed), so a
 //! kill leaves the old snapshot or the new one, and either only speeds the next open.
 //!
