@@ -343,6 +343,7 @@ impl Worker {
     /// Publishes what the pipeline's last step produced: the outcome of sessions it ended,
     /// and the live scores every publish_period_s of node clock.
     fn after_pipeline(&mut self) {
+        self.log_pipeline_warnings();
         if !self.pipeline.take_completed().is_empty() {
             self.last_refit = Some(Instant::now());
             self.publish();
@@ -361,9 +362,17 @@ impl Worker {
         }
     }
 
+    /// What the pipeline could not do but carried on without (a snapshot not written).
+    fn log_pipeline_warnings(&mut self) {
+        for warning in self.pipeline.take_warnings() {
+            tracing::warn!("{warning}");
+        }
+    }
+
     fn end_session(&mut self) -> Result<TriggerResponse> {
         let running = self.pipeline.core().in_session();
         self.pipeline.end_session()?;
+        self.log_pipeline_warnings();
         self.source_started = false;
         let completed = self.pipeline.take_completed();
         let discarded = self.pipeline.take_discarded();
