@@ -199,59 +199,66 @@ impl BinEdges {
         )
     }
 
-    /// Whether direction (dx, dy) lies inside bin `k` clear of both edges, so that
-    /// `bearing_bin(atan2(dy, dx))` is provably `k` without calling atan2. The cross
-    /// products are sin(angle to the edge) |d|; requiring them beyond 1e-12 |d| (an angle of
-    /// 1e-12 rad) dwarfs every rounding involved: the edges' cos/sin and the products
-    /// (~1e-16 relative), atan2 (~1e-16 rad) and the scaling to bin units in `bearing_bin`
-    /// (~1e-13 units, 1e-15 rad at 1-degree bins). A direction nearer an edge than that, or
-    /// a zero one, gets false and the caller computes the bearing.
+    /// Where direction (dx, dy) lies against bin `k`, judged clear of rounding: the cross
+    /// products with its edges are sin(angle to the edge) |d|, and requiring them beyond
+    /// 1e-12 |d| (an angle of 1e-12 rad) dwarfs every rounding involved: the edges' cos/sin
+    /// and the products (~1e-16 relative), atan2 (~1e-16 rad) and the scaling to bin units
+    /// in `bearing_bin` (~1e-13 units, 1e-15 rad at 1-degree bins). So `Inside` means
+    /// `bearing_bin(atan2(dy, dx))` is provably `k`. A direction nearer an edge than that,
+    /// or a zero one, is `Unclear` and the caller computes the bearing.
     #[inline]
-    pub fn strictly_inside(&self, k: u16, dx: f64, dy: f64) -> bool {
-        let lo = self.0[k as usize];
-        let hi = self.0[(k as usize + 1) % self.0.len()];
+    fn side(&self, k: usize, dx: f64, dy: f64) -> Side {
+        let n = self.0.len();
+        let (lo, hi) = (self.0[k], self.0[if k + 1 == n { 0 } else { k + 1 }]);
         let margin = 1e-12 * (dx.abs() + dy.abs());
-        lo[0] * dy - lo[1] * dx > margin && hi[0] * dy - hi[1] * dx < -margin
+        let above_lo = lo[0] * dy - lo[1] * dx;
+        let below_hi = hi[0] * dy - hi[1] * dx;
+        match (above_lo > margin, below_hi < -margin) {
+            (true, true) => Side::Inside,
+            // Past the upper edge; short of the lower edge. (A direction outside both,
+            // possible only for bins wider than half the circle, or on an edge, is unclear.)
+            (true, false) if below_hi > margin => Side::After,
+            (false, true) if above_lo < -margin => Side::Before,
+            _ => Side::Unclear,
+        }
     }
 
-    /// The bin of direction (dx, dy), found by stepping from bin `k` towards it with
-    /// [`BinEdges::strictly_inside`] (so provably `bearing_bin`'s answer), or None when it
-    /// is not within a few bins of `k` or lies at an edge: the caller computes the bearing.
-    /// A vehicle that moves a little between two calls moves the bearing by a bin or two.
+    /// Whether direction (dx, dy) lies inside bin `k` clear of both edges, so that
+    /// `bearing_bin(atan2(dy, dx))` is provably `k` without calling atan2 (see `side`).
+    #[inline]
+    pub fn strictly_inside(&self, k: u16, dx: f64, dy: f64) -> bool {
+        self.side(k as usize, dx, dy) == Side::Inside
+    }
+
+    /// The bin of direction (dx, dy), found by stepping from bin `k` towards it while it is
+    /// clearly past an edge (so provably `bearing_bin`'s answer), or None when it is not
+    /// within a few bins of `k` or lies at an edge: the caller computes the bearing. A
+    /// vehicle that moves a little between two calls moves the bearing by a bin or two.
     #[inline]
     pub fn near(&self, k: u16, dx: f64, dy: f64) -> Option<u16> {
         let n = self.0.len();
-        let margin = 1e-12 * (dx.abs() + dy.abs());
         let mut k = k as usize;
         for _ in 0..4 {
-            let lo = self.0[k];
-            let hi = self.0[if k + 1 == n { 0 } else { k + 1 }];
-            let above_lo = lo[0] * dy - lo[1] * dx;
-            let below_hi = hi[0] * dy - hi[1] * dx;
-            if above_lo > margin && below_hi < -margin {
-                return Some(k as u16);
-            }
-            // Past the upper edge: the next bin; short of the lower edge: the previous one.
-            // (A direction outside both, possible only for bins wider than half the
-            // circle, or on an edge, falls through to the bearing.)
-            k = if below_hi > margin && above_lo > margin {
-                if k + 1 == n {
-                    0
-                } else {
-                    k + 1
-                }
-            } else if above_lo < -margin && below_hi < -margin {
-                if k == 0 {
-                    n - 1
-                } else {
-                    k - 1
-                }
-            } else {
-                return None;
+            k = match self.side(k, dx, dy) {
+                Side::Inside => return Some(k as u16),
+                Side::After if k + 1 == n => 0,
+                Side::After => k + 1,
+                Side::Before if k == 0 => n - 1,
+                Side::Before => k - 1,
+                Side::Unclear => return None,
             };
         }
         None
     }
+}
+
+/// Where a direction lies against a bin (see `BinEdges::side`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Side {
+    Inside,
+    After,
+    Before,
+    Unclear,
 }
 
 /// A set of bearing bins, as a bitset allocated on first use.

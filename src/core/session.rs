@@ -199,7 +199,7 @@ struct SessionLandmark {
     /// The sequence number of the latest scan that matched it.
     matched_in_scan: u32,
     /// The bin of its latest match: the next match, from nearly the same place, is most
-    /// often in it, which `BinEdges::strictly_inside` tells without an atan2.
+    /// often in it or next to it, which `BinEdges::near` tells without an atan2.
     detected_bin: Option<u16>,
 }
 
