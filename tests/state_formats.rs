@@ -326,15 +326,21 @@ fn v3_drives(pipeline: &mut Pipeline) {
     }
 }
 
+/// Writes tests/fixtures/state_v`version`: the drives of `v3_drives` in the format this
+/// build writes.
+fn write_fixture(version: u32) {
+    let dir = fixture(version);
+    let _ = fs::remove_dir_all(&dir);
+    let (mut pipeline, _) = Pipeline::open(&dir, v2_params(), ModelParams::default()).unwrap();
+    v3_drives(&mut pipeline);
+}
+
 /// Writes tests/fixtures/state_v3 (run once, by the build of format 3):
 /// `cargo test --test state_formats write_fixture_v3 -- --ignored`.
 #[test]
 #[ignore]
 fn write_fixture_v3() {
-    let dir = fixture(3);
-    let _ = fs::remove_dir_all(&dir);
-    let (mut pipeline, _) = Pipeline::open(&dir, v2_params(), ModelParams::default()).unwrap();
-    v3_drives(&mut pipeline);
+    write_fixture(3);
 }
 
 /// Writes tests/fixtures/state_v4 (run once, by the build of format 4):
@@ -342,10 +348,7 @@ fn write_fixture_v3() {
 #[test]
 #[ignore]
 fn write_fixture_v4() {
-    let dir = fixture(4);
-    let _ = fs::remove_dir_all(&dir);
-    let (mut pipeline, _) = Pipeline::open(&dir, v2_params(), ModelParams::default()).unwrap();
-    v3_drives(&mut pipeline);
+    write_fixture(4);
 }
 
 #[test]
