@@ -326,29 +326,52 @@ fn v3_drives(pipeline: &mut Pipeline) {
     }
 }
 
-/// Writes tests/fixtures/state_v`version`: the drives of `v3_drives` in the format this
-/// build writes.
-fn write_fixture(version: u32) {
-    let dir = fixture(version);
-    let _ = fs::remove_dir_all(&dir);
-    let (mut pipeline, _) = Pipeline::open(&dir, v2_params(), ModelParams::default()).unwrap();
+/// The drives of `v3_drives`, written by this build into `dir` through `Pipeline`.
+fn write_state(dir: &Path) {
+    let _ = fs::remove_dir_all(dir);
+    let (mut pipeline, _) = Pipeline::open(dir, v2_params(), ModelParams::default()).unwrap();
     v3_drives(&mut pipeline);
 }
 
-/// Writes tests/fixtures/state_v3 (run once, by the build of format 3):
-/// `cargo test --test state_formats write_fixture_v3 -- --ignored`.
-#[test]
-#[ignore]
-fn write_fixture_v3() {
-    write_fixture(3);
+/// Every file under `dir`, by its path relative to `dir`, sorted.
+fn files_of(dir: &Path) -> Vec<(PathBuf, Vec<u8>)> {
+    let mut files = Vec::new();
+    let mut pending = vec![dir.to_path_buf()];
+    while let Some(d) = pending.pop() {
+        for entry in fs::read_dir(&d).unwrap() {
+            let path = entry.unwrap().path();
+            if path.is_dir() {
+                pending.push(path);
+            } else {
+                let bytes = fs::read(&path).unwrap();
+                files.push((path.strip_prefix(dir).unwrap().to_path_buf(), bytes));
+            }
+        }
+    }
+    files.sort();
+    files
 }
 
-/// Writes tests/fixtures/state_v4 (run once, by the build of format 4):
-/// `cargo test --test state_formats write_fixture_v4 -- --ignored`.
+/// The fixture of the current format is exactly what this build writes, so a change to
+/// the encoding that keeps the version number fails here instead of silently making
+/// the fixture a different format. After a deliberate new format version (add its
+/// fixture; the older ones stay frozen), write it with
+/// `MAP_SCORER_WRITE_FIXTURE=1 cargo test --test state_formats current_formats_fixture`.
 #[test]
-#[ignore]
-fn write_fixture_v4() {
-    write_fixture(4);
+fn the_current_formats_fixture_is_what_this_build_writes() {
+    let written =
+        std::env::temp_dir().join(format!("map_scorer_formats_current_{}", std::process::id()));
+    write_state(&written);
+    if std::env::var_os("MAP_SCORER_WRITE_FIXTURE").is_some() {
+        write_state(&fixture(FORMAT_VERSION));
+    }
+    let expected = files_of(&fixture(FORMAT_VERSION));
+    let actual = files_of(&written);
+    let names = |f: &[(PathBuf, Vec<u8>)]| f.iter().map(|(p, _)| p.clone()).collect::<Vec<_>>();
+    assert_eq!(names(&actual), names(&expected));
+    for ((path, a), (_, e)) in actual.iter().zip(&expected) {
+        assert!(a == e, "{} differs from the fixture", path.display());
+    }
 }
 
 #[test]

@@ -614,39 +614,3 @@ mod tests {
         assert_eq!(decode(&newer).unwrap_err(), RecordError::Version(9));
     }
 }
-
-/// What each part of real records costs: `REC_DIR=STATE/sessions cargo test --release
-/// --lib store::record::sizes -- --ignored --nocapture` (JSON records of a format-3 state).
-#[cfg(test)]
-mod sizes {
-    #[test]
-    #[ignore]
-    fn section_sizes() {
-        let dir = std::env::var("REC_DIR").unwrap();
-        for e in std::fs::read_dir(dir).unwrap().take(2) {
-            let r: crate::core::SessionRecord =
-                serde_json::from_slice(&std::fs::read(e.unwrap().path()).unwrap()).unwrap();
-            assert_eq!(super::decode(&super::encode(&r)).unwrap(), r);
-            let full = super::encode(&r).len();
-            let mut t = r.clone();
-            t.trail.clear();
-            let no_trail = super::encode(&t).len();
-            let mut l = t.clone();
-            for (_, a) in &mut l.landmarks {
-                a.detected = Default::default();
-            }
-            let no_ranges = super::encode(&l).len();
-            let mut p = l.clone();
-            for (_, a) in &mut p.landmarks {
-                a.possible = Default::default();
-            }
-            let no_possible = super::encode(&p).len();
-            let mut ev = p.clone();
-            ev.evidence.clear();
-            let no_ev = super::encode(&ev).len();
-            let bins: usize = r.landmarks.iter().map(|(_, a)| a.detected.len()).sum();
-            println!("full {full} trail {} detected {} ({} bins, {:.2} bits/bin) possible {} evidence {} rest {}",
-                full - no_trail, no_trail - no_ranges, bins, (no_trail - no_ranges) as f64 * 8.0 / bins as f64, no_ranges - no_possible, no_possible - no_ev, no_ev);
-        }
-    }
-}
