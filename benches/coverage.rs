@@ -161,7 +161,7 @@ fn main() {
             .into_iter()
             .map(|i| (i, !(gone[i as usize] && day >= 300) && rng.chance(0.8)))
             .collect();
-        history.add_session(day as i64 * 86_400_000_000_000, "daily", list);
+        history.add_session((day as i64 * 86_400_000_000_000, "daily".into()), list);
     }
     let history_s = started.elapsed().as_secs_f64();
     let started = Instant::now();

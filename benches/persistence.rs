@@ -38,10 +38,7 @@ fn records() -> Vec<SessionRecord> {
                 evidence.push((i as u64, in_reach, matched as u32));
             }
             SessionRecord {
-                id: SessionId {
-                    source: format!("day_{day:03}"),
-                    first_stamp: day as i64 * DAY_NS,
-                },
+                id: SessionId::new(format!("day_{day:03}"), day as i64 * DAY_NS, ""),
                 last_stamp: day as i64 * DAY_NS + 1,
                 distance_m: 0.0,
                 counts: SessionCounts::default(),

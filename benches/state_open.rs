@@ -76,10 +76,11 @@ fn record(rng: &mut Rng, day: usize) -> SessionRecord {
         trail.push([x, y]);
     }
     SessionRecord {
-        id: SessionId {
-            source: format!("day_{day:03}.mcap"),
-            first_stamp: 1_700_000_000_000_000_000 + day as i64 * DAY_NS,
-        },
+        id: SessionId::new(
+            format!("day_{day:03}.mcap"),
+            1_700_000_000_000_000_000 + day as i64 * DAY_NS,
+            "",
+        ),
         last_stamp: 1_700_000_000_000_000_000 + day as i64 * DAY_NS + 1_800_000_000_000,
         distance_m: 3000.0 + day as f64,
         counts: SessionCounts::default(),
@@ -102,6 +103,7 @@ fn main() {
             class: LandmarkClass::Pole,
             position: [(i % 1000) as f64 * 3.0, (i / 1000) as f64 * 3.0, 0.0],
             in_latest_map: true,
+            map_stamp: None,
         })
         .collect();
     store.save_landmarks(&landmarks).unwrap();

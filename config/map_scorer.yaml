@@ -100,6 +100,10 @@ map_scorer:
     # Directory of the state store (sessions, prior map, model). "" = none given: the
     # commands then require --state DIR, which overrides this in any case.
     state_dir: ""
+    # The vehicle driving ("" = unnamed). Recorded with every session and part of its key,
+    # so that two vehicles' bags of one name and start time stay two sessions when their
+    # states are merged (map_scorer state merge).
+    vehicle_id: ""
 
     # ---- score model (Berrio et al., Section III-B; refitted at every session end) ----
     # Predictors of the elastic net, any of: detections, spanned_angle, track_length,

@@ -135,13 +135,13 @@ impl MapAssembler {
         self.stamp == other.stamp && self.parts == other.parts && self.completed == other.completed
     }
 
-    /// Takes one message; returns the whole map once it is complete.
-    pub fn push(&mut self, m: &LandmarkMap) -> Option<Vec<PriorLandmark>> {
+    /// Takes one message; returns the whole map once it is complete, with its header stamp.
+    pub fn push(&mut self, m: &LandmarkMap) -> Option<(Vec<PriorLandmark>, crate::core::Stamp)> {
         let parts = m.parts.max(1) as usize;
-        if parts == 1 {
-            return Some(prior_map(m));
-        }
         let stamp = crate::core::events::stamp_from_ros(m.header.stamp.sec, m.header.stamp.nanosec);
+        if parts == 1 {
+            return Some((prior_map(m), stamp));
+        }
         let part = m.part as usize;
         if part >= parts || self.completed.is_some_and(|c| stamp <= c) {
             self.dropped_parts += 1;
@@ -169,7 +169,7 @@ impl MapAssembler {
                 .flatten()
                 .flatten()
                 .collect();
-            return Some(whole);
+            return Some((whole, stamp));
         }
         None
     }
@@ -198,8 +198,8 @@ pub(crate) mod tests {
         }
     }
 
-    fn ids(map: Option<Vec<PriorLandmark>>) -> Option<Vec<u64>> {
-        map.map(|m| {
+    fn ids(map: Option<(Vec<PriorLandmark>, crate::core::Stamp)>) -> Option<Vec<u64>> {
+        map.map(|(m, _)| {
             let mut ids: Vec<u64> = m.iter().map(|l| l.id).collect();
             ids.sort_unstable();
             ids

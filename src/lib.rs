@@ -21,6 +21,7 @@ pub mod eval;
 pub mod export;
 pub mod logging;
 pub mod mapfile;
+pub mod merge;
 pub mod model;
 pub mod msgs;
 pub mod node;

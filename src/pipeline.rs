@@ -302,8 +302,13 @@ pub trait Door {
     fn handle_scan(&mut self, scan: Scan) -> Result<(), PipelineError>;
     /// A pose dropped by its adapter for its frame: counted.
     fn handle_wrong_frame_pose(&mut self);
-    /// A (new) prior map; events held for it are fed now.
-    fn handle_prior_map(&mut self, map: &[PriorLandmark]) -> Result<MapUpdate, PipelineError>;
+    /// A (new) prior map with its header stamp (None: a map file's); events held for it
+    /// are fed now.
+    fn handle_prior_map(
+        &mut self,
+        map: &[PriorLandmark],
+        stamp: Option<crate::core::Stamp>,
+    ) -> Result<MapUpdate, PipelineError>;
     /// The localiser's active map.
     fn handle_active_map(&mut self, map: crate::core::ActiveMap) -> crate::core::ActiveMapUpdate;
     /// The adapter's clock reached `now` (see [`Core::handle_tick`]).
@@ -365,8 +370,8 @@ impl Held {
 /// where it would have been had it taken the events itself.
 #[derive(Debug)]
 pub enum Effect {
-    /// A whole prior map was taken.
-    PriorMap(Vec<PriorLandmark>),
+    /// A whole prior map was taken, with its header stamp.
+    PriorMap(Vec<PriorLandmark>, Option<crate::core::Stamp>),
     /// A session ended (completed or discarded).
     Session(Box<CoreOutput>),
 }
@@ -434,9 +439,13 @@ impl Door for Rehearsal {
     fn handle_wrong_frame_pose(&mut self) {
         self.core.handle_wrong_frame_pose();
     }
-    fn handle_prior_map(&mut self, map: &[PriorLandmark]) -> Result<MapUpdate, PipelineError> {
-        let update = self.core.handle_prior_map(map);
-        self.effects.push(Effect::PriorMap(map.to_vec()));
+    fn handle_prior_map(
+        &mut self,
+        map: &[PriorLandmark],
+        stamp: Option<crate::core::Stamp>,
+    ) -> Result<MapUpdate, PipelineError> {
+        let update = self.core.handle_stamped_prior_map(map, stamp);
+        self.effects.push(Effect::PriorMap(map.to_vec(), stamp));
         if !self.core.landmarks().is_empty() {
             release_held(self)?;
         }
@@ -531,8 +540,17 @@ impl Pipeline {
     /// A (new) prior map; the landmark table is persisted when it changed. Events held while
     /// no map was known are fed now, in the order they came.
     pub fn handle_prior_map(&mut self, map: &[PriorLandmark]) -> Result<MapUpdate, PipelineError> {
-        let update = self.core.handle_prior_map(map);
-        if update.changed() || self.store.landmarks()?.is_none() {
+        self.handle_stamped_prior_map(map, None)
+    }
+
+    /// [`Pipeline::handle_prior_map`] of a map with its header stamp.
+    pub fn handle_stamped_prior_map(
+        &mut self,
+        map: &[PriorLandmark],
+        stamp: Option<crate::core::Stamp>,
+    ) -> Result<MapUpdate, PipelineError> {
+        let update = self.core.handle_stamped_prior_map(map, stamp);
+        if update.changed() || update.restamped || self.store.landmarks()?.is_none() {
             self.store.save_landmarks(self.core.landmarks())?;
         }
         if !self.core.landmarks().is_empty() {
@@ -808,8 +826,12 @@ impl Door for Pipeline {
     fn handle_wrong_frame_pose(&mut self) {
         Pipeline::handle_wrong_frame_pose(self)
     }
-    fn handle_prior_map(&mut self, map: &[PriorLandmark]) -> Result<MapUpdate, PipelineError> {
-        Pipeline::handle_prior_map(self, map)
+    fn handle_prior_map(
+        &mut self,
+        map: &[PriorLandmark],
+        stamp: Option<crate::core::Stamp>,
+    ) -> Result<MapUpdate, PipelineError> {
+        Pipeline::handle_stamped_prior_map(self, map, stamp)
     }
     fn handle_active_map(&mut self, map: crate::core::ActiveMap) -> crate::core::ActiveMapUpdate {
         Pipeline::handle_active_map(self, map)

@@ -286,8 +286,8 @@ impl Replay<'_> {
         self.report.messages.add(&r.counts);
         for effect in r.effects {
             match effect {
-                Effect::PriorMap(map) => {
-                    self.pipeline.handle_prior_map(&map)?;
+                Effect::PriorMap(map, stamp) => {
+                    self.pipeline.handle_stamped_prior_map(&map, stamp)?;
                 }
                 Effect::Session(output) => {
                     let t = Instant::now();

@@ -257,9 +257,9 @@ impl Router {
                 let dropped = self.assembler.dropped_parts;
                 let whole = self.assembler.push(&part);
                 self.counts.map_parts_dropped += self.assembler.dropped_parts - dropped;
-                if let Some(map) = whole {
+                if let Some((map, stamp)) = whole {
                     self.counts.prior_maps += 1;
-                    let update = pipeline.handle_prior_map(&map)?;
+                    let update = pipeline.handle_prior_map(&map, Some(stamp))?;
                     if let Some(ids) = self.localiser_waiting.take() {
                         self.take_localiser_map(pipeline, ids);
                     }
@@ -286,7 +286,7 @@ impl Router {
                 self.inputs.localiser_map_topic
             ));
         }
-        if let Some(map) = whole {
+        if let Some((map, _)) = whole {
             self.counts.localiser_maps += 1;
             let ids = map.iter().map(|l| l.id).collect();
             if pipeline.core().landmarks().is_empty() {
@@ -332,7 +332,7 @@ impl Router {
         let Some(file) = self.inputs.prior_map_file.clone() else {
             return Ok(None);
         };
-        let update = pipeline.handle_prior_map(&read_prior_map_file(&file)?)?;
+        let update = pipeline.handle_prior_map(&read_prior_map_file(&file)?, None)?;
         self.counts.prior_maps += 1;
         if let Some(ids) = self.localiser_waiting.take() {
             self.take_localiser_map(pipeline, ids);

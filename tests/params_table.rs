@@ -223,6 +223,7 @@ fn names_are_unique_and_every_value_has_its_entrys_type() {
     let mut other = Params::default();
     for (name, text) in [
         ("state_dir", "/s"),
+        ("vehicle_id", "car_7"),
         ("predictors", "[detections]"),
         ("use_sim_time", "true"),
     ] {
@@ -252,6 +253,7 @@ fn changed_params() -> Params {
         ("label_mode", "all"),
         ("session_gap_s", "90.0"),
         ("state_dir", "/state"),
+        ("vehicle_id", "car_7"),
         ("predictors", "[detections, spanned_angle]"),
         ("alphas", "[0.5]"),
         ("cv_folds", "5"),

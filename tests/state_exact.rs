@@ -320,3 +320,53 @@ fn a_stale_or_damaged_snapshot_is_ignored_and_rebuilt() {
         fs::remove_dir_all(&dir).unwrap();
     }
 }
+
+/// Two vehicles' drives of one name and start are two sessions: stored under their own
+/// names, restored in session order (stamp, source, vehicle), and through the snapshot
+/// (whose keys carry the vehicle) bit for bit the full restore. The vehicle in force is
+/// the one a live session records.
+#[test]
+fn two_vehicles_drives_of_one_name_and_start_stay_two_sessions_through_the_snapshot() {
+    let params = CoreParams {
+        vehicle_id: "car_a".into(),
+        ..CoreParams::default()
+    };
+    let (live, records) = live_core(&params);
+    assert!(records.iter().all(|r| r.id.vehicle == "car_a"));
+    let dir = snapshot_dir("vehicles");
+    let (store, _) = StateStore::open(&dir, &RecordedParams::from_core(&params)).unwrap();
+    store.save_landmarks(live.landmarks()).unwrap();
+    for vehicle in ["car_b", "", "car_a"] {
+        for r in &records[..3] {
+            let mut r = r.clone();
+            r.id.vehicle = vehicle.into();
+            store.save_session(&r).unwrap();
+        }
+    }
+    assert_eq!(fs::read_dir(dir.join("sessions")).unwrap().count(), 9);
+    let stored = store.sessions().unwrap();
+    let order: Vec<(&str, &str)> = stored
+        .iter()
+        .map(|s| (s.id.source.as_str(), s.id.vehicle.as_str()))
+        .collect();
+    assert_eq!(
+        order[..3],
+        [
+            ("drive_0.mcap", ""),
+            ("drive_0.mcap", "car_a"),
+            ("drive_0.mcap", "car_b")
+        ]
+    );
+    let (full, warnings) = restore(&store, true);
+    assert!(warnings.is_empty(), "{warnings:?}");
+    assert_eq!(full.session_count(), 9);
+    assert!(store.snapshot_path().exists());
+    let ids: Vec<u64> = live.landmarks().iter().map(|l| l.id).collect();
+    let loaded = store.load_for_restore(&ids, true).unwrap();
+    assert!(loaded.snapshot.is_some() && loaded.ignored.is_none());
+    assert!(loaded.sessions.is_empty(), "the snapshot covers all nine");
+    let (from_snapshot, _) = restore(&store, false);
+    assert_same(&from_snapshot, &full);
+    assert_eq!(from_snapshot.completed_sessions().len(), 9);
+    fs::remove_dir_all(&dir).unwrap();
+}

@@ -384,6 +384,11 @@ fn format_4_opens_as_it_is_with_its_persistence_evidence() {
     format_3_or_4_opens_with_its_persistence_evidence(4);
 }
 
+#[test]
+fn format_5_opens_as_it_is_with_its_persistence_evidence() {
+    format_3_or_4_opens_with_its_persistence_evidence(5);
+}
+
 /// Format 3 (JSON records) is upgraded to 4 by a marker write that assumes nothing (its
 /// records stay JSON and read as they are), so it says nothing; both hold the evidence.
 fn format_3_or_4_opens_with_its_persistence_evidence(version: u32) {
@@ -508,7 +513,7 @@ fn state_upgrade_rewrites_older_sessions_as_records_restoring_the_same_core() {
 
 #[test]
 fn inspect_json_prints_the_binary_records() {
-    let dir = copy_of(4, "inspect_json");
+    let dir = copy_of(FORMAT_VERSION, "inspect_json");
     let out = Command::new(env!("CARGO_BIN_EXE_map_scorer"))
         .args(["state", "inspect", "--json"])
         .arg(&dir)

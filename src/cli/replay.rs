@@ -18,6 +18,10 @@ pub struct Args {
     /// Output directory: scored_map.csv, pruned_map.csv, summary.json and the bag `bag/`.
     #[arg(long)]
     out: PathBuf,
+    /// The vehicle that drove these bags, recorded with every session and part of its
+    /// key (overrides vehicle_id; see `map_scorer state merge`).
+    #[arg(long)]
+    vehicle_id: Option<String>,
     /// Split a bag into sessions where pose stamps jump by more than this (seconds;
     /// overrides session_gap_s).
     #[arg(long)]
@@ -61,6 +65,9 @@ pub fn run(args: Args) -> Result<ExitCode> {
                 eprintln!("map_scorer: warning: {warning}");
             }
         }
+    }
+    if let Some(vehicle) = &args.vehicle_id {
+        params.core.vehicle_id = vehicle.clone();
     }
     if let Some(gap) = args.split_gap {
         params.core.session_gap_s = gap;

@@ -1,5 +1,6 @@
 //! `map_scorer state inspect DIR`: a human summary of a state directory (`--json`: the
-//! state itself); `map_scorer state upgrade DIR`: an older state in the current format.
+//! state itself); `map_scorer state upgrade DIR`: an older state in the current format;
+//! `map_scorer state merge --out DIR STATE...`: a fleet's states as one ([`crate::merge`]).
 
 use crate::core::{Core, CoreParams, LandmarkClass, LandmarkInfo, SessionRecord, NANOS_PER_SEC};
 use crate::pipeline::StoredModel;
@@ -27,6 +28,26 @@ enum Action {
         #[arg(long)]
         json: bool,
     },
+    /// Merges the states of several vehicles (one node or replay each, with its
+    /// vehicle_id) into a new state, each session counted once, and refits the model on
+    /// them: the state one replay of all their bags would leave. Give the states oldest
+    /// first (the landmark table's order follows them).
+    Merge {
+        /// The new state directory (must not exist, or be empty).
+        #[arg(long)]
+        out: PathBuf,
+        /// Take the operator selection (prune mode and pins) of this state, when the
+        /// inputs' differ.
+        #[arg(long)]
+        selection_from: Option<PathBuf>,
+        /// ROS 2 parameter file (the node's; section `map_scorer` or `/**`): the score
+        /// model's parameters for the refit.
+        #[arg(long)]
+        params_file: Option<PathBuf>,
+        /// The states to merge.
+        #[arg(required = true)]
+        states: Vec<PathBuf>,
+    },
     /// Rewrites a state of an older format in the current one (crash-safe: a kill at any
     /// instant leaves a state that opens, in the old format or the new).
     Upgrade {
@@ -43,6 +64,55 @@ pub fn run(args: Args) -> Result<ExitCode> {
         }
         Action::Inspect { dir, json: true } => {
             println!("{}", inspect_json(&dir)?);
+            Ok(ExitCode::SUCCESS)
+        }
+        Action::Merge {
+            out,
+            selection_from,
+            params_file,
+            states,
+        } => {
+            let mut params = crate::params::Params::default();
+            if let Some(file) = &params_file {
+                for warning in params.apply_file(file, "map_scorer")? {
+                    eprintln!("map_scorer: warning: {warning}");
+                }
+            }
+            let report = crate::merge::merge(
+                &out,
+                &states,
+                selection_from.as_deref(),
+                &params.core,
+                &params.model,
+            )?;
+            for warning in &report.warnings {
+                eprintln!("map_scorer: warning: {warning}");
+            }
+            for change in &report.position_changes {
+                println!("moved: {change}");
+            }
+            let vehicles: Vec<&str> = report
+                .vehicles
+                .iter()
+                .map(|v| {
+                    if v.is_empty() {
+                        "(unnamed)"
+                    } else {
+                        v.as_str()
+                    }
+                })
+                .collect();
+            println!(
+                "merged {} state(s) into {}: {} session(s) ({} found twice, counted once) of \
+                 vehicle(s) {}; {} landmark(s), {} position change(s); model refitted",
+                states.len(),
+                out.display(),
+                report.sessions,
+                report.duplicates,
+                vehicles.join(", "),
+                report.landmarks,
+                report.position_changes.len()
+            );
             Ok(ExitCode::SUCCESS)
         }
         Action::Upgrade { dir } => {
@@ -291,7 +361,7 @@ fn sessions_table(w: &mut String, sessions: &[crate::core::SessionRecord]) -> st
         writeln!(
             w,
             "  {:<28} {:>16} {:>9} {:>9} {:>8} {:>7} {:>17} {:>7}",
-            "source",
+            "source [vehicle]",
             "first stamp (s)",
             "duration",
             "distance",
@@ -310,10 +380,16 @@ fn sessions_table(w: &mut String, sessions: &[crate::core::SessionRecord]) -> st
             + q.duplicate_stamp
             + q.no_pose
             + q.wrong_frame;
+        // A named vehicle is shown with the source: both are the session's key.
+        let source = if s.id.vehicle.is_empty() {
+            s.id.source.clone()
+        } else {
+            format!("{} [{}]", s.id.source, s.id.vehicle)
+        };
         writeln!(
             w,
             "  {:<28} {:>16.3} {:>8.1}s {:>8.1}m {:>8} {:>7} {:>8}/{:<8} {:>7}",
-            s.id.source,
+            source,
             seconds(s.id.first_stamp),
             seconds(s.last_stamp - s.id.first_stamp),
             s.distance_m,

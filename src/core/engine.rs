@@ -270,13 +270,7 @@ impl Core {
         if totals.iter().any(|acc| acc.fits(core.timing.bins).is_err()) {
             return Err(RestoreError::Parts("bearing bins of another bin count"));
         }
-        core.completed = keys
-            .iter()
-            .map(|(first_stamp, source)| SessionId {
-                source: source.clone(),
-                first_stamp: *first_stamp,
-            })
-            .collect();
+        core.completed = keys.iter().map(SessionId::from_key).collect();
         if core.completed.len() != keys.len() {
             return Err(RestoreError::Parts("a session repeated"));
         }
@@ -366,7 +360,19 @@ impl Core {
 
     /// A (new) prior map. Known ids keep their history; ids left out are kept, marked absent.
     pub fn handle_prior_map(&mut self, map: &[PriorLandmark]) -> MapUpdate {
-        let update = self.table.apply(map, self.neighbour_radius(), self.cell());
+        self.handle_stamped_prior_map(map, None)
+    }
+
+    /// [`Core::handle_prior_map`] of a map with its header stamp (kept per landmark:
+    /// [`LandmarkInfo::map_stamp`]).
+    pub fn handle_stamped_prior_map(
+        &mut self,
+        map: &[PriorLandmark],
+        stamp: Option<Stamp>,
+    ) -> MapUpdate {
+        let update = self
+            .table
+            .apply(map, stamp, self.neighbour_radius(), self.cell());
         self.totals
             .resize(self.table.len(), LandmarkAccumulator::default());
         if let Some(session) = &mut self.session {
@@ -580,9 +586,14 @@ impl Core {
 
     fn session_mut(&mut self) -> &mut ActiveSession {
         let count = self.table.len();
-        let (source, active) = (&self.source, &self.active);
+        let (source, vehicle, active) = (&self.source, &self.params.vehicle_id, &self.active);
         self.session.get_or_insert_with(|| {
-            ActiveSession::new(source.clone(), count, Exposure::starting_under(active))
+            ActiveSession::new(
+                source.clone(),
+                vehicle.clone(),
+                count,
+                Exposure::starting_under(active),
+            )
         })
     }
 
@@ -769,7 +780,7 @@ impl Core {
         params: &PersistenceParams,
         include_running: bool,
     ) -> Vec<Persistence> {
-        type OpenSession<'a> = (Stamp, &'a str, Vec<(usize, u32, u32)>);
+        type OpenSession = (Stamp, String, Vec<(usize, u32, u32)>);
         let open: Vec<OpenSession> = if include_running {
             self.closing
                 .iter()
@@ -777,7 +788,8 @@ impl Core {
                 .chain(&self.session)
                 .filter_map(|s| {
                     let first = s.first_stamp()?;
-                    Some((first, s.source(), s.partial_evidence(&self.table).collect()))
+                    let entries = s.partial_evidence(&self.table).collect();
+                    Some((first, s.key_name(), entries))
                 })
                 .collect()
         } else {
@@ -785,9 +797,9 @@ impl Core {
         };
         let running: Vec<RunningEvidence> = open
             .iter()
-            .map(|(first_stamp, source, entries)| RunningEvidence {
+            .map(|(first_stamp, name, entries)| RunningEvidence {
                 first_stamp: *first_stamp,
-                source,
+                name,
                 entries,
             })
             .collect();

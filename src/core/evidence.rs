@@ -2,7 +2,7 @@
 //! reach, scans matched), in session order, for the persistence posterior
 //! ([`crate::model::persistence`]).
 //!
-//! Session order is the store's (first stamp, then source), not the order sessions are
+//! Session order is the store's (first stamp, then source, then vehicle), not the order sessions are
 //! added in: an older bag replayed after newer ones, or a restore that reads the sessions in
 //! another order, must give the same posterior bit for bit. Each landmark's list is kept
 //! sorted by that key as entries come (an insertion at the right place; sessions usually
@@ -17,7 +17,7 @@ use super::exposure::{reorder_sessions, session_order_ranks, SessionKey};
 use super::session::SessionRecord;
 use crate::model::persistence::{persistence, Persistence, PersistenceParams, SessionEvidence};
 
-/// (session key (first stamp, source), scans in reach, scans matched).
+/// (session key (first stamp, key name), scans in reach, scans matched).
 type KeyedCounts<'a> = ((Stamp, &'a str), u32, u32);
 
 /// One landmark's evidence: (session handle, scans in reach, scans matched), in session order.
@@ -26,8 +26,8 @@ pub type LandmarkEvidence = Vec<(u32, u32, u32)>;
 /// The evidence of every completed session, by landmark (table index).
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct EvidenceHistory {
-    /// The sessions added, by handle: (first stamp, source).
-    sessions: Vec<(Stamp, String)>,
+    /// The sessions added, by handle, by key.
+    sessions: Vec<SessionKey>,
     /// Per landmark: (session handle, scans in reach, scans matched), in session order.
     per_landmark: Vec<LandmarkEvidence>,
 }
@@ -37,8 +37,8 @@ pub struct EvidenceHistory {
 pub struct RunningEvidence<'a> {
     /// Its first pose stamp.
     pub first_stamp: Stamp,
-    /// Its source.
-    pub source: &'a str,
+    /// Its key's name ([`super::session::SessionKey`]).
+    pub name: &'a str,
     /// (landmark index, scans in reach, scans matched).
     pub entries: &'a [(usize, u32, u32)],
 }
@@ -48,8 +48,7 @@ impl EvidenceHistory {
     /// ids the table does not hold (`index_of` None) are skipped.
     pub fn add_record(&mut self, record: &SessionRecord, index_of: impl Fn(u64) -> Option<u32>) {
         let handle = self.sessions.len() as u32;
-        let key = (record.id.first_stamp, record.id.source.clone());
-        self.sessions.push(key);
+        self.sessions.push(record.id.key());
         let sessions = &self.sessions;
         let key_of = |h: u32| {
             let (stamp, source) = &sessions[h as usize];
@@ -136,7 +135,7 @@ impl EvidenceHistory {
         for r in running {
             for &(i, in_reach, matched) in r.entries {
                 if i < landmark_count {
-                    open[i].push(((r.first_stamp, r.source), in_reach, matched));
+                    open[i].push(((r.first_stamp, r.name), in_reach, matched));
                 }
             }
         }
@@ -228,10 +227,7 @@ mod tests {
 
     fn record(source: &str, week: i64, evidence: Vec<(u64, u32, u32)>) -> SessionRecord {
         SessionRecord {
-            id: SessionId {
-                source: source.into(),
-                first_stamp: week * WEEK,
-            },
+            id: SessionId::new(source, week * WEEK, ""),
             last_stamp: week * WEEK + 1,
             distance_m: 0.0,
             counts: SessionCounts::default(),
@@ -305,7 +301,7 @@ mod tests {
             3,
             &[RunningEvidence {
                 first_stamp: last.id.first_stamp,
-                source: &last.id.source,
+                name: &last.id.source,
                 entries: &entries,
             }],
             &params,
@@ -330,7 +326,7 @@ mod tests {
             3,
             &[RunningEvidence {
                 first_stamp: first.id.first_stamp,
-                source: &first.id.source,
+                name: &first.id.source,
                 entries: &entries,
             }],
             &params,

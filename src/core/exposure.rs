@@ -2,7 +2,7 @@
 //! for the coverage floor's rule that a landmark can cover only if it was matched in at least
 //! one of the last R sessions that exposed it (a parked car that left covers nothing).
 //!
-//! Session order is the store's: first stamp, then source. Completion order can differ (an
+//! Session order is the store's: first stamp, then source, then vehicle. Completion order can differ (an
 //! older bag replayed into a state after newer ones), and a restored core merges the stored
 //! sessions in the store's order, so the history must not depend on the order sessions are
 //! added in, or a restart could change the selection. A shift register of matched bits
@@ -36,8 +36,7 @@ pub const MAX_RECENT: u32 = 64;
 pub const NEVER: u32 = u32::MAX;
 const NONE: u32 = NEVER;
 
-/// A session's key in session order: (first stamp, source).
-pub type SessionKey = (Stamp, String);
+pub use super::session::SessionKey;
 
 /// Per handle, its rank among `sessions` in session order; None when the handles already
 /// are in session order (the usual case: sessions come in order). Keys are distinct (one
@@ -71,7 +70,7 @@ pub(super) fn reorder_sessions(sessions: &mut Vec<SessionKey>, rank: &[u32]) {
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct ExposureHistory {
     /// The sessions added, by handle (the order they were added in); compared by key.
-    sessions: Vec<(Stamp, String)>,
+    sessions: Vec<SessionKey>,
     /// Per landmark, the handle of the newest session that matched it (NONE: never).
     last_match: Vec<u32>,
     /// Per landmark, the handles of the sessions newer than `last_match` that exposed it
@@ -151,17 +150,16 @@ impl ExposureHistory {
         }
     }
 
-    /// Adds one session, keyed (first stamp, source), with its exposures: (landmark index,
+    /// Adds one session, by its key, with its exposures: (landmark index,
     /// matched). The caller adds each session once (the core refuses duplicates first); an
     /// index repeated within a session counts as matched if any of its entries is.
     pub fn add_session(
         &mut self,
-        first_stamp: Stamp,
-        source: &str,
+        key: SessionKey,
         exposures: impl IntoIterator<Item = (u32, bool)>,
     ) {
         let handle = self.sessions.len() as u32;
-        self.sessions.push((first_stamp, source.to_owned()));
+        self.sessions.push(key);
         let sessions = &self.sessions;
         // a newer than b, in session order.
         let newer = |a: u32, b: u32| {
@@ -201,7 +199,7 @@ impl ExposureHistory {
             let exposed = matched || acc.sessions_exposed > 0;
             exposed.then(|| index(*id)).flatten().map(|i| (i, matched))
         });
-        self.add_session(record.id.first_stamp, &record.id.source, exposures);
+        self.add_session(record.id.key(), exposures);
     }
 
     /// Per landmark index `0..landmarks`: matched in at least one of its last
@@ -247,7 +245,7 @@ mod tests {
     fn history(sessions: &[(Stamp, bool)]) -> ExposureHistory {
         let mut h = ExposureHistory::new();
         for &(stamp, matched) in sessions {
-            h.add_session(stamp, "s", [(0, matched)]);
+            h.add_session((stamp, "s".into()), [(0, matched)]);
         }
         h
     }
@@ -283,7 +281,7 @@ mod tests {
                 if other.0 || other.1 {
                     exposures.push((1, other.0));
                 }
-                h.add_session(stamp, "bag", exposures);
+                h.add_session((stamp, "bag".into()), exposures);
             }
             (0..=64)
                 .map(|r| h.recently_matched(r, 2))
@@ -315,7 +313,7 @@ mod tests {
         // A match arriving late, just after the miss at 40 ("z" sorts after "s"): the 60
         // misses 41..=100 remain.
         let mut h = h;
-        h.add_session(40, "z", [(0, true)]);
+        h.add_session((40, "z".into()), [(0, true)]);
         assert_eq!(h.misses_since_match(0), Some(60));
         assert_eq!(h.recently_matched(61, 1), vec![true]);
     }
@@ -327,7 +325,7 @@ mod tests {
             let mut h = ExposureHistory::new();
             for &k in order {
                 let (stamp, matched) = pattern[k];
-                h.add_session(stamp, "bag", [(0, matched), (2, k % 2 == 0)]);
+                h.add_session((stamp, "bag".into()), [(0, matched), (2, k % 2 == 0)]);
             }
             h
         };
@@ -348,8 +346,8 @@ mod tests {
     #[test]
     fn sources_break_stamp_ties() {
         let mut h = ExposureHistory::new();
-        h.add_session(5, "b", [(0, false)]);
-        h.add_session(5, "a", [(0, true)]);
+        h.add_session((5, "b".into()), [(0, false)]);
+        h.add_session((5, "a".into()), [(0, true)]);
         // (5, "b") is newer than (5, "a"): one miss after the match.
         assert_eq!(h.misses_since_match(0), Some(1));
     }

@@ -2,7 +2,7 @@
 //! moves others; ids it leaves out are kept, marked absent, so their history stays), a grid
 //! index over positions, and the concentration ratio, which depends on the map alone.
 
-use super::events::{LandmarkClass, PriorLandmark};
+use super::events::{LandmarkClass, PriorLandmark, Stamp};
 use super::spatial::{GridIndex, IntMap};
 use serde::{Deserialize, Serialize};
 
@@ -17,6 +17,11 @@ pub struct LandmarkInfo {
     pub position: [f64; 3],
     /// Whether the latest prior map holds this landmark.
     pub in_latest_map: bool,
+    /// The header stamp of the newest prior map that held it (None: a map file's, or a
+    /// state written before maps were stamped). `state merge` takes each landmark from
+    /// the state whose map of it is the newest.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub map_stamp: Option<Stamp>,
 }
 
 /// What a new prior map changed.
@@ -34,6 +39,10 @@ pub struct MapUpdate {
     pub unchanged: usize,
     /// Entries refused: (id, reason), e.g. a NaN position or a repeated id.
     pub rejected: Vec<(u64, String)>,
+    /// Whether the map gave a landmark another [`LandmarkInfo::map_stamp`] (the table
+    /// then differs from the stored one, though no landmark changed).
+    #[serde(skip)]
+    pub restamped: bool,
 }
 
 impl MapUpdate {
@@ -110,7 +119,13 @@ impl LandmarkTable {
 
     /// Applies a (new) prior map; `neighbour_radius` and `cell` set the concentration
     /// neighbourhood and the grid cell.
-    pub fn apply(&mut self, map: &[PriorLandmark], neighbour_radius: f64, cell: f64) -> MapUpdate {
+    pub fn apply(
+        &mut self,
+        map: &[PriorLandmark],
+        stamp: Option<Stamp>,
+        neighbour_radius: f64,
+        cell: f64,
+    ) -> MapUpdate {
         let mut update = MapUpdate::default();
         let mut present = vec![false; self.landmarks.len()];
         let mut seen_now: IntMap<u64, ()> = IntMap::default();
@@ -143,6 +158,10 @@ impl LandmarkTable {
                         same = false;
                     }
                     known.in_latest_map = true;
+                    if known.map_stamp != stamp {
+                        known.map_stamp = stamp;
+                        update.restamped = true;
+                    }
                     if same {
                         update.unchanged += 1;
                     }
@@ -154,6 +173,7 @@ impl LandmarkTable {
                         class: lm.class,
                         position: lm.position,
                         in_latest_map: true,
+                        map_stamp: stamp,
                     });
                     update.added.push(lm.id);
                 }
@@ -242,6 +262,7 @@ mod tests {
                 lm(3, 0.0, 20.0),
                 lm(4, 100.0, 100.0),
             ],
+            None,
             30.0,
             30.0,
         );
@@ -258,11 +279,12 @@ mod tests {
     #[test]
     fn one_neighbour_gives_one_and_duplicates_give_one_over_k() {
         let mut t = LandmarkTable::default();
-        t.apply(&[lm(1, 0.0, 0.0), lm(2, 5.0, 0.0)], 30.0, 30.0);
+        t.apply(&[lm(1, 0.0, 0.0), lm(2, 5.0, 0.0)], None, 30.0, 30.0);
         assert_eq!(t.concentration(), &[1.0, 1.0]);
         let mut t = LandmarkTable::default();
         t.apply(
             &[lm(1, 0.0, 0.0), lm(2, 0.0, 0.0), lm(3, 0.0, 0.0)],
+            None,
             30.0,
             30.0,
         );
@@ -272,7 +294,7 @@ mod tests {
     #[test]
     fn a_new_map_adds_moves_and_keeps_the_missing() {
         let mut t = LandmarkTable::default();
-        let first = t.apply(&[lm(1, 0.0, 0.0), lm(2, 5.0, 0.0)], 30.0, 30.0);
+        let first = t.apply(&[lm(1, 0.0, 0.0), lm(2, 5.0, 0.0)], None, 30.0, 30.0);
         assert_eq!(first.added, vec![1, 2]);
         let second = t.apply(
             &[
@@ -281,6 +303,7 @@ mod tests {
                 lm(3, 2.0, 2.0),
                 lm(9, f64::NAN, 0.0),
             ],
+            None,
             30.0,
             30.0,
         );

@@ -57,6 +57,11 @@ pub struct CoreParams {
     pub session_gap_s: f64,
     /// Where the state store lives (`--state` overrides it).
     pub state_dir: Option<PathBuf>,
+    /// The vehicle whose drives these are (empty: unnamed), recorded with every session
+    /// and part of its key, so that the states of a fleet merge without two vehicles'
+    /// bags of one name and start being taken for one session. Not a recorded
+    /// parameter: it shapes no accumulator, and a state may hold several vehicles.
+    pub vehicle_id: String,
 }
 
 impl Default for CoreParams {
@@ -73,6 +78,7 @@ impl Default for CoreParams {
             label_mode: LabelMode::Exposed,
             session_gap_s: 60.0,
             state_dir: None,
+            vehicle_id: String::new(),
         }
     }
 }
@@ -128,6 +134,13 @@ impl CoreParams {
                 name: "bearing_bin_deg",
                 value: self.bearing_bin_deg.to_string(),
                 reason: "must divide 360 degrees into a whole number of bins".into(),
+            });
+        }
+        if self.vehicle_id.contains('\0') {
+            return Err(ParamError {
+                name: "vehicle_id",
+                value: self.vehicle_id.escape_debug().to_string(),
+                reason: "must not hold a NUL character".into(),
             });
         }
         if self.session_gap_s <= self.late_pose_wait_s {

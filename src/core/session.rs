@@ -30,14 +30,85 @@ use std::collections::{BTreeMap, VecDeque};
 /// within one drive loses matches to it (counted as no_pose).
 pub const MAX_POSE_WINDOW: usize = 500_000;
 
-/// A session's identity: its source (bag file name, or the node's start) and the stamp of
-/// its first pose. The same bag replayed twice gives the same id, so it is counted once.
+/// A session's identity: its source (bag file name, or the node's start), the stamp of its
+/// first pose and the vehicle that drove it (the `vehicle_id` parameter; empty for one
+/// vehicle, as every state before format 5). The same bag replayed twice gives the same id,
+/// so it is counted once; two vehicles' bags of the same name and start stay two sessions.
 #[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
 pub struct SessionId {
     /// Where the data came from.
     pub source: String,
     /// Stamp of the first pose.
     pub first_stamp: Stamp,
+    /// The vehicle (empty: not named).
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub vehicle: String,
+}
+
+/// Separates the source from the vehicle in a [`SessionKey`]'s name. No source or vehicle
+/// holds it ([`SessionId::new`] replaces it), and it sorts before every other character,
+/// so names compare as (source, vehicle) do.
+const KEY_SEPARATOR: char = '\0';
+
+/// A session's place in session order (the store's: first stamp, then source, then
+/// vehicle) as one comparable value: (first stamp, name), the name being the source, or
+/// `source NUL vehicle` when a vehicle is named (so a state of one unnamed vehicle keys
+/// its sessions as every format before 5 did).
+pub type SessionKey = (Stamp, String);
+
+impl SessionId {
+    /// An id; a NUL in `source` or `vehicle` (which no file name holds) becomes U+FFFD, so
+    /// that [`SessionId::key`] can be read back.
+    pub fn new(source: impl Into<String>, first_stamp: Stamp, vehicle: impl Into<String>) -> Self {
+        let clean = |s: String| {
+            if s.contains(KEY_SEPARATOR) {
+                s.replace(KEY_SEPARATOR, "\u{fffd}")
+            } else {
+                s
+            }
+        };
+        SessionId {
+            source: clean(source.into()),
+            first_stamp,
+            vehicle: clean(vehicle.into()),
+        }
+    }
+
+    /// The key's name of `source` driven by `vehicle` (see [`SessionKey`]).
+    pub fn key_name(source: &str, vehicle: &str) -> String {
+        if vehicle.is_empty() {
+            source.to_owned()
+        } else {
+            format!("{source}{KEY_SEPARATOR}{vehicle}")
+        }
+    }
+
+    /// Its place in session order.
+    pub fn key(&self) -> SessionKey {
+        (
+            self.first_stamp,
+            SessionId::key_name(&self.source, &self.vehicle),
+        )
+    }
+
+    /// The id of a key made by [`SessionId::key`].
+    pub fn from_key(key: &SessionKey) -> SessionId {
+        let (source, vehicle) = key.1.split_once(KEY_SEPARATOR).unwrap_or((&key.1, ""));
+        SessionId {
+            source: source.to_owned(),
+            first_stamp: key.0,
+            vehicle: vehicle.to_owned(),
+        }
+    }
+
+    /// Compares in session order.
+    pub fn session_order(&self, other: &SessionId) -> std::cmp::Ordering {
+        (self.first_stamp, &self.source, &self.vehicle).cmp(&(
+            other.first_stamp,
+            &other.source,
+            &other.vehicle,
+        ))
+    }
 }
 
 /// Data-quality counters of a session. Fields marked "dropped" lost the message (or match);
@@ -337,6 +408,8 @@ impl Segment {
 #[derive(Debug)]
 pub(crate) struct ActiveSession {
     source: String,
+    /// The vehicle driving it (`vehicle_id`).
+    vehicle: String,
     first_stamp: Option<Stamp>,
     /// W: the newest pose stamp seen.
     watermark: Option<Stamp>,
@@ -364,9 +437,10 @@ pub(crate) struct ActiveSession {
 }
 
 impl ActiveSession {
-    pub fn new(source: String, landmark_count: usize, exposure: Exposure) -> Self {
+    pub fn new(source: String, vehicle: String, landmark_count: usize, exposure: Exposure) -> Self {
         ActiveSession {
             source,
+            vehicle,
             first_stamp: None,
             watermark: None,
             newest_scan: None,
@@ -711,8 +785,9 @@ impl ActiveSession {
     }
 
     /// Where its data comes from.
-    pub fn source(&self) -> &str {
-        &self.source
+    /// Its [`SessionKey`]'s name.
+    pub fn key_name(&self) -> String {
+        SessionId::key_name(&self.source, &self.vehicle)
     }
 
     /// The session's start (its first committed pose), once it has one.
@@ -753,10 +828,7 @@ impl ActiveSession {
             })
             .collect();
         Finished::Record(SessionRecord {
-            id: SessionId {
-                source: self.source,
-                first_stamp,
-            },
+            id: SessionId::new(self.source, first_stamp, self.vehicle),
             last_stamp: last.stamp,
             distance_m: last.s,
             counts: self.counts,

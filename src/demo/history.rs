@@ -161,10 +161,7 @@ mod tests {
 
     fn session(source: &str, first_stamp: i64) -> SessionRecord {
         SessionRecord {
-            id: SessionId {
-                source: source.into(),
-                first_stamp,
-            },
+            id: SessionId::new(source, first_stamp, ""),
             last_stamp: first_stamp + 10,
             distance_m: 1.0,
             counts: SessionCounts::default(),
@@ -181,6 +178,7 @@ mod tests {
             class: LandmarkClass::Pole,
             position: [id as f64 * 5.0, 3.0, 0.0],
             in_latest_map: true,
+            map_stamp: None,
         }
     }
 

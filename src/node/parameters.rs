@@ -305,6 +305,7 @@ mod tests {
             ("label_mode", text("exposed")),
             ("session_gap_s", Double(60.0)),
             ("state_dir", text("")),
+            ("vehicle_id", text("")),
             (
                 "predictors",
                 StringArray(
@@ -363,7 +364,7 @@ mod tests {
             ("diagnostics_drop_warn", Double(0.01)),
             ("use_sim_time", Boolean(false)),
         ];
-        assert_eq!(expected.len(), 50);
+        assert_eq!(expected.len(), 51);
         // As text: the origin's "not set" is NaN, which `==` never matches.
         assert_eq!(
             format!("{:?}", declared(&Params::default())),

@@ -475,6 +475,17 @@ pub static PARAMETERS: &[Parameter] = &[
         },
         |p| path_text(p.core.state_dir.as_deref()),
     ),
+    start_up(
+        "vehicle_id",
+        RosType::String,
+        None,
+        "The vehicle driving (\"\" = unnamed): recorded with every session and part of its key, so that fleet states merge (map_scorer state merge).",
+        |p, n, v| {
+            p.core.vehicle_id = as_str(n, v)?.to_string();
+            Ok(())
+        },
+        |p| Text(p.core.vehicle_id.clone()),
+    ),
     // ---- the score model ----
     start_up(
         "predictors",

@@ -729,12 +729,8 @@ impl StateStore {
             return Ok(false);
         }
         let mut stamps = Vec::with_capacity(keys.len());
-        for (first_stamp, source) in keys {
-            let id = SessionId {
-                source: source.clone(),
-                first_stamp: *first_stamp,
-            };
-            match files.get(&id) {
+        for key in keys {
+            match files.get(&SessionId::from_key(key)) {
                 Some(stamp) => stamps.push(*stamp),
                 None => return Ok(false),
             }
@@ -766,7 +762,9 @@ fn file_stamp(path: &Path, json: bool) -> std::io::Result<FileStamp> {
     file.read_exact(&mut header)?;
     let promised = u64::from_le_bytes(header[8..16].try_into().expect("8 bytes"));
     if header[0..4] != record::MAGIC
-        || u32::from_le_bytes(header[4..8].try_into().expect("4 bytes")) != record::RECORD_VERSION
+        || !(4..=record::RECORD_VERSION).contains(&u32::from_le_bytes(
+            header[4..8].try_into().expect("4 bytes"),
+        ))
         || promised + record::HEADER_LEN as u64 != len
     {
         return Err(std::io::Error::other("not the record it was"));
@@ -777,7 +775,13 @@ fn file_stamp(path: &Path, json: bool) -> std::io::Result<FileStamp> {
 
 /// A stable hash of a session's identity: its files' name.
 fn session_stem(id: &SessionId) -> String {
-    // FNV-1a over the source and the stamp: stable across builds and platforms.
+    // FNV-1a over the source, the stamp and a named vehicle: stable across builds and
+    // platforms, and the name every format before 5 gave a session of no vehicle.
+    let vehicle: &[u8] = if id.vehicle.is_empty() {
+        &[]
+    } else {
+        id.vehicle.as_bytes()
+    };
     let mut h: u64 = 0xcbf2_9ce4_8422_2325;
     for b in id
         .source
@@ -785,6 +789,12 @@ fn session_stem(id: &SessionId) -> String {
         .iter()
         .chain(&[0u8])
         .chain(&id.first_stamp.to_le_bytes())
+        .chain(if vehicle.is_empty() {
+            &[][..]
+        } else {
+            &[0u8][..]
+        })
+        .chain(vehicle)
     {
         h ^= *b as u64;
         h = h.wrapping_mul(0x100_0000_01b3);
@@ -793,7 +803,7 @@ fn session_stem(id: &SessionId) -> String {
 }
 
 impl StateStore {
-    /// Every stored session, ordered by first stamp then source.
+    /// Every stored session, ordered by first stamp, source, vehicle.
     pub fn sessions(&self) -> Result<Vec<SessionRecord>, StoreError> {
         let paths = self.session_files()?;
         Ok(self
@@ -803,7 +813,7 @@ impl StateStore {
             .collect())
     }
 
-    /// The sessions in `paths`, decoded on every core, ordered by first stamp then source
+    /// The sessions in `paths`, decoded on every core, ordered by first stamp, source, vehicle
     /// (the first damaged file in `paths` order is the error).
     fn read_sessions(
         &self,
@@ -814,11 +824,7 @@ impl StateStore {
             // A file removed between listing and reading is simply no longer there.
             records.extend(read?);
         }
-        records.sort_by(|(a, _), (b, _)| {
-            a.id.first_stamp
-                .cmp(&b.id.first_stamp)
-                .then(a.id.source.cmp(&b.id.source))
-        });
+        records.sort_by(|(a, _), (b, _)| a.id.session_order(&b.id));
         Ok(records)
     }
 
@@ -942,10 +948,7 @@ mod tests {
 
     fn record(source: &str, stamp: i64) -> SessionRecord {
         SessionRecord {
-            id: SessionId {
-                source: source.into(),
-                first_stamp: stamp,
-            },
+            id: SessionId::new(source, stamp, ""),
             last_stamp: stamp + 10,
             distance_m: 1.25,
             counts: SessionCounts::default(),

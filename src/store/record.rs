@@ -33,8 +33,9 @@ use crate::core::{DataQuality, LandmarkAccumulator, SessionCounts, SessionId, Se
 
 /// The first bytes of a record file.
 pub const MAGIC: [u8; 4] = *b"MSSR";
-/// The format version whose layout this module writes.
-pub const RECORD_VERSION: u32 = 4;
+/// The format version whose layout this module writes: 5, which is 4's with the vehicle
+/// after the source (4's records read as sessions of no vehicle).
+pub const RECORD_VERSION: u32 = 5;
 /// Header bytes: magic, version, payload length, CRC-32.
 pub const HEADER_LEN: usize = 20;
 
@@ -139,16 +140,17 @@ pub fn decode(bytes: &[u8]) -> Result<SessionRecord, RecordError> {
 /// A record from a file's bytes, with the CRC-32 its header holds.
 pub fn decode_with_crc(bytes: &[u8]) -> Result<(SessionRecord, u32), RecordError> {
     let (version, crc, payload) = unframe(MAGIC, bytes)?;
-    if version != RECORD_VERSION {
+    if !(4..=RECORD_VERSION).contains(&version) {
         return Err(RecordError::Version(version));
     }
-    Ok((decode_payload(payload)?, crc))
+    Ok((decode_payload(payload, version >= 5)?, crc))
 }
 
 fn encode_payload(r: &SessionRecord) -> Vec<u8> {
     let mut w = BitWriter::new();
     let mut c = Contexts::default();
     put_bytes(&mut w, r.id.source.as_bytes());
+    put_bytes(&mut w, r.id.vehicle.as_bytes());
     w.put(r.id.first_stamp as u64, 64);
     w.gamma(super::bits::zigzag(
         r.last_stamp.wrapping_sub(r.id.first_stamp),
@@ -179,10 +181,15 @@ fn encode_payload(r: &SessionRecord) -> Vec<u8> {
     w.finish()
 }
 
-fn decode_payload(payload: &[u8]) -> Result<SessionRecord, BitError> {
+fn decode_payload(payload: &[u8], has_vehicle: bool) -> Result<SessionRecord, BitError> {
     let mut r = BitReader::new(payload);
     let mut c = Contexts::default();
     let source = String::from_utf8(get_bytes(&mut r)?).map_err(|_| BitError::Invalid("source"))?;
+    let vehicle = if has_vehicle {
+        String::from_utf8(get_bytes(&mut r)?).map_err(|_| BitError::Invalid("vehicle"))?
+    } else {
+        String::new()
+    };
     let first_stamp = r.get(64)? as i64;
     let last_stamp = first_stamp.wrapping_add(super::bits::unzigzag(r.gamma()?));
     let distance_m = f64::from_bits(r.get(64)?);
@@ -225,9 +232,11 @@ fn decode_payload(payload: &[u8]) -> Result<SessionRecord, BitError> {
         return Err(BitError::Invalid("trailing data after the record"));
     }
     Ok(SessionRecord {
+        // As stored, byte for byte (SessionId::new would clean a NUL no writer stores).
         id: SessionId {
             source,
             first_stamp,
+            vehicle,
         },
         last_stamp,
         distance_m,
@@ -500,7 +509,7 @@ mod tests {
 
     fn record() -> impl Strategy<Value = SessionRecord> {
         (
-            ".{0,12}",
+            (".{0,12}", "[a-z0-9_-]{0,5}"),
             any::<i64>(),
             any::<i64>(),
             float64(),
@@ -510,11 +519,12 @@ mod tests {
             prop::collection::vec((any::<u64>(), accumulator()), 0..6),
             prop::collection::vec((any::<u64>(), any::<u32>(), any::<u32>()), 0..10),
         )
-            .prop_map(|(source, first, last, distance, c, q, trail, lms, ev)| {
-                SessionRecord {
+            .prop_map(
+                |((source, vehicle), first, last, distance, c, q, trail, lms, ev)| SessionRecord {
                     id: SessionId {
                         source,
                         first_stamp: first,
+                        vehicle,
                     },
                     last_stamp: last,
                     distance_m: distance,
@@ -529,8 +539,8 @@ mod tests {
                     trail,
                     landmarks: lms,
                     evidence: ev,
-                }
-            })
+                },
+            )
     }
 
     /// Equal bit for bit (PartialEq would call NaN unequal and -0.0 equal to 0.0).
@@ -583,17 +593,15 @@ mod tests {
             flipped[at] ^= 0x10;
             prop_assert!(decode(&flipped).is_err());
             // And the payload decoder alone, past the checksum, on garbage.
-            let _ = decode_payload(&flipped[HEADER_LEN.min(flipped.len())..]);
+            let _ = decode_payload(&flipped[HEADER_LEN.min(flipped.len())..], true);
+            let _ = decode_payload(&flipped[HEADER_LEN.min(flipped.len())..], false);
         }
     }
 
     #[test]
     fn damage_is_named() {
         let r = SessionRecord {
-            id: SessionId {
-                source: "a".into(),
-                first_stamp: 1,
-            },
+            id: SessionId::new("a", 1, ""),
             last_stamp: 2,
             distance_m: 0.5,
             counts: SessionCounts::default(),

@@ -91,11 +91,13 @@ pub fn encode(s: &SnapshotSource) -> Vec<u8> {
     let (keys, last_match, misses) = s.merged.exposure.parts();
     varint(&mut w, keys.len() as u64);
     let mut prev = 0i64;
-    for ((stamp, source), file) in keys.iter().zip(s.files) {
+    // A key's name: the source, or `source NUL vehicle` (see SessionKey), so layout 1
+    // holds vehicles as they are.
+    for ((stamp, name), file) in keys.iter().zip(s.files) {
         varint(&mut w, zigzag(stamp.wrapping_sub(prev)));
         prev = *stamp;
-        varint(&mut w, source.len() as u64);
-        w.extend_from_slice(source.as_bytes());
+        varint(&mut w, name.len() as u64);
+        w.extend_from_slice(name.as_bytes());
         w.push(file.json as u8);
         varint(&mut w, file.len);
         w.extend_from_slice(&file.crc.to_le_bytes());
@@ -166,7 +168,7 @@ fn decode_payload(payload: &[u8]) -> Result<Snapshot, BitError> {
         let stamp = prev.wrapping_add(unzigzag(r.varint()?));
         prev = stamp;
         let len = r.count()?;
-        let source = String::from_utf8(r.take(len)?.to_vec())
+        let name = String::from_utf8(r.take(len)?.to_vec())
             .map_err(|_| BitError::Invalid("session source"))?;
         let json = match r.u8()? {
             0 => false,
@@ -178,14 +180,9 @@ fn decode_payload(payload: &[u8]) -> Result<Snapshot, BitError> {
             len: r.varint()?,
             crc: u32::from_le_bytes(r.take(4)?.try_into().expect("4 bytes")),
         };
-        keys.push((stamp, source.clone()));
-        sessions.push((
-            SessionId {
-                source,
-                first_stamp: stamp,
-            },
-            file,
-        ));
+        let key = (stamp, name);
+        sessions.push((SessionId::from_key(&key), file));
+        keys.push(key);
     }
     let cell = f64::from_bits(r.u64_le()?);
     let points = r.varint()?;
@@ -505,6 +502,7 @@ mod tests {
                 class: LandmarkClass::Pole,
                 position: [i as f64, 0.0, 0.0],
                 in_latest_map: true,
+                map_stamp: None,
             })
             .collect();
         let records: Vec<SessionRecord> = (0..3i64)
@@ -521,10 +519,7 @@ mod tests {
                 acc.detected.record(100, 1.0 / 3.0);
                 acc.possible.mark_span(350, 20, 360);
                 SessionRecord {
-                    id: SessionId {
-                        source: format!("é{s}"),
-                        first_stamp: -s * 1000,
-                    },
+                    id: SessionId::new(format!("é{s}"), -s * 1000, ""),
                     last_stamp: 0,
                     distance_m: 1.0,
                     counts: SessionCounts::default(),
