@@ -223,29 +223,107 @@ fn reference_bandwidth(values: &[f64], cap_at_iqr: bool) -> Option<f64> {
     (h > 0.0 && h.is_finite()).then_some(h)
 }
 
+/// Above this many values the density is computed from linear bins ([`binned_kde`]): the
+/// exact sum costs N x 512 exp calls (6 s at a million scores, too slow for a prune_map
+/// reply), the binned one a fixed ~17M multiply-adds whatever N. At and below it, every
+/// density is the exact one, bit for bit what it always was.
+pub const KDE_EXACT_MAX: usize = 100_000;
+
+/// Fine bins per grid step of the binned density.
+const BINS_PER_STEP: usize = 64;
+
+/// exp(-u^2 / 2) is exactly 0.0 in f64 beyond |u| = 38.6 (below the least subnormal):
+/// kernel terms further out add nothing, in the exact sum as in the binned one.
+const KERNEL_REACH: f64 = 38.7;
+
+/// Below this many values the exact density runs on one thread.
+const PARALLEL_MIN_VALUES: usize = 20_000;
+
 /// The Gaussian kernel density of `values` with bandwidth `h`, on `points` points over
-/// [min - 3h, max + 3h]: f(x) = 1 / (N h) sum_i phi((x - x_i) / h). Evaluated exactly.
+/// [min - 3h, max + 3h]: f(x) = 1 / (N h) sum_i phi((x - x_i) / h). Evaluated exactly up to
+/// [`KDE_EXACT_MAX`] values (large sets on every core, each point's sum in the values'
+/// order, so the same bits as one thread); binned above it.
 pub fn kde(values: &[f64], h: f64, points: usize) -> Density {
     let lo = values.iter().copied().fold(f64::INFINITY, f64::min) - 3.0 * h;
     let hi = values.iter().copied().fold(f64::NEG_INFINITY, f64::max) + 3.0 * h;
     let step = (hi - lo) / (points - 1) as f64;
     let norm = 1.0 / (values.len() as f64 * h * (2.0 * std::f64::consts::PI).sqrt());
-    let inv_h = 1.0 / h;
     let x: Vec<f64> = (0..points).map(|i| lo + step * i as f64).collect();
-    let y = x
-        .iter()
-        .map(|&g| {
-            values
-                .iter()
-                .map(|&v| {
-                    let u = (g - v) * inv_h;
-                    (-0.5 * u * u).exp()
-                })
+    let y = if values.len() > KDE_EXACT_MAX {
+        binned_kde(values, h, lo, step, points, norm)
+    } else {
+        exact_kde(values, h, &x, norm)
+    };
+    Density { x, y, bandwidth: h }
+}
+
+fn exact_kde(values: &[f64], h: f64, x: &[f64], norm: f64) -> Vec<f64> {
+    let inv_h = 1.0 / h;
+    let at = |g: f64| {
+        values
+            .iter()
+            .map(|&v| {
+                let u = (g - v) * inv_h;
+                (-0.5 * u * u).exp()
+            })
+            .sum::<f64>()
+            * norm
+    };
+    let threads = std::thread::available_parallelism()
+        .map_or(1, |n| n.get())
+        .min(x.len());
+    if values.len() < PARALLEL_MIN_VALUES || threads < 2 {
+        return x.iter().map(|&g| at(g)).collect();
+    }
+    let chunk = x.len().div_ceil(threads);
+    std::thread::scope(|scope| {
+        let handles: Vec<_> = x
+            .chunks(chunk)
+            .map(|part| scope.spawn(move || part.iter().map(|&g| at(g)).collect::<Vec<f64>>()))
+            .collect();
+        handles
+            .into_iter()
+            .flat_map(|h| h.join().expect("a density thread panicked"))
+            .collect()
+    })
+}
+
+/// The density from linear binning: each value split between the two fine bins around it
+/// ([`BINS_PER_STEP`] per grid step) in proportion to its distance, then the bins' weights
+/// summed under the kernel at each grid point. The grid points are bin centres, so the
+/// kernel is one table of distances in bins. Linear binning keeps each value's mass and
+/// mean; what it changes is second order in the bin width d: a relative error of about
+/// (d / h)^2 / 8 of the density, with d / h ~ 0.004 at a million normal scores (h shrinks
+/// as N^-1/5): ~2e-6, far below the density's own sampling noise (the robust rule's
+/// [`kde_noise`]).
+fn binned_kde(values: &[f64], h: f64, lo: f64, step: f64, points: usize, norm: f64) -> Vec<f64> {
+    let bins = (points - 1) * BINS_PER_STEP + 1;
+    let width = step / BINS_PER_STEP as f64;
+    let mut weight = vec![0.0f64; bins + 1];
+    for &v in values {
+        let t = ((v - lo) / width).clamp(0.0, (bins - 1) as f64);
+        let b = t.floor() as usize;
+        let f = t - b as f64;
+        weight[b] += 1.0 - f;
+        weight[b + 1] += f;
+    }
+    let reach = ((KERNEL_REACH * h / width).ceil() as usize).min(bins - 1);
+    let kernel: Vec<f64> = (0..=reach)
+        .map(|d| {
+            let u = d as f64 * width / h;
+            (-0.5 * u * u).exp()
+        })
+        .collect();
+    (0..points)
+        .map(|g| {
+            let centre = g * BINS_PER_STEP;
+            let (first, last) = (centre.saturating_sub(reach), (centre + reach).min(bins - 1));
+            (first..=last)
+                .map(|b| weight[b] * kernel[b.abs_diff(centre)])
                 .sum::<f64>()
                 * norm
         })
-        .collect();
-    Density { x, y, bandwidth: h }
+        .collect()
 }
 
 /// A density peak a selection rule left out of the threshold.
@@ -739,6 +817,73 @@ mod tests {
         // Cuts at 1 and 2: a score on a cut belongs to the basin below.
         let shares = basin_shares(&[0.0, 1.0, 1.5, 2.0, 2.5], &[1.0, 2.0]);
         assert_eq!(shares, vec![0.4, 0.4, 0.2]);
+    }
+
+    #[test]
+    fn the_parallel_exact_density_is_the_one_thread_sum_bit_for_bit() {
+        let v: Vec<f64> = (0..30_000).map(|i| (i as f64 * 0.37).sin() * 3.0).collect();
+        let d = kde(&v, 0.05, 97);
+        let norm = 1.0 / (v.len() as f64 * 0.05 * (2.0 * std::f64::consts::PI).sqrt());
+        for (g, y) in d.x.iter().zip(&d.y) {
+            let sum: f64 = v
+                .iter()
+                .map(|&x| {
+                    let u = (g - x) * (1.0 / 0.05);
+                    (-0.5 * u * u).exp()
+                })
+                .sum();
+            assert_eq!((sum * norm).to_bits(), y.to_bits());
+        }
+    }
+
+    /// Two clusters of 300k scores: the binned density is the exact one to 1e-5 of its
+    /// peak everywhere, its valley is at the same grid point, and the rule cuts there.
+    #[test]
+    fn the_binned_density_is_the_exact_one_to_its_bin_error() {
+        let mut rng = crate::rng::Rng::new(11);
+        let v: Vec<f64> = (0..300_000)
+            .map(|i| {
+                let u = rng.range(0.0, 1.0) + rng.range(0.0, 1.0) + rng.range(0.0, 1.0);
+                if i % 3 == 0 {
+                    0.2 + 0.05 * u
+                } else {
+                    0.6 + 0.08 * u
+                }
+            })
+            .collect();
+        assert!(v.len() > KDE_EXACT_MAX);
+        let h = matlab_bandwidth(&v).unwrap();
+        let binned = kde(&v, h, GRID_POINTS);
+        let norm = 1.0 / (v.len() as f64 * h * (2.0 * std::f64::consts::PI).sqrt());
+        let exact = exact_kde(&v, h, &binned.x, norm);
+        let peak = exact.iter().copied().fold(0.0, f64::max);
+        let worst = binned
+            .y
+            .iter()
+            .zip(&exact)
+            .map(|(b, e)| (b - e).abs())
+            .fold(0.0, f64::max);
+        assert!(worst < 1e-5 * peak, "{worst} vs peak {peak}");
+        let valley = |y: &[f64]| {
+            let (a, b) = (GRID_POINTS / 5, 4 * GRID_POINTS / 5);
+            (a..b).min_by(|&i, &j| y[i].total_cmp(&y[j])).unwrap()
+        };
+        assert_eq!(valley(&binned.y), valley(&exact));
+        // The rule cuts below that valley: kde_std_factor standard deviations, at most
+        // halfway down to the exact density's peak below it.
+        let cut = rule_threshold(&v, &RuleParams::default());
+        let at = valley(&exact);
+        let below = (0..at)
+            .max_by(|&i, &j| exact[i].total_cmp(&exact[j]))
+            .unwrap();
+        let (xv, xp) = (binned.x[at], binned.x[below]);
+        let expected = (xv - 0.5 * sample_std(&v)).max(xv - (xv - xp) / 2.0);
+        let t = cut.threshold.unwrap();
+        assert!(
+            (t - expected).abs() < 1e-12,
+            "{t} vs {expected}: {}",
+            cut.reason
+        );
     }
 
     #[test]
