@@ -7,7 +7,8 @@ parts until every part of one stamp has come.
 
 Run inside a private network namespace with a ROS venv:
     scripts/netns-run 'RMW_IMPLEMENTATION=rmw_fastrtps_cpp .cache/venv/jazzy/bin/python \
-        scripts/large_map_to_rclpy.py target/release/map_scorer [N, default 1000000]'
+        scripts/large_map_to_rclpy.py target/release/map_scorer [N, default 1000000] \
+        [-p NAME:=VALUE ...]'   (extra node parameters, e.g. output_rate_bytes_per_s)
 """
 import math, os, subprocess, sys, tempfile, time
 
@@ -34,7 +35,7 @@ os.environ["ROS_DOMAIN_ID"] = str(40 + os.getpid() % 50)
 log = open(os.path.join(work, "node.log"), "w")
 node_proc = subprocess.Popen(
     [binary, "--ros-args", "-p", f"state_dir:={work}/state", "-p", f"prior_map_file:={csv}",
-     "-p", "session_gap_s:=3.0"], stdout=log, stderr=subprocess.STDOUT)
+     "-p", "session_gap_s:=3.0", *sys.argv[3:]], stdout=log, stderr=subprocess.STDOUT)
 
 rclpy.init()
 node = Node("large_map_probe")
@@ -93,13 +94,13 @@ for k in range(200):   # 10 s: 20 Hz poses, 10 Hz scans of the lattice points wi
     time.sleep(0.05)
 last_input = time.monotonic()
 print(f"{n} landmarks: drive published; waiting for the scored map", flush=True)
-deadline = last_input + 300
+deadline = last_input + 240
 while time.monotonic() < deadline and not whole_at:
     rclpy.spin_once(node, timeout_sec=0.1)
 node_proc.terminate()
 node_proc.wait(timeout=60)
 if not whole_at:
-    sys.exit(f"no whole scored map within 300 s; parts seen: "
+    sys.exit(f"no whole scored map within 240 s; parts seen: "
              f"{ {k: len(v) for k, v in parts_of.items() if not isinstance(k[1], str)} }")
 key, (at, count) = next(iter(whole_at.items()))
 print(f"scored map of stamp {key}: {count} landmarks whole "
