@@ -275,7 +275,7 @@ impl Replay<'_> {
         r.ended_between_sessions
             && core.between_sessions()
             && clock_ok
-            && core.landmarks() == start.landmarks.as_slice()
+            && same_but_stamps(core.landmarks(), &start.landmarks)
             && self.router.rehearses_like(&start.router)
     }
 
@@ -812,4 +812,18 @@ fn write_tables(
         "summary.json",
         serde_json::to_string_pretty(&summary)? + "\n",
     )
+}
+
+/// The same landmark tables but for the maps' stamps ([`LandmarkInfo::map_stamp`]): every
+/// bag's map restamps the table, but nothing the core computes reads a stamp, and the
+/// commit applies the bag's maps (stamps included) to the pipeline itself, so a rehearsal
+/// that started under other stamps did exactly what the pipeline would have done.
+fn same_but_stamps(a: &[LandmarkInfo], b: &[LandmarkInfo]) -> bool {
+    a.len() == b.len()
+        && a.iter().zip(b).all(|(x, y)| {
+            x.id == y.id
+                && x.class == y.class
+                && x.position == y.position
+                && x.in_latest_map == y.in_latest_map
+        })
 }
