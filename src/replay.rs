@@ -104,6 +104,10 @@ pub struct ReplayReport {
     pub session_end_s: f64,
     /// Matches taken by the core.
     pub matches: u64,
+    /// Bags rehearsed on a thread whose rehearsal could not be taken (it started from a
+    /// state the pipeline had left: another map, a session open across bags) and was
+    /// redone: the cost of `--jobs`, never its result.
+    pub rehearsals_redone: usize,
 }
 
 /// Replays `bags` into the state at `options.state_dir`, writing outputs to `options.out_dir`.
@@ -154,6 +158,7 @@ pub fn replay(bags: &[PathBuf], options: &ReplayOptions) -> Result<ReplayReport>
             streaming_s: 0.0,
             session_end_s: 0.0,
             matches: 0,
+            rehearsals_redone: 0,
         },
         warnings,
         session_end_s: 0.0,
@@ -256,8 +261,14 @@ impl Replay<'_> {
                 match rehearsed {
                     Ok(r) if self.still_matches(&start, &r) => self.commit(input, r)?,
                     // Replayed here: exactly what one-by-one does, errors included.
-                    _ if position == 0 => self.bag(input)?,
-                    _ => break,
+                    _ if position == 0 => {
+                        self.report.rehearsals_redone += 1;
+                        self.bag(input)?
+                    }
+                    _ => {
+                        self.report.rehearsals_redone += group.len() - position;
+                        break;
+                    }
                 }
                 next += 1;
             }

@@ -566,3 +566,37 @@ fn any_number_of_jobs_gives_the_one_by_one_result_byte_for_byte() {
     }
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// Bags that each carry the map (stamped at their own start) and hold one session each
+/// are taken from their rehearsals once the first map is known: `--jobs` buys its speed. (Every bag's map restamps the landmark table; a rehearsal compared with its
+/// stamps was always stale, which made --jobs N run like --jobs 1 plus wasted work.)
+#[test]
+fn rehearsals_of_bags_with_their_own_stamped_maps_are_taken() {
+    use map_scorer::replay::{replay, ReplayOptions, TimeSource};
+    let dir = temp("rehearsals");
+    let bags: Vec<PathBuf> = (0..6).map(|d| write_drive(&dir, d, None)).collect();
+    let run = |jobs: usize| {
+        replay(
+            &bags,
+            &ReplayOptions {
+                params: map_scorer::params::Params::default(),
+                state_dir: dir.join(format!("state{jobs}")),
+                out_dir: dir.join(format!("out{jobs}")),
+                time: TimeSource::Header,
+                progress: None,
+                jobs,
+            },
+        )
+        .unwrap()
+    };
+    let one = run(1);
+    let three = run(3);
+    assert_eq!((one.completed, three.completed), (6, 6));
+    // Only the bags rehearsed before the first map was known (1 and 2, beside bag 0 that
+    // brings it) are redone.
+    assert_eq!(three.rehearsals_redone, 2);
+    assert_eq!(
+        std::fs::read(dir.join("out1/scored_map.csv")).unwrap(),
+        std::fs::read(dir.join("out3/scored_map.csv")).unwrap()
+    );
+}
