@@ -286,11 +286,13 @@ fn merged_selection(
             .with_context(|| format!("opening state directory {}", dir.display()))?;
         return Ok(Some(store.selection()?.unwrap_or_default()));
     }
-    let mut selections = Vec::with_capacity(read.len());
+    let mut stored = Vec::with_capacity(read.len());
     for input in read {
-        let selection: SelectionInForce = input.store.selection()?.unwrap_or_default();
-        selections.push(selection);
+        stored.push(input.store.selection::<SelectionInForce>()?);
     }
+    let any_stored = stored.iter().any(Option::is_some);
+    let selections: Vec<SelectionInForce> =
+        stored.into_iter().map(Option::unwrap_or_default).collect();
     let (first, rest) = selections.split_first().expect("at least one input");
     if let Some(k) = rest.iter().position(|s| s != first) {
         bail!(
@@ -302,12 +304,6 @@ fn merged_selection(
             describe(&rest[k])
         );
     }
-    let any_stored = read
-        .iter()
-        .map(|i| i.store.selection::<SelectionInForce>())
-        .collect::<Result<Vec<_>, _>>()?
-        .iter()
-        .any(Option::is_some);
     Ok(any_stored.then(|| first.clone()))
 }
 

@@ -762,7 +762,7 @@ fn file_stamp(path: &Path, json: bool) -> std::io::Result<FileStamp> {
     file.read_exact(&mut header)?;
     let promised = u64::from_le_bytes(header[8..16].try_into().expect("8 bytes"));
     if header[0..4] != record::MAGIC
-        || !(4..=record::RECORD_VERSION).contains(&u32::from_le_bytes(
+        || !record::readable_layout(u32::from_le_bytes(
             header[4..8].try_into().expect("4 bytes"),
         ))
         || promised + record::HEADER_LEN as u64 != len

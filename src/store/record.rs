@@ -36,6 +36,11 @@ pub const MAGIC: [u8; 4] = *b"MSSR";
 /// The format version whose layout this module writes: 5, which is 4's with the vehicle
 /// after the source (4's records read as sessions of no vehicle).
 pub const RECORD_VERSION: u32 = 5;
+/// Whether this build reads records of layout `version` (4, and 5 with the vehicle).
+pub fn readable_layout(version: u32) -> bool {
+    (4..=RECORD_VERSION).contains(&version)
+}
+
 /// Header bytes: magic, version, payload length, CRC-32.
 pub const HEADER_LEN: usize = 20;
 
@@ -140,7 +145,7 @@ pub fn decode(bytes: &[u8]) -> Result<SessionRecord, RecordError> {
 /// A record from a file's bytes, with the CRC-32 its header holds.
 pub fn decode_with_crc(bytes: &[u8]) -> Result<(SessionRecord, u32), RecordError> {
     let (version, crc, payload) = unframe(MAGIC, bytes)?;
-    if !(4..=RECORD_VERSION).contains(&version) {
+    if !readable_layout(version) {
         return Err(RecordError::Version(version));
     }
     Ok((decode_payload(payload, version >= 5)?, crc))
