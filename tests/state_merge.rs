@@ -331,3 +331,32 @@ fn each_landmark_comes_from_its_newest_map_and_every_position_change_is_reported
         table_a.iter().map(|l| l.id).collect::<Vec<_>>()
     );
 }
+
+/// One session id with two contents in two states is damage or a foreign writer, never two
+/// drives: refused, naming the session and both states, and nothing is written.
+#[test]
+fn one_session_with_two_contents_is_refused() {
+    let w = weeks();
+    let a = replay("twice_a", &vehicle("car_a"), &[&w[0]]);
+    let b = replay("twice_b", &vehicle("car_a"), &[&w[0]]);
+    let params = *StateStore::open_read_only(&b)
+        .unwrap()
+        .0
+        .recorded_parameters()
+        .unwrap();
+    let (store, _) = StateStore::open(&b, &params).unwrap();
+    let mut record = store.sessions().unwrap().remove(0);
+    record.distance_m += 1.0;
+    // A stored session is never rewritten: remove it, then store the altered one.
+    fs::remove_file(store.stored_session_path(&record.id).unwrap()).unwrap();
+    store.save_session(&record).unwrap();
+    let merged = temp("twice_ab");
+    let out = merge(&merged, &[], &[&a, &b]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(
+        err.contains("different contents") && err.contains("vehicle 'car_a'"),
+        "{err}"
+    );
+    assert!(!merged.exists(), "nothing written on a refusal");
+}
