@@ -47,8 +47,10 @@ map_scorer:
     # default socket buffers (Fast DDS: ~208 KB) is never flooded. The prune_map reply carries
     # the map only when it fits in one part.
     output_part_bytes: 32768
-    # [bytes/s] Pace published parts to at most this many bytes per second (0: unpaced).
-    output_rate_bytes_per_s: 8000000
+    # [bytes/s] Pace published parts to at most this many bytes per second (0: unpaced). Keep it
+    # below what the slowest subscriber takes: rclpy deserialises ScoredMap at ~6 MB/s, and a
+    # default rclpy subscriber (KEEP_LAST 10) that falls behind loses parts for good.
+    output_rate_bytes_per_s: 3000000
     # Take time from /clock (for `ros2 bag play --clock`).
     use_sim_time: false
     # What ~/save_map writes, comma-separated: csv (pruned_map.csv, the prior-map format)

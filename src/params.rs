@@ -145,7 +145,10 @@ pub struct NodeParams {
     /// Largest output message, in bytes (about): bigger maps and marker sets go out in parts,
     /// so that a reader with default socket buffers is never flooded (Fast DDS: ~208 KB).
     pub output_part_bytes: usize,
-    /// Pace published parts to at most this many bytes per second (0: unpaced).
+    /// Pace published parts to at most this many bytes per second (0: unpaced). The default,
+    /// 3 MB/s, is about half of what rclpy deserialises ScoredMap parts at (~6 MB/s measured
+    /// on a loaded 2-core machine): a default rclpy subscriber (KEEP_LAST 10) that falls
+    /// behind loses parts to its own history, and no DDS acknowledgement tells a writer so.
     pub output_rate_bytes_per_s: u64,
     /// Take time from /clock (rosgraph_msgs/Clock) instead of the system clock.
     pub use_sim_time: bool,
@@ -267,7 +270,7 @@ impl Default for NodeParams {
             publish_period_s: 0.0,
             markers_text_max: 2000,
             output_part_bytes: 32768,
-            output_rate_bytes_per_s: 8_000_000,
+            output_rate_bytes_per_s: 3_000_000,
             use_sim_time: false,
             save_map_formats: "csv".into(),
             map_origin_lat: None,

@@ -280,6 +280,11 @@ fn a_damaged_session_with_bins_of_another_count_is_refused_at_open() {
 /// y = 0 (0.4 m apart), a scan with every other pose matching each landmark within 12.5 m;
 /// landmark 105 is matched in the first drive only (in reach in all three).
 fn v3_drives(pipeline: &mut Pipeline) {
+    drives(pipeline, 0..3);
+}
+
+/// The weeks `weeks` of the fixture drives (0..3 are the fixtures').
+fn drives(pipeline: &mut Pipeline, weeks: std::ops::Range<i64>) {
     use map_scorer::core::{LandmarkClass, Match, Pose, PriorLandmark, Scan};
     let map: Vec<PriorLandmark> = (0..6u64)
         .map(|i| PriorLandmark {
@@ -293,7 +298,7 @@ fn v3_drives(pipeline: &mut Pipeline) {
         })
         .collect();
     pipeline.handle_prior_map(&map).unwrap();
-    for week in 0..3i64 {
+    for week in weeks {
         pipeline
             .begin_source(&format!("week_{week:02}.mcap"))
             .unwrap();
@@ -387,6 +392,81 @@ fn format_4_opens_as_it_is_with_its_persistence_evidence() {
 #[test]
 fn format_5_opens_as_it_is_with_its_persistence_evidence() {
     format_3_or_4_opens_with_its_persistence_evidence(5);
+}
+
+#[test]
+fn format_6_opens_as_it_is_with_its_persistence_evidence() {
+    format_3_or_4_opens_with_its_persistence_evidence(6);
+}
+
+/// Format 5's records hold ranges as the drives gave them, format 6's as the core keeps
+/// them now (multiples of 2^-10 m): each restores what it holds, bit for bit, and a state
+/// of both (an old state driven on) keeps the old ranges exactly beside the new.
+#[test]
+fn format_5_ranges_read_as_stored_and_format_6_ranges_are_quanta() {
+    let ranges = |version: u32| -> Vec<f32> {
+        let (store, _) = StateStore::open_read_only(fixture(version)).unwrap();
+        store
+            .sessions()
+            .unwrap()
+            .iter()
+            .flat_map(|s| s.landmarks.iter())
+            .flat_map(|(_, acc)| acc.detected.iter().map(|(_, r)| r))
+            .collect()
+    };
+    let on_grid = |r: &f32| (*r as f64 * 1024.0).fract() == 0.0;
+    let (old, new) = (ranges(5), ranges(6));
+    assert!(!old.is_empty() && old.len() == new.len());
+    assert!(old.iter().filter(|r| !on_grid(r)).count() > old.len() / 2);
+    assert!(new.iter().all(on_grid));
+    // Each within half a quantum of the range it was before.
+    for (a, b) in old.iter().zip(&new) {
+        assert!((a - b).abs() <= 0.5 / 1024.0 + 1e-6, "{a} -> {b}");
+    }
+    // Format 5 driven on: its sessions stay as stored, bit for bit, beside a new one in
+    // layout 6, and the state restores the core that drove it.
+    let dir = copy_of(5, "v5_driven_on");
+    let (mut pipeline, report) = Pipeline::open(&dir, v2_params(), ModelParams::default()).unwrap();
+    assert_eq!(report.upgraded_from, Some(5));
+    drives(&mut pipeline, 3..4);
+    let in_memory = format!("{:?}", pipeline.core().predictors(false));
+    drop(pipeline);
+    let bits = |sessions: &[map_scorer::core::SessionRecord]| -> Vec<(String, Vec<u32>)> {
+        sessions
+            .iter()
+            .map(|s| {
+                let ranges = s.landmarks.iter().flat_map(|(_, a)| a.detected.iter());
+                (
+                    s.id.source.clone(),
+                    ranges.map(|(_, r)| r.to_bits()).collect(),
+                )
+            })
+            .collect()
+    };
+    let (old_store, _) = StateStore::open_read_only(fixture(5)).unwrap();
+    let (store, _) = StateStore::open_read_only(&dir).unwrap();
+    assert_eq!(store.format_version(), FORMAT_VERSION);
+    let now = bits(&store.sessions().unwrap());
+    assert_eq!(now[..3], bits(&old_store.sessions().unwrap())[..]);
+    assert_eq!(now[3].0, "week_03.mcap");
+    assert!(now[3].1.iter().all(|&r| on_grid(&f32::from_bits(r))));
+    let record = fs::read_dir(dir.join("sessions"))
+        .unwrap()
+        .map(|e| fs::read(e.unwrap().path()).unwrap())
+        .find(|b| b[4..8] == 6u32.to_le_bytes())
+        .expect("one record of layout 6");
+    let decoded = map_scorer::store::record::decode(&record).unwrap();
+    assert_eq!(decoded.id.source, "week_03.mcap");
+    let (store, _) = StateStore::open_read_only(&dir).unwrap();
+    let core = map_scorer::pipeline::restore_core(
+        &CoreParams::default(),
+        store.recorded_parameters(),
+        store.landmarks().unwrap().unwrap(),
+        &store.sessions().unwrap(),
+    )
+    .unwrap();
+    assert_eq!(format!("{:?}", core.predictors(false)), in_memory);
+    fs::remove_dir_all(&dir).unwrap();
 }
 
 /// Format 3 (JSON records) is upgraded to 4 by a marker write that assumes nothing (its

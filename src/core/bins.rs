@@ -66,6 +66,28 @@ pub fn bearing_bin(theta: f64, bins: usize) -> u16 {
     round_half_away(units).rem_euclid(bins as i64) as u16
 }
 
+/// The resolution mR_fn is kept at: 2^-10 m (about 1 mm). A power of two, so quantising is
+/// exact arithmetic, every kept range is an f32 (up to 16 km, where f32's own spacing is
+/// coarser still), and a stored range is a small integer count of quanta: the jitter of
+/// where a scan fell inside its bin costs ~8 bits a bin in a session record instead of the
+/// ~17 of an f32's low bits. A millimetre is far below any range sensor's noise, and the
+/// predictors built on mR_fn (Ml_fn, Ma_fn) move by less than 1e-4 of themselves.
+pub const RANGE_QUANTA_PER_M: f64 = 1024.0;
+
+/// `range` (metres) as mR_fn keeps it: the nearest multiple of 1 / [`RANGE_QUANTA_PER_M`]
+/// (half away from zero), as f32.
+#[inline]
+pub fn quantise_range(range: f64) -> f32 {
+    let quanta = range * RANGE_QUANTA_PER_M;
+    // At and beyond 2^52 every f64 is an integer already.
+    let whole = if quanta.abs() < 4_503_599_627_370_496.0 {
+        round_half_away(quanta) as f64
+    } else {
+        quanta
+    };
+    (whole / RANGE_QUANTA_PER_M) as f32
+}
+
 /// The bearing from a landmark at (xf, yf) to the vehicle at (xv, yv), radians.
 #[inline]
 pub fn bearing(xf: f64, yf: f64, xv: f64, yv: f64) -> f64 {

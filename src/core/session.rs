@@ -18,7 +18,7 @@
 //! other, never change the result: live and replayed data agree bit for bit.
 use super::accumulator::LandmarkAccumulator;
 use super::active_map::Exposure;
-use super::bins::{bearing, bearing_bin, distance, BinEdges};
+use super::bins::{bearing, bearing_bin, distance, quantise_range, BinEdges};
 use super::events::{Pose, Scan, Stamp};
 use super::landmarks::LandmarkTable;
 use super::spatial::Neighbourhood;
@@ -701,8 +701,8 @@ impl ActiveSession {
                 .and_then(|k| t.edges.near(k, dx, dy))
                 .unwrap_or_else(|| bearing_bin(bearing(f[0], f[1], vehicle.x, vehicle.y), t.bins));
             lm.detected_bin = Some(bin);
-            let range = distance(dx, dy);
-            acc.detected.record(bin, range as f32);
+            let range = quantise_range(distance(dx, dy));
+            acc.detected.record(bin, range);
             // Distance driven while observing: path between consecutive detections, gaps
             // longer than observe_gap_s excluded.
             match lm.last_detection {

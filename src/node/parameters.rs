@@ -355,7 +355,7 @@ mod tests {
             ("publish_period_s", Double(0.0)),
             ("markers_text_max", Integer(2000)),
             ("output_part_bytes", Integer(32768)),
-            ("output_rate_bytes_per_s", Integer(8_000_000)),
+            ("output_rate_bytes_per_s", Integer(3_000_000)),
             ("save_map_formats", text("csv")),
             ("map_origin_lat", Double(f64::NAN)),
             ("map_origin_lon", Double(f64::NAN)),

@@ -13,6 +13,7 @@
 //! | 3 | version 2's fields | session records carry `evidence` (persistence: scans in reach and matched per landmark); older sessions read as no evidence |
 //! | 4 | version 2's fields | new sessions are binary records, `sessions/<hash>.rec` ([`super::record`]); the JSON ones of older versions stay readable beside them until `state upgrade` rewrites them; `snapshot.bin` may hold the merged totals |
 //! | 5 | version 2's fields | sessions carry the vehicle that drove them (`vehicle_id`, part of the session key: [`crate::core::SessionId`]); records of layout 5; version 4's records read as sessions of no vehicle |
+//! | 6 | version 2's fields | the core keeps max ranges as multiples of 2^-10 m ([`crate::core::bins::quantise_range`]), and records of layout 6 store them as counts of quanta (~150 instead of ~260 bytes a landmark and session); older records read as they are, with their ranges as stored |
 //!
 //! A writable open of an older state upgrades it, one step per version, and says so once;
 //! a read-only open changes nothing and reports the version found. A newer version than
@@ -28,7 +29,7 @@ use std::path::Path;
 use super::StoreError;
 
 /// The format this build writes; it reads every version from 1 up to this one.
-pub const FORMAT_VERSION: u32 = 5;
+pub const FORMAT_VERSION: u32 = 6;
 /// The `format` field of `state.json`: what tells a state from any other directory.
 pub const FORMAT_NAME: &str = "map_scorer-state";
 
@@ -214,9 +215,9 @@ pub(super) fn read_marker(dir: &Path, path: &Path, text: &str) -> Result<Format,
                 parameters: None,
             })
         }
-        // Versions 3 to 5 changed the session records only (see the table): the same
+        // Versions 3 to 6 changed the session records only (see the table): the same
         // marker.
-        version @ (2..=5) => {
+        version @ (2..=6) => {
             let marker: MarkerV2 = serde_json::from_str(text)
                 .map_err(|e| corrupt(format!("not a version-{version} marker: {e}")))?;
             marker
@@ -283,8 +284,15 @@ mod tests {
         );
         let e = read(r#"{"format":"map_scorer-state","version":0}"#).unwrap_err();
         assert!(e.to_string().contains("never existed"), "{e}");
-        let e = read(r#"{"format":"map_scorer-state","version":6}"#).unwrap_err();
-        assert!(matches!(e, StoreError::Newer { found: 6, .. }), "{e}");
+        let newer = FORMAT_VERSION + 1;
+        let e = read(&format!(
+            r#"{{"format":"map_scorer-state","version":{newer}}}"#
+        ))
+        .unwrap_err();
+        assert!(
+            matches!(e, StoreError::Newer { found, .. } if found == newer),
+            "{e}"
+        );
         // The current version has version 2's marker.
         let v3 = read(
             &serde_json::to_string(&MarkerV2::new(RecordedParams::from_core(

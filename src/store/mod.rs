@@ -274,6 +274,8 @@ impl StateStore {
                         // the stored ones stay as they are and read as no evidence.
                         // 3 -> 4: new sessions are binary records; the JSON ones stay and
                         // are read as they are (`state upgrade` rewrites them).
+                        // 4 -> 5 -> 6: new records have other layouts; the stored ones
+                        // are read as they are.
                         store.write_json(&marker_path, &MarkerV2::new(*recorded))?;
                         store.version = FORMAT_VERSION;
                         report.upgraded_from = Some(*version);

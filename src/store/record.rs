@@ -7,11 +7,14 @@
 //!
 //! - Integers (counts, ids as deltas from the previous entry's, bins as gaps) in adaptive
 //!   Rice codes, one state per field ([`super::bits`]): no field needs a fixed width.
-//! - Max ranges (f32): the bit pattern as an integer, predicted linearly from the two
-//!   previous bins' patterns (neighbouring bins see nearly the same range, and for floats
-//!   of one sign the pattern is monotonic in the value), the residual Rice-coded. What is
-//!   left is mostly the jitter of where a scan fell inside its bin, ~16 bits of the 32: the
-//!   largest part of a record.
+//! - Max ranges (f32), layout 6 on: the core keeps them as multiples of 2^-10 m
+//!   ([`crate::core::bins::quantise_range`]), so a record whose ranges all are (every one
+//!   written since) stores each as its count of quanta, predicted linearly from the two
+//!   previous bins' counts (neighbouring bins see nearly the same range), the residual
+//!   Rice-coded: ~8 bits a bin, mostly the jitter of where a scan fell inside its bin, and
+//!   still the largest part of a record. A record holding any other range (one restored
+//!   from an older state) stores every range's f32 bit pattern the same way (for floats of
+//!   one sign the pattern is monotonic in the value), as layouts 4 and 5 do: ~17 bits a bin.
 //! - Trail points (f64, not quantised in memory, so no quantisation here): each point
 //!   predicted from the two before it by repeating their step turned and scaled as the step
 //!   before turned into it (`p + d1 * d1 / d0` in complex numbers: a straight line or an arc
@@ -28,15 +31,17 @@
 //! as such, before any decoding; the decoder itself is bounds-checked and never panics.
 
 use super::bits::{Adaptive, BitError, BitReader, BitWriter};
-use crate::core::bins::{BinSet, DetectedBins};
+use crate::core::bins::{BinSet, DetectedBins, RANGE_QUANTA_PER_M};
 use crate::core::{DataQuality, LandmarkAccumulator, SessionCounts, SessionId, SessionRecord};
 
 /// The first bytes of a record file.
 pub const MAGIC: [u8; 4] = *b"MSSR";
-/// The format version whose layout this module writes: 5, which is 4's with the vehicle
-/// after the source (4's records read as sessions of no vehicle).
-pub const RECORD_VERSION: u32 = 5;
-/// Whether this build reads records of layout `version` (4, and 5 with the vehicle).
+/// The format version whose layout this module writes: 6, which is 5's with ranges stored
+/// as quanta (one flag bit before the landmarks says whether they are); 5 is 4's with the
+/// vehicle after the source (4's records read as sessions of no vehicle).
+pub const RECORD_VERSION: u32 = 6;
+/// Whether this build reads records of layout `version` (4; 5 with the vehicle; 6 with
+/// ranges as quanta).
 pub fn readable_layout(version: u32) -> bool {
     (4..=RECORD_VERSION).contains(&version)
 }
@@ -148,7 +153,26 @@ pub fn decode_with_crc(bytes: &[u8]) -> Result<(SessionRecord, u32), RecordError
     if !readable_layout(version) {
         return Err(RecordError::Version(version));
     }
-    Ok((decode_payload(payload, version >= 5)?, crc))
+    Ok((decode_payload(payload, version)?, crc))
+}
+
+/// Range quanta above this are not coded as quanta (no kept range comes near: 2^40 quanta
+/// is a billion metres), so a count and the prediction residuals stay far inside i64.
+const MAX_QUANTA: i64 = 1 << 40;
+
+/// `range` as a count of 2^-10 m quanta, when it is one exactly (reads back bit for bit).
+fn quanta(range: f32) -> Option<i64> {
+    let scaled = range as f64 * RANGE_QUANTA_PER_M;
+    if !(0.0..=MAX_QUANTA as f64).contains(&scaled) || scaled.fract() != 0.0 {
+        return None;
+    }
+    let k = scaled as i64;
+    (from_quanta(k).to_bits() == range.to_bits()).then_some(k)
+}
+
+/// The range `k` quanta make (exact: k < 2^40, and a power-of-two divisor).
+fn from_quanta(k: i64) -> f32 {
+    (k as f64 / RANGE_QUANTA_PER_M) as f32
 }
 
 fn encode_payload(r: &SessionRecord) -> Vec<u8> {
@@ -168,12 +192,18 @@ fn encode_payload(r: &SessionRecord) -> Vec<u8> {
         w.gamma(v);
     }
     put_trail(&mut w, &mut c, &r.trail);
+    let as_quanta = r.landmarks.iter().all(|(_, acc)| {
+        acc.detected
+            .iter()
+            .all(|(_, range)| quanta(range).is_some())
+    });
+    w.put(as_quanta as u64, 1);
     w.gamma(r.landmarks.len() as u64);
     let mut prev_id = 0u64;
     for (id, acc) in &r.landmarks {
         w.rice_signed(&mut c.id, id.wrapping_sub(prev_id) as i64);
         prev_id = *id;
-        put_accumulator(&mut w, &mut c, acc);
+        put_accumulator(&mut w, &mut c, acc, as_quanta);
     }
     w.gamma(r.evidence.len() as u64);
     let mut prev_id = 0u64;
@@ -186,11 +216,12 @@ fn encode_payload(r: &SessionRecord) -> Vec<u8> {
     w.finish()
 }
 
-fn decode_payload(payload: &[u8], has_vehicle: bool) -> Result<SessionRecord, BitError> {
+/// The payload of a record of layout `layout` (4 to [`RECORD_VERSION`]).
+fn decode_payload(payload: &[u8], layout: u32) -> Result<SessionRecord, BitError> {
     let mut r = BitReader::new(payload);
     let mut c = Contexts::default();
     let source = String::from_utf8(get_bytes(&mut r)?).map_err(|_| BitError::Invalid("source"))?;
-    let vehicle = if has_vehicle {
+    let vehicle = if layout >= 5 {
         String::from_utf8(get_bytes(&mut r)?).map_err(|_| BitError::Invalid("vehicle"))?
     } else {
         String::new()
@@ -215,13 +246,14 @@ fn decode_payload(payload: &[u8], has_vehicle: bool) -> Result<SessionRecord, Bi
     }
     let quality = quality_from(q);
     let trail = get_trail(&mut r, &mut c)?;
+    let as_quanta = layout >= 6 && r.get(1)? == 1;
     let len = r.count("landmark count")?;
     let mut landmarks = Vec::with_capacity(len);
     let mut prev_id = 0u64;
     for _ in 0..len {
         let id = prev_id.wrapping_add(r.rice_signed(&mut c.id)? as u64);
         prev_id = id;
-        landmarks.push((id, get_accumulator(&mut r, &mut c)?));
+        landmarks.push((id, get_accumulator(&mut r, &mut c, as_quanta)?));
     }
     let len = r.count("evidence count")?;
     let mut evidence = Vec::with_capacity(len);
@@ -358,7 +390,14 @@ fn get_trail(r: &mut BitReader, c: &mut Contexts) -> Result<Vec<[f64; 2]>, BitEr
     Ok(trail)
 }
 
-fn put_accumulator(w: &mut BitWriter, c: &mut Contexts, acc: &LandmarkAccumulator) {
+/// One accumulator; its ranges as quanta when `as_quanta` (every one is: [`quanta`]),
+/// otherwise as f32 bit patterns.
+fn put_accumulator(
+    w: &mut BitWriter,
+    c: &mut Contexts,
+    acc: &LandmarkAccumulator,
+    as_quanta: bool,
+) {
     w.rice(&mut c.detections, acc.detections);
     w.rice(&mut c.distance, acc.distance_observed_um);
     w.gamma(acc.sessions_observed as u64);
@@ -372,8 +411,13 @@ fn put_accumulator(w: &mut BitWriter, c: &mut Contexts, acc: &LandmarkAccumulato
             Some(p) => w.rice(&mut c.gap, (bin - p - 1) as u64),
         }
         prev_bin = Some(bin);
-        let v = range.to_bits() as i64;
+        let v = if as_quanta {
+            quanta(range).expect("checked by the caller")
+        } else {
+            range.to_bits() as i64
+        };
         match i {
+            0 if as_quanta => w.gamma(v as u64),
             0 => w.put(v as u64, 32),
             1 => w.rice_signed(&mut c.second_range, v - patterns[1]),
             _ => w.rice_signed(&mut c.range, v - (2 * patterns[1] - patterns[0])),
@@ -383,7 +427,11 @@ fn put_accumulator(w: &mut BitWriter, c: &mut Contexts, acc: &LandmarkAccumulato
     put_bin_set(w, &mut c.run, acc.possible.words());
 }
 
-fn get_accumulator(r: &mut BitReader, c: &mut Contexts) -> Result<LandmarkAccumulator, BitError> {
+fn get_accumulator(
+    r: &mut BitReader,
+    c: &mut Contexts,
+    as_quanta: bool,
+) -> Result<LandmarkAccumulator, BitError> {
     let detections = r.rice(&mut c.detections)?;
     let distance_observed_um = r.rice(&mut c.distance)?;
     let sessions_observed = to_u32(r.gamma()?, "sessions observed")?;
@@ -405,12 +453,23 @@ fn get_accumulator(r: &mut BitReader, c: &mut Contexts) -> Result<LandmarkAccumu
         let bin = u16::try_from(bin).map_err(|_| BitError::Invalid("bearing bin"))?;
         prev_bin = Some(bin);
         let v = match i {
+            0 if as_quanta => r.gamma()? as i64,
             0 => r.get(32)? as i64,
             1 => patterns[1].wrapping_add(r.rice_signed(&mut c.second_range)?),
-            _ => (2 * patterns[1] - patterns[0]).wrapping_add(r.rice_signed(&mut c.range)?),
+            _ => patterns[1]
+                .wrapping_mul(2)
+                .wrapping_sub(patterns[0])
+                .wrapping_add(r.rice_signed(&mut c.range)?),
         };
-        let bits = u32::try_from(v).map_err(|_| BitError::Invalid("range"))?;
-        pairs.push((bin, f32::from_bits(bits)));
+        let range = if as_quanta {
+            if !(0..=MAX_QUANTA).contains(&v) {
+                return Err(BitError::Invalid("range quanta"));
+            }
+            from_quanta(v)
+        } else {
+            f32::from_bits(u32::try_from(v).map_err(|_| BitError::Invalid("range"))?)
+        };
+        pairs.push((bin, range));
         patterns = [patterns[1], v];
     }
     let detected =
@@ -579,12 +638,40 @@ mod tests {
             && bits(a) == bits(b)
     }
 
+    /// `r` with every range as the core keeps it (a quantised magnitude; 1 m for NaN).
+    fn quantised(mut r: SessionRecord) -> SessionRecord {
+        for (_, acc) in &mut r.landmarks {
+            let pairs = acc
+                .detected
+                .iter()
+                .map(|(bin, range)| {
+                    let m = if range.is_nan() {
+                        1.0
+                    } else {
+                        range.abs() as f64
+                    };
+                    (bin, crate::core::bins::quantise_range(m))
+                })
+                .collect();
+            acc.detected = DetectedBins::from_sorted(pairs).unwrap();
+        }
+        r
+    }
+
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(200))]
         #[test]
         fn any_record_round_trips_bit_for_bit(r in record()) {
             let bytes = encode(&r);
             let back = decode(&bytes).unwrap();
+            prop_assert!(same(&r, &back), "{r:?}\n{back:?}");
+        }
+
+        #[test]
+        fn any_record_of_kept_ranges_round_trips_bit_for_bit(r in record()) {
+            // Infinite magnitudes stay infinite, which are not quanta: both codings.
+            let r = quantised(r);
+            let back = decode(&encode(&r)).unwrap();
             prop_assert!(same(&r, &back), "{r:?}\n{back:?}");
         }
 
@@ -598,9 +685,59 @@ mod tests {
             flipped[at] ^= 0x10;
             prop_assert!(decode(&flipped).is_err());
             // And the payload decoder alone, past the checksum, on garbage.
-            let _ = decode_payload(&flipped[HEADER_LEN.min(flipped.len())..], true);
-            let _ = decode_payload(&flipped[HEADER_LEN.min(flipped.len())..], false);
+            for layout in 4..=RECORD_VERSION {
+                let _ = decode_payload(&flipped[HEADER_LEN.min(flipped.len())..], layout);
+            }
         }
+    }
+
+    /// A drive's ranges as the core keeps them are coded as quanta (a record a third
+    /// smaller than with their f32 patterns), and one range off the grid (a record restored from an
+    /// older state) puts the whole record back on patterns, still exact.
+    #[test]
+    fn kept_ranges_are_coded_as_quanta_and_any_other_as_patterns() {
+        let bins: Vec<(u16, f32)> = (0..100u16)
+            .map(|b| {
+                // A straight pass 12 m off, with the jitter of where the scans fell.
+                let theta = (b as f64 + 40.0).to_radians();
+                let jitter = ((b as f64 * 7.3).sin() * 0.05).abs();
+                let range = 12.0 / theta.sin() + jitter;
+                (b, crate::core::bins::quantise_range(range))
+            })
+            .collect();
+        let record = |bins: Vec<(u16, f32)>| SessionRecord {
+            id: SessionId::new("drive", 1, ""),
+            last_stamp: 2,
+            distance_m: 100.0,
+            counts: SessionCounts::default(),
+            quality: DataQuality::default(),
+            trail: vec![],
+            landmarks: vec![(
+                7,
+                LandmarkAccumulator {
+                    detections: 400,
+                    detected: DetectedBins::from_sorted(bins).unwrap(),
+                    possible: BinSet::from_words(vec![!0; 4]),
+                    distance_observed_um: 1,
+                    sessions_observed: 1,
+                    sessions_exposed: 1,
+                },
+            )],
+            evidence: vec![],
+        };
+        let kept = record(bins.clone());
+        let mut off = bins;
+        off[50].1 = f32::from_bits(off[50].1.to_bits() + 1);
+        let off = record(off);
+        let (a, b) = (encode(&kept), encode(&off));
+        assert!(
+            3 * a.len() < 2 * b.len(),
+            "{} bytes as quanta, {} as patterns",
+            a.len(),
+            b.len()
+        );
+        assert!(same(&decode(&a).unwrap(), &kept));
+        assert!(same(&decode(&b).unwrap(), &off));
     }
 
     #[test]
