@@ -457,15 +457,10 @@ fn format_5_ranges_read_as_stored_and_format_6_ranges_are_quanta() {
         .expect("one record of layout 6");
     let decoded = map_scorer::store::record::decode(&record).unwrap();
     assert_eq!(decoded.id.source, "week_03.mcap");
-    let (store, _) = StateStore::open_read_only(&dir).unwrap();
-    let core = map_scorer::pipeline::restore_core(
-        &CoreParams::default(),
-        store.recorded_parameters(),
-        store.landmarks().unwrap().unwrap(),
-        &store.sessions().unwrap(),
-    )
-    .unwrap();
-    assert_eq!(format!("{:?}", core.predictors(false)), in_memory);
+    assert_eq!(
+        format!("{:?}", restored_core(&dir).predictors(false)),
+        in_memory
+    );
     fs::remove_dir_all(&dir).unwrap();
 }
 
@@ -516,16 +511,21 @@ fn format_3_or_4_opens_with_its_persistence_evidence(version: u32) {
     fs::remove_dir_all(&fresh).unwrap();
 }
 
-/// The core a state restores, as text with every float's bits (Debug prints them exactly).
-fn restored(dir: &Path) -> String {
+/// The core a state restores.
+fn restored_core(dir: &Path) -> map_scorer::core::Core {
     let (store, _) = StateStore::open_read_only(dir).unwrap();
-    let core = map_scorer::pipeline::restore_core(
+    map_scorer::pipeline::restore_core(
         &CoreParams::default(),
         store.recorded_parameters(),
         store.landmarks().unwrap().unwrap(),
         &store.sessions().unwrap(),
     )
-    .unwrap();
+    .unwrap()
+}
+
+/// The core a state restores, as text with every float's bits (Debug prints them exactly).
+fn restored(dir: &Path) -> String {
+    let core = restored_core(dir);
     let persistence: Vec<u64> = core
         .persistence(&Default::default(), false)
         .iter()
