@@ -88,6 +88,20 @@ pub fn decode_pose(pose_type: PoseType, payload: &[u8]) -> Result<PoseIn, CdrErr
     })
 }
 
+/// One scan's matches from a MatchedLandmarks payload: what `scan(&from_cdr(payload)?)`
+/// gives, read without building the message (see [`crate::msgs::cdr::matched_landmarks`]).
+pub fn decode_scan(payload: &[u8]) -> Result<Scan, CdrError> {
+    let ((sec, nanosec), matches) =
+        crate::msgs::cdr::matched_landmarks(payload, |landmark_id, observed| Match {
+            landmark_id,
+            observed,
+        })?;
+    Ok(Scan {
+        stamp: stamp_from_ros(sec, nanosec),
+        matches,
+    })
+}
+
 /// One scan's matches.
 pub fn scan(m: &MatchedLandmarks) -> Scan {
     Scan {

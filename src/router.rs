@@ -210,9 +210,7 @@ impl Router {
             InputKind::Pose => {
                 convert::decode_pose(self.inputs.pose_type, payload).map(Input::Pose)
             }
-            InputKind::Matches => {
-                MatchedLandmarks::from_cdr(payload).map(|m| Input::Scan(convert::scan(&m)))
-            }
+            InputKind::Matches => convert::decode_scan(payload).map(Input::Scan),
             InputKind::PriorMap => LandmarkMap::from_cdr(payload).map(Input::MapPart),
             InputKind::LocaliserMap => LandmarkMap::from_cdr(payload).map(Input::LocaliserMapPart),
         };

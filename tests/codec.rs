@@ -375,3 +375,63 @@ fn the_arbitrary_generator_is_deterministic_and_varied() {
     let mut rng = Rng::new(1);
     assert_ne!(rng.next(), rng.next());
 }
+
+/// A scan's stamp and matches with each coordinate as its bits.
+type ScanBits = (i64, Vec<(u64, [u64; 3])>);
+
+/// The scan `convert::decode_scan` reads from `payload`, or its error, as bits (NaN payloads
+/// and -0.0 compare as themselves).
+fn scan_bits(scan: Result<map_scorer::core::Scan, CdrError>) -> Result<ScanBits, CdrError> {
+    scan.map(|s| {
+        let matches = s.matches.iter().map(|m| {
+            let [x, y, z] = m.observed;
+            (m.landmark_id, [x.to_bits(), y.to_bits(), z.to_bits()])
+        });
+        (s.stamp, matches.collect())
+    })
+}
+
+/// The direct walk of MatchedLandmarks (the replay's hot path) against the generated type
+/// through serde: the same scan, or the same error, for valid payloads of either byte
+/// order, and for each of them truncated, with bytes overwritten, or with bytes appended.
+#[test]
+fn the_direct_matched_landmarks_walk_reads_what_the_generated_type_reads() {
+    use map_scorer::convert::{decode_scan, scan};
+    let via_serde = |p: &[u8]| map_scorer_msgs::MatchedLandmarks::from_cdr(p).map(|m| scan(&m));
+    let mut rng = Rng::new(7);
+    let (mut accepted, mut refused) = (0, 0);
+    for seed in 0..3000u64 {
+        let msg: map_scorer_msgs::MatchedLandmarks = arbitrary(seed);
+        let order = if seed % 2 == 0 {
+            Endianness::Little
+        } else {
+            Endianness::Big
+        };
+        let valid = cdr::to_vec_with(&msg, order).unwrap();
+        let mut payloads = vec![valid.clone()];
+        payloads.push(valid[..rng.below(valid.len() as u64 + 1) as usize].to_vec());
+        let mut flipped = valid.clone();
+        for _ in 0..1 + rng.below(4) {
+            let at = rng.below(flipped.len() as u64) as usize;
+            flipped[at] = rng.next() as u8;
+        }
+        payloads.push(flipped);
+        let mut longer = valid.clone();
+        longer.extend((0..rng.below(12)).map(|_| rng.next() as u8));
+        payloads.push(longer);
+        for p in &payloads {
+            let want = scan_bits(via_serde(p));
+            assert_eq!(scan_bits(decode_scan(p)), want, "seed {seed}: {p:02x?}");
+            if want.is_ok() {
+                accepted += 1;
+            } else {
+                refused += 1;
+            }
+        }
+    }
+    // Both outcomes were exercised, many times.
+    assert!(
+        accepted > 3000 && refused > 3000,
+        "{accepted} accepted, {refused} refused"
+    );
+}

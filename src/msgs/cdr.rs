@@ -120,31 +120,41 @@ pub fn to_vec_with<T: Serialize + ?Sized>(
 /// Decodes a CDR payload (header included). Accepts CDR little- and big-endian, ignores the
 /// option bytes and up to 3 trailing padding bytes.
 pub fn from_slice<T: de::DeserializeOwned>(payload: &[u8]) -> Result<T, CdrError> {
-    if payload.len() < HEADER_LEN {
-        return Err(CdrError::NoHeader { len: payload.len() });
-    }
-    let id = u16::from_be_bytes([payload[0], payload[1]]);
-    let big_endian = match id {
-        0x0001 => false,
-        0x0000 => true,
-        _ => return Err(CdrError::UnknownRepresentation { id }),
-    };
-    let mut reader = Reader {
-        body: &payload[HEADER_LEN..],
-        pos: 0,
-        big_endian,
-        empty_sequences: 0,
-    };
+    let mut reader = Reader::of(payload)?;
     let value = T::deserialize(&mut reader)?;
-    let count = reader.body.len() - reader.pos;
-    // Bytes past the data: Fast CDR rounds a payload up to a multiple of 4, and its length is
-    // the typesupport's size estimate, which aligns to the element size after the count of
-    // every sequence, empty ones included, where the serializer writes no padding (rclpy's
-    // PruneMap request with empty keep_ids and drop_ids ends 8 bytes past its data).
-    if count > 3 + 7 * reader.empty_sequences {
-        return Err(CdrError::TrailingBytes { count });
-    }
+    reader.end()?;
     Ok(value)
+}
+
+/// A `map_scorer_msgs/MatchedLandmarks` payload read straight into its header stamp
+/// `(sec, nanosec)` and `element(landmark_id, [x, y, z])` of each match, without building
+/// the message (its frame_id String, its Vec of matches): the replay's hot path, a few
+/// hundred thousand scans a bag. The reads are [`from_slice`]'s for that type, in its order
+/// (`Header { Time { int32, uint32 }, string }`, then `MatchedLandmark { uint64, Point {
+/// float64 x3 } }[]`), so the same payloads are accepted with the same values and the same
+/// errors (tests/codec.rs checks it against the generated type on random payloads).
+pub fn matched_landmarks<T>(
+    payload: &[u8],
+    mut element: impl FnMut(u64, [f64; 3]) -> T,
+) -> Result<((i32, u32), Vec<T>), CdrError> {
+    let mut r = Reader::of(payload)?;
+    let sec = r.u32("int32")? as i32;
+    let nanosec = r.u32("uint32")?;
+    r.string()?;
+    let count = r.length("sequence length", 1)?;
+    if count == 0 {
+        r.empty_sequences += 1;
+    }
+    let mut out = Vec::with_capacity(count);
+    for _ in 0..count {
+        let id = r.u64("uint64")?;
+        let x = f64::from_bits(r.u64("float64")?);
+        let y = f64::from_bits(r.u64("float64")?);
+        let z = f64::from_bits(r.u64("float64")?);
+        out.push(element(id, [x, y, z]));
+    }
+    r.end()?;
+    Ok(((sec, nanosec), out))
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -364,6 +374,59 @@ struct Reader<'de> {
 }
 
 impl<'de> Reader<'de> {
+    /// A reader of `payload`'s body, after checking its encapsulation header.
+    fn of(payload: &'de [u8]) -> Result<Self, CdrError> {
+        if payload.len() < HEADER_LEN {
+            return Err(CdrError::NoHeader { len: payload.len() });
+        }
+        let id = u16::from_be_bytes([payload[0], payload[1]]);
+        let big_endian = match id {
+            0x0001 => false,
+            0x0000 => true,
+            _ => return Err(CdrError::UnknownRepresentation { id }),
+        };
+        Ok(Reader {
+            body: &payload[HEADER_LEN..],
+            pos: 0,
+            big_endian,
+            empty_sequences: 0,
+        })
+    }
+
+    /// Checks what is left after the value.
+    fn end(&self) -> Result<(), CdrError> {
+        let count = self.body.len() - self.pos;
+        // Bytes past the data: Fast CDR rounds a payload up to a multiple of 4, and its
+        // length is the typesupport's size estimate, which aligns to the element size after
+        // the count of every sequence, empty ones included, where the serializer writes no
+        // padding (rclpy's PruneMap request with empty keep_ids and drop_ids ends 8 bytes
+        // past its data).
+        if count > 3 + 7 * self.empty_sequences {
+            return Err(CdrError::TrailingBytes { count });
+        }
+        Ok(())
+    }
+
+    #[inline]
+    fn u32(&mut self, what: &'static str) -> Result<u32, CdrError> {
+        let raw = self.array::<4>(what)?;
+        Ok(if self.big_endian {
+            u32::from_be_bytes(raw)
+        } else {
+            u32::from_le_bytes(raw)
+        })
+    }
+
+    #[inline]
+    fn u64(&mut self, what: &'static str) -> Result<u64, CdrError> {
+        let raw = self.array::<8>(what)?;
+        Ok(if self.big_endian {
+            u64::from_be_bytes(raw)
+        } else {
+            u64::from_le_bytes(raw)
+        })
+    }
+
     /// The payload offset (header included) of the body position `pos`.
     fn offset(&self, pos: usize) -> usize {
         pos + HEADER_LEN
