@@ -26,7 +26,62 @@ use anyhow::{bail, Context, Result};
 use serde_json::json;
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{mpsc, Condvar, Mutex};
 use std::time::Instant;
+
+/// How many bags per job a round's workers may rehearse ahead of the bag being taken: enough
+/// that a worker never waits on the taking of one slow bag, few enough that the sessions
+/// held in finished rehearsals stay a handful of bags' worth.
+const AHEAD_PER_JOB: usize = 2;
+
+/// How far a round's workers may run ahead (see [`Replay::round`]): a worker may start bag
+/// `i` once fewer than `ahead` bags before it are still to be taken, and none after a stop.
+struct Gate {
+    ahead: usize,
+    /// (bags taken, stopped).
+    state: Mutex<(usize, bool)>,
+    changed: Condvar,
+}
+
+impl Gate {
+    fn new(ahead: usize) -> Self {
+        Gate {
+            ahead,
+            state: Mutex::new((0, false)),
+            changed: Condvar::new(),
+        }
+    }
+
+    /// Waits until bag `i` may be started: true, or false once stopped.
+    fn wait_for(&self, i: usize) -> bool {
+        let mut state = self.state.lock().unwrap_or_else(|p| p.into_inner());
+        while !state.1 && i >= state.0 + self.ahead {
+            state = self.changed.wait(state).unwrap_or_else(|p| p.into_inner());
+        }
+        !state.1
+    }
+
+    /// `taken` bags have been taken.
+    fn advance(&self, taken: usize) {
+        self.state.lock().unwrap_or_else(|p| p.into_inner()).0 = taken;
+        self.changed.notify_all();
+    }
+
+    fn stop(&self) {
+        self.state.lock().unwrap_or_else(|p| p.into_inner()).1 = true;
+        self.changed.notify_all();
+    }
+}
+
+/// Stops a [`Gate`] when dropped.
+struct StopOnDrop<'a>(&'a Gate);
+
+impl Drop for StopOnDrop<'_> {
+    fn drop(&mut self) {
+        self.0.stop();
+    }
+}
 
 /// Which clock gives event time.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -106,8 +161,11 @@ pub struct ReplayReport {
     pub matches: u64,
     /// Bags rehearsed on a thread whose rehearsal could not be taken (it started from a
     /// state the pipeline had left: another map, a session open across bags) and was
-    /// redone: the cost of `--jobs`, never its result.
+    /// redone: the cost of `--jobs`, never its result. Workers run ahead of the bag being
+    /// taken, so how many depends on timing: at most 2 x jobs per change of state.
     pub rehearsals_redone: usize,
+    /// Bags taken from their rehearsals (the rest were replayed on the main thread).
+    pub rehearsals_taken: usize,
 }
 
 /// Replays `bags` into the state at `options.state_dir`, writing outputs to `options.out_dir`.
@@ -159,6 +217,7 @@ pub fn replay(bags: &[PathBuf], options: &ReplayOptions) -> Result<ReplayReport>
             session_end_s: 0.0,
             matches: 0,
             rehearsals_redone: 0,
+            rehearsals_taken: 0,
         },
         warnings,
         session_end_s: 0.0,
@@ -214,17 +273,18 @@ struct Replay<'a> {
 }
 
 impl Replay<'_> {
-    /// Every bag, in order. With `jobs` > 1 the bags are rehearsed `jobs` at a time, each
-    /// on its own thread through a core that starts from this pipeline's landmark table
+    /// Every bag, in order. With `jobs` > 1 the bags are rehearsed on `jobs` threads, each
+    /// through a core that starts from this pipeline's landmark table
     /// (`pipeline::Rehearsal`): reading, decoding and accumulating, the bulk of a replay,
-    /// run in parallel. Their sessions are then taken in bag order ([`Replay::commit`]:
-    /// persisted, refitted, written) exactly as if this pipeline had taken the events, which
-    /// holds while the state a bag's events meet is the one the rehearsal started from:
-    /// the same landmark table, no session open, the same router state, a clock not past the
-    /// bag's first message. A bag whose rehearsal no longer matches (an earlier bag changed
-    /// the map, say) is rehearsed again from the new state, or replayed here when it leads
-    /// its group; with a localiser-map topic every bag is replayed here (that map's state
-    /// spans bags). So any `jobs` gives the same state and outputs, bit for bit.
+    /// run in parallel, while this thread takes the finished ones in bag order
+    /// ([`Replay::commit`]: persisted, refitted, written) exactly as if this pipeline had
+    /// taken the events. That holds while the state a bag's events meet is the one the
+    /// rehearsal started from: the same landmark table, no session open, the same router
+    /// state, a clock not past the bag's first message. A bag whose rehearsal no longer
+    /// matches (an earlier bag changed the map, say) starts a new round of rehearsals from
+    /// the new state, or is replayed here when it is the first of its round; with a
+    /// localiser-map topic every bag is replayed here (that map's state spans bags). So any
+    /// `jobs` gives the same state and outputs, bit for bit.
     fn bags(&mut self, inputs: &[BagInput]) -> Result<()> {
         let jobs = self.options.jobs.max(1);
         if jobs == 1
@@ -238,42 +298,97 @@ impl Replay<'_> {
         }
         let mut next = 0;
         while next < inputs.len() {
-            let group = &inputs[next..(next + jobs).min(inputs.len())];
-            let start = RehearsalStart {
-                landmarks: self.pipeline.core().landmarks().to_vec(),
-                router: self.router.for_rehearsal(),
-            };
-            let options = self.options;
-            let rehearsals: Vec<Result<Rehearsed>> = std::thread::scope(|scope| {
-                let workers: Vec<_> = group
-                    .iter()
-                    .map(|input| scope.spawn(|| rehearse(input, &start, options)))
-                    .collect();
-                workers
-                    .into_iter()
-                    .map(|w| {
-                        w.join()
-                            .unwrap_or_else(|_| Err(anyhow::anyhow!("a replay worker panicked")))
-                    })
-                    .collect()
-            });
-            for (position, (input, rehearsed)) in group.iter().zip(rehearsals).enumerate() {
-                match rehearsed {
-                    Ok(r) if self.still_matches(&start, &r) => self.commit(input, r)?,
-                    // Replayed here: exactly what one-by-one does, errors included.
-                    _ if position == 0 => {
-                        self.report.rehearsals_redone += 1;
-                        self.bag(input)?
-                    }
-                    _ => {
-                        self.report.rehearsals_redone += group.len() - position;
-                        break;
-                    }
-                }
-                next += 1;
-            }
+            next += self.round(&inputs[next..], jobs)?;
         }
         Ok(())
+    }
+
+    /// One round of [`Replay::bags`]: `jobs` workers rehearse `bags` in order from the
+    /// state the pipeline is in now, at most [`AHEAD_PER_JOB`] x `jobs` bags ahead of the
+    /// one being taken (each finished rehearsal holds its bag's sessions), while this thread
+    /// takes them in order. Returns how many bags it took: all, or up to the first whose
+    /// rehearsal no longer matches.
+    fn round(&mut self, bags: &[BagInput], jobs: usize) -> Result<usize> {
+        let start = RehearsalStart {
+            landmarks: self.pipeline.core().landmarks().to_vec(),
+            router: self.router.for_rehearsal(),
+        };
+        let options = self.options;
+        let gate = Gate::new(AHEAD_PER_JOB * jobs);
+        let claimed = AtomicUsize::new(0);
+        let rehearsed = AtomicUsize::new(0);
+        let (tx, rx) = mpsc::channel::<(usize, Result<Rehearsed>)>();
+        let (taken, outcome) = std::thread::scope(|scope| {
+            for _ in 0..jobs.min(bags.len()) {
+                let (tx, gate, claimed, rehearsed, start) =
+                    (tx.clone(), &gate, &claimed, &rehearsed, &start);
+                scope.spawn(move || loop {
+                    let i = claimed.fetch_add(1, Ordering::Relaxed);
+                    if i >= bags.len() || !gate.wait_for(i) {
+                        break;
+                    }
+                    let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                        rehearse(&bags[i], start, options)
+                    }))
+                    .unwrap_or_else(|_| Err(anyhow::anyhow!("a replay worker panicked")));
+                    rehearsed.fetch_add(1, Ordering::Relaxed);
+                    if tx.send((i, result)).is_err() {
+                        break;
+                    }
+                });
+            }
+            drop(tx);
+            // Stops the workers however this returns (an error included), so that the
+            // scope's join never waits on a worker held at the gate.
+            let _stop = StopOnDrop(&gate);
+            self.take_in_order(bags, &start, rx, &gate)
+        });
+        // Rehearsals done but not taken: the bag that ended the round and any after it.
+        self.report.rehearsals_redone += rehearsed.into_inner() - taken;
+        self.report.rehearsals_taken += taken;
+        outcome
+    }
+
+    /// Takes the rehearsals of `bags` from `results` in bag order (see [`Replay::round`]):
+    /// (rehearsals taken, bags taken or the error that stopped it).
+    fn take_in_order(
+        &mut self,
+        bags: &[BagInput],
+        start: &RehearsalStart,
+        results: mpsc::Receiver<(usize, Result<Rehearsed>)>,
+        gate: &Gate,
+    ) -> (usize, Result<usize>) {
+        let mut waiting: BTreeMap<usize, Result<Rehearsed>> = BTreeMap::new();
+        let mut taken = 0;
+        for (position, input) in bags.iter().enumerate() {
+            let rehearsed = loop {
+                if let Some(r) = waiting.remove(&position) {
+                    break r;
+                }
+                match results.recv() {
+                    Ok((i, r)) => {
+                        waiting.insert(i, r);
+                    }
+                    // Every worker gone before this bag's rehearsal: cannot happen (each
+                    // claimed bag is sent), but if it did, the bag is replayed here.
+                    Err(_) => break Err(anyhow::anyhow!("no rehearsal")),
+                }
+            };
+            let step = match rehearsed {
+                Ok(r) if self.still_matches(start, &r) => {
+                    taken += 1;
+                    self.commit(input, r)
+                }
+                // Replayed here: exactly what one-by-one does, errors included.
+                _ if position == 0 => self.bag(input),
+                _ => return (taken, Ok(position)),
+            };
+            if let Err(e) = step {
+                return (taken, Err(e));
+            }
+            gate.advance(position + 1);
+        }
+        (taken, Ok(bags.len()))
     }
 
     /// Whether a rehearsal's start is the state the pipeline is in now (see [`Replay::bags`]).
