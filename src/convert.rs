@@ -81,7 +81,21 @@ pub fn odometry(m: &Odometry) -> PoseIn {
 pub fn decode_pose(pose_type: PoseType, payload: &[u8]) -> Result<PoseIn, CdrError> {
     Ok(match pose_type {
         PoseType::PoseWithCovarianceStamped => {
-            pose_with_covariance(&PoseWithCovarianceStamped::from_cdr(payload)?)
+            // Read directly (see cdr::pose_with_covariance_stamped): what
+            // `pose_with_covariance(&from_cdr(payload)?)` gives.
+            let ((sec, nanosec), frame_id, p, q, covariance) =
+                crate::msgs::cdr::pose_with_covariance_stamped(payload)?;
+            let [x, y, z, w] = q;
+            PoseIn {
+                pose: Pose {
+                    stamp: stamp_from_ros(sec, nanosec),
+                    x: p[0],
+                    y: p[1],
+                    yaw: yaw(&Quaternion { x, y, z, w }),
+                    covariance: Some(planar_covariance(&covariance)),
+                },
+                frame_id: frame_id.to_owned(),
+            }
         }
         PoseType::PoseStamped => pose_stamped(&PoseStamped::from_cdr(payload)?),
         PoseType::Odometry => odometry(&Odometry::from_cdr(payload)?),

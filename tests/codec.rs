@@ -391,17 +391,17 @@ fn scan_bits(scan: Result<map_scorer::core::Scan, CdrError>) -> Result<ScanBits,
     })
 }
 
-/// The direct walk of MatchedLandmarks (the replay's hot path) against the generated type
-/// through serde: the same scan, or the same error, for valid payloads of either byte
-/// order, and for each of them truncated, with bytes overwritten, or with bytes appended.
-#[test]
-fn the_direct_matched_landmarks_walk_reads_what_the_generated_type_reads() {
-    use map_scorer::convert::{decode_scan, scan};
-    let via_serde = |p: &[u8]| map_scorer_msgs::MatchedLandmarks::from_cdr(p).map(|m| scan(&m));
+/// `direct(p) == via_serde(p)` (the same value or the same error) for valid payloads of
+/// 3,000 random messages of type `T` in either byte order, and for each of them truncated,
+/// with bytes overwritten, and with bytes appended; both outcomes many times over.
+fn reads_alike<T: RosMessage, V: PartialEq + std::fmt::Debug>(
+    direct: impl Fn(&[u8]) -> Result<V, CdrError>,
+    via_serde: impl Fn(&[u8]) -> Result<V, CdrError>,
+) {
     let mut rng = Rng::new(7);
     let (mut accepted, mut refused) = (0, 0);
-    for seed in 0..3000u64 {
-        let msg: map_scorer_msgs::MatchedLandmarks = arbitrary(seed);
+    for seed in 0..3000 {
+        let msg: T = arbitrary(seed);
         let order = if seed % 2 == 0 {
             Endianness::Little
         } else {
@@ -420,8 +420,8 @@ fn the_direct_matched_landmarks_walk_reads_what_the_generated_type_reads() {
         longer.extend((0..rng.below(12)).map(|_| rng.next() as u8));
         payloads.push(longer);
         for p in &payloads {
-            let want = scan_bits(via_serde(p));
-            assert_eq!(scan_bits(decode_scan(p)), want, "seed {seed}: {p:02x?}");
+            let want = via_serde(p);
+            assert_eq!(direct(p), want, "seed {seed}: {p:02x?}");
             if want.is_ok() {
                 accepted += 1;
             } else {
@@ -429,9 +429,47 @@ fn the_direct_matched_landmarks_walk_reads_what_the_generated_type_reads() {
             }
         }
     }
-    // Both outcomes were exercised, many times.
     assert!(
         accepted > 3000 && refused > 3000,
         "{accepted} accepted, {refused} refused"
+    );
+}
+
+/// The direct walk of MatchedLandmarks (the replay's hot path) against the generated type
+/// through serde (see `reads_alike`).
+#[test]
+fn the_direct_matched_landmarks_walk_reads_what_the_generated_type_reads() {
+    use map_scorer::convert::{decode_scan, scan};
+    reads_alike::<map_scorer_msgs::MatchedLandmarks, _>(
+        |p| scan_bits(decode_scan(p)),
+        |p| scan_bits(map_scorer_msgs::MatchedLandmarks::from_cdr(p).map(|m| scan(&m))),
+    );
+}
+
+/// A decoded pose with every float as its bits.
+type PoseBits = (i64, [u64; 3], Option<Vec<u64>>, String);
+
+fn pose_bits(pose: Result<map_scorer::convert::PoseIn, CdrError>) -> Result<PoseBits, CdrError> {
+    pose.map(|p| {
+        let q = p.pose;
+        let covariance = q
+            .covariance
+            .map(|c| c.iter().map(|v| v.to_bits()).collect());
+        let xyy = [q.x.to_bits(), q.y.to_bits(), q.yaw.to_bits()];
+        (q.stamp, xyy, covariance, p.frame_id)
+    })
+}
+
+/// The direct walk of PoseWithCovarianceStamped, as the MatchedLandmarks one above.
+#[test]
+fn the_direct_pose_walk_reads_what_the_generated_type_reads() {
+    use map_scorer::convert::{decode_pose, pose_with_covariance};
+    use map_scorer::params::PoseType;
+    reads_alike::<geometry_msgs::PoseWithCovarianceStamped, _>(
+        |p| pose_bits(decode_pose(PoseType::PoseWithCovarianceStamped, p)),
+        |p| {
+            let m = geometry_msgs::PoseWithCovarianceStamped::from_cdr(p);
+            pose_bits(m.map(|m| pose_with_covariance(&m)))
+        },
     );
 }

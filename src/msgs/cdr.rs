@@ -126,6 +126,36 @@ pub fn from_slice<T: de::DeserializeOwned>(payload: &[u8]) -> Result<T, CdrError
     Ok(value)
 }
 
+/// What [`pose_with_covariance_stamped`] reads: the header stamp `(sec, nanosec)` and
+/// frame_id, the position (x, y, z) and orientation (x, y, z, w), the 6x6 covariance.
+pub type PoseWithCovarianceParts<'a> = ((i32, u32), &'a str, [f64; 3], [f64; 4], [f64; 36]);
+
+/// A `geometry_msgs/PoseWithCovarianceStamped` payload (the default pose type: one per
+/// pose, tens of thousands a bag) read without building the message: [`from_slice`]'s reads
+/// for that type in its order (`Header`, then `Pose { Point, Quaternion }`, then
+/// `float64[36]`), so the same payloads are accepted with the same values and errors
+/// (checked in tests/codec.rs as [`matched_landmarks`] is).
+pub fn pose_with_covariance_stamped(
+    payload: &[u8],
+) -> Result<PoseWithCovarianceParts<'_>, CdrError> {
+    let mut r = Reader::of(payload)?;
+    let sec = r.u32("int32")? as i32;
+    let nanosec = r.u32("uint32")?;
+    let frame_id = r.string()?;
+    let f64s = |r: &mut Reader, out: &mut [f64]| -> Result<(), CdrError> {
+        for v in out {
+            *v = f64::from_bits(r.u64("float64")?);
+        }
+        Ok(())
+    };
+    let (mut position, mut orientation, mut covariance) = ([0.0; 3], [0.0; 4], [0.0; 36]);
+    f64s(&mut r, &mut position)?;
+    f64s(&mut r, &mut orientation)?;
+    f64s(&mut r, &mut covariance)?;
+    r.end()?;
+    Ok(((sec, nanosec), frame_id, position, orientation, covariance))
+}
+
 /// A `map_scorer_msgs/MatchedLandmarks` payload read straight into its header stamp
 /// `(sec, nanosec)` and `element(landmark_id, [x, y, z])` of each match, without building
 /// the message (its frame_id String, its Vec of matches): the replay's hot path, a few
