@@ -282,7 +282,8 @@ impl Replay<'_> {
     /// rehearsal started from: the same landmark table, no session open, the same router
     /// state, a clock not past the bag's first message. A bag whose rehearsal no longer
     /// matches (an earlier bag changed the map, say) starts a new round of rehearsals from
-    /// the new state, or is replayed here when it is the first of its round; with a
+    /// the new state, or is replayed here when it is the first of its round (the first bag
+    /// is, when no map is known before it: it most likely brings one); with a
     /// localiser-map topic every bag is replayed here (that map's state spans bags). So any
     /// `jobs` gives the same state and outputs, bit for bit.
     fn bags(&mut self, inputs: &[BagInput]) -> Result<()> {
@@ -297,6 +298,12 @@ impl Replay<'_> {
             return Ok(());
         }
         let mut next = 0;
+        if self.pipeline.core().landmarks().is_empty() {
+            // No map known yet: the first bag most likely brings one, which every rehearsal
+            // started beside it would miss (and be redone). It is replayed here, alone.
+            self.bag(&inputs[0])?;
+            next = 1;
+        }
         while next < inputs.len() {
             next += self.round(&inputs[next..], jobs)?;
         }

@@ -592,16 +592,11 @@ fn rehearsals_of_bags_with_their_own_stamped_maps_are_taken() {
     let one = run(1);
     let three = run(3);
     assert_eq!((one.completed, three.completed), (6, 6));
-    // Every bag is taken from a rehearsal: bag 0 (which brings the map) from the first
-    // round, the others from the second, started from the map. Only rehearsals of the
-    // first round after bag 0 are redone: at least bag 1's (waited for, then found stale),
-    // at most the five a round of 3 jobs runs ahead.
-    assert_eq!((one.rehearsals_taken, three.rehearsals_taken), (0, 6));
-    assert!(
-        (1..=5).contains(&three.rehearsals_redone),
-        "{} redone",
-        three.rehearsals_redone
-    );
+    // Bag 0, which brings the map, is replayed alone (no map was known: a rehearsal
+    // beside it would start without one); every other bag is taken from its rehearsal,
+    // started from that map, and none is redone.
+    assert_eq!((one.rehearsals_taken, three.rehearsals_taken), (0, 5));
+    assert_eq!(three.rehearsals_redone, 0);
     assert_eq!(
         std::fs::read(dir.join("out1/scored_map.csv")).unwrap(),
         std::fs::read(dir.join("out3/scored_map.csv")).unwrap()
