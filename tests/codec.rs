@@ -446,7 +446,11 @@ fn the_direct_matched_landmarks_walk_reads_what_the_generated_type_reads() {
     );
 }
 
-/// A decoded pose with every float as its bits.
+/// A decoded pose with every float as its bits, but a NaN yaw as NaN: the yaw is computed
+/// (atan2 of products), and the sign and payload of a NaN that arithmetic makes are not
+/// specified (x86 keeps the first NaN operand's, and the optimiser may order operands
+/// differently at each call site: the debug profile's inlining did). A pose with a NaN yaw
+/// is dropped by the core (counted non_finite) before anything reads it.
 type PoseBits = (i64, [u64; 3], Option<Vec<u64>>, String);
 
 fn pose_bits(pose: Result<map_scorer::convert::PoseIn, CdrError>) -> Result<PoseBits, CdrError> {
@@ -455,7 +459,8 @@ fn pose_bits(pose: Result<map_scorer::convert::PoseIn, CdrError>) -> Result<Pose
         let covariance = q
             .covariance
             .map(|c| c.iter().map(|v| v.to_bits()).collect());
-        let xyy = [q.x.to_bits(), q.y.to_bits(), q.yaw.to_bits()];
+        let yaw = if q.yaw.is_nan() { f64::NAN } else { q.yaw };
+        let xyy = [q.x.to_bits(), q.y.to_bits(), yaw.to_bits()];
         (q.stamp, xyy, covariance, p.frame_id)
     })
 }
