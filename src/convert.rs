@@ -39,18 +39,39 @@ pub struct PoseIn {
     pub frame_id: String,
 }
 
-/// A header and a pose with covariance (what PoseWithCovarianceStamped and Odometry share).
-fn with_covariance(header: &Header, p: &PoseWithCovariance) -> PoseIn {
+/// A core pose from a header's stamp and frame, a position, an orientation and (where the
+/// message has one) a 6x6 covariance: every pose type's conversion, the direct
+/// PoseWithCovarianceStamped walk's included.
+fn planar_pose(
+    (sec, nanosec): (i32, u32),
+    frame_id: &str,
+    position: [f64; 2],
+    orientation: &Quaternion,
+    covariance: Option<&[f64; 36]>,
+) -> PoseIn {
     PoseIn {
         pose: Pose {
-            stamp: stamp_from_ros(header.stamp.sec, header.stamp.nanosec),
-            x: p.pose.position.x,
-            y: p.pose.position.y,
-            yaw: yaw(&p.pose.orientation),
-            covariance: Some(planar_covariance(&p.covariance)),
+            stamp: stamp_from_ros(sec, nanosec),
+            x: position[0],
+            y: position[1],
+            yaw: yaw(orientation),
+            covariance: covariance.map(planar_covariance),
         },
-        frame_id: header.frame_id.clone(),
+        frame_id: frame_id.to_owned(),
     }
+}
+
+/// A header and a pose with covariance (what PoseWithCovarianceStamped and Odometry share).
+fn with_covariance(header: &Header, p: &PoseWithCovariance) -> PoseIn {
+    let position = [p.pose.position.x, p.pose.position.y];
+    let stamp = (header.stamp.sec, header.stamp.nanosec);
+    planar_pose(
+        stamp,
+        &header.frame_id,
+        position,
+        &p.pose.orientation,
+        Some(&p.covariance),
+    )
 }
 
 /// A PoseWithCovarianceStamped as a core pose.
@@ -60,16 +81,15 @@ pub fn pose_with_covariance(m: &PoseWithCovarianceStamped) -> PoseIn {
 
 /// A PoseStamped as a core pose.
 pub fn pose_stamped(m: &PoseStamped) -> PoseIn {
-    PoseIn {
-        pose: Pose {
-            stamp: stamp_from_ros(m.header.stamp.sec, m.header.stamp.nanosec),
-            x: m.pose.position.x,
-            y: m.pose.position.y,
-            yaw: yaw(&m.pose.orientation),
-            covariance: None,
-        },
-        frame_id: m.header.frame_id.clone(),
-    }
+    let position = [m.pose.position.x, m.pose.position.y];
+    let stamp = (m.header.stamp.sec, m.header.stamp.nanosec);
+    planar_pose(
+        stamp,
+        &m.header.frame_id,
+        position,
+        &m.pose.orientation,
+        None,
+    )
 }
 
 /// An Odometry's pose as a core pose.
@@ -83,19 +103,16 @@ pub fn decode_pose(pose_type: PoseType, payload: &[u8]) -> Result<PoseIn, CdrErr
         PoseType::PoseWithCovarianceStamped => {
             // Read directly (see cdr::pose_with_covariance_stamped): what
             // `pose_with_covariance(&from_cdr(payload)?)` gives.
-            let ((sec, nanosec), frame_id, p, q, covariance) =
+            let (stamp, frame_id, p, [x, y, z, w], covariance) =
                 crate::msgs::cdr::pose_with_covariance_stamped(payload)?;
-            let [x, y, z, w] = q;
-            PoseIn {
-                pose: Pose {
-                    stamp: stamp_from_ros(sec, nanosec),
-                    x: p[0],
-                    y: p[1],
-                    yaw: yaw(&Quaternion { x, y, z, w }),
-                    covariance: Some(planar_covariance(&covariance)),
-                },
-                frame_id: frame_id.to_owned(),
-            }
+            let orientation = Quaternion { x, y, z, w };
+            planar_pose(
+                stamp,
+                frame_id,
+                [p[0], p[1]],
+                &orientation,
+                Some(&covariance),
+            )
         }
         PoseType::PoseStamped => pose_stamped(&PoseStamped::from_cdr(payload)?),
         PoseType::Odometry => odometry(&Odometry::from_cdr(payload)?),

@@ -139,9 +139,7 @@ pub fn pose_with_covariance_stamped(
     payload: &[u8],
 ) -> Result<PoseWithCovarianceParts<'_>, CdrError> {
     let mut r = Reader::of(payload)?;
-    let sec = r.u32("int32")? as i32;
-    let nanosec = r.u32("uint32")?;
-    let frame_id = r.string()?;
+    let (stamp, frame_id) = r.header()?;
     let f64s = |r: &mut Reader, out: &mut [f64]| -> Result<(), CdrError> {
         for v in out {
             *v = f64::from_bits(r.u64("float64")?);
@@ -153,7 +151,7 @@ pub fn pose_with_covariance_stamped(
     f64s(&mut r, &mut orientation)?;
     f64s(&mut r, &mut covariance)?;
     r.end()?;
-    Ok(((sec, nanosec), frame_id, position, orientation, covariance))
+    Ok((stamp, frame_id, position, orientation, covariance))
 }
 
 /// A `map_scorer_msgs/MatchedLandmarks` payload read straight into its header stamp
@@ -168,13 +166,8 @@ pub fn matched_landmarks<T>(
     mut element: impl FnMut(u64, [f64; 3]) -> T,
 ) -> Result<((i32, u32), Vec<T>), CdrError> {
     let mut r = Reader::of(payload)?;
-    let sec = r.u32("int32")? as i32;
-    let nanosec = r.u32("uint32")?;
-    r.string()?;
-    let count = r.length("sequence length", 1)?;
-    if count == 0 {
-        r.empty_sequences += 1;
-    }
+    let (stamp, _) = r.header()?;
+    let count = r.sequence_length()?;
     let mut out = Vec::with_capacity(count);
     for _ in 0..count {
         let id = r.u64("uint64")?;
@@ -184,7 +177,7 @@ pub fn matched_landmarks<T>(
         out.push(element(id, [x, y, z]));
     }
     r.end()?;
-    Ok(((sec, nanosec), out))
+    Ok((stamp, out))
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -403,6 +396,17 @@ struct Reader<'de> {
     empty_sequences: usize,
 }
 
+/// `fn u32(&mut self, what)` etc.: an unsigned integer in the payload's byte order.
+macro_rules! uint_readers {
+    ($($ty:ident),*) => {$(
+        #[inline]
+        fn $ty(&mut self, what: &'static str) -> Result<$ty, CdrError> {
+            let raw = self.array::<{ std::mem::size_of::<$ty>() }>(what)?;
+            Ok(if self.big_endian { $ty::from_be_bytes(raw) } else { $ty::from_le_bytes(raw) })
+        }
+    )*};
+}
+
 impl<'de> Reader<'de> {
     /// A reader of `payload`'s body, after checking its encapsulation header.
     fn of(payload: &'de [u8]) -> Result<Self, CdrError> {
@@ -437,24 +441,23 @@ impl<'de> Reader<'de> {
         Ok(())
     }
 
-    #[inline]
-    fn u32(&mut self, what: &'static str) -> Result<u32, CdrError> {
-        let raw = self.array::<4>(what)?;
-        Ok(if self.big_endian {
-            u32::from_be_bytes(raw)
-        } else {
-            u32::from_le_bytes(raw)
-        })
+    uint_readers! { u32, u64 }
+
+    /// A `std_msgs/Header`, as the generated type reads it: the stamp `(sec, nanosec)` and
+    /// the frame_id (for the direct walks above).
+    fn header(&mut self) -> Result<((i32, u32), &'de str), CdrError> {
+        let sec = self.u32("int32")? as i32;
+        let nanosec = self.u32("uint32")?;
+        Ok(((sec, nanosec), self.string()?))
     }
 
-    #[inline]
-    fn u64(&mut self, what: &'static str) -> Result<u64, CdrError> {
-        let raw = self.array::<8>(what)?;
-        Ok(if self.big_endian {
-            u64::from_be_bytes(raw)
-        } else {
-            u64::from_le_bytes(raw)
-        })
+    /// A sequence's element count, counting an empty one (see [`Reader::end`]).
+    fn sequence_length(&mut self) -> Result<usize, CdrError> {
+        let count = self.length("sequence length", 1)?;
+        if count == 0 {
+            self.empty_sequences += 1;
+        }
+        Ok(count)
     }
 
     /// The payload offset (header included) of the body position `pos`.
@@ -606,10 +609,7 @@ impl<'de> de::Deserializer<'de> for &mut Reader<'de> {
         visitor.visit_newtype_struct(self)
     }
     fn deserialize_seq<V: Visitor<'de>>(self, visitor: V) -> Result<V::Value, CdrError> {
-        let count = self.length("sequence length", 1)?;
-        if count == 0 {
-            self.empty_sequences += 1;
-        }
+        let count = self.sequence_length()?;
         visitor.visit_seq(Elements {
             reader: self,
             left: count,
