@@ -26,6 +26,15 @@ run() { # run NAME CMD...: records a failure but carries on, so one run shows ev
     if ! "$@"; then failures+=("$name"); printf 'FAILED: %s\n' "$name"; fi
 }
 
+# CI builds debug and release trees, two venvs with ROS 2 and two colcon workspaces: ~15 GB.
+# A disk that fills up mid-run shows as linker crashes ("ld terminated with signal 7 [Bus
+# error]" when lld's mmapped output cannot be backed), so say the free space up front and
+# at the end, and keep incremental-compilation caches (GBs that a clean run never reuses)
+# out of CI's tree.
+if [[ -n ${CI:-} ]]; then export CARGO_INCREMENTAL=${CARGO_INCREMENTAL:-0}; fi
+disk_free() { df -h "$REPO" /tmp 2>/dev/null | sed 's/^/test.sh: disk: /'; }
+disk_free
+
 step "cargo fmt --check and clippy"
 run fmt cargo fmt --all -- --check
 run clippy cargo clippy --locked --all-targets -- -D warnings
@@ -77,6 +86,7 @@ run pytest env MAP_SCORER_VENV_JAZZY="$VENV/jazzy" MAP_SCORER_VENV_KILTED="$VENV
     MAP_SCORER_BIN="$REPO/target/debug/map_scorer" MAP_SCORER_LARGE_BIN="$RELEASE_BIN" \
     "$VENV/tools/bin/python" -m pytest -q tests/python
 
+disk_free
 if ((${#failures[@]})); then
     printf '\ntest.sh: %d step(s) failed: %s\n' "${#failures[@]}" "${failures[*]}"
     exit 1

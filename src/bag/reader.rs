@@ -6,9 +6,16 @@
 //! before any of its messages is handed on: a corrupt chunk is skipped whole and the messages
 //! lost are counted from the message indexes that follow it. A record that cannot be read
 //! (the cut) ends the file with a warning; everything before it has been delivered.
+//!
+//! The pass borrows from the mapped file wherever it is regular (see [`plain_record`] and
+//! [`borrowed_chunk`]): a clean file's messages reach the callback as slices of the map, never
+//! copied. At the first record that is not plainly whole, or that needs the reader's own
+//! bookkeeping (DataEnd, the footer), the mcap crate's reader takes over from that record in
+//! the state it would have been in there, so damage reads exactly as that reader reads it.
 
-use mcap::read::{ChunkReader, LinearReader, Options};
+use mcap::read::ChunkReader;
 use mcap::records::Record;
+use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -70,6 +77,14 @@ pub fn read_file(
     path: &Path,
     on_message: impl FnMut(&ChannelInfo, u64, &[u8]) -> Result<(), String>,
 ) -> Result<FileReport, ReadError> {
+    read_walked(path, on_message).map(|(report, _)| report)
+}
+
+/// [`read_file`], also telling how much of the file was read without copies.
+fn read_walked(
+    path: &Path,
+    on_message: impl FnMut(&ChannelInfo, u64, &[u8]) -> Result<(), String>,
+) -> Result<(FileReport, Walked), ReadError> {
     let map = map_mcap(path)?;
     let mut pass = Pass {
         report: FileReport {
@@ -80,29 +95,70 @@ pub fn read_file(
         channels: summary_channels(&map),
         counting_lost: false,
         on_message,
+        walked: Walked::default(),
     };
-    let reader =
-        LinearReader::new_with_options(&map, Options::IgnoreEndMagic.into()).map_err(|e| {
-            ReadError::Io {
-                path: path.to_path_buf(),
-                source: std::io::Error::other(e),
-            }
-        })?;
-    for record in reader {
-        match record {
-            Ok(record) => {
-                if !pass.record(record)? {
-                    break;
-                }
-            }
-            // The cut: everything before it has been delivered.
-            Err(e) => {
-                pass.report.cut_short = Some(e.to_string());
-                break;
-            }
+    let mut at = mcap::MAGIC.len();
+    while let Some((opcode, body, next)) = plain_record(&map, at) {
+        // A record that does not parse is left to the reader below, which reports it.
+        let Ok(record) = mcap::parse_record(opcode, body) else {
+            break;
+        };
+        pass.walked.plain_records += 1;
+        if !pass.record(record)? {
+            return Ok((pass.report, pass.walked));
         }
+        at = next;
     }
-    Ok(pass.report)
+    pass.resume(&map, at)?;
+    Ok((pass.report, pass.walked))
+}
+
+/// MCAP's record framing: an opcode byte and the body's length as a u64.
+const OPCODE_LEN_SIZE: usize = 9;
+
+/// The record at `at` when it is plainly whole and needs none of the reader's bookkeeping:
+/// (opcode, body, offset of the next record). None for DataEnd and the footer (their CRC
+/// and end-magic state live in the reader), a length the reader would refuse (over the
+/// file's size) or a record running past the end of the file: the reader takes those.
+fn plain_record(map: &[u8], at: usize) -> Option<(u8, &[u8], usize)> {
+    const DATA_END: u8 = 0x0F;
+    const FOOTER: u8 = 0x02;
+    let framing = map.get(at..at.checked_add(OPCODE_LEN_SIZE)?)?;
+    let opcode = framing[0];
+    if opcode == DATA_END || opcode == FOOTER {
+        return None;
+    }
+    let len = u64::from_le_bytes(framing[1..].try_into().ok()?);
+    if len > map.len() as u64 {
+        return None;
+    }
+    let start = at + OPCODE_LEN_SIZE;
+    let end = start.checked_add(len as usize)?;
+    Some((opcode, map.get(start..end)?, end))
+}
+
+/// The records of an uncompressed chunk, borrowed from it, when the chunk is plainly whole:
+/// its size as recorded, its CRC right (or 0, unrecorded, which the reader does not check),
+/// and records that fill it exactly and each parse. None otherwise: [`ChunkReader`] then
+/// decides, as it always has. What it would accept of a whole chunk is exactly this.
+fn borrowed_chunk<'a>(header: &mcap::records::ChunkHeader, data: &'a [u8]) -> Option<Vec<Record<'a>>> {
+    if !header.compression.is_empty() || header.uncompressed_size != data.len() as u64 {
+        return None;
+    }
+    if header.uncompressed_crc != 0 && crc32fast::hash(data) != header.uncompressed_crc {
+        return None;
+    }
+    let mut records = Vec::new();
+    let mut at = 0;
+    while at < data.len() {
+        let framing = data.get(at..at + OPCODE_LEN_SIZE)?;
+        let len = u64::from_le_bytes(framing[1..].try_into().ok()?);
+        let start = at + OPCODE_LEN_SIZE;
+        let end = start.checked_add(usize::try_from(len).ok()?)?;
+        records.push(mcap::parse_record(framing[0], data.get(start..end)?).ok()?);
+        at = end;
+    }
+    Some(records)
 }
 
 /// Maps the file at `path` and checks its MCAP magic, so that a file that is no bag at all is
@@ -158,6 +214,18 @@ struct Pass<F> {
     /// lost; any other record but a message index ends them.
     counting_lost: bool,
     on_message: F,
+    walked: Walked,
+}
+
+/// How much of a pass went without copies (for the tests: a clean file must go all the way).
+#[derive(Debug, Default, Clone, Copy, PartialEq, Eq)]
+struct Walked {
+    /// Top-level records taken straight from the map.
+    plain_records: u64,
+    /// Chunks whose records were borrowed from the map.
+    borrowed_chunks: u64,
+    /// Records handed to the mcap crate's reader (from the first irregular one on).
+    resumed_records: u64,
 }
 
 /// Largest uncompressed chunk taken: rosbag2 writes chunks of a few MiB; 1 GiB is far past any.
@@ -181,6 +249,13 @@ impl<F: FnMut(&ChannelInfo, u64, &[u8]) -> Result<(), String>> Pass<F> {
         match record {
             Record::Chunk { header, data } => {
                 self.counting_lost = false;
+                if let Some(records) = borrowed_chunk(&header, &data) {
+                    self.walked.borrowed_chunks += 1;
+                    for inner in records {
+                        self.chunk_record(inner)?;
+                    }
+                    return Ok(true);
+                }
                 // Decompress and check the whole chunk before trusting any of it; a size no
                 // real chunk has is damage (the decompressor would try to allocate it).
                 let records: Result<Vec<Record>, String> = if implausible_size(
@@ -225,6 +300,51 @@ impl<F: FnMut(&ChannelInfo, u64, &[u8]) -> Result<(), String>> Pass<F> {
             _ => {}
         }
         Ok(true)
+    }
+
+    /// The rest of the file from offset `at`, a record boundary, through the mcap crate's
+    /// reader: set up as a whole-file read is (the file's size as the length limit, chunks
+    /// yielded whole, no end magic required) and in the state such a read is in between two
+    /// ordinary records, so it reads from here exactly what it would have read reading it all.
+    fn resume(&mut self, map: &[u8], at: usize) -> Result<(), ReadError> {
+        let mut reader = LinearReader::new_with_options(
+            LinearReaderOptions::default()
+                .with_record_length_limit(map.len())
+                .with_skip_start_magic(true)
+                .with_skip_end_magic(true)
+                .with_emit_chunks(true),
+        );
+        let mut rest = &map[at..];
+        while let Some(event) = reader.next_event() {
+            match event {
+                Ok(LinearReadEvent::ReadRequest(need)) => {
+                    let len = need.min(rest.len());
+                    reader.insert(len).copy_from_slice(&rest[..len]);
+                    reader.notify_read(len);
+                    rest = &rest[len..];
+                }
+                Ok(LinearReadEvent::Record { data, opcode }) => {
+                    match mcap::parse_record(opcode, data) {
+                        Ok(record) => {
+                            self.walked.resumed_records += 1;
+                            if !self.record(record)? {
+                                return Ok(());
+                            }
+                        }
+                        // The cut: everything before it has been delivered.
+                        Err(e) => {
+                            self.report.cut_short = Some(e.to_string());
+                            return Ok(());
+                        }
+                    }
+                }
+                Err(e) => {
+                    self.report.cut_short = Some(e.to_string());
+                    return Ok(());
+                }
+            }
+        }
+        Ok(())
     }
 
     /// Handles one record of a chunk that decompressed and passed its CRC. Unlike a
@@ -343,6 +463,49 @@ mod tests {
             at += 9 + len;
         }
         out
+    }
+
+    /// A whole bag is read from the map without copies up to its DataEnd, where the mcap
+    /// reader takes the rest (DataEnd's CRC is its business); a compressed chunk goes through
+    /// its ChunkReader; a cut hands over at the record it falls in. Each way, the messages
+    /// are the same as the whole file's up to the damage.
+    #[test]
+    fn a_clean_bag_is_borrowed_from_the_map_up_to_its_data_end() {
+        let dir = std::env::temp_dir().join(format!("map_scorer_walk_{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("bag.mcap");
+        let read = |bytes: &[u8]| {
+            std::fs::write(&path, bytes).unwrap();
+            let mut seen = Vec::new();
+            let (report, walked) = read_walked(&path, |c, t, data| {
+                seen.push((c.topic.clone(), t, data.to_vec()));
+                Ok(())
+            })
+            .unwrap();
+            (report, walked, seen)
+        };
+        // Uncompressed, chunked and not: every message borrowed, one record resumed (DataEnd).
+        for chunked in [true, false] {
+            let (report, walked, seen) = read(&bag(None, chunked, true));
+            assert_eq!((report.messages, report.cut_short.clone()), (300, None));
+            assert_eq!(seen.len(), 300);
+            assert_eq!(walked.resumed_records, 1, "chunked {chunked}: {walked:?}");
+            assert!(walked.plain_records > 3, "{walked:?}");
+            assert_eq!(walked.borrowed_chunks > 0, chunked, "{walked:?}");
+        }
+        // Compressed: the chunks are decompressed by ChunkReader, never borrowed.
+        let (report, walked, _) = read(&bag(Some(Compression::Zstd), true, true));
+        assert_eq!(report.messages, 300);
+        assert_eq!(walked.borrowed_chunks, 0);
+        // Cut inside the data: the messages before the cut, as a whole read delivers them.
+        let whole = bag(None, true, false);
+        let (_, _, all) = read(&whole);
+        let (report, walked, seen) = read(&whole[..whole.len() / 2]);
+        assert!(report.cut_short.is_some(), "{report:?}");
+        assert!(walked.resumed_records <= 1, "{walked:?}");
+        assert!(!seen.is_empty() && seen.len() < 300);
+        assert_eq!(seen[..], all[..seen.len()]);
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     /// A flipped byte in a compressed chunk's uncompressed_size is a corrupt chunk, counted,
