@@ -141,7 +141,10 @@ fn plain_record(map: &[u8], at: usize) -> Option<(u8, &[u8], usize)> {
 /// its size as recorded, its CRC right (or 0, unrecorded, which the reader does not check),
 /// and records that fill it exactly and each parse. None otherwise: [`ChunkReader`] then
 /// decides, as it always has. What it would accept of a whole chunk is exactly this.
-fn borrowed_chunk<'a>(header: &mcap::records::ChunkHeader, data: &'a [u8]) -> Option<Vec<Record<'a>>> {
+fn borrowed_chunk<'a>(
+    header: &mcap::records::ChunkHeader,
+    data: &'a [u8],
+) -> Option<Vec<Record<'a>>> {
     if !header.compression.is_empty() || header.uncompressed_size != data.len() as u64 {
         return None;
     }
