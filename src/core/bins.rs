@@ -202,37 +202,47 @@ impl DetectedBins {
     }
 }
 
-/// The lower edges of the bins as unit vectors, so that "is this direction still in bin k"
-/// costs two cross products instead of an atan2.
+/// The edges of the bins as unit vectors, so that "is this direction still in bin k" costs
+/// two cross products instead of an atan2. Each bin holds its lower and upper edge side by
+/// side (the upper being the next bin's lower), so a test reads one entry with no wrap-around
+/// at the last bin.
 #[derive(Debug, Clone)]
-pub struct BinEdges(Vec<[f64; 2]>);
+pub struct BinEdges(Vec<[[f64; 2]; 2]>);
 
 impl BinEdges {
     /// Edges of `bins` bins: bin k spans bearings [(k - 1/2) w, (k + 1/2) w).
     pub fn new(bins: usize) -> Self {
         let w = std::f64::consts::TAU / bins as f64;
+        let lower: Vec<[f64; 2]> = (0..bins)
+            .map(|k| {
+                let a = (k as f64 - 0.5) * w;
+                [a.cos(), a.sin()]
+            })
+            .collect();
         BinEdges(
             (0..bins)
-                .map(|k| {
-                    let a = (k as f64 - 0.5) * w;
-                    [a.cos(), a.sin()]
-                })
+                .map(|k| [lower[k], lower[if k + 1 == bins { 0 } else { k + 1 }]])
                 .collect(),
         )
     }
 
+    /// The margin `side` requires of direction (dx, dy): see there.
+    #[inline]
+    fn margin(dx: f64, dy: f64) -> f64 {
+        1e-12 * (dx.abs() + dy.abs())
+    }
+
     /// Where direction (dx, dy) lies against bin `k`, judged clear of rounding: the cross
     /// products with its edges are sin(angle to the edge) |d|, and requiring them beyond
-    /// 1e-12 |d| (an angle of 1e-12 rad) dwarfs every rounding involved: the edges' cos/sin
-    /// and the products (~1e-16 relative), atan2 (~1e-16 rad) and the scaling to bin units
-    /// in `bearing_bin` (~1e-13 units, 1e-15 rad at 1-degree bins). So `Inside` means
-    /// `bearing_bin(atan2(dy, dx))` is provably `k`. A direction nearer an edge than that,
-    /// or a zero one, is `Unclear` and the caller computes the bearing.
+    /// `margin` = 1e-12 |d|_1 (an angle of 1e-12 rad at least) dwarfs every rounding
+    /// involved: the edges' cos/sin and the products (~1e-16 relative), atan2 (~1e-16 rad)
+    /// and the scaling to bin units in `bearing_bin` (~1e-13 units, 1e-15 rad at 1-degree
+    /// bins). So `Inside` means `bearing_bin(atan2(dy, dx))` is provably `k`. A direction
+    /// nearer an edge than that, or a zero one, is `Unclear` and the caller computes the
+    /// bearing.
     #[inline]
-    fn side(&self, k: usize, dx: f64, dy: f64) -> Side {
-        let n = self.0.len();
-        let (lo, hi) = (self.0[k], self.0[if k + 1 == n { 0 } else { k + 1 }]);
-        let margin = 1e-12 * (dx.abs() + dy.abs());
+    fn side(&self, k: usize, dx: f64, dy: f64, margin: f64) -> Side {
+        let [lo, hi] = self.0[k];
         let above_lo = lo[0] * dy - lo[1] * dx;
         let below_hi = hi[0] * dy - hi[1] * dx;
         match (above_lo > margin, below_hi < -margin) {
@@ -249,7 +259,7 @@ impl BinEdges {
     /// `bearing_bin(atan2(dy, dx))` is provably `k` without calling atan2 (see `side`).
     #[inline]
     pub fn strictly_inside(&self, k: u16, dx: f64, dy: f64) -> bool {
-        self.side(k as usize, dx, dy) == Side::Inside
+        self.side(k as usize, dx, dy, Self::margin(dx, dy)) == Side::Inside
     }
 
     /// The bin of direction (dx, dy), found by stepping from bin `k` towards it while it is
@@ -259,9 +269,10 @@ impl BinEdges {
     #[inline]
     pub fn near(&self, k: u16, dx: f64, dy: f64) -> Option<u16> {
         let n = self.0.len();
+        let margin = Self::margin(dx, dy);
         let mut k = k as usize;
         for _ in 0..4 {
-            k = match self.side(k, dx, dy) {
+            k = match self.side(k, dx, dy, margin) {
                 Side::Inside => return Some(k as u16),
                 Side::After if k + 1 == n => 0,
                 Side::After => k + 1,
@@ -343,21 +354,37 @@ impl BinSet {
             self.0[from as usize / 64] |= 1 << (from % 64);
             return;
         }
-        let n = bins as i64;
-        let mut d = (to as i64 - from as i64).rem_euclid(n);
-        if d > n / 2 {
-            d -= n;
+        // The shorter way round from `from` to `to` (forward on a tie) covers the bins that
+        // going forward from its lower end does: d bins from `from`, or n - d from `to`.
+        // Word masks and no integer division: this runs for every landmark near every
+        // trail segment.
+        let n = bins;
+        let (from, to) = (from as usize, to as usize);
+        let d = if to >= from { to - from } else { to + n - from };
+        let (start, steps) = if d > n / 2 { (to, n - d) } else { (from, d) };
+        let end = start + steps;
+        if end < n {
+            self.mark_range(start, end);
+        } else {
+            self.mark_range(start, n - 1);
+            self.mark_range(0, end - n);
         }
-        let step = d.signum();
-        let mut k = from as i64;
-        for _ in 0..=d.abs() {
-            self.0[k as usize / 64] |= 1 << (k % 64);
-            k += step;
-            if k == n {
-                k = 0;
-            } else if k < 0 {
-                k = n - 1;
+    }
+
+    /// Marks bins `lo..=hi` (lo <= hi, inside the allocated words).
+    #[inline]
+    fn mark_range(&mut self, lo: usize, hi: usize) {
+        let (first, last) = (lo / 64, hi / 64);
+        let low_mask = u64::MAX << (lo % 64);
+        let high_mask = u64::MAX >> (63 - hi % 64);
+        if first == last {
+            self.0[first] |= low_mask & high_mask;
+        } else {
+            self.0[first] |= low_mask;
+            for word in &mut self.0[first + 1..last] {
+                *word = u64::MAX;
             }
+            self.0[last] |= high_mask;
         }
     }
 
@@ -432,6 +459,39 @@ mod tests {
         }
         assert_eq!(round_half_away(-0.5), -1);
         assert_eq!(round_half_away(0.49999999999999994), 0);
+    }
+
+    /// `mark_span` against the plain stepping it replaced (one bin at a time, the shorter
+    /// way, forward on a tie), for every pair of bins at bin counts either side of a word.
+    #[test]
+    fn a_span_marks_the_bins_stepped_the_shorter_way() {
+        fn stepped(from: u16, to: u16, bins: usize) -> Vec<u64> {
+            let n = bins as i64;
+            let mut d = (to as i64 - from as i64).rem_euclid(n);
+            if d > n / 2 {
+                d -= n;
+            }
+            let mut words = vec![0u64; bins.div_ceil(64)];
+            let mut k = from as i64;
+            for _ in 0..=d.abs() {
+                words[k as usize / 64] |= 1 << (k % 64);
+                k = (k + d.signum()).rem_euclid(n);
+            }
+            words
+        }
+        for bins in [1usize, 2, 3, 7, 63, 64, 65, 72, 128, 129, 360] {
+            for from in 0..bins as u16 {
+                for to in 0..bins as u16 {
+                    let mut set = BinSet::default();
+                    set.mark_span(from, to, bins);
+                    assert_eq!(
+                        set.words(),
+                        stepped(from, to, bins),
+                        "{from} -> {to} of {bins}"
+                    );
+                }
+            }
+        }
     }
 
     #[test]

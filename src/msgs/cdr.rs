@@ -147,9 +147,21 @@ pub fn pose_with_covariance_stamped(
         Ok(())
     };
     let (mut position, mut orientation, mut covariance) = ([0.0; 3], [0.0; 4], [0.0; 36]);
-    f64s(&mut r, &mut position)?;
-    f64s(&mut r, &mut orientation)?;
-    f64s(&mut r, &mut covariance)?;
+    // The 43 float64s in one bounds check where they are all there (each is 8-aligned once
+    // the first is); otherwise one at a time, for the error the first missing one gives.
+    if let Some(words) = r.aligned_words(43) {
+        let out = position
+            .iter_mut()
+            .chain(&mut orientation)
+            .chain(&mut covariance);
+        for (v, w) in out.zip(words.iter()) {
+            *v = f64::from_bits(w);
+        }
+    } else {
+        f64s(&mut r, &mut position)?;
+        f64s(&mut r, &mut orientation)?;
+        f64s(&mut r, &mut covariance)?;
+    }
     r.end()?;
     Ok((stamp, frame_id, position, orientation, covariance))
 }
@@ -169,12 +181,27 @@ pub fn matched_landmarks<T>(
     let (stamp, _) = r.header()?;
     let count = r.sequence_length()?;
     let mut out = Vec::with_capacity(count);
-    for _ in 0..count {
-        let id = r.u64("uint64")?;
-        let x = f64::from_bits(r.u64("float64")?);
-        let y = f64::from_bits(r.u64("float64")?);
-        let z = f64::from_bits(r.u64("float64")?);
-        out.push(element(id, [x, y, z]));
+    // Each match is four 8-byte values, 8-aligned once the first is: all of them in one
+    // bounds check where they are all there; otherwise one at a time, for the error the
+    // first missing value gives. (None: no alignment is read, so none is taken.)
+    let words = (count > 0)
+        .then(|| count.checked_mul(4).and_then(|n| r.aligned_words(n)))
+        .flatten();
+    if let Some(words) = words {
+        let mut values = words.iter();
+        while let (Some(id), Some(x), Some(y), Some(z)) =
+            (values.next(), values.next(), values.next(), values.next())
+        {
+            out.push(element(id, [x, y, z].map(f64::from_bits)));
+        }
+    } else {
+        for _ in 0..count {
+            let id = r.u64("uint64")?;
+            let x = f64::from_bits(r.u64("float64")?);
+            let y = f64::from_bits(r.u64("float64")?);
+            let z = f64::from_bits(r.u64("float64")?);
+            out.push(element(id, [x, y, z]));
+        }
     }
     r.end()?;
     Ok((stamp, out))
@@ -396,6 +423,27 @@ struct Reader<'de> {
     empty_sequences: usize,
 }
 
+/// 8-byte unsigned values checked to be in the payload ([`Reader::aligned_words`]).
+struct Words<'de> {
+    bytes: &'de [u8],
+    big_endian: bool,
+}
+
+impl Words<'_> {
+    /// The values, in the payload's byte order.
+    #[inline]
+    fn iter(&self) -> impl Iterator<Item = u64> + '_ {
+        self.bytes.chunks_exact(8).map(|b| {
+            let raw: [u8; 8] = b.try_into().expect("chunks of 8");
+            if self.big_endian {
+                u64::from_be_bytes(raw)
+            } else {
+                u64::from_le_bytes(raw)
+            }
+        })
+    }
+}
+
 /// `fn u32(&mut self, what)` etc.: an unsigned integer in the payload's byte order.
 macro_rules! uint_readers {
     ($($ty:ident),*) => {$(
@@ -481,6 +529,20 @@ impl<'de> Reader<'de> {
                 len: self.body.len() + HEADER_LEN,
             }),
         }
+    }
+
+    /// `n` consecutive 8-byte unsigned values after aligning to 8, when all of them are
+    /// there (then taken); None, taking nothing, when not.
+    #[inline]
+    fn aligned_words(&mut self, n: usize) -> Option<Words<'de>> {
+        let start = self.pos + (8 - self.pos % 8) % 8;
+        let end = start.checked_add(n.checked_mul(8)?)?;
+        let bytes = self.body.get(start..end)?;
+        self.pos = end;
+        Some(Words {
+            bytes,
+            big_endian: self.big_endian,
+        })
     }
 
     #[inline]
