@@ -1,12 +1,16 @@
-//! The floor a replay is measured against: every message of the given rosbag2 bags read with
-//! the mcap crate and CDR-decoded into its type (every match walked), nothing accumulated.
-//! Bags are read in parallel on `--jobs N` threads (default: the core count), as
-//! `map_scorer replay --jobs` reads them. Prints one line: messages, matches, seconds.
+//! The floor a replay is measured against: every message of the given rosbag2 bags read and
+//! CDR-decoded, every match walked, nothing accumulated. It reads as `map_scorer replay`
+//! does, the fastest way this crate has: `bag::reader::read_file` (records borrowed from the
+//! mapped file) and the direct CDR walks of the two hot types (`msgs::cdr`), so the ratio of
+//! a replay to this is what the accumulating costs. Bags are read in parallel on `--jobs N`
+//! threads (default: the core count), as `map_scorer replay --jobs` reads them. Prints one
+//! line: messages, matches, seconds.
 //!
 //! `cargo run --release --example read_bags -- [--jobs N] BAG...` (scripts/bench_fleet.sh).
 
-use map_scorer::msgs::geometry_msgs::PoseWithCovarianceStamped;
-use map_scorer::msgs::map_scorer_msgs::{LandmarkMap, MatchedLandmarks};
+use map_scorer::bag::reader::read_file;
+use map_scorer::msgs::cdr;
+use map_scorer::msgs::map_scorer_msgs::LandmarkMap;
 use map_scorer::msgs::RosMessage;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -27,33 +31,26 @@ fn read_bag(bag: &PathBuf) -> Result<(u64, u64), String> {
     };
     let (mut messages, mut matches) = (0u64, 0u64);
     for path in files {
-        let file = std::fs::File::open(&path).map_err(|e| format!("{}: {e}", path.display()))?;
-        // SAFETY: the file is only read, and bags are not modified while benchmarked.
-        let map = unsafe { memmap2::Mmap::map(&file) }.map_err(|e| e.to_string())?;
-        let stream = mcap::MessageStream::new(&map).map_err(|e| e.to_string())?;
-        for message in stream {
-            let message = message.map_err(|e| format!("{}: {e}", path.display()))?;
-            let schema = message
-                .channel
-                .schema
-                .as_ref()
-                .map_or("", |s| s.name.as_str());
-            let decoded = match schema {
+        let report = read_file(&path, |channel, _, data| {
+            let decoded = match channel.type_name.as_str() {
                 "geometry_msgs/msg/PoseWithCovarianceStamped" => {
-                    PoseWithCovarianceStamped::from_cdr(&message.data).map(|_| ())
+                    cdr::pose_with_covariance_stamped(data).map(|_| ())
                 }
-                "map_scorer_msgs/msg/MatchedLandmarks" => MatchedLandmarks::from_cdr(&message.data)
-                    .map(|m| {
-                        matches += m.matches.len() as u64;
-                    }),
-                "map_scorer_msgs/msg/LandmarkMap" => {
-                    LandmarkMap::from_cdr(&message.data).map(|_| ())
+                "map_scorer_msgs/msg/MatchedLandmarks" => {
+                    cdr::matched_landmarks(data, |id, xyz| (id, xyz)).map(|(_, m)| {
+                        matches += m.len() as u64;
+                    })
                 }
+                "map_scorer_msgs/msg/LandmarkMap" => LandmarkMap::from_cdr(data).map(|_| ()),
                 _ => Ok(()),
             };
-            decoded.map_err(|e| format!("{}: {schema}: {e}", path.display()))?;
-            messages += 1;
+            decoded.map_err(|e| format!("{}: {e}", channel.type_name))
+        })
+        .map_err(|e| format!("{}: {e}", path.display()))?;
+        if let Some(why) = report.cut_short {
+            return Err(format!("{}: cut short: {why}", path.display()));
         }
+        messages += report.messages;
     }
     Ok((messages, matches))
 }
