@@ -22,7 +22,8 @@ pub enum BitError {
 #[derive(Debug, Default)]
 pub struct BitWriter {
     out: Vec<u8>,
-    /// The pending bits (fewer than 8) in the low end.
+    /// The pending bits (fewer than 32) in the low end: flushed 32 at a time, since a
+    /// session record is millions of short codes.
     acc: u64,
     pending: u32,
 }
@@ -44,11 +45,13 @@ impl BitWriter {
             return;
         }
         let v = v & ((1u64 << bits) - 1);
+        // Fewer than 32 pending and at most 32 more: they fit the 64-bit accumulator.
         self.acc = (self.acc << bits) | v;
         self.pending += bits;
-        while self.pending >= 8 {
-            self.pending -= 8;
-            self.out.push((self.acc >> self.pending) as u8);
+        if self.pending >= 32 {
+            self.pending -= 32;
+            let word = (self.acc >> self.pending) as u32;
+            self.out.extend_from_slice(&word.to_be_bytes());
         }
         self.acc &= (1u64 << self.pending) - 1;
     }
@@ -97,9 +100,12 @@ impl BitWriter {
 
     /// The bytes, the last one padded with zero bits.
     pub fn finish(mut self) -> Vec<u8> {
+        while self.pending >= 8 {
+            self.pending -= 8;
+            self.out.push((self.acc >> self.pending) as u8);
+        }
         if self.pending > 0 {
-            let pad = 8 - self.pending;
-            self.put(0, pad);
+            self.out.push((self.acc << (8 - self.pending)) as u8);
         }
         self.out
     }
@@ -267,6 +273,41 @@ impl<'a> BitReader<'a> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The writer against the plain byte-at-a-time packing it replaced, on random widths
+    /// and values: the same bytes, to the padding of the last.
+    #[test]
+    fn words_are_flushed_as_the_bytes_one_at_a_time_would_be() {
+        fn reference(puts: &[(u64, u32)]) -> Vec<u8> {
+            let mut bits: Vec<bool> = Vec::new();
+            for &(v, n) in puts {
+                bits.extend((0..n).rev().map(|i| (v >> i) & 1 == 1));
+            }
+            bits.chunks(8)
+                .map(|c| {
+                    c.iter()
+                        .enumerate()
+                        .fold(0u8, |b, (i, &x)| b | ((x as u8) << (7 - i)))
+                })
+                .collect()
+        }
+        let mut rng = crate::rng::Rng::new(0x2545_F491_4F6C_DD1D);
+        for round in 0..500 {
+            let count = (rng.uniform() * 60.0) as usize;
+            let puts: Vec<(u64, u32)> = (0..count)
+                .map(|_| {
+                    let n = (rng.uniform() * 65.0) as u32;
+                    let v = (rng.uniform() * u64::MAX as f64) as u64;
+                    (v, n.min(64))
+                })
+                .collect();
+            let mut w = BitWriter::new();
+            for &(v, n) in &puts {
+                w.put(v, n);
+            }
+            assert_eq!(w.finish(), reference(&puts), "round {round}: {puts:?}");
+        }
+    }
 
     #[test]
     fn every_code_reads_back() {
