@@ -456,6 +456,68 @@ fn pins_stick_refused_changes_change_nothing_and_every_mode_honours_the_coverage
     std::fs::remove_dir_all(&dir).ok();
 }
 
+/// Export (like eval) only reads a state, from its snapshot where one holds: the same files
+/// with the snapshot, without it, and with a damaged one (ignored, with a warning), and
+/// none written by it.
+#[test]
+fn export_reads_the_snapshot_and_gives_what_the_sessions_give() {
+    let dir = six_drive_state("export_snapshot");
+    let recorded = map_scorer::store::RecordedParams::from_core(&CoreParams::default());
+    let store = map_scorer::store::StateStore::open(&dir, &recorded)
+        .unwrap()
+        .0;
+    let (_, warnings) =
+        map_scorer::pipeline::restore_stored(&CoreParams::default(), &store, true).unwrap();
+    assert!(warnings.is_empty(), "{warnings:?}");
+    let snapshot = store.snapshot_path();
+    assert!(
+        snapshot.exists(),
+        "six sessions uncovered: a writable open writes one"
+    );
+    drop(store);
+    let whole = std::fs::read(&snapshot).unwrap();
+    let export = |tag: &str| {
+        let out = dir.join(format!("export_{tag}"));
+        let done = std::process::Command::new(env!("CARGO_BIN_EXE_map_scorer"))
+            .args([
+                "export",
+                "--format",
+                "csv,geojson",
+                "--origin",
+                "-33.8688,151.2093",
+            ])
+            .arg("--state")
+            .arg(&dir)
+            .arg("--out")
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert!(
+            done.status.success(),
+            "{}",
+            String::from_utf8_lossy(&done.stderr)
+        );
+        let scored =
+            ["scored_map.geojson", "pruned_map.csv"].map(|f| std::fs::read(out.join(f)).unwrap());
+        (scored, String::from_utf8_lossy(&done.stderr).into_owned())
+    };
+    let (with, said) = export("with");
+    assert!(!said.contains("ignored"), "{said}");
+    std::fs::remove_file(&snapshot).unwrap();
+    let (without, _) = export("without");
+    assert!(!snapshot.exists(), "a read-only export writes no snapshot");
+    assert_eq!(with, without);
+    let mut damaged = whole.clone();
+    let middle = damaged.len() / 2;
+    damaged[middle] ^= 0x5A;
+    std::fs::write(&snapshot, &damaged).unwrap();
+    let (from_damaged, said) = export("damaged");
+    assert_eq!(from_damaged, without);
+    assert!(said.contains("ignored"), "{said}");
+    assert_eq!(std::fs::read(&snapshot).unwrap(), damaged, "left as it was");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
 #[test]
 fn export_writes_the_selection_in_force_or_a_what_if_and_refuses_geojson_without_an_origin() {
     let dir = six_drive_state("export");

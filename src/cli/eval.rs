@@ -16,7 +16,9 @@ use crate::msgs::map_scorer_msgs::{DetectionSources, Detections, MatchedLandmark
 use crate::msgs::nav_msgs::Odometry;
 use crate::msgs::RosMessage;
 use crate::params::{InputParams, Params, PoseType};
-use crate::pipeline::{restore_core, score, selection_inputs, ModelSummary, Snapshot, StoredModel};
+use crate::pipeline::{
+    restore_stored, score, selection_inputs, ModelSummary, Snapshot, StoredModel,
+};
 use crate::plot::{self, colour, Series};
 use crate::selection::modes::Scorer;
 use crate::store::StateStore;
@@ -355,7 +357,7 @@ pub(crate) fn stored_scores(store: &StateStore) -> Result<Option<(ModelSummary, 
 /// (the state's own parameters made them), with its summary, when it holds one for every
 /// landmark; else a refit on the state's sessions, as the pipeline does (with a warning
 /// when a stored model exists but does not cover the map). The core is restored with the
-/// parameters the state recorded ([`restore_core`]), not the run's: its sessions were
+/// parameters the state recorded ([`restore_stored`]), not the run's: its sessions were
 /// accumulated with those. Not through a [`crate::pipeline::Pipeline`]: that opens the
 /// state for writing, and eval only reads it.
 pub(crate) fn load_eval_map(state: &Path, params: &Params) -> Result<(EvalMap, Snapshot)> {
@@ -364,20 +366,18 @@ pub(crate) fn load_eval_map(state: &Path, params: &Params) -> Result<(EvalMap, S
     }
     let (store, _) = StateStore::open_read_only(state)
         .with_context(|| format!("opening state directory {}", state.display()))?;
-    let landmarks = store.landmarks()?.unwrap_or_default();
-    let sessions = store.sessions()?;
-    if landmarks.is_empty() || sessions.is_empty() {
+    // From the snapshot where one holds (a large state opens in about a second instead of
+    // merging every session), never writing one: eval only reads.
+    let (core, warnings) = restore_stored(&params.core, &store, false)?;
+    for warning in warnings {
+        eprintln!("map_scorer: warning: {warning}");
+    }
+    if core.landmarks().is_empty() || core.session_count() == 0 {
         bail!(
             "{}: the state holds no prior map or no completed session: replay the training drives into it first",
             state.display()
         );
     }
-    let core = restore_core(
-        &params.core,
-        store.recorded_parameters(),
-        landmarks,
-        &sessions,
-    )?;
     let rows = core.predictors(false);
     let policy = store.selection()?.unwrap_or_default();
     let mut snapshot = score(
@@ -399,7 +399,7 @@ pub(crate) fn load_eval_map(state: &Path, params: &Params) -> Result<(EvalMap, S
                     "map_scorer: warning: {}: a refit on the {} sessions keeps {differ} landmark(s) differently from model.json; \
                      using model.json's scores and selection (the state's own parameters made them)",
                     state.display(),
-                    sessions.len()
+                    core.session_count()
                 );
             }
             for (i, r) in rows.iter().enumerate() {
@@ -415,7 +415,7 @@ pub(crate) fn load_eval_map(state: &Path, params: &Params) -> Result<(EvalMap, S
                 "map_scorer: warning: {}: model.json holds no score for {missing} of the {} landmarks: using a refit on the {} sessions for every score",
                 state.display(),
                 rows.len(),
-                sessions.len()
+                core.session_count()
             );
         }
         None => {}

@@ -4,7 +4,7 @@
 
 use crate::export::{self, Origin};
 use crate::params::Params;
-use crate::pipeline::{restore_core, score, selection_inputs};
+use crate::pipeline::{restore_stored, score, selection_inputs};
 use crate::selection::modes::PruneMode;
 use crate::selection::policy::SelectionInForce;
 use crate::store::StateStore;
@@ -89,20 +89,18 @@ pub fn run(args: Args) -> Result<ExitCode> {
     }
     let (store, _) = StateStore::open_read_only(&args.state)
         .with_context(|| format!("opening state directory {}", args.state.display()))?;
-    let landmarks = store.landmarks()?.unwrap_or_default();
-    let sessions = store.sessions()?;
-    if sessions.is_empty() {
+    // From the snapshot where one holds (a large state opens in about a second instead of
+    // merging every session), never writing one: export only reads.
+    let (core, warnings) = restore_stored(&params.core, &store, false)?;
+    for warning in warnings {
+        eprintln!("map_scorer: warning: {warning}");
+    }
+    if core.session_count() == 0 {
         bail!(
             "{}: the state holds no completed session: nothing is scored yet",
             args.state.display()
         );
     }
-    let core = restore_core(
-        &params.core,
-        store.recorded_parameters(),
-        landmarks,
-        &sessions,
-    )?;
     let mut policy: SelectionInForce = store.selection()?.unwrap_or_default();
     if let Some(mode) = mode {
         policy.mode = mode;
