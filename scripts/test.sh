@@ -26,7 +26,8 @@ run() { # run NAME CMD...: records a failure but carries on, so one run shows ev
     if ! "$@"; then failures+=("$name"); printf 'FAILED: %s\n' "$name"; fi
 }
 
-# CI builds debug and release trees, two venvs with ROS 2 and two colcon workspaces: ~15 GB.
+# CI builds debug and release trees, two venvs with ROS 2 and two colcon workspaces: ~8 GB
+# (a 7.1 GB target/ without incremental caches, measured on a clean clone).
 # A disk that fills up mid-run shows as linker crashes ("ld terminated with signal 7 [Bus
 # error]" when lld's mmapped output cannot be backed), so say the free space up front and
 # at the end, and keep incremental-compilation caches (GBs that a clean run never reuses)

@@ -123,18 +123,19 @@ const OPCODE_LEN_SIZE: usize = 9;
 fn plain_record(map: &[u8], at: usize) -> Option<(u8, &[u8], usize)> {
     const DATA_END: u8 = 0x0F;
     const FOOTER: u8 = 0x02;
-    let framing = map.get(at..at.checked_add(OPCODE_LEN_SIZE)?)?;
-    let opcode = framing[0];
-    if opcode == DATA_END || opcode == FOOTER {
-        return None;
-    }
-    let len = u64::from_le_bytes(framing[1..].try_into().ok()?);
-    if len > map.len() as u64 {
-        return None;
-    }
+    // A length over the file's size (which the reader refuses) runs past its end too.
+    let (opcode, body, next) = framed(map, at)?;
+    (opcode != DATA_END && opcode != FOOTER).then_some((opcode, body, next))
+}
+
+/// The record framed at `at` in `buf` (opcode, body, offset of the next record), when its
+/// framing and whole body are inside `buf`.
+fn framed(buf: &[u8], at: usize) -> Option<(u8, &[u8], usize)> {
+    let framing = buf.get(at..at.checked_add(OPCODE_LEN_SIZE)?)?;
+    let len = usize::try_from(u64::from_le_bytes(framing[1..].try_into().ok()?)).ok()?;
     let start = at + OPCODE_LEN_SIZE;
-    let end = start.checked_add(len as usize)?;
-    Some((opcode, map.get(start..end)?, end))
+    let end = start.checked_add(len)?;
+    Some((framing[0], buf.get(start..end)?, end))
 }
 
 /// The records of an uncompressed chunk, borrowed from it, when the chunk is plainly whole:
@@ -154,12 +155,9 @@ fn borrowed_chunk<'a>(
     let mut records = Vec::new();
     let mut at = 0;
     while at < data.len() {
-        let framing = data.get(at..at + OPCODE_LEN_SIZE)?;
-        let len = u64::from_le_bytes(framing[1..].try_into().ok()?);
-        let start = at + OPCODE_LEN_SIZE;
-        let end = start.checked_add(usize::try_from(len).ok()?)?;
-        records.push(mcap::parse_record(framing[0], data.get(start..end)?).ok()?);
-        at = end;
+        let (opcode, body, next) = framed(data, at)?;
+        records.push(mcap::parse_record(opcode, body).ok()?);
+        at = next;
     }
     Some(records)
 }
