@@ -137,18 +137,17 @@ pub struct StoredModel {
 }
 
 /// A core restored from a state's landmark table and some of its sessions, with the
-/// parameters the state recorded (`recorded`, applied over `base`; `base` alone for a
-/// format-1 state, which records none). Eval and the demo's week-by-week history restore
+/// parameters the state recorded (`recorded`, applied over `base`). Eval and the demo's week-by-week history restore
 /// cores outside a [`Pipeline`] (read-only, or from a subset of the sessions, which
 /// [`Pipeline::open`] does not offer); this is the one way they do it, so a state is never
 /// restored with the run's parameters where it recorded others.
 pub fn restore_core(
     base: &CoreParams,
-    recorded: Option<&RecordedParams>,
+    recorded: &RecordedParams,
     landmarks: Vec<crate::core::LandmarkInfo>,
     sessions: &[SessionRecord],
 ) -> Result<Core, PipelineError> {
-    let params = recorded.map_or_else(|| base.clone(), |r| r.apply(base.clone()));
+    let params = recorded.apply(base.clone());
     let (core, _skipped) = Core::restore(params, landmarks, sessions)?;
     Ok(core)
 }
@@ -208,8 +207,7 @@ fn restore_with_basis(
     write: bool,
     min_landmark_sessions: u64,
 ) -> Result<(Core, Vec<String>, SnapshotBasis), PipelineError> {
-    let recorded = store.recorded_parameters();
-    let params = recorded.map_or_else(|| base.clone(), |r| r.apply(base.clone()));
+    let params = store.recorded_parameters().apply(base.clone());
     let landmarks = store.landmarks()?.unwrap_or_default();
     let ids: Vec<u64> = landmarks.iter().map(|l| l.id).collect();
     let mut warnings = Vec::new();
@@ -479,13 +477,15 @@ pub struct Pipeline {
     /// so a node that runs for a year, or a long replay, leaves a state that opens fast.
     snapshot_basis: SnapshotBasis,
     warnings: Vec<String>,
+    /// A prior map moved, added, reclassified or left out landmarks since the latest refit:
+    /// the latest scores were computed over another table than the one stored.
+    map_changed_since_refit: bool,
 }
 
 impl Pipeline {
     /// Opens the state at `dir` and restores the core from it. The state must have been
     /// built with the same recorded parameters as `core_params` (a new state records
-    /// them, a format-1 one is upgraded: see [`crate::store`]), and every stored session's
-    /// bins must fit them; the report's warnings say what an upgrade assumed.
+    /// them: see [`crate::store`]), and every stored session's bins must fit them.
     pub fn open(
         dir: impl AsRef<Path>,
         core_params: CoreParams,
@@ -510,6 +510,7 @@ impl Pipeline {
             discarded: Vec::new(),
             snapshot_basis,
             warnings: Vec::new(),
+            map_changed_since_refit: false,
         };
         if pipeline.core.session_count() > 0 {
             pipeline.refit()?;
@@ -550,6 +551,7 @@ impl Pipeline {
         stamp: Option<crate::core::Stamp>,
     ) -> Result<MapUpdate, PipelineError> {
         let update = self.core.handle_stamped_prior_map(map, stamp);
+        self.map_changed_since_refit |= update.changed();
         if update.changed() || update.restamped || self.store.landmarks()?.is_none() {
             self.store.save_landmarks(self.core.landmarks())?;
         }
@@ -649,7 +651,21 @@ impl Pipeline {
             &selection_inputs(&self.core, &self.model_params),
         )?;
         self.store_snapshot(snapshot)?;
+        self.map_changed_since_refit = false;
         Ok(self.snapshot.as_ref().expect("just set"))
+    }
+
+    /// Refits when a prior map changed the landmark table since the latest refit (and a
+    /// session is known); true if it did. A replay ends with this, so that its scores and
+    /// `model.json` are those of the state it leaves (every stored session over the stored
+    /// table) however the bags' maps came: a rerun over known sessions replays old maps
+    /// and then the newest again, with no session end to refit after them.
+    pub fn refit_if_map_changed(&mut self) -> Result<bool, PipelineError> {
+        if !self.map_changed_since_refit || self.core.session_count() == 0 {
+            return Ok(false);
+        }
+        self.refit()?;
+        Ok(true)
     }
 
     fn store_snapshot(&mut self, snapshot: Snapshot) -> Result<(), StoreError> {

@@ -573,9 +573,11 @@ impl Replay<'_> {
     fn finish(mut self) -> Result<ReplayReport> {
         let t = Instant::now();
         let localiser = self.localiser_map_summary();
-        if self.report.completed == 0 {
-            // Nothing new (a rerun over known sessions): the bag still shows the state's
-            // scores, stamped at the end of the latest session.
+        let refitted = self.pipeline.refit_if_map_changed()?;
+        if self.report.completed == 0 || refitted {
+            // Nothing new (a rerun over known sessions), or a map that changed after the
+            // last session end: the bag ends with the state's scores, stamped at the end
+            // of the latest session.
             if let Some(snapshot) = self.pipeline.snapshot() {
                 let last = self
                     .pipeline

@@ -354,6 +354,191 @@ fn a_replay_that_fails_half_way_keeps_what_it_persisted_and_a_rerun_resumes() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
+/// A drive whose reference map has every landmark moved by `dx` metres along x (the
+/// observations are those of [`write_drive`]): a map surveyed again between drives.
+fn write_drive_with_moved_map(dir: &Path, drive: i64, dx: f64) -> PathBuf {
+    let mut messages = recorded_drive(drive, None, None, None);
+    for (_, m) in &mut messages {
+        if let Recorded::Map("/map/landmarks", map) = m {
+            for l in &mut map.landmarks {
+                l.position.x += dx;
+            }
+        }
+    }
+    write_recorded(&dir.join(format!("drive{drive}")), &messages)
+}
+
+/// A replay leaves the scores of the state it leaves: every stored session over the stored
+/// landmark table, however the bags' maps came. A rerun over known sessions replays the
+/// older bag's map and then the newer one with no session end after them; killed between
+/// the two, it leaves the older map's table stored. The rerun after that must still score
+/// the newest map, as the first replay did: model.json, landmarks.json and
+/// scored_map.csv byte for byte.
+#[test]
+fn a_rerun_over_known_sessions_scores_the_stored_map_as_the_first_replay_did() {
+    let dir = temp("rerun_maps");
+    let older = write_drive(&dir, 0, None);
+    let newer = write_drive_with_moved_map(&dir, 1, 0.4);
+    let clean = dir.join("clean");
+    let (ok, err) = replay(&clean, &dir.join("clean_out"), &[&older, &newer], &[]);
+    assert!(ok, "{err}");
+    let state = dir.join("state");
+    let (ok, err) = replay(&state, &dir.join("out1"), &[&older, &newer], &[]);
+    assert!(ok, "{err}");
+    // What a rerun killed after its first bag leaves: the older map stored, no new session.
+    let (ok, err) = replay(&state, &dir.join("out2"), &[&older], &[]);
+    assert!(ok, "{err}");
+    let out = dir.join("out3");
+    let (ok, err) = replay(&state, &out, &[&older, &newer], &[]);
+    assert!(ok, "{err}");
+    assert_eq!(summary(&out)["sessions_already_known"].as_u64(), Some(2));
+    for (got, want) in [
+        (state.join("model.json"), clean.join("model.json")),
+        (state.join("landmarks.json"), clean.join("landmarks.json")),
+        (
+            out.join("scored_map.csv"),
+            dir.join("clean_out/scored_map.csv"),
+        ),
+        (
+            out.join("pruned_map.csv"),
+            dir.join("clean_out/pruned_map.csv"),
+        ),
+    ] {
+        assert!(
+            std::fs::read(&got).unwrap() == std::fs::read(&want).unwrap(),
+            "{} differs from the first replay's",
+            got.display()
+        );
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// A replay killed (SIGKILL) at random instants, several times over, then run to its end,
+/// leaves what one uninterrupted replay leaves: model.json, landmarks.json, scored_map.csv
+/// and pruned_map.csv byte for byte, at `--jobs` 1 and 2. The bags are two surveys of one
+/// map (the second moved), two drives each; kills land in the first bag, between bags, in
+/// session ends and after the last bag (the instants span 1.2 times a clean replay).
+/// `MAP_SCORER_KILL_RUNS` sets the runs per `--jobs` (default 12; the stress form: hundreds).
+#[test]
+fn a_replay_killed_at_random_instants_resumes_to_the_uninterrupted_result() {
+    let runs: usize = std::env::var("MAP_SCORER_KILL_RUNS")
+        .ok()
+        .map(|v| v.parse().expect("MAP_SCORER_KILL_RUNS is a count"))
+        .unwrap_or(12);
+    let dir = temp("kills");
+    let bags = [
+        write_drive(&dir, 0, None),
+        write_drive(&dir, 1, None),
+        write_drive_with_moved_map(&dir, 2, 0.4),
+        write_drive_with_moved_map(&dir, 3, 0.4),
+    ];
+    let compared = |state: &Path, out: &Path| -> Vec<Vec<u8>> {
+        [
+            state.join("model.json"),
+            state.join("landmarks.json"),
+            out.join("scored_map.csv"),
+            out.join("pruned_map.csv"),
+        ]
+        .iter()
+        .map(|f| std::fs::read(f).unwrap_or_default())
+        .collect()
+    };
+    let start = |state: &Path, out: &Path, jobs: &str| {
+        let mut command = Command::new(env!("CARGO_BIN_EXE_map_scorer"));
+        command
+            .args(["replay", "--quiet", "--jobs", jobs, "--state"])
+            .arg(state)
+            .arg("--out")
+            .arg(out)
+            .args(&bags)
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::piped());
+        command.spawn().unwrap()
+    };
+    let mut rng = 0x9E37_79B9_7F4A_7C15u64;
+    let mut uniform = move || {
+        // SplitMix64: the kill instants are the same on every run of the test.
+        rng = rng.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = rng;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+    };
+    for jobs in ["1", "2"] {
+        let clean_state = dir.join(format!("clean{jobs}"));
+        let clean_out = dir.join(format!("clean_out{jobs}"));
+        let began = std::time::Instant::now();
+        let output = start(&clean_state, &clean_out, jobs)
+            .wait_with_output()
+            .unwrap();
+        let clean_s = began.elapsed().as_secs_f64();
+        assert!(
+            output.status.success(),
+            "{}",
+            String::from_utf8_lossy(&output.stderr)
+        );
+        let want = compared(&clean_state, &clean_out);
+        // Where the kills left the state: sessions stored at each kill (0 to 4).
+        let mut stored_at_kill = [0usize; 5];
+        for run in 0..runs {
+            let state = dir.join(format!("state{jobs}_{run}"));
+            let out = dir.join(format!("out{jobs}_{run}"));
+            let mut instants = Vec::new();
+            for _ in 0..4 {
+                let at = uniform() * 1.2 * clean_s;
+                instants.push(format!("{at:.3}"));
+                let mut child = start(&state, &out, jobs);
+                std::thread::sleep(std::time::Duration::from_secs_f64(at));
+                child.kill().ok();
+                child.wait().unwrap();
+                let stored = std::fs::read_dir(state.join("sessions"))
+                    .map(|d| {
+                        d.filter(|e| {
+                            e.as_ref()
+                                .unwrap()
+                                .path()
+                                .extension()
+                                .is_some_and(|x| x == "rec")
+                        })
+                        .count()
+                    })
+                    .unwrap_or(0);
+                stored_at_kill[stored.min(4)] += 1;
+            }
+            let output = start(&state, &out, jobs).wait_with_output().unwrap();
+            assert!(
+                output.status.success(),
+                "{}",
+                String::from_utf8_lossy(&output.stderr)
+            );
+            let got = compared(&state, &out);
+            for (k, name) in [
+                "model.json",
+                "landmarks.json",
+                "scored_map.csv",
+                "pruned_map.csv",
+            ]
+            .iter()
+            .enumerate()
+            {
+                assert!(
+                    got[k] == want[k],
+                    "--jobs {jobs}, run {run}: {name} differs from the uninterrupted replay's \
+                     after kills at {instants:?} s (state kept in {})",
+                    state.display()
+                );
+            }
+            std::fs::remove_dir_all(&state).ok();
+            std::fs::remove_dir_all(&out).ok();
+        }
+        eprintln!(
+            "--jobs {jobs}: {runs} runs of 4 kills, a clean replay {clean_s:.2} s; sessions \
+             stored at the kills (0..4): {stored_at_kill:?}"
+        );
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
+
 fn write_params(dir: &Path, line: &str) -> PathBuf {
     let path = dir.join("params.yaml");
     std::fs::write(
