@@ -604,15 +604,18 @@ class Soak:
     # ---------------------------------------------------------------- the report
 
     def session_records(self) -> dict:
-        out = {}
-        for p in sorted((self.state / "sessions").glob("*.json")):
-            try:
-                r = json.loads(p.read_text())
-            except (OSError, ValueError):
-                continue
-            out[int(r.get("last_stamp", 0))] = {"file": p.name, "counts": r.get("counts", {}),
-                                                "quality": r.get("quality", {})}
-        return out
+        """The stored sessions by last stamp, read through `map_scorer state inspect --json`
+        (the records are binary: the one reader of them is map_scorer's)."""
+        try:
+            text = subprocess.run([self.args.bin, "state", "inspect", "--json", str(self.state)],
+                                  check=True, capture_output=True, text=True).stdout
+            sessions = json.loads(text)["sessions"]
+        except (OSError, ValueError, KeyError, subprocess.CalledProcessError) as e:
+            print(f"soak: cannot read the stored sessions: {e}", file=sys.stderr)
+            return {}
+        return {int(r.get("last_stamp", 0)): {"file": r.get("id"), "counts": r.get("counts", {}),
+                                              "quality": r.get("quality", {})}
+                for r in sessions}
 
     def report(self) -> dict:
         a = self.args

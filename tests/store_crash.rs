@@ -121,19 +121,22 @@ fn sigkill_at_random_instants_never_loses_a_completed_session() {
     );
 }
 
-/// Runs `script` in a private mount namespace (root only); None when that is not possible.
-fn in_mount_namespace(script: &str, args: &[&str]) -> Option<std::process::Output> {
-    let probe = Command::new("unshare").args(["-m", "true"]).output().ok()?;
-    if !probe.status.success() {
-        eprintln!(
-            "skipped: cannot make a mount namespace here (needs root): {}",
-            String::from_utf8_lossy(&probe.stderr)
-        );
-        return None;
-    }
+/// Runs `script` in a private mount namespace. Needs root (the test command runs as root):
+/// elsewhere the test fails, saying so, rather than passing without having tested.
+fn in_mount_namespace(script: &str, args: &[&str]) -> std::process::Output {
+    let probe = Command::new("unshare")
+        .args(["-m", "true"])
+        .output()
+        .expect("unshare (util-linux) runs");
+    assert!(
+        probe.status.success(),
+        "cannot make a mount namespace here (this test mounts a 1 MB tmpfs: run it as root, \
+         as scripts/test.sh does): {}",
+        String::from_utf8_lossy(&probe.stderr)
+    );
     let mut command = Command::new("unshare");
     command.args(["-m", "sh", "-c", script, "sh"]).args(args);
-    Some(command.output().unwrap())
+    command.output().unwrap()
 }
 
 #[test]
@@ -150,17 +153,18 @@ fn a_full_disk_and_a_read_only_disk_are_clear_errors_that_keep_the_old_state() {
         "$2" "$1" 1 3000; echo "ro-exit=$?"
         "$3" state inspect "$1"; echo "inspect-ro-exit=$?"
     "#;
-    let Some(output) = in_mount_namespace(
+    let output = in_mount_namespace(
         script,
         &[dir.to_str().unwrap(), writer().to_str().unwrap(), bin],
-    ) else {
-        return;
-    };
+    );
     let stdout = String::from_utf8_lossy(&output.stdout);
     let stderr = String::from_utf8_lossy(&output.stderr);
-    assert!(
-        !stdout.contains("exit 90") && output.status.code() != Some(90),
-        "{stderr}"
+    // 90: the tmpfs could not be mounted, 91: not remounted read-only; otherwise the
+    // script's status is its last echo's.
+    assert_eq!(
+        output.status.code(),
+        Some(0),
+        "the script stopped early (90: no tmpfs, 91: no read-only remount)\n{stdout}\n{stderr}"
     );
     let committed = stdout
         .lines()
