@@ -101,14 +101,7 @@ pub fn merge(
                 marker.note
             ));
         }
-        let Some(params) = store.recorded_parameters().copied() else {
-            bail!(
-                "{}: a format-1 state records no accumulator parameters; open it once with \
-                 this build (replay or the node, with the parameters it was built with), \
-                 which records them",
-                dir.display()
-            );
-        };
+        let params = *store.recorded_parameters();
         read.push(Input {
             dir: dir.clone(),
             store,

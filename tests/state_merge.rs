@@ -259,8 +259,7 @@ fn operator_selections_must_agree_or_one_is_named() {
         let params = *StateStore::open_read_only(&b)
             .unwrap()
             .0
-            .recorded_parameters()
-            .unwrap();
+            .recorded_parameters();
         let (store, _) = StateStore::open(&b, &params).unwrap();
         store.save_selection(&pinned).unwrap();
     }
@@ -309,7 +308,7 @@ fn each_landmark_comes_from_its_newest_map_and_every_position_change_is_reported
     table_b[4].position[0] += 2.5;
     table_b[5].in_latest_map = false;
     table_b[5].map_stamp = table_a[5].map_stamp;
-    let (writable, _) = StateStore::open(&b, store_b.recorded_parameters().unwrap()).unwrap();
+    let (writable, _) = StateStore::open(&b, store_b.recorded_parameters()).unwrap();
     writable.save_landmarks(&table_b).unwrap();
     let merged = temp("map_ab");
     let text = merged_ok(&merged, &[&a, &b]);
@@ -342,8 +341,7 @@ fn one_session_with_two_contents_is_refused() {
     let params = *StateStore::open_read_only(&b)
         .unwrap()
         .0
-        .recorded_parameters()
-        .unwrap();
+        .recorded_parameters();
     let (store, _) = StateStore::open(&b, &params).unwrap();
     let mut record = store.sessions().unwrap().remove(0);
     record.distance_m += 1.0;

@@ -1,11 +1,10 @@
 //! `map_scorer state inspect DIR`: a human summary of a state directory (`--json`: the
-//! state itself); `map_scorer state upgrade DIR`: an older state in the current format;
-//! `map_scorer state merge --out DIR STATE...`: a fleet's states as one ([`crate::merge`]).
+//! state itself); `map_scorer state merge --out DIR STATE...`: a fleet's states as one ([`crate::merge`]).
 
 use crate::core::{Core, CoreParams, LandmarkClass, LandmarkInfo, SessionRecord, NANOS_PER_SEC};
 use crate::pipeline::StoredModel;
 use crate::selection::policy::SelectionInForce;
-use crate::store::{RecordedParams, StateStore};
+use crate::store::StateStore;
 use anyhow::{Context, Result};
 use std::fmt::Write as _;
 use std::path::PathBuf;
@@ -47,12 +46,6 @@ enum Action {
         /// The states to merge.
         #[arg(required = true)]
         states: Vec<PathBuf>,
-    },
-    /// Rewrites a state of an older format in the current one (crash-safe: a kill at any
-    /// instant leaves a state that opens, in the old format or the new).
-    Upgrade {
-        /// The state directory.
-        dir: PathBuf,
     },
 }
 
@@ -115,24 +108,6 @@ pub fn run(args: Args) -> Result<ExitCode> {
             );
             Ok(ExitCode::SUCCESS)
         }
-        Action::Upgrade { dir } => {
-            let (mut store, _) = StateStore::open_read_only(&dir)
-                .with_context(|| format!("opening state directory {}", dir.display()))?;
-            let report = store
-                .upgrade_records()
-                .with_context(|| format!("upgrading {}", dir.display()))?;
-            println!(
-                "state {}: format {} -> {}; {} JSON session file(s) rewritten as binary records; \
-                 session files {} -> {} bytes",
-                dir.display(),
-                report.from,
-                store.format_version(),
-                report.rewritten,
-                report.bytes_before,
-                report.bytes_after
-            );
-            Ok(ExitCode::SUCCESS)
-        }
     }
 }
 
@@ -144,7 +119,7 @@ pub fn inspect_json(dir: &PathBuf) -> Result<String> {
     let value = serde_json::json!({
         "dir": dir.display().to_string(),
         "format": crate::store::format::FORMAT_NAME,
-        "version": store.format_version(),
+        "version": crate::store::FORMAT_VERSION,
         "parameters": store.recorded_parameters(),
         "partial_writes": report.removed_partial_writes,
         "interrupted": report.interrupted,
@@ -159,7 +134,7 @@ fn seconds(stamp: i64) -> f64 {
 }
 
 /// The core as replay and the node would restore it: with the parameters the state
-/// records (the defaults for a format-1 state, which records none), from the sessions
+/// records, from the sessions
 /// whose bins fit them. Returns the core, the entries skipped for unknown ids, and the
 /// text of the parameters and of each session left out.
 fn restore(
@@ -168,24 +143,8 @@ fn restore(
     sessions: &[SessionRecord],
 ) -> Result<(Core, usize, String)> {
     let mut text = String::new();
-    let assumed = match store.recorded_parameters() {
-        Some(p) => {
-            writeln!(text, "parameters (recorded): {}", p.describe())?;
-            *p
-        }
-        None => {
-            let defaults = RecordedParams::from_core(&CoreParams::default());
-            writeln!(
-                text,
-                "parameters: none recorded (format {}); assumed the defaults: {}\n  \
-                 (replay or the node upgrades it to format {} on its next open, recording the values in force)",
-                store.format_version(),
-                defaults.describe(),
-                crate::store::FORMAT_VERSION
-            )?;
-            defaults
-        }
-    };
+    let assumed = *store.recorded_parameters();
+    writeln!(text, "parameters (recorded): {}", assumed.describe())?;
     // Bins that do not fit would restore into garbage: say so and leave their sessions out.
     let mut fitting = Vec::with_capacity(sessions.len());
     for s in sessions {
@@ -212,8 +171,7 @@ fn restore(
 }
 
 /// The summary text (changes nothing in the directory). The core is restored with the
-/// parameters the state records, so the figures are the ones replay and the node see; a
-/// format-1 state records none and is shown with the defaults, said so.
+/// parameters the state records, so the figures are the ones replay and the node see.
 pub fn inspect(dir: &PathBuf) -> Result<String> {
     let (store, report) = StateStore::open_read_only(dir)
         .with_context(|| format!("opening state directory {}", dir.display()))?;
@@ -226,7 +184,7 @@ pub fn inspect(dir: &PathBuf) -> Result<String> {
         w,
         "state {} (format {})",
         dir.display(),
-        store.format_version()
+        crate::store::FORMAT_VERSION
     )?;
     w.push_str(&parameters);
     if report.removed_partial_writes > 0 {

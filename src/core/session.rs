@@ -32,7 +32,7 @@ pub const MAX_POSE_WINDOW: usize = 500_000;
 
 /// A session's identity: its source (bag file name, or the node's start), the stamp of its
 /// first pose and the vehicle that drove it (the `vehicle_id` parameter; empty for one
-/// vehicle, as every state before format 5). The same bag replayed twice gives the same id,
+/// vehicle). The same bag replayed twice gives the same id,
 /// so it is counted once; two vehicles' bags of the same name and start stay two sessions.
 #[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
 pub struct SessionId {
@@ -213,11 +213,9 @@ pub struct SessionRecord {
     pub trail: Vec<[f64; 2]>,
     /// What the session saw of each landmark it matched or came near: (id, accumulator).
     pub landmarks: Vec<(u64, LandmarkAccumulator)>,
-    /// The persistence evidence (format 3 on): (id, scans in reach, of those the scans that
-    /// matched it) for every landmark within reach of at least one scan while in the
-    /// localiser's map, by id. Empty in older states: their sessions are no evidence,
-    /// neither seen nor missed.
-    #[serde(default)]
+    /// The persistence evidence: (id, scans in reach, of those the scans that matched it)
+    /// for every landmark within reach of at least one scan while in the localiser's map,
+    /// by id.
     pub evidence: Vec<(u64, u32, u32)>,
 }
 

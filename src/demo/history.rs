@@ -94,7 +94,7 @@ impl History {
 /// read from its source name (`week_NN`), else its position (1-based).
 pub fn removed_history(
     base: &CoreParams,
-    recorded: Option<&RecordedParams>,
+    recorded: &RecordedParams,
     model: &ModelParams,
     landmarks: &[LandmarkInfo],
     sessions: &[SessionRecord],
@@ -197,7 +197,7 @@ mod tests {
         ];
         let history = removed_history(
             &CoreParams::default(),
-            None,
+            &RecordedParams::from_core(&CoreParams::default()),
             &ModelParams::default(),
             &[landmark(1), landmark(2)],
             &sessions,
@@ -220,11 +220,8 @@ mod tests {
             ..CoreParams::default()
         });
         let base = CoreParams::default();
-        let core = restore_core(&base, Some(&recorded), vec![landmark(1)], &[]).unwrap();
+        let core = restore_core(&base, &recorded, vec![landmark(1)], &[]).unwrap();
         assert_eq!(core.params().bearing_bin_deg, 2.0);
-        // A state that records none (format 1) is restored with the base.
-        let core = restore_core(&base, None, vec![landmark(1)], &[]).unwrap();
-        assert_eq!(core.params(), &base);
     }
 
     #[test]

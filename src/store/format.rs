@@ -1,26 +1,14 @@
-//! The state's format versions: one sequence, a reader for every version ever written, and
-//! the steps that bring an older state up to the current one.
+//! The state's format: its version, the marker that tells a state from any other
+//! directory, and the parameters a state records.
 //!
-//! A state outlives the build that wrote it (a vehicle's history is months of drives), so
-//! every build must read every older format, and each change to what the state holds gets
-//! the next version number here rather than an ad-hoc check somewhere else. The version
-//! lives in `DIR/state.json`, the file that also marks a directory as a state:
-//!
-//! | version | `state.json` holds | what changed |
-//! |---|---|---|
-//! | 1 | `{"format": "map_scorer-state", "version": 1}` | the first format: landmarks, sessions, model |
-//! | 2 | version 1's fields and `"parameters": {...}` ([`RecordedParams`]) | the parameters that shape the accumulators are recorded |
-//! | 3 | version 2's fields | session records carry `evidence` (persistence: scans in reach and matched per landmark); older sessions read as no evidence |
-//! | 4 | version 2's fields | new sessions are binary records, `sessions/<hash>.rec` ([`super::record`]); the JSON ones of older versions stay readable beside them until `state upgrade` rewrites them; `snapshot.bin` may hold the merged totals |
-//! | 5 | version 2's fields | sessions carry the vehicle that drove them (`vehicle_id`, part of the session key: [`crate::core::SessionId`]); records of layout 5; version 4's records read as sessions of no vehicle |
-//! | 6 | version 2's fields | the core keeps max ranges as multiples of 2^-10 m ([`crate::core::bins::quantise_range`]), and records of layout 6 store them as counts of quanta (~150 instead of ~260 bytes a landmark and session); older records read as they are, with their ranges as stored |
-//!
-//! A writable open of an older state upgrades it, one step per version, and says so once;
-//! a read-only open changes nothing and reports the version found. A newer version than
-//! [`FORMAT_VERSION`] is refused. Adding a version: a `MarkerVn` and its reader in
-//! `read_marker`, a step in the upgrade (`StateStore::upgrade`), a line in the table above,
-//! and a fixture state written by the build before the change under
-//! `tests/fixtures/state_vN/` with a test that opens it (`tests/state_formats.rs`).
+//! Before the first release there is one format, the one this build writes
+//! ([`FORMAT_VERSION`]); a state of any other version is refused, saying what to do (replay
+//! its bags into a new state directory: sessions are re-derived exactly from the bags). The
+//! version lives in `DIR/state.json`: `{"format": "map_scorer-state", "version": N,
+//! "parameters": {...}}` ([`RecordedParams`]). From the first release on, every change to
+//! what a state holds takes the next version number here, ships the step that upgrades the
+//! one before it on a writable open, and a fixture state written by the release before it
+//! with a test that opens it (`tests/state_format.rs` holds the current one).
 
 use crate::core::CoreParams;
 use serde::{Deserialize, Serialize};
@@ -28,13 +16,12 @@ use std::path::Path;
 
 use super::StoreError;
 
-/// The format this build writes; it reads every version from 1 up to this one.
+/// The one format this build reads and writes.
 pub const FORMAT_VERSION: u32 = 6;
 /// The `format` field of `state.json`: what tells a state from any other directory.
 pub const FORMAT_NAME: &str = "map_scorer-state";
 
-/// The parameters that shape what a state's sessions hold, recorded in the state (format
-/// 2 on) so that it is never extended or restored with other values: bins of another
+/// The parameters that shape what a state's sessions hold, recorded in the state so that it is never extended or restored with other values: bins of another
 /// width, trails of another spacing or radii of another size would merge or compare
 /// silently into numbers that mean nothing. Only these: the others (label mode, session
 /// gap, reorder horizon...) change how new data is read or labelled, not what is stored.
@@ -144,43 +131,25 @@ pub(super) fn describe_mismatches(mismatches: &[Mismatch]) -> String {
         .join(", ")
 }
 
-/// What `state.json` says, whichever version wrote it.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Format {
-    /// The version found.
-    pub version: u32,
-    /// The recorded parameters (None before version 2).
-    pub parameters: Option<RecordedParams>,
-}
-
-/// Enough of any version to know whose and which it is.
+/// Enough of any marker to know whose and which it is.
 #[derive(Deserialize)]
 struct Head {
     format: String,
     version: u32,
 }
 
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-struct MarkerV1 {
-    #[allow(dead_code)] // read to check the shape; the head already gave it
-    format: String,
-    #[allow(dead_code)]
-    version: u32,
-}
-
-/// The current marker, as written.
+/// The marker, as written.
 #[derive(Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub(super) struct MarkerV2 {
+pub(super) struct Marker {
     format: String,
     version: u32,
     parameters: RecordedParams,
 }
 
-impl MarkerV2 {
+impl Marker {
     pub(super) fn new(parameters: RecordedParams) -> Self {
-        MarkerV2 {
+        Marker {
             format: FORMAT_NAME.into(),
             version: FORMAT_VERSION,
             parameters,
@@ -188,9 +157,13 @@ impl MarkerV2 {
     }
 }
 
-/// Reads `state.json` (its text `text`, at `path` in the state `dir`) with the reader of
-/// the version it names.
-pub(super) fn read_marker(dir: &Path, path: &Path, text: &str) -> Result<Format, StoreError> {
+/// Reads `state.json` (its text `text`, at `path` in the state `dir`): the parameters it
+/// records, once its version is checked to be this build's.
+pub(super) fn read_marker(
+    dir: &Path,
+    path: &Path,
+    text: &str,
+) -> Result<RecordedParams, StoreError> {
     let marker = "state.json";
     let head: Head = serde_json::from_str(text).map_err(|e| StoreError::Foreign {
         path: dir.to_path_buf(),
@@ -207,34 +180,24 @@ pub(super) fn read_marker(dir: &Path, path: &Path, text: &str) -> Result<Format,
         reason,
     };
     match head.version {
-        1 => {
-            serde_json::from_str::<MarkerV1>(text)
-                .map_err(|e| corrupt(format!("not a version-1 marker: {e}")))?;
-            Ok(Format {
-                version: 1,
-                parameters: None,
-            })
-        }
-        // Versions 3 to 6 changed the session records only (see the table): the same
-        // marker.
-        version @ (2..=6) => {
-            let marker: MarkerV2 = serde_json::from_str(text)
-                .map_err(|e| corrupt(format!("not a version-{version} marker: {e}")))?;
+        FORMAT_VERSION => {
+            let marker: Marker = serde_json::from_str(text)
+                .map_err(|e| corrupt(format!("not a version-{FORMAT_VERSION} marker: {e}")))?;
             marker
                 .parameters
                 .apply(CoreParams::default())
                 .validate()
                 .map_err(|e| corrupt(format!("recorded {e}")))?;
-            Ok(Format {
-                version,
-                parameters: Some(marker.parameters),
-            })
+            Ok(marker.parameters)
         }
         found if found > FORMAT_VERSION => Err(StoreError::Newer {
             path: path.to_path_buf(),
             found,
         }),
-        found => Err(corrupt(format!("format version {found} never existed"))),
+        found => Err(StoreError::Older {
+            path: dir.to_path_buf(),
+            found,
+        }),
     }
 }
 
@@ -252,10 +215,9 @@ mod tests {
         let recorded = RecordedParams::from_core(&params);
         assert_eq!(recorded.apply(CoreParams::default()), params);
         assert_eq!(recorded.bin_count(), 180);
-        let text = serde_json::to_string(&MarkerV2::new(recorded)).unwrap();
+        let text = serde_json::to_string(&Marker::new(recorded)).unwrap();
         let read = read_marker(Path::new("d"), Path::new("d/state.json"), &text).unwrap();
-        assert_eq!(read.version, FORMAT_VERSION);
-        assert_eq!(read.parameters, Some(recorded));
+        assert_eq!(read, recorded);
 
         let now = RecordedParams::from_core(&CoreParams::default());
         let diff = recorded.differences(&now);
@@ -268,22 +230,24 @@ mod tests {
     }
 
     #[test]
-    fn every_version_has_a_reader_and_bad_markers_are_clear() {
+    fn only_this_builds_version_is_read_and_bad_markers_are_clear() {
         let read = |text: &str| read_marker(Path::new("d"), Path::new("d/state.json"), text);
-        assert_eq!(
-            read(r#"{"format":"map_scorer-state","version":1}"#).unwrap(),
-            Format {
-                version: 1,
-                parameters: None
-            }
-        );
-        let e = read(r#"{"format":"map_scorer-state","version":2}"#).unwrap_err();
+        let current = serde_json::to_string(&Marker::new(RecordedParams::from_core(
+            &CoreParams::default(),
+        )))
+        .unwrap();
+        assert!(read(&current).is_ok());
+        let older = FORMAT_VERSION - 1;
+        let e = read(&format!(
+            r#"{{"format":"map_scorer-state","version":{older}}}"#
+        ))
+        .unwrap_err();
         assert!(
-            matches!(e, StoreError::Corrupt { .. }) && e.to_string().contains("parameters"),
+            matches!(e, StoreError::Older { found, .. } if found == older)
+                && e.to_string()
+                    .contains("replay its bags into a new state directory"),
             "{e}"
         );
-        let e = read(r#"{"format":"map_scorer-state","version":0}"#).unwrap_err();
-        assert!(e.to_string().contains("never existed"), "{e}");
         let newer = FORMAT_VERSION + 1;
         let e = read(&format!(
             r#"{{"format":"map_scorer-state","version":{newer}}}"#
@@ -293,19 +257,18 @@ mod tests {
             matches!(e, StoreError::Newer { found, .. } if found == newer),
             "{e}"
         );
-        // The current version has version 2's marker.
-        let v3 = read(
-            &serde_json::to_string(&MarkerV2::new(RecordedParams::from_core(
-                &CoreParams::default(),
-            )))
-            .unwrap(),
-        )
-        .unwrap();
-        assert_eq!(v3.version, FORMAT_VERSION);
+        let e = read(&format!(
+            r#"{{"format":"map_scorer-state","version":{FORMAT_VERSION}}}"#
+        ))
+        .unwrap_err();
+        assert!(
+            matches!(e, StoreError::Corrupt { .. }) && e.to_string().contains("parameters"),
+            "{e}"
+        );
         let e = read(r#"{"format":"other","version":1}"#).unwrap_err();
         assert!(matches!(e, StoreError::Foreign { .. }), "{e}");
         // Recorded values this build could not work with are damage, not a state.
-        let bad = serde_json::to_string(&MarkerV2::new(RecordedParams {
+        let bad = serde_json::to_string(&Marker::new(RecordedParams {
             bearing_bin_deg: 7.0,
             ..RecordedParams::from_core(&CoreParams::default())
         }))

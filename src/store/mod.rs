@@ -10,14 +10,13 @@
 //! no C dependency in the build. Sessions are binary records ([`record`]: a tenth of their
 //! JSON, exact to the bit, checksummed); `map_scorer state inspect --json` prints them.
 //!
-//! Layout (format version 4; the versions and what each changed: [`format`]):
+//! Layout (format version 6, the one this build reads and writes: [`format`]):
 //!
 //! ```text
-//! DIR/state.json              {"format": "map_scorer-state", "version": 4,
+//! DIR/state.json              {"format": "map_scorer-state", "version": 6,
 //!                              "parameters": {"bearing_bin_deg": 1.0, ...}}
 //! DIR/landmarks.json          every landmark ever in a prior map (core::LandmarkInfo)
 //! DIR/sessions/<hash>.rec     one core::SessionRecord per completed session (binary)
-//! DIR/sessions/<hash>.json    the same, as a state of format 1 to 3 wrote it
 //! DIR/model.json              the latest model and scores (written by the model stage)
 //! DIR/selection.json          the selection in force: prune mode and pins (absent: auto)
 //! DIR/in_progress.json        the session running now, if any (see below)
@@ -44,13 +43,21 @@
 //! kill leaves the old snapshot or the new one, and either only speeds the next open.
 //!
 //! `parameters` are the values that shaped the sessions ([`RecordedParams`]): a writable
-//! open with other values in force is refused, naming each parameter and both values, and
-//! a format-1 state (which records none) is upgraded on its first writable open by
-//! recording the values in force, once its sessions' bearing bins are checked to fit them;
-//! [`OpenReport::warnings`] says so, that once. An upgrade on open is one write-then-rename
-//! of `state.json`, so a crash leaves the old format or the new one, never half of one;
-//! the JSON records of a format-3 state stay as they are beside the binary ones written
-//! after it (a JSON file and a record of the same session: the record is read).
+//! open with other values in force is refused, naming each parameter and both values. A
+//! state of another format version is refused ([`StoreError::Older`], [`StoreError::Newer`]).
+//! A new state's `state.json` is written before anything else, so a creation killed before
+//! it landed leaves a directory that opens as new.
+//!
+//! Why hand-made codecs ([`record`], [`snapshot`]) and not serde with a binary format:
+//! measured (`cargo bench --bench state_codec`) against postcard + zstd, the records of a
+//! 100k-landmark year (30 days, 599k landmark-sessions) take 118.9 B a landmark-session
+//! with [`record`], 207.7 with postcard + zstd 3 (1.75x) and 194.8 with zstd 19 (1.64x);
+//! the bench workload's state (20 drives, 40k landmark-sessions) 145.0 against 366.7
+//! (2.53x) and 298.0 (2.06x); bincode 2 + zstd 3 measured as postcard's, within 3%.
+//! serde decodes 3-4x faster (0.22-0.32x of [`record`]'s decode time), but the state's
+//! size is what a year of a fleet's drives costs, and 1.25x of it was the bar: the
+//! records' floats are predicted (ranges as quanta from their neighbours, trails from their
+//! curvature) before they are coded, which no general-purpose compressor sees.
 //!
 //! The session in progress is not persisted event by event: after a crash it is discarded,
 //! and [`OpenReport::interrupted`] names it so the adapter can say so. Completed sessions are
@@ -61,11 +68,11 @@ pub mod format;
 pub mod record;
 pub mod snapshot;
 
-pub use format::{RecordedParams, FORMAT_VERSION};
+pub use format::{Mismatch, RecordedParams, FORMAT_VERSION};
 
 use crate::core::bins::BinMismatch;
 use crate::core::{LandmarkInfo, SessionId, SessionRecord};
-use format::{describe_mismatches, Format, MarkerV2, Mismatch};
+use format::{describe_mismatches, Marker};
 use serde::{de::DeserializeOwned, Deserialize, Serialize};
 use snapshot::{FileStamp, Snapshot, SnapshotSource};
 use std::collections::{BTreeMap, HashSet};
@@ -82,7 +89,7 @@ const SELECTION: &str = "selection.json";
 const IN_PROGRESS: &str = "in_progress.json";
 const SNAPSHOT: &str = "snapshot.bin";
 const TEMP_PREFIX: &str = ".tmp.";
-/// A session file of format 4 on ([`record`]); `.json` ones are of formats 1 to 3.
+/// A session file ([`record`]).
 const RECORD_EXT: &str = "rec";
 
 /// Why the store could not do what was asked. Every variant names the path involved.
@@ -95,6 +102,18 @@ pub enum StoreError {
         path: PathBuf,
         /// What was found.
         reason: String,
+    },
+    /// Written by an earlier build, in a format this one does not read.
+    #[error(
+        "{path} holds state format {found}, which this build does not read (it reads \
+             format {FORMAT_VERSION} only, until the first release): replay its bags into a \
+             new state directory"
+    )]
+    Older {
+        /// The directory.
+        path: PathBuf,
+        /// The version found.
+        found: u32,
     },
     /// Written by a newer map_scorer.
     #[error("{path} holds state format {found}, newer than this build reads ({FORMAT_VERSION}): upgrade map_scorer")]
@@ -170,9 +189,7 @@ pub struct OpenReport {
     pub removed_partial_writes: usize,
     /// A session that was in progress when the writer stopped; it is discarded.
     pub interrupted: Option<InProgress>,
-    /// The format version the state was upgraded from (by this open).
-    pub upgraded_from: Option<u32>,
-    /// What the adapter must tell its user (an upgrade and what it assumed).
+    /// What the adapter must tell its user (a snapshot that was ignored).
     pub warnings: Vec<String>,
 }
 
@@ -180,10 +197,9 @@ pub struct OpenReport {
 #[derive(Debug)]
 pub struct StateStore {
     dir: PathBuf,
-    /// The version on disk (after any upgrade by this open).
-    version: u32,
-    /// The recorded parameters (None: a format-1 state opened read-only).
-    parameters: Option<RecordedParams>,
+    /// The recorded parameters (a state opened read-only and written by a build that
+    /// records none cannot be: its marker is refused).
+    parameters: RecordedParams,
     /// Opened for writing.
     writable: bool,
 }
@@ -193,8 +209,8 @@ static TEMP_COUNTER: AtomicU64 = AtomicU64::new(0);
 impl StateStore {
     /// Opens (creating if need be) the state directory `dir` for writing, with `in_force`
     /// the parameters the caller will extend it with: a new state records them, a state
-    /// built with others is refused ([`StoreError::ParameterMismatch`]) and an older format
-    /// is upgraded (see the module doc). Leftovers of interrupted writes are removed, and an
+    /// built with others is refused ([`StoreError::ParameterMismatch`]), and so is another
+    /// format (see the module doc). Leftovers of interrupted writes are removed, and an
     /// interrupted session is reported and forgotten.
     pub fn open(
         dir: impl AsRef<Path>,
@@ -204,8 +220,7 @@ impl StateStore {
     }
 
     /// Opens an existing state directory without changing anything in it (for inspection);
-    /// the report counts what [`StateStore::open`] would clean up, and an older format stays
-    /// as it is ([`StateStore::format_version`], [`StateStore::recorded_parameters`]).
+    /// the report counts what [`StateStore::open`] would clean up.
     pub fn open_read_only(dir: impl AsRef<Path>) -> Result<(StateStore, OpenReport), StoreError> {
         let dir = dir.as_ref();
         if !dir.join(MARKER).exists() {
@@ -233,86 +248,47 @@ impl StateStore {
             let text = fs::read_to_string(&marker_path).map_err(io("reading", &marker_path))?;
             Some(format::read_marker(&dir, &marker_path, &text)?)
         } else {
-            let mut entries = fs::read_dir(&dir).map_err(io("listing", &dir))?;
-            if let Some(entry) = entries.next() {
-                let entry = entry.map_err(io("listing", &dir))?;
-                return Err(StoreError::Foreign {
-                    path: dir,
-                    reason: format!(
-                        "it holds {:?} but no {MARKER}",
-                        entry.file_name().to_string_lossy()
-                    ),
-                });
+            // New: empty, or holding only what a creation killed before its marker was
+            // renamed into place leaves (the marker's temporary file, removed below).
+            for entry in fs::read_dir(&dir).map_err(io("listing", &dir))? {
+                let name = entry.map_err(io("listing", &dir))?.file_name();
+                if !name.to_string_lossy().starts_with(TEMP_PREFIX) {
+                    return Err(StoreError::Foreign {
+                        path: dir,
+                        reason: format!("it holds {:?} but no {MARKER}", name.to_string_lossy()),
+                    });
+                }
             }
             report.created = true;
             None
         };
-        let mut store = StateStore {
+        // A read-only open needs a marker (checked before, but the directory may change).
+        let Some(parameters) = found.or(in_force.copied()) else {
+            return Err(StoreError::Foreign {
+                path: dir,
+                reason: format!("no {MARKER} there"),
+            });
+        };
+        let store = StateStore {
             dir,
-            version: found.as_ref().map_or(FORMAT_VERSION, |f| f.version),
-            parameters: found.as_ref().and_then(|f| f.parameters),
+            parameters,
             writable,
         };
         if let Some(in_force) = in_force {
-            // Refused or upgraded before anything else is touched: a refused open changes
-            // nothing in the directory.
-            match &found {
-                None => {}
-                Some(Format {
-                    parameters: Some(recorded),
-                    version,
-                }) => {
-                    let mismatches = recorded.differences(in_force);
-                    if !mismatches.is_empty() {
-                        return Err(StoreError::ParameterMismatch {
-                            path: store.dir,
-                            mismatches,
-                        });
-                    }
-                    if *version < FORMAT_VERSION {
-                        // 2 -> 3: the session records gained their persistence evidence;
-                        // the stored ones stay as they are and read as no evidence.
-                        // 3 -> 4: new sessions are binary records; the JSON ones stay and
-                        // are read as they are (`state upgrade` rewrites them).
-                        // 4 -> 5 -> 6: new records have other layouts; the stored ones
-                        // are read as they are.
-                        store.write_json(&marker_path, &MarkerV2::new(*recorded))?;
-                        store.version = FORMAT_VERSION;
-                        report.upgraded_from = Some(*version);
-                    }
-                    if *version < 3 {
-                        report.warnings.push(format!(
-                            "state {} was format {version}: upgraded to format {FORMAT_VERSION}; \
-                             its {} stored session(s) hold no persistence evidence (neither seen \
-                             nor missed), so persistence is estimated from the sessions to come",
-                            store.dir.display(),
-                            fs::read_dir(store.sessions_dir()).map_or(0, |d| d.count())
-                        ));
-                    }
-                }
-                Some(Format {
-                    version,
-                    parameters: None,
-                }) => {
-                    store.upgrade(*version, in_force)?;
-                    report.upgraded_from = Some(*version);
-                    report.warnings.push(format!(
-                        "state {} was format {version}, which records no parameters: upgraded to \
-                         format {FORMAT_VERSION}, recording the values in force ({}); from now on \
-                         it opens only with these (if it was built with others, correct them \
-                         in {})",
-                        store.dir.display(),
-                        in_force.describe(),
-                        marker_path.display()
-                    ));
-                }
+            // Refused before anything else is touched: a refused open changes nothing.
+            let mismatches = parameters.differences(in_force);
+            if !mismatches.is_empty() {
+                return Err(StoreError::ParameterMismatch {
+                    path: store.dir,
+                    mismatches,
+                });
+            }
+            // The marker first: a kill before it lands leaves a directory that opens as new.
+            if report.created {
+                store.write_json(&marker_path, &Marker::new(*in_force))?;
             }
             fs::create_dir_all(store.sessions_dir())
                 .map_err(io("creating", &store.sessions_dir()))?;
-            if report.created {
-                store.write_json(&marker_path, &MarkerV2::new(*in_force))?;
-                store.parameters = Some(*in_force);
-            }
         }
         report.removed_partial_writes = store.partial_writes(writable)?;
         report.interrupted = store.read_json::<InProgress>(&store.dir.join(IN_PROGRESS))?;
@@ -320,29 +296,6 @@ impl StateStore {
             store.clear_in_progress()?;
         }
         Ok((store, report))
-    }
-
-    /// Brings a state that records no parameters (format `from`) to the current format,
-    /// recording `in_force`, once every stored session's bins are checked to fit them (the
-    /// one check a wrong assumption cannot pass unnoticed; the radii and spacings leave no
-    /// such trace).
-    fn upgrade(&mut self, from: u32, in_force: &RecordedParams) -> Result<(), StoreError> {
-        let bins = in_force.bin_count();
-        for record in self.sessions()? {
-            self.check_bins_with(&record, bins, || {
-                format!(
-                    "this format-{from} state records no parameters and was built with another \
-                     bearing_bin_deg than {} in force: open it with the value it was built \
-                     with (that value is then recorded)",
-                    in_force.bearing_bin_deg
-                )
-            })?;
-        }
-        // Format 1 to 2 is the only step so far; each later one goes here, in order.
-        self.write_json(&self.dir.join(MARKER), &MarkerV2::new(*in_force))?;
-        self.version = FORMAT_VERSION;
-        self.parameters = Some(*in_force);
-        Ok(())
     }
 
     /// Checks that a stored session's accumulators fit `bins` bearing bins, so that no
@@ -376,14 +329,9 @@ impl StateStore {
         Ok(())
     }
 
-    /// The format version on disk.
-    pub fn format_version(&self) -> u32 {
-        self.version
-    }
-
-    /// The parameters the state records (None for a format-1 state opened read-only).
-    pub fn recorded_parameters(&self) -> Option<&RecordedParams> {
-        self.parameters.as_ref()
+    /// The parameters the state records.
+    pub fn recorded_parameters(&self) -> &RecordedParams {
+        &self.parameters
     }
 
     /// The directory.
@@ -415,21 +363,16 @@ impl StateStore {
         Ok(found)
     }
 
-    /// The file a session is written to (format 4 on: a binary record named by a stable
-    /// hash of its identity; [`StateStore::stored_session_path`] finds older ones too).
+    /// The file a session is written to: a binary record named by a stable hash of its
+    /// identity.
     pub fn session_path(&self, id: &SessionId) -> PathBuf {
         self.sessions_dir()
             .join(format!("{}.{RECORD_EXT}", session_stem(id)))
     }
 
-    /// The file a stored session is in: its binary record, or the JSON file of an older
-    /// format; None when it is not stored.
+    /// The file a stored session is in; None when it is not stored.
     pub fn stored_session_path(&self, id: &SessionId) -> Option<PathBuf> {
-        let stem = session_stem(id);
-        [RECORD_EXT, "json"]
-            .iter()
-            .map(|ext| self.sessions_dir().join(format!("{stem}.{ext}")))
-            .find(|p| p.exists())
+        Some(self.session_path(id)).filter(|p| p.exists())
     }
 
     /// Whether a session with this identity is stored.
@@ -447,9 +390,7 @@ impl StateStore {
         Ok(path)
     }
 
-    /// The session files, one per session (a binary record where a JSON file of the same
-    /// session is also there: an upgrade stopped between writing one and removing the
-    /// other), sorted by name.
+    /// The session files, one per session, sorted by name.
     pub fn session_files(&self) -> Result<Vec<PathBuf>, StoreError> {
         let dir = self.sessions_dir();
         if !dir.exists() {
@@ -461,27 +402,15 @@ impl StateStore {
             .filter(|p| {
                 let name = p.file_name().map(|n| n.to_string_lossy().into_owned());
                 !name.is_some_and(|n| n.starts_with(TEMP_PREFIX))
-                    && p.extension()
-                        .is_some_and(|e| e == "json" || e == RECORD_EXT)
+                    && p.extension().is_some_and(|e| e == RECORD_EXT)
             })
             .collect();
         paths.sort();
-        // "x.json" sorts before "x.rec": a JSON file followed by its record is superseded.
-        let superseded: Vec<bool> = (0..paths.len())
-            .map(|i| {
-                paths[i].extension().is_some_and(|e| e == "json")
-                    && paths
-                        .get(i + 1)
-                        .is_some_and(|next| next.file_stem() == paths[i].file_stem())
-            })
-            .collect();
-        let mut keep = superseded.iter().map(|s| !s);
-        paths.retain(|_| keep.next().unwrap_or(true));
         Ok(paths)
     }
 
-    /// One stored session file, whichever format ([`StoreError::Corrupt`] names the file;
-    /// None when it was removed meanwhile).
+    /// One stored session file ([`StoreError::Corrupt`] names the file; None when it was
+    /// removed meanwhile).
     pub fn read_session(&self, path: &Path) -> Result<Option<SessionRecord>, StoreError> {
         Ok(self.read_session_stamped(path)?.map(|(record, _)| record))
     }
@@ -499,99 +428,8 @@ impl StateStore {
             reason,
         };
         let len = bytes.len() as u64;
-        if path.extension().is_some_and(|e| e == "json") {
-            let record = serde_json::from_slice(&bytes).map_err(|e| corrupt(e.to_string()))?;
-            let crc = crc32fast::hash(&bytes);
-            return Ok(Some((
-                record,
-                FileStamp {
-                    json: true,
-                    len,
-                    crc,
-                },
-            )));
-        }
         let (record, crc) = record::decode_with_crc(&bytes).map_err(|e| corrupt(e.to_string()))?;
-        Ok(Some((
-            record,
-            FileStamp {
-                json: false,
-                len,
-                crc,
-            },
-        )))
-    }
-}
-
-/// What [`StateStore::upgrade_records`] did.
-#[derive(Debug, Clone, Default, PartialEq, Eq)]
-pub struct UpgradeReport {
-    /// The format found.
-    pub from: u32,
-    /// JSON session files rewritten as binary records (and removed).
-    pub rewritten: usize,
-    /// Bytes of session files before and after.
-    pub bytes_before: u64,
-    /// After.
-    pub bytes_after: u64,
-}
-
-impl StateStore {
-    /// Rewrites every JSON session file as a binary record, then brings the marker to the
-    /// current format (`state upgrade`). Crash safety, at any instant: each record is
-    /// written to a temporary name, flushed and renamed into place before its JSON file is
-    /// removed, and the marker is written last, so a kill leaves a state that opens with
-    /// every session once (where both files of a session are there, the record is read and
-    /// the JSON file is removed by the next upgrade), in the old format or the new one.
-    /// A format-1 state (no recorded parameters) is refused: open it writable first, which
-    /// records the parameters it was built with.
-    pub fn upgrade_records(&mut self) -> Result<UpgradeReport, StoreError> {
-        let Some(parameters) = self.parameters else {
-            return Err(StoreError::Foreign {
-                path: self.dir.clone(),
-                reason: "a format-1 state records no parameters: open it once with replay or \
-                         the node (which records the values in force), then upgrade it"
-                    .into(),
-            });
-        };
-        let mut report = UpgradeReport {
-            from: self.version,
-            ..UpgradeReport::default()
-        };
-        let size = |p: &Path| fs::metadata(p).map_or(0, |m| m.len());
-        for path in self.session_files()? {
-            report.bytes_before += size(&path);
-            if path.extension().is_some_and(|e| e == "json") {
-                let Some(record) = self.read_session(&path)? else {
-                    continue;
-                };
-                let target = self.session_path(&record.id);
-                self.write_bytes(&target, &record::encode(&record))?;
-                // The record is durable before its JSON file goes.
-                fs::remove_file(&path).map_err(io("removing", &path))?;
-                report.rewritten += 1;
-                report.bytes_after += size(&target);
-            } else {
-                report.bytes_after += size(&path);
-            }
-        }
-        // JSON files superseded by a record an interrupted upgrade wrote.
-        if let Ok(entries) = fs::read_dir(self.sessions_dir()) {
-            for entry in entries.flatten() {
-                let path = entry.path();
-                if path.extension().is_some_and(|e| e == "json")
-                    && path.with_extension(RECORD_EXT).exists()
-                {
-                    fs::remove_file(&path).map_err(io("removing", &path))?;
-                }
-            }
-        }
-        sync_dir(&self.sessions_dir())?;
-        if self.version < FORMAT_VERSION {
-            self.write_json(&self.dir.join(MARKER), &MarkerV2::new(parameters))?;
-            self.version = FORMAT_VERSION;
-        }
-        Ok(report)
+        Ok(Some((record, FileStamp { len, crc })))
     }
 }
 
@@ -615,8 +453,7 @@ impl StateStore {
     /// The stamp a snapshot would name a stored session's file by (None: not stored, or
     /// not readable as the file it should be).
     pub fn session_stamp(&self, id: &SessionId) -> Option<FileStamp> {
-        let path = self.stored_session_path(id)?;
-        file_stamp(&path, path.extension().is_some_and(|e| e == "json")).ok()
+        file_stamp(&self.stored_session_path(id)?).ok()
     }
 
     /// The snapshot file.
@@ -681,10 +518,7 @@ impl StateStore {
             Err(e) => return Err(e.to_string()),
         };
         let snapshot = snapshot::decode(&bytes).map_err(|e| format!("damaged: {e}"))?;
-        let params_hold = self
-            .parameters
-            .is_some_and(|p| p.differences(&snapshot.params).is_empty());
-        if !params_hold {
+        if !self.parameters.differences(&snapshot.params).is_empty() {
             return Err("merged with other parameters".into());
         }
         let n = snapshot.landmark_ids.len();
@@ -696,14 +530,11 @@ impl StateStore {
         let listed: HashSet<&PathBuf> = paths.iter().collect();
         let mut covered = HashSet::with_capacity(snapshot.sessions.len());
         for (id, stamp) in &snapshot.sessions {
-            let ext = if stamp.json { "json" } else { RECORD_EXT };
-            let file = self
-                .sessions_dir()
-                .join(format!("{}.{ext}", session_stem(id)));
+            let file = self.session_path(id);
             if !listed.contains(&file) {
                 return Err(format!("it covers {}, which is gone", file.display()));
             }
-            if file_stamp(&file, stamp.json).ok().as_ref() != Some(stamp) {
+            if file_stamp(&file).ok().as_ref() != Some(stamp) {
                 return Err(format!("it covers {}, which changed", file.display()));
             }
             covered.insert(file);
@@ -723,9 +554,10 @@ impl StateStore {
         skipped: u64,
         files: &BTreeMap<SessionId, FileStamp>,
     ) -> Result<bool, StoreError> {
-        let Some(params) = self.parameters.filter(|_| self.writable) else {
+        if !self.writable {
             return Ok(false);
-        };
+        }
+        let params = self.parameters;
         let keys = merged.exposure.parts().0;
         if keys != merged.evidence.parts().0 {
             return Ok(false);
@@ -749,30 +581,21 @@ impl StateStore {
     }
 }
 
-/// A session file's stamp as it is on disk: a record's from its header (20 bytes read),
-/// a JSON file's from all of it.
-fn file_stamp(path: &Path, json: bool) -> std::io::Result<FileStamp> {
+/// A session file's stamp as it is on disk: a record's from its header (20 bytes read).
+fn file_stamp(path: &Path) -> std::io::Result<FileStamp> {
     let mut file = File::open(path)?;
     let len = file.metadata()?.len();
-    if json {
-        let mut bytes = Vec::new();
-        file.read_to_end(&mut bytes)?;
-        let crc = crc32fast::hash(&bytes);
-        return Ok(FileStamp { json, len, crc });
-    }
     let mut header = [0u8; record::HEADER_LEN];
     file.read_exact(&mut header)?;
     let promised = u64::from_le_bytes(header[8..16].try_into().expect("8 bytes"));
     if header[0..4] != record::MAGIC
-        || !record::readable_layout(u32::from_le_bytes(
-            header[4..8].try_into().expect("4 bytes"),
-        ))
+        || u32::from_le_bytes(header[4..8].try_into().expect("4 bytes")) != record::RECORD_VERSION
         || promised + record::HEADER_LEN as u64 != len
     {
         return Err(std::io::Error::other("not the record it was"));
     }
     let crc = u32::from_le_bytes(header[16..20].try_into().expect("4 bytes"));
-    Ok(FileStamp { json, len, crc })
+    Ok(FileStamp { len, crc })
 }
 
 /// A stable hash of a session's identity: its files' name.
@@ -992,6 +815,25 @@ mod tests {
         fs::remove_dir_all(&dir).unwrap();
     }
 
+    /// A creation killed before its marker was renamed into place leaves the marker's
+    /// temporary file: the directory opens as a new state (and the file is removed); a
+    /// `sessions` directory without a marker is not ours.
+    #[test]
+    fn a_creation_killed_before_its_marker_opens_as_new() {
+        let dir = temp_dir("created_half");
+        fs::create_dir_all(&dir).unwrap();
+        fs::write(dir.join(".tmp.state.json.1.2"), "{\"form").unwrap();
+        let (_, report) = StateStore::open(&dir, &in_force()).unwrap();
+        assert!(report.created);
+        assert_eq!(report.removed_partial_writes, 1);
+        assert!(dir.join(MARKER).is_file() && dir.join(SESSIONS).is_dir());
+        fs::remove_dir_all(&dir).unwrap();
+        fs::create_dir_all(dir.join(SESSIONS)).unwrap();
+        let e = StateStore::open(&dir, &in_force()).unwrap_err();
+        assert!(matches!(e, StoreError::Foreign { .. }), "{e}");
+        fs::remove_dir_all(&dir).unwrap();
+    }
+
     #[test]
     fn foreign_newer_and_damaged_stores_are_clear_errors() {
         let dir = temp_dir("foreign");
@@ -1084,8 +926,7 @@ mod tests {
         );
         assert_eq!(fs::read_to_string(dir.join(MARKER)).unwrap(), marker);
         let (store, _) = StateStore::open_read_only(&dir).unwrap();
-        assert_eq!(store.recorded_parameters(), Some(&in_force()));
-        assert_eq!(store.format_version(), FORMAT_VERSION);
+        assert_eq!(store.recorded_parameters(), &in_force());
         fs::remove_dir_all(&dir).unwrap();
     }
 }

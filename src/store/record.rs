@@ -1,4 +1,4 @@
-//! The binary session record (format 4 on): one completed [`SessionRecord`], exactly.
+//! The binary session record: one completed [`SessionRecord`], exactly.
 //!
 //! JSON spent ~1.8 KB per landmark and session (the bearing bins as `[bin, range]` text);
 //! this spends a tenth of that and decodes without parsing text. Exact is the rule: every
@@ -7,14 +7,15 @@
 //!
 //! - Integers (counts, ids as deltas from the previous entry's, bins as gaps) in adaptive
 //!   Rice codes, one state per field ([`super::bits`]): no field needs a fixed width.
-//! - Max ranges (f32), layout 6 on: the core keeps them as multiples of 2^-10 m
+//! - Max ranges (f32): the core keeps them as multiples of 2^-10 m
 //!   ([`crate::core::bins::quantise_range`]), so a record whose ranges all are (every one
 //!   written since) stores each as its count of quanta, predicted linearly from the two
 //!   previous bins' counts (neighbouring bins see nearly the same range), the residual
 //!   Rice-coded: ~8 bits a bin, mostly the jitter of where a scan fell inside its bin, and
-//!   still the largest part of a record. A record holding any other range (one restored
-//!   from an older state) stores every range's f32 bit pattern the same way (for floats of
-//!   one sign the pattern is monotonic in the value), as layouts 4 and 5 do: ~17 bits a bin.
+//!   still the largest part of a record. A record holding any other range (an
+//!   accumulator built outside the core) stores every range's f32 bit pattern the same way
+//!   (for floats of one sign the pattern is monotonic in the value): ~17 bits a bin. One
+//!   flag bit before the landmarks says which.
 //! - Trail points (f64, not quantised in memory, so no quantisation here): each point
 //!   predicted from the two before it by repeating their step turned and scaled as the step
 //!   before turned into it (`p + d1 * d1 / d0` in complex numbers: a straight line or an arc
@@ -36,15 +37,8 @@ use crate::core::{DataQuality, LandmarkAccumulator, SessionCounts, SessionId, Se
 
 /// The first bytes of a record file.
 pub const MAGIC: [u8; 4] = *b"MSSR";
-/// The format version whose layout this module writes: 6, which is 5's with ranges stored
-/// as quanta (one flag bit before the landmarks says whether they are); 5 is 4's with the
-/// vehicle after the source (4's records read as sessions of no vehicle).
-pub const RECORD_VERSION: u32 = 6;
-/// Whether this build reads records of layout `version` (4; 5 with the vehicle; 6 with
-/// ranges as quanta).
-pub fn readable_layout(version: u32) -> bool {
-    (4..=RECORD_VERSION).contains(&version)
-}
+/// The layout this module reads and writes, named by the state format that defined it.
+pub const RECORD_VERSION: u32 = super::FORMAT_VERSION;
 
 /// Header bytes: magic, version, payload length, CRC-32.
 pub const HEADER_LEN: usize = 20;
@@ -150,10 +144,10 @@ pub fn decode(bytes: &[u8]) -> Result<SessionRecord, RecordError> {
 /// A record from a file's bytes, with the CRC-32 its header holds.
 pub fn decode_with_crc(bytes: &[u8]) -> Result<(SessionRecord, u32), RecordError> {
     let (version, crc, payload) = unframe(MAGIC, bytes)?;
-    if !readable_layout(version) {
+    if version != RECORD_VERSION {
         return Err(RecordError::Version(version));
     }
-    Ok((decode_payload(payload, version)?, crc))
+    Ok((decode_payload(payload)?, crc))
 }
 
 /// Range quanta above this are not coded as quanta (no kept range comes near: 2^40 quanta
@@ -216,16 +210,13 @@ fn encode_payload(r: &SessionRecord) -> Vec<u8> {
     w.finish()
 }
 
-/// The payload of a record of layout `layout` (4 to [`RECORD_VERSION`]).
-fn decode_payload(payload: &[u8], layout: u32) -> Result<SessionRecord, BitError> {
+/// The payload of a record.
+fn decode_payload(payload: &[u8]) -> Result<SessionRecord, BitError> {
     let mut r = BitReader::new(payload);
     let mut c = Contexts::default();
     let source = String::from_utf8(get_bytes(&mut r)?).map_err(|_| BitError::Invalid("source"))?;
-    let vehicle = if layout >= 5 {
-        String::from_utf8(get_bytes(&mut r)?).map_err(|_| BitError::Invalid("vehicle"))?
-    } else {
-        String::new()
-    };
+    let vehicle =
+        String::from_utf8(get_bytes(&mut r)?).map_err(|_| BitError::Invalid("vehicle"))?;
     let first_stamp = r.get(64)? as i64;
     let last_stamp = first_stamp.wrapping_add(super::bits::unzigzag(r.gamma()?));
     let distance_m = f64::from_bits(r.get(64)?);
@@ -246,7 +237,7 @@ fn decode_payload(payload: &[u8], layout: u32) -> Result<SessionRecord, BitError
     }
     let quality = quality_from(q);
     let trail = get_trail(&mut r, &mut c)?;
-    let as_quanta = layout >= 6 && r.get(1)? == 1;
+    let as_quanta = r.get(1)? == 1;
     let len = r.count("landmark count")?;
     let mut landmarks = Vec::with_capacity(len);
     let mut prev_id = 0u64;
@@ -685,15 +676,13 @@ mod tests {
             flipped[at] ^= 0x10;
             prop_assert!(decode(&flipped).is_err());
             // And the payload decoder alone, past the checksum, on garbage.
-            for layout in 4..=RECORD_VERSION {
-                let _ = decode_payload(&flipped[HEADER_LEN.min(flipped.len())..], layout);
-            }
+            let _ = decode_payload(&flipped[HEADER_LEN.min(flipped.len())..]);
         }
     }
 
     /// A drive's ranges as the core keeps them are coded as quanta (a record a third
-    /// smaller than with their f32 patterns), and one range off the grid (a record restored from an
-    /// older state) puts the whole record back on patterns, still exact.
+    /// smaller than with their f32 patterns), and one range off the grid (an accumulator
+    /// built outside the core) puts the whole record back on patterns, still exact.
     #[test]
     fn kept_ranges_are_coded_as_quanta_and_any_other_as_patterns() {
         let bins: Vec<(u16, f32)> = (0..100u16)

@@ -32,18 +32,16 @@ use crate::core::{LandmarkAccumulator, MergedParts, MergedView, SessionId};
 /// The first bytes of a snapshot file.
 pub const MAGIC: [u8; 4] = *b"MSSN";
 /// The layout this module writes.
-pub const SNAPSHOT_VERSION: u32 = 1;
+pub const SNAPSHOT_VERSION: u32 = 2;
 /// Landmarks per block of a per-landmark section.
 pub const BLOCK: usize = 4096;
 
 /// A session file as a snapshot names it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct FileStamp {
-    /// A JSON file of formats 1 to 3 (else a binary record).
-    pub json: bool,
     /// Its length in bytes.
     pub len: u64,
-    /// A record's payload CRC-32 (from its header); a JSON file's CRC-32 over all of it.
+    /// The record's payload CRC-32 (from its header).
     pub crc: u32,
 }
 
@@ -98,7 +96,6 @@ pub fn encode(s: &SnapshotSource) -> Vec<u8> {
         prev = *stamp;
         varint(&mut w, name.len() as u64);
         w.extend_from_slice(name.as_bytes());
-        w.push(file.json as u8);
         varint(&mut w, file.len);
         w.extend_from_slice(&file.crc.to_le_bytes());
     }
@@ -170,13 +167,7 @@ fn decode_payload(payload: &[u8]) -> Result<Snapshot, BitError> {
         let len = r.count()?;
         let name = String::from_utf8(r.take(len)?.to_vec())
             .map_err(|_| BitError::Invalid("session source"))?;
-        let json = match r.u8()? {
-            0 => false,
-            1 => true,
-            _ => return Err(BitError::Invalid("session file kind")),
-        };
         let file = FileStamp {
-            json,
             len: r.varint()?,
             crc: u32::from_le_bytes(r.take(4)?.try_into().expect("4 bytes")),
         };
@@ -541,7 +532,6 @@ mod tests {
     fn bytes(core: &Core) -> Vec<u8> {
         let files: Vec<FileStamp> = (0..3)
             .map(|i| FileStamp {
-                json: i == 1,
                 len: 1000 + i,
                 crc: 0xdead_beef,
             })
@@ -567,7 +557,7 @@ mod tests {
         assert_eq!(snapshot.skipped, 3);
         assert_eq!(snapshot.landmark_ids, vec![10, 11, 12, 13, 14]);
         assert_eq!(snapshot.sessions.len(), 3);
-        assert!(snapshot.sessions[1].1.json);
+        assert_eq!(snapshot.sessions[1].1.len, 1001);
         assert_eq!(
             snapshot.params,
             RecordedParams::from_core(&CoreParams::default())
