@@ -1,6 +1,6 @@
-//! The evaluation's data association per scan (issue 13): ~100 detections against a
-//! 2,000-landmark map, the cost the `map` association mode adds to every scan of every
-//! filter run of a sweep. `cargo bench --bench association`.
+//! The evaluation's data association per scan: ~100 detections against a 2,000-landmark map,
+//! the cost the `map` association mode adds to every scan of every filter run of a sweep.
+//! `cargo bench --bench association`.
 //!
 //! Scenario: 2,000 landmarks (poles and corners, 1 in 10 unknown) uniform over 240 m x
 //! 240 m, so ~100 lie within the detector's 30 m of a pose near the centre; 200 scans from

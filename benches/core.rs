@@ -2,8 +2,8 @@
 //! scan takes (reorder buffer, pose association, bins, driven distance), and bytes of state
 //! per landmark. `cargo bench --bench core`.
 //!
-//! Scenario (the issue's): a 10,000-landmark map along a 3 km road, 200 matches per scan at
-//! 10 scans/s, 20 poses/s, 10 m/s; two sessions of 3,000 scans (600,000 matches) each.
+//! Scenario: a 10,000-landmark map along a 3 km road, 200 matches per scan at 10 scans/s,
+//! 20 poses/s, 10 m/s; two sessions of 3,000 scans (600,000 matches) each.
 
 use map_scorer::core::{Core, CoreParams, LandmarkClass, Match, Pose, PriorLandmark, Scan};
 use std::hint::black_box;

@@ -2,10 +2,10 @@
 //! exposure history behind "can cover", and the coverage pass itself (which runs at every
 //! session end). `cargo bench --bench coverage`.
 //!
-//! Scenario (issue 12's): a street grid of 11 x 11 streets 500 m apart (220 blocks of 500 m,
-//! 110 km of road) with 100,000 landmarks beside the roads (3-12 m either side); 365 daily
-//! drives, each a random walk of 30 blocks (15 km) from a random intersection, no U-turns, in
-//! the right-hand lane (1.75 m off the centre line) with a lateral drift of 0.5 m standard
+//! Scenario: a street grid of 11 x 11 streets 500 m apart (220 blocks of 500 m, 110 km of
+//! road) with 100,000 landmarks beside the roads (3-12 m either side); 365 daily drives, each
+//! a random walk of 30 blocks (15 km) from a random intersection, no U-turns, in the
+//! right-hand lane (1.75 m off the centre line) with a lateral drift of 0.5 m standard
 //! deviation (AR(1), ~10 m correlation), a trail point every 0.25 m (~22M raw points). A
 //! landmark is exposed by each drive over its block and matched with probability 0.8; one in
 //! ten is gone after day 300 (never matched again). The selection keeps a seeded ~50% at

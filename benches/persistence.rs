@@ -1,6 +1,6 @@
-//! The persistence estimate at a year's scale (issue 14's figure): a 100,000-landmark state of
-//! 365 daily sessions, each touching a random 20% of the landmarks (scans in reach 1-200, the
-//! landmark matched at its own rate; one in ten gone after day 300, matched then only at the
+//! The persistence estimate at a year's scale: a 100,000-landmark state of 365 daily
+//! sessions, each touching a random 20% of the landmarks (scans in reach 1-200, the landmark
+//! matched at its own rate; one in ten gone after day 300, matched then only at the
 //! false-match rate). Measures adding the sessions' evidence (what a restore does) and one
 //! refit's estimate of every landmark. `cargo bench --bench persistence`.
 

@@ -1,12 +1,11 @@
-//! Opening a year's state (issue 16): 365 daily sessions over a 100,000-landmark map, each
-//! touching a random 20% of it, as binary records written by the store. Each touched
-//! landmark gets what a drive past it leaves (the bearing bins of a pass with their max
-//! ranges, the swept bins around them, counts, evidence); each session a 10,000-point
-//! trail. Prints the state's size per landmark-session, the time one session's save takes,
-//! the time to open it as the node does before its first refit (list, decode, check the
-//! bins, restore the core) without a snapshot, the snapshot's write time and size, and the
-//! open with a fresh snapshot and with the snapshot and 7 sessions stored since.
-//! `cargo bench --bench state_open`.
+//! Opening a year's state: 365 daily sessions over a 100,000-landmark map, each touching a
+//! random 20% of it, as binary records written by the store. Each touched landmark gets what
+//! a drive past it leaves (the bearing bins of a pass with their max ranges, the swept bins
+//! around them, counts, evidence); each session a 10,000-point trail. Prints the state's
+//! size per landmark-session, the time one session's save takes, the time to open it as the
+//! node does before its first refit (list, decode, check the bins, restore the core) without
+//! a snapshot, the snapshot's write time and size, and the open with a fresh snapshot and
+//! with the snapshot and 7 sessions stored since. `cargo bench --bench state_open`.
 
 #[path = "common/year.rs"]
 mod year;

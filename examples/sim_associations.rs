@@ -6,7 +6,7 @@
 //!
 //!     cargo run --release --example sim_associations -- [--gate M] SEED...
 //!
-//! The figures the evaluation's association studies start from (issue 13).
+//! The figures the studies of the evaluation's own data association start from.
 
 use map_scorer::sim::{AssociationTruth, SimConfig, Simulation, DEFAULT_HELDOUT, DEFAULT_WEEKS};
 

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The fleet-scale benchmark of issue 16, in one run: generates the workload with the shared
+# The fleet-scale benchmark, in one run: generates the workload with the shared
 # generator (../shared/tools/bench/synth_bags.py, rosbags: independent of us) unless it is
 # there already, then times, side by side on the same bags:
 #   - the raw read (examples/read_bags.rs: mcap + CDR decode of every match, nothing else),

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Replay throughput beside the raw mcap-crate read and a Python rosbags read of the same
-# bags, in one run (the figures of the replay issue). Needs the tools venv
-# (scripts/python-env.sh tools). Usage: scripts/bench_replay.sh
+# bags, in one run. Needs the tools venv (scripts/python-env.sh tools).
+# Usage: scripts/bench_replay.sh
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 out=$(cargo bench --bench replay 2>/dev/null | tee /dev/stderr | grep '^RAW_SECONDS=')

@@ -1,9 +1,9 @@
 #!/usr/bin/env python3
-"""How long a large scored map takes to reach a default rclpy subscriber whole (for the
-fleet issue's note; not in CI): the node is started on an N-landmark prior map file (a
-lattice 4 m apart), one short drive is published, the session ends by the idle gap, and a
-subscriber with rclpy's default QoS (reliable, volatile, depth 10) counts the scored map's
-parts until every part of one stamp has come.
+"""How long a large scored map takes to reach a default rclpy subscriber whole (not in CI):
+the node is started on an N-landmark prior map file (a lattice 4 m apart), one short drive is
+published, the session ends by the idle gap, and a subscriber with rclpy's default QoS
+(reliable, volatile, depth 10) counts the scored map's parts until every part of one stamp
+has come.
 
 Run inside a private network namespace with a ROS venv:
     scripts/netns-run 'RMW_IMPLEMENTATION=rmw_fastrtps_cpp .cache/venv/jazzy/bin/python \

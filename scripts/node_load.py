@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
-"""Load figures of the live node (for the node issue's note): scan latency from receipt to the
-core (p50, p99, from the node's /diagnostics) and the node's CPU share, at 10 scans/s x 200
-matches and at 10x that, on a 1,000-landmark map, published in real time by rclpy.
+"""Load figures of the live node: scan latency from receipt to the core (p50, p99, from the
+node's /diagnostics) and the node's CPU share, at 10 scans/s x 200 matches and at 10x that, on
+a 1,000-landmark map, published in real time by rclpy.
 
 Run inside a private network namespace with a ROS venv:
     scripts/netns-run 'RMW_IMPLEMENTATION=rmw_fastrtps_cpp .cache/venv/kilted/bin/python \

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Soak test of the live node (issue 15, "Under load for a long time"; not run in CI).
+"""Soak test of the live node: under load for a long time (not run in CI).
 
 An rclpy localiser at ten times a VLP-16's rate drives the release node for --minutes (30):
 500 poses/s (PoseWithCovarianceStamped) and 100 scans/s of 200 matches each, published as

@@ -20,7 +20,14 @@ VENV=$MAP_SCORER_CACHE/venv
 INTEROP=$REPO/target/interop
 failures=()
 
-step() { printf '\n==> %s\n' "$*"; }
+# Each step's time, printed at the end (the profile of a run: where its minutes go).
+step_times=()
+current_step="" current_start=$SECONDS
+end_step() {
+    [[ -n $current_step ]] && step_times+=("$(printf '%6d s  %s' $((SECONDS - current_start)) "$current_step")")
+    current_step=""
+}
+step() { end_step; current_step="$*" current_start=$SECONDS; printf '\n==> %s\n' "$*"; }
 run() { # run NAME CMD...: records a failure but carries on, so one run shows everything
     local name=$1; shift
     if ! "$@"; then failures+=("$name"); printf 'FAILED: %s\n' "$name"; fi
@@ -88,7 +95,11 @@ run pytest env MAP_SCORER_NO_SKIPS=1 MAP_SCORER_VENV_JAZZY="$VENV/jazzy" MAP_SCO
     MAP_SCORER_BIN="$REPO/target/debug/map_scorer" MAP_SCORER_LARGE_BIN="$RELEASE_BIN" \
     "$VENV/tools/bin/python" -m pytest -q tests/python
 
+end_step
 disk_free
+printf '\ntest.sh: time per step\n'
+printf '  %s\n' "${step_times[@]}"
+printf '%8d s  in all\n' "$SECONDS"
 if ((${#failures[@]})); then
     printf '\ntest.sh: %d step(s) failed: %s\n' "${#failures[@]}" "${failures[*]}"
     exit 1

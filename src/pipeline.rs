@@ -155,12 +155,14 @@ pub fn restore_core(
 /// A writable open whose snapshot leaves at least this many stored sessions uncovered (or
 /// that finds none, or a stale one) writes a new one once the core is restored: merging
 /// fewer costs an open less than rewriting the snapshot would (~0.15 s a session against
-/// ~1.5 s a write on issue 16's year at 100k landmarks; see `crate::store`).
+/// ~1.5 s a write on a year of daily sessions at 100k landmarks (benches/state_open.rs); see
+/// `crate::store`).
 pub const SNAPSHOT_AFTER_SESSIONS: usize = 4;
 
 /// Below this many landmark-sessions (sessions x landmarks) a state opens in well under a
-/// second from its sessions alone (~1.5 us each on issue 16's year), so it gets no snapshot:
-/// one would only add its ~1.8 KB a landmark to a small state's size.
+/// second from its sessions alone (~1.5 us each on a year of daily sessions at 100k
+/// landmarks, benches/state_open.rs), so it gets no snapshot: one would only add its ~1.8 KB
+/// a landmark to a small state's size.
 pub const SNAPSHOT_MIN_LANDMARK_SESSIONS: u64 = 500_000;
 
 /// Whether `core`'s state is large enough for a snapshot to pay (see

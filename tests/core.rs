@@ -489,7 +489,7 @@ proptest! {
         let mut state = seed | 1;
         let mut keyed: Vec<(i64, usize, Event)> = events.iter().cloned().enumerate().map(|(i, e)| {
             state ^= state << 13; state ^= state >> 7; state ^= state << 17;
-            // The scan stream may also lag the pose stream as a whole (issue 17).
+            // The scan stream may also lag the pose stream as a whole.
             let stamp = match &e { Event::Pose(p) => p.stamp, Event::Scan(s) => s.stamp + scan_lag_s * S };
             (stamp + (state % 900) as i64 * MS, i, e)
         }).collect();
@@ -577,8 +577,9 @@ fn with_scan_lag(events: &[Event], lag: i64) -> Vec<Event> {
     keyed.into_iter().map(|(_, _, e)| e).collect()
 }
 
-/// Issue 17: a scan stream that lags the pose stream by far more than the reorder horizon
-/// (here up to the whole drive) loses nothing and gives the same session, bit for bit.
+/// Lagging inputs: a scan stream that lags the pose stream by far more than the reorder
+/// horizon (here up to the whole drive) loses nothing and gives the same session, bit for
+/// bit.
 #[test]
 fn a_scan_stream_lagging_the_poses_loses_nothing() {
     let (map, drives) = drives();
@@ -595,8 +596,8 @@ fn a_scan_stream_lagging_the_poses_loses_nothing() {
     }
 }
 
-/// Issue 17: at a session gap the next drive's poses may arrive while the ending drive's
-/// scans are still on their way; those scans stay with their session.
+/// Lagging inputs: at a session gap the next drive's poses may arrive while the ending
+/// drive's scans are still on their way; those scans stay with their session.
 #[test]
 fn scans_lagging_across_a_session_gap_stay_with_their_session() {
     let (map, drives) = drives();
@@ -715,7 +716,7 @@ fn a_closing_session_finishes_on_the_clock_when_its_scans_never_come() {
     assert!(core.in_session(), "the second drive runs on");
 }
 
-// ---- The localiser's active map (issue 12: two maps, and the feedback loop) ----
+// ---- The localiser's active map (two maps, and the feedback loop) ----
 
 /// A drive past four landmarks along y = 0, each within the trajectory radius; the localiser
 /// matches `seen` in every other scan.

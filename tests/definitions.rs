@@ -190,7 +190,7 @@ fn our_fields_are_valid_in_every_rosidl_language() {
 }
 
 #[test]
-fn the_contract_fields_are_exactly_as_the_interface_issue_names_them() {
+fn the_contract_fields_are_exactly_as_msg_names_them() {
     let names = |fields: &[map_scorer::msgs::FieldInfo]| -> Vec<String> {
         fields
             .iter()
@@ -234,7 +234,7 @@ fn the_contract_fields_are_exactly_as_the_interface_issue_names_them() {
         (Sl::DECISION_DROPPED_VANISHED, Decision::DroppedVanished),
     ];
     for (i, (constant, decision)) in constants.into_iter().enumerate() {
-        assert_eq!(constant as usize, i, "the issue's numbering");
+        assert_eq!(constant as usize, i, "the constants' numbering");
         assert_eq!(decision.code(), constant, "{decision:?}");
     }
     assert_eq!(
@@ -259,7 +259,7 @@ fn the_contract_fields_are_exactly_as_the_interface_issue_names_them() {
             "uint32 landmark_count",
         ]
     );
-    // Issue 13's raw detections and their ground truth.
+    // The raw detections (for the evaluation's own data association) and their ground truth.
     assert_eq!(
         names(map_scorer_msgs::Detection::FIELDS),
         ["uint8 landmark_class", "geometry_msgs/Point position"]

@@ -1,13 +1,13 @@
-//! `map_scorer demo` on the default seed: the figures the issue asks it to show, measured in
-//! summary.json; and its checks on two more seeds (a selection rule tuned to one seed would
-//! fail them). Runs the built binary named by MAP_SCORER_BIN (e.g. the release build) when
-//! set, else the demo in-process.
+//! `map_scorer demo` on the default seed: the figures it shows, held to their thresholds,
+//! measured in summary.json; and its checks on two more seeds (a selection rule tuned to one
+//! seed would fail them). Runs the built binary named by MAP_SCORER_BIN (e.g. the release
+//! build) when set, else the demo in-process.
 
 use serde_json::Value;
 use std::path::PathBuf;
 
 #[test]
-fn the_default_demo_meets_the_issues_thresholds() {
+fn the_default_demo_meets_its_thresholds() {
     let out = std::env::temp_dir().join(format!("map_scorer_demo_{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&out);
     // An earlier demo's directory (it holds the marker): its subfolders are replaced.
@@ -36,8 +36,8 @@ fn the_default_demo_meets_the_issues_thresholds() {
     };
     assert!(f("discard_precision") >= 0.9, "{s}");
     assert!(f("discard_recall") >= 0.9, "{s}");
-    // Issue 14: the construction caught by the persistence estimate, soon, and no static
-    // landmark lost to it.
+    // The construction caught by the persistence estimate, soon, and no static landmark lost
+    // to it.
     assert!(f("removed_recall") >= 0.9, "{s}");
     assert_eq!(s["statics_discarded"], 0, "{s}");
     let mut delays: Vec<u64> = s["removal_delay_sessions"]
@@ -68,8 +68,8 @@ fn the_default_demo_meets_the_issues_thresholds() {
     let (kept, landmarks) = (f("kept"), f("landmarks"));
     assert!(kept > 0.0 && kept < landmarks);
     assert!(f("elapsed_s") > 0.0);
-    // The issue's two minutes hold for the release build (scripts/test.sh sets
-    // MAP_SCORER_BIN to it); an in-process debug-profile run is not timed.
+    // The two-minute limit holds for the release build (scripts/test.sh sets MAP_SCORER_BIN
+    // to it); an in-process debug-profile run is not timed.
     if release {
         assert!(f("elapsed_s") < 120.0, "{s}");
     }
@@ -146,8 +146,8 @@ fn the_demos_checks_hold_on_seeds_1_and_3() {
         let decisions = s["decisions"].as_object().expect("decisions");
         let total: u64 = decisions.values().map(|v| v.as_u64().unwrap()).sum();
         assert_eq!(total, s["landmarks"].as_u64().unwrap(), "seed {seed}: {s}");
-        // Persistence (issue 14): one removal delay per removed landmark; the vanished
-        // count is the decisions' dropped_vanished.
+        // Persistence: one removal delay per removed landmark; the vanished count is the
+        // decisions' dropped_vanished.
         let delays = s["removal_delay_sessions"].as_object().expect("delays");
         assert_eq!(delays.len() as u64, s["truth"]["removed"].as_u64().unwrap());
         assert_eq!(s["vanished"], decisions["dropped_vanished"], "seed {seed}");

@@ -271,10 +271,10 @@ fn live_scores_apply_the_model_in_force_to_the_running_session() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
-/// Issue 12, the feedback loop: after a prune, the localiser runs on the kept landmarks only
-/// and can no longer match the discarded ones. With its map on the localiser-map input, the
-/// discarded landmarks' labels and predictors do not change, session after session; without
-/// it they would be counted as missed and their labels would fall, confirming the prune.
+/// The feedback loop: after a prune, the localiser runs on the kept landmarks only and can no
+/// longer match the discarded ones. With its map on the localiser-map input, the discarded
+/// landmarks' labels and predictors do not change, session after session; without it they
+/// would be counted as missed and their labels would fall, confirming the prune.
 #[test]
 fn pruned_landmarks_keep_their_labels_and_predictors_while_the_localiser_runs_without_them() {
     let run = |active_map: bool| {

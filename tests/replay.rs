@@ -549,8 +549,8 @@ fn write_params(dir: &Path, line: &str) -> PathBuf {
     path
 }
 
-/// Issue 12: the localiser's map taken from the bags (in parts, recorded mid-drive, with an id
-/// the reference map does not hold) gives what the pipeline gives when fed the same drives
+/// The localiser's map taken from the bags (in parts, recorded mid-drive, with an id the
+/// reference map does not hold) gives what the pipeline gives when fed the same drives
 /// directly with the localiser's map handed over before each drive starts; without the
 /// parameter the same bags give today's result, which differs.
 #[test]

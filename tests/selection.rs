@@ -1,7 +1,7 @@
-//! The auto selection's density rules (src/selection/density.rs) on the cases of issue 12:
-//! the robust rule against outliers, degenerate score sets and NaN scores, a property over
-//! clustered score sets, and the paper's rule where it goes wrong. Each test writes down the
-//! result it expects before computing it.
+//! The auto selection's density rules (src/selection/density.rs) on these cases: the robust
+//! rule against outliers, degenerate score sets and NaN scores, a property over clustered
+//! score sets, and the paper's rule where it goes wrong. Each test writes down the result it
+//! expects before computing it.
 
 use map_scorer::rng::Rng;
 use map_scorer::selection::density::{RuleParams, SelectionRule};
@@ -28,10 +28,10 @@ fn cluster(rng: &mut Rng, n: usize, centre: f64, sd: f64) -> Vec<f64> {
     (0..n).map(|_| centre + rng.gauss(sd)).collect()
 }
 
-/// The issue's first case: 400 landmarks in two clusters (201 around 0.2, 199 around 0.85;
-/// with 200 and 200 the MAD, and so the bandwidth, jumps when the 401st landmark comes and
-/// the third peak melts into the second), then one more at 1.6.
-fn issue_scores() -> Vec<f64> {
+/// The example of src/selection/density.rs's module doc: 400 landmarks in two clusters (201
+/// around 0.2, 199 around 0.85; with 200 and 200 the MAD, and so the bandwidth, jumps when
+/// the 401st landmark comes and the third peak melts into the second), then one more at 1.6.
+fn first_case_scores() -> Vec<f64> {
     let mut rng = Rng::new(12);
     let mut v = cluster(&mut rng, 201, 0.2, 0.05);
     v.extend(cluster(&mut rng, 199, 0.85, 0.05));
@@ -44,7 +44,7 @@ fn one_far_landmark_empties_the_papers_map_but_not_the_robust_one() {
     // upper 199 of 400. With it, the paper's rule sees a third peak, its threshold moves
     // beside 1.6 and it keeps 1 of 401; the robust rule ignores that peak (1 landmark of
     // 401 in its basin) and keeps the upper cluster and the far landmark: 200 of 401.
-    let two = issue_scores();
+    let two = first_case_scores();
     for rule in [PAPER, ROBUST] {
         let s = auto(&two, &rule);
         assert_eq!(kept(&s), 199, "{}", s.message);
@@ -256,7 +256,8 @@ proptest! {
     // of 90%, whose peak sits at the prominence floor; see the module doc of
     // selection/density.rs). One such set was found and saved by proptest, then taken out of
     // selection.proptest-regressions so that the test guards the rest: its seed was
-    // cc a0a430f4ec1a05fb... (the issue 12 note has it whole); these 256 fixed cases pass.
+    // cc a0a430f4ec1a05fb... (the rest of it is not kept in the repository); these 256
+    // fixed cases pass.
     #[test]
     fn one_landmark_more_or_less_moves_the_kept_count_little((scores, seed) in score_sets()) {
         let n = scores.len();

@@ -81,7 +81,7 @@ fn the_same_seed_writes_the_same_bytes_and_another_seed_does_not() {
         assert!(rows.iter().any(|r| r[1] == kind), "no {kind}");
     }
     assert!(rows.iter().all(|r| (r[1] == "removed") == (r[2] != "-1")));
-    // Every topic the issue names, with its type.
+    // Every topic a week's bag must carry, with its type.
     let meta = String::from_utf8(
         fa.iter()
             .find(|(n, _)| n == "week_01/metadata.yaml")

@@ -319,7 +319,7 @@ fn evaluate(
     })
 }
 
-/// summary.json's figures, with the checks on them.
+/// summary.json's figures, with the demo's checks on them.
 fn summarise(
     sim: &Simulation,
     snapshot: &Snapshot,

@@ -46,7 +46,7 @@ impl Report<'_> {
         self.intro(&mut r);
         self.results(&mut r);
         self.against_trivial_rule(&mut r);
-        let _ = writeln!(r, "## The issue's checks\n");
+        let _ = writeln!(r, "## The demo's checks\n");
         for c in &self.summary.checks {
             let _ = writeln!(r, "- [{}] {}", if c.ok { "x" } else { " " }, c.name);
         }

@@ -19,7 +19,7 @@ pub struct Summary {
     /// How the evaluation's filter associated the held-out drives' detections: `map` (its
     /// own association against the map under evaluation) or `localiser`.
     pub association: &'static str,
-    /// The checks, by name.
+    /// The demo's checks, by name.
     #[serde(serialize_with = "checks_by_name")]
     pub checks: Vec<Check>,
     /// The week the removed landmarks went.
@@ -162,7 +162,7 @@ impl TrivialRule {
     }
 }
 
-/// One of the checks and how it came out.
+/// One of the demo's checks and how it came out.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Check {
     /// What is checked.
@@ -171,7 +171,7 @@ pub struct Check {
     pub ok: bool,
 }
 
-/// The checks on the figures of `s` (its own `checks` are not read), in the
+/// The demo's checks on the figures of `s` (its own `checks` are not read), in the
 /// report's order.
 pub fn checks(s: &Summary) -> Vec<Check> {
     let f = &s.failure_drop_rate;

@@ -1,8 +1,8 @@
-//! Data association for the evaluation's filter (issue 13): which landmark of the map under
-//! evaluation, if any, each detection of a scan comes from, decided from the filter's own
-//! predicted estimate. With the localiser's recorded matches a stale landmark costs the
-//! evaluation nothing; associating here lets a pruned map be judged by the wrong
-//! associations it avoids (a removed pole next to a new sign) as well as by its covariance.
+//! Data association for the evaluation's filter: which landmark of the map under evaluation,
+//! if any, each detection of a scan comes from, decided from the filter's own predicted
+//! estimate. With the localiser's recorded matches a stale landmark costs the evaluation
+//! nothing; associating here lets a pruned map be judged by the wrong associations it avoids
+//! (a removed pole next to a new sign) as well as by its covariance.
 //!
 //! A pair (detection i, landmark j) is admissible when the classes agree
 //! (`LandmarkClass::Unknown` agrees with any class) and the squared Mahalanobis distance of

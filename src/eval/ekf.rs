@@ -315,8 +315,14 @@ mod tests {
     }
 
     /// `Ekf::update` as it was before the predicted observation became its own function
-    /// (issue 13), verbatim: the refactor must not move a bit.
-    fn update_before_issue_13(ekf: &mut Ekf, landmark: [f64; 2], range: f64, bearing: f64) -> bool {
+    /// (shared with the evaluation's own data association), verbatim: the refactor must not
+    /// move a bit.
+    fn update_as_before_map_association(
+        ekf: &mut Ekf,
+        landmark: [f64; 2],
+        range: f64,
+        bearing: f64,
+    ) -> bool {
         let (dx, dy) = (landmark[0] - ekf.x[0], landmark[1] - ekf.x[1]);
         let q = dx * dx + dy * dy;
         let r = q.sqrt();
@@ -350,7 +356,7 @@ mod tests {
     }
 
     #[test]
-    fn update_is_bit_identical_to_the_code_before_issue_13() {
+    fn update_is_bit_identical_to_the_code_before_map_association() {
         // Expected: the same accept/reject and the same state and covariance, bit for bit,
         // over random observations (some outside the gate, some non-finite, one on the car).
         use crate::rng::Rng;
@@ -382,7 +388,7 @@ mod tests {
             }
             let (a, b) = (
                 new.update(l, range, bearing),
-                update_before_issue_13(&mut old, l, range, bearing),
+                update_as_before_map_association(&mut old, l, range, bearing),
             );
             assert_eq!(a, b, "step {step}");
             accepted += a as usize;

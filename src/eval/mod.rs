@@ -8,12 +8,12 @@
 //! same map: our score, the baseline (distance driven while observing, Dymczyk et al., the
 //! paper's comparison) and random orders (averaged over seeds).
 //!
-//! Two ways to associate (issue 13), [`AssociationMode`]: `Localiser` updates with the
-//! localiser's recorded matches ([`Event::Scan`]: made against the full map with a
-//! near-perfect pose, restricted to the kept landmarks), so a stale landmark costs nothing;
-//! `Map` associates each scan's raw detections ([`Event::Detections`]) with the kept
-//! landmarks from the filter's own predicted estimate ([`association`]), so a pruned map is
-//! also judged by the wrong associations it makes or avoids.
+//! Two ways to associate, [`AssociationMode`]: `Localiser` updates with the localiser's
+//! recorded matches ([`Event::Scan`]: made against the full map with a near-perfect pose,
+//! restricted to the kept landmarks), so a stale landmark costs nothing; `Map` associates
+//! each scan's raw detections ([`Event::Detections`]) with the kept landmarks from the
+//! filter's own predicted estimate ([`association`]), so a pruned map is also judged by the
+//! wrong associations it makes or avoids.
 
 pub mod association;
 pub mod ekf;
@@ -154,7 +154,7 @@ pub struct DriveMetrics {
 #[serde(rename_all = "snake_case")]
 pub enum AssociationMode {
     /// The localiser's recorded matches ([`Event::Scan`]) of the kept landmarks; detections
-    /// are ignored. The evaluation before issue 13, unchanged bit for bit.
+    /// are ignored. The evaluation as it was before the `Map` mode, unchanged bit for bit.
     #[default]
     Localiser,
     /// The filter's own association of each scan's detections ([`Event::Detections`]) with
@@ -893,7 +893,7 @@ mod tests {
         assert_eq!(format!("{one:?}"), format!("{sweep:?}"));
     }
 
-    /// What `localise` returned before issue 13.
+    /// What `localise` returned before the `Map` association mode.
     #[derive(Debug, Clone, Copy, PartialEq)]
     struct Old {
         sigma_max_m: f64,
@@ -902,9 +902,9 @@ mod tests {
         updates: u64,
     }
 
-    /// `localise` as it was before issue 13, verbatim but for its name, its result type and
-    /// the match arm for detections.
-    fn localise_before_issue_13(
+    /// `localise` as it was before the `Map` association mode, verbatim but for its name, its
+    /// result type and the match arm for detections.
+    fn localise_as_before_map_association(
         drive: &Drive,
         positions: &[[f64; 2]],
         kept: &[bool],
@@ -1015,7 +1015,7 @@ mod tests {
     }
 
     #[test]
-    fn localiser_mode_is_bit_identical_to_the_code_before_issue_13() {
+    fn localiser_mode_is_bit_identical_to_the_code_before_map_association() {
         // Expected: on the road drive (all kept, half kept, none kept), a NaN start and raw
         // non-finite odometry, the localiser mode gives the old sigma_max, RMSE, largest
         // error and update count bit for bit, with or without detections in the drive (it
@@ -1047,7 +1047,7 @@ mod tests {
         for d in &drives {
             let both = with_detections(d, true);
             for kept in &keeps {
-                let old = localise_before_issue_13(d, &map.positions, kept, &params);
+                let old = localise_as_before_map_association(d, &map.positions, kept, &params);
                 for drive in [d, &both] {
                     let new = localise(drive, &map, kept, &params, AssociationMode::Localiser);
                     assert!(same_bits(&new, &old), "{new:?} vs {old:?}");
@@ -1068,7 +1068,7 @@ mod tests {
         let (map, drive) = road();
         let params = EkfParams::default();
         let all = vec![true; map.ids.len()];
-        let old = localise_before_issue_13(&drive, &map.positions, &all, &params);
+        let old = localise_as_before_map_association(&drive, &map.positions, &all, &params);
         for keep_scans in [false, true] {
             let d = with_detections(&drive, keep_scans);
             let m = localise(&d, &map, &all, &params, AssociationMode::Map);

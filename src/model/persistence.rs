@@ -51,7 +51,7 @@
 //!
 //! a = b = 1 (uniform: the detection rate is learnt from the landmark's own history),
 //! f = 0.01 per scan in reach, h = 365 days, `persistence_min` = 0.5 (more likely gone than
-//! there). The tests below show them meeting the figures: matched in 30% of its scans
+//! there). The tests below show them meeting their targets: matched in 30% of its scans
 //! in every session, above 0.99 after 20 sessions; no longer matched, below 0.5 within 3
 //! sessions of 100 scans in reach, wrong matches at f included; fewer than 5 scans in reach
 //! per session, near its prior and not flagged, except after a chance run of misses (the

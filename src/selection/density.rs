@@ -86,7 +86,8 @@ pub struct Density {
     pub bandwidth: f64,
 }
 
-/// Grid points the density is evaluated on (MATLAB uses 100; the issue asks for >= 512).
+/// Grid points the density is evaluated on (MATLAB uses 100); at least 512, so that the peaks
+/// and valleys the threshold is taken from are grid points at most 1/511 of the span apart.
 pub const GRID_POINTS: usize = 512;
 
 fn median(sorted: &[f64]) -> f64 {

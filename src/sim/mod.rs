@@ -320,9 +320,10 @@ mod tests {
     /// Pins every simulated value of a small data set (world, prior map, the drives of
     /// three weeks both ways round and their matches), so that a refactor of the simulator
     /// is proven to make the same RNG draws in the same order. `{:?}` prints each f64 as
-    /// its shortest round-trip text, so the digest sees every bit. (Issue 13 changed it: the
-    /// detections' class, the added objects and the week's situations; with the situations
-    /// off, the draws of everything else were checked to be the earlier ones.)
+    /// its shortest round-trip text, so the digest sees every bit. (The simulation for the
+    /// evaluation's own data association changed it: the detections' class, the added objects
+    /// and the week's situations; with the situations off, the draws of everything else were
+    /// checked to be the earlier ones.)
     #[test]
     fn a_small_simulation_is_pinned_to_its_digest() {
         let mut config = SimConfig::new(11, 3, 1).unwrap();

@@ -2,13 +2,13 @@
 //! side, like the paper's drive around a quadrangle), the objects along it, and the parking
 //! slots whose cars come and go.
 //!
-//! Objects are of three kinds, as the issue and the paper's results describe: static ones
-//! (poles, building corners) that persist; transient ones (corners of the cars parked during
-//! the mapping drive, pedestrians, mistaken detections) present in week 0 and rarely or never
-//! again; and removed ones, static until a construction week, then gone. The layout mixes
-//! dense stretches (building fronts: many corners and poles) with sparse ones (a pole every
-//! ~45 m on one side), because the concentration ratio Cr_n and the localisation evaluation
-//! are about exactly that contrast.
+//! Objects are of three kinds, as the paper's results describe: static ones (poles, building
+//! corners) that persist; transient ones (corners of the cars parked during the mapping
+//! drive, pedestrians, mistaken detections) present in week 0 and rarely or never again; and
+//! removed ones, static until a construction week, then gone. The layout mixes dense
+//! stretches (building fronts: many corners and poles) with sparse ones (a pole every ~45 m
+//! on one side), because the concentration ratio Cr_n and the localisation evaluation are
+//! about exactly that contrast.
 //!
 //! The world also makes the situations in which a stale landmark does harm, because it can
 //! capture the detection of something new nearby: the construction puts some removed poles

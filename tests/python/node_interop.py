@@ -328,9 +328,9 @@ def write_bags(scenario_file: Path, outdir: Path) -> int:
 # --------------------------------------------------------------------------- the run
 
 
-# Known node defects, tracked on the node issue: a check whose name starts with one of these
-# prints XFAIL instead of FAIL (and XPASS when it passes), so the suite stays a gate for
-# everything else while the defect is open. Remove an entry when its fix lands.
+# Known node defects, not yet fixed: a check whose name starts with one of these prints XFAIL
+# instead of FAIL (and XPASS when it passes), so the suite stays a gate for everything else
+# while the defect is open. Remove an entry when its fix lands.
 KNOWN_FAILURES: dict[str, str] = {}
 
 
@@ -1273,8 +1273,8 @@ class Interop:
                    if l.sessions_exposed != 3 or l.sessions_observed != self.want_observed(l.id)]
         self.r.check("4 sessions observed/exposed per landmark as the scenario made them", not bad_obs,
                      f"(id, observed, exposed) differing: {bad_obs[:10]}")
-        # Persistence (issue 14): every landmark driven past has an estimate, a probability;
-        # one matched in the last drive was observed 0 sessions ago.
+        # Persistence: every landmark driven past has an estimate, a probability; one matched
+        # in the last drive was observed 0 sessions ago.
         bad_p = [(l.id, l.persistence_probability) for l in sm.landmarks
                  if not (0.0 <= l.persistence_probability <= 1.0)]
         self.r.check("4 persistence_probability of every landmark driven past is a probability", not bad_p,
@@ -1917,7 +1917,7 @@ class Interop:
         self.bag_play("9 bag play")
 
     # 9b: the same bags at the same rate into a node made slow on purpose (a delay per input
-    # item in its worker): falling behind must cost latency, never data (issue 17)
+    # item in its worker): falling behind must cost latency, never data
     def phase_slow_node(self):
         delay = self.args.slow_delay_ms
         self.bag_play("9b slow node", env_extra={"MAP_SCORER_TEST_WORK_DELAY_MS": str(delay)},
