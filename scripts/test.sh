@@ -43,9 +43,11 @@ if [[ -n ${CI:-} ]]; then export CARGO_INCREMENTAL=${CARGO_INCREMENTAL:-0}; fi
 disk_free() { df -h "$REPO" /tmp 2>/dev/null | sed 's/^/test.sh: disk: /'; }
 disk_free
 
-step "cargo fmt --check and clippy"
+step "cargo fmt --check, clippy, the crates' layering"
 run fmt cargo fmt --all -- --check
-run clippy cargo clippy --locked --all-targets -- -D warnings
+run clippy cargo clippy --locked --workspace --all-targets -- -D warnings
+# map_scorer_core and map_scorer_lab stay pure: no tokio, ros2-client, mcap, no file I/O.
+run layers scripts/check-layers.sh
 
 step "Python environments (tools, kilted, jazzy, colcon)"
 scripts/python-env.sh all
@@ -66,7 +68,7 @@ for distro in jazzy kilted; do
 done
 
 step "Build the Rust tests and the release binary (outside the namespace: it has no network)"
-cargo test --locked --no-run
+cargo test --locked --workspace --no-run
 # The release binary runs the default demo (tests/demo.rs) and the 100k-landmark node phase.
 cargo build --locked --release
 RELEASE_BIN=$REPO/target/release/map_scorer
@@ -78,7 +80,7 @@ run colcon-ws scripts/colcon-ws.sh jazzy kilted
 step "Rust tests, inside a private network namespace"
 # Every ignored test runs too (the DDS and rclpy ones).
 run cargo-test scripts/netns-run "MAP_SCORER_INTEROP_DIR='$INTEROP' MAP_SCORER_REQUIRE_INTEROP=1 \
-    MAP_SCORER_BIN='$RELEASE_BIN' cargo test --locked --offline --no-fail-fast -- \
+    MAP_SCORER_BIN='$RELEASE_BIN' cargo test --locked --offline --workspace --no-fail-fast -- \
     --include-ignored"
 
 step "Python side: rosbags and rclpy decode what Rust wrote"

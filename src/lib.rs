@@ -6,34 +6,31 @@
 //! cross-validated elastic-net score, and a density threshold that selects the robust ones.
 //!
 //! The crate is one pipeline with many doors (see ARCHITECTURE.md): a pure core fed with
-//! timestamped events, and thin adapters around it (the ROS 2 node, bag replay, the
-//! simulator, the CLI). See [`msgs`] for the generated ROS 2
+//! timestamped events (the `map_scorer_core` crate), and thin adapters around it (the ROS 2
+//! node, bag replay, the CLI; the simulator and the evaluation are `map_scorer_lab`). See [`msgs`] for the generated ROS 2
 //! message types with their CDR codec and schemas.
 
 #![deny(missing_docs)]
 
+// The pure core and the lab are crates of their own (crates/): their modules keep their
+// paths here (`map_scorer::core`, `map_scorer::sim`, ...).
+pub use map_scorer_core::{core, model, persistence, rng, scoring, selection};
+pub use map_scorer_lab::{demo, eval, plot, sim};
+
 pub mod bag;
 pub mod cli;
 pub mod convert;
-pub mod core;
-pub mod demo;
-pub mod eval;
 pub mod export;
 pub mod logging;
 pub mod mapfile;
 pub mod merge;
-pub mod model;
 pub mod msgs;
 pub mod node;
 pub mod outputs;
 pub mod params;
 pub mod pipeline;
-pub mod plot;
 pub mod replay;
-pub mod rng;
 pub mod router;
-pub mod selection;
-pub mod sim;
 pub mod store;
 pub mod tables;
 pub mod topics;

@@ -7,18 +7,21 @@
 //! [`Pipeline::snapshot`] holds.
 
 use crate::core::{
-    Core, CoreOutput, CoreParams, DiscardReason, LandmarkPredictors, MapUpdate, Pose,
-    PriorLandmark, RestoreError, Scan, SessionRecord,
+    Core, CoreOutput, CoreParams, DiscardReason, MapUpdate, Pose, PriorLandmark, RestoreError,
+    Scan, SessionRecord,
 };
-use crate::model::persistence::Persistence;
-use crate::model::{fit, FitMode, ModelFit, ModelParams, Table};
-use crate::selection::coverage::TrailCells;
+use crate::model::{ModelParams, Table};
 use crate::selection::modes::{PruneMode, SelectError};
 use crate::selection::policy::{PinChange, PinError, SelectionInForce};
-use crate::selection::{decide, Candidates, Decision, SelectionReport};
+use crate::selection::Decision;
 use crate::store::{InProgress, OpenReport, RecordedParams, StateStore, StoreError};
-use serde::{Deserialize, Serialize};
 use std::path::Path;
+
+// The session end's pure part lives in the core crate; the adapters reach it through here.
+pub use crate::scoring::{
+    reselect, restore_core, score, selection_inputs, ModelSummary, SelectionInputs, Snapshot,
+    StoredModel,
+};
 
 /// What can go wrong beyond bad input (which is counted, never an error).
 #[derive(Debug, thiserror::Error)]
@@ -58,98 +61,6 @@ pub struct PruneRequest {
     pub mode: Option<PruneMode>,
     /// Pins to set or clear.
     pub pins: PinChange,
-}
-
-/// The model and scores in force, as stored in `model.json` and published.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct ModelSummary {
-    /// Completed sessions the model was fitted on.
-    pub session_count: u32,
-    /// Predictors used (after leaving out constant ones).
-    pub predictor_names: Vec<String>,
-    /// Coefficients on the standardised predictors.
-    pub coefficients: Vec<f64>,
-    /// Intercept on the standardised predictors.
-    #[serde(with = "nan_as_null")]
-    pub intercept: f64,
-    /// L1 weight in force (NaN in the fallback).
-    #[serde(with = "nan_as_null")]
-    pub alpha: f64,
-    /// Penalty in force (NaN in the fallback).
-    #[serde(with = "nan_as_null")]
-    pub lambda: f64,
-    /// Training R^2 (NaN in the fallback).
-    #[serde(with = "nan_as_null")]
-    pub r_squared: f64,
-    /// The auto threshold (None: keep all).
-    pub threshold: Option<f64>,
-    /// How the selection was made.
-    pub selection: String,
-    /// Density peaks the selection rule left out (score and share of each).
-    #[serde(default)]
-    pub ignored_peaks: Vec<crate::selection::density::Peak>,
-    /// Labelled landmarks fitted.
-    pub labelled: usize,
-    /// Dropped predictors, fallbacks.
-    pub warnings: Vec<String>,
-}
-
-/// The scored table and the selection in force.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Snapshot {
-    /// One row per known landmark.
-    pub rows: Vec<LandmarkPredictors>,
-    /// The score of each row.
-    pub scores: Vec<f64>,
-    /// The persistence estimate of each row (NaN probability: no evidence).
-    pub persistence: Vec<Persistence>,
-    /// The decision of each row (the selection in force: see [`crate::selection`]).
-    pub decisions: Vec<Decision>,
-    /// Whether each row goes into the pruned map (`decisions[i].kept()`).
-    pub kept: Vec<bool>,
-    /// The rails and pins at work in the selection.
-    pub selection: SelectionReport,
-    /// Model and selection summary.
-    pub summary: ModelSummary,
-    /// The model, to score rows it was not fitted on (live republishing).
-    pub fitted: crate::model::FittedScore,
-    /// Whether the scores come from a fitted model (false: the fallback, which prunes
-    /// nothing automatically).
-    pub fitted_model: bool,
-}
-
-/// `model.json`: what the pipeline stored at the latest refit, read back typed by eval (so
-/// the writer and the reader cannot disagree on the layout).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct StoredModel {
-    /// The model and selection in force.
-    pub summary: ModelSummary,
-    /// (id, score, kept) per landmark; a NaN score is written as null and read back as NaN.
-    #[serde(with = "nan_as_null::scores")]
-    pub scores: Vec<(u64, f64, bool)>,
-    /// The decision per landmark, in the order of `scores` (empty in a state written before
-    /// decisions were stored).
-    #[serde(default)]
-    pub decisions: Vec<Decision>,
-    /// The selection in force and the rails at work.
-    #[serde(default)]
-    pub selection: SelectionReport,
-}
-
-/// A core restored from a state's landmark table and some of its sessions, with the
-/// parameters the state recorded (`recorded`, applied over `base`). Eval and the demo's week-by-week history restore
-/// cores outside a [`Pipeline`] (read-only, or from a subset of the sessions, which
-/// [`Pipeline::open`] does not offer); this is the one way they do it, so a state is never
-/// restored with the run's parameters where it recorded others.
-pub fn restore_core(
-    base: &CoreParams,
-    recorded: &RecordedParams,
-    landmarks: Vec<crate::core::LandmarkInfo>,
-    sessions: &[SessionRecord],
-) -> Result<Core, PipelineError> {
-    let params = recorded.apply(base.clone());
-    let (core, _skipped) = Core::restore(params, landmarks, sessions)?;
-    Ok(core)
 }
 
 /// A writable open whose snapshot leaves at least this many stored sessions uncovered (or
@@ -859,158 +770,5 @@ impl Door for Pipeline {
     }
     fn core(&self) -> &Core {
         Pipeline::core(self)
-    }
-}
-
-/// landmark's persistence estimate.
-pub struct SelectionInputs<'a> {
-    /// The stored sessions' trails.
-    pub trail: &'a TrailCells,
-    /// Per core row: whether it can cover.
-    pub can_cover: Vec<bool>,
-    /// Per core row: the persistence estimate of the completed sessions.
-    pub persistence: Vec<Persistence>,
-}
-
-/// The selection inputs of `core` (completed sessions only: what a refit decides on).
-pub fn selection_inputs<'a>(core: &'a Core, params: &ModelParams) -> SelectionInputs<'a> {
-    SelectionInputs {
-        trail: core.trail_cells(),
-        can_cover: core.recently_matched(params.coverage_recent_sessions),
-        persistence: core.persistence(&params.persistence(), false),
-    }
-}
-
-/// The selection `policy` over a snapshot's scores (the model unchanged).
-pub fn reselect(
-    snapshot: &Snapshot,
-    params: &ModelParams,
-    policy: &SelectionInForce,
-    coverage: &SelectionInputs,
-) -> Result<Snapshot, SelectError> {
-    let rows = &snapshot.rows;
-    let ids: Vec<u64> = rows.iter().map(|r| r.id).collect();
-    let in_map: Vec<bool> = rows.iter().map(|r| r.in_latest_map).collect();
-    let positions: Vec<[f64; 2]> = rows
-        .iter()
-        .map(|r| [r.position[0], r.position[1]])
-        .collect();
-    let persistence_min = params.persistence_min;
-    let vanished: Vec<bool> = coverage
-        .persistence
-        .iter()
-        .map(|p| p.vanished(persistence_min))
-        .collect();
-    let decided = decide(
-        &Candidates {
-            ids: &ids,
-            scores: &snapshot.scores,
-            in_map: &in_map,
-            positions: &positions,
-            can_cover: &coverage.can_cover,
-            vanished: &vanished,
-            trail: coverage.trail,
-            fitted: snapshot.fitted_model,
-        },
-        policy,
-        &params.rule(),
-        &params.rails(),
-    )?;
-    let mut out = snapshot.clone();
-    out.persistence = coverage.persistence.clone();
-    out.kept = decided.kept();
-    out.decisions = decided.decisions;
-    out.selection = decided.report;
-    out.summary.threshold = decided.threshold;
-    out.summary.selection = decided.message;
-    out.summary.ignored_peaks = decided.ignored_peaks;
-    Ok(out)
-}
-
-/// Fits, scores and selects: the session-end work, without I/O.
-pub fn score(
-    rows: &[LandmarkPredictors],
-    params: &ModelParams,
-    session_count: u32,
-    policy: &SelectionInForce,
-    coverage: &SelectionInputs,
-) -> Result<Snapshot, PipelineError> {
-    let table = Table::from_core(rows, &params.predictors);
-    let result: ModelFit = fit(&table, params, &FitMode::LIVE)?;
-    let chosen = result.model.as_ref().map(|m| &m.fit);
-    let summary = ModelSummary {
-        session_count,
-        predictor_names: result
-            .predictors
-            .iter()
-            .map(|p| p.name().to_string())
-            .collect(),
-        coefficients: chosen.map_or(vec![0.0; result.predictors.len()], |f| {
-            f.coefficients.clone()
-        }),
-        intercept: chosen.map_or(f64::NAN, |f| f.intercept),
-        alpha: chosen.map_or(f64::NAN, |f| f.alpha),
-        lambda: chosen.map_or(f64::NAN, |f| f.lambda),
-        r_squared: result.r_squared,
-        threshold: None,
-        selection: String::new(),
-        ignored_peaks: Vec::new(),
-        labelled: result.labelled,
-        warnings: result.warnings.clone(),
-    };
-    let unselected = Snapshot {
-        fitted: result.fitted_score(&table),
-        fitted_model: result.model.is_some(),
-        rows: rows.to_vec(),
-        decisions: vec![Decision::Unknown; rows.len()],
-        kept: vec![false; rows.len()],
-        selection: SelectionReport::default(),
-        persistence: vec![Persistence::NONE; rows.len()],
-        scores: result.scores,
-        summary,
-    };
-    Ok(reselect(&unselected, params, policy, coverage).expect("one score per row"))
-}
-
-/// JSON has no NaN: store it as null and read null back as NaN.
-mod nan_as_null {
-    use serde::{Deserialize, Deserializer, Serializer};
-
-    pub fn serialize<S: Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
-        if v.is_finite() {
-            s.serialize_f64(*v)
-        } else {
-            s.serialize_none()
-        }
-    }
-
-    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
-        Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
-    }
-
-    /// The same for the (id, score, kept) rows of `model.json`.
-    pub mod scores {
-        use serde::{Deserialize, Deserializer, Serialize, Serializer};
-
-        pub fn serialize<S: Serializer>(
-            rows: &[(u64, f64, bool)],
-            s: S,
-        ) -> Result<S::Ok, S::Error> {
-            let rows: Vec<(u64, Option<f64>, bool)> = rows
-                .iter()
-                .map(|&(id, v, kept)| (id, v.is_finite().then_some(v), kept))
-                .collect();
-            rows.serialize(s)
-        }
-
-        pub fn deserialize<'de, D: Deserializer<'de>>(
-            d: D,
-        ) -> Result<Vec<(u64, f64, bool)>, D::Error> {
-            let rows = Vec::<(u64, Option<f64>, bool)>::deserialize(d)?;
-            Ok(rows
-                .into_iter()
-                .map(|(id, v, kept)| (id, v.unwrap_or(f64::NAN), kept))
-                .collect())
-        }
     }
 }

@@ -344,7 +344,7 @@ fn to_json<'a>(
         .ids
         .clone()
         .unwrap_or_else(|| (0..table.len() as u64).collect());
-    let selection = auto_selection(result, &ids, &params.rule())?;
+    let selection = auto_selection(&result.scores, result.model.is_some(), &ids, &params.rule())?;
     let model = result.model.as_ref();
     let cross_validated = matches!(mode, FitMode::CrossValidate { .. });
     let report = |fit: Option<&'a LinearScore>| {

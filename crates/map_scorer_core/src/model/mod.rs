@@ -12,7 +12,7 @@
 
 mod cv;
 pub mod enet;
-pub mod persistence;
+pub use crate::persistence;
 mod standardise;
 
 pub use cv::{assign_folds, CvCurve};

@@ -12,7 +12,7 @@ use super::session::{
     ActiveSession, DataQuality, Finished, SessionCounts, SessionId, SessionRecord, Timing,
 };
 use super::trail_cells::TrailCells;
-use crate::model::persistence::{Persistence, PersistenceParams};
+use crate::persistence::{Persistence, PersistenceParams};
 use std::collections::{BTreeSet, VecDeque};
 
 /// What the core asks its adapter to do, in the order it happened.
@@ -58,7 +58,7 @@ pub enum DiscardReason {
 /// adapter that never ticks ends sessions by stamp gaps and explicit ends only.
 ///
 /// ```
-/// use map_scorer::core::{Core, CoreParams, Pose, PriorLandmark, LandmarkClass, Scan, Match};
+/// use map_scorer_core::core::{Core, CoreParams, Pose, PriorLandmark, LandmarkClass, Scan, Match};
 /// let mut core = Core::new(CoreParams::default()).unwrap();
 /// core.handle_prior_map(&[PriorLandmark { id: 7, class: LandmarkClass::Pole, position: [10.0, 0.0, 0.0] }]);
 /// core.set_source("example");

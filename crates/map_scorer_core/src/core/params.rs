@@ -169,6 +169,107 @@ impl CoreParams {
     }
 }
 
+/// The parameters that shape what a state's sessions hold, recorded in the state so that it is never extended or restored with other values: bins of another
+/// width, trails of another spacing or radii of another size would merge or compare
+/// silently into numbers that mean nothing. Only these: the others (label mode, session
+/// gap, reorder horizon...) change how new data is read or labelled, not what is stored.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RecordedParams {
+    /// Width of a bearing bin, degrees.
+    pub bearing_bin_deg: f64,
+    /// Radius for the possible spanned angle and exposure, metres.
+    pub trajectory_radius_m: f64,
+    /// Radius of the concentration ratio's neighbourhood, metres.
+    pub neighbour_radius_m: f64,
+    /// Spacing of the stored trail, metres.
+    pub trail_spacing_m: f64,
+    /// Detection gap that stops the driven distance, seconds.
+    pub observe_gap_s: f64,
+    /// Pose-to-match tolerance, seconds.
+    pub match_pose_tolerance_s: f64,
+}
+
+impl RecordedParams {
+    /// The recorded subset of `params`.
+    pub fn from_core(params: &CoreParams) -> Self {
+        RecordedParams {
+            bearing_bin_deg: params.bearing_bin_deg,
+            trajectory_radius_m: params.trajectory_radius_m,
+            neighbour_radius_m: params.neighbour_radius_m,
+            trail_spacing_m: params.trail_spacing_m,
+            observe_gap_s: params.observe_gap_s,
+            match_pose_tolerance_s: params.match_pose_tolerance_s,
+        }
+    }
+
+    /// `base` with the recorded values put in.
+    pub fn apply(&self, base: CoreParams) -> CoreParams {
+        CoreParams {
+            bearing_bin_deg: self.bearing_bin_deg,
+            trajectory_radius_m: self.trajectory_radius_m,
+            neighbour_radius_m: self.neighbour_radius_m,
+            trail_spacing_m: self.trail_spacing_m,
+            observe_gap_s: self.observe_gap_s,
+            match_pose_tolerance_s: self.match_pose_tolerance_s,
+            ..base
+        }
+    }
+
+    /// Number of bearing bins.
+    pub fn bin_count(&self) -> usize {
+        self.apply(CoreParams::default()).bin_count()
+    }
+
+    /// (name, value) of each, in a fixed order.
+    pub fn named(&self) -> [(&'static str, f64); 6] {
+        [
+            ("bearing_bin_deg", self.bearing_bin_deg),
+            ("trajectory_radius_m", self.trajectory_radius_m),
+            ("neighbour_radius_m", self.neighbour_radius_m),
+            ("trail_spacing_m", self.trail_spacing_m),
+            ("observe_gap_s", self.observe_gap_s),
+            ("match_pose_tolerance_s", self.match_pose_tolerance_s),
+        ]
+    }
+
+    /// `name = value, ...`, for messages.
+    pub fn describe(&self) -> String {
+        self.named()
+            .iter()
+            .map(|(name, value)| format!("{name} = {value}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    }
+
+    /// Every parameter whose value in force differs from the recorded one: (name,
+    /// recorded, in force). Exact comparison is right: both come from the same decimal
+    /// text, and JSON round-trips f64 bit for bit (serde_json's `float_roundtrip`).
+    pub fn differences(&self, in_force: &RecordedParams) -> Vec<Mismatch> {
+        self.named()
+            .iter()
+            .zip(in_force.named())
+            .filter(|((_, recorded), (_, now))| recorded.to_bits() != now.to_bits())
+            .map(|((name, recorded), (_, now))| Mismatch {
+                name,
+                recorded: *recorded,
+                in_force: now,
+            })
+            .collect()
+    }
+}
+
+/// One recorded parameter that differs from the value in force.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Mismatch {
+    /// The parameter.
+    pub name: &'static str,
+    /// The value the state was built with.
+    pub recorded: f64,
+    /// The value in force now.
+    pub in_force: f64,
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -4,7 +4,7 @@
 //! the figures and the text stay one tested piece of library code.
 
 use super::truth::{Split, TruthCounts};
-use crate::pipeline::ModelSummary;
+use crate::scoring::ModelSummary;
 use crate::selection::density::Peak;
 use serde::{Serialize, Serializer};
 use std::collections::BTreeMap;

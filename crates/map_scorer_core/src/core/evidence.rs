@@ -1,6 +1,6 @@
 //! [`EvidenceHistory`]: per landmark, its persistence evidence session by session (scans in
 //! reach, scans matched), in session order, for the persistence posterior
-//! ([`crate::model::persistence`]).
+//! ([`crate::persistence`]).
 //!
 //! Session order is the store's (first stamp, then source, then vehicle), not the order sessions are
 //! added in: an older bag replayed after newer ones, or a restore that reads the sessions in
@@ -15,7 +15,7 @@
 use super::events::Stamp;
 use super::exposure::{reorder_sessions, session_order_ranks, SessionKey};
 use super::session::SessionRecord;
-use crate::model::persistence::{persistence, Persistence, PersistenceParams, SessionEvidence};
+use crate::persistence::{persistence, Persistence, PersistenceParams, SessionEvidence};
 
 /// (session key (first stamp, key name), scans in reach, scans matched).
 type KeyedCounts<'a> = ((Stamp, &'a str), u32, u32);

@@ -2,15 +2,15 @@
 //! at the construction week keeps what it earned and only its label falls; whether the
 //! score catches the construction is therefore a question of how label and score evolve
 //! after each training week. This restores the state from its first k sessions for every k
-//! (with the parameters the state recorded, through [`crate::pipeline::restore_core`]) and
+//! (with the parameters the state recorded, through [`crate::scoring::restore_core`]) and
 //! scores each as the pipeline would have at that week's end.
 
 use super::truth::{week_of_source, Truth};
+use crate::core::params::RecordedParams;
 use crate::core::{CoreParams, LandmarkInfo, SessionRecord};
 use crate::model::ModelParams;
-use crate::pipeline::{restore_core, score, selection_inputs, PipelineError};
+use crate::scoring::{restore_core, score, selection_inputs, ScoringError};
 use crate::selection::policy::SelectionInForce;
-use crate::store::RecordedParams;
 use std::collections::HashMap;
 
 /// One landmark after one week.
@@ -99,7 +99,7 @@ pub fn removed_history(
     landmarks: &[LandmarkInfo],
     sessions: &[SessionRecord],
     truth: &Truth,
-) -> Result<History, PipelineError> {
+) -> Result<History, ScoringError> {
     let mut sessions = sessions.to_vec();
     sessions.sort_by_key(|s| s.id.first_stamp);
     let mut rows: Vec<(u64, Vec<WeekValue>)> = truth

@@ -173,24 +173,25 @@ fn auto(scores: &[f64], rule: &RuleParams) -> Selection {
     }
 }
 
-/// The auto selection of a refit: the density threshold over its scores, except that a
-/// model that fell back (too few labels, no usable predictor) prunes nothing: without a
-/// fitted score, unlabelled landmarks would be judged on a placeholder.
+/// The auto selection of a refit: the density threshold over its `scores`, except that a
+/// model that fell back (`fitted` false: too few labels, no usable predictor) prunes
+/// nothing: without a fitted score, unlabelled landmarks would be judged on a placeholder.
 pub fn auto_selection(
-    fit: &crate::model::ModelFit,
+    scores: &[f64],
+    fitted: bool,
     ids: &[u64],
     rule: &RuleParams,
 ) -> Result<Selection, SelectError> {
-    if fit.model.is_none() {
+    if !fitted {
         return Ok(Selection {
-            kept: vec![true; fit.scores.len()],
+            kept: vec![true; scores.len()],
             threshold: None,
             density: None,
             ignored_peaks: Vec::new(),
             message: "no fitted model (see the warnings): every landmark kept".into(),
         });
     }
-    select(&fit.scores, ids, PruneMode::Auto, rule)
+    select(scores, ids, PruneMode::Auto, rule)
 }
 
 /// Where scores come from.
@@ -203,7 +204,7 @@ pub enum Scorer {
 }
 
 impl Scorer {
-    /// The baseline's scores of the core's rows (the model's come from [`crate::model::fit`]).
+    /// The baseline's scores of the core's rows (the model's come from the model's fit).
     pub fn baseline_scores(rows: &[LandmarkPredictors]) -> Vec<f64> {
         rows.iter().map(|r| r.distance_observed_m).collect()
     }
