@@ -43,14 +43,27 @@ if [[ -n ${CI:-} ]]; then export CARGO_INCREMENTAL=${CARGO_INCREMENTAL:-0}; fi
 disk_free() { df -h "$REPO" /tmp 2>/dev/null | sed 's/^/test.sh: disk: /'; }
 disk_free
 
-step "cargo fmt --check, clippy, the crates' layering"
+# The Python environments are built beside the lint: pip's downloads and unpacking wait on
+# the network and the disk while clippy keeps both cores busy.
+mkdir -p "$MAP_SCORER_CACHE"
+venv_log=$MAP_SCORER_CACHE/python-env.log
+scripts/python-env.sh all >"$venv_log" 2>&1 &
+venv_pid=$!
+
+step "cargo fmt --check, clippy, the crates' layering (the Python environments beside them)"
 run fmt cargo fmt --all -- --check
 run clippy cargo clippy --locked --workspace --all-targets -- -D warnings
 # map_scorer_core and map_scorer_lab stay pure: no tokio, ros2-client, mcap, no file I/O.
 run layers scripts/check-layers.sh
 
-step "Python environments (tools, kilted, jazzy, colcon)"
-scripts/python-env.sh all
+step "Python environments (tools, kilted, jazzy, colcon): the rest of their build"
+venv_status=0
+wait "$venv_pid" || venv_status=$?
+cat "$venv_log"
+if ((venv_status)); then
+    printf 'test.sh: scripts/python-env.sh failed (exit %d): nothing below can run\n' "$venv_status" >&2
+    exit 1
+fi
 
 step "Golden cases from rosbags and rclpy"
 rm -rf "$INTEROP" && mkdir -p "$INTEROP"
@@ -95,7 +108,7 @@ step "Python tests (pytest)"
 run pytest env MAP_SCORER_NO_SKIPS=1 MAP_SCORER_VENV_JAZZY="$VENV/jazzy" MAP_SCORER_VENV_KILTED="$VENV/kilted" \
     MAP_SCORER_VENV_COLCON="$VENV/colcon" MAP_SCORER_COLCON_WS="$REPO/target/colcon" \
     MAP_SCORER_BIN="$REPO/target/debug/map_scorer" MAP_SCORER_LARGE_BIN="$RELEASE_BIN" \
-    "$VENV/tools/bin/python" -m pytest -q tests/python
+    "$VENV/tools/bin/python" -m pytest -q --durations=15 tests/python
 
 end_step
 disk_free

@@ -170,8 +170,11 @@ fn map_mcap(path: &Path) -> Result<memmap2::Mmap, ReadError> {
         source,
     };
     let file = std::fs::File::open(path).map_err(io)?;
-    // SAFETY: the map is read-only and lives only inside `read_file`; a bag file changed
-    // underneath us by another process would give garbage records, which read as damage.
+    // SAFETY: the map is read-only and lives only inside `read_file`. A bag file rewritten
+    // in place underneath us by another process gives garbage records, which read as damage;
+    // one truncated underneath us makes the pages past its new end unbacked, and reading
+    // them raises SIGBUS, which kills the process (a recorder still writing a bag appends,
+    // it does not truncate: replay only finished bags).
     let map = unsafe { memmap2::Mmap::map(&file) }.map_err(io)?;
     if map.len() < mcap::MAGIC.len() || map[..mcap::MAGIC.len()] != *mcap::MAGIC {
         return Err(ReadError::NotMcap {

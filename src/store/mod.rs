@@ -6,8 +6,8 @@
 //! at any instant leaves either the old state or the new one. Nothing is ever rewritten in
 //! place: the totals are re-derived from the sessions on open (merging is exact, see
 //! `core::accumulator`). Why not SQLite: the store is append-mostly with one writer, its
-//! records are read whole, and plain files keep the state copyable between machines, with
-//! no C dependency in the build. Sessions are binary records ([`record`]: a tenth of their
+//! records are read whole, and plain files keep the state copyable between machines.
+//! Sessions are binary records ([`record`]: a tenth of their
 //! JSON, exact to the bit, checksummed); `map_scorer state inspect --json` prints them.
 //!
 //! Layout (format version 6, the one this build reads and writes: [`format`]):
