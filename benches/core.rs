@@ -5,6 +5,7 @@
 //! Scenario: a 10,000-landmark map along a 3 km road, 200 matches per scan at 10 scans/s,
 //! 20 poses/s, 10 m/s; two sessions of 3,000 scans (600,000 matches) each.
 
+use map_scorer::core::Sessions;
 use map_scorer::core::{Core, CoreParams, LandmarkClass, Match, Pose, PriorLandmark, Scan};
 use std::hint::black_box;
 use std::time::Instant;
@@ -94,8 +95,8 @@ fn main() {
         &coarse_rates,
     );
     assert_eq!(
-        coarse_core.predictors(false),
-        core.predictors(false),
+        coarse_core.predictors(Sessions::Completed),
+        core.predictors(Sessions::Completed),
         "a straight drive sweeps the same bins at any trail spacing"
     );
     state_figures(&map, &sessions, &core);

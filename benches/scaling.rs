@@ -19,6 +19,7 @@
 //!
 //! The refit itself (cross-validated elastic net) at these sizes is `cargo bench --bench model`.
 
+use map_scorer::core::Sessions;
 use map_scorer::core::{Core, CoreParams, LandmarkClass, Match, Pose, PriorLandmark, Scan};
 use map_scorer::model::ModelParams;
 use map_scorer::msgs::RosMessage;
@@ -103,7 +104,7 @@ fn drive(map: &[PriorLandmark], side: usize) -> Vec<Event> {
 /// A snapshot of the core's rows with made-up scores (two clusters, as real maps have), so
 /// that the selection has a valley to find.
 fn scored(core: &Core, params: &ModelParams) -> Snapshot {
-    let rows = core.predictors(false);
+    let rows = core.predictors(Sessions::Completed);
     let n = rows.len();
     let scores: Vec<f64> = (0..n)
         .map(|i| {
@@ -258,7 +259,7 @@ fn main() {
         core.end_session();
         while core.poll_output().is_some() {}
         row.push(start.elapsed().as_secs_f64());
-        let (t, _) = time(reps, || core.predictors(false));
+        let (t, _) = time(reps, || core.predictors(Sessions::Completed));
         row.push(t);
         let (t, inputs) = time(reps, || selection_inputs(&core, &params));
         row.push(t);

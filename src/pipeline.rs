@@ -6,6 +6,7 @@
 //! translate messages into [`Pipeline::handle_pose`] and friends and publish what
 //! [`Pipeline::snapshot`] holds.
 
+use crate::core::Sessions;
 use crate::core::{
     Core, CoreOutput, CoreParams, DiscardReason, MapUpdate, Pose, PriorLandmark, RestoreError,
     Scan, SessionRecord,
@@ -198,15 +199,15 @@ fn write_snapshot(store: &StateStore, core: &Core, basis: &mut SnapshotBasis) ->
 pub const MAX_WAITING_FOR_MAP: usize = 2_000_000;
 
 #[derive(Debug)]
-enum Held {
+enum WaitingEvent {
     Pose(Pose),
     Scan(Scan),
 }
 
-/// What an adapter's router feeds (see [`crate::router`]): the pipeline, or a [`Rehearsal`]
+/// What an adapter's router feeds (see [`crate::router`]): the pipeline, or a [`BagWorker`]
 /// of one bag's events for the parallel replay. Both hold events back while no prior map
 /// is known, by the same code (`take`, `release_held`).
-pub trait Door {
+pub trait EventSink {
     /// A pose; a session it ends is concluded before this returns.
     fn handle_pose(&mut self, pose: Pose) -> Result<(), PipelineError>;
     /// A scan.
@@ -228,59 +229,59 @@ pub trait Door {
     fn core(&self) -> &Core;
 }
 
-/// The parts a door holds events with: its core, its held events, and what it does with
+/// The parts a sink holds events with: its core, its held events, and what it does with
 /// the core's outputs.
-trait Holding {
-    fn core_and_held(&mut self) -> (&mut Core, &mut Vec<Held>);
+trait WaitsForMap {
+    fn core_and_held(&mut self) -> (&mut Core, &mut Vec<WaitingEvent>);
     fn drain(&mut self) -> Result<(), PipelineError>;
 }
 
 /// Feeds the events held for the first prior map, in the order they came.
-fn release_held(door: &mut impl Holding) -> Result<(), PipelineError> {
-    let held = std::mem::take(door.core_and_held().1);
+fn release_held(sink: &mut impl WaitsForMap) -> Result<(), PipelineError> {
+    let held = std::mem::take(sink.core_and_held().1);
     for event in held {
-        event.feed(door.core_and_held().0);
-        door.drain()?;
+        event.feed(sink.core_and_held().0);
+        sink.drain()?;
     }
     Ok(())
 }
 
 /// Whether an event must wait for a prior map (once too many wait, they all go in).
-fn must_hold(door: &mut impl Holding) -> Result<bool, PipelineError> {
-    let (core, held) = door.core_and_held();
+fn must_hold(sink: &mut impl WaitsForMap) -> Result<bool, PipelineError> {
+    let (core, held) = sink.core_and_held();
     if !core.landmarks().is_empty() {
         return Ok(false);
     }
     if held.len() < MAX_WAITING_FOR_MAP {
         return Ok(true);
     }
-    release_held(door)?;
+    release_held(sink)?;
     Ok(false)
 }
 
 /// A pose or scan: held while no prior map is known, else fed and its outputs drained.
-fn take(door: &mut impl Holding, event: Held) -> Result<(), PipelineError> {
-    if must_hold(door)? {
-        door.core_and_held().1.push(event);
+fn take(sink: &mut impl WaitsForMap, event: WaitingEvent) -> Result<(), PipelineError> {
+    if must_hold(sink)? {
+        sink.core_and_held().1.push(event);
         return Ok(());
     }
-    event.feed(door.core_and_held().0);
-    door.drain()
+    event.feed(sink.core_and_held().0);
+    sink.drain()
 }
 
-impl Held {
+impl WaitingEvent {
     fn feed(self, core: &mut Core) {
         match self {
-            Held::Pose(p) => core.handle_pose(p),
-            Held::Scan(s) => core.handle_scan(s),
+            WaitingEvent::Pose(p) => core.handle_pose(p),
+            WaitingEvent::Scan(s) => core.handle_scan(s),
         }
     }
 }
 
-/// What a rehearsed bag did, in order: what the main pipeline repeats to end up exactly
+/// What a bag run on a worker did, in order: what the main pipeline repeats to end up exactly
 /// where it would have been had it taken the events itself.
 #[derive(Debug)]
-pub enum Effect {
+pub enum WorkerStep {
     /// A whole prior map was taken, with its header stamp.
     PriorMap(Vec<PriorLandmark>, Option<crate::core::Stamp>),
     /// A session ended (completed or discarded).
@@ -290,22 +291,22 @@ pub enum Effect {
 /// One bag's events through a core of its own, no store and no model: the parallel
 /// replay's worker. Given a core restored with the main pipeline's landmark table, between
 /// sessions, it computes the sessions the main core would, and records the
-/// [`Effect`]s for [`Pipeline::adopt`] and [`Pipeline::handle_prior_map`] to repeat in
-/// order. (Whether its start still matches the main pipeline is the caller's check.)
+/// [`WorkerStep`]s for [`Pipeline::take_computed_session`] and
+/// [`Pipeline::handle_prior_map`] to repeat in order. (Whether its start still matches the main pipeline is the caller's check.)
 #[derive(Debug)]
-pub struct Rehearsal {
+pub struct BagWorker {
     core: Core,
-    waiting_for_map: Vec<Held>,
-    effects: Vec<Effect>,
+    waiting_for_map: Vec<WaitingEvent>,
+    steps: Vec<WorkerStep>,
 }
 
-impl Rehearsal {
-    /// A rehearsal on `core`.
+impl BagWorker {
+    /// A worker run on `core`.
     pub fn new(core: Core) -> Self {
-        Rehearsal {
+        BagWorker {
             core,
             waiting_for_map: Vec::new(),
-            effects: Vec::new(),
+            steps: Vec::new(),
         }
     }
 
@@ -322,30 +323,30 @@ impl Rehearsal {
     }
 
     /// What happened, in order, and the core it happened to.
-    pub fn finish(self) -> (Vec<Effect>, Core) {
-        (self.effects, self.core)
+    pub fn finish(self) -> (Vec<WorkerStep>, Core) {
+        (self.steps, self.core)
     }
 }
 
-impl Holding for Rehearsal {
-    fn core_and_held(&mut self) -> (&mut Core, &mut Vec<Held>) {
+impl WaitsForMap for BagWorker {
+    fn core_and_held(&mut self) -> (&mut Core, &mut Vec<WaitingEvent>) {
         (&mut self.core, &mut self.waiting_for_map)
     }
 
     fn drain(&mut self) -> Result<(), PipelineError> {
         while let Some(output) = self.core.poll_output() {
-            self.effects.push(Effect::Session(Box::new(output)));
+            self.steps.push(WorkerStep::Session(Box::new(output)));
         }
         Ok(())
     }
 }
 
-impl Door for Rehearsal {
+impl EventSink for BagWorker {
     fn handle_pose(&mut self, pose: Pose) -> Result<(), PipelineError> {
-        take(self, Held::Pose(pose))
+        take(self, WaitingEvent::Pose(pose))
     }
     fn handle_scan(&mut self, scan: Scan) -> Result<(), PipelineError> {
-        take(self, Held::Scan(scan))
+        take(self, WaitingEvent::Scan(scan))
     }
     fn handle_wrong_frame_pose(&mut self) {
         self.core.handle_wrong_frame_pose();
@@ -356,7 +357,7 @@ impl Door for Rehearsal {
         stamp: Option<crate::core::Stamp>,
     ) -> Result<MapUpdate, PipelineError> {
         let update = self.core.handle_stamped_prior_map(map, stamp);
-        self.effects.push(Effect::PriorMap(map.to_vec(), stamp));
+        self.steps.push(WorkerStep::PriorMap(map.to_vec(), stamp));
         if !self.core.landmarks().is_empty() {
             release_held(self)?;
         }
@@ -377,7 +378,7 @@ impl Door for Rehearsal {
 /// Core + store + model.
 #[derive(Debug)]
 pub struct Pipeline {
-    waiting_for_map: Vec<Held>,
+    waiting_for_map: Vec<WaitingEvent>,
     core: Core,
     store: StateStore,
     model_params: ModelParams,
@@ -489,19 +490,19 @@ impl Pipeline {
 
     /// A pose; a session it ends is persisted and refitted before this returns.
     pub fn handle_pose(&mut self, pose: Pose) -> Result<(), PipelineError> {
-        take(self, Held::Pose(pose))
+        take(self, WaitingEvent::Pose(pose))
     }
 
     /// A scan.
     pub fn handle_scan(&mut self, scan: Scan) -> Result<(), PipelineError> {
-        take(self, Held::Scan(scan))
+        take(self, WaitingEvent::Scan(scan))
     }
 
     /// A session another core computed from the same events with the same landmark table
-    /// (see [`Rehearsal`] and [`Core::adopt`]): counted, persisted and refitted exactly as
-    /// if this pipeline's core had ended it.
-    pub fn adopt(&mut self, output: CoreOutput) -> Result<(), PipelineError> {
-        self.core.adopt(output);
+    /// (see [`BagWorker`] and [`Core::take_computed_session`]): counted, persisted and
+    /// refitted exactly as if this pipeline's core had ended it.
+    pub fn take_computed_session(&mut self, output: CoreOutput) -> Result<(), PipelineError> {
+        self.core.take_computed_session(output);
         self.drain()
     }
 
@@ -555,7 +556,7 @@ impl Pipeline {
     /// Refits the model on every completed session, scores every landmark, applies the
     /// selection in force and stores the result.
     pub fn refit(&mut self) -> Result<&Snapshot, PipelineError> {
-        let rows = self.core.predictors(false);
+        let rows = self.core.predictors(Sessions::Completed);
         let snapshot = score(
             &rows,
             &self.model_params,
@@ -626,7 +627,7 @@ impl Pipeline {
     /// completed sessions only. None before the first refit.
     pub fn live_snapshot(&self) -> Option<Snapshot> {
         let latest = self.snapshot.as_ref()?;
-        let rows = self.core.predictors(true);
+        let rows = self.core.predictors(Sessions::WithRunning);
         let table = Table::from_core(&rows, &self.model_params.predictors);
         let scores = latest.fitted.score(&table);
         let by_id: std::collections::HashMap<u64, Decision> = latest
@@ -645,7 +646,7 @@ impl Pipeline {
             selection: latest.selection.clone(),
             persistence: self
                 .core
-                .persistence(&self.model_params.persistence(), true),
+                .persistence(&self.model_params.persistence(), Sessions::WithRunning),
             rows,
             scores,
             summary: latest.summary.clone(),
@@ -704,8 +705,8 @@ impl Pipeline {
 
 /// What the selection needs from the core besides the scores: the stored trails and which
 /// landmarks were matched recently enough to count toward the coverage floor, and each
-impl Holding for Pipeline {
-    fn core_and_held(&mut self) -> (&mut Core, &mut Vec<Held>) {
+impl WaitsForMap for Pipeline {
+    fn core_and_held(&mut self) -> (&mut Core, &mut Vec<WaitingEvent>) {
         (&mut self.core, &mut self.waiting_for_map)
     }
 
@@ -745,7 +746,7 @@ impl Holding for Pipeline {
     }
 }
 
-impl Door for Pipeline {
+impl EventSink for Pipeline {
     fn handle_pose(&mut self, pose: Pose) -> Result<(), PipelineError> {
         Pipeline::handle_pose(self, pose)
     }

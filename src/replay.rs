@@ -19,7 +19,7 @@ use crate::core::DataQuality;
 use crate::core::{Core, LandmarkInfo};
 use crate::outputs;
 use crate::params::Params;
-use crate::pipeline::{Door, Effect, Pipeline, Rehearsal, Snapshot};
+use crate::pipeline::{BagWorker, EventSink, Pipeline, Snapshot, WorkerStep};
 use crate::router::{Input, Router};
 use crate::topics::{MARKERS, PRUNED_MAP, SCORED_MAP};
 use anyhow::{bail, Context, Result};
@@ -30,9 +30,9 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{mpsc, Condvar, Mutex};
 use std::time::Instant;
 
-/// How many bags per job a round's workers may rehearse ahead of the bag being taken: enough
+/// How many bags per job a round's workers may run ahead of the bag being taken: enough
 /// that a worker never waits on the taking of one slow bag, few enough that the sessions
-/// held in finished rehearsals stay a handful of bags' worth.
+/// held in finished worker runs stay a handful of bags' worth.
 const AHEAD_PER_JOB: usize = 2;
 
 /// How far a round's workers may run ahead (see [`Replay::round`]): a worker may start bag
@@ -159,13 +159,13 @@ pub struct ReplayReport {
     pub session_end_s: f64,
     /// Matches taken by the core.
     pub matches: u64,
-    /// Bags rehearsed on a thread whose rehearsal could not be taken (it started from a
+    /// Bags run on a worker thread whose run could not be taken (it started from a
     /// state the pipeline had left: another map, a session open across bags) and was
     /// redone: the cost of `--jobs`, never its result. Workers run ahead of the bag being
     /// taken, so how many depends on timing: at most 2 x jobs per change of state.
-    pub rehearsals_redone: usize,
-    /// Bags taken from their rehearsals (the rest were replayed on the main thread).
-    pub rehearsals_taken: usize,
+    pub worker_runs_redone: usize,
+    /// Bags taken from their worker runs (the rest were replayed on the main thread).
+    pub worker_runs_taken: usize,
 }
 
 /// Replays `bags` into the state at `options.state_dir`, writing outputs to `options.out_dir`.
@@ -216,8 +216,8 @@ pub fn replay(bags: &[PathBuf], options: &ReplayOptions) -> Result<ReplayReport>
             streaming_s: 0.0,
             session_end_s: 0.0,
             matches: 0,
-            rehearsals_redone: 0,
-            rehearsals_taken: 0,
+            worker_runs_redone: 0,
+            worker_runs_taken: 0,
         },
         warnings,
         session_end_s: 0.0,
@@ -273,15 +273,15 @@ struct Replay<'a> {
 }
 
 impl Replay<'_> {
-    /// Every bag, in order. With `jobs` > 1 the bags are rehearsed on `jobs` threads, each
+    /// Every bag, in order. With `jobs` > 1 the bags are run on `jobs` worker threads, each
     /// through a core that starts from this pipeline's landmark table
-    /// (`pipeline::Rehearsal`): reading, decoding and accumulating, the bulk of a replay,
+    /// (`pipeline::BagWorker`): reading, decoding and accumulating, the bulk of a replay,
     /// run in parallel, while this thread takes the finished ones in bag order
     /// ([`Replay::commit`]: persisted, refitted, written) exactly as if this pipeline had
     /// taken the events. That holds while the state a bag's events meet is the one the
-    /// rehearsal started from: the same landmark table, no session open, the same router
-    /// state, a clock not past the bag's first message. A bag whose rehearsal no longer
-    /// matches (an earlier bag changed the map, say) starts a new round of rehearsals from
+    /// worker run started from: the same landmark table, no session open, the same router
+    /// state, a clock not past the bag's first message. A bag whose worker run no longer
+    /// matches (an earlier bag changed the map, say) starts a new round of worker runs from
     /// the new state, or is replayed here when it is the first of its round (the first bag
     /// is, when no map is known before it: it most likely brings one); with a
     /// localiser-map topic every bag is replayed here (that map's state spans bags). So any
@@ -299,7 +299,7 @@ impl Replay<'_> {
         }
         let mut next = 0;
         if self.pipeline.core().landmarks().is_empty() {
-            // No map known yet: the first bag most likely brings one, which every rehearsal
+            // No map known yet: the first bag most likely brings one, which every worker run
             // started beside it would miss (and be redone). It is replayed here, alone.
             self.bag(&inputs[0])?;
             next = 1;
@@ -310,35 +310,35 @@ impl Replay<'_> {
         Ok(())
     }
 
-    /// One round of [`Replay::bags`]: `jobs` workers rehearse `bags` in order from the
+    /// One round of [`Replay::bags`]: `jobs` workers run `bags` in order from the
     /// state the pipeline is in now, at most [`AHEAD_PER_JOB`] x `jobs` bags ahead of the
-    /// one being taken (each finished rehearsal holds its bag's sessions), while this thread
+    /// one being taken (each finished worker run holds its bag's sessions), while this thread
     /// takes them in order. Returns how many bags it took: all, or up to the first whose
-    /// rehearsal no longer matches.
+    /// worker run no longer matches.
     fn round(&mut self, bags: &[BagInput], jobs: usize) -> Result<usize> {
-        let start = RehearsalStart {
+        let start = WorkerStart {
             landmarks: self.pipeline.core().landmarks().to_vec(),
-            router: self.router.for_rehearsal(),
+            router: self.router.for_worker(),
         };
         let options = self.options;
         let gate = Gate::new(AHEAD_PER_JOB * jobs);
         let claimed = AtomicUsize::new(0);
-        let rehearsed = AtomicUsize::new(0);
-        let (tx, rx) = mpsc::channel::<(usize, Result<Rehearsed>)>();
+        let finished_runs = AtomicUsize::new(0);
+        let (tx, rx) = mpsc::channel::<(usize, Result<WorkerResult>)>();
         let (taken, outcome) = std::thread::scope(|scope| {
             for _ in 0..jobs.min(bags.len()) {
-                let (tx, gate, claimed, rehearsed, start) =
-                    (tx.clone(), &gate, &claimed, &rehearsed, &start);
+                let (tx, gate, claimed, finished_runs, start) =
+                    (tx.clone(), &gate, &claimed, &finished_runs, &start);
                 scope.spawn(move || loop {
                     let i = claimed.fetch_add(1, Ordering::Relaxed);
                     if i >= bags.len() || !gate.wait_for(i) {
                         break;
                     }
                     let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-                        rehearse(&bags[i], start, options)
+                        run_on_worker(&bags[i], start, options)
                     }))
                     .unwrap_or_else(|_| Err(anyhow::anyhow!("a replay worker panicked")));
-                    rehearsed.fetch_add(1, Ordering::Relaxed);
+                    finished_runs.fetch_add(1, Ordering::Relaxed);
                     if tx.send((i, result)).is_err() {
                         break;
                     }
@@ -350,25 +350,25 @@ impl Replay<'_> {
             let _stop = StopOnDrop(&gate);
             self.take_in_order(bags, &start, rx, &gate)
         });
-        // Rehearsals done but not taken: the bag that ended the round and any after it.
-        self.report.rehearsals_redone += rehearsed.into_inner() - taken;
-        self.report.rehearsals_taken += taken;
+        // Worker runs done but not taken: the bag that ended the round and any after it.
+        self.report.worker_runs_redone += finished_runs.into_inner() - taken;
+        self.report.worker_runs_taken += taken;
         outcome
     }
 
-    /// Takes the rehearsals of `bags` from `results` in bag order (see [`Replay::round`]):
-    /// (rehearsals taken, bags taken or the error that stopped it).
+    /// Takes the worker runs of `bags` from `results` in bag order (see [`Replay::round`]):
+    /// (worker runs taken, bags taken or the error that stopped it).
     fn take_in_order(
         &mut self,
         bags: &[BagInput],
-        start: &RehearsalStart,
-        results: mpsc::Receiver<(usize, Result<Rehearsed>)>,
+        start: &WorkerStart,
+        results: mpsc::Receiver<(usize, Result<WorkerResult>)>,
         gate: &Gate,
     ) -> (usize, Result<usize>) {
-        let mut waiting: BTreeMap<usize, Result<Rehearsed>> = BTreeMap::new();
+        let mut waiting: BTreeMap<usize, Result<WorkerResult>> = BTreeMap::new();
         let mut taken = 0;
         for (position, input) in bags.iter().enumerate() {
-            let rehearsed = loop {
+            let outcome = loop {
                 if let Some(r) = waiting.remove(&position) {
                     break r;
                 }
@@ -376,12 +376,12 @@ impl Replay<'_> {
                     Ok((i, r)) => {
                         waiting.insert(i, r);
                     }
-                    // Every worker gone before this bag's rehearsal: cannot happen (each
+                    // Every worker gone before this bag's worker run: cannot happen (each
                     // claimed bag is sent), but if it did, the bag is replayed here.
-                    Err(_) => break Err(anyhow::anyhow!("no rehearsal")),
+                    Err(_) => break Err(anyhow::anyhow!("no worker run")),
                 }
             };
-            let step = match rehearsed {
+            let step = match outcome {
                 Ok(r) if self.still_matches(start, &r) => {
                     taken += 1;
                     self.commit(input, r)
@@ -398,8 +398,8 @@ impl Replay<'_> {
         (taken, Ok(bags.len()))
     }
 
-    /// Whether a rehearsal's start is the state the pipeline is in now (see [`Replay::bags`]).
-    fn still_matches(&self, start: &RehearsalStart, r: &Rehearsed) -> bool {
+    /// Whether a worker run's start is the state the pipeline is in now (see [`Replay::bags`]).
+    fn still_matches(&self, start: &WorkerStart, r: &WorkerResult) -> bool {
         let core = self.pipeline.core();
         let clock_ok = match (core.clock(), r.first_tick) {
             (Some(now), Some(first)) => now <= first,
@@ -409,22 +409,22 @@ impl Replay<'_> {
             && core.between_sessions()
             && clock_ok
             && same_but_stamps(core.landmarks(), &start.landmarks)
-            && self.router.rehearses_like(&start.router)
+            && self.router.runs_like(&start.router)
     }
 
-    /// Takes a rehearsed bag: its maps and sessions in the order they happened, then the
+    /// Takes a bag run on a worker: its maps and sessions in the order they happened, then the
     /// bag's end as [`Replay::bag`] has it.
-    fn commit(&mut self, input: &BagInput, r: Rehearsed) -> Result<()> {
+    fn commit(&mut self, input: &BagInput, r: WorkerResult) -> Result<()> {
         self.pipeline.begin_source(&input.name)?;
         self.report.messages.add(&r.counts);
-        for effect in r.effects {
+        for effect in r.steps {
             match effect {
-                Effect::PriorMap(map, stamp) => {
+                WorkerStep::PriorMap(map, stamp) => {
                     self.pipeline.handle_stamped_prior_map(&map, stamp)?;
                 }
-                Effect::Session(output) => {
+                WorkerStep::Session(output) => {
                     let t = Instant::now();
-                    self.pipeline.adopt(*output)?;
+                    self.pipeline.take_computed_session(*output)?;
                     self.write_completed()?;
                     self.session_end_s += t.elapsed().as_secs_f64();
                 }
@@ -433,7 +433,7 @@ impl Replay<'_> {
         if let Some(clock) = r.last_clock {
             self.pipeline.advance_clock(clock);
         }
-        self.router.absorb(r.router);
+        self.router.take_worker_state(r.router);
         self.warnings.extend(r.warnings);
         self.report.files.extend(r.files);
         if let Some(progress) = self.options.progress {
@@ -610,15 +610,15 @@ impl Replay<'_> {
     }
 }
 
-/// Where a group of rehearsals starts (see [`Replay::bags`]).
-struct RehearsalStart {
+/// Where a group of worker runs starts (see [`Replay::bags`]).
+struct WorkerStart {
     landmarks: Vec<LandmarkInfo>,
     router: Router,
 }
 
-/// One bag rehearsed on a worker thread: what [`Replay::commit`] takes over.
-struct Rehearsed {
-    effects: Vec<Effect>,
+/// One bag run on a worker thread: what [`Replay::commit`] takes over.
+struct WorkerResult {
+    steps: Vec<WorkerStep>,
     router: Router,
     counts: MessageCounts,
     files: Vec<FileReport>,
@@ -629,15 +629,15 @@ struct Rehearsed {
     ended_between_sessions: bool,
 }
 
-/// Rehearses one bag from `start` (see [`Replay::bags`]); pure but for reading the bag.
-fn rehearse(
+/// Runs one bag on a worker from `start` (see [`Replay::bags`]); pure but for reading the bag.
+fn run_on_worker(
     input: &BagInput,
-    start: &RehearsalStart,
+    start: &WorkerStart,
     options: &ReplayOptions,
-) -> Result<Rehearsed> {
+) -> Result<WorkerResult> {
     let (core, _) = Core::restore(options.params.core.clone(), start.landmarks.clone(), &[])?;
-    let mut door = Rehearsal::new(core);
-    door.begin_source(&input.name);
+    let mut sink = BagWorker::new(core);
+    sink.begin_source(&input.name);
     let mut router = start.router.clone();
     let (mut counts, mut warnings) = (MessageCounts::default(), Vec::new());
     let mut checked = BTreeSet::new();
@@ -653,7 +653,7 @@ fn rehearse(
                     warnings: &mut warnings,
                     time: options.time,
                 };
-                if let Some(tick) = intake.message(&mut door, channel, log_time, payload, file)? {
+                if let Some(tick) = intake.message(&mut sink, channel, log_time, payload, file)? {
                     first_tick.get_or_insert(tick);
                 }
             }
@@ -664,12 +664,12 @@ fn rehearse(
         }
         Ok(())
     })?;
-    door.end_session()?;
-    let last_clock = door.core().clock();
-    let ended_between_sessions = door.core().between_sessions();
-    let (effects, _) = door.finish();
-    Ok(Rehearsed {
-        effects,
+    sink.end_session()?;
+    let last_clock = sink.core().clock();
+    let ended_between_sessions = sink.core().between_sessions();
+    let (steps, _) = sink.finish();
+    Ok(WorkerResult {
+        steps,
         router,
         counts,
         files,
@@ -733,7 +733,7 @@ fn damage_warnings(file: &Path, file_report: &FileReport) -> Vec<String> {
     warnings
 }
 
-/// What routing a bag's messages into a door takes besides the door.
+/// What routing a bag's messages into a sink takes besides the sink.
 struct Intake<'a> {
     router: &'a mut Router,
     counts: &'a mut MessageCounts,
@@ -743,12 +743,12 @@ struct Intake<'a> {
 }
 
 impl Intake<'_> {
-    /// One message of a bag: routed, fed to the door with the bag's log time as the
+    /// One message of a bag: routed, fed to the sink with the bag's log time as the
     /// adapter clock (what the recorder saw is what a node beside it would have seen).
     /// Returns the clock it ticked to (None: not one of our topics).
     fn message(
         &mut self,
-        door: &mut impl Door,
+        sink: &mut impl EventSink,
         channel: &ChannelInfo,
         log_time: u64,
         payload: &[u8],
@@ -784,8 +784,8 @@ impl Intake<'_> {
             Input::Undecodable(_) => self.counts.failed += 1,
             _ => self.counts.decoded += 1,
         }
-        door.handle_tick(log_time as i64)?;
-        self.router.handle(door, input)?;
+        sink.handle_tick(log_time as i64)?;
+        self.router.handle(sink, input)?;
         self.warnings.extend(self.router.take_warnings());
         Ok(Some(log_time as i64))
     }
@@ -951,7 +951,7 @@ fn write_tables(
 
 /// The same landmark tables but for the maps' stamps ([`LandmarkInfo::map_stamp`]): every
 /// bag's map restamps the table, but nothing the core computes reads a stamp, and the
-/// commit applies the bag's maps (stamps included) to the pipeline itself, so a rehearsal
+/// commit applies the bag's maps (stamps included) to the pipeline itself, so a worker run
 /// that started under other stamps did exactly what the pipeline would have done.
 fn same_but_stamps(a: &[LandmarkInfo], b: &[LandmarkInfo]) -> bool {
     a.len() == b.len()

@@ -1,4 +1,4 @@
-//! One door per input: what every adapter does with a message of one of the configured
+//! One sink per input: what every adapter does with a message of one of the configured
 //! inputs, so that the node (DDS samples) and replay (bag payloads) cannot drift apart.
 //!
 //! An adapter turns what it received into an [`Input`] (replay decodes a payload with
@@ -24,7 +24,7 @@ use crate::core::{ActiveMap, MapUpdate, Scan};
 use crate::msgs::map_scorer_msgs::{LandmarkMap, MatchedLandmarks};
 use crate::msgs::RosMessage;
 use crate::params::InputParams;
-use crate::pipeline::{Door, PipelineError};
+use crate::pipeline::{EventSink, PipelineError};
 use std::collections::BTreeSet;
 use std::path::Path;
 
@@ -221,7 +221,7 @@ impl Router {
     /// the state store failing. Returns the prior-map update when a whole map was taken.
     pub fn handle(
         &mut self,
-        pipeline: &mut impl Door,
+        pipeline: &mut impl EventSink,
         input: Input,
     ) -> Result<Option<MapUpdate>, PipelineError> {
         if !self.localiser_declared && self.has_localiser_map() {
@@ -272,7 +272,7 @@ impl Router {
 
     /// One localiser map, or a part of one: assembled, then handed over once whole (held
     /// while no reference map has come).
-    fn localiser_map_part(&mut self, pipeline: &mut impl Door, part: &LandmarkMap) {
+    fn localiser_map_part(&mut self, pipeline: &mut impl EventSink, part: &LandmarkMap) {
         let dropped = self.localiser_assembler.dropped_parts;
         let whole = self.localiser_assembler.push(part);
         let now_dropped = self.localiser_assembler.dropped_parts - dropped;
@@ -297,7 +297,7 @@ impl Router {
 
     /// Hands a whole localiser map to the pipeline; counts its unknown ids and warns about
     /// them once.
-    fn take_localiser_map(&mut self, pipeline: &mut impl Door, ids: Vec<u64>) {
+    fn take_localiser_map(&mut self, pipeline: &mut impl EventSink, ids: Vec<u64>) {
         let update = pipeline.handle_active_map(ActiveMap::Ids(ids));
         self.counts.localiser_map_unknown_ids += update.unknown as u64;
         if update.unknown > 0 && !self.warned_unknown_ids {
@@ -325,7 +325,7 @@ impl Router {
     /// Loads `prior_map_file`, when one is configured, into the pipeline.
     pub fn load_prior_map_file(
         &mut self,
-        pipeline: &mut impl Door,
+        pipeline: &mut impl EventSink,
     ) -> Result<Option<MapUpdate>, PriorMapFileError> {
         let Some(file) = self.inputs.prior_map_file.clone() else {
             return Ok(None);
@@ -338,19 +338,19 @@ impl Router {
         Ok(Some(update))
     }
 
-    /// Whether another router's rehearsal of the next bag can stand for this one's: the
+    /// Whether another router's worker run of the next bag can stand for this one's: the
     /// state that decides what the next messages do is the same (map assembly, the frames
     /// already warned about), and no localiser's map is routed (its state spans bags).
-    /// Counts and warnings are not compared: a rehearsal starts them afresh and
-    /// [`Router::absorb`] adds them.
-    pub fn rehearses_like(&self, other: &Router) -> bool {
+    /// Counts and warnings are not compared: a worker run starts them afresh and
+    /// [`Router::take_worker_state`] adds them.
+    pub fn runs_like(&self, other: &Router) -> bool {
         !self.has_localiser_map()
             && self.assembler.same_state(&other.assembler)
             && self.warned_frames == other.warned_frames
     }
 
-    /// A copy to rehearse the next bag with: the same state, counts and warnings empty.
-    pub fn for_rehearsal(&self) -> Router {
+    /// A copy to run the next bag with on a worker: the same state, counts and warnings empty.
+    pub fn for_worker(&self) -> Router {
         Router {
             counts: InputCounts::default(),
             warnings: Vec::new(),
@@ -358,15 +358,15 @@ impl Router {
         }
     }
 
-    /// Takes over the state a rehearsal of the next bag ended in and adds what it counted;
+    /// Takes over the state a worker run of the next bag ended in and adds what it counted;
     /// its warnings are the caller's to take (they were, message by message).
-    pub fn absorb(&mut self, rehearsed: Router) {
-        let counts = rehearsed.counts.clone();
+    pub fn take_worker_state(&mut self, finished: Router) {
+        let counts = finished.counts.clone();
         let mine = std::mem::take(&mut self.counts);
         *self = Router {
             counts: mine.plus(&counts),
             warnings: std::mem::take(&mut self.warnings),
-            ..rehearsed
+            ..finished
         };
     }
 

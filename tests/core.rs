@@ -58,7 +58,11 @@ fn completed(core: &mut Core) -> SessionRecord {
 }
 
 fn row(core: &Core, id: u64) -> LandmarkPredictors {
-    *core.predictors(false).iter().find(|r| r.id == id).unwrap()
+    *core
+        .predictors(Sessions::Completed)
+        .iter()
+        .find(|r| r.id == id)
+        .unwrap()
 }
 
 fn close(a: f64, b: f64) -> bool {
@@ -536,7 +540,7 @@ proptest! {
         let permuted: Vec<SessionRecord> = order.iter().map(|&i| records[i].clone()).collect();
         let (restored, skipped) = Core::restore(CoreParams::default(), landmarks, &permuted).unwrap();
         prop_assert_eq!(skipped, 0);
-        prop_assert_eq!(restored.predictors(false), in_order.predictors(false));
+        prop_assert_eq!(restored.predictors(Sessions::Completed), in_order.predictors(Sessions::Completed));
     }
 }
 
@@ -547,7 +551,7 @@ fn the_running_session_shows_in_live_predictors_but_not_in_labels() {
         core.handle_pose(pose(k * 100 * MS, k as f64 * 0.1, 0.0));
         core.handle_scan(scan(k * 100 * MS, &[1]));
     }
-    let live = core.predictors(true);
+    let live = core.predictors(Sessions::WithRunning);
     assert!(
         live[0].detections > 0 && live[0].detections < 40,
         "{}",
@@ -557,7 +561,7 @@ fn the_running_session_shows_in_live_predictors_but_not_in_labels() {
         live[0].empirical_probability.is_nan(),
         "no completed session yet"
     );
-    assert_eq!(core.predictors(false)[0].detections, 0);
+    assert_eq!(core.predictors(Sessions::Completed)[0].detections, 0);
 }
 
 /// Delivers a drive's poses and scans as two streams, the scans arriving `lag` of stamp time
@@ -899,7 +903,7 @@ fn live_predictors_leave_out_landmarks_outside_the_localiser_map() {
     let mut core = core_with(&four());
     core.handle_active_map(ActiveMap::Ids(vec![1, 2]));
     drive_past(&mut core, "d", &[1], None);
-    let live = core.predictors(true);
+    let live = core.predictors(Sessions::WithRunning);
     let by_id = |id: u64| live.iter().find(|r| r.id == id).unwrap();
     assert!(by_id(2).possible_spanned_angle_deg > 0.0);
     assert_eq!(by_id(3).possible_spanned_angle_deg, 0.0);

@@ -1,6 +1,7 @@
 //! The session-end work through the pipeline: persist, refit, score, select; and a restart
 //! that gives the same scores bit for bit.
 
+use map_scorer::core::Sessions;
 use map_scorer::core::{
     ActiveMap, CoreParams, LandmarkClass, LandmarkPredictors, Match, Pose, PriorLandmark, Scan,
 };
@@ -306,7 +307,7 @@ fn pruned_landmarks_keep_their_labels_and_predictors_while_the_localiser_runs_wi
         for session in 6..10 {
             drive_on(&mut pipeline, session, Some(&kept));
         }
-        let after = pipeline.core().predictors(false);
+        let after = pipeline.core().predictors(Sessions::Completed);
         // Persistence evidence counts only landmarks in the localiser's map: the sessions
         // since each was last observed, by id, before and after.
         let since = |rows: &[LandmarkPredictors],
@@ -318,7 +319,10 @@ fn pruned_landmarks_keep_their_labels_and_predictors_while_the_localiser_runs_wi
         };
         let since_before = since(&snapshot.rows, &snapshot.persistence);
         let params = ModelParams::default().persistence();
-        let since_after = since(&after, &pipeline.core().persistence(&params, false));
+        let since_after = since(
+            &after,
+            &pipeline.core().persistence(&params, Sessions::Completed),
+        );
         std::fs::remove_dir_all(&dir).ok();
         (snapshot.rows, kept, after, since_before, since_after)
     };
@@ -686,8 +690,8 @@ fn a_long_run_leaves_a_snapshot_that_restores_what_the_sessions_do() {
     assert_eq!(from_snapshot.session_count(), 6);
     let bits = |rows: Vec<LandmarkPredictors>| format!("{rows:?}");
     assert_eq!(
-        bits(from_snapshot.predictors(false)),
-        bits(full.predictors(false))
+        bits(from_snapshot.predictors(Sessions::Completed)),
+        bits(full.predictors(Sessions::Completed))
     );
     std::fs::remove_dir_all(&dir).ok();
 }

@@ -664,10 +664,10 @@ fn same_files(got: &[(PathBuf, Vec<u8>)], want: &[(PathBuf, Vec<u8>)], what: &st
     }
 }
 
-/// `replay --jobs N` rehearses bags in parallel and takes their sessions in bag order; the
+/// `replay --jobs N` runs on workers bags in parallel and takes their sessions in bag order; the
 /// state, the tables, summary.json and the output bag must be byte for byte those of a
-/// one-by-one replay, also where a rehearsal goes stale: the first bag brings the map, the
-/// third moves a landmark and adds one, the fourth has no map (rehearsed with the map before
+/// one-by-one replay, also where a worker run goes stale: the first bag brings the map, the
+/// third moves a landmark and adds one, the fourth has no map (run on a worker with the map before
 /// the third, it must be done again), a bag holds two sessions (a pose gap), one has poses
 /// in a wrong frame (warned once), and a bag that is already in the state comes again.
 #[test]
@@ -753,12 +753,13 @@ fn any_number_of_jobs_gives_the_one_by_one_result_byte_for_byte() {
 }
 
 /// Bags that each carry the map (stamped at their own start) and hold one session each
-/// are taken from their rehearsals once the first map is known: `--jobs` buys its speed. (Every bag's map restamps the landmark table; a rehearsal compared with its
-/// stamps was always stale, which made --jobs N run like --jobs 1 plus wasted work.)
+/// are taken from their worker runs once the first map is known: `--jobs` buys its speed.
+/// (Every bag's map restamps the landmark table; a worker run compared with its stamps was
+/// always stale, which made --jobs N run like --jobs 1 plus wasted work.)
 #[test]
-fn rehearsals_of_bags_with_their_own_stamped_maps_are_taken() {
+fn worker_runs_of_bags_with_their_own_stamped_maps_are_taken() {
     use map_scorer::replay::{replay, ReplayOptions, TimeSource};
-    let dir = temp("rehearsals");
+    let dir = temp("worker_runs");
     let bags: Vec<PathBuf> = (0..6).map(|d| write_drive(&dir, d, None)).collect();
     let run = |jobs: usize| {
         replay(
@@ -777,11 +778,11 @@ fn rehearsals_of_bags_with_their_own_stamped_maps_are_taken() {
     let one = run(1);
     let three = run(3);
     assert_eq!((one.completed, three.completed), (6, 6));
-    // Bag 0, which brings the map, is replayed alone (no map was known: a rehearsal
-    // beside it would start without one); every other bag is taken from its rehearsal,
+    // Bag 0, which brings the map, is replayed alone (no map was known: a worker run
+    // beside it would start without one); every other bag is taken from its worker run,
     // started from that map, and none is redone.
-    assert_eq!((one.rehearsals_taken, three.rehearsals_taken), (0, 5));
-    assert_eq!(three.rehearsals_redone, 0);
+    assert_eq!((one.worker_runs_taken, three.worker_runs_taken), (0, 5));
+    assert_eq!(three.worker_runs_redone, 0);
     assert_eq!(
         std::fs::read(dir.join("out1/scored_map.csv")).unwrap(),
         std::fs::read(dir.join("out3/scored_map.csv")).unwrap()

@@ -2,6 +2,7 @@
 //! same bits as the core that lived through the sessions (predictors, labels, persistence,
 //! the coverage floor's inputs), whatever the encoding did to the floats.
 
+use map_scorer::core::Sessions;
 use map_scorer::core::{
     Core, CoreOutput, CoreParams, LandmarkClass, Match, Pose, PriorLandmark, Scan, SessionRecord,
 };
@@ -74,7 +75,7 @@ fn live_core(params: &CoreParams) -> (Core, Vec<SessionRecord>) {
 /// Everything a restore derives, as bits.
 fn fingerprint(core: &Core) -> Vec<String> {
     let mut out = Vec::new();
-    for r in core.predictors(false) {
+    for r in core.predictors(Sessions::Completed) {
         out.push(format!(
             "{} {:?} {:?} {} {} {:x} {:x} {:x} {:x} {:x} {:x} {:x} {} {} {:x}",
             r.id,
@@ -94,7 +95,7 @@ fn fingerprint(core: &Core) -> Vec<String> {
             r.empirical_probability.to_bits(),
         ));
     }
-    for p in core.persistence(&PersistenceParams::default(), false) {
+    for p in core.persistence(&PersistenceParams::default(), Sessions::Completed) {
         out.push(format!(
             "persistence {:x} {}",
             p.probability.to_bits(),

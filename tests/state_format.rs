@@ -4,6 +4,7 @@
 //! defaults), which must be exactly what this build writes, opens with what it holds, and
 //! refuses other parameters; a state of another format version is refused, saying what to do.
 
+use map_scorer::core::Sessions;
 use map_scorer::core::{CoreParams, LandmarkPredictors};
 use map_scorer::model::ModelParams;
 use map_scorer::pipeline::{Pipeline, PipelineError};
@@ -54,7 +55,7 @@ fn check_contents(pipeline: &Pipeline) -> Vec<LandmarkPredictors> {
         .map(|s| s.source.as_str())
         .collect();
     assert_eq!(sources, ["week_00.mcap", "week_01.mcap", "week_02.mcap"]);
-    let rows = core.predictors(false);
+    let rows = core.predictors(Sessions::Completed);
     assert_eq!(
         rows.iter().map(|r| r.id).collect::<Vec<_>>(),
         (100..106).collect::<Vec<_>>()
@@ -188,8 +189,8 @@ fn the_fixture_opens_with_its_persistence_evidence() {
         assert_eq!(a.probability.to_bits(), b.probability.to_bits());
     }
     assert_eq!(
-        format!("{:?}", again.core().predictors(false)),
-        format!("{:?}", pipeline.core().predictors(false))
+        format!("{:?}", again.core().predictors(Sessions::Completed)),
+        format!("{:?}", pipeline.core().predictors(Sessions::Completed))
     );
     fs::remove_dir_all(&dir).unwrap();
     fs::remove_dir_all(&fresh).unwrap();

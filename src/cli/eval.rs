@@ -5,6 +5,7 @@ use crate::bag::open_bag;
 use crate::bag::reader::{read_file, ReadError};
 use crate::convert;
 use crate::core::events::LandmarkClass;
+use crate::core::Sessions;
 use crate::eval::association::Detection;
 use crate::eval::ekf::EkfParams;
 use crate::eval::{
@@ -378,7 +379,7 @@ pub(crate) fn load_eval_map(state: &Path, params: &Params) -> Result<(EvalMap, S
             state.display()
         );
     }
-    let rows = core.predictors(false);
+    let rows = core.predictors(Sessions::Completed);
     let policy = store.selection()?.unwrap_or_default();
     let mut snapshot = score(
         &rows,

@@ -2,6 +2,7 @@
 //! the command line, nothing stored) as files a localiser or a GIS loads (see
 //! [`crate::export`]).
 
+use crate::core::Sessions;
 use crate::export::{self, Origin};
 use crate::params::Params;
 use crate::pipeline::{restore_stored, score, selection_inputs};
@@ -105,7 +106,7 @@ pub fn run(args: Args) -> Result<ExitCode> {
     if let Some(mode) = mode {
         policy.mode = mode;
     }
-    let rows = core.predictors(false);
+    let rows = core.predictors(Sessions::Completed);
     let snapshot = score(
         &rows,
         &params.model,

@@ -1,6 +1,7 @@
 //! `map_scorer state inspect DIR`: a human summary of a state directory (`--json`: the
 //! state itself); `map_scorer state merge --out DIR STATE...`: a fleet's states as one ([`crate::merge`]).
 
+use crate::core::Sessions;
 use crate::core::{Core, CoreParams, LandmarkClass, LandmarkInfo, SessionRecord, NANOS_PER_SEC};
 use crate::pipeline::StoredModel;
 use crate::selection::policy::SelectionInForce;
@@ -228,7 +229,7 @@ pub fn inspect(dir: &PathBuf) -> Result<String> {
             reasons.join(" ")
         }
     )?;
-    let rows = core.predictors(false);
+    let rows = core.predictors(Sessions::Completed);
     let exposed = rows.iter().filter(|r| r.sessions_exposed > 0).count();
     let observed = rows.iter().filter(|r| r.sessions_observed > 0).count();
     let bytes: usize = core.totals().iter().map(|a| a.bytes()).sum();

@@ -6,7 +6,7 @@
 //! history calls them on a subset of the sessions.
 
 use crate::core::params::RecordedParams;
-use crate::core::{Core, CoreParams, LandmarkPredictors, ParamError, SessionRecord};
+use crate::core::{Core, CoreParams, LandmarkPredictors, ParamError, SessionRecord, Sessions};
 use crate::model::{fit, FitMode, ModelFit, ModelParamError, ModelParams, Table};
 use crate::persistence::Persistence;
 use crate::selection::coverage::TrailCells;
@@ -135,7 +135,7 @@ pub fn selection_inputs<'a>(core: &'a Core, params: &ModelParams) -> SelectionIn
     SelectionInputs {
         trail: core.trail_cells(),
         can_cover: core.recently_matched(params.coverage_recent_sessions),
-        persistence: core.persistence(&params.persistence(), false),
+        persistence: core.persistence(&params.persistence(), Sessions::Completed),
     }
 }
 

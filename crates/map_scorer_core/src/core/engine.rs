@@ -42,6 +42,16 @@ pub enum DiscardReason {
     Duplicate(SessionId),
 }
 
+/// Which sessions a table ([`Core::predictors`], [`Core::persistence`]) is built from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Sessions {
+    /// The completed sessions only: what a refit fits and selects on.
+    Completed,
+    /// The completed sessions and the running one's partial accumulators and evidence: the
+    /// live table between refits.
+    WithRunning,
+}
+
 /// The scoring core: prior map, sessions, accumulators and labels. It does no I/O and reads
 /// no clock; every input carries its stamp.
 ///
@@ -58,7 +68,7 @@ pub enum DiscardReason {
 /// adapter that never ticks ends sessions by stamp gaps and explicit ends only.
 ///
 /// ```
-/// use map_scorer_core::core::{Core, CoreParams, Pose, PriorLandmark, LandmarkClass, Scan, Match};
+/// use map_scorer_core::core::{Core, CoreParams, Pose, PriorLandmark, LandmarkClass, Scan, Match, Sessions};
 /// let mut core = Core::new(CoreParams::default()).unwrap();
 /// core.handle_prior_map(&[PriorLandmark { id: 7, class: LandmarkClass::Pole, position: [10.0, 0.0, 0.0] }]);
 /// core.set_source("example");
@@ -68,7 +78,7 @@ pub enum DiscardReason {
 ///     core.handle_scan(Scan { stamp, matches: vec![Match { landmark_id: 7, observed: [0.0; 3] }] });
 /// }
 /// core.end_session();
-/// let rows = core.predictors(false);
+/// let rows = core.predictors(Sessions::Completed);
 /// assert_eq!(rows[0].detections, 50);
 /// assert_eq!(rows[0].empirical_probability, 1.0);
 /// ```
@@ -665,10 +675,10 @@ impl Core {
 
     /// Takes the outcome of a session that another core, holding the same landmark table
     /// and parameters and between sessions like this one, computed from the same events
-    /// (the parallel replay rehearses bags that way): counted exactly as if this core had
+    /// (the parallel replay runs on workers bags that way): counted exactly as if this core had
     /// finished the session itself, queued and returned. A session that found no
-    /// localiser's map is not for adopting (the caller replays that bag here instead).
-    pub fn adopt(&mut self, output: CoreOutput) -> CoreOutput {
+    /// localiser's map is not for taking (the caller replays that bag here instead).
+    pub fn take_computed_session(&mut self, output: CoreOutput) -> CoreOutput {
         let output = match output {
             CoreOutput::SessionCompleted(record) => self.count_completed(record, false),
             discarded => discarded,
@@ -678,7 +688,8 @@ impl Core {
     }
 
     /// Whether no session is running, closing or waiting for its first pose: what a core
-    /// must be for another to rehearse its next events (see [`Core::adopt`]).
+    /// must be for another core to run its next events on a worker (see
+    /// [`Core::take_computed_session`]).
     pub fn between_sessions(&self) -> bool {
         self.session.is_none() && self.closing.is_none() && self.ahead.is_empty()
     }
@@ -774,14 +785,10 @@ impl Core {
     }
 
     /// Per landmark, in [`Core::predictors`] row order: the persistence estimate from the
-    /// completed sessions, plus the open sessions' evidence when `include_running`.
-    pub fn persistence(
-        &self,
-        params: &PersistenceParams,
-        include_running: bool,
-    ) -> Vec<Persistence> {
+    /// completed sessions, plus the open sessions' evidence with [`Sessions::WithRunning`].
+    pub fn persistence(&self, params: &PersistenceParams, sessions: Sessions) -> Vec<Persistence> {
         type OpenSession = (Stamp, String, Vec<(usize, u32, u32)>);
-        let open: Vec<OpenSession> = if include_running {
+        let open: Vec<OpenSession> = if sessions == Sessions::WithRunning {
             self.closing
                 .iter()
                 .map(|c| &c.session)
@@ -817,11 +824,11 @@ impl Core {
     }
 
     /// One predictor row per known landmark, from the completed sessions, plus the running
-    /// session's partial accumulators when `include_running` (labels count completed
-    /// sessions only).
-    pub fn predictors(&self, include_running: bool) -> Vec<LandmarkPredictors> {
+    /// session's partial accumulators with [`Sessions::WithRunning`] (labels count
+    /// completed sessions only).
+    pub fn predictors(&self, sessions: Sessions) -> Vec<LandmarkPredictors> {
         let mut accs = self.totals.clone();
-        if include_running {
+        if sessions == Sessions::WithRunning {
             let open = self.closing.iter().map(|c| &c.session).chain(&self.session);
             for session in open {
                 for (i, acc) in session.partial(&self.table) {

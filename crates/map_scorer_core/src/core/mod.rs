@@ -28,7 +28,9 @@ pub mod trail_cells;
 
 pub use accumulator::{LandmarkAccumulator, LandmarkPredictors};
 pub use active_map::{ActiveMap, ActiveMapStatus, ActiveMapUpdate};
-pub use engine::{Core, CoreOutput, DiscardReason, MergedParts, MergedView, RestoreError};
+pub use engine::{
+    Core, CoreOutput, DiscardReason, MergedParts, MergedView, RestoreError, Sessions,
+};
 pub use events::{LandmarkClass, Match, Pose, PriorLandmark, Scan, Stamp, NANOS_PER_SEC};
 pub use landmarks::{LandmarkInfo, MapUpdate};
 pub use params::{CoreParams, LabelMode, ParamError};

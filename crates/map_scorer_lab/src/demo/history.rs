@@ -7,6 +7,7 @@
 
 use super::truth::{week_of_source, Truth};
 use crate::core::params::RecordedParams;
+use crate::core::Sessions;
 use crate::core::{CoreParams, LandmarkInfo, SessionRecord};
 use crate::model::ModelParams;
 use crate::scoring::{restore_core, score, selection_inputs, ScoringError};
@@ -110,7 +111,7 @@ pub fn removed_history(
     let mut weeks = Vec::with_capacity(sessions.len());
     for k in 1..=sessions.len() {
         let core = restore_core(base, recorded, landmarks.to_vec(), &sessions[..k])?;
-        let table = core.predictors(false);
+        let table = core.predictors(Sessions::Completed);
         // The automatic selection, as that week's refit made it (the demo pins nothing).
         let snapshot = score(
             &table,
