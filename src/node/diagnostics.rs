@@ -9,7 +9,7 @@
 //! must not hold the node at WARN), in this order: ERROR without a prior map, or when more
 //! than max_drop_fraction of the map is judged vanished; STALE while subscribed and no input
 //! has come for `session_gap_s`; WARN when the window's dropped fraction exceeds
-//! `diagnostics_drop_warn`; OK otherwise. README's "Diagnostics" lists the keys.
+//! `diagnostics_drop_warn`; OK otherwise. launch_notes/README.md, "Diagnostics", lists the keys.
 
 use super::subscriptions::Backlog;
 use crate::core::Core;

@@ -3,7 +3,7 @@
 //! them itself; what it can do is restrict the interfaces it uses for multicast and
 //! advertises (`with_only_networks`), which is how LOCALHOST is honoured. It cannot turn
 //! automatic discovery off, and it has no static peers: those draw a warning at start-up
-//! (README, "Discovery").
+//! (launch_notes/README.md, "Discovery").
 
 use std::net::{IpAddr, Ipv4Addr};
 
