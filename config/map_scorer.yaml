@@ -146,7 +146,7 @@ map_scorer:
     # [sessions] A landmark counts toward the floor only if it was matched in at least one of
     # the last this many sessions that exposed it (a parked car that left covers nothing).
     coverage_recent_sessions: 3
-    # ---- persistence: is the landmark still there? (src/model/persistence.rs) ----
+    # ---- persistence: is the landmark still there? (crates/map_scorer_core/src/persistence.rs) ----
     # Per session, the scans in which a landmark was within trajectory_radius_m of the
     # vehicle (while in the localiser's map) and how many matched it give the posterior
     # probability that it is still present (the persistence filter of Rosen et al., 2016).

@@ -21,7 +21,8 @@ for crate in map_scorer_core map_scorer_lab; do
         fi
     done
     dir=crates/$crate/src
-    if grep -rnE 'std::(fs|net|process|env)\b|std::time::(Instant|SystemTime)|\b(File|OpenOptions|TcpStream|UdpSocket)::' "$dir"; then
+    # Paths and grouped imports alike (`std::fs::read`, `use std::{fs, io}`, `Instant::now`).
+    if grep -rnE 'std::(fs|net|process|env)\b|std::\{[^}]*\b(fs|net|process|env)\b|\b(Instant|SystemTime)\b|\b(File|OpenOptions|TcpStream|UdpSocket)::' "$dir"; then
         fail "$crate: I/O or a clock in $dir (above)"
     fi
     [[ $status == 1 ]] || printf 'check-layers: %s: %d crates in its tree, none of the banned; no I/O in %s\n' \

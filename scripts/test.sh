@@ -49,6 +49,8 @@ mkdir -p "$MAP_SCORER_CACHE"
 venv_log=$MAP_SCORER_CACHE/python-env.log
 scripts/python-env.sh all >"$venv_log" 2>&1 &
 venv_pid=$!
+# Not left building behind a run that stops early (a later run would collide with it).
+trap 'kill "$venv_pid" 2>/dev/null || true' EXIT
 
 step "cargo fmt --check, clippy, the crates' layering (the Python environments beside them)"
 run fmt cargo fmt --all -- --check

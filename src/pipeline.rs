@@ -703,8 +703,6 @@ impl Pipeline {
     }
 }
 
-/// What the selection needs from the core besides the scores: the stored trails and which
-/// landmarks were matched recently enough to count toward the coverage floor, and each
 impl WaitsForMap for Pipeline {
     fn core_and_held(&mut self) -> (&mut Core, &mut Vec<WaitingEvent>) {
         (&mut self.core, &mut self.waiting_for_map)

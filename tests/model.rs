@@ -338,7 +338,7 @@ fn the_command_reads_scored_map_csv_and_writes_every_key() {
 /// (non-finite column left out, no id column). The golden files were written by the
 /// hand-built `json!` writer this output replaced; the fitted numbers of the two
 /// model_fit_small files were rewritten when the solver gained its exact active-set step
-/// (src/model/enet.rs), which moved them by at most 6e-9 relative, towards the optimum.
+/// (crates/map_scorer_core/src/model/enet.rs), which moved them by at most 6e-9 relative, towards the optimum.
 #[test]
 fn the_command_writes_the_pinned_json() {
     let dir = temp("golden");

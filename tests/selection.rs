@@ -1,4 +1,4 @@
-//! The auto selection's density rules (src/selection/density.rs) on these cases: the robust
+//! The auto selection's density rules (crates/map_scorer_core/src/selection/density.rs) on these cases: the robust
 //! rule against outliers, degenerate score sets and NaN scores, a property over clustered
 //! score sets, and the paper's rule where it goes wrong. Each test writes down the result it
 //! expects before computing it.
@@ -28,7 +28,7 @@ fn cluster(rng: &mut Rng, n: usize, centre: f64, sd: f64) -> Vec<f64> {
     (0..n).map(|_| centre + rng.gauss(sd)).collect()
 }
 
-/// The example of src/selection/density.rs's module doc: 400 landmarks in two clusters (201
+/// The example of crates/map_scorer_core/src/selection/density.rs's module doc: 400 landmarks in two clusters (201
 /// around 0.2, 199 around 0.85; with 200 and 200 the MAD, and so the bandwidth, jumps when
 /// the 401st landmark comes and the third peak melts into the second), then one more at 1.6.
 fn first_case_scores() -> Vec<f64> {

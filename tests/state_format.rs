@@ -349,6 +349,37 @@ fn drives(pipeline: &mut Pipeline, weeks: std::ops::Range<i64>) {
     }
 }
 
+/// A state marked with this format can still hold what an earlier build's upgrade kept
+/// beside its records (a JSON session, a record of an older layout): refused, saying what
+/// to do, never read without those sessions.
+#[test]
+fn sessions_an_earlier_upgrade_kept_are_refused_not_skipped() {
+    let says = "replay the state's bags into a new state directory";
+    let dir = copy_of("json_session");
+    fs::write(dir.join("sessions/0123456789abcdef.json"), "{}").unwrap();
+    let e = open(&dir, &fixture_params()).unwrap_err().to_string();
+    assert!(
+        e.contains("0123456789abcdef.json") && e.contains(says),
+        "{e}"
+    );
+    fs::remove_dir_all(&dir).unwrap();
+
+    let dir = copy_of("layout_5");
+    let record = fs::read_dir(dir.join("sessions"))
+        .unwrap()
+        .next()
+        .unwrap()
+        .unwrap()
+        .path();
+    let mut bytes = fs::read(&record).unwrap();
+    // The header's layout number (the CRC covers the payload only).
+    bytes[4..8].copy_from_slice(&5u32.to_le_bytes());
+    fs::write(&record, bytes).unwrap();
+    let e = open(&dir, &fixture_params()).unwrap_err().to_string();
+    assert!(e.contains(says), "{e}");
+    fs::remove_dir_all(&dir).unwrap();
+}
+
 #[test]
 fn inspect_json_prints_the_binary_records() {
     let dir = copy_of("inspect_json");

@@ -115,6 +115,17 @@ pub enum StoreError {
         /// The version found.
         found: u32,
     },
+    /// A session file an earlier build kept when it upgraded the state (a JSON session, or a
+    /// record of an older layout): the state is of a format this build does not read.
+    #[error(
+        "{path} is a session of an earlier format, kept when an earlier build upgraded \
+             the state, which this build does not read (it reads format {FORMAT_VERSION} only, \
+             until the first release): replay the state's bags into a new state directory"
+    )]
+    OlderSession {
+        /// The session file.
+        path: PathBuf,
+    },
     /// Written by a newer map_scorer.
     #[error("{path} holds state format {found}, newer than this build reads ({FORMAT_VERSION}): upgrade map_scorer")]
     Newer {
@@ -250,9 +261,10 @@ impl StateStore {
         } else {
             // New: empty, or holding only what a creation killed before its marker was
             // renamed into place leaves (the marker's temporary file, removed below).
+            let marker_temp = format!("{TEMP_PREFIX}{MARKER}.");
             for entry in fs::read_dir(&dir).map_err(io("listing", &dir))? {
                 let name = entry.map_err(io("listing", &dir))?.file_name();
-                if !name.to_string_lossy().starts_with(TEMP_PREFIX) {
+                if !name.to_string_lossy().starts_with(&marker_temp) {
                     return Err(StoreError::Foreign {
                         path: dir,
                         reason: format!("it holds {:?} but no {MARKER}", name.to_string_lossy()),
@@ -402,10 +414,19 @@ impl StateStore {
             .filter(|p| {
                 let name = p.file_name().map(|n| n.to_string_lossy().into_owned());
                 !name.is_some_and(|n| n.starts_with(TEMP_PREFIX))
-                    && p.extension().is_some_and(|e| e == RECORD_EXT)
+                    && p.extension()
+                        .is_some_and(|e| e == RECORD_EXT || e == "json")
             })
             .collect();
         paths.sort();
+        // A JSON session is what an earlier build's upgrade left beside the records: never
+        // skipped silently (its drive would be lost from every total).
+        if let Some(json) = paths
+            .iter()
+            .find(|p| p.extension().is_some_and(|e| e == "json"))
+        {
+            return Err(StoreError::OlderSession { path: json.clone() });
+        }
         Ok(paths)
     }
 
@@ -428,7 +449,14 @@ impl StateStore {
             reason,
         };
         let len = bytes.len() as u64;
-        let (record, crc) = record::decode_with_crc(&bytes).map_err(|e| corrupt(e.to_string()))?;
+        let (record, crc) = record::decode_with_crc(&bytes).map_err(|e| match e {
+            record::RecordError::Version(v) if v < record::RECORD_VERSION => {
+                StoreError::OlderSession {
+                    path: path.to_path_buf(),
+                }
+            }
+            e => corrupt(e.to_string()),
+        })?;
         Ok(Some((record, FileStamp { len, crc })))
     }
 }

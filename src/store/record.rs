@@ -37,8 +37,9 @@ use crate::core::{DataQuality, LandmarkAccumulator, SessionCounts, SessionId, Se
 
 /// The first bytes of a record file.
 pub const MAGIC: [u8; 4] = *b"MSSR";
-/// The layout this module reads and writes, named by the state format that defined it.
-pub const RECORD_VERSION: u32 = super::FORMAT_VERSION;
+/// The layout this module reads and writes, named by the state format that defined it (a
+/// later format that keeps the records' layout keeps this number).
+pub const RECORD_VERSION: u32 = 6;
 
 /// Header bytes: magic, version, payload length, CRC-32.
 pub const HEADER_LEN: usize = 20;

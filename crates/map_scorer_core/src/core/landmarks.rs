@@ -35,6 +35,9 @@ pub struct MapUpdate {
     pub reclassified: Vec<u64>,
     /// Known ids the new map leaves out (kept, with their history).
     pub missing: Vec<u64>,
+    /// Known ids an earlier map left out that this one holds again.
+    #[serde(default)]
+    pub returned: Vec<u64>,
     /// Known ids with nothing changed.
     pub unchanged: usize,
     /// Entries refused: (id, reason), e.g. a NaN position or a repeated id.
@@ -51,17 +54,20 @@ impl MapUpdate {
         !(self.added.is_empty()
             && self.moved.is_empty()
             && self.reclassified.is_empty()
-            && self.missing.is_empty())
+            && self.missing.is_empty()
+            && self.returned.is_empty())
     }
 
     /// One line for a log.
     pub fn summary(&self) -> String {
         format!(
-            "{} added, {} moved, {} reclassified, {} missing from the new map, {} unchanged, {} rejected",
+            "{} added, {} moved, {} reclassified, {} missing from the new map, {} back in it, {} \
+             unchanged, {} rejected",
             self.added.len(),
             self.moved.len(),
             self.reclassified.len(),
             self.missing.len(),
+            self.returned.len(),
             self.unchanged,
             self.rejected.len()
         )
@@ -155,6 +161,11 @@ impl LandmarkTable {
                     if known.class != lm.class {
                         known.class = lm.class;
                         update.reclassified.push(lm.id);
+                        same = false;
+                    }
+                    if !known.in_latest_map {
+                        // Left out by an earlier map: its decision (not in the map) changes.
+                        update.returned.push(lm.id);
                         same = false;
                     }
                     known.in_latest_map = true;
@@ -322,5 +333,12 @@ mod tests {
         assert_eq!(t.concentration()[2], 1.0);
         let expected = 6.0 / (6.0 + 2f64.sqrt());
         assert!((t.concentration()[0] - expected).abs() < 1e-12);
+        // Landmark 1 back where it was: a change (its decision is no longer "not in the
+        // map"), though nothing moved; the same map again changes nothing.
+        let map = [lm(1, 0.0, 0.0), lm(2, 6.0, 0.0), lm(3, 1.0, 1.0)];
+        let third = t.apply(&map, None, 30.0, 30.0);
+        assert_eq!((third.returned.clone(), third.unchanged), (vec![1], 2));
+        assert!(third.changed() && t.all()[0].in_latest_map);
+        assert!(!t.apply(&map, None, 30.0, 30.0).changed());
     }
 }
