@@ -31,15 +31,15 @@
 mod year;
 
 use map_scorer::core::{
-    Core, CoreParams, DataQuality, LandmarkAccumulator, LandmarkClass, LandmarkInfo, SessionCounts,
-    SessionId, SessionRecord, Stamp,
+    Core, CoreParams, DataQuality, LandmarkAccumulator, LandmarkInfo, SessionCounts, SessionId,
+    SessionRecord, Stamp,
 };
 use map_scorer::rng::Rng;
 use map_scorer::store::{record, StateStore};
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
 
-use year::{record as year_record, LANDMARKS};
+use year::record as year_record;
 /// Of state_open's 365 days, the first this many (the same records state_open stores first).
 const MEASURED_DAYS: usize = 30;
 const RUNS: usize = 3;
@@ -369,15 +369,7 @@ fn main() {
         "built {MEASURED_DAYS} of state_open's 365 sessions in {:.1} s",
         t.elapsed().as_secs_f64()
     );
-    let landmarks: Vec<LandmarkInfo> = (0..LANDMARKS as u64)
-        .map(|i| LandmarkInfo {
-            id: i,
-            class: LandmarkClass::Pole,
-            position: [(i % 1000) as f64 * 3.0, (i / 1000) as f64 * 3.0, 0.0],
-            in_latest_map: true,
-            map_stamp: None,
-        })
-        .collect();
+    let landmarks = year::landmarks();
     let merge = merge_time(CoreParams::default(), landmarks, &year);
     report(
         &format!(

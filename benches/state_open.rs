@@ -10,7 +10,7 @@
 #[path = "common/year.rs"]
 mod year;
 
-use map_scorer::core::{Core, CoreParams, LandmarkClass, LandmarkInfo};
+use map_scorer::core::{Core, CoreParams};
 use map_scorer::pipeline::restore_stored;
 use map_scorer::rng::Rng;
 use map_scorer::store::{RecordedParams, StateStore};
@@ -26,15 +26,7 @@ fn main() {
     let dir = std::env::temp_dir().join(format!("map_scorer_state_open_{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     let (store, _) = StateStore::open(&dir, &recorded).unwrap();
-    let landmarks: Vec<LandmarkInfo> = (0..LANDMARKS as u64)
-        .map(|i| LandmarkInfo {
-            id: i,
-            class: LandmarkClass::Pole,
-            position: [(i % 1000) as f64 * 3.0, (i / 1000) as f64 * 3.0, 0.0],
-            in_latest_map: true,
-            map_stamp: None,
-        })
-        .collect();
+    let landmarks = year::landmarks();
     store.save_landmarks(&landmarks).unwrap();
     let mut rng = Rng::new(16);
     let mut saves = Vec::new();

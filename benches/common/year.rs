@@ -4,11 +4,27 @@
 //! ranges, the swept bins around them, counts, evidence); each session a 10,000-point trail.
 
 use map_scorer::core::bins::{BinSet, DetectedBins};
-use map_scorer::core::{DataQuality, LandmarkAccumulator, SessionCounts, SessionId, SessionRecord};
+use map_scorer::core::{
+    DataQuality, LandmarkAccumulator, LandmarkClass, LandmarkInfo, SessionCounts, SessionId,
+    SessionRecord,
+};
 use map_scorer::rng::Rng;
 
 pub const LANDMARKS: usize = 100_000;
 pub const DAY_NS: i64 = 86_400_000_000_000;
+
+/// The year's map: `LANDMARKS` poles on a 3 m grid, 1,000 to a row.
+pub fn landmarks() -> Vec<LandmarkInfo> {
+    (0..LANDMARKS as u64)
+        .map(|i| LandmarkInfo {
+            id: i,
+            class: LandmarkClass::Pole,
+            position: [(i % 1000) as f64 * 3.0, (i / 1000) as f64 * 3.0, 0.0],
+            in_latest_map: true,
+            map_stamp: None,
+        })
+        .collect()
+}
 
 /// A drive past a landmark: consecutive bins from a random start, ranges falling then
 /// rising as the vehicle passes (f64 geometry cast to f32, as the core does).
