@@ -391,9 +391,6 @@ pub struct Pipeline {
     /// so a node that runs for a year, or a long replay, leaves a state that opens fast.
     snapshot_basis: SnapshotBasis,
     warnings: Vec<String>,
-    /// A prior map moved, added, reclassified or left out landmarks since the latest refit:
-    /// the latest scores were computed over another table than the one stored.
-    map_changed_since_refit: bool,
 }
 
 impl Pipeline {
@@ -424,7 +421,6 @@ impl Pipeline {
             discarded: Vec::new(),
             snapshot_basis,
             warnings: Vec::new(),
-            map_changed_since_refit: false,
         };
         if pipeline.core.session_count() > 0 {
             pipeline.refit()?;
@@ -465,7 +461,6 @@ impl Pipeline {
         stamp: Option<crate::core::Stamp>,
     ) -> Result<MapUpdate, PipelineError> {
         let update = self.core.handle_stamped_prior_map(map, stamp);
-        self.map_changed_since_refit |= update.changed();
         if update.changed() || update.restamped || self.store.landmarks()?.is_none() {
             self.store.save_landmarks(self.core.landmarks())?;
         }
@@ -565,17 +560,26 @@ impl Pipeline {
             &selection_inputs(&self.core, &self.model_params),
         )?;
         self.store_snapshot(snapshot)?;
-        self.map_changed_since_refit = false;
         Ok(self.snapshot.as_ref().expect("just set"))
     }
 
-    /// Refits when a prior map changed the landmark table since the latest refit (and a
-    /// session is known); true if it did. A replay ends with this, so that its scores and
-    /// `model.json` are those of the state it leaves (every stored session over the stored
-    /// table) however the bags' maps came: a rerun over known sessions replays old maps
-    /// and then the newest again, with no session end to refit after them.
+    /// Refits when the latest scores were computed over another landmark table than the
+    /// one in force (a landmark added, moved, reclassified, left out of the map or back in
+    /// it: what a row takes from the table); true if it did. A replay ends with this, so
+    /// that its scores and `model.json` are those of the state it leaves (every stored
+    /// session over the stored table) however the bags' maps came: a rerun over known
+    /// sessions replays old maps and then the newest again, with no session end to refit
+    /// after them.
     pub fn refit_if_map_changed(&mut self) -> Result<bool, PipelineError> {
-        if !self.map_changed_since_refit || self.core.session_count() == 0 {
+        let landmarks = self.core.landmarks();
+        let scored_over_table = self.snapshot.as_ref().is_none_or(|s| {
+            s.rows.len() == landmarks.len()
+                && s.rows.iter().zip(landmarks).all(|(r, l)| {
+                    (r.id, r.class, r.position, r.in_latest_map)
+                        == (l.id, l.class, l.position, l.in_latest_map)
+                })
+        });
+        if scored_over_table || self.core.session_count() == 0 {
             return Ok(false);
         }
         self.refit()?;
