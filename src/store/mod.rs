@@ -314,27 +314,16 @@ impl StateStore {
     /// merge of another bin count reaches the core ([`StoreError::Bins`] names the file and
     /// the landmark).
     pub fn check_bins(&self, record: &SessionRecord, bins: usize) -> Result<(), StoreError> {
-        self.check_bins_with(record, bins, || {
-            format!(
-                "the session was stored with another bin count than the {bins} in force \
-                 (damaged, or written outside map_scorer)"
-            )
-        })
-    }
-
-    fn check_bins_with(
-        &self,
-        record: &SessionRecord,
-        bins: usize,
-        hint: impl Fn() -> String,
-    ) -> Result<(), StoreError> {
         for (landmark, acc) in &record.landmarks {
             if let Err(mismatch) = acc.fits(bins) {
                 return Err(StoreError::Bins {
                     path: self.session_path(&record.id),
                     landmark: *landmark,
                     mismatch,
-                    hint: hint(),
+                    hint: format!(
+                        "the session was stored with another bin count than the {bins} in \
+                         force (damaged, or written outside map_scorer)"
+                    ),
                 });
             }
         }
