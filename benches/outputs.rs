@@ -7,14 +7,14 @@ use map_scorer::model::FittedScore;
 use map_scorer::model::ModelParams;
 use map_scorer::msgs::RosMessage;
 use map_scorer::outputs;
-use map_scorer::pipeline::{reselect, ModelSummary, SelectionInputs, Snapshot};
+use map_scorer::pipeline::{reselect, ModelSummary, ScoredTable, SelectionInputs};
 use map_scorer::selection::coverage::TrailCells;
 use map_scorer::selection::modes::PruneMode;
 use map_scorer::selection::policy::SelectionInForce;
 use map_scorer::selection::Decision;
 use std::time::Instant;
 
-fn snapshot(n: usize) -> Snapshot {
+fn snapshot(n: usize) -> ScoredTable {
     let side = (n as f64).sqrt().ceil() as usize;
     let rows: Vec<LandmarkPredictors> = (0..n)
         .map(|i| LandmarkPredictors {
@@ -39,7 +39,7 @@ fn snapshot(n: usize) -> Snapshot {
             empirical_probability: 2.0 / 3.0,
         })
         .collect();
-    Snapshot {
+    ScoredTable {
         scores: (0..n)
             .map(|i| ((i * 7919) % 1000) as f64 / 1000.0)
             .collect(),

@@ -25,7 +25,7 @@ use map_scorer::model::ModelParams;
 use map_scorer::msgs::RosMessage;
 use map_scorer::outputs;
 use map_scorer::pipeline::{
-    reselect, selection_inputs, ModelSummary, Pipeline, PruneRequest, Snapshot,
+    reselect, selection_inputs, ModelSummary, Pipeline, PruneRequest, ScoredTable,
 };
 use map_scorer::selection::modes::PruneMode;
 use map_scorer::selection::policy::{PinChange, SelectionInForce};
@@ -103,7 +103,7 @@ fn drive(map: &[PriorLandmark], side: usize) -> Vec<Event> {
 
 /// A snapshot of the core's rows with made-up scores (two clusters, as real maps have), so
 /// that the selection has a valley to find.
-fn scored(core: &Core, params: &ModelParams) -> Snapshot {
+fn scored(core: &Core, params: &ModelParams) -> ScoredTable {
     let rows = core.predictors(Sessions::Completed);
     let n = rows.len();
     let scores: Vec<f64> = (0..n)
@@ -124,7 +124,7 @@ fn scored(core: &Core, params: &ModelParams) -> Snapshot {
         fit: None,
         label_mean: 0.5,
     };
-    Snapshot {
+    ScoredTable {
         rows,
         scores,
         kept: vec![true; n],

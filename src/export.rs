@@ -11,7 +11,7 @@
 //! directory, is flushed, and is renamed into place only once every file was written.
 
 use crate::outputs;
-use crate::pipeline::Snapshot;
+use crate::pipeline::ScoredTable;
 use std::fs::{self, OpenOptions};
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -142,20 +142,20 @@ fn geodetic(x: f64, y: f64, z: f64) -> (f64, f64) {
     (lat, lon)
 }
 
-/// The files of `formats` for `snapshot`: (file name, contents).
+/// The files of `formats` for `table`: (file name, contents).
 pub fn files(
-    snapshot: &Snapshot,
+    table: &ScoredTable,
     formats: &[Format],
     origin: Option<Origin>,
 ) -> Result<Vec<(&'static str, String)>, ExportError> {
     let mut out = Vec::new();
     for format in formats {
         match format {
-            Format::Csv => out.push(("pruned_map.csv", outputs::pruned_map_csv(snapshot))),
+            Format::Csv => out.push(("pruned_map.csv", outputs::pruned_map_csv(table))),
             Format::GeoJson => {
                 let origin = origin.ok_or(ExportError::NoOrigin)?;
-                out.push(("pruned_map.geojson", geojson(snapshot, origin, true)));
-                out.push(("scored_map.geojson", geojson(snapshot, origin, false)));
+                out.push(("pruned_map.geojson", geojson(table, origin, true)));
+                out.push(("scored_map.geojson", geojson(table, origin, false)));
             }
         }
     }
@@ -164,12 +164,12 @@ pub fn files(
 
 /// A FeatureCollection of Points, one per landmark (kept ones only when `kept_only`), with
 /// the properties id, class, score (null when none), kept, decision.
-pub fn geojson(snapshot: &Snapshot, origin: Origin, kept_only: bool) -> String {
-    let features: Vec<serde_json::Value> = snapshot
+pub fn geojson(table: &ScoredTable, origin: Origin, kept_only: bool) -> String {
+    let features: Vec<serde_json::Value> = table
         .rows
         .iter()
-        .zip(&snapshot.scores)
-        .zip(&snapshot.decisions)
+        .zip(&table.scores)
+        .zip(&table.decisions)
         .filter(|(_, d)| !kept_only || d.kept())
         .map(|((r, score), decision)| {
             let (lon, lat) = origin.to_lon_lat(r.position);

@@ -20,6 +20,7 @@ pub use map_scorer_lab::{demo, eval, plot, sim};
 pub mod bag;
 pub mod cli;
 pub mod convert;
+pub mod eval_io;
 pub mod export;
 pub mod logging;
 pub mod mapfile;

@@ -8,7 +8,7 @@ use crate::msgs::geometry_msgs::{Point, Pose, Quaternion, Vector3};
 use crate::msgs::map_scorer_msgs::{Landmark, LandmarkMap, ScoredLandmark, ScoredMap};
 use crate::msgs::std_msgs::{ColorRGBA, Header};
 use crate::msgs::visualization_msgs::{Marker, MarkerArray};
-use crate::pipeline::Snapshot;
+use crate::pipeline::ScoredTable;
 use crate::selection::Decision;
 pub use crate::tables::SCORED_MAP_COLUMNS;
 use crate::tables::{write_csv, ScoredMapRow};
@@ -37,16 +37,16 @@ fn point(p: [f64; 3]) -> Point {
 }
 
 /// The scored map, with the decisions of the selection in force.
-pub fn scored_map(snapshot: &Snapshot, stamp: Stamp, frame: &str) -> ScoredMap {
-    let s = &snapshot.summary;
+pub fn scored_map(table: &ScoredTable, stamp: Stamp, frame: &str) -> ScoredMap {
+    let s = &table.summary;
     ScoredMap {
         header: header(stamp, frame),
-        landmarks: snapshot
+        landmarks: table
             .rows
             .iter()
-            .zip(&snapshot.scores)
-            .zip(&snapshot.decisions)
-            .zip(&snapshot.persistence)
+            .zip(&table.scores)
+            .zip(&table.decisions)
+            .zip(&table.persistence)
             .map(|(((r, score), decision), persistence)| ScoredLandmark {
                 id: r.id,
                 landmark_class: r.class.code(),
@@ -90,13 +90,13 @@ fn landmark(r: &LandmarkPredictors) -> Landmark {
 }
 
 /// The kept landmarks as a prior map the localiser can load.
-pub fn pruned_map(snapshot: &Snapshot, stamp: Stamp, frame: &str) -> LandmarkMap {
+pub fn pruned_map(table: &ScoredTable, stamp: Stamp, frame: &str) -> LandmarkMap {
     LandmarkMap {
         header: header(stamp, frame),
-        landmarks: snapshot
+        landmarks: table
             .rows
             .iter()
-            .zip(&snapshot.kept)
+            .zip(&table.kept)
             .filter(|(_, k)| **k)
             .map(|(r, _)| landmark(r))
             .collect(),
@@ -108,17 +108,17 @@ pub fn pruned_map(snapshot: &Snapshot, stamp: Stamp, frame: &str) -> LandmarkMap
 /// Markers for RViz and Foxglove: one SPHERE_LIST per class and decision group (kept green,
 /// re-admitted for coverage blue, pinned by an operator amber, discarded red), and a text marker with id and score per landmark while the map has at
 /// most `text_max` landmarks. The first marker clears what an earlier array drew.
-pub fn markers(snapshot: &Snapshot, stamp: Stamp, frame: &str, text_max: usize) -> MarkerArray {
-    let order: Vec<usize> = (0..snapshot.rows.len()).collect();
+pub fn markers(table: &ScoredTable, stamp: Stamp, frame: &str, text_max: usize) -> MarkerArray {
+    let order: Vec<usize> = (0..table.rows.len()).collect();
     MarkerArray {
-        markers: markers_in(snapshot, stamp, frame, text_max, &order, usize::MAX),
+        markers: markers_in(table, stamp, frame, text_max, &order, usize::MAX),
     }
 }
 
 /// The markers of [`markers`], rows taken in `order`, sphere lists of at most `list_max`
 /// points.
 fn markers_in(
-    snapshot: &Snapshot,
+    table: &ScoredTable,
     stamp: Stamp,
     frame: &str,
     text_max: usize,
@@ -159,9 +159,9 @@ fn markers_in(
             let points: Vec<Point> = order
                 .iter()
                 .filter(|&&i| {
-                    snapshot.rows[i].class == class && group_of(snapshot.decisions[i]) == *group
+                    table.rows[i].class == class && group_of(table.decisions[i]) == *group
                 })
-                .map(|&i| point(snapshot.rows[i].position))
+                .map(|&i| point(table.rows[i].position))
                 .collect();
             for points in points.chunks(list_max.max(1)) {
                 out.push(Marker {
@@ -193,9 +193,9 @@ fn markers_in(
             }
         }
     }
-    if snapshot.rows.len() <= text_max {
+    if table.rows.len() <= text_max {
         for &i in order {
-            let (r, score) = (&snapshot.rows[i], snapshot.scores[i]);
+            let (r, score) = (&table.rows[i], table.scores[i]);
             out.push(Marker {
                 header: header(stamp, frame),
                 ns: "labels".into(),
@@ -241,7 +241,7 @@ const PART_OVERHEAD_BYTES: usize = 1024;
 
 /// Row indices in tile order: by square tile of [`TILE_M`] (row-major), then by id, so that
 /// consecutive rows, and therefore each part, cover a compact area.
-pub fn tile_order(snapshot: &Snapshot) -> Vec<usize> {
+pub fn tile_order(table: &ScoredTable) -> Vec<usize> {
     let tile = |v: f64| {
         let t = (v / TILE_M).floor();
         if t.is_finite() {
@@ -250,9 +250,9 @@ pub fn tile_order(snapshot: &Snapshot) -> Vec<usize> {
             i64::MAX
         }
     };
-    let mut order: Vec<usize> = (0..snapshot.rows.len()).collect();
+    let mut order: Vec<usize> = (0..table.rows.len()).collect();
     order.sort_by_key(|&i| {
-        let r = &snapshot.rows[i];
+        let r = &table.rows[i];
         (tile(r.position[1]), tile(r.position[0]), r.id)
     });
     order
@@ -277,13 +277,13 @@ fn runs(order: &[usize], chunk: usize) -> Vec<&[usize]> {
 /// carries the header and the model fields, `part` and `parts` tell the reassembly. An
 /// empty map is one part without landmarks.
 pub fn scored_map_parts(
-    snapshot: &Snapshot,
+    table: &ScoredTable,
     stamp: Stamp,
     frame: &str,
     order: &[usize],
     part_bytes: usize,
 ) -> Vec<ScoredMap> {
-    let mut whole = scored_map(snapshot, stamp, frame);
+    let mut whole = scored_map(table, stamp, frame);
     let mut landmarks: Vec<Option<ScoredLandmark>> = std::mem::take(&mut whole.landmarks)
         .into_iter()
         .map(Some)
@@ -304,24 +304,20 @@ pub fn scored_map_parts(
 
 /// The pruned map (the kept landmarks) cut into parts like [`scored_map_parts`].
 pub fn pruned_map_parts(
-    snapshot: &Snapshot,
+    table: &ScoredTable,
     stamp: Stamp,
     frame: &str,
     order: &[usize],
     part_bytes: usize,
 ) -> Vec<LandmarkMap> {
-    let order: Vec<usize> = order
-        .iter()
-        .copied()
-        .filter(|&i| snapshot.kept[i])
-        .collect();
+    let order: Vec<usize> = order.iter().copied().filter(|&i| table.kept[i]).collect();
     let runs = runs(&order, per_part(part_bytes, LANDMARK_BYTES));
     let parts = runs.len();
     runs.into_iter()
         .enumerate()
         .map(|(p, run)| LandmarkMap {
             header: header(stamp, frame),
-            landmarks: run.iter().map(|&i| landmark(&snapshot.rows[i])).collect(),
+            landmarks: run.iter().map(|&i| landmark(&table.rows[i])).collect(),
             part: p as u32,
             parts: parts as u32,
         })
@@ -337,7 +333,7 @@ fn marker_bytes(m: &Marker) -> usize {
 /// each (a sphere list longer than that is split into several, in tile order). The first
 /// array starts with the DELETEALL; RViz and Foxglove accumulate the rest by namespace and id.
 pub fn marker_parts(
-    snapshot: &Snapshot,
+    table: &ScoredTable,
     stamp: Stamp,
     frame: &str,
     text_max: usize,
@@ -345,7 +341,7 @@ pub fn marker_parts(
     part_bytes: usize,
 ) -> Vec<MarkerArray> {
     let all = markers_in(
-        snapshot,
+        table,
         stamp,
         frame,
         text_max,
@@ -369,13 +365,13 @@ pub fn marker_parts(
 }
 
 /// `scored_map.csv`: one row per landmark, NaN where undefined.
-pub fn scored_map_csv(snapshot: &Snapshot) -> String {
-    let rows = snapshot
+pub fn scored_map_csv(table: &ScoredTable) -> String {
+    let rows = table
         .rows
         .iter()
-        .zip(&snapshot.scores)
-        .zip(&snapshot.decisions)
-        .zip(&snapshot.persistence)
+        .zip(&table.scores)
+        .zip(&table.decisions)
+        .zip(&table.persistence)
         .map(|(((r, score), decision), persistence)| ScoredMapRow {
             id: r.id,
             x: r.position[0],
@@ -402,11 +398,11 @@ pub fn scored_map_csv(snapshot: &Snapshot) -> String {
 }
 
 /// `pruned_map.csv`: the kept landmarks, readable as a prior map again.
-pub fn pruned_map_csv(snapshot: &Snapshot) -> String {
-    let landmarks: Vec<PriorLandmark> = snapshot
+pub fn pruned_map_csv(table: &ScoredTable) -> String {
+    let landmarks: Vec<PriorLandmark> = table
         .rows
         .iter()
-        .zip(&snapshot.kept)
+        .zip(&table.kept)
         .filter(|(_, k)| **k)
         .map(|(r, _)| PriorLandmark {
             id: r.id,
@@ -425,7 +421,7 @@ mod tests {
     use crate::pipeline::ModelSummary;
 
     /// `n` landmarks on a jittered grid 3 m apart, scores falling with the id.
-    fn snapshot(n: usize) -> Snapshot {
+    fn table(n: usize) -> ScoredTable {
         let side = (n as f64).sqrt().ceil() as usize;
         let rows: Vec<LandmarkPredictors> = (0..n)
             .map(|i| LandmarkPredictors {
@@ -454,7 +450,7 @@ mod tests {
                 empirical_probability: 0.5,
             })
             .collect();
-        Snapshot {
+        ScoredTable {
             scores: (0..n).map(|i| 1.0 - i as f64 / n as f64).collect(),
             kept: (0..n).map(|i| i % 4 != 0 && i % 5 != 4).collect(),
             decisions: (0..n)
@@ -503,7 +499,7 @@ mod tests {
     fn the_csv_tables_are_the_hand_formatted_text() {
         // The text the tables had when they were written with format!: other tools and
         // byte-for-byte tests read it, so the csv crate must not change a byte.
-        let mut s = snapshot(40);
+        let mut s = table(40);
         s.rows[1].empirical_probability = f64::NAN;
         s.rows[2].concentration_ratio = f64::INFINITY;
         s.rows[3].position = [1e-7, -1e21, 0.1 + 0.2];
@@ -555,7 +551,7 @@ mod tests {
             want.push_str(&format!("{},{},{},{},{class}\n", r.id, p[0], p[1], p[2]));
         }
         assert_eq!(pruned_map_csv(&s), want);
-        let empty = snapshot(0);
+        let empty = table(0);
         assert_eq!(scored_map_csv(&empty), format!("{SCORED_MAP_COLUMNS}\n"));
     }
 
@@ -587,7 +583,7 @@ mod tests {
             (10_000, 32768),
             (5_000, 4096),
         ] {
-            let s = snapshot(n);
+            let s = table(n);
             let stamp = 1_700_000_000_123_456_789;
             let whole = scored_map(&s, stamp, "map");
             let order = tile_order(&s);
@@ -658,10 +654,10 @@ mod tests {
 
     #[test]
     fn markers_colour_each_decision_group_apart() {
-        // The test snapshot cycles dropped, kept by score, kept for coverage, kept by an
+        // The test table cycles dropped, kept by score, kept for coverage, kept by an
         // operator, and every fifth vanished: five groups per class, each its own namespace
         // and colour.
-        let s = snapshot(40);
+        let s = table(40);
         let m = markers(&s, 0, "map", 0);
         let lists: Vec<&Marker> = m
             .markers
@@ -701,7 +697,7 @@ mod tests {
     #[test]
     fn parts_cover_compact_areas() {
         // 10k landmarks over ~300 m x 300 m in parts of 264: each part spans few tiles.
-        let s = snapshot(10_000);
+        let s = table(10_000);
         let parts = scored_map_parts(&s, 0, "map", &tile_order(&s), 32768);
         for p in &parts {
             let rows: std::collections::BTreeSet<i64> = p

@@ -85,7 +85,7 @@ fn sessions_refit_score_select_and_survive_a_restart() {
         drive(&mut pipeline, session);
         assert_eq!(pipeline.take_completed().len(), 1);
     }
-    let snapshot = pipeline.snapshot().unwrap().clone();
+    let snapshot = pipeline.scored_table().unwrap().clone();
     assert_eq!(snapshot.summary.session_count, 6);
     assert!(snapshot.summary.r_squared > 0.5, "{:?}", snapshot.summary);
     assert!(snapshot.scores.iter().all(|s| s.is_finite()));
@@ -112,7 +112,7 @@ fn sessions_refit_score_select_and_survive_a_restart() {
     // A prune mode becomes the selection in force; a refused request changes nothing.
     // (The budget's 10 by score, and what the coverage floor re-admits beside them.)
     let budget = pipeline.prune(&mode(PruneMode::KeepCount(10))).unwrap();
-    let by_score = |s: &map_scorer::pipeline::Snapshot| {
+    let by_score = |s: &map_scorer::pipeline::ScoredTable| {
         s.decisions
             .iter()
             .filter(|d| **d == map_scorer::selection::Decision::KeptScore)
@@ -129,7 +129,7 @@ fn sessions_refit_score_select_and_survive_a_restart() {
     let (again, report) =
         Pipeline::open(&dir, CoreParams::default(), ModelParams::default()).unwrap();
     assert!(report.interrupted.is_none());
-    let restored = again.snapshot().unwrap();
+    let restored = again.scored_table().unwrap();
     assert_eq!(restored.rows, snapshot.rows);
     assert_eq!(
         restored
@@ -161,12 +161,12 @@ fn a_first_session_too_small_to_fit_falls_back_and_stores_cleanly() {
         Pipeline::open(&dir, CoreParams::default(), ModelParams::default()).unwrap();
     pipeline.handle_prior_map(&world()[..5]).unwrap();
     drive(&mut pipeline, 1);
-    let snapshot = pipeline.snapshot().unwrap();
+    let snapshot = pipeline.scored_table().unwrap();
     assert!(snapshot.summary.alpha.is_nan(), "fallback: no model");
     assert!(snapshot.scores.iter().all(|s| s.is_finite()));
     drop(pipeline);
     let (again, _) = Pipeline::open(&dir, CoreParams::default(), ModelParams::default()).unwrap();
-    assert!(again.snapshot().unwrap().summary.alpha.is_nan());
+    assert!(again.scored_table().unwrap().summary.alpha.is_nan());
     std::fs::remove_dir_all(&dir).ok();
 }
 
@@ -178,20 +178,20 @@ fn live_scores_apply_the_model_in_force_to_the_running_session() {
         Pipeline::open(&dir, CoreParams::default(), ModelParams::default()).unwrap();
     pipeline.handle_prior_map(&world()).unwrap();
     assert!(
-        pipeline.live_snapshot().is_none(),
+        pipeline.live_scored_table().is_none(),
         "no model before a refit"
     );
     for session in 0..4 {
         drive(&mut pipeline, session);
     }
-    let snapshot = pipeline.snapshot().unwrap().clone();
+    let snapshot = pipeline.scored_table().unwrap().clone();
     // Between sessions the live table is the refit's, bit for bit.
-    let live = pipeline.live_snapshot().unwrap();
+    let live = pipeline.live_scored_table().unwrap();
     assert_eq!(live.rows, snapshot.rows);
     let bits = |v: &[f64]| v.iter().map(|s| s.to_bits()).collect::<Vec<_>>();
     assert_eq!(bits(&live.scores), bits(&snapshot.scores));
     assert_eq!(live.kept, snapshot.kept);
-    let persistence = |s: &map_scorer::pipeline::Snapshot| {
+    let persistence = |s: &map_scorer::pipeline::ScoredTable| {
         s.persistence
             .iter()
             .map(|p| p.probability)
@@ -227,10 +227,10 @@ fn live_scores_apply_the_model_in_force_to_the_running_session() {
         pipeline.handle_scan(Scan { stamp, matches }).unwrap();
     }
     let t = std::time::Instant::now();
-    let live = pipeline.live_snapshot().unwrap();
-    eprintln!("live_snapshot took {:?}", t.elapsed());
+    let live = pipeline.live_scored_table().unwrap();
+    eprintln!("live_scored_table took {:?}", t.elapsed());
     assert_eq!(live.summary, snapshot.summary);
-    let row = |s: &map_scorer::pipeline::Snapshot, id: u64| {
+    let row = |s: &map_scorer::pipeline::ScoredTable, id: u64| {
         s.rows.iter().position(|r| r.id == id).unwrap()
     };
     let mut grew = 0;
@@ -291,7 +291,7 @@ fn pruned_landmarks_keep_their_labels_and_predictors_while_the_localiser_runs_wi
             drive(&mut pipeline, session);
         }
         // Prune: the localiser loads the kept landmarks.
-        let snapshot = pipeline.snapshot().unwrap().clone();
+        let snapshot = pipeline.scored_table().unwrap().clone();
         let kept: Vec<u64> = snapshot
             .rows
             .iter()
@@ -387,7 +387,7 @@ fn six_drive_state(name: &str) -> std::path::PathBuf {
     dir
 }
 
-fn kept_ids(snapshot: &map_scorer::pipeline::Snapshot) -> Vec<u64> {
+fn kept_ids(snapshot: &map_scorer::pipeline::ScoredTable) -> Vec<u64> {
     snapshot
         .rows
         .iter()
@@ -404,8 +404,8 @@ fn pins_stick_refused_changes_change_nothing_and_every_mode_honours_the_coverage
     let dir = six_drive_state("pins");
     let (mut pipeline, _) =
         Pipeline::open(&dir, CoreParams::default(), ModelParams::default()).unwrap();
-    let auto = pipeline.snapshot().unwrap().clone();
-    let decision = |s: &map_scorer::pipeline::Snapshot, id: u64| {
+    let auto = pipeline.scored_table().unwrap().clone();
+    let decision = |s: &map_scorer::pipeline::ScoredTable, id: u64| {
         s.decisions[s.rows.iter().position(|r| r.id == id).unwrap()]
     };
     // Expected: the transient 1070 is dropped by score, the persistent 1010 kept; pinning
@@ -433,7 +433,7 @@ fn pins_stick_refused_changes_change_nothing_and_every_mode_honours_the_coverage
     // Refused: an unknown id, an id in both lists; nothing changes.
     assert!(pipeline.prune(&pins(&[424242], &[], true)).is_err());
     assert!(pipeline.prune(&pins(&[1001], &[1001], true)).is_err());
-    assert_eq!(pipeline.snapshot().unwrap().decisions, pinned.decisions);
+    assert_eq!(pipeline.scored_table().unwrap().decisions, pinned.decisions);
     // A budget of 2 on a 550 m road: the coverage floor re-admits until every trail point
     // has 3 covering landmarks within 30 m, so far more than 2 are kept.
     let budget = pipeline
@@ -454,7 +454,7 @@ fn pins_stick_refused_changes_change_nothing_and_every_mode_honours_the_coverage
     drop(pipeline);
     // A restart keeps the mode and the pins, and the same decisions.
     let (again, _) = Pipeline::open(&dir, CoreParams::default(), ModelParams::default()).unwrap();
-    assert_eq!(again.snapshot().unwrap().decisions, budget.decisions);
+    assert_eq!(again.scored_table().unwrap().decisions, budget.decisions);
     let stored: map_scorer::pipeline::StoredModel = again.store().model().unwrap().unwrap();
     assert_eq!(stored.decisions, budget.decisions);
     std::fs::remove_dir_all(&dir).ok();

@@ -623,7 +623,7 @@ fn a_localiser_map_in_the_bags_gives_what_the_core_fed_directly_gives() {
         }
         pipeline.end_session().unwrap();
     }
-    let snapshot = pipeline.snapshot().unwrap();
+    let snapshot = pipeline.scored_table().unwrap();
     assert_eq!(map_scorer::outputs::scored_map_csv(snapshot), replayed);
 
     // Without the parameter the pruned-out landmarks count as missed in drives 3 and 4.

@@ -66,7 +66,7 @@ fn check_contents(pipeline: &Pipeline) -> Vec<LandmarkPredictors> {
         let expected = if r.id == 105 { 1.0 / 3.0 } else { 1.0 };
         assert_eq!(r.empirical_probability, expected, "landmark {}", r.id);
     }
-    assert_eq!(pipeline.snapshot().unwrap().summary.session_count, 3);
+    assert_eq!(pipeline.scored_table().unwrap().summary.session_count, 3);
     rows
 }
 
@@ -155,7 +155,7 @@ fn the_fixture_opens_with_its_persistence_evidence() {
     let dir = copy_of("evidence");
     let pipeline = open(&dir, &fixture_params()).unwrap();
     check_contents(&pipeline);
-    let snapshot = pipeline.snapshot().unwrap();
+    let snapshot = pipeline.scored_table().unwrap();
     let by_id = |id: u64| {
         let i = snapshot.rows.iter().position(|r| r.id == id).unwrap();
         snapshot.persistence[i]
@@ -183,7 +183,7 @@ fn the_fixture_opens_with_its_persistence_evidence() {
         std::env::temp_dir().join(format!("map_scorer_format_fresh_{}", std::process::id()));
     write_state(&fresh, fixture_params());
     let (again, _) = Pipeline::open(&fresh, fixture_params(), ModelParams::default()).unwrap();
-    let now = again.snapshot().unwrap();
+    let now = again.scored_table().unwrap();
     assert_eq!(now.persistence.len(), snapshot.persistence.len());
     for (a, b) in now.persistence.iter().zip(&snapshot.persistence) {
         assert_eq!(a.probability.to_bits(), b.probability.to_bits());

@@ -8,10 +8,6 @@
 //! ground truth and what it writes about it is library code too ([`crate::demo`]), so this
 //! file only chains the stages and writes the files.
 
-use super::eval::{
-    association_mode, association_plot, load_drives, load_eval_map, sigma_plot, sweep_config,
-    write_outputs, EvalTopics,
-};
 use super::simulate::{describe, week_dir, write_simulation};
 use crate::core::LandmarkPredictors;
 use crate::demo::history::{removed_history, History};
@@ -20,9 +16,13 @@ use crate::demo::report::{checks, FailureRates, Summary, SummaryModel, TrivialRu
 use crate::demo::truth::{split, trivial_rule, Truth};
 use crate::demo::{map_figures, MapFigures};
 use crate::eval::{sweep, EvalMap, ScorerKind, Sweep, SweepConfig};
+use crate::eval_io::drives::{load_drives, EvalTopics};
+use crate::eval_io::outputs::{association_plot, sigma_plot, write_outputs};
+use crate::eval_io::state::load_eval_map;
+use crate::eval_io::{association_mode, sweep_config};
 use crate::model::{fit, FitMode, ModelFit, Table};
 use crate::params::Params;
-use crate::pipeline::Snapshot;
+use crate::pipeline::ScoredTable;
 use crate::plot::{self, colour, Panel, Series};
 use crate::replay::{replay, ReplayOptions, TimeSource};
 use crate::selection::density::rule_threshold;
@@ -134,10 +134,10 @@ pub fn run(args: Args) -> Result<ExitCode> {
         3,
         "fitting the score model and pruning at the auto threshold",
     );
-    let (map, snapshot) = load_eval_map(&dirs.state, &params)?;
-    // The coefficient trace needs the CV path, which the snapshot does not keep: this fit
+    let (map, scored) = load_eval_map(&dirs.state, &params)?;
+    // The coefficient trace needs the CV path, which the scored table does not keep: this fit
     // (the same table, parameters and folds as the pipeline's) gives it back.
-    let table = Table::from_core(&snapshot.rows, &params.model.predictors);
+    let table = Table::from_core(&scored.rows, &params.model.predictors);
     let model = fit(
         &table,
         &params.model,
@@ -153,7 +153,7 @@ pub fn run(args: Args) -> Result<ExitCode> {
     let history = week_by_week(&dirs.state, &params, &truth)?;
 
     // 5. Evaluate on the held-out weeks.
-    let evaluation = evaluate(&started, &sim, &dirs, &params, &map, &snapshot.kept)?;
+    let evaluation = evaluate(&started, &sim, &dirs, &params, &map, &scored.kept)?;
 
     // 6. Figures, summary.json, report.md.
     stage(
@@ -163,7 +163,7 @@ pub fn run(args: Args) -> Result<ExitCode> {
     );
     let figures = figures(
         &sim,
-        &snapshot,
+        &scored,
         &model,
         &params,
         &evaluation.result,
@@ -175,13 +175,13 @@ pub fn run(args: Args) -> Result<ExitCode> {
     }
     let summary = summarise(
         &sim,
-        &snapshot,
+        &scored,
         &truth,
         &evaluation,
         &history,
         started.elapsed().as_secs_f64(),
     );
-    write_summary_and_report(out, &sim, &snapshot, &summary, &history)?;
+    write_summary_and_report(out, &sim, &scored, &summary, &history)?;
     finish(out, &summary);
     Ok(ExitCode::SUCCESS)
 }
@@ -322,20 +322,20 @@ fn evaluate(
 /// summary.json's figures, with the demo's checks on them.
 fn summarise(
     sim: &Simulation,
-    snapshot: &Snapshot,
+    scored: &ScoredTable,
     truth: &Truth,
     evaluation: &Evaluation,
     history: &History,
     elapsed_s: f64,
 ) -> Summary {
-    let auto = split(&snapshot.rows, &snapshot.kept, truth);
-    let trivial = split(&snapshot.rows, &trivial_rule(&snapshot.rows), truth);
+    let auto = split(&scored.rows, &scored.kept, truth);
+    let trivial = split(&scored.rows, &trivial_rule(&scored.rows), truth);
     let failure = |k| evaluation.result.failure(k).unwrap_or(f64::NAN);
     let mut summary = Summary {
         association: evaluation.config.association.name(),
         checks: Vec::new(),
         construction_week: sim.config.world.construction_week,
-        decisions: crate::selection::decision::counts(&snapshot.decisions),
+        decisions: crate::selection::decision::counts(&scored.decisions),
         discard_precision: auto.discard_precision,
         discard_recall: auto.discard_recall,
         elapsed_s,
@@ -345,11 +345,11 @@ fn summarise(
             score: failure(ScorerKind::Score),
         },
         heldout: sim.config.heldout,
-        kept: snapshot.kept.iter().filter(|k| **k).count(),
-        landmarks: snapshot.rows.len(),
+        kept: scored.kept.iter().filter(|k| **k).count(),
+        landmarks: scored.rows.len(),
         max_error_auto_m: evaluation.auto.max_error_m,
         max_error_full_m: evaluation.full.max_error_m,
-        model: SummaryModel::of(&snapshot.summary),
+        model: SummaryModel::of(&scored.summary),
         random_failure_rates: evaluation.result.random_failure_rates.clone(),
         removal_delay_sessions: history
             .removal_delays()
@@ -358,16 +358,16 @@ fn summarise(
             .collect(),
         removed_recall: auto.removed_recall,
         seed: sim.config.seed,
-        selection: snapshot.selection.clone(),
+        selection: scored.selection.clone(),
         rmse_auto_m: evaluation.auto.rmse_m,
         rmse_full_m: evaluation.full.rmse_m,
         sigma_max_auto_m: evaluation.auto.sigma_max_m,
         sigma_max_full_m: evaluation.full.sigma_max_m,
         statics_discarded: auto.statics_discarded,
-        threshold: snapshot.summary.threshold,
+        threshold: scored.summary.threshold,
         trivial_rule: TrivialRule::of(&trivial),
         truth: truth.counts(),
-        vanished: snapshot.selection.vanished,
+        vanished: scored.selection.vanished,
         weeks: sim.config.weeks,
         wrong_association_rate_auto: evaluation.auto.wrong_association_rate,
         wrong_association_rate_full: evaluation.full.wrong_association_rate,
@@ -379,7 +379,7 @@ fn summarise(
 fn write_summary_and_report(
     out: &Path,
     sim: &Simulation,
-    snapshot: &Snapshot,
+    scored: &ScoredTable,
     summary: &Summary,
     history: &History,
 ) -> Result<()> {
@@ -391,7 +391,7 @@ fn write_summary_and_report(
         route_length_m: sim.world.route.length(),
         training_weeks: sim.config.training_weeks(),
         heldout_weeks: sim.config.heldout_weeks(),
-        selection: &snapshot.summary.selection,
+        selection: &scored.summary.selection,
         history,
     };
     let path = out.join("report.md");
@@ -415,7 +415,7 @@ fn finish(out: &Path, s: &Summary) {
 
 fn figures(
     sim: &Simulation,
-    snapshot: &Snapshot,
+    scored: &ScoredTable,
     model: &ModelFit,
     params: &Params,
     result: &Sweep,
@@ -423,10 +423,10 @@ fn figures(
 ) -> Vec<(&'static str, Vec<u8>)> {
     let mut out = Vec::new();
     // The final map: kept green, discarded red.
-    let points: Vec<([f64; 2], plot::Rgb)> = snapshot
+    let points: Vec<([f64; 2], plot::Rgb)> = scored
         .rows
         .iter()
-        .zip(&snapshot.kept)
+        .zip(&scored.kept)
         .map(|(r, k)| {
             (
                 [r.position[0], r.position[1]],
@@ -444,7 +444,7 @@ fn figures(
         ),
     ));
     // Predictor histograms.
-    let panels = predictor_panels(&snapshot.rows);
+    let panels = predictor_panels(&scored.rows);
     out.push((
         "predictors.png",
         plot::histogram_grid("Predictor variables", &panels, 4),
@@ -454,7 +454,7 @@ fn figures(
         out.push(("coefficients.png", png));
     }
     // Predicted scores with their density and the threshold.
-    let finite: Vec<f64> = snapshot
+    let finite: Vec<f64> = scored
         .scores
         .iter()
         .copied()
@@ -470,7 +470,7 @@ fn figures(
         plot::histogram_with_density(
             "Predicted scores, kernel density and threshold",
             "predicted score",
-            &snapshot.scores,
+            &scored.scores,
             rule.density
                 .as_ref()
                 .map(|d| (d.x.as_slice(), d.y.as_slice())),

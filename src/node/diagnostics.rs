@@ -11,7 +11,7 @@
 //! has come for `session_gap_s`; WARN when the window's dropped fraction exceeds
 //! `diagnostics_drop_warn`; OK otherwise. launch_notes/README.md, "Diagnostics", lists the keys.
 
-use super::subscriptions::Backlog;
+use super::work::Backlog;
 use crate::core::Core;
 use crate::msgs::diagnostic_msgs::{DiagnosticStatus, KeyValue};
 use crate::router::{InputCounts, InputKind};

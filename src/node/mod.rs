@@ -9,7 +9,8 @@
 //!   and announces changes on /parameter_events.
 //! - `discovery.rs`: ROS_AUTOMATIC_DISCOVERY_RANGE and friends, as far as rustdds can.
 //! - `qos.rs`: the named QoS profiles every endpoint takes.
-//! - `subscriptions.rs`: the one input loop and the backlogs (back-pressure, never loss).
+//! - `subscriptions.rs`: the one input loop (back-pressure, never loss); `work.rs`: the
+//!   work items the worker takes and the bounded backlogs they wait in.
 //! - `worker.rs`: the thread that owns the pipeline; `services.rs`: prune_map and
 //!   end_session; `diagnostics.rs`: /diagnostics.
 //! - `rosout.rs`: the node's log records on /rosout.
@@ -32,6 +33,7 @@ mod rosout;
 pub mod run;
 mod services;
 mod subscriptions;
+mod work;
 mod worker;
 
 pub use ros_types::type_name;

@@ -9,7 +9,7 @@
 use super::names::Names;
 use super::parameters::{self, ParameterStore};
 use super::services::{answer, server};
-use super::worker::Work;
+use super::work::Work;
 use anyhow::Result;
 use ros2_client::parameters::{raw, ParameterValue};
 use ros2_client::rcl_interfaces as rcl;

@@ -8,7 +8,7 @@
 
 use super::names::Names;
 use super::qos;
-use super::worker::Work;
+use super::work::Work;
 use crate::export;
 use crate::msgs::map_scorer_msgs::{
     PruneMapRequest, PruneMapResponse, SaveMapRequest, SaveMapResponse, ScoredMap,
@@ -118,7 +118,7 @@ async fn serve<Req, Resp>(
 
 /// The save_map reply for a directory: the files written, or why none were.
 pub fn save_map(
-    snapshot: Option<&crate::pipeline::Snapshot>,
+    table: Option<&crate::pipeline::ScoredTable>,
     request: &SaveMapRequest,
     node: &crate::params::NodeParams,
 ) -> SaveMapResponse {
@@ -134,7 +134,7 @@ pub fn save_map(
             request.directory
         ));
     }
-    let Some(snapshot) = snapshot else {
+    let Some(table) = table else {
         return failed("no scores yet: no session has completed".into());
     };
     let origin = match (node.map_origin_lat, node.map_origin_lon) {
@@ -145,18 +145,18 @@ pub fn save_map(
         _ => None,
     };
     let written = export::parse_formats(&node.save_map_formats)
-        .and_then(|formats| export::files(snapshot, &formats, origin))
+        .and_then(|formats| export::files(table, &formats, origin))
         .and_then(|files| export::write_all(dir, &files));
     match written {
         Ok(paths) => {
-            let kept = snapshot.kept.iter().filter(|k| **k).count();
+            let kept = table.kept.iter().filter(|k| **k).count();
             SaveMapResponse {
                 success: true,
                 message: format!(
                     "wrote {} file(s): {kept} of {} landmarks kept ({})",
                     paths.len(),
-                    snapshot.rows.len(),
-                    snapshot.selection.policy
+                    table.rows.len(),
+                    table.selection.policy
                 ),
                 files: paths.iter().map(|p| p.display().to_string()).collect(),
             }

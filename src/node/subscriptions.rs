@@ -10,75 +10,14 @@
 //! the diagnostics and warns long before it is full.
 
 use super::type_name;
-use super::worker::Work;
+use super::work::{Backlog, Work};
 use crate::msgs::RosMessage;
-use crate::router::{Input, InputKind};
+use crate::router::Input;
 use anyhow::Result;
 use futures::StreamExt;
 use ros2_client::{Name, Node, QosProfile};
-use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{mpsc, Arc};
 use std::time::Instant;
-use tokio::sync::Semaphore;
-
-/// The items of one input queued for the worker, bounded (see the module doc).
-#[derive(Debug)]
-pub struct Backlog {
-    /// The input.
-    pub kind: InputKind,
-    capacity: usize,
-    queued: AtomicUsize,
-    peak: AtomicUsize,
-    permits: Semaphore,
-}
-
-impl Backlog {
-    /// A backlog holding at most `capacity` items.
-    pub fn new(kind: InputKind, capacity: usize) -> Arc<Backlog> {
-        Arc::new(Backlog {
-            kind,
-            capacity,
-            queued: AtomicUsize::new(0),
-            peak: AtomicUsize::new(0),
-            permits: Semaphore::new(capacity),
-        })
-    }
-
-    /// Waits for room for one more item (back-pressure), then counts it in.
-    async fn admit(&self) {
-        if let Ok(permit) = self.permits.acquire().await {
-            permit.forget();
-        }
-        let queued = self.queued.fetch_add(1, Ordering::SeqCst) + 1;
-        self.peak.fetch_max(queued, Ordering::SeqCst);
-    }
-
-    /// The worker took one item: room for another.
-    pub fn taken(&self) {
-        self.queued.fetch_sub(1, Ordering::SeqCst);
-        self.permits.add_permits(1);
-    }
-
-    /// Items waiting for the worker now.
-    pub fn queued(&self) -> usize {
-        self.queued.load(Ordering::SeqCst)
-    }
-
-    /// The most items that have waited at once.
-    pub fn peak(&self) -> usize {
-        self.peak.load(Ordering::SeqCst)
-    }
-
-    /// The most items it holds.
-    pub fn capacity(&self) -> usize {
-        self.capacity
-    }
-
-    /// queued / capacity.
-    pub fn fill(&self) -> f64 {
-        self.queued() as f64 / self.capacity.max(1) as f64
-    }
-}
 
 /// Subscribes to `topic` with messages of type `M`, converted by `convert`; every sample
 /// (or a decode failure) goes to the worker through `backlog`.
@@ -112,26 +51,4 @@ where
         }
     });
     Ok(())
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[tokio::test(flavor = "current_thread")]
-    async fn a_full_backlog_holds_the_next_item_back_until_the_worker_takes_one() {
-        let backlog = Backlog::new(InputKind::Pose, 2);
-        backlog.admit().await;
-        backlog.admit().await;
-        assert_eq!((backlog.queued(), backlog.fill()), (2, 1.0));
-        let third = {
-            let b = Arc::clone(&backlog);
-            tokio::spawn(async move { b.admit().await })
-        };
-        tokio::task::yield_now().await;
-        assert!(!third.is_finished(), "waits: back-pressure, not loss");
-        backlog.taken();
-        third.await.unwrap();
-        assert_eq!((backlog.queued(), backlog.peak()), (2, 2));
-    }
 }

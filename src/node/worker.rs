@@ -13,12 +13,10 @@
 use super::diagnostics::{self, Measurements};
 use super::output::{OutputSender, Publication};
 use super::services;
-use super::subscriptions::Backlog;
+use super::work::{Backlog, Work};
 use crate::core::{events::NANOS_PER_SEC, Stamp};
 use crate::msgs::diagnostic_msgs::DiagnosticArray;
-use crate::msgs::map_scorer_msgs::{
-    PruneMapRequest, PruneMapResponse, SaveMapRequest, SaveMapResponse, ScoredMap,
-};
+use crate::msgs::map_scorer_msgs::{PruneMapRequest, PruneMapResponse, ScoredMap};
 use crate::msgs::std_srvs::TriggerResponse;
 use crate::outputs;
 use crate::params::Params;
@@ -28,42 +26,6 @@ use anyhow::Result;
 use ros2_client::Publisher;
 use std::sync::{mpsc, Arc};
 use std::time::{Duration, Instant, SystemTime};
-use tokio::sync::oneshot;
-
-/// What the worker is asked to do, in arrival order.
-pub enum Work {
-    /// An input message, with the instant it was taken from DDS.
-    Input(InputKind, Input, Instant),
-    /// /clock (with use_sim_time).
-    Clock(Stamp),
-    Prune(PruneMapRequest, oneshot::Sender<PruneMapResponse>),
-    SaveMap(SaveMapRequest, oneshot::Sender<SaveMapResponse>),
-    EndSession(oneshot::Sender<TriggerResponse>),
-    /// Run-time parameters changed (the parameter services accepted them): re-select and
-    /// republish.
-    Parameters(Box<Params>),
-    /// The 1 Hz tick, with the instant it was due.
-    Tick(Instant),
-    Shutdown(oneshot::Sender<()>),
-}
-
-impl Work {
-    fn kind(&self) -> &'static str {
-        match self {
-            Work::Input(InputKind::Pose, ..) => "a pose",
-            Work::Input(InputKind::Matches, ..) => "a scan",
-            Work::Input(InputKind::PriorMap, ..) => "a prior map",
-            Work::Input(InputKind::LocaliserMap, ..) => "a localiser map",
-            Work::Clock(_) => "a clock tick",
-            Work::Prune(..) => "prune_map",
-            Work::SaveMap(..) => "save_map",
-            Work::EndSession(_) => "end_session",
-            Work::Tick(_) => "the 1 Hz tick",
-            Work::Parameters(_) => "a parameter change",
-            Work::Shutdown(_) => "shutdown",
-        }
-    }
-}
 
 /// Where the worker's results go.
 pub struct Outputs {
@@ -205,7 +167,7 @@ impl Worker {
     /// lifecycle node may be activated again).
     pub fn run(mut self, rx: mpsc::Receiver<Work>) -> Result<Worker> {
         // The latest scores are there for late joiners from the start.
-        if self.pipeline.snapshot().is_some() {
+        if self.pipeline.scored_table().is_some() {
             self.publish();
         }
         while let Ok(work) = rx.recv() {
@@ -239,7 +201,7 @@ impl Worker {
             Work::Parameters(params) => self.set_parameters(*params)?,
             Work::SaveMap(request, reply) => {
                 let response =
-                    services::save_map(self.pipeline.snapshot(), &request, &self.params.node);
+                    services::save_map(self.pipeline.scored_table(), &request, &self.params.node);
                 if response.success {
                     tracing::info!("save_map: {}", response.message);
                 } else {
@@ -352,12 +314,12 @@ impl Worker {
         let now = self.clock.now();
         if period > 0
             && now.saturating_sub(self.last_live_publish) >= period
-            && self.pipeline.snapshot().is_some()
+            && self.pipeline.scored_table().is_some()
         {
             self.last_live_publish = now;
             // The current model's scores of the accumulators as they stand.
-            if let Some(live) = self.pipeline.live_snapshot() {
-                self.publish_snapshot(&live);
+            if let Some(live) = self.pipeline.live_scored_table() {
+                self.publish_scored(&live);
             }
         }
     }
@@ -382,7 +344,7 @@ impl Worker {
         }
         let kept = self
             .pipeline
-            .snapshot()
+            .scored_table()
             .map_or(0, |s| s.kept.iter().filter(|k| **k).count());
         Ok(services::end_session_response(&services::SessionOutcome {
             running,
@@ -403,7 +365,7 @@ impl Worker {
 
     fn prune(&mut self, request: PruneMapRequest) -> PruneMapResponse {
         let counts = |pipeline: &Pipeline| {
-            pipeline.snapshot().map_or((0, 0), |s| {
+            pipeline.scored_table().map_or((0, 0), |s| {
                 let kept = s.kept.iter().filter(|k| **k).count();
                 (kept as u32, s.rows.len() as u32)
             })
@@ -425,7 +387,7 @@ impl Worker {
             self.last_refit = Some(Instant::now());
         }
         let message = match self.pipeline.prune(&asked) {
-            Ok(snapshot) => snapshot.summary.selection.clone(),
+            Ok(table) => table.summary.selection.clone(),
             Err(e) => return failed(&self.pipeline, e.to_string()),
         };
         tracing::info!(
@@ -470,15 +432,15 @@ impl Worker {
     }
 
     fn publish(&self) -> ScoredMap {
-        match self.pipeline.snapshot() {
-            Some(snapshot) => self.publish_snapshot(snapshot),
+        match self.pipeline.scored_table() {
+            Some(table) => self.publish_scored(table),
             None => ScoredMap::default(),
         }
     }
 
-    /// Publishes `snapshot`; returns what a prune_map reply carries (see
+    /// Publishes `table`; returns what a prune_map reply carries (see
     /// [`Worker::publish`]).
-    fn publish_snapshot(&self, snapshot: &crate::pipeline::Snapshot) -> ScoredMap {
+    fn publish_scored(&self, table: &crate::pipeline::ScoredTable) -> ScoredMap {
         let stamp = self
             .clock
             .now()
@@ -487,8 +449,8 @@ impl Worker {
         let frame = &self.params.core.map_frame;
         let part_bytes = self.params.node.output_part_bytes;
         // One tile order for the three outputs.
-        let order = outputs::tile_order(snapshot);
-        let scored = outputs::scored_map_parts(snapshot, stamp, frame, &order, part_bytes);
+        let order = outputs::tile_order(table);
+        let scored = outputs::scored_map_parts(table, stamp, frame, &order, part_bytes);
         let reply = if scored.len() == 1 {
             scored[0].clone()
         } else {
@@ -499,9 +461,9 @@ impl Worker {
         };
         self.out.latched.publish(Publication {
             scored,
-            pruned: outputs::pruned_map_parts(snapshot, stamp, frame, &order, part_bytes),
+            pruned: outputs::pruned_map_parts(table, stamp, frame, &order, part_bytes),
             markers: outputs::marker_parts(
-                snapshot,
+                table,
                 stamp,
                 frame,
                 self.params.node.markers_text_max,
@@ -522,7 +484,7 @@ impl Worker {
             last_refit: self.last_refit,
             selection: self
                 .pipeline
-                .snapshot()
+                .scored_table()
                 .map(|s| (s.decisions.as_slice(), &s.selection)),
             window: self.window,
             window_s: self.params.node.diagnostics_window_s,

@@ -1,6 +1,6 @@
 //! Scoring without I/O: what a session end computes from a core (fit the model on every
 //! completed session, score every landmark, apply the selection in force), the scored table
-//! it gives ([`Snapshot`]), what `model.json` stores of it ([`StoredModel`]), and the one way
+//! it gives ([`ScoredTable`]), what `model.json` stores of it ([`StoredModel`]), and the one way
 //! to restore a core with the parameters a state recorded ([`restore_core`]). The pipeline
 //! (in the `map_scorer` crate) calls these at every refit and prune; the demo's week-by-week
 //! history calls them on a subset of the sessions.
@@ -62,7 +62,7 @@ pub struct ModelSummary {
 
 /// The scored table and the selection in force.
 #[derive(Debug, Clone, PartialEq)]
-pub struct Snapshot {
+pub struct ScoredTable {
     /// One row per known landmark.
     pub rows: Vec<LandmarkPredictors>,
     /// The score of each row.
@@ -141,11 +141,11 @@ pub fn selection_inputs<'a>(core: &'a Core, params: &ModelParams) -> SelectionIn
 
 /// The selection `policy` over a snapshot's scores (the model unchanged).
 pub fn reselect(
-    snapshot: &Snapshot,
+    snapshot: &ScoredTable,
     params: &ModelParams,
     policy: &SelectionInForce,
     coverage: &SelectionInputs,
-) -> Result<Snapshot, SelectError> {
+) -> Result<ScoredTable, SelectError> {
     let rows = &snapshot.rows;
     let ids: Vec<u64> = rows.iter().map(|r| r.id).collect();
     let in_map: Vec<bool> = rows.iter().map(|r| r.in_latest_map).collect();
@@ -192,7 +192,7 @@ pub fn score(
     session_count: u32,
     policy: &SelectionInForce,
     coverage: &SelectionInputs,
-) -> Result<Snapshot, ModelParamError> {
+) -> Result<ScoredTable, ModelParamError> {
     let table = Table::from_core(rows, &params.predictors);
     let result: ModelFit = fit(&table, params, &FitMode::LIVE)?;
     let chosen = result.model.as_ref().map(|m| &m.fit);
@@ -216,7 +216,7 @@ pub fn score(
         labelled: result.labelled,
         warnings: result.warnings.clone(),
     };
-    let unselected = Snapshot {
+    let unselected = ScoredTable {
         fitted: result.fitted_score(&table),
         fitted_model: result.model.is_some(),
         rows: rows.to_vec(),
@@ -230,37 +230,48 @@ pub fn score(
     Ok(reselect(&unselected, params, policy, coverage).expect("one score per row"))
 }
 
-/// JSON has no NaN: store it as null and read null back as NaN.
-mod nan_as_null {
+/// JSON has no NaN: the one way this workspace writes a number that may not be finite
+/// (NaN, an infinity) as null, and reads null back as NaN. `#[serde(with = "nan_as_null")]`
+/// on a field; [`nan_as_null::finite`] where a value is built by hand.
+pub mod nan_as_null {
     use serde::{Deserialize, Deserializer, Serializer};
 
+    /// The value if finite (written as a number), None otherwise (written as null).
+    pub fn finite(v: f64) -> Option<f64> {
+        v.is_finite().then_some(v)
+    }
+
+    /// Serialises a finite value as itself, anything else as none (JSON null).
     pub fn serialize<S: Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
-        if v.is_finite() {
-            s.serialize_f64(*v)
-        } else {
-            s.serialize_none()
+        match finite(*v) {
+            Some(v) => s.serialize_f64(v),
+            None => s.serialize_none(),
         }
     }
 
+    /// Reads null back as NaN.
     pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
         Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
     }
 
     /// The same for the (id, score, kept) rows of `model.json`.
     pub mod scores {
+        use super::finite;
         use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
+        /// Serialises the rows with NaN scores as null.
         pub fn serialize<S: Serializer>(
             rows: &[(u64, f64, bool)],
             s: S,
         ) -> Result<S::Ok, S::Error> {
             let rows: Vec<(u64, Option<f64>, bool)> = rows
                 .iter()
-                .map(|&(id, v, kept)| (id, v.is_finite().then_some(v), kept))
+                .map(|&(id, v, kept)| (id, finite(v), kept))
                 .collect();
             rows.serialize(s)
         }
 
+        /// Reads the rows with null scores back as NaN.
         pub fn deserialize<'de, D: Deserializer<'de>>(
             d: D,
         ) -> Result<Vec<(u64, f64, bool)>, D::Error> {

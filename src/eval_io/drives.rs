@@ -1,0 +1,275 @@
+//! Held-out drives from bags: the odometry, the localiser's matches or the raw detections
+//! with their ground truth, and the true pose, as the lab's filter takes them.
+
+use crate::bag::open_bag;
+use crate::bag::reader::{read_file, ReadError};
+use crate::convert;
+use crate::core::events::LandmarkClass;
+use crate::eval::association::Detection;
+use crate::eval::{Drive, EvalMap, Event};
+use crate::msgs::builtin_interfaces;
+use crate::msgs::geometry_msgs::{PoseStamped, TwistStamped};
+use crate::msgs::map_scorer_msgs::{DetectionSources, Detections, MatchedLandmarks};
+use crate::msgs::nav_msgs::Odometry;
+use crate::msgs::RosMessage;
+use crate::params::{InputParams, PoseType};
+use crate::topics::{
+    DETECTIONS as DETECTIONS_TOPIC, GROUND_TRUTH_DETECTIONS as DETECTIONS_TRUTH_TOPIC,
+    GROUND_TRUTH_POSE as TRUTH_TOPIC, ODOM as ODOM_TOPIC,
+};
+use anyhow::{bail, Result};
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+/// Where a held-out drive's inputs are in its bag.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EvalTopics {
+    /// The localiser's pose and its type.
+    pub pose_topic: String,
+    /// ...
+    pub pose_type: PoseType,
+    /// The localiser's matches (`--association localiser`).
+    pub matches_topic: String,
+    /// Odometry.
+    pub odom_topic: String,
+    /// Raw detections.
+    pub detections_topic: String,
+    /// Their ground truth.
+    pub detections_truth_topic: String,
+    /// The true pose.
+    pub truth_topic: String,
+}
+
+impl EvalTopics {
+    /// The node's input topics (as a node in the root namespace resolves them: the bags'
+    /// names) and the simulator's names for the rest.
+    pub fn of(input: &InputParams) -> EvalTopics {
+        let input = input.in_root_namespace();
+        EvalTopics {
+            pose_topic: input.pose_topic.clone(),
+            pose_type: input.pose_type,
+            matches_topic: input.matches_topic.clone(),
+            odom_topic: ODOM_TOPIC.into(),
+            detections_topic: DETECTIONS_TOPIC.into(),
+            detections_truth_topic: DETECTIONS_TRUTH_TOPIC.into(),
+            truth_topic: TRUTH_TOPIC.into(),
+        }
+    }
+}
+
+/// Reads the held-out drives.
+pub(crate) fn load_drives(
+    bags: &[PathBuf],
+    map: &EvalMap,
+    topics: &EvalTopics,
+) -> Result<Vec<Drive>> {
+    let index: HashMap<u64, u32> = map
+        .ids
+        .iter()
+        .enumerate()
+        .map(|(i, id)| (*id, i as u32))
+        .collect();
+    bags.iter().map(|b| load_drive(b, &index, topics)).collect()
+}
+
+/// The filter's odometry from either type a bag may carry on the odometry topic (read from
+/// the channel's schema): the header stamp, the forward speed and the yaw rate.
+pub(crate) fn decode_odometry(
+    type_name: &str,
+    payload: &[u8],
+) -> std::result::Result<(builtin_interfaces::Time, f64, f64), String> {
+    if type_name == Odometry::ROS_NAME {
+        let m = Odometry::from_cdr(payload)
+            .map_err(|_| "a nav_msgs/msg/Odometry message does not decode".to_string())?;
+        Ok((
+            m.header.stamp,
+            m.twist.twist.linear.x,
+            m.twist.twist.angular.z,
+        ))
+    } else if type_name == TwistStamped::ROS_NAME {
+        let m = TwistStamped::from_cdr(payload)
+            .map_err(|_| "a geometry_msgs/msg/TwistStamped message does not decode".to_string())?;
+        Ok((m.header.stamp, m.twist.linear.x, m.twist.angular.z))
+    } else {
+        Err(format!(
+            "odometry of type {type_name}: the evaluation reads nav_msgs/msg/Odometry or \
+             geometry_msgs/msg/TwistStamped"
+        ))
+    }
+}
+
+/// One held-out drive from a bag: odometry, matches with known ids, ground truth.
+pub(crate) fn load_drive(
+    path: &Path,
+    index: &HashMap<u64, u32>,
+    topics: &EvalTopics,
+) -> Result<Drive> {
+    let input = open_bag(path)?;
+    let mut raw: Vec<(i64, Event)> = Vec::new();
+    let mut initial_truth: Option<(i64, [f64; 3])> = None;
+    let mut initial_pose: Option<(i64, [f64; 3])> = None;
+    // DetectionSources by stamp, paired with the Detections of the same stamp afterwards
+    // (the two topics need not interleave in the bag).
+    let mut truth_by_stamp: HashMap<i64, Vec<i64>> = HashMap::new();
+    let (pose_topic, matches_topic) = (topics.pose_topic.as_str(), topics.matches_topic.as_str());
+    for file in &input.files {
+        let result = read_file(file, |channel, _, payload| {
+            let topic = channel.topic.as_str();
+            let bad = |what: &str| {
+                format!(
+                    "{}: a {what} message on {topic} does not decode",
+                    file.display()
+                )
+            };
+            if topic == topics.odom_topic {
+                let (stamp, v, omega) = decode_odometry(&channel.type_name, payload)
+                    .map_err(|e| format!("{}: {e} on {topic}", file.display()))?;
+                let t = crate::core::events::stamp_from_ros(stamp.sec, stamp.nanosec);
+                raw.push((t, Event::Odom { t: 0.0, v, omega }));
+            } else if topic == topics.truth_topic {
+                let m =
+                    PoseStamped::from_cdr(payload).map_err(|_| bad("geometry_msgs/PoseStamped"))?;
+                let p = convert::pose_stamped(&m).pose;
+                if initial_truth.is_none_or(|(t0, _)| p.stamp < t0) {
+                    initial_truth = Some((p.stamp, [p.x, p.y, p.yaw]));
+                }
+                raw.push((
+                    p.stamp,
+                    Event::Truth {
+                        t: 0.0,
+                        x: p.x,
+                        y: p.y,
+                    },
+                ));
+            } else if topic == pose_topic {
+                if let Ok(p) = convert::decode_pose(topics.pose_type, payload) {
+                    let p = p.pose;
+                    if initial_pose.is_none_or(|(t0, _)| p.stamp < t0) {
+                        initial_pose = Some((p.stamp, [p.x, p.y, p.yaw]));
+                    }
+                }
+            } else if topic == matches_topic {
+                let m = MatchedLandmarks::from_cdr(payload).map_err(|_| bad("MatchedLandmarks"))?;
+                let scan = convert::scan(&m);
+                let obs = scan
+                    .matches
+                    .iter()
+                    .filter_map(|x| {
+                        let i = index.get(&x.landmark_id)?;
+                        let (ox, oy) = (x.observed[0], x.observed[1]);
+                        Some((*i, ox.hypot(oy), oy.atan2(ox)))
+                    })
+                    .collect();
+                raw.push((scan.stamp, Event::Scan { t: 0.0, obs }));
+            } else if topic == topics.detections_topic {
+                raw.push(decode_detections(payload).ok_or_else(|| bad("Detections"))?);
+            } else if topic == topics.detections_truth_topic {
+                let m = DetectionSources::from_cdr(payload).map_err(|_| bad("DetectionSources"))?;
+                let t =
+                    crate::core::events::stamp_from_ros(m.header.stamp.sec, m.header.stamp.nanosec);
+                truth_by_stamp.insert(t, m.source_ids);
+            }
+            Ok(())
+        });
+        match result {
+            Ok(_) => {}
+            Err(ReadError::Rejected(message)) => bail!(message),
+            Err(e) => return Err(e.into()),
+        }
+    }
+    if !raw.iter().any(|(_, e)| matches!(e, Event::Odom { .. })) {
+        bail!(
+            "{}: no odometry on {}: the evaluation's EKF predicts with it (--odom-topic)",
+            path.display(),
+            topics.odom_topic
+        );
+    }
+    let Some((_, initial)) = initial_truth.or(initial_pose) else {
+        bail!(
+            "{}: neither {} nor {pose_topic} gives a starting pose (--truth-topic, --pose-topic)",
+            path.display(),
+            topics.truth_topic
+        );
+    };
+    attach_sources(&mut raw, &truth_by_stamp, index);
+    let drive = Drive::new(input.name, initial, in_time_order(raw));
+    if drive.non_finite_odometry > 0 {
+        eprintln!(
+            "map_scorer: warning: {}: {} odometry message(s) on {} with a non-finite speed or yaw rate left out",
+            path.display(),
+            topics.odom_topic,
+            drive.non_finite_odometry
+        );
+    }
+    Ok(drive)
+}
+
+/// The events in stamp order, timed in seconds from the first.
+pub(crate) fn in_time_order(mut raw: Vec<(i64, Event)>) -> Vec<Event> {
+    raw.sort_by_key(|(t, _)| *t);
+    let t0 = raw.first().map_or(0, |(t, _)| *t);
+    raw.into_iter()
+        .map(|(t, mut e)| {
+            let secs = (t - t0) as f64 * 1e-9;
+            match &mut e {
+                Event::Odom { t, .. }
+                | Event::Scan { t, .. }
+                | Event::Detections { t, .. }
+                | Event::Truth { t, .. } => *t = secs,
+            }
+            e
+        })
+        .collect()
+}
+
+/// A Detections message as (stamp, an event without sources): positions in the vehicle
+/// frame as range and bearing, classes by their codes; None when it does not decode.
+pub(crate) fn decode_detections(payload: &[u8]) -> Option<(i64, Event)> {
+    let m = Detections::from_cdr(payload).ok()?;
+    let t = crate::core::events::stamp_from_ros(m.header.stamp.sec, m.header.stamp.nanosec);
+    let detections = m
+        .detections
+        .iter()
+        .map(|d| {
+            let class = LandmarkClass::from_code(d.landmark_class);
+            Detection::from_point(class, d.position.x, d.position.y)
+        })
+        .collect();
+    let event = Event::Detections {
+        t: 0.0,
+        detections,
+        sources: None,
+    };
+    Some((t, event))
+}
+
+/// Gives each scan's detections the true sources of the DetectionSources of the same stamp:
+/// prior-map ids as indices into the evaluation map (-1, and ids the map does not hold, as
+/// None). A scan without truth, or with a list of another length, keeps `sources: None`.
+pub(crate) fn attach_sources(
+    raw: &mut [(i64, Event)],
+    truth_by_stamp: &HashMap<i64, Vec<i64>>,
+    index: &HashMap<u64, u32>,
+) {
+    for (stamp, event) in raw.iter_mut() {
+        if let Event::Detections {
+            detections,
+            sources,
+            ..
+        } = event
+        {
+            *sources = truth_by_stamp
+                .get(stamp)
+                .filter(|ids| ids.len() == detections.len())
+                .map(|ids| {
+                    ids.iter()
+                        .map(|&id| {
+                            u64::try_from(id)
+                                .ok()
+                                .and_then(|id| index.get(&id).copied())
+                        })
+                        .collect()
+                });
+        }
+    }
+}
