@@ -613,7 +613,7 @@ class Soak:
         except (OSError, ValueError, KeyError, subprocess.CalledProcessError) as e:
             print(f"soak: cannot read the stored sessions: {e}", file=sys.stderr)
             return {}
-        return {int(r.get("last_stamp", 0)): {"file": r.get("id"), "counts": r.get("counts", {}),
+        return {int(r.get("last_stamp", 0)): {"id": r.get("id"), "counts": r.get("counts", {}),
                                               "quality": r.get("quality", {})}
                 for r in sessions}
 

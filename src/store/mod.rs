@@ -454,8 +454,8 @@ impl StateStore {
 
 /// A stable hash of a session's identity: its files' name.
 fn session_stem(id: &SessionId) -> String {
-    // FNV-1a over the source, the stamp and a named vehicle: stable across builds and
-    // platforms, and the name every format before 5 gave a session of no vehicle.
+    // FNV-1a over the source, the stamp and a named vehicle (a session of no vehicle hashes
+    // the source and the stamp alone): stable across builds and platforms.
     let vehicle: &[u8] = if id.vehicle.is_empty() {
         &[]
     } else {

@@ -52,7 +52,6 @@ pub struct ModelSummary {
     /// How the selection was made.
     pub selection: String,
     /// Density peaks the selection rule left out (score and share of each).
-    #[serde(default)]
     pub ignored_peaks: Vec<crate::selection::density::Peak>,
     /// Labelled landmarks fitted.
     pub labelled: usize,
@@ -93,12 +92,9 @@ pub struct StoredModel {
     /// (id, score, kept) per landmark; a NaN score is written as null and read back as NaN.
     #[serde(with = "nan_as_null::scores")]
     pub scores: Vec<(u64, f64, bool)>,
-    /// The decision per landmark, in the order of `scores` (empty in a state written before
-    /// decisions were stored).
-    #[serde(default)]
+    /// The decision per landmark, in the order of `scores`.
     pub decisions: Vec<Decision>,
     /// The selection in force and the rails at work.
-    #[serde(default)]
     pub selection: SelectionReport,
 }
 

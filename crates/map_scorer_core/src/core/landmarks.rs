@@ -17,8 +17,8 @@ pub struct LandmarkInfo {
     pub position: [f64; 3],
     /// Whether the latest prior map holds this landmark.
     pub in_latest_map: bool,
-    /// The header stamp of the newest prior map that held it (None: a map file's, or a
-    /// state written before maps were stamped). `state merge` takes each landmark from
+    /// The header stamp of the newest prior map that held it (None: a map file's, which
+    /// has no stamp; left out of landmarks.json then). `state merge` takes each landmark from
     /// the state whose map of it is the newest.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub map_stamp: Option<Stamp>,
@@ -36,7 +36,6 @@ pub struct MapUpdate {
     /// Known ids the new map leaves out (kept, with their history).
     pub missing: Vec<u64>,
     /// Known ids an earlier map left out that this one holds again.
-    #[serde(default)]
     pub returned: Vec<u64>,
     /// Known ids with nothing changed.
     pub unchanged: usize,
