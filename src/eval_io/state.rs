@@ -155,7 +155,8 @@ mod tests {
         let summary: ModelSummary = serde_json::from_str(
             r#"{"session_count": 2, "predictor_names": ["spanned_angle"], "coefficients": [0.5],
                 "intercept": null, "alpha": 0.5, "lambda": 0.1, "r_squared": 0.9,
-                "threshold": 0.3, "selection": "auto", "labelled": 4, "warnings": []}"#,
+                "threshold": 0.3, "selection": "auto", "ignored_peaks": [], "labelled": 4,
+                "warnings": []}"#,
         )
         .unwrap();
         assert!(summary.intercept.is_nan());
