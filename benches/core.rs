@@ -62,6 +62,7 @@ fn session(map: &[PriorLandmark], start: i64) -> Vec<Event> {
             events.push(Event::Scan(Scan {
                 stamp: stamp + 3_000_000,
                 matches,
+                sensor: 0,
             }));
         }
     }

@@ -95,6 +95,7 @@ fn drive(map: &[PriorLandmark], side: usize) -> Vec<Event> {
             events.push(Event::Scan(Scan {
                 stamp: stamp + 3_000_000,
                 matches,
+                sensor: 0,
             }));
         }
     }

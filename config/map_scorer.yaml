@@ -26,6 +26,8 @@ map_scorer:
     # ~/pruned_map remapped here; "" = the reference map above. Landmarks outside it get no
     # exposure: a pruned landmark the localiser cannot match is not counted as missed.
     localiser_map_topic: ""
+    # The vehicle's frame: the sensors' mounts are given in it.
+    base_frame: base_link
     # ---- the live node ----
     # Input QoS: reliable, or best_effort for sensor-data localisers.
     input_reliability: reliable
@@ -86,8 +88,29 @@ map_scorer:
     # [m] Radius of the concentration ratio's neighbourhood (the paper: 30 m).
     neighbour_radius_m: 30.0
     # [m] The trajectory within this radius counts for the possible spanned angle and makes
-    # the landmark exposed in that session (the paper: 30 m).
+    # the landmark exposed in that session (the paper: 30 m); without sensors, also each
+    # scan's reach for the persistence evidence.
     trajectory_radius_m: 30.0
+    # sensors (default: none, the paper's reading: one 360-degree sensor at the vehicle's
+    # origin reaching trajectory_radius_m, every scan's frame accepted). With sensors, a scan
+    # belongs to the sensor whose frame_id is its header.frame_id (a scan of another frame is
+    # dropped, counted as unknown_sensor), and what it could have seen is that sensor's
+    # footprint at the scan's pose: the persistence evidence, the exposure behind the labels
+    # and the possible spanned angle use it. Recorded in the state, which is extended only
+    # with the same sensors. ROS gives an empty list no type, so the default stays commented
+    # out. Two sensors, named as nav2 names its plugins:
+    # sensors: [front_camera, roof_lidar]
+    # front_camera:
+    #   frame_id: front_camera      # default: the sensor's name
+    #   range_m: 25.0               # [m] default 30
+    #   min_range_m: 0.5            # [m] default 0
+    #   fov_deg: 90.0               # [deg] horizontal, centred on its x axis; default 360
+    #   mount: [1.5, 0.0, 0.0]      # [x_m, y_m, yaw_deg] in base_frame (empty: from tf,
+    #                               # which this build does not read yet: give it)
+    # roof_lidar:
+    #   range_m: 60.0
+    #   mount: [0.0, 0.0, 0.0]
+
     # [m] Spacing of each session's decimated trail. The possible spanned angle sweeps the
     # bearing between trail points, so it does not depend on this spacing on straight roads.
     trail_spacing_m: 0.25

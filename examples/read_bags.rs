@@ -37,7 +37,7 @@ fn read_bag(bag: &PathBuf) -> Result<(u64, u64), String> {
                     cdr::pose_with_covariance_stamped(data).map(|_| ())
                 }
                 "map_scorer_msgs/msg/MatchedLandmarks" => {
-                    cdr::matched_landmarks(data, |id, xyz| (id, xyz)).map(|(_, m)| {
+                    cdr::matched_landmarks(data, |id, xyz| (id, xyz)).map(|(_, _, m)| {
                         matches += m.len() as u64;
                     })
                 }

@@ -79,7 +79,11 @@ fn main() -> anyhow::Result<()> {
                         observed: [0.0; 3],
                     })
                     .collect();
-                core.handle_scan(Scan { stamp, matches });
+                core.handle_scan(Scan {
+                    stamp,
+                    matches,
+                    sensor: 0,
+                });
             }
         }
         core.end_session();

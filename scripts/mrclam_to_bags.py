@@ -9,7 +9,12 @@ robot RobotN_Groundtruth.dat, RobotN_Measurement.dat, RobotN_Odometry.dat or .da
 K. Y. K. Leung et al., "The UTIAS Multi-Robot Cooperative Localization and Mapping Dataset",
 IJRR 30(8), 2011). OUT_DIR gets one bag directory per robot run, named
 `<DATASET_DIR name>_RobotN/` (rosbag2 version 8, MCAP storage, by rosbags' Writer), the prior
-map as `prior_map.csv` (id,x,y,z,class) and `conversion.json` (what went where, counted).
+map as `prior_map.csv` (id,x,y,z,class), `conversion.json` (what went where, counted, and the
+camera's measured reach) and `camera.yaml`, a parameter file describing the camera as
+map_scorer's sensor (`replay --params-file OUT_DIR/camera.yaml`): the robots' monocular
+cameras see about +-32 degrees and up to about 7 m (99% of the landmark measurements of
+Datasets 6-8), so the file gives a 64-degree, 8 m footprint at the robot's origin, where the
+measurements' ranges and bearings are taken from.
 
 Each bag holds, stamped with the dataset's own times (Unix seconds with millisecond digits,
 converted to sec/nanosec exactly from the decimal text, never through a float):
@@ -26,11 +31,12 @@ converted to sec/nanosec exactly from the decimal text, never through a float):
   velocities, ~67 Hz); pose = their dead reckoning from the origin of `odom`.
 - per measurement time (all rows of RobotN_Measurement.dat with the same time: a "scan"),
   stamped with that time, three messages:
-  /localisation/matched_landmarks (map_scorer_msgs/msg/MatchedLandmarks, frame `base_link`):
+  /localisation/matched_landmarks (map_scorer_msgs/msg/MatchedLandmarks, frame `camera`, the
+  sensor frame, `--camera-frame`; the camera at the robot origin):
   the rows whose barcode is a landmark's (Barcodes.dat, subjects 6-20), matched to that
   subject number, observed = (r cos b, r sin b, 0), the sensor at the robot origin; this
   is the association a localiser reading barcodes would make (it may be empty);
-  /perception/detections (map_scorer_msgs/msg/Detections, frame `base_link`): every row of
+  /perception/detections (map_scorer_msgs/msg/Detections, frame `camera`): every row of
   the scan, landmark, robot (subjects 1-5) and unlisted (misread) barcodes alike, with class
   CLASS_POLE: the landmarks are barcoded tubes and the robots carry the same tubes, so a
   detector sees a pole in both cases; the barcode is the only thing that tells them apart,
@@ -67,7 +73,12 @@ import types_def  # noqa: E402
 NS = 1_000_000_000
 MAP_FRAME = "map"            # map_scorer's default map_frame
 BASE_FRAME = "base_link"
+CAMERA_FRAME = "camera"       # the scans' frame: the camera, at the robot origin
 ODOM_FRAME = "odom"
+# The camera's footprint in camera.yaml: 99% of the landmark measurements of Datasets 6-8
+# lie within 7.0 m and 32.4 degrees of the optical axis (conversion.json measures it per run).
+CAMERA_FOV_DEG = 64.0
+CAMERA_RANGE_M = 8.0
 CLASS_POLE = 1
 ROBOT_SUBJECTS = range(1, 6)
 LANDMARK_SUBJECTS = range(6, 21)
@@ -219,9 +230,10 @@ class Counts:
     scans_without_landmark: int = 0
     clipped: dict = field(default_factory=lambda: {"poses": 0, "odometry": 0, "measurements": 0})
     span_ns: list = field(default_factory=list)
+    reach: list = field(default_factory=list)   # (range, |bearing|) of each landmark measurement
 
 
-def robot_messages(ts, ds: Dataset, robot: Robot, clip: bool):
+def robot_messages(ts, ds: Dataset, robot: Robot, clip: bool, camera_frame: str = CAMERA_FRAME):
     """[(ns, topic rank, topic, cdr)] of one robot run, in time order, and its counts."""
     import numpy as np
 
@@ -298,6 +310,7 @@ def robot_messages(ts, ds: Dataset, robot: Robot, clip: bool):
             subject = ds.barcode_subject.get(barcode)
             detections.append(D(landmark_class=CLASS_POLE, position=p))
             if subject in ds.landmarks:
+                c.reach.append((r, abs(b)))
                 matches.append(ML(landmark_id=subject, observed=p))
                 sources.append(subject)
                 c.landmark_measurements += 1
@@ -307,10 +320,10 @@ def robot_messages(ts, ds: Dataset, robot: Robot, clip: bool):
                     c.robot_measurements += 1
                 else:
                     c.misread_measurements += 1
-        add(ns, TOPIC_MATCHES, ts.types[T_MATCHES](header=header(ts, ns, BASE_FRAME), matches=matches), T_MATCHES)
-        add(ns, TOPIC_DETECTIONS, ts.types[T_DETECTIONS](header=header(ts, ns, BASE_FRAME), detections=detections),
+        add(ns, TOPIC_MATCHES, ts.types[T_MATCHES](header=header(ts, ns, camera_frame), matches=matches), T_MATCHES)
+        add(ns, TOPIC_DETECTIONS, ts.types[T_DETECTIONS](header=header(ts, ns, camera_frame), detections=detections),
             T_DETECTIONS)
-        add(ns, TOPIC_SOURCES, ts.types[T_SOURCES](header=header(ts, ns, BASE_FRAME),
+        add(ns, TOPIC_SOURCES, ts.types[T_SOURCES](header=header(ts, ns, camera_frame),
                                                    source_ids=np.array(sources, dtype=np.int64)), T_SOURCES)
         c.scans += 1
         c.measurements += len(scan)
@@ -348,8 +361,31 @@ def write_bag(ts, path: Path, messages) -> None:
             w.write(conns[topic], ns, data)
 
 
+def quantile(values: list[float], q: float) -> float | None:
+    """The q-quantile of the values (the nearest rank), None if there are none."""
+    if not values:
+        return None
+    s = sorted(values)
+    return s[min(len(s) - 1, max(0, math.ceil(q * len(s)) - 1))]
+
+
+def camera_yaml(frame: str) -> str:
+    """The parameter file that describes the robots' camera as map_scorer's one sensor."""
+    return (
+        "# The MRCLAM robots' camera as map_scorer's sensor (written by scripts/mrclam_to_bags.py):\n"
+        f"# 99% of the landmark measurements lie within 7.0 m and 32.4 deg of its axis.\n"
+        "map_scorer:\n  ros__parameters:\n"
+        "    sensors: [camera]\n"
+        "    camera:\n"
+        f"      frame_id: {frame}\n"
+        f"      range_m: {CAMERA_RANGE_M!r}\n"
+        f"      fov_deg: {CAMERA_FOV_DEG!r}\n"
+        "      mount: [0.0, 0.0, 0.0]\n"
+    )
+
+
 def convert(dataset: Path, out: Path, robots: list[int], clip: bool = True, prefix: str | None = None,
-            quiet: bool = False) -> dict:
+            quiet: bool = False, camera_frame: str = CAMERA_FRAME) -> dict:
     ts = types_def.typestore()
     ds = read_dataset(dataset)
     prefix = prefix if prefix is not None else ds.name
@@ -364,13 +400,14 @@ def convert(dataset: Path, out: Path, robots: list[int], clip: bool = True, pref
         "robot_barcodes": {s: b for b, s in sorted(ds.barcode_subject.items()) if s in ROBOT_SUBJECTS},
         "bags": {},
     }
+    reach: list[tuple[float, float]] = []
     for n in robots:
         robot = read_robot(dataset, n)
         if robot is None:
             if not quiet:
                 print(f"Robot{n}: no Robot{n}_Measurement.dat: skipped", file=sys.stderr)
             continue
-        messages, c = robot_messages(ts, ds, robot, clip)
+        messages, c = robot_messages(ts, ds, robot, clip, camera_frame)
         name = f"{prefix}_Robot{n}"
         bag = out / name
         if bag.exists():
@@ -384,6 +421,7 @@ def convert(dataset: Path, out: Path, robots: list[int], clip: bool = True, pref
             "scans_without_landmark": c.scans_without_landmark, "clipped": c.clipped,
             "start_ns": c.span_ns[0], "end_ns": c.span_ns[1], "missing": misses,
         }
+        reach.extend(c.reach)
         if not quiet:
             print(f"{bag}: {c.poses} poses, {c.odometry} odometry, {c.scans} scans of {c.measurements} "
                   f"measurements ({c.landmark_measurements} landmark, {c.robot_measurements} robot, "
@@ -392,7 +430,14 @@ def convert(dataset: Path, out: Path, robots: list[int], clip: bool = True, pref
     tot = lambda k: sum(b[k] for b in report["bags"].values())  # noqa: E731
     report["totals"] = {k: tot(k) for k in ("poses", "odometry", "scans", "measurements", "landmark_measurements",
                                              "robot_measurements", "misread_measurements")}
+    report["camera"] = {
+        "frame_id": camera_frame, "range_m": CAMERA_RANGE_M, "fov_deg": CAMERA_FOV_DEG,
+        "measured_range_p99_m": quantile([r for r, _ in reach], 0.99),
+        "measured_bearing_p99_deg": (lambda b: None if b is None else math.degrees(b))(
+            quantile([b for _, b in reach], 0.99)),
+    }
     (out / "conversion.json").write_text(json.dumps(report, indent=2) + "\n")
+    (out / "camera.yaml").write_text(camera_yaml(camera_frame))
     return report
 
 
@@ -405,10 +450,13 @@ def main(argv=None) -> int:
     ap.add_argument("--robots", default="1,2,3,4,5", help="robot numbers to convert (default 1,2,3,4,5)")
     ap.add_argument("--no-clip", action="store_true", help="keep data outside the ground truth's time span")
     ap.add_argument("--name-prefix", default=None, help="bag names are PREFIX_RobotN (default: the dataset dir's name)")
+    ap.add_argument("--camera-frame", default=CAMERA_FRAME,
+                    help=f"header.frame_id of the scans and detections, the camera's (default {CAMERA_FRAME})")
     ap.add_argument("--quiet", action="store_true")
     a = ap.parse_args(argv)
     robots = [int(x) for x in a.robots.split(",") if x.strip()]
-    report = convert(a.dataset, a.out, robots, clip=not a.no_clip, prefix=a.name_prefix, quiet=a.quiet)
+    report = convert(a.dataset, a.out, robots, clip=not a.no_clip, prefix=a.name_prefix, quiet=a.quiet,
+                     camera_frame=a.camera_frame)
     if not report["bags"]:
         print("no robot converted", file=sys.stderr)
         return 1

@@ -119,22 +119,42 @@ pub fn decode_pose(pose_type: PoseType, payload: &[u8]) -> Result<PoseIn, CdrErr
     })
 }
 
+/// A scan and its header's frame (the sensor that took it, see [`crate::router`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ScanIn {
+    /// The scan (stamp from the header; its sensor is the router's to set).
+    pub scan: Scan,
+    /// header.frame_id.
+    pub frame_id: String,
+}
+
 /// One scan's matches from a MatchedLandmarks payload: what `scan(&from_cdr(payload)?)`
 /// gives, read without building the message (see [`crate::msgs::cdr::matched_landmarks`]).
-pub fn decode_scan(payload: &[u8]) -> Result<Scan, CdrError> {
-    let ((sec, nanosec), matches) =
+pub fn decode_scan(payload: &[u8]) -> Result<ScanIn, CdrError> {
+    let ((sec, nanosec), frame_id, matches) =
         crate::msgs::cdr::matched_landmarks(payload, |landmark_id, observed| Match {
             landmark_id,
             observed,
         })?;
-    Ok(Scan {
-        stamp: stamp_from_ros(sec, nanosec),
-        matches,
+    Ok(ScanIn {
+        scan: Scan {
+            stamp: stamp_from_ros(sec, nanosec),
+            matches,
+            sensor: 0,
+        },
+        frame_id: frame_id.to_owned(),
     })
 }
 
-/// One scan's matches.
-pub fn scan(m: &MatchedLandmarks) -> Scan {
+/// One scan's matches and frame.
+pub fn scan(m: &MatchedLandmarks) -> ScanIn {
+    ScanIn {
+        scan: scan_of(m),
+        frame_id: m.header.frame_id.clone(),
+    }
+}
+
+fn scan_of(m: &MatchedLandmarks) -> Scan {
     Scan {
         stamp: stamp_from_ros(m.header.stamp.sec, m.header.stamp.nanosec),
         matches: m
@@ -145,6 +165,7 @@ pub fn scan(m: &MatchedLandmarks) -> Scan {
                 observed: [x.observed.x, x.observed.y, x.observed.z],
             })
             .collect(),
+        sensor: 0,
     }
 }
 

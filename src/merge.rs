@@ -101,7 +101,7 @@ pub fn merge(
                 marker.note
             ));
         }
-        let params = *store.recorded_parameters();
+        let params = store.recorded_parameters().clone();
         read.push(Input {
             dir: dir.clone(),
             store,
@@ -129,7 +129,7 @@ pub fn merge(
     let landmarks = merged_landmarks(&read, &mut report)?;
     let selection = merged_selection(&read, selection_from)?;
 
-    let recorded = first.params;
+    let recorded = first.params.clone();
     let (store, _) = StateStore::open(out, &recorded)
         .with_context(|| format!("creating state directory {}", out.display()))?;
     if let Some(landmarks) = &landmarks {

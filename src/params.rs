@@ -14,7 +14,9 @@ use crate::model::ModelParams;
 use serde_yaml_ng::Value;
 use std::path::{Path, PathBuf};
 
+mod sensors;
 mod table;
+pub use sensors::{sensor_field, Declared, SensorField, SENSOR_FIELDS};
 pub use table::{parameter, Access, ParamValue, Parameter, RosType, PARAMETERS};
 
 /// The message type carrying the vehicle pose.
@@ -67,6 +69,8 @@ pub struct InputParams {
     /// LandmarkMap topic of the localiser's active map; empty = the reference map (the prior
     /// map) is what the localiser runs on.
     pub localiser_map_topic: String,
+    /// The vehicle's frame, which the sensors' mounts are given in.
+    pub base_frame: String,
 }
 
 impl InputParams {
@@ -124,6 +128,7 @@ impl Default for InputParams {
             prior_map_topic: "map/landmarks".into(),
             prior_map_file: None,
             localiser_map_topic: String::new(),
+            base_frame: "base_link".into(),
         }
     }
 }
@@ -294,6 +299,9 @@ pub struct Params {
     pub input: InputParams,
     /// The live node's.
     pub node: NodeParams,
+    /// Each sensor family's values as given (`N.range_m`...), by sensor name, whether or not
+    /// `sensors` names it (yet): see `sensors.rs`.
+    sensor_families: std::collections::BTreeMap<String, crate::core::SensorModel>,
 }
 
 /// A parameter that cannot be taken.
@@ -382,6 +390,9 @@ impl Params {
             list.push((name.to_string(), o));
             return Ok(());
         }
+        if self.set_sensor_field(name, v)? {
+            return Ok(());
+        }
         parameter(name)
             .ok_or_else(|| ParamsError::Unknown(name.to_string()))?
             .set(self, v)
@@ -389,6 +400,7 @@ impl Params {
 
     /// Checks the whole set (ranges, consistency).
     pub fn validate(&self) -> Result<(), ParamsError> {
+        self.validate_sensor_families()?;
         self.core.validate().map_err(|e| ParamsError::Invalid {
             name: e.name.into(),
             reason: format!("{} ({})", e.reason, e.value),

@@ -18,9 +18,13 @@
 //! The frame rule: a pose whose `header.frame_id` is neither `map_frame` nor empty is dropped
 //! and counted as `wrong_frame` (a pose in the odom frame scored against map-frame landmarks
 //! would be garbage), with one warning per frame naming it and the `map_frame` parameter.
+//! With `sensors` configured, a scan belongs to the sensor whose `frame_id` is its
+//! `header.frame_id`; a scan whose frame names none is dropped and counted as
+//! `unknown_sensor`, with one warning per frame naming it and the sensors' frames. With no
+//! sensors, every scan is the one 360-degree sensor's, in whatever frame.
 
-use crate::convert::{self, MapAssembler, PoseIn};
-use crate::core::{ActiveMap, MapUpdate, Scan};
+use crate::convert::{self, MapAssembler, PoseIn, ScanIn};
+use crate::core::{ActiveMap, CoreParams, MapUpdate};
 use crate::msgs::map_scorer_msgs::{LandmarkMap, MatchedLandmarks};
 use crate::msgs::RosMessage;
 use crate::params::InputParams;
@@ -58,8 +62,8 @@ impl InputKind {
 pub enum Input {
     /// A pose and its header's frame.
     Pose(PoseIn),
-    /// One scan's matches.
-    Scan(Scan),
+    /// One scan's matches and its header's frame.
+    Scan(ScanIn),
     /// A prior map, or one part of a map published in parts.
     MapPart(LandmarkMap),
     /// The localiser's map, or one part of it.
@@ -94,6 +98,8 @@ pub struct InputCounts {
     /// Ids of the localiser maps taken that the reference map did not hold when they were
     /// taken (ignored), summed over the maps.
     pub localiser_map_unknown_ids: u64,
+    /// Scans dropped because their frame names none of the configured sensors.
+    pub unknown_sensor: u64,
 }
 
 impl InputCounts {
@@ -112,6 +118,7 @@ impl InputCounts {
                 + other.localiser_map_parts_dropped,
             localiser_map_unknown_ids: self.localiser_map_unknown_ids
                 + other.localiser_map_unknown_ids,
+            unknown_sensor: self.unknown_sensor + other.unknown_sensor,
         }
     }
 }
@@ -145,6 +152,9 @@ pub enum PriorMapFileError {
 pub struct Router {
     inputs: InputParams,
     map_frame: String,
+    /// The configured sensors' frames, in the order of `CoreParams::sensors` (a scan's
+    /// sensor is the index of its frame here); empty: no sensors configured.
+    sensor_frames: Vec<String>,
     assembler: MapAssembler,
     localiser_assembler: MapAssembler,
     /// Whether the pipeline has been told that the localiser's map comes separately.
@@ -154,15 +164,17 @@ pub struct Router {
     warned_unknown_ids: bool,
     counts: InputCounts,
     warned_frames: BTreeSet<String>,
+    warned_sensor_frames: BTreeSet<String>,
     warnings: Vec<String>,
 }
 
 impl Router {
-    /// A router for the configured inputs and map frame.
-    pub fn new(inputs: &InputParams, map_frame: &str) -> Router {
+    /// A router for the configured inputs, and the core's map frame and sensors.
+    pub fn new(inputs: &InputParams, core: &CoreParams) -> Router {
         Router {
             inputs: inputs.clone(),
-            map_frame: map_frame.to_string(),
+            map_frame: core.map_frame.clone(),
+            sensor_frames: core.sensors.iter().map(|s| s.frame_id.clone()).collect(),
             assembler: MapAssembler::default(),
             localiser_assembler: MapAssembler::default(),
             localiser_declared: false,
@@ -170,6 +182,7 @@ impl Router {
             warned_unknown_ids: false,
             counts: InputCounts::default(),
             warned_frames: BTreeSet::new(),
+            warned_sensor_frames: BTreeSet::new(),
             warnings: Vec::new(),
         }
     }
@@ -246,7 +259,24 @@ impl Router {
                     }
                 }
             }
-            Input::Scan(scan) => {
+            Input::Scan(ScanIn { mut scan, frame_id }) => {
+                if !self.sensor_frames.is_empty() {
+                    match self.sensor_frames.iter().position(|f| *f == frame_id) {
+                        Some(i) => scan.sensor = i as u16,
+                        None => {
+                            self.counts.unknown_sensor += 1;
+                            if self.warned_sensor_frames.insert(frame_id.clone()) {
+                                self.warnings.push(format!(
+                                    "{}: scans in frame '{frame_id}' are dropped (counted as \
+                                     unknown_sensor): the sensors' frames are [{}]",
+                                    self.inputs.matches_topic,
+                                    self.sensor_frames.join(", ")
+                                ));
+                            }
+                            return Ok(None);
+                        }
+                    }
+                }
                 self.counts.scans += 1;
                 self.counts.matches += scan.matches.len() as u64;
                 pipeline.handle_scan(scan)?;
@@ -347,6 +377,7 @@ impl Router {
         !self.has_localiser_map()
             && self.assembler.same_state(&other.assembler)
             && self.warned_frames == other.warned_frames
+            && self.warned_sensor_frames == other.warned_sensor_frames
     }
 
     /// A copy to run the next bag with on a worker: the same state, counts and warnings empty.
@@ -429,7 +460,7 @@ mod tests {
                 position: [0.0, 0.0, 0.0],
             }])
             .unwrap();
-        let mut router = Router::new(&InputParams::default(), "map");
+        let mut router = Router::new(&InputParams::default(), &CoreParams::default());
         for (k, frame) in ["map", "", "odom", "odom", "base_link"].iter().enumerate() {
             router
                 .handle(&mut pipeline, pose_in(frame, k as i64 * 1_000_000))
@@ -451,6 +482,95 @@ mod tests {
         std::fs::remove_dir_all(&dir).unwrap();
     }
 
+    /// With sensors, each scan is its frame's sensor's; a frame of no sensor is dropped,
+    /// counted and warned about once per frame. Without, every frame is sensor 0's.
+    #[test]
+    fn scans_belong_to_the_sensor_of_their_frame_and_other_frames_are_dropped() {
+        use crate::core::SensorModel;
+        use crate::pipeline::EventSink;
+        struct Scans(Vec<crate::core::Scan>, crate::core::Core);
+        impl EventSink for Scans {
+            fn handle_pose(&mut self, _: Pose) -> Result<(), PipelineError> {
+                Ok(())
+            }
+            fn handle_scan(&mut self, scan: crate::core::Scan) -> Result<(), PipelineError> {
+                self.0.push(scan);
+                Ok(())
+            }
+            fn handle_wrong_frame_pose(&mut self) {}
+            fn handle_prior_map(
+                &mut self,
+                _: &[crate::core::PriorLandmark],
+                _: Option<crate::core::Stamp>,
+            ) -> Result<MapUpdate, PipelineError> {
+                Ok(MapUpdate::default())
+            }
+            fn handle_active_map(&mut self, _: ActiveMap) -> crate::core::ActiveMapUpdate {
+                unreachable!("no localiser map topic")
+            }
+            fn handle_tick(&mut self, _: crate::core::Stamp) -> Result<(), PipelineError> {
+                Ok(())
+            }
+            fn core(&self) -> &crate::core::Core {
+                &self.1
+            }
+        }
+        let scan_in = |frame: &str, stamp: i64| {
+            Input::Scan(ScanIn {
+                scan: crate::core::Scan {
+                    stamp,
+                    matches: Vec::new(),
+                    sensor: 0,
+                },
+                frame_id: frame.into(),
+            })
+        };
+        let sensor = |name: &str, frame: &str| SensorModel {
+            frame_id: frame.into(),
+            mount: Some([0.0; 3]),
+            ..SensorModel::named(name)
+        };
+        let core = CoreParams {
+            sensors: vec![sensor("front", "cam_front"), sensor("rear", "cam_rear")],
+            ..CoreParams::default()
+        };
+        let mut sink = Scans(Vec::new(), crate::core::Core::new(core.clone()).unwrap());
+        let mut router = Router::new(&InputParams::default(), &core);
+        for (k, frame) in ["cam_rear", "cam_front", "lidar", "", "lidar", "cam_rear"]
+            .iter()
+            .enumerate()
+        {
+            router.handle(&mut sink, scan_in(frame, k as i64)).unwrap();
+        }
+        let got: Vec<(i64, u16)> = sink.0.iter().map(|s| (s.stamp, s.sensor)).collect();
+        assert_eq!(got, [(0, 1), (1, 0), (5, 1)]);
+        assert_eq!(
+            (router.counts().scans, router.counts().unknown_sensor),
+            (3, 3)
+        );
+        let warnings = router.take_warnings();
+        assert_eq!(warnings.len(), 2, "one per frame: {warnings:?}");
+        assert!(
+            warnings[0].contains("'lidar'") && warnings[0].contains("[cam_front, cam_rear]"),
+            "{warnings:?}"
+        );
+        // No sensors: any frame, sensor 0.
+        let mut sink = Scans(
+            Vec::new(),
+            crate::core::Core::new(CoreParams::default()).unwrap(),
+        );
+        let mut router = Router::new(&InputParams::default(), &CoreParams::default());
+        router.handle(&mut sink, scan_in("lidar", 1)).unwrap();
+        assert_eq!(
+            (
+                sink.0.len(),
+                sink.0[0].sensor,
+                router.counts().unknown_sensor
+            ),
+            (1, 0, 0)
+        );
+    }
+
     /// The localiser's map: in parts, assembled apart from the prior map's parts (interleaved,
     /// neither abandons the other), held until a reference map has come, its unknown ids
     /// counted per map and warned about once; the pipeline awaits it from the first input.
@@ -464,7 +584,7 @@ mod tests {
             localiser_map_topic: "/localiser/map".into(),
             ..InputParams::default()
         };
-        let mut router = Router::new(&inputs, "map");
+        let mut router = Router::new(&inputs, &CoreParams::default());
         let mut feed = |router: &mut Router, input: Input| {
             router.handle(&mut pipeline, input).unwrap();
         };
@@ -517,7 +637,7 @@ mod tests {
         let _ = std::fs::remove_dir_all(&dir);
         let (mut pipeline, _) =
             Pipeline::open(&dir, CoreParams::default(), ModelParams::default()).unwrap();
-        let mut router = Router::new(&InputParams::default(), "map");
+        let mut router = Router::new(&InputParams::default(), &CoreParams::default());
         assert_eq!(router.input_of(""), None, "an empty topic is no input");
         router
             .handle(&mut pipeline, Input::MapPart(map_part(1, 0, 0, &[1])))
@@ -530,7 +650,7 @@ mod tests {
     #[test]
     fn topics_route_to_their_input_and_payloads_that_do_not_decode_are_named() {
         let mut inputs = InputParams::default();
-        let router = Router::new(&inputs, "map");
+        let router = Router::new(&inputs, &CoreParams::default());
         assert_eq!(router.input_of(&inputs.pose_topic), Some(InputKind::Pose));
         assert_eq!(
             router.input_of(&inputs.prior_map_topic),
@@ -539,7 +659,7 @@ mod tests {
         assert_eq!(router.input_of("/other"), None);
         assert_eq!(router.input_of(""), None);
         inputs.localiser_map_topic = "/localiser/map".into();
-        let router = Router::new(&inputs, "map");
+        let router = Router::new(&inputs, &CoreParams::default());
         assert_eq!(
             router.input_of("/localiser/map"),
             Some(InputKind::LocaliserMap)
@@ -562,7 +682,7 @@ mod tests {
             Input::Undecodable(InputKind::Matches)
         ));
         inputs.prior_map_file = Some("map.csv".into());
-        let router = Router::new(&inputs, "map");
+        let router = Router::new(&inputs, &CoreParams::default());
         assert_eq!(
             router.input_of(&inputs.prior_map_topic),
             None,

@@ -377,17 +377,17 @@ fn the_arbitrary_generator_is_deterministic_and_varied() {
 }
 
 /// A scan's stamp and matches with each coordinate as its bits.
-type ScanBits = (i64, Vec<(u64, [u64; 3])>);
+type ScanBits = (i64, String, Vec<(u64, [u64; 3])>);
 
-/// The scan `convert::decode_scan` reads from `payload`, or its error, as bits (NaN payloads
-/// and -0.0 compare as themselves).
-fn scan_bits(scan: Result<map_scorer::core::Scan, CdrError>) -> Result<ScanBits, CdrError> {
+/// The scan `convert::decode_scan` reads from `payload` (its frame too), or its error, as
+/// bits (NaN payloads and -0.0 compare as themselves).
+fn scan_bits(scan: Result<map_scorer::convert::ScanIn, CdrError>) -> Result<ScanBits, CdrError> {
     scan.map(|s| {
-        let matches = s.matches.iter().map(|m| {
+        let matches = s.scan.matches.iter().map(|m| {
             let [x, y, z] = m.observed;
             (m.landmark_id, [x.to_bits(), y.to_bits(), z.to_bits()])
         });
-        (s.stamp, matches.collect())
+        (s.scan.stamp, s.frame_id, matches.collect())
     })
 }
 

@@ -36,6 +36,7 @@ fn scan(stamp: i64, ids: &[u64]) -> Scan {
                 observed: [1.0, 2.0, 0.0],
             })
             .collect(),
+        sensor: 0,
     }
 }
 
@@ -616,6 +617,7 @@ fn scans_lagging_across_a_session_gap_stay_with_their_session() {
                 Event::Scan(s) => Event::Scan(Scan {
                     stamp: s.stamp + dt,
                     matches: s.matches.clone(),
+                    sensor: s.sensor,
                 }),
             })
             .collect()
@@ -982,4 +984,130 @@ proptest! {
         prop_assert_eq!(got.landmarks, expected.landmarks);
         prop_assert_eq!(core.totals(), first.totals());
     }
+}
+
+/// A core with the given sensors (mount given), no map yet.
+fn core_with_sensors(map: &[PriorLandmark], sensors: Vec<SensorModel>) -> Core {
+    let mut core = Core::new(CoreParams {
+        sensors,
+        ..CoreParams::default()
+    })
+    .unwrap();
+    core.handle_prior_map(map);
+    core.set_source("test");
+    core
+}
+
+/// A forward camera: 90 degrees, 10 m, mounted 1.5 m ahead of the vehicle's origin.
+fn camera() -> SensorModel {
+    SensorModel {
+        fov_deg: 90.0,
+        range_m: 10.0,
+        mount: Some([1.5, 0.0, 0.0]),
+        ..SensorModel::named("camera")
+    }
+}
+
+/// One drive along +x from x = 0 to 50 m at 1 m/s, poses and empty scans at 10 Hz; the
+/// landmark ids the scans match at each pose x (metres) given by `matched`.
+fn drive_east(core: &mut Core, matched: impl Fn(f64) -> Vec<u64>) -> SessionRecord {
+    for k in 0..=500 {
+        let x = k as f64 * 0.1;
+        core.handle_pose(pose(k * 100 * MS, x, 0.0));
+        let mut s = scan(k * 100 * MS, &matched(x));
+        s.sensor = 0;
+        core.handle_scan(s);
+    }
+    completed(core)
+}
+
+fn evidence(record: &SessionRecord, id: u64) -> Option<(u32, u32)> {
+    record
+        .evidence
+        .iter()
+        .find(|(i, ..)| *i == id)
+        .map(|&(_, reach, matched)| (reach, matched))
+}
+
+#[test]
+fn a_sensors_footprint_decides_what_each_scan_could_have_seen() {
+    // 1: beside the road ahead (25, 2); 2: 20 m to the side (25, -20), within the 30 m
+    // radius, never within the camera's 10 m; 3: at (-5, 0), behind the start.
+    let map = [pole(1, 25.0, 2.0), pole(2, 25.0, -20.0), pole(3, -5.0, 0.0)];
+    let none = |_: f64| Vec::new();
+    let legacy = drive_east(&mut core_with(&map), none);
+    let with_camera = drive_east(&mut core_with_sensors(&map, vec![camera()]), none);
+    // Without sensors every scan within 30 m counts: all three are in reach and exposed.
+    for id in [1, 2, 3] {
+        assert!(evidence(&legacy, id).unwrap().0 > 0, "{id}");
+        assert_eq!(
+            entry(&legacy, id).unwrap().sessions_exposed,
+            1,
+            "{id}"
+        );
+    }
+    // With the camera: landmark 1 is in view from the scans whose camera (x + 1.5) is
+    // 2 to 10 m short of it within 45 degrees: x + 1.5 in [25 - sqrt(100 - 4), 23], so about
+    // 76 scans of 0.1 m; never once the vehicle has passed it.
+    let (reach, matched) = evidence(&with_camera, 1).unwrap();
+    let expected = (0..=500)
+        .map(|k| k as f64 * 0.1 + 1.5)
+        .filter(|c| {
+            let (dx, dy) = (25.0 - c, 2.0f64);
+            dx.hypot(dy) <= 10.0 && dy.atan2(dx).abs() <= std::f64::consts::FRAC_PI_4
+        })
+        .count() as u32;
+    assert_eq!((reach, matched), (expected, 0));
+    assert!((70..=80).contains(&reach), "{reach}");
+    assert_eq!(entry(&with_camera, 1).unwrap().sessions_exposed, 1);
+    // 2 and 3 were never in view: no evidence, not exposed (so not in the record at all).
+    for id in [2, 3] {
+        assert_eq!(evidence(&with_camera, id), None, "{id}");
+        assert!(entry(&with_camera, id).is_none(), "{id}");
+    }
+}
+
+#[test]
+fn the_possible_spanned_angle_counts_only_the_bearings_a_sensor_faced() {
+    let map = [pole(1, 25.0, 2.0)];
+    let seen = |x: f64| {
+        if (14.0..22.0).contains(&x) {
+            vec![1]
+        } else {
+            Vec::new()
+        }
+    };
+    let legacy = drive_east(&mut core_with(&map), seen);
+    let with_camera = drive_east(&mut core_with_sensors(&map, vec![camera()]), seen);
+    let possible = |r: &SessionRecord| entry(r, 1).unwrap().possible.count();
+    // Without sensors the trail sweeps the bearings from x = 0 to 50 around the landmark
+    // (nearly a half circle); the camera faced it only while approaching within 10 m.
+    let (all, faced) = (possible(&legacy), possible(&with_camera));
+    assert!(all > 150 && faced < 30 && faced > 5, "{all} {faced}");
+    // Matches count as detections and exposure either way.
+    for r in [&legacy, &with_camera] {
+        let a = entry(r, 1).unwrap();
+        assert_eq!(
+            (a.detections, a.sessions_observed, a.sessions_exposed),
+            (80, 1, 1)
+        );
+    }
+    // A match counts as persistence evidence only inside the footprint.
+    let (reach, matched) = evidence(&with_camera, 1).unwrap();
+    assert!(matched <= reach && matched > 0, "{reach} {matched}");
+}
+
+#[test]
+fn with_no_sensors_a_scans_sensor_index_is_ignored() {
+    let map = [pole(1, 25.0, 2.0), pole(2, 25.0, -20.0)];
+    let plain = drive_east(&mut core_with(&map), |_| vec![1]);
+    let mut core = core_with(&map);
+    for k in 0..=500 {
+        let x = k as f64 * 0.1;
+        core.handle_pose(pose(k * 100 * MS, x, 0.0));
+        let mut s = scan(k * 100 * MS, &[1]);
+        s.sensor = 3;
+        core.handle_scan(s);
+    }
+    assert_eq!(completed(&mut core), plain);
 }

@@ -341,7 +341,7 @@ fn the_parameter_file_documents_every_core_parameter_with_its_default() {
     let defaults = defaults.as_object().unwrap();
     let mut missing: Vec<&String> = defaults
         .keys()
-        .filter(|k| !documented.contains_key(*k))
+        .filter(|k| !documented.contains_key(*k) && *k != "sensors")
         .collect();
     missing.sort();
     assert!(
@@ -351,6 +351,12 @@ fn the_parameter_file_documents_every_core_parameter_with_its_default() {
     for (name, value) in defaults {
         if name == "state_dir" {
             assert_eq!(documented[name], "", "state_dir has no default directory");
+            continue;
+        }
+        if name == "sensors" {
+            // ROS types no empty list: the file shows it commented out.
+            assert_eq!(value, &serde_json::json!([]), "no sensors by default");
+            assert!(text.contains("\n    # sensors: ["), "sensors is documented");
             continue;
         }
         assert_eq!(&documented[name], value, "default of {name}");

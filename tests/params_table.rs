@@ -111,7 +111,21 @@ fn disagreements(text: &str) -> Vec<String> {
     let in_yaml: BTreeSet<&str> = yaml.iter().map(|(n, _)| n.as_str()).collect();
     let in_table: BTreeSet<&str> = PARAMETERS.iter().map(|p| p.name).collect();
     for name in in_table.difference(&in_yaml) {
-        problems.push(format!("{name}: in the table, not in the file"));
+        // ROS types no empty list: a parameter whose default is one is documented by a
+        // commented-out line of it.
+        let empty_list = match PARAMETERS
+            .iter()
+            .find(|p| p.name == *name)
+            .unwrap()
+            .default_value()
+        {
+            ParamValue::StringArray(v) => v.is_empty(),
+            ParamValue::DoubleArray(v) => v.is_empty(),
+            _ => false,
+        };
+        if !(empty_list && text.contains(&format!("\n    # {name}: "))) {
+            problems.push(format!("{name}: in the table, not in the file"));
+        }
     }
     for name in in_yaml.difference(&in_table) {
         problems.push(format!("{name}: in the file, not in the table"));
@@ -248,6 +262,7 @@ fn changed_params() -> Params {
         ("bearing_bin_deg", "2.0"),
         ("neighbour_radius_m", "20.0"),
         ("trajectory_radius_m", "25.0"),
+        ("sensors", "[front]"),
         ("trail_spacing_m", "0.5"),
         ("observe_gap_s", "3.0"),
         ("label_mode", "all"),
@@ -279,6 +294,7 @@ fn changed_params() -> Params {
         ("prior_map_topic", "/map"),
         ("prior_map_file", "map.csv"),
         ("localiser_map_topic", "/localiser/map"),
+        ("base_frame", "chassis"),
         ("input_reliability", "best_effort"),
         ("input_queue_depth", "10"),
         ("input_backlog_messages", "10"),

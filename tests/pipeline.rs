@@ -68,7 +68,13 @@ fn drive_on(pipeline: &mut Pipeline, session: u64, loaded: Option<&[u64]>) {
                     observed: [0.0; 3],
                 })
                 .collect();
-            pipeline.handle_scan(Scan { stamp, matches }).unwrap();
+            pipeline
+                .handle_scan(Scan {
+                    stamp,
+                    matches,
+                    sensor: 0,
+                })
+                .unwrap();
         }
     }
     pipeline.end_session().unwrap();
@@ -224,7 +230,13 @@ fn live_scores_apply_the_model_in_force_to_the_running_session() {
                 observed: [0.0; 3],
             })
             .collect();
-        pipeline.handle_scan(Scan { stamp, matches }).unwrap();
+        pipeline
+            .handle_scan(Scan {
+                stamp,
+                matches,
+                sensor: 0,
+            })
+            .unwrap();
     }
     let t = std::time::Instant::now();
     let live = pipeline.live_scored_table().unwrap();

@@ -618,7 +618,7 @@ fn a_localiser_map_in_the_bags_gives_what_the_core_fed_directly_gives() {
                 Recorded::Pose(p) => pipeline
                     .handle_pose(convert::pose_with_covariance(p).pose)
                     .unwrap(),
-                Recorded::Scan(s) => pipeline.handle_scan(convert::scan(s)).unwrap(),
+                Recorded::Scan(s) => pipeline.handle_scan(convert::scan(s).scan).unwrap(),
             }
         }
         pipeline.end_session().unwrap();
@@ -787,4 +787,76 @@ fn worker_runs_of_bags_with_their_own_stamped_maps_are_taken() {
         std::fs::read(dir.join("out1/scored_map.csv")).unwrap(),
         std::fs::read(dir.join("out3/scored_map.csv")).unwrap()
     );
+}
+
+/// Sensors through replay: scans of the configured frame are the sensor's, scans of any
+/// other frame are dropped and counted, the sensors are recorded in the state and a replay
+/// with other sensors into it is refused, naming the field.
+#[test]
+fn replay_takes_scans_by_their_sensors_frame_and_records_the_sensors() {
+    let dir = temp("sensors");
+    let bags = [write_drive(&dir, 0, None), write_drive(&dir, 1, None)];
+    let bags: Vec<&Path> = bags.iter().map(PathBuf::as_path).collect();
+    let sensor = |frame: &str, fov: f64| {
+        let path = dir.join(format!("sensors_{frame}_{fov}.yaml"));
+        std::fs::write(
+            &path,
+            format!(
+                "map_scorer:\n  ros__parameters:\n    sensors: [front]\n    front:\n      \
+                 frame_id: {frame}\n      fov_deg: {fov:?}\n      range_m: 15.0\n      \
+                 mount: [0.5, 0.0, 0.0]\n"
+            ),
+        )
+        .unwrap();
+        path
+    };
+    let params = sensor("base_link", 90.0);
+    let (ok, err) = replay(
+        &dir.join("state"),
+        &dir.join("out"),
+        &bags,
+        &["--params-file", params.to_str().unwrap()],
+    );
+    assert!(ok, "{err}");
+    let s = summary(&dir.join("out"));
+    assert_eq!(s["sessions"], 2);
+    assert_eq!(s["messages"]["unknown_sensor"], 0);
+    let marker = std::fs::read_to_string(dir.join("state/state.json")).unwrap();
+    assert!(marker.contains(r#""frame_id":"base_link""#), "{marker}");
+    // Without sensors the same bags give a summary without the key, and other evidence.
+    let (ok, err) = replay(&dir.join("plain"), &dir.join("plain_out"), &bags, &[]);
+    assert!(ok, "{err}");
+    let plain = summary(&dir.join("plain_out"));
+    assert!(plain["messages"].get("unknown_sensor").is_none(), "{plain}");
+    let table = |out: &str| std::fs::read_to_string(dir.join(out).join("scored_map.csv")).unwrap();
+    assert_ne!(table("out"), table("plain_out"));
+    // Another field of view into the same state: refused, the field named, nothing changed.
+    let wider = sensor("base_link", 120.0);
+    let (ok, err) = replay(
+        &dir.join("state"),
+        &dir.join("out2"),
+        &bags,
+        &["--params-file", wider.to_str().unwrap()],
+    );
+    assert!(
+        !ok && err.contains("front.fov_deg = 90 but 120 is in force"),
+        "{err}"
+    );
+    // A frame that no sensor has: every scan dropped, counted and warned about once.
+    let camera = sensor("camera", 90.0);
+    let (ok, err) = replay(
+        &dir.join("state_camera"),
+        &dir.join("out_camera"),
+        &bags,
+        &["--params-file", camera.to_str().unwrap()],
+    );
+    assert!(ok, "{err}");
+    let s = summary(&dir.join("out_camera"));
+    assert_eq!(s["messages"]["unknown_sensor"], 1000, "{s}");
+    let summary_text = std::fs::read_to_string(dir.join("out_camera/summary.json")).unwrap();
+    assert!(
+        summary_text.contains("\"unknown_sensor\": 1000"),
+        "{summary_text}"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -58,7 +58,11 @@ fn live_core(params: &CoreParams) -> (Core, Vec<SessionRecord>) {
                         observed: [l.position[0] - x, l.position[1] - y, 0.0],
                     })
                     .collect();
-                core.handle_scan(Scan { stamp, matches });
+                core.handle_scan(Scan {
+                    stamp,
+                    matches,
+                    sensor: 0,
+                });
             }
         }
         core.end_session();

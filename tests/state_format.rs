@@ -342,7 +342,13 @@ fn drives(pipeline: &mut Pipeline, weeks: std::ops::Range<i64>) {
                         observed: [l.position[0] - x, l.position[1], 0.0],
                     })
                     .collect();
-                pipeline.handle_scan(Scan { stamp, matches }).unwrap();
+                pipeline
+                    .handle_scan(Scan {
+                        stamp,
+                        matches,
+                        sensor: 0,
+                    })
+                    .unwrap();
             }
         }
         pipeline.end_session().unwrap();

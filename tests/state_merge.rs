@@ -256,10 +256,11 @@ fn operator_selections_must_agree_or_one_is_named() {
     };
     {
         // The operator pinned three landmarks on vehicle b's node.
-        let params = *StateStore::open_read_only(&b)
+        let params = StateStore::open_read_only(&b)
             .unwrap()
             .0
-            .recorded_parameters();
+            .recorded_parameters()
+            .clone();
         let (store, _) = StateStore::open(&b, &params).unwrap();
         store.save_selection(&pinned).unwrap();
     }
@@ -338,10 +339,11 @@ fn one_session_with_two_contents_is_refused() {
     let w = weeks();
     let a = replay("twice_a", &vehicle("car_a"), &[&w[0]]);
     let b = replay("twice_b", &vehicle("car_a"), &[&w[0]]);
-    let params = *StateStore::open_read_only(&b)
+    let params = StateStore::open_read_only(&b)
         .unwrap()
         .0
-        .recorded_parameters();
+        .recorded_parameters()
+        .clone();
     let (store, _) = StateStore::open(&b, &params).unwrap();
     let mut record = store.sessions().unwrap().remove(0);
     record.distance_m += 1.0;

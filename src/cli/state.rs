@@ -144,7 +144,7 @@ fn restore(
     sessions: &[SessionRecord],
 ) -> Result<(Core, usize, String)> {
     let mut text = String::new();
-    let assumed = *store.recorded_parameters();
+    let assumed = store.recorded_parameters().clone();
     writeln!(text, "parameters (recorded): {}", assumed.describe())?;
     // Bins that do not fit would restore into garbage: say so and leave their sessions out.
     let mut fitting = Vec::with_capacity(sessions.len());

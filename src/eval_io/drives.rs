@@ -150,7 +150,7 @@ pub(crate) fn load_drive(
                 }
             } else if topic == matches_topic {
                 let m = MatchedLandmarks::from_cdr(payload).map_err(|_| bad("MatchedLandmarks"))?;
-                let scan = convert::scan(&m);
+                let scan = convert::scan(&m).scan;
                 let obs = scan
                     .matches
                     .iter()

@@ -15,7 +15,9 @@
 mod walks;
 mod writer;
 
-pub use walks::{matched_landmarks, pose_with_covariance_stamped, PoseWithCovarianceParts};
+pub use walks::{
+    matched_landmarks, pose_with_covariance_stamped, MatchedLandmarksParts, PoseWithCovarianceParts,
+};
 
 use serde::de::{self, DeserializeSeed, SeqAccess, Visitor};
 use serde::ser::{self, Serialize};

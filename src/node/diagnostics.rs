@@ -223,9 +223,10 @@ pub fn window_counts(core: &Core, counts: &InputCounts) -> (u64, u64) {
         .filter(|(reason, _)| !is_reorder(reason))
         .map(|(_, count)| count)
         .sum();
+    // A scan of no configured sensor arrived and was dropped before the core saw it.
     (
-        counts.poses + counts.scans + counts.undecodable,
-        dropped + counts.undecodable,
+        counts.poses + counts.scans + counts.undecodable + counts.unknown_sensor,
+        dropped + counts.undecodable + counts.unknown_sensor,
     )
 }
 
@@ -328,6 +329,7 @@ pub fn status(r: &Report) -> DiagnosticStatus {
         kv("scans_in", r.counts.scans),
         kv("prior_maps_in", r.counts.prior_maps),
         kv("undecodable", r.counts.undecodable),
+        kv("unknown_sensor", r.counts.unknown_sensor),
         kv("prior_map_parts_dropped", r.counts.map_parts_dropped),
         kv("localiser_map", active.in_force),
         kv("localiser_map_landmarks", active.landmarks),

@@ -1,5 +1,5 @@
 //! The node's parameters as the ROS parameter services show them, from the parameter table
-//! (`params::PARAMETERS`): every parameter with the value in force, its descriptor
+//! (`params::PARAMETERS`, with each configured sensor's family: `Params::declared`): every parameter with the value in force, its descriptor
 //! (description with the unit, type, range, read_only for those read at start-up), and the
 //! rules for a change. Pure: `parameter_services.rs` serves it over DDS.
 //!
@@ -10,7 +10,9 @@
 //! a managed node takes it while unconfigured (it reads its parameters at configure). The
 //! `qos_overrides.*` parameters (rclcpp's) are read-only.
 
-use crate::params::{parameter, Access, ParamValue, Params, RosType, PARAMETERS};
+#[cfg(test)]
+use crate::params::PARAMETERS;
+use crate::params::{Access, ParamValue, Params, RosType};
 use ros2_client::parameters::{raw, ParameterValue};
 use serde_yaml_ng::Value;
 
@@ -55,18 +57,18 @@ impl ParameterStore {
         self.unconfigured = unconfigured;
     }
 
-    /// Every parameter's name: the table's, then the extras.
+    /// Every parameter's name: the table's (with the sensors' families), then the extras.
     pub fn names(&self) -> Vec<String> {
-        PARAMETERS
-            .iter()
-            .map(|p| p.name.to_string())
+        self.params
+            .declared_names()
+            .into_iter()
             .chain(self.read_only.iter().map(|(n, _)| n.clone()))
             .collect()
     }
 
     /// The value of `name` (NotSet when there is no such parameter).
     pub fn get(&self, name: &str) -> ParameterValue {
-        match parameter(name) {
+        match self.params.declared(name) {
             Some(p) => ros_value(p.value(&self.params)),
             None => self
                 .read_only
@@ -89,18 +91,18 @@ impl ParameterStore {
             floating_point_range: Vec::new(),
             integer_range: Vec::new(),
         };
-        if let Some(p) = parameter(name) {
+        if let Some(p) = self.params.declared(name) {
             d.r#type = ParameterValue::to_parameter_type_raw(&ros_value(p.value(&self.params)));
-            d.description = match p.unit {
-                Some(unit) => format!("[{unit}] {}", p.description),
-                None => p.description.to_string(),
+            d.description = match p.unit() {
+                Some(unit) => format!("[{unit}] {}", p.description()),
+                None => p.description().to_string(),
             };
-            d.read_only = p.access == Access::StartUp;
+            d.read_only = p.access() == Access::StartUp;
             if d.read_only {
                 d.additional_constraints =
                     "read at start-up (a managed node also takes it while unconfigured)".into();
             }
-            if let Some((from_value, to_value)) = p.range {
+            if let Some((from_value, to_value)) = p.range() {
                 d.floating_point_range.push(raw::FloatingPointRange {
                     from_value,
                     to_value,
@@ -132,30 +134,31 @@ impl ParameterStore {
             if same_value(&self.get(name), value) {
                 continue;
             }
-            let Some(entry) = parameter(name) else {
+            let Some((ros_type, access)) = next.declared(name).map(|d| (d.ros_type(), d.access()))
+            else {
                 return Err(if self.read_only.iter().any(|(n, _)| n == name) {
                     format!("parameter '{name}' is read-only: it is read at start-up")
                 } else {
                     format!("parameter '{name}' cannot be set because it was not declared")
                 });
             };
-            if !type_matches(entry.ros_type, value) {
+            if !type_matches(ros_type, value) {
                 return Err(format!(
                     "Wrong parameter type, parameter {{{name}}} is of type {{{}}}, setting it \
                      to {{{}}} is not allowed.",
-                    entry.ros_type.name(),
+                    ros_type.name(),
                     type_name(value)
                 ));
             }
-            if entry.access == Access::StartUp && !self.unconfigured {
+            if access == Access::StartUp && !self.unconfigured {
                 return Err(format!(
                     "map_scorer reads '{name}' at start-up only: restart the node with \
                      -p {name}:=VALUE (a managed node takes it while unconfigured)"
                 ));
             }
             let yaml = yaml_value(value).ok_or_else(|| format!("'{name}' cannot be unset"))?;
-            entry.set(&mut next, &yaml).map_err(|e| e.to_string())?;
-            run_time |= entry.access == Access::RunTime;
+            next.set(name, &yaml).map_err(|e| e.to_string())?;
+            run_time |= access == Access::RunTime;
             changed.push((name.clone(), value.clone()));
         }
         next.validate().map_err(|e| e.to_string())?;
@@ -300,6 +303,7 @@ mod tests {
             ("bearing_bin_deg", Double(1.0)),
             ("neighbour_radius_m", Double(30.0)),
             ("trajectory_radius_m", Double(30.0)),
+            ("sensors", StringArray(Vec::new())),
             ("trail_spacing_m", Double(0.25)),
             ("observe_gap_s", Double(2.0)),
             ("label_mode", text("exposed")),
@@ -349,6 +353,7 @@ mod tests {
             ("prior_map_topic", text("map/landmarks")),
             ("prior_map_file", text("")),
             ("localiser_map_topic", text("")),
+            ("base_frame", text("base_link")),
             ("input_reliability", text("reliable")),
             ("input_queue_depth", Integer(1000)),
             ("input_backlog_messages", Integer(100_000)),
@@ -364,7 +369,7 @@ mod tests {
             ("diagnostics_drop_warn", Double(0.01)),
             ("use_sim_time", Boolean(false)),
         ];
-        assert_eq!(expected.len(), 51);
+        assert_eq!(expected.len(), 53);
         // As text: the origin's "not set" is NaN, which `==` never matches.
         assert_eq!(
             format!("{:?}", declared(&Params::default())),
@@ -484,6 +489,53 @@ mod tests {
         assert!(d.read_only && d.r#type == 2);
         assert_eq!(store.describe("nothing").r#type, 0);
         assert_eq!(store.names().len(), PARAMETERS.len() + 1);
+    }
+
+    /// Each configured sensor's family is declared beside the table's parameters: listed
+    /// after `sensors`, described with its unit, read at start-up; another sensor's is not.
+    #[test]
+    fn the_sensors_families_are_declared_read_only_with_their_units() {
+        let mut params = Params::default();
+        for (name, text) in [
+            ("sensors", "[camera]"),
+            ("camera.fov_deg", "64.0"),
+            ("camera.mount", "[0.0, 0.0, 0.0]"),
+        ] {
+            params.set_from_text(name, text).unwrap();
+        }
+        params.validate().unwrap();
+        let mut store = ParameterStore::new(params, Vec::new());
+        let names = store.names();
+        assert_eq!(names.len(), PARAMETERS.len() + 5);
+        let at = names.iter().position(|n| n == "sensors").unwrap();
+        assert_eq!(
+            names[at + 1..at + 6],
+            [
+                "camera.frame_id",
+                "camera.range_m",
+                "camera.min_range_m",
+                "camera.fov_deg",
+                "camera.mount"
+            ]
+        );
+        let d = store.describe("camera.fov_deg");
+        assert!(
+            d.read_only && d.description.starts_with("[deg] ") && d.r#type == 3,
+            "{d:?}"
+        );
+        assert!(matches!(store.get("camera.fov_deg"), Double(v) if v == 64.0));
+        assert!(matches!(store.get("camera.mount"), DoubleArray(ref v) if v == &[0.0; 3]));
+        assert_eq!(store.get("radar.fov_deg"), ParameterValue::NotSet);
+        let e = store.set("camera.fov_deg", &Double(90.0)).unwrap_err();
+        assert!(e.contains("at start-up"), "{e}");
+        let e = store.set("radar.fov_deg", &Double(90.0)).unwrap_err();
+        assert!(e.contains("not declared"), "{e}");
+        // A managed node, unconfigured, takes it (checked as any start-up parameter).
+        store.set_unconfigured(true);
+        store.set("camera.fov_deg", &Double(90.0)).unwrap();
+        assert_eq!(store.params().core.sensors[0].fov_deg, 90.0);
+        let e = store.set("camera.fov_deg", &Double(400.0)).unwrap_err();
+        assert!(e.contains("fov_deg"), "{e}");
     }
 
     #[test]

@@ -121,7 +121,7 @@ impl Worker {
             );
         }
         Worker {
-            router: Router::new(&params.input, &params.core.map_frame),
+            router: Router::new(&params.input, &params.core),
             clock: NodeClock {
                 use_sim_time: params.node.use_sim_time,
                 sim: None,

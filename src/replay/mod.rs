@@ -79,6 +79,10 @@ pub struct MessageCounts {
     /// Parts of prior maps published in parts that could not be used (stale, duplicated,
     /// or of a map abandoned for a newer one).
     pub map_parts_dropped: u64,
+    /// Scans whose frame names none of the configured sensors, dropped (None, and left out
+    /// of summary.json, when no sensors are configured: every scan is taken then).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub unknown_sensor: Option<u64>,
 }
 
 impl MessageCounts {
@@ -156,7 +160,7 @@ pub fn replay(bags: &[PathBuf], options: &ReplayOptions) -> Result<ReplayReport>
         options,
         pipeline,
         // Bag topics are the names a node in the root namespace would subscribe to.
-        router: Router::new(&params.input.in_root_namespace(), &params.core.map_frame),
+        router: Router::new(&params.input.in_root_namespace(), &params.core),
         writer: BagWriter::create(&bag_out)?,
         report: ReplayReport {
             files: Vec::new(),
@@ -345,6 +349,9 @@ impl Replay<'_> {
         let counts = self.router.counts();
         self.report.matches = counts.matches;
         self.report.messages.map_parts_dropped = counts.map_parts_dropped;
+        if !self.options.params.core.sensors.is_empty() {
+            self.report.messages.unknown_sensor = Some(counts.unknown_sensor);
+        }
         write_tables(
             &self.pipeline,
             &self.options.out_dir,

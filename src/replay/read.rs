@@ -110,7 +110,7 @@ impl Intake<'_> {
         if self.time == TimeSource::Log {
             match &mut input {
                 Input::Pose(p) => p.pose.stamp = log_time as i64,
-                Input::Scan(s) => s.stamp = log_time as i64,
+                Input::Scan(s) => s.scan.stamp = log_time as i64,
                 _ => {}
             }
         }

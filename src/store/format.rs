@@ -116,7 +116,7 @@ mod tests {
         let recorded = RecordedParams::from_core(&params);
         assert_eq!(recorded.apply(CoreParams::default()), params);
         assert_eq!(recorded.bin_count(), 180);
-        let text = serde_json::to_string(&Marker::new(recorded)).unwrap();
+        let text = serde_json::to_string(&Marker::new(recorded.clone())).unwrap();
         let read = read_marker(Path::new("d"), Path::new("d/state.json"), &text).unwrap();
         assert_eq!(read, recorded);
 
@@ -128,6 +128,45 @@ mod tests {
             "bearing_bin_deg = 2 but 1 is in force, match_pose_tolerance_s = 0.1 but 0.2 is in force"
         );
         assert!(now.differences(&now).is_empty());
+    }
+
+    #[test]
+    fn sensors_are_recorded_named_field_by_field_and_absent_when_there_are_none() {
+        use crate::core::SensorModel;
+        let camera = SensorModel {
+            fov_deg: 64.0,
+            range_m: 8.0,
+            mount: Some([0.1, 0.0, 0.0]),
+            ..SensorModel::named("camera")
+        };
+        let with = RecordedParams::from_core(&CoreParams {
+            sensors: vec![camera.clone()],
+            ..CoreParams::default()
+        });
+        let text = serde_json::to_string(&Marker::new(with.clone())).unwrap();
+        assert!(text.contains(r#""sensors":[{"name":"camera""#), "{text}");
+        let read = read_marker(Path::new("d"), Path::new("d/state.json"), &text).unwrap();
+        assert_eq!(read, with);
+        // No sensors: state.json as it always was, with no sensors key.
+        let none = RecordedParams::from_core(&CoreParams::default());
+        let plain = serde_json::to_string(&Marker::new(none.clone())).unwrap();
+        assert!(!plain.contains("sensors"), "{plain}");
+        // Another field of the same sensor, then other sensors.
+        let wider = RecordedParams {
+            sensors: vec![SensorModel {
+                fov_deg: 90.0,
+                ..camera.clone()
+            }],
+            ..with.clone()
+        };
+        assert_eq!(
+            describe_mismatches(&with.differences(&wider)),
+            "camera.fov_deg = 64 but 90 is in force"
+        );
+        assert_eq!(
+            describe_mismatches(&with.differences(&none)),
+            "sensors = [camera] but [] is in force"
+        );
     }
 
     #[test]

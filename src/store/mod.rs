@@ -277,7 +277,7 @@ impl StateStore {
             None
         };
         // A read-only open needs a marker (checked before, but the directory may change).
-        let Some(parameters) = found.or(in_force.copied()) else {
+        let Some(parameters) = found.or(in_force.cloned()) else {
             return Err(StoreError::Foreign {
                 path: dir,
                 reason: format!("no {MARKER} there"),
@@ -290,7 +290,7 @@ impl StateStore {
         };
         if let Some(in_force) = in_force {
             // Refused before anything else is touched: a refused open changes nothing.
-            let mismatches = parameters.differences(in_force);
+            let mismatches = store.parameters.differences(in_force);
             if !mismatches.is_empty() {
                 return Err(StoreError::ParameterMismatch {
                     path: store.dir,
@@ -299,7 +299,7 @@ impl StateStore {
             }
             // The marker first: a kill before it lands leaves a directory that opens as new.
             if report.created {
-                store.write_json(&marker_path, &Marker::new(*in_force))?;
+                store.write_json(&marker_path, &Marker::new(in_force.clone()))?;
             }
             fs::create_dir_all(store.sessions_dir())
                 .map_err(io("creating", &store.sessions_dir()))?;

@@ -127,7 +127,7 @@ impl StateStore {
         if !self.writable {
             return Ok(false);
         }
-        let params = self.parameters;
+        let params = &self.parameters;
         let keys = merged.exposure.parts().0;
         if keys != merged.evidence.parts().0 {
             return Ok(false);
@@ -140,7 +140,7 @@ impl StateStore {
             }
         }
         let bytes = snapshot::encode(&SnapshotSource {
-            params: &params,
+            params,
             landmark_ids,
             skipped,
             files: &stamps,

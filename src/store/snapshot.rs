@@ -32,7 +32,7 @@ use crate::core::{LandmarkAccumulator, MergedParts, MergedView, SessionId};
 /// The first bytes of a snapshot file.
 pub const MAGIC: [u8; 4] = *b"MSSN";
 /// The layout this module writes.
-pub const SNAPSHOT_VERSION: u32 = 2;
+pub const SNAPSHOT_VERSION: u32 = 3;
 /// Landmarks per block of a per-landmark section.
 pub const BLOCK: usize = 4096;
 
@@ -78,9 +78,13 @@ pub struct SnapshotSource<'a> {
 /// The snapshot file's bytes.
 pub fn encode(s: &SnapshotSource) -> Vec<u8> {
     let mut w = Vec::new();
-    for (_, v) in s.params.named() {
+    for (_, v) in s.params.numbers() {
         w.extend_from_slice(&v.to_bits().to_le_bytes());
     }
+    // The sensors as state.json records them (JSON: a handful of names and numbers).
+    let sensors = serde_json::to_vec(&s.params.sensors).expect("plain data serialises");
+    varint(&mut w, sensors.len() as u64);
+    w.extend_from_slice(&sensors);
     put_deltas(&mut w, s.landmark_ids.iter().copied());
     varint(&mut w, s.skipped);
     for (_, v) in s.merged.quality_total.reasons() {
@@ -149,6 +153,10 @@ fn decode_payload(payload: &[u8]) -> Result<Snapshot, BitError> {
         trail_spacing_m: p[3],
         observe_gap_s: p[4],
         match_pose_tolerance_s: p[5],
+        sensors: {
+            let len = r.count()?;
+            serde_json::from_slice(r.take(len)?).map_err(|_| BitError::Invalid("sensors"))?
+        },
     };
     let landmark_ids = get_deltas(&mut r)?;
     let skipped = r.varint()?;

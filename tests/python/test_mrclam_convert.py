@@ -11,6 +11,7 @@ misread barcode, the clipping to the ground truth's span, and prior_map.csv.
 from __future__ import annotations
 
 import gzip
+import json
 import math
 import subprocess
 import sys
@@ -129,13 +130,13 @@ def test_scans_matches_and_sources(converted):
     # the first scan: landmark 6, robot 2, landmark 7 in the file's order
     first = scans[0][1]
     assert (first.header.stamp.sec, first.header.stamp.nanosec) == (1248444175, 204_000_000)
-    assert first.header.frame_id == "base_link"
+    assert first.header.frame_id == "camera"
     assert [m.landmark_id for m in first.matches] == [6, 7]
     m6 = first.matches[0].observed
     assert math.isclose(m6.x, 2.236 * math.cos(1.107)) and math.isclose(m6.y, 2.236 * math.sin(1.107))
     assert list(srcs[0][1].source_ids) == [6, -1, 7]
     d0 = dets[0][1]
-    assert d0.header.frame_id == "base_link" and len(d0.detections) == 3
+    assert d0.header.frame_id == "camera" and len(d0.detections) == 3
     assert {d.landmark_class for d in d0.detections} == {1}       # CLASS_POLE
     robot = d0.detections[1].position
     assert math.isclose(robot.x, 3.0 * math.cos(-0.5)) and math.isclose(robot.y, 3.0 * math.sin(-0.5))
@@ -182,3 +183,15 @@ def test_stamps_are_exact():
     assert m.stamp_ns("7") == 7_000_000_000
     with pytest.raises(ValueError):
         m.stamp_ns("1.2e9")
+
+
+def test_the_camera_is_described_as_a_sensor(converted):
+    lines = [ln for ln in (converted / "camera.yaml").read_text().splitlines() if not ln.startswith("#")]
+    assert lines == [
+        "map_scorer:", "  ros__parameters:", "    sensors: [camera]", "    camera:",
+        "      frame_id: camera", "      range_m: 8.0", "      fov_deg: 64.0", "      mount: [0.0, 0.0, 0.0]",
+    ]
+    camera = json.loads((converted / "conversion.json").read_text())["camera"]
+    # the fixture's landmark measurements: ranges 2.236 and 1.5 m (in the clipped span) and so on
+    assert camera["frame_id"] == "camera" and camera["fov_deg"] == 64.0
+    assert 0 < camera["measured_range_p99_m"] < 10 and 0 <= camera["measured_bearing_p99_deg"] <= 180

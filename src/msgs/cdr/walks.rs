@@ -8,6 +8,10 @@ use super::{CdrError, Reader};
 /// frame_id, the position (x, y, z) and orientation (x, y, z, w), the 6x6 covariance.
 pub type PoseWithCovarianceParts<'a> = ((i32, u32), &'a str, [f64; 3], [f64; 4], [f64; 36]);
 
+/// What [`matched_landmarks`] reads: the header stamp `(sec, nanosec)` and frame_id, and one
+/// element per match.
+pub type MatchedLandmarksParts<'a, T> = ((i32, u32), &'a str, Vec<T>);
+
 /// A `geometry_msgs/PoseWithCovarianceStamped` payload (the default pose type: one per
 /// pose, tens of thousands a bag) read without building the message: [`from_slice`](super::from_slice)'s reads
 /// for that type in its order (`Header`, then `Pose { Point, Quaternion }`, then
@@ -54,9 +58,9 @@ pub fn pose_with_covariance_stamped(
 pub fn matched_landmarks<T>(
     payload: &[u8],
     mut element: impl FnMut(u64, [f64; 3]) -> T,
-) -> Result<((i32, u32), Vec<T>), CdrError> {
+) -> Result<MatchedLandmarksParts<'_, T>, CdrError> {
     let mut r = Reader::of(payload)?;
-    let (stamp, _) = r.header()?;
+    let (stamp, frame_id) = r.header()?;
     let count = r.sequence_length()?;
     let mut out = Vec::with_capacity(count);
     // Each match is four 8-byte values, 8-aligned once the first is: all of them in one
@@ -82,5 +86,5 @@ pub fn matched_landmarks<T>(
         }
     }
     r.end()?;
-    Ok((stamp, out))
+    Ok((stamp, frame_id, out))
 }

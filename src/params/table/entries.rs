@@ -115,6 +115,21 @@ pub static PARAMETERS: &[Parameter] = &[
         |p| Double(p.core.trajectory_radius_m),
     ),
     start_up(
+        "sensors",
+        RosType::StringArray,
+        None,
+        "Sensors whose footprints decide what a scan could see (family N.*); none: 360 deg within trajectory_radius_m.",
+        |p, n, v| {
+            let names = as_list(n, v, "a list of sensor names")?
+                .iter()
+                .map(|x| as_str(n, x).map(str::to_string))
+                .collect::<Result<Vec<_>, _>>()?;
+            p.set_sensor_names(names);
+            Ok(())
+        },
+        |p| StringArray(p.core.sensors.iter().map(|s| s.name.clone()).collect()),
+    ),
+    start_up(
         "trail_spacing_m",
         RosType::Double,
         Some("m"),
@@ -471,6 +486,17 @@ pub static PARAMETERS: &[Parameter] = &[
             Ok(())
         },
         |p| Text(p.input.localiser_map_topic.clone()),
+    ),
+    start_up(
+        "base_frame",
+        RosType::String,
+        None,
+        "The vehicle's frame: the sensors' mounts are in it.",
+        |p, n, v| {
+            p.input.base_frame = as_str(n, v)?.to_string();
+            Ok(())
+        },
+        |p| Text(p.input.base_frame.clone()),
     ),
     // ---- the live node ----
     start_up(

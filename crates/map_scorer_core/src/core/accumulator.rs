@@ -23,13 +23,15 @@ pub struct LandmarkAccumulator {
     pub detections: u64,
     /// theta_dfn with mR_fn: the bearing bins matched from, with the largest range of each.
     pub detected: DetectedBins,
-    /// The bins the trajectory swept within the trajectory radius, detected or not.
+    /// The bins the trajectory swept within the trajectory radius, detected or not (with
+    /// sensors: the bins of the trail points from which it was inside a footprint).
     pub possible: BinSet,
     /// Distance driven while observing (Dymczyk et al.), micrometres.
     pub distance_observed_um: u64,
     /// Sessions that matched the landmark at least once.
     pub sessions_observed: u32,
-    /// Sessions whose trajectory came within the trajectory radius (or that matched it).
+    /// Sessions whose trajectory came within the trajectory radius (with sensors: with a
+    /// scan that had it inside a footprint), or that matched it.
     pub sessions_exposed: u32,
 }
 

@@ -79,7 +79,7 @@ pub enum Sessions {
 /// for i in 0..50 {
 ///     let stamp = i * 100_000_000; // 10 Hz
 ///     core.handle_pose(Pose { stamp, x: i as f64 * 0.5, y: -5.0, yaw: 0.0, covariance: None });
-///     core.handle_scan(Scan { stamp, matches: vec![Match { landmark_id: 7, observed: [0.0; 3] }] });
+///     core.handle_scan(Scan { stamp, matches: vec![Match { landmark_id: 7, observed: [0.0; 3] }], sensor: 0 });
 /// }
 /// core.end_session();
 /// let rows = core.predictors(Sessions::Completed);
@@ -146,6 +146,17 @@ impl Core {
             radius: params.trajectory_radius_m,
             bins: params.bin_count(),
             edges: BinEdges::new(params.bin_count()),
+            sensors: params
+                .sensors
+                .iter()
+                .map(|s| s.geometry().expect("validated: every mount is given"))
+                .collect(),
+            sensor_reach: params
+                .sensors
+                .iter()
+                .filter_map(|s| s.geometry())
+                .map(|g| g.reach())
+                .fold(0.0, f64::max),
         };
         Ok(Core {
             params,

@@ -112,4 +112,8 @@ pub struct Scan {
     pub stamp: Stamp,
     /// The matches.
     pub matches: Vec<Match>,
+    /// The sensor that took it: its index in `CoreParams::sensors` (0, and unused, when none
+    /// are configured). Adapters find it from the scan's frame (see the router).
+    #[serde(default)]
+    pub sensor: u16,
 }

@@ -397,7 +397,11 @@ mod tests {
                 } else {
                     Vec::new()
                 };
-                core.handle_scan(Scan { stamp, matches });
+                core.handle_scan(Scan {
+                    stamp,
+                    matches,
+                    sensor: 0,
+                });
             }
             core.end_session();
             while let Some(output) = core.poll_output() {

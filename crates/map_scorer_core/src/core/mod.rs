@@ -9,6 +9,7 @@
 //! - [`accumulator`]: per-landmark predictor accumulators (Berrio et al., Section III-A),
 //!   mergeable across sessions, and the predictor row with its label.
 //! - [`landmarks`]: the prior map, its history and the concentration ratio Cr_n.
+//! - [`sensor`]: what a sensor could have seen (its footprint at a pose).
 //! - [`bins`], [`spatial`]: bearing bins and the grid index behind the radius queries.
 //! - [`trail_cells`], [`exposure`]: what the coverage floor needs from the sessions (where
 //!   the trails went; which landmarks were matched recently), derived, never stored.
@@ -22,6 +23,7 @@ pub mod evidence;
 pub mod exposure;
 pub mod landmarks;
 pub mod params;
+pub mod sensor;
 pub mod session;
 pub mod spatial;
 pub mod trail_cells;
@@ -34,4 +36,5 @@ pub use engine::{
 pub use events::{LandmarkClass, Match, Pose, PriorLandmark, Scan, Stamp, NANOS_PER_SEC};
 pub use landmarks::{LandmarkInfo, MapUpdate};
 pub use params::{CoreParams, LabelMode, ParamError};
+pub use sensor::SensorModel;
 pub use session::{DataQuality, SessionCounts, SessionId, SessionRecord};

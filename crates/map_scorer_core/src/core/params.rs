@@ -1,5 +1,6 @@
 //! The core's parameters, by the names the node, replay and `config/map_scorer.yaml` share.
 
+use super::sensor::SensorModel;
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 
@@ -45,8 +46,13 @@ pub struct CoreParams {
     /// Radius of the concentration ratio's neighbourhood (the paper: 30 m).
     pub neighbour_radius_m: f64,
     /// Radius within which the trajectory counts for the possible spanned angle and for
-    /// exposure (the paper: 30 m).
+    /// exposure (the paper: 30 m), and each scan's reach for the persistence evidence:
+    /// the footprint of a 360-degree sensor at the vehicle's origin. Unused with `sensors`.
     pub trajectory_radius_m: f64,
+    /// The sensors whose scans the core takes (empty: the paper's reading, one 360-degree
+    /// sensor at the vehicle's origin reaching `trajectory_radius_m`, any frame accepted).
+    /// A scan names its sensor by index ([`super::Scan::sensor`]).
+    pub sensors: Vec<SensorModel>,
     /// Spacing of the decimated per-session trail.
     pub trail_spacing_m: f64,
     /// Detections further apart than this do not add driven distance (the baseline score).
@@ -73,6 +79,7 @@ impl Default for CoreParams {
             bearing_bin_deg: 1.0,
             neighbour_radius_m: 30.0,
             trajectory_radius_m: 30.0,
+            sensors: Vec::new(),
             trail_spacing_m: 0.25,
             observe_gap_s: 2.0,
             label_mode: LabelMode::Exposed,
@@ -153,6 +160,33 @@ impl CoreParams {
                 ),
             });
         }
+        for (i, s) in self.sensors.iter().enumerate() {
+            if let Some((name, value, reason)) = s.problem() {
+                return Err(ParamError {
+                    name: "sensors",
+                    value,
+                    reason: format!("{name} {reason}"),
+                });
+            }
+            let before = &self.sensors[..i];
+            if s.name.is_empty() || before.iter().any(|o| o.name == s.name) {
+                return Err(ParamError {
+                    name: "sensors",
+                    value: s.name.clone(),
+                    reason: "sensor names must be non-empty and distinct".into(),
+                });
+            }
+            if let Some(o) = before.iter().find(|o| o.frame_id == s.frame_id) {
+                return Err(ParamError {
+                    name: "sensors",
+                    value: s.frame_id.clone(),
+                    reason: format!(
+                        "{} and {} have the same frame_id: a scan must name one sensor",
+                        o.name, s.name
+                    ),
+                });
+            }
+        }
         if self.map_frame.is_empty() {
             return Err(ParamError {
                 name: "map_frame",
@@ -173,7 +207,7 @@ impl CoreParams {
 /// width, trails of another spacing or radii of another size would merge or compare
 /// silently into numbers that mean nothing. Only these: the others (label mode, session
 /// gap, reorder horizon...) change how new data is read or labelled, not what is stored.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RecordedParams {
     /// Width of a bearing bin, degrees.
@@ -188,6 +222,10 @@ pub struct RecordedParams {
     pub observe_gap_s: f64,
     /// Pose-to-match tolerance, seconds.
     pub match_pose_tolerance_s: f64,
+    /// The sensors (their footprints decide what each scan could have seen). Absent from
+    /// `state.json` when there are none: the paper's 360-degree reading.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub sensors: Vec<SensorModel>,
 }
 
 impl RecordedParams {
@@ -200,6 +238,7 @@ impl RecordedParams {
             trail_spacing_m: params.trail_spacing_m,
             observe_gap_s: params.observe_gap_s,
             match_pose_tolerance_s: params.match_pose_tolerance_s,
+            sensors: params.sensors.clone(),
         }
     }
 
@@ -212,6 +251,7 @@ impl RecordedParams {
             trail_spacing_m: self.trail_spacing_m,
             observe_gap_s: self.observe_gap_s,
             match_pose_tolerance_s: self.match_pose_tolerance_s,
+            sensors: self.sensors.clone(),
             ..base
         }
     }
@@ -221,8 +261,8 @@ impl RecordedParams {
         self.apply(CoreParams::default()).bin_count()
     }
 
-    /// (name, value) of each, in a fixed order.
-    pub fn named(&self) -> [(&'static str, f64); 6] {
+    /// (name, value) of each number, in a fixed order.
+    pub fn numbers(&self) -> [(&'static str, f64); 6] {
         [
             ("bearing_bin_deg", self.bearing_bin_deg),
             ("trajectory_radius_m", self.trajectory_radius_m),
@@ -233,41 +273,79 @@ impl RecordedParams {
         ]
     }
 
+    /// `sensors`' value as text: the names in order.
+    fn sensor_names(&self) -> String {
+        let names: Vec<&str> = self.sensors.iter().map(|s| s.name.as_str()).collect();
+        format!("[{}]", names.join(", "))
+    }
+
     /// `name = value, ...`, for messages.
     pub fn describe(&self) -> String {
-        self.named()
+        let mut parts: Vec<String> = self
+            .numbers()
             .iter()
             .map(|(name, value)| format!("{name} = {value}"))
-            .collect::<Vec<_>>()
-            .join(", ")
+            .collect();
+        if !self.sensors.is_empty() {
+            parts.push(format!("sensors = {}", self.sensor_names()));
+            for s in &self.sensors {
+                parts.extend(s.named_fields().iter().map(|(n, v)| format!("{n} = {v}")));
+            }
+        }
+        parts.join(", ")
     }
 
     /// Every parameter whose value in force differs from the recorded one: (name,
-    /// recorded, in force). Exact comparison is right: both come from the same decimal
-    /// text, and JSON round-trips f64 bit for bit (serde_json's `float_roundtrip`).
+    /// recorded, in force). Numbers compare exactly: both come from the same decimal
+    /// text, and JSON round-trips f64 bit for bit (serde_json's `float_roundtrip`). Sensors
+    /// of other names differ as `sensors`; of the same names, field by field.
     pub fn differences(&self, in_force: &RecordedParams) -> Vec<Mismatch> {
-        self.named()
+        let mut out: Vec<Mismatch> = self
+            .numbers()
             .iter()
-            .zip(in_force.named())
+            .zip(in_force.numbers())
             .filter(|((_, recorded), (_, now))| recorded.to_bits() != now.to_bits())
             .map(|((name, recorded), (_, now))| Mismatch {
-                name,
-                recorded: *recorded,
-                in_force: now,
+                name: name.to_string(),
+                recorded: recorded.to_string(),
+                in_force: now.to_string(),
             })
-            .collect()
+            .collect();
+        let names = |p: &RecordedParams| -> Vec<String> {
+            p.sensors.iter().map(|s| s.name.clone()).collect()
+        };
+        if names(self) != names(in_force) {
+            out.push(Mismatch {
+                name: "sensors".into(),
+                recorded: self.sensor_names(),
+                in_force: in_force.sensor_names(),
+            });
+            return out;
+        }
+        for (recorded, now) in self.sensors.iter().zip(&in_force.sensors) {
+            for ((name, a), (_, b)) in recorded.named_fields().into_iter().zip(now.named_fields()) {
+                if a != b {
+                    out.push(Mismatch {
+                        name,
+                        recorded: a,
+                        in_force: b,
+                    });
+                }
+            }
+        }
+        out
     }
 }
 
 /// One recorded parameter that differs from the value in force.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Mismatch {
     /// The parameter.
-    pub name: &'static str,
-    /// The value the state was built with.
-    pub recorded: f64,
-    /// The value in force now.
-    pub in_force: f64,
+    pub name: String,
+    /// The value the state was built with, as text.
+    pub recorded: String,
+    /// The value in force now, as text.
+    pub in_force: String,
 }
 
 #[cfg(test)]

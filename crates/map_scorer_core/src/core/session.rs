@@ -21,6 +21,7 @@ use super::active_map::Exposure;
 use super::bins::{bearing, bearing_bin, distance, quantise_range, BinEdges};
 use super::events::{Pose, Scan, Stamp};
 use super::landmarks::LandmarkTable;
+use super::sensor::{Footprint, SensorGeometry};
 use super::spatial::Neighbourhood;
 use std::collections::{BTreeMap, VecDeque};
 
@@ -54,6 +55,10 @@ pub(crate) struct Timing {
     pub radius: f64,
     pub bins: usize,
     pub edges: BinEdges,
+    /// The configured sensors (empty: the paper's 360-degree reading within `radius`).
+    pub sensors: Vec<SensorGeometry>,
+    /// The farthest from the vehicle any sensor's footprint reaches.
+    pub sensor_reach: f64,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -72,10 +77,11 @@ struct SessionLandmark {
     exposed: bool,
     /// (stamp, path length) of the latest detection, for the driven-distance predictor.
     last_detection: Option<(Stamp, f64)>,
-    /// (trail index, bin) of the last trail point seen inside the radius: consecutive
-    /// segments share that end, so its bin is found once.
+    /// (trail index, bin) of the last trail point seen inside the radius (with sensors:
+    /// inside a footprint): consecutive segments share that end, so its bin is found once.
     swept_to: Option<(u32, u16)>,
-    /// Persistence evidence: scans with the vehicle within `trajectory_radius_m` of it.
+    /// Persistence evidence: scans with the vehicle within `trajectory_radius_m` of it
+    /// (with sensors: with it inside the footprint of the scan's sensor).
     scans_in_reach: u32,
     /// Of those, the scans that matched it.
     scans_matched: u32,
@@ -240,6 +246,8 @@ pub(crate) struct ActiveSession {
     scan_indices: Vec<Option<u32>>,
     /// Scans committed with a pose (numbered from 1, for the once-per-scan match count).
     scan_sequence: u32,
+    /// The sensors' footprints at the trail point being swept (reused).
+    footprints: Vec<Footprint>,
     /// Which landmarks it may expose without matching them (the localiser's maps while it
     /// was open: see active_map.rs). Applied when it finishes, never while committing, so
     /// that when a map arrives within the session does not matter.
@@ -267,6 +275,7 @@ impl ActiveSession {
             scan_near: Neighbourhood::default(),
             scan_indices: Vec::new(),
             scan_sequence: 0,
+            footprints: Vec::new(),
             exposure,
             counts: SessionCounts::default(),
             quality: DataQuality::default(),
@@ -391,7 +400,7 @@ impl ActiveSession {
             let end = [last.x, last.y];
             if let Some(&prev) = self.trail.last() {
                 if prev != end {
-                    self.sweep(prev, end, table, t);
+                    self.sweep_to(prev, &last, table, t);
                     self.trail.push(end);
                 }
             }
@@ -416,15 +425,55 @@ impl ActiveSession {
         let here = [pose.x, pose.y];
         match self.trail.last() {
             None => {
-                self.sweep(here, here, table, t);
+                self.sweep_to(here, &committed, table, t);
                 self.trail.push(here);
             }
             Some(&prev) if distance(here[0] - prev[0], here[1] - prev[1]) >= t.trail_spacing => {
-                self.sweep(prev, here, table, t);
+                self.sweep_to(prev, &committed, table, t);
                 self.trail.push(here);
             }
             _ => {}
         }
+    }
+
+    /// Adds the trail point at `to` (after `prev`, the last one) to the possible spanned
+    /// angle: the segment between them within the radius, or with sensors the landmarks
+    /// inside a footprint at `to`.
+    fn sweep_to(&mut self, prev: [f64; 2], to: &CommittedPose, table: &LandmarkTable, t: &Timing) {
+        if t.sensors.is_empty() {
+            self.sweep(prev, [to.x, to.y], table, t);
+        } else {
+            self.sweep_footprints(to, table, t);
+        }
+    }
+
+    /// theta s_max_fn with sensors: the bins, around each landmark, of the trail points
+    /// from which it was inside some sensor's footprint (the vehicle's heading at the
+    /// point orients them), joined along the trail where consecutive points both had it
+    /// (as a segment within the radius joins its ends). Bearings are of the vehicle's
+    /// position, as the detected bins' are. Exposure is the scans' to decide, not the
+    /// trail's: a landmark the trail passed with no scan having it in view was not exposed.
+    fn sweep_footprints(&mut self, at: &CommittedPose, table: &LandmarkTable, t: &Timing) {
+        let index = self.trail.len() as u32;
+        self.footprints.clear();
+        self.footprints
+            .extend(t.sensors.iter().map(|g| g.at(at.x, at.y, at.yaw)));
+        let (landmarks, footprints) = (&mut self.landmarks, &self.footprints);
+        let grid = table.grid();
+        grid.within(at.x, at.y, t.sensor_reach, |i, _| {
+            let f = grid.point(i);
+            if !footprints.iter().any(|fp| fp.contains(f)) {
+                return;
+            }
+            let lm = &mut landmarks[i as usize];
+            let bin = bearing_bin(bearing(f[0], f[1], at.x, at.y), t.bins);
+            let from = match lm.swept_to {
+                Some((k, b)) if k + 1 == index => b,
+                _ => bin,
+            };
+            lm.acc.possible.mark_span(from, bin, t.bins);
+            lm.swept_to = Some((index, bin));
+        });
     }
 
     /// The vehicle pose at `stamp`: a pose with exactly that stamp, or the interpolation of
@@ -478,21 +527,50 @@ impl ActiveSession {
             lm.scans_matched += (lm.matched_in_scan == sequence) as u32;
         };
         let here = [vehicle.x, vehicle.y];
-        match self
-            .scan_near
-            .covering(table.grid(), table.generation(), here, here, t.radius)
-        {
-            Some(members) => {
-                let within = WithinRadius::new(t.radius);
-                for &(i, p) in members {
-                    if within.test(p[0] - vehicle.x, p[1] - vehicle.y) {
-                        count_in_reach(&mut landmarks[i as usize]);
+        if !t.sensors.is_empty() {
+            // The scan's sensor's footprint: what it could have seen. A scan of a sensor
+            // the parameters do not hold never reaches the core (the router drops it).
+            let Some(geometry) = t.sensors.get(scan.sensor as usize) else {
+                debug_assert!(
+                    false,
+                    "a scan of sensor {} of {}",
+                    scan.sensor,
+                    t.sensors.len()
+                );
+                self.scan_indices = indices;
+                return;
+            };
+            let footprint = geometry.at(vehicle.x, vehicle.y, vehicle.yaw);
+            let grid = table.grid();
+            grid.within(
+                footprint.origin[0],
+                footprint.origin[1],
+                geometry.range,
+                |i, _| {
+                    if footprint.contains(grid.point(i)) {
+                        let lm = &mut landmarks[i as usize];
+                        count_in_reach(lm);
+                        lm.exposed = true;
+                    }
+                },
+            );
+        } else {
+            match self
+                .scan_near
+                .covering(table.grid(), table.generation(), here, here, t.radius)
+            {
+                Some(members) => {
+                    let within = WithinRadius::new(t.radius);
+                    for &(i, p) in members {
+                        if within.test(p[0] - vehicle.x, p[1] - vehicle.y) {
+                            count_in_reach(&mut landmarks[i as usize]);
+                        }
                     }
                 }
+                None => table.grid().within(vehicle.x, vehicle.y, t.radius, |i, _| {
+                    count_in_reach(&mut landmarks[i as usize])
+                }),
             }
-            None => table.grid().within(vehicle.x, vehicle.y, t.radius, |i, _| {
-                count_in_reach(&mut landmarks[i as usize])
-            }),
         }
         let positions = table.all();
         for n in &indices {
