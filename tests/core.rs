@@ -1040,11 +1040,7 @@ fn a_sensors_footprint_decides_what_each_scan_could_have_seen() {
     // Without sensors every scan within 30 m counts: all three are in reach and exposed.
     for id in [1, 2, 3] {
         assert!(evidence(&legacy, id).unwrap().0 > 0, "{id}");
-        assert_eq!(
-            entry(&legacy, id).unwrap().sessions_exposed,
-            1,
-            "{id}"
-        );
+        assert_eq!(entry(&legacy, id).unwrap().sessions_exposed, 1, "{id}");
     }
     // With the camera: landmark 1 is in view from the scans whose camera (x + 1.5) is
     // 2 to 10 m short of it within 45 degrees: x + 1.5 in [25 - sqrt(100 - 4), 23], so about

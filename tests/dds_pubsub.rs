@@ -83,3 +83,45 @@ fn scored_map_crosses_dds_whole_to_a_late_subscriber() {
         );
     });
 }
+
+/// Security enforced: the node refuses to start, saying why, before it opens anything;
+/// permissive: it starts, unsecured, with a warning (stopped once it says so).
+#[test]
+#[ignore = "may open DDS: scripts/test.sh runs it in a private network namespace"]
+fn an_enforced_security_strategy_refuses_to_start_the_node() {
+    require_isolation("an_enforced_security_strategy_refuses_to_start_the_node");
+    let dir = std::env::temp_dir().join(format!("map_scorer_security_{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let node = |strategy: &str| {
+        std::process::Command::new(env!("CARGO_BIN_EXE_map_scorer"))
+            .args(["node", "--ros-args", "-p"])
+            .arg(format!("state_dir:={}", dir.display()))
+            .env("ROS_SECURITY_ENABLE", "true")
+            .env("ROS_SECURITY_STRATEGY", strategy)
+            .env("ROS_DOMAIN_ID", (40 + std::process::id() % 50).to_string())
+            .stdin(std::process::Stdio::null())
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap()
+    };
+    let enforced = node("Enforce").wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&enforced.stderr);
+    assert!(!enforced.status.success(), "{stderr}");
+    assert!(
+        stderr.contains("does not support DDS Security") && stderr.contains("Enforce"),
+        "{stderr}"
+    );
+    assert!(!dir.exists(), "refused before the state was opened");
+    // Permissive: runs unsecured, and says so.
+    let mut permissive = node("Permissive");
+    std::thread::sleep(Duration::from_secs(3));
+    let running = permissive.try_wait().unwrap().is_none();
+    let _ = permissive.kill();
+    let out = permissive.wait_with_output().unwrap();
+    let text =
+        String::from_utf8_lossy(&out.stderr).to_string() + &String::from_utf8_lossy(&out.stdout);
+    assert!(running, "the permissive node stopped: {text}");
+    assert!(text.contains("running unsecured"), "{text}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

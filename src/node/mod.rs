@@ -7,7 +7,8 @@
 //! - `parameters.rs`: the parameters as the ROS parameter services show them (values,
 //!   descriptors from the table, the rules for a change); `parameter_services.rs` serves them
 //!   and announces changes on /parameter_events.
-//! - `discovery.rs`: ROS_AUTOMATIC_DISCOVERY_RANGE and friends, as far as rustdds can.
+//! - `discovery.rs`: ROS_AUTOMATIC_DISCOVERY_RANGE and friends, as far as rustdds can;
+//!   `security.rs`: ROS_SECURITY_* (not supported: Enforce refuses to start).
 //! - `qos.rs`: the named QoS profiles every endpoint takes.
 //! - `subscriptions.rs`: the one input loop (back-pressure, never loss); `work.rs`: the
 //!   work items the worker takes and the bounded backlogs they wait in.
@@ -31,6 +32,7 @@ mod qos;
 mod ros_types;
 mod rosout;
 pub mod run;
+mod security;
 mod services;
 mod subscriptions;
 mod work;

@@ -117,7 +117,12 @@ fn domain_id() -> Result<u16> {
 }
 
 async fn serve(names: Names, params: Params, state_dir: PathBuf) -> Result<ExitCode> {
-    // Create and declare.
+    // Create and declare. Security first: an enforced one must not see a participant opened.
+    match super::security::unsecured_start(|name| std::env::var(name).ok()) {
+        Ok(None) => {}
+        Ok(Some(warning)) => tracing::warn!("{warning}"),
+        Err(refusal) => anyhow::bail!(refusal),
+    }
     let domain = domain_id()?;
     let discovery = super::discovery::Discovery::from_env(|name| std::env::var(name).ok());
     for warning in &discovery.warnings {
