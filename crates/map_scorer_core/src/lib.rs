@@ -15,6 +15,8 @@
 //! - [`selection`]: which landmarks the localiser keeps (density thresholds, prune modes,
 //!   the rails, the coverage floor, the selection in force).
 //! - [`scoring`]: a session end's work on top of them: fit, score, select.
+//! - [`tf`]: a transform buffer with tf2's semantics (chains, interpolation, no
+//!   extrapolation, statics).
 //! - [`rng`]: the one seeded generator.
 
 #![deny(missing_docs)]
@@ -25,3 +27,4 @@ pub mod persistence;
 pub mod rng;
 pub mod scoring;
 pub mod selection;
+pub mod tf;
