@@ -459,9 +459,7 @@ impl ActiveSession {
         self.footprints
             .extend(t.sensors.iter().map(|g| g.at(at.x, at.y, at.yaw)));
         let (landmarks, footprints) = (&mut self.landmarks, &self.footprints);
-        let grid = table.grid();
-        grid.within(at.x, at.y, t.sensor_reach, |i, _| {
-            let f = grid.point(i);
+        let mut sweep = |i: u32, f: [f64; 2]| {
             if !footprints.iter().any(|fp| fp.contains(f)) {
                 return;
             }
@@ -473,7 +471,18 @@ impl ActiveSession {
             };
             lm.acc.possible.mark_span(from, bin, t.bins);
             lm.swept_to = Some((index, bin));
-        });
+        };
+        // The landmarks within reach, from the neighbourhood of the last few metres (a
+        // superset: the footprint test is exact), as the radius sweep gets them.
+        let here = [at.x, at.y];
+        let grid = table.grid();
+        match self
+            .trail_near
+            .covering(grid, table.generation(), here, here, t.sensor_reach)
+        {
+            Some(members) => members.iter().for_each(|&(i, f)| sweep(i, f)),
+            None => grid.within(at.x, at.y, t.sensor_reach, |i, _| sweep(i, grid.point(i))),
+        }
     }
 
     /// The vehicle pose at `stamp`: a pose with exactly that stamp, or the interpolation of
@@ -541,19 +550,25 @@ impl ActiveSession {
                 return;
             };
             let footprint = geometry.at(vehicle.x, vehicle.y, vehicle.yaw);
+            let mut take = |i: u32, p: [f64; 2]| {
+                if footprint.contains(p) {
+                    let lm = &mut landmarks[i as usize];
+                    count_in_reach(lm);
+                    lm.exposed = true;
+                }
+            };
+            // Every landmark within the sensors' reach of the vehicle (a superset of the
+            // footprint), from the neighbourhood the scans near here share.
             let grid = table.grid();
-            grid.within(
-                footprint.origin[0],
-                footprint.origin[1],
-                geometry.range,
-                |i, _| {
-                    if footprint.contains(grid.point(i)) {
-                        let lm = &mut landmarks[i as usize];
-                        count_in_reach(lm);
-                        lm.exposed = true;
-                    }
-                },
-            );
+            match self
+                .scan_near
+                .covering(grid, table.generation(), here, here, t.sensor_reach)
+            {
+                Some(members) => members.iter().for_each(|&(i, p)| take(i, p)),
+                None => grid.within(here[0], here[1], t.sensor_reach, |i, _| {
+                    take(i, grid.point(i))
+                }),
+            }
         } else {
             match self
                 .scan_near
