@@ -28,6 +28,13 @@ map_scorer:
     localiser_map_topic: ""
     # The vehicle's frame: the sensors' mounts are given in it.
     base_frame: base_link
+    # Where the vehicle's pose comes from: topic (pose_topic above; a pose in another frame
+    # than map_frame is transformed through /tf), or tf (the pose of base_frame in map_frame
+    # at each scan's stamp, for localisers that publish only /tf).
+    pose_source: topic
+    # [s] How much /tf the transform buffer keeps (statics are kept for ever); a scan whose
+    # transforms have not come within this much stamp time is dropped as no_transform.
+    tf_cache_s: 10.0
     # ---- the live node ----
     # Input QoS: reliable, or best_effort for sensor-data localisers.
     input_reliability: reliable

@@ -67,7 +67,8 @@ stamp_of() {
         "$PYTHON" -c 'import sys; print("python", sys.version, sys.executable)'
         cat "$REQ_DIR/$name.txt"
         if is_ros "$name"; then
-            (cd "$REPO" && find msg -type f -print0 | LC_ALL=C sort -z | xargs -0 sha256sum)
+            (cd "$REPO" && find msg src/msgs/ros_defs -type f -print0 | LC_ALL=C sort -z | xargs -0 sha256sum)
+            declare -p VENDORED_DEPS
         fi
     } | sha256sum | cut -d' ' -f1
 }
@@ -77,7 +78,9 @@ verify_ros() {
     RMW_IMPLEMENTATION=rmw_fastrtps_cpp "$V/bin/python" -c '
 from map_scorer_msgs.msg import ScoredMap
 from map_scorer_msgs.srv import PruneMap
+from tf2_msgs.msg import TFMessage
 from rclpy.serialization import serialize_message
+assert serialize_message(TFMessage())[:2] == b"\x00\x01"
 assert serialize_message(ScoredMap())[:2] == b"\x00\x01"
 assert serialize_message(PruneMap.Response())[:2] == b"\x00\x01"
 '
@@ -135,25 +138,79 @@ print(f"python-env:   rewrote include paths in {changed} CMake files", file=sys.
 EOF
 }
 
-build_msgs() {
-    local name=$1 V=$2
-    local build=$CACHE/build/$name-map_scorer_msgs
-    local logf=$CACHE/build/$name-map_scorer_msgs.log
-    command -v cc >/dev/null && command -v c++ >/dev/null \
-        || die "no C/C++ compiler (cc, c++) on PATH: needed to build msg/ (Debian: apt-get install g++)"
+# Standard interface packages vendored in src/msgs/ros_defs that have no PyPI wheel: built
+# from the vendored definitions (verbatim Jazzy) into the ROS venvs, as map_scorer_msgs is,
+# each with the packages its messages depend on.
+declare -A VENDORED_DEPS=([tf2_msgs]="geometry_msgs")
+
+# A rosidl package of the .msg files in SRC/msg (and SRC/srv), named NAME, depending on DEPS:
+# CMakeLists.txt and package.xml written into DIR.
+write_interface_package() {
+    local dir=$1 name=$2 src=$3 deps=$4 f d
+    mkdir -p "$dir"
+    cp -r "$src"/. "$dir"/
+    {
+        echo "cmake_minimum_required(VERSION 3.8)"
+        echo "project($name)"
+        echo "find_package(ament_cmake REQUIRED)"
+        echo "find_package(rosidl_default_generators REQUIRED)"
+        for d in $deps; do echo "find_package($d REQUIRED)"; done
+        echo "rosidl_generate_interfaces(\${PROJECT_NAME}"
+        for f in "$dir"/msg/*.msg "$dir"/srv/*.srv; do
+            if [[ -e $f ]]; then echo "  \"${f#"$dir"/}\""; fi
+        done
+        echo "  DEPENDENCIES $deps"
+        echo ")"
+        echo "ament_export_dependencies(rosidl_default_runtime)"
+        echo "ament_package()"
+    } >"$dir/CMakeLists.txt"
+    {
+        echo '<?xml version="1.0"?>'
+        echo '<package format="3">'
+        echo "  <name>$name</name><version>0.0.0</version>"
+        echo "  <description>$name interfaces vendored verbatim from ROS 2 Jazzy (for tests)</description>"
+        echo '  <maintainer email="none@example.com">map_scorer tests</maintainer><license>Apache-2.0</license>'
+        echo '  <buildtool_depend>ament_cmake</buildtool_depend>'
+        echo '  <buildtool_depend>rosidl_default_generators</buildtool_depend>'
+        for d in $deps; do echo "  <depend>$d</depend>"; done
+        echo '  <exec_depend>rosidl_default_runtime</exec_depend>'
+        echo '  <member_of_group>rosidl_interface_packages</member_of_group>'
+        echo '  <export><build_type>ament_cmake</build_type></export>'
+        echo '</package>'
+    } >"$dir/package.xml"
+}
+
+# Builds the CMake interface package in SRC_DIR into the venv V (the log named after PKG).
+cmake_install_package() {
+    local name=$1 V=$2 pkg=$3 src_dir=$4
+    local build=$CACHE/build/$name-$pkg
+    local logf=$CACHE/build/$name-$pkg.log
     rm -rf "$build"
     mkdir -p "$CACHE/build"
-    fix_cmake_paths "$V"
-    log "  building msg/ (map_scorer_msgs) with CMake into $V (log: $logf)"
+    log "  building $pkg with CMake into $V (log: $logf)"
     if ! {
-        PATH="$V/bin:$PATH" cmake -S "$REPO/msg" -B "$build" \
+        PATH="$V/bin:$PATH" cmake -S "$src_dir" -B "$build" \
             -DCMAKE_PREFIX_PATH="$V" -DCMAKE_INSTALL_PREFIX="$V" -DPython3_EXECUTABLE="$V/bin/python" &&
         PATH="$V/bin:$PATH" cmake --build "$build" -j "$JOBS" &&
         PATH="$V/bin:$PATH" cmake --install "$build"
     } >"$logf" 2>&1; then
         tail -n 40 "$logf" >&2
-        die "building map_scorer_msgs into the $name venv failed (full log: $logf)"
+        die "building $pkg into the $name venv failed (full log: $logf)"
     fi
+}
+
+build_msgs() {
+    local name=$1 V=$2 pkg
+    command -v cc >/dev/null && command -v c++ >/dev/null \
+        || die "no C/C++ compiler (cc, c++) on PATH: needed to build msg/ (Debian: apt-get install g++)"
+    fix_cmake_paths "$V"
+    for pkg in "${!VENDORED_DEPS[@]}"; do
+        local src=$CACHE/build/$name-src/$pkg
+        rm -rf "$src"
+        write_interface_package "$src" "$pkg" "$REPO/src/msgs/ros_defs/$pkg" "${VENDORED_DEPS[$pkg]}"
+        cmake_install_package "$name" "$V" "$pkg" "$src"
+    done
+    cmake_install_package "$name" "$V" map_scorer_msgs "$REPO/msg"
 }
 
 build_venv() {

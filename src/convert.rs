@@ -10,8 +10,10 @@ use crate::msgs::geometry_msgs::{
 use crate::msgs::map_scorer_msgs::{LandmarkMap, MatchedLandmarks};
 use crate::msgs::nav_msgs::Odometry;
 use crate::msgs::std_msgs::Header;
+use crate::msgs::tf2_msgs::TFMessage;
 use crate::msgs::RosMessage;
 use crate::params::PoseType;
+use crate::tf::StampedTransform;
 
 /// Heading of a quaternion (rotation about z), radians.
 pub fn yaw(q: &Quaternion) -> f64 {
@@ -28,6 +30,33 @@ fn planar_covariance(c: &[f64; 36]) -> [f64; 9] {
         }
     }
     out
+}
+
+/// The transforms of a tf2_msgs/TFMessage, as the buffer takes them. Frame ids lose a
+/// leading '/' (tf2 strips it too); a zero or non-finite rotation becomes a non-finite
+/// transform, which the buffer drops and counts as invalid.
+pub fn transforms(m: &TFMessage) -> Vec<StampedTransform> {
+    use nalgebra::{Isometry3, Quaternion as Q, Translation3, UnitQuaternion};
+    let strip = |f: &str| f.strip_prefix('/').unwrap_or(f).to_string();
+    m.transforms
+        .iter()
+        .map(|t| {
+            let (v, r) = (&t.transform.translation, &t.transform.rotation);
+            let q = Q::new(r.w, r.x, r.y, r.z);
+            let norm = q.norm();
+            let rotation = if norm.is_finite() && norm > 1e-9 {
+                UnitQuaternion::from_quaternion(q)
+            } else {
+                UnitQuaternion::new_unchecked(Q::new(f64::NAN, 0.0, 0.0, 0.0))
+            };
+            StampedTransform {
+                parent: strip(&t.header.frame_id),
+                child: strip(&t.child_frame_id),
+                stamp: stamp_from_ros(t.header.stamp.sec, t.header.stamp.nanosec),
+                transform: Isometry3::from_parts(Translation3::new(v.x, v.y, v.z), rotation),
+            }
+        })
+        .collect()
 }
 
 /// A decoded pose message: the pose and its header's frame.

@@ -71,6 +71,11 @@ pub struct InputParams {
     pub localiser_map_topic: String,
     /// The vehicle's frame, which the sensors' mounts are given in.
     pub base_frame: String,
+    /// Where the vehicle's pose comes from: the pose topic or the transform tree.
+    pub pose_source: crate::frames::PoseSource,
+    /// How much /tf the transform buffer keeps, seconds (and how long a scan or pose waits
+    /// for its transforms).
+    pub tf_cache_s: f64,
 }
 
 impl InputParams {
@@ -129,6 +134,8 @@ impl Default for InputParams {
             prior_map_file: None,
             localiser_map_topic: String::new(),
             base_frame: "base_link".into(),
+            pose_source: crate::frames::PoseSource::Topic,
+            tf_cache_s: crate::tf::DEFAULT_CACHE_S,
         }
     }
 }

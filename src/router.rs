@@ -15,20 +15,32 @@
 //! that arrives before any reference map is held until one has come, so that its unknown ids
 //! (ids the reference map does not hold) are counted against a map, and warned about once.
 //!
-//! The frame rule: a pose whose `header.frame_id` is neither `map_frame` nor empty is dropped
+//! The frame rule: a pose whose `header.frame_id` is neither `map_frame` nor empty is
+//! transformed into `map_frame` through /tf; while no transform at all is known it is dropped
 //! and counted as `wrong_frame` (a pose in the odom frame scored against map-frame landmarks
 //! would be garbage), with one warning per frame naming it and the `map_frame` parameter.
 //! With `sensors` configured, a scan belongs to the sensor whose `frame_id` is its
 //! `header.frame_id`; a scan whose frame names none is dropped and counted as
 //! `unknown_sensor`, with one warning per frame naming it and the sensors' frames. With no
 //! sensors, every scan is the one 360-degree sensor's, in whatever frame.
+//!
+//! Between the frame rule and the pipeline sits the transform tree ([`crate::frames`]):
+//! /tf and /tf_static feed its buffer; with `pose_source: tf` each scan's pose comes from
+//! it, a pose in another frame is transformed through it, and sensors configured without a
+//! mount are placed by it. What waits for transforms that never come is dropped and counted
+//! as `no_transform`, with one warning per missing link. An adapter calls
+//! [`Router::end_of_input`] where its input ends (a bag's end), so nothing waits across
+//! drives.
 
 use crate::convert::{self, MapAssembler, PoseIn, ScanIn};
 use crate::core::{ActiveMap, CoreParams, MapUpdate};
+use crate::frames::{Framed, Frames, FramesConfig};
 use crate::msgs::map_scorer_msgs::{LandmarkMap, MatchedLandmarks};
+use crate::msgs::tf2_msgs::TFMessage;
 use crate::msgs::RosMessage;
 use crate::params::InputParams;
 use crate::pipeline::{EventSink, PipelineError};
+use crate::tf::{Inserted, StampedTransform};
 use std::collections::BTreeSet;
 use std::path::Path;
 
@@ -43,6 +55,10 @@ pub enum InputKind {
     PriorMap,
     /// The localiser's active map (`localiser_map_topic`), when that is set.
     LocaliserMap,
+    /// Transforms (/tf).
+    Tf,
+    /// Static transforms (/tf_static).
+    TfStatic,
 }
 
 impl InputKind {
@@ -53,6 +69,8 @@ impl InputKind {
             InputKind::Matches => "matches",
             InputKind::PriorMap => "prior_map",
             InputKind::LocaliserMap => "localiser_map",
+            InputKind::Tf => "tf",
+            InputKind::TfStatic => "tf_static",
         }
     }
 }
@@ -68,6 +86,13 @@ pub enum Input {
     MapPart(LandmarkMap),
     /// The localiser's map, or one part of it.
     LocaliserMapPart(LandmarkMap),
+    /// The transforms of one TFMessage (`is_static`: of /tf_static).
+    Transforms {
+        /// Its transforms.
+        transforms: Vec<StampedTransform>,
+        /// Whether they came on /tf_static.
+        is_static: bool,
+    },
     /// A message of this input that did not decode.
     Undecodable(InputKind),
 }
@@ -100,6 +125,13 @@ pub struct InputCounts {
     pub localiser_map_unknown_ids: u64,
     /// Scans dropped because their frame names none of the configured sensors.
     pub unknown_sensor: u64,
+    /// Transforms taken into the buffer (of /tf and /tf_static).
+    pub transforms: u64,
+    /// Transforms the buffer dropped: older than its cache, repeating a stamp it holds, or
+    /// not finite (tf2's TF_OLD_DATA and TF_REPEATED_DATA, and invalid ones).
+    pub transforms_dropped: u64,
+    /// Poses and scans dropped because the transforms they needed never came.
+    pub no_transform: u64,
 }
 
 impl InputCounts {
@@ -119,6 +151,9 @@ impl InputCounts {
             localiser_map_unknown_ids: self.localiser_map_unknown_ids
                 + other.localiser_map_unknown_ids,
             unknown_sensor: self.unknown_sensor + other.unknown_sensor,
+            transforms: self.transforms + other.transforms,
+            transforms_dropped: self.transforms_dropped + other.transforms_dropped,
+            no_transform: self.no_transform + other.no_transform,
         }
     }
 }
@@ -155,6 +190,11 @@ pub struct Router {
     /// The configured sensors' frames, in the order of `CoreParams::sensors` (a scan's
     /// sensor is the index of its frame here); empty: no sensors configured.
     sensor_frames: Vec<String>,
+    /// The transform tree, and what waits for it.
+    frames: Frames,
+    /// The topics of /tf and /tf_static (as the node resolved them; replay: `/tf`,
+    /// `/tf_static`).
+    tf_topics: [String; 2],
     assembler: MapAssembler,
     localiser_assembler: MapAssembler,
     /// Whether the pipeline has been told that the localiser's map comes separately.
@@ -165,6 +205,8 @@ pub struct Router {
     counts: InputCounts,
     warned_frames: BTreeSet<String>,
     warned_sensor_frames: BTreeSet<String>,
+    /// The links a no_transform warning has named.
+    warned_links: BTreeSet<String>,
     warnings: Vec<String>,
 }
 
@@ -175,6 +217,18 @@ impl Router {
             inputs: inputs.clone(),
             map_frame: core.map_frame.clone(),
             sensor_frames: core.sensors.iter().map(|s| s.frame_id.clone()).collect(),
+            frames: Frames::new(FramesConfig {
+                map_frame: core.map_frame.clone(),
+                base_frame: inputs.base_frame.clone(),
+                pose_source: inputs.pose_source,
+                cache_s: inputs.tf_cache_s,
+                sensors: core
+                    .sensors
+                    .iter()
+                    .map(|s| (s.frame_id.clone(), s.mount.is_none()))
+                    .collect(),
+            }),
+            tf_topics: [TF_TOPIC.into(), TF_STATIC_TOPIC.into()],
             assembler: MapAssembler::default(),
             localiser_assembler: MapAssembler::default(),
             localiser_declared: false,
@@ -183,14 +237,32 @@ impl Router {
             counts: InputCounts::default(),
             warned_frames: BTreeSet::new(),
             warned_sensor_frames: BTreeSet::new(),
+            warned_links: BTreeSet::new(),
             warnings: Vec::new(),
         }
+    }
+
+    /// The same router reading /tf and /tf_static on these topics (the node's, resolved and
+    /// remapped).
+    pub fn with_tf_topics(mut self, tf: &str, tf_static: &str) -> Router {
+        self.tf_topics = [tf.to_string(), tf_static.to_string()];
+        self
+    }
+
+    /// The topics of /tf and /tf_static.
+    pub fn tf_topics(&self) -> &[String; 2] {
+        &self.tf_topics
+    }
+
+    /// Whether the pose topic is an input (not with `pose_source: tf`).
+    pub fn reads_pose_topic(&self) -> bool {
+        self.frames.reads_pose_topic()
     }
 
     /// The input a topic carries (None: not one of ours). The prior-map topic is an input
     /// only when no `prior_map_file` is configured, the localiser-map topic only when set.
     pub fn input_of(&self, topic: &str) -> Option<InputKind> {
-        if topic == self.inputs.pose_topic {
+        if topic == self.inputs.pose_topic && self.reads_pose_topic() {
             Some(InputKind::Pose)
         } else if topic == self.inputs.matches_topic {
             Some(InputKind::Matches)
@@ -198,6 +270,10 @@ impl Router {
             Some(InputKind::PriorMap)
         } else if topic == self.inputs.localiser_map_topic && self.has_localiser_map() {
             Some(InputKind::LocaliserMap)
+        } else if topic == self.tf_topics[0] {
+            Some(InputKind::Tf)
+        } else if topic == self.tf_topics[1] {
+            Some(InputKind::TfStatic)
         } else {
             None
         }
@@ -214,6 +290,7 @@ impl Router {
             InputKind::Pose => self.inputs.pose_type.ros_name(),
             InputKind::Matches => MatchedLandmarks::ROS_NAME,
             InputKind::PriorMap | InputKind::LocaliserMap => LandmarkMap::ROS_NAME,
+            InputKind::Tf | InputKind::TfStatic => TFMessage::ROS_NAME,
         }
     }
 
@@ -226,6 +303,12 @@ impl Router {
             InputKind::Matches => convert::decode_scan(payload).map(Input::Scan),
             InputKind::PriorMap => LandmarkMap::from_cdr(payload).map(Input::MapPart),
             InputKind::LocaliserMap => LandmarkMap::from_cdr(payload).map(Input::LocaliserMapPart),
+            InputKind::Tf | InputKind::TfStatic => {
+                TFMessage::from_cdr(payload).map(|m| Input::Transforms {
+                    transforms: convert::transforms(&m),
+                    is_static: kind == InputKind::TfStatic,
+                })
+            }
         };
         decoded.unwrap_or(Input::Undecodable(kind))
     }
@@ -245,19 +328,22 @@ impl Router {
         match input {
             Input::Pose(p) => {
                 self.counts.poses += 1;
-                if p.frame_id.is_empty() || p.frame_id == self.map_frame {
-                    pipeline.handle_pose(p.pose)?;
-                } else {
-                    self.counts.wrong_frame += 1;
-                    pipeline.handle_wrong_frame_pose();
-                    if self.warned_frames.insert(p.frame_id.clone()) {
-                        self.warnings.push(format!(
-                            "{}: poses in frame '{}' are dropped (counted as wrong_frame): \
-                             the map_frame parameter is '{}'",
-                            self.inputs.pose_topic, p.frame_id, self.map_frame
-                        ));
+                let mut out = Vec::new();
+                self.frames.pose(p.pose, &p.frame_id, &mut out);
+                self.emit(pipeline, out)?;
+            }
+            Input::Transforms {
+                transforms,
+                is_static,
+            } => {
+                let mut out = Vec::new();
+                for t in transforms {
+                    match self.frames.transform(t, is_static, &mut out) {
+                        Inserted::Stored => self.counts.transforms += 1,
+                        _ => self.counts.transforms_dropped += 1,
                     }
                 }
+                self.emit(pipeline, out)?;
             }
             Input::Scan(ScanIn { mut scan, frame_id }) => {
                 if !self.sensor_frames.is_empty() {
@@ -277,9 +363,9 @@ impl Router {
                         }
                     }
                 }
-                self.counts.scans += 1;
-                self.counts.matches += scan.matches.len() as u64;
-                pipeline.handle_scan(scan)?;
+                let mut out = Vec::new();
+                self.frames.scan(scan, &frame_id, &mut out);
+                self.emit(pipeline, out)?;
             }
             Input::MapPart(part) => {
                 let dropped = self.assembler.dropped_parts;
@@ -298,6 +384,79 @@ impl Router {
             Input::Undecodable(_) => self.counts.undecodable += 1,
         }
         Ok(None)
+    }
+
+    /// Hands on what the transform stage released, counting and warning about what it
+    /// dropped.
+    fn emit(
+        &mut self,
+        pipeline: &mut impl EventSink,
+        out: Vec<Framed>,
+    ) -> Result<(), PipelineError> {
+        for item in out {
+            match item {
+                Framed::Pose(pose) => pipeline.handle_pose(pose)?,
+                Framed::Scan(scan) => {
+                    self.counts.scans += 1;
+                    self.counts.matches += scan.matches.len() as u64;
+                    pipeline.handle_scan(scan)?;
+                }
+                Framed::Mount { sensor, at } => pipeline.handle_sensor_mount(sensor, at)?,
+                Framed::WrongFrame { frame } => {
+                    self.counts.wrong_frame += 1;
+                    pipeline.handle_wrong_frame_pose();
+                    if self.warned_frames.insert(frame.clone()) {
+                        self.warnings.push(format!(
+                            "{}: poses in frame '{frame}' are dropped (counted as wrong_frame): \
+                             the map_frame parameter is '{}', and no transform to it is known \
+                             (nothing on {})",
+                            self.inputs.pose_topic,
+                            self.map_frame,
+                            self.tf_topics.join(" or ")
+                        ));
+                    }
+                }
+                Framed::NoTransform {
+                    held, reason, link, ..
+                } => {
+                    self.counts.no_transform += 1;
+                    if self.warned_links.insert(link) {
+                        let what = match held {
+                            crate::frames::Held::Pose => "a pose",
+                            crate::frames::Held::Scan => "a scan",
+                        };
+                        self.warnings.push(format!(
+                            "{what} was dropped (counted as no_transform; warned once per \
+                             link): its transform did not come within tf_cache_s = {} s: \
+                             {reason}",
+                            self.inputs.tf_cache_s
+                        ));
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The input ended (a bag's end): what waits for transforms is released or dropped,
+    /// and the buffer forgets its dynamic transforms (see [`crate::frames`]).
+    pub fn end_of_input(&mut self, pipeline: &mut impl EventSink) -> Result<(), PipelineError> {
+        let mut out = Vec::new();
+        self.frames.finish(&mut out);
+        self.emit(pipeline, out)
+    }
+
+    /// A new input begins (a bag): the sensors' mounts from tf are resolved afresh from it
+    /// (see [`crate::frames::Frames::begin`]).
+    pub fn begin_input(&mut self, pipeline: &mut impl EventSink) -> Result<(), PipelineError> {
+        let mut out = Vec::new();
+        self.frames.begin(&mut out);
+        self.emit(pipeline, out)
+    }
+
+    /// How many poses and scans wait for transforms.
+    pub fn waiting_for_transforms(&self) -> usize {
+        self.frames.waiting()
     }
 
     /// One localiser map, or a part of one: assembled, then handed over once whole (held
@@ -378,6 +537,8 @@ impl Router {
             && self.assembler.same_state(&other.assembler)
             && self.warned_frames == other.warned_frames
             && self.warned_sensor_frames == other.warned_sensor_frames
+            && self.warned_links == other.warned_links
+            && self.frames.same_state(&other.frames)
     }
 
     /// A copy to run the next bag with on a worker: the same state, counts and warnings empty.
@@ -412,6 +573,11 @@ impl Router {
         std::mem::take(&mut self.warnings)
     }
 }
+
+/// The topic of /tf, as tf2's listener subscribes to it.
+pub const TF_TOPIC: &str = "/tf";
+/// The topic of /tf_static.
+pub const TF_STATIC_TOPIC: &str = "/tf_static";
 
 /// Reads a prior-map CSV file.
 pub fn read_prior_map_file(
@@ -495,6 +661,13 @@ mod tests {
             }
             fn handle_scan(&mut self, scan: crate::core::Scan) -> Result<(), PipelineError> {
                 self.0.push(scan);
+                Ok(())
+            }
+            fn handle_sensor_mount(
+                &mut self,
+                _: u16,
+                _: Option<[f64; 3]>,
+            ) -> Result<(), PipelineError> {
                 Ok(())
             }
             fn handle_wrong_frame_pose(&mut self) {}

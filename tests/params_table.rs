@@ -295,6 +295,8 @@ fn changed_params() -> Params {
         ("prior_map_file", "map.csv"),
         ("localiser_map_topic", "/localiser/map"),
         ("base_frame", "chassis"),
+        ("pose_source", "tf"),
+        ("tf_cache_s", "5.0"),
         ("input_reliability", "best_effort"),
         ("input_queue_depth", "10"),
         ("input_backlog_messages", "10"),

@@ -7,10 +7,12 @@
 use map_scorer::bag::writer::{BagWriter, RecordedQos};
 use map_scorer::msgs::builtin_interfaces::Time;
 use map_scorer::msgs::geometry_msgs::{
-    Point, PoseWithCovariance, PoseWithCovarianceStamped, Quaternion,
+    Point, PoseWithCovariance, PoseWithCovarianceStamped, Quaternion, Transform, TransformStamped,
+    Vector3,
 };
 use map_scorer::msgs::map_scorer_msgs::{Landmark, LandmarkMap, MatchedLandmark, MatchedLandmarks};
 use map_scorer::msgs::std_msgs::Header;
+use map_scorer::msgs::tf2_msgs::TFMessage;
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -857,6 +859,288 @@ fn replay_takes_scans_by_their_sensors_frame_and_records_the_sensors() {
     assert!(
         summary_text.contains("\"unknown_sensor\": 1000"),
         "{summary_text}"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// How a drive's vehicle pose and sensor mount reach a [`tf_drive`] bag.
+#[derive(Clone, Copy, PartialEq)]
+enum Feed {
+    /// Poses on the pose topic in the map frame; the mount in the parameters.
+    MapPoses,
+    /// Poses on the pose topic in the odom frame, brought into the map frame through /tf.
+    OdomPoses,
+    /// No pose topic: /tf (map -> odom at 1 Hz, odom -> base_link with every pose) and
+    /// /tf_static (base_link -> camera), `pose_source: tf` and the mount from tf.
+    TfOnly,
+}
+
+/// The camera's mount on the vehicle.
+const CAMERA_MOUNT: [f64; 3] = [0.5, 0.25, 30.0];
+
+/// map -> odom at `t` seconds into the drive: the odometry's drift, growing linearly (so
+/// the buffer's linear interpolation between the 1 Hz transforms is exact).
+fn odom_in_map(t: f64) -> (f64, f64, f64) {
+    (5.0 + 0.02 * t, -2.0 + 0.01 * t, 0.3)
+}
+
+fn transform(
+    parent: &str,
+    child: &str,
+    stamp: i64,
+    (x, y, yaw): (f64, f64, f64),
+) -> TransformStamped {
+    TransformStamped {
+        header: header(stamp, parent),
+        child_frame_id: child.into(),
+        transform: Transform {
+            translation: Vector3 { x, y, z: 0.0 },
+            rotation: Quaternion {
+                x: 0.0,
+                y: 0.0,
+                z: (yaw / 2.0).sin(),
+                w: (yaw / 2.0).cos(),
+            },
+        },
+    }
+}
+
+/// A drive of `drive` with 20 Hz poses, each with a scan in the camera frame (so a pose
+/// from tf at each scan stamp is the pose the topic carries), fed as `feed` says.
+fn tf_drive(dir: &Path, drive: i64, feed: Feed) -> PathBuf {
+    let start = 1_700_000_000_000_000_000 + drive * 86_400_000_000_000;
+    let mut bag = BagWriter::create(&dir.join(format!("tf_drive{drive}"))).unwrap();
+    let map = LandmarkMap {
+        header: header(start, "map"),
+        landmarks: landmarks(),
+        ..Default::default()
+    };
+    bag.write("/map/landmarks", RecordedQos::Latched, start as u64, &map)
+        .unwrap();
+    if feed == Feed::TfOnly {
+        let (x, y, yaw) = (
+            CAMERA_MOUNT[0],
+            CAMERA_MOUNT[1],
+            CAMERA_MOUNT[2].to_radians(),
+        );
+        let statics = TFMessage {
+            transforms: vec![transform("base_link", "camera", start, (x, y, yaw))],
+        };
+        bag.write("/tf_static", RecordedQos::Latched, start as u64, &statics)
+            .unwrap();
+    }
+    for k in 0..1000i64 {
+        let stamp = start + 50_000_000 * (k + 1);
+        let t = (stamp - start) as f64 / 1e9;
+        let (x, y, yaw) = ((k % 500) as f64 * 0.5, 0.2 * (k as f64 / 40.0).sin(), 0.05);
+        let log = stamp as u64 + 1_000_000;
+        // The vehicle in odom: the map pose seen from the drifting odom frame.
+        let (ox, oy, oyaw) = odom_in_map(t);
+        let (s, c) = (-oyaw).sin_cos();
+        let in_odom = (
+            c * (x - ox) - s * (y - oy),
+            s * (x - ox) + c * (y - oy),
+            yaw - oyaw,
+        );
+        if feed != Feed::MapPoses && (k % 20 == 0 || k == 999) {
+            // map -> odom once a second (and at the end): the poses and scans between two
+            // wait for the later one.
+            let m = TFMessage {
+                transforms: vec![transform("map", "odom", stamp, odom_in_map(t))],
+            };
+            bag.write("/tf", RecordedQos::Reliable, log, &m).unwrap();
+        }
+        match feed {
+            Feed::TfOnly => {
+                let m = TFMessage {
+                    transforms: vec![transform("odom", "base_link", stamp, in_odom)],
+                };
+                bag.write("/tf", RecordedQos::Reliable, log, &m).unwrap();
+            }
+            Feed::MapPoses | Feed::OdomPoses => {
+                let (frame, (px, py, pyaw)) = if feed == Feed::MapPoses {
+                    ("map", (x, y, yaw))
+                } else {
+                    ("odom", in_odom)
+                };
+                let pose = PoseWithCovarianceStamped {
+                    header: header(stamp, frame),
+                    pose: PoseWithCovariance {
+                        pose: map_scorer::msgs::geometry_msgs::Pose {
+                            position: Point {
+                                x: px,
+                                y: py,
+                                z: 0.0,
+                            },
+                            orientation: Quaternion {
+                                x: 0.0,
+                                y: 0.0,
+                                z: (pyaw / 2.0).sin(),
+                                w: (pyaw / 2.0).cos(),
+                            },
+                        },
+                        covariance: [0.01; 36],
+                    },
+                };
+                bag.write("/localisation/pose", RecordedQos::Reliable, log, &pose)
+                    .unwrap();
+            }
+        }
+        let matches = landmarks()
+            .iter()
+            .filter(|l| (l.position.x - x).abs() < 12.0)
+            .filter(|l| l.id < 560 || drive == 0)
+            .filter(|l| (l.id as i64 + k + drive) % 4 != 0)
+            .map(|l| MatchedLandmark {
+                landmark_id: l.id,
+                observed: Point {
+                    x: l.position.x - x,
+                    y: l.position.y - y,
+                    z: 0.0,
+                },
+            })
+            .collect();
+        let scan = MatchedLandmarks {
+            header: header(stamp, "camera"),
+            matches,
+        };
+        bag.write(
+            "/localisation/matched_landmarks",
+            RecordedQos::Reliable,
+            log + 1_000_000,
+            &scan,
+        )
+        .unwrap();
+    }
+    bag.finish().unwrap()
+}
+
+/// The numbers of two scored_map.csv files agree within `tol` (relative), the rest exactly.
+fn assert_tables_close(a: &str, b: &str, tol: f64, what: &str) {
+    let (la, lb): (Vec<&str>, Vec<&str>) = (a.lines().collect(), b.lines().collect());
+    assert_eq!(la.len(), lb.len(), "{what}: rows");
+    assert_eq!(la[0], lb[0], "{what}: header");
+    for (ra, rb) in la.iter().zip(&lb).skip(1) {
+        for (x, y) in ra.split(',').zip(rb.split(',')) {
+            match (x.parse::<f64>(), y.parse::<f64>()) {
+                (Ok(u), Ok(v)) => assert!(
+                    (u.is_nan() && v.is_nan())
+                        || (u - v).abs() <= tol * u.abs().max(v.abs()).max(1.0),
+                    "{what}: {u} vs {v} in\n{ra}\n{rb}"
+                ),
+                _ => assert_eq!(x, y, "{what}:\n{ra}\n{rb}"),
+            }
+        }
+    }
+}
+
+/// The transform tree: poses from /tf alone (`pose_source: tf`), poses in the odom frame
+/// brought into the map frame, and a camera mounted where /tf_static says give the scores
+/// and decisions that map-frame poses and the mount in the parameters give; a link that
+/// never comes drops the scans as no_transform, counted and warned about.
+#[test]
+fn the_transform_tree_gives_what_map_poses_and_a_configured_mount_give() {
+    let dir = temp("tf");
+    let params = |name: &str, extra: &str, mount: bool| {
+        let path = dir.join(format!("{name}.yaml"));
+        let mount = if mount {
+            format!("      mount: {CAMERA_MOUNT:?}\n")
+        } else {
+            String::new()
+        };
+        std::fs::write(
+            &path,
+            format!(
+                "map_scorer:\n  ros__parameters:\n{extra}    sensors: [camera]\n    camera:\n      \
+                 fov_deg: 90.0\n      range_m: 15.0\n{mount}"
+            ),
+        )
+        .unwrap();
+        path
+    };
+    let run = |name: &str, feed: Feed, params: &Path| {
+        let bag_dir = dir.join(format!("bags_{name}"));
+        std::fs::create_dir_all(&bag_dir).unwrap();
+        let bags = [
+            tf_drive(&bag_dir, 0, feed),
+            tf_drive(&bag_dir, 1, feed),
+            tf_drive(&bag_dir, 2, feed),
+        ];
+        let bags: Vec<&Path> = bags.iter().map(PathBuf::as_path).collect();
+        let out = dir.join(format!("out_{name}"));
+        let (ok, err) = replay(
+            &dir.join(format!("state_{name}")),
+            &out,
+            &bags,
+            &["--params-file", params.to_str().unwrap()],
+        );
+        assert!(ok, "{name}: {err}");
+        (
+            std::fs::read_to_string(out.join("scored_map.csv")).unwrap(),
+            summary(&out),
+            err,
+        )
+    };
+    let (reference, s, _) = run("map", Feed::MapPoses, &params("map", "", true));
+    assert!(
+        s["messages"].get("no_transform").is_none(),
+        "no tf in play: {s}"
+    );
+    assert_eq!(s["sessions"], 3);
+    let (odom, s, err) = run("odom", Feed::OdomPoses, &params("odom", "", true));
+    assert_eq!(s["messages"]["no_transform"], 0, "{s} {err}");
+    assert_tables_close(&reference, &odom, 1e-9, "poses in odom");
+    let tf_params = params("tf", "    pose_source: tf\n", false);
+    let (tf, s, err) = run("tf", Feed::TfOnly, &tf_params);
+    assert_eq!(s["messages"]["no_transform"], 0, "{s} {err}");
+    assert!(s["messages"]["transforms"].as_u64().unwrap() > 3000, "{s}");
+    assert_tables_close(&reference, &tf, 1e-9, "poses and the mount from tf");
+    // Worker runs of the same bags give the same bytes (the mounts resolved afresh per bag).
+    let bags: Vec<PathBuf> = (0..3)
+        .map(|k| dir.join(format!("bags_tf/tf_drive{k}")))
+        .collect();
+    let bags: Vec<&Path> = bags.iter().map(PathBuf::as_path).collect();
+    let (ok, err) = replay(
+        &dir.join("state_tf_jobs"),
+        &dir.join("out_tf_jobs"),
+        &bags,
+        &["--params-file", tf_params.to_str().unwrap(), "--jobs", "2"],
+    );
+    assert!(ok, "{err}");
+    let jobs = std::fs::read_to_string(dir.join("out_tf_jobs/scored_map.csv")).unwrap();
+    assert_eq!(jobs, tf, "--jobs 2");
+    // A base frame the tree does not have: every scan waits, then is dropped as
+    // no_transform with one warning naming the link.
+    let missing = dir.join("missing.yaml");
+    let bag = tf_drive(&dir, 5, Feed::TfOnly);
+    std::fs::write(
+        &missing,
+        "map_scorer:\n  ros__parameters:\n    pose_source: tf\n    base_frame: chassis\n",
+    )
+    .unwrap();
+    // Not --quiet: the warnings are what is checked.
+    let output = Command::new(env!("CARGO_BIN_EXE_map_scorer"))
+        .args(["replay", "--state"])
+        .arg(dir.join("state_missing"))
+        .arg("--out")
+        .arg(dir.join("out_missing"))
+        .arg("--params-file")
+        .arg(&missing)
+        .arg(&bag)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&output.stderr).into_owned();
+    assert!(output.status.success(), "{err}");
+    let s = summary(&dir.join("out_missing"));
+    assert_eq!(s["messages"]["no_transform"], 1000, "{s}");
+    assert_eq!(
+        err.matches("counted as no_transform").count(),
+        1,
+        "one warning per link: {err}"
+    );
+    assert!(
+        err.contains("map -> chassis") && err.contains("'chassis'"),
+        "{err}"
     );
     std::fs::remove_dir_all(&dir).unwrap();
 }

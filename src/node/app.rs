@@ -25,10 +25,11 @@ use crate::msgs::geometry_msgs::{PoseStamped, PoseWithCovarianceStamped};
 use crate::msgs::map_scorer_msgs::{LandmarkMap, MatchedLandmarks, ScoredMap};
 use crate::msgs::nav_msgs::Odometry;
 use crate::msgs::rosgraph_msgs::Clock;
+use crate::msgs::tf2_msgs::TFMessage;
 use crate::msgs::visualization_msgs::MarkerArray;
 use crate::params::{Params, PoseType};
 use crate::pipeline::Pipeline;
-use crate::router::{Input, InputKind};
+use crate::router::{Input, InputKind, TF_STATIC_TOPIC, TF_TOPIC};
 use crate::topics;
 use anyhow::{Context as _, Result};
 use futures::StreamExt;
@@ -303,7 +304,9 @@ fn subscribe_inputs(
     let pose_qos = input_qos(&inputs.pose_topic);
     // The same conversions replay uses (router.rs decodes bags with them).
     let (b, t) = (Arc::clone(&pose), tx.clone());
+    let reads_pose_topic = inputs.pose_source == crate::frames::PoseSource::Topic;
     match inputs.pose_type {
+        _ if !reads_pose_topic => {}
         PoseType::PoseWithCovarianceStamped => subscribe(
             node,
             tasks,
@@ -338,6 +341,37 @@ fn subscribe_inputs(
         |m: MatchedLandmarks| Input::Scan(convert::scan(&m)),
     )?;
     let mut backlogs = vec![pose, matches];
+    // /tf and /tf_static as tf2's listener reads them; absolute, so `-r /tf:=/robot1/tf`
+    // moves them (a namespace does not).
+    let dynamic: fn(TFMessage) -> Input = |m| Input::Transforms {
+        transforms: convert::transforms(&m),
+        is_static: false,
+    };
+    let statics: fn(TFMessage) -> Input = |m| Input::Transforms {
+        transforms: convert::transforms(&m),
+        is_static: true,
+    };
+    for (name, kind, profile, convert) in [
+        (TF_TOPIC, InputKind::Tf, qos::tf(&params.node), dynamic),
+        (
+            TF_STATIC_TOPIC,
+            InputKind::TfStatic,
+            qos::tf_static(&params.node),
+            statics,
+        ),
+    ] {
+        let backlog = Backlog::new(kind, capacity);
+        subscribe(
+            node,
+            tasks,
+            &names.ros_name(name)?,
+            &qos::with_overrides(profile, &names.resolve(name), &params.node),
+            Arc::clone(&backlog),
+            tx.clone(),
+            convert,
+        )?;
+        backlogs.push(backlog);
+    }
     // The reference map, unless it comes from a file, and the localiser's active map, when
     // it has a topic: latched, and in parts when large.
     let mut map = |topic: &str, kind: InputKind, convert: fn(LandmarkMap) -> Input| {

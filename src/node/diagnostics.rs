@@ -66,7 +66,7 @@ impl Window {
 }
 
 /// Inputs measured (the slots of [`slot`]).
-const INPUTS: usize = 4;
+const INPUTS: usize = 6;
 
 fn slot(kind: InputKind) -> usize {
     match kind {
@@ -74,6 +74,8 @@ fn slot(kind: InputKind) -> usize {
         InputKind::Matches => 1,
         InputKind::PriorMap => 2,
         InputKind::LocaliserMap => 3,
+        InputKind::Tf => 4,
+        InputKind::TfStatic => 5,
     }
 }
 
@@ -223,10 +225,12 @@ pub fn window_counts(core: &Core, counts: &InputCounts) -> (u64, u64) {
         .filter(|(reason, _)| !is_reorder(reason))
         .map(|(_, count)| count)
         .sum();
-    // A scan of no configured sensor arrived and was dropped before the core saw it.
+    // A scan of no configured sensor, or one whose transforms never came, arrived and was
+    // dropped before the core saw it.
+    let before_core = counts.undecodable + counts.unknown_sensor + counts.no_transform;
     (
-        counts.poses + counts.scans + counts.undecodable + counts.unknown_sensor,
-        dropped + counts.undecodable + counts.unknown_sensor,
+        counts.poses + counts.scans + before_core,
+        dropped + before_core,
     )
 }
 
@@ -330,6 +334,9 @@ pub fn status(r: &Report) -> DiagnosticStatus {
         kv("prior_maps_in", r.counts.prior_maps),
         kv("undecodable", r.counts.undecodable),
         kv("unknown_sensor", r.counts.unknown_sensor),
+        kv("transforms_in", r.counts.transforms),
+        kv("transforms_dropped", r.counts.transforms_dropped),
+        kv("no_transform", r.counts.no_transform),
         kv("prior_map_parts_dropped", r.counts.map_parts_dropped),
         kv("localiser_map", active.in_force),
         kv("localiser_map_landmarks", active.landmarks),

@@ -354,6 +354,8 @@ mod tests {
             ("prior_map_file", text("")),
             ("localiser_map_topic", text("")),
             ("base_frame", text("base_link")),
+            ("pose_source", text("topic")),
+            ("tf_cache_s", Double(10.0)),
             ("input_reliability", text("reliable")),
             ("input_queue_depth", Integer(1000)),
             ("input_backlog_messages", Integer(100_000)),
@@ -369,7 +371,7 @@ mod tests {
             ("diagnostics_drop_warn", Double(0.01)),
             ("use_sim_time", Boolean(false)),
         ];
-        assert_eq!(expected.len(), 53);
+        assert_eq!(expected.len(), 55);
         // As text: the origin's "not set" is NaN, which `==` never matches.
         assert_eq!(
             format!("{:?}", declared(&Params::default())),

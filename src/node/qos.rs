@@ -37,6 +37,23 @@ pub fn latched(depth: usize) -> QosProfile {
         })
 }
 
+/// /tf as tf2_ros's listener takes it (`DynamicListenerQoS`: reliable, volatile, 100
+/// deep), at least `input_queue_depth` deep so that a burst (a bag played fast) is kept.
+pub fn tf(params: &NodeParams) -> QosProfile {
+    QosProfile::subscription_default()
+        .reliability_reliable(WhenFull::DEFAULT)
+        .durability(Durability::Volatile)
+        .history(History::KeepLast {
+            depth: params.input_queue_depth.max(100),
+        })
+}
+
+/// /tf_static as tf2_ros's listener takes it (`StaticListenerQoS`: reliable,
+/// transient-local, 100 deep), so that the statics published before the node started reach it.
+pub fn tf_static(params: &NodeParams) -> QosProfile {
+    latched(params.input_queue_depth.max(100))
+}
+
 /// Reliable, volatile, `depth` deep: /diagnostics (10, ROS's default).
 pub fn standard(depth: usize) -> QosProfile {
     QosProfile::publisher_default()

@@ -40,6 +40,8 @@ impl Work {
             Work::Input(InputKind::Matches, ..) => "a scan",
             Work::Input(InputKind::PriorMap, ..) => "a prior map",
             Work::Input(InputKind::LocaliserMap, ..) => "a localiser map",
+            Work::Input(InputKind::Tf, ..) => "a transform message",
+            Work::Input(InputKind::TfStatic, ..) => "a static transform message",
             Work::Clock(_) => "a clock tick",
             Work::Prune(..) => "prune_map",
             Work::SaveMap(..) => "save_map",

@@ -266,7 +266,7 @@ impl Worker {
             Input::Undecodable(what) => {
                 tracing::warn!("dropped an undecodable {} message", what.name())
             }
-            Input::MapPart(_) | Input::LocaliserMapPart(_) => {}
+            Input::MapPart(_) | Input::LocaliserMapPart(_) | Input::Transforms { .. } => {}
         }
         // The arrival instant moves the core's clock; only the quiet 1 Hz tick decides.
         if let Some(now) = self.clock.at(taken) {

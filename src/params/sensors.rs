@@ -338,8 +338,9 @@ mod tests {
             e.contains("camera.fov_deg") && e.contains("(0, 360]"),
             "{e}"
         );
-        let e = err("    sensors: [camera]\n");
-        assert!(e.contains("camera.mount") && e.contains("tf"), "{e}");
+        // No mount: from tf, a valid configuration.
+        let p = file(&format!("{head}    sensors: [camera]\n")).unwrap();
+        assert_eq!(p.core.sensors[0].mount, None);
         let e = err(
             "    sensors: [a, b]\n    a.mount: [0.0, 0.0, 0.0]\n    b.mount: [0.0, 0.0, 0.0]\n    b.frame_id: a\n",
         );

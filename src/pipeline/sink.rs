@@ -13,6 +13,8 @@ pub const MAX_WAITING_FOR_MAP: usize = 2_000_000;
 pub(super) enum WaitingEvent {
     Pose(Pose),
     Scan(Scan),
+    /// A sensor's mount from tf (in order with the poses and scans held beside it).
+    Mount(u16, Option<[f64; 3]>),
 }
 
 /// What an adapter's router feeds (see [`crate::router`]): the pipeline, or a [`BagWorker`]
@@ -23,6 +25,12 @@ pub trait EventSink {
     fn handle_pose(&mut self, pose: Pose) -> Result<(), PipelineError>;
     /// A scan.
     fn handle_scan(&mut self, scan: Scan) -> Result<(), PipelineError>;
+    /// Where a sensor mounted from tf sits from now on (see [`Core::set_sensor_mount`]).
+    fn handle_sensor_mount(
+        &mut self,
+        sensor: u16,
+        at: Option<[f64; 3]>,
+    ) -> Result<(), PipelineError>;
     /// A pose dropped by its adapter for its frame: counted.
     fn handle_wrong_frame_pose(&mut self);
     /// A (new) prior map with its header stamp (None: a map file's); events held for it
@@ -85,6 +93,9 @@ impl WaitingEvent {
         match self {
             WaitingEvent::Pose(p) => core.handle_pose(p),
             WaitingEvent::Scan(s) => core.handle_scan(s),
+            WaitingEvent::Mount(sensor, at) => {
+                core.set_sensor_mount(sensor, at);
+            }
         }
     }
 }
@@ -158,6 +169,13 @@ impl EventSink for BagWorker {
     }
     fn handle_scan(&mut self, scan: Scan) -> Result<(), PipelineError> {
         take(self, WaitingEvent::Scan(scan))
+    }
+    fn handle_sensor_mount(
+        &mut self,
+        sensor: u16,
+        at: Option<[f64; 3]>,
+    ) -> Result<(), PipelineError> {
+        take(self, WaitingEvent::Mount(sensor, at))
     }
     fn handle_wrong_frame_pose(&mut self) {
         self.core.handle_wrong_frame_pose();
@@ -233,6 +251,13 @@ impl EventSink for Pipeline {
     }
     fn handle_scan(&mut self, scan: Scan) -> Result<(), PipelineError> {
         Pipeline::handle_scan(self, scan)
+    }
+    fn handle_sensor_mount(
+        &mut self,
+        sensor: u16,
+        at: Option<[f64; 3]>,
+    ) -> Result<(), PipelineError> {
+        take(self, WaitingEvent::Mount(sensor, at))
     }
     fn handle_wrong_frame_pose(&mut self) {
         Pipeline::handle_wrong_frame_pose(self)

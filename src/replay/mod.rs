@@ -83,6 +83,18 @@ pub struct MessageCounts {
     /// of summary.json, when no sensors are configured: every scan is taken then).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub unknown_sensor: Option<u64>,
+    /// Transforms of /tf and /tf_static taken into the buffer, those it dropped (too old,
+    /// repeated, invalid), and the poses and scans dropped because their transforms never
+    /// came: None, and left out of summary.json, when the transform tree played no part
+    /// (no transform read, poses from the topic, every mount configured).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub transforms: Option<u64>,
+    /// See `transforms`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub transforms_dropped: Option<u64>,
+    /// See `transforms`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub no_transform: Option<u64>,
 }
 
 impl MessageCounts {
@@ -231,6 +243,7 @@ impl Replay<'_> {
     /// One bag: one session (or more, where pose stamps jump by more than session_gap_s).
     fn bag(&mut self, input: &BagInput) -> Result<()> {
         self.pipeline.begin_source(&input.name)?;
+        self.router.begin_input(&mut self.pipeline)?;
         let mut checked: BTreeSet<String> = BTreeSet::new();
         read_bag(input, |event| match event {
             BagEvent::Message(channel, log_time, payload, file) => {
@@ -242,6 +255,8 @@ impl Replay<'_> {
                 Ok(())
             }
         })?;
+        self.router.end_of_input(&mut self.pipeline)?;
+        self.warnings.extend(self.router.take_warnings());
         self.end_bag()
     }
 
@@ -351,6 +366,15 @@ impl Replay<'_> {
         self.report.messages.map_parts_dropped = counts.map_parts_dropped;
         if !self.options.params.core.sensors.is_empty() {
             self.report.messages.unknown_sensor = Some(counts.unknown_sensor);
+        }
+        let params = &self.options.params;
+        let tf_in_play = counts.transforms + counts.transforms_dropped + counts.no_transform > 0
+            || params.input.pose_source != crate::frames::PoseSource::Topic
+            || params.core.sensors.iter().any(|s| s.mount.is_none());
+        if tf_in_play {
+            self.report.messages.transforms = Some(counts.transforms);
+            self.report.messages.transforms_dropped = Some(counts.transforms_dropped);
+            self.report.messages.no_transform = Some(counts.no_transform);
         }
         write_tables(
             &self.pipeline,

@@ -111,6 +111,9 @@ impl Intake<'_> {
             match &mut input {
                 Input::Pose(p) => p.pose.stamp = log_time as i64,
                 Input::Scan(s) => s.scan.stamp = log_time as i64,
+                Input::Transforms { transforms, .. } => transforms
+                    .iter_mut()
+                    .for_each(|t| t.stamp = log_time as i64),
                 _ => {}
             }
         }

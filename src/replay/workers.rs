@@ -272,6 +272,7 @@ fn run_on_worker(
     let mut sink = BagWorker::new(core);
     sink.begin_source(&input.name);
     let mut router = start.router.clone();
+    router.begin_input(&mut sink)?;
     let (mut counts, mut warnings) = (MessageCounts::default(), Vec::new());
     let mut checked = BTreeSet::new();
     let mut first_tick = None;
@@ -297,6 +298,8 @@ fn run_on_worker(
         }
         Ok(())
     })?;
+    router.end_of_input(&mut sink)?;
+    warnings.extend(router.take_warnings());
     sink.end_session()?;
     let last_clock = sink.core().clock();
     let ended_between_sessions = sink.core().between_sessions();

@@ -33,7 +33,10 @@ ALL_TYPES = [
     "geometry_msgs/msg/TwistStamped",
     "geometry_msgs/msg/TwistWithCovariance",
     "geometry_msgs/msg/Vector3",
+    "geometry_msgs/msg/Transform",
+    "geometry_msgs/msg/TransformStamped",
     "nav_msgs/msg/Odometry",
+    "tf2_msgs/msg/TFMessage",
     "visualization_msgs/msg/Marker",
     "visualization_msgs/msg/MarkerArray",
     "visualization_msgs/msg/UVCoordinate",
@@ -78,6 +81,7 @@ LONG_TYPES = {
     "map_scorer_msgs/msg/LandmarkMap",
     "map_scorer_msgs/msg/MatchedLandmarks",
     "map_scorer_msgs/msg/ScoredMap",
+    "tf2_msgs/msg/TFMessage",
 }
 LONG_LEN = 1000
 

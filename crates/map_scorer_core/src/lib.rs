@@ -15,6 +15,7 @@
 //! - [`selection`]: which landmarks the localiser keeps (density thresholds, prune modes,
 //!   the rails, the coverage floor, the selection in force).
 //! - [`scoring`]: a session end's work on top of them: fit, score, select.
+//! - [`frames`]: poses and scans brought into the map frame through the transform tree.
 //! - [`tf`]: a transform buffer with tf2's semantics (chains, interpolation, no
 //!   extrapolation, statics).
 //! - [`rng`]: the one seeded generator.
@@ -22,6 +23,7 @@
 #![deny(missing_docs)]
 
 pub mod core;
+pub mod frames;
 pub mod model;
 pub mod persistence;
 pub mod rng;

@@ -19,7 +19,7 @@
 
 use crate::core::Stamp;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion};
-use std::collections::{BTreeMap, HashMap};
+use std::collections::{BTreeMap, HashMap, HashSet};
 
 /// tf2's default cache length, seconds.
 pub const DEFAULT_CACHE_S: f64 = 10.0;
@@ -38,6 +38,18 @@ pub struct StampedTransform {
     pub stamp: Stamp,
     /// The pose of the child frame in the parent frame.
     pub transform: Isometry3<f64>,
+}
+
+impl StampedTransform {
+    /// A planar transform: `child` at (x, y) in `parent`, turned by yaw radians about z.
+    pub fn planar(parent: &str, child: &str, stamp: Stamp, [x, y, yaw]: [f64; 3]) -> Self {
+        StampedTransform {
+            parent: parent.into(),
+            child: child.into(),
+            stamp,
+            transform: planar(x, y, yaw),
+        }
+    }
 }
 
 /// Why a lookup failed.
@@ -103,6 +115,8 @@ pub struct TransformBuffer {
     cache: Stamp,
     dynamic: HashMap<String, FrameCache>,
     statics: HashMap<String, (String, Isometry3<f64>)>,
+    /// Every frame a stored transform names as its parent.
+    parents: HashSet<String>,
     /// Transforms dropped as older than the cache.
     pub too_old: u64,
     /// Transforms ignored as repeating a stored stamp.
@@ -124,6 +138,7 @@ impl TransformBuffer {
             cache: crate::core::events::seconds(cache_s.max(0.0)),
             dynamic: HashMap::new(),
             statics: HashMap::new(),
+            parents: HashSet::new(),
             too_old: 0,
             repeated: 0,
             invalid: 0,
@@ -140,6 +155,7 @@ impl TransformBuffer {
         }
         if is_static {
             // A static replaces the one before (tf2 keeps the latest static of a frame).
+            self.parents.insert(t.parent.clone());
             self.statics.insert(t.child, (t.parent, t.transform));
             return Inserted::Stored;
         }
@@ -154,6 +170,7 @@ impl TransformBuffer {
             self.repeated += 1;
             return Inserted::Repeated;
         }
+        let parent = t.parent.clone();
         frame.by_stamp.insert(t.stamp, (t.parent, t.transform));
         let newest = *frame.by_stamp.last_key_value().expect("just inserted").0;
         let keep_from = newest.saturating_sub(self.cache);
@@ -164,6 +181,7 @@ impl TransformBuffer {
         {
             frame.by_stamp.pop_first();
         }
+        self.parents.insert(parent);
         Inserted::Stored
     }
 
@@ -171,11 +189,37 @@ impl TransformBuffer {
     pub fn knows(&self, frame: &str) -> bool {
         self.statics.contains_key(frame)
             || self.dynamic.contains_key(frame)
-            || self.statics.values().any(|(p, _)| p == frame)
-            || self
-                .dynamic
-                .values()
-                .any(|c| c.by_stamp.values().any(|(p, _)| p == frame))
+            || self.parents.contains(frame)
+    }
+
+    /// Whether it holds no transform at all.
+    pub fn is_empty(&self) -> bool {
+        self.statics.is_empty() && self.dynamic.is_empty()
+    }
+
+    /// Forgets the dynamic transforms (the statics stay): a new drive's input begins.
+    pub fn clear_dynamic(&mut self) {
+        self.dynamic.clear();
+        self.parents = self.statics.values().map(|(p, _)| p.clone()).collect();
+    }
+
+    /// Whether both hold no dynamic transform and the same statics (bit for bit).
+    pub fn same_statics_only(&self, other: &TransformBuffer) -> bool {
+        let bits = |t: &Isometry3<f64>| {
+            let v = t.translation.vector;
+            let q = t.rotation.coords;
+            [v.x, v.y, v.z, q.x, q.y, q.z, q.w].map(f64::to_bits)
+        };
+        self.dynamic.is_empty()
+            && other.dynamic.is_empty()
+            && self.cache == other.cache
+            && self.statics.len() == other.statics.len()
+            && self.statics.iter().all(|(child, (parent, t))| {
+                other
+                    .statics
+                    .get(child)
+                    .is_some_and(|(p, o)| p == parent && bits(o) == bits(t))
+            })
     }
 
     /// The parent of `frame` at `stamp` and the pose of `frame` in it (None: a root, or no
@@ -321,12 +365,7 @@ mod tests {
     const S: Stamp = 1_000_000_000;
 
     fn tf(parent: &str, child: &str, stamp: Stamp, x: f64, y: f64, yaw: f64) -> StampedTransform {
-        StampedTransform {
-            parent: parent.into(),
-            child: child.into(),
-            stamp,
-            transform: planar(x, y, yaw),
-        }
+        StampedTransform::planar(parent, child, stamp, [x, y, yaw])
     }
 
     fn close(got: (f64, f64, f64), want: (f64, f64, f64)) -> bool {

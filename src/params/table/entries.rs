@@ -498,6 +498,33 @@ pub static PARAMETERS: &[Parameter] = &[
         },
         |p| Text(p.input.base_frame.clone()),
     ),
+    start_up(
+        "pose_source",
+        RosType::String,
+        None,
+        "topic (pose_topic) or tf (base_frame in map_frame at each scan's stamp).",
+        |p, n, v| {
+            let s = as_str(n, v)?;
+            p.input.pose_source = s.parse().map_err(|reason| invalid(n, reason))?;
+            Ok(())
+        },
+        |p| Text(p.input.pose_source.name().into()),
+    ),
+    start_up(
+        "tf_cache_s",
+        RosType::Double,
+        Some("s"),
+        "How much /tf the transform buffer keeps; also how long a scan waits for its transforms.",
+        |p, n, v| {
+            let s = as_f64(n, v)?;
+            if !(s.is_finite() && s > 0.0) {
+                return Err(invalid(n, "must be a finite number above 0"));
+            }
+            p.input.tf_cache_s = s;
+            Ok(())
+        },
+        |p| Double(p.input.tf_cache_s),
+    ),
     // ---- the live node ----
     start_up(
         "input_reliability",

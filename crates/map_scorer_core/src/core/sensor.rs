@@ -72,13 +72,7 @@ impl SensorModel {
             ));
         }
         match self.mount {
-            None => Some((
-                field("mount"),
-                "[]".into(),
-                "the mount from tf is not available in this build: give it as \
-                 [x_m, y_m, yaw_deg] of the sensor in base_frame"
-                    .into(),
-            )),
+            None => None,
             Some(m) if !m.iter().all(|v| v.is_finite()) => Some((
                 field("mount"),
                 format!("{m:?}"),
@@ -88,18 +82,24 @@ impl SensorModel {
         }
     }
 
-    /// The geometry the core tests against (the mount resolved; None: mount from tf).
+    /// The geometry the core tests against (None: the mount comes from tf, and is not
+    /// known until the adapter resolves it; see [`SensorModel::mounted_at`]).
     pub fn geometry(&self) -> Option<SensorGeometry> {
         let [x, y, yaw_deg] = self.mount?;
-        let yaw = yaw_deg.to_radians();
-        Some(SensorGeometry {
+        Some(self.mounted_at(x, y, yaw_deg.to_radians()))
+    }
+
+    /// The geometry with the sensor at (x, y) in the vehicle frame, its x axis `yaw`
+    /// radians from the vehicle's (a mount from tf, or the configured one).
+    pub fn mounted_at(&self, x: f64, y: f64, yaw: f64) -> SensorGeometry {
+        SensorGeometry {
             mount: [x, y],
             mount_yaw: yaw,
             range: self.range_m,
             min_range: self.min_range_m,
             half_fov: (self.fov_deg / 2.0).to_radians(),
             full_circle: self.fov_deg >= 360.0,
-        })
+        }
     }
 
     /// (name, value text) of each field, for the state's recorded parameters.
@@ -293,11 +293,13 @@ mod tests {
             "front.min_range_m"
         );
         assert_eq!(
-            bad(SensorModel {
+            SensorModel {
                 mount: None,
                 ..ok.clone()
-            }),
-            "front.mount"
+            }
+            .problem(),
+            None,
+            "a mount from tf is a valid configuration"
         );
         assert_eq!(
             bad(SensorModel {

@@ -58,7 +58,9 @@ pub(crate) struct Timing {
     pub bins: usize,
     pub edges: BinEdges,
     /// The configured sensors (empty: the paper's 360-degree reading within `radius`).
-    pub sensors: Vec<SensorGeometry>,
+    /// None: a sensor mounted from tf whose mount the adapter has not resolved yet (its
+    /// footprint covers nothing until then).
+    pub sensors: Vec<Option<SensorGeometry>>,
     /// The farthest from the vehicle any sensor's footprint reaches.
     pub sensor_reach: f64,
 }
@@ -119,10 +121,11 @@ pub(crate) struct ActiveSession {
     watermark: Option<Stamp>,
     newest_scan: Option<Stamp>,
     pending_poses: BTreeMap<Stamp, Pose>,
-    pending_scans: BTreeMap<Stamp, Scan>,
+    /// By (stamp, sensor): two sensors may take scans at one instant.
+    pending_scans: BTreeMap<(Stamp, u16), Scan>,
     window: VecDeque<CommittedPose>,
     last_committed: Option<CommittedPose>,
-    last_scan_done: Option<Stamp>,
+    last_scan_done: Option<(Stamp, u16)>,
     trail: Vec<[f64; 2]>,
     landmarks: Vec<SessionLandmark>,
     /// The landmarks near the trail's end and near the latest scan (see `Neighbourhood`).
@@ -228,12 +231,13 @@ impl ActiveSession {
         if self.newest_scan.is_some_and(|n| scan.stamp < n) {
             self.quality.out_of_order += 1;
         }
-        if self.pending_scans.contains_key(&scan.stamp) || self.last_scan_done == Some(scan.stamp) {
+        let key = (scan.stamp, scan.sensor);
+        if self.pending_scans.contains_key(&key) || self.last_scan_done == Some(key) {
             self.quality.duplicate_stamp += 1;
             return;
         }
         self.newest_scan = Some(self.newest_scan.map_or(scan.stamp, |n| n.max(scan.stamp)));
-        self.pending_scans.insert(scan.stamp, scan);
+        self.pending_scans.insert(key, scan);
         self.advance(table, t);
     }
 
@@ -252,7 +256,7 @@ impl ActiveSession {
         // still come on its own topic.
         let scans_final_before = self.newest_scan.map_or(Stamp::MIN, |s| s - t.horizon);
         while let Some(entry) = self.pending_scans.first_entry() {
-            let stamp = *entry.key();
+            let stamp = entry.key().0;
             if stamp + t.tolerance > final_before || stamp > scans_final_before {
                 break;
             }
@@ -264,7 +268,9 @@ impl ActiveSession {
         let oldest_needed = self
             .pending_scans
             .first_key_value()
-            .map_or(scans_final_before, |(s, _)| (*s).min(scans_final_before));
+            .map_or(scans_final_before, |((s, _), _)| {
+                (*s).min(scans_final_before)
+            });
         let keep_from = oldest_needed.saturating_sub(t.tolerance);
         while self.window.len() > 1
             && (self.window[1].stamp < keep_from || self.window.len() > MAX_POSE_WINDOW)
@@ -343,7 +349,7 @@ impl ActiveSession {
         let index = self.trail.len() as u32;
         self.footprints.clear();
         self.footprints
-            .extend(t.sensors.iter().map(|g| g.at(at.x, at.y, at.yaw)));
+            .extend(t.sensors.iter().flatten().map(|g| g.at(at.x, at.y, at.yaw)));
         let (landmarks, footprints) = (&mut self.landmarks, &self.footprints);
         let mut sweep = |i: u32, f: [f64; 2]| {
             if !footprints.iter().any(|fp| fp.contains(f)) {
@@ -401,7 +407,7 @@ impl ActiveSession {
     }
 
     fn commit_scan(&mut self, scan: Scan, table: &LandmarkTable, t: &Timing) {
-        self.last_scan_done = Some(scan.stamp);
+        self.last_scan_done = Some((scan.stamp, scan.sensor));
         let Some(vehicle) = self.pose_at(scan.stamp, t) else {
             self.quality.no_pose += scan.matches.len() as u64;
             return;
@@ -425,15 +431,25 @@ impl ActiveSession {
         if !t.sensors.is_empty() {
             // The scan's sensor's footprint: what it could have seen. A scan of a sensor
             // the parameters do not hold never reaches the core (the router drops it).
-            let Some(geometry) = t.sensors.get(scan.sensor as usize) else {
-                debug_assert!(
-                    false,
-                    "a scan of sensor {} of {}",
-                    scan.sensor,
-                    t.sensors.len()
-                );
-                self.scan_indices = indices;
-                return;
+            let geometry = match t.sensors.get(scan.sensor as usize) {
+                Some(Some(geometry)) => geometry,
+                Some(None) => {
+                    // Mounted from tf and not resolved yet: the scan cannot be placed (the
+                    // adapters hold such scans until the mount is known).
+                    self.quality.no_pose += scan.matches.len() as u64;
+                    self.scan_indices = indices;
+                    return;
+                }
+                None => {
+                    debug_assert!(
+                        false,
+                        "a scan of sensor {} of {}",
+                        scan.sensor,
+                        t.sensors.len()
+                    );
+                    self.scan_indices = indices;
+                    return;
+                }
             };
             let footprint = geometry.at(vehicle.x, vehicle.y, vehicle.yaw);
             let mut take = |i: u32, p: [f64; 2]| {
