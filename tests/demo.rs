@@ -185,3 +185,46 @@ fn the_demo_refuses_a_directory_it_did_not_write() {
     assert!(format!("{e:#}").contains("not a directory"), "{e:#}");
     let _ = std::fs::remove_dir_all(&out);
 }
+
+/// The demo with the forward camera (both directions): it runs, describes the camera to
+/// the replay, and reports beside it what the 360-degree assumption makes of the same bags;
+/// described, the camera never loses more static landmarks than the assumption does, and
+/// the report has the comparison. (Not every check of the lidar demo holds with the camera:
+/// see the issue notes.)
+#[test]
+fn the_camera_demo_reports_the_360_degree_assumption_beside_it() {
+    let out = std::env::temp_dir().join(format!("map_scorer_demo_camera_{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    let args = [
+        "map_scorer",
+        "demo",
+        "--out",
+        out.to_str().unwrap(),
+        "--sensor",
+        "camera",
+        "--both-directions",
+    ];
+    map_scorer::cli::run(args).unwrap();
+    let s: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(s["sensor"], "camera");
+    let all_round = &s["all_round"];
+    let statics = s["statics_discarded"].as_u64().unwrap();
+    let assumed = all_round["statics_discarded"].as_u64().unwrap();
+    assert!(
+        statics <= assumed,
+        "camera {statics}, 360 degrees {assumed}: {s}"
+    );
+    assert!(s["discard_precision"].as_f64().unwrap() >= 0.9, "{s}");
+    assert!(s["discard_recall"].as_f64().unwrap() >= 0.9, "{s}");
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(
+        report.contains("Against the 360-degree assumption"),
+        "{report}"
+    );
+    let replay: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("replay/summary.json")).unwrap())
+            .unwrap();
+    assert_eq!(replay["messages"]["no_transform"], 0, "{replay}");
+    let _ = std::fs::remove_dir_all(&out);
+}

@@ -573,3 +573,88 @@ fn twist_odometry_copy(bag: &Path, base: &Path) -> PathBuf {
     }
     copy
 }
+
+/// The simulated camera: its scans and detections in the camera frame, and a transform
+/// tree (map -> odom -> base_link, base_link -> camera) consistent with the pose topic, so
+/// that replay with poses and the mount from tf scores as replay with the pose topic and the
+/// mount in the parameters does; every detection lies inside the camera's footprint.
+#[test]
+fn the_simulated_camera_writes_a_tree_that_replays_as_its_pose_topic() {
+    let dir = temp("camera");
+    let sim = dir.join("sim");
+    let args = [
+        "simulate",
+        "--out",
+        sim.to_str().unwrap(),
+        "--seed",
+        "3",
+        "--weeks",
+        "3",
+    ];
+    run(&[&args[..], &["--heldout", "1", "--sensor", "camera"]].concat()).unwrap();
+    let camera = |extra: &str, mount: &str| {
+        format!(
+            "map_scorer:\n  ros__parameters:\n{extra}    sensors: [camera]\n    camera:\n      \
+             fov_deg: 90.0\n      range_m: 25.0\n      min_range_m: 1.0\n{mount}"
+        )
+    };
+    let replay = |name: &str, params: String| {
+        let file = dir.join(format!("{name}.yaml"));
+        std::fs::write(&file, params).unwrap();
+        let out = dir.join(format!("out_{name}"));
+        let bags: Vec<String> = (0..2)
+            .map(|w| sim.join(format!("week_{w:02}")).display().to_string())
+            .collect();
+        let mut args = vec![
+            "replay",
+            "--quiet",
+            "--state",
+            Box::leak(
+                dir.join(format!("state_{name}"))
+                    .display()
+                    .to_string()
+                    .into_boxed_str(),
+            ),
+            "--out",
+            Box::leak(out.display().to_string().into_boxed_str()),
+            "--params-file",
+            Box::leak(file.display().to_string().into_boxed_str()),
+        ];
+        args.extend(bags.iter().map(String::as_str));
+        run(&args).unwrap();
+        let summary: Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap())
+                .unwrap();
+        (
+            std::fs::read_to_string(out.join("scored_map.csv")).unwrap(),
+            summary,
+        )
+    };
+    let (topic, s) = replay("topic", camera("", "      mount: [1.5, 0.0, 0.0]\n"));
+    assert_eq!(s["messages"]["unknown_sensor"], 0, "{s}");
+    // The mount from /tf_static: the same bytes as the mount in the parameters.
+    let (mount_tf, s) = replay("mount_tf", camera("", ""));
+    assert_eq!(s["messages"]["no_transform"], 0, "{s}");
+    assert_eq!(mount_tf, topic, "the mount from tf");
+    // Poses from the tree (map -> odom -> base_link at each scan's stamp): every scan placed,
+    // the same detections and sessions; the trail is sampled at the scans' rate then, not
+    // the pose topic's, so the trail's predictors differ a little.
+    let (tf, s) = replay("tf", camera("    pose_source: tf\n", ""));
+    assert_eq!(s["messages"]["no_transform"], 0, "{s}");
+    assert_eq!(s["drops"]["no_pose"], 0, "{s}");
+    assert!(s["messages"]["transforms"].as_u64().unwrap() > 5_000, "{s}");
+    let columns = |table: &str| -> Vec<String> {
+        let mut lines = table.lines();
+        let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+        let pick = ["id", "detections", "sessions_observed", "sessions_exposed"]
+            .map(|c| header.iter().position(|h| *h == c).unwrap());
+        lines
+            .map(|l| {
+                let f: Vec<&str> = l.split(',').collect();
+                pick.map(|i| f[i]).join(",")
+            })
+            .collect()
+    };
+    assert_eq!(columns(&tf), columns(&topic));
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -8,11 +8,11 @@
 //! ground truth and what it writes about it is library code too ([`crate::demo`]), so this
 //! file only chains the stages and writes the files.
 
-use super::simulate::{describe, week_dir, write_simulation};
+use super::simulate::{describe, week_dir, write_simulation, SensorKind};
 use crate::core::LandmarkPredictors;
 use crate::demo::history::{removed_history, History};
 use crate::demo::markdown::Report;
-use crate::demo::report::{checks, FailureRates, Summary, SummaryModel, TrivialRule};
+use crate::demo::report::{checks, AllRound, FailureRates, Summary, SummaryModel, TrivialRule};
 use crate::demo::truth::{split, trivial_rule, Truth};
 use crate::demo::{map_figures, MapFigures};
 use crate::eval::{sweep, EvalMap, ScorerKind, Sweep, SweepConfig};
@@ -45,6 +45,11 @@ pub struct Args {
     /// Drive the loop in the other direction in odd weeks (as `simulate --both-directions`).
     #[arg(long)]
     both_directions: bool,
+    /// The vehicle's sensor (as `simulate --sensor`). With the camera the replay describes
+    /// it (`sensors: [camera]`, 90 degrees, 25 m, its mount from /tf_static), and the report
+    /// sets beside the result what the 360-degree assumption makes of the same bags.
+    #[arg(long, value_enum, default_value_t = SensorKind::Lidar)]
+    sensor: SensorKind,
 }
 
 /// The marker file of a demo's output directory: only a directory holding it (or a new or
@@ -112,6 +117,8 @@ struct Dirs {
     state: PathBuf,
     replay: PathBuf,
     eval: PathBuf,
+    /// The state and outputs of the replay under the 360-degree assumption (camera only).
+    all_round: PathBuf,
 }
 
 pub fn run(args: Args) -> Result<ExitCode> {
@@ -122,11 +129,48 @@ pub fn run(args: Args) -> Result<ExitCode> {
         state: out.join("state"),
         replay: out.join("replay"),
         eval: out.join("eval"),
+        all_round: out.join("all_round"),
     };
-    prepare_out(out, &[&dirs.sim, &dirs.state, &dirs.replay, &dirs.eval])?;
-    let sim = simulate(&started, args.seed, args.both_directions, &dirs.sim)?;
-    let params = Params::default();
-    replay_training(&started, &sim, &dirs, &params)?;
+    prepare_out(
+        out,
+        &[
+            &dirs.sim,
+            &dirs.state,
+            &dirs.replay,
+            &dirs.eval,
+            &dirs.all_round,
+        ],
+    )?;
+    let sim = simulate(
+        &started,
+        args.seed,
+        args.both_directions,
+        args.sensor,
+        &dirs.sim,
+    )?;
+    let params = demo_params(args.sensor, &sim);
+    replay_training(
+        &started,
+        (&sim, &dirs.sim),
+        &dirs.state,
+        &dirs.replay,
+        &params,
+    )?;
+    // With the camera: the same bags as if it saw all round (no sensors configured).
+    let all_round = if params.core.sensors.is_empty() {
+        None
+    } else {
+        let plain = Params::default();
+        let (state, out) = (dirs.all_round.join("state"), dirs.all_round.join("replay"));
+        replay_training(&started, (&sim, &dirs.sim), &state, &out, &plain)?;
+        let (_, scored) = load_eval_map(&state, &plain)?;
+        let truth = Truth::from_simulation(&sim);
+        Some(AllRound::of(
+            &split(&scored.rows, &scored.kept, &truth),
+            &scored,
+            &truth,
+        ))
+    };
 
     // 3. The model and the auto selection, as the state holds them.
     stage(
@@ -173,7 +217,7 @@ pub fn run(args: Args) -> Result<ExitCode> {
         let path = out.join(name);
         std::fs::write(&path, png).with_context(|| format!("writing {}", path.display()))?;
     }
-    let summary = summarise(
+    let mut summary = summarise(
         &sim,
         &scored,
         &truth,
@@ -181,15 +225,45 @@ pub fn run(args: Args) -> Result<ExitCode> {
         &history,
         started.elapsed().as_secs_f64(),
     );
+    summary.sensor = match args.sensor {
+        SensorKind::Lidar => "lidar",
+        SensorKind::Camera => "camera",
+    };
+    summary.all_round = all_round;
     write_summary_and_report(out, &sim, &scored, &summary, &history)?;
     finish(out, &summary);
     Ok(ExitCode::SUCCESS)
 }
 
+/// The parameters of the demo's replay: the defaults, and with the camera its description
+/// (the mount left to /tf_static, as on a vehicle with robot_state_publisher).
+fn demo_params(sensor: SensorKind, sim: &Simulation) -> Params {
+    let mut params = Params::default();
+    if sensor == SensorKind::Camera {
+        let d = &sim.config.drive;
+        params.core.sensors = vec![crate::core::SensorModel {
+            frame_id: d.sensor.frame.clone(),
+            range_m: d.range_max,
+            min_range_m: d.range_min,
+            fov_deg: d.sensor.fov_deg,
+            mount: None,
+            ..crate::core::SensorModel::named("camera")
+        }];
+    }
+    params
+}
+
 /// Stage 1: simulates the campus into `dir`.
-fn simulate(started: &Instant, seed: u64, both_directions: bool, dir: &Path) -> Result<Simulation> {
+fn simulate(
+    started: &Instant,
+    seed: u64,
+    both_directions: bool,
+    sensor: SensorKind,
+    dir: &Path,
+) -> Result<Simulation> {
     let mut config = SimConfig::new(seed, DEFAULT_WEEKS, DEFAULT_HELDOUT)?;
     config.drive.both_directions = both_directions;
+    config.drive = sensor.apply(config.drive);
     stage(
         started,
         1,
@@ -205,17 +279,20 @@ fn simulate(started: &Instant, seed: u64, both_directions: bool, dir: &Path) -> 
     Ok(sim)
 }
 
-/// Stage 2: replays the training weeks into the state.
+/// Stage 2: replays the training weeks of `sim` (its bags in the directory given with it)
+/// into the state `state`, outputs into `out`.
 fn replay_training(
     started: &Instant,
-    sim: &Simulation,
-    dirs: &Dirs,
+    sim: (&Simulation, &Path),
+    state: &Path,
+    out: &Path,
     params: &Params,
 ) -> Result<()> {
+    let (sim, sim_dir) = sim;
     let training: Vec<PathBuf> = sim
         .config
         .training_weeks()
-        .map(|w| week_dir(&dirs.sim, w))
+        .map(|w| week_dir(sim_dir, w))
         .collect();
     stage(
         started,
@@ -223,15 +300,15 @@ fn replay_training(
         &format!(
             "replaying the {} training weeks into {}",
             training.len(),
-            dirs.state.display()
+            state.display()
         ),
     );
     let report = replay(
         &training,
         &ReplayOptions {
             params: params.clone(),
-            state_dir: dirs.state.clone(),
-            out_dir: dirs.replay.clone(),
+            state_dir: state.to_path_buf(),
+            out_dir: out.to_path_buf(),
             time: TimeSource::Header,
             progress: Some(replay_progress),
             jobs: crate::replay::default_jobs(),
@@ -297,7 +374,7 @@ fn evaluate(
             config.seeds
         ),
     );
-    let topics = EvalTopics::of(&params.input);
+    let topics = EvalTopics::of(&params.input).with_sensors(&params.core.sensors);
     let drives = load_drives(&heldout, map, &topics)?;
     // The simulated bags carry raw detections: the filter associates them itself.
     config.association = association_mode(None, &drives, &topics.detections_topic)?;
@@ -332,6 +409,7 @@ fn summarise(
     let trivial = split(&scored.rows, &trivial_rule(&scored.rows), truth);
     let failure = |k| evaluation.result.failure(k).unwrap_or(f64::NAN);
     let mut summary = Summary {
+        all_round: None,
         association: evaluation.config.association.name(),
         checks: Vec::new(),
         construction_week: sim.config.world.construction_week,
@@ -359,6 +437,7 @@ fn summarise(
         removed_recall: auto.removed_recall,
         seed: sim.config.seed,
         selection: scored.selection.clone(),
+        sensor: "lidar",
         rmse_auto_m: evaluation.auto.rmse_m,
         rmse_full_m: evaluation.full.rmse_m,
         sigma_max_auto_m: evaluation.auto.sigma_max_m,

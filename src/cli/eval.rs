@@ -151,7 +151,7 @@ pub fn run(args: Args) -> Result<ExitCode> {
         args.error_fail,
     )?;
     config.ekf = ekf_from_args(&args)?;
-    let topics = topics_from_args(&params.input, &args)?;
+    let topics = topics_from_args(&params.input, &args)?.with_sensors(&params.core.sensors);
     let (map, _) = load_eval_map(&args.state, &params)?;
     let drives = load_drives(&args.bags, &map, &topics)?;
     config.association = association_mode(args.association, &drives, &topics.detections_topic)?;

@@ -7,8 +7,8 @@ use crate::core::NANOS_PER_SEC;
 use crate::eval::parallel_map;
 use crate::msgs::builtin_interfaces::Time;
 use crate::msgs::geometry_msgs::{
-    Point, Pose, PoseStamped, PoseWithCovariance, PoseWithCovarianceStamped, Quaternion, Twist,
-    TwistWithCovariance, Vector3,
+    Point, Pose, PoseStamped, PoseWithCovariance, PoseWithCovarianceStamped, Quaternion, Transform,
+    TransformStamped, Twist, TwistWithCovariance, Vector3,
 };
 use crate::msgs::map_scorer_msgs::{
     Detection, DetectionSources, Detections, Landmark, LandmarkMap, MatchedLandmark,
@@ -16,6 +16,8 @@ use crate::msgs::map_scorer_msgs::{
 };
 use crate::msgs::nav_msgs::Odometry;
 use crate::msgs::std_msgs::Header;
+use crate::msgs::tf2_msgs::TFMessage;
+use crate::router::{TF_STATIC_TOPIC, TF_TOPIC};
 use crate::sim::{drive, SimConfig, Simulation, Week, DEFAULT_SEED};
 use crate::tables::{write_csv, GroundTruthRow, GROUND_TRUTH_COLUMNS};
 use crate::topics::{
@@ -28,9 +30,28 @@ use std::process::ExitCode;
 /// Week 0 starts at this ROS time (14 Nov 2023); week k a week later each.
 const EPOCH_S: i64 = 1_700_000_000;
 
-/// The vehicle frame the scans are in; the simulated sensor sits at its origin, so it is the
-/// sensor frame too.
-const SENSOR_FRAME: &str = "base_link";
+/// The simulated sensor.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Default)]
+pub enum SensorKind {
+    /// The VLP-16 of the paper: 360 degrees, 30 m, at base_link's origin; scans in
+    /// base_link, no /tf written (the bags of earlier versions).
+    #[default]
+    Lidar,
+    /// A forward camera: 90 degrees, 25 m, 1.5 m ahead of base_link; scans and detections
+    /// in its frame `camera`, with /tf (map -> odom -> base_link, the odometry's drift in
+    /// map -> odom) and /tf_static (base_link -> camera).
+    Camera,
+}
+
+impl SensorKind {
+    /// The drive parameters with this sensor.
+    pub fn apply(self, drive: crate::sim::DriveParams) -> crate::sim::DriveParams {
+        match self {
+            SensorKind::Lidar => drive,
+            SensorKind::Camera => drive.with_camera(),
+        }
+    }
+}
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
@@ -50,11 +71,15 @@ pub struct Args {
     /// Drive the loop in the other direction in odd weeks.
     #[arg(long)]
     both_directions: bool,
+    /// The vehicle's sensor.
+    #[arg(long, value_enum, default_value_t = SensorKind::Lidar)]
+    sensor: SensorKind,
 }
 
 pub fn run(args: Args) -> Result<ExitCode> {
     let mut config = SimConfig::new(args.seed, args.weeks, args.heldout)?;
     config.drive.both_directions = args.both_directions;
+    config.drive = args.sensor.apply(config.drive);
     let sim = Simulation::new(config);
     let written = write_simulation(&sim, &args.out, |week| {
         eprint!("\r  simulated week {week:>2}   ");
@@ -206,10 +231,34 @@ fn write_week(sim: &Simulation, week: u32, dir: &Path) -> Result<()> {
         &map,
     )?;
     let (loc_xy, loc_yaw) = (p.localiser_sd.0.powi(2), p.localiser_sd.1.powi(2));
+    // A sensor away from base_link's origin has a frame of its own, and the tree with it.
+    let with_tf = p.sensor.frame != "base_link";
+    if with_tf {
+        let [x, y, yaw] = p.sensor.mount;
+        let statics = TFMessage {
+            transforms: vec![transform(t0, "base_link", &p.sensor.frame, x, y, yaw)],
+        };
+        bag.write(TF_STATIC_TOPIC, RecordedQos::Latched, t0 as u64, &statics)?;
+    }
     let mut scans = log.scans.iter().enumerate().peekable();
     for i in 0..log.truth.len() {
         let (truth, loc, odom) = (log.truth[i], log.localiser[i], log.odom[i]);
         let t = stamp(week, truth.t);
+        if with_tf {
+            // The localiser's correction of the odometry (map -> odom), and the odometry
+            // (odom -> base_link): together the localiser's pose.
+            let (ox, oy, oyaw) = (odom.pose.x, odom.pose.y, odom.pose.yaw);
+            let map_odom_yaw = loc.yaw - oyaw;
+            let (s, c) = map_odom_yaw.sin_cos();
+            let (mx, my) = (loc.x - (c * ox - s * oy), loc.y - (s * ox + c * oy));
+            let tf = TFMessage {
+                transforms: vec![
+                    transform(t, "map", "odom", mx, my, map_odom_yaw),
+                    transform(t, "odom", "base_link", ox, oy, oyaw),
+                ],
+            };
+            bag.write(TF_TOPIC, RecordedQos::Reliable, t as u64, &tf)?;
+        }
         bag.write(
             &inputs.pose_topic,
             RecordedQos::Reliable,
@@ -267,7 +316,20 @@ fn write_week(sim: &Simulation, week: u32, dir: &Path) -> Result<()> {
     Ok(())
 }
 
-/// A detection in the vehicle frame (x forward, y left): the sensor sits at the origin.
+/// A planar transform: `child` at (x, y) in `parent`, turned by `yaw`.
+fn transform(stamp: i64, parent: &str, child: &str, x: f64, y: f64, yaw: f64) -> TransformStamped {
+    let p = pose(x, y, yaw);
+    TransformStamped {
+        header: header(stamp, parent),
+        child_frame_id: child.into(),
+        transform: Transform {
+            translation: Vector3 { x, y, z: 0.0 },
+            rotation: p.orientation,
+        },
+    }
+}
+
+/// A detection in the sensor frame (x forward, y left).
 fn observed(d: &drive::Detection) -> Point {
     Point {
         x: d.range * d.bearing.cos(),
@@ -288,8 +350,9 @@ fn write_scan(
 ) -> Result<()> {
     let scan = &w.log.scans[k];
     let ts = stamp(w.log.week, scan.t);
+    let frame = sim.config.drive.sensor.frame.as_str();
     let matches = MatchedLandmarks {
-        header: header(ts, SENSOR_FRAME),
+        header: header(ts, frame),
         matches: w.matches[k]
             .iter()
             .map(|(i, d)| MatchedLandmark {
@@ -300,7 +363,7 @@ fn write_scan(
     };
     bag.write(matches_topic, RecordedQos::Reliable, ts as u64, &matches)?;
     let detections = Detections {
-        header: header(ts, SENSOR_FRAME),
+        header: header(ts, frame),
         detections: scan
             .detections
             .iter()
@@ -312,7 +375,7 @@ fn write_scan(
     };
     bag.write(DETECTIONS, RecordedQos::Reliable, ts as u64, &detections)?;
     let sources = DetectionSources {
-        header: header(ts, SENSOR_FRAME),
+        header: header(ts, frame),
         source_ids: w.sources[k].clone(),
     };
     bag.write(

@@ -38,6 +38,11 @@ pub struct EvalTopics {
     pub detections_truth_topic: String,
     /// The true pose.
     pub truth_topic: String,
+    /// The vehicle's frame: matches and detections in another frame are brought into it.
+    pub base_frame: String,
+    /// The configured mounts, by sensor frame: (x, y) metres and yaw radians in
+    /// `base_frame`, for frames the bag's /tf_static does not place.
+    pub sensor_mounts: Vec<(String, [f64; 3])>,
 }
 
 impl EvalTopics {
@@ -53,6 +58,56 @@ impl EvalTopics {
             detections_topic: DETECTIONS_TOPIC.into(),
             detections_truth_topic: DETECTIONS_TRUTH_TOPIC.into(),
             truth_topic: TRUTH_TOPIC.into(),
+            base_frame: input.base_frame.clone(),
+            sensor_mounts: Vec::new(),
+        }
+    }
+
+    /// The same with the configured sensors' mounts (those given in the parameters).
+    pub fn with_sensors(mut self, sensors: &[crate::core::SensorModel]) -> EvalTopics {
+        self.sensor_mounts = sensors
+            .iter()
+            .filter_map(|s| {
+                let [x, y, yaw_deg] = s.mount?;
+                Some((s.frame_id.clone(), [x, y, yaw_deg.to_radians()]))
+            })
+            .collect();
+        self
+    }
+}
+
+/// Where each sensor frame sits in the vehicle frame: the bag's /tf_static first (the chain
+/// from `base_frame`), then the configured mounts; a frame neither places is taken for the
+/// vehicle's own (the sensor at its origin, as a 360-degree sensor on the roof is).
+struct Mounts {
+    statics: crate::tf::TransformBuffer,
+    configured: Vec<(String, [f64; 3])>,
+    base_frame: String,
+}
+
+impl Mounts {
+    fn of(&self, frame: &str) -> Option<[f64; 3]> {
+        if frame.is_empty() || frame == self.base_frame {
+            return None;
+        }
+        if let Ok(t) = self.statics.lookup(&self.base_frame, frame, 0) {
+            let (x, y, yaw) = crate::tf::to_planar(&t);
+            return Some([x, y, yaw]);
+        }
+        self.configured
+            .iter()
+            .find(|(f, _)| f == frame)
+            .map(|(_, m)| *m)
+    }
+
+    /// A point (x, y) of `frame` in the vehicle frame.
+    fn place(&self, frame: &str, x: f64, y: f64) -> (f64, f64) {
+        match self.of(frame) {
+            None => (x, y),
+            Some([mx, my, myaw]) => {
+                let (s, c) = myaw.sin_cos();
+                (mx + c * x - s * y, my + s * x + c * y)
+            }
         }
     }
 }
@@ -112,6 +167,13 @@ pub(crate) fn load_drive(
     // (the two topics need not interleave in the bag).
     let mut truth_by_stamp: HashMap<i64, Vec<i64>> = HashMap::new();
     let (pose_topic, matches_topic) = (topics.pose_topic.as_str(), topics.matches_topic.as_str());
+    let mut mounts = Mounts {
+        statics: crate::tf::TransformBuffer::default(),
+        configured: topics.sensor_mounts.clone(),
+        base_frame: topics.base_frame.clone(),
+    };
+    // The frame of each scan and detections event in `raw` that is not the vehicle's.
+    let mut framed: Vec<(usize, String)> = Vec::new();
     for file in &input.files {
         let result = read_file(file, |channel, _, payload| {
             let topic = channel.topic.as_str();
@@ -150,6 +212,9 @@ pub(crate) fn load_drive(
                 }
             } else if topic == matches_topic {
                 let m = MatchedLandmarks::from_cdr(payload).map_err(|_| bad("MatchedLandmarks"))?;
+                if !m.header.frame_id.is_empty() && m.header.frame_id != mounts.base_frame {
+                    framed.push((raw.len(), m.header.frame_id.clone()));
+                }
                 let scan = convert::scan(&m).scan;
                 let obs = scan
                     .matches
@@ -162,7 +227,18 @@ pub(crate) fn load_drive(
                     .collect();
                 raw.push((scan.stamp, Event::Scan { t: 0.0, obs }));
             } else if topic == topics.detections_topic {
-                raw.push(decode_detections(payload).ok_or_else(|| bad("Detections"))?);
+                let (stamp, event, frame) =
+                    decode_detections(payload).ok_or_else(|| bad("Detections"))?;
+                if !frame.is_empty() && frame != mounts.base_frame {
+                    framed.push((raw.len(), frame));
+                }
+                raw.push((stamp, event));
+            } else if topic == crate::router::TF_STATIC_TOPIC {
+                let m = crate::msgs::tf2_msgs::TFMessage::from_cdr(payload)
+                    .map_err(|_| bad("tf2_msgs/TFMessage"))?;
+                for t in convert::transforms(&m) {
+                    mounts.statics.insert(t, true);
+                }
             } else if topic == topics.detections_truth_topic {
                 let m = DetectionSources::from_cdr(payload).map_err(|_| bad("DetectionSources"))?;
                 let t =
@@ -191,6 +267,27 @@ pub(crate) fn load_drive(
             topics.truth_topic
         );
     };
+    // Matches and detections in a sensor's frame, into the vehicle's: the filter's range
+    // and bearing are from the vehicle's origin.
+    for (i, frame) in framed {
+        match &mut raw[i].1 {
+            Event::Scan { obs, .. } => {
+                for (_, range, bearing) in obs.iter_mut() {
+                    let (s, c) = bearing.sin_cos();
+                    let (x, y) = mounts.place(&frame, *range * c, *range * s);
+                    (*range, *bearing) = (x.hypot(y), y.atan2(x));
+                }
+            }
+            Event::Detections { detections, .. } => {
+                for d in detections.iter_mut() {
+                    let (s, c) = d.bearing.sin_cos();
+                    let (x, y) = mounts.place(&frame, d.range * c, d.range * s);
+                    *d = Detection::from_point(d.class, x, y);
+                }
+            }
+            _ => {}
+        }
+    }
     attach_sources(&mut raw, &truth_by_stamp, index);
     let drive = Drive::new(input.name, initial, in_time_order(raw));
     if drive.non_finite_odometry > 0 {
@@ -222,9 +319,9 @@ pub(crate) fn in_time_order(mut raw: Vec<(i64, Event)>) -> Vec<Event> {
         .collect()
 }
 
-/// A Detections message as (stamp, an event without sources): positions in the vehicle
+/// A Detections message as (stamp, an event without sources, its frame): positions in its
 /// frame as range and bearing, classes by their codes; None when it does not decode.
-pub(crate) fn decode_detections(payload: &[u8]) -> Option<(i64, Event)> {
+pub(crate) fn decode_detections(payload: &[u8]) -> Option<(i64, Event, String)> {
     let m = Detections::from_cdr(payload).ok()?;
     let t = crate::core::events::stamp_from_ros(m.header.stamp.sec, m.header.stamp.nanosec);
     let detections = m
@@ -240,7 +337,7 @@ pub(crate) fn decode_detections(payload: &[u8]) -> Option<(i64, Event)> {
         detections,
         sources: None,
     };
-    Some((t, event))
+    Some((t, event, m.header.frame_id))
 }
 
 /// Gives each scan's detections the true sources of the DetectionSources of the same stamp:

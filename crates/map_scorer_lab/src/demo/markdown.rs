@@ -45,6 +45,7 @@ impl Report<'_> {
         let mut r = String::new();
         self.intro(&mut r);
         self.results(&mut r);
+        self.against_the_all_round_assumption(&mut r);
         self.against_trivial_rule(&mut r);
         let _ = writeln!(r, "## The demo's checks\n");
         for c in &self.summary.checks {
@@ -176,6 +177,59 @@ impl Report<'_> {
              simulator's /ground_truth/detections).\n",
             s.association
         );
+    }
+
+    /// With a camera: the same bags replayed as if the sensor saw all round.
+    fn against_the_all_round_assumption(&self, w: &mut String) {
+        let s = self.summary;
+        let Some(a) = &s.all_round else { return };
+        let _ = writeln!(
+            w,
+            "### Against the 360-degree assumption
+"
+        );
+        let _ = writeln!(
+            w,
+            "The vehicle's sensor is a {} that does not see all round. Described (`sensors`), only the \
+             scans that had a landmark inside the sensor's footprint count as evidence about it; taken \
+             for a 360-degree sensor at the vehicle's origin (no `sensors`, the same training bags), \
+             every scan within `trajectory_radius_m` does, and a landmark behind the vehicle is \
+             \"missed\":\n",
+            s.sensor
+        );
+        let _ = writeln!(
+            w,
+            "| reading | kept | vanished | statics discarded | transient and removed kept | discard precision | discard recall |
+|---|---|---|---|---|---|---|"
+        );
+        let non_statics = s.truth.transient + s.truth.removed;
+        let ours_kept_non_static = non_statics - (s.landmarks - s.kept - s.statics_discarded);
+        for (name, kept, vanished, st, ns, p, r) in [
+            (
+                "the sensor described",
+                s.kept,
+                s.vanished,
+                s.statics_discarded,
+                ours_kept_non_static,
+                s.discard_precision,
+                s.discard_recall,
+            ),
+            (
+                "taken for 360 degrees",
+                a.kept,
+                a.vanished,
+                a.statics_discarded,
+                a.non_statics_kept,
+                a.discard_precision,
+                a.discard_recall,
+            ),
+        ] {
+            let _ = writeln!(
+                w,
+                "| {name} | {kept} | {vanished} | {st} | {ns} | {p:.3} | {r:.3} |"
+            );
+        }
+        let _ = writeln!(w);
     }
 
     fn against_trivial_rule(&self, w: &mut String) {

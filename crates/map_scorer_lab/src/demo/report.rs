@@ -16,6 +16,11 @@ pub const TRIVIAL_RULE: &str = "discard every landmark with no detection in the 
 /// first written), so new fields go where their names sort.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Summary {
+    /// With a sensor that does not see all round: what the same training bags give when
+    /// it is taken for a 360-degree sensor at the vehicle's origin (no `sensors`
+    /// configured); absent with the lidar.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub all_round: Option<AllRound>,
     /// How the evaluation's filter associated the held-out drives' detections: `map` (its
     /// own association against the map under evaluation) or `localiser`.
     pub association: &'static str,
@@ -61,6 +66,8 @@ pub struct Summary {
     pub seed: u64,
     /// The selection in force and the rails that bound.
     pub selection: crate::selection::SelectionReport,
+    /// The simulated sensor: `lidar` (360 degrees, 30 m) or `camera` (90 degrees, 25 m).
+    pub sensor: &'static str,
     /// sigma_max on the held-out weeks with the map kept at the auto threshold (worst
     /// drive), metres.
     pub sigma_max_auto_m: f64,
@@ -84,6 +91,54 @@ pub struct Summary {
     pub wrong_association_rate_auto: f64,
     /// ... with the full map.
     pub wrong_association_rate_full: f64,
+}
+
+/// The selection the 360-degree assumption makes of a camera's bags (summary.json's
+/// `all_round`), beside the one with the camera described.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct AllRound {
+    /// Of the discarded, the fraction truly transient or removed.
+    #[serde(serialize_with = "crate::scoring::nan_as_null::serialize")]
+    pub discard_precision: f64,
+    /// Of the truly transient, the fraction discarded.
+    #[serde(serialize_with = "crate::scoring::nan_as_null::serialize")]
+    pub discard_recall: f64,
+    /// Landmarks kept.
+    pub kept: usize,
+    /// Transient and removed landmarks kept.
+    pub non_statics_kept: usize,
+    /// Of the removed, the fraction discarded.
+    #[serde(serialize_with = "crate::scoring::nan_as_null::serialize")]
+    pub removed_recall: f64,
+    /// Static landmarks discarded.
+    pub statics_discarded: usize,
+    /// Landmarks judged vanished by the persistence estimate.
+    pub vanished: usize,
+}
+
+impl AllRound {
+    /// From the split of that replay's selection, its scored table and the truth.
+    pub fn of(
+        split: &Split,
+        scored: &crate::scoring::ScoredTable,
+        truth: &super::truth::Truth,
+    ) -> AllRound {
+        let non_statics_kept = scored
+            .rows
+            .iter()
+            .zip(&scored.kept)
+            .filter(|(r, k)| **k && truth.kind(r.id) != crate::sim::Kind::Static)
+            .count();
+        AllRound {
+            discard_precision: split.discard_precision,
+            discard_recall: split.discard_recall,
+            kept: scored.kept.iter().filter(|k| **k).count(),
+            non_statics_kept,
+            removed_recall: split.removed_recall,
+            statics_discarded: split.statics_discarded,
+            vanished: scored.selection.vanished,
+        }
+    }
 }
 
 /// Failure drop rates (summary.json's `failure_drop_rate`).
@@ -227,6 +282,7 @@ pub(crate) mod tests {
     /// A summary with round figures (its checks evaluated).
     pub(crate) fn summary() -> Summary {
         let mut s = Summary {
+            all_round: None,
             association: "map",
             checks: Vec::new(),
             construction_week: 11,
@@ -266,6 +322,7 @@ pub(crate) mod tests {
             rmse_auto_m: 0.1,
             rmse_full_m: 0.09,
             seed: 7,
+            sensor: "lidar",
             selection: Default::default(),
             sigma_max_auto_m: 0.2,
             sigma_max_full_m: 0.19,

@@ -83,7 +83,8 @@ pub(super) fn scans(
 /// is at the pose's time) within range. Only nearby ones, because every feature is tested
 /// against every blocker; 6 m past the range, as a car's far end may still be in range.
 fn blockers(route: &Route, scene: &Scene, pose: &Sample, params: &DriveParams) -> Vec<Segment> {
-    let me = [pose.x, pose.y];
+    let (x, y, _) = params.sensor.origin(pose);
+    let me = [x, y];
     let (dir, lane) = (scene.dir, scene.lane);
     let mut blockers: Vec<Segment> = scene
         .parked
@@ -126,7 +127,10 @@ fn detect(
     streams: Streams,
     params: &DriveParams,
 ) -> Vec<Detection> {
-    let me = [pose.x, pose.y];
+    let (x, y, axis) = params.sensor.origin(pose);
+    let me = [x, y];
+    let half_fov = params.sensor.half_fov();
+    let all_round = params.sensor.fov_deg >= 360.0;
     let mut detections = Vec::new();
     for f in features {
         let rng: &mut Rng = if f.situational {
@@ -139,6 +143,12 @@ fn detect(
         if r > params.range_max || r < params.range_min {
             continue;
         }
+        // Outside the field of view: no draw (all round, every feature in range draws, as
+        // the lidar always did).
+        let bearing = dy.atan2(dx) - axis;
+        if !all_round && wrap(bearing).abs() > half_fov {
+            continue;
+        }
         // Fewer returns on a far feature: the detection rate falls off with range.
         let p = f.detect_p * (1.0 - 0.4 * (r / params.range_max).powi(2));
         if !rng.chance(p) {
@@ -149,7 +159,7 @@ fn detect(
         }
         detections.push(Detection {
             range: r + rng.gauss(params.range_sd),
-            bearing: wrap(dy.atan2(dx) - pose.yaw + rng.gauss(bearing_sd)),
+            bearing: wrap(bearing + rng.gauss(bearing_sd)),
             object: f.object,
             class: f.class,
         });
@@ -165,7 +175,10 @@ fn clutter(detections: &mut Vec<Detection>, rng: &mut Rng, params: &DriveParams)
     while rng.chance(params.clutter_per_scan / (1.0 + params.clutter_per_scan)) && k < 5 {
         detections.push(Detection {
             range: rng.range(2.0, 20.0),
-            bearing: rng.range(-std::f64::consts::PI, std::f64::consts::PI),
+            bearing: {
+                let half = params.sensor.half_fov();
+                rng.range(-half, half)
+            },
             object: None,
             class: LandmarkClass::Pole,
         });
@@ -176,6 +189,31 @@ fn clutter(detections: &mut Vec<Detection>, rng: &mut Rng, params: &DriveParams)
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The camera reports only what is inside its footprint: within 25 m of the point 1.5 m
+    /// ahead of the vehicle and within 45 degrees of the heading (noise aside), clutter too.
+    #[test]
+    fn the_camera_sees_only_its_footprint() {
+        use crate::sim::{drive::drive, World, WorldParams};
+        let world = World::generate(3, WorldParams::default());
+        let params = DriveParams::default().with_camera();
+        let log = drive(&world, 2, 3, &params);
+        let mut seen = 0;
+        for scan in &log.scans {
+            for d in &scan.detections {
+                seen += 1;
+                assert!(d.range <= 25.0 + 0.3 && d.range >= 0.7, "{d:?}");
+                assert!(d.bearing.abs() <= 45f64.to_radians() + 0.02, "{d:?}");
+                if let Some(o) = d.object {
+                    let pose = log.truth[scan.pose_index];
+                    let (x, y) = params.sensor.to_map(&pose, d);
+                    let p = world.objects[o].position;
+                    assert!((p[0] - x).hypot(p[1] - y) < 0.5, "{d:?}");
+                }
+            }
+        }
+        assert!(seen > 1000, "{seen}");
+    }
 
     #[test]
     fn a_car_hides_what_is_behind_it() {

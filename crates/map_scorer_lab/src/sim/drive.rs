@@ -47,6 +47,88 @@ pub struct DriveParams {
     pub odom_sd: (f64, f64, f64, f64),
     /// Drive the loop in the other direction in odd weeks.
     pub both_directions: bool,
+    /// The detector's field of view and where it sits on the vehicle (its range is
+    /// `range_max`).
+    pub sensor: SimSensor,
+}
+
+/// The simulated detector's footprint: a frame, a mount on the vehicle and a horizontal
+/// field of view centred on its x axis.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SimSensor {
+    /// Its frame (what the scans' headers carry).
+    pub frame: String,
+    /// (x, y) metres and yaw radians in the vehicle frame.
+    pub mount: [f64; 3],
+    /// Degrees, in (0, 360].
+    pub fov_deg: f64,
+}
+
+impl SimSensor {
+    /// The VLP-16: all round, at the vehicle's origin, its scans in the vehicle frame.
+    pub fn lidar() -> SimSensor {
+        SimSensor {
+            frame: "base_link".into(),
+            mount: [0.0; 3],
+            fov_deg: 360.0,
+        }
+    }
+
+    /// A forward camera: 90 degrees, 1.5 m ahead of base_link (its range: 25 m, set with
+    /// [`DriveParams::with_camera`]).
+    pub fn camera() -> SimSensor {
+        SimSensor {
+            frame: "camera".into(),
+            mount: [1.5, 0.0, 0.0],
+            fov_deg: 90.0,
+        }
+    }
+
+    /// Where it is and which way it looks with the vehicle at `pose`: (x, y, axis yaw).
+    /// At the origin it is the pose itself, to the bit.
+    pub fn origin(&self, pose: &Sample) -> (f64, f64, f64) {
+        let [mx, my, myaw] = self.mount;
+        if mx == 0.0 && my == 0.0 && myaw == 0.0 {
+            return (pose.x, pose.y, pose.yaw);
+        }
+        let (s, c) = pose.yaw.sin_cos();
+        (
+            pose.x + c * mx - s * my,
+            pose.y + s * mx + c * my,
+            pose.yaw + myaw,
+        )
+    }
+
+    /// Half the field of view, radians (pi all round).
+    pub fn half_fov(&self) -> f64 {
+        if self.fov_deg >= 360.0 {
+            std::f64::consts::PI
+        } else {
+            (self.fov_deg / 2.0).to_radians()
+        }
+    }
+
+    /// A detection placed in the map frame with the vehicle at `pose`.
+    pub fn to_map(&self, pose: &Sample, d: &Detection) -> (f64, f64) {
+        let (x, y, axis) = self.origin(pose);
+        let a = axis + d.bearing;
+        (x + d.range * a.cos(), y + d.range * a.sin())
+    }
+}
+
+impl DriveParams {
+    /// The same with the forward camera ([`SimSensor::camera`], 25 m) for the lidar. Its
+    /// clutter is the lidar's per degree of view: a quarter as many spurious detections per
+    /// scan in a quarter of the circle.
+    pub fn with_camera(self) -> DriveParams {
+        let sensor = SimSensor::camera();
+        DriveParams {
+            clutter_per_scan: self.clutter_per_scan * sensor.fov_deg / 360.0,
+            sensor,
+            range_max: 25.0,
+            ..self
+        }
+    }
 }
 
 impl Default for DriveParams {
@@ -66,6 +148,7 @@ impl Default for DriveParams {
             localiser_sd: (0.05, 0.005),
             odom_sd: (0.05, 0.01, 0.005, 0.002),
             both_directions: false,
+            sensor: SimSensor::lidar(),
         }
     }
 }
@@ -97,9 +180,10 @@ pub struct OdomSample {
 /// One feature the detector reported.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Detection {
-    /// Metres.
+    /// Metres, from the sensor.
     pub range: f64,
-    /// Radians, counter-clockwise from the vehicle's heading.
+    /// Radians, counter-clockwise from the sensor's x axis (the vehicle's heading, for the
+    /// lidar at the origin).
     pub bearing: f64,
     /// The world object it came from (None: a car not parked there in week 0, a person or
     /// clutter of a later week).

@@ -2,7 +2,7 @@
 //! would build, and the localiser's gated nearest-neighbour association of each scan's
 //! detections with that map.
 
-use super::drive::{Detection, DriveLog, Sample, ScanSample};
+use super::drive::{Detection, DriveLog, Sample, ScanSample, SimSensor};
 use super::world::{Kind, World};
 use crate::core::LandmarkClass;
 use crate::rng::Rng;
@@ -84,18 +84,19 @@ pub fn associate(
     pose: &Sample,
     scan: &ScanSample,
     gate: f64,
+    sensor: &SimSensor,
     range_max: f64,
 ) -> Vec<Association> {
+    let (sx, sy, _) = sensor.origin(pose);
     let near: Vec<usize> = (0..map.len())
         .filter(|&i| {
             let p = map[i].position;
-            (p[0] - pose.x).hypot(p[1] - pose.y) <= range_max + gate
+            (p[0] - sx).hypot(p[1] - sy) <= range_max + gate
         })
         .collect();
     let mut candidates: Vec<(f64, usize, usize)> = Vec::new();
     for (k, d) in scan.detections.iter().enumerate() {
-        let a = pose.yaw + d.bearing;
-        let (x, y) = (pose.x + d.range * a.cos(), pose.y + d.range * a.sin());
+        let (x, y) = sensor.to_map(pose, d);
         let best = near
             .iter()
             .map(|&i| ((map[i].position[0] - x).hypot(map[i].position[1] - y), i))
@@ -225,7 +226,7 @@ mod tests {
             pose_index: 0,
             detections: vec![det(10.0, 0.01), det(10.0, 0.0), det(5.0, 1.0)],
         };
-        let a = associate(&map, &pose, &scan, 0.5, 30.0);
+        let a = associate(&map, &pose, &scan, 0.5, &SimSensor::lidar(), 30.0);
         // Both near detections go for landmark 0; the exact one wins; landmark 1 is 0.8 m
         // away from both (outside the gate); the third matches nothing.
         assert_eq!(a.len(), 1);

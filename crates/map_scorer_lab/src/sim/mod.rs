@@ -12,7 +12,7 @@ pub mod drive;
 pub mod localiser;
 pub mod world;
 
-pub use drive::{associate, DriveLog, DriveParams, MapLandmark};
+pub use drive::{associate, DriveLog, DriveParams, MapLandmark, SimSensor};
 pub use localiser::AssociationTruth;
 pub use world::{Kind, World, WorldParams};
 
@@ -189,7 +189,8 @@ impl Simulation {
             .iter()
             .map(|scan| {
                 let pose = &log.truth[scan.pose_index];
-                associate(&self.map, pose, scan, gate, self.config.drive.range_max)
+                let drive = &self.config.drive;
+                associate(&self.map, pose, scan, gate, &drive.sensor, drive.range_max)
             })
             .collect()
     }
@@ -206,6 +207,7 @@ impl Simulation {
                     &log.localiser[scan.pose_index],
                     scan,
                     self.config.drive.gate_m,
+                    &self.config.drive.sensor,
                     self.config.drive.range_max,
                 )
             })
