@@ -1,6 +1,8 @@
 //! Our generated types through ros2-client over real DDS (rustdds on loopback, inside a
 //! private network namespace): a large ScoredMap published reliable + transient-local
-//! reaches a late-joining subscriber whole, with the DDS type name ROS expects.
+//! reaches a late-joining subscriber whole, with the DDS type name ROS expects; the node
+//! refuses an enforced DDS Security strategy, and warns about a publisher of an input whose
+//! QoS its reader cannot match.
 
 mod common;
 
@@ -15,6 +17,32 @@ use ros2_client::{
     Context, ContextOptions, Name, NodeName, NodeOptions, QosProfile,
 };
 use std::time::Duration;
+
+/// A node of `context` named `name` in the root namespace, its spinner running (inside a
+/// tokio runtime).
+fn spun_node(context: &Context, name: &str) -> ros2_client::Node {
+    let mut node = context
+        .new_node(
+            NodeName::new("/", name).unwrap(),
+            NodeOptions::new().enable_rosout(false),
+        )
+        .unwrap();
+    tokio::spawn(node.spinner().unwrap().spin());
+    node
+}
+
+/// The node binary on `domain` with its state in `dir`, its output captured.
+fn node_command(dir: &std::path::Path, domain: u16) -> std::process::Command {
+    let mut command = std::process::Command::new(env!("CARGO_BIN_EXE_map_scorer"));
+    command
+        .args(["node", "--ros-args", "-p"])
+        .arg(format!("state_dir:={}", dir.display()))
+        .env("ROS_DOMAIN_ID", domain.to_string())
+        .stdin(std::process::Stdio::null())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped());
+    command
+}
 
 fn latched() -> QosProfile {
     QosProfile::publisher_default()
@@ -36,13 +64,7 @@ fn scored_map_crosses_dds_whole_to_a_late_subscriber() {
         // A domain of its own, so parallel test binaries cannot hear each other.
         let domain = 17 + (std::process::id() % 100) as u16;
         let context = Context::with_options(ContextOptions::new().domain_id(domain)).unwrap();
-        let mut node = context
-            .new_node(
-                NodeName::new("/", "dds_pubsub_test").unwrap(),
-                NodeOptions::new().enable_rosout(false),
-            )
-            .unwrap();
-        tokio::spawn(node.spinner().unwrap().spin());
+        let mut node = spun_node(&context, "dds_pubsub_test");
         let topic = node
             .create_topic(
                 &Name::new("/", "scored_map").unwrap(),
@@ -93,15 +115,9 @@ fn an_enforced_security_strategy_refuses_to_start_the_node() {
     let dir = std::env::temp_dir().join(format!("map_scorer_security_{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     let node = |strategy: &str| {
-        std::process::Command::new(env!("CARGO_BIN_EXE_map_scorer"))
-            .args(["node", "--ros-args", "-p"])
-            .arg(format!("state_dir:={}", dir.display()))
+        node_command(&dir, 40 + (std::process::id() % 50) as u16)
             .env("ROS_SECURITY_ENABLE", "true")
             .env("ROS_SECURITY_STRATEGY", strategy)
-            .env("ROS_DOMAIN_ID", (40 + std::process::id() % 50).to_string())
-            .stdin(std::process::Stdio::null())
-            .stdout(std::process::Stdio::piped())
-            .stderr(std::process::Stdio::piped())
             .spawn()
             .unwrap()
     };
@@ -123,5 +139,62 @@ fn an_enforced_security_strategy_refuses_to_start_the_node() {
         String::from_utf8_lossy(&out.stderr).to_string() + &String::from_utf8_lossy(&out.stdout);
     assert!(running, "the permissive node stopped: {text}");
     assert!(text.contains("running unsecured"), "{text}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A best_effort publisher of the pose against the node's reliable reader: DDS delivers
+/// nothing, and the node says so, naming the topic, both policies and the parameter.
+#[test]
+#[ignore = "opens DDS: scripts/test.sh runs it in a private network namespace"]
+fn a_best_effort_publisher_against_the_reliable_reader_draws_a_warning() {
+    require_isolation("a_best_effort_publisher_against_the_reliable_reader_draws_a_warning");
+    use map_scorer::msgs::geometry_msgs::PoseWithCovarianceStamped;
+    let dir = std::env::temp_dir().join(format!("map_scorer_qos_{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let domain = 60 + (std::process::id() % 50) as u16;
+    let mut child = node_command(&dir, domain).spawn().unwrap();
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .unwrap();
+    runtime.block_on(async {
+        let context = Context::with_options(ContextOptions::new().domain_id(domain)).unwrap();
+        let mut node = spun_node(&context, "best_effort_localiser");
+        let best_effort = QosProfile::publisher_default()
+            .reliability(ros2_client::qos::Reliability::BestEffort)
+            .durability(Durability::Volatile)
+            .history(History::KeepLast { depth: 10 });
+        let topic = node
+            .create_topic(
+                &Name::new("/localisation", "pose").unwrap(),
+                type_name::<PoseWithCovarianceStamped>(),
+                &best_effort,
+            )
+            .unwrap();
+        let publisher = node
+            .create_publisher::<PoseWithCovarianceStamped>(&topic, Some(best_effort))
+            .unwrap();
+        for _ in 0..16 {
+            let _ = publisher.publish(PoseWithCovarianceStamped::default());
+            tokio::time::sleep(Duration::from_millis(500)).await;
+        }
+    });
+    let _ = child.kill();
+    let out = child.wait_with_output().unwrap();
+    let text =
+        String::from_utf8_lossy(&out.stderr).to_string() + &String::from_utf8_lossy(&out.stdout);
+    assert!(
+        text.contains("/localisation/pose")
+            && text.contains("offers reliability best_effort")
+            && text.contains("requests reliable")
+            && text.contains("input_reliability"),
+        "{text}"
+    );
+    assert_eq!(
+        text.matches("incompatible QoS").count(),
+        1,
+        "warned once: {text}"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -14,6 +14,7 @@ use super::names::Names;
 use super::output::{self, OutputSender, OutputTopics};
 use super::parameter_services::SharedParameters;
 use super::qos;
+use super::qos_check::{QosWatch, Watched};
 use super::subscriptions::subscribe;
 use super::type_name;
 use super::work::Backlog;
@@ -35,6 +36,7 @@ use anyhow::{Context as _, Result};
 use futures::StreamExt;
 use ros2_client::Node;
 use std::path::PathBuf;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{mpsc, Arc, Mutex};
 use std::time::{Duration, Instant};
 use tokio::sync::oneshot;
@@ -64,6 +66,8 @@ pub struct App {
     pub shared: SharedParameters,
     pub state_dir: PathBuf,
     pub node: Arc<Mutex<Node>>,
+    /// The DDS participant, for what discovery found (the inputs' publishers' QoS).
+    participant: ros2_client::dds::rustdds::DomainParticipant,
     configured: Option<Configured>,
     active: Option<Active>,
 }
@@ -75,6 +79,7 @@ impl App {
         shared: SharedParameters,
         state_dir: PathBuf,
         node: Arc<Mutex<Node>>,
+        participant: ros2_client::dds::rustdds::DomainParticipant,
     ) -> App {
         App {
             names,
@@ -82,6 +87,7 @@ impl App {
             shared,
             state_dir,
             node,
+            participant,
             configured: None,
             active: None,
         }
@@ -175,17 +181,33 @@ impl App {
     pub fn activate(&mut self) -> Result<()> {
         let (tx, rx) = mpsc::channel::<Work>();
         let mut tasks = JoinSet::new();
+        let mut watched = Vec::new();
         let backlogs = {
             let mut node = self.lock()?;
-            let backlogs = subscribe_inputs(&mut node, &self.names, &self.params, &mut tasks, &tx)?;
+            let backlogs = subscribe_inputs(
+                &mut node,
+                &self.names,
+                &self.params,
+                &mut tasks,
+                &tx,
+                &mut watched,
+            )?;
             super::services::spawn(&mut node, &self.names, &mut tasks, &tx)?;
             backlogs
         };
         spawn_tick(&mut tasks, tx.clone());
+        let incompatible = Arc::new(AtomicU64::new(0));
+        spawn_qos_watch(
+            &mut tasks,
+            self.participant.clone(),
+            watched,
+            Arc::clone(&incompatible),
+        );
         let Some(mut worker) = self.configured.as_mut().and_then(|c| c.worker.take()) else {
             anyhow::bail!("activate: not configured");
         };
         worker.set_backlogs(backlogs);
+        worker.set_incompatible_qos(incompatible);
         let worker = std::thread::Builder::new()
             .name("map_scorer-pipeline".into())
             .spawn(move || worker.run(rx))?;
@@ -287,6 +309,7 @@ fn subscribe_inputs(
     params: &Params,
     tasks: &mut JoinSet<()>,
     tx: &mpsc::Sender<Work>,
+    watched: &mut Vec<Watched>,
 ) -> Result<Vec<Arc<Backlog>>> {
     let inputs = &params.input;
     // The node's QoS, with rclcpp's qos_overrides parameters for the topic over it.
@@ -297,6 +320,21 @@ fn subscribe_inputs(
             &params.node,
         )
     };
+    let mut watch = |topic: &str, requested: &ros2_client::QosProfile, parameter| {
+        watched.push(Watched::new(names.resolve(topic), requested, parameter))
+    };
+    if inputs.pose_source == crate::frames::PoseSource::Topic {
+        watch(
+            &inputs.pose_topic,
+            &input_qos(&inputs.pose_topic),
+            "input_reliability",
+        );
+    }
+    watch(
+        &inputs.matches_topic,
+        &input_qos(&inputs.matches_topic),
+        "input_reliability",
+    );
     let capacity = params.node.input_backlog_messages;
     let pose = Backlog::new(InputKind::Pose, capacity);
     let matches = Backlog::new(InputKind::Matches, capacity);
@@ -361,11 +399,13 @@ fn subscribe_inputs(
         ),
     ] {
         let backlog = Backlog::new(kind, capacity);
+        let profile = qos::with_overrides(profile, &names.resolve(name), &params.node);
+        watch(name, &profile, "qos_overrides");
         subscribe(
             node,
             tasks,
             &names.ros_name(name)?,
-            &qos::with_overrides(profile, &names.resolve(name), &params.node),
+            &profile,
             Arc::clone(&backlog),
             tx.clone(),
             convert,
@@ -382,6 +422,7 @@ fn subscribe_inputs(
             &names.resolve(topic),
             &params.node,
         );
+        watch(topic, &map_qos, "qos_overrides");
         let (b, t) = (Arc::clone(&backlog), tx.clone());
         subscribe(
             node,
@@ -449,6 +490,28 @@ fn output_topic(
     let resolved = names.resolve(name);
     let topic = node.create_topic(&names.ros_name(name)?, type_name, &qos::latched(1))?;
     Ok((topic, resolved))
+}
+
+/// Every 2 s: the inputs' publishers whose QoS the readers cannot match (see qos_check.rs),
+/// warned about once each and counted for /diagnostics.
+fn spawn_qos_watch(
+    tasks: &mut JoinSet<()>,
+    participant: ros2_client::dds::rustdds::DomainParticipant,
+    watched: Vec<Watched>,
+    incompatible: Arc<AtomicU64>,
+) {
+    tasks.spawn(async move {
+        let mut watch = QosWatch::default();
+        let mut interval = tokio::time::interval(Duration::from_secs(2));
+        loop {
+            interval.tick().await;
+            let (now, warnings) = watch.check(&participant.discovered_writers(), &watched);
+            incompatible.store(now, Ordering::Relaxed);
+            for w in warnings {
+                tracing::warn!("{w}");
+            }
+        }
+    });
 }
 
 /// The 1 Hz tick: diagnostics, and the idle-gap rule on the node's clock.

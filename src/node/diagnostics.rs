@@ -211,6 +211,8 @@ pub struct Report<'a> {
     /// While subscribed: how long since the last input (or since subscribing), and after how
     /// long that is STALE (`session_gap_s`). None while not subscribed.
     pub input_age: Option<(Duration, Duration)>,
+    /// Publishers of the inputs whose QoS the readers cannot match.
+    pub incompatible_qos: u64,
 }
 
 /// The inputs' cumulative (messages, dropped) for the window: what the level is about.
@@ -256,6 +258,8 @@ struct Condition {
     stale: bool,
     /// The window's dropped fraction exceeds diagnostics_drop_warn.
     dropping: bool,
+    /// A publisher of an input offers QoS its reader cannot match.
+    incompatible_qos: bool,
 }
 
 fn pipeline_level(c: Condition) -> u8 {
@@ -263,7 +267,7 @@ fn pipeline_level(c: Condition) -> u8 {
         DiagnosticStatus::ERROR
     } else if c.stale {
         DiagnosticStatus::STALE
-    } else if c.dropping {
+    } else if c.dropping || c.incompatible_qos {
         DiagnosticStatus::WARN
     } else {
         DiagnosticStatus::OK
@@ -394,8 +398,10 @@ pub fn status(r: &Report) -> DiagnosticStatus {
         no_prior_map: core.landmarks().is_empty(),
         stale: r.input_age.is_some_and(|(age, after)| age >= after),
         dropping: w.dropped_fraction() > r.drop_warn,
+        incompatible_qos: r.incompatible_qos > 0,
         ..Condition::default()
     };
+    values.push(kv("incompatible_qos_publishers", r.incompatible_qos));
     values.push(kv("window_s", format!("{:.0}", r.window_s)));
     values.push(kv("window.messages_in", w.messages));
     values.push(kv("window.dropped", w.dropped));
@@ -421,6 +427,12 @@ pub fn status(r: &Report) -> DiagnosticStatus {
     }
     if condition.stale {
         message.push_str("; no input for session_gap_s");
+    }
+    if condition.incompatible_qos {
+        message.push_str(&format!(
+            "; {} publisher(s) of the inputs offer QoS the node's readers cannot match (see the log)",
+            r.incompatible_qos
+        ));
     }
     if let Some((decisions, report)) = r.selection {
         condition.vanished_over_cap = report.vanished_over_cap;

@@ -29,6 +29,7 @@ mod output;
 mod parameter_services;
 mod parameters;
 mod qos;
+mod qos_check;
 mod ros_types;
 mod rosout;
 pub mod run;

@@ -182,7 +182,13 @@ async fn serve(names: Names, params: Params, state_dir: PathBuf) -> Result<ExitC
         None
     };
     let node = Arc::new(Mutex::new(node));
-    let mut app = App::new(names, shared, state_dir, Arc::clone(&node));
+    let mut app = App::new(
+        names,
+        shared,
+        state_dir,
+        Arc::clone(&node),
+        context.domain_participant(),
+    );
     let result = match lifecycle {
         None => run_unmanaged(&mut app).await,
         Some((lifecycle, requests)) => run_managed(&mut app, &lifecycle, requests).await,
@@ -205,6 +211,8 @@ fn warn_about_qos_overrides(names: &Names, params: &Params) {
         &inputs.matches_topic,
         &inputs.prior_map_topic,
         &inputs.localiser_map_topic,
+        &crate::router::TF_TOPIC.to_string(),
+        &crate::router::TF_STATIC_TOPIC.to_string(),
     ]
     .into_iter()
     .filter(|t| !t.is_empty())

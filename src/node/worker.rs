@@ -78,6 +78,8 @@ pub struct Worker {
     params: Params,
     out: Outputs,
     backlogs: Vec<Arc<Backlog>>,
+    /// Publishers of the inputs whose QoS the readers cannot match (see qos_check.rs).
+    incompatible_qos: Arc<std::sync::atomic::AtomicU64>,
     clock: NodeClock,
     /// A session's source: the node's start time and a running number.
     source: String,
@@ -132,6 +134,7 @@ impl Worker {
             params,
             out,
             backlogs,
+            incompatible_qos: Arc::new(std::sync::atomic::AtomicU64::new(0)),
             source: format!("node@{start_wall}"),
             source_started: false,
             sessions_started: 0,
@@ -157,6 +160,11 @@ impl Worker {
     /// Handles work until shutdown (or until every sender is gone).
     /// The inputs' backlogs (new at each activation): the diagnostics report them, and the
     /// STALE clock starts now.
+    /// The count of the inputs' publishers with incompatible QoS, kept by the QoS watch.
+    pub fn set_incompatible_qos(&mut self, count: Arc<std::sync::atomic::AtomicU64>) {
+        self.incompatible_qos = count;
+    }
+
     pub fn set_backlogs(&mut self, backlogs: Vec<Arc<Backlog>>) {
         self.backlogs = backlogs;
         self.subscribed_at = Instant::now();
@@ -493,6 +501,9 @@ impl Worker {
                 self.last_input_at.unwrap_or(self.subscribed_at).elapsed(),
                 Duration::from_secs_f64(self.params.core.session_gap_s),
             )),
+            incompatible_qos: self
+                .incompatible_qos
+                .load(std::sync::atomic::Ordering::Relaxed),
         });
         let _ = self.out.diagnostics.publish(DiagnosticArray {
             header: crate::msgs::std_msgs::Header {
