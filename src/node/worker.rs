@@ -340,8 +340,15 @@ impl Worker {
     }
 
     fn end_session(&mut self) -> Result<TriggerResponse> {
+        // As at a bag's end in replay: what waits for transforms goes into this session or
+        // is dropped, and the next drive resolves the sensors' mounts afresh.
+        self.router.end_of_input(&mut self.pipeline)?;
+        for warning in self.router.take_warnings() {
+            tracing::warn!("{warning}");
+        }
         let running = self.pipeline.core().in_session();
         self.pipeline.end_session()?;
+        self.router.begin_input(&mut self.pipeline)?;
         self.log_pipeline_warnings();
         self.source_started = false;
         let completed = self.pipeline.take_completed();

@@ -257,6 +257,53 @@ def match_count(drive: dict, known: set[int] | None = None) -> int:
     return sum(1 for s in drive["scans"] for m in s[1] if known is None or m[0] in known)
 
 
+# The camera of phase 13: in base_link at (x, y) metres, turned by yaw radians; its field of
+# view and range as the node is told (-p camera.*).
+CAMERA_MOUNT = (1.2, 0.1, 0.2)
+CAMERA_FOV_DEG = 120.0
+CAMERA_RANGE_M = 25.0
+
+
+def odom_in_map(t: float) -> tuple[float, float, float]:
+    """map -> odom at t seconds into a drive: the odometry's drift, growing."""
+    return 5.0 + 0.01 * t, -2.0 + 0.004 * t, 0.3 + 0.0005 * t
+
+
+def compose(a, b):
+    """Planar pose a * b ((x, y, yaw) each)."""
+    c, s_ = math.cos(a[2]), math.sin(a[2])
+    return a[0] + c * b[0] - s_ * b[1], a[1] + s_ * b[0] + c * b[1], a[2] + b[2]
+
+
+def inverse(a):
+    c, s_ = math.cos(a[2]), math.sin(a[2])
+    return -(c * a[0] + s_ * a[1]), s_ * a[0] - c * a[1], -a[2]
+
+
+def tf_events(drive: dict) -> list[tuple[int, int, list]]:
+    """The drive as a localiser that publishes only /tf sends it: per pose a TFMessage of
+    map -> odom (the drift) and odom -> base_link (the pose seen from odom), (stamp, 0,
+    [(parent, child, x, y, yaw), ...]); per scan its matches in the camera frame, (stamp, 1,
+    [[id, x, y, z], ...]). In stamp order, a pose's transforms before a scan of its stamp."""
+    start = drive["poses"][0][0]
+    cam_inv = inverse(CAMERA_MOUNT)
+    out = []
+    for stamp, kind, e in events(drive):
+        if kind == 0:
+            _, pos, q, _ = e
+            yaw = 2.0 * math.atan2(q[2], q[3])
+            odom = odom_in_map((stamp - start) / NS)
+            base_in_odom = compose(inverse(odom), (pos[0], pos[1], yaw))
+            out.append((stamp, 0, [("map", "odom", *odom), ("odom", "base_link", *base_in_odom)]))
+        else:
+            ms = []
+            for lid, ox, oy, oz in e[1]:
+                cx, cy, _ = compose(cam_inv, (ox, oy, 0.0))
+                ms.append([lid, cx, cy, oz])
+            out.append((stamp, 1, ms))
+    return out
+
+
 # --------------------------------------------------------------------------- bags (tools venv)
 
 
@@ -291,8 +338,48 @@ def write_bags(scenario_file: Path, outdir: Path) -> int:
                    for l in sc["landmarks"]], part=0, parts=1)
     types = {TOPIC_MAP: "map_scorer_msgs/msg/LandmarkMap",
              TOPIC_POSE: "geometry_msgs/msg/PoseWithCovarianceStamped",
-             TOPIC_MATCHES: "map_scorer_msgs/msg/MatchedLandmarks"}
+             TOPIC_MATCHES: "map_scorer_msgs/msg/MatchedLandmarks",
+             "/tf": "tf2_msgs/msg/TFMessage", "/tf_static": "tf2_msgs/msg/TFMessage"}
+    topics = sc.get("topics", {})
+
+    def tf_message(stamp, transforms):
+        V, Q = T["geometry_msgs/msg/Vector3"], T["geometry_msgs/msg/Quaternion"]
+        return T["tf2_msgs/msg/TFMessage"](transforms=[
+            T["geometry_msgs/msg/TransformStamped"](
+                header=header(stamp, parent), child_frame_id=child,
+                transform=T["geometry_msgs/msg/Transform"](
+                    translation=V(x=float(x), y=float(y), z=0.0),
+                    rotation=Q(x=0.0, y=0.0, z=math.sin(yaw / 2), w=math.cos(yaw / 2))))
+            for parent, child, x, y, yaw in transforms])
+
     for d, drive in enumerate(sc["drives"]):
+        if sc.get("tf"):
+            # A localiser that publishes only /tf and /tf_static, its scans in the camera frame.
+            path = outdir / f"drive{d}"
+            if path.exists():
+                import shutil
+
+                shutil.rmtree(path)
+            tf_qos = {"/tf": qos[TOPIC_POSE], "/tf_static": qos[TOPIC_MAP]}
+            with Writer(path, version=8, storage_plugin=StoragePlugin.MCAP) as w:
+                name = {t: topics.get(t, t) for t in (TOPIC_MAP, TOPIC_MATCHES, "/tf", "/tf_static")}
+                conns = {t: w.add_connection(name[t], types[t], typestore=ts,
+                                             offered_qos_profiles=tf_qos.get(t, qos.get(t)))
+                         for t in name}
+                first = drive["poses"][0][0]
+                w.write(conns[TOPIC_MAP], first - 1_000_000, ts.serialize_cdr(prior, types[TOPIC_MAP]))
+                w.write(conns["/tf_static"], first - 1_000_000, ts.serialize_cdr(
+                    tf_message(first, [("base_link", "camera", *CAMERA_MOUNT)]), types["/tf_static"]))
+                for stamp, kind, e in tf_events(drive):
+                    if kind == 0:
+                        w.write(conns["/tf"], stamp, ts.serialize_cdr(tf_message(stamp, e), types["/tf"]))
+                    else:
+                        M = T["map_scorer_msgs/msg/MatchedLandmark"]
+                        msg = T["map_scorer_msgs/msg/MatchedLandmarks"](
+                            header=header(stamp, "camera"),
+                            matches=[M(landmark_id=m[0], observed=point(m[1], m[2], m[3])) for m in e])
+                        w.write(conns[TOPIC_MATCHES], stamp, ts.serialize_cdr(msg, types[TOPIC_MATCHES]))
+            continue
         path = outdir / f"drive{d}"
         if path.exists():
             import shutil
@@ -971,7 +1058,8 @@ class Interop:
                       ("9 bag play", self.phase_bag_play), ("9b slow node", self.phase_slow_node),
                       ("10 sticky restart", self.phase_sticky_restart),
                       ("11 save_map formats", self.phase_save_formats),
-                      ("12 localiser map", self.phase_localiser_map)]
+                      ("12 localiser map", self.phase_localiser_map),
+                      ("13 tf only", self.phase_tf_only)]
             # --repeat N: the timing-sensitive bag play N more times (a flakiness check).
             phases += [(f"9 bag play #{k}", lambda k=k: self.bag_play(f"9#{k} bag play"))
                        for k in range(2, self.args.repeat + 1)]
@@ -1061,7 +1149,8 @@ class Interop:
             self.r.check(f"2 graph: {t} published by /map_scorer (reliable, {want_dur.name.lower()})", ok,
                          f"publishers {desc}")
 
-    def send_prior_map(self, lms: list[dict], name: str, parts: int = 1, topic: str = TOPIC_MAP) -> bool:
+    def send_prior_map(self, lms: list[dict], name: str, parts: int = 1, topic: str = TOPIC_MAP,
+                       without_pose: bool = False) -> bool:
         """Latched prior map (in `parts` messages of one stamp when parts > 1); republished 0.5 s
         after the node's subscription matched (an early latched sample can be lost right after
         discovery); waits for /diagnostics to count it."""
@@ -1084,7 +1173,7 @@ class Interop:
                 msgs.append(m)
         for m in msgs:
             self.pm.publish(m)
-        matched = self.wait_matched([self.pm, self.pp, self.ps], 20.0)
+        matched = self.wait_matched([self.pm, self.ps] if without_pose else [self.pm, self.pp, self.ps], 20.0)
         self.spin_for(0.5)
         for m in msgs:
             self.pm.publish(m)
@@ -2214,6 +2303,117 @@ class Interop:
 
     # 12: localiser_map_topic: a landmark outside the localiser's map gets no exposure while that
     # map is in force (the same drives into a node without the parameter are the control)
+    def tf_params(self) -> list[str]:
+        """The node's parameters of phase 13 (and the replay's, as a file)."""
+        return ["-p", "pose_source:=tf", "-p", "sensors:=[camera]",
+                "-p", f"camera.fov_deg:={CAMERA_FOV_DEG}", "-p", f"camera.range_m:={CAMERA_RANGE_M}"]
+
+    # 13
+    def phase_tf_only(self):
+        """A localiser that publishes only /tf, /tf_static and its matches in a camera frame
+        (no pose topic): the node (pose_source tf, the camera's mount from /tf_static) scores
+        as `map_scorer replay` of a bag of the same messages does."""
+        from geometry_msgs.msg import TransformStamped
+        from map_scorer_msgs.msg import MatchedLandmark, MatchedLandmarks, ScoredMap
+        from tf2_msgs.msg import TFMessage
+
+        label = "13 tf only"
+        if self.node_proc is not None:
+            self.stop_node(f"{label}: previous node")
+        self.ensure_clients()
+        remaps = self.use_inputs("tfonly")
+        self.start_node(self.fresh_state("state_tfonly"), remaps + self.tf_params())
+        if not self.send_prior_map(self.sc["landmarks"], label, topic=self.map_topic, without_pose=True):
+            return
+        got: list = []
+        sub = self.n.create_subscription(ScoredMap, "/map_scorer/scored_map", got.append, self.qos_latched_in)
+        tf_pub = self.n.create_publisher(TFMessage, "/tf", self.qos_input)
+        static_pub = self.n.create_publisher(TFMessage, "/tf_static", self.qos_latched)
+        self.r.check(f"{label}: the node subscribes to /tf and /tf_static",
+                     self.wait_matched([tf_pub, static_pub], 20.0))
+
+        def tf_msg(stamp, transforms):
+            m = TFMessage()
+            for parent, child, x, y, yaw in transforms:
+                t = TransformStamped()
+                t.header.frame_id, t.child_frame_id = parent, child
+                t.header.stamp.sec, t.header.stamp.nanosec = stamp // NS, stamp % NS
+                t.transform.translation.x, t.transform.translation.y = float(x), float(y)
+                t.transform.rotation.z, t.transform.rotation.w = math.sin(yaw / 2), math.cos(yaw / 2)
+                m.transforms.append(t)
+            return m
+
+        first = self.drives[0]["poses"][0][0]
+        static_pub.publish(tf_msg(first, [("base_link", "camera", *CAMERA_MOUNT)]))
+        self.spin_for(1.0)
+        static_pub.publish(tf_msg(first, [("base_link", "camera", *CAMERA_MOUNT)]))
+        scored = None
+        scans = 0
+        for d, drive in enumerate(self.drives):
+            msgs = []
+            for stamp, kind, e in tf_events(drive):
+                if kind == 0:
+                    msgs.append((tf_pub, tf_msg(stamp, e)))
+                else:
+                    m = MatchedLandmarks()
+                    m.header.frame_id = "camera"
+                    m.header.stamp.sec, m.header.stamp.nanosec = stamp // NS, stamp % NS
+                    for lid, x, y, z in e:
+                        ml = MatchedLandmark()
+                        ml.landmark_id = lid
+                        ml.observed.x, ml.observed.y, ml.observed.z = x, y, z
+                        m.matches.append(ml)
+                    msgs.append((self.ps, m))
+                    scans += 1
+            t0 = time.monotonic()
+            for i, (pub, m) in enumerate(msgs):
+                if self.args.rate and i % 20 == 0:
+                    delay = t0 + i / self.args.rate - time.monotonic()
+                    if delay > 0:
+                        time.sleep(delay)
+                pub.publish(m)
+            taken = self.spin_until(lambda: self.diag.get("scans_in") == str(scans), 120.0)
+            self.r.check(f"{label}: drive {d}: every scan placed through the tree and taken",
+                         taken and self.diag.get("no_transform") == "0" and self.diag.get("poses_in") == "0",
+                         f"sent {scans} scans; diagnostics scans_in {self.diag.get('scans_in')}, no_transform "
+                         f"{self.diag.get('no_transform')}, transforms_in {self.diag.get('transforms_in')}, "
+                         f"poses_in {self.diag.get('poses_in')}")
+            reply = self.end_session()
+            if not self.r.check(f"{label}: drive {d}: end_session success", reply is not None and reply.success,
+                                f"reply {reply}"):
+                return
+            scored = self.newest_scored(got, lambda m, n=d + 1: m.session_count == n)
+        self.n.destroy_subscription(sub)
+        self.n.destroy_publisher(tf_pub)
+        self.n.destroy_publisher(static_pub)
+        self.stop_node(label)
+        if not self.r.check(f"{label}: ~/scored_map after the last session", scored is not None):
+            return
+        # The same messages in bags, replayed with the same parameters.
+        scen = {"landmarks": self.sc["landmarks"], "map_stamp": T0 - NS, "drives": self.drives, "tf": True}
+        sfile = self.work / "scenario_tf.json"
+        sfile.write_text(json.dumps(scen))
+        bags = self.work / "bags_tf"
+        r = subprocess.run([self.args.tools_python, str(Path(__file__).resolve()), "--write-bags", str(sfile),
+                            str(bags)], capture_output=True, text=True, timeout=300)
+        if not self.r.check(f"{label}: rosbags writes the tf bags", r.returncode == 0, (r.stdout + r.stderr)[-2000:]):
+            return
+        params = self.work / "tf_params.yaml"
+        params.write_text("map_scorer:\n  ros__parameters:\n    pose_source: tf\n    sensors: [camera]\n"
+                          f"    camera:\n      fov_deg: {CAMERA_FOV_DEG}\n      range_m: {CAMERA_RANGE_M}\n")
+        rstate, rout = self.fresh_state("replay_state_tf"), self.fresh_state("replay_out_tf")
+        cmd = [self.bin, "replay", "--quiet", "--params-file", str(params), "--state", str(rstate),
+               "--out", str(rout)] + [str(bags / f"drive{d}") for d in range(len(self.drives))]
+        r = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+        if not self.r.check(f"{label}: map_scorer replay of the tf bags exits 0", r.returncode == 0,
+                            f"{shlex.join(cmd)} " + (r.stdout + r.stderr)[-2000:]):
+            return
+        rows = {int(row["id"]): row for row in csv.DictReader(open(rout / "scored_map.csv"))}
+        self.compare_with_replay(label, rows, scored)
+        summ = json.loads((rout / "summary.json").read_text())
+        self.r.check(f"{label}: replay placed every scan (no_transform 0)",
+                     summ.get("messages", {}).get("no_transform") == 0, f"{summ.get('messages')}")
+
     def phase_localiser_map(self):
         if self.node_proc is not None:
             self.stop_node("12: previous node")
