@@ -83,8 +83,10 @@ for distro in jazzy kilted; do
 done
 
 step "Build the Rust tests and the release binary (outside the namespace: it has no network)"
-cargo test --locked --workspace --no-run
-# The release binary runs the default demo (tests/demo.rs) and the 100k-landmark node phase.
+# The tests are built in the release profile, the one users run: the dependencies are then
+# compiled once for the tests, the binary and colcon (a test-profile build beside the release
+# one cost 6.5 min more), and the node the Python suites drive is the one users get.
+cargo test --locked --workspace --release --no-run
 cargo build --locked --release
 RELEASE_BIN=$REPO/target/release/map_scorer
 
@@ -95,7 +97,7 @@ run colcon-ws scripts/colcon-ws.sh jazzy kilted
 step "Rust tests, inside a private network namespace"
 # Every ignored test runs too (the DDS and rclpy ones).
 run cargo-test scripts/netns-run "MAP_SCORER_INTEROP_DIR='$INTEROP' MAP_SCORER_REQUIRE_INTEROP=1 \
-    MAP_SCORER_BIN='$RELEASE_BIN' cargo test --locked --offline --workspace --no-fail-fast -- \
+    MAP_SCORER_BIN='$RELEASE_BIN' cargo test --locked --offline --workspace --release --no-fail-fast -- \
     --include-ignored"
 
 step "Python side: rosbags and rclpy decode what Rust wrote"
@@ -109,7 +111,7 @@ step "Python tests (pytest)"
 # MAP_SCORER_NO_SKIPS: a skipped test fails (tests/python/conftest.py).
 run pytest env MAP_SCORER_NO_SKIPS=1 MAP_SCORER_VENV_JAZZY="$VENV/jazzy" MAP_SCORER_VENV_KILTED="$VENV/kilted" \
     MAP_SCORER_VENV_COLCON="$VENV/colcon" MAP_SCORER_COLCON_WS="$REPO/target/colcon" \
-    MAP_SCORER_BIN="$REPO/target/debug/map_scorer" MAP_SCORER_LARGE_BIN="$RELEASE_BIN" \
+    MAP_SCORER_BIN="$RELEASE_BIN" MAP_SCORER_LARGE_BIN="$RELEASE_BIN" \
     "$VENV/tools/bin/python" -m pytest -q --durations=15 tests/python
 
 end_step

@@ -11,8 +11,13 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::sync::OnceLock;
 
+/// A fresh path for `name` under the target directory's scratch space (Cargo's
+/// CARGO_TARGET_TMPDIR, one test process of this file at a time): each run replaces the
+/// last run's, and nothing is left in the system's temporary directory.
 fn temp(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("map_scorer_merge_{name}_{}", std::process::id()));
+    let root = Path::new(env!("CARGO_TARGET_TMPDIR")).join("state_merge");
+    fs::create_dir_all(&root).unwrap();
+    let dir = root.join(name);
     let _ = fs::remove_dir_all(&dir);
     dir
 }

@@ -378,7 +378,13 @@ fn subscribe_inputs(
         tx.clone(),
         |m: MatchedLandmarks| Input::Scan(convert::scan(&m)),
     )?;
-    let mut backlogs = vec![pose, matches];
+    // With pose_source tf the pose topic is not read: its (empty) backlog is left out of
+    // /diagnostics.
+    let mut backlogs = if reads_pose_topic {
+        vec![pose, matches]
+    } else {
+        vec![matches]
+    };
     // /tf and /tf_static as tf2's listener reads them; absolute, so `-r /tf:=/robot1/tf`
     // moves them (a namespace does not).
     let dynamic: fn(TFMessage) -> Input = |m| Input::Transforms {

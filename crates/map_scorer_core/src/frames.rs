@@ -661,6 +661,77 @@ mod tests {
     }
 
     #[test]
+    fn a_pose_in_a_frame_the_tree_never_links_is_given_up_naming_the_lookup() {
+        let mut f = Frames::new(config(PoseSource::Topic, false));
+        let mut out = Vec::new();
+        // The tree has map -> odom, but the poses come in `gps`, which nothing links.
+        f.transform(tf("map", "odom", 0, 1.0, 0.0, 0.0), true, &mut out);
+        f.pose(pose(S, 0.0), "gps", &mut out);
+        f.pose(pose(2 * S, 0.0), "map", &mut out);
+        assert!(
+            out.is_empty(),
+            "the map-frame pose waits behind it: {out:?}"
+        );
+        f.pose(pose(12 * S, 0.0), "map", &mut out);
+        match &out[..] {
+            [Framed::NoTransform {
+                held: Held::Pose,
+                stamp,
+                link,
+                ..
+            }, Framed::Pose(a), Framed::Pose(b)] => {
+                assert_eq!((*stamp, link.as_str()), (S, "map -> gps"));
+                assert_eq!(
+                    (a.stamp, b.stamp),
+                    (2 * S, 12 * S),
+                    "in their arrival order"
+                );
+            }
+            other => panic!("{other:?}"),
+        }
+    }
+
+    #[test]
+    fn bad_transforms_are_refused_and_counted_not_stored() {
+        let mut f = Frames::new(config(PoseSource::Tf, false));
+        let mut out = Vec::new();
+        let mut nan = tf("map", "base_link", S, 0.0, 0.0, 0.0);
+        nan.transform.translation.vector.x = f64::NAN;
+        assert_eq!(f.transform(nan, false, &mut out), Inserted::Invalid);
+        let own_parent = tf("base_link", "base_link", S, 0.0, 0.0, 0.0);
+        assert_eq!(f.transform(own_parent, false, &mut out), Inserted::Invalid);
+        assert_eq!(
+            f.transform(tf("map", "base_link", S, 1.0, 0.0, 0.0), false, &mut out),
+            Inserted::Stored
+        );
+        assert_eq!(
+            f.transform(tf("map", "base_link", S, 2.0, 0.0, 0.0), false, &mut out),
+            Inserted::Repeated
+        );
+        // The first stored value holds at its stamp; the repeat did not replace it.
+        f.scan(scan(S, 0), "camera", &mut out);
+        assert!(
+            matches!(out[..], [Framed::Pose(p), Framed::Scan(_)] if p.x == 1.0),
+            "{out:?}"
+        );
+        f.transform(
+            tf("map", "base_link", 20 * S, 3.0, 0.0, 0.0),
+            false,
+            &mut out,
+        );
+        assert_eq!(
+            f.transform(
+                tf("map", "base_link", 5 * S, 3.0, 0.0, 0.0),
+                false,
+                &mut out
+            ),
+            Inserted::TooOld
+        );
+        let b = f.buffer();
+        assert_eq!((b.invalid, b.repeated, b.too_old), (2, 1, 1));
+    }
+
+    #[test]
     fn a_bags_end_keeps_the_statics_and_forgets_the_rest() {
         let mut a = Frames::new(config(PoseSource::Tf, false));
         let mut b = a.clone();
