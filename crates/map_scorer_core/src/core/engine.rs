@@ -8,7 +8,6 @@ use super::evidence::{EvidenceHistory, RunningEvidence};
 use super::exposure::ExposureHistory;
 use super::landmarks::{LandmarkInfo, LandmarkTable, MapUpdate};
 use super::params::{CoreParams, ParamError};
-use super::sensor::SensorGeometry;
 use super::session::{
     ActiveSession, DataQuality, Finished, SessionCounts, SessionId, SessionRecord, Timing,
 };
@@ -17,6 +16,9 @@ use crate::persistence::{Persistence, PersistenceParams};
 use std::collections::{BTreeSet, VecDeque};
 
 mod merge;
+mod sensors;
+
+use sensors::reach_of;
 
 pub use merge::{MergedParts, MergedView, RestoreError};
 
@@ -132,15 +134,6 @@ struct Closing {
     since: Option<Stamp>,
 }
 
-/// How far from the vehicle any known sensor footprint reaches (the candidates' query).
-fn reach_of(sensors: &[Option<SensorGeometry>]) -> f64 {
-    sensors
-        .iter()
-        .flatten()
-        .map(|g| g.reach())
-        .fold(0.0, f64::max)
-}
-
 /// Most scans held for the session after a gap; beyond, they go to the running session.
 const MAX_AHEAD_SCANS: usize = 100_000;
 
@@ -148,6 +141,7 @@ impl Core {
     /// A core with no map and no history.
     pub fn new(params: CoreParams) -> Result<Core, ParamError> {
         params.validate()?;
+        let sensors: Vec<_> = params.sensors.iter().map(|s| s.geometry()).collect();
         let timing = Timing {
             horizon: seconds(params.late_pose_wait_s),
             tolerance: seconds(params.match_pose_tolerance_s),
@@ -156,11 +150,9 @@ impl Core {
             radius: params.trajectory_radius_m,
             bins: params.bin_count(),
             edges: BinEdges::new(params.bin_count()),
-            sensors: params.sensors.iter().map(|s| s.geometry()).collect(),
-            sensor_reach: 0.0,
+            sensor_reach: reach_of(&sensors),
+            sensors,
         };
-        let mut timing = timing;
-        timing.sensor_reach = reach_of(&timing.sensors);
         Ok(Core {
             params,
             timing,
@@ -192,32 +184,6 @@ impl Core {
         self.params
             .neighbour_radius_m
             .max(self.params.trajectory_radius_m)
-    }
-
-    /// Where a sensor mounted from tf sits now: (x, y) metres and yaw radians in the vehicle
-    /// frame, as the adapter resolved it from the transform tree (`base_frame` to the
-    /// sensor's frame), or None: not known any more. The scans and trail points committed
-    /// from now on use it. A mount given in the parameters is never replaced (false, as for
-    /// an unknown sensor or a value that is not finite).
-    pub fn set_sensor_mount(&mut self, sensor: u16, at: Option<[f64; 3]>) -> bool {
-        let i = sensor as usize;
-        let Some(model) = self.params.sensors.get(i) else {
-            return false;
-        };
-        if model.mount.is_some() || at.is_some_and(|a| !a.iter().all(|v| v.is_finite())) {
-            return false;
-        }
-        self.timing.sensors[i] = at.map(|[x, y, yaw]| model.mounted_at(x, y, yaw));
-        self.timing.sensor_reach = reach_of(&self.timing.sensors);
-        true
-    }
-
-    /// Whether sensor `sensor`'s mount is known (given, or resolved from tf).
-    pub fn sensor_mount_known(&self, sensor: u16) -> bool {
-        self.timing
-            .sensors
-            .get(sensor as usize)
-            .is_some_and(|g| g.is_some())
     }
 
     /// The parameters in force.
