@@ -122,6 +122,18 @@ pub enum Framed {
     },
 }
 
+impl Framed {
+    /// What waited for `link` in vain: the lookup's error says why.
+    fn no_transform(held: Held, stamp: Stamp, link: String, e: &LookupError) -> Framed {
+        Framed::NoTransform {
+            held,
+            stamp,
+            reason: format!("{link}: {e}"),
+            link,
+        }
+    }
+}
+
 #[derive(Debug, Clone, PartialEq)]
 struct HeldPose {
     pose: Pose,
@@ -317,12 +329,7 @@ impl Frames {
                 Err((link, e)) if all || self.expired(scan.stamp) => {
                     let stamp = scan.stamp;
                     self.scans.pop_front();
-                    out.push(Framed::NoTransform {
-                        held: Held::Scan,
-                        stamp,
-                        reason: format!("{link}: {e}"),
-                        link,
-                    });
+                    out.push(Framed::no_transform(Held::Scan, stamp, link, &e));
                 }
                 Err(_) => break,
             }
@@ -367,12 +374,7 @@ impl Frames {
                 Err((link, e)) if all || self.expired(held.pose.stamp) => {
                     let stamp = held.pose.stamp;
                     self.poses.pop_front();
-                    out.push(Framed::NoTransform {
-                        held: Held::Pose,
-                        stamp,
-                        reason: format!("{link}: {e}"),
-                        link,
-                    });
+                    out.push(Framed::no_transform(Held::Pose, stamp, link, &e));
                 }
                 Err(_) => break,
             }
