@@ -85,7 +85,7 @@ fn measure(label: &str, candidates: &Candidates, scans: &[Scan], gate: f64) {
         let start = Instant::now();
         pairs = 0;
         for s in scans {
-            pairs += black_box(associate(&s.ekf, &s.detections, candidates, gate))
+            pairs += black_box(associate(&s.ekf.belief(), &s.detections, candidates, gate))
                 .pairs
                 .len();
         }

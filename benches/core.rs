@@ -63,6 +63,7 @@ fn session(map: &[PriorLandmark], start: i64) -> Vec<Event> {
                 stamp: stamp + 3_000_000,
                 matches,
                 sensor: 0,
+                detections: Vec::new(),
             }));
         }
     }

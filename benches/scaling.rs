@@ -96,6 +96,7 @@ fn drive(map: &[PriorLandmark], side: usize) -> Vec<Event> {
                 stamp: stamp + 3_000_000,
                 matches,
                 sensor: 0,
+                detections: Vec::new(),
             }));
         }
     }

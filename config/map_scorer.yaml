@@ -35,6 +35,32 @@ map_scorer:
     # [s] How much /tf the transform buffer keeps (statics are kept for ever); a scan whose
     # transforms have not come within this much stamp time is dropped as no_transform.
     tf_cache_s: 10.0
+    # ---- the node's own association (with association_source: detections) ----
+    # Where each scan's matches come from: localiser (matches_topic: the localiser's
+    # MatchedLandmarks) or detections (detections_topic: raw detections, associated by the
+    # node with the localiser's map in force from the pose at each scan's stamp, and
+    # published on ~/matched_landmarks). Recorded in the state.
+    association_source: localiser
+    # Raw detections per scan, in the sensor frame (header.frame_id names the sensor).
+    detections_topic: perception/detections
+    # map_scorer_msgs/msg/Detections or vision_msgs/msg/Detection3DArray.
+    detections_type: map_scorer_msgs/msg/Detections
+    # Detection3DArray only: the landmark class of each results[0].hypothesis.class_id, as
+    # class_id=pole|corner entries; other ids are unknown (agree with any landmark). Default:
+    # none (every detection unknown); ROS gives an empty list no type, so it stays commented:
+    # detection_classes: ["street_light=pole", "building_corner=corner"]
+    # Chi-square gate on a detection's squared Mahalanobis distance (2 degrees of freedom;
+    # 9.21 is the 99 % point).
+    association_gate_chi2: 9.21
+    # [m] The pose's position standard deviation where the pose carries no usable
+    # covariance (none, or a zero one).
+    pose_sd_xy_m: 0.1
+    # [deg] ... and its heading's.
+    pose_sd_yaw_deg: 0.5
+    # [m] A detection's range noise (detector plus mapping error).
+    detection_range_sd_m: 0.1
+    # [deg] ... and its bearing noise.
+    detection_bearing_sd_deg: 0.5
     # ---- the live node ----
     # Input QoS: reliable, or best_effort for sensor-data localisers.
     input_reliability: reliable

@@ -83,6 +83,7 @@ fn main() -> anyhow::Result<()> {
                     stamp,
                     matches,
                     sensor: 0,
+                    detections: Vec::new(),
                 });
             }
         }

@@ -79,8 +79,10 @@ verify_ros() {
 from map_scorer_msgs.msg import ScoredMap
 from map_scorer_msgs.srv import PruneMap
 from tf2_msgs.msg import TFMessage
+from vision_msgs.msg import Detection3DArray
 from rclpy.serialization import serialize_message
 assert serialize_message(TFMessage())[:2] == b"\x00\x01"
+assert serialize_message(Detection3DArray())[:2] == b"\x00\x01"
 assert serialize_message(ScoredMap())[:2] == b"\x00\x01"
 assert serialize_message(PruneMap.Response())[:2] == b"\x00\x01"
 '
@@ -141,7 +143,7 @@ EOF
 # Standard interface packages vendored in src/msgs/ros_defs that have no PyPI wheel: built
 # from the vendored definitions (verbatim Jazzy) into the ROS venvs, as map_scorer_msgs is,
 # each with the packages its messages depend on.
-declare -A VENDORED_DEPS=([tf2_msgs]="geometry_msgs")
+declare -A VENDORED_DEPS=([tf2_msgs]="geometry_msgs" [vision_msgs]="std_msgs geometry_msgs")
 
 # A rosidl package of the .msg files in SRC/msg (and SRC/srv), named NAME, depending on DEPS:
 # CMakeLists.txt and package.xml written into DIR.

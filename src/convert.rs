@@ -2,17 +2,18 @@
 //! samples, replay on bag payloads), so live and replayed data reach the core identically.
 
 use crate::core::events::stamp_from_ros;
-use crate::core::{LandmarkClass, Match, Pose, PriorLandmark, Scan};
+use crate::core::{AssociatedScan, LandmarkClass, Match, Pose, PriorLandmark, RawDetection, Scan};
 use crate::msgs::cdr::CdrError;
 use crate::msgs::geometry_msgs::{
-    PoseStamped, PoseWithCovariance, PoseWithCovarianceStamped, Quaternion,
+    Point, PoseStamped, PoseWithCovariance, PoseWithCovarianceStamped, Quaternion,
 };
-use crate::msgs::map_scorer_msgs::{LandmarkMap, MatchedLandmarks};
+use crate::msgs::map_scorer_msgs::{Detections, LandmarkMap, MatchedLandmark, MatchedLandmarks};
 use crate::msgs::nav_msgs::Odometry;
 use crate::msgs::std_msgs::Header;
 use crate::msgs::tf2_msgs::TFMessage;
+use crate::msgs::vision_msgs::Detection3DArray;
 use crate::msgs::RosMessage;
-use crate::params::PoseType;
+use crate::params::{DetectionClasses, PoseType};
 use crate::tf::StampedTransform;
 
 /// Heading of a quaternion (rotation about z), radians.
@@ -170,6 +171,7 @@ pub fn decode_scan(payload: &[u8]) -> Result<ScanIn, CdrError> {
             stamp: stamp_from_ros(sec, nanosec),
             matches,
             sensor: 0,
+            detections: Vec::new(),
         },
         frame_id: frame_id.to_owned(),
     })
@@ -195,6 +197,79 @@ fn scan_of(m: &MatchedLandmarks) -> Scan {
             })
             .collect(),
         sensor: 0,
+        detections: Vec::new(),
+    }
+}
+
+/// One scan's raw detections (map_scorer_msgs/Detections) and frame: for the core to
+/// associate (`association_source: detections`).
+pub fn detections(m: &Detections) -> ScanIn {
+    ScanIn {
+        scan: Scan {
+            stamp: stamp_from_ros(m.header.stamp.sec, m.header.stamp.nanosec),
+            matches: Vec::new(),
+            sensor: 0,
+            detections: m
+                .detections
+                .iter()
+                .map(|d| RawDetection {
+                    class: LandmarkClass::from_code(d.landmark_class),
+                    position: [d.position.x, d.position.y, d.position.z],
+                })
+                .collect(),
+        },
+        frame_id: m.header.frame_id.clone(),
+    }
+}
+
+/// One scan's raw detections from a vision_msgs/Detection3DArray and its frame: each
+/// detection's position is its box centre, its class `results[0].hypothesis.class_id`
+/// through `classes` (no result: unknown). The array's header gives stamp and frame (a
+/// detector stamps one array per sensor frame; the detections' own headers repeat it).
+pub fn detection3d_array(m: &Detection3DArray, classes: &DetectionClasses) -> ScanIn {
+    ScanIn {
+        scan: Scan {
+            stamp: stamp_from_ros(m.header.stamp.sec, m.header.stamp.nanosec),
+            matches: Vec::new(),
+            sensor: 0,
+            detections: m
+                .detections
+                .iter()
+                .map(|d| {
+                    let p = &d.bbox.center.position;
+                    RawDetection {
+                        class: d.results.first().map_or(LandmarkClass::Unknown, |r| {
+                            classes.class_of(&r.hypothesis.class_id)
+                        }),
+                        position: [p.x, p.y, p.z],
+                    }
+                })
+                .collect(),
+        },
+        frame_id: m.header.frame_id.clone(),
+    }
+}
+
+/// The core's associations of one scan as the MatchedLandmarks a localiser would publish:
+/// stamped with the scan, in the scan's (sensor) frame.
+pub fn matched_landmarks(scan: &AssociatedScan, frame_id: &str) -> MatchedLandmarks {
+    MatchedLandmarks {
+        header: Header {
+            stamp: crate::outputs::ros_time(scan.stamp),
+            frame_id: frame_id.to_string(),
+        },
+        matches: scan
+            .matches
+            .iter()
+            .map(|m| MatchedLandmark {
+                landmark_id: m.landmark_id,
+                observed: Point {
+                    x: m.observed[0],
+                    y: m.observed[1],
+                    z: m.observed[2],
+                },
+            })
+            .collect(),
     }
 }
 

@@ -14,7 +14,9 @@
 
 // The pure core and the lab are crates of their own (crates/): their modules keep their
 // paths here (`map_scorer::core`, `map_scorer::sim`, ...).
-pub use map_scorer_core::{core, frames, model, persistence, rng, scoring, selection, tf};
+pub use map_scorer_core::{
+    association, core, frames, model, persistence, rng, scoring, selection, tf,
+};
 pub use map_scorer_lab::{demo, eval, plot, sim};
 
 pub mod bag;

@@ -53,6 +53,89 @@ impl PoseType {
     }
 }
 
+/// The message type carrying raw detections (`association_source: detections`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DetectionsType {
+    /// map_scorer_msgs/msg/Detections (the simulator's).
+    Detections,
+    /// vision_msgs/msg/Detection3DArray (most ROS 2 detectors).
+    Detection3DArray,
+}
+
+impl DetectionsType {
+    /// The ROS type name.
+    pub fn ros_name(self) -> &'static str {
+        match self {
+            DetectionsType::Detections => "map_scorer_msgs/msg/Detections",
+            DetectionsType::Detection3DArray => "vision_msgs/msg/Detection3DArray",
+        }
+    }
+
+    /// From a ROS type name (`pkg/msg/Type` or `pkg/Type`).
+    pub fn parse(name: &str) -> Option<DetectionsType> {
+        let name = name.replacen("/msg/", "/", 1);
+        [DetectionsType::Detections, DetectionsType::Detection3DArray]
+            .into_iter()
+            .find(|t| t.ros_name().replacen("/msg/", "/", 1) == name)
+    }
+}
+
+/// `detection_classes`: which landmark class each Detection3D `class_id` is
+/// (`results[0].hypothesis.class_id`); ids not listed are unknown, which agree with any
+/// landmark's class.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct DetectionClasses {
+    by_id: Vec<(String, crate::core::LandmarkClass)>,
+}
+
+impl DetectionClasses {
+    /// From `class_id=pole` / `class_id=corner` entries (`unknown` is accepted too). An
+    /// entry without `=`, with an empty id, another class or an id given twice is an error.
+    pub fn parse(entries: &[String]) -> Result<DetectionClasses, String> {
+        use crate::core::LandmarkClass;
+        let mut by_id: Vec<(String, LandmarkClass)> = Vec::new();
+        for entry in entries {
+            let Some((id, class)) = entry.split_once('=') else {
+                return Err(format!("'{entry}' is not class_id=pole|corner"));
+            };
+            let class = match class.trim() {
+                "pole" => LandmarkClass::Pole,
+                "corner" => LandmarkClass::Corner,
+                "unknown" => LandmarkClass::Unknown,
+                other => {
+                    return Err(format!(
+                        "'{entry}': the class must be pole, corner or unknown, not '{other}'"
+                    ))
+                }
+            };
+            if id.is_empty() {
+                return Err(format!("'{entry}': the class_id is empty"));
+            }
+            if by_id.iter().any(|(known, _)| known == id) {
+                return Err(format!("class_id '{id}' is given twice"));
+            }
+            by_id.push((id.to_string(), class));
+        }
+        Ok(DetectionClasses { by_id })
+    }
+
+    /// The class of a detection's `class_id` (unknown when not listed).
+    pub fn class_of(&self, class_id: &str) -> crate::core::LandmarkClass {
+        self.by_id
+            .iter()
+            .find(|(id, _)| id == class_id)
+            .map_or(crate::core::LandmarkClass::Unknown, |(_, c)| *c)
+    }
+
+    /// The entries as the parameter reads them.
+    pub fn entries(&self) -> Vec<String> {
+        self.by_id
+            .iter()
+            .map(|(id, class)| format!("{id}={}", class.name()))
+            .collect()
+    }
+}
+
 /// Where the inputs come from.
 #[derive(Debug, Clone, PartialEq)]
 pub struct InputParams {
@@ -76,6 +159,12 @@ pub struct InputParams {
     /// How much /tf the transform buffer keeps, seconds (and how long a scan or pose waits
     /// for its transforms).
     pub tf_cache_s: f64,
+    /// Raw detections per scan (with `association_source: detections`).
+    pub detections_topic: String,
+    /// Their type.
+    pub detections_type: DetectionsType,
+    /// The landmark class of each Detection3D class id.
+    pub detection_classes: DetectionClasses,
 }
 
 impl InputParams {
@@ -89,6 +178,7 @@ impl InputParams {
             matches_topic: resolve(&self.matches_topic),
             prior_map_topic: resolve(&self.prior_map_topic),
             localiser_map_topic: resolve(&self.localiser_map_topic),
+            detections_topic: resolve(&self.detections_topic),
             ..self.clone()
         }
     }
@@ -136,6 +226,9 @@ impl Default for InputParams {
             base_frame: "base_link".into(),
             pose_source: crate::frames::PoseSource::Topic,
             tf_cache_s: crate::tf::DEFAULT_CACHE_S,
+            detections_topic: "perception/detections".into(),
+            detections_type: DetectionsType::Detections,
+            detection_classes: DetectionClasses::default(),
         }
     }
 }

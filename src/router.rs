@@ -33,12 +33,13 @@
 //! drives.
 
 use crate::convert::{self, MapAssembler, PoseIn, ScanIn};
-use crate::core::{ActiveMap, CoreParams, MapUpdate};
+use crate::core::{ActiveMap, AssociationSource, CoreParams, MapUpdate};
 use crate::frames::{Framed, Frames, FramesConfig};
-use crate::msgs::map_scorer_msgs::{LandmarkMap, MatchedLandmarks};
+use crate::msgs::map_scorer_msgs::{Detections, LandmarkMap, MatchedLandmarks};
 use crate::msgs::tf2_msgs::TFMessage;
+use crate::msgs::vision_msgs::Detection3DArray;
 use crate::msgs::RosMessage;
-use crate::params::InputParams;
+use crate::params::{DetectionsType, InputParams};
 use crate::pipeline::{EventSink, PipelineError};
 use crate::tf::{Inserted, StampedTransform};
 use std::collections::BTreeSet;
@@ -49,8 +50,11 @@ use std::path::Path;
 pub enum InputKind {
     /// The vehicle pose (`pose_topic`, of `pose_type`).
     Pose,
-    /// The localiser's matches (`matches_topic`).
+    /// The localiser's matches (`matches_topic`), with `association_source: localiser`.
     Matches,
+    /// Raw detections (`detections_topic`, of `detections_type`), with
+    /// `association_source: detections`.
+    Detections,
     /// The prior map (`prior_map_topic`), when no `prior_map_file` is given.
     PriorMap,
     /// The localiser's active map (`localiser_map_topic`), when that is set.
@@ -67,6 +71,7 @@ impl InputKind {
         match self {
             InputKind::Pose => "pose",
             InputKind::Matches => "matches",
+            InputKind::Detections => "detections",
             InputKind::PriorMap => "prior_map",
             InputKind::LocaliserMap => "localiser_map",
             InputKind::Tf => "tf",
@@ -80,7 +85,7 @@ impl InputKind {
 pub enum Input {
     /// A pose and its header's frame.
     Pose(PoseIn),
-    /// One scan's matches and its header's frame.
+    /// One scan's matches (or raw detections) and its header's frame.
     Scan(ScanIn),
     /// A prior map, or one part of a map published in parts.
     MapPart(LandmarkMap),
@@ -106,6 +111,8 @@ pub struct InputCounts {
     pub scans: u64,
     /// Matches in the scans taken.
     pub matches: u64,
+    /// Raw detections in the scans taken (with `association_source: detections`).
+    pub detections: u64,
     /// Whole prior maps taken (a map in parts counts once, when complete).
     pub prior_maps: u64,
     /// Messages of the inputs that did not decode.
@@ -141,6 +148,7 @@ impl InputCounts {
             poses: self.poses + other.poses,
             scans: self.scans + other.scans,
             matches: self.matches + other.matches,
+            detections: self.detections + other.detections,
             prior_maps: self.prior_maps + other.prior_maps,
             undecodable: self.undecodable + other.undecodable,
             map_parts_dropped: self.map_parts_dropped + other.map_parts_dropped,
@@ -186,6 +194,8 @@ pub enum PriorMapFileError {
 #[derive(Debug, Clone)]
 pub struct Router {
     inputs: InputParams,
+    /// Whether scans come as the localiser's matches or as raw detections.
+    association_source: AssociationSource,
     map_frame: String,
     /// The configured sensors' frames, in the order of `CoreParams::sensors` (a scan's
     /// sensor is the index of its frame here); empty: no sensors configured.
@@ -215,6 +225,7 @@ impl Router {
     pub fn new(inputs: &InputParams, core: &CoreParams) -> Router {
         Router {
             inputs: inputs.clone(),
+            association_source: core.association_source,
             map_frame: core.map_frame.clone(),
             sensor_frames: core.sensors.iter().map(|s| s.frame_id.clone()).collect(),
             frames: Frames::new(FramesConfig {
@@ -264,8 +275,14 @@ impl Router {
     pub fn input_of(&self, topic: &str) -> Option<InputKind> {
         if topic == self.inputs.pose_topic && self.reads_pose_topic() {
             Some(InputKind::Pose)
-        } else if topic == self.inputs.matches_topic {
+        } else if topic == self.inputs.matches_topic
+            && self.association_source == AssociationSource::Localiser
+        {
             Some(InputKind::Matches)
+        } else if topic == self.inputs.detections_topic
+            && self.association_source == AssociationSource::Detections
+        {
+            Some(InputKind::Detections)
         } else if topic == self.inputs.prior_map_topic && self.inputs.prior_map_file.is_none() {
             Some(InputKind::PriorMap)
         } else if topic == self.inputs.localiser_map_topic && self.has_localiser_map() {
@@ -279,6 +296,14 @@ impl Router {
         }
     }
 
+    /// The topic scans come on: the localiser's matches, or the raw detections.
+    pub fn scan_topic(&self) -> &str {
+        match self.association_source {
+            AssociationSource::Localiser => &self.inputs.matches_topic,
+            AssociationSource::Detections => &self.inputs.detections_topic,
+        }
+    }
+
     /// Whether the localiser's map comes on its own topic (else it is the reference map).
     fn has_localiser_map(&self) -> bool {
         !self.inputs.localiser_map_topic.is_empty()
@@ -289,6 +314,7 @@ impl Router {
         match kind {
             InputKind::Pose => self.inputs.pose_type.ros_name(),
             InputKind::Matches => MatchedLandmarks::ROS_NAME,
+            InputKind::Detections => self.inputs.detections_type.ros_name(),
             InputKind::PriorMap | InputKind::LocaliserMap => LandmarkMap::ROS_NAME,
             InputKind::Tf | InputKind::TfStatic => TFMessage::ROS_NAME,
         }
@@ -301,6 +327,17 @@ impl Router {
                 convert::decode_pose(self.inputs.pose_type, payload).map(Input::Pose)
             }
             InputKind::Matches => convert::decode_scan(payload).map(Input::Scan),
+            InputKind::Detections => match self.inputs.detections_type {
+                DetectionsType::Detections => {
+                    Detections::from_cdr(payload).map(|m| Input::Scan(convert::detections(&m)))
+                }
+                DetectionsType::Detection3DArray => Detection3DArray::from_cdr(payload).map(|m| {
+                    Input::Scan(convert::detection3d_array(
+                        &m,
+                        &self.inputs.detection_classes,
+                    ))
+                }),
+            },
             InputKind::PriorMap => LandmarkMap::from_cdr(payload).map(Input::MapPart),
             InputKind::LocaliserMap => LandmarkMap::from_cdr(payload).map(Input::LocaliserMapPart),
             InputKind::Tf | InputKind::TfStatic => {
@@ -355,7 +392,7 @@ impl Router {
                                 self.warnings.push(format!(
                                     "{}: scans in frame '{frame_id}' are dropped (counted as \
                                      unknown_sensor): the sensors' frames are [{}]",
-                                    self.inputs.matches_topic,
+                                    self.scan_topic(),
                                     self.sensor_frames.join(", ")
                                 ));
                             }
@@ -399,6 +436,7 @@ impl Router {
                 Framed::Scan(scan) => {
                     self.counts.scans += 1;
                     self.counts.matches += scan.matches.len() as u64;
+                    self.counts.detections += scan.detections.len() as u64;
                     pipeline.handle_scan(scan)?;
                 }
                 Framed::Mount { sensor, at } => pipeline.handle_sensor_mount(sensor, at)?,
@@ -694,6 +732,7 @@ mod tests {
                     stamp,
                     matches: Vec::new(),
                     sensor: 0,
+                    detections: Vec::new(),
                 },
                 frame_id: frame.into(),
             })

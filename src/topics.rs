@@ -12,6 +12,9 @@ pub const SCORED_MAP: &str = "~/scored_map";
 pub const PRUNED_MAP: &str = "~/pruned_map";
 /// The markers (visualization_msgs/MarkerArray), latched.
 pub const MARKERS: &str = "~/markers";
+/// The node's own associations of raw detections (map_scorer_msgs/MatchedLandmarks, one per
+/// scan, with `association_source: detections`), volatile.
+pub const MATCHED_LANDMARKS: &str = "~/matched_landmarks";
 /// Wheel odometry (nav_msgs/Odometry) in the simulated bags: the evaluation's EKF predicts
 /// with it.
 pub const ODOM: &str = "/odom";

@@ -37,6 +37,7 @@ fn scan(stamp: i64, ids: &[u64]) -> Scan {
             })
             .collect(),
         sensor: 0,
+        detections: Vec::new(),
     }
 }
 
@@ -618,6 +619,7 @@ fn scans_lagging_across_a_session_gap_stay_with_their_session() {
                     stamp: s.stamp + dt,
                     matches: s.matches.clone(),
                     sensor: s.sensor,
+                    detections: Vec::new(),
                 }),
             })
             .collect()

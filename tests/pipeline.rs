@@ -73,6 +73,7 @@ fn drive_on(pipeline: &mut Pipeline, session: u64, loaded: Option<&[u64]>) {
                     stamp,
                     matches,
                     sensor: 0,
+                    detections: Vec::new(),
                 })
                 .unwrap();
         }
@@ -235,6 +236,7 @@ fn live_scores_apply_the_model_in_force_to_the_running_session() {
                 stamp,
                 matches,
                 sensor: 0,
+                detections: Vec::new(),
             })
             .unwrap();
     }

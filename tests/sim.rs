@@ -535,22 +535,54 @@ fn simulated_bags_replay_with_the_defaults_and_evaluate() {
     );
 }
 
-/// A copy of the bag at `bag` (a directory of .mcap files, no metadata.yaml) with one more
-/// file: its odometry's twists as geometry_msgs/msg/TwistStamped on /odom_twist.
-fn twist_odometry_copy(bag: &Path, base: &Path) -> PathBuf {
+/// A copy of the bag at `bag` (a directory of .mcap files, no metadata.yaml) in
+/// `base/name`, with one more file, `extra`: what `add` writes for each message of the bag
+/// (channel topic, log time, payload).
+fn bag_copy_with(
+    bag: &Path,
+    base: &Path,
+    name: &str,
+    extra: &str,
+    mut add: impl FnMut(&str, u64, &[u8], &mut map_scorer::bag::writer::BagWriter),
+) -> PathBuf {
     use map_scorer::bag::reader::read_file;
-    use map_scorer::bag::writer::{BagWriter, RecordedQos};
-    use map_scorer::msgs::geometry_msgs::TwistStamped;
-    use map_scorer::msgs::nav_msgs::Odometry;
-    use map_scorer::msgs::RosMessage;
-    let copy = base.join("twist_bag");
+    use map_scorer::bag::writer::BagWriter;
+    let copy = base.join(name);
     std::fs::create_dir_all(&copy).unwrap();
-    let part = base.join("twist_part");
+    let part = base.join(format!("{name}_part"));
     let mut writer = BagWriter::create(&part).unwrap();
     for file in map_scorer::bag::open_bag(bag).unwrap().files {
         std::fs::copy(&file, copy.join(file.file_name().unwrap())).unwrap();
         read_file(&file, |channel, time, payload| {
-            if channel.topic == "/odom" {
+            add(&channel.topic, time, payload, &mut writer);
+            Ok(())
+        })
+        .unwrap();
+    }
+    let written = writer.finish().unwrap();
+    for entry in std::fs::read_dir(&written).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_some_and(|e| e == "mcap") {
+            std::fs::rename(&path, copy.join(extra)).unwrap();
+        }
+    }
+    copy
+}
+
+/// A copy of the bag at `bag` with one more file: its odometry's twists as
+/// geometry_msgs/msg/TwistStamped on /odom_twist.
+fn twist_odometry_copy(bag: &Path, base: &Path) -> PathBuf {
+    use map_scorer::bag::writer::RecordedQos;
+    use map_scorer::msgs::geometry_msgs::TwistStamped;
+    use map_scorer::msgs::nav_msgs::Odometry;
+    use map_scorer::msgs::RosMessage;
+    bag_copy_with(
+        bag,
+        base,
+        "twist_bag",
+        "odom_twist.mcap",
+        |topic, time, payload, writer| {
+            if topic == "/odom" {
                 let m = Odometry::from_cdr(payload).unwrap();
                 let twist = TwistStamped {
                     header: m.header,
@@ -560,18 +592,8 @@ fn twist_odometry_copy(bag: &Path, base: &Path) -> PathBuf {
                     .write("/odom_twist", RecordedQos::Reliable, time, &twist)
                     .unwrap();
             }
-            Ok(())
-        })
-        .unwrap();
-    }
-    let written = writer.finish().unwrap();
-    for entry in std::fs::read_dir(&written).unwrap() {
-        let path = entry.unwrap().path();
-        if path.extension().is_some_and(|e| e == "mcap") {
-            std::fs::rename(&path, copy.join("odom_twist.mcap")).unwrap();
-        }
-    }
-    copy
+        },
+    )
 }
 
 /// The simulated camera: its scans and detections in the camera frame, and a transform
@@ -656,5 +678,192 @@ fn the_simulated_camera_writes_a_tree_that_replays_as_its_pose_topic() {
             .collect()
     };
     assert_eq!(columns(&tf), columns(&topic));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A copy of the bag at `bag` with one more file: its raw detections as
+/// vision_msgs/msg/Detection3DArray on /camera/objects, each detection's class as a
+/// detector's class id (`pole_v2`, `corner_v2`, and `thing` for unknown), its position the
+/// box centre.
+fn detection3d_copy(bag: &Path, base: &Path, name: &str) -> PathBuf {
+    use map_scorer::bag::writer::RecordedQos;
+    use map_scorer::msgs::geometry_msgs::{Point, Pose, Quaternion};
+    use map_scorer::msgs::map_scorer_msgs::Detections;
+    use map_scorer::msgs::vision_msgs::{
+        BoundingBox3D, Detection3D, Detection3DArray, ObjectHypothesis, ObjectHypothesisWithPose,
+    };
+    use map_scorer::msgs::RosMessage;
+    bag_copy_with(
+        bag,
+        base,
+        name,
+        "objects.mcap",
+        |topic, time, payload, writer| {
+            if topic != "/perception/detections" {
+                return;
+            }
+            let m = Detections::from_cdr(payload).unwrap();
+            let detection = |d: &map_scorer::msgs::map_scorer_msgs::Detection| Detection3D {
+                header: m.header.clone(),
+                results: vec![ObjectHypothesisWithPose {
+                    hypothesis: ObjectHypothesis {
+                        class_id: ["thing", "pole_v2", "corner_v2"]
+                            [d.landmark_class.min(2) as usize]
+                            .into(),
+                        score: 0.9,
+                    },
+                    ..Default::default()
+                }],
+                bbox: BoundingBox3D {
+                    center: Pose {
+                        position: Point { ..d.position },
+                        orientation: Quaternion {
+                            w: 1.0,
+                            ..Default::default()
+                        },
+                    },
+                    ..Default::default()
+                },
+                id: String::new(),
+            };
+            let array = Detection3DArray {
+                header: m.header.clone(),
+                detections: m.detections.iter().map(detection).collect(),
+            };
+            writer
+                .write("/camera/objects", RecordedQos::Reliable, time, &array)
+                .unwrap();
+        },
+    )
+}
+
+/// `association_source: detections` on the simulated drives: the core associates the raw
+/// detections itself (clutter, parked cars and all) with the prior map from the localiser's
+/// pose and its covariance. Its associations are not the simulated localiser's (a gated
+/// nearest neighbour), but they find the same landmarks in the same sessions; the same
+/// detections as vision_msgs/Detection3DArray with a class map give the same bytes; and a
+/// state of the localiser's matches refuses to take the node's own associations.
+#[test]
+fn the_cores_own_association_of_simulated_detections_finds_what_the_localiser_matched() {
+    let dir = temp("own_association");
+    let sim = dir.join("sim");
+    let args = [
+        "simulate",
+        "--out",
+        sim.to_str().unwrap(),
+        "--seed",
+        "5",
+        "--weeks",
+        "4",
+        "--heldout",
+        "1",
+    ];
+    run(&args).unwrap();
+    let weeks: Vec<PathBuf> = (0..3).map(|w| sim.join(format!("week_{w:02}"))).collect();
+    let replay = |name: &str, params: &str, bags: &[PathBuf], state: Option<&Path>| {
+        let file = dir.join(format!("{name}.yaml"));
+        std::fs::write(&file, format!("map_scorer:\n  ros__parameters:\n{params}")).unwrap();
+        let out = dir.join(format!("out_{name}"));
+        let state = state.map_or(dir.join(format!("state_{name}")), Path::to_path_buf);
+        let mut args: Vec<String> = vec![
+            "replay".into(),
+            "--quiet".into(),
+            "--state".into(),
+            state.display().to_string(),
+            "--out".into(),
+            out.display().to_string(),
+            "--params-file".into(),
+            file.display().to_string(),
+        ];
+        args.extend(bags.iter().map(|b| b.display().to_string()));
+        let args: Vec<&str> = args.iter().map(String::as_str).collect();
+        run(&args).map(|_| {
+            let summary: Value =
+                serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap())
+                    .unwrap();
+            (
+                std::fs::read_to_string(out.join("scored_map.csv")).unwrap(),
+                summary,
+            )
+        })
+    };
+    let (localiser, s_localiser) =
+        replay("localiser", "    vehicle_id: car\n", &weeks, None).unwrap();
+    assert!(
+        s_localiser["messages"].get("detections").is_none(),
+        "{s_localiser}"
+    );
+    let own_params = "    association_source: detections\n";
+    let (own, s_own) = replay("own", own_params, &weeks, None).unwrap();
+    let detections = s_own["messages"]["detections"].as_u64().unwrap();
+    assert!(detections > 10_000, "{s_own}");
+    // Per landmark: (detections, sessions observed) by id.
+    let table = |csv: &str| -> std::collections::BTreeMap<String, (u64, u64)> {
+        let mut lines = csv.lines();
+        let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+        let col = |c: &str| header.iter().position(|h| *h == c).unwrap();
+        let (id, det, obs) = (col("id"), col("detections"), col("sessions_observed"));
+        lines
+            .map(|l| {
+                let f: Vec<&str> = l.split(',').collect();
+                (
+                    f[id].to_string(),
+                    (f[det].parse().unwrap(), f[obs].parse().unwrap()),
+                )
+            })
+            .collect()
+    };
+    let (a, b) = (table(&localiser), table(&own));
+    assert_eq!(a.len(), b.len());
+    let total = |t: &std::collections::BTreeMap<String, (u64, u64)>| -> u64 {
+        t.values().map(|v| v.0).sum()
+    };
+    let (ta, tb) = (total(&a) as f64, total(&b) as f64);
+    eprintln!(
+        "localiser {ta} matches, own {tb}; {} landmarks, {detections} detections",
+        a.len()
+    );
+    assert!(
+        (tb / ta - 1.0).abs() < 0.1,
+        "localiser {ta} matches, own {tb}"
+    );
+    let same_sessions = a.iter().filter(|(id, v)| b[*id].1 == v.1).count();
+    assert!(
+        same_sessions as f64 >= 0.95 * a.len() as f64,
+        "{same_sessions} of {} landmarks observed in as many sessions",
+        a.len()
+    );
+    // The same detections as Detection3DArray, classes from their detector's ids.
+    let copies: Vec<PathBuf> = weeks
+        .iter()
+        .enumerate()
+        .map(|(i, w)| detection3d_copy(w, &dir, &format!("objects_{i}")))
+        .collect();
+    let vision = format!(
+        "{own_params}    detections_topic: /camera/objects\n    detections_type: \
+         vision_msgs/msg/Detection3DArray\n    detection_classes: [pole_v2=pole, corner_v2=corner]\n"
+    );
+    let (from_vision, _) = replay("vision", &vision, &copies, None).unwrap();
+    assert_eq!(
+        from_vision, own,
+        "Detection3DArray and Detections read alike"
+    );
+    // Without the class map every detection is unknown and agrees with any landmark:
+    // another association, other scores.
+    let unmapped = format!(
+        "{own_params}    detections_topic: /camera/objects\n    detections_type: \
+         vision_msgs/msg/Detection3DArray\n"
+    );
+    let (unknown, _) = replay("unknown", &unmapped, &copies, None).unwrap();
+    assert_ne!(unknown, own);
+    // A state of the localiser's matches refuses the node's associations, naming why.
+    let err = replay(
+        "mixed",
+        own_params,
+        &weeks[..1],
+        Some(&dir.join("state_localiser")),
+    )
+    .unwrap_err();
+    assert!(format!("{err:#}").contains("association_source"), "{err:#}");
     let _ = std::fs::remove_dir_all(&dir);
 }

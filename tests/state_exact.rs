@@ -62,6 +62,7 @@ fn live_core(params: &CoreParams) -> (Core, Vec<SessionRecord>) {
                     stamp,
                     matches,
                     sensor: 0,
+                    detections: Vec::new(),
                 });
             }
         }

@@ -347,6 +347,7 @@ fn drives(pipeline: &mut Pipeline, weeks: std::ops::Range<i64>) {
                         stamp,
                         matches,
                         sensor: 0,
+                        detections: Vec::new(),
                     })
                     .unwrap();
             }

@@ -21,14 +21,16 @@ use super::work::Backlog;
 use super::work::Work;
 use super::worker::{Outputs, Worker};
 use crate::convert;
+use crate::core::AssociationSource;
 use crate::msgs::diagnostic_msgs::DiagnosticArray;
 use crate::msgs::geometry_msgs::{PoseStamped, PoseWithCovarianceStamped};
-use crate::msgs::map_scorer_msgs::{LandmarkMap, MatchedLandmarks, ScoredMap};
+use crate::msgs::map_scorer_msgs::{Detections, LandmarkMap, MatchedLandmarks, ScoredMap};
 use crate::msgs::nav_msgs::Odometry;
 use crate::msgs::rosgraph_msgs::Clock;
 use crate::msgs::tf2_msgs::TFMessage;
+use crate::msgs::vision_msgs::Detection3DArray;
 use crate::msgs::visualization_msgs::MarkerArray;
-use crate::params::{Params, PoseType};
+use crate::params::{DetectionsType, Params, PoseType};
 use crate::pipeline::Pipeline;
 use crate::router::{Input, InputKind, TF_STATIC_TOPIC, TF_TOPIC};
 use crate::topics;
@@ -125,7 +127,7 @@ impl App {
             self.state_dir.display(),
             pipeline.core().landmarks().len()
         );
-        let (output_topics, diagnostics) = {
+        let (output_topics, diagnostics, matched) = {
             let mut node = self.lock()?;
             let names = &self.names;
             let output_topics = OutputTopics {
@@ -154,7 +156,20 @@ impl App {
                 &qos::standard(10),
             )?;
             let diagnostics = node.create_publisher(&topic, Some(qos::standard(10)))?;
-            (output_topics, diagnostics)
+            // The node's own associations, one MatchedLandmarks a scan, as a localiser
+            // publishes its matches (reliable, volatile).
+            let matched = if self.params.core.association_source == AssociationSource::Detections {
+                let depth = self.params.node.input_queue_depth;
+                let topic = node.create_topic(
+                    &names.ros_name(topics::MATCHED_LANDMARKS)?,
+                    type_name::<MatchedLandmarks>(),
+                    &qos::standard(depth),
+                )?;
+                Some(node.create_publisher(&topic, Some(qos::standard(depth)))?)
+            } else {
+                None
+            };
+            (output_topics, diagnostics, matched)
         };
         // From here on the output thread creates writers too (a writer per publication).
         let (latched, output_thread) = output::spawn(
@@ -162,10 +177,13 @@ impl App {
             output_topics,
             self.params.node.output_rate_bytes_per_s,
         )?;
+        let mut pipeline = pipeline;
+        pipeline.keep_associations(matched.is_some());
         let out = Outputs {
             latched: latched.clone(),
             scored_topic: self.names.resolve(topics::SCORED_MAP),
             diagnostics,
+            matched,
         };
         let mut worker = Worker::new(pipeline, self.params.clone(), out, Vec::new());
         worker.load_prior_map_file()?;
@@ -330,14 +348,17 @@ fn subscribe_inputs(
             "input_reliability",
         );
     }
-    watch(
-        &inputs.matches_topic,
-        &input_qos(&inputs.matches_topic),
-        "input_reliability",
-    );
+    // One scan input: the localiser's matches, or the raw detections the node associates.
+    let own_association = params.core.association_source == AssociationSource::Detections;
+    let (scan_topic, scan_kind) = if own_association {
+        (&inputs.detections_topic, InputKind::Detections)
+    } else {
+        (&inputs.matches_topic, InputKind::Matches)
+    };
+    watch(scan_topic, &input_qos(scan_topic), "input_reliability");
     let capacity = params.node.input_backlog_messages;
     let pose = Backlog::new(InputKind::Pose, capacity);
-    let matches = Backlog::new(InputKind::Matches, capacity);
+    let matches = Backlog::new(scan_kind, capacity);
     let pose_topic = names.ros_name(&inputs.pose_topic)?;
     let pose_qos = input_qos(&inputs.pose_topic);
     // The same conversions replay uses (router.rs decodes bags with them).
@@ -369,15 +390,36 @@ fn subscribe_inputs(
             })?
         }
     }
-    subscribe(
-        node,
-        tasks,
-        &names.ros_name(&inputs.matches_topic)?,
-        &input_qos(&inputs.matches_topic),
-        Arc::clone(&matches),
-        tx.clone(),
-        |m: MatchedLandmarks| Input::Scan(convert::scan(&m)),
-    )?;
+    let (scan_name, scan_qos) = (names.ros_name(scan_topic)?, input_qos(scan_topic));
+    let (b, t) = (Arc::clone(&matches), tx.clone());
+    match (own_association, inputs.detections_type) {
+        (false, _) => subscribe(
+            node,
+            tasks,
+            &scan_name,
+            &scan_qos,
+            b,
+            t,
+            |m: MatchedLandmarks| Input::Scan(convert::scan(&m)),
+        )?,
+        (true, DetectionsType::Detections) => {
+            subscribe(node, tasks, &scan_name, &scan_qos, b, t, |m: Detections| {
+                Input::Scan(convert::detections(&m))
+            })?
+        }
+        (true, DetectionsType::Detection3DArray) => {
+            let classes = inputs.detection_classes.clone();
+            subscribe(
+                node,
+                tasks,
+                &scan_name,
+                &scan_qos,
+                b,
+                t,
+                move |m: Detection3DArray| Input::Scan(convert::detection3d_array(&m, &classes)),
+            )?
+        }
+    }
     // With pose_source tf the pose topic is not read: its (empty) backlog is left out of
     // /diagnostics.
     let mut backlogs = if reads_pose_topic {

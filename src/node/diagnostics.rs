@@ -71,7 +71,8 @@ const INPUTS: usize = 6;
 fn slot(kind: InputKind) -> usize {
     match kind {
         InputKind::Pose => 0,
-        InputKind::Matches => 1,
+        // One scan input is read: the localiser's matches or the raw detections.
+        InputKind::Matches | InputKind::Detections => 1,
         InputKind::PriorMap => 2,
         InputKind::LocaliserMap => 3,
         InputKind::Tf => 4,
@@ -336,6 +337,10 @@ pub fn status(r: &Report) -> DiagnosticStatus {
         kv("poses_in", r.counts.poses),
         kv("scans_in", r.counts.scans),
         kv("prior_maps_in", r.counts.prior_maps),
+        kv(
+            "association_source",
+            core.params().association_source.name(),
+        ),
         kv("undecodable", r.counts.undecodable),
         kv("unknown_sensor", r.counts.unknown_sensor),
         kv("transforms_in", r.counts.transforms),
@@ -364,6 +369,15 @@ pub fn status(r: &Report) -> DiagnosticStatus {
             }),
         ),
     ];
+    if core.params().association_source == crate::core::AssociationSource::Detections {
+        // The node's own association: what came in, what a landmark took, what none did
+        // (the raw material of new landmarks), and what was not finite.
+        let tally = core.association_tally();
+        values.push(kv("detections_in", r.counts.detections));
+        values.push(kv("detections_associated", tally.associated));
+        values.push(kv("detections_unassociated", tally.unassociated));
+        values.push(kv("detections_non_finite", tally.non_finite));
+    }
     for (key, q) in [("scan_latency_p50_ms", 0.5), ("scan_latency_p99_ms", 0.99)] {
         let value = percentile(&r.measured.latencies, q);
         values.push(kv(

@@ -356,6 +356,15 @@ mod tests {
             ("base_frame", text("base_link")),
             ("pose_source", text("topic")),
             ("tf_cache_s", Double(10.0)),
+            ("association_source", text("localiser")),
+            ("detections_topic", text("perception/detections")),
+            ("detections_type", text("map_scorer_msgs/msg/Detections")),
+            ("detection_classes", StringArray(vec![])),
+            ("association_gate_chi2", Double(9.21)),
+            ("pose_sd_xy_m", Double(0.1)),
+            ("pose_sd_yaw_deg", Double(0.5)),
+            ("detection_range_sd_m", Double(0.1)),
+            ("detection_bearing_sd_deg", Double(0.5)),
             ("input_reliability", text("reliable")),
             ("input_queue_depth", Integer(1000)),
             ("input_backlog_messages", Integer(100_000)),
@@ -371,7 +380,7 @@ mod tests {
             ("diagnostics_drop_warn", Double(0.01)),
             ("use_sim_time", Boolean(false)),
         ];
-        assert_eq!(expected.len(), 55);
+        assert_eq!(expected.len(), 64);
         // As text: the origin's "not set" is NaN, which `==` never matches.
         assert_eq!(
             format!("{:?}", declared(&Params::default())),

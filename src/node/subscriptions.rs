@@ -21,17 +21,18 @@ use std::time::Instant;
 
 /// Subscribes to `topic` with messages of type `M`, converted by `convert`; every sample
 /// (or a decode failure) goes to the worker through `backlog`.
-pub fn subscribe<M>(
+pub fn subscribe<M, F>(
     node: &mut Node,
     tasks: &mut tokio::task::JoinSet<()>,
     topic: &Name,
     qos: &QosProfile,
     backlog: Arc<Backlog>,
     tx: mpsc::Sender<Work>,
-    convert: fn(M) -> Input,
+    convert: F,
 ) -> Result<()>
 where
     M: RosMessage + serde::de::DeserializeOwned + Send + 'static,
+    F: Fn(M) -> Input + Send + 'static,
 {
     let dds_topic = node.create_topic(topic, type_name::<M>(), qos)?;
     let subscription = node.create_subscription::<M>(&dds_topic, Some(qos.clone()))?;

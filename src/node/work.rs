@@ -38,6 +38,7 @@ impl Work {
         match self {
             Work::Input(InputKind::Pose, ..) => "a pose",
             Work::Input(InputKind::Matches, ..) => "a scan",
+            Work::Input(InputKind::Detections, ..) => "a scan of detections",
             Work::Input(InputKind::PriorMap, ..) => "a prior map",
             Work::Input(InputKind::LocaliserMap, ..) => "a localiser map",
             Work::Input(InputKind::Tf, ..) => "a transform message",

@@ -14,8 +14,10 @@ use super::diagnostics::{self, Measurements};
 use super::output::{OutputSender, Publication};
 use super::services;
 use super::work::{Backlog, Work};
+use crate::convert;
 use crate::core::{events::NANOS_PER_SEC, Stamp};
 use crate::msgs::diagnostic_msgs::DiagnosticArray;
+use crate::msgs::map_scorer_msgs::MatchedLandmarks;
 use crate::msgs::map_scorer_msgs::{PruneMapRequest, PruneMapResponse, ScoredMap};
 use crate::msgs::std_srvs::TriggerResponse;
 use crate::outputs;
@@ -33,6 +35,8 @@ pub struct Outputs {
     /// Resolved name of `~/scored_map`, for prune_map replies that point to its parts.
     pub scored_topic: String,
     pub diagnostics: Publisher<DiagnosticArray>,
+    /// `~/matched_landmarks`, with `association_source: detections`.
+    pub matched: Option<Publisher<MatchedLandmarks>>,
 }
 
 /// The node's clock: the system clock, or /clock with use_sim_time.
@@ -299,6 +303,26 @@ impl Worker {
         Ok(())
     }
 
+    /// The core's associations of the scans committed since the last call, on
+    /// `~/matched_landmarks`, each in its sensor's frame (with no sensors configured, in
+    /// `base_frame`: the detections are read as the vehicle's then).
+    fn publish_associations(&mut self) {
+        let Some(publisher) = &self.out.matched else {
+            return;
+        };
+        for scan in self.pipeline.take_associations() {
+            let sensors = &self.params.core.sensors;
+            let frame = sensors
+                .get(scan.sensor as usize)
+                .map_or(self.params.input.base_frame.as_str(), |s| {
+                    s.frame_id.as_str()
+                });
+            if let Err(e) = publisher.publish(convert::matched_landmarks(&scan, frame)) {
+                tracing::warn!("publishing ~/matched_landmarks: {e:?}");
+            }
+        }
+    }
+
     fn ensure_source(&mut self) -> Result<()> {
         if !self.source_started {
             // Restarts and successive drives are told apart by the running number.
@@ -314,6 +338,7 @@ impl Worker {
     /// and the live scores every publish_period_s of node clock.
     fn after_pipeline(&mut self) {
         self.log_pipeline_warnings();
+        self.publish_associations();
         if !self.pipeline.take_completed().is_empty() {
             self.last_refit = Some(Instant::now());
             self.publish();
@@ -350,6 +375,8 @@ impl Worker {
         self.pipeline.end_session()?;
         self.router.begin_input(&mut self.pipeline)?;
         self.log_pipeline_warnings();
+        // The session's last scans, committed by its end.
+        self.publish_associations();
         self.source_started = false;
         let completed = self.pipeline.take_completed();
         let discarded = self.pipeline.take_discarded();

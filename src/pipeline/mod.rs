@@ -133,6 +133,17 @@ impl Pipeline {
         &self.core
     }
 
+    /// Whether the core keeps each scan's own associations for
+    /// [`Pipeline::take_associations`] (see [`Core::keep_associations`]).
+    pub fn keep_associations(&mut self, keep: bool) {
+        self.core.keep_associations(keep);
+    }
+
+    /// The core's associations of raw detections made since the last call.
+    pub fn take_associations(&mut self) -> Vec<crate::core::AssociatedScan> {
+        self.core.take_associations()
+    }
+
     /// The store.
     pub fn store(&self) -> &StateStore {
         &self.store

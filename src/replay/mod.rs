@@ -95,6 +95,11 @@ pub struct MessageCounts {
     /// See `transforms`.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub no_transform: Option<u64>,
+    /// Raw detections in the scans taken (None, and left out of summary.json, unless
+    /// `association_source` is `detections`; the associations made are the sessions'
+    /// matches).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub detections: Option<u64>,
 }
 
 impl MessageCounts {
@@ -368,6 +373,9 @@ impl Replay<'_> {
             self.report.messages.unknown_sensor = Some(counts.unknown_sensor);
         }
         let params = &self.options.params;
+        if params.core.association_source == crate::core::AssociationSource::Detections {
+            self.report.messages.detections = Some(counts.detections);
+        }
         let tf_in_play = counts.transforms + counts.transforms_dropped + counts.no_transform > 0
             || params.input.pose_source != crate::frames::PoseSource::Topic
             || params.core.sensors.iter().any(|s| s.mount.is_none());

@@ -27,7 +27,9 @@ use crate::core::bins::{BinSet, DetectedBins};
 use crate::core::evidence::EvidenceHistory;
 use crate::core::exposure::{ExposureHistory, SessionKey};
 use crate::core::trail_cells::TrailCells;
-use crate::core::{LandmarkAccumulator, MergedParts, MergedView, SessionId};
+use crate::core::{
+    AssociationSource, LandmarkAccumulator, MergedParts, MergedView, SensorModel, SessionId,
+};
 
 /// The first bytes of a snapshot file.
 pub const MAGIC: [u8; 4] = *b"MSSN";
@@ -75,14 +77,36 @@ pub struct SnapshotSource<'a> {
     pub merged: MergedView<'a>,
 }
 
+/// The recorded parameters that are not numbers: the sensors alone (a JSON array) while the
+/// association source is the localiser's, as every snapshot had them before there was a
+/// choice; an object of both otherwise.
+#[derive(serde::Serialize, serde::Deserialize)]
+#[serde(untagged)]
+enum Shapes {
+    Sensors(Vec<SensorModel>),
+    WithSource {
+        sensors: Vec<SensorModel>,
+        association_source: AssociationSource,
+    },
+}
+
 /// The snapshot file's bytes.
 pub fn encode(s: &SnapshotSource) -> Vec<u8> {
     let mut w = Vec::new();
     for (_, v) in s.params.numbers() {
         w.extend_from_slice(&v.to_bits().to_le_bytes());
     }
-    // The sensors as state.json records them (JSON: a handful of names and numbers).
-    let sensors = serde_json::to_vec(&s.params.sensors).expect("plain data serialises");
+    // The sensors (and the association source, when not the localiser's) as state.json
+    // records them (JSON: a handful of names and numbers).
+    let shapes = if s.params.association_source.is_localiser() {
+        Shapes::Sensors(s.params.sensors.clone())
+    } else {
+        Shapes::WithSource {
+            sensors: s.params.sensors.clone(),
+            association_source: s.params.association_source,
+        }
+    };
+    let sensors = serde_json::to_vec(&shapes).expect("plain data serialises");
     varint(&mut w, sensors.len() as u64);
     w.extend_from_slice(&sensors);
     put_deltas(&mut w, s.landmark_ids.iter().copied());
@@ -153,9 +177,21 @@ fn decode_payload(payload: &[u8]) -> Result<Snapshot, BitError> {
         trail_spacing_m: p[3],
         observe_gap_s: p[4],
         match_pose_tolerance_s: p[5],
-        sensors: {
-            let len = r.count()?;
-            serde_json::from_slice(r.take(len)?).map_err(|_| BitError::Invalid("sensors"))?
+        sensors: Vec::new(),
+        association_source: AssociationSource::Localiser,
+    };
+    let len = r.count()?;
+    let shapes: Shapes =
+        serde_json::from_slice(r.take(len)?).map_err(|_| BitError::Invalid("sensors"))?;
+    let params = match shapes {
+        Shapes::Sensors(sensors) => RecordedParams { sensors, ..params },
+        Shapes::WithSource {
+            sensors,
+            association_source,
+        } => RecordedParams {
+            sensors,
+            association_source,
+            ..params
         },
     };
     let landmark_ids = get_deltas(&mut r)?;

@@ -37,6 +37,11 @@ ALL_TYPES = [
     "geometry_msgs/msg/TransformStamped",
     "nav_msgs/msg/Odometry",
     "tf2_msgs/msg/TFMessage",
+    "vision_msgs/msg/BoundingBox3D",
+    "vision_msgs/msg/ObjectHypothesis",
+    "vision_msgs/msg/ObjectHypothesisWithPose",
+    "vision_msgs/msg/Detection3D",
+    "vision_msgs/msg/Detection3DArray",
     "visualization_msgs/msg/Marker",
     "visualization_msgs/msg/MarkerArray",
     "visualization_msgs/msg/UVCoordinate",
@@ -82,6 +87,7 @@ LONG_TYPES = {
     "map_scorer_msgs/msg/MatchedLandmarks",
     "map_scorer_msgs/msg/ScoredMap",
     "tf2_msgs/msg/TFMessage",
+    "vision_msgs/msg/Detection3DArray",
 }
 LONG_LEN = 1000
 

@@ -486,6 +486,7 @@ mod tests {
                 observed: [1.0, 0.0, 0.0],
             }],
             sensor,
+            detections: Vec::new(),
         }
     }
 

@@ -15,6 +15,8 @@
 //! - [`selection`]: which landmarks the localiser keeps (density thresholds, prune modes,
 //!   the rails, the coverage floor, the selection in force).
 //! - [`scoring`]: a session end's work on top of them: fit, score, select.
+//! - [`association`]: which map landmark each detection of a scan comes from (the
+//!   Mahalanobis gate and a global assignment), for the node and the evaluation alike.
 //! - [`frames`]: poses and scans brought into the map frame through the transform tree.
 //! - [`tf`]: a transform buffer with tf2's semantics (chains, interpolation, no
 //!   extrapolation, statics).
@@ -22,6 +24,7 @@
 
 #![deny(missing_docs)]
 
+pub mod association;
 pub mod core;
 pub mod frames;
 pub mod model;

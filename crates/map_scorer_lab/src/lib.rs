@@ -13,7 +13,7 @@
 #![deny(missing_docs)]
 
 // The core's modules under the names the lab's code uses (`crate::core::...`).
-use map_scorer_core::{core, model, rng, scoring, selection};
+use map_scorer_core::{association, core, model, rng, scoring, selection};
 
 pub mod demo;
 pub mod eval;

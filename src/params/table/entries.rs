@@ -3,7 +3,9 @@
 use super::values::*;
 use super::{Access, ParamValue, Parameter, RosType};
 use crate::core::LabelMode;
-use crate::params::{as_f64, as_list, as_str, as_u64, Params, ParamsError};
+use crate::params::{
+    as_f64, as_list, as_str, as_u64, DetectionClasses, DetectionsType, Params, ParamsError,
+};
 use serde_yaml_ng::Value;
 
 /// An entry read at start-up only.
@@ -524,6 +526,122 @@ pub static PARAMETERS: &[Parameter] = &[
             Ok(())
         },
         |p| Double(p.input.tf_cache_s),
+    ),
+    // ---- the core's own association ----
+    start_up(
+        "association_source",
+        RosType::String,
+        None,
+        "localiser (matches_topic) or detections (detections_topic, associated by the node with the localiser's map in force).",
+        |p, n, v| {
+            let s = as_str(n, v)?;
+            p.core.association_source = s.parse().map_err(|reason| invalid(n, reason))?;
+            Ok(())
+        },
+        |p| Text(p.core.association_source.name().into()),
+    ),
+    start_up(
+        "detections_topic",
+        RosType::String,
+        None,
+        "Raw detections per scan, in the sensor frame (with association_source detections).",
+        |p, n, v| {
+            p.input.detections_topic = as_str(n, v)?.to_string();
+            Ok(())
+        },
+        |p| Text(p.input.detections_topic.clone()),
+    ),
+    start_up(
+        "detections_type",
+        RosType::String,
+        None,
+        "map_scorer_msgs/msg/Detections or vision_msgs/msg/Detection3DArray.",
+        |p, n, v| {
+            let s = as_str(n, v)?;
+            p.input.detections_type = DetectionsType::parse(s).ok_or_else(|| {
+                invalid(
+                    n,
+                    format!(
+                        "'{s}' is not one of {} or {}",
+                        DetectionsType::Detections.ros_name(),
+                        DetectionsType::Detection3DArray.ros_name()
+                    ),
+                )
+            })?;
+            Ok(())
+        },
+        |p| Text(p.input.detections_type.ros_name().into()),
+    ),
+    start_up(
+        "detection_classes",
+        RosType::StringArray,
+        None,
+        "Detection3DArray class_id=pole|corner entries; other class ids are unknown (agree with any landmark).",
+        |p, n, v| {
+            let entries = as_list(n, v, "a list of class_id=pole|corner entries")?
+                .iter()
+                .map(|x| as_str(n, x).map(str::to_string))
+                .collect::<Result<Vec<_>, _>>()?;
+            p.input.detection_classes =
+                DetectionClasses::parse(&entries).map_err(|reason| invalid(n, reason))?;
+            Ok(())
+        },
+        |p| StringArray(p.input.detection_classes.entries()),
+    ),
+    start_up(
+        "association_gate_chi2",
+        RosType::Double,
+        None,
+        "Chi-square gate on a detection's squared Mahalanobis distance (2 dof; 9.21 = 99 %).",
+        |p, n, v| {
+            p.core.association_gate_chi2 = as_f64(n, v)?;
+            Ok(())
+        },
+        |p| Double(p.core.association_gate_chi2),
+    ),
+    start_up(
+        "pose_sd_xy_m",
+        RosType::Double,
+        Some("m"),
+        "Pose position sd where the pose carries no usable covariance.",
+        |p, n, v| {
+            p.core.pose_sd_xy_m = as_f64(n, v)?;
+            Ok(())
+        },
+        |p| Double(p.core.pose_sd_xy_m),
+    ),
+    start_up(
+        "pose_sd_yaw_deg",
+        RosType::Double,
+        Some("deg"),
+        "Pose heading sd where the pose carries no usable covariance.",
+        |p, n, v| {
+            p.core.pose_sd_yaw_deg = as_f64(n, v)?;
+            Ok(())
+        },
+        |p| Double(p.core.pose_sd_yaw_deg),
+    ),
+    start_up(
+        "detection_range_sd_m",
+        RosType::Double,
+        Some("m"),
+        "A detection's range noise (detector plus mapping error).",
+        |p, n, v| {
+            p.core.detection_range_sd_m = as_f64(n, v)?;
+            Ok(())
+        },
+        |p| Double(p.core.detection_range_sd_m),
+    ),
+    start_up(
+        "detection_bearing_sd_deg",
+        RosType::Double,
+        Some("deg"),
+        "A detection's bearing noise.",
+        |p, n, v| {
+            p.core.detection_bearing_sd_deg = as_f64(n, v)?;
+            Ok(())
+        },
+        |p| Double(p.core.detection_bearing_sd_deg),
     ),
     // ---- the live node ----
     start_up(

@@ -7,14 +7,17 @@ use super::events::{seconds, Pose, PriorLandmark, Scan, Stamp};
 use super::evidence::{EvidenceHistory, RunningEvidence};
 use super::exposure::ExposureHistory;
 use super::landmarks::{LandmarkInfo, LandmarkTable, MapUpdate};
+use super::params::AssociationSource;
 use super::params::{CoreParams, ParamError};
 use super::session::{
-    ActiveSession, DataQuality, Finished, SessionCounts, SessionId, SessionRecord, Timing,
+    ActiveSession, AssociatedScan, Associating, AssociationTally, DataQuality, Finished,
+    SessionCounts, SessionId, SessionRecord, Timing, UnassociatedDetection,
 };
 use super::trail_cells::TrailCells;
 use crate::persistence::{Persistence, PersistenceParams};
 use std::collections::{BTreeSet, VecDeque};
 
+mod associations;
 mod merge;
 mod sensors;
 
@@ -82,7 +85,7 @@ pub enum Sessions {
 /// for i in 0..50 {
 ///     let stamp = i * 100_000_000; // 10 Hz
 ///     core.handle_pose(Pose { stamp, x: i as f64 * 0.5, y: -5.0, yaw: 0.0, covariance: None });
-///     core.handle_scan(Scan { stamp, matches: vec![Match { landmark_id: 7, observed: [0.0; 3] }], sensor: 0 });
+///     core.handle_scan(Scan { stamp, matches: vec![Match { landmark_id: 7, observed: [0.0; 3] }], sensor: 0, detections: vec![] });
 /// }
 /// core.end_session();
 /// let rows = core.predictors(Sessions::Completed);
@@ -125,6 +128,12 @@ pub struct Core {
     /// The clock when the running session's latest pose arrived.
     last_pose_clock: Option<Stamp>,
     outputs: VecDeque<CoreOutput>,
+    /// The associations of finished sessions not yet taken ([`Core::take_associations`]).
+    associations: VecDeque<AssociatedScan>,
+    /// What the association did in the sessions finished so far.
+    association_tally: AssociationTally,
+    /// The latest finished session's detections that no landmark took.
+    last_unassociated: Vec<UnassociatedDetection>,
 }
 
 #[derive(Debug)]
@@ -152,6 +161,8 @@ impl Core {
             edges: BinEdges::new(params.bin_count()),
             sensor_reach: reach_of(&sensors),
             sensors,
+            association: (params.association_source == AssociationSource::Detections)
+                .then(|| Associating::new(&params, &LandmarkTable::default(), &InForce::Reference)),
         };
         Ok(Core {
             params,
@@ -173,6 +184,9 @@ impl Core {
             clock: None,
             last_pose_clock: None,
             outputs: VecDeque::new(),
+            associations: VecDeque::new(),
+            association_tally: AssociationTally::default(),
+            last_unassociated: Vec::new(),
         })
     }
 
@@ -220,7 +234,15 @@ impl Core {
         if let Some(closing) = &mut self.closing {
             closing.session.grow(self.table.len());
         }
+        self.rebuild_association();
         update
+    }
+
+    /// The association's candidates follow the map in force.
+    fn rebuild_association(&mut self) {
+        if let Some(a) = &mut self.timing.association {
+            a.rebuild(&self.table, &self.active);
+        }
     }
 
     /// The localiser's active map (see [`super::active_map`]): a reference-map landmark
@@ -250,6 +272,7 @@ impl Core {
         for session in open.chain(self.session.as_mut()) {
             session.exposure.include(&self.active);
         }
+        self.rebuild_association();
         update
     }
 
@@ -466,6 +489,9 @@ impl Core {
     /// the outcome is queued and returned.
     fn finish(&mut self, mut session: ActiveSession) -> CoreOutput {
         session.flush(&self.table, &self.timing);
+        self.associations.extend(session.associated.drain(..));
+        self.association_tally = self.association_tally.plus(session.tally);
+        self.last_unassociated = std::mem::take(&mut session.unassociated);
         let session_never_had_a_map = session.exposure.never_had_a_map();
         let output = match session.finish(&self.table) {
             Finished::Record(record) => self.count_completed(record, session_never_had_a_map),

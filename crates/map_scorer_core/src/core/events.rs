@@ -1,5 +1,5 @@
-//! What the core is fed: prior maps, vehicle poses and matched-landmark scans, each carrying
-//! its own stamp. Adapters translate ROS messages (or simulator state) into these.
+//! What the core is fed: prior maps, vehicle poses and scans (matched landmarks, or raw
+//! detections for the core to associate), each carrying its own stamp. Adapters translate ROS messages (or simulator state) into these.
 
 use serde::{Deserialize, Serialize};
 
@@ -116,4 +116,17 @@ pub struct Scan {
     /// are configured). Adapters find it from the scan's frame (see the router).
     #[serde(default)]
     pub sensor: u16,
+    /// The scan's raw detections, for the core to associate itself
+    /// (`association_source: detections`; empty with the localiser's matches).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub detections: Vec<RawDetection>,
+}
+
+/// One feature a detector reported in a scan, before any association.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct RawDetection {
+    /// What the detector took it for (`Unknown` agrees with any landmark class).
+    pub class: LandmarkClass,
+    /// Its position in the scan's sensor frame, metres.
+    pub position: [f64; 3],
 }

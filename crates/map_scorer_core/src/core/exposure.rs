@@ -401,6 +401,7 @@ mod tests {
                     stamp,
                     matches,
                     sensor: 0,
+                    detections: Vec::new(),
                 });
             }
             core.end_session();

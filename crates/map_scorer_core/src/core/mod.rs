@@ -33,8 +33,13 @@ pub use active_map::{ActiveMap, ActiveMapStatus, ActiveMapUpdate};
 pub use engine::{
     Core, CoreOutput, DiscardReason, MergedParts, MergedView, RestoreError, Sessions,
 };
-pub use events::{LandmarkClass, Match, Pose, PriorLandmark, Scan, Stamp, NANOS_PER_SEC};
+pub use events::{
+    LandmarkClass, Match, Pose, PriorLandmark, RawDetection, Scan, Stamp, NANOS_PER_SEC,
+};
 pub use landmarks::{LandmarkInfo, MapUpdate};
-pub use params::{CoreParams, LabelMode, ParamError};
+pub use params::{AssociationSource, CoreParams, LabelMode, ParamError};
 pub use sensor::SensorModel;
-pub use session::{DataQuality, SessionCounts, SessionId, SessionRecord};
+pub use session::{
+    AssociatedScan, AssociationTally, DataQuality, SessionCounts, SessionId, SessionRecord,
+    UnassociatedDetection,
+};

@@ -29,6 +29,46 @@ impl std::str::FromStr for LabelMode {
     }
 }
 
+/// Where a scan's matches come from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum AssociationSource {
+    /// The localiser's matched landmarks (MatchedLandmarks).
+    #[default]
+    Localiser,
+    /// Raw detections, associated by the core with the localiser's map in force from the
+    /// pose at each scan's stamp ([`crate::association`]).
+    Detections,
+}
+
+impl AssociationSource {
+    /// `localiser` or `detections`, as the parameter reads.
+    pub fn name(self) -> &'static str {
+        match self {
+            AssociationSource::Localiser => "localiser",
+            AssociationSource::Detections => "detections",
+        }
+    }
+
+    /// Whether this is the default (a state that records nothing holds it).
+    pub fn is_localiser(&self) -> bool {
+        *self == AssociationSource::Localiser
+    }
+}
+
+impl std::str::FromStr for AssociationSource {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "localiser" => Ok(AssociationSource::Localiser),
+            "detections" => Ok(AssociationSource::Detections),
+            other => Err(format!(
+                "association_source must be 'localiser' or 'detections', not '{other}'"
+            )),
+        }
+    }
+}
+
 /// Parameters of the scoring core (Berrio et al. defaults where the paper gives them).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -68,6 +108,21 @@ pub struct CoreParams {
     /// bags of one name and start being taken for one session. Not a recorded
     /// parameter: it shapes no accumulator, and a state may hold several vehicles.
     pub vehicle_id: String,
+    /// Where the scans' matches come from: the localiser's, or the core's own association
+    /// of raw detections. Recorded in the state: the two are different evidence.
+    pub association_source: AssociationSource,
+    /// The association's chi-square gate on the squared Mahalanobis distance of a
+    /// detection's innovation (2 degrees of freedom; 9.21 is the 99 % point).
+    pub association_gate_chi2: f64,
+    /// The pose's position standard deviation, metres, where the pose carries no usable
+    /// covariance (each of x and y).
+    pub pose_sd_xy_m: f64,
+    /// The pose's heading standard deviation, degrees, where it carries none.
+    pub pose_sd_yaw_deg: f64,
+    /// A detection's range noise, metres (detector plus mapping error).
+    pub detection_range_sd_m: f64,
+    /// A detection's bearing noise, degrees.
+    pub detection_bearing_sd_deg: f64,
 }
 
 impl Default for CoreParams {
@@ -86,6 +141,12 @@ impl Default for CoreParams {
             session_gap_s: 60.0,
             state_dir: None,
             vehicle_id: String::new(),
+            association_source: AssociationSource::Localiser,
+            association_gate_chi2: 9.21,
+            pose_sd_xy_m: 0.1,
+            pose_sd_yaw_deg: 0.5,
+            detection_range_sd_m: 0.1,
+            detection_bearing_sd_deg: 0.5,
         }
     }
 }
@@ -135,6 +196,11 @@ impl CoreParams {
         positive("trail_spacing_m", self.trail_spacing_m)?;
         non_negative("observe_gap_s", self.observe_gap_s)?;
         positive("session_gap_s", self.session_gap_s)?;
+        positive("association_gate_chi2", self.association_gate_chi2)?;
+        positive("pose_sd_xy_m", self.pose_sd_xy_m)?;
+        positive("pose_sd_yaw_deg", self.pose_sd_yaw_deg)?;
+        positive("detection_range_sd_m", self.detection_range_sd_m)?;
+        positive("detection_bearing_sd_deg", self.detection_bearing_sd_deg)?;
         let bins = 360.0 / self.bearing_bin_deg;
         if self.bearing_bin_deg > 360.0 || (bins - bins.round()).abs() > 1e-9 {
             return Err(ParamError {
@@ -226,6 +292,10 @@ pub struct RecordedParams {
     /// `state.json` when there are none: the paper's 360-degree reading.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub sensors: Vec<SensorModel>,
+    /// Where the sessions' matches came from. Absent from `state.json` for the
+    /// localiser's (the default).
+    #[serde(default, skip_serializing_if = "AssociationSource::is_localiser")]
+    pub association_source: AssociationSource,
 }
 
 impl RecordedParams {
@@ -239,6 +309,7 @@ impl RecordedParams {
             observe_gap_s: params.observe_gap_s,
             match_pose_tolerance_s: params.match_pose_tolerance_s,
             sensors: params.sensors.clone(),
+            association_source: params.association_source,
         }
     }
 
@@ -252,6 +323,7 @@ impl RecordedParams {
             observe_gap_s: self.observe_gap_s,
             match_pose_tolerance_s: self.match_pose_tolerance_s,
             sensors: self.sensors.clone(),
+            association_source: self.association_source,
             ..base
         }
     }
@@ -286,6 +358,12 @@ impl RecordedParams {
             .iter()
             .map(|(name, value)| format!("{name} = {value}"))
             .collect();
+        if !self.association_source.is_localiser() {
+            parts.push(format!(
+                "association_source = {}",
+                self.association_source.name()
+            ));
+        }
         if !self.sensors.is_empty() {
             parts.push(format!("sensors = {}", self.sensor_names()));
             for s in &self.sensors {
@@ -311,6 +389,13 @@ impl RecordedParams {
                 in_force: now.to_string(),
             })
             .collect();
+        if self.association_source != in_force.association_source {
+            out.push(Mismatch {
+                name: "association_source".into(),
+                recorded: self.association_source.name().into(),
+                in_force: in_force.association_source.name().into(),
+            });
+        }
         let names = |p: &RecordedParams| -> Vec<String> {
             p.sensors.iter().map(|s| s.name.clone()).collect()
         };

@@ -26,8 +26,12 @@ use super::spatial::Neighbourhood;
 use geometry::{Segment, WithinRadius};
 use std::collections::{BTreeMap, VecDeque};
 
+mod associate;
 mod geometry;
 mod record;
+
+pub(crate) use associate::Associating;
+pub use associate::{AssociatedScan, AssociationTally, UnassociatedDetection};
 
 pub use record::{DataQuality, SessionCounts, SessionId, SessionKey, SessionRecord};
 
@@ -63,6 +67,8 @@ pub(crate) struct Timing {
     pub sensors: Vec<Option<SensorGeometry>>,
     /// The farthest from the vehicle any sensor's footprint reaches.
     pub sensor_reach: f64,
+    /// With `association_source: detections`: the association of the scans' detections.
+    pub association: Option<Associating>,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -73,6 +79,9 @@ struct CommittedPose {
     yaw: f64,
     /// Path length driven since the session's first pose.
     s: f64,
+    /// The pose's (x, y, yaw) covariance, row-major, kept only for the core's own
+    /// association.
+    covariance: Option<[f64; 9]>,
 }
 
 #[derive(Debug, Clone, Default)]
@@ -137,6 +146,13 @@ pub(crate) struct ActiveSession {
     scan_sequence: u32,
     /// The sensors' footprints at the trail point being swept (reused).
     footprints: Vec<Footprint>,
+    /// The associations of its scans' detections not yet taken by the adapter (kept only
+    /// when it asks: [`Associating::keep_associations`]).
+    pub associated: Vec<AssociatedScan>,
+    /// Its detections no landmark took.
+    pub unassociated: Vec<UnassociatedDetection>,
+    /// What its association did.
+    pub tally: AssociationTally,
     /// Which landmarks it may expose without matching them (the localiser's maps while it
     /// was open: see active_map.rs). Applied when it finishes, never while committing, so
     /// that when a map arrives within the session does not matter.
@@ -165,6 +181,9 @@ impl ActiveSession {
             scan_indices: Vec::new(),
             scan_sequence: 0,
             footprints: Vec::new(),
+            associated: Vec::new(),
+            unassociated: Vec::new(),
+            tally: AssociationTally::default(),
             exposure,
             counts: SessionCounts::default(),
             quality: DataQuality::default(),
@@ -309,6 +328,7 @@ impl ActiveSession {
             y: pose.y,
             yaw: pose.yaw,
             s,
+            covariance: pose.covariance.filter(|_| t.association.is_some()),
         };
         self.first_stamp.get_or_insert(pose.stamp);
         self.window.push_back(committed);
@@ -397,21 +417,29 @@ impl ActiveSession {
         let dyaw = (after.yaw - before.yaw + std::f64::consts::PI)
             .rem_euclid(std::f64::consts::TAU)
             - std::f64::consts::PI;
+        let covariance = match (before.covariance, after.covariance) {
+            (Some(a), Some(b)) => Some(std::array::from_fn(|k| lerp(a[k], b[k]))),
+            _ => None,
+        };
         Some(CommittedPose {
             stamp,
             x: lerp(before.x, after.x),
             y: lerp(before.y, after.y),
             yaw: before.yaw + f * dyaw,
             s: lerp(before.s, after.s),
+            covariance,
         })
     }
 
-    fn commit_scan(&mut self, scan: Scan, table: &LandmarkTable, t: &Timing) {
+    fn commit_scan(&mut self, mut scan: Scan, table: &LandmarkTable, t: &Timing) {
         self.last_scan_done = Some((scan.stamp, scan.sensor));
         let Some(vehicle) = self.pose_at(scan.stamp, t) else {
-            self.quality.no_pose += scan.matches.len() as u64;
+            self.quality.no_pose += (scan.matches.len() + scan.detections.len()) as u64;
             return;
         };
+        if !scan.detections.is_empty() {
+            self.associate_detections(&mut scan, &vehicle, table, t);
+        }
         // Persistence evidence: every landmark within reach of the vehicle at this scan;
         // a match counts once per scan, and only within reach (so matched <= in reach).
         self.scan_sequence += 1;
@@ -436,7 +464,7 @@ impl ActiveSession {
                 Some(None) => {
                     // Mounted from tf and not resolved yet: the scan cannot be placed (the
                     // adapters hold such scans until the mount is known).
-                    self.quality.no_pose += scan.matches.len() as u64;
+                    self.quality.no_pose += (scan.matches.len() + scan.detections.len()) as u64;
                     self.scan_indices = indices;
                     return;
                 }
@@ -526,6 +554,54 @@ impl ActiveSession {
             self.counts.matches_used += 1;
         }
         self.scan_indices = indices;
+    }
+
+    /// The core's own association of a scan's detections (see `associate.rs`): their
+    /// associations become the scan's matches. Without an association in force (the
+    /// localiser's matches are the source) the detections are left alone; a sensor whose
+    /// mount is not known yet cannot place them (the scan is then dropped as no_pose).
+    fn associate_detections(
+        &mut self,
+        scan: &mut Scan,
+        vehicle: &CommittedPose,
+        table: &LandmarkTable,
+        t: &Timing,
+    ) {
+        let Some(a) = &t.association else { return };
+        let mount = if t.sensors.is_empty() {
+            [0.0; 3]
+        } else {
+            match t.sensors.get(scan.sensor as usize) {
+                Some(Some(g)) => [g.mount[0], g.mount[1], g.mount_yaw],
+                _ => return,
+            }
+        };
+        let detections = std::mem::take(&mut scan.detections);
+        let (matches, unassociated, non_finite) = associate::associate_scan(
+            a,
+            vehicle,
+            mount,
+            scan.stamp,
+            scan.sensor,
+            &detections,
+            table,
+        );
+        self.tally.scans += 1;
+        self.tally.detections += detections.len() as u64;
+        self.tally.associated += matches.len() as u64;
+        self.tally.unassociated += unassociated.len() as u64;
+        self.tally.non_finite += non_finite;
+        self.quality.non_finite += non_finite;
+        self.counts.matches_in += matches.len() as u64;
+        if a.keep_associations {
+            self.associated.push(AssociatedScan {
+                stamp: scan.stamp,
+                sensor: scan.sensor,
+                matches: matches.clone(),
+            });
+        }
+        self.unassociated.extend(unassociated);
+        scan.matches = matches;
     }
 
     /// Marks the bins swept by the trail segment a -> b for every landmark it passes within

@@ -7,7 +7,8 @@
 //! The maths is written with nalgebra's fixed-size matrices so each line reads as the
 //! textbook formula it implements (Thrun, Burgard, Fox, "Probabilistic Robotics", Table 3.3).
 
-use nalgebra::{Matrix2, Matrix2x3, Matrix3, Matrix3x2, Vector2, Vector3};
+use crate::association::{position_sigma, wrap_angle as wrap, PoseBelief, Predicted};
+use nalgebra::{Matrix2, Matrix3, Matrix3x2, Vector2, Vector3};
 
 /// Noise model of the filter.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -57,39 +58,6 @@ pub struct Ekf {
     /// Covariance.
     pub p: Matrix3<f64>,
     params: EkfParams,
-}
-
-/// A landmark's predicted observation from the filter's state: h(x), H = dh/dx and the
-/// innovation covariance S = H P H^T + R (Thrun et al., Table 3.3; Table 7.2 for the
-/// range-bearing model).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Predicted {
-    /// Predicted range, metres.
-    pub range: f64,
-    /// Predicted bearing from the heading, radians (not wrapped: innovations wrap).
-    pub bearing: f64,
-    /// The measurement Jacobian.
-    pub h: Matrix2x3<f64>,
-    /// The innovation covariance S = H P H^T + R.
-    pub s: Matrix2<f64>,
-    /// S^-1.
-    pub s_inv: Matrix2<f64>,
-}
-
-impl Predicted {
-    /// The innovation y = z - h(x) of an observation (range, bearing), the bearing wrapped.
-    pub fn innovation(&self, range: f64, bearing: f64) -> Vector2<f64> {
-        Vector2::new(range - self.range, wrap(bearing - self.bearing))
-    }
-
-    /// The squared Mahalanobis distance d^2 = y^T S^-1 y of an innovation.
-    pub fn mahalanobis2(&self, innovation: &Vector2<f64>) -> f64 {
-        innovation.dot(&(self.s_inv * innovation))
-    }
-}
-
-fn wrap(a: f64) -> f64 {
-    (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI
 }
 
 impl Ekf {
@@ -143,38 +111,21 @@ impl Ekf {
         self.p = f * self.p * f.transpose() + g * q * g.transpose();
     }
 
-    /// The predicted observation of the landmark at `landmark` from the current state, with
-    /// its Jacobian and innovation covariance (what both an update and an association gate
-    /// need, so the maths is written once). h(x) = (|l - p|, atan2(l_y - y, l_x - x) - yaw).
-    /// None when the landmark sits on the vehicle (h is not differentiable there) or S is
-    /// not invertible.
+    /// What an association knows from the current state: the pose, its covariance and
+    /// the filter's observation noise.
+    pub fn belief(&self) -> PoseBelief {
+        PoseBelief {
+            pose: self.x,
+            covariance: self.p,
+            range_sd: self.params.range_sd,
+            bearing_sd: self.params.bearing_sd,
+        }
+    }
+
+    /// The predicted observation of the landmark at `landmark` from the current state
+    /// ([`PoseBelief::predicted`]: the maths an association gate shares).
     pub fn predicted(&self, landmark: [f64; 2]) -> Option<Predicted> {
-        let (dx, dy) = (landmark[0] - self.x[0], landmark[1] - self.x[1]);
-        let q = dx * dx + dy * dy;
-        let r = q.sqrt();
-        if r < 1e-6 {
-            return None;
-        }
-        // H = dh/dx.
-        #[rustfmt::skip]
-        let h = Matrix2x3::new(
-            -dx / r, -dy / r, 0.0,
-            dy / q, -dx / q, -1.0,
-        );
-        // S = H P H^T + R
-        let s = h * self.p * h.transpose() + self.measurement_noise();
-        let det = s.determinant();
-        if det <= 0.0 || !det.is_finite() {
-            return None;
-        }
-        let s_inv = s.try_inverse()?;
-        Some(Predicted {
-            range: r,
-            bearing: dy.atan2(dx) - self.x[2],
-            h,
-            s,
-            s_inv,
-        })
+        self.belief().predicted(landmark)
     }
 
     /// Update with a landmark at `landmark` observed at `range` and `bearing` (from the
@@ -220,26 +171,14 @@ impl Ekf {
     /// of the 1-sigma position ellipse; infinite when the covariance is not finite (never a
     /// small number for a broken filter).
     pub fn position_sigma(&self) -> f64 {
-        let position = self.p.fixed_view::<2, 2>(0, 0);
-        if !position.iter().all(|v| v.is_finite()) {
-            return f64::INFINITY;
-        }
-        // The larger root of the characteristic polynomial of [[a, b], [b, d]] (b the mean of
-        // the two off-diagonal entries): (a + d) / 2 + sqrt((a - d)^2 / 4 + b^2).
-        let (a, b, d) = (
-            position[(0, 0)],
-            0.5 * (position[(0, 1)] + position[(1, 0)]),
-            position[(1, 1)],
-        );
-        let mean = 0.5 * (a + d);
-        let spread = (0.25 * (a - d).powi(2) + b * b).sqrt();
-        (mean + spread).max(0.0).sqrt()
+        position_sigma(&self.p)
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use nalgebra::Matrix2x3;
 
     #[test]
     fn covariance_grows_without_updates_and_shrinks_with_them() {

@@ -261,7 +261,7 @@ pub fn localise(
                 ..
             } => {
                 if let Some(candidates) = &candidates {
-                    let a = associate(&ekf, detections, candidates, params.gate_chi2);
+                    let a = associate(&ekf.belief(), detections, candidates, params.gate_chi2);
                     counts.add_scan(detections, &a, sources.as_deref(), kept);
                     for &(d, l) in &a.pairs {
                         let z = &detections[d];

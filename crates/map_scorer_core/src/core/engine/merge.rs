@@ -81,6 +81,7 @@ impl Core {
     ) -> Result<(Core, usize), ParamError> {
         let mut core = Core::new(params)?;
         core.table = LandmarkTable::restore(landmarks, core.neighbour_radius(), core.cell());
+        core.rebuild_association();
         core.totals = vec![LandmarkAccumulator::default(); core.table.len()];
         let skipped = core.merge_stored(sessions);
         Ok((core, skipped))
@@ -99,6 +100,7 @@ impl Core {
     ) -> Result<(Core, usize), RestoreError> {
         let mut core = Core::new(params)?;
         core.table = LandmarkTable::restore(landmarks, core.neighbour_radius(), core.cell());
+        core.rebuild_association();
         let MergedParts {
             mut totals,
             quality_total,
