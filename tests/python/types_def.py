@@ -87,7 +87,6 @@ LONG_TYPES = {
     "map_scorer_msgs/msg/MatchedLandmarks",
     "map_scorer_msgs/msg/ScoredMap",
     "tf2_msgs/msg/TFMessage",
-    "vision_msgs/msg/Detection3DArray",
 }
 LONG_LEN = 1000
 
