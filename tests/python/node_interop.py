@@ -260,6 +260,11 @@ def match_count(drive: dict, known: set[int] | None = None) -> int:
 # The camera of phase 13: in base_link at (x, y) metres, turned by yaw radians; its field of
 # view and range as the node is told (-p camera.*).
 CAMERA_MOUNT = (1.2, 0.1, 0.2)
+# Phase 14: the camera's detections as a vision_msgs/Detection3DArray detector publishes them,
+# its class ids, and the one clutter detection of each scan (0.5 m ahead of the camera).
+TOPIC_OBJECTS = "/camera/objects"
+CLASS_IDS = {0: "thing", 1: "street_light", 2: "building_corner"}
+CLUTTER = (0.5, 0.0, 0.0)
 CAMERA_FOV_DEG = 120.0
 CAMERA_RANGE_M = 25.0
 
@@ -302,6 +307,22 @@ def tf_events(drive: dict) -> list[tuple[int, int, list]]:
                 ms.append([lid, cx, cy, oz])
             out.append((stamp, 1, ms))
     return out
+
+
+def tf_rclpy(stamp: int, transforms: list):
+    """An rclpy TFMessage of (parent, child, x, y, yaw) transforms at `stamp`."""
+    from geometry_msgs.msg import TransformStamped
+    from tf2_msgs.msg import TFMessage
+
+    m = TFMessage()
+    for parent, child, x, y, yaw in transforms:
+        t = TransformStamped()
+        t.header.frame_id, t.child_frame_id = parent, child
+        t.header.stamp.sec, t.header.stamp.nanosec = stamp // NS, stamp % NS
+        t.transform.translation.x, t.transform.translation.y = float(x), float(y)
+        t.transform.rotation.z, t.transform.rotation.w = math.sin(yaw / 2), math.cos(yaw / 2)
+        m.transforms.append(t)
+    return m
 
 
 # --------------------------------------------------------------------------- bags (tools venv)
@@ -352,6 +373,32 @@ def write_bags(scenario_file: Path, outdir: Path) -> int:
                     rotation=Q(x=0.0, y=0.0, z=math.sin(yaw / 2), w=math.cos(yaw / 2))))
             for parent, child, x, y, yaw in transforms])
 
+    cls_of = {l["id"]: l["cls"] for l in sc["landmarks"]}
+
+    def objects_message(stamp, matches):
+        """The scan's matches as a detector's Detection3DArray (class ids, box centres), and
+        the clutter detection."""
+        V, Q = T["geometry_msgs/msg/Vector3"], T["geometry_msgs/msg/Quaternion"]
+        P = T["geometry_msgs/msg/Pose"]
+
+        def detection(class_id, x, y, z):
+            return T["vision_msgs/msg/Detection3D"](
+                header=header(stamp, "camera"),
+                results=[T["vision_msgs/msg/ObjectHypothesisWithPose"](
+                    hypothesis=T["vision_msgs/msg/ObjectHypothesis"](class_id=class_id, score=0.9),
+                    pose=T["geometry_msgs/msg/PoseWithCovariance"](
+                        pose=P(position=point(0, 0, 0), orientation=Q(x=0.0, y=0.0, z=0.0, w=1.0)),
+                        covariance=np.zeros(36, dtype=np.float64)))],
+                bbox=T["vision_msgs/msg/BoundingBox3D"](
+                    center=P(position=point(x, y, z), orientation=Q(x=0.0, y=0.0, z=0.0, w=1.0)),
+                    size=V(x=0.3, y=0.3, z=2.0)),
+                id="")
+        return T["vision_msgs/msg/Detection3DArray"](
+            header=header(stamp, "camera"),
+            detections=[detection(CLASS_IDS[cls_of[m[0]]], m[1], m[2], m[3]) for m in matches]
+            + [detection("thing", *CLUTTER)])
+
+    types[TOPIC_OBJECTS] = "vision_msgs/msg/Detection3DArray"
     for d, drive in enumerate(sc["drives"]):
         if sc.get("tf"):
             # A localiser that publishes only /tf and /tf_static, its scans in the camera frame.
@@ -360,9 +407,18 @@ def write_bags(scenario_file: Path, outdir: Path) -> int:
                 import shutil
 
                 shutil.rmtree(path)
-            tf_qos = {"/tf": qos[TOPIC_POSE], "/tf_static": qos[TOPIC_MAP]}
+            tf_qos = {"/tf": qos[TOPIC_POSE], "/tf_static": qos[TOPIC_MAP], TOPIC_OBJECTS: qos[TOPIC_MATCHES]}
+            # The scans: the matches of tf_events ("matches"), the same as a detector's
+            # Detection3DArray ("objects"), or the node's own associations as it published
+            # them ("recorded": [stamp, [[id, x, y, z], ...]] per scan of each drive).
+            mode = sc.get("scans", "matches")
+            scan_topic = TOPIC_OBJECTS if mode == "objects" else TOPIC_MATCHES
+            tf_only = [ev for ev in tf_events(drive) if ev[1] == 0]
+            recorded = [(st, 1, ms) for st, ms in sc["recorded"][d]] if mode == "recorded" else []
+            timeline = (sorted(tf_only + recorded, key=lambda ev: (ev[0], ev[1])) if mode == "recorded"
+                        else tf_events(drive))
             with Writer(path, version=8, storage_plugin=StoragePlugin.MCAP) as w:
-                name = {t: topics.get(t, t) for t in (TOPIC_MAP, TOPIC_MATCHES, "/tf", "/tf_static")}
+                name = {t: topics.get(t, t) for t in (TOPIC_MAP, scan_topic, "/tf", "/tf_static")}
                 conns = {t: w.add_connection(name[t], types[t], typestore=ts,
                                              offered_qos_profiles=tf_qos.get(t, qos.get(t)))
                          for t in name}
@@ -370,9 +426,12 @@ def write_bags(scenario_file: Path, outdir: Path) -> int:
                 w.write(conns[TOPIC_MAP], first - 1_000_000, ts.serialize_cdr(prior, types[TOPIC_MAP]))
                 w.write(conns["/tf_static"], first - 1_000_000, ts.serialize_cdr(
                     tf_message(first, [("base_link", "camera", *CAMERA_MOUNT)]), types["/tf_static"]))
-                for stamp, kind, e in tf_events(drive):
+                for stamp, kind, e in timeline:
                     if kind == 0:
                         w.write(conns["/tf"], stamp, ts.serialize_cdr(tf_message(stamp, e), types["/tf"]))
+                    elif mode == "objects":
+                        w.write(conns[TOPIC_OBJECTS], stamp,
+                                ts.serialize_cdr(objects_message(stamp, e), types[TOPIC_OBJECTS]))
                     else:
                         M = T["map_scorer_msgs/msg/MatchedLandmark"]
                         msg = T["map_scorer_msgs/msg/MatchedLandmarks"](
@@ -1059,7 +1118,8 @@ class Interop:
                       ("10 sticky restart", self.phase_sticky_restart),
                       ("11 save_map formats", self.phase_save_formats),
                       ("12 localiser map", self.phase_localiser_map),
-                      ("13 tf only", self.phase_tf_only)]
+                      ("13 tf only", self.phase_tf_only),
+                      ("14 detections", self.phase_detections)]
             # --repeat N: the timing-sensitive bag play N more times (a flakiness check).
             phases += [(f"9 bag play #{k}", lambda k=k: self.bag_play(f"9#{k} bag play"))
                        for k in range(2, self.args.repeat + 1)]
@@ -1150,7 +1210,7 @@ class Interop:
                          f"publishers {desc}")
 
     def send_prior_map(self, lms: list[dict], name: str, parts: int = 1, topic: str = TOPIC_MAP,
-                       without_pose: bool = False) -> bool:
+                       without_pose: bool = False, without_matches: bool = False) -> bool:
         """Latched prior map (in `parts` messages of one stamp when parts > 1); republished 0.5 s
         after the node's subscription matched (an early latched sample can be lost right after
         discovery); waits for /diagnostics to count it."""
@@ -1173,7 +1233,8 @@ class Interop:
                 msgs.append(m)
         for m in msgs:
             self.pm.publish(m)
-        matched = self.wait_matched([self.pm, self.ps] if without_pose else [self.pm, self.pp, self.ps], 20.0)
+        waited = [self.pm] + ([] if without_pose else [self.pp]) + ([] if without_matches else [self.ps])
+        matched = self.wait_matched(waited, 20.0)
         self.spin_for(0.5)
         for m in msgs:
             self.pm.publish(m)
@@ -2313,7 +2374,6 @@ class Interop:
         """A localiser that publishes only /tf, /tf_static and its matches in a camera frame
         (no pose topic): the node (pose_source tf, the camera's mount from /tf_static) scores
         as `map_scorer replay` of a bag of the same messages does."""
-        from geometry_msgs.msg import TransformStamped
         from map_scorer_msgs.msg import MatchedLandmark, MatchedLandmarks, ScoredMap
         from tf2_msgs.msg import TFMessage
 
@@ -2332,28 +2392,17 @@ class Interop:
         self.r.check(f"{label}: the node subscribes to /tf and /tf_static",
                      self.wait_matched([tf_pub, static_pub], 20.0))
 
-        def tf_msg(stamp, transforms):
-            m = TFMessage()
-            for parent, child, x, y, yaw in transforms:
-                t = TransformStamped()
-                t.header.frame_id, t.child_frame_id = parent, child
-                t.header.stamp.sec, t.header.stamp.nanosec = stamp // NS, stamp % NS
-                t.transform.translation.x, t.transform.translation.y = float(x), float(y)
-                t.transform.rotation.z, t.transform.rotation.w = math.sin(yaw / 2), math.cos(yaw / 2)
-                m.transforms.append(t)
-            return m
-
         first = self.drives[0]["poses"][0][0]
-        static_pub.publish(tf_msg(first, [("base_link", "camera", *CAMERA_MOUNT)]))
+        static_pub.publish(tf_rclpy(first, [("base_link", "camera", *CAMERA_MOUNT)]))
         self.spin_for(1.0)
-        static_pub.publish(tf_msg(first, [("base_link", "camera", *CAMERA_MOUNT)]))
+        static_pub.publish(tf_rclpy(first, [("base_link", "camera", *CAMERA_MOUNT)]))
         scored = None
         scans = 0
         for d, drive in enumerate(self.drives):
             msgs = []
             for stamp, kind, e in tf_events(drive):
                 if kind == 0:
-                    msgs.append((tf_pub, tf_msg(stamp, e)))
+                    msgs.append((tf_pub, tf_rclpy(stamp, e)))
                 else:
                     m = MatchedLandmarks()
                     m.header.frame_id = "camera"
@@ -2413,6 +2462,170 @@ class Interop:
         summ = json.loads((rout / "summary.json").read_text())
         self.r.check(f"{label}: replay placed every scan (no_transform 0)",
                      summ.get("messages", {}).get("no_transform") == 0, f"{summ.get('messages')}")
+
+    def detections_params(self) -> list[str]:
+        """The node's parameters of phase 14 (and the replay's, as a file): phase 13's, and the
+        node's own association of a Detection3DArray detector's output."""
+        return self.tf_params() + [
+            "-p", "association_source:=detections", "-p", f"detections_topic:={TOPIC_OBJECTS}",
+            "-p", "detections_type:=vision_msgs/msg/Detection3DArray",
+            "-p", "detection_classes:=[street_light=pole, building_corner=corner]"]
+
+    # 14
+    def phase_detections(self):
+        """A localiser that publishes only /tf and /tf_static, and a detector that publishes
+        vision_msgs/Detection3DArray in the camera frame: the node associates the detections
+        itself (pose from the tree, the camera's mount from /tf_static) and publishes its
+        associations on ~/matched_landmarks. Its scores equal `map_scorer replay`'s of a bag of
+        the same messages, and those of a bag of the associations it published as the
+        localiser's MatchedLandmarks."""
+        from map_scorer_msgs.msg import MatchedLandmarks, ScoredMap
+        from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+        from tf2_msgs.msg import TFMessage
+        from vision_msgs.msg import Detection3D, Detection3DArray, ObjectHypothesisWithPose
+
+        label = "14 detections"
+        if self.node_proc is not None:
+            self.stop_node(f"{label}: previous node")
+        self.ensure_clients()
+        remaps = self.use_inputs("detections")
+        objects_topic = f"/detections{TOPIC_OBJECTS}"
+        params = [a.replace(f"detections_topic:={TOPIC_OBJECTS}", f"detections_topic:={objects_topic}")
+                  for a in self.detections_params()]
+        self.start_node(self.fresh_state("state_detections"), remaps + params)
+        if not self.send_prior_map(self.sc["landmarks"], label, topic=self.map_topic, without_pose=True,
+                                   without_matches=True):
+            return
+        got: list = []
+        sub = self.n.create_subscription(ScoredMap, "/map_scorer/scored_map", got.append, self.qos_latched_in)
+        associations: list = []
+        assoc_qos = QoSProfile(depth=100000, history=HistoryPolicy.KEEP_LAST,
+                               reliability=ReliabilityPolicy.RELIABLE)
+        assoc_sub = self.n.create_subscription(MatchedLandmarks, "/map_scorer/matched_landmarks",
+                                               associations.append, assoc_qos)
+        tf_pub = self.n.create_publisher(TFMessage, "/tf", self.qos_input)
+        static_pub = self.n.create_publisher(TFMessage, "/tf_static", self.qos_latched)
+        objects_pub = self.n.create_publisher(Detection3DArray, objects_topic, self.qos_input)
+        self.r.check(f"{label}: the node subscribes to /tf, /tf_static and the detections",
+                     self.wait_matched([tf_pub, static_pub, objects_pub], 20.0))
+        cls_of = {l["id"]: l["cls"] for l in self.sc["landmarks"]}
+
+        def objects(stamp, matches):
+            m = Detection3DArray()
+            m.header.frame_id = "camera"
+            m.header.stamp.sec, m.header.stamp.nanosec = stamp // NS, stamp % NS
+            for class_id, x, y, z in [(CLASS_IDS[cls_of[lid]], x, y, z) for lid, x, y, z in matches] + [
+                    ("thing", *CLUTTER)]:
+                d = Detection3D()
+                d.header = m.header
+                h = ObjectHypothesisWithPose()
+                h.hypothesis.class_id, h.hypothesis.score = class_id, 0.9
+                h.pose.pose.orientation.w = 1.0
+                d.results.append(h)
+                d.bbox.center.position.x, d.bbox.center.position.y, d.bbox.center.position.z = x, y, z
+                d.bbox.center.orientation.w = 1.0
+                d.bbox.size.x, d.bbox.size.y, d.bbox.size.z = 0.3, 0.3, 2.0
+                m.detections.append(d)
+            return m
+
+        first = self.drives[0]["poses"][0][0]
+        static_pub.publish(tf_rclpy(first, [("base_link", "camera", *CAMERA_MOUNT)]))
+        self.spin_for(1.0)
+        static_pub.publish(tf_rclpy(first, [("base_link", "camera", *CAMERA_MOUNT)]))
+        scored = None
+        scans = sent_detections = 0
+        recorded = []
+        for d, drive in enumerate(self.drives):
+            before = len(associations)
+            msgs = []
+            for stamp, kind, e in tf_events(drive):
+                if kind == 0:
+                    msgs.append((tf_pub, tf_rclpy(stamp, e)))
+                else:
+                    msgs.append((objects_pub, objects(stamp, e)))
+                    scans += 1
+                    sent_detections += len(e) + 1
+            t0 = time.monotonic()
+            for i, (pub, m) in enumerate(msgs):
+                if self.args.rate and i % 20 == 0:
+                    delay = t0 + i / self.args.rate - time.monotonic()
+                    if delay > 0:
+                        time.sleep(delay)
+                pub.publish(m)
+            taken = self.spin_until(lambda: self.diag.get("scans_in") == str(scans), 120.0)
+            self.r.check(f"{label}: drive {d}: every scan of detections taken",
+                         taken and self.diag.get("no_transform") == "0"
+                         and self.diag.get("detections_in") == str(sent_detections),
+                         f"sent {scans} scans, {sent_detections} detections; diagnostics scans_in "
+                         f"{self.diag.get('scans_in')}, detections_in {self.diag.get('detections_in')}, "
+                         f"no_transform {self.diag.get('no_transform')}")
+            reply = self.end_session()
+            if not self.r.check(f"{label}: drive {d}: end_session success", reply is not None and reply.success,
+                                f"reply {reply}"):
+                return
+            scored = self.newest_scored(got, lambda m, n=d + 1: m.session_count == n)
+            drive_scans = sum(1 for ev in tf_events(drive) if ev[1] == 1)
+            self.spin_until(lambda: len(associations) - before >= drive_scans, 30.0)
+            mine = associations[before:]
+            recorded.append([[m.header.stamp.sec * NS + m.header.stamp.nanosec,
+                              [[x.landmark_id, x.observed.x, x.observed.y, x.observed.z] for x in m.matches]]
+                             for m in mine])
+            self.r.check(f"{label}: drive {d}: one ~/matched_landmarks per scan, in the camera frame",
+                         len(mine) == drive_scans and all(m.header.frame_id == "camera" for m in mine),
+                         f"{len(mine)} messages for {drive_scans} scans; frames "
+                         f"{sorted({m.header.frame_id for m in mine})}")
+        sent_matches = sum(len(e) for drive in self.drives for _, kind, e in tf_events(drive) if kind == 1)
+        associated = sum(len(ms) for drive in recorded for _, ms in drive)
+        clutter_taken = sum(1 for drive in recorded for _, ms in drive for m in ms
+                            if abs(m[1] - CLUTTER[0]) < 1e-9 and abs(m[2] - CLUTTER[1]) < 1e-9)
+        # /diagnostics (1 Hz) catches up with the last session's end.
+        self.spin_until(lambda: self.diag.get("detections_associated") == str(associated), 10.0)
+        info(f"{label}: {sent_matches} landmark detections and {scans} clutter sent; the node associated "
+             f"{associated}; diagnostics associated {self.diag.get('detections_associated')}, "
+             f"unassociated {self.diag.get('detections_unassociated')}")
+        self.r.check(f"{label}: the landmark detections associated, the clutter not",
+                     associated >= 0.99 * sent_matches and clutter_taken == 0
+                     and self.diag.get("detections_unassociated") == str(sent_detections - associated),
+                     f"{associated} of {sent_matches}; clutter taken {clutter_taken}; diagnostics "
+                     f"unassociated {self.diag.get('detections_unassociated')}")
+        for x in (sub, assoc_sub):
+            self.n.destroy_subscription(x)
+        for x in (tf_pub, static_pub, objects_pub):
+            self.n.destroy_publisher(x)
+        self.stop_node(label)
+        if not self.r.check(f"{label}: ~/scored_map after the last session", scored is not None):
+            return
+        # The same messages in bags, and the node's associations as a localiser's matches.
+        params_file = self.work / "detections_params.yaml"
+        params_file.write_text(
+            "map_scorer:\n  ros__parameters:\n    pose_source: tf\n    sensors: [camera]\n"
+            f"    camera:\n      fov_deg: {CAMERA_FOV_DEG}\n      range_m: {CAMERA_RANGE_M}\n")
+        for mode, extra in (("objects", "    association_source: detections\n"
+                                        f"    detections_topic: {TOPIC_OBJECTS}\n"
+                                        "    detections_type: vision_msgs/msg/Detection3DArray\n"
+                                        "    detection_classes: [street_light=pole, building_corner=corner]\n"),
+                            ("recorded", "")):
+            scen = {"landmarks": self.sc["landmarks"], "map_stamp": T0 - NS, "drives": self.drives, "tf": True,
+                    "scans": mode, "recorded": recorded}
+            sfile = self.work / f"scenario_{mode}.json"
+            sfile.write_text(json.dumps(scen))
+            bags = self.work / f"bags_{mode}"
+            r = subprocess.run([self.args.tools_python, str(Path(__file__).resolve()), "--write-bags", str(sfile),
+                                str(bags)], capture_output=True, text=True, timeout=300)
+            if not self.r.check(f"{label}: rosbags writes the {mode} bags", r.returncode == 0,
+                                (r.stdout + r.stderr)[-2000:]):
+                return
+            pfile = self.work / f"params_{mode}.yaml"
+            pfile.write_text(params_file.read_text() + extra)
+            rstate, rout = self.fresh_state(f"replay_state_{mode}"), self.fresh_state(f"replay_out_{mode}")
+            cmd = [self.bin, "replay", "--quiet", "--params-file", str(pfile), "--state", str(rstate),
+                   "--out", str(rout)] + [str(bags / f"drive{d}") for d in range(len(self.drives))]
+            r = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+            if not self.r.check(f"{label}: map_scorer replay of the {mode} bags exits 0", r.returncode == 0,
+                                f"{shlex.join(cmd)} " + (r.stdout + r.stderr)[-2000:]):
+                return
+            rows = {int(row["id"]): row for row in csv.DictReader(open(rout / "scored_map.csv"))}
+            self.compare_with_replay(f"{label} ({mode} bag)", rows, scored)
 
     def phase_localiser_map(self):
         if self.node_proc is not None:

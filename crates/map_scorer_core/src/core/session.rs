@@ -437,7 +437,8 @@ impl ActiveSession {
             self.quality.no_pose += (scan.matches.len() + scan.detections.len()) as u64;
             return;
         };
-        if !scan.detections.is_empty() {
+        // Every scan of detections, empty ones too: each is evidence, and each is published.
+        if t.association.is_some() {
             self.associate_detections(&mut scan, &vehicle, table, t);
         }
         // Persistence evidence: every landmark within reach of the vehicle at this scan;
