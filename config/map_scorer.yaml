@@ -214,6 +214,11 @@ map_scorer:
     false_match_rate: 0.01
     # [days] Half-life of the prior over when landmarks disappear.
     removal_half_life_days: 365.0
+    # Correlation of a landmark's detections between the scans of one session (a parked car
+    # hiding it for a whole pass, a forward camera passing it once): each session weighs as
+    # n / (1 + (n - 1) * scan_correlation) independent scans, so one occluded pass is not
+    # read as a removal. 0: the scans are independent.
+    scan_correlation: 0.0
     # Below this probability a landmark is judged vanished: dropped in every prune mode
     # (DECISION_DROPPED_VANISHED), outside max_drop_fraction; only a keep pin overrides it.
     persistence_min: 0.5

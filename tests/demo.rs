@@ -186,45 +186,65 @@ fn the_demo_refuses_a_directory_it_did_not_write() {
     let _ = std::fs::remove_dir_all(&out);
 }
 
-/// The demo with the forward camera (both directions): it runs, describes the camera to
-/// the replay, and reports beside it what the 360-degree assumption makes of the same bags;
-/// described, the camera never loses more static landmarks than the assumption does, and
-/// the report has the comparison. (Not every check of the lidar demo holds with the camera:
-/// see the issue notes.)
+/// The demo with the forward camera (both directions) on seeds 7, 1 and 3: it describes the
+/// camera to the replay (its scans correlated within a session, `scan_correlation` 0.2), and
+/// reports beside it what the 360-degree assumption makes of the same bags. Described, the
+/// camera loses no static landmark, finds the removed ones, and the checks of the selection
+/// and of the associations hold. The checks of the evaluation's localiser (the failure drop
+/// rates, sigma_max and the largest error within 10%) are not asserted: with a forward
+/// camera's ~1.7 matches a scan the evaluation's EKF is not yet a fair judge of a pruned map.
 #[test]
-fn the_camera_demo_reports_the_360_degree_assumption_beside_it() {
-    let out = std::env::temp_dir().join(format!("map_scorer_demo_camera_{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&out);
-    let args = [
-        "map_scorer",
-        "demo",
-        "--out",
-        out.to_str().unwrap(),
-        "--sensor",
-        "camera",
-        "--both-directions",
-    ];
-    map_scorer::cli::run(args).unwrap();
-    let s: Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
-    assert_eq!(s["sensor"], "camera");
-    let all_round = &s["all_round"];
-    let statics = s["statics_discarded"].as_u64().unwrap();
-    let assumed = all_round["statics_discarded"].as_u64().unwrap();
-    assert!(
-        statics <= assumed,
-        "camera {statics}, 360 degrees {assumed}: {s}"
-    );
-    assert!(s["discard_precision"].as_f64().unwrap() >= 0.9, "{s}");
-    assert!(s["discard_recall"].as_f64().unwrap() >= 0.9, "{s}");
-    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
-    assert!(
-        report.contains("Against the 360-degree assumption"),
-        "{report}"
-    );
-    let replay: Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("replay/summary.json")).unwrap())
-            .unwrap();
-    assert_eq!(replay["messages"]["no_transform"], 0, "{replay}");
-    let _ = std::fs::remove_dir_all(&out);
+fn the_camera_demo_loses_no_static_and_reports_the_360_degree_assumption_beside_it() {
+    for seed in ["7", "1", "3"] {
+        let out = std::env::temp_dir().join(format!(
+            "map_scorer_demo_camera_{seed}_{}",
+            std::process::id()
+        ));
+        let _ = std::fs::remove_dir_all(&out);
+        let args = [
+            "map_scorer",
+            "demo",
+            "--out",
+            out.to_str().unwrap(),
+            "--seed",
+            seed,
+            "--sensor",
+            "camera",
+            "--both-directions",
+        ];
+        map_scorer::cli::run(args).unwrap();
+        let s: Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap())
+                .unwrap();
+        assert_eq!(s["sensor"], "camera");
+        let statics = s["statics_discarded"].as_u64().unwrap();
+        let assumed = s["all_round"]["statics_discarded"].as_u64().unwrap();
+        assert_eq!(statics, 0, "seed {seed}: 360 degrees {assumed}: {s}");
+        assert!(
+            assumed > 0,
+            "seed {seed}: the assumption loses statics: {s}"
+        );
+        for check in [
+            "discard_precision >= 0.9",
+            "discard_recall >= 0.9",
+            "removed_recall >= 0.9",
+            "median removal delay <= 3 sessions",
+            "statics_discarded == 0",
+            "wrong_association_rate_full >= 0.01",
+            "wrong_association_rate_auto <= half of full",
+        ] {
+            assert_eq!(s["checks"][check], true, "seed {seed}: {check}: {s}");
+        }
+        let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+        assert!(
+            report.contains("Against the 360-degree assumption"),
+            "{report}"
+        );
+        let replay: Value = serde_json::from_str(
+            &std::fs::read_to_string(out.join("replay/summary.json")).unwrap(),
+        )
+        .unwrap();
+        assert_eq!(replay["messages"]["no_transform"], 0, "{replay}");
+        let _ = std::fs::remove_dir_all(&out);
+    }
 }

@@ -287,6 +287,7 @@ fn changed_params() -> Params {
         ("detection_rate_prior_b", "0.5"),
         ("false_match_rate", "0.02"),
         ("removal_half_life_days", "90.0"),
+        ("scan_correlation", "0.1"),
         ("persistence_min", "0.3"),
         ("pose_topic", "/p"),
         ("pose_type", "geometry_msgs/PoseStamped"),
@@ -396,7 +397,7 @@ fn run_time_parameters_touch_only_what_the_running_node_applies() {
         );
         assert_ne!(q, defaults, "{}: not changed", p.name);
     }
-    assert_eq!(run_time, 20);
+    assert_eq!(run_time, 21);
 }
 
 #[test]

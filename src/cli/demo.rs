@@ -249,9 +249,18 @@ fn demo_params(sensor: SensorKind, sim: &Simulation) -> Params {
             mount: None,
             ..crate::core::SensorModel::named("camera")
         }];
+        // A forward camera passes a landmark once a drive, and a car parked in front of it
+        // hides it for the whole pass: its scans are not independent evidence. At 0.2 (a
+        // session weighs at most ~5 scans) no static was judged vanished on 5 of the seeds
+        // 1-5 and 7 with both directions (1 on seed 5), against 3-8 a seed with 0; the
+        // median removal delay went from 1 session to 2 (docs/selection-and-persistence.md).
+        params.model.scan_correlation = CAMERA_SCAN_CORRELATION;
     }
     params
 }
+
+/// `scan_correlation` of the demo's camera (see `demo_params`).
+const CAMERA_SCAN_CORRELATION: f64 = 0.2;
 
 /// Stage 1: simulates the campus into `dir`.
 fn simulate(

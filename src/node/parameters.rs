@@ -343,6 +343,7 @@ mod tests {
             ("detection_rate_prior_b", Double(1.0)),
             ("false_match_rate", Double(0.01)),
             ("removal_half_life_days", Double(365.0)),
+            ("scan_correlation", Double(0.0)),
             ("persistence_min", Double(0.5)),
             ("pose_topic", text("localisation/pose")),
             (
@@ -380,7 +381,7 @@ mod tests {
             ("diagnostics_drop_warn", Double(0.01)),
             ("use_sim_time", Boolean(false)),
         ];
-        assert_eq!(expected.len(), 64);
+        assert_eq!(expected.len(), 65);
         // As text: the origin's "not set" is NaN, which `==` never matches.
         assert_eq!(
             format!("{:?}", declared(&Params::default())),

@@ -309,6 +309,13 @@ def tf_events(drive: dict) -> list[tuple[int, int, list]]:
     return out
 
 
+def level_of(level) -> int:
+    """A DiagnosticStatus level as a number (rclpy gives a `byte` field as bytes)."""
+    if isinstance(level, (bytes, bytearray)):
+        return level[0] if level else -1
+    return -1 if level is None else int(level)
+
+
 def tf_rclpy(stamp: int, transforms: list):
     """An rclpy TFMessage of (parent, child, x, y, yaw) transforms at `stamp`."""
     from geometry_msgs.msg import TransformStamped
@@ -637,6 +644,7 @@ class Interop:
         self.scans_sent = 0
         self.diag: dict[str, str] = {}
         self.diag_count = 0
+        self.diag_level = None
         self.scored = None
         self.latched: dict[str, object] = {}
 
@@ -721,6 +729,7 @@ class Interop:
         for st in msg.status:
             if st.name.startswith("map_scorer"):
                 self.diag = {kv.key: kv.value for kv in st.values}
+                self.diag_level = st.level
                 self.diag_count += 1
 
     def spin_until(self, pred, timeout: float, step: float = 0.05) -> bool:
@@ -1119,7 +1128,8 @@ class Interop:
                       ("11 save_map formats", self.phase_save_formats),
                       ("12 localiser map", self.phase_localiser_map),
                       ("13 tf only", self.phase_tf_only),
-                      ("14 detections", self.phase_detections)]
+                      ("14 detections", self.phase_detections),
+                      ("15 qos and security", self.phase_qos_security)]
             # --repeat N: the timing-sensitive bag play N more times (a flakiness check).
             phases += [(f"9 bag play #{k}", lambda k=k: self.bag_play(f"9#{k} bag play"))
                        for k in range(2, self.args.repeat + 1)]
@@ -2626,6 +2636,65 @@ class Interop:
                 return
             rows = {int(row["id"]): row for row in csv.DictReader(open(rout / "scored_map.csv"))}
             self.compare_with_replay(f"{label} ({mode} bag)", rows, scored)
+
+    # 15
+    def phase_qos_security(self):
+        """A best_effort pose publisher against the node's reliable reader: DDS matches
+        nothing, and the node says so (one warning naming the topic, both policies and the
+        parameter; /diagnostics incompatible_qos_publishers 1, level WARN). With
+        ROS_SECURITY_ENABLE=true the node refuses to start under ROS_SECURITY_STRATEGY=Enforce
+        (it cannot be secured) and warns under Permissive."""
+        from geometry_msgs.msg import PoseWithCovarianceStamped
+        from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+        label = "15 qos and security"
+        if self.node_proc is not None:
+            self.stop_node(f"{label}: previous node")
+        self.ensure_clients()
+        remaps = self.use_inputs("qos")
+        pose_topic = f"/qos{TOPIC_POSE}"
+        self.start_node(self.fresh_state("state_qos"), remaps)
+        best_effort = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST,
+                                 reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE)
+        pub = self.n.create_publisher(PoseWithCovarianceStamped, pose_topic, best_effort)
+        self.diag_level = None
+        warned = self.spin_until(lambda: self.diag.get("incompatible_qos_publishers") == "1", 20.0)
+        log = self.node_log.read_text() if self.node_log.exists() else ""
+        lines = [l for l in log.splitlines() if "incompatible QoS" in l]
+        # At least WARN (ERROR here: the node has no prior map yet).
+        self.r.check(f"{label}: a best_effort publisher is counted in /diagnostics, level WARN or above",
+                     warned and level_of(self.diag_level) >= 1,
+                     f"incompatible_qos_publishers {self.diag.get('incompatible_qos_publishers')}, "
+                     f"level {self.diag_level!r}")
+        self.r.check(f"{label}: one warning names the topic, both policies and the parameter",
+                     len(lines) == 1 and pose_topic in lines[0] and "best_effort" in lines[0]
+                     and "reliable" in lines[0] and "input_reliability" in lines[0],
+                     f"{len(lines)} warnings: {lines[:3]}")
+        self.n.destroy_publisher(pub)
+        self.stop_node(label)
+        security = {"ROS_SECURITY_ENABLE": "true", "ROS_SECURITY_KEYSTORE": str(self.work / "keys")}
+        proc = self.start_node(self.fresh_state("state_enforce"),
+                               env_extra={**security, "ROS_SECURITY_STRATEGY": "Enforce"})
+        try:
+            rc = proc.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            rc = None
+        log = self.node_log.read_text() if self.node_log.exists() else ""
+        self.r.check(f"{label}: ROS_SECURITY_STRATEGY=Enforce: the node refuses to start, saying why",
+                     rc not in (None, 0) and "does not support DDS Security" in log
+                     and (NODE, "/") not in self.n.get_node_names_and_namespaces(),
+                     f"rc {rc}; log tail:\n{self.log_tail()}")
+        if rc is None:
+            proc.kill()
+            proc.wait()
+        self.node_proc = None
+        self.start_node(self.fresh_state("state_permissive"),
+                        env_extra={**security, "ROS_SECURITY_STRATEGY": "Permissive"})
+        up = self.spin_until(lambda: (NODE, "/") in self.n.get_node_names_and_namespaces(), 30.0)
+        log = self.node_log.read_text() if self.node_log.exists() else ""
+        self.r.check(f"{label}: ROS_SECURITY_STRATEGY=Permissive: the node runs unsecured and warns",
+                     up and self.node_alive() and "running unsecured" in log, f"up {up}; log tail:\n{self.log_tail()}")
+        self.stop_node(f"{label} (permissive)")
 
     def phase_localiser_map(self):
         if self.node_proc is not None:

@@ -47,6 +47,20 @@
 //! prior alone would flag every landmark a route stopped passing once the half-life has
 //! elapsed, which says nothing about the landmark.
 //!
+//! # Scans that are not independent
+//!
+//! The model above takes the scans of a session as independent draws. They are not when
+//! what hides a landmark lasts: a parked car in front of it, or a forward camera that passes
+//! it once per drive and sees it from one side only. One occluded pass of 21 scans then
+//! reads as 21 independent misses, overwhelming evidence of a removal. With rho the
+//! correlation of a landmark's detections between two scans of one session, the variance
+//! of a session's match count is that of n / (1 + (n - 1) rho) independent scans (Kish's
+//! design effect), so each session's matches and misses enter the likelihood scaled by
+//! w = 1 / (1 + (n - 1) rho) (fractional counts: the Beta function and the powers of f take
+//! them as they are). A session then weighs at most about 1 / rho scans: a removal takes a
+//! few sessions of misses to read as one, however many scans each had; rho = 0 is the
+//! independent model, bit for bit.
+//!
 //! # The defaults
 //!
 //! a = b = 1 (uniform: the detection rate is learnt from the landmark's own history),
@@ -74,6 +88,10 @@ pub struct PersistenceParams {
     pub removal_half_life_days: f64,
     /// Below this probability a landmark is judged vanished.
     pub persistence_min: f64,
+    /// rho, the correlation of a landmark's detections between the scans of one session
+    /// (see "Scans that are not independent" in the module doc): each session weighs as
+    /// n / (1 + (n - 1) rho) independent scans. 0: the scans are independent.
+    pub scan_correlation: f64,
 }
 
 impl Default for PersistenceParams {
@@ -90,6 +108,7 @@ impl PersistenceParams {
         false_match_rate: 0.01,
         removal_half_life_days: 365.0,
         persistence_min: 0.5,
+        scan_correlation: 0.0,
     };
 
     /// Checks the values; the error names the parameter.
@@ -109,6 +128,12 @@ impl PersistenceParams {
             return Err((
                 "false_match_rate",
                 format!("must lie in (0, 1), got {}", self.false_match_rate),
+            ));
+        }
+        if !(0.0..1.0).contains(&self.scan_correlation) {
+            return Err((
+                "scan_correlation",
+                format!("must lie in [0, 1), got {}", self.scan_correlation),
             ));
         }
         if !(0.0..=1.0).contains(&self.persistence_min) {
@@ -208,6 +233,16 @@ fn log_posterior(
         return None;
     }
     let sessions_since_observed = ev.iter().rev().take_while(|e| e.matched == 0).count() as u32;
+    // Each session's (matches, misses) as independent scans: its scans' weight
+    // w = 1 / (1 + (n - 1) rho), exactly 1 (the same bits as unweighted) at rho = 0.
+    let rho = params.scan_correlation;
+    let weighed: Vec<(f64, f64)> = ev
+        .iter()
+        .map(|e| {
+            let w = 1.0 / (1.0 + (e.in_reach - 1) as f64 * rho);
+            (e.matched as f64 * w, (e.in_reach - e.matched) as f64 * w)
+        })
+        .collect();
     let (a, b, f) = (
         params.detection_rate_prior_a,
         params.detection_rate_prior_b,
@@ -225,9 +260,8 @@ fn log_posterior(
     // absent[j] = log prod_{i>j} f^k (1-f)^(n-k): sessions j+1..m (1-based) after the removal.
     let mut absent = vec![0.0; m + 1];
     for j in (0..m).rev() {
-        let e = &ev[j];
-        absent[j] =
-            absent[j + 1] + e.matched as f64 * ln_f + (e.in_reach - e.matched) as f64 * ln_1f;
+        let (k, miss) = weighed[j];
+        absent[j] = absent[j + 1] + k * ln_f + miss * ln_1f;
     }
     let ln_b0 = ln_beta(a, b);
     let (mut k_sum, mut miss_sum) = (0.0, 0.0);
@@ -235,15 +269,15 @@ fn log_posterior(
     let mut log_gone = f64::NEG_INFINITY;
     for j in 0..m {
         if j > 0 {
-            k_sum += ev[j - 1].matched as f64;
-            miss_sum += (ev[j - 1].in_reach - ev[j - 1].matched) as f64;
+            k_sum += weighed[j - 1].0;
+            miss_sum += weighed[j - 1].1;
         }
         let log_l = ln_beta(a + k_sum, b + miss_sum) - ln_b0 + absent[j];
         let t_j = if j == 0 { origin } else { ev[j - 1].start };
         log_gone = log_add(log_gone, log_drop(t_j, ev[j].start) + log_l);
     }
-    k_sum += ev[m - 1].matched as f64;
-    miss_sum += (ev[m - 1].in_reach - ev[m - 1].matched) as f64;
+    k_sum += weighed[m - 1].0;
+    miss_sum += weighed[m - 1].1;
     let log_l_all = ln_beta(a + k_sum, b + miss_sum) - ln_b0;
     let t_m = ev[m - 1].start;
     let now = now.max(t_m);
@@ -280,13 +314,6 @@ mod tests {
     fn p_now(ev: &[SessionEvidence]) -> f64 {
         let now = ev.last().map_or(0, |e| e.start);
         persistence(ev, 0, now, &PersistenceParams::default()).probability
-    }
-
-    /// ln C(n, k).
-    fn ln_choose(n: u32, k: u32) -> f64 {
-        libm::lgamma(n as f64 + 1.0)
-            - libm::lgamma(k as f64 + 1.0)
-            - libm::lgamma((n - k) as f64 + 1.0)
     }
 
     /// Adaptive Simpson of exp(g) on [lo, hi], g already shifted so that its peak is ~0.
@@ -335,10 +362,22 @@ mod tests {
         );
         let days = |t: i64| (t - origin) as f64 / DAY as f64;
         let s = |t: i64| 0.5f64.powf(days(t) / pp.removal_half_life_days);
+        // Each session's scans weigh 1 / (1 + (n - 1) rho): its matches and misses, and
+        // the counts of its binomial coefficient ln C(n, k) (a constant of every H_j).
+        let weight =
+            |e: &SessionEvidence| 1.0 / (1.0 + (e.in_reach as f64 - 1.0) * pp.scan_correlation);
+        let ln_choose_w = |e: &SessionEvidence| {
+            let w = weight(e);
+            let (n, k) = (e.in_reach as f64 * w, e.matched as f64 * w);
+            libm::lgamma(n + 1.0) - libm::lgamma(k + 1.0) - libm::lgamma(n - k + 1.0)
+        };
         let mut terms: Vec<f64> = Vec::new(); // log prior + log likelihood per H_j
         for j in 0..=m {
             let (k, n): (f64, f64) = ev[..j].iter().fold((0.0, 0.0), |(k, n), e| {
-                (k + e.matched as f64, n + e.in_reach as f64)
+                (
+                    k + e.matched as f64 * weight(e),
+                    n + e.in_reach as f64 * weight(e),
+                )
             });
             let ln_pdf_norm = -(libm::lgamma(a) + libm::lgamma(b) - libm::lgamma(a + b));
             // In the logit x = ln(p / (1 - p)), dp = p (1 - p) dx: the integrand
@@ -366,12 +405,13 @@ mod tests {
                 .sum();
             let mut ln_l = ln_pdf_norm + g_peak + integral.ln();
             for e in &ev[..j] {
-                ln_l += ln_choose(e.in_reach, e.matched);
+                ln_l += ln_choose_w(e);
             }
             for e in &ev[j..] {
-                ln_l += ln_choose(e.in_reach, e.matched)
-                    + e.matched as f64 * f.ln()
-                    + (e.in_reach - e.matched) as f64 * (1.0 - f).ln();
+                let w = weight(e);
+                ln_l += ln_choose_w(e)
+                    + e.matched as f64 * w * f.ln()
+                    + (e.in_reach - e.matched) as f64 * w * (1.0 - f).ln();
             }
             let t_j = if j == 0 { origin } else { ev[j - 1].start };
             let prior = if j < m {
@@ -431,6 +471,12 @@ mod tests {
                 false_match_rate: 0.001 + 0.05 * rng.uniform(),
                 removal_half_life_days: 30.0 + 700.0 * rng.uniform(),
                 persistence_min: 0.5,
+                // Half the histories independent, half with correlated scans.
+                scan_correlation: if case % 2 == 0 {
+                    0.0
+                } else {
+                    0.3 * rng.uniform()
+                },
             };
             let Some((ln_p, ln_q, _)) = log_posterior(&ev, 0, now, &pp) else {
                 assert!(ev.iter().all(|e| e.in_reach == 0));

@@ -414,6 +414,18 @@ pub static PARAMETERS: &[Parameter] = &[
         |p| Double(p.model.removal_half_life_days),
     ),
     run_time(
+        "scan_correlation",
+        RosType::Double,
+        None,
+        "Persistence: correlation of a landmark's detections between the scans of one session (an occluded pass); each session weighs n / (1 + (n - 1) rho) scans.",
+        |p, n, v| {
+            p.model.scan_correlation = as_f64(n, v)?;
+            Ok(())
+        },
+        |p| Double(p.model.scan_correlation),
+    )
+    .within(0.0, 1.0),
+    run_time(
         "persistence_min",
         RosType::Double,
         None,

@@ -153,6 +153,8 @@ pub struct ModelParams {
     pub removal_half_life_days: f64,
     /// Below this persistence probability a landmark is judged vanished.
     pub persistence_min: f64,
+    /// The correlation of a landmark's detections between the scans of one session.
+    pub scan_correlation: f64,
 }
 
 impl Default for ModelParams {
@@ -177,6 +179,7 @@ impl Default for ModelParams {
             false_match_rate: PERSISTENCE_DEFAULT.false_match_rate,
             removal_half_life_days: PERSISTENCE_DEFAULT.removal_half_life_days,
             persistence_min: PERSISTENCE_DEFAULT.persistence_min,
+            scan_correlation: PERSISTENCE_DEFAULT.scan_correlation,
         }
     }
 }
@@ -266,6 +269,7 @@ impl ModelParams {
             false_match_rate: self.false_match_rate,
             removal_half_life_days: self.removal_half_life_days,
             persistence_min: self.persistence_min,
+            scan_correlation: self.scan_correlation,
         }
     }
 
