@@ -3,6 +3,7 @@
 
     .cache/venv/tools/bin/python scripts/mrclam_to_bags.py DATASET_DIR OUT_DIR [--robots 1,2,3,4,5]
                                                            [--no-clip] [--name-prefix P]
+                                                           [--map-from DIR] [--poses-from-landmarks]
 
 DATASET_DIR is one MRCLAM_DatasetN directory (Barcodes.dat, Landmark_Groundtruth.dat and per
 robot RobotN_Groundtruth.dat, RobotN_Measurement.dat, RobotN_Odometry.dat or .dat.gz; see
@@ -51,6 +52,16 @@ without pose) and no truth for eval, whose filter would dead-reckon, unchecked, 
 commanded velocities (Robot 1 of Dataset 6 has 130 s of odometry after Vicon lost it).
 `--no-clip` keeps everything. A robot without a ground-truth file (Dataset 8) gets no pose
 topics and is not clipped.
+
+A changed map (Dataset 8): `--map-from MRCLAM_Dataset6` writes that dataset's landmarks as
+the bags' prior map (and prior_map.csv), the map a localiser built before the change runs on;
+`--poses-from-landmarks` gives a robot without Vicon (Dataset 8 has neither ground truth nor
+odometry) a pose at each scan that saw two or more landmarks of DATASET_DIR's own
+Landmark_Groundtruth.dat by barcode: the rigid fit (2-D Kabsch) of the measured points to
+the landmarks' surveyed places, kept when its RMS residual is under 0.3 m, with a nominal
+0.1 m / 2 degree covariance. That stands in for a localiser that knows where it is; the
+scans' raw detections are then associated with the old map by position
+(`association_source: detections`), never by barcode.
 
 Needs rosbags and numpy (the project's tools venv: `scripts/python-env.sh tools`); the
 map_scorer_msgs types come from msg/ through tests/python/types_def.py.
@@ -111,6 +122,29 @@ TOPICS = [  # (topic, type): channel order; also the order of messages with one 
 
 POSE_SD_M = 0.01
 POSE_SD_YAW = math.radians(0.5)
+# --poses-from-landmarks: the fit's nominal uncertainty and the residual it must meet.
+FIT_SD_M = 0.1
+FIT_SD_YAW = math.radians(2.0)
+FIT_MAX_RMS_M = 0.3
+
+
+def fit_pose(points, places):
+    """The planar pose (x, y, yaw) that carries the robot-frame `points` onto the map-frame
+    `places` (2-D Kabsch, >= 2 pairs), and the RMS residual."""
+    n = len(points)
+    px, py = sum(p[0] for p in points) / n, sum(p[1] for p in points) / n
+    qx, qy = sum(q[0] for q in places) / n, sum(q[1] for q in places) / n
+    dot = cross = 0.0
+    for (ax, ay), (bx, by) in zip(points, places):
+        ax, ay, bx, by = ax - px, ay - py, bx - qx, by - qy
+        dot += ax * bx + ay * by
+        cross += ax * by - ay * bx
+    yaw = math.atan2(cross, dot)
+    c, s_ = math.cos(yaw), math.sin(yaw)
+    x, y = qx - (c * px - s_ * py), qy - (s_ * px + c * py)
+    rms = math.sqrt(sum((x + c * a - s_ * b - qa) ** 2 + (y + s_ * a + c * b - qb) ** 2
+                        for (a, b), (qa, qb) in zip(points, places)) / n)
+    return (x, y, yaw), rms
 
 
 # --------------------------------------------------------------------------- reading
@@ -233,8 +267,10 @@ class Counts:
     reach: list = field(default_factory=list)   # (range, |bearing|) of each landmark measurement
 
 
-def robot_messages(ts, ds: Dataset, robot: Robot, clip: bool, camera_frame: str = CAMERA_FRAME):
-    """[(ns, topic rank, topic, cdr)] of one robot run, in time order, and its counts."""
+def robot_messages(ts, ds: Dataset, robot: Robot, clip: bool, camera_frame: str = CAMERA_FRAME,
+                   map_ds: Dataset | None = None, poses_from_landmarks: bool = False):
+    """[(ns, topic rank, topic, cdr)] of one robot run, in time order, and its counts. The
+    bag's map is `map_ds`'s (default `ds`'s); see the module doc for the fitted poses."""
     import numpy as np
 
     c = Counts()
@@ -258,7 +294,7 @@ def robot_messages(ts, ds: Dataset, robot: Robot, clip: bool, camera_frame: str 
     def add(ns, topic, msg, typ):
         out.append((ns, rank[topic], topic, ts.serialize_cdr(msg, typ)))
 
-    add(start, TOPIC_MAP, landmark_map(ts, ds, start), T_MAP)
+    add(start, TOPIC_MAP, landmark_map(ts, map_ds or ds, start), T_MAP)
 
     cov = np.zeros(36)
     cov[0] = cov[7] = POSE_SD_M ** 2
@@ -294,6 +330,10 @@ def robot_messages(ts, ds: Dataset, robot: Robot, clip: bool, camera_frame: str 
         add(ns, TOPIC_ODOM, msg, T_ODOM)
         c.odometry += 1
 
+    fit_cov = np.zeros(36)
+    fit_cov[0] = fit_cov[7] = FIT_SD_M ** 2
+    fit_cov[14] = fit_cov[21] = fit_cov[28] = 1e6
+    fit_cov[35] = FIT_SD_YAW ** 2
     ML = ts.types["map_scorer_msgs/msg/MatchedLandmark"]
     D = ts.types["map_scorer_msgs/msg/Detection"]
     i = 0
@@ -305,6 +345,19 @@ def robot_messages(ts, ds: Dataset, robot: Robot, clip: bool, camera_frame: str 
         scan = measurements[i:j]
         i = j
         matches, detections, sources = [], [], []
+        if poses_from_landmarks and not robot.truth:
+            seen = {}
+            for _, barcode, r, b in scan:
+                subject = ds.barcode_subject.get(barcode)
+                if subject in ds.landmarks:
+                    seen.setdefault(subject, (r * math.cos(b), r * math.sin(b)))
+            if len(seen) >= 2:
+                fitted, rms = fit_pose(list(seen.values()), [ds.landmarks[k] for k in seen])
+                if rms < FIT_MAX_RMS_M:
+                    add(ns, TOPIC_POSE, ts.types[T_POSE](
+                        header=header(ts, ns, MAP_FRAME),
+                        pose=PWC(pose=pose(ts, *fitted), covariance=fit_cov)), T_POSE)
+                    c.poses += 1
         for _, barcode, r, b in scan:
             p = point(ts, r * math.cos(b), r * math.sin(b))
             subject = ds.barcode_subject.get(barcode)
@@ -385,17 +438,21 @@ def camera_yaml(frame: str) -> str:
 
 
 def convert(dataset: Path, out: Path, robots: list[int], clip: bool = True, prefix: str | None = None,
-            quiet: bool = False, camera_frame: str = CAMERA_FRAME) -> dict:
+            quiet: bool = False, camera_frame: str = CAMERA_FRAME, map_from: Path | None = None,
+            poses_from_landmarks: bool = False) -> dict:
     ts = types_def.typestore()
     ds = read_dataset(dataset)
+    map_ds = read_dataset(map_from) if map_from is not None else ds
     prefix = prefix if prefix is not None else ds.name
     out.mkdir(parents=True, exist_ok=True)
     with open(out / "prior_map.csv", "w") as f:
         f.write("id,x,y,z,class\n")
-        for s, (x, y) in sorted(ds.landmarks.items()):
+        for s, (x, y) in sorted(map_ds.landmarks.items()):
             f.write(f"{s},{x!r},{y!r},0.0,pole\n")
     report = {
         "dataset": str(dataset), "clip_to_ground_truth": clip, "landmarks": len(ds.landmarks),
+        "map_from": str(map_from) if map_from is not None else None,
+        "poses_from_landmarks": poses_from_landmarks,
         "landmark_barcodes": {s: b for b, s in sorted(ds.barcode_subject.items()) if s in ds.landmarks},
         "robot_barcodes": {s: b for b, s in sorted(ds.barcode_subject.items()) if s in ROBOT_SUBJECTS},
         "bags": {},
@@ -407,7 +464,7 @@ def convert(dataset: Path, out: Path, robots: list[int], clip: bool = True, pref
             if not quiet:
                 print(f"Robot{n}: no Robot{n}_Measurement.dat: skipped", file=sys.stderr)
             continue
-        messages, c = robot_messages(ts, ds, robot, clip, camera_frame)
+        messages, c = robot_messages(ts, ds, robot, clip, camera_frame, map_ds, poses_from_landmarks)
         name = f"{prefix}_Robot{n}"
         bag = out / name
         if bag.exists():
@@ -452,11 +509,16 @@ def main(argv=None) -> int:
     ap.add_argument("--name-prefix", default=None, help="bag names are PREFIX_RobotN (default: the dataset dir's name)")
     ap.add_argument("--camera-frame", default=CAMERA_FRAME,
                     help=f"header.frame_id of the scans and detections, the camera's (default {CAMERA_FRAME})")
+    ap.add_argument("--map-from", type=Path, default=None,
+                    help="write this MRCLAM_DatasetN's landmarks as the bags' prior map (a map from before a change)")
+    ap.add_argument("--poses-from-landmarks", action="store_true",
+                    help="robots without ground truth: a pose per scan fitted to the dataset's own landmarks")
     ap.add_argument("--quiet", action="store_true")
     a = ap.parse_args(argv)
     robots = [int(x) for x in a.robots.split(",") if x.strip()]
     report = convert(a.dataset, a.out, robots, clip=not a.no_clip, prefix=a.name_prefix, quiet=a.quiet,
-                     camera_frame=a.camera_frame)
+                     camera_frame=a.camera_frame, map_from=a.map_from,
+                     poses_from_landmarks=a.poses_from_landmarks)
     if not report["bags"]:
         print("no robot converted", file=sys.stderr)
         return 1

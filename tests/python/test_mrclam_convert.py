@@ -195,3 +195,48 @@ def test_the_camera_is_described_as_a_sensor(converted):
     # the fixture's landmark measurements: ranges 2.236 and 1.5 m (in the clipped span) and so on
     assert camera["frame_id"] == "camera" and camera["fov_deg"] == 64.0
     assert 0 < camera["measured_range_p99_m"] < 10 and 0 <= camera["measured_bearing_p99_deg"] <= 180
+
+
+def test_a_changed_map_gets_the_old_map_and_poses_fitted_to_the_new_landmarks(tmp_path):
+    """Dataset 8's case: no Vicon, no odometry, landmarks moved. --map-from writes the old
+    dataset's landmarks as the bags' map; --poses-from-landmarks fits a pose to each scan
+    that saw two or more of the dataset's own landmarks by barcode (exact measurements give
+    the robot's pose back), and leaves the other scans without one."""
+    old = tmp_path / "MRCLAM_DatasetOld"
+    write_dataset(old)
+    new = tmp_path / "MRCLAM_DatasetNew"
+    new.mkdir()
+    (new / "Barcodes.dat").write_bytes((old / "Barcodes.dat").read_bytes())
+    moved = [(6, 1.5, 2.5), (7, -1.0, 0.0), (8, 3.25, -4.0)]
+    (new / "Landmark_Groundtruth.dat").write_bytes(
+        (HEAD + "# Subject #    x [m]    y [m]    x std-dev [m]    y std-dev [m] \r\n"
+         + "".join(f"  {s} \t {x:.8f} \t {y:.8f} \t 0.0001 \t 0.0001 \r\n" for s, x, y in moved)).encode())
+    # A robot at (0.5, -0.25) heading 0.3 rad sees landmarks 6 and 7 exactly, then 8 alone.
+    rx, ry, rth = 0.5, -0.25, 0.3
+    barcode = {6: 63, 7: 81, 8: 7}
+
+    def seen(s, x, y):
+        dx, dy = x - rx, y - ry
+        return barcode[s], math.hypot(dx, dy), math.atan2(dy, dx) - rth
+
+    rows = [("1248444175.204", *seen(6, 1.5, 2.5)), ("1248444175.204", *seen(7, -1.0, 0.0)),
+            ("1248444175.451", *seen(8, 3.25, -4.0))]
+    (new / "Robot1_Measurement.dat").write_bytes(
+        (HEAD + "".join(f"{t} \t  {b} \t  {r:.9f} \t {be:.9f} \r\n" for t, b, r, be in rows)).encode())
+    out = tmp_path / "bags"
+    r = subprocess.run([sys.executable, str(SCRIPT), str(new), str(out), "--robots", "1", "--map-from", str(old),
+                        "--poses-from-landmarks"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    types, msgs = read_bag(out / "MRCLAM_DatasetNew_Robot1")
+    (_, prior), = msgs["/map/landmarks"]
+    assert sorted((l.id, l.position.x, l.position.y) for l in prior.landmarks) == sorted(LANDMARKS)
+    poses = msgs["/localisation/pose"]
+    assert [log for log, _ in poses] == [ns("1248444175.204")]
+    p = poses[0][1].pose
+    yaw = 2 * math.atan2(p.pose.orientation.z, p.pose.orientation.w)
+    assert abs(p.pose.position.x - rx) < 1e-6 and abs(p.pose.position.y - ry) < 1e-6 and abs(yaw - rth) < 1e-6
+    assert p.covariance[0] == pytest.approx(0.1 ** 2) and p.covariance[35] == pytest.approx(math.radians(2) ** 2)
+    assert "/ground_truth/pose" not in types and len(msgs["/perception/detections"]) == 2
+    report = json.loads((out / "conversion.json").read_text())
+    assert report["map_from"] == str(old) and report["poses_from_landmarks"] is True
+    assert (out / "prior_map.csv").read_text().splitlines()[1].startswith("6,1.0,2.0,")
