@@ -319,8 +319,10 @@ impl App {
     }
 }
 
-/// The pose, the matches, the prior map (unless it comes from a file), the localiser's map
-/// (when its topic is set) and, with use_sim_time, /clock; returns the inputs' backlogs.
+/// The pose, the scans (the localiser's matches or raw detections), /tf and /tf_static, the
+/// prior map (unless it comes from a file), the localiser's map (when its topic is set) and,
+/// with use_sim_time, /clock; returns the inputs' backlogs. With pose_source tf the pose
+/// topic is not read, and its (empty) backlog is left out of /diagnostics.
 fn subscribe_inputs(
     node: &mut Node,
     names: &Names,
@@ -329,175 +331,186 @@ fn subscribe_inputs(
     tx: &mpsc::Sender<Work>,
     watched: &mut Vec<Watched>,
 ) -> Result<Vec<Arc<Backlog>>> {
+    let mut s = Subscriber {
+        node,
+        names,
+        params,
+        tasks,
+        tx,
+        watched,
+    };
     let inputs = &params.input;
-    // The node's QoS, with rclcpp's qos_overrides parameters for the topic over it.
-    let input_qos = |topic: &str| {
-        qos::with_overrides(
-            qos::input(&params.node),
-            &names.resolve(topic),
-            &params.node,
-        )
-    };
-    let mut watch = |topic: &str, requested: &ros2_client::QosProfile, parameter| {
-        watched.push(Watched::new(names.resolve(topic), requested, parameter))
-    };
-    if inputs.pose_source == crate::frames::PoseSource::Topic {
-        watch(
-            &inputs.pose_topic,
-            &input_qos(&inputs.pose_topic),
-            "input_reliability",
-        );
-    }
-    // One scan input: the localiser's matches, or the raw detections the node associates.
-    let own_association = params.core.association_source == AssociationSource::Detections;
-    let (scan_topic, scan_kind) = if own_association {
-        (&inputs.detections_topic, InputKind::Detections)
-    } else {
-        (&inputs.matches_topic, InputKind::Matches)
-    };
-    watch(scan_topic, &input_qos(scan_topic), "input_reliability");
-    let capacity = params.node.input_backlog_messages;
-    let pose = Backlog::new(InputKind::Pose, capacity);
-    let matches = Backlog::new(scan_kind, capacity);
-    let pose_topic = names.ros_name(&inputs.pose_topic)?;
-    let pose_qos = input_qos(&inputs.pose_topic);
-    // The same conversions replay uses (router.rs decodes bags with them).
-    let (b, t) = (Arc::clone(&pose), tx.clone());
-    let reads_pose_topic = inputs.pose_source == crate::frames::PoseSource::Topic;
-    match inputs.pose_type {
-        _ if !reads_pose_topic => {}
-        PoseType::PoseWithCovarianceStamped => subscribe(
-            node,
-            tasks,
-            &pose_topic,
-            &pose_qos,
-            b,
-            t,
-            |m: PoseWithCovarianceStamped| Input::Pose(convert::pose_with_covariance(&m)),
-        )?,
-        PoseType::PoseStamped => subscribe(
-            node,
-            tasks,
-            &pose_topic,
-            &pose_qos,
-            b,
-            t,
-            |m: PoseStamped| Input::Pose(convert::pose_stamped(&m)),
-        )?,
-        PoseType::Odometry => {
-            subscribe(node, tasks, &pose_topic, &pose_qos, b, t, |m: Odometry| {
-                Input::Pose(convert::odometry(&m))
-            })?
-        }
-    }
-    let (scan_name, scan_qos) = (names.ros_name(scan_topic)?, input_qos(scan_topic));
-    let (b, t) = (Arc::clone(&matches), tx.clone());
-    match (own_association, inputs.detections_type) {
-        (false, _) => subscribe(
-            node,
-            tasks,
-            &scan_name,
-            &scan_qos,
-            b,
-            t,
-            |m: MatchedLandmarks| Input::Scan(convert::scan(&m)),
-        )?,
-        (true, DetectionsType::Detections) => {
-            subscribe(node, tasks, &scan_name, &scan_qos, b, t, |m: Detections| {
-                Input::Scan(convert::detections(&m))
-            })?
-        }
-        (true, DetectionsType::Detection3DArray) => {
-            let classes = inputs.detection_classes.clone();
-            subscribe(
-                node,
-                tasks,
-                &scan_name,
-                &scan_qos,
-                b,
-                t,
-                move |m: Detection3DArray| Input::Scan(convert::detection3d_array(&m, &classes)),
-            )?
-        }
-    }
-    // With pose_source tf the pose topic is not read: its (empty) backlog is left out of
-    // /diagnostics.
-    let mut backlogs = if reads_pose_topic {
-        vec![pose, matches]
-    } else {
-        vec![matches]
-    };
-    // /tf and /tf_static as tf2's listener reads them; absolute, so `-r /tf:=/robot1/tf`
-    // moves them (a namespace does not).
-    let dynamic: fn(TFMessage) -> Input = |m| Input::Transforms {
-        transforms: convert::transforms(&m),
-        is_static: false,
-    };
-    let statics: fn(TFMessage) -> Input = |m| Input::Transforms {
-        transforms: convert::transforms(&m),
-        is_static: true,
-    };
-    for (name, kind, profile, convert) in [
-        (TF_TOPIC, InputKind::Tf, qos::tf(&params.node), dynamic),
-        (
-            TF_STATIC_TOPIC,
-            InputKind::TfStatic,
-            qos::tf_static(&params.node),
-            statics,
-        ),
-    ] {
-        let backlog = Backlog::new(kind, capacity);
-        let profile = qos::with_overrides(profile, &names.resolve(name), &params.node);
-        watch(name, &profile, "qos_overrides");
-        subscribe(
-            node,
-            tasks,
-            &names.ros_name(name)?,
-            &profile,
-            Arc::clone(&backlog),
-            tx.clone(),
-            convert,
-        )?;
-        backlogs.push(backlog);
-    }
+    let mut backlogs: Vec<Arc<Backlog>> = s.pose()?.into_iter().collect();
+    backlogs.push(s.scans()?);
+    backlogs.extend(s.transforms()?);
     // The reference map, unless it comes from a file, and the localiser's active map, when
-    // it has a topic: latched, and in parts when large.
-    let mut map = |topic: &str, kind: InputKind, convert: fn(LandmarkMap) -> Input| {
-        // Deep, so that every part of a map published in parts is kept.
-        let backlog = Backlog::new(kind, capacity);
-        let map_qos = qos::with_overrides(
-            qos::latched(params.node.input_queue_depth),
-            &names.resolve(topic),
-            &params.node,
-        );
-        watch(topic, &map_qos, "qos_overrides");
-        let (b, t) = (Arc::clone(&backlog), tx.clone());
-        subscribe(
-            node,
-            tasks,
-            &names.ros_name(topic)?,
-            &map_qos,
-            b,
-            t,
-            convert,
-        )?;
-        backlogs.push(backlog);
-        anyhow::Ok(())
-    };
+    // it has a topic.
     if inputs.prior_map_file.is_none() {
-        map(&inputs.prior_map_topic, InputKind::PriorMap, Input::MapPart)?;
+        backlogs.push(s.map(&inputs.prior_map_topic, InputKind::PriorMap, Input::MapPart)?);
     }
     if !inputs.localiser_map_topic.is_empty() {
         if let Some(warning) = crate::core::active_map::label_mode_warning(&params.core) {
             tracing::warn!("{warning}");
         }
         let kind = InputKind::LocaliserMap;
-        map(&inputs.localiser_map_topic, kind, Input::LocaliserMapPart)?;
+        backlogs.push(s.map(&inputs.localiser_map_topic, kind, Input::LocaliserMapPart)?);
     }
     if params.node.use_sim_time {
-        subscribe_clock(node, names, tasks, tx)?;
+        subscribe_clock(s.node, names, s.tasks, tx)?;
     }
     Ok(backlogs)
+}
+
+/// What subscribing an input takes: the node, its names and parameters, the tasks that read
+/// the subscriptions, the worker's queue, and the QoS watch's list.
+struct Subscriber<'a> {
+    node: &'a mut Node,
+    names: &'a Names,
+    params: &'a Params,
+    tasks: &'a mut JoinSet<()>,
+    tx: &'a mpsc::Sender<Work>,
+    watched: &'a mut Vec<Watched>,
+}
+
+impl Subscriber<'_> {
+    /// The node's input QoS, with rclcpp's qos_overrides parameters for the topic over it.
+    fn input_qos(&self, topic: &str) -> ros2_client::QosProfile {
+        let node_params = &self.params.node;
+        qos::with_overrides(
+            qos::input(node_params),
+            &self.names.resolve(topic),
+            node_params,
+        )
+    }
+
+    /// The QoS watch compares what discovery finds on `topic` with `requested`.
+    fn watch(&mut self, topic: &str, requested: &ros2_client::QosProfile, parameter: &'static str) {
+        let resolved = self.names.resolve(topic);
+        self.watched
+            .push(Watched::new(resolved, requested, parameter));
+    }
+
+    /// A subscription of `topic` with `qos` feeding a new backlog of `kind`.
+    fn subscribe<M, F>(
+        &mut self,
+        topic: &str,
+        qos: &ros2_client::QosProfile,
+        kind: InputKind,
+        convert: F,
+    ) -> Result<Arc<Backlog>>
+    where
+        M: crate::msgs::RosMessage + serde::de::DeserializeOwned + Send + 'static,
+        F: Fn(M) -> Input + Send + 'static,
+    {
+        let backlog = Backlog::new(kind, self.params.node.input_backlog_messages);
+        let name = self.names.ros_name(topic)?;
+        let (b, t) = (Arc::clone(&backlog), self.tx.clone());
+        subscribe(self.node, self.tasks, &name, qos, b, t, convert)?;
+        Ok(backlog)
+    }
+
+    /// The pose topic, of `pose_type` (None with pose_source tf). The conversions are
+    /// replay's (router.rs decodes bags with them).
+    fn pose(&mut self) -> Result<Option<Arc<Backlog>>> {
+        let inputs = &self.params.input;
+        if inputs.pose_source != crate::frames::PoseSource::Topic {
+            return Ok(None);
+        }
+        let (topic, qos) = (&inputs.pose_topic, self.input_qos(&inputs.pose_topic));
+        self.watch(topic, &qos, "input_reliability");
+        let kind = InputKind::Pose;
+        let backlog = match inputs.pose_type {
+            PoseType::PoseWithCovarianceStamped => {
+                self.subscribe(topic, &qos, kind, |m: PoseWithCovarianceStamped| {
+                    Input::Pose(convert::pose_with_covariance(&m))
+                })?
+            }
+            PoseType::PoseStamped => self.subscribe(topic, &qos, kind, |m: PoseStamped| {
+                Input::Pose(convert::pose_stamped(&m))
+            })?,
+            PoseType::Odometry => self.subscribe(topic, &qos, kind, |m: Odometry| {
+                Input::Pose(convert::odometry(&m))
+            })?,
+        };
+        Ok(Some(backlog))
+    }
+
+    /// The one scan input: the localiser's matches, or the raw detections the node
+    /// associates itself (`association_source: detections`).
+    fn scans(&mut self) -> Result<Arc<Backlog>> {
+        let inputs = &self.params.input;
+        if self.params.core.association_source != AssociationSource::Detections {
+            let (topic, qos) = (&inputs.matches_topic, self.input_qos(&inputs.matches_topic));
+            self.watch(topic, &qos, "input_reliability");
+            return self.subscribe(topic, &qos, InputKind::Matches, |m: MatchedLandmarks| {
+                Input::Scan(convert::scan(&m))
+            });
+        }
+        let (topic, qos) = (
+            &inputs.detections_topic,
+            self.input_qos(&inputs.detections_topic),
+        );
+        self.watch(topic, &qos, "input_reliability");
+        let kind = InputKind::Detections;
+        match inputs.detections_type {
+            DetectionsType::Detections => self.subscribe(topic, &qos, kind, |m: Detections| {
+                Input::Scan(convert::detections(&m))
+            }),
+            DetectionsType::Detection3DArray => {
+                let classes = inputs.detection_classes.clone();
+                self.subscribe(topic, &qos, kind, move |m: Detection3DArray| {
+                    Input::Scan(convert::detection3d_array(&m, &classes))
+                })
+            }
+        }
+    }
+
+    /// /tf and /tf_static as tf2's listener reads them; absolute, so `-r /tf:=/robot1/tf`
+    /// moves them (a namespace does not).
+    fn transforms(&mut self) -> Result<Vec<Arc<Backlog>>> {
+        let dynamic: fn(TFMessage) -> Input = |m| Input::Transforms {
+            transforms: convert::transforms(&m),
+            is_static: false,
+        };
+        let statics: fn(TFMessage) -> Input = |m| Input::Transforms {
+            transforms: convert::transforms(&m),
+            is_static: true,
+        };
+        let node_params = &self.params.node;
+        let mut backlogs = Vec::new();
+        for (name, kind, profile, convert) in [
+            (TF_TOPIC, InputKind::Tf, qos::tf(node_params), dynamic),
+            (
+                TF_STATIC_TOPIC,
+                InputKind::TfStatic,
+                qos::tf_static(node_params),
+                statics,
+            ),
+        ] {
+            let profile = qos::with_overrides(profile, &self.names.resolve(name), node_params);
+            self.watch(name, &profile, "qos_overrides");
+            backlogs.push(self.subscribe(name, &profile, kind, convert)?);
+        }
+        Ok(backlogs)
+    }
+
+    /// A map topic: latched, and deep, so that every part of a map published in parts is
+    /// kept.
+    fn map(
+        &mut self,
+        topic: &str,
+        kind: InputKind,
+        convert: fn(LandmarkMap) -> Input,
+    ) -> Result<Arc<Backlog>> {
+        let node_params = &self.params.node;
+        let map_qos = qos::with_overrides(
+            qos::latched(node_params.input_queue_depth),
+            &self.names.resolve(topic),
+            node_params,
+        );
+        self.watch(topic, &map_qos, "qos_overrides");
+        self.subscribe(topic, &map_qos, kind, convert)
+    }
 }
 
 /// /clock as rosgraph_msgs/Clock, ourselves: the spinner's /clock type name is wrong for

@@ -318,6 +318,41 @@ fn selection_values(
     }
 }
 
+/// The node's own association (`association_source: detections`): what came in, what a
+/// landmark took, what none did (the raw material of new landmarks), what was not finite.
+fn association_values(values: &mut Vec<KeyValue>, r: &Report) {
+    if r.core.params().association_source != crate::core::AssociationSource::Detections {
+        return;
+    }
+    let tally = r.core.association_tally();
+    values.push(kv("detections_in", r.counts.detections));
+    values.push(kv("detections_associated", tally.associated));
+    values.push(kv("detections_unassociated", tally.unassociated));
+    values.push(kv("detections_non_finite", tally.non_finite));
+}
+
+/// The scans' latency and each input's backlog (fill, queued, peak, headroom).
+fn intake_values(values: &mut Vec<KeyValue>, r: &Report) {
+    for (key, q) in [("scan_latency_p50_ms", 0.5), ("scan_latency_p99_ms", 0.99)] {
+        let value = percentile(&r.measured.latencies, q);
+        values.push(kv(
+            key,
+            value.map_or("none".into(), |s| format!("{:.3}", s * 1e3)),
+        ));
+    }
+    for b in r.backlogs {
+        let name = b.kind.name();
+        values.push(kv(format!("queue_fill.{name}"), format!("{:.4}", b.fill())));
+        values.push(kv(format!("queue_queued.{name}"), b.queued()));
+        values.push(kv(format!("queue_peak.{name}"), b.peak()));
+        let headroom = r.measured.headroom_s(b, r.dds_depth);
+        values.push(kv(
+            format!("queue_headroom_s.{name}"),
+            headroom.map_or("none".into(), |s| format!("{s:.1}")),
+        ));
+    }
+}
+
 /// The pipeline's status: WARN while anything was dropped or did not decode, or while the
 /// drop cap binds (the rule wanted to discard more than max_drop_fraction of the map).
 pub fn status(r: &Report) -> DiagnosticStatus {
@@ -369,33 +404,8 @@ pub fn status(r: &Report) -> DiagnosticStatus {
             }),
         ),
     ];
-    if core.params().association_source == crate::core::AssociationSource::Detections {
-        // The node's own association: what came in, what a landmark took, what none did
-        // (the raw material of new landmarks), and what was not finite.
-        let tally = core.association_tally();
-        values.push(kv("detections_in", r.counts.detections));
-        values.push(kv("detections_associated", tally.associated));
-        values.push(kv("detections_unassociated", tally.unassociated));
-        values.push(kv("detections_non_finite", tally.non_finite));
-    }
-    for (key, q) in [("scan_latency_p50_ms", 0.5), ("scan_latency_p99_ms", 0.99)] {
-        let value = percentile(&r.measured.latencies, q);
-        values.push(kv(
-            key,
-            value.map_or("none".into(), |s| format!("{:.3}", s * 1e3)),
-        ));
-    }
-    for b in r.backlogs {
-        let name = b.kind.name();
-        values.push(kv(format!("queue_fill.{name}"), format!("{:.4}", b.fill())));
-        values.push(kv(format!("queue_queued.{name}"), b.queued()));
-        values.push(kv(format!("queue_peak.{name}"), b.peak()));
-        let headroom = r.measured.headroom_s(b, r.dds_depth);
-        values.push(kv(
-            format!("queue_headroom_s.{name}"),
-            headroom.map_or("none".into(), |s| format!("{s:.1}")),
-        ));
-    }
+    association_values(&mut values, r);
+    intake_values(&mut values, r);
     let mut drops = core.quality_total().clone();
     if let Some((_, q)) = core.session_quality() {
         drops.add(&q);

@@ -451,72 +451,9 @@ impl ActiveSession {
         for n in indices.iter().flatten() {
             self.landmarks[*n as usize].matched_in_scan = sequence;
         }
-        let landmarks = &mut self.landmarks;
-        let count_in_reach = |lm: &mut SessionLandmark| {
-            lm.scans_in_reach += 1;
-            lm.scans_matched += (lm.matched_in_scan == sequence) as u32;
-        };
-        let here = [vehicle.x, vehicle.y];
-        if !t.sensors.is_empty() {
-            // The scan's sensor's footprint: what it could have seen. A scan of a sensor
-            // the parameters do not hold never reaches the core (the router drops it).
-            let geometry = match t.sensors.get(scan.sensor as usize) {
-                Some(Some(geometry)) => geometry,
-                Some(None) => {
-                    // Mounted from tf and not resolved yet: the scan cannot be placed (the
-                    // adapters hold such scans until the mount is known).
-                    self.quality.no_pose += (scan.matches.len() + scan.detections.len()) as u64;
-                    self.scan_indices = indices;
-                    return;
-                }
-                None => {
-                    debug_assert!(
-                        false,
-                        "a scan of sensor {} of {}",
-                        scan.sensor,
-                        t.sensors.len()
-                    );
-                    self.scan_indices = indices;
-                    return;
-                }
-            };
-            let footprint = geometry.at(vehicle.x, vehicle.y, vehicle.yaw);
-            let mut take = |i: u32, p: [f64; 2]| {
-                if footprint.contains(p) {
-                    let lm = &mut landmarks[i as usize];
-                    count_in_reach(lm);
-                    lm.exposed = true;
-                }
-            };
-            // Every landmark within the sensors' reach of the vehicle (a superset of the
-            // footprint), from the neighbourhood the scans near here share.
-            let grid = table.grid();
-            match self
-                .scan_near
-                .covering(grid, table.generation(), here, here, t.sensor_reach)
-            {
-                Some(members) => members.iter().for_each(|&(i, p)| take(i, p)),
-                None => grid.within(here[0], here[1], t.sensor_reach, |i, _| {
-                    take(i, grid.point(i))
-                }),
-            }
-        } else {
-            match self
-                .scan_near
-                .covering(table.grid(), table.generation(), here, here, t.radius)
-            {
-                Some(members) => {
-                    let within = WithinRadius::new(t.radius);
-                    for &(i, p) in members {
-                        if within.test(p[0] - vehicle.x, p[1] - vehicle.y) {
-                            count_in_reach(&mut landmarks[i as usize]);
-                        }
-                    }
-                }
-                None => table.grid().within(vehicle.x, vehicle.y, t.radius, |i, _| {
-                    count_in_reach(&mut landmarks[i as usize])
-                }),
-            }
+        if !self.count_in_reach(&scan, &vehicle, sequence, table, t) {
+            self.scan_indices = indices;
+            return;
         }
         let positions = table.all();
         for n in &indices {
@@ -555,6 +492,89 @@ impl ActiveSession {
             self.counts.matches_used += 1;
         }
         self.scan_indices = indices;
+    }
+
+    /// A committed scan's persistence evidence and exposure: every landmark it could have
+    /// seen (inside its sensor's footprint, or within the radius with no sensors) counts a
+    /// scan in reach, matched when the scan matched it. False when the scan cannot be placed
+    /// (its sensor's mount is not known yet: counted as no_pose).
+    fn count_in_reach(
+        &mut self,
+        scan: &Scan,
+        vehicle: &CommittedPose,
+        sequence: u32,
+        table: &LandmarkTable,
+        t: &Timing,
+    ) -> bool {
+        // The scan's sensor's footprint: what it could have seen. A scan of a sensor the
+        // parameters do not hold never reaches the core (the router drops it).
+        let footprint = if t.sensors.is_empty() {
+            None
+        } else {
+            match t.sensors.get(scan.sensor as usize) {
+                Some(Some(geometry)) => Some(geometry.at(vehicle.x, vehicle.y, vehicle.yaw)),
+                Some(None) => {
+                    // Mounted from tf and not resolved yet (the adapters hold such scans
+                    // until the mount is known).
+                    self.quality.no_pose += (scan.matches.len() + scan.detections.len()) as u64;
+                    return false;
+                }
+                None => {
+                    debug_assert!(
+                        false,
+                        "a scan of sensor {} of {}",
+                        scan.sensor,
+                        t.sensors.len()
+                    );
+                    return false;
+                }
+            }
+        };
+        let landmarks = &mut self.landmarks;
+        let count_in_reach = |lm: &mut SessionLandmark| {
+            lm.scans_in_reach += 1;
+            lm.scans_matched += (lm.matched_in_scan == sequence) as u32;
+        };
+        let here = [vehicle.x, vehicle.y];
+        if let Some(footprint) = footprint {
+            let mut take = |i: u32, p: [f64; 2]| {
+                if footprint.contains(p) {
+                    let lm = &mut landmarks[i as usize];
+                    count_in_reach(lm);
+                    lm.exposed = true;
+                }
+            };
+            // Every landmark within the sensors' reach of the vehicle (a superset of the
+            // footprint), from the neighbourhood the scans near here share.
+            let grid = table.grid();
+            match self
+                .scan_near
+                .covering(grid, table.generation(), here, here, t.sensor_reach)
+            {
+                Some(members) => members.iter().for_each(|&(i, p)| take(i, p)),
+                None => grid.within(here[0], here[1], t.sensor_reach, |i, _| {
+                    take(i, grid.point(i))
+                }),
+            }
+        } else {
+            match self
+                .scan_near
+                .covering(table.grid(), table.generation(), here, here, t.radius)
+            {
+                Some(members) => {
+                    let within = WithinRadius::new(t.radius);
+                    for &(i, p) in members {
+                        if within.test(p[0] - vehicle.x, p[1] - vehicle.y) {
+                            count_in_reach(&mut landmarks[i as usize]);
+                        }
+                    }
+                }
+                None => table.grid().within(vehicle.x, vehicle.y, t.radius, |i, _| {
+                    count_in_reach(&mut landmarks[i as usize])
+                }),
+            }
+        }
+        true
     }
 
     /// The core's own association of a scan's detections (see `associate.rs`): their
