@@ -204,22 +204,13 @@ fn scan_of(m: &MatchedLandmarks) -> Scan {
 /// One scan's raw detections (map_scorer_msgs/Detections) and frame: for the core to
 /// associate (`association_source: detections`).
 pub fn detections(m: &Detections) -> ScanIn {
-    ScanIn {
-        scan: Scan {
-            stamp: stamp_from_ros(m.header.stamp.sec, m.header.stamp.nanosec),
-            matches: Vec::new(),
-            sensor: 0,
-            detections: m
-                .detections
-                .iter()
-                .map(|d| RawDetection {
-                    class: LandmarkClass::from_code(d.landmark_class),
-                    position: [d.position.x, d.position.y, d.position.z],
-                })
-                .collect(),
-        },
-        frame_id: m.header.frame_id.clone(),
-    }
+    detection_scan(
+        &m.header,
+        m.detections.iter().map(|d| RawDetection {
+            class: LandmarkClass::from_code(d.landmark_class),
+            position: [d.position.x, d.position.y, d.position.z],
+        }),
+    )
 }
 
 /// One scan's raw detections from a vision_msgs/Detection3DArray and its frame: each
@@ -227,26 +218,31 @@ pub fn detections(m: &Detections) -> ScanIn {
 /// through `classes` (no result: unknown). The array's header gives stamp and frame (a
 /// detector stamps one array per sensor frame; the detections' own headers repeat it).
 pub fn detection3d_array(m: &Detection3DArray, classes: &DetectionClasses) -> ScanIn {
+    detection_scan(
+        &m.header,
+        m.detections.iter().map(|d| {
+            let p = &d.bbox.center.position;
+            RawDetection {
+                class: d.results.first().map_or(LandmarkClass::Unknown, |r| {
+                    classes.class_of(&r.hypothesis.class_id)
+                }),
+                position: [p.x, p.y, p.z],
+            }
+        }),
+    )
+}
+
+/// A scan of raw detections stamped and framed by `header` (its sensor is the router's to
+/// set).
+fn detection_scan(header: &Header, detections: impl Iterator<Item = RawDetection>) -> ScanIn {
     ScanIn {
         scan: Scan {
-            stamp: stamp_from_ros(m.header.stamp.sec, m.header.stamp.nanosec),
+            stamp: stamp_from_ros(header.stamp.sec, header.stamp.nanosec),
             matches: Vec::new(),
             sensor: 0,
-            detections: m
-                .detections
-                .iter()
-                .map(|d| {
-                    let p = &d.bbox.center.position;
-                    RawDetection {
-                        class: d.results.first().map_or(LandmarkClass::Unknown, |r| {
-                            classes.class_of(&r.hypothesis.class_id)
-                        }),
-                        position: [p.x, p.y, p.z],
-                    }
-                })
-                .collect(),
+            detections: detections.collect(),
         },
-        frame_id: m.header.frame_id.clone(),
+        frame_id: header.frame_id.clone(),
     }
 }
 

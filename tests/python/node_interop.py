@@ -804,6 +804,16 @@ class Interop:
             out.append((kind, m))
         return out
 
+    def publish_paced(self, msgs) -> None:
+        """Publishes (publisher, message) pairs in order at --rate msg/s (none: at once)."""
+        t0 = time.monotonic()
+        for i, (pub, m) in enumerate(msgs):
+            if self.args.rate and i % 20 == 0:
+                delay = t0 + i / self.args.rate - time.monotonic()
+                if delay > 0:
+                    time.sleep(delay)
+            pub.publish(m)
+
     def publish(self, msgs, rate: float | None, *, stop_at: int | None = None,
                 realtime_stamps: bool = False, hook=None) -> float:
         """Publishes msgs at `rate` msg/s (None: as fast as possible), or in real time by stamp.
@@ -2424,13 +2434,7 @@ class Interop:
                         m.matches.append(ml)
                     msgs.append((self.ps, m))
                     scans += 1
-            t0 = time.monotonic()
-            for i, (pub, m) in enumerate(msgs):
-                if self.args.rate and i % 20 == 0:
-                    delay = t0 + i / self.args.rate - time.monotonic()
-                    if delay > 0:
-                        time.sleep(delay)
-                pub.publish(m)
+            self.publish_paced(msgs)
             taken = self.spin_until(lambda: self.diag.get("scans_in") == str(scans), 120.0)
             self.r.check(f"{label}: drive {d}: every scan placed through the tree and taken",
                          taken and self.diag.get("no_transform") == "0" and self.diag.get("poses_in") == "0",
@@ -2555,13 +2559,7 @@ class Interop:
                     msgs.append((objects_pub, objects(stamp, e)))
                     scans += 1
                     sent_detections += len(e) + 1
-            t0 = time.monotonic()
-            for i, (pub, m) in enumerate(msgs):
-                if self.args.rate and i % 20 == 0:
-                    delay = t0 + i / self.args.rate - time.monotonic()
-                    if delay > 0:
-                        time.sleep(delay)
-                pub.publish(m)
+            self.publish_paced(msgs)
             taken = self.spin_until(lambda: self.diag.get("scans_in") == str(scans), 120.0)
             self.r.check(f"{label}: drive {d}: every scan of detections taken",
                          taken and self.diag.get("no_transform") == "0"
