@@ -87,7 +87,15 @@ step "Build the Rust tests and the release binary (outside the namespace: it has
 # compiled once for the tests, the binary and colcon (a test-profile build beside the release
 # one cost 6.5 min more), and the node the Python suites drive is the one users get.
 cargo test --locked --workspace --release --no-run
-cargo build --locked --release
+# The build after the tests must compile nothing: Cargo.toml turns on in the build the
+# features the dev-dependencies need, so both share one set of compiled dependencies.
+build_log=$MAP_SCORER_CACHE/build-release.log
+cargo build --locked --release 2>&1 | tee "$build_log"
+if grep -q '^ *Compiling ' "$build_log"; then
+    printf 'test.sh: `cargo build --release` compiled again what `cargo test --release` had built (above):\n'
+    printf '  a dependency is built with other features for the tests; turn them on in Cargo.toml too\n'
+    failures+=(build-reuses-test-build)
+fi
 RELEASE_BIN=$REPO/target/release/map_scorer
 
 step "colcon workspaces (Jazzy, Kilted): map_scorer_msgs and map_scorer as colcon packages"
