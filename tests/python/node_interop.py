@@ -1126,24 +1126,32 @@ class Interop:
              + ", ".join(f"{len(d['poses'])} poses/{len(d['scans'])} scans/{match_count(d)} matches"
                          for d in self.drives) + f" (generated in {time.monotonic() - t:.1f} s)")
         try:
-            phases = [("1 start", self.phase_start), ("2 graph", self.phase_graph),
-                      ("2b parameters", self.phase_parameters),
-                      ("3 drives", self.phase_drives), ("4 late joiner", self.phase_latched),
-                      ("5 prune_map", self.phase_prune), ("5b pins", self.phase_pins),
-                      ("5c save_map", self.phase_save_map), ("6 parity", self.phase_parity),
-                      ("7 abuse", self.phase_abuse), ("8 sigint", self.phase_sigint),
-                      ("measure load", self.phase_load), ("measure large maps", self.phase_large),
-                      ("9 bag play", self.phase_bag_play), ("9b slow node", self.phase_slow_node),
-                      ("10 sticky restart", self.phase_sticky_restart),
-                      ("11 save_map formats", self.phase_save_formats),
-                      ("12 localiser map", self.phase_localiser_map),
-                      ("13 tf only", self.phase_tf_only),
-                      ("14 detections", self.phase_detections),
-                      ("15 qos and security", self.phase_qos_security)]
+            # (name, method, wire): a wire phase checks what the peer can change (discovery, QoS,
+            # types, services and latched samples through this distro's rclpy and Fast DDS); the
+            # others check the node's own logic through interfaces the wire phases already
+            # cover, and run once, in the full run of one distro (--scope).
+            phases = [("1 start", self.phase_start, True), ("2 graph", self.phase_graph, True),
+                      ("2b parameters", self.phase_parameters, True),
+                      ("3 drives", self.phase_drives, True), ("4 late joiner", self.phase_latched, True),
+                      ("5 prune_map", self.phase_prune, True), ("5b pins", self.phase_pins, False),
+                      ("5c save_map", self.phase_save_map, False), ("6 parity", self.phase_parity, True),
+                      ("7 abuse", self.phase_abuse, True), ("8 sigint", self.phase_sigint, False),
+                      ("measure load", self.phase_load, False), ("measure large maps", self.phase_large, True),
+                      ("9 bag play", self.phase_bag_play, True), ("9b slow node", self.phase_slow_node, True),
+                      ("10 sticky restart", self.phase_sticky_restart, False),
+                      ("11 save_map formats", self.phase_save_formats, False),
+                      ("12 localiser map", self.phase_localiser_map, False),
+                      ("13 tf only", self.phase_tf_only, True),
+                      ("14 detections", self.phase_detections, True),
+                      ("15 qos and security", self.phase_qos_security, True)]
             # --repeat N: the timing-sensitive bag play N more times (a flakiness check).
-            phases += [(f"9 bag play #{k}", lambda k=k: self.bag_play(f"9#{k} bag play"))
+            phases += [(f"9 bag play #{k}", lambda k=k: self.bag_play(f"9#{k} bag play"), True)
                        for k in range(2, self.args.repeat + 1)]
-            for name, fn in phases:
+            if self.args.scope == "wire":
+                info("--scope wire: the node's own logic is checked by the full run on the other distro; "
+                     "left out here: " + ", ".join(name for name, _, wire in phases if not wire))
+                phases = [p for p in phases if p[2]]
+            for name, fn, _ in phases:
                 if not phase_selected(name, self.args.only):
                     continue
                 print(f"--- {name}", flush=True)
@@ -2960,6 +2968,9 @@ def main() -> int:
     ap.add_argument("--domain", type=int, default=None, help="ROS_DOMAIN_ID (default: from the pid)")
     ap.add_argument("--rate", type=float, default=3000.0, help="publish rate of the drives, msg/s")
     ap.add_argument("--only", help="comma-separated phase prefixes to run (1,2,3,...)")
+    ap.add_argument("--scope", choices=["all", "wire"], default="all",
+                    help="all phases, or only those that check what the peer's distro can change "
+                         "(the rest check the node's own logic: one distro's full run covers them)")
     ap.add_argument("--repeat", type=int, default=1, help="run phase 9 (bag play) this many times")
     ap.add_argument("--slow-delay-ms", type=float, default=1.0,
                     help="phase 9b: the node worker's delay per input item (ms)")

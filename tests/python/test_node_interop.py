@@ -9,7 +9,8 @@ one subprocess inside its own private network namespace holding only loopback
 (scripts/netns-run: root or unprivileged user namespaces); when this process is already
 isolated (only `lo` in /proc/net/dev) the script runs directly. The parity bags are written
 by this interpreter when it has rosbags (the tools venv), else by MAP_SCORER_TOOLS_PYTHON or
-.cache/venv/tools/bin/python. ~8 minutes per distro with a debug binary.
+.cache/venv/tools/bin/python. About 5 minutes on Jazzy (every phase) and 3 on Kilted (the
+wire phases) with a release binary.
 """
 
 from __future__ import annotations
@@ -36,7 +37,12 @@ def tools_python() -> str:
     return str(REPO / ".cache/venv/tools/bin/python")
 
 
-@pytest.mark.parametrize("var,distro", [("MAP_SCORER_VENV_JAZZY", "jazzy"), ("MAP_SCORER_VENV_KILTED", "kilted")])
-def test_node_interop(var, distro, tmp_path):
+# Jazzy (the LTS most users run) gets every phase; Kilted the phases whose outcome its rclpy
+# and Fast DDS 3 can change (discovery, QoS, types, services, latched samples, large maps in
+# parts, bags, tf, detections, security). The node's own logic (pins, save_map, SIGINT,
+# restarts, the localiser map, the CPU share) does not depend on the peer: once is enough.
+@pytest.mark.parametrize("var,distro,scope", [("MAP_SCORER_VENV_JAZZY", "jazzy", "all"),
+                                              ("MAP_SCORER_VENV_KILTED", "kilted", "wire")])
+def test_node_interop(var, distro, scope, tmp_path):
     distro_script.run(SCRIPT, var, distro, tmp_path / distro,
-                      ["--distro", distro, "--tools-python", tools_python()], timeout=1800)
+                      ["--distro", distro, "--scope", scope, "--tools-python", tools_python()], timeout=1800)
