@@ -56,14 +56,29 @@ struct Input {
     params: RecordedParams,
 }
 
-/// Merges the states `inputs` into the new state `out`, refitting the model with
-/// `model_params` (`base` gives the parameters a state does not record).
+/// What a merge leaves besides the merged sessions, landmarks and selection.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MergeOutput<'a> {
+    /// The model refitted on the merged sessions (model.json, and the snapshot when it pays).
+    Refit,
+    /// The same, and the merged state's scored_map.csv, pruned_map.csv and summary.json in
+    /// this directory.
+    RefitAndTables(&'a Path),
+    /// No refit: the state holds no model until something opens it (a node, a replay, the
+    /// next merge). Inner merges of a tree: a refit there restores the core from every
+    /// session, as costly as the merge itself, and the root refits anyway.
+    NoRefit,
+}
+
+/// Merges the states `inputs` into the new state `out`, then (see [`MergeOutput`]) refits
+/// the model with `model_params` (`base` gives the parameters a state does not record).
 pub fn merge(
     out: &Path,
     inputs: &[PathBuf],
     selection_from: Option<&Path>,
     base: &CoreParams,
     model_params: &ModelParams,
+    output: MergeOutput,
 ) -> Result<MergeReport> {
     if inputs.is_empty() {
         bail!("no state to merge");
@@ -145,11 +160,18 @@ pub fn merge(
     report.sessions = sessions.len();
     report.vehicles = sessions.iter().map(|s| s.id.vehicle.clone()).collect();
     report.landmarks = landmarks.as_ref().map_or(0, Vec::len);
+    if output == MergeOutput::NoRefit {
+        return Ok(report);
+    }
     // Opening restores the core from the merged sessions, refits the model on them, stores
     // model.json, and writes the snapshot when the state is large enough for it to pay.
-    let (_, opened) = Pipeline::open(out, recorded.apply(base.clone()), model_params.clone())
-        .with_context(|| format!("refitting the merged state {}", out.display()))?;
+    let (pipeline, opened) =
+        Pipeline::open(out, recorded.apply(base.clone()), model_params.clone())
+            .with_context(|| format!("refitting the merged state {}", out.display()))?;
     report.warnings.extend(opened.warnings);
+    if let MergeOutput::RefitAndTables(dir) = output {
+        crate::replay::write_state_tables(&pipeline, dir)?;
+    }
     Ok(report)
 }
 

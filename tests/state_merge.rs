@@ -22,6 +22,13 @@ fn temp(name: &str) -> PathBuf {
     dir
 }
 
+/// The path of `name` under the scratch space as a replay left it (not cleared).
+fn temp_kept(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_TARGET_TMPDIR"))
+        .join("state_merge")
+        .join(name)
+}
+
 fn run(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_map_scorer"))
         .args(args)
@@ -181,6 +188,82 @@ fn two_vehicles_states_merge_into_what_one_replay_of_all_their_bags_leaves() {
     // Week 3 by car_a is a new session in both (car_b drove it in the merge's inputs).
     assert_eq!(vehicles_of(&merged).len(), 8);
     assert!(read(&merged, "model.json") == read(&one, "model.json"));
+}
+
+/// `state merge --tables`: the merged state's tables are the one replay's, byte for byte, and
+/// summary.json's figures of the state too; its reading counts nothing (no bag was read).
+#[test]
+fn merge_tables_are_what_one_replay_of_all_the_bags_writes() {
+    let w = weeks();
+    let a = replay("tables_a", &vehicle("car_a"), &[&w[0], &w[2], &w[4], &w[6]]);
+    let b = replay("tables_b", &vehicle("car_b"), &[&w[1], &w[3], &w[5]]);
+    replay(
+        "tables_one",
+        "    session_gap_s: 60.0\n",
+        &w.iter().collect::<Vec<_>>(),
+    );
+    let one_out = temp_kept("tables_one_out");
+    let merged = temp("tables_ab");
+    let tables = temp("tables_ab_tables");
+    let done = merge(&merged, &["--tables", path(&tables)], &[&a, &b]);
+    assert!(
+        done.status.success(),
+        "{}",
+        String::from_utf8_lossy(&done.stderr)
+    );
+    for file in ["scored_map.csv", "pruned_map.csv"] {
+        assert!(
+            read(&tables, file) == read(&one_out, file),
+            "{file} differs from the one replay's"
+        );
+    }
+    let json = |dir: &Path| -> serde_json::Value {
+        serde_json::from_slice(&read(dir, "summary.json")).unwrap()
+    };
+    let (merged_summary, one_summary) = (json(&tables), json(&one_out));
+    for key in [
+        "sessions",
+        "landmarks",
+        "kept",
+        "threshold",
+        "decisions",
+        "selection",
+        "drops",
+        "model",
+    ] {
+        assert_eq!(merged_summary[key], one_summary[key], "summary.json {key}");
+    }
+    assert_eq!(merged_summary["messages"]["read"], 0);
+    assert_eq!(merged_summary["files"], serde_json::json!([]));
+    assert_eq!(merged_summary["sessions_completed_now"], 0);
+
+    // --no-refit leaves no model; a merge of such merges (a tree) refits at its root to the
+    // same bytes as the flat merge.
+    let (half_a, half_b) = (temp("tables_nr_a"), temp("tables_nr_b"));
+    for (out, input) in [(&half_a, &a), (&half_b, &b)] {
+        let done = merge(out, &["--no-refit"], &[input]);
+        assert!(
+            done.status.success(),
+            "{}",
+            String::from_utf8_lossy(&done.stderr)
+        );
+        assert!(String::from_utf8_lossy(&done.stdout).contains("model not refitted"));
+        assert!(!out.join("model.json").exists());
+    }
+    let root = temp("tables_nr_root");
+    merged_ok(&root, &[&half_a, &half_b]);
+    for file in ["model.json", "landmarks.json"] {
+        assert!(
+            read(&root, file) == read(&merged, file),
+            "{file}: tree vs flat"
+        );
+    }
+    let both = merge(
+        &temp("tables_nr_both"),
+        &["--no-refit", "--tables", path(&tables)],
+        &[&a],
+    );
+    assert!(!both.status.success(), "--tables needs the refit");
 }
 
 #[test]

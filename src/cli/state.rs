@@ -3,6 +3,7 @@
 
 use crate::core::Sessions;
 use crate::core::{Core, CoreParams, LandmarkClass, LandmarkInfo, SessionRecord, NANOS_PER_SEC};
+use crate::merge::MergeOutput;
 use crate::pipeline::StoredModel;
 use crate::selection::policy::SelectionInForce;
 use crate::store::StateStore;
@@ -44,6 +45,16 @@ enum Action {
         /// model's parameters for the refit.
         #[arg(long)]
         params_file: Option<PathBuf>,
+        /// Also write the merged state's scored_map.csv, pruned_map.csv and summary.json
+        /// into this directory, as a replay of all their bags writes them (summary.json's
+        /// reading figures count nothing: no bag was read). Created if missing.
+        #[arg(long, conflicts_with = "no_refit")]
+        tables: Option<PathBuf>,
+        /// Leave the model unfitted (no model.json): the next open refits it (a node, a
+        /// replay, the next merge). For the inner merges of a tree of merges, whose refit
+        /// the root's makes moot.
+        #[arg(long)]
+        no_refit: bool,
         /// The states to merge.
         #[arg(required = true)]
         states: Vec<PathBuf>,
@@ -64,6 +75,8 @@ pub fn run(args: Args) -> Result<ExitCode> {
             out,
             selection_from,
             params_file,
+            tables,
+            no_refit,
             states,
         } => {
             let mut params = crate::params::Params::default();
@@ -78,6 +91,11 @@ pub fn run(args: Args) -> Result<ExitCode> {
                 selection_from.as_deref(),
                 &params.core,
                 &params.model,
+                match (&tables, no_refit) {
+                    (Some(dir), _) => MergeOutput::RefitAndTables(dir),
+                    (None, true) => MergeOutput::NoRefit,
+                    (None, false) => MergeOutput::Refit,
+                },
             )?;
             for warning in &report.warnings {
                 eprintln!("map_scorer: warning: {warning}");
@@ -98,14 +116,19 @@ pub fn run(args: Args) -> Result<ExitCode> {
                 .collect();
             println!(
                 "merged {} state(s) into {}: {} session(s) ({} found twice, counted once) of \
-                 vehicle(s) {}; {} landmark(s), {} position change(s); model refitted",
+                 vehicle(s) {}; {} landmark(s), {} position change(s); {}",
                 states.len(),
                 out.display(),
                 report.sessions,
                 report.duplicates,
                 vehicles.join(", "),
                 report.landmarks,
-                report.position_changes.len()
+                report.position_changes.len(),
+                if no_refit {
+                    "model not refitted (--no-refit: the next open refits it)"
+                } else {
+                    "model refitted"
+                }
             );
             Ok(ExitCode::SUCCESS)
         }

@@ -19,7 +19,9 @@ mod read;
 mod summary;
 mod workers;
 
-pub use summary::{FileSummary, LocaliserMapSummary, ReplayModel, ReplaySummary};
+pub use summary::{
+    write_state_tables, FileSummary, LocaliserMapSummary, ReplayModel, ReplaySummary,
+};
 
 use crate::bag::reader::{ChannelInfo, FileReport};
 use crate::bag::writer::BagWriter;
@@ -113,7 +115,7 @@ impl MessageCounts {
 }
 
 /// What a replay did.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Default)]
 pub struct ReplayReport {
     /// Per file.
     pub files: Vec<FileReport>,
@@ -179,18 +181,7 @@ pub fn replay(bags: &[PathBuf], options: &ReplayOptions) -> Result<ReplayReport>
         // Bag topics are the names a node in the root namespace would subscribe to.
         router: Router::new(&params.input.in_root_namespace(), &params.core),
         writer: BagWriter::create(&bag_out)?,
-        report: ReplayReport {
-            files: Vec::new(),
-            messages: MessageCounts::default(),
-            completed: 0,
-            duplicates: 0,
-            warnings: Vec::new(),
-            streaming_s: 0.0,
-            session_end_s: 0.0,
-            matches: 0,
-            worker_runs_redone: 0,
-            worker_runs_taken: 0,
-        },
+        report: ReplayReport::default(),
         warnings,
         session_end_s: 0.0,
         started: Instant::now(),

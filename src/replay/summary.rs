@@ -62,6 +62,14 @@ pub(super) fn write_tables(
     )
 }
 
+/// scored_map.csv, pruned_map.csv and summary.json of a state that no bag was read into (a
+/// merged one), as a replay writes them: its figures the state's, its reading (messages,
+/// files, sessions completed now) none. `out` is created if missing.
+pub fn write_state_tables(pipeline: &Pipeline, out: &Path) -> Result<()> {
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    write_tables(pipeline, out, &ReplayReport::default(), None)
+}
+
 /// summary.json: what a replay leaves, in the order of the file (serde keeps the fields'
 /// declaration order). Users' scripts read it: a key is renamed never, added at the end.
 #[derive(Debug, Serialize)]
