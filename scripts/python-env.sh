@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # Python environments for map_scorer's interoperability tests (see tests/python/README.md).
 #
-#   scripts/python-env.sh [tools|kilted|jazzy|colcon|all]...   build the venvs (default: all)
-#   scripts/python-env.sh lock [tools|kilted|jazzy|colcon|all]... re-resolve
+#   scripts/python-env.sh [tools|kilted|jazzy|colcon|fleet|all]...   build the venvs (default: all)
+#   scripts/python-env.sh lock [tools|kilted|jazzy|colcon|fleet|all]... re-resolve
 #                                     tests/python/requirements/NAME.in into the full lock NAME.txt
 #
 # Venvs go to ${MAP_SCORER_CACHE:-<repo>/.cache}/venv/NAME and are installed from the fully
@@ -12,6 +12,8 @@
 # (map_scorer_msgs) built into them with plain CMake; the build dir is under the cache dir.
 # The colcon venv holds colcon, colcon-ros-cargo and cargo-ament-build (the cargo subcommand,
 # a PyPI wheel) for scripts/colcon-ws.sh, which builds the repository as colcon packages.
+# The fleet venv holds Ray and fleet/ (map_scorer_fleet, installed editable: its sources are
+# read from the repository, its pyproject.toml is part of the stamp).
 #
 # Environment: MAP_SCORER_CACHE (cache dir), MAP_SCORER_PYTHON (base interpreter, default
 # python3; the ROS wheels exist for CPython 3.10-3.13), MAP_SCORER_JOBS (CMake build jobs, default 2).
@@ -40,8 +42,8 @@ expand_names() {
     [[ $# -eq 0 ]] && set -- all
     for n in "$@"; do
         case $n in
-            all) echo tools kilted jazzy colcon ;;
-            tools|kilted|jazzy|colcon) echo "$n" ;;
+            all) echo tools kilted jazzy colcon fleet ;;
+            tools|kilted|jazzy|colcon|fleet) echo "$n" ;;
             -h|--help|help) usage ;;
             *) log "unknown venv name: $n"; usage ;;
         esac
@@ -70,6 +72,7 @@ stamp_of() {
             (cd "$REPO" && find msg src/msgs/ros_defs -type f -print0 | LC_ALL=C sort -z | xargs -0 sha256sum)
             declare -p VENDORED_DEPS
         fi
+        if [[ $name == fleet ]]; then cat "$REPO/fleet/pyproject.toml"; fi
     } | sha256sum | cut -d' ' -f1
 }
 
@@ -104,6 +107,8 @@ verify() {
         verify_ros "$V"
     elif [[ $name == colcon ]]; then
         verify_colcon "$V"
+    elif [[ $name == fleet ]]; then
+        "$V/bin/python" -c 'import ray, fsspec, mcap, map_scorer_fleet.plan'
     else
         "$V/bin/python" -c '
 import importlib.util, rosbags.typesys, numpy
@@ -232,11 +237,20 @@ build_venv() {
     mkdir -p "$CACHE/venv"
     "$PYTHON" -m venv "$V"
     log "  pip install -r tests/python/requirements/$name.txt"
-    "$V/bin/python" -m pip install --quiet --disable-pip-version-check --no-input \
+    # The fleet venv (Ray: 400 MB) is installed without byte-compiling it: Python compiles
+    # the little it imports on first use, and the install takes a third of the CPU.
+    local compile=()
+    if [[ $name == fleet ]]; then compile=(--no-compile); fi
+    "$V/bin/python" -m pip install --quiet --disable-pip-version-check --no-input "${compile[@]}" \
         -r "$REQ_DIR/$name.txt" \
         || die "pip install into the $name venv failed"
     if is_ros "$name"; then
         build_msgs "$name" "$V"
+    fi
+    if [[ $name == fleet ]]; then
+        log "  pip install --no-deps -e fleet/"
+        "$V/bin/python" -m pip install --quiet --disable-pip-version-check --no-input --no-deps \
+            -e "$REPO/fleet" || die "pip install -e fleet/ failed"
     fi
     verify "$name" "$V" || die "$name venv check failed: $V"
     echo "$want" >"$V/.map_scorer_stamp"
@@ -283,11 +297,13 @@ main() {
     names=$(expand_names "$@")
     check_python
     mkdir -p "$CACHE/venv"
-    if command -v flock >/dev/null; then
-        exec 9>"$CACHE/venv/.lock"
-        flock 9
-    fi
     for n in $names; do
+        # One lock per venv: two runs never build the same venv at once, and different venvs
+        # build side by side (test.sh builds the fleet venv beside the others).
+        if command -v flock >/dev/null; then
+            exec 9>"$CACHE/venv/.lock.$n"
+            flock 9
+        fi
         if [[ $mode == lock ]]; then
             lock_venv "$n"
         else

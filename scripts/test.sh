@@ -47,10 +47,14 @@ disk_free
 # the network and the disk while clippy keeps both cores busy.
 mkdir -p "$MAP_SCORER_CACHE"
 venv_log=$MAP_SCORER_CACHE/python-env.log
-scripts/python-env.sh all >"$venv_log" 2>&1 &
+scripts/python-env.sh tools kilted jazzy colcon >"$venv_log" 2>&1 &
 venv_pid=$!
+# The fleet venv (Ray) is needed by pytest only: it builds beside everything up to there.
+fleet_venv_log=$MAP_SCORER_CACHE/python-env-fleet.log
+scripts/python-env.sh fleet >"$fleet_venv_log" 2>&1 &
+fleet_venv_pid=$!
 # Not left building behind a run that stops early (a later run would collide with it).
-trap 'kill "$venv_pid" 2>/dev/null || true' EXIT
+trap 'kill "$venv_pid" "$fleet_venv_pid" 2>/dev/null || true' EXIT
 
 step "cargo fmt --check, clippy, the crates' layering (the Python environments beside them)"
 run fmt cargo fmt --all -- --check
@@ -116,9 +120,17 @@ for distro in jazzy kilted; do
 done
 
 step "Python tests (pytest)"
+fleet_venv_status=0
+wait "$fleet_venv_pid" || fleet_venv_status=$?
+cat "$fleet_venv_log"
+if ((fleet_venv_status)); then
+    printf 'test.sh: scripts/python-env.sh fleet failed (exit %d): the fleet tests cannot run\n' "$fleet_venv_status" >&2
+    failures+=(fleet-venv)
+fi
 # MAP_SCORER_NO_SKIPS: a skipped test fails (tests/python/conftest.py).
 run pytest env MAP_SCORER_NO_SKIPS=1 MAP_SCORER_VENV_JAZZY="$VENV/jazzy" MAP_SCORER_VENV_KILTED="$VENV/kilted" \
     MAP_SCORER_VENV_COLCON="$VENV/colcon" MAP_SCORER_COLCON_WS="$REPO/target/colcon" \
+    MAP_SCORER_VENV_FLEET="$VENV/fleet" \
     MAP_SCORER_BIN="$RELEASE_BIN" MAP_SCORER_LARGE_BIN="$RELEASE_BIN" \
     "$VENV/tools/bin/python" -m pytest -q --durations=15 tests/python
 
