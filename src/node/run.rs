@@ -117,6 +117,7 @@ fn domain_id() -> Result<u16> {
 }
 
 async fn serve(names: Names, params: Params, state_dir: PathBuf) -> Result<ExitCode> {
+    let mut signals = Signals::listen()?;
     // Create and declare. Security first: an enforced one must not see a participant opened.
     match super::security::unsecured_start(|name| std::env::var(name).ok()) {
         Ok(None) => {}
@@ -190,8 +191,10 @@ async fn serve(names: Names, params: Params, state_dir: PathBuf) -> Result<ExitC
         context.domain_participant(),
     );
     let result = match lifecycle {
-        None => run_unmanaged(&mut app).await,
-        Some((lifecycle, requests)) => run_managed(&mut app, &lifecycle, requests).await,
+        None => run_unmanaged(&mut app, &mut signals).await,
+        Some((lifecycle, requests)) => {
+            run_managed(&mut app, &lifecycle, requests, &mut signals).await
+        }
     };
     tasks.shutdown().await;
     rosout.stop();
@@ -229,25 +232,41 @@ fn warn_about_qos_overrides(names: &Names, params: &Params) {
     }
 }
 
-/// SIGINT or SIGTERM.
-async fn signalled() -> Result<()> {
-    let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())?;
-    tokio::select! {
-        _ = tokio::signal::ctrl_c() => {},
-        _ = term.recv() => {},
+/// SIGINT and SIGTERM, listened for from the node's first moment: one that comes while the
+/// node is still starting (opening DDS, the state) is kept and answered once it runs, by the
+/// same clean shutdown, instead of killing the process half-way through its start.
+struct Signals {
+    interrupt: tokio::signal::unix::Signal,
+    terminate: tokio::signal::unix::Signal,
+}
+
+impl Signals {
+    fn listen() -> Result<Signals> {
+        use tokio::signal::unix::{signal, SignalKind};
+        Ok(Signals {
+            interrupt: signal(SignalKind::interrupt())?,
+            terminate: signal(SignalKind::terminate())?,
+        })
     }
-    Ok(())
+
+    /// The next SIGINT or SIGTERM (at once for one that came before).
+    async fn signalled(&mut self) {
+        tokio::select! {
+            _ = self.interrupt.recv() => {},
+            _ = self.terminate.recv() => {},
+        }
+    }
 }
 
 /// An unmanaged node: configured and active from the start; at SIGINT or SIGTERM the
 /// session ends cleanly and the node exits 0.
-async fn run_unmanaged(app: &mut App) -> Result<ExitCode> {
+async fn run_unmanaged(app: &mut App, signals: &mut Signals) -> Result<ExitCode> {
     let started = app.configure().and_then(|()| app.activate());
     if let Err(e) = started {
         app.cleanup().await;
         return Err(e);
     }
-    signalled().await?;
+    signals.signalled().await;
     app.shut_down().await?;
     Ok(ExitCode::SUCCESS)
 }
@@ -258,13 +277,11 @@ async fn run_managed(
     app: &mut App,
     lifecycle: &Lifecycle,
     mut requests: tokio::sync::mpsc::Receiver<ChangeRequest>,
+    signals: &mut Signals,
 ) -> Result<ExitCode> {
-    let signal = signalled();
-    tokio::pin!(signal);
     loop {
         tokio::select! {
-            s = &mut signal => {
-                s?;
+            () = signals.signalled() => {
                 let shutdown = Transition { id: 0, label: "shutdown".into() };
                 let (_, failure) = change_state(app, lifecycle, &shutdown).await;
                 return failure.map_or(Ok(ExitCode::SUCCESS), Err);
