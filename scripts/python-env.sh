@@ -237,11 +237,7 @@ build_venv() {
     mkdir -p "$CACHE/venv"
     "$PYTHON" -m venv "$V"
     log "  pip install -r tests/python/requirements/$name.txt"
-    # The fleet venv (Ray: 400 MB) is installed without byte-compiling it: Python compiles
-    # the little it imports on first use, and the install takes a third of the CPU.
-    local compile=()
-    if [[ $name == fleet ]]; then compile=(--no-compile); fi
-    "$V/bin/python" -m pip install --quiet --disable-pip-version-check --no-input "${compile[@]}" \
+    "$V/bin/python" -m pip install --quiet --disable-pip-version-check --no-input \
         -r "$REQ_DIR/$name.txt" \
         || die "pip install into the $name venv failed"
     if is_ros "$name"; then

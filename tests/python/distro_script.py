@@ -22,7 +22,16 @@ def isolated() -> bool:
     return names == ["lo"]
 
 
-def run(script: Path, var: str, distro: str, work: Path, extra: list[str], timeout: int) -> None:
+class Running:
+    """A check script started for one distro (see `start`); its output goes to files, so that
+    two can run side by side without filling a pipe."""
+
+    def __init__(self, distro: str, proc: subprocess.Popen, out: Path, err: Path):
+        self.distro, self.proc, self.out, self.err = distro, proc, out, err
+
+
+def start(script: Path, var: str, distro: str, work: Path, extra: list[str]) -> Running:
+    """Starts `script` for `distro` (skipped as `run` says) and returns at once."""
     binary = os.environ.get("MAP_SCORER_BIN")
     if not binary:
         pytest.skip("MAP_SCORER_BIN is not set")
@@ -40,12 +49,57 @@ def run(script: Path, var: str, distro: str, work: Path, extra: list[str], timeo
         *(shlex.quote(a) for a in extra),
     ])
     cmd = ["sh", "-c", inner] if isolated() else [str(REPO / "scripts" / "netns-run"), inner]
-    r = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, cwd=REPO)
-    out = r.stdout
+    work.mkdir(parents=True, exist_ok=True)
+    out, err = work.parent / f"{work.name}.stdout", work.parent / f"{work.name}.stderr"
+    with open(out, "w") as o, open(err, "w") as e:
+        proc = subprocess.Popen(cmd, stdout=o, stderr=e, text=True, cwd=REPO)
+    return Running(distro, proc, out, err)
+
+
+def finish(r: Running, timeout: int) -> None:
+    """Waits for a started script; passed when its last line says "N passed, 0 failed"."""
+    try:
+        rc = r.proc.wait(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        r.proc.kill()
+        rc = r.proc.wait()
+    out, err = r.out.read_text(), r.err.read_text()
     print(out)
-    print(r.stderr[-5000:], file=sys.stderr)
+    print(err[-5000:], file=sys.stderr)
     lines = out.strip().splitlines()
     fails = [l for l in lines if l.startswith("FAIL")]
-    assert r.returncode == 0 and lines and lines[-1].endswith(" passed, 0 failed"), (
-        f"{distro}: rc {r.returncode}; {lines[-1] if lines else 'no output'}\n" + "\n".join(f[:1500] for f in fails)
-        + "\n--- stderr tail\n" + r.stderr[-2000:])
+    assert rc == 0 and lines and lines[-1].endswith(" passed, 0 failed"), (
+        f"{r.distro}: rc {rc}; {lines[-1] if lines else 'no output'}\n" + "\n".join(f[:1500] for f in fails)
+        + "\n--- stderr tail\n" + err[-2000:])
+
+
+def start_all(script: Path, runs: list[tuple[str, str, list[str]]], root: Path) -> dict:
+    """Starts `script` for every (venv variable, distro, extra arguments) at once: each run
+    spends most of its time waiting on discovery, acknowledgements and timers (under half a
+    core on average), so side by side they take about the longest one's time. A run that
+    cannot start is its skip or failure, raised by the test of that distro."""
+    started: dict = {}
+    for var, distro, extra in runs:
+        try:
+            started[distro] = start(script, var, distro, root / distro, extra)
+        except BaseException as e:      # pytest's skip and fail outcomes are BaseExceptions
+            started[distro] = e
+    return started
+
+
+def stop_all(started: dict) -> None:
+    for r in started.values():
+        if isinstance(r, Running) and r.proc.poll() is None:
+            r.proc.kill()
+            r.proc.wait()
+
+
+def finish_one(started: dict, distro: str, timeout: int) -> None:
+    r = started[distro]
+    if isinstance(r, BaseException):
+        raise r
+    finish(r, timeout)
+
+
+def run(script: Path, var: str, distro: str, work: Path, extra: list[str], timeout: int) -> None:
+    finish(start(script, var, distro, work, extra), timeout)

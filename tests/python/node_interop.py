@@ -1944,6 +1944,7 @@ class Interop:
         if not self.node_alive():
             self.r.check("8 sigint: node running", False)
             return
+        self.sigint_while_starting()
         if getattr(self, "pm", None) is None:
             self.r.check("8 sigint: phase 1-3's prior map publisher", False)
             return
@@ -2793,6 +2794,21 @@ class Interop:
             self.n.destroy_publisher(loc_pub)
         self.stop_node(label)
         return maps if len(maps) == len(drives) else None
+
+    def sigint_while_starting(self):
+        """SIGINT as soon as the node's first line is logged (its DDS participant is up; its
+        services, state and subscriptions are not): kept and answered with the clean
+        shutdown once it runs (exit 0), not the default death."""
+        kept = (self.node_proc, self.node_log, self.poses_sent, self.scans_sent, self.diag)
+        self.node_proc = None
+        # Inputs of its own: our publishers must not match a reader that lingers (phase 8).
+        remaps = [a for t in (TOPIC_POSE, TOPIC_MATCHES, TOPIC_MAP) for a in ("-r", f"{t}:=/early{t}")]
+        self.start_node(self.fresh_state("state_early_sigint"), remaps)
+        deadline = time.monotonic() + 20.0
+        while " on domain " not in self.node_log.read_text() and time.monotonic() < deadline:
+            time.sleep(0.002)
+        self.stop_node("8 sigint at the node's first log line (still starting)", timeout=20.0)
+        self.node_proc, self.node_log, self.poses_sent, self.scans_sent, self.diag = kept
 
     # measurement: large maps reach rclpy (default Fast DDS settings) in parts
     def phase_large(self):

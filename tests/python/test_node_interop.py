@@ -5,7 +5,7 @@
         .cache/venv/tools/bin/python -m pytest -q tests/python/test_node_interop.py
 
 Skipped unless MAP_SCORER_BIN and the venv variable of the distro are set. Each distro runs as
-one subprocess inside its own private network namespace holding only loopback
+one subprocess inside its own private network namespace holding only loopback, both at once
 (scripts/netns-run: root or unprivileged user namespaces); when this process is already
 isolated (only `lo` in /proc/net/dev) the script runs directly. The parity bags are written
 by this interpreter when it has rosbags (the tools venv), else by MAP_SCORER_TOOLS_PYTHON or
@@ -41,8 +41,19 @@ def tools_python() -> str:
 # and Fast DDS 3 can change (discovery, QoS, types, services, latched samples, large maps in
 # parts, bags, tf, detections, security). The node's own logic (pins, save_map, SIGINT,
 # restarts, the localiser map, the CPU share) does not depend on the peer: once is enough.
-@pytest.mark.parametrize("var,distro,scope", [("MAP_SCORER_VENV_JAZZY", "jazzy", "all"),
-                                              ("MAP_SCORER_VENV_KILTED", "kilted", "wire")])
-def test_node_interop(var, distro, scope, tmp_path):
-    distro_script.run(SCRIPT, var, distro, tmp_path / distro,
-                      ["--distro", distro, "--scope", scope, "--tools-python", tools_python()], timeout=1800)
+RUNS = [("MAP_SCORER_VENV_JAZZY", "jazzy", "all"), ("MAP_SCORER_VENV_KILTED", "kilted", "wire")]
+
+
+@pytest.fixture(scope="module")
+def started(tmp_path_factory):
+    """Both distros' runs, side by side (each in its own network namespace)."""
+    runs = distro_script.start_all(
+        SCRIPT, [(var, distro, ["--distro", distro, "--scope", scope, "--tools-python", tools_python()])
+                 for var, distro, scope in RUNS], tmp_path_factory.mktemp("node_interop"))
+    yield runs
+    distro_script.stop_all(runs)
+
+
+@pytest.mark.parametrize("distro", [distro for _, distro, _ in RUNS])
+def test_node_interop(started, distro):
+    distro_script.finish_one(started, distro, timeout=1800)

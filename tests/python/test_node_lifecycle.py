@@ -8,8 +8,8 @@ and Kilted.
 
 Skipped unless MAP_SCORER_BIN and the venv variable of the distro are set. Each distro runs as
 one subprocess inside its own private network namespace holding only loopback
-(scripts/netns-run); when this process is already isolated the script runs directly. About
-a minute per distro.
+(scripts/netns-run), both at once; when this process is already isolated the script runs
+directly. About a minute.
 """
 
 from __future__ import annotations
@@ -24,6 +24,17 @@ HERE = Path(__file__).resolve().parent
 SCRIPT = HERE / "node_lifecycle.py"
 
 
-@pytest.mark.parametrize("var,distro", [("MAP_SCORER_VENV_JAZZY", "jazzy"), ("MAP_SCORER_VENV_KILTED", "kilted")])
-def test_node_lifecycle(var, distro, tmp_path):
-    distro_script.run(SCRIPT, var, distro, tmp_path / distro, [], timeout=600)
+RUNS = [("MAP_SCORER_VENV_JAZZY", "jazzy", []), ("MAP_SCORER_VENV_KILTED", "kilted", [])]
+
+
+@pytest.fixture(scope="module")
+def started(tmp_path_factory):
+    """Both distros' runs, side by side (each in its own network namespace)."""
+    runs = distro_script.start_all(SCRIPT, RUNS, tmp_path_factory.mktemp("node_lifecycle"))
+    yield runs
+    distro_script.stop_all(runs)
+
+
+@pytest.mark.parametrize("distro", [distro for _, distro, _ in RUNS])
+def test_node_lifecycle(started, distro):
+    distro_script.finish_one(started, distro, timeout=600)
