@@ -10,7 +10,6 @@ the tables; OUT is then written whole or not at all.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import re
@@ -23,7 +22,7 @@ from pathlib import Path
 
 from . import bags as bag_io
 from . import plan, tasks
-from .work import Work, digest
+from .work import Work, digest, file_sha256
 
 PROBE_CHUNK = 64
 
@@ -57,11 +56,7 @@ def binary_identity(binary: str) -> str:
         version = subprocess.run([path, "--version"], capture_output=True, text=True, timeout=60).stdout.strip()
     except OSError as e:
         raise SystemExit(f"map_scorer_fleet: cannot run {binary}: {e}")
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return f"{version} sha256:{h.hexdigest()[:16]}"
+    return f"{version} sha256:{file_sha256(Path(path))[:16]}"
 
 
 def out_is_free(out: str) -> str | None:

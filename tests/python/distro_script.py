@@ -1,8 +1,8 @@
-"""Runs one of the rclpy check scripts (node_interop.py, node_lifecycle.py) for one distro,
-as the pytest wrappers do: skipped unless MAP_SCORER_BIN and the distro's venv variable are
-set; inside a private network namespace holding only loopback (scripts/netns-run), or
-directly when this process is already isolated (only `lo` in /proc/net/dev); passed when the
-script's last line says "N passed, 0 failed"."""
+"""Runs the rclpy check scripts (node_interop.py, node_lifecycle.py), one per distro and all
+distros side by side, as the pytest wrappers do: skipped unless MAP_SCORER_BIN and the
+distro's venv variable are set; inside a private network namespace holding only loopback
+(scripts/netns-run), or directly when this process is already isolated (only `lo` in
+/proc/net/dev); passed when the script's last line says "N passed, 0 failed"."""
 
 from __future__ import annotations
 
@@ -31,7 +31,7 @@ class Running:
 
 
 def start(script: Path, var: str, distro: str, work: Path, extra: list[str]) -> Running:
-    """Starts `script` for `distro` (skipped as `run` says) and returns at once."""
+    """Starts `script` for `distro` (skipped as the module doc says) and returns at once."""
     binary = os.environ.get("MAP_SCORER_BIN")
     if not binary:
         pytest.skip("MAP_SCORER_BIN is not set")
@@ -99,7 +99,3 @@ def finish_one(started: dict, distro: str, timeout: int) -> None:
     if isinstance(r, BaseException):
         raise r
     finish(r, timeout)
-
-
-def run(script: Path, var: str, distro: str, work: Path, extra: list[str], timeout: int) -> None:
-    finish(start(script, var, distro, work, extra), timeout)
