@@ -138,7 +138,8 @@ def _vehicle_in(metadata: dict | None) -> str | None:
 def identity(fs, path: str) -> str:
     """A digest of the bag's files as listed: name, size, and ETag or modification time."""
     entries = []
-    infos = [fs.info(path)] if not fs.isdir(path) else [fs.info(p) for p in sorted(fs.find(path))]
+    # One listing with the details (on object storage a stat per file is a request each).
+    infos = [fs.info(path)] if not fs.isdir(path) else [i for _, i in sorted(fs.find(path, detail=True).items())]
     for info in infos:
         stamp = info.get("ETag") or info.get("etag") or info.get("mtime") or info.get("LastModified")
         entries.append([posixpath.relpath(info["name"], path) if info["name"] != path else "",
