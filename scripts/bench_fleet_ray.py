@@ -16,7 +16,6 @@ from __future__ import annotations
 import argparse
 import glob
 import json
-import math
 import os
 import shutil
 import statistics
@@ -24,6 +23,8 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+
+from map_scorer_fleet import plan
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -89,8 +90,8 @@ def main() -> int:
           f"in {root['seconds']:.2f} s ({root_rate / 1e6:.0f} MB/s)")
     v, d, b = (int(x) for x in args.month.split(","))
     n = v * d * b
-    depth = max(1, math.ceil(math.log(n, args.fan_in)))
-    merges_total = sum(math.ceil(n / args.fan_in ** k) for k in range(1, depth + 1))
+    levels = plan.merge_tree(n, args.fan_in)
+    depth, merges_total = len(levels), sum(len(nodes) for nodes in levels)
     month_bytes = n * session_bytes
     inner_h = (depth - 1) * month_bytes / inner_rate / 3600
     print(f"projection, {v} vehicles x {d} days x {b} bags = {n} bags at fan-in {args.fan_in}: merge depth {depth}, "

@@ -14,7 +14,7 @@ import re
 import fsspec
 import yaml
 
-from .plan import Bag
+from .plan import Bag, vehicle_from_path
 from .work import digest
 
 GLOB_CHARS = re.compile(r"[*?\[]")
@@ -154,8 +154,6 @@ def probe(url: str, vehicle_of: re.Pattern[str] | None) -> Bag:
     name = posixpath.basename(path.rstrip("/"))
     vehicle = None
     if vehicle_of is not None:
-        from .plan import vehicle_from_path
-
         vehicle = vehicle_from_path(url, vehicle_of)
         if vehicle is None:
             return Bag(url, name, None, None, f"--vehicle-of {vehicle_of.pattern!r} does not match the path")

@@ -118,6 +118,3 @@ def merge_tree(leaves: int, fan_in: int) -> list[list[MergeNode]]:
         width = len(nodes)
         level += 1
 
-
-def tree_depth(leaves: int, fan_in: int) -> int:
-    return len(merge_tree(leaves, fan_in))

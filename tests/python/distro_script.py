@@ -94,6 +94,19 @@ def stop_all(started: dict) -> None:
             r.proc.wait()
 
 
+def side_by_side(script: Path, runs: list[tuple[str, str, list[str]]], name: str):
+    """A module fixture `started`: `script` for every run of `runs`, started at once
+    (`start_all`) under a temporary directory `name`, killed when the module's tests are done."""
+
+    @pytest.fixture(scope="module")
+    def started(tmp_path_factory):
+        running = start_all(script, runs, tmp_path_factory.mktemp(name))
+        yield running
+        stop_all(running)
+
+    return started
+
+
 def finish_one(started: dict, distro: str, timeout: int) -> None:
     r = started[distro]
     if isinstance(r, BaseException):

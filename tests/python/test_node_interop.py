@@ -43,15 +43,10 @@ def tools_python() -> str:
 # restarts, the localiser map, the CPU share) does not depend on the peer: once is enough.
 RUNS = [("MAP_SCORER_VENV_JAZZY", "jazzy", "all"), ("MAP_SCORER_VENV_KILTED", "kilted", "wire")]
 
-
-@pytest.fixture(scope="module")
-def started(tmp_path_factory):
-    """Both distros' runs, side by side (each in its own network namespace)."""
-    runs = distro_script.start_all(
-        SCRIPT, [(var, distro, ["--distro", distro, "--scope", scope, "--tools-python", tools_python()])
-                 for var, distro, scope in RUNS], tmp_path_factory.mktemp("node_interop"))
-    yield runs
-    distro_script.stop_all(runs)
+# Both distros' runs, side by side (each in its own network namespace).
+started = distro_script.side_by_side(
+    SCRIPT, [(var, distro, ["--distro", distro, "--scope", scope, "--tools-python", tools_python()])
+             for var, distro, scope in RUNS], "node_interop")
 
 
 @pytest.mark.parametrize("distro", [distro for _, distro, _ in RUNS])

@@ -26,13 +26,8 @@ SCRIPT = HERE / "node_lifecycle.py"
 
 RUNS = [("MAP_SCORER_VENV_JAZZY", "jazzy", []), ("MAP_SCORER_VENV_KILTED", "kilted", [])]
 
-
-@pytest.fixture(scope="module")
-def started(tmp_path_factory):
-    """Both distros' runs, side by side (each in its own network namespace)."""
-    runs = distro_script.start_all(SCRIPT, RUNS, tmp_path_factory.mktemp("node_lifecycle"))
-    yield runs
-    distro_script.stop_all(runs)
+# Both distros' runs, side by side (each in its own network namespace).
+started = distro_script.side_by_side(SCRIPT, RUNS, "node_lifecycle")
 
 
 @pytest.mark.parametrize("distro", [distro for _, distro, _ in RUNS])
