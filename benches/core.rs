@@ -64,6 +64,7 @@ fn session(map: &[PriorLandmark], start: i64) -> Vec<Event> {
                 matches,
                 sensor: 0,
                 detections: Vec::new(),
+                frame_only: false,
             }));
         }
     }

@@ -46,6 +46,7 @@ fn records() -> Vec<SessionRecord> {
                 trail: Vec::new(),
                 landmarks: Vec::new(),
                 evidence,
+                sightings: Default::default(),
             }
         })
         .collect()

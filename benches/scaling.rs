@@ -97,6 +97,7 @@ fn drive(map: &[PriorLandmark], side: usize) -> Vec<Event> {
                 matches,
                 sensor: 0,
                 detections: Vec::new(),
+                frame_only: false,
             }));
         }
     }

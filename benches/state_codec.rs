@@ -105,6 +105,7 @@ fn unwire(w: Wire) -> SessionRecord {
         trail: w.trail,
         landmarks: w.landmarks,
         evidence: w.evidence,
+        sightings: Default::default(),
     }
 }
 

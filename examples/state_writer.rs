@@ -84,6 +84,7 @@ fn main() -> anyhow::Result<()> {
                     matches,
                     sensor: 0,
                     detections: Vec::new(),
+                    frame_only: false,
                 });
             }
         }

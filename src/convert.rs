@@ -172,6 +172,7 @@ pub fn decode_scan(payload: &[u8]) -> Result<ScanIn, CdrError> {
             matches,
             sensor: 0,
             detections: Vec::new(),
+            frame_only: false,
         },
         frame_id: frame_id.to_owned(),
     })
@@ -198,6 +199,7 @@ fn scan_of(m: &MatchedLandmarks) -> Scan {
             .collect(),
         sensor: 0,
         detections: Vec::new(),
+        frame_only: false,
     }
 }
 
@@ -241,6 +243,7 @@ fn detection_scan(header: &Header, detections: impl Iterator<Item = RawDetection
             matches: Vec::new(),
             sensor: 0,
             detections: detections.collect(),
+            frame_only: false,
         },
         frame_id: header.frame_id.clone(),
     }

@@ -279,9 +279,9 @@ impl Router {
             && self.association_source == AssociationSource::Localiser
         {
             Some(InputKind::Matches)
-        } else if topic == self.inputs.detections_topic
-            && self.association_source == AssociationSource::Detections
-        {
+        } else if topic == self.inputs.detections_topic && !topic.is_empty() {
+            // With the localiser's matches, the raw detections come beside them: frames
+            // of what the localiser may have left (the candidates' input).
             Some(InputKind::Detections)
         } else if topic == self.inputs.prior_map_topic && self.inputs.prior_map_file.is_none() {
             Some(InputKind::PriorMap)
@@ -347,7 +347,12 @@ impl Router {
                 })
             }
         };
-        decoded.unwrap_or(Input::Undecodable(kind))
+        let mut decoded = decoded.unwrap_or(Input::Undecodable(kind));
+        if let Input::Scan(s) = &mut decoded {
+            s.scan.frame_only = kind == InputKind::Detections
+                && self.association_source == AssociationSource::Localiser;
+        }
+        decoded
     }
 
     /// Feeds one input to the pipeline. Bad input is counted, never an error; an error is
@@ -733,6 +738,7 @@ mod tests {
                     matches: Vec::new(),
                     sensor: 0,
                     detections: Vec::new(),
+                    frame_only: false,
                 },
                 frame_id: frame.into(),
             })

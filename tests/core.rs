@@ -38,6 +38,7 @@ fn scan(stamp: i64, ids: &[u64]) -> Scan {
             .collect(),
         sensor: 0,
         detections: Vec::new(),
+        frame_only: false,
     }
 }
 
@@ -620,6 +621,7 @@ fn scans_lagging_across_a_session_gap_stay_with_their_session() {
                     matches: s.matches.clone(),
                     sensor: s.sensor,
                     detections: Vec::new(),
+                    frame_only: false,
                 }),
             })
             .collect()

@@ -74,6 +74,7 @@ fn drive_on(pipeline: &mut Pipeline, session: u64, loaded: Option<&[u64]>) {
                     matches,
                     sensor: 0,
                     detections: Vec::new(),
+                    frame_only: false,
                 })
                 .unwrap();
         }
@@ -237,6 +238,7 @@ fn live_scores_apply_the_model_in_force_to_the_running_session() {
                 matches,
                 sensor: 0,
                 detections: Vec::new(),
+                frame_only: false,
             })
             .unwrap();
     }

@@ -63,6 +63,7 @@ fn live_core(params: &CoreParams) -> (Core, Vec<SessionRecord>) {
                     matches,
                     sensor: 0,
                     detections: Vec::new(),
+                    frame_only: false,
                 });
             }
         }

@@ -348,6 +348,7 @@ fn drives(pipeline: &mut Pipeline, weeks: std::ops::Range<i64>) {
                         matches,
                         sensor: 0,
                         detections: Vec::new(),
+                        frame_only: false,
                     })
                     .unwrap();
             }

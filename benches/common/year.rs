@@ -92,5 +92,6 @@ pub fn record(rng: &mut Rng, day: usize) -> SessionRecord {
         trail,
         landmarks,
         evidence,
+        sightings: Default::default(),
     }
 }

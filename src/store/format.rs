@@ -17,7 +17,7 @@ use std::path::Path;
 use super::StoreError;
 
 /// The one format this build reads and writes.
-pub const FORMAT_VERSION: u32 = 6;
+pub const FORMAT_VERSION: u32 = 7;
 /// The `format` field of `state.json`: what tells a state from any other directory.
 pub const FORMAT_NAME: &str = "map_scorer-state";
 

@@ -67,6 +67,7 @@ pub mod bits;
 pub mod format;
 pub mod record;
 mod restore;
+mod sightings;
 pub mod snapshot;
 
 pub use format::{Mismatch, RecordedParams, FORMAT_VERSION};
@@ -635,6 +636,7 @@ mod tests {
             trail: vec![[0.1, 0.2], [1.0 / 3.0, 2.0]],
             landmarks: vec![],
             evidence: vec![(7, 40, 12)],
+            sightings: Default::default(),
         }
     }
 

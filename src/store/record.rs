@@ -39,7 +39,7 @@ use crate::core::{DataQuality, LandmarkAccumulator, SessionCounts, SessionId, Se
 pub const MAGIC: [u8; 4] = *b"MSSR";
 /// The layout this module reads and writes, named by the state format that defined it (a
 /// later format that keeps the records' layout keeps this number).
-pub const RECORD_VERSION: u32 = 6;
+pub const RECORD_VERSION: u32 = 7;
 
 /// Header bytes: magic, version, payload length, CRC-32.
 pub const HEADER_LEN: usize = 20;
@@ -130,6 +130,7 @@ struct Contexts {
     evidence_id: Adaptive,
     in_reach: Adaptive,
     matched: Adaptive,
+    sightings: super::sightings::SightingContexts,
 }
 
 /// The record as a file's bytes.
@@ -208,6 +209,7 @@ fn encode_payload(r: &SessionRecord) -> Vec<u8> {
         w.rice(&mut c.in_reach, in_reach as u64);
         w.rice(&mut c.matched, matched as u64);
     }
+    super::sightings::put(&mut w, &mut c.sightings, &r.sightings);
     w.finish()
 }
 
@@ -232,7 +234,7 @@ fn decode_payload(payload: &[u8]) -> Result<SessionRecord, BitError> {
         matches_in: n[3],
         matches_used: n[4],
     };
-    let mut q = [0u64; 9];
+    let mut q = [0u64; 10];
     for v in &mut q {
         *v = r.gamma()?;
     }
@@ -257,6 +259,7 @@ fn decode_payload(payload: &[u8]) -> Result<SessionRecord, BitError> {
         let matched = to_u32(r.rice(&mut c.matched)?, "scans matched")?;
         evidence.push((id, in_reach, matched));
     }
+    let sightings = super::sightings::get(&mut r, &mut c.sightings)?;
     if !r.at_end() {
         return Err(BitError::Invalid("trailing data after the record"));
     }
@@ -274,6 +277,7 @@ fn decode_payload(payload: &[u8]) -> Result<SessionRecord, BitError> {
         trail,
         landmarks,
         evidence,
+        sightings,
     })
 }
 
@@ -288,7 +292,7 @@ fn counts(c: &SessionCounts) -> [u64; 5] {
 }
 
 /// In the order of [`DataQuality::reasons`].
-pub(super) fn quality_from(q: [u64; 9]) -> DataQuality {
+pub(super) fn quality_from(q: [u64; 10]) -> DataQuality {
     DataQuality {
         unknown_id: q[0],
         non_finite: q[1],
@@ -299,6 +303,7 @@ pub(super) fn quality_from(q: [u64; 9]) -> DataQuality {
         time_jump_back: q[6],
         no_pose: q[7],
         wrong_frame: q[8],
+        unpaired_frame: q[9],
     }
 }
 
@@ -563,6 +568,57 @@ mod tests {
             })
     }
 
+    /// Sightings with any values, frames anywhere (the codec's deltas wrap), detections of
+    /// recorded frames in frame order.
+    fn sightings() -> impl Strategy<Value = crate::core::candidates::Sightings> {
+        use crate::core::candidates::{Sighting, SightingFrame, Sightings, YAW_QUANTA_PER_TURN};
+        (
+            prop::collection::vec([float64(), float64(), float64()], 0..3),
+            prop::collection::vec(
+                (
+                    any::<i64>(),
+                    any::<i64>(),
+                    any::<i64>(),
+                    0..YAW_QUANTA_PER_TURN,
+                    any::<u16>(),
+                ),
+                0..12,
+            ),
+            prop::collection::vec((any::<u32>(), 0u8..3, any::<i64>(), any::<i64>()), 0..12),
+        )
+            .prop_map(|(mounts, frames, detections)| {
+                let frames: Vec<SightingFrame> = frames
+                    .into_iter()
+                    .map(|(stamp, x, y, yaw, sensor)| SightingFrame {
+                        stamp,
+                        x,
+                        y,
+                        yaw,
+                        sensor,
+                    })
+                    .collect();
+                let mut detections: Vec<Sighting> = if frames.is_empty() {
+                    Vec::new()
+                } else {
+                    detections
+                        .into_iter()
+                        .map(|(f, class, x, y)| Sighting {
+                            frame: f % frames.len() as u32,
+                            class: crate::core::LandmarkClass::from_code(class),
+                            x,
+                            y,
+                        })
+                        .collect()
+                };
+                detections.sort_by_key(|d| d.frame);
+                Sightings {
+                    mounts,
+                    frames,
+                    detections,
+                }
+            })
+    }
+
     fn record() -> impl Strategy<Value = SessionRecord> {
         (
             (".{0,12}", "[a-z0-9_-]{0,5}"),
@@ -570,31 +626,35 @@ mod tests {
             any::<i64>(),
             float64(),
             prop::array::uniform5(any::<u64>()),
-            prop::array::uniform9(any::<u64>()),
+            prop::array::uniform10(any::<u64>()),
             prop::collection::vec([float64(), float64()], 0..30),
             prop::collection::vec((any::<u64>(), accumulator()), 0..6),
             prop::collection::vec((any::<u64>(), any::<u32>(), any::<u32>()), 0..10),
+            sightings(),
         )
             .prop_map(
-                |((source, vehicle), first, last, distance, c, q, trail, lms, ev)| SessionRecord {
-                    id: SessionId {
-                        source,
-                        first_stamp: first,
-                        vehicle,
-                    },
-                    last_stamp: last,
-                    distance_m: distance,
-                    counts: SessionCounts {
-                        poses_in: c[0],
-                        poses_used: c[1],
-                        scans_in: c[2],
-                        matches_in: c[3],
-                        matches_used: c[4],
-                    },
-                    quality: quality_from(q),
-                    trail,
-                    landmarks: lms,
-                    evidence: ev,
+                |((source, vehicle), first, last, distance, c, q, trail, lms, ev, sightings)| {
+                    SessionRecord {
+                        id: SessionId {
+                            source,
+                            first_stamp: first,
+                            vehicle,
+                        },
+                        last_stamp: last,
+                        distance_m: distance,
+                        counts: SessionCounts {
+                            poses_in: c[0],
+                            poses_used: c[1],
+                            scans_in: c[2],
+                            matches_in: c[3],
+                            matches_used: c[4],
+                        },
+                        quality: quality_from(q),
+                        trail,
+                        landmarks: lms,
+                        evidence: ev,
+                        sightings,
+                    }
                 },
             )
     }
@@ -714,6 +774,7 @@ mod tests {
                 },
             )],
             evidence: vec![],
+            sightings: Default::default(),
         };
         let kept = record(bins.clone());
         let mut off = bins;
@@ -741,6 +802,7 @@ mod tests {
             trail: vec![[1.0, 2.0]],
             landmarks: vec![],
             evidence: vec![],
+            sightings: Default::default(),
         };
         let bytes = encode(&r);
         let e = decode(&bytes[..bytes.len() - 1]).unwrap_err().to_string();

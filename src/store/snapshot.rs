@@ -34,7 +34,7 @@ use crate::core::{
 /// The first bytes of a snapshot file.
 pub const MAGIC: [u8; 4] = *b"MSSN";
 /// The layout this module writes.
-pub const SNAPSHOT_VERSION: u32 = 3;
+pub const SNAPSHOT_VERSION: u32 = 4;
 /// Landmarks per block of a per-landmark section.
 pub const BLOCK: usize = 4096;
 
@@ -152,6 +152,17 @@ pub fn encode(s: &SnapshotSource) -> Vec<u8> {
         }
     });
     put_blocks(&mut w, s.merged.totals, put_accumulator);
+    // The sightings, by the session's position in the key list above.
+    let position: std::collections::HashMap<&SessionKey, usize> =
+        keys.iter().enumerate().map(|(i, k)| (k, i)).collect();
+    varint(&mut w, s.merged.sightings.len() as u64);
+    for (key, sightings) in s.merged.sightings {
+        let at = position.get(key).copied().unwrap_or(keys.len());
+        varint(&mut w, at as u64);
+        let bytes = super::sightings::to_bytes(sightings);
+        varint(&mut w, bytes.len() as u64);
+        w.extend_from_slice(&bytes);
+    }
     frame(MAGIC, SNAPSHOT_VERSION, &w)
 }
 
@@ -196,7 +207,7 @@ fn decode_payload(payload: &[u8]) -> Result<Snapshot, BitError> {
     };
     let landmark_ids = get_deltas(&mut r)?;
     let skipped = r.varint()?;
-    let mut q = [0u64; 9];
+    let mut q = [0u64; 10];
     for v in &mut q {
         *v = r.varint()?;
     }
@@ -246,8 +257,19 @@ fn decode_payload(payload: &[u8]) -> Result<Snapshot, BitError> {
         }
         Ok(list)
     })?;
-    let evidence = EvidenceHistory::from_parts(keys, per_landmark).map_err(BitError::Invalid)?;
     let totals = get_blocks(&mut r, get_accumulator)?;
+    let n = r.count()?;
+    let mut sightings = std::collections::BTreeMap::new();
+    for _ in 0..n {
+        let at = r.varint()?;
+        let key = keys
+            .get(usize::try_from(at).unwrap_or(usize::MAX))
+            .ok_or(BitError::Invalid("sightings of a session not listed"))?
+            .clone();
+        let len = r.count()?;
+        sightings.insert(key, super::sightings::from_bytes(r.take(len)?)?);
+    }
+    let evidence = EvidenceHistory::from_parts(keys, per_landmark).map_err(BitError::Invalid)?;
     if !r.data.is_empty() {
         return Err(BitError::Invalid("trailing data after the snapshot"));
     }
@@ -262,6 +284,7 @@ fn decode_payload(payload: &[u8]) -> Result<Snapshot, BitError> {
             trail_cells,
             exposure,
             evidence,
+            sightings,
         },
     })
 }
@@ -565,6 +588,7 @@ mod tests {
                     trail: vec![[0.5, -0.25 * s as f64], [f64::NAN, 1.0]],
                     landmarks: vec![(11, acc.clone()), (14, acc), (99, Default::default())],
                     evidence: vec![(10, 7, s as u32), (14, 1 << 20, 0)],
+                    sightings: Default::default(),
                 }
             })
             .collect();

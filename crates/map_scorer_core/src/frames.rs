@@ -487,6 +487,7 @@ mod tests {
             }],
             sensor,
             detections: Vec::new(),
+            frame_only: false,
         }
     }
 

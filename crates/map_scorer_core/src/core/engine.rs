@@ -3,26 +3,31 @@
 use super::accumulator::{LandmarkAccumulator, LandmarkPredictors};
 use super::active_map::{ActiveMap, ActiveMapStatus, ActiveMapUpdate, Exposure, IdSet, InForce};
 use super::bins::BinEdges;
+use super::candidates::{CandidateSet, Sightings};
 use super::events::{seconds, Pose, PriorLandmark, Scan, Stamp};
 use super::evidence::{EvidenceHistory, RunningEvidence};
 use super::exposure::ExposureHistory;
 use super::landmarks::{LandmarkInfo, LandmarkTable, MapUpdate};
 use super::params::AssociationSource;
 use super::params::{CoreParams, ParamError};
+use super::session::SessionKey;
 use super::session::{
     ActiveSession, AssociatedScan, Associating, AssociationTally, DataQuality, Finished,
     SessionCounts, SessionId, SessionRecord, Timing, UnassociatedDetection,
 };
 use super::trail_cells::TrailCells;
 use crate::persistence::{Persistence, PersistenceParams};
+use std::collections::BTreeMap;
 use std::collections::{BTreeSet, VecDeque};
 
 mod associations;
+mod candidates;
 mod merge;
 mod sensors;
 
 use sensors::reach_of;
 
+pub use candidates::CandidateRow;
 pub use merge::{MergedParts, MergedView, RestoreError};
 
 /// What the core asks its adapter to do, in the order it happened.
@@ -85,7 +90,7 @@ pub enum Sessions {
 /// for i in 0..50 {
 ///     let stamp = i * 100_000_000; // 10 Hz
 ///     core.handle_pose(Pose { stamp, x: i as f64 * 0.5, y: -5.0, yaw: 0.0, covariance: None });
-///     core.handle_scan(Scan { stamp, matches: vec![Match { landmark_id: 7, observed: [0.0; 3] }], sensor: 0, detections: vec![] });
+///     core.handle_scan(Scan { stamp, matches: vec![Match { landmark_id: 7, observed: [0.0; 3] }], sensor: 0, detections: vec![], frame_only: false });
 /// }
 /// core.end_session();
 /// let rows = core.predictors(Sessions::Completed);
@@ -134,6 +139,14 @@ pub struct Core {
     association_tally: AssociationTally,
     /// The latest finished session's detections that no landmark took.
     last_unassociated: Vec<UnassociatedDetection>,
+    /// Every completed session's sightings (those with frames), in session order: the
+    /// candidates are folded from them.
+    sightings: BTreeMap<SessionKey, Sightings>,
+    /// The candidates of `sightings` (refolded from the start when a session arrives out of
+    /// session order).
+    candidates: CandidateSet,
+    /// Whether `candidates` must be refolded.
+    candidates_stale: bool,
 }
 
 #[derive(Debug)]
@@ -163,6 +176,7 @@ impl Core {
             sensors,
             association: (params.association_source == AssociationSource::Detections)
                 .then(|| Associating::new(&params, &LandmarkTable::default(), &InForce::Reference)),
+            pair_tolerance: 3.0 * params.detection_range_sd_m,
         };
         Ok(Core {
             params,
@@ -187,6 +201,9 @@ impl Core {
             associations: VecDeque::new(),
             association_tally: AssociationTally::default(),
             last_unassociated: Vec::new(),
+            sightings: BTreeMap::new(),
+            candidates: CandidateSet::default(),
+            candidates_stale: false,
         })
     }
 
@@ -415,6 +432,9 @@ impl Core {
 
     /// The matches of one scan. Matches holding NaN or infinity are dropped and counted.
     pub fn handle_scan(&mut self, mut scan: Scan) {
+        if scan.frame_only {
+            return self.handle_detection_frame(scan);
+        }
         let before = scan.matches.len();
         scan.matches
             .retain(|m| m.observed.iter().all(|v| v.is_finite()));
@@ -443,6 +463,28 @@ impl Core {
         let (table, timing) = (&self.table, &self.timing);
         if let Some(session) = &mut self.session {
             session.handle_scan(scan, table, timing);
+        }
+    }
+
+    /// A frame of raw detections beside the localiser's matches (its detections in the
+    /// sensor frame, `matches` empty): paired with the scan of its stamp and sensor to find
+    /// what the localiser left (see `ActiveSession::handle_frame`). With the core's own
+    /// association the scans carry their detections, and no frame comes apart.
+    pub fn handle_detection_frame(&mut self, frame: Scan) {
+        if self.timing.association.is_some() {
+            return;
+        }
+        if self.closing_owns(frame.stamp) {
+            let closing = self.closing.as_mut().expect("closing_owns saw it");
+            closing
+                .session
+                .handle_frame(frame, &self.table, &self.timing);
+            return;
+        }
+        self.session_mut();
+        let (table, timing) = (&self.table, &self.timing);
+        if let Some(session) = &mut self.session {
+            session.handle_frame(frame, table, timing);
         }
     }
 
@@ -522,6 +564,7 @@ impl Core {
             };
         }
         self.merge_record(&record);
+        self.settle_candidates();
         if never_had_a_map {
             self.sessions_without_map += 1;
         }

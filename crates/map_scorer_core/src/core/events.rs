@@ -120,6 +120,11 @@ pub struct Scan {
     /// (`association_source: detections`; empty with the localiser's matches).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub detections: Vec<RawDetection>,
+    /// A frame of raw detections beside the localiser's matches (`matches` empty): not a
+    /// scan of its own, but the detections of the localiser's scan of the same stamp and
+    /// sensor, for the candidates ([`crate::core::Core::handle_detection_frame`]).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub frame_only: bool,
 }
 
 /// One feature a detector reported in a scan, before any association.

@@ -235,6 +235,7 @@ mod tests {
             trail: Vec::new(),
             landmarks: Vec::new(),
             evidence,
+            sightings: Default::default(),
         }
     }
 

@@ -402,6 +402,7 @@ mod tests {
                     matches,
                     sensor: 0,
                     detections: Vec::new(),
+                    frame_only: false,
                 });
             }
             core.end_session();

@@ -228,6 +228,25 @@ impl LandmarkTable {
             .collect();
     }
 
+    /// Cr at a point that is not a landmark (a candidate's): as
+    /// [`LandmarkTable::concentration_ratio`], over the landmarks of the latest map within
+    /// `radius` of `p`.
+    pub fn concentration_at(&self, p: [f64; 2], radius: f64) -> f64 {
+        let (mut max, mut sum, mut count) = (0.0f64, 0.0f64, 0usize);
+        self.grid.within(p[0], p[1], radius, |i, d| {
+            if self.landmarks[i as usize].in_latest_map {
+                max = max.max(d);
+                sum += d;
+                count += 1;
+            }
+        });
+        match count {
+            0 => 1.0,
+            _ if sum == 0.0 => 1.0 / count as f64,
+            _ => max / sum,
+        }
+    }
+
     /// Cr_n = max_i(df_n-i) / sum_i(df_n-i) over the other landmarks i of the latest map
     /// within the radius (Berrio et al., the concentration-ratio equation). 1.0 with no
     /// neighbour (the sparsest case). Neighbours all at distance 0 (duplicated landmarks)

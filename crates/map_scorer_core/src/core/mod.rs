@@ -17,6 +17,7 @@
 pub mod accumulator;
 pub mod active_map;
 pub mod bins;
+pub mod candidates;
 pub mod engine;
 pub mod events;
 pub mod evidence;
@@ -31,7 +32,7 @@ pub mod trail_cells;
 pub use accumulator::{LandmarkAccumulator, LandmarkPredictors};
 pub use active_map::{ActiveMap, ActiveMapStatus, ActiveMapUpdate};
 pub use engine::{
-    Core, CoreOutput, DiscardReason, MergedParts, MergedView, RestoreError, Sessions,
+    CandidateRow, Core, CoreOutput, DiscardReason, MergedParts, MergedView, RestoreError, Sessions,
 };
 pub use events::{
     LandmarkClass, Match, Pose, PriorLandmark, RawDetection, Scan, Stamp, NANOS_PER_SEC,

@@ -1,5 +1,6 @@
 //! The core's parameters, by the names the node, replay and `config/map_scorer.yaml` share.
 
+use super::candidates::CandidateParams;
 use super::sensor::SensorModel;
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
@@ -123,6 +124,12 @@ pub struct CoreParams {
     pub detection_range_sd_m: f64,
     /// A detection's bearing noise, degrees.
     pub detection_bearing_sd_deg: f64,
+    /// The candidates' clustering and proposal (see `core/candidates.rs`). Not recorded:
+    /// candidates are derived from the sessions' sightings, which no value of these shapes.
+    /// Not yet in the parameter table (the defaults hold): skipped by serde so that the
+    /// table's completeness check stays about the parameters users can set.
+    #[serde(skip)]
+    pub candidates: CandidateParams,
 }
 
 impl Default for CoreParams {
@@ -147,6 +154,7 @@ impl Default for CoreParams {
             pose_sd_yaw_deg: 0.5,
             detection_range_sd_m: 0.1,
             detection_bearing_sd_deg: 0.5,
+            candidates: CandidateParams::default(),
         }
     }
 }
@@ -197,6 +205,23 @@ impl CoreParams {
         non_negative("observe_gap_s", self.observe_gap_s)?;
         positive("session_gap_s", self.session_gap_s)?;
         positive("association_gate_chi2", self.association_gate_chi2)?;
+        positive("candidate_radius_m", self.candidates.radius_m)?;
+        let fraction = |name: &'static str, v: f64| {
+            if (0.0..=1.0).contains(&v) {
+                Ok(())
+            } else {
+                Err(ParamError {
+                    name,
+                    value: v.to_string(),
+                    reason: "must be within [0, 1]".into(),
+                })
+            }
+        };
+        fraction("candidate_min_persistence", self.candidates.min_persistence)?;
+        fraction(
+            "candidate_min_detection_rate",
+            self.candidates.min_detection_rate,
+        )?;
         positive("pose_sd_xy_m", self.pose_sd_xy_m)?;
         positive("pose_sd_yaw_deg", self.pose_sd_yaw_deg)?;
         positive("detection_range_sd_m", self.detection_range_sd_m)?;

@@ -19,7 +19,8 @@
 use super::accumulator::LandmarkAccumulator;
 use super::active_map::Exposure;
 use super::bins::{bearing, bearing_bin, distance, quantise_range, BinEdges};
-use super::events::{Pose, Scan, Stamp};
+use super::candidates::Sightings;
+use super::events::{Pose, RawDetection, Scan, Stamp};
 use super::landmarks::LandmarkTable;
 use super::sensor::{Footprint, SensorGeometry};
 use super::spatial::Neighbourhood;
@@ -69,6 +70,10 @@ pub(crate) struct Timing {
     pub sensor_reach: f64,
     /// With `association_source: detections`: the association of the scans' detections.
     pub association: Option<Associating>,
+    /// With the localiser's matches: how far a raw detection may lie from a match's observed
+    /// position (both in the sensor frame) to be the detection the localiser matched,
+    /// metres (see [`ActiveSession::handle_frame`]).
+    pub pair_tolerance: f64,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -153,6 +158,15 @@ pub(crate) struct ActiveSession {
     pub unassociated: Vec<UnassociatedDetection>,
     /// What its association did.
     pub tally: AssociationTally,
+    /// The frames of raw detections and what no landmark took of them (candidates' input).
+    pub sightings: Sightings,
+    /// With the localiser's matches: frames of raw detections waiting, by (stamp, sensor).
+    pending_frames: BTreeMap<(Stamp, u16), Vec<RawDetection>>,
+    newest_frame: Option<Stamp>,
+    last_frame_done: Option<(Stamp, u16)>,
+    /// The observed positions of the committed scans' matches, by (stamp, sensor), kept
+    /// until the frame of the same scan has been paired with them.
+    committed_matches: BTreeMap<(Stamp, u16), Vec<[f64; 3]>>,
     /// Which landmarks it may expose without matching them (the localiser's maps while it
     /// was open: see active_map.rs). Applied when it finishes, never while committing, so
     /// that when a map arrives within the session does not matter.
@@ -184,6 +198,11 @@ impl ActiveSession {
             associated: Vec::new(),
             unassociated: Vec::new(),
             tally: AssociationTally::default(),
+            sightings: Sightings::default(),
+            pending_frames: BTreeMap::new(),
+            newest_frame: None,
+            last_frame_done: None,
+            committed_matches: BTreeMap::new(),
             exposure,
             counts: SessionCounts::default(),
             quality: DataQuality::default(),
@@ -260,6 +279,33 @@ impl ActiveSession {
         self.advance(table, t);
     }
 
+    /// Takes a frame of raw detections that comes beside the localiser's matches (on its
+    /// own topic, judged against its own stream as scans are). Committed after the scan of
+    /// the same stamp and sensor, it is paired with that scan's matches: each raw detection
+    /// within `pair_tolerance` of a match's observed position is the one the localiser
+    /// matched (one to one, nearest first); the rest are what no landmark took. A frame
+    /// whose scan never came says nothing of what was matched: dropped, counted as
+    /// `unpaired_frame`.
+    pub fn handle_frame(&mut self, frame: Scan, table: &LandmarkTable, t: &Timing) {
+        if let Some(newest) = self.newest_frame {
+            if frame.stamp < newest - t.horizon {
+                self.quality.late_scan += 1;
+                return;
+            }
+        }
+        let key = (frame.stamp, frame.sensor);
+        if self.pending_frames.contains_key(&key) || self.last_frame_done == Some(key) {
+            self.quality.duplicate_stamp += 1;
+            return;
+        }
+        self.newest_frame = Some(
+            self.newest_frame
+                .map_or(frame.stamp, |n| n.max(frame.stamp)),
+        );
+        self.pending_frames.insert(key, frame.detections);
+        self.advance(table, t);
+    }
+
     /// Commits whatever the watermark has made final.
     fn advance(&mut self, table: &LandmarkTable, t: &Timing) {
         let Some(w) = self.watermark else { return };
@@ -282,6 +328,21 @@ impl ActiveSession {
             let scan = entry.remove();
             self.commit_scan(scan, table, t);
         }
+        // Frames after the scans: final once their poses are, no earlier frame can still
+        // come, and the scan of their stamp has had its chance to come.
+        let frames_final_before = self.newest_frame.map_or(Stamp::MIN, |s| s - t.horizon);
+        while let Some(entry) = self.pending_frames.first_entry() {
+            let stamp = entry.key().0;
+            if stamp + t.tolerance > final_before
+                || stamp > frames_final_before
+                || stamp > scans_final_before
+            {
+                break;
+            }
+            let (key, detections) = entry.remove_entry();
+            self.commit_frame(key, detections, table, t);
+        }
+        self.forget_matches(t);
         // Keep the poses that a pending scan, or one still to come, could need: however far
         // the scan stream lags, up to MAX_POSE_WINDOW poses.
         let oldest_needed = self
@@ -289,7 +350,12 @@ impl ActiveSession {
             .first_key_value()
             .map_or(scans_final_before, |((s, _), _)| {
                 (*s).min(scans_final_before)
-            });
+            })
+            .min(
+                self.pending_frames
+                    .first_key_value()
+                    .map_or(Stamp::MAX, |((s, _), _)| *s),
+            );
         let keep_from = oldest_needed.saturating_sub(t.tolerance);
         while self.window.len() > 1
             && (self.window[1].stamp < keep_from || self.window.len() > MAX_POSE_WINDOW)
@@ -306,6 +372,10 @@ impl ActiveSession {
         while let Some((_, scan)) = self.pending_scans.pop_first() {
             self.commit_scan(scan, table, t);
         }
+        while let Some((key, detections)) = self.pending_frames.pop_first() {
+            self.commit_frame(key, detections, table, t);
+        }
+        self.committed_matches.clear();
         // The trail ends where the vehicle did.
         if let Some(last) = self.last_committed {
             let end = [last.x, last.y];
@@ -440,6 +510,11 @@ impl ActiveSession {
         // Every scan of detections, empty ones too: each is evidence, and each is published.
         if t.association.is_some() {
             self.associate_detections(&mut scan, &vehicle, table, t);
+        } else {
+            self.committed_matches.insert(
+                (scan.stamp, scan.sensor),
+                scan.matches.iter().map(|m| m.observed).collect(),
+            );
         }
         // Persistence evidence: every landmark within reach of the vehicle at this scan;
         // a match counts once per scan, and only within reach (so matched <= in reach).
@@ -621,8 +696,110 @@ impl ActiveSession {
                 matches: matches.clone(),
             });
         }
+        let frame = self.sightings.push_frame(
+            scan.stamp,
+            [vehicle.x, vehicle.y, vehicle.yaw],
+            scan.sensor,
+            mount,
+        );
+        for u in &unassociated {
+            self.sightings.push_detection(frame, u.class, u.position);
+        }
         self.unassociated.extend(unassociated);
         scan.matches = matches;
+    }
+
+    /// The matches kept for pairing that no frame can still need: older than the frames'
+    /// final point (or, before any frame came, than the scans' horizon twice over).
+    fn forget_matches(&mut self, t: &Timing) {
+        let oldest_pending = self
+            .pending_frames
+            .first_key_value()
+            .map_or(Stamp::MAX, |((s, _), _)| *s);
+        let before = match (self.newest_frame, self.newest_scan) {
+            (Some(f), _) => (f - t.horizon).min(oldest_pending),
+            (None, Some(s)) => s - 2 * t.horizon - t.tolerance,
+            (None, None) => return,
+        };
+        while let Some(entry) = self.committed_matches.first_entry() {
+            if entry.key().0 >= before {
+                break;
+            }
+            entry.remove();
+        }
+    }
+
+    /// Pairs a frame of raw detections with the committed scan of its stamp and sensor (see
+    /// [`ActiveSession::handle_frame`]) and records what the localiser left.
+    fn commit_frame(
+        &mut self,
+        key: (Stamp, u16),
+        detections: Vec<RawDetection>,
+        table: &LandmarkTable,
+        t: &Timing,
+    ) {
+        let _ = table;
+        self.last_frame_done = Some(key);
+        let Some(observed) = self.committed_matches.remove(&key) else {
+            self.quality.unpaired_frame += 1;
+            return;
+        };
+        let Some(vehicle) = self.pose_at(key.0, t) else {
+            self.quality.no_pose += detections.len() as u64;
+            return;
+        };
+        let mount = if t.sensors.is_empty() {
+            [0.0; 3]
+        } else {
+            match t.sensors.get(key.1 as usize) {
+                Some(Some(g)) => [g.mount[0], g.mount[1], g.mount_yaw],
+                _ => {
+                    self.quality.no_pose += detections.len() as u64;
+                    return;
+                }
+            }
+        };
+        let finite = |d: &RawDetection| d.position.iter().all(|v| v.is_finite());
+        // Nearest pairs first, each detection and each match at most once.
+        let mut pairs: Vec<(f64, usize, usize)> = Vec::new();
+        for (i, d) in detections.iter().enumerate().filter(|(_, d)| finite(d)) {
+            for (j, o) in observed.iter().enumerate() {
+                let gap = distance(d.position[0] - o[0], d.position[1] - o[1]);
+                if gap <= t.pair_tolerance {
+                    pairs.push((gap, i, j));
+                }
+            }
+        }
+        pairs.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)).then(a.2.cmp(&b.2)));
+        let mut taken = vec![false; detections.len()];
+        let mut used = vec![false; observed.len()];
+        for &(_, i, j) in &pairs {
+            if !taken[i] && !used[j] {
+                taken[i] = true;
+                used[j] = true;
+            }
+        }
+        let non_finite = detections.iter().filter(|d| !finite(d)).count() as u64;
+        self.quality.non_finite += non_finite;
+        let origin = sensor_pose(&vehicle, mount);
+        let frame =
+            self.sightings
+                .push_frame(key.0, [vehicle.x, vehicle.y, vehicle.yaw], key.1, mount);
+        let mut left = 0u64;
+        for (d, _) in detections
+            .iter()
+            .zip(&taken)
+            .filter(|(d, &t)| !t && finite(d))
+        {
+            self.sightings
+                .push_detection(frame, d.class, to_map(origin, d.position));
+            left += 1;
+        }
+        self.tally.scans += 1;
+        self.tally.detections += detections.len() as u64;
+        self.tally.associated += (detections.len() as u64 - non_finite) - left;
+        self.tally.unassociated += left;
+        self.tally.non_finite += non_finite;
     }
 
     /// Marks the bins swept by the trail segment a -> b for every landmark it passes within
@@ -740,6 +917,30 @@ impl ActiveSession {
             trail: self.trail,
             landmarks,
             evidence,
+            sightings: {
+                let mut s = self.sightings;
+                s.seal();
+                s
+            },
         })
     }
+}
+
+/// The sensor's pose (x, y, heading) in the map frame, the vehicle at `vehicle`.
+fn sensor_pose(vehicle: &CommittedPose, mount: [f64; 3]) -> [f64; 3] {
+    let (c, s) = (vehicle.yaw.cos(), vehicle.yaw.sin());
+    [
+        vehicle.x + c * mount[0] - s * mount[1],
+        vehicle.y + s * mount[0] + c * mount[1],
+        vehicle.yaw + mount[2],
+    ]
+}
+
+/// A point of the sensor frame of a sensor at `sensor` (x, y, heading), in the map frame.
+fn to_map(sensor: [f64; 3], p: [f64; 3]) -> [f64; 2] {
+    let (c, s) = (sensor[2].cos(), sensor[2].sin());
+    [
+        sensor[0] + c * p[0] - s * p[1],
+        sensor[1] + s * p[0] + c * p[1],
+    ]
 }

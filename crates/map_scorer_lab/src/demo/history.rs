@@ -170,6 +170,7 @@ mod tests {
             trail: vec![[0.0, 0.0], [1.0, 0.0]],
             landmarks: vec![],
             evidence: vec![],
+            sightings: Default::default(),
         }
     }
 

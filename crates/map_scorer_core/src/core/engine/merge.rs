@@ -5,12 +5,15 @@
 
 use super::Core;
 use crate::core::accumulator::LandmarkAccumulator;
+use crate::core::candidates::Sightings;
 use crate::core::evidence::EvidenceHistory;
 use crate::core::exposure::ExposureHistory;
 use crate::core::landmarks::{LandmarkInfo, LandmarkTable};
 use crate::core::params::{CoreParams, ParamError};
+use crate::core::session::SessionKey;
 use crate::core::session::{DataQuality, SessionId, SessionRecord};
 use crate::core::trail_cells::TrailCells;
+use std::collections::BTreeMap;
 
 /// What [`Core::restore`] derives from the completed sessions, for the store's snapshot:
 /// restored with the sessions added since ([`Core::restore_merged`]) it gives the core a
@@ -29,6 +32,8 @@ pub struct MergedParts {
     pub exposure: ExposureHistory,
     /// The persistence evidence.
     pub evidence: EvidenceHistory,
+    /// The sessions' sightings (the candidates are folded from them).
+    pub sightings: BTreeMap<SessionKey, Sightings>,
 }
 
 /// [`MergedParts`] borrowed from a core, to encode.
@@ -44,6 +49,8 @@ pub struct MergedView<'a> {
     pub exposure: &'a ExposureHistory,
     /// See [`MergedParts::evidence`].
     pub evidence: &'a EvidenceHistory,
+    /// See [`MergedParts::sightings`].
+    pub sightings: &'a BTreeMap<SessionKey, Sightings>,
 }
 
 impl MergedView<'_> {
@@ -55,6 +62,7 @@ impl MergedView<'_> {
             trail_cells: self.trail_cells.clone(),
             exposure: self.exposure.clone(),
             evidence: self.evidence.clone(),
+            sightings: self.sightings.clone(),
         }
     }
 }
@@ -107,6 +115,7 @@ impl Core {
             trail_cells,
             exposure,
             evidence,
+            sightings,
         } = parts;
         let (keys, last_match, _) = exposure.parts();
         if keys != evidence.parts().0 {
@@ -129,6 +138,12 @@ impl Core {
         if totals.iter().any(|acc| acc.fits(core.timing.bins).is_err()) {
             return Err(RestoreError::Parts("bearing bins of another bin count"));
         }
+        let known: std::collections::BTreeSet<&SessionKey> = keys.iter().collect();
+        if sightings.keys().any(|k| !known.contains(k)) {
+            return Err(RestoreError::Parts(
+                "sightings of a session the parts do not hold",
+            ));
+        }
         core.completed = keys.iter().map(SessionId::from_key).collect();
         if core.completed.len() != keys.len() {
             return Err(RestoreError::Parts("a session repeated"));
@@ -141,6 +156,8 @@ impl Core {
         core.trail_cells = trail_cells;
         core.exposure = exposure;
         core.evidence = evidence;
+        core.sightings = sightings;
+        core.candidates_stale = !core.sightings.is_empty();
         let skipped = core.merge_stored(sessions);
         Ok((core, skipped))
     }
@@ -153,6 +170,7 @@ impl Core {
             trail_cells: &self.trail_cells,
             exposure: &self.exposure,
             evidence: &self.evidence,
+            sightings: &self.sightings,
         }
     }
 
@@ -163,6 +181,7 @@ impl Core {
         let skipped = sessions.iter().map(|r| self.merge_record(r)).sum();
         self.exposure.in_session_order();
         self.evidence.in_session_order();
+        self.settle_candidates();
         skipped
     }
 
@@ -186,6 +205,7 @@ impl Core {
         let table = &self.table;
         self.exposure.add_record(record, |id| table.index(id));
         self.evidence.add_record(record, |id| table.index(id));
+        self.add_sightings(record.id.key(), &record.sightings);
         let mut skipped = 0;
         for (id, acc) in &record.landmarks {
             match self.table.index(*id) {

@@ -287,6 +287,7 @@ mod tests {
                     matches: Vec::new(),
                     sensor: 0,
                     detections,
+                    frame_only: false,
                 }
             } else {
                 Scan {
@@ -301,6 +302,7 @@ mod tests {
                         .collect(),
                     sensor: 0,
                     detections: Vec::new(),
+                    frame_only: false,
                 }
             };
             core.handle_scan(scan);
@@ -417,6 +419,7 @@ mod tests {
                 matches: Vec::new(),
                 sensor: 0,
                 detections: seen_from(x, [0.0; 3], 0.6).0,
+                frame_only: false,
             });
         }
         own_cov.end_session();
@@ -463,6 +466,7 @@ mod tests {
                     position: [-10.0, -5.0, 0.0],
                 },
             ],
+            frame_only: false,
         });
         let output = core.end_session();
         let tally = core.association_tally();

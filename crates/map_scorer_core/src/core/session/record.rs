@@ -4,6 +4,7 @@
 //! store and the histories need these types only.
 
 use crate::core::accumulator::LandmarkAccumulator;
+use crate::core::candidates::Sightings;
 use crate::core::events::Stamp;
 use serde::{Deserialize, Serialize};
 
@@ -114,6 +115,9 @@ pub struct DataQuality {
     /// Dropped poses whose header.frame_id is neither `map_frame` nor empty (a pose in the
     /// odom frame scored against map-frame landmarks would be garbage).
     pub wrong_frame: u64,
+    /// Dropped frames of raw detections (beside the localiser's matches) whose scan of the
+    /// same stamp and sensor never came: what the localiser matched of them is unknown.
+    pub unpaired_frame: u64,
 }
 
 impl DataQuality {
@@ -128,10 +132,11 @@ impl DataQuality {
         self.time_jump_back += other.time_jump_back;
         self.no_pose += other.no_pose;
         self.wrong_frame += other.wrong_frame;
+        self.unpaired_frame += other.unpaired_frame;
     }
 
     /// (reason, count) pairs, in a stable order.
-    pub fn reasons(&self) -> [(&'static str, u64); 9] {
+    pub fn reasons(&self) -> [(&'static str, u64); 10] {
         [
             ("unknown_id", self.unknown_id),
             ("non_finite", self.non_finite),
@@ -142,6 +147,7 @@ impl DataQuality {
             ("time_jump_back", self.time_jump_back),
             ("no_pose", self.no_pose),
             ("wrong_frame", self.wrong_frame),
+            ("unpaired_frame", self.unpaired_frame),
         ]
     }
 }
@@ -194,4 +200,8 @@ pub struct SessionRecord {
     /// for every landmark within reach of at least one scan while in the localiser's map,
     /// by id.
     pub evidence: Vec<(u64, u32, u32)>,
+    /// The frames of raw detections and what no landmark took of them: the candidates'
+    /// input (see `core/candidates.rs`).
+    #[serde(default)]
+    pub sightings: Sightings,
 }

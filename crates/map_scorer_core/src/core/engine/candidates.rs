@@ -1,0 +1,165 @@
+//! The core's candidates (see `core/candidates.rs`): the completed sessions' sightings kept
+//! in session order, folded as they come (refolded from the start when one comes out of
+//! order), and the rows the adapters publish.
+
+use super::Core;
+use crate::core::accumulator::LandmarkPredictors;
+use crate::core::candidates::{Candidate, FoldGeometry, Sightings};
+use crate::core::landmarks::LandmarkInfo;
+use crate::core::session::SessionKey;
+use crate::persistence::{persistence, Persistence, PersistenceParams, SessionEvidence};
+
+/// A candidate as the outputs show it: its predictors (scored by the landmarks' model),
+/// persistence and whether it is proposed.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CandidateRow {
+    /// The candidate.
+    pub candidate: Candidate,
+    /// Its predictor row (its label: the sessions that detected it over those that had it
+    /// in reach).
+    pub predictors: LandmarkPredictors,
+    /// Its persistence estimate.
+    pub persistence: Persistence,
+    /// Frames that detected it over frames that had it in reach.
+    pub detection_rate: f64,
+    /// A landmark of the latest prior map, not judged vanished, within the candidate radius
+    /// (the candidate is then that landmark's missed detections: never proposed).
+    pub shadowed_by: Option<u64>,
+    /// Whether it meets the proposal rule.
+    pub proposed: bool,
+}
+
+impl Core {
+    fn fold_geometry(&self) -> FoldGeometry {
+        FoldGeometry {
+            sensors: self.params.sensors.clone(),
+            radius: self.params.trajectory_radius_m,
+            bins: self.timing.bins,
+            observe_gap: self.timing.observe_gap,
+        }
+    }
+
+    /// Keeps a completed session's sightings and folds them when they come in session
+    /// order; otherwise marks the candidates for a refold ([`Core::settle_candidates`]).
+    pub(super) fn add_sightings(&mut self, key: SessionKey, sightings: &Sightings) {
+        if sightings.is_empty() {
+            return;
+        }
+        let in_order = !self.candidates_stale
+            && self
+                .candidates
+                .last_session()
+                .is_none_or(|last| *last < key);
+        if in_order {
+            let g = self.fold_geometry();
+            self.candidates
+                .fold(&key, sightings, &self.params.candidates, &g);
+        } else {
+            self.candidates_stale = true;
+        }
+        self.sightings.insert(key, sightings.clone());
+    }
+
+    /// Refolds the candidates from the first session when one came out of order.
+    pub(super) fn settle_candidates(&mut self) {
+        if !self.candidates_stale {
+            return;
+        }
+        let g = self.fold_geometry();
+        let mut set = crate::core::candidates::CandidateSet::default();
+        for (key, s) in &self.sightings {
+            set.fold(key, s, &self.params.candidates, &g);
+        }
+        self.candidates = set;
+        self.candidates_stale = false;
+    }
+
+    /// The candidates of the completed sessions, in founding order.
+    pub fn candidates(&self) -> &[Candidate] {
+        self.candidates.all()
+    }
+
+    /// The completed sessions' sightings, by session.
+    pub fn sightings(&self) -> &std::collections::BTreeMap<SessionKey, Sightings> {
+        &self.sightings
+    }
+
+    /// Every candidate's row: predictors, persistence (the landmarks' model, from the state's
+    /// first session to its latest), detection rate and the proposal rule.
+    /// `landmark_persistence` is the landmarks' estimate by table index (as
+    /// [`Core::persistence`] gives it), which decides whether a landmark near a candidate
+    /// still stands.
+    pub fn candidate_rows(
+        &self,
+        params: &PersistenceParams,
+        landmark_persistence: &[Persistence],
+    ) -> Vec<CandidateRow> {
+        let c = &self.params.candidates;
+        let starts = self.exposure.parts().0.iter().map(|k| k.0);
+        let origin = starts.clone().min().unwrap_or(0);
+        let now = starts.max().unwrap_or(0);
+        let infos = self.table.all();
+        self.candidates
+            .all()
+            .iter()
+            .filter(|cand| !cand.forgotten)
+            .map(|cand| {
+                let evidence: Vec<SessionEvidence> = cand
+                    .evidence
+                    .iter()
+                    .map(|e| SessionEvidence {
+                        start: e.start,
+                        in_reach: e.in_reach,
+                        matched: e.detected,
+                    })
+                    .collect();
+                let estimate = persistence(&evidence, origin, now, params);
+                let info = LandmarkInfo {
+                    id: cand.id,
+                    class: cand.class,
+                    position: [cand.position[0], cand.position[1], 0.0],
+                    in_latest_map: false,
+                    map_stamp: None,
+                };
+                let cr = self
+                    .table
+                    .concentration_at(cand.position, self.params.neighbour_radius_m);
+                let predictors = LandmarkPredictors::compute(
+                    &info,
+                    &cand.accumulator,
+                    cr,
+                    self.params.bearing_bin_deg,
+                    self.session_count,
+                    self.params.label_mode,
+                );
+                let mut shadowed_by: Option<(f64, u64)> = None;
+                let p = cand.position;
+                self.table.grid().within(p[0], p[1], c.radius_m, |i, d| {
+                    let l = &infos[i as usize];
+                    let standing = landmark_persistence
+                        .get(i as usize)
+                        .is_none_or(|e| !e.vanished(params.persistence_min));
+                    if l.in_latest_map
+                        && standing
+                        && shadowed_by.is_none_or(|(bd, bid)| d < bd || (d == bd && l.id < bid))
+                    {
+                        shadowed_by = Some((d, l.id));
+                    }
+                });
+                let detection_rate = cand.detection_rate();
+                let proposed = shadowed_by.is_none()
+                    && cand.sessions_detected() >= c.min_sessions
+                    && estimate.probability >= c.min_persistence
+                    && detection_rate >= c.min_detection_rate;
+                CandidateRow {
+                    candidate: cand.clone(),
+                    predictors,
+                    persistence: estimate,
+                    detection_rate,
+                    shadowed_by: shadowed_by.map(|(_, id)| id),
+                    proposed,
+                }
+            })
+            .collect()
+    }
+}
