@@ -340,7 +340,7 @@ impl ActiveSession {
                 break;
             }
             let (key, detections) = entry.remove_entry();
-            self.commit_frame(key, detections, table, t);
+            self.commit_frame(key, detections, t);
         }
         self.forget_matches(t);
         // Keep the poses that a pending scan, or one still to come, could need: however far
@@ -373,7 +373,7 @@ impl ActiveSession {
             self.commit_scan(scan, table, t);
         }
         while let Some((key, detections)) = self.pending_frames.pop_first() {
-            self.commit_frame(key, detections, table, t);
+            self.commit_frame(key, detections, t);
         }
         self.committed_matches.clear();
         // The trail ends where the vehicle did.
@@ -664,13 +664,8 @@ impl ActiveSession {
         t: &Timing,
     ) {
         let Some(a) = &t.association else { return };
-        let mount = if t.sensors.is_empty() {
-            [0.0; 3]
-        } else {
-            match t.sensors.get(scan.sensor as usize) {
-                Some(Some(g)) => [g.mount[0], g.mount[1], g.mount_yaw],
-                _ => return,
-            }
+        let Some(mount) = mount_of(t, scan.sensor) else {
+            return;
         };
         let detections = std::mem::take(&mut scan.detections);
         let (matches, unassociated, non_finite) = associate::associate_scan(
@@ -731,14 +726,7 @@ impl ActiveSession {
 
     /// Pairs a frame of raw detections with the committed scan of its stamp and sensor (see
     /// [`ActiveSession::handle_frame`]) and records what the localiser left.
-    fn commit_frame(
-        &mut self,
-        key: (Stamp, u16),
-        detections: Vec<RawDetection>,
-        table: &LandmarkTable,
-        t: &Timing,
-    ) {
-        let _ = table;
+    fn commit_frame(&mut self, key: (Stamp, u16), detections: Vec<RawDetection>, t: &Timing) {
         self.last_frame_done = Some(key);
         let Some(observed) = self.committed_matches.remove(&key) else {
             self.quality.unpaired_frame += 1;
@@ -748,16 +736,9 @@ impl ActiveSession {
             self.quality.no_pose += detections.len() as u64;
             return;
         };
-        let mount = if t.sensors.is_empty() {
-            [0.0; 3]
-        } else {
-            match t.sensors.get(key.1 as usize) {
-                Some(Some(g)) => [g.mount[0], g.mount[1], g.mount_yaw],
-                _ => {
-                    self.quality.no_pose += detections.len() as u64;
-                    return;
-                }
-            }
+        let Some(mount) = mount_of(t, key.1) else {
+            self.quality.no_pose += detections.len() as u64;
+            return;
         };
         let finite = |d: &RawDetection| d.position.iter().all(|v| v.is_finite());
         // Nearest pairs first, each detection and each match at most once.
@@ -781,7 +762,7 @@ impl ActiveSession {
         }
         let non_finite = detections.iter().filter(|d| !finite(d)).count() as u64;
         self.quality.non_finite += non_finite;
-        let origin = sensor_pose(&vehicle, mount);
+        let sensor = SensorAt::new(sensor_pose(&vehicle, mount));
         let frame =
             self.sightings
                 .push_frame(key.0, [vehicle.x, vehicle.y, vehicle.yaw], key.1, mount);
@@ -792,7 +773,7 @@ impl ActiveSession {
             .filter(|(d, &t)| !t && finite(d))
         {
             self.sightings
-                .push_detection(frame, d.class, to_map(origin, d.position));
+                .push_detection(frame, d.class, sensor.to_map(d.position));
             left += 1;
         }
         self.tally.scans += 1;
@@ -936,11 +917,40 @@ fn sensor_pose(vehicle: &CommittedPose, mount: [f64; 3]) -> [f64; 3] {
     ]
 }
 
-/// A point of the sensor frame of a sensor at `sensor` (x, y, heading), in the map frame.
-fn to_map(sensor: [f64; 3], p: [f64; 3]) -> [f64; 2] {
-    let (c, s) = (sensor[2].cos(), sensor[2].sin());
-    [
-        sensor[0] + c * p[0] - s * p[1],
-        sensor[1] + s * p[0] + c * p[1],
-    ]
+/// The mount (x, y, yaw) of the scans of `sensor`: the origin without sensors; None for a
+/// sensor mounted from tf whose mount is not known yet.
+fn mount_of(t: &Timing, sensor: u16) -> Option<[f64; 3]> {
+    if t.sensors.is_empty() {
+        return Some([0.0; 3]);
+    }
+    match t.sensors.get(sensor as usize) {
+        Some(Some(g)) => Some([g.mount[0], g.mount[1], g.mount_yaw]),
+        _ => None,
+    }
+}
+
+/// A sensor's pose in the map frame, its rotation computed once for the points it places.
+struct SensorAt {
+    origin: [f64; 2],
+    cos: f64,
+    sin: f64,
+}
+
+impl SensorAt {
+    /// The sensor at (x, y, heading) in the map frame.
+    fn new(pose: [f64; 3]) -> SensorAt {
+        SensorAt {
+            origin: [pose[0], pose[1]],
+            cos: pose[2].cos(),
+            sin: pose[2].sin(),
+        }
+    }
+
+    /// A point of its frame, in the map frame.
+    fn to_map(&self, p: [f64; 3]) -> [f64; 2] {
+        [
+            self.origin[0] + self.cos * p[0] - self.sin * p[1],
+            self.origin[1] + self.sin * p[0] + self.cos * p[1],
+        ]
+    }
 }

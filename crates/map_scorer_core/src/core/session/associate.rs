@@ -187,22 +187,16 @@ pub(super) fn associate_scan(
             }
         })
         .collect();
-    let (c, s) = (belief.pose[2].cos(), belief.pose[2].sin());
+    let sensor_at = super::SensorAt::new([belief.pose[0], belief.pose[1], belief.pose[2]]);
     let unassociated = detections
         .iter()
         .zip(&taken)
         .filter(|(d, &t)| !t && finite(d))
-        .map(|(d, _)| {
-            let [x, y, _] = d.position;
-            UnassociatedDetection {
-                stamp,
-                sensor,
-                class: d.class,
-                position: [
-                    belief.pose[0] + c * x - s * y,
-                    belief.pose[1] + s * x + c * y,
-                ],
-            }
+        .map(|(d, _)| UnassociatedDetection {
+            stamp,
+            sensor,
+            class: d.class,
+            position: sensor_at.to_map(d.position),
         })
         .collect();
     let non_finite = detections.iter().filter(|d| !finite(d)).count() as u64;
