@@ -761,11 +761,11 @@ mod tests {
 
     #[test]
     fn quantised_values_read_back_exactly() {
-        for v in [0.0, 1.0 / 1024.0, -123.456, 98_765.4321] {
+        for v in [0.0, 1.0 / 1024.0, -123.456, 98_765.432_1] {
             let q = quantise_position(v);
             assert_eq!(quantise_position(position_of(q)), q);
         }
-        for yaw in [0.0, -3.0, 3.14159, 7.0] {
+        for yaw in [0.0, -3.0, 2.5, 7.0] {
             let q = quantise_yaw(yaw);
             assert!(q < YAW_QUANTA_PER_TURN);
             assert_eq!(quantise_yaw(yaw_of(q)), q);
