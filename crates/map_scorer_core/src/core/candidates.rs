@@ -667,8 +667,18 @@ mod tests {
         assert_eq!(set.all().len(), 3, "{:?}", set.all());
         let total: u64 = set.all().iter().map(|c| c.detections).sum();
         assert_eq!(total, s.detections.len() as u64);
-        for (c, &(class, x, y)) in set.all().iter().zip(&objects) {
-            assert_eq!(c.class, class);
+        for &(class, x, y) in &objects {
+            // Founding order follows the first frame in range, not the list: find each.
+            let c = set
+                .all()
+                .iter()
+                .filter(|c| c.class == class)
+                .min_by(|a, b| {
+                    let da = (a.position[0] - x).hypot(a.position[1] - y);
+                    let db = (b.position[0] - x).hypot(b.position[1] - y);
+                    da.total_cmp(&db)
+                })
+                .unwrap();
             assert!(c.detections >= 70, "{c:?}");
             assert!((c.position[0] - x).abs() < 0.05 && (c.position[1] - y).abs() < 0.05);
             assert!(is_candidate_id(c.id));
