@@ -723,7 +723,7 @@ mod tests {
                 .unwrap()
                 .0
         };
-        let in_order = restore(&[0, 1, 2, 3]);
+        let mut in_order = restore(&[0, 1, 2, 3]);
         assert_eq!(
             in_order.candidates().len(),
             1,
@@ -745,7 +745,7 @@ mod tests {
         assert_eq!(live.candidates(), in_order.candidates());
         // Vehicle a's state alone founds the candidate under the id the merge keeps (its
         // session comes first in session order).
-        let a_only = restore(&[0, 2]);
+        let mut a_only = restore(&[0, 2]);
         assert_eq!(a_only.candidates()[0].id, in_order.candidates()[0].id);
     }
 

@@ -142,10 +142,12 @@ pub struct Core {
     /// Every completed session's sightings (those with frames), in session order: the
     /// candidates are folded from them.
     sightings: BTreeMap<SessionKey, Sightings>,
-    /// The candidates of `sightings` (refolded from the start when a session arrives out of
-    /// session order).
+    /// The candidates of `sightings`: folded as sessions complete in session order; after a
+    /// restore, a merge or a session out of order, refolded from the start when first read
+    /// (a restore that only wants the landmarks, as the demo's week-by-week history makes
+    /// one a week, then never pays for the fold).
     candidates: CandidateSet,
-    /// Whether `candidates` must be refolded.
+    /// Whether `candidates` must be refolded before it is read.
     candidates_stale: bool,
 }
 
@@ -564,7 +566,6 @@ impl Core {
             };
         }
         self.merge_record(&record);
-        self.settle_candidates();
         if never_had_a_map {
             self.sessions_without_map += 1;
         }

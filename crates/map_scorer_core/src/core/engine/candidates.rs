@@ -1,6 +1,6 @@
 //! The core's candidates (see `core/candidates.rs`): the completed sessions' sightings kept
-//! in session order, folded as they come (refolded from the start when one comes out of
-//! order), and the rows the adapters publish.
+//! in session order, folded as they come (refolded from the start, when next read, after one
+//! came out of order, a restore or a merge), and the rows the adapters publish.
 
 use super::Core;
 use crate::core::accumulator::LandmarkPredictors;
@@ -60,8 +60,8 @@ impl Core {
         self.sightings.insert(key, sightings.clone());
     }
 
-    /// Refolds the candidates from the first session when one came out of order.
-    pub(super) fn settle_candidates(&mut self) {
+    /// Refolds the candidates from the first session when they are stale.
+    fn settle_candidates(&mut self) {
         if !self.candidates_stale {
             return;
         }
@@ -74,8 +74,10 @@ impl Core {
         self.candidates_stale = false;
     }
 
-    /// The candidates of the completed sessions, in founding order.
-    pub fn candidates(&self) -> &[Candidate] {
+    /// The candidates of the completed sessions, in founding order (folding them first when
+    /// they are stale: hence `&mut`).
+    pub fn candidates(&mut self) -> &[Candidate] {
+        self.settle_candidates();
         self.candidates.all()
     }
 
@@ -90,10 +92,11 @@ impl Core {
     /// [`Core::persistence`] gives it), which decides whether a landmark near a candidate
     /// still stands.
     pub fn candidate_rows(
-        &self,
+        &mut self,
         params: &PersistenceParams,
         landmark_persistence: &[Persistence],
     ) -> Vec<CandidateRow> {
+        self.settle_candidates();
         let c = &self.params.candidates;
         let starts = self.exposure.parts().0.iter().map(|k| k.0);
         let origin = starts.clone().min().unwrap_or(0);

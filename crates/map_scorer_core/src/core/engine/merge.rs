@@ -178,10 +178,11 @@ impl Core {
     /// order, as a restore from every session in the store's order would; returns the
     /// entries skipped.
     fn merge_stored(&mut self, sessions: &[SessionRecord]) -> usize {
+        // Folded when first read, not once per record (see `candidates`).
+        self.candidates_stale |= sessions.iter().any(|r| !r.sightings.is_empty());
         let skipped = sessions.iter().map(|r| self.merge_record(r)).sum();
         self.exposure.in_session_order();
         self.evidence.in_session_order();
-        self.settle_candidates();
         skipped
     }
 
