@@ -222,3 +222,20 @@ map_scorer:
     # Below this probability a landmark is judged vanished: dropped in every prune mode
     # (DECISION_DROPPED_VANISHED), outside max_drop_fraction; only a keep pin overrides it.
     persistence_min: 0.5
+
+    # ---- candidates: new landmarks, from the detections no landmark took ----
+    # (Read from raw detections: association_source detections, or localiser with
+    # detections_topic recorded. Candidates are folded from the sessions' stored sightings
+    # when read, so these are not recorded in the state: a change refolds them. Candidate
+    # ids lie in [2^52, 2^53), which no prior map may use.)
+    # [m] A detection no landmark took joins the nearest candidate of its class within this,
+    # else it founds one; a candidate's position is the mean of its detections.
+    candidate_radius_m: 0.5
+    # [sessions] A candidate is proposed (DECISION_PROPOSED) once detected in this many
+    # sessions, ...
+    candidate_min_sessions: 3
+    # ... its persistence (the landmarks' model on its evidence) is at least this, ...
+    candidate_min_persistence: 0.9
+    # ... and its detection rate (frames that detected it over frames that had it in a
+    # sensor footprint, over its latest 6 sessions in reach) is at least this.
+    candidate_min_detection_rate: 0.3

@@ -8,10 +8,10 @@ use crate::msgs::geometry_msgs::{Point, Pose, Quaternion, Vector3};
 use crate::msgs::map_scorer_msgs::{Landmark, LandmarkMap, ScoredLandmark, ScoredMap};
 use crate::msgs::std_msgs::{ColorRGBA, Header};
 use crate::msgs::visualization_msgs::{Marker, MarkerArray};
-use crate::pipeline::ScoredTable;
+use crate::pipeline::{ScoredCandidates, ScoredTable};
 use crate::selection::Decision;
-pub use crate::tables::SCORED_MAP_COLUMNS;
-use crate::tables::{write_csv, ScoredMapRow};
+use crate::tables::{write_csv, CandidateMapRow, ScoredMapRow};
+pub use crate::tables::{CANDIDATE_MAP_COLUMNS, SCORED_MAP_COLUMNS};
 
 /// The ROS time of a stamp.
 pub fn ros_time(stamp: Stamp) -> Time {
@@ -395,6 +395,43 @@ pub fn scored_map_csv(table: &ScoredTable) -> String {
             sessions_since_observed: persistence.sessions_since_observed,
         });
     write_csv(SCORED_MAP_COLUMNS, rows)
+}
+
+/// `candidate_map.csv`: one row per live candidate, NaN where undefined.
+pub fn candidate_map_csv(candidates: &ScoredCandidates) -> String {
+    let rows = candidates
+        .rows
+        .iter()
+        .zip(&candidates.scores)
+        .zip(&candidates.decisions)
+        .map(|((c, score), decision)| {
+            let r = &c.predictors;
+            CandidateMapRow {
+                id: r.id,
+                x: r.position[0],
+                y: r.position[1],
+                class: r.class.name(),
+                detections: r.detections,
+                spanned_angle_deg: r.spanned_angle_deg,
+                track_length_m: r.track_length_m,
+                detection_area_m2: r.detection_area_m2,
+                possible_spanned_angle_deg: r.possible_spanned_angle_deg,
+                concentration_ratio: r.concentration_ratio,
+                cr_x_detections: r.cr_x_detections,
+                distance_observed_m: r.distance_observed_m,
+                sessions_observed: r.sessions_observed,
+                sessions_exposed: r.sessions_exposed,
+                empirical_probability: r.empirical_probability,
+                score: *score,
+                kept: decision.kept(),
+                decision: decision.name(),
+                persistence_probability: c.persistence.probability,
+                sessions_since_observed: c.persistence.sessions_since_observed,
+                detection_rate: c.detection_rate,
+                shadowed_by: c.shadowed_by,
+            }
+        });
+    write_csv(CANDIDATE_MAP_COLUMNS, rows)
 }
 
 /// `pruned_map.csv`: the kept landmarks, readable as a prior map again.

@@ -243,7 +243,7 @@ fn names_are_unique_and_every_value_has_its_entrys_type() {
     ] {
         other.set_from_text(name, text).unwrap();
     }
-    for p in PARAMETERS {
+    for p in PARAMETERS.iter() {
         for params in [&Params::default(), &other] {
             assert_eq!(p.value(params).ros_type(), p.ros_type, "{}", p.name);
         }
@@ -333,7 +333,7 @@ fn changed_params() -> Params {
 fn setter_and_getter_of_each_entry_agree() {
     let changed = changed_params();
 
-    for p in PARAMETERS {
+    for p in PARAMETERS.iter() {
         let value = p.value(&changed);
         assert_ne!(value, p.default_value(), "{}: not changed", p.name);
         let yaml = match value.clone() {
@@ -346,7 +346,7 @@ fn setter_and_getter_of_each_entry_agree() {
         };
         let mut one = Params::default();
         p.set(&mut one, &yaml).unwrap();
-        for q in PARAMETERS {
+        for q in PARAMETERS.iter() {
             let expected = if q.name == p.name {
                 value.clone()
             } else {

@@ -1,5 +1,5 @@
 # A prior-map landmark with its predictors (Berrio et al., Section III), its label and its score.
-uint64 id
+uint64 id                       # candidates (new landmarks) take ids in [2^52, 2^53): no prior map may use them
 uint8 landmark_class            # Landmark.CLASS_*
 geometry_msgs/Point position    # in the map frame
 float64 score                   # predicted robustness score
@@ -25,6 +25,8 @@ uint8 DECISION_DROPPED_SCORE=5     # dropped by the selection rule or prune mode
 uint8 DECISION_DROPPED_OPERATOR=6  # pinned by an operator (prune_map drop_ids)
 uint8 DECISION_NOT_IN_MAP=7        # known from an earlier prior map, not in the latest one
 uint8 DECISION_DROPPED_VANISHED=8  # judged gone from the world (persistence)
+uint8 DECISION_PROPOSED=9          # a candidate (new landmark) that meets the proposal rule
+uint8 DECISION_ADDED=10            # a candidate accepted into the pruned map
 uint8 decision
 float64 persistence_probability    # probability the landmark is still there; NaN when not estimated
 uint32 sessions_since_observed     # completed sessions since it was last matched

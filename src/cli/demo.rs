@@ -10,6 +10,7 @@
 
 use super::simulate::{describe, week_dir, write_simulation, SensorKind};
 use crate::core::LandmarkPredictors;
+use crate::demo::growth::GrowthTruth;
 use crate::demo::history::{removed_history, History};
 use crate::demo::markdown::Report;
 use crate::demo::report::{checks, AllRound, FailureRates, Summary, SummaryModel, TrivialRule};
@@ -417,14 +418,19 @@ fn summarise(
     let auto = split(&scored.rows, &scored.kept, truth);
     let trivial = split(&scored.rows, &trivial_rule(&scored.rows), truth);
     let failure = |k| evaluation.result.failure(k).unwrap_or(f64::NAN);
+    let growth = GrowthTruth::new(sim).figures(history);
     let mut summary = Summary {
+        added_precision: growth.added_precision,
+        added_recall: growth.added_recall,
         all_round: None,
         association: evaluation.config.association.name(),
+        candidates_proposed: growth.proposed,
         checks: Vec::new(),
         construction_week: sim.config.world.construction_week,
         decisions: crate::selection::decision::counts(&scored.decisions),
         discard_precision: auto.discard_precision,
         discard_recall: auto.discard_recall,
+        duplicates_proposed: growth.duplicates_proposed,
         elapsed_s,
         failure_drop_rate: FailureRates {
             baseline: failure(ScorerKind::Baseline),
@@ -437,6 +443,7 @@ fn summarise(
         max_error_auto_m: evaluation.auto.max_error_m,
         max_error_full_m: evaluation.full.max_error_m,
         model: SummaryModel::of(&scored.summary),
+        proposal_delay_sessions: growth.proposal_delay_sessions,
         random_failure_rates: evaluation.result.random_failure_rates.clone(),
         removal_delay_sessions: history
             .removal_delays()
@@ -453,6 +460,7 @@ fn summarise(
         sigma_max_full_m: evaluation.full.sigma_max_m,
         statics_discarded: auto.statics_discarded,
         threshold: scored.summary.threshold,
+        transients_proposed: growth.transients_proposed,
         trivial_rule: TrivialRule::of(&trivial),
         truth: truth.counts(),
         vanished: scored.selection.vanished,

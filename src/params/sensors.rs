@@ -190,7 +190,7 @@ impl Params {
     /// each configured sensor's family right after `sensors`.
     pub fn declared_names(&self) -> Vec<String> {
         let mut names = Vec::new();
-        for p in super::PARAMETERS {
+        for p in super::PARAMETERS.iter() {
             names.push(p.name.to_string());
             if p.name == "sensors" {
                 for s in &self.core.sensors {

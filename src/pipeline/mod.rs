@@ -31,8 +31,8 @@ pub use sink::{BagWorker, EventSink, WorkerStep, MAX_WAITING_FOR_MAP};
 
 // The session end's pure part lives in the core crate; the adapters reach it through here.
 pub use crate::scoring::{
-    reselect, restore_core, score, selection_inputs, ModelSummary, ScoredTable, SelectionInputs,
-    StoredModel,
+    reselect, restore_core, score, score_candidates, selection_inputs, ModelSummary,
+    ScoredCandidates, ScoredTable, SelectionInputs, StoredModel,
 };
 
 /// What can go wrong beyond bad input (which is counted, never an error).
@@ -83,6 +83,8 @@ pub struct Pipeline {
     store: StateStore,
     model_params: ModelParams,
     scored: Option<ScoredTable>,
+    /// The candidates scored at the latest refit.
+    candidates: Option<ScoredCandidates>,
     completed: Vec<SessionRecord>,
     discarded: Vec<(String, DiscardReason)>,
     policy: SelectionInForce,
@@ -117,6 +119,7 @@ impl Pipeline {
             store,
             model_params,
             scored: None,
+            candidates: None,
             completed: Vec::new(),
             discarded: Vec::new(),
             snapshot_basis,
@@ -270,8 +273,14 @@ impl Pipeline {
             &self.policy,
             &selection_inputs(&self.core, &self.model_params),
         )?;
+        self.candidates = Some(score_candidates(&mut self.core, &table, &self.model_params));
         self.store_scored(table)?;
         Ok(self.scored.as_ref().expect("just set"))
+    }
+
+    /// The candidates scored at the latest refit (None before the first).
+    pub fn scored_candidates(&self) -> Option<&ScoredCandidates> {
+        self.candidates.as_ref()
     }
 
     /// Refits when the latest scores were computed over another landmark table than the

@@ -1,6 +1,6 @@
 //! What a replay writes besides its state: the outputs of every session end into the
-//! output bag (as the node publishes them) and, at the end, scored_map.csv, pruned_map.csv
-//! and summary.json, the last one a typed [`ReplaySummary`].
+//! output bag (as the node publishes them) and, at the end, scored_map.csv, pruned_map.csv,
+//! candidate_map.csv and summary.json, the last one a typed [`ReplaySummary`].
 
 use super::{MessageCounts, Replay, ReplayReport};
 use crate::bag::reader::FileReport;
@@ -54,6 +54,9 @@ pub(super) fn write_tables(
     if let Some(table) = pipeline.scored_table() {
         write("scored_map.csv", outputs::scored_map_csv(table))?;
         write("pruned_map.csv", outputs::pruned_map_csv(table))?;
+    }
+    if let Some(candidates) = pipeline.scored_candidates() {
+        write("candidate_map.csv", outputs::candidate_map_csv(candidates))?;
     }
     let summary = ReplaySummary::of(pipeline, report, localiser_map);
     write(

@@ -6,7 +6,9 @@
 //! history calls them on a subset of the sessions.
 
 use crate::core::params::RecordedParams;
-use crate::core::{Core, CoreParams, LandmarkPredictors, ParamError, SessionRecord, Sessions};
+use crate::core::{
+    CandidateRow, Core, CoreParams, LandmarkPredictors, ParamError, SessionRecord, Sessions,
+};
 use crate::model::{fit, FitMode, ModelFit, ModelParamError, ModelParams, Table};
 use crate::persistence::Persistence;
 use crate::selection::coverage::TrailCells;
@@ -224,6 +226,48 @@ pub fn score(
         summary,
     };
     Ok(reselect(&unselected, params, policy, coverage).expect("one score per row"))
+}
+
+/// The candidates as the outputs show them (`~/candidate_map`, candidate_map.csv): each
+/// live candidate's row, scored by the model of the landmarks' latest refit (candidates are
+/// not training rows until accepted), and its decision: `proposed` when it meets the
+/// proposal rule, else `unknown`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ScoredCandidates {
+    /// One row per live candidate, in founding order.
+    pub rows: Vec<CandidateRow>,
+    /// The score of each row.
+    pub scores: Vec<f64>,
+    /// The decision of each row.
+    pub decisions: Vec<Decision>,
+}
+
+/// Scores `core`'s candidates with the model of `landmarks` (see [`ScoredCandidates`]).
+pub fn score_candidates(
+    core: &mut Core,
+    landmarks: &ScoredTable,
+    params: &ModelParams,
+) -> ScoredCandidates {
+    let rows = core.candidate_rows(&params.persistence());
+    let predictors: Vec<LandmarkPredictors> = rows.iter().map(|r| r.predictors.clone()).collect();
+    let scores = landmarks
+        .fitted
+        .score(&Table::from_core(&predictors, &params.predictors));
+    let decisions = rows
+        .iter()
+        .map(|r| {
+            if r.proposed {
+                Decision::Proposed
+            } else {
+                Decision::Unknown
+            }
+        })
+        .collect();
+    ScoredCandidates {
+        rows,
+        scores,
+        decisions,
+    }
 }
 
 /// JSON has no NaN: the one way this workspace writes a number that may not be finite

@@ -39,9 +39,9 @@
 //! Proposal ([`CandidateParams`]): detected in at least `candidate_min_sessions` sessions, a
 //! persistence of at least `candidate_min_persistence` (the landmarks' persistence model on
 //! its evidence) and a detection rate (frames that detected it over frames that had it in
-//! reach, over its sessions) of at least `candidate_min_detection_rate`; and no landmark of
-//! the latest prior map that is not judged vanished within `candidate_radius_m` (that
-//! detection is the landmark's, missed by the association).
+//! reach, over its latest [`DETECTION_RATE_WINDOW_SESSIONS`] sessions) of at least
+//! `candidate_min_detection_rate`. A standing landmark
+//! within `candidate_radius_m` does not bar it (see `CandidateRow::shadowed_by`).
 
 use super::accumulator::LandmarkAccumulator;
 use super::bins::{bearing, bearing_bin, distance, quantise_range};
@@ -254,16 +254,30 @@ pub struct Candidate {
 /// candidate detected in fewer than `candidate_min_sessions` sessions is forgotten.
 pub const FORGET_AFTER_MISSED_SESSIONS: usize = 3;
 
+/// The sessions a candidate's detection rate looks back over. Not all of them: a pole put
+/// up beside a landmark founds no candidate of its own but joins the one the landmark's
+/// missed detections founded weeks before (a rate of 0.02-0.1 over those weeks), so its rate
+/// over every session stays under any useful threshold (0.26 on the demo's seed 3 with the
+/// camera). Over the latest 6 (twice `candidate_min_sessions`), every re-erected pole of
+/// the demo's seeds 1, 3 and 7 with the lidar and 1-5 and 7 with the camera driven both
+/// ways is proposed, and nothing transient; over 4, a parked-car spot is (camera, seed 7).
+pub const DETECTION_RATE_WINDOW_SESSIONS: usize = 6;
+
 impl Candidate {
     /// Sessions that detected it.
     pub fn sessions_detected(&self) -> u32 {
         self.evidence.iter().filter(|e| e.detected > 0).count() as u32
     }
 
-    /// Frames that detected it over frames that had it in reach; NaN with none in reach.
+    /// Frames that detected it over frames that had it in reach, over the latest
+    /// [`DETECTION_RATE_WINDOW_SESSIONS`] sessions that had it in reach; NaN with none.
     pub fn detection_rate(&self) -> f64 {
         let (mut reach, mut hit) = (0u64, 0u64);
-        for e in &self.evidence {
+        let from = self
+            .evidence
+            .len()
+            .saturating_sub(DETECTION_RATE_WINDOW_SESSIONS);
+        for e in &self.evidence[from..] {
             reach += e.in_reach as u64;
             hit += e.detected as u64;
         }
@@ -458,6 +472,10 @@ impl CandidateSet {
         joined.sort_unstable();
         // 2. Evidence. The frames by coarse cell, and their path length.
         let reach = frames_reach(g, &s.mounts);
+        // Cells of half the reach, searched two either way: a square of 5 by 5 half-reaches
+        // around a candidate holds every frame within reach of it (with half the frames to
+        // reject of a 3 by 3 search over cells of the reach).
+        let frame_cell = reach / 2.0;
         let mut path = Vec::with_capacity(s.frames.len());
         let mut along = 0.0;
         let mut prev: Option<[f64; 2]> = None;
@@ -470,7 +488,7 @@ impl CandidateSet {
             prev = Some(here);
             path.push(along);
             frame_cells
-                .entry(Self::cell(here, reach))
+                .entry(Self::cell(here, frame_cell))
                 .or_default()
                 .push(f as u32);
         }
@@ -514,9 +532,9 @@ impl CandidateSet {
                 detected_at.next();
             }
             near.clear();
-            let (cx, cy) = Self::cell(p, reach);
-            for dx in -1..=1 {
-                for dy in -1..=1 {
+            let (cx, cy) = Self::cell(p, frame_cell);
+            for dx in -2..=2 {
+                for dy in -2..=2 {
                     if let Some(members) = frame_cells.get(&(cx + dx, cy + dy)) {
                         near.extend_from_slice(members);
                     }
@@ -544,7 +562,8 @@ impl CandidateSet {
                     }
                     _ => 0,
                 };
-                let inside = dx * dx + dy * dy <= reach_sq && footprints[f as usize].contains(p);
+                let inside =
+                    dx * dx + dy * dy <= reach_sq && footprints[f as usize].contains_squared(p);
                 if !inside && count == 0 {
                     continue;
                 }

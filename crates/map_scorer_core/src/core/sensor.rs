@@ -194,6 +194,25 @@ impl Footprint {
         let across = d[1] * self.axis[0] - d[0] * self.axis[1];
         across.atan2(along).abs() <= self.half_fov
     }
+
+    /// The test of [`Footprint::contains`] on squared distances (no root): the candidates'
+    /// fold makes it for every frame near every candidate. At the range's edges it may
+    /// differ from `contains` by the last bit of a distance; the landmarks' evidence keeps
+    /// `contains`.
+    #[inline]
+    pub fn contains_squared(&self, p: [f64; 2]) -> bool {
+        let d = [p[0] - self.origin[0], p[1] - self.origin[1]];
+        let r2 = d[0] * d[0] + d[1] * d[1];
+        if r2 > self.range * self.range || r2 < self.min_range * self.min_range {
+            return false;
+        }
+        if self.full_circle || r2 == 0.0 {
+            return true;
+        }
+        let along = d[0] * self.axis[0] + d[1] * self.axis[1];
+        let across = d[1] * self.axis[0] - d[0] * self.axis[1];
+        across.atan2(along).abs() <= self.half_fov
+    }
 }
 
 #[cfg(test)]

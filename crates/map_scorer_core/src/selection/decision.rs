@@ -1,6 +1,9 @@
 //! The decision behind each landmark's `kept` flag, as published in ScoredLandmark.decision
 //! (the `DECISION_*` constants of `msg/msg/ScoredLandmark.msg`) and written to scored_map.csv.
 //!
+//! Candidates (see `core::candidates`) take the last two: `proposed` or `added`; a
+//! candidate that is neither is `unknown`.
+//!
 //! Precedence, highest first: the operator's pins, then a vanished landmark (persistence),
 //! then a landmark no longer in the prior map, then the coverage floor, then the drop cap,
 //! then the score.
@@ -30,11 +33,15 @@ pub enum Decision {
     NotInMap = 7,
     /// Judged gone from the world (persistence).
     DroppedVanished = 8,
+    /// A candidate that meets the proposal rule, not (yet) in the pruned map.
+    Proposed = 9,
+    /// A candidate accepted into the pruned map (by `prune_map` or `candidate_policy: add`).
+    Added = 10,
 }
 
 impl Decision {
     /// Every decision, in the order of its code.
-    pub const ALL: [Decision; 9] = [
+    pub const ALL: [Decision; 11] = [
         Decision::Unknown,
         Decision::KeptScore,
         Decision::KeptCoverage,
@@ -44,6 +51,8 @@ impl Decision {
         Decision::DroppedOperator,
         Decision::NotInMap,
         Decision::DroppedVanished,
+        Decision::Proposed,
+        Decision::Added,
     ];
 
     /// The message constant's value.
@@ -64,6 +73,7 @@ impl Decision {
                 | Decision::KeptCoverage
                 | Decision::KeptCap
                 | Decision::KeptOperator
+                | Decision::Added
         )
     }
 
@@ -80,6 +90,8 @@ impl Decision {
             Decision::DroppedOperator => "dropped_operator",
             Decision::NotInMap => "not_in_map",
             Decision::DroppedVanished => "dropped_vanished",
+            Decision::Proposed => "proposed",
+            Decision::Added => "added",
         }
     }
 
@@ -112,10 +124,13 @@ mod tests {
             assert_eq!(d.code() as usize, i);
             assert_eq!(Decision::from_code(d.code()), Some(d));
             assert_eq!(Decision::from_name(d.name()), Some(d));
-            assert_eq!(d.kept(), d.name().starts_with("kept_"));
+            assert_eq!(
+                d.kept(),
+                d.name().starts_with("kept_") || d == Decision::Added
+            );
             let json = serde_json::to_string(&d).unwrap();
             assert_eq!(json, format!("\"{}\"", d.name()));
         }
-        assert_eq!(Decision::from_code(9), None);
+        assert_eq!(Decision::from_code(11), None);
     }
 }

@@ -1,14 +1,17 @@
 //! The removed landmarks, week by week. The predictors only accumulate, so a landmark gone
 //! at the construction week keeps what it earned and only its label falls; whether the
 //! score catches the construction is therefore a question of how label and score evolve
-//! after each training week. This restores the state from its first k sessions for every k
-//! (with the parameters the state recorded, through [`crate::scoring::restore_core`]) and
-//! scores each as the pipeline would have at that week's end.
+//! after each training week. This restores the state from its first session (with the
+//! parameters the state recorded, through [`crate::scoring::restore_core`]), takes the
+//! following sessions one by one as a live core completes them (which gives the core a
+//! restore from the first k sessions would: the core's live, restored and merged states
+//! agree), and scores each week as the pipeline would have at that week's end. The same
+//! pass records which candidates each week proposes (the map's growth, see `growth`).
 
 use super::truth::{week_of_source, Truth};
 use crate::core::params::RecordedParams;
 use crate::core::Sessions;
-use crate::core::{CoreParams, LandmarkInfo, SessionRecord};
+use crate::core::{CoreOutput, CoreParams, LandmarkClass, LandmarkInfo, SessionRecord};
 use crate::model::ModelParams;
 use crate::scoring::{restore_core, score, selection_inputs, ScoringError};
 use crate::selection::policy::SelectionInForce;
@@ -38,6 +41,19 @@ pub struct History {
     pub construction_week: Option<u32>,
     /// (id, one value per week the restored table holds it), ids ascending.
     pub rows: Vec<(u64, Vec<WeekValue>)>,
+    /// Per week, the candidates that week's state proposes.
+    pub proposed: Vec<Vec<Proposal>>,
+}
+
+/// A candidate a week's state proposes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Proposal {
+    /// Its id.
+    pub id: u64,
+    /// Its class.
+    pub class: LandmarkClass,
+    /// Its position, metres.
+    pub position: [f64; 2],
 }
 
 impl History {
@@ -109,8 +125,14 @@ pub fn removed_history(
         .map(|id| (id, Vec::new()))
         .collect();
     let mut weeks = Vec::with_capacity(sessions.len());
+    let mut proposed = Vec::with_capacity(sessions.len());
+    let first = &sessions[..sessions.len().min(1)];
+    let mut core = restore_core(base, recorded, landmarks.to_vec(), first)?;
     for k in 1..=sessions.len() {
-        let core = restore_core(base, recorded, landmarks.to_vec(), &sessions[..k])?;
+        if k > 1 {
+            core.take_computed_session(CoreOutput::SessionCompleted(sessions[k - 1].clone()));
+            while core.poll_output().is_some() {}
+        }
         let table = core.predictors(Sessions::Completed);
         // The automatic selection, as that week's refit made it (the demo pins nothing).
         let snapshot = score(
@@ -133,11 +155,23 @@ pub fn removed_history(
             }
         }
         weeks.push(week_of_source(&sessions[k - 1].id.source).unwrap_or(k as u32));
+        proposed.push(
+            core.candidate_rows(&model.persistence())
+                .into_iter()
+                .filter(|r| r.proposed)
+                .map(|r| Proposal {
+                    id: r.id,
+                    class: r.class,
+                    position: r.position,
+                })
+                .collect(),
+        );
     }
     Ok(History {
         weeks,
         construction_week: truth.construction_week(),
         rows,
+        proposed,
     })
 }
 
@@ -245,6 +279,7 @@ mod tests {
                 ),
                 (7, vec![v(0.8, 0.4, true), v(0.6, 0.2, false)]),
             ],
+            ..Default::default()
         };
         assert_eq!(history.week_before_construction(), Some(1));
         assert!((history.mean(0, |x| x.label) - 0.9).abs() < 1e-15);
@@ -281,6 +316,7 @@ mod tests {
                 (3, vec![v(true); 5]),
                 (4, vec![v(false), v(true), v(true), v(true), v(false)]),
             ],
+            ..Default::default()
         };
         let delays = history.removal_delays();
         // 4 was dropped before the construction: that does not count, its first discard

@@ -408,6 +408,7 @@ mod tests {
                     vec![v(1.0, 0.6, true), v(0.8, 0.5, true), v(0.6, 0.3, kept[1])],
                 ),
             ],
+            ..Default::default()
         }
     }
 

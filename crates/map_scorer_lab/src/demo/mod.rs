@@ -2,12 +2,13 @@
 //! CLI's `demo` command only builds the stages' inputs and writes files, while everything it
 //! measures and states is computed here.
 //!
-//! `truth` compares a selection with the simulator's ground truth (precision and recall of
+//! `growth` compares the candidates the weeks proposed with the world's new objects, `truth` compares a selection with the simulator's ground truth (precision and recall of
 //! the discarded landmarks), `history` restores the state week by week to follow the removed
 //! landmarks' labels and scores, and `report` holds the typed summary.json and the text of
 //! report.md. Like `eval`, this module does no I/O and reads no clock: the caller passes the
 //! state's records and the elapsed time in.
 
+pub mod growth;
 pub mod history;
 pub mod markdown;
 pub mod report;

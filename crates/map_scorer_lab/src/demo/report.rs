@@ -16,6 +16,14 @@ pub const TRIVIAL_RULE: &str = "discard every landmark with no detection in the 
 /// first written), so new fields go where their names sort.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Summary {
+    /// Of the last training week's proposed candidates, the share that are new permanent
+    /// objects: re-erected poles or other statics the prior map lacks (null: none
+    /// proposed; see `demo::growth`).
+    #[serde(serialize_with = "crate::scoring::nan_as_null::serialize")]
+    pub added_precision: f64,
+    /// Of the re-erected poles, the share the last training week proposes (null: none).
+    #[serde(serialize_with = "crate::scoring::nan_as_null::serialize")]
+    pub added_recall: f64,
     /// With a sensor that does not see all round: what the same training bags give when
     /// it is taken for a 360-degree sensor at the vehicle's origin (no `sensors`
     /// configured); absent with the lidar.
@@ -24,6 +32,8 @@ pub struct Summary {
     /// How the evaluation's filter associated the held-out drives' detections: `map` (its
     /// own association against the map under evaluation) or `localiser`.
     pub association: &'static str,
+    /// Candidates the last training week proposes.
+    pub candidates_proposed: usize,
     /// The demo's checks, by name.
     #[serde(serialize_with = "checks_by_name")]
     pub checks: Vec<Check>,
@@ -35,6 +45,8 @@ pub struct Summary {
     pub discard_precision: f64,
     /// Of the truly transient, the fraction discarded.
     pub discard_recall: f64,
+    /// Of the last week's proposals, those that are objects the prior map holds.
+    pub duplicates_proposed: usize,
     /// Wall time of the whole demo, seconds.
     pub elapsed_s: f64,
     /// Failure drop rate per scorer.
@@ -51,6 +63,9 @@ pub struct Summary {
     pub max_error_full_m: f64,
     /// The model in force.
     pub model: SummaryModel,
+    /// Per re-erected pole (its world object's index as text): the training sessions from
+    /// its erection until first proposed, that session included; null if never.
+    pub proposal_delay_sessions: BTreeMap<String, Option<u32>>,
     /// Random's failure drop rate per seed.
     pub random_failure_rates: Vec<f64>,
     /// Per removed landmark (id as text): the training sessions from the construction week
@@ -77,6 +92,9 @@ pub struct Summary {
     pub statics_discarded: usize,
     /// The auto threshold (None: keep all).
     pub threshold: Option<f64>,
+    /// Of the last week's proposals, those that are no object of the world at all (parked
+    /// cars, people, clutter).
+    pub transients_proposed: usize,
     /// The trivial rule beside the auto selection.
     pub trivial_rule: TrivialRule,
     /// Landmarks of each kind.
@@ -282,13 +300,17 @@ pub(crate) mod tests {
     /// A summary with round figures (its checks evaluated).
     pub(crate) fn summary() -> Summary {
         let mut s = Summary {
+            added_precision: 1.0,
+            added_recall: 0.8,
             all_round: None,
             association: "map",
+            candidates_proposed: 4,
             checks: Vec::new(),
             construction_week: 11,
             decisions: crate::selection::decision::counts(&[]),
             discard_precision: 1.0,
             discard_recall: 0.95,
+            duplicates_proposed: 0,
             elapsed_s: 30.0,
             failure_drop_rate: FailureRates {
                 baseline: 0.8,
@@ -312,6 +334,11 @@ pub(crate) mod tests {
                 predictors: vec!["spanned_angle".into(), "track_length".into()],
                 r_squared: 0.875,
             },
+            proposal_delay_sessions: BTreeMap::from([
+                ("300".to_string(), Some(3)),
+                ("301".to_string(), Some(3)),
+                ("302".to_string(), None),
+            ]),
             random_failure_rates: vec![0.5, 0.7],
             removal_delay_sessions: BTreeMap::from([
                 ("1003".to_string(), Some(2)),
@@ -328,6 +355,7 @@ pub(crate) mod tests {
             sigma_max_full_m: 0.19,
             statics_discarded: 0,
             threshold: Some(0.25),
+            transients_proposed: 0,
             trivial_rule: TrivialRule::of(&Split {
                 discarded: 49,
                 discard_precision: 1.0,
@@ -354,12 +382,16 @@ pub(crate) mod tests {
         let v = serde_json::to_value(summary()).unwrap();
         let text = serde_json::to_string(&summary()).unwrap();
         let keys: Vec<&str> = [
+            "added_precision",
+            "added_recall",
             "association",
+            "candidates_proposed",
             "checks",
             "construction_week",
             "decisions",
             "discard_precision",
             "discard_recall",
+            "duplicates_proposed",
             "elapsed_s",
             "failure_drop_rate",
             "heldout",
@@ -368,6 +400,7 @@ pub(crate) mod tests {
             "max_error_auto_m",
             "max_error_full_m",
             "model",
+            "proposal_delay_sessions",
             "random_failure_rates",
             "removal_delay_sessions",
             "removed_recall",
@@ -379,6 +412,7 @@ pub(crate) mod tests {
             "sigma_max_full_m",
             "statics_discarded",
             "threshold",
+            "transients_proposed",
             "trivial_rule",
             "truth",
             "vanished",
@@ -404,7 +438,7 @@ pub(crate) mod tests {
             v["decisions"]["kept_coverage"], 0,
             "every name, zero included"
         );
-        assert_eq!(v["decisions"].as_object().unwrap().len(), 9);
+        assert_eq!(v["decisions"].as_object().unwrap().len(), 11);
         // The checks: a map by name, sorted.
         let names: Vec<&String> = v["checks"].as_object().unwrap().keys().collect();
         let mut sorted = names.clone();

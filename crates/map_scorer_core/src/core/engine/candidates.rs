@@ -13,8 +13,14 @@ use crate::persistence::{persistence, Persistence, PersistenceParams, SessionEvi
 /// persistence and whether it is proposed.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CandidateRow {
-    /// The candidate.
-    pub candidate: Candidate,
+    /// Its id.
+    pub id: u64,
+    /// The class of its detections.
+    pub class: crate::core::events::LandmarkClass,
+    /// The mean of its detections, metres.
+    pub position: [f64; 2],
+    /// Sessions that detected it.
+    pub sessions_detected: u32,
     /// Its predictor row (its label: the sessions that detected it over those that had it
     /// in reach).
     pub predictors: LandmarkPredictors,
@@ -22,8 +28,13 @@ pub struct CandidateRow {
     pub persistence: Persistence,
     /// Frames that detected it over frames that had it in reach.
     pub detection_rate: f64,
-    /// A landmark of the latest prior map, not judged vanished, within the candidate radius
-    /// (the candidate is then that landmark's missed detections: never proposed).
+    /// A landmark of the latest prior map, not judged vanished, within the candidate radius.
+    /// Information, not a bar to the proposal: a landmark's detections that the association
+    /// missed make a candidate here too, but at a detection rate far under the proposal's
+    /// (at most 0.12 over the demo's seeds 1-5, against 0.3), while a pole put up 0.3 m from
+    /// a removed one, which the localiser then matches to the stale landmark and keeps
+    /// standing, makes one at 0.42 (seed 3): a proposal with `shadowed_by` set is most
+    /// likely that landmark, moved.
     pub shadowed_by: Option<u64>,
     /// Whether it meets the proposal rule.
     pub proposed: bool,
@@ -86,17 +97,13 @@ impl Core {
         &self.sightings
     }
 
-    /// Every candidate's row: predictors, persistence (the landmarks' model, from the state's
-    /// first session to its latest), detection rate and the proposal rule.
-    /// `landmark_persistence` is the landmarks' estimate by table index (as
-    /// [`Core::persistence`] gives it), which decides whether a landmark near a candidate
-    /// still stands.
-    pub fn candidate_rows(
-        &mut self,
-        params: &PersistenceParams,
-        landmark_persistence: &[Persistence],
-    ) -> Vec<CandidateRow> {
+    /// Every live candidate's row: predictors, persistence (the landmarks' model, from the
+    /// state's first session to its latest), detection rate and the proposal rule, over the
+    /// completed sessions. A landmark near a candidate stands unless its own persistence
+    /// (the completed sessions') judges it vanished.
+    pub fn candidate_rows(&mut self, params: &PersistenceParams) -> Vec<CandidateRow> {
         self.settle_candidates();
+        let landmark_persistence = self.persistence(params, super::Sessions::Completed);
         let c = &self.params.candidates;
         let starts = self.exposure.parts().0.iter().map(|k| k.0);
         let origin = starts.clone().min().unwrap_or(0);
@@ -150,12 +157,14 @@ impl Core {
                     }
                 });
                 let detection_rate = cand.detection_rate();
-                let proposed = shadowed_by.is_none()
-                    && cand.sessions_detected() >= c.min_sessions
+                let proposed = cand.sessions_detected() >= c.min_sessions
                     && estimate.probability >= c.min_persistence
                     && detection_rate >= c.min_detection_rate;
                 CandidateRow {
-                    candidate: cand.clone(),
+                    id: cand.id,
+                    class: cand.class,
+                    position: cand.position,
+                    sessions_detected: cand.sessions_detected(),
                     predictors,
                     persistence: estimate,
                     detection_rate,
