@@ -228,6 +228,7 @@ map_scorer:
     # detections_topic recorded. Candidates are folded from the sessions' stored sightings
     # when read, so these are not recorded in the state: a change refolds them. Candidate
     # ids lie in [2^52, 2^53), which no prior map may use.)
+
     # [m] A detection no landmark took joins the nearest candidate of its class within this,
     # else it founds one; a candidate's position is the mean of its detections.
     candidate_radius_m: 0.5
@@ -237,5 +238,6 @@ map_scorer:
     # ... its persistence (the landmarks' model on its evidence) is at least this, ...
     candidate_min_persistence: 0.9
     # ... and its detection rate (frames that detected it over frames that had it in a
-    # sensor footprint, over its latest 6 sessions in reach) is at least this.
+    # sensor footprint, since its first detection; or over its latest candidate_min_sessions
+    # sessions when each of them detected it) is at least this.
     candidate_min_detection_rate: 0.3

@@ -67,6 +67,24 @@ fn the_default_demo_meets_its_thresholds() {
     assert!(rate("baseline") > rate("random"), "{s}");
     let (kept, landmarks) = (f("kept"), f("landmarks"));
     assert!(kept > 0.0 && kept < landmarks);
+    // The map's growth: the re-erected poles proposed, nothing transient, soon.
+    assert!(
+        f("added_recall") >= 0.8 && f("added_precision") >= 0.95,
+        "{s}"
+    );
+    assert_eq!(s["transients_proposed"], 0, "{s}");
+    let mut proposal_delays: Vec<u64> = s["proposal_delay_sessions"]
+        .as_object()
+        .unwrap()
+        .values()
+        .map(|d| d.as_u64().unwrap_or(u64::MAX))
+        .collect();
+    proposal_delays.sort_unstable();
+    assert!(
+        proposal_delays[proposal_delays.len() / 2] <= 3,
+        "median proposal delay: {s}"
+    );
+    proposals_agree_with_the_replay(&out, &s);
     assert!(f("elapsed_s") > 0.0);
     // The two-minute limit holds for the release build (scripts/test.sh sets MAP_SCORER_BIN
     // to it); an in-process debug-profile run is not timed.
@@ -139,10 +157,11 @@ fn the_demos_checks_hold_on_seeds_1_and_3() {
                 .unwrap();
         // The checks the demo itself evaluates (report.md's list), every one passing.
         let checks = s["checks"].as_object().expect("checks");
-        assert_eq!(checks.len(), 12, "{s}");
+        assert_eq!(checks.len(), 16, "{s}");
         for (name, check) in checks {
             assert_eq!(check, true, "seed {seed}: {name}");
         }
+        proposals_agree_with_the_replay(&out, &s);
         let decisions = s["decisions"].as_object().expect("decisions");
         let total: u64 = decisions.values().map(|v| v.as_u64().unwrap()).sum();
         assert_eq!(total, s["landmarks"].as_u64().unwrap(), "seed {seed}: {s}");
@@ -232,9 +251,14 @@ fn the_camera_demo_loses_no_static_and_reports_the_360_degree_assumption_beside_
             "statics_discarded == 0",
             "wrong_association_rate_full >= 0.01",
             "wrong_association_rate_auto <= half of full",
+            "added_recall >= 0.8",
+            "added_precision >= 0.95",
+            "median proposal delay <= 3 sessions",
+            "transients_proposed == 0",
         ] {
             assert_eq!(s["checks"][check], true, "seed {seed}: {check}: {s}");
         }
+        proposals_agree_with_the_replay(&out, &s);
         let report = std::fs::read_to_string(out.join("report.md")).unwrap();
         assert!(
             report.contains("Against the 360-degree assumption"),
@@ -247,4 +271,33 @@ fn the_camera_demo_loses_no_static_and_reports_the_360_degree_assumption_beside_
         assert_eq!(replay["messages"]["no_transform"], 0, "{replay}");
         let _ = std::fs::remove_dir_all(&out);
     }
+}
+
+/// The demo's proposals come from its week-by-week pass (a core restored from the first
+/// session that takes the others one by one); the replay's candidate_map.csv from the
+/// pipeline that replayed the bags. Both are the state's last week: the same candidates
+/// proposed, one row per delay of summary.json's `proposal_delay_sessions` per re-erected
+/// pole, and candidate ids in the reserved range.
+fn proposals_agree_with_the_replay(out: &std::path::Path, s: &Value) {
+    let text = std::fs::read_to_string(out.join("replay/candidate_map.csv")).unwrap();
+    let mut lines = text.lines();
+    assert_eq!(
+        lines.next().unwrap(),
+        map_scorer::outputs::CANDIDATE_MAP_COLUMNS
+    );
+    let columns: Vec<&str> = map_scorer::outputs::CANDIDATE_MAP_COLUMNS
+        .split(',')
+        .collect();
+    let at = |name: &str| columns.iter().position(|c| *c == name).unwrap();
+    let (id, decision) = (at("id"), at("decision"));
+    let mut proposed = 0;
+    for line in lines {
+        let cells: Vec<&str> = line.split(',').collect();
+        let candidate: u64 = cells[id].parse().unwrap();
+        assert!((1u64 << 52..1u64 << 53).contains(&candidate), "{line}");
+        assert!(["proposed", "unknown"].contains(&cells[decision]), "{line}");
+        proposed += (cells[decision] == "proposed") as u64;
+    }
+    assert_eq!(proposed, s["candidates_proposed"].as_u64().unwrap(), "{s}");
+    assert!(!s["proposal_delay_sessions"].as_object().unwrap().is_empty());
 }

@@ -1,5 +1,5 @@
 # A prior-map landmark with its predictors (Berrio et al., Section III), its label and its score.
-uint64 id                       # candidates (new landmarks) take ids in [2^52, 2^53): no prior map may use them
+uint64 id                       # candidates (new landmarks) take ids in [2^52, 2^53): a prior map's own landmarks may not use them
 uint8 landmark_class            # Landmark.CLASS_*
 geometry_msgs/Point position    # in the map frame
 float64 score                   # predicted robustness score

@@ -345,6 +345,10 @@ mod tests {
             ("removal_half_life_days", Double(365.0)),
             ("scan_correlation", Double(0.0)),
             ("persistence_min", Double(0.5)),
+            ("candidate_radius_m", Double(0.5)),
+            ("candidate_min_sessions", Integer(3)),
+            ("candidate_min_persistence", Double(0.9)),
+            ("candidate_min_detection_rate", Double(0.3)),
             ("pose_topic", text("localisation/pose")),
             (
                 "pose_type",
@@ -381,7 +385,7 @@ mod tests {
             ("diagnostics_drop_warn", Double(0.01)),
             ("use_sim_time", Boolean(false)),
         ];
-        assert_eq!(expected.len(), 65);
+        assert_eq!(expected.len(), 69);
         // As text: the origin's "not set" is NaN, which `==` never matches.
         assert_eq!(
             format!("{:?}", declared(&Params::default())),

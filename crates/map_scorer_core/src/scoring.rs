@@ -249,7 +249,7 @@ pub fn score_candidates(
     params: &ModelParams,
 ) -> ScoredCandidates {
     let rows = core.candidate_rows(&params.persistence());
-    let predictors: Vec<LandmarkPredictors> = rows.iter().map(|r| r.predictors.clone()).collect();
+    let predictors: Vec<LandmarkPredictors> = rows.iter().map(|r| r.predictors).collect();
     let scores = landmarks
         .fitted
         .score(&Table::from_core(&predictors, &params.predictors));

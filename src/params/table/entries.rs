@@ -482,7 +482,7 @@ const SCORING: &[Parameter] = &[
         "candidate_min_detection_rate",
         RosType::Double,
         None,
-        "... and its detection rate (frames that detected it over frames that had it in a footprint, latest 6 sessions) is at least this.",
+        "... and its detection rate (frames that detected it over frames that had it in a footprint since its first detection, or over its latest candidate_min_sessions sessions when each detected it) is at least this.",
         |p, n, v| {
             p.core.candidates.min_detection_rate = as_f64(n, v)?;
             Ok(())

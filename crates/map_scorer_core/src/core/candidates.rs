@@ -28,8 +28,10 @@
 //!    is a point every `trail_spacing_m`): what is recorded is a frame's pose, so the
 //!    possible spanned angle of a candidate is sampled at the frame rate.
 //!
-//! Ids are taken from the range `[2^52, 2^53)`, which no prior map may use (the router refuses
-//! prior-map ids there): the founding detection's session key and index, hashed (FNV-1a),
+//! Ids are taken from the range `[2^52, 2^53)`, which a prior map's own landmarks may not use
+//! (a map that came back from map_scorer holds the candidates it added there, which are then
+//! landmarks: a candidate whose id the landmark table holds is no longer a candidate): the
+//! founding detection's session key and index, hashed (FNV-1a),
 //! give the id, the next free one on a collision. They fit a double exactly, so JSON tools
 //! read them back. A candidate's id does not depend on the sessions after its founding, so
 //! restarts and replays keep it; a merge of states that both founded a candidate for one
@@ -39,7 +41,8 @@
 //! Proposal ([`CandidateParams`]): detected in at least `candidate_min_sessions` sessions, a
 //! persistence of at least `candidate_min_persistence` (the landmarks' persistence model on
 //! its evidence) and a detection rate (frames that detected it over frames that had it in
-//! reach, over its latest [`DETECTION_RATE_WINDOW_SESSIONS`] sessions) of at least
+//! reach since its first detection, or over its latest `candidate_min_sessions` sessions when
+//! each detected it: see [`Candidate::detection_rate`]) of at least
 //! `candidate_min_detection_rate`. A standing landmark
 //! within `candidate_radius_m` does not bar it (see `CandidateRow::shadowed_by`).
 
@@ -254,29 +257,39 @@ pub struct Candidate {
 /// candidate detected in fewer than `candidate_min_sessions` sessions is forgotten.
 pub const FORGET_AFTER_MISSED_SESSIONS: usize = 3;
 
-/// The sessions a candidate's detection rate looks back over. Not all of them: a pole put
-/// up beside a landmark founds no candidate of its own but joins the one the landmark's
-/// missed detections founded weeks before (a rate of 0.02-0.1 over those weeks), so its rate
-/// over every session stays under any useful threshold (0.26 on the demo's seed 3 with the
-/// camera). Over the latest 6 (twice `candidate_min_sessions`), every re-erected pole of
-/// the demo's seeds 1, 3 and 7 with the lidar and 1-5 and 7 with the camera driven both
-/// ways is proposed, and nothing transient; over 4, a parked-car spot is (camera, seed 7).
-pub const DETECTION_RATE_WINDOW_SESSIONS: usize = 6;
-
 impl Candidate {
     /// Sessions that detected it.
     pub fn sessions_detected(&self) -> u32 {
         self.evidence.iter().filter(|e| e.detected > 0).count() as u32
     }
 
-    /// Frames that detected it over frames that had it in reach, over the latest
-    /// [`DETECTION_RATE_WINDOW_SESSIONS`] sessions that had it in reach; NaN with none.
-    pub fn detection_rate(&self) -> f64 {
+    /// Frames that detected it over frames that had it in reach, over every session since
+    /// its first detection; or, when each of its latest `min_sessions` sessions detected it,
+    /// over those. NaN with none in reach.
+    ///
+    /// Why the latest sessions: a pole put up beside a landmark founds no candidate of its
+    /// own but joins the one that landmark's missed detections founded weeks before (at
+    /// 0.02-0.1 a session, as such candidates are), and over every session its rate stays
+    /// under any useful threshold (0.26 on the demo's seed 3 with the camera); once up, it
+    /// is detected in every session, at its own rate. A spot a car or a person comes back
+    /// to now and then has sessions without a detection among its latest and is judged on
+    /// its whole history: over the sessions from its third-latest detection instead, a
+    /// parked-car spot detected in 4 of 7 weeks was proposed (camera, seed 7); over a fixed
+    /// window of the latest 6 sessions, a re-erected pole waited 4-5 sessions (seed 1).
+    pub fn detection_rate(&self, min_sessions: u32) -> f64 {
         let (mut reach, mut hit) = (0u64, 0u64);
-        let from = self
+        let run = self
             .evidence
-            .len()
-            .saturating_sub(DETECTION_RATE_WINDOW_SESSIONS);
+            .iter()
+            .rev()
+            .take_while(|e| e.detected > 0)
+            .count();
+        let latest = min_sessions.max(1) as usize;
+        let from = if run >= latest {
+            self.evidence.len() - latest
+        } else {
+            0
+        };
         for e in &self.evidence[from..] {
             reach += e.in_reach as u64;
             hit += e.detected as u64;
@@ -786,6 +799,51 @@ mod tests {
         assert_eq!(set.all().len(), 2);
         assert!(!set.all()[1].forgotten);
         assert_ne!(set.all()[0].id, set.all()[1].id);
+    }
+
+    #[test]
+    fn the_detection_rate_is_the_latest_sessions_when_each_detected_it() {
+        // Expected: (in reach, detected) per session. A landmark's missed detections for
+        // six sessions, then a pole detected in the three latest: those three's rate (90
+        // of 150). Two only: the whole history's. A spot detected now and then: the whole
+        // history's. Nothing in reach: NaN.
+        let with = |evidence: &[(u32, u32)]| Candidate {
+            id: CANDIDATE_ID_BASE,
+            class: Pole,
+            position: [0.0; 2],
+            detections: 0,
+            sum: [0.0; 2],
+            founded: key(0, "a"),
+            evidence: evidence
+                .iter()
+                .enumerate()
+                .map(|(k, &(in_reach, detected))| CandidateEvidence {
+                    start: k as Stamp,
+                    in_reach,
+                    detected,
+                })
+                .collect(),
+            accumulator: LandmarkAccumulator::default(),
+            forgotten: false,
+        };
+        let missed = [(50, 2), (50, 0), (50, 2), (50, 0), (50, 2), (50, 0)];
+        let pole = [missed.as_slice(), &[(50, 30); 3]].concat();
+        assert_eq!(with(&pole).detection_rate(3), 90.0 / 150.0);
+        let short = [missed.as_slice(), &[(50, 30); 2]].concat();
+        assert_eq!(with(&short).detection_rate(3), 66.0 / 400.0);
+        let gaps = [(50, 0), (50, 2), (50, 0), (50, 30), (50, 30)];
+        assert_eq!(with(&gaps).detection_rate(3), 62.0 / 250.0);
+        let spot = [
+            (80, 32),
+            (39, 0),
+            (91, 0),
+            (41, 24),
+            (72, 37),
+            (45, 0),
+            (86, 42),
+        ];
+        assert_eq!(with(&spot).detection_rate(3), 135.0 / 454.0);
+        assert!(with(&[]).detection_rate(3).is_nan());
     }
 
     #[test]

@@ -162,3 +162,87 @@ fn ratio(num: usize, den: usize) -> f64 {
         num as f64 / den as f64
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::SimConfig;
+
+    #[test]
+    fn proposals_are_judged_by_the_world_and_delays_count_from_the_erection() {
+        // Expected: with proposals at the first re-erected pole from its erection week + 2
+        // on, at a mapped static and far from everything in the last week: recall 1/n,
+        // precision 1/3, one duplicate, one transient, delay 3 for the first pole and
+        // never for the others (the median a never unless only one pole).
+        let sim = Simulation::new(SimConfig::default());
+        let truth = GrowthTruth::new(&sim);
+        let poles = truth.reerected();
+        assert!(!poles.is_empty());
+        let (first, erected) = poles[0];
+        let at = |p: [f64; 2]| Proposal {
+            id: 1 << 52,
+            class: LandmarkClass::Pole,
+            position: [p[0] + 0.1, p[1] - 0.1],
+        };
+        let pole = at(sim.world.objects[first].position);
+        let mapped = sim
+            .map
+            .iter()
+            .find(|m| m.kind == Kind::Static && m.class == LandmarkClass::Pole)
+            .unwrap();
+        let duplicate = at(sim.world.objects[mapped.object].position);
+        let nowhere = at([-1000.0, -1000.0]);
+        assert_eq!(truth.classify(&pole), ProposalTruth::New(first));
+        assert_eq!(
+            truth.classify(&duplicate),
+            ProposalTruth::Duplicate(mapped.object)
+        );
+        assert_eq!(truth.classify(&nowhere), ProposalTruth::Transient);
+        // A corner proposal at the pole is not the pole.
+        let corner = Proposal {
+            class: LandmarkClass::Corner,
+            ..pole
+        };
+        assert_ne!(truth.classify(&corner), ProposalTruth::New(first));
+
+        let weeks: Vec<u32> = (1..=erected + 5).collect();
+        let proposed: Vec<Vec<Proposal>> = weeks
+            .iter()
+            .map(|&w| {
+                let mut v = Vec::new();
+                if w >= erected + 2 {
+                    v.push(pole);
+                }
+                if w == erected + 5 {
+                    v.extend([duplicate, nowhere]);
+                }
+                v
+            })
+            .collect();
+        let history = History {
+            weeks,
+            proposed,
+            ..Default::default()
+        };
+        let g = truth.figures(&history);
+        assert_eq!(g.reerected, poles.len());
+        assert_eq!(g.proposed, 3);
+        assert_eq!(g.added_recall, 1.0 / poles.len() as f64);
+        assert_eq!(g.added_precision, 1.0 / 3.0);
+        assert_eq!((g.transients_proposed, g.duplicates_proposed), (1, 1));
+        assert_eq!(g.proposal_delay_sessions[&first.to_string()], Some(3));
+        for &(other, _) in &poles[1..] {
+            assert_eq!(g.proposal_delay_sessions[&other.to_string()], None);
+        }
+        let expected_median = (poles.len() == 1).then_some(3.0);
+        assert_eq!(g.median_proposal_delay_sessions, expected_median);
+        // Nothing proposed: precision undefined, recall 0.
+        let empty = truth.figures(&History {
+            weeks: vec![1],
+            proposed: vec![Vec::new()],
+            ..Default::default()
+        });
+        assert!(empty.added_precision.is_nan());
+        assert_eq!(empty.added_recall, 0.0);
+    }
+}

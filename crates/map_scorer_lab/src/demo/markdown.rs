@@ -47,6 +47,7 @@ impl Report<'_> {
         self.results(&mut r);
         self.against_the_all_round_assumption(&mut r);
         self.against_trivial_rule(&mut r);
+        self.growth(&mut r);
         let _ = writeln!(r, "## The demo's checks\n");
         for c in &self.summary.checks {
             let _ = writeln!(r, "- [{}] {}", if c.ok { "x" } else { " " }, c.name);
@@ -232,6 +233,37 @@ impl Report<'_> {
         let _ = writeln!(w);
     }
 
+    fn growth(&self, w: &mut String) {
+        let s = self.summary;
+        let _ = writeln!(w, "### The map's growth\n");
+        let re_erected = s.proposal_delay_sessions.len();
+        let delays: Vec<String> = s
+            .proposal_delay_sessions
+            .values()
+            .map(|d| d.map_or("never".to_string(), |d| d.to_string()))
+            .collect();
+        let _ = writeln!(
+            w,
+            "After the construction, {re_erected} removed poles were put up again nearby; the prior map holds none \
+             of them. The last training week proposes {} candidates from the detections no landmark took: \
+             {} of the re-erected poles (recall {}), {} of the proposals new permanent objects (precision {}), \
+             {} transient and {} duplicates of mapped landmarks. Sessions from each pole's erection until it was \
+             proposed: {}.\n",
+            s.candidates_proposed,
+            (s.added_recall * re_erected as f64).round(),
+            fmt_ratio(s.added_recall),
+            (s.added_precision * s.candidates_proposed as f64).round(),
+            fmt_ratio(s.added_precision),
+            s.transients_proposed,
+            s.duplicates_proposed,
+            if delays.is_empty() {
+                "none".to_string()
+            } else {
+                delays.join(", ")
+            }
+        );
+    }
+
     fn against_trivial_rule(&self, w: &mut String) {
         let s = self.summary;
         let trivial = &s.trivial_rule;
@@ -379,6 +411,15 @@ fn history_table(w: &mut String, history: &History) {
             );
         }
         let _ = writeln!(w);
+    }
+}
+
+/// A ratio with three decimals, or "n/a" when undefined.
+fn fmt_ratio(v: f64) -> String {
+    if v.is_finite() {
+        format!("{v:.3}")
+    } else {
+        "n/a".to_string()
     }
 }
 

@@ -251,6 +251,11 @@ pub fn checks(s: &Summary) -> Vec<Check> {
     let delays: Vec<(u64, Option<u32>)> =
         s.removal_delay_sessions.values().map(|d| (0, *d)).collect();
     let median_delay = super::history::median_delay(&delays);
+    let proposal_delays: Vec<(u64, Option<u32>)> = s
+        .proposal_delay_sessions
+        .values()
+        .map(|d| (0, *d))
+        .collect();
     [
         ("discard_precision >= 0.9", s.discard_precision >= 0.9),
         ("discard_recall >= 0.9", s.discard_recall >= 0.9),
@@ -281,6 +286,13 @@ pub fn checks(s: &Summary) -> Vec<Check> {
             "max_error_auto at most 10% above max_error_full",
             s.max_error_auto_m <= 1.1 * s.max_error_full_m,
         ),
+        ("added_recall >= 0.8", s.added_recall >= 0.8),
+        ("added_precision >= 0.95", s.added_precision >= 0.95),
+        (
+            "median proposal delay <= 3 sessions",
+            super::history::median_delay(&proposal_delays).is_some_and(|d| d <= 3.0),
+        ),
+        ("transients_proposed == 0", s.transients_proposed == 0),
         ("elapsed_s < 120", s.elapsed_s < 120.0),
     ]
     .into_iter()
@@ -444,7 +456,7 @@ pub(crate) mod tests {
         let mut sorted = names.clone();
         sorted.sort();
         assert_eq!(names, sorted);
-        assert_eq!(names.len(), 12);
+        assert_eq!(names.len(), 16);
         assert!(text.contains(r#""removal_delay_sessions":{"1003":2,"1010":3,"1020":null}"#));
     }
 
@@ -458,6 +470,13 @@ pub(crate) mod tests {
             wrong_association_rate_auto: 0.021,
             max_error_auto_m: 0.28,
             removed_recall: 0.8,
+            added_recall: 0.5,
+            added_precision: 0.9,
+            proposal_delay_sessions: BTreeMap::from([
+                ("1".to_string(), Some(3)),
+                ("2".to_string(), None),
+            ]),
+            transients_proposed: 1,
             statics_discarded: 1,
             removal_delay_sessions: BTreeMap::from([
                 ("1".to_string(), Some(4)),
@@ -485,6 +504,10 @@ pub(crate) mod tests {
                 "failure drop rate: score > baseline",
                 "wrong_association_rate_auto <= half of full",
                 "max_error_auto at most 10% above max_error_full",
+                "added_recall >= 0.8",
+                "added_precision >= 0.95",
+                "median proposal delay <= 3 sessions",
+                "transients_proposed == 0",
                 "elapsed_s < 120"
             ]
         );

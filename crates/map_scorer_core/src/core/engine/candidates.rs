@@ -26,7 +26,8 @@ pub struct CandidateRow {
     pub predictors: LandmarkPredictors,
     /// Its persistence estimate.
     pub persistence: Persistence,
-    /// Frames that detected it over frames that had it in reach.
+    /// Frames that detected it over frames that had it in reach (see
+    /// [`Candidate::detection_rate`]).
     pub detection_rate: f64,
     /// A landmark of the latest prior map, not judged vanished, within the candidate radius.
     /// Information, not a bar to the proposal: a landmark's detections that the association
@@ -112,7 +113,7 @@ impl Core {
         self.candidates
             .all()
             .iter()
-            .filter(|cand| !cand.forgotten)
+            .filter(|cand| !cand.forgotten && self.table.index(cand.id).is_none())
             .map(|cand| {
                 let evidence: Vec<SessionEvidence> = cand
                     .evidence
@@ -156,7 +157,7 @@ impl Core {
                         shadowed_by = Some((d, l.id));
                     }
                 });
-                let detection_rate = cand.detection_rate();
+                let detection_rate = cand.detection_rate(c.min_sessions);
                 let proposed = cand.sessions_detected() >= c.min_sessions
                     && estimate.probability >= c.min_persistence
                     && detection_rate >= c.min_detection_rate;
