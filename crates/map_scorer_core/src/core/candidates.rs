@@ -47,7 +47,7 @@
 //! within `candidate_radius_m` does not bar it (see `CandidateRow::shadowed_by`).
 
 use super::accumulator::LandmarkAccumulator;
-use super::bins::{bearing, bearing_bin, distance, quantise_range};
+use super::bins::{bearing, bearing_bin, distance, quantise_range, BinEdges};
 use super::events::{LandmarkClass, Stamp};
 use super::sensor::{Footprint, SensorGeometry};
 use super::session::SessionKey;
@@ -314,6 +314,8 @@ pub struct FoldGeometry {
     pub bins: usize,
     /// `observe_gap_s` in ns.
     pub observe_gap: Stamp,
+    /// The edges of the `bins` bins.
+    pub edges: BinEdges,
 }
 
 impl FoldGeometry {
@@ -564,6 +566,7 @@ impl CandidateSet {
             let mut last_exposed: Option<(u32, u16)> = None;
             let mut last_detection: Option<(Stamp, f64)> = None;
             let mut hit_iter = hits.iter().peekable();
+            let mut last_bin: Option<u16> = None;
             for &f in &near {
                 let frame = &s.frames[f as usize];
                 let v = [position_of(frame.x), position_of(frame.y)];
@@ -581,7 +584,12 @@ impl CandidateSet {
                     continue;
                 }
                 in_reach += 1;
-                let bin = bearing_bin(bearing(p[0], p[1], v[0], v[1]), g.bins);
+                // The bearing moves a bin or so between a candidate's frames: stepping from
+                // the last bin finds it without atan2 where provably the same.
+                let bin = last_bin
+                    .and_then(|k| g.edges.near(k, v[0] - p[0], v[1] - p[1]))
+                    .unwrap_or_else(|| bearing_bin(bearing(p[0], p[1], v[0], v[1]), g.bins));
+                last_bin = Some(bin);
                 if inside {
                     let from = match last_exposed {
                         Some((k, b)) if k + 1 == f => b,
@@ -653,6 +661,7 @@ mod tests {
             radius: 30.0,
             bins: 360,
             observe_gap: 2 * SECOND,
+            edges: BinEdges::new(360),
         }
     }
 

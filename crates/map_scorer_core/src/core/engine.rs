@@ -474,6 +474,8 @@ impl Core {
     /// association the scans carry their detections, and no frame comes apart.
     pub fn handle_detection_frame(&mut self, frame: Scan) {
         if self.timing.association.is_some() {
+            // The router sends none then; one that comes anyway is counted, not lost unseen.
+            self.session_mut().quality.unpaired_frame += 1;
             return;
         }
         if self.closing_owns(frame.stamp) {

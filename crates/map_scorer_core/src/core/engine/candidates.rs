@@ -48,6 +48,7 @@ impl Core {
             radius: self.params.trajectory_radius_m,
             bins: self.timing.bins,
             observe_gap: self.timing.observe_gap,
+            edges: self.timing.edges.clone(),
         }
     }
 
