@@ -10,10 +10,11 @@
 //! `pose_sd_yaw_deg`. The map in force is the one at the scan's commit: the latest
 //! localiser map, else the reference map's landmarks in the latest prior map.
 
-use super::CommittedPose;
+use super::frames::mount_of;
+use super::{CommittedPose, Timing};
 use crate::association::{associate, Candidates, Detection, PoseBelief};
 use crate::core::active_map::InForce;
-use crate::core::events::{LandmarkClass, Match, RawDetection, Stamp};
+use crate::core::events::{LandmarkClass, Match, RawDetection, Scan, Stamp};
 use crate::core::landmarks::LandmarkTable;
 use crate::core::params::CoreParams;
 use nalgebra::{Matrix3, Vector3};
@@ -201,6 +202,60 @@ pub(super) fn associate_scan(
         .collect();
     let non_finite = detections.iter().filter(|d| !finite(d)).count() as u64;
     (matches, unassociated, non_finite)
+}
+
+impl super::ActiveSession {
+    /// The core's own association of a scan's detections (see `associate.rs`): their
+    /// associations become the scan's matches. Without an association in force (the
+    /// localiser's matches are the source) the detections are left alone; a sensor whose
+    /// mount is not known yet cannot place them (the scan is then dropped as no_pose).
+    pub(super) fn associate_detections(
+        &mut self,
+        scan: &mut Scan,
+        vehicle: &CommittedPose,
+        table: &LandmarkTable,
+        t: &Timing,
+    ) {
+        let Some(a) = &t.association else { return };
+        let Some(mount) = mount_of(t, scan.sensor) else {
+            return;
+        };
+        let detections = std::mem::take(&mut scan.detections);
+        let (matches, unassociated, non_finite) = associate_scan(
+            a,
+            vehicle,
+            mount,
+            scan.stamp,
+            scan.sensor,
+            &detections,
+            table,
+        );
+        self.tally.scans += 1;
+        self.tally.detections += detections.len() as u64;
+        self.tally.associated += matches.len() as u64;
+        self.tally.unassociated += unassociated.len() as u64;
+        self.tally.non_finite += non_finite;
+        self.quality.non_finite += non_finite;
+        self.counts.matches_in += matches.len() as u64;
+        if a.keep_associations {
+            self.associated.push(AssociatedScan {
+                stamp: scan.stamp,
+                sensor: scan.sensor,
+                matches: matches.clone(),
+            });
+        }
+        let frame = self.sightings.push_frame(
+            scan.stamp,
+            [vehicle.x, vehicle.y, vehicle.yaw],
+            scan.sensor,
+            mount,
+        );
+        for u in &unassociated {
+            self.sightings.push_detection(frame, u.class, u.position);
+        }
+        self.unassociated.extend(unassociated);
+        scan.matches = matches;
+    }
 }
 
 #[cfg(test)]
