@@ -534,7 +534,8 @@ def whole_markers(samples: list) -> list:
 class Decisions:
     """ScoredLandmark's DECISION_* constants as the generated rclpy class holds them:
     `KEPT_SCORE`, `DROPPED_OPERATOR`, ... (the values), `names` (value -> the name
-    scored_map.csv and the GeoJSON use: 'kept_score', ...) and `kept` (the KEPT_* values)."""
+    scored_map.csv and the GeoJSON use: 'kept_score', ...) and `kept` (the KEPT_* values and
+    ADDED)."""
 
     def __init__(self):
         from map_scorer_msgs.msg import ScoredLandmark
@@ -544,7 +545,9 @@ class Decisions:
                       for c in dir(ScoredLandmark) if c.startswith(prefix)}
         for value, name in self.names.items():
             setattr(self, name.upper(), value)
-        self.kept = {v for v, name in self.names.items() if name.startswith("kept_")}
+        # An accepted candidate (added) is kept too.
+        self.kept = {v for v, name in self.names.items()
+                     if name.startswith("kept_") or name == "added"}
 
     def counts(self, landmarks) -> str:
         """'kept_score 10, kept_coverage 65, dropped_score 45' (for details)."""

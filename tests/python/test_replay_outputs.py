@@ -59,7 +59,8 @@ SCORED_COLUMNS = (
 ).split(",")
 # ScoredLandmark.DECISION_* by value, as scored_map.csv names them.
 DECISION_NAMES = {0: "unknown", 1: "kept_score", 2: "kept_coverage", 3: "kept_cap", 4: "kept_operator",
-                  5: "dropped_score", 6: "dropped_operator", 7: "not_in_map", 8: "dropped_vanished"}
+                  5: "dropped_score", 6: "dropped_operator", 7: "not_in_map", 8: "dropped_vanished",
+                  9: "proposed", 10: "added"}
 FLOAT_FIELDS = [
     "spanned_angle_deg", "track_length_m", "detection_area_m2", "possible_spanned_angle_deg",
     "concentration_ratio", "distance_observed_m", "empirical_probability", "score",
