@@ -217,6 +217,19 @@ fn merge_tables_are_what_one_replay_of_all_the_bags_writes() {
             "{file} differs from the one replay's"
         );
     }
+    // candidate_map.csv, but for the ids: a candidate's id hashes the session that founded
+    // it, whose identity holds the vehicle, and the one replay names none.
+    let without_ids = |dir: &Path| -> Vec<String> {
+        String::from_utf8(read(dir, "candidate_map.csv"))
+            .unwrap()
+            .lines()
+            .map(|l| l.split_once(',').unwrap().1.to_string())
+            .collect()
+    };
+    assert!(
+        without_ids(&tables) == without_ids(&one_out),
+        "candidate_map.csv differs from the one replay's"
+    );
     let json = |dir: &Path| -> serde_json::Value {
         serde_json::from_slice(&read(dir, "summary.json")).unwrap()
     };
