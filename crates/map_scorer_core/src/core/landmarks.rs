@@ -232,19 +232,7 @@ impl LandmarkTable {
     /// [`LandmarkTable::concentration_ratio`], over the landmarks of the latest map within
     /// `radius` of `p`.
     pub fn concentration_at(&self, p: [f64; 2], radius: f64) -> f64 {
-        let (mut max, mut sum, mut count) = (0.0f64, 0.0f64, 0usize);
-        self.grid.within(p[0], p[1], radius, |i, d| {
-            if self.landmarks[i as usize].in_latest_map {
-                max = max.max(d);
-                sum += d;
-                count += 1;
-            }
-        });
-        match count {
-            0 => 1.0,
-            _ if sum == 0.0 => 1.0 / count as f64,
-            _ => max / sum,
-        }
+        self.concentration_around(p, radius, None)
     }
 
     /// Cr_n = max_i(df_n-i) / sum_i(df_n-i) over the other landmarks i of the latest map
@@ -253,9 +241,14 @@ impl LandmarkTable {
     /// give 1/k, the limit of k neighbours at one equal distance.
     fn concentration_ratio(&self, n: usize, radius: f64) -> f64 {
         let p = self.landmarks[n].position;
+        self.concentration_around([p[0], p[1]], radius, Some(n))
+    }
+
+    /// Cr over the latest map's landmarks within `radius` of `p`, `except` left out.
+    fn concentration_around(&self, p: [f64; 2], radius: f64, except: Option<usize>) -> f64 {
         let (mut max, mut sum, mut count) = (0.0f64, 0.0f64, 0usize);
         self.grid.within(p[0], p[1], radius, |i, d| {
-            if i as usize != n && self.landmarks[i as usize].in_latest_map {
+            if Some(i as usize) != except && self.landmarks[i as usize].in_latest_map {
                 max = max.max(d);
                 sum += d;
                 count += 1;

@@ -187,12 +187,7 @@ impl Footprint {
         if r > self.range || r < self.min_range {
             return false;
         }
-        if self.full_circle || r == 0.0 {
-            return true;
-        }
-        let along = d[0] * self.axis[0] + d[1] * self.axis[1];
-        let across = d[1] * self.axis[0] - d[0] * self.axis[1];
-        across.atan2(along).abs() <= self.half_fov
+        r == 0.0 || self.in_view(d)
     }
 
     /// The test of [`Footprint::contains`] on squared distances (no root): the candidates'
@@ -206,7 +201,14 @@ impl Footprint {
         if r2 > self.range * self.range || r2 < self.min_range * self.min_range {
             return false;
         }
-        if self.full_circle || r2 == 0.0 {
+        r2 == 0.0 || self.in_view(d)
+    }
+
+    /// Whether direction `d` from the sensor lies within half the field of view of its x
+    /// axis (edges included); always with a full circle.
+    #[inline]
+    fn in_view(&self, d: [f64; 2]) -> bool {
+        if self.full_circle {
             return true;
         }
         let along = d[0] * self.axis[0] + d[1] * self.axis[1];
