@@ -31,8 +31,9 @@
 //! Ids are taken from the range `[2^52, 2^53)`, which a prior map's own landmarks may not use
 //! (a map that came back from map_scorer holds the candidates it added there, which are then
 //! landmarks: a candidate whose id the landmark table holds is no longer a candidate): the
-//! founding detection's session key and index, hashed (FNV-1a),
-//! give the id, the next free one on a collision. They fit a double exactly, so JSON tools
+//! founding detection's session (its first stamp and vehicle, not its source: a node and a
+//! replay of its recording name their sources apart but found the same candidates) and index,
+//! hashed (FNV-1a), give the id, the next free one on a collision. They fit a double exactly, so JSON tools
 //! read them back. A candidate's id does not depend on the sessions after its founding, so
 //! restarts and replays keep it; a merge of states that both founded a candidate for one
 //! object keeps the one founded first in session order (the later state's detections join
@@ -410,7 +411,9 @@ impl CandidateSet {
             .push(i);
     }
 
-    /// The id of the candidate founded by detection `index` of session `key`.
+    /// The id of the candidate founded by detection `index` of session `key`: of its first
+    /// stamp and vehicle, so that the node and a replay of its recording (whose sources are
+    /// named apart) give one candidate one id.
     fn id_for(&self, key: &SessionKey, index: usize) -> u64 {
         let mut h: u64 = 0xcbf2_9ce4_8422_2325;
         let mut eat = |bytes: &[u8]| {
@@ -419,8 +422,9 @@ impl CandidateSet {
                 h = h.wrapping_mul(0x0000_0100_0000_01b3);
             }
         };
+        let vehicle = key.1.split_once('\0').map_or("", |(_, vehicle)| vehicle);
         eat(&key.0.to_le_bytes());
-        eat(key.1.as_bytes());
+        eat(vehicle.as_bytes());
         eat(&[0xff]);
         eat(&(index as u64).to_le_bytes());
         let mut id = CANDIDATE_ID_BASE + (h % CANDIDATE_ID_BASE);
