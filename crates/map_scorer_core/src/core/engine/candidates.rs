@@ -111,7 +111,8 @@ impl Core {
         let origin = starts.clone().min().unwrap_or(0);
         let now = starts.max().unwrap_or(0);
         let infos = self.table.all();
-        self.candidates
+        let mut rows: Vec<CandidateRow> = self
+            .candidates
             .all()
             .iter()
             .filter(|cand| !cand.forgotten && self.table.index(cand.id).is_none())
@@ -174,6 +175,91 @@ impl Core {
                     proposed,
                 }
             })
-            .collect()
+            .collect();
+        one_proposal_per_object(&mut rows, c.radius_m);
+        rows
+    }
+}
+
+/// Of proposed candidates of one class within `radius` of each other, only the one with the
+/// most detections (then the lowest id) stays proposed. The clustering can split one object
+/// in two when two candidates founded more than the radius apart drift together; proposing
+/// both would put the object twice into a localiser's map, where its detections then match
+/// either (on the camera demo, seed 5, such a pair 0.21 m apart made the held-out weeks'
+/// largest error 7% worse). Merging the candidates themselves chains and loses real poles
+/// (see `CandidateSet::fold`); this touches the proposals only.
+fn one_proposal_per_object(rows: &mut [CandidateRow], radius: f64) {
+    let mut order: Vec<usize> = (0..rows.len()).filter(|&i| rows[i].proposed).collect();
+    order.sort_by_key(|&i| (std::cmp::Reverse(rows[i].predictors.detections), rows[i].id));
+    let mut kept: Vec<usize> = Vec::new();
+    for i in order {
+        let duplicate = kept.iter().any(|&k| {
+            rows[k].class == rows[i].class
+                && (rows[k].position[0] - rows[i].position[0])
+                    .hypot(rows[k].position[1] - rows[i].position[1])
+                    <= radius
+        });
+        if duplicate {
+            rows[i].proposed = false;
+        } else {
+            kept.push(i);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::core::events::LandmarkClass;
+
+    fn row(id: u64, class: LandmarkClass, x: f64, detections: u64) -> CandidateRow {
+        CandidateRow {
+            id,
+            class,
+            position: [x, 0.0],
+            sessions_detected: 3,
+            predictors: LandmarkPredictors {
+                id,
+                class,
+                position: [x, 0.0, 0.0],
+                in_latest_map: false,
+                detections,
+                spanned_angle_deg: 0.0,
+                track_length_m: 0.0,
+                detection_area_m2: 0.0,
+                possible_spanned_angle_deg: 0.0,
+                concentration_ratio: 0.0,
+                cr_x_detections: 0.0,
+                distance_observed_m: 0.0,
+                sessions_observed: 3,
+                sessions_exposed: 3,
+                empirical_probability: 1.0,
+            },
+            persistence: Persistence::NONE,
+            detection_rate: 1.0,
+            shadowed_by: None,
+            proposed: true,
+        }
+    }
+
+    #[test]
+    fn an_object_split_in_two_is_proposed_once_two_objects_stay_two() {
+        use LandmarkClass::{Corner, Pole};
+        let mut rows = vec![
+            row(1, Pole, 0.0, 40),
+            // The same pole, split: fewer detections, 0.21 m away.
+            row(2, Pole, 0.21, 90),
+            // Another pole 0.6 m from the first.
+            row(3, Pole, -0.6, 10),
+            // A corner at the pole's place is another object.
+            row(4, Corner, 0.1, 5),
+        ];
+        let mut unproposed = row(5, Pole, 0.1, 500);
+        unproposed.proposed = false;
+        rows.push(unproposed);
+        one_proposal_per_object(&mut rows, 0.5);
+        let proposed: Vec<u64> = rows.iter().filter(|r| r.proposed).map(|r| r.id).collect();
+        // The one with more detections stays; an unproposed candidate suppresses nothing.
+        assert_eq!(proposed, [2, 3, 4]);
     }
 }
