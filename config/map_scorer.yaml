@@ -241,3 +241,7 @@ map_scorer:
     # sensor footprint, since its first detection; or over its latest candidate_min_sessions
     # sessions when each of them detected it) is at least this.
     candidate_min_detection_rate: 0.3
+    # What a proposed candidate becomes: propose (published on ~/candidate_map as
+    # DECISION_PROPOSED; it joins the pruned map when prune_map's accept_ids names it) or add
+    # (it joins the pruned map as DECISION_ADDED by itself). Run-time.
+    candidate_policy: propose

@@ -106,8 +106,10 @@ pub fn pruned_map(table: &ScoredTable, stamp: Stamp, frame: &str) -> LandmarkMap
 }
 
 /// Markers for RViz and Foxglove: one SPHERE_LIST per class and decision group (kept green,
-/// re-admitted for coverage blue, pinned by an operator amber, discarded red), and a text marker with id and score per landmark while the map has at
-/// most `text_max` landmarks. The first marker clears what an earlier array drew.
+/// re-admitted for coverage blue, pinned by an operator amber, discarded red; candidates, new
+/// landmarks, in their own colours: proposed cyan, added white), and a text marker with id
+/// and score per landmark while the map has at most `text_max` landmarks. The first marker
+/// clears what an earlier array drew.
 pub fn markers(table: &ScoredTable, stamp: Stamp, frame: &str, text_max: usize) -> MarkerArray {
     let order: Vec<usize> = (0..table.rows.len()).collect();
     MarkerArray {
@@ -140,12 +142,16 @@ fn markers_in(
         ("kept_operator", colour(1.0, 0.7, 0.0)),
         ("vanished", colour(0.6, 0.2, 0.8)),
         ("discarded", colour(0.9, 0.15, 0.1)),
+        ("proposed", colour(0.0, 0.9, 0.9)),
+        ("added", colour(1.0, 1.0, 1.0)),
     ];
     let group_of = |d: Decision| match d {
         Decision::KeptScore | Decision::KeptCap => "kept",
         Decision::KeptCoverage => "kept_coverage",
         Decision::KeptOperator => "kept_operator",
         Decision::DroppedVanished => "vanished",
+        Decision::Proposed => "proposed",
+        Decision::Added => "added",
         _ => "discarded",
     };
     let classes = [
@@ -693,8 +699,19 @@ mod tests {
     fn markers_colour_each_decision_group_apart() {
         // The test table cycles dropped, kept by score, kept for coverage, kept by an
         // operator, and every fifth vanished: five groups per class, each its own namespace
-        // and colour.
-        let s = table(40);
+        // and colour; two poles turned into candidates (proposed, added) add two more.
+        let mut s = table(40);
+        let poles: Vec<usize> = (0..s.rows.len())
+            .filter(|&i| s.rows[i].class == LandmarkClass::Pole)
+            .collect();
+        for (&i, d) in poles
+            .iter()
+            .rev()
+            .zip([Decision::Proposed, Decision::Added])
+        {
+            s.decisions[i] = d;
+            s.kept[i] = d.kept();
+        }
         let m = markers(&s, 0, "map", 0);
         let lists: Vec<&Marker> = m
             .markers
@@ -709,6 +726,8 @@ mod tests {
             "kept_operator_pole",
             "vanished_pole",
             "discarded_pole",
+            "proposed_pole",
+            "added_pole",
         ] {
             assert!(namespaces.contains(ns), "{namespaces:?}");
         }
@@ -717,7 +736,7 @@ mod tests {
             .filter(|m| m.ns.ends_with("_pole"))
             .map(|m| format!("{:?}", m.color))
             .collect();
-        assert_eq!(colours.len(), 5);
+        assert_eq!(colours.len(), 7);
         let points: usize = lists
             .iter()
             .filter(|m| m.ns == "kept_coverage_pole" || m.ns == "kept_coverage_corner")

@@ -12,6 +12,8 @@ pub const SCORED_MAP: &str = "~/scored_map";
 pub const PRUNED_MAP: &str = "~/pruned_map";
 /// The markers (visualization_msgs/MarkerArray), latched.
 pub const MARKERS: &str = "~/markers";
+/// The candidates, new landmarks (map_scorer_msgs/ScoredMap), latched.
+pub const CANDIDATE_MAP: &str = "~/candidate_map";
 /// The node's own associations of raw detections (map_scorer_msgs/MatchedLandmarks, one per
 /// scan, with `association_source: detections`), volatile.
 pub const MATCHED_LANDMARKS: &str = "~/matched_landmarks";
@@ -47,7 +49,12 @@ pub fn under_default_node(name: &str) -> String {
 mod tests {
     #[test]
     fn outputs_resolve_under_the_default_node_as_the_node_resolves_them() {
-        for t in [super::SCORED_MAP, super::PRUNED_MAP, super::MARKERS] {
+        for t in [
+            super::SCORED_MAP,
+            super::PRUNED_MAP,
+            super::MARKERS,
+            super::CANDIDATE_MAP,
+        ] {
             assert_eq!(
                 super::under_default_node(t),
                 crate::node::names::resolve(t, "/", super::NODE_NAME, &[])

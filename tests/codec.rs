@@ -125,10 +125,10 @@ fn option_bytes_and_up_to_three_padding_bytes_are_ignored() {
 
 #[test]
 fn fast_cdrs_size_estimate_after_empty_sequences_is_padding_too() {
-    // rclpy's PruneMap request with empty keep_ids and drop_ids: Fast CDR's length is its
-    // size estimate, which aligns to 8 after each empty uint64[]'s count; the data ends 8
-    // bytes earlier (measured on Jazzy and Kilted). Up to 7 per empty sequence, plus the
-    // rounding to 4, is padding; more is not.
+    // rclpy's PruneMap request with empty keep_ids, drop_ids, accept_ids and reject_ids:
+    // Fast CDR's length is its size estimate, which aligns to 8 after each empty uint64[]'s
+    // count; the data ends earlier (measured on Jazzy and Kilted). Up to 7 per empty
+    // sequence, plus the rounding to 4, is padding (31 bytes here); more is not.
     let request = map_scorer_msgs::PruneMapRequest {
         mode: 3,
         clear_pins: true,
@@ -140,14 +140,21 @@ fn fast_cdrs_size_estimate_after_empty_sequences_is_padding_too() {
         map_scorer_msgs::PruneMapRequest::from_cdr(&bytes).unwrap(),
         request
     );
-    bytes.extend_from_slice(&[0; 10]);
+    bytes.extend_from_slice(&[0; 23]);
+    assert_eq!(
+        map_scorer_msgs::PruneMapRequest::from_cdr(&bytes).unwrap(),
+        request
+    );
+    bytes.push(0);
     assert_eq!(
         map_scorer_msgs::PruneMapRequest::from_cdr(&bytes),
-        Err(CdrError::TrailingBytes { count: 18 })
+        Err(CdrError::TrailingBytes { count: 32 })
     );
     let pinned = map_scorer_msgs::PruneMapRequest {
         keep_ids: vec![1, 2],
         drop_ids: vec![3],
+        accept_ids: vec![1 << 52],
+        reject_ids: vec![(1 << 52) + 1],
         ..Default::default()
     };
     let mut bytes = pinned.to_cdr();

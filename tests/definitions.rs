@@ -232,6 +232,8 @@ fn the_contract_fields_are_exactly_as_msg_names_them() {
         (Sl::DECISION_DROPPED_OPERATOR, Decision::DroppedOperator),
         (Sl::DECISION_NOT_IN_MAP, Decision::NotInMap),
         (Sl::DECISION_DROPPED_VANISHED, Decision::DroppedVanished),
+        (Sl::DECISION_PROPOSED, Decision::Proposed),
+        (Sl::DECISION_ADDED, Decision::Added),
     ];
     for (i, (constant, decision)) in constants.into_iter().enumerate() {
         assert_eq!(constant as usize, i, "the constants' numbering");
@@ -247,6 +249,8 @@ fn the_contract_fields_are_exactly_as_msg_names_them() {
             "uint64[] keep_ids",
             "uint64[] drop_ids",
             "bool clear_pins",
+            "uint64[] accept_ids",
+            "uint64[] reject_ids",
         ]
     );
     assert_eq!(

@@ -51,6 +51,12 @@ fn the_default_demo_meets_its_thresholds() {
     assert!(s["vanished"].as_u64().unwrap() >= 10, "{s}");
     let (full, auto) = (f("sigma_max_full_m"), f("sigma_max_auto_m"));
     assert!(full > 0.0 && (auto - full).abs() <= 0.1 * full, "{s}");
+    // The proposals, added to the auto map, localise the held-out weeks no worse.
+    assert!(f("sigma_max_added_m") <= 1.01 * auto, "{s}");
+    assert!(
+        f("max_error_added_m") <= 1.01 * f("max_error_auto_m"),
+        "{s}"
+    );
     // With the filter's own association against the map under evaluation, the full map's
     // stale landmarks capture detections of new objects, and the auto map loses most of
     // them without localising worse.
@@ -157,7 +163,7 @@ fn the_demos_checks_hold_on_seeds_1_and_3() {
                 .unwrap();
         // The checks the demo itself evaluates (report.md's list), every one passing.
         let checks = s["checks"].as_object().expect("checks");
-        assert_eq!(checks.len(), 16, "{s}");
+        assert_eq!(checks.len(), 18, "{s}");
         for (name, check) in checks {
             assert_eq!(check, true, "seed {seed}: {name}");
         }

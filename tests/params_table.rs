@@ -321,6 +321,7 @@ fn changed_params() -> Params {
         ("candidate_min_sessions", "4"),
         ("candidate_min_persistence", "0.8"),
         ("candidate_min_detection_rate", "0.25"),
+        ("candidate_policy", "add"),
         ("managed", "true"),
         ("diagnostics_window_s", "30.0"),
         ("diagnostics_drop_warn", "0.05"),
@@ -401,7 +402,7 @@ fn run_time_parameters_touch_only_what_the_running_node_applies() {
         );
         assert_ne!(q, defaults, "{}: not changed", p.name);
     }
-    assert_eq!(run_time, 21);
+    assert_eq!(run_time, 22);
 }
 
 #[test]

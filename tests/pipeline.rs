@@ -434,6 +434,7 @@ fn pins_stick_refused_changes_change_nothing_and_every_mode_honours_the_coverage
             clear,
             keep_ids: keep.to_vec(),
             drop_ids: drop.to_vec(),
+            ..PinChange::default()
         },
     };
     let pinned = pipeline

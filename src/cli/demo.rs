@@ -11,7 +11,7 @@
 use super::simulate::{describe, week_dir, write_simulation, SensorKind};
 use crate::core::LandmarkPredictors;
 use crate::demo::growth::GrowthTruth;
-use crate::demo::history::{removed_history, History};
+use crate::demo::history::{removed_history, History, Proposal};
 use crate::demo::markdown::Report;
 use crate::demo::report::{checks, AllRound, FailureRates, Summary, SummaryModel, TrivialRule};
 use crate::demo::truth::{split, trivial_rule, Truth};
@@ -198,7 +198,15 @@ pub fn run(args: Args) -> Result<ExitCode> {
     let history = week_by_week(&dirs.state, &params, &truth)?;
 
     // 5. Evaluate on the held-out weeks.
-    let evaluation = evaluate(&started, &sim, &dirs, &params, &map, &scored.kept)?;
+    let proposals = history.proposed.last().map_or(&[][..], Vec::as_slice);
+    let evaluation = evaluate(
+        &started,
+        &sim,
+        &dirs,
+        &params,
+        (&map, &scored.kept),
+        proposals,
+    )?;
 
     // 6. Figures, summary.json, report.md.
     stage(
@@ -356,17 +364,20 @@ struct Evaluation {
     full: MapFigures,
     /// ... with the map kept at the auto threshold.
     auto: MapFigures,
+    /// ... with the auto map and the last training week's proposals added to it.
+    added: MapFigures,
 }
 
 /// Stage 5: the drop-rate sweep on the held-out weeks (eval.csv and friends into the eval
-/// directory) and the worst drive with the full and the auto map.
+/// directory) and the worst drive with the full map, the auto map, and the auto map with
+/// `proposals` added.
 fn evaluate(
     started: &Instant,
     sim: &Simulation,
     dirs: &Dirs,
     params: &Params,
-    map: &EvalMap,
-    kept: &[bool],
+    (map, kept): (&EvalMap, &[bool]),
+    proposals: &[Proposal],
 ) -> Result<Evaluation> {
     let heldout: Vec<PathBuf> = sim
         .config
@@ -398,12 +409,43 @@ fn evaluate(
         config.association,
     );
     let auto = map_figures(&drives, map, kept, &config.ekf, config.association);
+    // The proposals go after the landmarks, so the drives' indices into the map still hold;
+    // no drive's truth names them (the prior map lacks them), which the figures here do not
+    // read.
+    let (grown, grown_kept) = with_proposals(map, kept, proposals);
+    let added = map_figures(
+        &drives,
+        &grown,
+        &grown_kept,
+        &config.ekf,
+        config.association,
+    );
     Ok(Evaluation {
         config,
         result,
         full,
         auto,
+        added,
     })
+}
+
+/// `map` and its `kept` with `proposals` appended, kept (what a localiser loads once they are
+/// accepted).
+fn with_proposals(map: &EvalMap, kept: &[bool], proposals: &[Proposal]) -> (EvalMap, Vec<bool>) {
+    let mut grown = map.clone();
+    let mut grown_kept = kept.to_vec();
+    for p in proposals {
+        grown.ids.push(p.id);
+        grown.positions.push(p.position);
+        grown.classes.push(p.class);
+        grown.score.push(f64::NAN);
+        if !grown.vanished.is_empty() {
+            grown.vanished.push(false);
+        }
+        grown.baseline.push(f64::NAN);
+        grown_kept.push(true);
+    }
+    (grown, grown_kept)
 }
 
 /// summary.json's figures, with the demo's checks on them.
@@ -440,6 +482,7 @@ fn summarise(
         heldout: sim.config.heldout,
         kept: scored.kept.iter().filter(|k| **k).count(),
         landmarks: scored.rows.len(),
+        max_error_added_m: evaluation.added.max_error_m,
         max_error_auto_m: evaluation.auto.max_error_m,
         max_error_full_m: evaluation.full.max_error_m,
         model: SummaryModel::of(&scored.summary),
@@ -456,6 +499,7 @@ fn summarise(
         sensor: "lidar",
         rmse_auto_m: evaluation.auto.rmse_m,
         rmse_full_m: evaluation.full.rmse_m,
+        sigma_max_added_m: evaluation.added.sigma_max_m,
         sigma_max_auto_m: evaluation.auto.sigma_max_m,
         sigma_max_full_m: evaluation.full.sigma_max_m,
         statics_discarded: auto.statics_discarded,

@@ -5,7 +5,9 @@
 use crate::core::Sessions;
 use crate::export::{self, Origin};
 use crate::params::Params;
-use crate::pipeline::{restore_stored, score, selection_inputs};
+use crate::pipeline::{
+    map_with_candidates, restore_stored, score, score_candidates, selection_inputs,
+};
 use crate::selection::modes::PruneMode;
 use crate::selection::policy::SelectionInForce;
 use crate::store::StateStore;
@@ -92,7 +94,7 @@ pub fn run(args: Args) -> Result<ExitCode> {
         .with_context(|| format!("opening state directory {}", args.state.display()))?;
     // From the snapshot where one holds (a large state opens in about a second instead of
     // merging every session), never writing one: export only reads.
-    let (core, warnings) = restore_stored(&params.core, &store, false)?;
+    let (mut core, warnings) = restore_stored(&params.core, &store, false)?;
     for warning in warnings {
         eprintln!("map_scorer: warning: {warning}");
     }
@@ -114,7 +116,10 @@ pub fn run(args: Args) -> Result<ExitCode> {
         &policy,
         &selection_inputs(&core, &params.model),
     )?;
-    let files = export::files(&snapshot, &formats, origin)?;
+    // The candidates the selection added are in the map the localiser loads.
+    let candidates = score_candidates(&mut core, &snapshot, &params.model, &policy);
+    let map = map_with_candidates(&snapshot, Some(&candidates));
+    let files = export::files(&map, &formats, origin)?;
     let written = export::write_all(&args.out, &files)?;
     println!(
         "{} ({}): {}",

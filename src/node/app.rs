@@ -149,6 +149,12 @@ impl App {
                     topics::MARKERS,
                     type_name::<MarkerArray>(),
                 )?,
+                candidates: output_topic(
+                    &mut node,
+                    names,
+                    topics::CANDIDATE_MAP,
+                    type_name::<ScoredMap>(),
+                )?,
             };
             let topic = node.create_topic(
                 &names.ros_name("/diagnostics")?,

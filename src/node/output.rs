@@ -1,4 +1,5 @@
-//! The latched outputs (`~/scored_map`, `~/pruned_map`, `~/markers`): one thread that sends
+//! The latched outputs (`~/scored_map`, `~/pruned_map`, `~/markers`, `~/candidate_map`): one
+//! thread that sends
 //! each publication in bounded parts, paced, from a fresh writer.
 //!
 //! Why this shape (measured against rclpy over Fast DDS, see `launch_notes/README.md`):
@@ -32,6 +33,7 @@ pub struct Publication {
     pub scored: Vec<ScoredMap>,
     pub pruned: Vec<LandmarkMap>,
     pub markers: Vec<MarkerArray>,
+    pub candidates: Vec<ScoredMap>,
 }
 
 enum Job {
@@ -47,12 +49,13 @@ pub struct Flushed {
     pub bytes: u64,
 }
 
-/// The three output topics, created once (topics may be reused by many writers), with their
+/// The four output topics, created once (topics may be reused by many writers), with their
 /// fully qualified ROS names.
 pub struct OutputTopics {
     pub scored: (Topic, String),
     pub pruned: (Topic, String),
     pub markers: (Topic, String),
+    pub candidates: (Topic, String),
 }
 
 /// Hands publications to the output thread.
@@ -82,7 +85,7 @@ pub fn spawn(
     rate_bytes_per_s: u64,
 ) -> std::io::Result<(OutputSender, std::thread::JoinHandle<()>)> {
     // Writers from the start, so that the outputs are in the ROS graph before the first map.
-    let (scored, pruned, markers) = {
+    let (scored, pruned, markers, candidates) = {
         let mut n = node
             .lock()
             .map_err(|_| std::io::Error::other("node lock poisoned"))?;
@@ -90,7 +93,13 @@ pub fn spawn(
         let scored = n.create_publisher::<ScoredMap>(&topics.scored.0, Some(latched(1)));
         let pruned = n.create_publisher::<LandmarkMap>(&topics.pruned.0, Some(latched(1)));
         let markers = n.create_publisher::<MarkerArray>(&topics.markers.0, Some(latched(1)));
-        (scored.map_err(e)?, pruned.map_err(e)?, markers.map_err(e)?)
+        let candidates = n.create_publisher::<ScoredMap>(&topics.candidates.0, Some(latched(1)));
+        (
+            scored.map_err(e)?,
+            pruned.map_err(e)?,
+            markers.map_err(e)?,
+            candidates.map_err(e)?,
+        )
     };
     let (tx, rx) = mpsc::channel();
     let handle = std::thread::Builder::new()
@@ -103,6 +112,7 @@ pub fn spawn(
                 scored: Some((scored, 1)),
                 pruned: Some((pruned, 1)),
                 markers: Some((markers, 1)),
+                candidates: Some((candidates, 1)),
                 latest_bytes: 0,
             }
             .run(rx)
@@ -151,6 +161,7 @@ struct Writers {
     scored: Option<(Publisher<ScoredMap>, usize)>,
     pruned: Option<(Publisher<LandmarkMap>, usize)>,
     markers: Option<(Publisher<MarkerArray>, usize)>,
+    candidates: Option<(Publisher<ScoredMap>, usize)>,
     latest_bytes: u64,
 }
 
@@ -179,6 +190,7 @@ impl Writers {
         self.scored = None;
         self.pruned = None;
         self.markers = None;
+        self.candidates = None;
     }
 
     fn send(&mut self, publication: Publication) {
@@ -204,6 +216,13 @@ impl Writers {
             &self.topics.markers,
             &mut self.markers,
             publication.markers,
+            &mut self.pacer,
+        );
+        self.latest_bytes += replace_and_write(
+            &mut node,
+            &self.topics.candidates,
+            &mut self.candidates,
+            publication.candidates,
             &mut self.pacer,
         );
     }

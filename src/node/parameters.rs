@@ -349,6 +349,7 @@ mod tests {
             ("candidate_min_sessions", Integer(3)),
             ("candidate_min_persistence", Double(0.9)),
             ("candidate_min_detection_rate", Double(0.3)),
+            ("candidate_policy", text("propose")),
             ("pose_topic", text("localisation/pose")),
             (
                 "pose_type",
@@ -385,7 +386,7 @@ mod tests {
             ("diagnostics_drop_warn", Double(0.01)),
             ("use_sim_time", Boolean(false)),
         ];
-        assert_eq!(expected.len(), 69);
+        assert_eq!(expected.len(), 70);
         // As text: the origin's "not set" is NaN, which `==` never matches.
         assert_eq!(
             format!("{:?}", declared(&Params::default())),

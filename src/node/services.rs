@@ -150,12 +150,28 @@ pub fn save_map(
     match written {
         Ok(paths) => {
             let kept = table.kept.iter().filter(|k| **k).count();
+            let added = table
+                .decisions
+                .iter()
+                .filter(|d| **d == crate::selection::Decision::Added)
+                .count();
+            let shown_candidates = table
+                .decisions
+                .iter()
+                .filter(|d| {
+                    matches!(
+                        d,
+                        crate::selection::Decision::Added | crate::selection::Decision::Proposed
+                    )
+                })
+                .count();
             SaveMapResponse {
                 success: true,
                 message: format!(
-                    "wrote {} file(s): {kept} of {} landmarks kept ({})",
+                    "wrote {} file(s): {} of {} landmarks kept and {added} candidates added                      ({})",
                     paths.len(),
-                    table.rows.len(),
+                    kept - added,
+                    table.rows.len() - shown_candidates,
                     table.selection.policy
                 ),
                 files: paths.iter().map(|p| p.display().to_string()).collect(),
@@ -192,6 +208,8 @@ pub fn prune_request(request: &PruneMapRequest) -> Result<PruneRequest, String> 
             clear: request.clear_pins,
             keep_ids: request.keep_ids.clone(),
             drop_ids: request.drop_ids.clone(),
+            accept_ids: request.accept_ids.clone(),
+            reject_ids: request.reject_ids.clone(),
         },
     })
 }
@@ -282,6 +300,8 @@ mod tests {
             keep_ids: vec![4, 5],
             drop_ids: vec![6],
             clear_pins: true,
+            accept_ids: vec![1 << 52],
+            reject_ids: vec![(1 << 52) + 3],
             ..Default::default()
         })
         .unwrap()
@@ -291,7 +311,9 @@ mod tests {
             PinChange {
                 clear: true,
                 keep_ids: vec![4, 5],
-                drop_ids: vec![6]
+                drop_ids: vec![6],
+                accept_ids: vec![1 << 52],
+                reject_ids: vec![(1 << 52) + 3],
             }
         );
     }

@@ -22,7 +22,7 @@ use crate::msgs::map_scorer_msgs::{PruneMapRequest, PruneMapResponse, ScoredMap}
 use crate::msgs::std_srvs::TriggerResponse;
 use crate::outputs;
 use crate::params::Params;
-use crate::pipeline::Pipeline;
+use crate::pipeline::{candidate_table, map_with_candidates, Pipeline, ScoredCandidates};
 use crate::router::{Input, InputKind, Router};
 use anyhow::Result;
 use ros2_client::Publisher;
@@ -212,8 +212,11 @@ impl Worker {
             }
             Work::Parameters(params) => self.set_parameters(*params)?,
             Work::SaveMap(request, reply) => {
-                let response =
-                    services::save_map(self.pipeline.scored_table(), &request, &self.params.node);
+                let response = services::save_map(
+                    self.pipeline.map_table().as_deref(),
+                    &request,
+                    &self.params.node,
+                );
                 if response.success {
                     tracing::info!("save_map: {}", response.message);
                 } else {
@@ -406,10 +409,12 @@ impl Worker {
     }
 
     fn prune(&mut self, request: PruneMapRequest) -> PruneMapResponse {
+        // Kept: the pruned map's landmarks, the added candidates among them.
         let counts = |pipeline: &Pipeline| {
-            pipeline.scored_table().map_or((0, 0), |s| {
-                let kept = s.kept.iter().filter(|k| **k).count();
-                (kept as u32, s.rows.len() as u32)
+            pipeline.map_table().map_or((0, 0), |map| {
+                let kept = map.kept.iter().filter(|k| **k).count();
+                let scored = pipeline.scored_table().map_or(0, |s| s.rows.len());
+                (kept as u32, scored as u32)
             })
         };
         let failed = |pipeline: &Pipeline, message: String| {
@@ -490,7 +495,6 @@ impl Worker {
         self.last_published.set(stamp);
         let frame = &self.params.core.map_frame;
         let part_bytes = self.params.node.output_part_bytes;
-        // One tile order for the three outputs.
         let order = outputs::tile_order(table);
         let scored = outputs::scored_map_parts(table, stamp, frame, &order, part_bytes);
         let reply = if scored.len() == 1 {
@@ -501,15 +505,34 @@ impl Worker {
                 ..scored[0].clone()
             }
         };
+        // The pruned map and the markers hold the added and proposed candidates too.
+        let map = map_with_candidates(table, self.pipeline.scored_candidates());
+        let map_order = match &map {
+            std::borrow::Cow::Borrowed(_) => order,
+            std::borrow::Cow::Owned(map) => outputs::tile_order(map),
+        };
+        let no_candidates = ScoredCandidates::default();
+        let candidates = candidate_table(
+            self.pipeline.scored_candidates().unwrap_or(&no_candidates),
+            table,
+        );
+        let candidate_order = outputs::tile_order(&candidates);
         self.out.latched.publish(Publication {
             scored,
-            pruned: outputs::pruned_map_parts(table, stamp, frame, &order, part_bytes),
+            pruned: outputs::pruned_map_parts(&map, stamp, frame, &map_order, part_bytes),
             markers: outputs::marker_parts(
-                table,
+                &map,
                 stamp,
                 frame,
                 self.params.node.markers_text_max,
-                &order,
+                &map_order,
+                part_bytes,
+            ),
+            candidates: outputs::scored_map_parts(
+                &candidates,
+                stamp,
+                frame,
+                &candidate_order,
                 part_bytes,
             ),
         });

@@ -31,8 +31,9 @@ pub use sink::{BagWorker, EventSink, WorkerStep, MAX_WAITING_FOR_MAP};
 
 // The session end's pure part lives in the core crate; the adapters reach it through here.
 pub use crate::scoring::{
-    reselect, restore_core, score, score_candidates, selection_inputs, ModelSummary,
-    ScoredCandidates, ScoredTable, SelectionInputs, StoredModel,
+    candidate_table, map_with_candidates, redecide_candidates, reselect, restore_core, score,
+    score_candidates, selection_inputs, ModelSummary, ScoredCandidates, ScoredTable,
+    SelectionInputs, StoredModel,
 };
 
 /// What can go wrong beyond bad input (which is counted, never an error).
@@ -273,14 +274,37 @@ impl Pipeline {
             &self.policy,
             &selection_inputs(&self.core, &self.model_params),
         )?;
-        self.candidates = Some(score_candidates(&mut self.core, &table, &self.model_params));
+        self.candidates = Some(score_candidates(
+            &mut self.core,
+            &table,
+            &self.model_params,
+            &self.policy,
+        ));
         self.store_scored(table)?;
         Ok(self.scored.as_ref().expect("just set"))
     }
 
-    /// The candidates scored at the latest refit (None before the first).
+    /// The candidates scored at the latest refit (None before the first), decided under the
+    /// selection in force.
     pub fn scored_candidates(&self) -> Option<&ScoredCandidates> {
         self.candidates.as_ref()
+    }
+
+    /// The map the localiser gets (the pruned map, the markers, export and save_map): the
+    /// latest scored landmarks, then the candidates added or proposed (see
+    /// [`map_with_candidates`]). None before the first refit.
+    pub fn map_table(&self) -> Option<std::borrow::Cow<'_, ScoredTable>> {
+        let table = self.scored.as_ref()?;
+        Some(map_with_candidates(table, self.candidates.as_ref()))
+    }
+
+    /// `~/candidate_map` as a scored table (see [`candidate_table`]). None before the first
+    /// refit.
+    pub fn candidate_table(&self) -> Option<ScoredTable> {
+        Some(candidate_table(
+            self.candidates.as_ref()?,
+            self.scored.as_ref()?,
+        ))
     }
 
     /// Refits when the latest scores were computed over another landmark table than the
@@ -397,6 +421,9 @@ impl Pipeline {
             &self.policy,
             &selection_inputs(&self.core, &self.model_params),
         )?;
+        if let Some(candidates) = self.candidates.as_mut() {
+            redecide_candidates(candidates, &self.model_params, &self.policy);
+        }
         self.store_scored(table)?;
         Ok(true)
     }
@@ -411,7 +438,16 @@ impl Pipeline {
             policy.mode = mode;
         }
         let known = self.core.landmarks();
-        policy.change_pins(&request.pins, |id| known.iter().any(|l| l.id == id))?;
+        let live: std::collections::HashSet<u64> = self
+            .candidates
+            .iter()
+            .flat_map(|c| c.rows.iter().map(|r| r.id))
+            .collect();
+        policy.change_pins(
+            &request.pins,
+            |id| known.iter().any(|l| l.id == id),
+            |id| live.contains(&id),
+        )?;
         let table = reselect(
             latest,
             &self.model_params,
@@ -421,6 +457,9 @@ impl Pipeline {
         if policy != self.policy {
             self.store.save_selection(&policy)?;
             self.policy = policy;
+        }
+        if let Some(candidates) = self.candidates.as_mut() {
+            redecide_candidates(candidates, &self.model_params, &self.policy);
         }
         self.store_scored(table)?;
         Ok(self.scored.as_ref().expect("just set"))

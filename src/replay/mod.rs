@@ -310,14 +310,12 @@ impl Replay<'_> {
     fn write_completed(&mut self) -> Result<bool> {
         let completed = self.pipeline.take_completed();
         for record in &completed {
-            if let Some(table) = self.pipeline.scored_table() {
-                write_outputs(
-                    &mut self.writer,
-                    table,
-                    record.last_stamp,
-                    &self.options.params,
-                )?;
-            }
+            write_outputs(
+                &mut self.writer,
+                &self.pipeline,
+                record.last_stamp,
+                &self.options.params,
+            )?;
         }
         self.report.completed += completed.len();
         Ok(!completed.is_empty())
@@ -343,7 +341,7 @@ impl Replay<'_> {
             // Nothing new (a rerun over known sessions), or a map that changed after the
             // last session end: the bag ends with the state's scores, stamped at the end
             // of the latest session.
-            if let Some(table) = self.pipeline.scored_table() {
+            if self.pipeline.scored_table().is_some() {
                 let last = self
                     .pipeline
                     .store()
@@ -352,7 +350,7 @@ impl Replay<'_> {
                     .map(|s| s.last_stamp)
                     .max()
                     .unwrap_or(1);
-                write_outputs(&mut self.writer, table, last, &self.options.params)?;
+                write_outputs(&mut self.writer, &self.pipeline, last, &self.options.params)?;
             }
         }
         self.writer.finish()?;

@@ -9,34 +9,49 @@ use crate::core::DataQuality;
 use crate::outputs;
 use crate::params::Params;
 use crate::pipeline::Pipeline;
-use crate::scoring::{nan_as_null, ModelSummary, ScoredTable};
+use crate::scoring::{nan_as_null, ModelSummary};
 use crate::selection::density::Peak;
 use crate::selection::SelectionReport;
-use crate::topics::{MARKERS, PRUNED_MAP, SCORED_MAP};
+use crate::topics::{CANDIDATE_MAP, MARKERS, PRUNED_MAP, SCORED_MAP};
 use anyhow::{Context, Result};
 use serde::ser::SerializeMap;
 use serde::{Serialize, Serializer};
 use std::collections::BTreeMap;
 use std::path::Path;
 
-/// Writes the three outputs of one session end into the bag, as the node publishes them
-/// (same markers parameter, same drawing).
+/// Writes the four outputs of one session end into the bag, as the node publishes them
+/// (same markers parameter, same drawing, the candidates in the pruned map and the markers
+/// as the node puts them there). Nothing before the first refit.
 pub(super) fn write_outputs(
     writer: &mut BagWriter,
-    snapshot: &ScoredTable,
+    pipeline: &Pipeline,
     stamp: i64,
     params: &Params,
 ) -> Result<()> {
+    let (Some(table), Some(map), Some(candidates)) = (
+        pipeline.scored_table(),
+        pipeline.map_table(),
+        pipeline.candidate_table(),
+    ) else {
+        return Ok(());
+    };
     let frame = &params.core.map_frame;
     let time = stamp.max(1) as u64;
-    let scored = outputs::scored_map(snapshot, stamp, frame);
-    let pruned = outputs::pruned_map(snapshot, stamp, frame);
-    let markers = outputs::markers(snapshot, stamp, frame, params.node.markers_text_max);
+    let scored = outputs::scored_map(table, stamp, frame);
+    let pruned = outputs::pruned_map(&map, stamp, frame);
+    let markers = outputs::markers(&map, stamp, frame, params.node.markers_text_max);
+    let candidates = outputs::scored_map(&candidates, stamp, frame);
     // The node's output topics, recorded with the latched QoS they are offered with.
     let topic = crate::topics::under_default_node;
     writer.write(&topic(SCORED_MAP), RecordedQos::Latched, time, &scored)?;
     writer.write(&topic(PRUNED_MAP), RecordedQos::Latched, time, &pruned)?;
     writer.write(&topic(MARKERS), RecordedQos::Latched, time, &markers)?;
+    writer.write(
+        &topic(CANDIDATE_MAP),
+        RecordedQos::Latched,
+        time,
+        &candidates,
+    )?;
     Ok(())
 }
 
@@ -51,9 +66,9 @@ pub(super) fn write_tables(
         let path = out.join(name);
         std::fs::write(&path, text).with_context(|| format!("writing {}", path.display()))
     };
-    if let Some(table) = pipeline.scored_table() {
+    if let (Some(table), Some(map)) = (pipeline.scored_table(), pipeline.map_table()) {
         write("scored_map.csv", outputs::scored_map_csv(table))?;
-        write("pruned_map.csv", outputs::pruned_map_csv(table))?;
+        write("pruned_map.csv", outputs::pruned_map_csv(&map))?;
     }
     if let Some(candidates) = pipeline.scored_candidates() {
         write("candidate_map.csv", outputs::candidate_map_csv(candidates))?;

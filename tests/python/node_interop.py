@@ -74,10 +74,13 @@ EXPECTED_TOPICS = {
     "/map_scorer/scored_map": "map_scorer_msgs/msg/ScoredMap",
     "/map_scorer/pruned_map": "map_scorer_msgs/msg/LandmarkMap",
     "/map_scorer/markers": "visualization_msgs/msg/MarkerArray",
+    "/map_scorer/candidate_map": "map_scorer_msgs/msg/ScoredMap",
     "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
 }
 NODE_SUBSCRIBES = [TOPIC_POSE, TOPIC_MATCHES, TOPIC_MAP]
-NODE_LATCHED = ["/map_scorer/scored_map", "/map_scorer/pruned_map", "/map_scorer/markers"]
+NODE_LATCHED = ["/map_scorer/scored_map", "/map_scorer/pruned_map", "/map_scorer/markers",
+                "/map_scorer/candidate_map"]
+CANDIDATE_ID_BASE = 1 << 52                    # candidates' ids lie in [2^52, 2^53)
 EXPECTED_SERVICES = {
     "/map_scorer/prune_map": "map_scorer_msgs/srv/PruneMap",
     "/map_scorer/end_session": "std_srvs/srv/Trigger",
@@ -380,7 +383,8 @@ def write_bags(scenario_file: Path, outdir: Path) -> int:
                     rotation=Q(x=0.0, y=0.0, z=math.sin(yaw / 2), w=math.cos(yaw / 2))))
             for parent, child, x, y, yaw in transforms])
 
-    cls_of = {l["id"]: l["cls"] for l in sc["landmarks"]}
+    # The detector sees every landmark of the world ("detected"), the map may lack some.
+    cls_of = {l["id"]: l["cls"] for l in sc.get("detected", sc["landmarks"])}
 
     def objects_message(stamp, matches):
         """The scan's matches as a detector's Detection3DArray (class ids, box centres), and
@@ -897,12 +901,13 @@ class Interop:
 
     def prune(self, mode: int, *, drop_fraction: float = 0.0, keep_count: int = 0, refit: bool = False,
               keep_ids: list[int] = (), drop_ids: list[int] = (), clear_pins: bool = False,
-              timeout: float = 60.0):
+              accept_ids: list[int] = (), reject_ids: list[int] = (), timeout: float = 60.0):
         from map_scorer_msgs.srv import PruneMap
 
         req = PruneMap.Request()
         req.mode, req.drop_fraction, req.keep_count, req.refit = mode, drop_fraction, keep_count, refit
         req.keep_ids, req.drop_ids, req.clear_pins = list(keep_ids), list(drop_ids), clear_pins
+        req.accept_ids, req.reject_ids = list(accept_ids), list(reject_ids)
         return self.call(self.prune_cli, req, timeout=timeout)
 
     def save_map(self, directory: str, timeout: float = 30.0):
@@ -2504,8 +2509,13 @@ class Interop:
         itself (pose from the tree, the camera's mount from /tf_static) and publishes its
         associations on ~/matched_landmarks. Its scores equal `map_scorer replay`'s of a bag of
         the same messages, and those of a bag of the associations it published as the
-        localiser's MatchedLandmarks."""
-        from map_scorer_msgs.msg import MatchedLandmarks, ScoredMap
+        localiser's MatchedLandmarks.
+
+        One pole the drives detect is left out of the node's map: its detections, which no
+        landmark takes, make a candidate that ~/candidate_map proposes after the three drives
+        (as replay's candidate_map.csv does, id for id); prune_map's accept_ids adds it to
+        ~/pruned_map, and an unknown candidate id is refused, named."""
+        from map_scorer_msgs.msg import LandmarkMap, MatchedLandmarks, ScoredMap
         from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
         from tf2_msgs.msg import TFMessage
         from vision_msgs.msg import Detection3D, Detection3DArray, ObjectHypothesisWithPose
@@ -2519,11 +2529,28 @@ class Interop:
         params = [a.replace(f"detections_topic:={TOPIC_OBJECTS}", f"detections_topic:={objects_topic}")
                   for a in self.detections_params()]
         self.start_node(self.fresh_state("state_detections"), remaps + params)
-        if not self.send_prior_map(self.sc["landmarks"], label, topic=self.map_topic, without_pose=True,
+        # The new pole: a persistent pole that every drive detects often, absent from the map.
+        per_drive = [collections.Counter(m[0] for _, kind, e in tf_events(drive) if kind == 1 for m in e)
+                     for drive in self.drives]
+        transient = set(self.sc["transient"])
+        new_pole = max((l for l in self.sc["landmarks"]
+                        if l["cls"] == CLASS_POLE and l["id"] not in transient and self.sc["missing"][l["id"]] < 0
+                        and min(c[l["id"]] for c in per_drive) >= 10),
+                       key=lambda l: (self.sc["p"][l["id"]], -l["id"]))
+        node_map = [l for l in self.sc["landmarks"] if l["id"] != new_pole["id"]]
+        info(f"{label}: landmark {new_pole['id']} left out of the map, detected "
+             f"{[c[new_pole['id']] for c in per_drive]} times in the drives")
+        if not self.send_prior_map(node_map, label, topic=self.map_topic, without_pose=True,
                                    without_matches=True):
             return
         got: list = []
         sub = self.n.create_subscription(ScoredMap, "/map_scorer/scored_map", got.append, self.qos_latched_in)
+        cand_got: list = []
+        cand_sub = self.n.create_subscription(ScoredMap, "/map_scorer/candidate_map", cand_got.append,
+                                              self.qos_latched_in)
+        pruned_got: list = []
+        pruned_sub = self.n.create_subscription(LandmarkMap, "/map_scorer/pruned_map", pruned_got.append,
+                                                self.qos_latched_in)
         associations: list = []
         assoc_qos = QoSProfile(depth=100000, history=HistoryPolicy.KEEP_LAST,
                                reliability=ReliabilityPolicy.RELIABLE)
@@ -2594,7 +2621,8 @@ class Interop:
                          len(mine) == drive_scans and all(m.header.frame_id == "camera" for m in mine),
                          f"{len(mine)} messages for {drive_scans} scans; frames "
                          f"{sorted({m.header.frame_id for m in mine})}")
-        sent_matches = sum(len(e) for drive in self.drives for _, kind, e in tf_events(drive) if kind == 1)
+        sent_matches = sum(1 for drive in self.drives for _, kind, e in tf_events(drive) if kind == 1
+                           for m in e if m[0] != new_pole["id"])
         associated = sum(len(ms) for drive in recorded for _, ms in drive)
         clutter_taken = sum(1 for drive in recorded for _, ms in drive for m in ms
                             if abs(m[1] - CLUTTER[0]) < 1e-9 and abs(m[2] - CLUTTER[1]) < 1e-9)
@@ -2608,7 +2636,8 @@ class Interop:
                      and self.diag.get("detections_unassociated") == str(sent_detections - associated),
                      f"{associated} of {sent_matches}; clutter taken {clutter_taken}; diagnostics "
                      f"unassociated {self.diag.get('detections_unassociated')}")
-        for x in (sub, assoc_sub):
+        candidates = self.check_candidate_accepted(label, cand_got, pruned_got, new_pole)
+        for x in (sub, assoc_sub, cand_sub, pruned_sub):
             self.n.destroy_subscription(x)
         for x in (tf_pub, static_pub, objects_pub):
             self.n.destroy_publisher(x)
@@ -2625,8 +2654,8 @@ class Interop:
                                         "    detections_type: vision_msgs/msg/Detection3DArray\n"
                                         "    detection_classes: [street_light=pole, building_corner=corner]\n"),
                             ("recorded", "")):
-            scen = {"landmarks": self.sc["landmarks"], "map_stamp": T0 - NS, "drives": self.drives, "tf": True,
-                    "scans": mode, "recorded": recorded}
+            scen = {"landmarks": node_map, "map_stamp": T0 - NS, "drives": self.drives, "tf": True,
+                    "scans": mode, "recorded": recorded, "detected": self.sc["landmarks"]}
             sfile = self.work / f"scenario_{mode}.json"
             sfile.write_text(json.dumps(scen))
             bags = self.work / f"bags_{mode}"
@@ -2646,6 +2675,61 @@ class Interop:
                 return
             rows = {int(row["id"]): row for row in csv.DictReader(open(rout / "scored_map.csv"))}
             self.compare_with_replay(f"{label} ({mode} bag)", rows, scored)
+            if mode == "objects" and candidates is not None:
+                rows = {int(row["id"]): row for row in csv.DictReader(open(rout / "candidate_map.csv"))}
+                self.compare_with_replay(f"{label} ({mode} bag, candidates)", rows, candidates)
+
+    def check_candidate_accepted(self, label: str, cand_got: list, pruned_got: list, new_pole: dict):
+        """After phase 14's drives: ~/candidate_map proposes the pole the map lacks; an unknown
+        candidate id is refused; accept_ids adds the candidate to ~/pruned_map. Returns the
+        candidate map before the acceptance (for the comparison with replay)."""
+        n_drives = len(self.drives)
+        cands = self.newest_scored(cand_got, lambda m: m.session_count == n_drives)
+        if not self.r.check(f"{label}: ~/candidate_map arrives after the last drive", cands is not None,
+                            f"{len(cand_got)} samples"):
+            return None
+        near = [c for c in cands.landmarks
+                if math.hypot(c.position.x - new_pole["x"], c.position.y - new_pole["y"]) < 0.5]
+        proposed = [c for c in near if c.decision == self.dec.PROPOSED]
+        in_range = all(CANDIDATE_ID_BASE <= c.id < 2 * CANDIDATE_ID_BASE for c in cands.landmarks)
+        if not self.r.check(f"{label}: the pole left out of the map is proposed on ~/candidate_map",
+                            len(proposed) == 1 and in_range and proposed[0].landmark_class == CLASS_POLE,
+                            f"{len(cands.landmarks)} candidates ({self.dec.counts(cands.landmarks)}); within 0.5 m "
+                            f"of the pole: {[(c.id, self.dec.names.get(c.decision), c.sessions_observed) for c in near]}; "
+                            f"ids in the reserved range: {in_range}"):
+            return cands
+        cid = proposed[0].id
+        live = {c.id for c in cands.landmarks}
+        unknown = next(i for i in range(CANDIDATE_ID_BASE + 1, CANDIDATE_ID_BASE + 100) if i not in live)
+        before = self.prune(3)
+        refused = self.prune(3, accept_ids=[cid, unknown])
+        self.r.check(f"{label}: accept_ids with an unknown candidate id is refused, naming it",
+                     refused is not None and not refused.success and str(unknown) in refused.message
+                     and str(cid) not in refused.message and refused.kept_count == before.kept_count,
+                     f"{refused}")
+        resp = self.prune(3, accept_ids=[cid])
+        ok = resp is not None and resp.success and resp.kept_count == before.kept_count + 1
+        self.r.check(f"{label}: prune_map accept_ids succeeds, kept_count one more",
+                     ok, f"before {before.kept_count if before else None}; {resp}")
+        if not ok:
+            return cands
+        stamp = stamp_of(resp.map)
+
+        def pruned_at():
+            return whole_map([m for m in pruned_got if stamp_of(m) == stamp])
+
+        def cands_at():
+            return whole_map([m for m in cand_got if stamp_of(m) == stamp])
+        self.spin_until(lambda: pruned_at() is not None and cands_at() is not None, 15.0)
+        pruned, after = pruned_at(), cands_at()
+        ids = [l.id for l in pruned.landmarks] if pruned else []
+        added = [c for c in (after.landmarks if after else []) if c.id == cid]
+        self.r.check(f"{label}: the accepted candidate is in ~/pruned_map and added on ~/candidate_map",
+                     cid in ids and len(ids) == resp.kept_count and len(added) == 1
+                     and added[0].decision == self.dec.ADDED and added[0].kept,
+                     f"pruned {len(ids)} landmarks (holds {cid}: {cid in ids}), kept_count {resp.kept_count}; "
+                     f"candidate {[(c.id, self.dec.names.get(c.decision)) for c in added]}")
+        return cands
 
     # 15
     def phase_qos_security(self):

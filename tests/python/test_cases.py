@@ -61,22 +61,26 @@ def test_byte_is_an_octet(factory):
 
 def test_layout_of_prune_map_request(factory):
     v = {"mode": 1, "drop_fraction": canon_float(0.5), "keep_count": 7, "refit": True,
-         "keep_ids": [], "drop_ids": [], "clear_pins": False}
+         "keep_ids": [], "drop_ids": [], "clear_pins": False, "accept_ids": [], "reject_ids": []}
     mask = body_mask(factory, "map_scorer_msgs/srv/PruneMap_Request", v)
-    # mode, pad 7, drop_fraction, keep_count, refit, pad 3, two empty counts, clear_pins
-    assert mask == bytearray([1] + [0] * 7 + [1] * 8 + [1] * 4 + [1] + [0] * 3 + [1] * 8 + [1])
+    # mode, pad 7, drop_fraction, keep_count, refit, pad 3, two empty counts, clear_pins,
+    # pad 3, two more empty counts
+    assert mask == bytearray([1] + [0] * 7 + [1] * 8 + [1] * 4 + [1] + [0] * 3 + [1] * 8 + [1]
+                             + [0] * 3 + [1] * 8)
     data = factory.serialize(from_canonical("map_scorer_msgs/srv/PruneMap_Request", v, factory))
-    assert len(data) == 4 + 33
-    fast_cdr_like = data[:5] + b"\x55" + data[6:] + b"\x5f\x3a\x3a"
+    assert len(data) == 4 + 44
+    fast_cdr_like = data[:5] + b"\x55" + data[6:37] + b"\x5f\x3a\x3a" + data[40:]
     c = compare(data, fast_cdr_like, mask)
-    assert c.ok and not c.identical and len(c.notes) == 2, c.describe()
+    assert c.ok and not c.identical and c.notes == [
+        "4 of 13 alignment padding bytes differ (body offset:expected/got 1:00/55, 33:00/5f, 34:00/3a, 35:00/3a)"
+    ], c.describe()
     broken = data[:-1] + b"\x02"
     assert not compare(data, broken, mask).ok
-    # Fast CDR's size estimate aligns to 8 after each empty uint64[] count (28 -> 32, 36 -> 40):
-    # its payload ends at 41, 8 bytes past the data, as rclpy writes it.
+    # Fast CDR's size estimate aligns to 8 after each empty uint64[] count: its body ends at
+    # 56, 12 bytes past the data, as rclpy writes it.
     estimate = fast_cdr_size(factory, "map_scorer_msgs/srv/PruneMap_Request", v)
-    assert estimate == 41
-    rclpy_like = data + b"\x46\x5b\x01\x40\x01\x00\x00\x00"
+    assert estimate == 56
+    rclpy_like = data + b"\x46\x5b\x01\x40\x01\x00\x00\x00\x00\x00\x00\x00"
     assert compare(data, rclpy_like, mask, estimate).ok
     assert not compare(data, rclpy_like, mask).ok
     assert not compare(data, rclpy_like + b"\x00" * 4, mask, estimate).ok

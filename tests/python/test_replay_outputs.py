@@ -49,6 +49,7 @@ TOPICS = {
     "/map_scorer/scored_map": T_SCORED,
     "/map_scorer/pruned_map": T_PRUNED,
     "/map_scorer/markers": T_MARKERS,
+    "/map_scorer/candidate_map": T_SCORED,
 }
 CLASS_NAMES = {0: "unknown", 1: "pole", 2: "corner"}
 SCORED_COLUMNS = (
@@ -338,6 +339,24 @@ def test_last_pruned_map_equals_pruned_map_csv_equals_kept_rows(bag, pruned_csv,
         assert got == want, f"pruned landmark {l.id}: bag {got}, pruned_map.csv {want}"
 
 
+def test_last_candidate_map_equals_candidate_map_csv(bag, out):
+    """~/candidate_map in the bag, as the node publishes it, holds candidate_map.csv's rows:
+    the same ids in the same order, positions, classes and decisions, ids in [2^52, 2^53)."""
+    last = last_of(bag, "/map_scorer/candidate_map")
+    text = (out / "candidate_map.csv").read_text()
+    header = text.splitlines()[0].split(",")
+    assert header == SCORED_COLUMNS + ["detection_rate", "shadowed_by"], f"candidate_map.csv header: {header}"
+    rows = list(csv.DictReader(io.StringIO(text)))
+    assert [l.id for l in last.landmarks] == [int(r["id"]) for r in rows]
+    for l, r in zip(last.landmarks, rows):
+        assert (1 << 52) <= l.id < (1 << 53), l.id
+        got = (l.position.x, l.position.y, CLASS_NAMES.get(l.landmark_class), DECISION_NAMES.get(l.decision))
+        want = (float(r["x"]), float(r["y"]), r["class"], r["decision"])
+        assert got == want, f"candidate {l.id}: bag {got}, candidate_map.csv {want}"
+    scored = last_of(bag, "/map_scorer/scored_map")
+    assert last.session_count == scored.session_count and list(last.coefficients) == list(scored.coefficients)
+
+
 def test_summary_matches_the_tables_and_the_last_scored_map(bag, summary, scored_csv):
     last = last_of(bag, "/map_scorer/scored_map")
     for key in ("sessions", "landmarks", "kept", "threshold", "drops", "model", "messages"):
@@ -423,7 +442,8 @@ def test_mcap_summary_statistics_and_chunk_indexes(out, metadata, bag):
         logs = [m[2] for m in bag["messages"]]
         if not logs:
             return  # an empty bag: no chunk to index
-        assert st.channel_count == len(TOPICS) and st.schema_count >= len(TOPICS)
+        # One schema per type: ~/scored_map and ~/candidate_map share ScoredMap's.
+        assert st.channel_count == len(TOPICS) and st.schema_count >= len(set(TOPICS.values()))
         assert (st.message_start_time, st.message_end_time) == (min(logs), max(logs))
         assert s.chunk_indexes, "no chunk indexes"
         assert st.chunk_count == len(s.chunk_indexes)

@@ -230,9 +230,9 @@ pub fn score(
 
 /// The candidates as the outputs show them (`~/candidate_map`, candidate_map.csv): each
 /// live candidate's row, scored by the model of the landmarks' latest refit (candidates are
-/// not training rows until accepted), and its decision: `proposed` when it meets the
-/// proposal rule, else `unknown`.
-#[derive(Debug, Clone, PartialEq)]
+/// not training rows until they are in a prior map), and its decision (see
+/// [`candidate_decision`]).
+#[derive(Debug, Clone, PartialEq, Default)]
 pub struct ScoredCandidates {
     /// One row per live candidate, in founding order.
     pub rows: Vec<CandidateRow>,
@@ -242,32 +242,115 @@ pub struct ScoredCandidates {
     pub decisions: Vec<Decision>,
 }
 
-/// Scores `core`'s candidates with the model of `landmarks` (see [`ScoredCandidates`]).
+/// Scores `core`'s candidates with the model of `landmarks` and decides each under the
+/// selection in force (see [`ScoredCandidates`]).
 pub fn score_candidates(
     core: &mut Core,
     landmarks: &ScoredTable,
     params: &ModelParams,
+    policy: &SelectionInForce,
 ) -> ScoredCandidates {
     let rows = core.candidate_rows(&params.persistence());
     let predictors: Vec<LandmarkPredictors> = rows.iter().map(|r| r.predictors).collect();
     let scores = landmarks
         .fitted
         .score(&Table::from_core(&predictors, &params.predictors));
-    let decisions = rows
-        .iter()
-        .map(|r| {
-            if r.proposed {
-                Decision::Proposed
-            } else {
-                Decision::Unknown
-            }
-        })
-        .collect();
-    ScoredCandidates {
+    let mut scored = ScoredCandidates {
         rows,
         scores,
-        decisions,
+        decisions: Vec::new(),
+    };
+    redecide_candidates(&mut scored, params, policy);
+    scored
+}
+
+/// Decides `candidates` again under `policy` and `params` (a prune_map call, a change of
+/// `candidate_policy`); the rows and scores stay those of the latest refit.
+pub fn redecide_candidates(
+    candidates: &mut ScoredCandidates,
+    params: &ModelParams,
+    policy: &SelectionInForce,
+) {
+    candidates.decisions = candidates
+        .rows
+        .iter()
+        .map(|r| candidate_decision(r, params, policy))
+        .collect();
+}
+
+/// A candidate's decision. Rejected by an operator: `unknown`, whatever it does since.
+/// Accepted, or proposed under `candidate_policy: add`: `added` (it joins the pruned map),
+/// unless its persistence has fallen below `persistence_min`, which drops it as `vanished`
+/// as it would a landmark. Otherwise `proposed` when it meets the proposal rule, else
+/// `unknown`.
+pub fn candidate_decision(
+    row: &CandidateRow,
+    params: &ModelParams,
+    policy: &SelectionInForce,
+) -> Decision {
+    use crate::selection::policy::CandidatePolicy;
+    if policy.rejected_candidates.contains(&row.id) {
+        return Decision::Unknown;
     }
+    let accepted = policy.accepted_candidates.contains(&row.id);
+    let added = accepted || (row.proposed && params.candidate_policy == CandidatePolicy::Add);
+    if added {
+        if row.persistence.vanished(params.persistence_min) {
+            Decision::DroppedVanished
+        } else {
+            Decision::Added
+        }
+    } else if row.proposed {
+        Decision::Proposed
+    } else {
+        Decision::Unknown
+    }
+}
+
+/// The candidates as a [`ScoredTable`] with the landmarks' model and selection report, so
+/// that the outputs that draw a scored map draw them too (`~/candidate_map` is a
+/// `ScoredMap`).
+pub fn candidate_table(candidates: &ScoredCandidates, landmarks: &ScoredTable) -> ScoredTable {
+    ScoredTable {
+        rows: candidates.rows.iter().map(|r| r.predictors).collect(),
+        scores: candidates.scores.clone(),
+        persistence: candidates.rows.iter().map(|r| r.persistence).collect(),
+        kept: candidates.decisions.iter().map(|d| d.kept()).collect(),
+        decisions: candidates.decisions.clone(),
+        selection: landmarks.selection.clone(),
+        summary: landmarks.summary.clone(),
+        fitted: landmarks.fitted.clone(),
+        fitted_model: landmarks.fitted_model,
+    }
+}
+
+/// The map the localiser gets: the landmarks, then the candidates an operator or the policy
+/// added and those proposed (the latter not kept: markers draw them, the pruned map leaves
+/// them out). Borrowed when no candidate is added or proposed.
+pub fn map_with_candidates<'a>(
+    landmarks: &'a ScoredTable,
+    candidates: Option<&ScoredCandidates>,
+) -> std::borrow::Cow<'a, ScoredTable> {
+    use std::borrow::Cow;
+    let shown = |d: &Decision| matches!(d, Decision::Added | Decision::Proposed);
+    let Some(candidates) = candidates.filter(|c| c.decisions.iter().any(shown)) else {
+        return Cow::Borrowed(landmarks);
+    };
+    let mut map = landmarks.clone();
+    for ((row, score), decision) in candidates
+        .rows
+        .iter()
+        .zip(&candidates.scores)
+        .zip(&candidates.decisions)
+        .filter(|(_, d)| shown(d))
+    {
+        map.rows.push(row.predictors);
+        map.scores.push(*score);
+        map.persistence.push(row.persistence);
+        map.decisions.push(*decision);
+        map.kept.push(decision.kept());
+    }
+    Cow::Owned(map)
 }
 
 /// JSON has no NaN: the one way this workspace writes a number that may not be finite

@@ -490,4 +490,12 @@ const SCORING: &[Parameter] = &[
         |p| Double(p.core.candidates.min_detection_rate),
     )
     .within(0.0, 1.0),
+    run_time(
+        "candidate_policy",
+        RosType::String,
+        None,
+        "What a proposed candidate becomes: propose (published as proposed; it joins the pruned map when prune_map accepts it) or add (it joins the pruned map as added by itself).",
+        set_candidate_policy,
+        |p| Text(p.model.candidate_policy.name().into()),
+    ),
 ];

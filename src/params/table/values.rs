@@ -94,6 +94,17 @@ pub(super) fn set_selection_rule(p: &mut Params, name: &str, v: &Value) -> Resul
     Ok(())
 }
 
+pub(super) fn set_candidate_policy(
+    p: &mut Params,
+    name: &str,
+    v: &Value,
+) -> Result<(), ParamsError> {
+    p.model.candidate_policy = as_str(name, v)?
+        .parse()
+        .map_err(|reason: String| invalid(name, reason))?;
+    Ok(())
+}
+
 pub(super) fn set_pose_type(p: &mut Params, name: &str, v: &Value) -> Result<(), ParamsError> {
     let s = as_str(name, v)?;
     p.input.pose_type = PoseType::parse(s).ok_or_else(|| {

@@ -155,6 +155,8 @@ pub struct ModelParams {
     pub persistence_min: f64,
     /// The correlation of a landmark's detections between the scans of one session.
     pub scan_correlation: f64,
+    /// What happens to a candidate that meets the proposal rule.
+    pub candidate_policy: crate::selection::policy::CandidatePolicy,
 }
 
 impl Default for ModelParams {
@@ -180,6 +182,7 @@ impl Default for ModelParams {
             removal_half_life_days: PERSISTENCE_DEFAULT.removal_half_life_days,
             persistence_min: PERSISTENCE_DEFAULT.persistence_min,
             scan_correlation: PERSISTENCE_DEFAULT.scan_correlation,
+            candidate_policy: crate::selection::policy::CandidatePolicy::Propose,
         }
     }
 }

@@ -486,6 +486,7 @@ mod tests {
             mode: PruneMode::KeepCount(40),
             keep_ids: BTreeSet::from([199, 101]),
             drop_ids: BTreeSet::from([100]),
+            ..Default::default()
         };
         let d = road.decide(&policy, &RailParams::default());
         assert_eq!(d.decisions[0], Decision::DroppedOperator);

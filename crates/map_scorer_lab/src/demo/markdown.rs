@@ -143,6 +143,10 @@ impl Report<'_> {
                 format!("{:.3} / {:.3}", s.max_error_full_m, s.max_error_auto_m),
             ),
             (
+                "sigma_max / largest error, auto with the proposals added (m)",
+                format!("{:.3} / {:.3}", s.sigma_max_added_m, s.max_error_added_m),
+            ),
+            (
                 "position RMSE, worst drive, full / auto (m)",
                 format!("{:.3} / {:.3}", s.rmse_full_m, s.rmse_auto_m),
             ),

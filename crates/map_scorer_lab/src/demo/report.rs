@@ -57,6 +57,9 @@ pub struct Summary {
     pub kept: usize,
     /// Landmarks in the map.
     pub landmarks: usize,
+    /// Largest position error on the held-out weeks with the auto map and the last training
+    /// week's proposals added to it, metres.
+    pub max_error_added_m: f64,
     /// Largest position error on the held-out weeks with the auto map, metres.
     pub max_error_auto_m: f64,
     /// ... with the full map.
@@ -83,6 +86,9 @@ pub struct Summary {
     pub selection: crate::selection::SelectionReport,
     /// The simulated sensor: `lidar` (360 degrees, 30 m) or `camera` (90 degrees, 25 m).
     pub sensor: &'static str,
+    /// sigma_max on the held-out weeks with the auto map and the last training week's
+    /// proposals added to it (worst drive), metres.
+    pub sigma_max_added_m: f64,
     /// sigma_max on the held-out weeks with the map kept at the auto threshold (worst
     /// drive), metres.
     pub sigma_max_auto_m: f64,
@@ -293,12 +299,25 @@ pub fn checks(s: &Summary) -> Vec<Check> {
             super::history::median_delay(&proposal_delays).is_some_and(|d| d <= 3.0),
         ),
         ("transients_proposed == 0", s.transients_proposed == 0),
+        (
+            "with the proposals added: sigma_max no worse",
+            s.sigma_max_added_m <= s.sigma_max_auto_m * (1.0 + ADDED_TOLERANCE),
+        ),
+        (
+            "with the proposals added: max error no worse",
+            s.max_error_added_m <= s.max_error_auto_m * (1.0 + ADDED_TOLERANCE),
+        ),
         ("elapsed_s < 120", s.elapsed_s < 120.0),
     ]
     .into_iter()
     .map(|(name, ok)| Check { name, ok })
     .collect()
 }
+
+/// How much worse than the auto map the map with the proposals added may localise and still
+/// count as "no worse": the EKF's figures move by a few tenths of a percent when any
+/// landmark is added or taken away, which is no effect of the proposals.
+pub const ADDED_TOLERANCE: f64 = 0.01;
 
 fn checks_by_name<S: Serializer>(checks: &[Check], s: S) -> Result<S::Ok, S::Error> {
     let map: BTreeMap<&str, bool> = checks.iter().map(|c| (c.name, c.ok)).collect();
@@ -332,6 +351,7 @@ pub(crate) mod tests {
             heldout: 4,
             kept: 150,
             landmarks: 252,
+            max_error_added_m: 0.25,
             max_error_auto_m: 0.25,
             max_error_full_m: 0.25,
             model: SummaryModel {
@@ -363,6 +383,7 @@ pub(crate) mod tests {
             seed: 7,
             sensor: "lidar",
             selection: Default::default(),
+            sigma_max_added_m: 0.2,
             sigma_max_auto_m: 0.2,
             sigma_max_full_m: 0.19,
             statics_discarded: 0,
@@ -409,6 +430,7 @@ pub(crate) mod tests {
             "heldout",
             "kept",
             "landmarks",
+            "max_error_added_m",
             "max_error_auto_m",
             "max_error_full_m",
             "model",
@@ -420,6 +442,7 @@ pub(crate) mod tests {
             "rmse_full_m",
             "seed",
             "selection",
+            "sigma_max_added_m",
             "sigma_max_auto_m",
             "sigma_max_full_m",
             "statics_discarded",
@@ -456,7 +479,7 @@ pub(crate) mod tests {
         let mut sorted = names.clone();
         sorted.sort();
         assert_eq!(names, sorted);
-        assert_eq!(names.len(), 16);
+        assert_eq!(names.len(), 18);
         assert!(text.contains(r#""removal_delay_sessions":{"1003":2,"1010":3,"1020":null}"#));
     }
 
@@ -466,6 +489,8 @@ pub(crate) mod tests {
         assert!(s.checks.iter().all(|c| c.ok), "{:?}", s.checks);
         let worse = Summary {
             sigma_max_auto_m: 0.3,
+            sigma_max_added_m: 0.31,
+            max_error_added_m: 0.29,
             elapsed_s: 120.0,
             wrong_association_rate_auto: 0.021,
             max_error_auto_m: 0.28,
@@ -508,6 +533,8 @@ pub(crate) mod tests {
                 "added_precision >= 0.95",
                 "median proposal delay <= 3 sessions",
                 "transients_proposed == 0",
+                "with the proposals added: sigma_max no worse",
+                "with the proposals added: max error no worse",
                 "elapsed_s < 120"
             ]
         );
