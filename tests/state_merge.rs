@@ -230,6 +230,67 @@ fn merge_tables_are_what_one_replay_of_all_the_bags_writes() {
         without_ids(&tables) == without_ids(&one_out),
         "candidate_map.csv differs from the one replay's"
     );
+    // Both vehicles saw the new objects: each proposal of the merged state is a candidate in
+    // each vehicle's own state, and the merged state holds one proposal there, over the
+    // sessions of both.
+    let candidates = |dir: &Path| -> Vec<(String, f64, f64, String, u64)> {
+        String::from_utf8(read(dir, "candidate_map.csv"))
+            .unwrap()
+            .lines()
+            .skip(1)
+            .map(|l| {
+                let c: Vec<&str> = l.split(',').collect();
+                // id, x, y, class, ... sessions_observed (12), ... decision (17)
+                let at = |i: usize| c[i].to_string();
+                (
+                    at(3),
+                    c[1].parse().unwrap(),
+                    c[2].parse().unwrap(),
+                    at(17),
+                    c[12].parse().unwrap(),
+                )
+            })
+            .collect()
+    };
+    let near = |rows: &[(String, f64, f64, String, u64)], class: &str, x: f64, y: f64| {
+        rows.iter()
+            .filter(|r| r.0 == class && (r.1 - x).hypot(r.2 - y) <= 0.5)
+            .cloned()
+            .collect::<Vec<_>>()
+    };
+    let (in_a, in_b, in_merged) = (
+        candidates(&temp_kept("tables_a_out")),
+        candidates(&temp_kept("tables_b_out")),
+        candidates(&tables),
+    );
+    let proposed: Vec<_> = in_merged.iter().filter(|r| r.3 == "proposed").collect();
+    assert!(!proposed.is_empty());
+    let mut seen_by_both = 0;
+    for (class, x, y, _, sessions) in proposed {
+        let here = near(&in_merged, class, *x, *y);
+        assert_eq!(
+            here.iter().filter(|r| r.3 == "proposed").count(),
+            1,
+            "{here:?}"
+        );
+        // Each vehicle's candidate of this object: its nearest one (a landmark's missed
+        // detections may have founded another within the radius).
+        let nearest = |rows: &[(String, f64, f64, String, u64)]| {
+            near(rows, class, *x, *y).into_iter().min_by(|p, q| {
+                let d = |r: &(String, f64, f64, String, u64)| (r.1 - x).hypot(r.2 - y);
+                d(p).total_cmp(&d(q))
+            })
+        };
+        if let (Some(a_here), Some(b_here)) = (nearest(&in_a), nearest(&in_b)) {
+            seen_by_both += 1;
+            // The sessions of both vehicles: more than either's, at most their sum.
+            assert!(
+                *sessions > a_here.4.max(b_here.4) && *sessions <= a_here.4 + b_here.4,
+                "merged {sessions} sessions; a {a_here:?}; b {b_here:?}"
+            );
+        }
+    }
+    assert!(seen_by_both > 0, "no proposal was seen by both vehicles");
     let json = |dir: &Path| -> serde_json::Value {
         serde_json::from_slice(&read(dir, "summary.json")).unwrap()
     };

@@ -168,7 +168,7 @@ pub fn save_map(
             SaveMapResponse {
                 success: true,
                 message: format!(
-                    "wrote {} file(s): {} of {} landmarks kept and {added} candidates added                      ({})",
+                    "wrote {} file(s): {} of {} landmarks kept and {added} candidates added ({})",
                     paths.len(),
                     kept - added,
                     table.rows.len() - shown_candidates,

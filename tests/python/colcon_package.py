@@ -35,6 +35,7 @@ OUTPUTS = {
     "/map_scorer/scored_map": "map_scorer_msgs/msg/ScoredMap",
     "/map_scorer/pruned_map": "map_scorer_msgs/msg/LandmarkMap",
     "/map_scorer/markers": "visualization_msgs/msg/MarkerArray",
+    "/map_scorer/candidate_map": "map_scorer_msgs/msg/ScoredMap",
     "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
 }
 SERVICES = {

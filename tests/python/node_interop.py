@@ -2729,6 +2729,13 @@ class Interop:
                      and added[0].decision == self.dec.ADDED and added[0].kept,
                      f"pruned {len(ids)} landmarks (holds {cid}: {cid in ids}), kept_count {resp.kept_count}; "
                      f"candidate {[(c.id, self.dec.names.get(c.decision)) for c in added]}")
+        # ~/save_map writes the map the localiser loads: the added candidate with it.
+        saved_dir = self.work / "save_14"
+        saved = self.save_map(str(saved_dir))
+        saved_ids = ([int(r["id"]) for r in csv.DictReader(open(saved_dir / "pruned_map.csv"))]
+                     if saved is not None and saved.success else [])
+        self.r.check(f"{label}: ~/save_map's pruned_map.csv holds the accepted candidate, as ~/pruned_map",
+                     sorted(saved_ids) == sorted(ids), f"{saved}; {len(saved_ids)} saved, {len(ids)} published")
         return cands
 
     # 15

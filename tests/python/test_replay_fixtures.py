@@ -159,4 +159,5 @@ def test_rerun_counts_nothing_twice_and_leaves_a_readable_bag(fx, reference):
     # output topic), and rosbags reads it (metadata.yaml first).
     with AnyReader([out / "bag"]) as r:
         topics = sorted(c.topic for c, _, _ in r.messages())
-    assert topics == ["/map_scorer/markers", "/map_scorer/pruned_map", "/map_scorer/scored_map"], topics
+    assert topics == ["/map_scorer/candidate_map", "/map_scorer/markers", "/map_scorer/pruned_map",
+                      "/map_scorer/scored_map"], topics
