@@ -8,9 +8,10 @@ use crate::msgs::geometry_msgs::{Point, Pose, Quaternion, Vector3};
 use crate::msgs::map_scorer_msgs::{Landmark, LandmarkMap, ScoredLandmark, ScoredMap};
 use crate::msgs::std_msgs::{ColorRGBA, Header};
 use crate::msgs::visualization_msgs::{Marker, MarkerArray};
+use crate::persistence::Persistence;
 use crate::pipeline::{ScoredCandidates, ScoredTable};
 use crate::selection::Decision;
-use crate::tables::{write_csv, CandidateMapRow, ScoredMapRow};
+use crate::tables::{write_csv, CandidateColumns, ScoredMapRow};
 pub use crate::tables::{CANDIDATE_MAP_COLUMNS, SCORED_MAP_COLUMNS};
 
 /// The ROS time of a stamp.
@@ -370,6 +371,37 @@ pub fn marker_parts(
     arrays
 }
 
+/// One landmark's (or candidate's) row of scored_map.csv.
+fn scored_map_row<'a>(
+    r: &'a LandmarkPredictors,
+    score: f64,
+    decision: Decision,
+    persistence: &Persistence,
+) -> ScoredMapRow<'a> {
+    ScoredMapRow {
+        id: r.id,
+        x: r.position[0],
+        y: r.position[1],
+        class: r.class.name(),
+        detections: r.detections,
+        spanned_angle_deg: r.spanned_angle_deg,
+        track_length_m: r.track_length_m,
+        detection_area_m2: r.detection_area_m2,
+        possible_spanned_angle_deg: r.possible_spanned_angle_deg,
+        concentration_ratio: r.concentration_ratio,
+        cr_x_detections: r.cr_x_detections,
+        distance_observed_m: r.distance_observed_m,
+        sessions_observed: r.sessions_observed,
+        sessions_exposed: r.sessions_exposed,
+        empirical_probability: r.empirical_probability,
+        score,
+        kept: decision.kept(),
+        decision: decision.name(),
+        persistence_probability: persistence.probability,
+        sessions_since_observed: persistence.sessions_since_observed,
+    }
+}
+
 /// `scored_map.csv`: one row per landmark, NaN where undefined.
 pub fn scored_map_csv(table: &ScoredTable) -> String {
     let rows = table
@@ -378,32 +410,14 @@ pub fn scored_map_csv(table: &ScoredTable) -> String {
         .zip(&table.scores)
         .zip(&table.decisions)
         .zip(&table.persistence)
-        .map(|(((r, score), decision), persistence)| ScoredMapRow {
-            id: r.id,
-            x: r.position[0],
-            y: r.position[1],
-            class: r.class.name(),
-            detections: r.detections,
-            spanned_angle_deg: r.spanned_angle_deg,
-            track_length_m: r.track_length_m,
-            detection_area_m2: r.detection_area_m2,
-            possible_spanned_angle_deg: r.possible_spanned_angle_deg,
-            concentration_ratio: r.concentration_ratio,
-            cr_x_detections: r.cr_x_detections,
-            distance_observed_m: r.distance_observed_m,
-            sessions_observed: r.sessions_observed,
-            sessions_exposed: r.sessions_exposed,
-            empirical_probability: r.empirical_probability,
-            score: *score,
-            kept: decision.kept(),
-            decision: decision.name(),
-            persistence_probability: persistence.probability,
-            sessions_since_observed: persistence.sessions_since_observed,
+        .map(|(((r, score), decision), persistence)| {
+            scored_map_row(r, *score, *decision, persistence)
         });
     write_csv(SCORED_MAP_COLUMNS, rows)
 }
 
-/// `candidate_map.csv`: one row per live candidate, NaN where undefined.
+/// `candidate_map.csv`: one row per live candidate, NaN where undefined: scored_map.csv's
+/// columns, then the candidate's own.
 pub fn candidate_map_csv(candidates: &ScoredCandidates) -> String {
     let rows = candidates
         .rows
@@ -411,31 +425,13 @@ pub fn candidate_map_csv(candidates: &ScoredCandidates) -> String {
         .zip(&candidates.scores)
         .zip(&candidates.decisions)
         .map(|((c, score), decision)| {
-            let r = &c.predictors;
-            CandidateMapRow {
-                id: r.id,
-                x: r.position[0],
-                y: r.position[1],
-                class: r.class.name(),
-                detections: r.detections,
-                spanned_angle_deg: r.spanned_angle_deg,
-                track_length_m: r.track_length_m,
-                detection_area_m2: r.detection_area_m2,
-                possible_spanned_angle_deg: r.possible_spanned_angle_deg,
-                concentration_ratio: r.concentration_ratio,
-                cr_x_detections: r.cr_x_detections,
-                distance_observed_m: r.distance_observed_m,
-                sessions_observed: r.sessions_observed,
-                sessions_exposed: r.sessions_exposed,
-                empirical_probability: r.empirical_probability,
-                score: *score,
-                kept: decision.kept(),
-                decision: decision.name(),
-                persistence_probability: c.persistence.probability,
-                sessions_since_observed: c.persistence.sessions_since_observed,
-                detection_rate: c.detection_rate,
-                shadowed_by: c.shadowed_by,
-            }
+            (
+                scored_map_row(&c.predictors, *score, *decision, &c.persistence),
+                CandidateColumns {
+                    detection_rate: c.detection_rate,
+                    shadowed_by: c.shadowed_by,
+                },
+            )
         });
     write_csv(CANDIDATE_MAP_COLUMNS, rows)
 }
@@ -596,6 +592,47 @@ mod tests {
         assert_eq!(pruned_map_csv(&s), want);
         let empty = table(0);
         assert_eq!(scored_map_csv(&empty), format!("{SCORED_MAP_COLUMNS}\n"));
+    }
+
+    #[test]
+    fn candidate_map_csv_is_scored_map_csv_then_the_candidates_columns() {
+        let s = table(3);
+        let candidates = ScoredCandidates {
+            rows: s
+                .rows
+                .iter()
+                .zip(&s.persistence)
+                .enumerate()
+                .map(|(i, (r, p))| crate::core::CandidateRow {
+                    id: r.id,
+                    class: r.class,
+                    position: [r.position[0], r.position[1]],
+                    sessions_detected: 3,
+                    predictors: *r,
+                    persistence: *p,
+                    detection_rate: [0.25, f64::NAN, 1.0 / 3.0][i],
+                    shadowed_by: (i == 2).then_some(1017),
+                    proposed: i == 0,
+                })
+                .collect(),
+            scores: s.scores.clone(),
+            decisions: vec![Decision::Proposed, Decision::Unknown, Decision::Added],
+        };
+        let scored = scored_map_csv(&ScoredTable {
+            decisions: candidates.decisions.clone(),
+            ..s
+        });
+        let extra = ["0.25,", "NaN,", "0.3333333333333333,1017"];
+        let want: String = std::iter::once(format!("{CANDIDATE_MAP_COLUMNS}\n"))
+            .chain(
+                scored
+                    .lines()
+                    .skip(1)
+                    .zip(extra)
+                    .map(|(row, extra)| format!("{row},{extra}\n")),
+            )
+            .collect();
+        assert_eq!(candidate_map_csv(&candidates), want);
     }
 
     #[test]

@@ -241,42 +241,12 @@ pub const CANDIDATE_MAP_COLUMNS: &str = "id,x,y,class,detections,spanned_angle_d
 possible_spanned_angle_deg,concentration_ratio,cr_x_detections,distance_observed_m,sessions_observed,sessions_exposed,\
 empirical_probability,score,kept,decision,persistence_probability,sessions_since_observed,detection_rate,shadowed_by";
 
-/// One row of `candidate_map.csv` (csv cannot flatten a [`ScoredMapRow`] into it).
+/// What `candidate_map.csv` has beyond scored_map.csv's columns; a row is written as the
+/// pair ([`ScoredMapRow`], this), which the csv writer flattens (it writes no header of its
+/// own: see [`write_csv`]).
 #[derive(Debug, Clone, PartialEq, Serialize)]
-#[allow(missing_docs)] // scored_map.csv's columns, then those of CANDIDATE_MAP_COLUMNS
-pub struct CandidateMapRow<'a> {
-    pub id: u64,
-    #[serde(serialize_with = "display")]
-    pub x: f64,
-    #[serde(serialize_with = "display")]
-    pub y: f64,
-    pub class: &'a str,
-    pub detections: u64,
-    #[serde(serialize_with = "display")]
-    pub spanned_angle_deg: f64,
-    #[serde(serialize_with = "display")]
-    pub track_length_m: f64,
-    #[serde(serialize_with = "display")]
-    pub detection_area_m2: f64,
-    #[serde(serialize_with = "display")]
-    pub possible_spanned_angle_deg: f64,
-    #[serde(serialize_with = "display")]
-    pub concentration_ratio: f64,
-    #[serde(serialize_with = "display")]
-    pub cr_x_detections: f64,
-    #[serde(serialize_with = "display")]
-    pub distance_observed_m: f64,
-    pub sessions_observed: u32,
-    pub sessions_exposed: u32,
-    #[serde(serialize_with = "display")]
-    pub empirical_probability: f64,
-    #[serde(serialize_with = "display")]
-    pub score: f64,
-    pub kept: bool,
-    pub decision: &'a str,
-    #[serde(serialize_with = "display")]
-    pub persistence_probability: f64,
-    pub sessions_since_observed: u32,
+#[allow(missing_docs)] // the columns of CANDIDATE_MAP_COLUMNS after scored_map.csv's
+pub struct CandidateColumns {
     #[serde(serialize_with = "display")]
     pub detection_rate: f64,
     pub shadowed_by: Option<u64>,
