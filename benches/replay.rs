@@ -173,6 +173,7 @@ fn main() {
             time: TimeSource::Header,
             progress: None,
             jobs: 1,
+            names: map_scorer::node::names::Names::root(),
         };
         let report = replay(&bags, &options).unwrap();
         if best

@@ -172,7 +172,13 @@ impl InputParams {
     /// the root namespace ([`crate::topics::under_default_node`]), as a node started without
     /// a namespace subscribes to them.
     pub fn in_root_namespace(&self) -> InputParams {
-        let resolve = |t: &str| crate::topics::under_default_node(t);
+        self.resolved_by(&crate::node::names::Names::root())
+    }
+
+    /// The topics as a node named `names` (its namespace, node name and `-r` remaps)
+    /// subscribes to them, and so as its recording holds them.
+    pub fn resolved_by(&self, names: &crate::node::names::Names) -> InputParams {
+        let resolve = |t: &str| names.resolve_topic(t);
         InputParams {
             pose_topic: resolve(&self.pose_topic),
             matches_topic: resolve(&self.matches_topic),
@@ -744,6 +750,28 @@ mod tests {
         assert_eq!(bags.matches_topic, "/localisation/matched_landmarks");
         assert_eq!(bags.prior_map_topic, "/map/landmarks");
         assert_eq!(bags.localiser_map_topic, "");
+    }
+
+    #[test]
+    fn inputs_resolve_as_a_namespaced_and_remapped_node_subscribes() {
+        let names = crate::node::names::Names::from_rules(&[
+            "__ns:=/robot1".into(),
+            "/robot1/localisation/pose:=/amcl_pose".into(),
+            "other_node:map/landmarks:=/nowhere".into(),
+        ])
+        .unwrap();
+        let bags = InputParams::default().resolved_by(&names);
+        assert_eq!(bags.pose_topic, "/amcl_pose");
+        assert_eq!(bags.matches_topic, "/robot1/localisation/matched_landmarks");
+        assert_eq!(bags.prior_map_topic, "/robot1/map/landmarks");
+        assert_eq!(bags.localiser_map_topic, "", "no topic stays none");
+        assert_eq!(
+            names.resolve_topic("/tf"),
+            "/tf",
+            "absolute: a namespace does not move it"
+        );
+        let err = crate::node::names::Names::from_rules(&["no-assignment".into()]).unwrap_err();
+        assert!(err.to_string().contains("--remap"), "{err}");
     }
 
     #[test]

@@ -773,6 +773,7 @@ fn worker_runs_of_bags_with_their_own_stamped_maps_are_taken() {
                 time: TimeSource::Header,
                 progress: None,
                 jobs,
+                names: map_scorer::node::names::Names::root(),
             },
         )
         .unwrap()

@@ -678,7 +678,114 @@ fn the_simulated_camera_writes_a_tree_that_replays_as_its_pose_topic() {
             .collect()
     };
     assert_eq!(columns(&tf), columns(&topic));
+
+    // The same drives recorded from a robot in a namespace with its tree moved
+    // (`-r __ns:=/robot1 -r /tf:=/robot1/tf ...`): replay given the node's rules reads them
+    // as the plain recording, byte for byte; without the rules it finds none of its inputs.
+    let spaced = dir.join("spaced");
+    for w in 0..2 {
+        let week = format!("week_{w:02}");
+        namespaced_copy(&sim.join(&week), &spaced.join(&week), "/robot1");
+    }
+    let tf_params = dir.join("tf.yaml");
+    let replay_spaced = |name: &str, rules: &[&str]| -> (PathBuf, Value) {
+        let out = dir.join(format!("out_{name}"));
+        let state = dir.join(format!("state_{name}"));
+        let mut args: Vec<String> = ["replay", "--quiet", "--state"].map(String::from).to_vec();
+        args.push(state.display().to_string());
+        args.extend(["--out".to_string(), out.display().to_string()]);
+        args.extend(["--params-file".to_string(), tf_params.display().to_string()]);
+        for rule in rules {
+            args.extend(["--remap".to_string(), rule.to_string()]);
+        }
+        args.extend((0..2).map(|w| spaced.join(format!("week_{w:02}")).display().to_string()));
+        let args: Vec<&str> = args.iter().map(String::as_str).collect();
+        run(&args).unwrap();
+        let summary = std::fs::read_to_string(out.join("summary.json")).unwrap();
+        (out, serde_json::from_str(&summary).unwrap())
+    };
+    let rules = [
+        "__ns:=/robot1",
+        "/tf:=/robot1/tf",
+        "/tf_static:=/robot1/tf_static",
+    ];
+    let (out, s) = replay_spaced("spaced", &rules);
+    assert_eq!(s["messages"]["no_transform"], 0, "{s}");
+    assert_eq!(
+        std::fs::read_to_string(out.join("scored_map.csv")).unwrap(),
+        tf,
+        "a namespaced recording, replayed with the node's rules"
+    );
+    // The outputs are recorded where that node publishes them.
+    let topics: Vec<String> = bag_topics(&out.join("bag"));
+    assert!(
+        topics.contains(&"/robot1/map_scorer/scored_map".to_string()),
+        "{topics:?}"
+    );
+    let (out, s) = replay_spaced("spaced_no_rules", &[]);
+    assert_eq!(s["messages"]["decoded"], 0, "{s}");
+    assert!(
+        !out.join("scored_map.csv").exists(),
+        "no session without inputs"
+    );
+    // A rule that is not one is refused, naming the flag.
+    let err = run(&[
+        "replay",
+        "--quiet",
+        "--state",
+        dir.join("state_bad_rule").to_str().unwrap(),
+        "--out",
+        dir.join("out_bad_rule").to_str().unwrap(),
+        "--remap",
+        "robot1",
+        spaced.join("week_00").to_str().unwrap(),
+    ])
+    .unwrap_err();
+    assert!(err.to_string().contains("--remap"), "{err}");
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A copy of the bag at `bag` in `to` with every topic under `namespace`, as the same
+/// robot recorded in a namespace would hold it (schemas, QoS metadata and times kept).
+fn namespaced_copy(bag: &Path, to: &Path, namespace: &str) {
+    use std::sync::Arc;
+    std::fs::create_dir_all(to).unwrap();
+    let out = std::fs::File::create(to.join("spaced_0.mcap")).unwrap();
+    let mut writer = mcap::WriteOptions::new()
+        .profile("ros2")
+        .create(std::io::BufWriter::new(out))
+        .unwrap();
+    let mut renamed: std::collections::BTreeMap<u16, Arc<mcap::Channel>> = Default::default();
+    for file in map_scorer::bag::open_bag(bag).unwrap().files {
+        let bytes = std::fs::read(&file).unwrap();
+        for message in mcap::MessageStream::new(&bytes).unwrap() {
+            let message = message.unwrap();
+            let channel = renamed
+                .entry(message.channel.id)
+                .or_insert_with(|| {
+                    Arc::new(mcap::Channel {
+                        topic: format!("{namespace}{}", message.channel.topic),
+                        ..(*message.channel).clone()
+                    })
+                })
+                .clone();
+            writer.write(&mcap::Message { channel, ..message }).unwrap();
+        }
+    }
+    writer.finish().unwrap();
+}
+
+/// The topics of the bag at `bag`.
+fn bag_topics(bag: &Path) -> Vec<String> {
+    let mut topics = std::collections::BTreeSet::new();
+    for file in map_scorer::bag::open_bag(bag).unwrap().files {
+        map_scorer::bag::reader::read_file(&file, |channel, _, _| {
+            topics.insert(channel.topic.clone());
+            Ok(())
+        })
+        .unwrap();
+    }
+    topics.into_iter().collect()
 }
 
 /// A copy of the bag at `bag` with one more file: its raw detections as

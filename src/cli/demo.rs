@@ -330,6 +330,7 @@ fn replay_training(
             time: TimeSource::Header,
             progress: Some(replay_progress),
             jobs: crate::replay::default_jobs(),
+            names: crate::node::names::Names::root(),
         },
     )?;
     eprintln!(

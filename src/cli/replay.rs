@@ -1,5 +1,6 @@
 //! `map_scorer replay`: score rosbag2 recordings offline.
 
+use crate::node::names::Names;
 use crate::params::Params;
 use crate::replay::{replay, ReplayOptions, TimeSource};
 use anyhow::{Context, Result};
@@ -36,6 +37,11 @@ pub struct Args {
     /// for any N: sessions are merged in bag order.
     #[arg(long, value_parser = clap::value_parser!(u16).range(1..))]
     jobs: Option<u16>,
+    /// A `-r` rule the recorded node ran with (repeatable): `from:=to`, `__ns:=/robot1`,
+    /// `__node:=name`, as after `--ros-args -r`. The bags' inputs (/tf and /tf_static too)
+    /// are read, and the outputs recorded, on the topics that node resolved them to.
+    #[arg(long = "remap", value_name = "RULE")]
+    remaps: Vec<String>,
     /// rosbag2 directories or bare .mcap files, one session each.
     #[arg(required = true)]
     bags: Vec<PathBuf>,
@@ -91,6 +97,7 @@ pub fn run(args: Args) -> Result<ExitCode> {
         jobs: args
             .jobs
             .map_or_else(crate::replay::default_jobs, usize::from),
+        names: Names::from_rules(&args.remaps)?,
     };
     let report = replay(&args.bags, &options)?;
     if show_progress {

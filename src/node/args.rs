@@ -103,7 +103,7 @@ fn split_assignment(flag: &str, item: &str) -> Result<(String, String), RosArgsE
 }
 
 /// `[node:]from:=to`: the node prefix is what stands before the first `:` of the left side.
-fn remap_rule(flag: &str, item: &str) -> Result<Remap, RosArgsError> {
+pub(crate) fn remap_rule(flag: &str, item: &str) -> Result<Remap, RosArgsError> {
     let (from, to) = split_assignment(flag, item)?;
     let (node, from) = match from.split_once(':') {
         Some((node, rule)) if !node.is_empty() && !rule.is_empty() => {

@@ -1,6 +1,7 @@
 //! ROS names: how the node resolves its topic and service names (`~/x` under the node,
 //! relative names under the namespace, then the `-r from:=to` remaps), as rclcpp does.
 
+use super::args::{remap_rule, RosArgs, RosArgsError};
 use anyhow::Result;
 use ros2_client::Name;
 
@@ -16,6 +17,43 @@ pub struct Names {
 }
 
 impl Names {
+    /// The node as it runs without `-r` rules: `map_scorer` in the root namespace.
+    pub fn root() -> Names {
+        Names::of(&RosArgs::default())
+    }
+
+    /// The node named by these `--ros-args` rules, as [`RosArgs::naming`] reads them.
+    pub fn of(ros: &RosArgs) -> Names {
+        let naming = ros.naming(crate::topics::NODE_NAME);
+        Names {
+            namespace: naming.namespace,
+            remaps: naming.remaps,
+            node: naming.node,
+        }
+    }
+
+    /// The node named by `-r` rules as written after `-r` (`from:=to`, `__ns:=/robot1`,
+    /// `node:from:=to`): what the offline doors take to find a node's topics in its bags.
+    pub fn from_rules(rules: &[String]) -> Result<Names, RosArgsError> {
+        let remaps = rules
+            .iter()
+            .map(|r| remap_rule("--remap", r))
+            .collect::<Result<Vec<_>, _>>()?;
+        Ok(Names::of(&RosArgs {
+            remaps,
+            ..RosArgs::default()
+        }))
+    }
+
+    /// A topic as this node resolves it; "" (no topic) stays "".
+    pub fn resolve_topic(&self, name: &str) -> String {
+        if name.is_empty() {
+            String::new()
+        } else {
+            self.resolve(name)
+        }
+    }
+
     /// The fully qualified node name (`/ns/node`).
     pub fn fully_qualified(&self) -> String {
         resolve(&self.node, &self.namespace, &self.node, &[])

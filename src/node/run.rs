@@ -17,7 +17,6 @@ use super::parameter_services::{self, SharedParameters};
 use super::parameters::{self, ParameterStore};
 use crate::msgs::lifecycle_msgs::Transition;
 use crate::params::Params;
-use crate::topics;
 use anyhow::{bail, Context as _, Result};
 use ros2_client::dds::rustdds::DomainParticipantBuilder;
 use ros2_client::{Context, NodeName, NodeOptions};
@@ -34,12 +33,7 @@ pub fn run(argv: &[String]) -> Result<ExitCode> {
     if let Some(extra) = rest.iter().find(|a| *a != "node") {
         bail!("unexpected argument '{extra}' (node options go after --ros-args)");
     }
-    let naming = ros.naming(topics::NODE_NAME);
-    let names = Names {
-        namespace: naming.namespace,
-        remaps: naming.remaps,
-        node: naming.node,
-    };
+    let names = Names::of(&ros);
     apply_log_levels(&ros.log_levels, &names.logger_name())?;
     for flag in &ros.ignored {
         tracing::warn!("--ros-args {flag}: not supported by map_scorer, ignored");

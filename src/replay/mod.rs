@@ -26,9 +26,10 @@ pub use summary::{
 use crate::bag::reader::{ChannelInfo, FileReport};
 use crate::bag::writer::BagWriter;
 use crate::bag::{open_bag, BagInput};
+use crate::node::names::Names;
 use crate::params::Params;
 use crate::pipeline::Pipeline;
-use crate::router::Router;
+use crate::router::{Router, TF_STATIC_TOPIC, TF_TOPIC};
 use anyhow::{Context, Result};
 use read::{damage_warnings, first_log_time, message_count, read_bag, BagEvent, Intake};
 use std::collections::BTreeSet;
@@ -60,6 +61,10 @@ pub struct ReplayOptions {
     pub progress: Option<fn(u64, Option<u64>, f64)>,
     /// Bags read and accumulated at once (see [`replay`]); 1 replays them one by one.
     pub jobs: usize,
+    /// The node whose recording this is, as its `-r` rules named it: its inputs (tf too)
+    /// are read, and its outputs written to the output bag, on the topics that node
+    /// resolves them to ([`Names::root`]: a node started without rules).
+    pub names: Names,
 }
 
 /// The default of `replay --jobs`: the core count.
@@ -178,8 +183,12 @@ pub fn replay(bags: &[PathBuf], options: &ReplayOptions) -> Result<ReplayReport>
     let mut run = Replay {
         options,
         pipeline,
-        // Bag topics are the names a node in the root namespace would subscribe to.
-        router: Router::new(&params.input.in_root_namespace(), &params.core),
+        // Bag topics are the names the recorded node subscribed to.
+        router: Router::new(&params.input.resolved_by(&options.names), &params.core)
+            .with_tf_topics(
+                &options.names.resolve(TF_TOPIC),
+                &options.names.resolve(TF_STATIC_TOPIC),
+            ),
         writer: BagWriter::create(&bag_out)?,
         report: ReplayReport::default(),
         warnings,
@@ -315,6 +324,7 @@ impl Replay<'_> {
                 &self.pipeline,
                 record.last_stamp,
                 &self.options.params,
+                &self.options.names,
             )?;
         }
         self.report.completed += completed.len();
@@ -350,7 +360,13 @@ impl Replay<'_> {
                     .map(|s| s.last_stamp)
                     .max()
                     .unwrap_or(1);
-                write_outputs(&mut self.writer, &self.pipeline, last, &self.options.params)?;
+                write_outputs(
+                    &mut self.writer,
+                    &self.pipeline,
+                    last,
+                    &self.options.params,
+                    &self.options.names,
+                )?;
             }
         }
         self.writer.finish()?;

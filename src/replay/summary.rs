@@ -6,6 +6,7 @@ use super::{MessageCounts, Replay, ReplayReport};
 use crate::bag::reader::FileReport;
 use crate::bag::writer::{BagWriter, RecordedQos};
 use crate::core::DataQuality;
+use crate::node::names::Names;
 use crate::outputs;
 use crate::params::Params;
 use crate::pipeline::Pipeline;
@@ -19,14 +20,15 @@ use serde::{Serialize, Serializer};
 use std::collections::BTreeMap;
 use std::path::Path;
 
-/// Writes the four outputs of one session end into the bag, as the node publishes them
-/// (same markers parameter, same drawing, the candidates in the pruned map and the markers
-/// as the node puts them there). Nothing before the first refit.
+/// Writes the four outputs of one session end into the bag, as the node named `names`
+/// publishes them (same markers parameter, same drawing, the candidates in the pruned map
+/// and the markers as the node puts them there). Nothing before the first refit.
 pub(super) fn write_outputs(
     writer: &mut BagWriter,
     pipeline: &Pipeline,
     stamp: i64,
     params: &Params,
+    names: &Names,
 ) -> Result<()> {
     let (Some(table), Some(map), Some(candidates)) = (
         pipeline.scored_table(),
@@ -42,7 +44,7 @@ pub(super) fn write_outputs(
     let markers = outputs::markers(&map, stamp, frame, params.node.markers_text_max);
     let candidates = outputs::scored_map(&candidates, stamp, frame);
     // The node's output topics, recorded with the latched QoS they are offered with.
-    let topic = crate::topics::under_default_node;
+    let topic = |name: &str| names.resolve(name);
     writer.write(&topic(SCORED_MAP), RecordedQos::Latched, time, &scored)?;
     writer.write(&topic(PRUNED_MAP), RecordedQos::Latched, time, &pruned)?;
     writer.write(&topic(MARKERS), RecordedQos::Latched, time, &markers)?;
