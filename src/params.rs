@@ -487,6 +487,16 @@ fn as_list<'a>(
 }
 
 impl Params {
+    /// The frame a scan of `sensor` (an index into `core.sensors`) is in: the sensor's,
+    /// or with no sensors configured `base_frame` (the detections are read as the vehicle's
+    /// then). What `~/matched_landmarks` stamps on the node's associations.
+    pub fn sensor_frame(&self, sensor: u16) -> &str {
+        self.core
+            .sensors
+            .get(sensor as usize)
+            .map_or(self.input.base_frame.as_str(), |s| s.frame_id.as_str())
+    }
+
     /// Sets one parameter from a YAML value (its entry in [`PARAMETERS`] does).
     pub fn set(&mut self, name: &str, v: &Value) -> Result<(), ParamsError> {
         if name.starts_with("qos_overrides.") {

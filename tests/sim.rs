@@ -788,6 +788,80 @@ fn bag_topics(bag: &Path) -> Vec<String> {
     topics.into_iter().collect()
 }
 
+/// A replay named `name` of `bags` with `params` (YAML lines) into a state (a fresh one when
+/// None): scored_map.csv and summary.json.
+type ReplayWith<'a> =
+    dyn Fn(&str, &str, &[PathBuf], Option<&Path>) -> anyhow::Result<(String, Value)> + 'a;
+
+/// The core's associations in replay's output bag are the node's `~/matched_landmarks`:
+/// one a scan, in the scan's frame, on the bags' first worker-free and worker-run bags alike
+/// (`--jobs` is the core count); fed back as a localiser's matches beside the same drives,
+/// they score every landmark as the core's own association did.
+fn relay_check(dir: &Path, weeks: &[PathBuf], own: &str, replay: &ReplayWith) {
+    use map_scorer::bag::writer::RecordedQos;
+    use map_scorer::msgs::map_scorer_msgs::MatchedLandmarks;
+    use map_scorer::msgs::RosMessage;
+    let mut relayed: Vec<(u64, MatchedLandmarks)> = Vec::new();
+    for file in map_scorer::bag::open_bag(&dir.join("out_own/bag"))
+        .unwrap()
+        .files
+    {
+        map_scorer::bag::reader::read_file(&file, |channel, time, payload| {
+            if channel.topic == "/map_scorer/matched_landmarks" {
+                relayed.push((time, MatchedLandmarks::from_cdr(payload).unwrap()));
+            }
+            Ok(())
+        })
+        .unwrap();
+    }
+    assert!(relayed.len() > 1_000, "{} associated scans", relayed.len());
+    assert!(relayed
+        .iter()
+        .all(|(_, m)| m.header.frame_id == "base_link"));
+    relayed.sort_by_key(|(t, _)| *t);
+    // Per drive: the drives are a week apart.
+    let mut drives: Vec<Vec<(u64, MatchedLandmarks)>> = Vec::new();
+    for (t, m) in relayed {
+        match drives.last_mut() {
+            Some(d) if t - d.last().unwrap().0 < 3_600_000_000_000 => d.push((t, m)),
+            _ => drives.push(vec![(t, m)]),
+        }
+    }
+    assert_eq!(drives.len(), weeks.len(), "every drive, the workers' too");
+    let copies: Vec<PathBuf> = weeks
+        .iter()
+        .zip(drives)
+        .enumerate()
+        .map(|(i, (week, drive))| {
+            let mut pending = Some(drive);
+            bag_copy_with(
+                week,
+                dir,
+                &format!("relayed_{i}"),
+                "relayed.mcap",
+                |_, _, _, writer| {
+                    for (t, m) in pending.take().into_iter().flatten() {
+                        writer
+                            .write("/relayed/matches", RecordedQos::Reliable, t, &m)
+                            .unwrap();
+                    }
+                },
+            )
+        })
+        .collect();
+    let (scored, _) = replay(
+        "relayed",
+        "    matches_topic: /relayed/matches\n",
+        &copies,
+        None,
+    )
+    .unwrap();
+    assert_eq!(
+        scored, own,
+        "the relayed associations score as the core's own"
+    );
+}
+
 /// A copy of the bag at `bag` with one more file: its raw detections as
 /// vision_msgs/msg/Detection3DArray on /camera/objects, each detection's class as a
 /// detector's class id (`pole_v2`, `corner_v2`, and `thing` for unknown), its position the
@@ -920,6 +994,7 @@ fn the_cores_own_association_of_simulated_detections_finds_what_the_localiser_ma
             })
             .collect()
     };
+    relay_check(&dir, &weeks, &own, &replay);
     let (a, b) = (table(&localiser), table(&own));
     assert_eq!(a.len(), b.len());
     let total = |t: &std::collections::BTreeMap<String, (u64, u64)>| -> u64 {

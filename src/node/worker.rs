@@ -314,12 +314,7 @@ impl Worker {
             return;
         };
         for scan in self.pipeline.take_associations() {
-            let sensors = &self.params.core.sensors;
-            let frame = sensors
-                .get(scan.sensor as usize)
-                .map_or(self.params.input.base_frame.as_str(), |s| {
-                    s.frame_id.as_str()
-                });
+            let frame = self.params.sensor_frame(scan.sensor);
             if let Err(e) = publisher.publish(convert::matched_landmarks(&scan, frame)) {
                 tracing::warn!("publishing ~/matched_landmarks: {e:?}");
             }

@@ -24,12 +24,14 @@ pub use summary::{
 };
 
 use crate::bag::reader::{ChannelInfo, FileReport};
-use crate::bag::writer::BagWriter;
+use crate::bag::writer::{BagWriter, RecordedQos};
 use crate::bag::{open_bag, BagInput};
+use crate::core::AssociatedScan;
 use crate::node::names::Names;
 use crate::params::Params;
 use crate::pipeline::Pipeline;
 use crate::router::{Router, TF_STATIC_TOPIC, TF_TOPIC};
+use crate::topics::MATCHED_LANDMARKS;
 use anyhow::{Context, Result};
 use read::{damage_warnings, first_log_time, message_count, read_bag, BagEvent, Intake};
 use std::collections::BTreeSet;
@@ -44,6 +46,11 @@ pub enum TimeSource {
     Header,
     /// The bag's log time (receive time at the recorder).
     Log,
+}
+
+/// Whether the core's associations are kept for the output bag: only it makes them.
+pub(super) fn keeps_associations(params: &Params) -> bool {
+    params.core.association_source == crate::core::AssociationSource::Detections
 }
 
 /// How to replay.
@@ -180,6 +187,8 @@ pub fn replay(bags: &[PathBuf], options: &ReplayOptions) -> Result<ReplayReport>
     if !params.input.localiser_map_topic.is_empty() {
         warnings.extend(crate::core::active_map::label_mode_warning(&params.core));
     }
+    let mut pipeline = pipeline;
+    pipeline.keep_associations(keeps_associations(params));
     let mut run = Replay {
         options,
         pipeline,
@@ -270,6 +279,10 @@ impl Replay<'_> {
         let t = Instant::now();
         self.pipeline.end_session()?;
         self.write_completed()?;
+        // After the bag's session outputs, so that a worker run's commit writes the same
+        // sequence (its sessions, then its associations).
+        let scans = self.pipeline.take_associations();
+        self.write_associations(scans)?;
         self.warnings.extend(self.pipeline.take_warnings());
         for (source, reason) in self.pipeline.take_discarded() {
             match reason {
@@ -312,6 +325,23 @@ impl Replay<'_> {
             self.session_end_s += t.elapsed().as_secs_f64();
         }
         self.progress();
+        Ok(())
+    }
+
+    /// The core's associations of raw detections (`association_source: detections`), one
+    /// MatchedLandmarks a scan on `~/matched_landmarks`, as the node publishes them.
+    fn write_associations(&mut self, scans: Vec<AssociatedScan>) -> Result<()> {
+        if scans.is_empty() {
+            return Ok(());
+        }
+        let topic = self.options.names.resolve(MATCHED_LANDMARKS);
+        let params = &self.options.params;
+        for scan in &scans {
+            let message = crate::convert::matched_landmarks(scan, params.sensor_frame(scan.sensor));
+            let time = scan.stamp.max(1) as u64;
+            self.writer
+                .write(&topic, RecordedQos::Reliable, time, &message)?;
+        }
         Ok(())
     }
 

@@ -226,6 +226,7 @@ impl Replay<'_> {
                 }
             }
         }
+        self.write_associations(r.associations)?;
         if let Some(clock) = r.last_clock {
             self.pipeline.advance_clock(clock);
         }
@@ -260,6 +261,8 @@ struct WorkerResult {
     first_tick: Option<i64>,
     last_clock: Option<i64>,
     ended_between_sessions: bool,
+    /// The bag's associations (`association_source: detections`), for the output bag.
+    associations: Vec<crate::core::AssociatedScan>,
 }
 
 /// Runs one bag on a worker from `start` (see [`Replay::bags`]); pure but for reading the bag.
@@ -268,7 +271,8 @@ fn run_on_worker(
     start: &WorkerStart,
     options: &ReplayOptions,
 ) -> Result<WorkerResult> {
-    let (core, _) = Core::restore(options.params.core.clone(), start.landmarks.clone(), &[])?;
+    let (mut core, _) = Core::restore(options.params.core.clone(), start.landmarks.clone(), &[])?;
+    core.keep_associations(super::keeps_associations(&options.params));
     let mut sink = BagWorker::new(core);
     sink.begin_source(&input.name);
     let mut router = start.router.clone();
@@ -303,8 +307,9 @@ fn run_on_worker(
     sink.end_session()?;
     let last_clock = sink.core().clock();
     let ended_between_sessions = sink.core().between_sessions();
-    let (steps, _) = sink.finish();
+    let (steps, mut core) = sink.finish();
     Ok(WorkerResult {
+        associations: core.take_associations(),
         steps,
         router,
         counts,

@@ -338,6 +338,25 @@ def tf_rclpy(stamp: int, transforms: list):
 # --------------------------------------------------------------------------- bags (tools venv)
 
 
+def read_matches(bag: Path, out_file: Path) -> int:
+    """The output bag's /map_scorer/matched_landmarks through rosbags' AnyReader, as JSON:
+    [[stamp ns, frame, [[id, x, y, z], ...]], ...] in log-time order."""
+    from rosbags.highlevel import AnyReader
+
+    sys.path.insert(0, str(HERE))
+    import types_def  # noqa: E402
+
+    rows = []
+    with AnyReader([bag], default_typestore=types_def.typestore()) as r:
+        conns = [c for c in r.connections if c.topic == "/map_scorer/matched_landmarks"]
+        for c, _, raw in r.messages(connections=conns):
+            m = r.deserialize(raw, c.msgtype)
+            rows.append([m.header.stamp.sec * NS + m.header.stamp.nanosec, m.header.frame_id,
+                         [[x.landmark_id, x.observed.x, x.observed.y, x.observed.z] for x in m.matches]])
+    out_file.write_text(json.dumps(rows))
+    return 0
+
+
 def write_bags(scenario_file: Path, outdir: Path) -> int:
     """rosbag2 (v8, MCAP) bags, one per drive, of the scenario's messages: rosbags' Writer."""
     import numpy as np
@@ -2502,6 +2521,30 @@ class Interop:
             "-p", "detections_type:=vision_msgs/msg/Detection3DArray",
             "-p", "detection_classes:=[street_light=pole, building_corner=corner]"]
 
+    def compare_recorded_associations(self, label: str, bag: Path, recorded: list):
+        """Replay's output bag records ~/matched_landmarks as the node published them: the
+        same scans in order, in the camera frame, the same landmarks and positions."""
+        out = self.work / "replayed_matches.json"
+        r = subprocess.run([self.args.tools_python, str(Path(__file__).resolve()), "--read-matches",
+                            str(bag), str(out)], capture_output=True, text=True, timeout=300)
+        if not self.r.check(f"{label}: rosbags reads replay's ~/matched_landmarks", r.returncode == 0,
+                            (r.stdout + r.stderr)[-2000:]):
+            return
+        replayed = json.loads(out.read_text())
+        live = [scan for drive in recorded for scan in drive]
+        frames = sorted({f for _, f, _ in replayed})
+        same = len(replayed) == len(live) and all(
+            rs == ls and len(rm) == len(lm) and all(
+                a[0] == b[0] and all(abs(p - q) <= 1e-12 for p, q in zip(a[1:], b[1:]))
+                for a, b in zip(rm, lm))
+            for (rs, _, rm), (ls, lm) in zip(replayed, live))
+        first_diff = next((i for i, ((rs, _, rm), (ls, lm)) in enumerate(zip(replayed, live))
+                           if rs != ls or [m[0] for m in rm] != [m[0] for m in lm]), None)
+        self.r.check(f"{label}: replay's bag records ~/matched_landmarks as the node published them",
+                     same and frames == ["camera"],
+                     f"{len(replayed)} recorded, {len(live)} published; frames {frames}; "
+                     f"first differing scan {first_diff}")
+
     # 14
     def phase_detections(self):
         """A localiser that publishes only /tf and /tf_static, and a detector that publishes
@@ -2675,6 +2718,8 @@ class Interop:
                 return
             rows = {int(row["id"]): row for row in csv.DictReader(open(rout / "scored_map.csv"))}
             self.compare_with_replay(f"{label} ({mode} bag)", rows, scored)
+            if mode == "objects":
+                self.compare_recorded_associations(label, rout / "bag", recorded)
             if mode == "objects" and candidates is not None:
                 rows = {int(row["id"]): row for row in csv.DictReader(open(rout / "candidate_map.csv"))}
                 self.compare_with_replay(f"{label} ({mode} bag, candidates)", rows, candidates)
@@ -3085,9 +3130,12 @@ def main() -> int:
     ap.add_argument("--slow-delay-ms", type=float, default=1.0,
                     help="phase 9b: the node worker's delay per input item (ms)")
     ap.add_argument("--write-bags", nargs=2, metavar=("SCENARIO", "OUTDIR"), help=argparse.SUPPRESS)
+    ap.add_argument("--read-matches", nargs=2, metavar=("BAG", "OUT"), help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.write_bags:
         return write_bags(Path(args.write_bags[0]), Path(args.write_bags[1]))
+    if args.read_matches:
+        return read_matches(Path(args.read_matches[0]), Path(args.read_matches[1]))
     if not args.distro or not args.work:
         ap.error("--distro and --work are needed")
     refuse_unless_isolated()
