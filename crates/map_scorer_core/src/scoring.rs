@@ -132,9 +132,22 @@ pub struct SelectionInputs<'a> {
 pub fn selection_inputs<'a>(core: &'a Core, params: &ModelParams) -> SelectionInputs<'a> {
     SelectionInputs {
         trail: core.trail_cells(),
-        can_cover: core.recently_matched(params.coverage_recent_sessions),
+        can_cover: can_cover(core, params.coverage_recent_sessions),
         persistence: core.persistence(&params.persistence(), Sessions::Completed),
     }
+}
+
+/// Per core row: whether the landmark may count toward the coverage floor. It must have been
+/// matched in one of its last `recent_sessions` exposing sessions (it has not left) and in at
+/// least half of all the sessions that exposed it (it is usually there). The second half
+/// keeps out a parking spot where a car stood in the latest drive: seen in 1 of 21 sessions,
+/// re-admitted for cover, it hands the localiser a landmark that is usually a stranger's car.
+fn can_cover(core: &Core, recent_sessions: u32) -> Vec<bool> {
+    core.recently_matched(recent_sessions)
+        .into_iter()
+        .zip(core.totals())
+        .map(|(recent, acc)| recent && 2 * acc.sessions_observed >= acc.sessions_exposed)
+        .collect()
 }
 
 /// The selection `policy` over a snapshot's scores (the model unchanged).
@@ -404,5 +417,44 @@ pub mod nan_as_null {
                 .map(|(id, v, kept)| (id, v.unwrap_or(f64::NAN), kept))
                 .collect())
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::core::{CoreParams, LandmarkClass, PriorLandmark};
+
+    /// Five drives past two landmarks: 7 matched in the latest only (a spot where a car stood
+    /// that day), 8 in the first, third and latest. Both were matched recently; only 8 is
+    /// usually there, and only 8 can cover.
+    #[test]
+    fn a_landmark_matched_recently_but_seldom_cannot_cover() {
+        let pole = |id, x| PriorLandmark {
+            id,
+            class: LandmarkClass::Pole,
+            position: [x, 0.0, 0.0],
+        };
+        let mut core = Core::new(CoreParams::default()).unwrap();
+        core.handle_prior_map(&[pole(7, 10.0), pole(8, 20.0)]);
+        for session in 0..5i64 {
+            let mut matched = Vec::new();
+            if session == 4 {
+                matched.push(7);
+            }
+            if session % 2 == 0 {
+                matched.push(8);
+            }
+            crate::core::test_drives::drive_past(&mut core, session, -5.0, &matched);
+        }
+        let totals: Vec<(u32, u32)> = core
+            .totals()
+            .iter()
+            .map(|a| (a.sessions_observed, a.sessions_exposed))
+            .collect();
+        assert_eq!(totals, vec![(1, 5), (3, 5)]);
+        assert_eq!(core.recently_matched(3), vec![true, true]);
+        let inputs = selection_inputs(&core, &ModelParams::default());
+        assert_eq!(inputs.can_cover, vec![false, true]);
     }
 }

@@ -357,9 +357,7 @@ mod tests {
     /// records restored in any order.
     #[test]
     fn the_core_keeps_the_same_history_live_and_restored() {
-        use crate::core::{
-            Core, CoreOutput, CoreParams, LandmarkClass, Match, Pose, PriorLandmark, Scan,
-        };
+        use crate::core::{Core, CoreParams, LandmarkClass, PriorLandmark};
         let params = CoreParams::default();
         let map = [
             PriorLandmark {
@@ -377,40 +375,11 @@ mod tests {
         core.handle_prior_map(&map);
         let mut records = Vec::new();
         for session in 0..4i64 {
-            core.set_source(format!("drive{session}"));
-            let start = session * 3_600_000_000_000;
-            for i in 0..50 {
-                let stamp = start + i * 100_000_000;
-                let y = -5.0 - session as f64 * 0.3;
-                core.handle_pose(Pose {
-                    stamp,
-                    x: i as f64 * 0.5,
-                    y,
-                    yaw: 0.0,
-                    covariance: None,
-                });
-                let matches = if session == 0 {
-                    vec![Match {
-                        landmark_id: 7,
-                        observed: [0.0; 3],
-                    }]
-                } else {
-                    Vec::new()
-                };
-                core.handle_scan(Scan {
-                    stamp,
-                    matches,
-                    sensor: 0,
-                    detections: Vec::new(),
-                    frame_only: false,
-                });
-            }
-            core.end_session();
-            while let Some(output) = core.poll_output() {
-                if let CoreOutput::SessionCompleted(record) = output {
-                    records.push(record);
-                }
-            }
+            let matched: &[u64] = if session == 0 { &[7] } else { &[] };
+            let y = -5.0 - session as f64 * 0.3;
+            records.extend(crate::core::test_drives::drive_past(
+                &mut core, session, y, matched,
+            ));
         }
         assert_eq!(records.len(), 4);
         // Landmark 9 was never near: no evidence it is there.

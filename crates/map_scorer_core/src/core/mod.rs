@@ -27,6 +27,8 @@ pub mod params;
 pub mod sensor;
 pub mod session;
 pub mod spatial;
+#[cfg(test)]
+pub(crate) mod test_drives;
 pub mod trail_cells;
 
 pub use accumulator::{LandmarkAccumulator, LandmarkPredictors};

@@ -5,8 +5,10 @@
 //! or none is left.
 //!
 //! A landmark *can cover* when it was matched in at least one of the last `recent_sessions`
-//! sessions that exposed it (`core::exposure`): a parked car that left covers nothing, and a
-//! kept landmark that cannot cover does not count toward anyone's floor.
+//! sessions that exposed it (`core::exposure`) and in at least half of all the sessions that
+//! exposed it (`scoring::selection_inputs`): a parked car that left covers nothing, nor does
+//! a spot where cars park now and then, and a kept landmark that cannot cover does not count
+//! toward anyone's floor.
 //!
 //! # Where the floor is checked: trail cells
 //!
