@@ -15,7 +15,7 @@ use map_scorer::msgs::map_scorer_msgs::{Landmark, LandmarkMap, MatchedLandmark, 
 use map_scorer::msgs::std_msgs::Header;
 use map_scorer::msgs::RosMessage;
 use map_scorer::params::Params;
-use map_scorer::replay::{replay, ReplayOptions, TimeSource};
+use map_scorer::replay::{replay, ReplayOptions};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -167,13 +167,8 @@ fn main() {
     for _ in 0..3 {
         let _ = std::fs::remove_dir_all(&state);
         let options = ReplayOptions {
-            params: Params::default(),
-            state_dir: state.clone(),
-            out_dir: root.join("out"),
-            time: TimeSource::Header,
-            progress: None,
             jobs: 1,
-            names: map_scorer::node::names::Names::root(),
+            ..ReplayOptions::new(Params::default(), state.clone(), root.join("out"))
         };
         let report = replay(&bags, &options).unwrap();
         if best

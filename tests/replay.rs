@@ -760,20 +760,19 @@ fn any_number_of_jobs_gives_the_one_by_one_result_byte_for_byte() {
 /// always stale, which made --jobs N run like --jobs 1 plus wasted work.)
 #[test]
 fn worker_runs_of_bags_with_their_own_stamped_maps_are_taken() {
-    use map_scorer::replay::{replay, ReplayOptions, TimeSource};
+    use map_scorer::replay::{replay, ReplayOptions};
     let dir = temp("worker_runs");
     let bags: Vec<PathBuf> = (0..6).map(|d| write_drive(&dir, d, None)).collect();
     let run = |jobs: usize| {
         replay(
             &bags,
             &ReplayOptions {
-                params: map_scorer::params::Params::default(),
-                state_dir: dir.join(format!("state{jobs}")),
-                out_dir: dir.join(format!("out{jobs}")),
-                time: TimeSource::Header,
-                progress: None,
                 jobs,
-                names: map_scorer::node::names::Names::root(),
+                ..ReplayOptions::new(
+                    map_scorer::params::Params::default(),
+                    dir.join(format!("state{jobs}")),
+                    dir.join(format!("out{jobs}")),
+                )
             },
         )
         .unwrap()

@@ -25,7 +25,7 @@ use crate::model::{fit, FitMode, ModelFit, Table};
 use crate::params::Params;
 use crate::pipeline::ScoredTable;
 use crate::plot::{self, colour, Panel, Series};
-use crate::replay::{replay, ReplayOptions, TimeSource};
+use crate::replay::{replay, ReplayOptions};
 use crate::selection::density::rule_threshold;
 use crate::sim::{SimConfig, Simulation, DEFAULT_HELDOUT, DEFAULT_SEED, DEFAULT_WEEKS};
 use crate::store::StateStore;
@@ -157,21 +157,7 @@ pub fn run(args: Args) -> Result<ExitCode> {
         &dirs.replay,
         &params,
     )?;
-    // With the camera: the same bags as if it saw all round (no sensors configured).
-    let all_round = if params.core.sensors.is_empty() {
-        None
-    } else {
-        let plain = Params::default();
-        let (state, out) = (dirs.all_round.join("state"), dirs.all_round.join("replay"));
-        replay_training(&started, (&sim, &dirs.sim), &state, &out, &plain)?;
-        let (_, scored) = load_eval_map(&state, &plain)?;
-        let truth = Truth::from_simulation(&sim);
-        Some(AllRound::of(
-            &split(&scored.rows, &scored.kept, &truth),
-            &scored,
-            &truth,
-        ))
-    };
+    let all_round = replay_all_round(&started, &sim, &dirs, &params)?;
 
     // 3. The model and the auto selection, as the state holds them.
     stage(
@@ -242,6 +228,29 @@ pub fn run(args: Args) -> Result<ExitCode> {
     write_summary_and_report(out, &sim, &scored, &summary, &history)?;
     finish(out, &summary);
     Ok(ExitCode::SUCCESS)
+}
+
+/// With the camera: the same training bags replayed as if it saw all round (no sensors
+/// configured), and what that selection makes of the world; None with the lidar.
+fn replay_all_round(
+    started: &Instant,
+    sim: &Simulation,
+    dirs: &Dirs,
+    params: &Params,
+) -> Result<Option<AllRound>> {
+    if params.core.sensors.is_empty() {
+        return Ok(None);
+    }
+    let plain = Params::default();
+    let (state, out) = (dirs.all_round.join("state"), dirs.all_round.join("replay"));
+    replay_training(started, (sim, &dirs.sim), &state, &out, &plain)?;
+    let (_, scored) = load_eval_map(&state, &plain)?;
+    let truth = Truth::from_simulation(sim);
+    Ok(Some(AllRound::of(
+        &split(&scored.rows, &scored.kept, &truth),
+        &scored,
+        &truth,
+    )))
 }
 
 /// The parameters of the demo's replay: the defaults, and with the camera its description
@@ -324,13 +333,8 @@ fn replay_training(
     let report = replay(
         &training,
         &ReplayOptions {
-            params: params.clone(),
-            state_dir: state.to_path_buf(),
-            out_dir: out.to_path_buf(),
-            time: TimeSource::Header,
             progress: Some(replay_progress),
-            jobs: crate::replay::default_jobs(),
-            names: crate::node::names::Names::root(),
+            ..ReplayOptions::new(params.clone(), state.to_path_buf(), out.to_path_buf())
         },
     )?;
     eprintln!(
@@ -413,7 +417,7 @@ fn evaluate(
     // The proposals go after the landmarks, so the drives' indices into the map still hold;
     // no drive's truth names them (the prior map lacks them), which the figures here do not
     // read.
-    let (grown, grown_kept) = with_proposals(map, kept, proposals);
+    let (grown, grown_kept) = crate::demo::with_proposals(map, kept, proposals);
     let added = map_figures(
         &drives,
         &grown,
@@ -428,25 +432,6 @@ fn evaluate(
         auto,
         added,
     })
-}
-
-/// `map` and its `kept` with `proposals` appended, kept (what a localiser loads once they are
-/// accepted).
-fn with_proposals(map: &EvalMap, kept: &[bool], proposals: &[Proposal]) -> (EvalMap, Vec<bool>) {
-    let mut grown = map.clone();
-    let mut grown_kept = kept.to_vec();
-    for p in proposals {
-        grown.ids.push(p.id);
-        grown.positions.push(p.position);
-        grown.classes.push(p.class);
-        grown.score.push(f64::NAN);
-        if !grown.vanished.is_empty() {
-            grown.vanished.push(false);
-        }
-        grown.baseline.push(f64::NAN);
-        grown_kept.push(true);
-    }
-    (grown, grown_kept)
 }
 
 /// summary.json's figures, with the demo's checks on them.

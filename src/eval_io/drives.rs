@@ -215,17 +215,7 @@ pub(crate) fn load_drive(
                 if !m.header.frame_id.is_empty() && m.header.frame_id != mounts.base_frame {
                     framed.push((raw.len(), m.header.frame_id.clone()));
                 }
-                let scan = convert::scan(&m).scan;
-                let obs = scan
-                    .matches
-                    .iter()
-                    .filter_map(|x| {
-                        let i = index.get(&x.landmark_id)?;
-                        let (ox, oy) = (x.observed[0], x.observed[1]);
-                        Some((*i, ox.hypot(oy), oy.atan2(ox)))
-                    })
-                    .collect();
-                raw.push((scan.stamp, Event::Scan { t: 0.0, obs }));
+                raw.push(scan_event(&m, index));
             } else if topic == topics.detections_topic {
                 let (stamp, event, frame) =
                     decode_detections(payload).ok_or_else(|| bad("Detections"))?;
@@ -267,8 +257,39 @@ pub(crate) fn load_drive(
             topics.truth_topic
         );
     };
-    // Matches and detections in a sensor's frame, into the vehicle's: the filter's range
-    // and bearing are from the vehicle's origin.
+    into_vehicle_frame(&mut raw, framed, &mounts);
+    attach_sources(&mut raw, &truth_by_stamp, index);
+    let drive = Drive::new(input.name, initial, in_time_order(raw));
+    if drive.non_finite_odometry > 0 {
+        eprintln!(
+            "map_scorer: warning: {}: {} odometry message(s) on {} with a non-finite speed or yaw rate left out",
+            path.display(),
+            topics.odom_topic,
+            drive.non_finite_odometry
+        );
+    }
+    Ok(drive)
+}
+
+/// A MatchedLandmarks as a scan event at its stamp: range and bearing of each match whose
+/// landmark the evaluation map holds (`index`), in the message's frame.
+fn scan_event(m: &MatchedLandmarks, index: &HashMap<u64, u32>) -> (i64, Event) {
+    let scan = convert::scan(m).scan;
+    let obs = scan
+        .matches
+        .iter()
+        .filter_map(|x| {
+            let i = index.get(&x.landmark_id)?;
+            let (ox, oy) = (x.observed[0], x.observed[1]);
+            Some((*i, ox.hypot(oy), oy.atan2(ox)))
+        })
+        .collect();
+    (scan.stamp, Event::Scan { t: 0.0, obs })
+}
+
+/// The events of `raw` that `framed` names (index, sensor frame), brought from their sensor's
+/// frame into the vehicle's: the filter's ranges and bearings are from the vehicle's origin.
+fn into_vehicle_frame(raw: &mut [(i64, Event)], framed: Vec<(usize, String)>, mounts: &Mounts) {
     for (i, frame) in framed {
         match &mut raw[i].1 {
             Event::Scan { obs, .. } => {
@@ -288,17 +309,6 @@ pub(crate) fn load_drive(
             _ => {}
         }
     }
-    attach_sources(&mut raw, &truth_by_stamp, index);
-    let drive = Drive::new(input.name, initial, in_time_order(raw));
-    if drive.non_finite_odometry > 0 {
-        eprintln!(
-            "map_scorer: warning: {}: {} odometry message(s) on {} with a non-finite speed or yaw rate left out",
-            path.display(),
-            topics.odom_topic,
-            drive.non_finite_odometry
-        );
-    }
-    Ok(drive)
 }
 
 /// The events in stamp order, timed in seconds from the first.

@@ -74,6 +74,23 @@ pub struct ReplayOptions {
     pub names: Names,
 }
 
+impl ReplayOptions {
+    /// Replays with `params` into `state_dir`, outputs into `out_dir`, as `map_scorer
+    /// replay` does by default: header stamps, no progress, as many jobs as cores, and the
+    /// recording of a node started without `-r` rules.
+    pub fn new(params: Params, state_dir: PathBuf, out_dir: PathBuf) -> ReplayOptions {
+        ReplayOptions {
+            params,
+            state_dir,
+            out_dir,
+            time: TimeSource::Header,
+            progress: None,
+            jobs: default_jobs(),
+            names: Names::root(),
+        }
+    }
+}
+
 /// The default of `replay --jobs`: the core count.
 pub fn default_jobs() -> usize {
     std::thread::available_parallelism().map_or(1, |n| n.get())

@@ -17,6 +17,7 @@ pub mod truth;
 use crate::eval::association::AssociationCounts;
 use crate::eval::ekf::EkfParams;
 use crate::eval::{localise, AssociationMode, Drive, EvalMap};
+use history::Proposal;
 
 /// How the held-out drives localise with the landmarks `kept` of `map`.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -56,4 +57,27 @@ pub fn map_figures(
     }
     figures.wrong_association_rate = counts.wrong_rate();
     figures
+}
+
+/// `map` and its `kept` with `proposals` appended, kept (what a localiser loads once they are
+/// accepted).
+pub fn with_proposals(
+    map: &EvalMap,
+    kept: &[bool],
+    proposals: &[Proposal],
+) -> (EvalMap, Vec<bool>) {
+    let mut grown = map.clone();
+    let mut grown_kept = kept.to_vec();
+    for p in proposals {
+        grown.ids.push(p.id);
+        grown.positions.push(p.position);
+        grown.classes.push(p.class);
+        grown.score.push(f64::NAN);
+        if !grown.vanished.is_empty() {
+            grown.vanished.push(false);
+        }
+        grown.baseline.push(f64::NAN);
+        grown_kept.push(true);
+    }
+    (grown, grown_kept)
 }
