@@ -5,7 +5,7 @@ use super::active_map::{ActiveMap, ActiveMapStatus, ActiveMapUpdate, Exposure, I
 use super::bins::BinEdges;
 use super::candidates::{CandidateSet, Sightings};
 use super::events::{seconds, Pose, PriorLandmark, Scan, Stamp};
-use super::evidence::{EvidenceHistory, RunningEvidence};
+use super::evidence::EvidenceHistory;
 use super::exposure::ExposureHistory;
 use super::landmarks::{LandmarkInfo, LandmarkTable, MapUpdate};
 use super::params::AssociationSource;
@@ -16,13 +16,14 @@ use super::session::{
     SessionCounts, SessionId, SessionRecord, Timing, UnassociatedDetection,
 };
 use super::trail_cells::TrailCells;
-use crate::persistence::{Persistence, PersistenceParams};
 use std::collections::BTreeMap;
 use std::collections::{BTreeSet, VecDeque};
 
 mod associations;
 mod candidates;
+mod clock;
 mod merge;
+mod selection_inputs;
 mod sensors;
 
 use sensors::reach_of;
@@ -595,51 +596,6 @@ impl Core {
         self.session.is_none() && self.closing.is_none() && self.ahead.is_empty()
     }
 
-    /// The adapter's clock (None until it first ticks).
-    pub fn clock(&self) -> Option<Stamp> {
-        self.clock
-    }
-
-    /// The adapter's clock reads `now` (it never goes back: an earlier `now` is taken as the
-    /// latest one), and nothing is decided: call it before each input with the instant the
-    /// input arrived, so that the idle gap counts from arrivals.
-    pub fn advance_clock(&mut self, now: Stamp) -> Stamp {
-        let now = self.clock.map_or(now, |c| c.max(now));
-        self.clock = Some(now);
-        now
-    }
-
-    /// The adapter's clock has reached `now` ([`Core::advance_clock`]), and the adapter knows
-    /// nothing is waiting for the core (its queues are empty): call it when
-    /// [`Core::poll_timeout`] falls due. Ends the running session when no pose has arrived
-    /// for more than `session_gap_s`, and finishes a closing session that long after its gap
-    /// began. (A clock that jumps, /clock between two bags, must not end a session whose
-    /// messages are still on their way: hence the separate step.)
-    pub fn handle_tick(&mut self, now: Stamp) {
-        let now = self.advance_clock(now);
-        let gap = seconds(self.params.session_gap_s);
-        let overdue = |since: Option<Stamp>| since.is_some_and(|t| now - t > gap);
-        if self.closing.as_ref().is_some_and(|c| overdue(c.since)) {
-            self.finish_closing();
-        }
-        if self.session.is_some() && overdue(self.last_pose_clock) {
-            self.end_session();
-        }
-    }
-
-    /// The adapter-clock instant by which [`Core::handle_tick`] must next be called if nothing
-    /// else arrives (None: no deadline).
-    pub fn poll_timeout(&self) -> Option<Stamp> {
-        let gap = seconds(self.params.session_gap_s);
-        let closing = self.closing.as_ref().and_then(|c| c.since);
-        let running = self.session.as_ref().and(self.last_pose_clock);
-        [closing, running]
-            .into_iter()
-            .flatten()
-            .min()
-            .map(|t| t.saturating_add(gap).saturating_add(1))
-    }
-
     /// The next thing the adapter must act on.
     pub fn poll_output(&mut self) -> Option<CoreOutput> {
         self.outputs.pop_front()
@@ -670,48 +626,6 @@ impl Core {
             quality.add(&s.quality);
         }
         sum
-    }
-
-    /// The cells of every completed session's trail: where the coverage floor is checked.
-    pub fn trail_cells(&self) -> &TrailCells {
-        &self.trail_cells
-    }
-
-    /// Per landmark, in [`Core::predictors`] row order: matched in at least one of the last
-    /// `recent_sessions` completed sessions that exposed it (see
-    /// [`super::exposure::ExposureHistory::recently_matched`]).
-    pub fn recently_matched(&self, recent_sessions: u32) -> Vec<bool> {
-        self.exposure
-            .recently_matched(recent_sessions, self.table.len())
-    }
-
-    /// Per landmark, in [`Core::predictors`] row order: the persistence estimate from the
-    /// completed sessions, plus the open sessions' evidence with [`Sessions::WithRunning`].
-    pub fn persistence(&self, params: &PersistenceParams, sessions: Sessions) -> Vec<Persistence> {
-        type OpenSession = (Stamp, String, Vec<(usize, u32, u32)>);
-        let open: Vec<OpenSession> = if sessions == Sessions::WithRunning {
-            self.closing
-                .iter()
-                .map(|c| &c.session)
-                .chain(&self.session)
-                .filter_map(|s| {
-                    let first = s.first_stamp()?;
-                    let entries = s.partial_evidence(&self.table).collect();
-                    Some((first, s.key_name(), entries))
-                })
-                .collect()
-        } else {
-            Vec::new()
-        };
-        let running: Vec<RunningEvidence> = open
-            .iter()
-            .map(|(first_stamp, name, entries)| RunningEvidence {
-                first_stamp: *first_stamp,
-                name,
-                entries,
-            })
-            .collect();
-        self.evidence.estimates(self.table.len(), &running, params)
     }
 
     /// Every landmark known, by index.

@@ -13,103 +13,17 @@
 mod cv;
 pub mod enet;
 pub use crate::persistence;
+mod predictor;
 mod standardise;
 
 pub use cv::{assign_folds, CvCurve};
+pub use predictor::Predictor;
 
 use crate::core::LandmarkPredictors;
 use crate::selection::density::{RuleParams, SelectionRule};
 use enet::{Problem, RowSums};
 use serde::{Deserialize, Serialize};
 use standardise::Standardised;
-
-/// A predictor the model can use.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Predictor {
-    /// n_F.
-    Detections,
-    /// Detected spanned angle, degrees.
-    SpannedAngle,
-    /// Ml, metres.
-    TrackLength,
-    /// Ma, square metres.
-    DetectionArea,
-    /// Possible spanned angle, degrees.
-    PossibleSpannedAngle,
-    /// Cr.
-    ConcentrationRatio,
-    /// Cr x n_F.
-    CrXDetections,
-}
-
-impl Predictor {
-    /// Every predictor, in table order.
-    pub const ALL: [Predictor; 7] = [
-        Predictor::Detections,
-        Predictor::SpannedAngle,
-        Predictor::TrackLength,
-        Predictor::DetectionArea,
-        Predictor::PossibleSpannedAngle,
-        Predictor::ConcentrationRatio,
-        Predictor::CrXDetections,
-    ];
-
-    /// The paper's final model.
-    pub const DEFAULT: [Predictor; 4] = [
-        Predictor::SpannedAngle,
-        Predictor::TrackLength,
-        Predictor::DetectionArea,
-        Predictor::CrXDetections,
-    ];
-
-    /// The parameter and column name.
-    pub fn name(self) -> &'static str {
-        match self {
-            Predictor::Detections => "detections",
-            Predictor::SpannedAngle => "spanned_angle",
-            Predictor::TrackLength => "track_length",
-            Predictor::DetectionArea => "detection_area",
-            Predictor::PossibleSpannedAngle => "possible_spanned_angle",
-            Predictor::ConcentrationRatio => "concentration_ratio",
-            Predictor::CrXDetections => "cr_x_detections",
-        }
-    }
-
-    /// The column name with units, as `scored_map.csv` writes it.
-    pub fn column_with_units(self) -> &'static str {
-        match self {
-            Predictor::Detections => "detections",
-            Predictor::SpannedAngle => "spanned_angle_deg",
-            Predictor::TrackLength => "track_length_m",
-            Predictor::DetectionArea => "detection_area_m2",
-            Predictor::PossibleSpannedAngle => "possible_spanned_angle_deg",
-            Predictor::ConcentrationRatio => "concentration_ratio",
-            Predictor::CrXDetections => "cr_x_detections",
-        }
-    }
-
-    /// By name (with or without units).
-    pub fn parse(name: &str) -> Option<Predictor> {
-        let name = name.trim();
-        Predictor::ALL
-            .into_iter()
-            .find(|p| p.name() == name || p.column_with_units() == name)
-    }
-
-    /// Its value in a core row.
-    pub fn value(self, row: &LandmarkPredictors) -> f64 {
-        match self {
-            Predictor::Detections => row.detections as f64,
-            Predictor::SpannedAngle => row.spanned_angle_deg,
-            Predictor::TrackLength => row.track_length_m,
-            Predictor::DetectionArea => row.detection_area_m2,
-            Predictor::PossibleSpannedAngle => row.possible_spanned_angle_deg,
-            Predictor::ConcentrationRatio => row.concentration_ratio,
-            Predictor::CrXDetections => row.cr_x_detections,
-        }
-    }
-}
 
 /// Parameters of the score model, by the names the config file uses.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
